@@ -1,0 +1,392 @@
+"""Sampling states and labelling them with MPC solutions."""
+
+from __future__ import annotations
+
+import warnings
+from collections import OrderedDict, Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import NonlinearMPC
+
+__all__ = [
+    "MPCDataset",
+    "generate_dataset",
+    "grid_states",
+    "uniform_states",
+    "latin_hypercube_states",
+]
+
+
+# ------------------------------------------------------------------ samplers
+def _box(bounds):
+    """(n_states, 2) finite bounds from an array, a NonlinearSystem or a CaseStudy."""
+    if hasattr(bounds, "state_bounds"):
+        bounds = bounds.state_bounds
+    try:
+        arr = np.array(bounds, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"`bounds` must be an array of (low, high) pairs, one per state; got {bounds!r}."
+        ) from exc
+    if arr.ndim == 1 and arr.shape == (2,):
+        arr = arr.reshape(1, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
+        raise ValueError(
+            f"`bounds` must have shape (n_states, 2), one (low, high) pair per state; "
+            f"got shape {arr.shape}."
+        )
+    if not np.isfinite(arr).all():
+        raise ValueError(
+            f"`bounds` must be finite to sample states from them; got {arr.tolist()}. "
+            "Pass a finite box of states of interest."
+        )
+    if (arr[:, 0] > arr[:, 1]).any():
+        raise ValueError(f"`bounds` must be ordered (low, high); got {arr.tolist()}.")
+    return arr
+
+
+def _n(n, name):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"`{name}` must be a positive integer; got {n!r}.")
+    return int(n)
+
+
+def grid_states(bounds, n_points):
+    """States on an even grid over a box.
+
+    Parameters
+    ----------
+    bounds : array-like of shape (n_states, 2), NonlinearSystem or CaseStudy
+        ``(low, high)`` for each state (finite); a system or case study
+        gives its ``state_bounds``.
+    n_points : int or sequence of int
+        Points per state (both ends included); a sequence gives one number
+        per state.
+
+    Returns
+    -------
+    states : ndarray of shape (prod(n_points), n_states)
+        Grid points, the last state varying fastest.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import grid_states
+    >>> grid_states([(0.1, 0.9)], 5).ravel()
+    array([0.1, 0.3, 0.5, 0.7, 0.9])
+    >>> grid_states([(0, 1), (0, 2)], [2, 3]).shape
+    (6, 2)
+    """
+    box = _box(bounds)
+    d = box.shape[0]
+    if np.ndim(n_points) == 0:
+        counts = [_n(n_points, "n_points")] * d
+    else:
+        counts = [_n(k, "n_points") for k in n_points]
+        if len(counts) != d:
+            raise ValueError(
+                f"`n_points` has {len(counts)} entries but `bounds` has {d} states."
+            )
+    axes = [np.linspace(lo, hi, k) if k > 1 else np.array([(lo + hi) / 2])
+            for (lo, hi), k in zip(box, counts)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.column_stack([m.ravel() for m in mesh])
+
+
+def uniform_states(bounds, n_samples, random_state=None):
+    """States drawn uniformly at random in a box.
+
+    Parameters
+    ----------
+    bounds : array-like of shape (n_states, 2), NonlinearSystem or CaseStudy
+        ``(low, high)`` for each state (finite).
+    n_samples : int
+        Number of states.
+    random_state : int, numpy.random.Generator or None, default=None
+        Seed for reproducible draws.
+
+    Returns
+    -------
+    states : ndarray of shape (n_samples, n_states)
+        The states.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import uniform_states
+    >>> X = uniform_states([(0.1, 0.9)], 100, random_state=0)
+    >>> X.shape, bool(X.min() >= 0.1 and X.max() <= 0.9)
+    ((100, 1), True)
+    """
+    box = _box(bounds)
+    rng = np.random.default_rng(random_state)
+    return rng.uniform(box[:, 0], box[:, 1], size=(_n(n_samples, "n_samples"), box.shape[0]))
+
+
+def latin_hypercube_states(bounds, n_samples, random_state=None):
+    """States from a Latin hypercube design in a box (``scipy.stats.qmc``).
+
+    Parameters
+    ----------
+    bounds : array-like of shape (n_states, 2), NonlinearSystem or CaseStudy
+        ``(low, high)`` for each state (finite).
+    n_samples : int
+        Number of states.
+    random_state : int, numpy.random.Generator or None, default=None
+        Seed for reproducible designs.
+
+    Returns
+    -------
+    states : ndarray of shape (n_samples, n_states)
+        The states: each of the ``n_samples`` equal slices of every state's
+        range holds exactly one state.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import latin_hypercube_states
+    >>> X = latin_hypercube_states([(0.0, 1.0)], 4, random_state=0)
+    >>> sorted((X.ravel() * 4).astype(int).tolist())
+    [0, 1, 2, 3]
+    """
+    from scipy.stats import qmc
+
+    box = _box(bounds)
+    n = _n(n_samples, "n_samples")
+    sampler = qmc.LatinHypercube(d=box.shape[0], rng=np.random.default_rng(random_state))
+    unit = sampler.random(n)
+    return box[:, 0] + unit * (box[:, 1] - box[:, 0])
+
+
+# ------------------------------------------------------------------- dataset
+@dataclass(frozen=True)
+class MPCDataset:
+    """States labelled with MPC first moves.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_states)
+        States whose MPC solve succeeded, in the order given.
+    U : ndarray of shape (n_samples, n_inputs)
+        First move of the MPC at each state of ``X``.
+    status : ndarray of shape (n_samples,), dtype object
+        IPOPT return status of each kept solve.
+    solve_time : ndarray of shape (n_samples,)
+        Wall-clock seconds of each kept solve.
+    iterations : ndarray of shape (n_samples,)
+        IPOPT iterations of each kept solve.
+    failed_states : ndarray of shape (n_failed, n_states)
+        States whose solve failed; left out of ``X`` and ``U``.
+    failed_status : ndarray of shape (n_failed,), dtype object
+        IPOPT return status of each failed solve.
+    wall_time : float
+        Seconds the whole generation took.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import isothermal_cstr, generate_dataset, grid_states
+    >>> case = isothermal_cstr()
+    >>> data = generate_dataset(case.controller, grid_states(case.state_bounds, 9),
+    ...                         progress=False)
+    >>> data.X.shape, data.U.shape, data.n_failed
+    ((9, 1), (9, 1), 0)
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    status: np.ndarray
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    failed_states: np.ndarray
+    failed_status: np.ndarray
+    wall_time: float = float("nan")
+
+    @property
+    def n_samples(self):
+        """Number of labelled states kept."""
+        return self.X.shape[0]
+
+    @property
+    def n_failed(self):
+        """Number of states whose MPC solve failed (left out)."""
+        return self.failed_states.shape[0]
+
+    def __len__(self):
+        return self.n_samples
+
+    def __repr__(self):
+        return (
+            f"MPCDataset(n_samples={self.n_samples}, n_states={self.X.shape[1]}, "
+            f"n_inputs={self.U.shape[1]}, n_failed={self.n_failed})"
+        )
+
+
+# Controllers already built in this process, keyed by the token that pickled
+# copies share, so that a joblib worker builds the CasADi solver once.
+_WORKER_CACHE: OrderedDict = OrderedDict()
+_WORKER_CACHE_SIZE = 4
+
+
+def _worker_controller(controller):
+    if controller._solver is not None:
+        return controller
+    cached = _WORKER_CACHE.get(controller._token)
+    if cached is not None:
+        _WORKER_CACHE.move_to_end(controller._token)
+        return cached
+    controller._get_solver(False)
+    _WORKER_CACHE[controller._token] = controller
+    while len(_WORKER_CACHE) > _WORKER_CACHE_SIZE:
+        _WORKER_CACHE.popitem(last=False)
+    return controller
+
+
+def _solve_chunk(controller, states, warm_start):
+    """Solve a chunk of states in order; the first cold, the rest warm-started."""
+    ctrl = _worker_controller(controller)
+    start = None
+    out = []
+    for x in states:
+        res, raw = ctrl._solve_from(x, start if warm_start else None)
+        if res.success:
+            start = raw
+        out.append((res.u0, res.status, res.success, res.iterations, res.solve_time))
+    return out
+
+
+def generate_dataset(
+    controller,
+    states,
+    n_jobs=None,
+    progress=True,
+    *,
+    chunk_size=25,
+    warm_start=True,
+):
+    """Label states with the first move of an MPC, in parallel.
+
+    States are split, in the order given, into consecutive chunks of
+    ``chunk_size``. Each chunk is one joblib task: its first state is solved
+    cold (from :meth:`NonlinearMPC.cold_guess`) and each following state is
+    warm-started from the solution of the previous one (a failed warm solve
+    is retried cold). The chunks depend only on ``states`` and
+    ``chunk_size``, so the dataset is identical whatever ``n_jobs`` or the
+    joblib backend; to run on a cluster, wrap the call in
+    ``joblib.parallel_config(backend="dask")`` (or ray, ...). Sorting or
+    gridding the states makes warm starts more effective.
+
+    Failed solves are counted, reported with a :class:`UserWarning` and left
+    out of ``X`` and ``U``; they are kept in ``failed_states``.
+
+    Parameters
+    ----------
+    controller : NonlinearMPC
+        The MPC. It is not modified (its own warm-start memory is untouched);
+        workers receive pickled copies and build the solver once per process.
+    states : array-like of shape (n_samples, n_states)
+        States to label, inside the controller's state bounds. A 1-D array
+        is accepted for a one-state system.
+    n_jobs : int, default=None
+        Number of joblib workers; ``None`` means 1 unless inside a
+        ``joblib.parallel_config`` context, ``-1`` means all cores.
+    progress : bool, default=True
+        Show a tqdm progress bar.
+    chunk_size : int, default=25
+        States per task (and per warm-start sequence).
+    warm_start : bool, default=True
+        Warm-start each state of a chunk from the previous solution. With
+        ``False`` every state is solved cold.
+
+    Returns
+    -------
+    dataset : MPCDataset
+        ``.X``, ``.U``, ``.status``, ``.solve_time``, ``.iterations`` of the
+        successful solves, ``.failed_states``, ``.failed_status`` and
+        ``.n_failed`` for the others.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import (isothermal_cstr, generate_dataset,
+    ...                                  latin_hypercube_states)
+    >>> case = isothermal_cstr()
+    >>> states = latin_hypercube_states(case.state_bounds, 40, random_state=0)
+    >>> data = generate_dataset(case.controller, states, n_jobs=1, progress=False)
+    >>> data.n_samples + data.n_failed
+    40
+    """
+    import time
+
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    if not isinstance(controller, NonlinearMPC):
+        raise TypeError(
+            f"`controller` must be a NonlinearMPC; got {type(controller).__name__}."
+        )
+    system = controller.system
+    X = _check_states(states, system)
+    chunk_size = _n(chunk_size, "chunk_size")
+    n = X.shape[0]
+    chunks = [X[i : i + chunk_size] for i in range(0, n, chunk_size)]
+    t0 = time.perf_counter()
+    results = []
+    with tqdm(total=n, disable=not progress, desc="MPC solves", unit="state") as bar:
+        parallel = Parallel(n_jobs=n_jobs, return_as="generator")
+        for out in parallel(delayed(_solve_chunk)(controller, c, bool(warm_start)) for c in chunks):
+            results.extend(out)
+            bar.update(len(out))
+    wall = time.perf_counter() - t0
+
+    nu = system.n_inputs
+    ok = np.array([r[2] for r in results], dtype=bool)
+    U = np.array([r[0] for r in results], dtype=float).reshape(n, nu)
+    status = np.array([r[1] for r in results], dtype=object)
+    iters = np.array([r[3] for r in results], dtype=int)
+    times = np.array([r[4] for r in results], dtype=float)
+    n_failed = int((~ok).sum())
+    if n_failed:
+        counts = Counter(status[~ok])
+        first = X[~ok][0].tolist()
+        warnings.warn(
+            f"{n_failed} of {n} MPC solves failed and were left out of the dataset "
+            f"(IPOPT statuses: {dict(counts)}; first failed state: {first}). "
+            "See `.failed_states` and `.failed_status`.",
+            UserWarning,
+            stacklevel=2,
+        )
+    return MPCDataset(
+        X=X[ok],
+        U=U[ok],
+        status=status[ok],
+        solve_time=times[ok],
+        iterations=iters[ok],
+        failed_states=X[~ok],
+        failed_status=status[~ok],
+        wall_time=wall,
+    )
+
+
+def _check_states(states, system):
+    try:
+        X = np.array(states, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError("`states` must be a numeric array of shape (n_samples, n_states).") from exc
+    if X.ndim == 1 and system.n_states == 1:
+        X = X.reshape(-1, 1)
+    if X.ndim != 2 or X.shape[1] != system.n_states or X.shape[0] == 0:
+        raise ValueError(
+            f"`states` must have shape (n_samples, {system.n_states}) for {system.name!r}; "
+            f"got shape {X.shape}."
+        )
+    bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
+    if bad.size:
+        raise ValueError(f"`states` must be finite; row {int(bad[0])} is {X[bad[0]].tolist()}.")
+    lo, hi = system.state_bounds[:, 0], system.state_bounds[:, 1]
+    bad = np.flatnonzero(((X < lo) | (X > hi)).any(axis=1))
+    if bad.size:
+        raise ValueError(
+            f"`states` has {bad.size} row(s) outside the state bounds "
+            f"{system.state_bounds.tolist()} of {system.name!r}; the first is row "
+            f"{int(bad[0])}: {X[bad[0]].tolist()}. Sample inside the bounds, e.g. "
+            "with grid_states(system.state_bounds, n)."
+        )
+    return X

@@ -1,0 +1,310 @@
+"""Continuous-time nonlinear systems ``dx/dt = f(x, u)`` described for CasADi."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+try:  # casadi is the optional ``mpc`` extra
+    import casadi as ca
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        "sktree_symbolic.mpc needs CasADi. Install the optional extra with "
+        "`pip install sktree-symbolic[mpc]` (or `pip install casadi joblib tqdm`)."
+    ) from exc
+
+__all__ = ["NonlinearSystem"]
+
+
+def _as_bounds(bounds, name, n=None):
+    """Validate ``bounds`` as an array of shape (n, 2) of (low, high) pairs."""
+    try:
+        arr = np.array(bounds, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"`{name}` must be a sequence of (low, high) pairs, one per "
+            f"variable; got {bounds!r}."
+        ) from exc
+    if arr.ndim == 1 and arr.shape == (2,):
+        arr = arr.reshape(1, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
+        raise ValueError(
+            f"`{name}` must have shape (n, 2): one (low, high) pair per "
+            f"variable; got an array of shape {arr.shape}."
+        )
+    if n is not None and arr.shape[0] != n:
+        raise ValueError(
+            f"`{name}` has {arr.shape[0]} (low, high) pairs but {n} were expected."
+        )
+    if np.isnan(arr).any():
+        raise ValueError(f"`{name}` contains NaN; use -inf/inf for a missing bound.")
+    bad = np.flatnonzero(arr[:, 0] > arr[:, 1])
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"`{name}`[{i}] has low > high ({arr[i, 0]} > {arr[i, 1]}); each pair "
+            "must be ordered (low, high)."
+        )
+    return arr
+
+
+def _as_names(names, default_prefix, n, name):
+    if names is None:
+        return tuple(f"{default_prefix}{i}" for i in range(n))
+    if isinstance(names, str):
+        names = [names]
+    names = tuple(str(s) for s in names)
+    if len(names) != n:
+        raise ValueError(f"`{name}` has {len(names)} names but there are {n} variables.")
+    return names
+
+
+class NonlinearSystem:
+    """A continuous-time nonlinear system ``dx/dt = f(x, u)`` with bounds.
+
+    The dynamics are a plain Python function of CasADi symbols, so the same
+    description serves the MPC (which traces it into an NLP, see
+    :class:`NonlinearMPC`) and the closed-loop simulation (which evaluates it
+    numerically inside :func:`scipy.integrate.solve_ivp`, see
+    :func:`simulate_closed_loop`).
+
+    Parameters
+    ----------
+    dynamics : callable
+        ``dynamics(x, u) -> dxdt``. ``x`` and ``u`` are CasADi column
+        vectors of length ``n_states`` and ``n_inputs`` (index them as
+        ``x[0]``, ``u[1]``); the function must use only operations CasADi
+        can trace (arithmetic, ``casadi.exp``, ``casadi.sqrt``, ...;
+        ``numpy`` ufuncs on CasADi symbols also work for most elementary
+        functions). It returns ``n_states`` expressions: a CasADi vector or
+        a list of scalar expressions.
+    state_bounds : array-like of shape (n_states, 2)
+        ``(low, high)`` for each state. Use ``-inf``/``inf`` for an unbounded
+        side; the samplers in :mod:`sktree_symbolic.mpc` need finite bounds.
+    input_bounds : array-like of shape (n_inputs, 2)
+        ``(low, high)`` for each input. Closed-loop simulations clip every
+        control action to these bounds.
+    input_rate_bound : float or array-like of shape (n_inputs,), default=None
+        Largest rate of change of each input, in input units per unit time
+        (``Ubar`` in the paper). An MPC with step ``h`` bounds each move by
+        ``|u_{t+1} - u_t| <= h * input_rate_bound``. ``None`` means no bound.
+    setpoint : float or array-like of shape (n_states,), default=None
+        Operating point of the states. :class:`NonlinearMPC` uses it as its
+        default set point and :func:`simulate_closed_loop` as the reference
+        of the integral absolute error.
+    state_names, input_names : sequence of str, default=None
+        Names used in messages and repr; default ``x0, x1, ...`` and
+        ``u0, u1, ...``.
+    name : str, default="system"
+        Name of the system, used in messages.
+
+    Attributes
+    ----------
+    n_states : int
+        Number of states.
+    n_inputs : int
+        Number of inputs.
+    rhs : casadi.Function
+        The traced dynamics, ``rhs(x, u) -> dxdt``.
+
+    Examples
+    --------
+    A tank whose level ``x`` is fed by ``u`` and drains like ``sqrt(x)``:
+
+    >>> import casadi as ca
+    >>> from sktree_symbolic.mpc import NonlinearSystem
+    >>> tank = NonlinearSystem(lambda x, u: u[0] - ca.sqrt(x[0]),
+    ...                        state_bounds=[(0.0, 4.0)], input_bounds=[(0.0, 3.0)])
+    >>> tank.n_states, tank.n_inputs
+    (1, 1)
+    >>> tank.evaluate([1.0], [2.0])
+    array([1.])
+    """
+
+    def __init__(
+        self,
+        dynamics,
+        state_bounds,
+        input_bounds,
+        *,
+        input_rate_bound=None,
+        setpoint=None,
+        state_names=None,
+        input_names=None,
+        name="system",
+    ):
+        self.state_bounds = _as_bounds(state_bounds, "state_bounds")
+        self.input_bounds = _as_bounds(input_bounds, "input_bounds")
+        self.n_states = self.state_bounds.shape[0]
+        self.n_inputs = self.input_bounds.shape[0]
+        self.state_names = _as_names(state_names, "x", self.n_states, "state_names")
+        self.input_names = _as_names(input_names, "u", self.n_inputs, "input_names")
+        self.name = str(name)
+        self.input_rate_bound = self._check_rate(input_rate_bound)
+        self.setpoint = None if setpoint is None else self.check_state(setpoint, "setpoint", check_bounds=True)
+        self.rhs = self._trace(dynamics)
+
+    # ------------------------------------------------------------------ checks
+    def _check_rate(self, rate):
+        if rate is None:
+            return None
+        arr = np.asarray(rate, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(self.n_inputs, float(arr))
+        if arr.shape != (self.n_inputs,):
+            raise ValueError(
+                f"`input_rate_bound` must be a scalar or have shape ({self.n_inputs},); "
+                f"got shape {arr.shape}."
+            )
+        if np.isnan(arr).any() or (arr <= 0).any():
+            raise ValueError(
+                f"`input_rate_bound` must be positive (use None or inf for no bound); got {arr}."
+            )
+        return arr
+
+    def _trace(self, dynamics):
+        if isinstance(dynamics, ca.Function):
+            fun = dynamics
+            if fun.n_in() != 2 or fun.n_out() != 1:
+                raise ValueError(
+                    "`dynamics` given as a casadi.Function must map (x, u) to dxdt; "
+                    f"it has {fun.n_in()} inputs and {fun.n_out()} outputs."
+                )
+            x = ca.SX.sym("x", self.n_states)
+            u = ca.SX.sym("u", self.n_inputs)
+            try:
+                dx = fun(x, u)
+            except RuntimeError as exc:
+                raise ValueError(
+                    f"`dynamics` could not be called with x of length {self.n_states} "
+                    f"and u of length {self.n_inputs}: {exc}"
+                ) from exc
+            return ca.Function("f", [x, u], [dx], ["x", "u"], ["dxdt"])
+        if not callable(dynamics):
+            raise TypeError(
+                f"`dynamics` must be a callable f(x, u) -> dxdt; got {type(dynamics).__name__}."
+            )
+        x = ca.SX.sym("x", self.n_states)
+        u = ca.SX.sym("u", self.n_inputs)
+        try:
+            out = dynamics(x, u)
+        except Exception as exc:
+            raise TypeError(
+                "`dynamics` failed when called with CasADi symbols "
+                f"(x: {self.n_states} states, u: {self.n_inputs} inputs). Write it "
+                "with operations CasADi can trace (casadi.exp, casadi.sqrt, "
+                "arithmetic; no float(), numpy arrays of numbers or if-statements on "
+                f"the state). Original error: {type(exc).__name__}: {exc}"
+            ) from exc
+        try:
+            if isinstance(out, (list, tuple)):
+                dx = ca.vertcat(*[ca.SX(e) if isinstance(e, numbers.Number) else e for e in out])
+            else:
+                dx = ca.SX(out) if isinstance(out, numbers.Number) else out
+            dx = ca.SX(dx)
+        except Exception as exc:
+            raise TypeError(
+                "`dynamics` must return a CasADi vector or a list of CasADi "
+                f"expressions; got {type(out).__name__}."
+            ) from exc
+        if dx.numel() != self.n_states:
+            raise ValueError(
+                f"`dynamics` returned {dx.numel()} derivatives but the system has "
+                f"{self.n_states} states (one (low, high) pair each in `state_bounds`)."
+            )
+        dx = ca.reshape(dx, self.n_states, 1)
+        return ca.Function("f", [x, u], [dx], ["x", "u"], ["dxdt"])
+
+    def check_state(self, x, name="x", check_bounds=True):
+        """Validate one state vector.
+
+        Parameters
+        ----------
+        x : float or array-like of shape (n_states,)
+            The state. A scalar is accepted for a one-state system.
+        name : str, default="x"
+            Argument name used in error messages.
+        check_bounds : bool, default=True
+            Whether to require ``state_bounds[:, 0] <= x <= state_bounds[:, 1]``.
+
+        Returns
+        -------
+        x : ndarray of shape (n_states,)
+            The state as a float array.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import isothermal_cstr
+        >>> isothermal_cstr().system.check_state(0.7)
+        array([0.7])
+        """
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"`{name}` must be numeric; got {x!r}.") from exc
+        if arr.ndim == 0:
+            arr = arr.reshape(1)
+        if arr.ndim == 2 and 1 in arr.shape:
+            arr = arr.ravel()
+        if arr.shape != (self.n_states,):
+            raise ValueError(
+                f"`{name}` must have shape ({self.n_states},) for {self.name!r} "
+                f"(states {', '.join(self.state_names)}); got shape {np.shape(x)}."
+            )
+        if not np.isfinite(arr).all():
+            raise ValueError(f"`{name}` must be finite; got {arr}.")
+        if check_bounds:
+            lo, hi = self.state_bounds[:, 0], self.state_bounds[:, 1]
+            out = np.flatnonzero((arr < lo) | (arr > hi))
+            if out.size:
+                i = int(out[0])
+                raise ValueError(
+                    f"`{name}` is outside the state bounds of {self.name!r}: "
+                    f"{self.state_names[i]} = {arr[i]:.6g} is not in "
+                    f"[{lo[i]:.6g}, {hi[i]:.6g}]. Pass a state inside `state_bounds`."
+                )
+        return arr
+
+    # --------------------------------------------------------------- numerics
+    def evaluate(self, x, u):
+        """Evaluate ``dx/dt = f(x, u)`` numerically.
+
+        Parameters
+        ----------
+        x : array-like of shape (n_states,)
+            State.
+        u : array-like of shape (n_inputs,)
+            Input.
+
+        Returns
+        -------
+        dxdt : ndarray of shape (n_states,)
+            Time derivative of the state.
+
+        Raises
+        ------
+        FloatingPointError
+            If the dynamics are not finite at ``(x, u)``.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import isothermal_cstr
+        >>> float(isothermal_cstr().system.evaluate([0.6], [54.0])[0])  # steady state
+        0.0
+        """
+        dx = np.asarray(self.rhs(np.asarray(x, dtype=float), np.asarray(u, dtype=float))).ravel()
+        if not np.isfinite(dx).all():
+            raise FloatingPointError(
+                f"The dynamics of {self.name!r} are not finite at x = {np.asarray(x).tolist()}, "
+                f"u = {np.asarray(u).tolist()}: dx/dt = {dx.tolist()}. Check `dynamics` "
+                "for divisions by zero, logs or square roots of negative numbers, or "
+                "overflow in this region."
+            )
+        return dx
+
+    def __repr__(self):
+        return (
+            f"NonlinearSystem(name={self.name!r}, n_states={self.n_states}, "
+            f"n_inputs={self.n_inputs})"
+        )
