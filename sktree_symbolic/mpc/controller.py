@@ -17,8 +17,8 @@ __all__ = ["NonlinearMPC", "MPCResult", "MPCSolveError"]
 DEFAULT_IPOPT_OPTIONS = {
     "print_level": 0,
     "sb": "yes",
-    "tol": 1e-8,
-    "acceptable_tol": 1e-6,
+    "tol": 1e-10,
+    "acceptable_tol": 1e-8,
     "max_iter": 200,
     "linear_solver": "mumps",
     "hessian_approximation": "exact",
@@ -170,7 +170,7 @@ class NonlinearMPC:
         their bounds.
     ipopt_options : dict, default=None
         IPOPT options overriding :data:`DEFAULT_IPOPT_OPTIONS` (without the
-        ``"ipopt."`` prefix), e.g. ``{"tol": 1e-10}``.
+        ``"ipopt."`` prefix), e.g. ``{"max_iter": 50}``.
 
     Attributes
     ----------

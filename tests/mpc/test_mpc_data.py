@@ -1,0 +1,81 @@
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from sktree_symbolic.mpc import (  # noqa: E402
+    MPCDataset,
+    generate_dataset,
+    grid_states,
+    isothermal_cstr,
+    latin_hypercube_states,
+    uniform_states,
+)
+
+
+def test_grid_states():
+    X = grid_states([(0.1, 0.9)], 5)
+    np.testing.assert_allclose(X.ravel(), [0.1, 0.3, 0.5, 0.7, 0.9])
+    X2 = grid_states([(0, 1), (10, 20)], [2, 3])
+    assert X2.shape == (6, 2)
+    np.testing.assert_allclose(X2[:3], [[0, 10], [0, 15], [0, 20]])
+
+
+def test_uniform_states_seeded(case):
+    A = uniform_states(case.state_bounds, 50, random_state=3)
+    B = uniform_states(case, 50, random_state=3)  # a case study gives its bounds
+    np.testing.assert_array_equal(A, B)
+    assert A.shape == (50, 1) and A.min() >= 0.1 and A.max() <= 0.9
+    assert not np.array_equal(A, uniform_states(case.state_bounds, 50, random_state=4))
+
+
+def test_latin_hypercube_is_stratified():
+    X = latin_hypercube_states([(0.0, 1.0), (-2.0, 2.0)], 10, random_state=0)
+    assert X.shape == (10, 2)
+    np.testing.assert_array_equal(np.sort(np.floor(X[:, 0] * 10)), np.arange(10))
+    np.testing.assert_array_equal(np.sort(np.floor((X[:, 1] + 2) / 4 * 10)), np.arange(10))
+    np.testing.assert_array_equal(X, latin_hypercube_states([(0.0, 1.0), (-2.0, 2.0)], 10, random_state=0))
+
+
+def test_generate_dataset(case):
+    states = grid_states(case.state_bounds, 41)
+    data = generate_dataset(case.controller, states, progress=False)
+    assert isinstance(data, MPCDataset)
+    assert data.X.shape == (41, 1) and data.U.shape == (41, 1) and data.n_failed == 0
+    np.testing.assert_array_equal(data.X, states)
+    assert data.status.shape == (41,) and set(data.status) == {"Solve_Succeeded"}
+    assert data.solve_time.shape == (41,) and np.all(data.solve_time > 0)
+    np.testing.assert_array_equal(data.U[data.X[:, 0] >= 0.7], 75.0)
+    # labels are the controller's own (warm-started along the chunk vs cold: same optimum)
+    cold = np.array([case.controller.solve(x, warm_start=False).u0 for x in states[::5]])
+    np.testing.assert_allclose(data.U[::5], cold, atol=1e-5)
+
+
+def test_serial_and_parallel_are_identical(case):
+    states = latin_hypercube_states(case.state_bounds, 120, random_state=1)
+    serial = generate_dataset(case.controller, states, n_jobs=1, progress=False, chunk_size=20)
+    parallel = generate_dataset(case.controller, states, n_jobs=2, progress=False, chunk_size=20)
+    np.testing.assert_array_equal(serial.X, parallel.X)
+    np.testing.assert_array_equal(serial.U, parallel.U)
+    np.testing.assert_array_equal(serial.status, parallel.status)
+    np.testing.assert_array_equal(serial.iterations, parallel.iterations)
+
+
+def test_failed_solves_are_counted_reported_and_left_out():
+    case = isothermal_cstr(ipopt_options={"max_iter": 10})
+    states = grid_states(case.state_bounds, 9)
+    with pytest.warns(UserWarning, match=r"5 of 9 MPC solves failed .*Maximum_Iterations_Exceeded"):
+        data = generate_dataset(case.controller, states, progress=False, warm_start=False)
+    assert data.n_failed == 5 and data.n_samples == 4
+    np.testing.assert_allclose(data.failed_states.ravel(), [0.1, 0.2, 0.7, 0.8, 0.9])
+    assert set(data.failed_status) == {"Maximum_Iterations_Exceeded"}
+    assert set(data.status) == {"Solve_Succeeded"}
+    np.testing.assert_allclose(data.X.ravel(), [0.3, 0.4, 0.5, 0.6])
+    good = isothermal_cstr().controller
+    np.testing.assert_allclose(data.U, [good.solve(x, warm_start=False).u0 for x in data.X], atol=1e-5)
+
+
+def test_progress_bar_runs(case, capsys):
+    data = generate_dataset(case.controller, [0.5, 0.6], progress=True)
+    assert data.n_samples == 2
+    assert "MPC solves" in capsys.readouterr().err
