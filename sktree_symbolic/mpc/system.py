@@ -60,6 +60,14 @@ def _as_names(names, default_prefix, n, name):
     return names
 
 
+def _probe_points(bounds):
+    """Three finite points inside a box (for infinite sides, a unit away from the other)."""
+    lo, hi = bounds[:, 0].copy(), bounds[:, 1].copy()
+    lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 1.0, -1.0))
+    hi = np.where(np.isfinite(hi), hi, lo + 2.0)
+    return [lo + frac * (hi - lo) for frac in (0.5, 0.3, 0.7)]
+
+
 class NonlinearSystem:
     """A continuous-time nonlinear system ``dx/dt = f(x, u)`` with bounds.
 
@@ -164,39 +172,36 @@ class NonlinearSystem:
         return arr
 
     def _trace(self, dynamics):
+        x = ca.SX.sym("x", self.n_states)
+        u = ca.SX.sym("u", self.n_inputs)
         if isinstance(dynamics, ca.Function):
-            fun = dynamics
-            if fun.n_in() != 2 or fun.n_out() != 1:
+            if dynamics.n_in() != 2 or dynamics.n_out() != 1:
                 raise ValueError(
                     "`dynamics` given as a casadi.Function must map (x, u) to dxdt; "
-                    f"it has {fun.n_in()} inputs and {fun.n_out()} outputs."
+                    f"it has {dynamics.n_in()} inputs and {dynamics.n_out()} outputs."
                 )
-            x = ca.SX.sym("x", self.n_states)
-            u = ca.SX.sym("u", self.n_inputs)
             try:
-                dx = fun(x, u)
+                out = dynamics(x, u)
             except RuntimeError as exc:
                 raise ValueError(
                     f"`dynamics` could not be called with x of length {self.n_states} "
                     f"and u of length {self.n_inputs}: {exc}"
                 ) from exc
-            return ca.Function("f", [x, u], [dx], ["x", "u"], ["dxdt"])
-        if not callable(dynamics):
+        elif not callable(dynamics):
             raise TypeError(
                 f"`dynamics` must be a callable f(x, u) -> dxdt; got {type(dynamics).__name__}."
             )
-        x = ca.SX.sym("x", self.n_states)
-        u = ca.SX.sym("u", self.n_inputs)
-        try:
-            out = dynamics(x, u)
-        except Exception as exc:
-            raise TypeError(
-                "`dynamics` failed when called with CasADi symbols "
-                f"(x: {self.n_states} states, u: {self.n_inputs} inputs). Write it "
-                "with operations CasADi can trace (casadi.exp, casadi.sqrt, "
-                "arithmetic; no float(), numpy arrays of numbers or if-statements on "
-                f"the state). Original error: {type(exc).__name__}: {exc}"
-            ) from exc
+        else:
+            try:
+                out = dynamics(x, u)
+            except Exception as exc:
+                raise TypeError(
+                    "`dynamics` failed when called with CasADi symbols "
+                    f"(x: {self.n_states} states, u: {self.n_inputs} inputs). Write it "
+                    "with operations CasADi can trace (casadi.exp, casadi.sqrt, "
+                    "arithmetic; no float(), numpy arrays of numbers or if-statements on "
+                    f"the state). Original error: {type(exc).__name__}: {exc}"
+                ) from exc
         try:
             if isinstance(out, (list, tuple)):
                 dx = ca.vertcat(*[ca.SX(e) if isinstance(e, numbers.Number) else e for e in out])
@@ -214,7 +219,22 @@ class NonlinearSystem:
                 f"{self.n_states} states (one (low, high) pair each in `state_bounds`)."
             )
         dx = ca.reshape(dx, self.n_states, 1)
-        return ca.Function("f", [x, u], [dx], ["x", "u"], ["dxdt"])
+        fun = ca.Function("f", [x, u], [dx], ["x", "u"], ["dxdt"])
+        # float(x[0]) or math.exp(x[0]) on a CasADi symbol silently gives nan:
+        # catch dynamics that are non-finite everywhere we look in the box.
+        xs, us = _probe_points(self.state_bounds), _probe_points(self.input_bounds)
+        values = [np.asarray(fun(xp, up)).ravel() for xp, up in zip(xs, us)]
+        dead = np.flatnonzero(~np.isfinite(np.array(values)).any(axis=0))
+        if dead.size:
+            i = int(dead[0])
+            raise ValueError(
+                f"`dynamics` is not finite anywhere in the bounds for "
+                f"d{self.state_names[i]}/dt (e.g. {values[0][i]} at x = {xs[0].tolist()}, "
+                f"u = {us[0].tolist()}). This happens when float(), math.* or numpy on "
+                "numbers is applied to a CasADi symbol (float(x[0]) is nan); use CasADi "
+                "operations (casadi.exp, casadi.sqrt, arithmetic) instead."
+            )
+        return fun
 
     def check_state(self, x, name="x", check_bounds=True):
         """Validate one state vector.
