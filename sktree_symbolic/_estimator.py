@@ -1,0 +1,439 @@
+"""SymbolicTreeRegressor: a decision tree with a sparse basis expansion in every leaf."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from numbers import Integral, Real
+
+import numpy as np
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+
+from ._leaf import LeafProblem
+from ._tree import Leaf, Split, SymbolicTree, leaves_of
+from .basis import BASIS_PRESETS, make_basis
+from .solvers import milp
+
+__all__ = ["SymbolicTreeRegressor"]
+
+
+def _as_bounds(value, name, must_contain_zero):
+    """Parse a scalar ``b`` (meaning ``[-b, b]``) or a pair ``(lo, hi)``."""
+    if value is None:
+        return None
+    if isinstance(value, Real) and not isinstance(value, bool):
+        lo, hi = -float(value), float(value)
+    else:
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{name} must be a positive number b (for [-b, b]) or a pair (lower, "
+                f"upper); got {value!r}."
+            ) from None
+    if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi:
+        raise ValueError(
+            f"{name} must be finite with lower < upper; got ({lo!r}, {hi!r})."
+        )
+    if must_contain_zero and not lo <= 0.0 <= hi:
+        raise ValueError(
+            f"{name}=({lo!r}, {hi!r}) must contain 0: branching nodes carry zero "
+            "coefficients (the paper's eq. 7). Use a pair with lower <= 0 <= upper."
+        )
+    return lo, hi
+
+
+class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
+    """Optimal decision tree with a sparse nonlinear expression in every leaf.
+
+    The method of "Discovering interpretable piecewise nonlinear model
+    predictive control laws via symbolic decision trees" (Ilias Mitrai): a
+    tree of depth at most ``max_depth`` with axis-aligned splits
+    (``x_f >= b_n`` goes right) whose every leaf ``n`` predicts
+    ``sum_k c_{kn} phi_k(x)`` from a basis of functions ``phi_k``. Partition
+    and coefficients are learned together by solving one mixed-integer linear
+    program to global optimality (Pyomo; HiGHS by default), minimising
+
+    ``MAE + split_penalty * (number of splits) + coef_penalty * sum |c|``.
+
+    Parameters
+    ----------
+    max_depth : int, default=2
+        Largest depth ``D`` of the tree. ``0`` is a single leaf: the paper's
+        sparse regression baseline. Fewer splits are used when they do not
+        pay for their ``split_penalty`` (every node, the root included, may
+        stay a leaf).
+    basis : str or transformer, default="polynomial"
+        The basis functions. A preset name: ``"polynomial"`` (all monomials up
+        to degree 2, defined on all reals), ``"cubic"``, ``"linear"``,
+        ``"constant"`` or ``"paper"`` (the 19 functions of the paper's Table
+        1, for features > 0); or any scikit-learn transformer, e.g.
+        :class:`~sktree_symbolic.PolynomialBasis`,
+        :class:`~sktree_symbolic.FunctionBasis`, ``SplineTransformer``.
+    split_penalty : float, default=0.0
+        The paper's ``lambda_c``: cost of one branching node, in units of the
+        target (a split must lower the MAE by at least this much). The
+        default 0 leaves the complexity to ``max_depth``; a target-scale
+        free choice, since any other number means something different for a
+        flow in L/min and a duty in kJ/h. Tune it with ``GridSearchCV``.
+    coef_penalty : float, default=1e-4
+        The paper's ``lambda_m`` on ``sum |c|`` over all leaves. The MAE and
+        ``sum |c|`` both scale with the target, so this number does not
+        depend on its units. The small default keeps the fit close to the
+        best one while making the expressions sparse and unique (with 0, many
+        coefficient vectors fit equally well).
+    coef_bound : float or (float, float), default=100.0
+        Bounds ``[c^lb, c^ub]`` on every coefficient: ``b`` means
+        ``[-b, b]``; a pair must contain 0. Tighter bounds give a tighter
+        MILP.
+    prediction_bounds : (float, float) or None, default=None
+        The paper's ``[y^lb, y^ub]``: every leaf's expression must stay within
+        them on every training sample (not only its own). ``None`` sets no
+        bound. Bounds also tighten the MILP's big-M constants, often a lot.
+    output_weights : array-like of shape (n_outputs,) or None, default=None
+        For several outputs: weight of each output's error and coefficient
+        penalty. ``None`` divides each output by its scale, the weighted mean
+        absolute deviation from its median (the MAE of the best constant
+        law), so outputs in different units weigh alike. One output always
+        has weight 1.
+    method : {"milp"}, default="milp"
+        How to solve the problem: ``"milp"`` solves the paper's MILP.
+    solver : str, default="highs"
+        Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
+        installed) or any other MILP solver Pyomo can reach, e.g.
+        ``"gurobi"``, ``"cplex"``, ``"scip"``, ``"cbc"``.
+    time_limit : float or None, default=None
+        Seconds the solver may run. On reaching it the best tree found is
+        returned with a ``ConvergenceWarning``, ``is_optimal_ = False`` and
+        the gap it proved.
+    mip_gap : float, default=1e-4
+        Relative optimality gap at which the solver stops and reports an
+        optimum.
+    threads : int or None, default=None
+        Solver threads (``None``: the solver's default).
+    solver_options : dict or None, default=None
+        Options passed to the solver verbatim (they override the defaults set
+        here; for HiGHS: ``mip_feasibility_tolerance=1e-9``, ``random_seed=0``).
+    verbose : bool, default=False
+        Print the solver's log.
+
+    Attributes
+    ----------
+    tree_ : SymbolicTree
+        The fitted tree as arrays (``children_left``, ``children_right``,
+        ``feature``, ``threshold``, ``n_node_samples``, ``coef`` of shape
+        ``(node_count, n_basis)``, ...), as in scikit-learn's ``tree_``.
+    basis_ : transformer
+        The fitted basis.
+    basis_names_ : ndarray of str
+        Names of the basis functions, in the columns' order of ``tree_.coef``.
+    n_features_in_ : int
+        Number of features seen in ``fit``.
+    feature_names_in_ : ndarray of str
+        Feature names seen in ``fit`` (only when ``X`` had string column names).
+    n_outputs_ : int
+        Number of outputs.
+    objective_ : float
+        The paper's objective of the returned tree, recomputed from it:
+        training MAE (weighted) + ``split_penalty`` * splits +
+        ``coef_penalty`` * sum |c|.
+    objective_bound_ : float or None
+        Lower bound on the optimum proved by the solver.
+    mip_gap_ : float or None
+        ``(objective_ - objective_bound_) / |objective_|`` (0 when both are 0).
+    is_optimal_ : bool
+        Whether the solver proved optimality (within ``mip_gap``).
+    solver_status_ : str
+        The solver's termination condition.
+    solve_time_ : float
+        Seconds the solver ran.
+    n_leaves_ : int
+        Number of leaves.
+    n_variables_, n_constraints_, n_binary_ : int
+        Size of the MILP.
+    output_weights_ : ndarray of shape (n_outputs,)
+        Weights used for the outputs.
+
+    See Also
+    --------
+    sklearn.tree.DecisionTreeRegressor : constant leaves, greedy splits.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sktree_symbolic import SymbolicTreeRegressor
+    >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+    >>> y = np.where(X[:, 0] < 1, X[:, 0] ** 2, 3 - X[:, 0])
+    >>> model = SymbolicTreeRegressor(max_depth=1, coef_penalty=0).fit(X, y)
+    >>> model.tree_.threshold[0].round(3)
+    np.float64(1.0)
+    >>> bool(np.allclose(model.predict(X), y, atol=1e-6))
+    True
+    """
+
+    _parameter_constraints: dict = {
+        "max_depth": [Interval(Integral, 0, None, closed="left")],
+        "basis": [StrOptions(set(BASIS_PRESETS)), HasMethods(["fit", "transform"])],
+        "split_penalty": [Interval(Real, 0, None, closed="left")],
+        "coef_penalty": [Interval(Real, 0, None, closed="left")],
+        "coef_bound": [Interval(Real, 0, None, closed="neither"), tuple, list],
+        "prediction_bounds": [None, tuple, list],
+        "output_weights": [None, "array-like"],
+        "method": [StrOptions({"milp"})],
+        "solver": [str],
+        "time_limit": [None, Interval(Real, 0, None, closed="neither")],
+        "mip_gap": [Interval(Real, 0, 1, closed="both")],
+        "threads": [None, Interval(Integral, 1, None, closed="left")],
+        "solver_options": [None, dict],
+        "verbose": ["verbose"],
+    }
+
+    def __init__(
+        self,
+        max_depth=2,
+        basis="polynomial",
+        split_penalty=0.0,
+        coef_penalty=1e-4,
+        coef_bound=100.0,
+        prediction_bounds=None,
+        output_weights=None,
+        method="milp",
+        solver="highs",
+        time_limit=None,
+        mip_gap=1e-4,
+        threads=None,
+        solver_options=None,
+        verbose=False,
+    ):
+        self.max_depth = max_depth
+        self.basis = basis
+        self.split_penalty = split_penalty
+        self.coef_penalty = coef_penalty
+        self.coef_bound = coef_bound
+        self.prediction_bounds = prediction_bounds
+        self.output_weights = output_weights
+        self.method = method
+        self.solver = solver
+        self.time_limit = time_limit
+        self.mip_gap = mip_gap
+        self.threads = threads
+        self.solver_options = solver_options
+        self.verbose = verbose
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, X, y, sample_weight=None):
+        """Learn the partition and the leaf expressions by solving the MILP.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Training inputs (for a control law: the states).
+        y : array-like of shape (n_samples,) or (n_samples, n_outputs)
+            Targets (the control actions).
+        sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights of the absolute errors; the MAE is weighted
+            and normalised by their sum. Samples of weight 0 are left out.
+
+        Returns
+        -------
+        self : object
+            Fitted estimator.
+        """
+        self._validate_params()
+        X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+        Y = y.reshape(len(y), -1)
+        self.n_outputs_ = Y.shape[1]
+        self._y_1d = y.ndim == 1
+        w = _check_sample_weight(sample_weight, X, dtype=np.float64, ensure_non_negative=True)
+        if not w.sum() > 0:
+            raise ValueError("sample_weight sums to 0: at least one sample needs a positive weight.")
+        keep = w > 0
+        X, Y, w = X[keep], Y[keep], w[keep] / w[keep].sum()
+        coef_bounds = _as_bounds(self.coef_bound, "coef_bound", must_contain_zero=True)
+        prediction_bounds = _as_bounds(self.prediction_bounds, "prediction_bounds", False)
+        self.output_weights_ = self._output_weights(Y, w)
+
+        self.basis_ = make_basis(self.basis).fit(X)
+        Phi = self._transform(X)
+        leaf_problem = LeafProblem(Phi, Y, w, self.output_weights_, coef_bounds,
+                                   self.coef_penalty, prediction_bounds)
+        leaf_problem.solve(np.zeros(0, dtype=int))  # infeasible bounds fail here, clearly
+
+        root, report = self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+        tree = self._polish(root, leaf_problem, X, w)
+        self._set_result(tree, report, X, Phi, Y, w)
+        return self
+
+    def _output_weights(self, Y, w):
+        n_out = Y.shape[1]
+        if self.output_weights is not None:
+            ow = np.asarray(self.output_weights, dtype=np.float64).reshape(-1)
+            if ow.shape != (n_out,) or not np.all(np.isfinite(ow)) or np.any(ow <= 0):
+                raise ValueError(
+                    f"output_weights must hold {n_out} positive finite numbers (one per "
+                    f"output); got {self.output_weights!r}."
+                )
+            return ow
+        if n_out == 1:
+            return np.ones(1)
+        scale = np.array([w @ np.abs(Y[:, o] - np.median(Y[:, o])) for o in range(n_out)])
+        return 1.0 / np.where(scale > 0, scale, 1.0)
+
+    def _transform(self, X):
+        Phi = np.asarray(self.basis_.transform(X), dtype=np.float64)
+        if hasattr(Phi, "toarray"):
+            Phi = Phi.toarray()
+        if not np.all(np.isfinite(Phi)):
+            col = int(np.flatnonzero(~np.isfinite(Phi).all(axis=0))[0])
+            raise ValueError(
+                f"The basis {type(self.basis_).__name__} gave non-finite values in "
+                f"column {col} ({self._basis_names()[col]!r}); rescale the inputs or "
+                "choose a basis defined on their range."
+            )
+        return Phi
+
+    def _basis_names(self):
+        try:
+            return np.asarray(self.basis_.get_feature_names_out(), dtype=object)
+        except (AttributeError, TypeError, ValueError):
+            n = self.basis_.transform(np.zeros((1, self.n_features_in_))).shape[1]
+            return np.asarray([f"phi{k}" for k in range(n)], dtype=object)
+
+    def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds):
+        span = X.max(axis=0) - X.min(axis=0)
+        X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
+        model = milp.build_milp(
+            X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
+            self.coef_penalty, coef_bounds, prediction_bounds,
+        )
+        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
+        report = milp.solve_milp(
+            model, self.solver, self.time_limit, self.mip_gap, self.threads,
+            self.solver_options, bool(self.verbose),
+        )
+        if not report.has_solution:
+            raise RuntimeError(
+                f"The solver {report.solver!r} found no feasible tree (status: "
+                f"{report.status}) within time_limit={self.time_limit}. Raise time_limit "
+                "or shrink the problem (fewer samples, basis functions or depth)."
+            )
+        return milp.extract_structure(model, X, self.max_depth), report
+
+    def _polish(self, root, leaf_problem, X, w):
+        """Re-solve each leaf's LP on its samples: exact coefficients for the partition."""
+        for leaf in leaves_of(root):
+            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+        tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1])
+        tree.set_node_samples(X, w)
+        # The routing rule must reproduce the solver's assignment exactly.
+        leaf_of = tree.apply(X)
+        for node_id, leaf in zip(np.flatnonzero(tree.is_leaf), leaves_of(root)):
+            if not np.array_equal(np.flatnonzero(leaf_of == node_id), np.sort(leaf.samples)):
+                raise RuntimeError(
+                    "Internal error: routing the training data through the extracted tree "
+                    "does not reproduce the solver's assignment; please report this."
+                )
+        return tree
+
+    def _set_result(self, tree, report, X, Phi, Y, w):
+        self.tree_ = tree
+        self.basis_names_ = self._basis_names()
+        self.n_leaves_ = tree.n_leaves
+        objective, *_ = tree.objective(X, Phi, Y, w, self.split_penalty, self.coef_penalty,
+                                       self.output_weights_)
+        tol = 1e-6 * max(1.0, abs(objective))
+        if report.objective is not None and objective > report.objective + tol:
+            raise RuntimeError(
+                f"The extracted tree's objective {objective!r} exceeds the solver's "
+                f"{report.objective!r}: the solution did not survive extraction. Tighten "
+                "the solver's tolerances via solver_options."
+            )
+        self.objective_ = objective
+        self.objective_bound_ = report.bound
+        if report.bound is None:
+            self.mip_gap_ = None
+        else:
+            diff = max(objective - report.bound, 0.0)
+            self.mip_gap_ = 0.0 if diff <= 1e-12 else diff / max(abs(objective), 1e-12)
+        self.is_optimal_ = bool(report.is_optimal)
+        self.solver_status_ = report.status
+        self.solve_time_ = report.solve_time
+        if not report.is_optimal:
+            gap = "unknown" if self.mip_gap_ is None else f"{self.mip_gap_:.3g}"
+            warnings.warn(
+                f"The solver stopped before proving optimality (status: {report.status}, "
+                f"time {report.solve_time:.1f} s, relative gap {gap}); the best tree found "
+                "is returned. Raise time_limit for a certified optimum.",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
+
+    # -------------------------------------------------------------- predict
+    def _validate_X_predict(self, X):
+        check_is_fitted(self)
+        return validate_data(self, X, dtype=np.float64, reset=False)
+
+    def predict(self, X):
+        """Evaluate the piecewise expression.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Inputs.
+
+        Returns
+        -------
+        y : ndarray of shape (n_samples,) or (n_samples, n_outputs)
+            ``sum_k c_{kn} phi_k(x)`` with ``n`` the leaf ``x`` falls into.
+        """
+        X = self._validate_X_predict(X)
+        out = self.tree_.predict(X, self._transform(X))
+        return out[:, 0] if self._y_1d else out
+
+    def apply(self, X):
+        """Index of the leaf (in ``tree_``) that each sample falls into.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        leaves : ndarray of shape (n_samples,)
+        """
+        return self.tree_.apply(self._validate_X_predict(X))
+
+    def get_depth(self):
+        """Depth of the fitted tree (0 for a single leaf)."""
+        check_is_fitted(self)
+        return self.tree_.max_depth
+
+    def get_n_leaves(self):
+        """Number of leaves of the fitted tree."""
+        check_is_fitted(self)
+        return self.tree_.n_leaves
+
+    def export_text(self, precision=4):
+        """The splits and each leaf's expression as indented text.
+
+        Parameters
+        ----------
+        precision : int, default=4
+            Significant digits of thresholds and coefficients.
+
+        Returns
+        -------
+        text : str
+        """
+        from .export import export_text
+
+        return export_text(self, precision=precision)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = True
+        return tags

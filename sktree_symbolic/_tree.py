@@ -1,0 +1,211 @@
+"""The fitted tree as plain arrays, and the one routing rule every path follows.
+
+A fitted :class:`SymbolicTree` mirrors scikit-learn's ``tree_``: nodes are
+numbered in depth-first (pre-)order from the root 0, ``children_left[n] ==
+children_right[n] == TREE_LEAF`` marks a leaf, and ``feature``/``threshold``
+are ``TREE_UNDEFINED`` there. Each node carries the coefficients ``c_{kn}`` of
+its expression ``y = sum_k c_{kn} phi_k(x)`` (zero on branching nodes, as in
+the paper's eq. 7).
+
+Routing rule (shared by the MILP's extraction check, ``predict``, ``apply``
+and the generated code): a sample goes to the right child when
+``x[feature] >= threshold`` and to the left child otherwise. ``predict`` and
+``apply`` refuse NaN inputs; the generated code propagates NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TREE_LEAF = -1
+TREE_UNDEFINED = -2
+
+__all__ = ["TREE_LEAF", "TREE_UNDEFINED", "Split", "Leaf", "SymbolicTree", "goes_right"]
+
+
+def goes_right(x, threshold):
+    """The routing rule: ``True`` where a sample goes to the right child."""
+    return x >= threshold
+
+
+@dataclass
+class Leaf:
+    """A leaf of a tree under construction: its training samples and coefficients.
+
+    ``coef`` has shape ``(n_outputs, n_basis)``.
+    """
+
+    samples: np.ndarray
+    coef: np.ndarray | None = None
+    cost: float | None = None
+
+
+@dataclass
+class Split:
+    """A branching node under construction (the paper's ``d_n = 1``)."""
+
+    feature: int
+    threshold: float
+    left: "Split | Leaf"
+    right: "Split | Leaf"
+    samples: np.ndarray = field(default=None)
+
+
+def leaves_of(node):
+    """The leaves of a structure of ``Split``/``Leaf`` nodes, left to right."""
+    if isinstance(node, Leaf):
+        return [node]
+    return leaves_of(node.left) + leaves_of(node.right)
+
+
+def count_splits(node):
+    """Number of branching nodes (the paper's ``sum_n d_n``)."""
+    if isinstance(node, Leaf):
+        return 0
+    return 1 + count_splits(node.left) + count_splits(node.right)
+
+
+class SymbolicTree:
+    """Array representation of a fitted symbolic decision tree.
+
+    Attributes
+    ----------
+    node_count : int
+        Number of nodes.
+    children_left, children_right : ndarray of int64, shape (node_count,)
+        Child ids; ``TREE_LEAF`` (-1) for a leaf.
+    feature : ndarray of int64, shape (node_count,)
+        Feature tested at a branching node; ``TREE_UNDEFINED`` (-2) at a leaf.
+    threshold : ndarray of float64, shape (node_count,)
+        Split threshold ``b_n`` in the original units of the feature (a sample
+        goes right when ``x >= threshold``); ``TREE_UNDEFINED`` at a leaf.
+    n_node_samples : ndarray of int64, shape (node_count,)
+        Training samples reaching each node.
+    weighted_n_node_samples : ndarray of float64, shape (node_count,)
+        Sum of the training sample weights reaching each node.
+    coef : ndarray of float64
+        Leaf coefficients ``c_{kn}``: shape ``(node_count, n_basis)`` for one
+        output, ``(node_count, n_outputs, n_basis)`` for several; zero rows at
+        branching nodes.
+    max_depth : int
+        Depth of the tree (0 for a single leaf).
+    n_leaves : int
+        Number of leaves.
+    n_outputs : int
+        Number of outputs.
+    """
+
+    def __init__(self, root, n_outputs, n_basis):
+        left, right, feat, thr, coefs = [], [], [], [], []
+
+        def visit(node):
+            nid = len(left)
+            left.append(TREE_LEAF)
+            right.append(TREE_LEAF)
+            if isinstance(node, Leaf):
+                feat.append(TREE_UNDEFINED)
+                thr.append(float(TREE_UNDEFINED))
+                coefs.append(np.asarray(node.coef, dtype=np.float64).reshape(n_outputs, n_basis))
+                return nid
+            feat.append(int(node.feature))
+            thr.append(float(node.threshold))
+            coefs.append(np.zeros((n_outputs, n_basis)))
+            left[nid] = visit(node.left)
+            right[nid] = visit(node.right)
+            return nid
+
+        visit(root)
+        self.children_left = np.asarray(left, dtype=np.int64)
+        self.children_right = np.asarray(right, dtype=np.int64)
+        self.feature = np.asarray(feat, dtype=np.int64)
+        self.threshold = np.asarray(thr, dtype=np.float64)
+        self.n_outputs = int(n_outputs)
+        coef3 = np.stack(coefs)
+        self.coef = coef3[:, 0, :] if n_outputs == 1 else coef3
+        self.node_count = len(left)
+        self.n_node_samples = np.zeros(self.node_count, dtype=np.int64)
+        self.weighted_n_node_samples = np.zeros(self.node_count, dtype=np.float64)
+        self.is_leaf = self.children_left == TREE_LEAF
+        self.n_leaves = int(self.is_leaf.sum())
+        self.max_depth = int(self.node_depths().max())
+
+    @property
+    def coef3(self):
+        """Coefficients with the output axis, shape (node_count, n_outputs, n_basis)."""
+        return self.coef if self.coef.ndim == 3 else self.coef[:, None, :]
+
+    def node_depths(self):
+        """Depth of every node (root 0)."""
+        depth = np.zeros(self.node_count, dtype=np.int64)
+        for n in range(self.node_count):  # preorder: parents come first
+            for c in (self.children_left[n], self.children_right[n]):
+                if c != TREE_LEAF:
+                    depth[c] = depth[n] + 1
+        return depth
+
+    def apply(self, X):
+        """Leaf id of every row of ``X`` (validated, finite, float64)."""
+        node = np.zeros(X.shape[0], dtype=np.int64)
+        rows = np.arange(X.shape[0])
+        for _ in range(self.max_depth):
+            internal = ~self.is_leaf[node]
+            if not internal.any():
+                break
+            f = np.where(internal, self.feature[node], 0)
+            right = goes_right(X[rows, f], self.threshold[node])
+            nxt = np.where(right, self.children_right[node], self.children_left[node])
+            node = np.where(internal, nxt, node)
+        return node
+
+    def decision_path_nodes(self, X):
+        """Boolean matrix (n_samples, node_count): node on the sample's path."""
+        path = np.zeros((X.shape[0], self.node_count), dtype=bool)
+        node = np.zeros(X.shape[0], dtype=np.int64)
+        rows = np.arange(X.shape[0])
+        path[rows, 0] = True
+        for _ in range(self.max_depth):
+            internal = ~self.is_leaf[node]
+            f = np.where(internal, self.feature[node], 0)
+            right = goes_right(X[rows, f], self.threshold[node])
+            nxt = np.where(right, self.children_right[node], self.children_left[node])
+            node = np.where(internal, nxt, node)
+            path[rows, node] = True
+        return path
+
+    def predict(self, X, Phi):
+        """Predictions, shape (n_samples, n_outputs), from ``X`` and its basis ``Phi``."""
+        leaf = self.apply(X)
+        out = np.zeros((X.shape[0], self.n_outputs))
+        coef3 = self.coef3
+        for node in np.flatnonzero(self.is_leaf):
+            rows = leaf == node
+            if rows.any():
+                out[rows] = Phi[rows] @ coef3[node].T
+        return out
+
+    def set_node_samples(self, X, sample_weight):
+        """Fill ``n_node_samples`` and ``weighted_n_node_samples`` from training data."""
+        path = self.decision_path_nodes(X)
+        self.n_node_samples = path.sum(axis=0).astype(np.int64)
+        self.weighted_n_node_samples = (path * sample_weight[:, None]).sum(axis=0)
+
+    def objective(self, X, Phi, Y, sample_weight, split_penalty, coef_penalty, output_weight):
+        """The paper's objective for this tree on the training data.
+
+        ``sum_o output_weight[o] * (MAE_o + coef_penalty * sum |c_o|)
+        + split_penalty * (number of branching nodes)``, with the MAE weighted
+        by ``sample_weight`` (normalised to sum to 1). For one output with
+        weight 1 this is the paper's ``L_acc + lambda_c L_c + lambda_m L_m``.
+
+        Returns
+        -------
+        total, mae, n_splits, l1 : float, ndarray (n_outputs,), int, ndarray (n_outputs,)
+        """
+        pred = self.predict(X, Phi)
+        mae = sample_weight @ np.abs(Y - pred)
+        l1 = np.abs(self.coef3).sum(axis=(0, 2))
+        n_splits = self.node_count - self.n_leaves
+        total = float(output_weight @ (mae + coef_penalty * l1) + split_penalty * n_splits)
+        return total, mae, n_splits, l1

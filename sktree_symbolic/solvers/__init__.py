@@ -1,0 +1,1 @@
+"""Solvers of the symbolic decision tree problem: the MILP (``milp``)."""

@@ -1,0 +1,502 @@
+r"""The symbolic decision tree MILP: arrays in, Pyomo model, arrays out.
+
+Formulation
+-----------
+The tree has fixed depth :math:`D`; nodes are numbered as a heap, ``1`` is the
+root, node :math:`n` has children :math:`2n` and :math:`2n+1`, the internal
+nodes are :math:`\mathcal{N}_{int} = \{1, \dots, 2^D - 1\}` and the terminal
+ones :math:`\mathcal{T} = \{2^D, \dots, 2^{D+1} - 1\}`. Features are scaled to
+:math:`[0, 1]`; :math:`\epsilon_f` is the smallest gap between distinct scaled
+values of feature :math:`f`. Variables:
+
+* :math:`d_n \in \{0, 1\}`, :math:`n \in \mathcal{N}_{int}`: node :math:`n`
+  branches (``split``);
+* :math:`a_{fn} \in \{0, 1\}`: it branches on feature :math:`f`; :math:`b_n
+  \in [0, 1]`: its threshold;
+* :math:`z_{in} \in \{0, 1\}`: sample :math:`i` is predicted by node :math:`n`;
+* :math:`c^+_{okn}, c^-_{okn} \ge 0`: coefficients :math:`c = c^+ - c^-` of
+  basis function :math:`k` for output :math:`o` at node :math:`n`;
+* :math:`e_{io} \ge 0`: absolute error of sample :math:`i` on output :math:`o`.
+
+The expression :math:`\ell_n` (node :math:`n` acts as a leaf) is
+:math:`1 - d_1` at the root, :math:`d_{p(n)} - d_n` at other internal nodes
+and :math:`d_{p(n)}` at terminal nodes; it is 0 or 1 because of (1).
+
+.. math::
+
+   (1)\;& d_{2n} \le d_n,\; d_{2n+1} \le d_n && n \in \mathcal{N}_{int}\\
+   (2)\;& \textstyle\sum_f a_{fn} = d_n && n \in \mathcal{N}_{int}\\
+   (3)\;& \textstyle\sum_n z_{in} = 1,\quad z_{in} \le \ell_n\\
+   (4)\;& \textstyle\sum_f a_{fm}(x_{if} + \epsilon_f) \le b_m
+          + (1 + \epsilon_{max})(1 - \sum_{n \in \mathrm{Left}(m)} z_{in})\\
+   (5)\;& \textstyle\sum_f a_{fm} x_{if} \ge b_m - (1 - \sum_{n \in \mathrm{Right}(m)} z_{in})\\
+   (6)\;& c^+_{okn} \le c^{ub} \ell_n,\quad c^-_{okn} \le -c^{lb} \ell_n\\
+   (7)\;& e_{io} \ge \pm\big(y_{io} - \textstyle\sum_k \phi_k(x_i) c_{okn}\big)
+          - M_{io}(1 - z_{in})\\
+   (8)\;& y^{lb} \ell_n \le \textstyle\sum_k \phi_k(x_j) c_{okn} \le y^{ub} \ell_n
+          \quad \forall j \text{ (only with prediction bounds)}
+
+and the objective
+
+.. math::
+
+   \min\; \sum_o \omega_o \Big(\sum_i w_i e_{io}
+       + \lambda_m \sum_{k,n} (c^+_{okn} + c^-_{okn})\Big)
+       + \lambda_c \sum_{n} d_n
+
+with :math:`w` the sample weights normalised to sum to one and
+:math:`\omega_o = 1` for a single output. ``Left(m)`` and ``Right(m)`` are
+all the nodes of the left and right subtrees of :math:`m`, so each sample and
+split has one routing constraint per side, whatever the depth.
+
+Differences from the paper's formulation, each on purpose:
+
+* the root may stay a leaf (the paper fixes :math:`d_1 = 1`), so depth 0 and
+  "no split is worth its penalty" are both part of the search;
+* the routing big-M is :math:`1 + \epsilon_{max}` on scaled features, not
+  1000 on raw ones, and :math:`\epsilon_f` is per feature;
+* the absolute error is written directly against each node's expression with a
+  per-sample :math:`M_{io}` from the coefficient and prediction bounds, which
+  removes the paper's :math:`\hat y` and :math:`\delta` variables;
+* prediction bounds apply to the nodes acting as leaves only (the paper's bound
+  on every node makes a branching node, whose coefficients are zero,
+  infeasible unless :math:`0 \in [y^{lb}, y^{ub}]`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pyomo.environ as pyo
+
+from .._tree import Leaf, Split
+
+__all__ = ["build_milp", "solve_milp", "extract_structure", "SolveReport", "model_size",
+           "available_solvers"]
+
+
+def _heap(max_depth):
+    n_internal = 2**max_depth - 1
+    n_nodes = 2 ** (max_depth + 1) - 1
+    return list(range(1, n_internal + 1)), list(range(1, n_nodes + 1))
+
+
+def _subtree(n, n_nodes):
+    out, frontier = [], [n]
+    while frontier:
+        m = frontier.pop()
+        if m <= n_nodes:
+            out.append(m)
+            frontier += [2 * m, 2 * m + 1]
+    return sorted(out)
+
+
+def routing_epsilon(X_scaled):
+    """Per-feature smallest gap between distinct values (0 for a constant feature)."""
+    eps = np.zeros(X_scaled.shape[1])
+    for f in range(X_scaled.shape[1]):
+        gaps = np.diff(np.unique(X_scaled[:, f]))
+        eps[f] = gaps.min() if gaps.size else 0.0
+    return eps
+
+
+def error_big_m(Phi, Y, coef_bounds, prediction_bounds):
+    """Per-sample, per-output ``M_io``: the largest ``|y_io - prediction|``
+    that any node's expression can produce for sample ``i``."""
+    lb, ub = coef_bounds
+    lo = np.minimum(lb * Phi, ub * Phi).sum(axis=1)
+    hi = np.maximum(lb * Phi, ub * Phi).sum(axis=1)
+    if prediction_bounds is not None:
+        lo = np.maximum(lo, prediction_bounds[0])
+        hi = np.minimum(hi, prediction_bounds[1])
+    # Non-leaf nodes have c = 0, so a prediction of 0 is always possible too.
+    lo = np.minimum(lo, 0.0)[:, None]
+    hi = np.maximum(hi, 0.0)[:, None]
+    return np.maximum(Y - lo, hi - Y)
+
+
+def build_milp(X_scaled, Phi, Y, sample_weight, output_weight, max_depth, split_penalty,
+               coef_penalty, coef_bounds, prediction_bounds=None):
+    """Build the Pyomo model of the symbolic decision tree problem.
+
+    Parameters
+    ----------
+    X_scaled : ndarray (n_samples, n_features)
+        Features scaled to [0, 1]. Constant features are never split on.
+    Phi : ndarray (n_samples, n_basis)
+        Basis values.
+    Y : ndarray (n_samples, n_outputs)
+        Targets.
+    sample_weight : ndarray (n_samples,)
+        Weights summing to one.
+    output_weight : ndarray (n_outputs,)
+        Weight of each output's terms.
+    max_depth : int
+        ``D``.
+    split_penalty, coef_penalty : float
+        ``lambda_c`` and ``lambda_m``.
+    coef_bounds : (float, float)
+        ``(c^lb, c^ub)``, ``c^lb <= 0 <= c^ub``.
+    prediction_bounds : (float, float) or None
+        ``(y^lb, y^ub)``.
+
+    Returns
+    -------
+    model : pyomo.environ.ConcreteModel
+    """
+    n, n_features = X_scaled.shape
+    K = Phi.shape[1]
+    n_out = Y.shape[1]
+    internal, nodes = _heap(max_depth)
+    n_nodes = len(nodes)
+    eps = routing_epsilon(X_scaled)
+    splittable = [f for f in range(n_features) if eps[f] > 0]
+    big_m = error_big_m(Phi, Y, coef_bounds, prediction_bounds)
+    lb, ub = coef_bounds
+
+    m = pyo.ConcreteModel(name="symbolic_decision_tree")
+    m.I = pyo.RangeSet(0, n - 1)
+    m.N = pyo.Set(initialize=nodes)
+    m.Nint = pyo.Set(initialize=internal)
+    m.F = pyo.Set(initialize=splittable)
+    m.K = pyo.RangeSet(0, K - 1)
+    m.O = pyo.RangeSet(0, n_out - 1)
+
+    m.split = pyo.Var(m.Nint, domain=pyo.Binary)  # d_n
+    m.z = pyo.Var(m.I, m.N, domain=pyo.Binary)
+    m.cp = pyo.Var(m.N, m.O, m.K, bounds=(0.0, ub))
+    m.cm = pyo.Var(m.N, m.O, m.K, bounds=(0.0, -lb))
+    m.err = pyo.Var(m.I, m.O, domain=pyo.NonNegativeReals)
+    m.b = pyo.Var(m.Nint, bounds=(0.0, 1.0))
+    if len(splittable) > 1:
+        m.a = pyo.Var(m.F, m.Nint, domain=pyo.Binary)
+
+        def branch_on(f, node):
+            return m.a[f, node]
+
+        m.one_feature = pyo.Constraint(
+            m.Nint, rule=lambda m, node: sum(m.a[f, node] for f in m.F) == m.split[node]
+        )
+    elif len(splittable) == 1:
+        # One splittable feature: a_{fn} is d_n itself.
+        def branch_on(f, node):
+            return m.split[node]
+    else:
+        for node in internal:
+            m.split[node].fix(0)
+
+        def branch_on(f, node):
+            return 0
+
+    def is_leaf(node):
+        if node == 1:
+            return 1 - m.split[1] if internal else 1
+        parent = node // 2
+        return m.split[parent] - (m.split[node] if node in internal else 0)
+
+    m.hierarchy = pyo.ConstraintList()
+    for node in internal:
+        for child in (2 * node, 2 * node + 1):
+            if child in internal:
+                m.hierarchy.add(m.split[child] <= m.split[node])
+
+    m.assign = pyo.Constraint(m.I, rule=lambda m, i: sum(m.z[i, node] for node in m.N) == 1)
+    m.assign_leaf = pyo.ConstraintList()
+    for node in nodes:
+        if internal:
+            for i in range(n):
+                m.assign_leaf.add(m.z[i, node] <= is_leaf(node))
+
+    eps_max = float(eps.max()) if eps.size else 0.0
+    left_sub = {node: _subtree(2 * node, n_nodes) for node in internal}
+    right_sub = {node: _subtree(2 * node + 1, n_nodes) for node in internal}
+    m.route_left = pyo.ConstraintList()
+    m.route_right = pyo.ConstraintList()
+    if splittable:
+        for node in internal:
+            for i in range(n):
+                in_left = sum(m.z[i, q] for q in left_sub[node])
+                in_right = sum(m.z[i, q] for q in right_sub[node])
+                m.route_left.add(
+                    sum(branch_on(f, node) * float(X_scaled[i, f] + eps[f]) for f in splittable)
+                    <= m.b[node] + (1.0 + eps_max) * (1 - in_left)
+                )
+                m.route_right.add(
+                    sum(branch_on(f, node) * float(X_scaled[i, f]) for f in splittable)
+                    >= m.b[node] - (1 - in_right)
+                )
+
+    m.coef_active = pyo.ConstraintList()
+    if internal:
+        for node in nodes:
+            leaf = is_leaf(node)
+            for o in range(n_out):
+                for k in range(K):
+                    if ub > 0:
+                        m.coef_active.add(m.cp[node, o, k] <= ub * leaf)
+                    if lb < 0:
+                        m.coef_active.add(m.cm[node, o, k] <= -lb * leaf)
+
+    def prediction(i_row, node, o):
+        return sum(float(Phi[i_row, k]) * (m.cp[node, o, k] - m.cm[node, o, k])
+                   for k in range(K) if Phi[i_row, k] != 0.0)
+
+    m.abs_error = pyo.ConstraintList()
+    for i in range(n):
+        for node in nodes:
+            for o in range(n_out):
+                pred = prediction(i, node, o)
+                slack = float(big_m[i, o]) * (1 - m.z[i, node])
+                m.abs_error.add(m.err[i, o] >= float(Y[i, o]) - pred - slack)
+                m.abs_error.add(m.err[i, o] >= pred - float(Y[i, o]) - slack)
+
+    m.prediction_bound = pyo.ConstraintList()
+    if prediction_bounds is not None:
+        ylb, yub = prediction_bounds
+        for node in nodes:
+            leaf = is_leaf(node)
+            for o in range(n_out):
+                for j in range(n):
+                    pred = prediction(j, node, o)
+                    m.prediction_bound.add(pred >= ylb * leaf)
+                    m.prediction_bound.add(pred <= yub * leaf)
+
+    w = [float(v) for v in sample_weight]
+    om = [float(v) for v in output_weight]
+    m.objective = pyo.Objective(
+        expr=sum(om[o] * sum(w[i] * m.err[i, o] for i in range(n)) for o in range(n_out))
+        + float(coef_penalty) * sum(om[o] * (m.cp[node, o, k] + m.cm[node, o, k])
+                                    for node in nodes for o in range(n_out) for k in range(K))
+        + float(split_penalty) * sum(m.split[node] for node in internal),
+        sense=pyo.minimize,
+    )
+    m._splittable = splittable
+    return m
+
+
+def model_size(model):
+    """``(n_variables, n_constraints, n_binary)`` of the model as built."""
+    n_var = n_bin = 0
+    for v in model.component_data_objects(pyo.Var, active=True):
+        if v.fixed:
+            continue
+        n_var += 1
+        n_bin += int(v.is_binary())
+    n_con = sum(1 for _ in model.component_data_objects(pyo.Constraint, active=True))
+    return n_var, n_con, n_bin
+
+
+@dataclass
+class SolveReport:
+    """What the solver said."""
+
+    solver: str
+    status: str  # the solver's own termination condition, as text
+    is_optimal: bool
+    has_solution: bool
+    objective: float | None
+    bound: float | None
+    solve_time: float
+    time_limit_reached: bool
+
+
+# Option names of the common MILP solvers, for the parameters every solver shares.
+_OPTION_NAMES = {
+    "gurobi": {"time_limit": "TimeLimit", "mip_gap": "MIPGap", "threads": "Threads"},
+    "gurobi_direct": {"time_limit": "TimeLimit", "mip_gap": "MIPGap", "threads": "Threads"},
+    "gurobi_persistent": {"time_limit": "TimeLimit", "mip_gap": "MIPGap", "threads": "Threads"},
+    "cplex": {"time_limit": "timelimit", "mip_gap": "mipgap", "threads": "threads"},
+    "cplex_direct": {"time_limit": "timelimit", "mip_gap": "mip_tolerances_mipgap", "threads": "threads"},
+    "cbc": {"time_limit": "sec", "mip_gap": "ratio", "threads": "threads"},
+    "scip": {"time_limit": "limits/time", "mip_gap": "limits/gap", "threads": "parallel/maxnthreads"},
+    "glpk": {"time_limit": "tmlim", "mip_gap": "mipgap"},
+    "appsi_highs": {"time_limit": "time_limit", "mip_gap": "mip_rel_gap", "threads": "threads"},
+}
+
+_KNOWN_SOLVERS = ("highs", "appsi_highs", "gurobi", "gurobi_direct", "gurobi_persistent",
+                  "cplex", "cplex_direct", "scip", "cbc", "glpk", "xpress")
+
+# HiGHS defaults that keep the big-M constraints honest: with the default
+# integrality tolerance of 1e-6, a binary at 1e-6 times a big-M of 1000
+# already moves a prediction by 1e-3.
+HIGHS_DEFAULTS = {"mip_feasibility_tolerance": 1e-9, "random_seed": 0}
+
+
+def available_solvers():
+    """Names of the MILP solvers Pyomo can reach on this machine."""
+    found = []
+    for name in _KNOWN_SOLVERS:
+        if name == "highs":
+            try:
+                import highspy  # noqa: F401
+            except ImportError:  # pragma: no cover - highspy is a dependency
+                continue
+            found.append(name)
+            continue
+        try:
+            opt = pyo.SolverFactory(name)
+            if opt is not None and opt.available(exception_flag=False):
+                found.append(name)
+        except Exception:  # noqa: BLE001 - probing foreign plugins must not fail
+            continue
+    return found
+
+
+def solve_milp(model, solver="highs", time_limit=None, mip_gap=1e-4, threads=None,
+               solver_options=None, verbose=False):
+    """Solve the model; load the incumbent (if any) into its variables.
+
+    Returns
+    -------
+    report : SolveReport
+
+    Raises
+    ------
+    ValueError
+        If ``solver`` is not installed (the message lists those that are).
+    """
+    options = dict(solver_options or {})
+    if solver == "highs":
+        return _solve_highs(model, time_limit, mip_gap, threads, options, verbose)
+    return _solve_legacy(model, solver, time_limit, mip_gap, threads, options, verbose)
+
+
+def _solve_highs(model, time_limit, mip_gap, threads, options, verbose):
+    from pyomo.contrib.solver.common.factory import SolverFactory
+    from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
+
+    opt = SolverFactory("highs")
+    opts = {**HIGHS_DEFAULTS, **options}
+    start = time.perf_counter()
+    results = opt.solve(
+        model,
+        tee=verbose,
+        load_solutions=False,
+        raise_exception_on_nonoptimal_result=False,
+        time_limit=time_limit,
+        rel_gap=mip_gap,
+        threads=threads,
+        solver_options=opts,
+    )
+    elapsed = time.perf_counter() - start
+    has_solution = results.solution_status in (SolutionStatus.optimal, SolutionStatus.feasible)
+    if has_solution:
+        results.solution_loader.load_vars()
+    term = results.termination_condition
+    return SolveReport(
+        solver="highs",
+        status=term.name,
+        is_optimal=term == TerminationCondition.convergenceCriteriaSatisfied,
+        has_solution=has_solution,
+        objective=results.incumbent_objective,
+        bound=results.objective_bound,
+        solve_time=float(getattr(results.timing_info, "highs_time", elapsed) or elapsed),
+        time_limit_reached=term == TerminationCondition.maxTimeLimit,
+    )
+
+
+def _solve_legacy(model, solver, time_limit, mip_gap, threads, options, verbose):
+    from pyomo.opt import SolutionStatus, TerminationCondition
+
+    try:
+        opt = pyo.SolverFactory(solver)
+        ok = opt is not None and opt.available(exception_flag=False)
+    except Exception:  # noqa: BLE001 - an unknown plugin name raises in many ways
+        ok = False
+    if not ok:
+        raise ValueError(
+            f"solver={solver!r} is not available through Pyomo on this machine. "
+            f"Available: {available_solvers()}. Install the solver (and its Pyomo "
+            "interface) or pick one of those."
+        )
+    names = _OPTION_NAMES.get(solver, {})
+    for key, value in (("time_limit", time_limit), ("mip_gap", mip_gap), ("threads", threads)):
+        if value is not None and key in names:
+            options.setdefault(names[key], value)
+    for key, value in options.items():
+        opt.options[key] = value
+    start = time.perf_counter()
+    results = opt.solve(model, tee=verbose, load_solutions=False)
+    elapsed = time.perf_counter() - start
+    term = results.solver.termination_condition
+    has_solution = len(results.solution) > 0 and results.solution(0).status in (
+        SolutionStatus.optimal, SolutionStatus.feasible, SolutionStatus.bestSoFar,
+        SolutionStatus.globallyOptimal, SolutionStatus.locallyOptimal)
+    if has_solution:
+        model.solutions.load_from(results)
+    objective = pyo.value(model.objective) if has_solution else None
+    bound = results.problem.lower_bound
+    bound = float(bound) if bound is not None and math.isfinite(float(bound)) else None
+    return SolveReport(
+        solver=solver,
+        status=str(term),
+        is_optimal=term == TerminationCondition.optimal,
+        has_solution=has_solution,
+        objective=objective,
+        bound=bound,
+        solve_time=float(getattr(results.solver, "wallclock_time", None) or elapsed),
+        time_limit_reached=term == TerminationCondition.maxTimeLimit,
+    )
+
+
+def extract_structure(model, X, max_depth):
+    """Read the solver's tree back as ``Split``/``Leaf`` nodes in original units.
+
+    Samples follow the solver's assignment ``z``; each split's threshold is
+    moved to the midpoint between the largest value sent left and the smallest
+    sent right among the samples reaching it (as CART does). A split that
+    sends every sample one way is removed (its empty side predicts nothing;
+    removing it never raises the objective).
+
+    Raises
+    ------
+    RuntimeError
+        If the solver's assignment cannot come from an axis-aligned split.
+    """
+    internal, nodes = _heap(max_depth)
+    n = X.shape[0]
+    z = np.array([[pyo.value(model.z[i, node]) for node in nodes] for i in range(n)])
+    assigned = np.asarray(nodes)[np.argmax(z, axis=1)]  # heap id of each sample's leaf
+    splittable = model._splittable
+
+    def in_subtree(node):
+        # sample's heap leaf is node or one of its descendants
+        a = assigned.copy()
+        hit = a == node
+        while True:
+            a = a // 2
+            alive = a >= node
+            if not alive.any():
+                return hit
+            hit |= alive & (a == node)
+
+    def build(node, samples):
+        if node not in internal or pyo.value(model.split[node]) < 0.5:
+            return Leaf(samples=samples)
+        if len(splittable) > 1:
+            feature = max(splittable, key=lambda f: pyo.value(model.a[f, node]))
+        else:
+            feature = splittable[0]
+        left = samples[in_subtree(2 * node)[samples]]
+        right = samples[in_subtree(2 * node + 1)[samples]]
+        if left.size == 0:
+            return build(2 * node + 1, samples)
+        if right.size == 0:
+            return build(2 * node, samples)
+        lo, hi = X[left, feature].max(), X[right, feature].min()
+        if not lo < hi:
+            raise RuntimeError(
+                f"The solver's assignment at node {node} sends a sample with feature "
+                f"{feature} = {hi!r} right and one with {lo!r} left: no threshold "
+                "reproduces it (integrality or feasibility tolerance leaking through a "
+                "big-M). Tighten the solver's tolerances via solver_options."
+            )
+        return Split(feature=feature, threshold=0.5 * (lo + hi), samples=samples,
+                     left=build(2 * node, left), right=build(2 * node + 1, right))
+
+    logging.getLogger(__name__).debug("assignment %s", assigned)
+    return build(1, np.arange(n))
