@@ -310,8 +310,9 @@ class NonlinearSystem:
         Examples
         --------
         >>> from sktree_symbolic.mpc import isothermal_cstr
-        >>> float(isothermal_cstr().system.evaluate([0.6], [54.0])[0])  # steady state
-        0.0
+        >>> dxdt = isothermal_cstr().system.evaluate([0.6], [54.0])  # steady state
+        >>> bool(abs(dxdt[0]) < 1e-12)
+        True
         """
         dx = np.asarray(self.rhs(np.asarray(x, dtype=float), np.asarray(u, dtype=float))).ravel()
         if not np.isfinite(dx).all():
