@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 import warnings
 from numbers import Integral, Real
 
@@ -13,7 +12,7 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from ._leaf import LeafProblem
-from ._tree import Leaf, Split, SymbolicTree, leaves_of
+from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, make_basis
 from .solvers import milp
 
@@ -146,6 +145,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         ``(objective_ - objective_bound_) / |objective_|`` (0 when both are 0).
     is_optimal_ : bool
         Whether the solver proved optimality (within ``mip_gap``).
+    method_ : str
+        The method that produced the tree.
     solver_status_ : str
         The solver's termination condition.
     solve_time_ : float
@@ -262,7 +263,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                                    self.coef_penalty, prediction_bounds)
         leaf_problem.solve(np.zeros(0, dtype=int))  # infeasible bounds fail here, clearly
 
-        root, report = self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+        root, report = self._solve(X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds)
+        if not report.has_solution:
+            raise RuntimeError(
+                f"The solver {report.solver!r} found no feasible tree (status: "
+                f"{report.status}) within time_limit={self.time_limit}. Raise time_limit "
+                "or shrink the problem (fewer samples, basis functions or depth)."
+            )
         tree = self._polish(root, leaf_problem, X, w)
         self._set_result(tree, report, X, Phi, Y, w)
         return self
@@ -302,6 +309,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             n = self.basis_.transform(np.zeros((1, self.n_features_in_))).shape[1]
             return np.asarray([f"phi{k}" for k in range(n)], dtype=object)
 
+    def _solve(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
+        """Dispatch on ``method``; return the tree structure and the solver's report."""
+        self.method_ = self.method
+        return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+
     def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds):
         span = X.max(axis=0) - X.min(axis=0)
         X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
@@ -315,11 +327,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             self.solver_options, bool(self.verbose),
         )
         if not report.has_solution:
-            raise RuntimeError(
-                f"The solver {report.solver!r} found no feasible tree (status: "
-                f"{report.status}) within time_limit={self.time_limit}. Raise time_limit "
-                "or shrink the problem (fewer samples, basis functions or depth)."
-            )
+            return None, report
         return milp.extract_structure(model, X, self.max_depth), report
 
     def _polish(self, root, leaf_problem, X, w):
@@ -347,9 +355,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         tol = 1e-6 * max(1.0, abs(objective))
         if report.objective is not None and objective > report.objective + tol:
             raise RuntimeError(
-                f"The extracted tree's objective {objective!r} exceeds the solver's "
-                f"{report.objective!r}: the solution did not survive extraction. Tighten "
-                "the solver's tolerances via solver_options."
+                f"The extracted tree's objective {objective!r} exceeds the objective the "
+                f"solver reported, {report.objective!r}: the solver's solution leaks "
+                "through its integrality tolerance times a big-M. Tighten it, e.g. "
+                "solver_options={'mip_feasibility_tolerance': 1e-10} for HiGHS, or "
+                "narrow coef_bound / prediction_bounds."
             )
         self.objective_ = objective
         self.objective_bound_ = report.bound

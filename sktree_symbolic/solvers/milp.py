@@ -68,12 +68,12 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pyomo.environ as pyo
 
 from .._tree import Leaf, Split
+from . import SolveReport
 
 __all__ = ["build_milp", "solve_milp", "extract_structure", "SolveReport", "model_size",
            "available_solvers"]
@@ -288,20 +288,6 @@ def model_size(model):
         n_bin += int(v.is_binary())
     n_con = sum(1 for _ in model.component_data_objects(pyo.Constraint, active=True))
     return n_var, n_con, n_bin
-
-
-@dataclass
-class SolveReport:
-    """What the solver said."""
-
-    solver: str
-    status: str  # the solver's own termination condition, as text
-    is_optimal: bool
-    has_solution: bool
-    objective: float | None
-    bound: float | None
-    solve_time: float
-    time_limit_reached: bool
 
 
 # Option names of the common MILP solvers, for the parameters every solver shares.

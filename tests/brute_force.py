@@ -1,0 +1,64 @@
+"""An independent reference for the symbolic tree problem, for the tests only.
+
+It enumerates every tree of depth <= D over the midpoints between distinct
+feature values and solves each leaf's LP with ``scipy.optimize.linprog``
+written from scratch (variables c and t >= |c|, e >= |y - Phi c|), so it
+shares no code with the package's MILP or leaf LP.
+"""
+
+import itertools
+
+import numpy as np
+from scipy.optimize import linprog
+
+
+def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds):
+    """min sum_{i in rows} w_i |y_i - Phi_i c| + lambda_m |c|_1 within the bounds."""
+    n, K = Phi.shape
+    S = np.flatnonzero(rows)
+    m = S.size
+    # variables: c (K), t (K), e (m)
+    cost = np.concatenate([np.zeros(K), np.full(K, coef_penalty), w[S]])
+    A, b = [], []
+    I_K = np.eye(K)
+    A.append(np.hstack([I_K, -I_K, np.zeros((K, m))])); b.append(np.zeros(K))   # c - t <= 0
+    A.append(np.hstack([-I_K, -I_K, np.zeros((K, m))])); b.append(np.zeros(K))  # -c - t <= 0
+    if m:
+        P = Phi[S]
+        A.append(np.hstack([-P, np.zeros((m, K)), -np.eye(m)])); b.append(-y[S])  # y - Pc <= e
+        A.append(np.hstack([P, np.zeros((m, K)), -np.eye(m)])); b.append(y[S])    # Pc - y <= e
+    if prediction_bounds is not None:
+        lo, hi = prediction_bounds
+        A.append(np.hstack([Phi, np.zeros((n, K)), np.zeros((n, m))])); b.append(np.full(n, hi))
+        A.append(np.hstack([-Phi, np.zeros((n, K)), np.zeros((n, m))])); b.append(np.full(n, -lo))
+    lb, ub = coef_bounds
+    bounds = [(lb, ub)] * K + [(0, None)] * K + [(0, None)] * m
+    res = linprog(cost, A_ub=np.vstack(A), b_ub=np.concatenate(b), bounds=bounds,
+                  method="highs-ipm", options={"primal_feasibility_tolerance": 1e-10,
+                                               "dual_feasibility_tolerance": 1e-10})
+    assert res.status == 0, res.message
+    return res.fun
+
+
+def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds,
+                   prediction_bounds=None, rows=None):
+    """Optimal objective over all trees of depth <= ``depth`` (exhaustive)."""
+    w = w / w.sum()
+    if rows is None:
+        rows = np.ones(X.shape[0], dtype=bool)
+    best = leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds)
+    if depth == 0:
+        return best
+    for f in range(X.shape[1]):
+        values = np.unique(X[rows, f])
+        for lo, hi in itertools.pairwise(values):
+            right = rows & (X[:, f] >= 0.5 * (lo + hi))
+            left = rows & ~right
+            total = split_penalty
+            for side in (left, right):
+                total += best_tree_cost(X, Phi, y, w, depth - 1, split_penalty, coef_penalty,
+                                        coef_bounds, prediction_bounds, side)
+                if total >= best:
+                    break
+            best = min(best, total)
+    return best
