@@ -259,20 +259,22 @@ def generate_dataset(
     n_jobs=None,
     progress=True,
     *,
-    chunk_size=25,
+    chunk_size=100,
     warm_start=True,
+    sort=True,
 ):
     """Label states with the first move of an MPC, in parallel.
 
-    States are split, in the order given, into consecutive chunks of
-    ``chunk_size``. Each chunk is one joblib task: its first state is solved
-    cold (from :meth:`NonlinearMPC.cold_guess`) and each following state is
-    warm-started from the solution of the previous one (a failed warm solve
-    is retried cold). The chunks depend only on ``states`` and
-    ``chunk_size``, so the dataset is identical whatever ``n_jobs`` or the
-    joblib backend; to run on a cluster, wrap the call in
-    ``joblib.parallel_config(backend="dask")`` (or ray, ...). Sorting or
-    gridding the states makes warm starts more effective.
+    The states are sorted lexicographically (so that neighbours follow each
+    other; ``sort=False`` keeps the order given) and split into consecutive
+    chunks of ``chunk_size``. Each chunk is one joblib task: its first state
+    is solved cold (from :meth:`NonlinearMPC.cold_guess`) and each following
+    state is warm-started from the solution of the previous one (a failed
+    warm solve is retried cold). The chunks depend only on ``states``,
+    ``chunk_size`` and ``sort``, so the dataset is identical whatever
+    ``n_jobs`` or the joblib backend; to run on a cluster, wrap the call in
+    ``joblib.parallel_config(backend="dask")`` (or ray, ...). Results are
+    returned in the order of ``states``.
 
     Failed solves are counted, reported with a :class:`UserWarning` and left
     out of ``X`` and ``U``; they are kept in ``failed_states``.
@@ -290,11 +292,15 @@ def generate_dataset(
         ``joblib.parallel_config`` context, ``-1`` means all cores.
     progress : bool, default=True
         Show a tqdm progress bar.
-    chunk_size : int, default=25
+    chunk_size : int, default=100
         States per task (and per warm-start sequence).
     warm_start : bool, default=True
         Warm-start each state of a chunk from the previous solution. With
-        ``False`` every state is solved cold.
+        ``False`` every state is solved cold, and the labels do not depend
+        on ``chunk_size`` or ``sort`` at all.
+    sort : bool, default=True
+        Solve the states in lexicographic order rather than in the order
+        given.
 
     Returns
     -------
@@ -326,15 +332,21 @@ def generate_dataset(
     X = _check_states(states, system)
     chunk_size = _n(chunk_size, "chunk_size")
     n = X.shape[0]
-    chunks = [X[i : i + chunk_size] for i in range(0, n, chunk_size)]
+    # Solve in lexicographic order of the states (neighbours warm-start each
+    # other), in fixed chunks; map the results back to the order given.
+    order = np.lexsort(X.T[::-1]) if sort else np.arange(n)
+    chunks = [X[order[i : i + chunk_size]] for i in range(0, n, chunk_size)]
     t0 = time.perf_counter()
-    results = []
+    solved = []
     with tqdm(total=n, disable=not progress, desc="MPC solves", unit="state") as bar:
         parallel = Parallel(n_jobs=n_jobs, return_as="generator")
         for out in parallel(delayed(_solve_chunk)(controller, c, bool(warm_start)) for c in chunks):
-            results.extend(out)
+            solved.extend(out)
             bar.update(len(out))
     wall = time.perf_counter() - t0
+    results = [None] * n
+    for i, r in zip(order, solved):
+        results[i] = r
 
     nu = system.n_inputs
     ok = np.array([r[2] for r in results], dtype=bool)

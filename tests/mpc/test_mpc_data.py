@@ -55,6 +55,7 @@ def test_serial_and_parallel_are_identical(case):
     states = latin_hypercube_states(case.state_bounds, 120, random_state=1)
     serial = generate_dataset(case.controller, states, n_jobs=1, progress=False, chunk_size=20)
     parallel = generate_dataset(case.controller, states, n_jobs=2, progress=False, chunk_size=20)
+    np.testing.assert_array_equal(serial.X, states)  # input order, although solved sorted
     np.testing.assert_array_equal(serial.X, parallel.X)
     np.testing.assert_array_equal(serial.U, parallel.U)
     np.testing.assert_array_equal(serial.status, parallel.status)
@@ -79,3 +80,15 @@ def test_progress_bar_runs(case, capsys):
     data = generate_dataset(case.controller, [0.5, 0.6], progress=True)
     assert data.n_samples == 2
     assert "MPC solves" in capsys.readouterr().err
+
+
+def test_order_and_chunking_do_not_change_labels(case):
+    states = uniform_states(case.state_bounds, 30, random_state=2)
+    a = generate_dataset(case.controller, states, progress=False, chunk_size=7)
+    b = generate_dataset(case.controller, states, progress=False, sort=False, chunk_size=30)
+    np.testing.assert_array_equal(a.X, states)
+    np.testing.assert_allclose(a.U, b.U, atol=1e-5)  # same optima, different warm starts
+    c = generate_dataset(case.controller, states, progress=False, warm_start=False, chunk_size=7)
+    d = generate_dataset(case.controller, states, progress=False, warm_start=False, sort=False)
+    np.testing.assert_array_equal(c.U, d.U)  # cold solves: bit-identical
+    np.testing.assert_allclose(a.U, c.U, atol=1e-5)

@@ -1,0 +1,194 @@
+"""Speed of the MPC data module on the paper's reactor.
+
+Measures, for ``sktree_symbolic.mpc.isothermal_cstr()``:
+
+1. IPOPT solve time per state (median and max) over ``--n-states`` states
+   drawn uniformly at random (seeded), solved cold (each from the fixed
+   initial guess) and warm-started (each from the previous state's solution,
+   in the random order drawn);
+2. dataset throughput of ``generate_dataset`` (labelled states per second)
+   with 1 and 2 joblib jobs on ``--n-dataset`` Latin-hypercube states, after
+   one untimed call that starts the worker pool (the first call's time, pool
+   start included, is reported too); the states are solved in sorted order,
+   warm-started within chunks of ``--chunk-size``;
+3. the closed loop from x0 = 0.75 (dt = 0.1 min, 5 min): x(5), IAE and the
+   time per control action.
+
+The paper (Mitrai, "Discovering interpretable piecewise nonlinear model
+predictive control laws via symbolic decision trees") reports 6.3e-2 s per
+MPC solve; our goals are a median under 2 ms and at least 800 labelled states
+per second with 2 jobs.
+
+Usage::
+
+    python benchmarks/mpc_speed.py --out mpc_speed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+
+def _machine():
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import casadi
+    import joblib
+    import scipy
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": casadi.__version__,
+        "joblib": joblib.__version__,
+        "scipy": scipy.__version__,
+        "numpy": np.__version__,
+        "date": _dt.date.today().isoformat(),
+        "load_average_at_start": list(os.getloadavg()),
+    }
+
+
+def bench_solves(case, n_states, seed):
+    from sktree_symbolic.mpc import uniform_states
+
+    states = uniform_states(case.state_bounds, n_states, random_state=seed)
+    mpc = case.controller
+    mpc.solve(states[0], warm_start=False)  # build the solver, untimed
+    out = {}
+    for mode in ("cold", "warm"):
+        mpc.reset()
+        results = [mpc.solve(x, warm_start=(mode == "warm")) for x in states]
+        t = np.array([r.solve_time for r in results])
+        it = np.array([r.iterations for r in results])
+        out[mode] = {
+            "n_states": n_states,
+            "median_s": float(np.median(t)),
+            "mean_s": float(np.mean(t)),
+            "max_s": float(np.max(t)),
+            "median_iterations": float(np.median(it)),
+            "max_iterations": int(np.max(it)),
+            "n_failed": int(sum(not r.success for r in results)),
+        }
+    return out
+
+
+def bench_dataset(case, n_dataset, repeats, chunk_size, seed):
+    from sktree_symbolic.mpc import generate_dataset, latin_hypercube_states
+
+    states = latin_hypercube_states(case.state_bounds, n_dataset, random_state=seed)
+    out = {}
+    reference = None
+    for n_jobs in (1, 2):
+        t0 = time.perf_counter()
+        first = generate_dataset(case.controller, states, n_jobs=n_jobs, progress=False,
+                                 chunk_size=chunk_size)
+        first_wall = time.perf_counter() - t0
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            data = generate_dataset(case.controller, states, n_jobs=n_jobs, progress=False,
+                                    chunk_size=chunk_size)
+            walls.append(time.perf_counter() - t0)
+        if reference is None:
+            reference = data
+        identical = bool(np.array_equal(reference.U, data.U) and np.array_equal(first.U, data.U))
+        med = statistics.median(walls)
+        out[f"n_jobs={n_jobs}"] = {
+            "n_states": n_dataset,
+            "chunk_size": chunk_size,
+            "first_call_s": first_wall,
+            "median_wall_s": med,
+            "states_per_s": n_dataset / med,
+            "first_call_states_per_s": n_dataset / first_wall,
+            "median_solve_s": float(np.median(data.solve_time)),
+            "n_failed": data.n_failed,
+            "identical_to_serial": identical,
+        }
+    return out
+
+
+def bench_closed_loop(case):
+    from sktree_symbolic.mpc import simulate_closed_loop
+
+    t0 = time.perf_counter()
+    sim = simulate_closed_loop(case.system, case.controller, case.x0, dt=0.1, t_final=5.0)
+    wall = time.perf_counter() - t0
+    return {
+        "dt": 0.1,
+        "t_final": 5.0,
+        "x_final": float(sim.x[-1, 0]),
+        "abs_error_final": float(abs(sim.x[-1, 0] - 0.6)),
+        "iae": sim.iae,
+        "median_action_s": float(np.median(sim.action_time)),
+        "max_action_s": float(np.max(sim.action_time)),
+        "wall_s": wall,
+    }
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n-states", type=int, default=200, help="states for the per-solve timing")
+    parser.add_argument("--n-dataset", type=int, default=4000, help="states for the throughput")
+    parser.add_argument("--repeats", type=int, default=3, help="timed dataset calls per n_jobs")
+    parser.add_argument("--chunk-size", type=int, default=100, help="generate_dataset chunk_size")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="mpc_speed.json", help="path of the JSON report")
+    args = parser.parse_args(argv)
+
+    from sktree_symbolic.mpc import isothermal_cstr
+
+    case = isothermal_cstr()
+    report = {
+        "machine": _machine(),
+        "command": " ".join([os.path.basename(sys.executable)] + sys.argv),
+        "solves": bench_solves(case, args.n_states, args.seed),
+        "dataset": bench_dataset(case, args.n_dataset, args.repeats, args.chunk_size, args.seed),
+        "closed_loop": bench_closed_loop(case),
+        "paper_s_per_solve": 6.3e-2,
+        "load_average_at_end": list(os.getloadavg()),
+    }
+
+    m = report["machine"]
+    print(f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, CasADi {m['casadi']}; {m['date']}")
+    print("Load average (1, 5, 15 min) at start: {:.2f} {:.2f} {:.2f}; at end: {:.2f} {:.2f} {:.2f}".format(
+        *m["load_average_at_start"], *report["load_average_at_end"]))
+    print(f"\nIPOPT solve time per state, isothermal CSTR, {args.n_states} uniform random states")
+    print(f"{'start':<6} {'median ms':>10} {'mean ms':>9} {'max ms':>8} {'med it':>7} {'max it':>7} {'failed':>7}")
+    for mode, r in report["solves"].items():
+        print(f"{mode:<6} {r['median_s'] * 1e3:>10.3f} {r['mean_s'] * 1e3:>9.3f} {r['max_s'] * 1e3:>8.3f} "
+              f"{r['median_iterations']:>7.0f} {r['max_iterations']:>7d} {r['n_failed']:>7d}")
+    print("(paper: 63 ms per solve)")
+    print(f"\nDataset throughput, {args.n_dataset} Latin-hypercube states, chunk_size={args.chunk_size}")
+    print(f"{'jobs':<6} {'states/s':>9} {'wall s':>8} {'1st call s':>11} {'1st states/s':>13} {'identical':>10}")
+    for key, r in report["dataset"].items():
+        print(f"{key.split('=')[1]:<6} {r['states_per_s']:>9.0f} {r['median_wall_s']:>8.3f} "
+              f"{r['first_call_s']:>11.3f} {r['first_call_states_per_s']:>13.0f} {str(r['identical_to_serial']):>10}")
+    cl = report["closed_loop"]
+    print(f"\nClosed loop from 0.75, dt=0.1 min, 5 min: x(5) = {cl['x_final']:.6f} "
+          f"(|x - 0.6| = {cl['abs_error_final']:.2e}), IAE = {cl['iae']:.4f}, "
+          f"action median {cl['median_action_s'] * 1e3:.3f} ms, max {cl['max_action_s'] * 1e3:.3f} ms")
+
+    with open(args.out, "w") as fh:
+        json.dump(report, fh, indent=2)
+    print(f"\nWrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
