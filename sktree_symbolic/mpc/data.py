@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+import threading
 import warnings
 from collections import OrderedDict, Counter
 from dataclasses import dataclass
@@ -221,23 +223,28 @@ class MPCDataset:
 
 
 # Controllers already built in this process, keyed by the token that pickled
-# copies share, so that a joblib worker builds the CasADi solver once.
+# copies share and by thread, so that a joblib worker (process or thread)
+# builds the CasADi solver once and no two threads share an IPOPT instance.
 _WORKER_CACHE: OrderedDict = OrderedDict()
-_WORKER_CACHE_SIZE = 4
+_WORKER_CACHE_SIZE = 8
+_WORKER_LOCK = threading.Lock()
 
 
 def _worker_controller(controller):
-    if controller._solver is not None:
-        return controller
-    cached = _WORKER_CACHE.get(controller._token)
-    if cached is not None:
-        _WORKER_CACHE.move_to_end(controller._token)
-        return cached
-    controller._get_solver(False)
-    _WORKER_CACHE[controller._token] = controller
-    while len(_WORKER_CACHE) > _WORKER_CACHE_SIZE:
-        _WORKER_CACHE.popitem(last=False)
-    return controller
+    key = (controller._token, threading.get_ident())
+    with _WORKER_LOCK:
+        cached = _WORKER_CACHE.get(key)
+        if cached is not None:
+            _WORKER_CACHE.move_to_end(key)
+            return cached
+    # a private copy: the caller's controller and its warm-start memory stay untouched
+    copy = pickle.loads(pickle.dumps(controller))
+    copy._get_solver(False)
+    with _WORKER_LOCK:
+        _WORKER_CACHE[key] = copy
+        while len(_WORKER_CACHE) > _WORKER_CACHE_SIZE:
+            _WORKER_CACHE.popitem(last=False)
+    return copy
 
 
 def _solve_chunk(controller, states, warm_start):
@@ -282,8 +289,10 @@ def generate_dataset(
     Parameters
     ----------
     controller : NonlinearMPC
-        The MPC. It is not modified (its own warm-start memory is untouched);
-        workers receive pickled copies and build the solver once per process.
+        The MPC. It is not modified: each worker process or thread solves
+        with its own copy, built once and cached under the controller's
+        identity, so do not change a controller's attributes after creating
+        it (make a new one instead).
     states : array-like of shape (n_samples, n_states)
         States to label, inside the controller's state bounds. A 1-D array
         is accepted for a one-state system.

@@ -92,3 +92,13 @@ def test_order_and_chunking_do_not_change_labels(case):
     d = generate_dataset(case.controller, states, progress=False, warm_start=False, sort=False)
     np.testing.assert_array_equal(c.U, d.U)  # cold solves: bit-identical
     np.testing.assert_allclose(a.U, c.U, atol=1e-5)
+
+
+def test_any_joblib_backend_gives_the_same_dataset(case):
+    import joblib
+
+    states = grid_states(case.state_bounds, 60)
+    serial = generate_dataset(case.controller, states, n_jobs=1, progress=False, chunk_size=10)
+    with joblib.parallel_config(backend="threading", n_jobs=2):
+        threaded = generate_dataset(case.controller, states, progress=False, chunk_size=10)
+    np.testing.assert_array_equal(serial.U, threaded.U)
