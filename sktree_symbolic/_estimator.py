@@ -249,8 +249,6 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.n_outputs_ = Y.shape[1]
         self._y_1d = y.ndim == 1
         w = _check_sample_weight(sample_weight, X, dtype=np.float64, ensure_non_negative=True)
-        if not w.sum() > 0:
-            raise ValueError("sample_weight sums to 0: at least one sample needs a positive weight.")
         keep = w > 0
         X, Y, w = X[keep], Y[keep], w[keep] / w[keep].sum()
         coef_bounds = _as_bounds(self.coef_bound, "coef_bound", must_contain_zero=True)
