@@ -301,7 +301,10 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         return Phi
 
     def _basis_names(self):
+        names = getattr(self, "feature_names_in_", None)
         try:
+            if names is not None:
+                return np.asarray(self.basis_.get_feature_names_out(names), dtype=object)
             return np.asarray(self.basis_.get_feature_names_out(), dtype=object)
         except (AttributeError, TypeError, ValueError):
             n = self.basis_.transform(np.zeros((1, self.n_features_in_))).shape[1]
