@@ -16,10 +16,28 @@ prediction bounds hold on every training sample, not only the leaf's own: that
 is the paper's bound on ``hat y_{in}`` for every node and sample, applied to
 the nodes that act as leaves.
 
-One HiGHS model per output holds a row pair for *every* training sample; a
-leaf's sample set only changes which error columns carry a cost. Neighbouring
-sample sets therefore differ by a few objective coefficients and HiGHS
-re-solves from the previous basis.
+HiGHS solves the LP's dual, one model per output. With
+``|r| = max_{|a| <= 1} a r`` and multipliers ``beta, gamma >= 0`` for the
+prediction bounds, the dual is
+
+.. math::
+
+    \\max\\; \\sum_i \\alpha_i y_i - y^{ub} \\sum_j \\beta_j + y^{lb} \\sum_j \\gamma_j
+        + c^{lb} \\cdot h^+ - c^{ub} \\cdot h^-
+    \\quad\\text{s.t.}\\quad
+    \\mu - \\Phi^T \\alpha + \\Phi^T (\\beta - \\gamma) = h^+ - h^-,\\;
+    |\\alpha_i| \\le w_i [i \\in S],\\; |\\mu_k| \\le \\lambda_m,\\;
+    \\beta, \\gamma, h^\\pm \\ge 0,
+
+and the coefficients ``c`` are the duals of its ``K`` rows. Why the dual: its
+basis is ``K x K`` (``K`` basis functions) instead of the primal's ``2n x 2n``,
+and a sample set only changes the *bounds* of the ``alpha`` columns (0 for a
+sample outside the leaf), so neighbouring sample sets differ by a few bounds
+and the dual simplex re-solves from the previous basis in a few iterations.
+The prediction-bound columns ``beta_j, gamma_j`` are generated lazily: a
+sample's columns join the model (for good) only once some leaf's coefficients
+violate its bound, which leaves the optimum unchanged (a relaxation whose
+optimum is feasible is optimal) and keeps inactive bounds out of every solve.
 """
 
 from __future__ import annotations
@@ -71,63 +89,84 @@ def new_highs():
 
 
 class _OutputLP:
-    """The warm-startable HiGHS model of the leaf LP for one output."""
+    """The warm-startable HiGHS model of one output's leaf LP, in dual form.
+
+    Columns: ``alpha`` (n), ``mu`` (K), ``h+`` (K), ``h-`` (K), then the
+    generated prediction-bound columns; rows: ``K`` equalities (see the module
+    docstring).
+    """
 
     def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds):
         n, K = Phi.shape
         self.n, self.K = n, K
+        self.Phi = Phi
         self.weight = weight
-        lb, ub = coef_bounds
-        # Columns: c+ (K), c- (K), e (n).
-        col_lower = np.zeros(2 * K + n)
-        col_upper = np.concatenate([np.full(K, ub), np.full(K, -lb), np.full(n, highspy.kHighsInf)])
-        col_cost = np.concatenate([np.full(2 * K, coef_penalty), np.zeros(n)])
-        eye = sp.identity(n, format="csr")
-        Phi_s = sp.csr_matrix(Phi)
-        blocks = [
-            sp.hstack([Phi_s, -Phi_s, eye]),  # Phi c + e >= y
-            sp.hstack([-Phi_s, Phi_s, eye]),  # -Phi c + e >= -y
-        ]
-        row_lower = [y, -y]
-        row_upper = [np.full(n, highspy.kHighsInf)] * 2
-        if prediction_bounds is not None:
-            ylb, yub = prediction_bounds
-            blocks.append(sp.hstack([Phi_s, -Phi_s, sp.csr_matrix((n, n))]))
-            row_lower.append(np.full(n, ylb))
-            row_upper.append(np.full(n, yub))
-        A = sp.vstack(blocks, format="csr")
-        A.eliminate_zeros()
+        self.coef_bounds = coef_lb, coef_ub = coef_bounds
+        self.prediction_bounds = prediction_bounds
+        inf = highspy.kHighsInf
+        eye = sp.identity(K, format="csc")
+        A = sp.hstack([-sp.csc_matrix(Phi.T), eye, -eye, eye], format="csc")
         lp = highspy.HighsLp()
-        lp.num_col_ = 2 * K + n
-        lp.num_row_ = A.shape[0]
-        lp.col_cost_ = col_cost
-        lp.col_lower_ = col_lower
-        lp.col_upper_ = col_upper
-        lp.row_lower_ = np.concatenate(row_lower)
-        lp.row_upper_ = np.concatenate(row_upper)
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+        lp.num_col_ = n + 3 * K
+        lp.num_row_ = K
+        # min -sum alpha_i y_i - c^lb h+ + c^ub h-  (the dual's max, negated)
+        lp.col_cost_ = np.concatenate([-y, np.zeros(K), np.full(K, -coef_lb), np.full(K, coef_ub)])
+        lp.col_lower_ = np.concatenate([np.zeros(n), np.full(K, -coef_penalty), np.zeros(2 * K)])
+        lp.col_upper_ = np.concatenate([np.zeros(n), np.full(K, coef_penalty), np.full(2 * K, inf)])
+        lp.row_lower_ = np.zeros(K)
+        lp.row_upper_ = np.zeros(K)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
         lp.a_matrix_.start_ = A.indptr.astype(np.int32)
         lp.a_matrix_.index_ = A.indices.astype(np.int32)
         lp.a_matrix_.value_ = A.data
         self.highs = new_highs()
         self.highs.setOptionValue("random_seed", 0)
         self.highs.passModel(lp)
-        self.cost = np.zeros(n)
+        self.bound = np.zeros(n)  # current |alpha_i| bound: w_i inside the leaf, else 0
+        # Samples whose upper / lower prediction-bound column is in the model.
+        self.has_upper = np.zeros(n, dtype=bool)
+        self.has_lower = np.zeros(n, dtype=bool)
 
-    def solve(self, sample_cost):
-        """Solve with error costs ``sample_cost`` (n,); return ``(status, coef)``."""
-        changed = np.flatnonzero(sample_cost != self.cost)
+    def _add_bound_columns(self, rows, upper):
+        """Add ``beta_j`` (``upper``) or ``gamma_j`` columns for the samples ``rows``."""
+        ylb, yub = self.prediction_bounds
+        sign, cost = (1.0, yub) if upper else (-1.0, -ylb)
+        block = sp.csc_matrix(sign * self.Phi[rows].T)
+        self.highs.addCols(
+            rows.size, np.full(rows.size, cost), np.zeros(rows.size),
+            np.full(rows.size, highspy.kHighsInf), block.nnz,
+            block.indptr.astype(np.int32), block.indices.astype(np.int32), block.data,
+        )
+        (self.has_upper if upper else self.has_lower)[rows] = True
+
+    def solve(self, sample_weight):
+        """Solve with ``|alpha_i| <= sample_weight[i]`` (n,); return ``(status, coef)``."""
+        changed = np.flatnonzero(sample_weight != self.bound)
         if changed.size:
-            self.highs.changeColsCost(
-                changed.size, (2 * self.K + changed).astype(np.int32), sample_cost[changed]
+            self.highs.changeColsBounds(
+                changed.size, changed.astype(np.int32), -sample_weight[changed],
+                sample_weight[changed],
             )
-            self.cost = sample_cost.copy()
-        self.highs.run()
-        status = self.highs.getModelStatus()
-        if status != highspy.HighsModelStatus.kOptimal:
-            return self.highs.modelStatusToString(status), None
-        x = np.asarray(self.highs.getSolution().col_value)
-        return "Optimal", x[: self.K] - x[self.K : 2 * self.K]
+            self.bound = sample_weight.copy()
+        while True:
+            self.highs.run()
+            status = self.highs.getModelStatus()
+            if status != highspy.HighsModelStatus.kOptimal:
+                return self.highs.modelStatusToString(status), None
+            coef = np.clip(np.asarray(self.highs.getSolution().row_dual), *self.coef_bounds)
+            if self.prediction_bounds is None:
+                return "Optimal", coef
+            ylb, yub = self.prediction_bounds
+            pred = self.Phi @ coef
+            tol = 1e-9
+            over = np.flatnonzero((pred > yub + tol * max(1.0, abs(yub))) & ~self.has_upper)
+            under = np.flatnonzero((pred < ylb - tol * max(1.0, abs(ylb))) & ~self.has_lower)
+            if not (over.size or under.size):
+                return "Optimal", coef
+            if over.size:
+                self._add_bound_columns(over, upper=True)
+            if under.size:
+                self._add_bound_columns(under, upper=False)
 
 
 class LeafProblem:
