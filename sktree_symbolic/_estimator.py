@@ -443,6 +443,163 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         return export_text(self, precision=precision)
 
+    # ------------------------------------------------- symbolic views and code
+    # Thin wrappers: the work is done in export.py and policy.py.
+    def to_sympy(self, precision=None, symbols=None):
+        """The control law as a ``sympy.Piecewise`` in symbols named after the features.
+
+        Parameters
+        ----------
+        precision : int or None, default=None
+            ``None`` keeps the exact coefficients and thresholds; an int
+            rounds them to that many significant digits.
+        symbols : list of sympy.Symbol, optional
+            One symbol per feature.
+
+        Returns
+        -------
+        law : sympy.Expr or sympy.Matrix
+            A ``Piecewise`` with one piece per leaf (the leaf's expression for
+            a tree of depth 0); a column ``Matrix`` of them for several
+            outputs. See :func:`sktree_symbolic.export.to_sympy`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+        >>> model.to_sympy(precision=3)
+        Piecewise((2*x0, x0 < 1), (3, x0 >= 1))
+        """
+        from .export import to_sympy
+
+        return to_sympy(self, precision=precision, symbols=symbols)
+
+    def to_latex(self, precision=4, leaf=None):
+        """LaTeX of the whole law (a ``cases`` environment) or of one leaf.
+
+        Parameters
+        ----------
+        precision : int, default=4
+            Significant digits of coefficients and thresholds.
+        leaf : int or None, default=None
+            A leaf id of ``tree_`` for that leaf's expression only.
+
+        Returns
+        -------
+        latex : str
+            See :func:`sktree_symbolic.export.to_latex`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+        >>> model.to_latex(precision=3, leaf=1)
+        '2 x_{0}'
+        """
+        from .export import to_latex
+
+        return to_latex(self, precision=precision, leaf=leaf)
+
+    def to_python(self, function_name="control_law"):
+        """Source of a dependency-free Python function ``f(x)`` for one state.
+
+        Parameters
+        ----------
+        function_name : str, default="control_law"
+            Name of the generated function.
+
+        Returns
+        -------
+        source : str
+            ``import math`` and the function; compile it with
+            :func:`sktree_symbolic.export.compile_python`. See
+            :func:`sktree_symbolic.export.to_python`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> from sktree_symbolic.export import compile_python
+        >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+        >>> law = compile_python(model.to_python())
+        >>> round(law([1.5]), 12)
+        3.0
+        """
+        from .export import to_python
+
+        return to_python(self, function_name=function_name)
+
+    def to_c(self, function_name="control_law", dtype="double"):
+        """A self-contained C99 function, header and batch entry point for the law.
+
+        Parameters
+        ----------
+        function_name : str, default="control_law"
+            Name of the one-state function (the batch one adds ``_batch``).
+        dtype : {"double", "float"}, default="double"
+            C type used throughout.
+
+        Returns
+        -------
+        code : CCode
+            ``.source`` and ``.header``; build and load it with
+            :func:`sktree_symbolic.export.compile_c`. See
+            :func:`sktree_symbolic.export.to_c`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+        >>> "double control_law(const double *x);" in model.to_c().header
+        True
+        """
+        from .export import to_c
+
+        return to_c(self, function_name=function_name, dtype=dtype)
+
+    def as_policy(self, backend="python", **kwargs):
+        """The fitted law as a callable ``x -> u`` with no validation per call.
+
+        Parameters
+        ----------
+        backend : {"python", "c", "numpy"}, default="python"
+            Generated Python, compiled C (ctypes) or the fitted arrays.
+        **kwargs
+            Passed to :class:`sktree_symbolic.policy.TreePolicy` (``dtype``,
+            ``compiler``).
+
+        Returns
+        -------
+        policy : TreePolicy
+            For :func:`sktree_symbolic.mpc.simulate_closed_loop` or any
+            control loop.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+        >>> policy = model.as_policy()
+        >>> round(policy(np.array([0.25])), 12)
+        0.5
+        """
+        from .policy import TreePolicy
+
+        return TreePolicy(self, backend=backend, **kwargs)
+
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
