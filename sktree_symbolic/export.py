@@ -162,7 +162,7 @@ def _relational(symbol, threshold, right, precision):
 
 
 def _linear_combination(coef, exprs, precision):
-    terms = [_number(c, precision) * e for c, e in zip(coef, exprs) if c != 0]
+    terms = [_number(c, precision) * e for c, e in zip(coef, exprs, strict=True) if c != 0]
     return sympy.Add(*terms) if terms else sympy.Integer(0)
 
 
@@ -170,7 +170,7 @@ def _linear_combination(coef, exprs, precision):
 def leaf_expression_text(coef, basis_names, precision=4):
     """``c1*phi1 + c2*phi2 ...`` with zero terms left out ("0" if all are)."""
     terms = []
-    for c, name in zip(coef, basis_names):
+    for c, name in zip(coef, basis_names, strict=True):
         if c == 0:
             continue
         mag = _fmt(abs(c), precision)
@@ -340,18 +340,21 @@ def to_sympy(model, precision=None, symbols=None):
         for leaf, expr in leaves.items():
             e = expr if model.tree_.n_outputs == 1 else expr[o]
             pieces.append((e, sympy.And(*conditions[leaf])))
-        # A single piece has the condition True and Piecewise returns its expression.
-        return sympy.Piecewise(*pieces)
+        if len(pieces) == 1:
+            return pieces[0][0]  # depth 0: the leaf's expression, valid everywhere
+        # evaluate=False keeps every condition explicit: sympy would otherwise
+        # turn the last one into True, which a NaN input would satisfy.
+        return sympy.Piecewise(*pieces, evaluate=False)
 
     if model.tree_.n_outputs == 1:
         return piecewise(0)
     return sympy.Matrix([piecewise(o) for o in range(model.tree_.n_outputs)])
 
 
-def _latex_sum(coef, exprs, precision):
-    """LaTeX of ``sum c_k phi_k`` in the basis's order (sympy would reorder the terms)."""
+def _latex_terms(coef, exprs, precision):
+    """``[(negative, latex of |c_k| phi_k), ...]`` for the nonzero terms, in the basis's order."""
     parts = []
-    for c, phi in zip(coef, exprs):
+    for c, phi in zip(coef, exprs, strict=True):
         if c == 0:
             continue
         if isinstance(phi, sympy.Add):
@@ -364,12 +367,21 @@ def _latex_sum(coef, exprs, precision):
             negative = coeff < 0
             body = sympy.latex(abs(coeff) * rest)
         parts.append((negative, body))
+    return parts
+
+
+def _join_terms(parts):
     if not parts:
         return "0"
     text = ("- " if parts[0][0] else "") + parts[0][1]
     for negative, body in parts[1:]:
         text += (" - " if negative else " + ") + body
     return text
+
+
+def _latex_sum(coef, exprs, precision):
+    """LaTeX of ``sum c_k phi_k`` in the basis's order (sympy would reorder the terms)."""
+    return _join_terms(_latex_terms(coef, exprs, precision))
 
 
 def to_latex(model, precision=4, leaf=None):
@@ -513,7 +525,7 @@ def _leaf_programs(model, what):
         pre, leaf_exprs = _share_reciprocal_exps([exprs[k] for k in used], names)
         temps, reduced = sympy.cse(leaf_exprs, symbols=names, order="none")
         temps = pre + temps
-        by_basis = dict(zip(used, reduced))
+        by_basis = dict(zip(used, reduced, strict=True))
         outputs = [[(float(c), by_basis[k]) for k, c in enumerate(row) if c != 0] for row in coef]
         programs[leaf] = (temps, outputs)
     return programs
