@@ -1,0 +1,77 @@
+"""Small fitted trees shared by the export, plotting and policy tests (fits well under 1 s)."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
+
+
+@functools.lru_cache(maxsize=None)
+def step_tree():
+    """One feature, depth 1: y = 2 x below 1, 3 above; threshold exactly 1."""
+    X = np.linspace(0, 2, 12).reshape(-1, 1)
+    y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+    return SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y), X, y
+
+
+@functools.lru_cache(maxsize=None)
+def two_feature_tree():
+    """Two features, depth 2 allowed, quadratic basis."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (18, 2))
+    y = np.where(X[:, 0] >= 0.1, 1 + X[:, 1] ** 2, X[:, 0] * X[:, 1] - 0.5)
+    y = y + 0.3 * np.where(X[:, 1] >= 0.4, X[:, 0], 0.0)
+    model = SymbolicTreeRegressor(max_depth=2, basis="polynomial", split_penalty=1e-3).fit(X, y)
+    return model, X, y
+
+
+@functools.lru_cache(maxsize=None)
+def depth0_tree():
+    X = np.linspace(-1, 1, 10).reshape(-1, 1)
+    y = 1.5 - 0.5 * X[:, 0] ** 2
+    return SymbolicTreeRegressor(max_depth=0, basis="polynomial").fit(X, y), X, y
+
+
+@functools.lru_cache(maxsize=None)
+def two_output_tree():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1, 1, (16, 2))
+    Y = np.column_stack([np.where(X[:, 0] < 0.2, X[:, 1], 1 - X[:, 0]),
+                         np.where(X[:, 0] < 0.2, 2.0, 0.5 * X[:, 1])])
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", split_penalty=1e-3).fit(X, Y)
+    return model, X, Y
+
+
+@functools.lru_cache(maxsize=None)
+def exp_tree():
+    """The paper's kind of terms: exp(x), exp(-x), x exp(1/x), on x > 0."""
+    X = np.linspace(0.1, 0.9, 20).reshape(-1, 1)
+    y = np.where(X[:, 0] < 0.5, X[:, 0] * np.exp(1 / X[:, 0]) - np.exp(-1 / X[:, 0]),
+                 np.exp(-X[:, 0]) + 3 * np.exp(X[:, 0]))
+    basis = FunctionBasis(["x*exp(1/x)", "exp(-1/x)", "exp(x)", "exp(-x)", "x**3"])
+    model = SymbolicTreeRegressor(max_depth=1, basis=basis, coef_penalty=1e-6).fit(X, y)
+    return model, X, y
+
+
+ALL = {
+    "step": step_tree,
+    "two_feature": two_feature_tree,
+    "depth0": depth0_tree,
+    "two_output": two_output_tree,
+    "exp": exp_tree,
+}
+
+
+def random_states(X, n=200, seed=0, widen=0.0):
+    """Uniform states in the training box, optionally widened by a fraction of its span."""
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    span = hi - lo
+    rng = np.random.default_rng(seed)
+    return rng.uniform(lo - widen * span, hi + widen * span, (n, X.shape[1]))
+
+
+def predict2d(model, X):
+    return np.asarray(model.predict(X), dtype=np.float64).reshape(len(X), -1)
