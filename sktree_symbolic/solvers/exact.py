@@ -1,0 +1,467 @@
+r"""An exact combinatorial solver: dynamic programming over nodes with bounds.
+
+The problem
+-----------
+Every term of the objective is a sum over leaves: a leaf holding the samples
+:math:`S` costs
+
+.. math::
+
+    \ell(S) = \min_c \sum_o \omega_o \Big(\sum_{i \in S} w_i |y_{io} - \Phi_i c_o|
+        + \lambda_m \lVert c_o \rVert_1\Big)
+
+(the leaf LP of :class:`~sktree_symbolic._leaf.LeafProblem`, within the
+coefficient and prediction bounds), and each branching node costs
+:math:`\lambda_c`. With axis-aligned splits the samples of a node are fixed by
+the splits on its path, and only the midpoints between consecutive distinct
+values of a feature among the node's samples give different partitions. So the
+optimum is the dynamic program
+
+.. math::
+
+    T(S, 0) = \ell(S), \qquad
+    T(S, d) = \min\Big(\ell(S),\; \lambda_c + \min_{f, t}
+        \big[T(L_{ft}, d - 1) + T(R_{ft}, d - 1)\big]\Big)
+
+with :math:`L_{ft} = \{i \in S: x_{if} < t\}`, :math:`R_{ft} = S \setminus
+L_{ft}`, and the answer is :math:`T(\{1..n\}, D)`.
+
+Bounds
+------
+All costs are non-negative and adding samples to a leaf never lowers its cost,
+so :math:`T(\cdot, d)` is monotone: :math:`S' \subseteq S \Rightarrow T(S', d)
+\le T(S, d)` (restrict the best tree of :math:`S` to :math:`S'`). Along the
+thresholds of one feature, in increasing order, the left sets grow and the
+right sets shrink, hence for :math:`t < t'`
+
+.. math::
+
+    T(L_t, d) \le T(L_{t'}, d), \qquad T(R_t, d) \ge T(R_{t'}, d).
+
+The search is a depth-first branch and bound on this recursion. A node is
+solved against an upper bound :math:`u` (the best tree found so far for it,
+or what its parent can afford) and either returns :math:`T(S, d)` exactly, if
+it is below :math:`u`, or a proven lower bound :math:`\ge u`. For each feature
+it first sweeps the right children from the largest threshold down, solving
+:math:`T(R_t, d-1)` against :math:`u - \lambda_c`, and stops at the first one
+that cannot fit (every smaller threshold has a larger right set); then it
+sweeps the left children upwards against :math:`u - \lambda_c - T(R_t, d-1)`,
+skipping a threshold when :math:`\lambda_c + \underline{T}(L_t) + T(R_t, d-1)
+\ge u` (with :math:`\underline{T}(L_t)` the largest cost or bound of a smaller
+left set) and stopping once :math:`\lambda_c + \underline{T}(L_t) \ge u`. A
+node whose leaf costs at most :math:`\lambda_c` is a leaf.
+
+Leaf LPs are cached by sample set and subproblems by (sample set, depth), both
+in least-recently-used caches of bounded size; an evicted entry is only
+recomputed. The sweeps add or remove a few samples between consecutive leaf
+LPs, which is what the warm-started HiGHS model of ``LeafProblem`` is fast at.
+With one feature every node set is a contiguous run of the sorted samples, so
+at most :math:`n(n+1)/2` leaf LPs are solved whatever the depth.
+
+Stopped early (``time_limit``), the result is the best tree found at the root
+and the lower bound
+
+.. math::
+
+    \min\Big(\ell(S_{root}),\; \min_{f,t} \lambda_c + \underline{T}(L_{ft}, D-1)
+        + \underline{T}(R_{ft}, D-1)\Big)
+
+where :math:`\underline{T}` is the best bound proven for the set (its exact
+value, a pruning bound, the monotone bound along the feature's thresholds, or
+0), which is valid because every tree is either the root leaf or one root split
+followed by two subtrees.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+
+import numpy as np
+
+from .._tree import Leaf, Split, goes_right
+from . import SolveReport
+
+__all__ = ["solve_exact", "candidate_splits", "LeafCache", "DEFAULT_CACHE_SIZE"]
+
+DEFAULT_CACHE_SIZE = 200_000
+"""Default number of entries of each cache (leaf costs and subproblems)."""
+
+
+class _Timeout(Exception):
+    """Raised inside the search when the time limit has passed."""
+
+
+def _set_key(mask):
+    """A compact hashable key of a sample set (one bit per training sample)."""
+    return np.packbits(mask).tobytes()
+
+
+class _LRU:
+    """A dictionary that forgets its least recently used entry beyond ``maxsize``."""
+
+    def __init__(self, maxsize):
+        self.maxsize = int(maxsize)
+        self.data = OrderedDict()
+        self.evictions = 0
+
+    def get(self, key):
+        value = self.data.get(key)
+        if value is not None:
+            self.data.move_to_end(key)
+        return value
+
+    def put(self, key, value):
+        self.data[key] = value
+        self.data.move_to_end(key)
+        if len(self.data) > self.maxsize:
+            self.data.popitem(last=False)
+            self.evictions += 1
+
+    def __len__(self):
+        return len(self.data)
+
+
+class LeafCache:
+    """Leaf costs by sample set, computed with a shared ``LeafProblem``.
+
+    Only the cost is kept (the estimator re-solves the final leaves for their
+    coefficients), so an entry is a key of ``n_samples / 8`` bytes and a float.
+
+    Parameters
+    ----------
+    leaf_problem : LeafProblem
+        The leaf LP of the training set.
+    maxsize : int
+        Largest number of cached sample sets.
+    deadline : float or None
+        ``time.perf_counter()`` value after which a new leaf LP raises
+        ``_Timeout`` (cached costs are still returned).
+
+    Attributes
+    ----------
+    n_solves, n_hits : int
+        Leaf LPs solved and cache hits.
+    """
+
+    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, deadline=None):
+        self.leaf_problem = leaf_problem
+        self.cache = _LRU(maxsize)
+        self.deadline = deadline
+        self.n_solves = 0
+        self.n_hits = 0
+
+    def cost(self, mask, key=None):
+        """``l(S)`` for the boolean sample mask ``mask``."""
+        key = _set_key(mask) if key is None else key
+        value = self.cache.get(key)
+        if value is not None:
+            self.n_hits += 1
+            return value
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise _Timeout
+        value, _ = self.leaf_problem.solve(mask)
+        self.n_solves += 1
+        self.cache.put(key, value)
+        return value
+
+
+def candidate_splits(x_node):
+    """Candidate thresholds of one feature among a node's samples.
+
+    Parameters
+    ----------
+    x_node : ndarray of shape (m,)
+        The feature's values at the node's samples, sorted increasingly.
+
+    Returns
+    -------
+    thresholds : ndarray of shape (n_candidates,)
+        Midpoints between consecutive distinct values, increasing; each is
+        strictly above the value below it and at most the value above it, so
+        :func:`~sktree_symbolic._tree.goes_right` separates them.
+    n_left : ndarray of int, shape (n_candidates,)
+        Number of the node's samples that go left at each threshold (the
+        left set is ``x_node[:n_left]``).
+    """
+    x_node = np.asarray(x_node, dtype=np.float64)
+    n_left = np.flatnonzero(x_node[1:] > x_node[:-1]) + 1
+    lo, hi = x_node[n_left - 1], x_node[n_left]
+    thresholds = 0.5 * (lo + hi)
+    # For adjacent floats the midpoint can round down onto ``lo``.
+    thresholds = np.where(thresholds > lo, thresholds, hi)
+    return thresholds, n_left
+
+
+class _Entry:
+    """A solved or bounded subproblem: ``T(S, d) >= lb``; ``cost``/``tree`` when solved."""
+
+    __slots__ = ("lb", "cost", "tree")
+
+    def __init__(self, lb, cost=None, tree=None):
+        self.lb, self.cost, self.tree = lb, cost, tree
+
+
+# A tree during the search is ``None`` (a leaf) or ``(feature, threshold, left, right)``.
+
+
+class _Search:
+    """The branch-and-bound dynamic program (see the module docstring)."""
+
+    def __init__(self, X, leaf_problem, max_depth, split_penalty, cache_size, deadline):
+        self.X = X
+        self.n = X.shape[0]
+        self.max_depth = int(max_depth)
+        self.split_penalty = float(split_penalty)
+        self.leaves = LeafCache(leaf_problem, cache_size, deadline)
+        self.memo = _LRU(cache_size)
+        # A stable sort per feature: a node's samples in feature order are a
+        # filter of it, which keeps equal values in a fixed (index) order.
+        self.order = [np.argsort(X[:, f], kind="stable") for f in range(X.shape[1])]
+        self.splittable = [f for f in range(X.shape[1]) if np.ptp(X[:, f]) > 0]
+        self.n_subproblems = 0
+        # What the root frame has found, kept outside the recursion so that a
+        # time-out can return it.
+        self.root_best = None
+
+    def _mask(self, rows):
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        return mask
+
+    def lower_bound(self, mask, depth):
+        """The best bound known for ``T(S, depth)`` without solving anything."""
+        entry = self.memo.get((_set_key(mask), depth))
+        return 0.0 if entry is None else entry.lb
+
+    def node_splits(self, mask, feature):
+        """The node's samples in ``feature`` order, thresholds and left sizes."""
+        rows = self.order[feature][mask[self.order[feature]]]
+        thresholds, n_left = candidate_splits(self.X[rows, feature])
+        return rows, thresholds, n_left
+
+    def solve(self, mask, depth, ub, is_root=False):
+        """``T(S, depth)`` if it is below ``ub``, else a lower bound ``>= ub``.
+
+        Returns an ``_Entry``: solved when ``entry.cost`` is not ``None``.
+        """
+        key = (_set_key(mask), depth)
+        entry = self.memo.get(key)
+        if entry is not None and (entry.cost is not None or entry.lb >= ub):
+            return entry
+        self.n_subproblems += 1
+        lam = self.split_penalty
+        leaf = self.leaves.cost(mask, key[0])
+        best, best_tree = leaf, None
+        if is_root:
+            self.root_best = (best, best_tree)
+        if depth == 0 or leaf <= lam or mask.sum() < 2:
+            # A split costs at least lambda_c: a leaf this cheap is optimal.
+            entry = _Entry(leaf, leaf, None)
+            self.memo.put(key, entry)
+            return entry
+        bound = min(ub, best)  # what a split must beat
+        split_lb = np.inf  # smallest lower bound of the splits not taken
+        if depth >= 2:
+            # Iterative deepening: the best shallower tree is a valid tree of
+            # this depth, and its root split, given deeper subtrees, is
+            # usually close to the optimum. Both tighten ``bound`` before the
+            # sweeps, and their leaf LPs are among those the sweeps need.
+            shallow = self.solve(mask, depth - 1, bound)
+            if shallow.cost is not None and shallow.cost < bound:
+                best, best_tree = shallow.cost, shallow.tree
+                bound = min(ub, best)
+                if is_root:
+                    self.root_best = (best, best_tree)
+            if best_tree is not None:
+                feature, threshold = best_tree[0], best_tree[1]
+                right_side = mask & goes_right(self.X[:, feature], threshold)
+                res_r = self.solve(right_side, depth - 1, bound - lam)
+                if res_r.cost is not None:
+                    res_l = self.solve(mask & ~right_side, depth - 1, bound - lam - res_r.cost)
+                    if res_l.cost is not None and lam + res_l.cost + res_r.cost < bound:
+                        best = lam + res_l.cost + res_r.cost
+                        best_tree = (feature, threshold, res_l.tree, res_r.tree)
+                        bound = min(ub, best)
+                        if is_root:
+                            self.root_best = (best, best_tree)
+        for feature in self.splittable:
+            rows, thresholds, n_left = self.node_splits(mask, feature)
+            m = thresholds.size
+            if m == 0:
+                continue
+            # Bounds on T(L_j, d-1) and T(R_j, d-1) at the thresholds evaluated
+            # so far; between two evaluated thresholds a < b, monotonicity
+            # gives T(L_j) >= left[a] and T(R_j) >= right[b].
+            left = np.full(m, np.nan)
+            right = np.full(m, np.nan)
+            # Ends first, then bisection of the gaps, left gap first.
+            stack = [(0, m - 1)]
+            for j in (0, m - 1) if m > 1 else (0,):
+                found = self._split(mask, rows, feature, thresholds, n_left, j, 0.0, 0.0,
+                                    depth, bound, left, right)
+                if found is not None:
+                    best, best_tree = found
+                    bound = min(ub, best)
+                    if is_root:
+                        self.root_best = (best, best_tree)
+            while stack:
+                a, b = stack.pop()
+                if b - a < 2:
+                    continue
+                lb = lam + left[a] + right[b]
+                if lb >= bound:
+                    split_lb = min(split_lb, lb)
+                    continue
+                j = (a + b) // 2
+                found = self._split(mask, rows, feature, thresholds, n_left, j, left[a], right[b],
+                                    depth, bound, left, right)
+                if found is not None:
+                    best, best_tree = found
+                    bound = min(ub, best)
+                    if is_root:
+                        self.root_best = (best, best_tree)
+                stack += [(j, b), (a, j)]
+            # The evaluated thresholds that did not improve: their bounds.
+            done = ~np.isnan(left)
+            if done.any():
+                totals = lam + left[done] + right[done]
+                split_lb = min(split_lb, float(totals[totals >= bound].min(initial=np.inf)))
+        if best < ub:
+            entry = _Entry(best, best, best_tree)
+        else:
+            entry = _Entry(max(min(leaf, split_lb), entry.lb if entry is not None else 0.0))
+        self.memo.put(key, entry)
+        return entry
+
+    def _split(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
+               bound, left, right):
+        """Evaluate threshold ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
+
+        ``left_lb``/``right_lb`` are lower bounds on the two children known
+        from neighbouring thresholds. Returns ``(cost, tree)`` when the split
+        beats ``bound``, else ``None``.
+        """
+        lam = self.split_penalty
+        left[j], right[j] = left_lb, right_lb
+        if lam + left_lb + right_lb >= bound:
+            return None
+        res_r = self.solve(self._mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb)
+        right[j] = res_r.lb
+        if res_r.cost is None:
+            return None
+        res_l = self.solve(self._mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost)
+        left[j] = res_l.lb
+        if res_l.cost is None:
+            return None
+        total = lam + res_l.cost + res_r.cost
+        if total >= bound:
+            return None
+        return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def memo_tree(self, rows, depth):
+        """The solved subtree of the samples ``rows`` (re-solved if evicted)."""
+        mask = self._mask(rows)
+        entry = self.memo.get((_set_key(mask), depth))
+        if entry is None or entry.cost is None:
+            entry = self.solve(mask, depth, np.inf)
+        return entry.tree
+
+    def root_lower_bound(self, mask, depth):
+        """A valid lower bound on ``T(root, depth)`` from what is known (see module docstring)."""
+        key = _set_key(mask)
+        entry = self.memo.get((key, depth))
+        if entry is not None and entry.cost is not None:
+            return entry.cost
+        leaf = self.leaves.cache.get(key)
+        lb = np.inf if leaf is None else leaf
+        if depth == 0 or leaf is None:
+            return 0.0 if leaf is None else leaf
+        lam = self.split_penalty
+        for feature in self.splittable:
+            rows, thresholds, n_left = self.node_splits(mask, feature)
+            m = thresholds.size
+            left = np.array([self.lower_bound(self._mask(rows[: n_left[j]]), depth - 1)
+                             for j in range(m)])
+            right = np.array([self.lower_bound(self._mask(rows[n_left[j]:]), depth - 1)
+                              for j in range(m)])
+            if m:
+                # Monotone along the thresholds: left sets grow, right sets shrink.
+                left = np.maximum.accumulate(left)
+                right = np.maximum.accumulate(right[::-1])[::-1]
+                lb = min(lb, lam + float((left + right).min()))
+        return lb
+
+
+def _build(tree, X, samples):
+    """``Split``/``Leaf`` nodes of a search tree, with each node's training samples."""
+    if tree is None:
+        return Leaf(samples=samples)
+    feature, threshold, left, right = tree
+    right_side = goes_right(X[samples, feature], threshold)
+    return Split(feature=feature, threshold=threshold, samples=samples,
+                 left=_build(left, X, samples[~right_side]),
+                 right=_build(right, X, samples[right_side]))
+
+
+def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
+                cache_size=DEFAULT_CACHE_SIZE, stats=None):
+    """Globally optimal symbolic tree by branch-and-bound dynamic programming.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        Training inputs (original units: thresholds are midpoints of them).
+    leaf_problem : LeafProblem
+        The leaf LP of the training set; it defines the leaf costs.
+    max_depth : int
+        Largest depth of the tree.
+    split_penalty : float
+        Cost of one branching node.
+    time_limit : float or None, default=None
+        Seconds after which the search stops with the best tree found so far.
+    cache_size : int, default=DEFAULT_CACHE_SIZE
+        Entries of each of the two caches (leaf costs; subproblems).
+    stats : dict or None, default=None
+        If given, filled with counters: ``leaf_solves``, ``cache_hits``,
+        ``subproblems``, ``leaf_cache_evictions``, ``memo_evictions``.
+
+    Returns
+    -------
+    root : Split or Leaf
+        The tree's structure, every node with its training samples.
+    report : SolveReport
+        ``solver="exact"``; ``is_optimal`` only when the search finished.
+    """
+    start = time.perf_counter()
+    deadline = None if time_limit is None else start + float(time_limit)
+    search = _Search(np.asarray(X, dtype=np.float64), leaf_problem, max_depth, split_penalty,
+                     cache_size, deadline)
+    mask = np.ones(search.n, dtype=bool)
+    try:
+        entry = search.solve(mask, search.max_depth, np.inf, is_root=True)
+        objective, tree, bound, finished = entry.cost, entry.tree, entry.cost, True
+    except _Timeout:
+        finished = False
+        objective, tree = search.root_best if search.root_best is not None else (None, None)
+        bound = search.root_lower_bound(mask, search.max_depth)
+        if objective is not None:
+            bound = min(bound, objective)
+    elapsed = time.perf_counter() - start
+    if stats is not None:
+        stats.update(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+                     subproblems=search.n_subproblems,
+                     leaf_cache_evictions=search.leaves.cache.evictions,
+                     memo_evictions=search.memo.evictions)
+    report = SolveReport(
+        solver="exact",
+        status="optimal" if finished else "time_limit",
+        is_optimal=finished,
+        has_solution=objective is not None,
+        objective=objective,
+        bound=bound,
+        solve_time=elapsed,
+        time_limit_reached=not finished,
+    )
+    root = None if objective is None else _build(tree, search.X, np.arange(search.n))
+    return root, report
