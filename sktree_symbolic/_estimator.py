@@ -98,8 +98,17 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         absolute deviation from its median (the MAE of the best constant
         law), so outputs in different units weigh alike. One output always
         has weight 1.
-    method : {"milp"}, default="milp"
-        How to solve the problem: ``"milp"`` solves the paper's MILP.
+    method : {"milp", "exact", "auto"}, default="milp"
+        How to solve the problem, all to the same global optimum:
+        ``"milp"`` solves the paper's MILP with ``solver``; ``"exact"`` runs a
+        branch-and-bound dynamic program over the nodes, solving one small LP
+        per candidate leaf (:mod:`sktree_symbolic.solvers.exact`; usually
+        much faster, it honours ``time_limit`` but ignores ``solver``,
+        ``mip_gap`` and ``threads``); ``"auto"`` runs ``"exact"`` unless its
+        worst-case number of leaf LPs
+        (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
+        ``AUTO_MAX_LEAF_LPS`` (one million), ``"milp"`` otherwise; ``method_``
+        records which ran.
     solver : str, default="highs"
         Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
         installed) or any other MILP solver Pyomo can reach, e.g.
@@ -146,7 +155,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     is_optimal_ : bool
         Whether the solver proved optimality (within ``mip_gap``).
     method_ : str
-        The method that produced the tree.
+        The method that produced the tree, ``"milp"`` or ``"exact"`` (what
+        ``method="auto"`` picked).
     solver_status_ : str
         The solver's termination condition.
     solve_time_ : float
@@ -183,7 +193,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "coef_bound": [Interval(Real, 0, None, closed="neither"), tuple, list],
         "prediction_bounds": [None, tuple, list],
         "output_weights": [None, "array-like"],
-        "method": [StrOptions({"milp"})],
+        "method": [StrOptions({"milp", "exact", "auto"})],
         "solver": [str],
         "time_limit": [None, Interval(Real, 0, None, closed="neither")],
         "mip_gap": [Interval(Real, 0, 1, closed="both")],
@@ -312,8 +322,23 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     def _solve(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
         """Dispatch on ``method``; return the tree structure and the solver's report."""
-        self.method_ = self.method
-        return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+        from .solvers import exact
+
+        method = self.method
+        if method == "auto":
+            # The exact search's worst case grows with the candidate splits,
+            # the MILP's with samples x nodes; below the limit the exact
+            # search was faster in every case measured
+            # (docs/exact_vs_milp.md).
+            small = exact.estimated_leaf_lps(X, self.max_depth) <= exact.AUTO_MAX_LEAF_LPS
+            method = "exact" if small else "milp"
+        self.method_ = method
+        if method == "milp":
+            return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+        # No MILP is built: its size attributes say so.
+        self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
+        return exact.solve_exact(X, leaf_problem, self.max_depth, self.split_penalty,
+                                 time_limit=self.time_limit)
 
     def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds):
         span = X.max(axis=0) - X.min(axis=0)

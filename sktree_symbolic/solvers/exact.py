@@ -465,3 +465,37 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
     )
     root = None if objective is None else _build(tree, search.X, np.arange(search.n))
     return root, report
+
+
+AUTO_MAX_LEAF_LPS = 1_000_000
+"""``method="auto"`` runs the exact search when :func:`estimated_leaf_lps` is at
+most this, the MILP otherwise."""
+
+
+def estimated_leaf_lps(X, max_depth):
+    """A cheap upper estimate of the leaf LPs the exact search may need.
+
+    With one splittable feature every node set is a run of the sorted samples:
+    at most ``u (u + 1) / 2`` sets for ``u`` distinct values, whatever the
+    depth. With several, a node of depth ``d`` has at most ``s = sum_f
+    (u_f - 1)`` candidate splits, so the search visits at most about ``2 s``
+    sets per node on each of the ``s^(D-1)`` paths: ``2 s^D`` without pruning.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+    max_depth : int
+
+    Returns
+    -------
+    n_lps : float
+    """
+    distinct = np.array([np.unique(X[:, f]).size for f in range(X.shape[1])])
+    distinct = distinct[distinct > 1]
+    if max_depth == 0 or distinct.size == 0:
+        return 1.0
+    if distinct.size == 1:
+        u = float(distinct[0])
+        return min(u * (u + 1) / 2, 1.0 + 2.0 * (u - 1) ** max_depth)
+    s = float((distinct - 1).sum())
+    return 1.0 + 2.0 * s**max_depth
