@@ -1,0 +1,210 @@
+"""The exact solver: same optimum as the MILP and the brute-force reference."""
+
+import warnings
+
+import numpy as np
+import pytest
+from brute_force import best_tree_cost
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from sklearn.exceptions import ConvergenceWarning
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._leaf import LeafProblem
+from sktree_symbolic.basis import make_basis
+from sktree_symbolic.solvers import exact
+from sktree_symbolic.solvers.exact import candidate_splits, estimated_leaf_lps, solve_exact
+
+
+@st.composite
+def problems(draw, max_samples=25, max_features=3, max_depth=3):
+    """Small random problems with ties in the features and random bounds."""
+    n = draw(st.integers(6, max_samples))
+    p = draw(st.integers(1, max_features))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    # Few distinct values per feature, so that ties are common.
+    levels = draw(st.integers(2, 8))
+    X = rng.integers(0, levels, size=(n, p)) / levels + 0.1
+    y = np.where(X[:, 0] > 0.5, 2.0 - X[:, 0], X[:, 0] ** 2) + 0.3 * rng.normal(size=n)
+    return dict(
+        X=X,
+        y=y,
+        sample_weight=rng.uniform(0.2, 1.0, size=n) if draw(st.booleans()) else None,
+        max_depth=draw(st.integers(0, max_depth)),
+        split_penalty=draw(st.sampled_from([0.0, 1e-3, 0.05])),
+        coef_penalty=draw(st.sampled_from([0.0, 1e-3, 0.05])),
+        coef_bound=draw(st.sampled_from([2.0, 10.0, (-1.0, 5.0)])),
+        prediction_bounds=draw(st.sampled_from([None, (-1.0, 3.0), (0.0, 1.5)])),
+    )
+
+
+def _fit(problem, **params):
+    params = {**{k: v for k, v in problem.items() if k not in ("X", "y", "sample_weight")},
+              "basis": "linear", **params}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        return SymbolicTreeRegressor(**params).fit(problem["X"], problem["y"],
+                                                   sample_weight=problem["sample_weight"])
+
+
+def _routed_objective(model, problem):
+    """The paper's objective of the fitted tree, from its predictions on the data."""
+    X, y = problem["X"], problem["y"]
+    w = problem["sample_weight"]
+    w = np.ones(len(y)) if w is None else w
+    mae = np.sum(w * np.abs(y - model.predict(X))) / w.sum()
+    n_splits = model.tree_.node_count - model.tree_.n_leaves
+    return mae + model.split_penalty * n_splits + model.coef_penalty * np.abs(model.tree_.coef).sum()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problems())
+def test_exact_matches_milp(problem):
+    # Big MILPs are slow: keep the deepest trees for the smaller problems.
+    if problem["X"].shape[0] * 2 ** problem["max_depth"] > 100:
+        problem["max_depth"] = 1
+    ex = _fit(problem, method="exact")
+    mi = _fit(problem, method="milp", mip_gap=1e-9)
+    assert ex.method_ == "exact" and mi.method_ == "milp"
+    assert ex.is_optimal_ and ex.mip_gap_ == 0.0
+    tol = 1e-6 * max(1.0, abs(mi.objective_))
+    assert abs(ex.objective_ - mi.objective_) <= tol
+    # The objective the search reports is the one the routed tree achieves.
+    assert abs(_routed_objective(ex, problem) - ex.objective_) <= 1e-9 * max(1.0, ex.objective_)
+    assert abs(ex.objective_bound_ - ex.objective_) <= 1e-9 * max(1.0, ex.objective_)
+
+
+@settings(max_examples=30, deadline=None)
+@given(problems(max_samples=10, max_features=2, max_depth=2))
+def test_exact_matches_brute_force(problem):
+    X, y = problem["X"], problem["y"]
+    w = problem["sample_weight"]
+    w = np.ones(len(y)) if w is None else w
+    model = _fit(problem, method="exact")
+    coef_bounds = problem["coef_bound"]
+    if not isinstance(coef_bounds, tuple):
+        coef_bounds = (-coef_bounds, coef_bounds)
+    Phi = np.asarray(make_basis("linear").fit(X).transform(X))
+    ref = best_tree_cost(X, Phi, y, w, problem["max_depth"], problem["split_penalty"],
+                         problem["coef_penalty"], coef_bounds, problem["prediction_bounds"])
+    assert model.objective_ == pytest.approx(ref, abs=1e-7)
+
+
+def _leaf_problem(X, y, coef_penalty=1e-3, basis="polynomial"):
+    Phi = np.asarray(make_basis(basis).fit(X).transform(X))
+    n = len(y)
+    return LeafProblem(Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), (-10.0, 10.0),
+                       coef_penalty)
+
+
+def _hard_problem(n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0, 1, size=(n, 3))
+    y = np.sin(6 * X[:, 0]) * X[:, 1] + np.abs(X[:, 2] - 0.5) + 0.1 * rng.normal(size=n)
+    return X, y
+
+
+def test_time_limit_returns_incumbent_and_valid_bound():
+    X, y = _hard_problem()
+    full, report_full = solve_exact(X, _leaf_problem(X, y), 2, 1e-3)
+    assert report_full.is_optimal
+    root, report = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, time_limit=0.05)
+    assert report.time_limit_reached and not report.is_optimal and report.has_solution
+    assert report.status == "time_limit"
+    # Incumbent no better than the optimum; bound no higher than it.
+    assert report.objective >= report_full.objective - 1e-9
+    assert report.bound <= report_full.objective + 1e-9
+    assert report.bound >= 0.0
+    assert root.samples.size == X.shape[0]
+
+
+def test_time_limit_warns_in_the_estimator():
+    X, y = _hard_problem()
+    model = SymbolicTreeRegressor(max_depth=2, method="exact", time_limit=0.05, coef_penalty=1e-3,
+                                  split_penalty=1e-3, coef_bound=10.0)
+    with pytest.warns(ConvergenceWarning, match="stopped before proving optimality"):
+        model.fit(X, y)
+    assert not model.is_optimal_
+    assert model.objective_bound_ <= model.objective_
+    assert model.mip_gap_ > 0
+
+
+def test_cache_limit_keeps_results():
+    X, y = _hard_problem(n=30, seed=1)
+    stats_big, stats_small = {}, {}
+    _, big = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, stats=stats_big)
+    _, small = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, cache_size=20, stats=stats_small)
+    assert small.objective == pytest.approx(big.objective, abs=1e-9)
+    assert stats_big["leaf_cache_evictions"] == 0 and stats_big["memo_evictions"] == 0
+    assert stats_small["leaf_cache_evictions"] > 0 and stats_small["memo_evictions"] > 0
+    # Forgetting costs recomputation, not correctness.
+    assert stats_small["leaf_solves"] > stats_big["leaf_solves"]
+
+
+def test_lru_bounded():
+    lru = exact._LRU(3)
+    for i in range(10):
+        lru.put(i, float(i))
+    assert len(lru) == 3 and lru.evictions == 7
+    assert lru.get(0) is None and lru.get(9) == 9.0
+
+
+def test_one_feature_leaf_lps_bounded_by_intervals():
+    # With one feature every node set is a contiguous run of the sorted samples.
+    rng = np.random.default_rng(3)
+    n = 20
+    X = np.sort(rng.uniform(0, 1, size=(n, 1)), axis=0)
+    y = np.abs(X[:, 0] - 0.4) + 0.05 * rng.normal(size=n)
+    for depth in (1, 2, 3):
+        stats = {}
+        solve_exact(X, _leaf_problem(X, y), depth, 0.0, stats=stats)
+        assert stats["leaf_solves"] <= n * (n + 1) // 2
+
+
+def test_deterministic():
+    X, y = _hard_problem(n=25, seed=2)
+    kwargs = dict(max_depth=2, method="exact", coef_penalty=1e-3, coef_bound=10.0)
+    a = SymbolicTreeRegressor(**kwargs).fit(X, y)
+    b = SymbolicTreeRegressor(**kwargs).fit(X, y)
+    np.testing.assert_array_equal(a.tree_.feature, b.tree_.feature)
+    np.testing.assert_array_equal(a.tree_.threshold, b.tree_.threshold)
+    np.testing.assert_array_equal(a.tree_.coef, b.tree_.coef)
+
+
+def test_piecewise_target_recovered():
+    X = np.linspace(0, 2, 16).reshape(-1, 1)
+    y = np.where(X[:, 0] < 1, X[:, 0] ** 2, 3 - X[:, 0])
+    model = SymbolicTreeRegressor(max_depth=1, coef_penalty=0, method="exact").fit(X, y)
+    # Samples at k * 2 / 15: the split lies midway between 14/15 and 16/15.
+    assert model.tree_.threshold[0] == pytest.approx(1.0)
+    np.testing.assert_allclose(model.predict(X), y, atol=1e-6)
+    assert model.n_variables_ is None
+
+
+def test_auto_picks_by_estimate(monkeypatch):
+    X = np.linspace(0.1, 1, 12).reshape(-1, 1)
+    y = X[:, 0] ** 2
+    model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
+    assert model.method_ == "exact"
+    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
+    model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
+    assert model.method_ == "milp"
+    assert model.n_binary_ > 0
+
+
+def test_estimated_leaf_lps():
+    X = np.column_stack([np.arange(10.0), np.zeros(10)])
+    assert estimated_leaf_lps(X, 0) == 1.0
+    assert estimated_leaf_lps(X, 3) == 55.0  # one splittable feature: 10 * 11 / 2 runs
+    X2 = np.column_stack([np.arange(10.0), np.arange(10.0) % 3])
+    assert estimated_leaf_lps(X2, 2) == 1.0 + 2.0 * (9 + 2) ** 2
+
+
+def test_candidate_splits_separate_adjacent_floats():
+    lo = 1.0
+    hi = np.nextafter(lo, 2.0)
+    thresholds, n_left = candidate_splits(np.array([lo, lo, hi, 3.0]))
+    np.testing.assert_array_equal(n_left, [2, 3])
+    assert lo < thresholds[0] <= hi
+    assert hi < thresholds[1] <= 3.0
