@@ -36,6 +36,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+from sklearn.base import clone
 
 SETTINGS = {
     # our reading of the paper, which reproduces its Table 1: penalties on the
@@ -150,6 +151,14 @@ def leaf_intervals(model):
     return out
 
 
+def _size(est):
+    def num(v):
+        return None if v is None else int(v)
+
+    return dict(n_variables=num(est.n_variables_), n_constraints=num(est.n_constraints_),
+                n_binary=num(est.n_binary_))
+
+
 def time_solve(estimator, X, y):
     t0 = time.perf_counter()
     estimator.fit(X, y)
@@ -193,9 +202,18 @@ def run(args):
             r.update(
                 objective=float(est.objective_), objective_bound=float(est.objective_bound_),
                 mip_gap=float(est.mip_gap_), is_optimal=bool(est.is_optimal_),
-                solve_time_s=float(est.solve_time_), n_variables=int(est.n_variables_),
-                n_constraints=int(est.n_constraints_), n_binary=int(est.n_binary_),
-                sum_abs_coef=float(np.abs(est.tree_.coef).sum()),
+                solve_time_s=float(est.solve_time_), sum_abs_coef=float(np.abs(est.tree_.coef).sum()),
+                method=str(getattr(est, "method_", est.method)), **_size(est),
+            )
+        if name == "symbolic_tree" and r["method"] != "milp":
+            # the MILP's size, time and gap on the same problem, for the paper's comparison
+            milp_est = clone(est).set_params(method="milp")
+            milp_fit = time_solve(milp_est, Xtr, ytr)
+            r["milp"] = dict(
+                fit_time_s=milp_fit, solve_time_s=float(milp_est.solve_time_),
+                objective=float(milp_est.objective_), objective_bound=float(milp_est.objective_bound_),
+                mip_gap=float(milp_est.mip_gap_), is_optimal=bool(milp_est.is_optimal_), **_size(milp_est),
+                test_mae=float(np.mean(np.abs(milp_est.predict(Xte) - yte))),
             )
         if name == "symbolic_tree":
             tree = est.tree_
@@ -320,11 +338,24 @@ def markdown(out):
         "",
         "| | paper | ours |",
         "|---|---|---|",
+        f"| method | Gurobi MILP | `{st['method']}` |",
         f"| time to solve | {p['solve_time_s']} s | {st['solve_time_s']:.3g} s (fit {st['fit_time_s']:.3g} s) |",
         f"| objective | {p['objective']:g} | {st['objective']:.7g} (bound {st['objective_bound']:.7g}) |",
         f"| gap / optimal | – | {st['mip_gap']:.2g} / {fmt(st['is_optimal'])} |",
         f"| variables / constraints / binary | 1615 / 3662 / 363 | {st['n_variables']} / "
         f"{st['n_constraints']} / {st['n_binary']} |",
+    ]
+    if "milp" in st:
+        mi = st["milp"]
+        lines += [
+            f"| our MILP (HiGHS) on the same problem: time | {p['solve_time_s']} s | {mi['solve_time_s']:.3g} s "
+            f"(fit {mi['fit_time_s']:.3g} s) |",
+            f"| our MILP: objective / bound / gap | – | {mi['objective']:.7g} / {mi['objective_bound']:.7g} / "
+            f"{mi['mip_gap']:.2g} |",
+            f"| our MILP: variables / constraints / binary | 1615 / 3662 / 363 | {mi['n_variables']} / "
+            f"{mi['n_constraints']} / {mi['n_binary']} |",
+        ]
+    lines += [
         f"| thresholds | 0.6306, 0.549, 0.6796 (Fig. 2) | {', '.join(f'{b:.4g}' for b in st['thresholds'])} |",
         f"| sum of abs coefficients | – | {st['sum_abs_coef']:.5g} |",
         "",
