@@ -366,7 +366,7 @@ def generate_dataset(
     n_failed = int((~ok).sum())
     if n_failed:
         counts = Counter(status[~ok])
-        first = X[~ok][0].tolist()
+        first = [float(f"{v:.6g}") for v in X[~ok][0]]
         warnings.warn(
             f"{n_failed} of {n} MPC solves failed and were left out of the dataset "
             f"(IPOPT statuses: {dict(counts)}; first failed state: {first}). "

@@ -65,13 +65,13 @@ def test_serial_and_parallel_are_identical(case):
 def test_failed_solves_are_counted_reported_and_left_out():
     case = isothermal_cstr(ipopt_options={"max_iter": 10})
     states = grid_states(case.state_bounds, 9)
-    with pytest.warns(UserWarning, match=r"5 of 9 MPC solves failed .*Maximum_Iterations_Exceeded"):
+    with pytest.warns(UserWarning, match=r"2 of 9 MPC solves failed .*Maximum_Iterations_Exceeded.*first failed state: \[0\.7\]"):
         data = generate_dataset(case.controller, states, progress=False, warm_start=False)
-    assert data.n_failed == 5 and data.n_samples == 4
-    np.testing.assert_allclose(data.failed_states.ravel(), [0.1, 0.2, 0.7, 0.8, 0.9])
+    assert data.n_failed == 2 and data.n_samples == 7
+    np.testing.assert_allclose(data.failed_states.ravel(), [0.7, 0.9])
     assert set(data.failed_status) == {"Maximum_Iterations_Exceeded"}
     assert set(data.status) == {"Solve_Succeeded"}
-    np.testing.assert_allclose(data.X.ravel(), [0.3, 0.4, 0.5, 0.6])
+    np.testing.assert_allclose(data.X.ravel(), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8])
     good = isothermal_cstr().controller
     np.testing.assert_allclose(data.U, [good.solve(x, warm_start=False).u0 for x in data.X], atol=1e-5)
 
