@@ -5,18 +5,24 @@ that :class:`~sktree_symbolic.SymbolicTreeRegressor` is known to fail to the
 reason, for ``parametrize_with_checks(..., expected_failed_checks=...)``.
 """
 
-__all__ = ["EXPECTED_FAILED_CHECKS", "check_estimator_instance"]
+__all__ = ["EXPECTED_FAILED_CHECKS", "check_estimator_instances"]
 
 EXPECTED_FAILED_CHECKS: dict[str, str] = {}
 
 
-def check_estimator_instance():
-    """The estimator configuration the scikit-learn checks run on.
+def check_estimator_instances():
+    """The estimator configurations scikit-learn's checks run on.
 
-    Depth 1 with the affine basis keeps every MILP of the checks small; the
-    time limit bounds the few large ones (200 samples, 10 features), whose
-    results the checks do not compare across fits.
+    The checks fit up to 200 samples of 10 features and compare the
+    predictions of repeated fits, so each configuration must reach its
+    certified optimum quickly (a time limit would make repeated fits differ):
+    the MILP at depth 0 (a single leaf) and the exact search at depth 1, both
+    with the affine basis. The MILP with splits is tested against an
+    exhaustive reference in the package's own tests.
     """
     from ._estimator import SymbolicTreeRegressor
 
-    return SymbolicTreeRegressor(max_depth=1, basis="linear", time_limit=5.0)
+    return [
+        SymbolicTreeRegressor(max_depth=0, basis="linear"),
+        SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact"),
+    ]

@@ -15,7 +15,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
-from sktree_symbolic.testing import EXPECTED_FAILED_CHECKS, check_estimator_instance
+from sktree_symbolic.testing import EXPECTED_FAILED_CHECKS, check_estimator_instances
 
 
 def _data(n=10, n_features=1, seed=0, noise=0.2):
@@ -312,10 +312,7 @@ def test_grid_search_over_depth_and_penalties():
     assert len(grid.cv_results_["params"]) == 8
 
 
-@parametrize_with_checks([check_estimator_instance()],
+@parametrize_with_checks(check_estimator_instances(),
                          expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS)
 def test_sklearn_compatible(estimator, check):
-    with warnings.catch_warnings():
-        # the time limit of the checks' largest problems is expected to bind
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        check(estimator)
+    check(estimator)
