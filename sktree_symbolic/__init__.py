@@ -8,6 +8,7 @@ trained to global optimality as a mixed-integer linear program.
 
 from ._estimator import SymbolicTreeRegressor
 from .basis import FunctionBasis, LinearBasis, PaperBasis, PolynomialBasis
+from .policy import TreePolicy
 
 __version__ = "0.1.0.dev0"
 
@@ -17,5 +18,6 @@ __all__ = [
     "PolynomialBasis",
     "LinearBasis",
     "FunctionBasis",
+    "TreePolicy",
     "__version__",
 ]
