@@ -166,8 +166,13 @@ def time_solve(estimator, X, y):
 
 
 def run(args):
-    from sktree_symbolic.mpc import (generate_dataset, grid_states, isothermal_cstr,
-                                     simulate_closed_loop, uniform_states)
+    from sktree_symbolic.mpc import (
+        generate_dataset,
+        grid_states,
+        isothermal_cstr,
+        simulate_closed_loop,
+        uniform_states,
+    )
 
     penalties = dict(SETTINGS[args.setting])
     if args.split_penalty is not None:

@@ -35,7 +35,7 @@ from sklearn.utils.validation import validate_data
 
 from ._estimator import SymbolicTreeRegressor
 
-__all__ = ["sparse_regression", "LinearTreeRegressor", "symbolic_regressor"]
+__all__ = ["sparse_regression", "LinearTreeRegressor", "symbolic_regressor"]  # noqa: F822 (lazy)
 
 _INSTALL_HINT = 'install the optional baselines with `pip install "sktree-symbolic[baselines]"`'
 
