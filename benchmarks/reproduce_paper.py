@@ -49,7 +49,9 @@ SETTINGS = {
 # numbers reported in the paper
 PAPER = {
     "mae": {"symbolic_tree": 0.0621, "sparse_regression": 1.2734, "cart": 1.8727, "linear_tree": 0.4221},
-    "iae_change_pct": {"symbolic_tree": 1.9, "linear_tree": 32.0, "sparse_regression": 89.0},
+    # "the integral absolute error increases by 89% for the linear decision trees, 32% for
+    # the sparse regression model, and only 1.9% for the proposed approach"
+    "iae_change_pct": {"symbolic_tree": 1.9, "linear_tree": 89.0, "sparse_regression": 32.0},
     "cpu_per_action_s": {
         "mpc": 6.3e-2,
         "symbolic_tree": 2.27e-5,
@@ -361,7 +363,7 @@ def markdown(out):
             f"{mi['n_constraints']} / {mi['n_binary']} |",
         ]
     lines += [
-        f"| thresholds | 0.6306, 0.549, 0.6796 (Fig. 2) | {', '.join(f'{b:.4g}' for b in st['thresholds'])} |",
+        f"| thresholds | 0.64, 0.56, 0.69 (Fig. 2; the text says 0.62, 0.48, 0.69) | {', '.join(f'{b:.4g}' for b in st['thresholds'])} |",
         f"| sum of abs coefficients | – | {st['sum_abs_coef']:.5g} |",
         "",
         "## Test MAE ratios (baseline / symbolic tree)",
