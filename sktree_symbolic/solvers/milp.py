@@ -75,8 +75,8 @@ import pyomo.environ as pyo
 from .._tree import Leaf, Split
 from . import SolveReport
 
-__all__ = ["build_milp", "solve_milp", "extract_structure", "SolveReport", "model_size",
-           "available_solvers"]
+__all__ = ["build_milp", "solve_milp", "mip_start_values", "extract_structure", "SolveReport",
+           "model_size", "available_solvers"]
 
 
 def _heap(max_depth):
@@ -275,6 +275,7 @@ def build_milp(X_scaled, Phi, Y, sample_weight, output_weight, max_depth, split_
         sense=pyo.minimize,
     )
     m._splittable = splittable
+    m._Phi, m._Y = Phi, Y  # for mip_start_values
     return m
 
 
@@ -333,8 +334,11 @@ def available_solvers():
 
 
 def solve_milp(model, solver="highs", time_limit=None, mip_gap=1e-4, threads=None,
-               solver_options=None, verbose=False):
+               solver_options=None, verbose=False, mip_start=None):
     """Solve the model; load the incumbent (if any) into its variables.
+
+    ``mip_start`` (a ``ComponentMap`` from :func:`mip_start_values`) is passed
+    to HiGHS as its first incumbent; other solvers ignore it.
 
     Returns
     -------
@@ -347,17 +351,82 @@ def solve_milp(model, solver="highs", time_limit=None, mip_gap=1e-4, threads=Non
     """
     options = dict(solver_options or {})
     if solver == "highs":
-        return _solve_highs(model, time_limit, mip_gap, threads, options, verbose)
+        return _solve_highs(model, time_limit, mip_gap, threads, options, verbose, mip_start)
     return _solve_legacy(model, solver, time_limit, mip_gap, threads, options, verbose)
 
 
-def _solve_highs(model, time_limit, mip_gap, threads, options, verbose):
+def mip_start_values(model, root, X_scaled, max_depth):
+    """Values of every model variable for a tree given as ``Split``/``Leaf`` nodes.
+
+    Every leaf needs ``samples`` and ``coef`` (n_outputs, n_basis), e.g. the
+    exact solver's structure after each leaf's LP is solved. A node acting as
+    a leaf at an internal heap position has ``d_n = 0``, as have all nodes
+    below it; a split's ``b_n`` is the smallest scaled value sent right,
+    which meets both routing constraints (4) and (5).
+
+    Returns
+    -------
+    values : pyomo.common.collections.ComponentMap
+        Variable -> value.
+    """
+    from pyomo.common.collections import ComponentMap
+
+    from .._tree import Leaf
+
+    values = ComponentMap()
+    for var in model.component_data_objects(pyo.Var):
+        values[var] = 0.0
+    internal = set(_heap(max_depth)[0])
+    Phi, Y = model._Phi, model._Y
+
+    def visit(node, heap_id):
+        if isinstance(node, Leaf):
+            coef = np.asarray(node.coef, dtype=np.float64).reshape(Y.shape[1], -1)
+            for i in node.samples:
+                values[model.z[int(i), heap_id]] = 1.0
+            err = np.abs(Y[node.samples] - Phi[node.samples] @ coef.T)
+            for o in range(coef.shape[0]):
+                for k, c in enumerate(coef[o]):
+                    values[model.cp[heap_id, o, k]] = max(float(c), 0.0)
+                    values[model.cm[heap_id, o, k]] = max(-float(c), 0.0)
+                for i, e in zip(node.samples, err[:, o], strict=True):
+                    values[model.err[int(i), o]] = float(e)
+            return
+        if heap_id not in internal:
+            raise ValueError(f"The tree is deeper than max_depth={max_depth}.")
+        values[model.split[heap_id]] = 1.0
+        if hasattr(model, "a"):
+            values[model.a[node.feature, heap_id]] = 1.0
+        values[model.b[heap_id]] = float(X_scaled[node.right.samples, node.feature].min())
+        visit(node.left, 2 * heap_id)
+        visit(node.right, 2 * heap_id + 1)
+
+    visit(root, 1)
+    return values
+
+
+def _solve_highs(model, time_limit, mip_gap, threads, options, verbose, mip_start=None):
+    import highspy
     from pyomo.contrib.solver.common.factory import SolverFactory
     from pyomo.contrib.solver.common.results import SolutionStatus, TerminationCondition
 
     opt = SolverFactory("highs")
     opts = {**HIGHS_DEFAULTS, **options}
     start = time.perf_counter()
+    if mip_start is not None:
+        # The contrib interface passes no warm start: load the model into its
+        # persistent highspy instance first (solve() then reuses it) and set
+        # the start there. HiGHS takes a feasible start as its incumbent.
+        opt.set_instance(model)
+        col_value = np.zeros(opt._solver_model.getNumCol())
+        for var, value in mip_start.items():
+            col = opt._pyomo_var_to_solver_var_map.get(id(var))
+            if col is not None:
+                col_value[col] = value
+        solution = highspy.HighsSolution()
+        solution.col_value = col_value
+        solution.value_valid = True
+        opt._solver_model.setSolution(solution)
     results = opt.solve(
         model,
         tee=verbose,
