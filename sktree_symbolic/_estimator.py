@@ -333,8 +333,37 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             small = exact.estimated_leaf_lps(X, self.max_depth) <= exact.AUTO_MAX_LEAF_LPS
             method = "exact" if small else "milp"
         self.method_ = method
-        if method == "milp":
+        if method == "milp" and (self.solver != "highs" or self.max_depth == 0):
             return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
+        if method == "milp":
+            # Seed HiGHS with the exact search's tree (its incumbent when it
+            # does not finish within a fifth of the budget): on the paper's
+            # problem this halves the MILP's branch-and-bound nodes
+            # (docs/exact_vs_milp.md). Same steps as _solve_milp otherwise.
+            budget = 0.2 * self.time_limit if self.time_limit is not None else 30.0
+            seed, seed_report = exact.solve_exact(X, leaf_problem, self.max_depth,
+                                                  self.split_penalty, time_limit=budget)
+            for leaf in leaves_of(seed):
+                leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+            span = X.max(axis=0) - X.min(axis=0)
+            X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
+            model = milp.build_milp(
+                X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
+                self.coef_penalty, coef_bounds, prediction_bounds,
+            )
+            self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
+            time_limit = self.time_limit
+            if time_limit is not None:
+                time_limit = max(time_limit - seed_report.solve_time, 1e-3)
+            report = milp.solve_milp(
+                model, self.solver, time_limit, self.mip_gap, self.threads,
+                self.solver_options, bool(self.verbose),
+                mip_start=milp.mip_start_values(model, seed, X_scaled, self.max_depth),
+            )
+            report.solve_time += seed_report.solve_time
+            if not report.has_solution:
+                return None, report
+            return milp.extract_structure(model, X, self.max_depth), report
         # No MILP is built: its size attributes say so.
         self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
         return exact.solve_exact(X, leaf_problem, self.max_depth, self.split_penalty,
