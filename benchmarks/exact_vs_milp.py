@@ -1,0 +1,246 @@
+"""The exact combinatorial solver against the MILP, in the same run.
+
+1. The paper's problem: the isothermal CSTR's MPC law on 50 grid states
+   (``sktree_symbolic.mpc``), depth 2, the 19 basis functions of the paper,
+   in the "paper-reproduction" (split and coefficient penalties 2e-4) and
+   "as-printed" (1e-2) settings, coefficient bound 100 and prediction bounds
+   (-1000, 1000). For each: the exact search (best of ``--repeats``), the
+   MILP with HiGHS as formulated (no start) and the MILP seeded with the
+   exact tree (a MIP start), with their objectives and the time ratio.
+2. A scaling table over samples x depth x features on a synthetic piecewise
+   law (uniform random states in [0.1, 0.9]^p, degree-2 polynomial basis,
+   paper-reproduction penalties): time, status and gap of both methods under
+   ``--time-limit``. The MILP is skipped (``"skipped"``) when
+   ``n_samples * 2**depth`` exceeds ``--milp-max-size``: its Pyomo model alone
+   takes minutes to build there, and HiGHS does not get near optimality.
+3. The one-feature goal: the CSTR law on ``--big-n`` grid states, depth 2,
+   paper basis, exact search only.
+
+Usage::
+
+    python benchmarks/exact_vs_milp.py --out exact_vs_milp.json
+    python benchmarks/exact_vs_milp.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import time
+import warnings
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._leaf import LeafProblem
+from sktree_symbolic.basis import make_basis
+from sktree_symbolic.solvers import exact, milp
+
+SETTINGS = {
+    "paper-reproduction": dict(split_penalty=2e-4, coef_penalty=2e-4),
+    "as-printed": dict(split_penalty=1e-2, coef_penalty=1e-2),
+}
+COEF_BOUNDS = (-100.0, 100.0)
+PREDICTION_BOUNDS = (-1000.0, 1000.0)
+
+
+def cstr_data(n_states):
+    """States and first MPC moves of the paper's reactor on an even grid."""
+    from sktree_symbolic.mpc import generate_dataset, grid_states, isothermal_cstr
+
+    case = isothermal_cstr()
+    data = generate_dataset(case.controller, grid_states(case.state_bounds, n_states),
+                            progress=False)
+    return np.asarray(data.X, dtype=np.float64), np.asarray(data.U[:, 0], dtype=np.float64)
+
+
+def synthetic_data(n_samples, n_features, seed=0):
+    """A saturated piecewise-nonlinear law of ``n_features`` states."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0.1, 0.9, size=(n_samples, n_features))
+    drive = 4.0 * (X[:, 0] - 0.5) + (np.sin(6.0 * X[:, 1]) if n_features > 1 else 0.0)
+    if n_features > 2:
+        drive = drive + 2.0 * np.abs(X[:, 2] - 0.4)
+    return X, np.clip(drive, -1.0, 1.0)
+
+
+def _leaf_problem(Phi, y, coef_penalty):
+    n = len(y)
+    return LeafProblem(Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), COEF_BOUNDS,
+                       coef_penalty, PREDICTION_BOUNDS)
+
+
+def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None):
+    """One exact search on a fresh leaf model; the report and its counters."""
+    stats = {}
+    start = time.perf_counter()
+    root, report = exact.solve_exact(X, _leaf_problem(Phi, y, coef_penalty), depth, split_penalty,
+                                     time_limit=time_limit, stats=stats)
+    return root, report, time.perf_counter() - start, stats
+
+
+def run_milp(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, seed=None):
+    """Build and solve the MILP (optionally from the exact tree ``seed``)."""
+    span = X.max(axis=0) - X.min(axis=0)
+    X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
+    n = len(y)
+    start = time.perf_counter()
+    model = milp.build_milp(X_scaled, Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), depth,
+                            split_penalty, coef_penalty, COEF_BOUNDS, PREDICTION_BOUNDS)
+    build = time.perf_counter() - start
+    start_values = None
+    if seed is not None:
+        leaf_problem = _leaf_problem(Phi, y, coef_penalty)
+        from sktree_symbolic._tree import leaves_of
+
+        for leaf in leaves_of(seed):
+            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+        start_values = milp.mip_start_values(model, seed, X_scaled, depth)
+    report = milp.solve_milp(model, "highs", time_limit=time_limit, mip_gap=1e-4,
+                             mip_start=start_values)
+    return report, build
+
+
+def _gap(objective, bound):
+    if objective is None or bound is None:
+        return None
+    diff = max(objective - bound, 0.0)
+    return 0.0 if diff <= 1e-12 else diff / max(abs(objective), 1e-12)
+
+
+def paper_problem(repeats, milp_time_limit):
+    X, y = cstr_data(50)
+    Phi = np.asarray(make_basis("paper").fit(X).transform(X))
+    rows = []
+    for name, params in SETTINGS.items():
+        times, result = [], None
+        for _ in range(repeats):
+            root, report, elapsed, stats = run_exact(X, Phi, y, 2, **params)
+            times.append(elapsed)
+            result = (root, report, stats)
+        root, ex, stats = result
+        plain, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit)
+        seeded, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit, seed=root)
+        best = min(times)
+        rows.append(dict(
+            setting=name, n_samples=len(y), n_basis=Phi.shape[1],
+            exact_time=best, exact_times=times, exact_objective=ex.objective,
+            exact_leaf_lps=stats["leaf_solves"],
+            milp_time=plain.solve_time, milp_objective=plain.objective,
+            milp_status=plain.status, milp_gap=_gap(plain.objective, plain.bound),
+            seeded_milp_time=seeded.solve_time, seeded_milp_objective=seeded.objective,
+            seeded_milp_status=seeded.status,
+            ratio=plain.solve_time / best,
+            objective_diff=abs(ex.objective - plain.objective) if plain.objective else None,
+        ))
+    return rows
+
+
+def scaling(ns, depths, features, time_limit, milp_max_size):
+    rows = []
+    for p in features:
+        for n in ns:
+            X, y = synthetic_data(n, p)
+            Phi = np.asarray(make_basis("polynomial").fit(X).transform(X))
+            for depth in depths:
+                params = SETTINGS["paper-reproduction"]
+                _, ex, elapsed, stats = run_exact(X, Phi, y, depth, **params, time_limit=time_limit)
+                row = dict(n_features=p, n_samples=n, depth=depth,
+                           exact_time=elapsed, exact_optimal=ex.is_optimal,
+                           exact_objective=ex.objective, exact_gap=_gap(ex.objective, ex.bound),
+                           exact_leaf_lps=stats["leaf_solves"],
+                           estimated_leaf_lps=exact.estimated_leaf_lps(X, depth))
+                if n * 2**depth <= milp_max_size:
+                    report, build = run_milp(X, Phi, y, depth, **params, time_limit=time_limit)
+                    row.update(milp_time=report.solve_time, milp_build=build,
+                               milp_status=report.status, milp_objective=report.objective,
+                               milp_gap=_gap(report.objective, report.bound))
+                else:
+                    row.update(milp_status="skipped")
+                rows.append(row)
+                print(_scaling_line(row), flush=True)
+    return rows
+
+
+def big_one_feature(n, repeats):
+    X, y = cstr_data(n)
+    Phi = np.asarray(make_basis("paper").fit(X).transform(X))
+    out = []
+    for name, params in SETTINGS.items():
+        _, report, elapsed, stats = run_exact(X, Phi, y, 2, **params)
+        out.append(dict(setting=name, n_samples=n, exact_time=elapsed,
+                        exact_optimal=report.is_optimal, exact_objective=report.objective,
+                        exact_leaf_lps=stats["leaf_solves"],
+                        interval_sets=n * (n + 1) // 2))
+    return out
+
+
+def _fmt(value, spec):
+    return "-" if value is None else format(value, spec)
+
+
+def _scaling_line(r):
+    milp_part = (f"{r['milp_status']:>8}" if r["milp_status"] == "skipped" else
+                 f"{r['milp_time']:8.2f} {r['milp_status'][:12]:>12} {_fmt(r['milp_gap'], '.2e'):>9}")
+    return (f"{r['n_features']:>2} {r['n_samples']:>5} {r['depth']:>2} | {r['exact_time']:8.3f} "
+            f"{'opt' if r['exact_optimal'] else 'limit':>5} {_fmt(r['exact_gap'], '.2e'):>9} "
+            f"{r['exact_leaf_lps']:>7} | {milp_part}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="paper problem once, scaling on N in {50, 100}, depth <= 2")
+    parser.add_argument("--repeats", type=int, default=3, help="exact runs per setting (best)")
+    parser.add_argument("--time-limit", type=float, default=30.0,
+                        help="seconds per method per scaling cell")
+    parser.add_argument("--milp-time-limit", type=float, default=300.0,
+                        help="seconds for the MILP on the paper problem")
+    parser.add_argument("--milp-max-size", type=int, default=800,
+                        help="largest n_samples * 2**depth for which the MILP is run")
+    parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
+    parser.add_argument("--out", default=None, help="write the results as JSON here")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore", ConvergenceWarning)
+    if args.quick:
+        ns, depths, features, repeats = [50, 100], [1, 2], [1, 2], 1
+    else:
+        ns, depths, features, repeats = [50, 100, 200, 500, 1000], [1, 2, 3], [1, 2, 3], args.repeats
+
+    # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
+    SymbolicTreeRegressor()
+    print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
+    paper = paper_problem(repeats, args.milp_time_limit)
+    print(f"{'setting':<20} {'exact s':>8} {'LPs':>5} {'MILP s':>8} {'seeded s':>9} "
+          f"{'ratio':>6} {'objective':>14} {'|diff|':>8}")
+    for r in paper:
+        print(f"{r['setting']:<20} {r['exact_time']:8.3f} {r['exact_leaf_lps']:>5} "
+              f"{r['milp_time']:8.2f} {r['seeded_milp_time']:9.2f} {r['ratio']:6.1f} "
+              f"{r['exact_objective']:14.10f} {_fmt(r['objective_diff'], '.1e'):>8}")
+    print(f"\n== Scaling (synthetic law, polynomial basis, time limit {args.time_limit:g} s) ==")
+    print(" p     N  D |  exact s   end       gap     LPs |   MILP s       status       gap")
+    table = scaling(ns, depths, features, args.time_limit, args.milp_max_size)
+    big = []
+    if not args.quick:
+        print(f"\n== One feature, {args.big_n} CSTR states, depth 2, exact ==")
+        big = big_one_feature(args.big_n, 1)
+        for r in big:
+            print(f"{r['setting']:<20} {r['exact_time']:8.2f} s  optimal={r['exact_optimal']} "
+                  f"objective={r['exact_objective']:.10f} LPs={r['exact_leaf_lps']} "
+                  f"(of {r['interval_sets']} runs)")
+    if args.out:
+        meta = dict(date=_dt.datetime.now().isoformat(timespec="seconds"),
+                    machine=platform.platform(), cpus=os.cpu_count(),
+                    processor=platform.processor(), python=platform.python_version(),
+                    args=vars(args))
+        with open(args.out, "w") as fh:
+            json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big), fh, indent=1)
+        print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
