@@ -151,6 +151,14 @@ class _OutputLP:
         while True:
             self.highs.run()
             status = self.highs.getModelStatus()
+            if status not in (highspy.HighsModelStatus.kOptimal,
+                              highspy.HighsModelStatus.kUnbounded,
+                              highspy.HighsModelStatus.kInfeasible):
+                # A long chain of warm starts can end in numerical trouble
+                # (status "Unknown"): solve once more from scratch.
+                self.highs.clearSolver()
+                self.highs.run()
+                status = self.highs.getModelStatus()
             if status != highspy.HighsModelStatus.kOptimal:
                 return self.highs.modelStatusToString(status), None
             coef = np.clip(np.asarray(self.highs.getSolution().row_dual), *self.coef_bounds)
