@@ -7,7 +7,8 @@ Measures, for ``sktree_symbolic.mpc.isothermal_cstr()``:
    initial guess) and warm-started (each from the previous state's solution,
    in the random order drawn);
 2. dataset throughput of ``generate_dataset`` (labelled states per second)
-   with 1 and 2 joblib jobs on ``--n-dataset`` Latin-hypercube states, after
+   with 1 and 2 joblib jobs on ``--n-dataset`` Latin-hypercube states
+   (median and best of ``--repeats`` calls), after
    one untimed call that starts the worker pool (the first call's time, pool
    start included, is reported too); the states are solved in sorted order,
    warm-started within chunks of ``--chunk-size``;
@@ -110,12 +111,16 @@ def bench_dataset(case, n_dataset, repeats, chunk_size, seed):
             reference = data
         identical = bool(np.array_equal(reference.U, data.U) and np.array_equal(first.U, data.U))
         med = statistics.median(walls)
+        best = min(walls)
         out[f"n_jobs={n_jobs}"] = {
             "n_states": n_dataset,
             "chunk_size": chunk_size,
+            "repeats": repeats,
             "first_call_s": first_wall,
             "median_wall_s": med,
+            "best_wall_s": best,
             "states_per_s": n_dataset / med,
+            "best_states_per_s": n_dataset / best,
             "first_call_states_per_s": n_dataset / first_wall,
             "median_solve_s": float(np.median(data.solve_time)),
             "n_failed": data.n_failed,
@@ -145,8 +150,8 @@ def bench_closed_loop(case):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n-states", type=int, default=200, help="states for the per-solve timing")
-    parser.add_argument("--n-dataset", type=int, default=4000, help="states for the throughput")
-    parser.add_argument("--repeats", type=int, default=3, help="timed dataset calls per n_jobs")
+    parser.add_argument("--n-dataset", type=int, default=2000, help="states for the throughput")
+    parser.add_argument("--repeats", type=int, default=5, help="timed dataset calls per n_jobs")
     parser.add_argument("--chunk-size", type=int, default=100, help="generate_dataset chunk_size")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="mpc_speed.json", help="path of the JSON report")
@@ -176,10 +181,13 @@ def main(argv=None):
               f"{r['median_iterations']:>7.0f} {r['max_iterations']:>7d} {r['n_failed']:>7d}")
     print("(paper: 63 ms per solve)")
     print(f"\nDataset throughput, {args.n_dataset} Latin-hypercube states, chunk_size={args.chunk_size}")
-    print(f"{'jobs':<6} {'states/s':>9} {'wall s':>8} {'1st call s':>11} {'1st states/s':>13} {'identical':>10}")
+    print(f"{'jobs':<5} {'median states/s':>16} {'best states/s':>14} {'median wall s':>14} "
+          f"{'1st call s':>11} {'identical':>10}")
     for key, r in report["dataset"].items():
-        print(f"{key.split('=')[1]:<6} {r['states_per_s']:>9.0f} {r['median_wall_s']:>8.3f} "
-              f"{r['first_call_s']:>11.3f} {r['first_call_states_per_s']:>13.0f} {str(r['identical_to_serial']):>10}")
+        print(f"{key.split('=')[1]:<5} {r['states_per_s']:>16.0f} {r['best_states_per_s']:>14.0f} "
+              f"{r['median_wall_s']:>14.3f} {r['first_call_s']:>11.3f} {str(r['identical_to_serial']):>10}")
+    print(f"(median and best of {args.repeats} timed calls after the first; the first call "
+          "starts the joblib worker pool)")
     cl = report["closed_loop"]
     print(f"\nClosed loop from 0.75, dt=0.1 min, 5 min: x(5) = {cl['x_final']:.6f} "
           f"(|x - 0.6| = {cl['abs_error_final']:.2e}), IAE = {cl['iae']:.4f}, "
