@@ -13,7 +13,7 @@ from sklearn.utils.validation import _check_sample_weight, check_is_fitted, vali
 
 from ._leaf import LeafProblem
 from ._tree import SymbolicTree, leaves_of
-from .basis import BASIS_PRESETS, make_basis
+from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
 from .solvers import milp
 
 __all__ = ["SymbolicTreeRegressor"]
@@ -147,7 +147,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     objective_ : float
         The paper's objective of the returned tree, recomputed from it:
         training MAE (weighted) + ``split_penalty`` * splits +
-        ``coef_penalty`` * sum |c|.
+        ``coef_penalty`` * ``sum |c|``.
     objective_bound_ : float or None
         Lower bound on the optimum proved by the solver.
     mip_gap_ : float or None
@@ -455,7 +455,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             ``sum_k c_{kn} phi_k(x)`` with ``n`` the leaf ``x`` falls into.
         """
         X = self._validate_X_predict(X)
-        out = self.tree_.predict(X, self._transform(X))
+        if isinstance(self.basis_, SymbolicBasis):
+            columns = self.tree_.used_basis()
+            out = self.tree_.predict(X, self.basis_.evaluate(X, columns), columns)
+        else:
+            out = self.tree_.predict(X, self._transform(X))
         return out[:, 0] if self._y_1d else out
 
     def apply(self, X):

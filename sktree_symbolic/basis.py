@@ -196,7 +196,7 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        Phi : ndarray of shape (n_samples, n_output_features_)
+        Phi : ndarray of shape (n_samples, ``n_output_features_``)
             ``Phi[i, k] = phi_k(X[i])``.
 
         Raises
@@ -208,18 +208,40 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "n_output_features_")
         X = validate_data(self, X, dtype=np.float64, reset=False, ensure_all_finite=True)
+        return self.evaluate(X)
+
+    def evaluate(self, X, columns=None):
+        """Evaluate some basis functions on validated inputs, without re-validation.
+
+        The fast path of ``predict``: a tree's law only needs the columns that
+        carry a nonzero coefficient in some leaf.
+
+        Parameters
+        ----------
+        X : ndarray of shape (n_samples, n_features), float64, finite
+            Inputs, already validated.
+        columns : array-like of int, optional
+            Columns to evaluate (default: all).
+
+        Returns
+        -------
+        Phi : ndarray of shape (n_samples, len(columns)), Fortran-ordered
+            ``Phi[i, j] = phi_{columns[j]}(X[i])``.
+        """
         self._check_domain(X)
+        columns = range(self.n_output_features_) if columns is None else list(columns)
         n = X.shape[0]
-        Phi = np.empty((n, self.n_output_features_), dtype=np.float64)
+        # Column-major: each function writes one contiguous column.
+        Phi = np.empty((n, len(columns)), dtype=np.float64, order="F")
         cols = X.T
+        funcs = self._funcs
         with np.errstate(all="ignore"):
-            for k, f in enumerate(self._funcs):
-                Phi[:, k] = np.broadcast_to(np.asarray(f(cols), dtype=np.float64), (n,))
+            for j, k in enumerate(columns):
+                Phi[:, j] = funcs[k](cols)
         bad = ~np.isfinite(Phi)
         if bad.any():
-            k = int(np.flatnonzero(bad.any(axis=0))[0])
-            rows = bad[:, k]
-            self._raise_not_finite(X, k, rows)
+            j = int(np.flatnonzero(bad.any(axis=0))[0])
+            self._raise_not_finite(X, columns[j], bad[:, j])
         return Phi
 
     def _check_domain(self, X):
