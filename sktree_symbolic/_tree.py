@@ -148,13 +148,16 @@ class SymbolicTree:
     def apply(self, X):
         """Leaf id of every row of ``X`` (validated, finite, float64)."""
         node = np.zeros(X.shape[0], dtype=np.int64)
+        if self.max_depth == 0:
+            return node
         rows = np.arange(X.shape[0])
+        one_feature = X.shape[1] == 1
         for _ in range(self.max_depth):
             internal = ~self.is_leaf[node]
             if not internal.any():
                 break
-            f = np.where(internal, self.feature[node], 0)
-            right = goes_right(X[rows, f], self.threshold[node])
+            x = X[:, 0] if one_feature else X[rows, np.where(internal, self.feature[node], 0)]
+            right = goes_right(x, self.threshold[node])
             nxt = np.where(right, self.children_right[node], self.children_left[node])
             node = np.where(internal, nxt, node)
         return node
@@ -174,15 +177,24 @@ class SymbolicTree:
             path[rows, node] = True
         return path
 
-    def predict(self, X, Phi):
-        """Predictions, shape (n_samples, n_outputs), from ``X`` and its basis ``Phi``."""
+    def used_basis(self):
+        """Basis columns with a nonzero coefficient in some leaf (sorted)."""
+        return np.flatnonzero(np.any(self.coef3 != 0, axis=(0, 1)))
+
+    def predict(self, X, Phi, columns=None):
+        """Predictions, shape (n_samples, n_outputs), from ``X`` and its basis ``Phi``.
+
+        ``Phi`` holds every basis column, or only ``columns`` of them (in that
+        order) when given; columns without a nonzero coefficient may be left out.
+        """
         leaf = self.apply(X)
+        coef3 = self.coef3 if columns is None else self.coef3[:, :, columns]
         out = np.zeros((X.shape[0], self.n_outputs))
-        coef3 = self.coef3
-        for node in np.flatnonzero(self.is_leaf):
-            rows = leaf == node
-            if rows.any():
-                out[rows] = Phi[rows] @ coef3[node].T
+        # One pass per basis column: gathers each sample's coefficient by leaf
+        # instead of copying the rows of every leaf.
+        for j in np.flatnonzero(np.any(coef3 != 0, axis=(0, 1))):
+            for o in range(self.n_outputs):
+                out[:, o] += Phi[:, j] * coef3[leaf, o, j]
         return out
 
     def set_node_samples(self, X, sample_weight):
