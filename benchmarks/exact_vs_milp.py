@@ -6,7 +6,8 @@
    "as-printed" (1e-2) settings, coefficient bound 100 and prediction bounds
    (-1000, 1000). For each: the exact search (best of ``--repeats``), the
    MILP with HiGHS as formulated (no start) and the MILP seeded with the
-   exact tree (a MIP start), with their objectives and the time ratio.
+   exact tree (a MIP start), with their objectives and the time ratio (MILP
+   times: median of ``--milp-repeats`` alternated runs).
 2. A scaling table over samples x depth x features on a synthetic piecewise
    law (uniform random states in [0.1, 0.9]^p, degree-2 polynomial basis,
    paper-reproduction penalties): time, status and gap of both methods under
@@ -112,7 +113,7 @@ def _gap(objective, bound):
     return 0.0 if diff <= 1e-12 else diff / max(abs(objective), 1e-12)
 
 
-def paper_problem(repeats, milp_time_limit):
+def paper_problem(repeats, milp_time_limit, milp_repeats=1):
     X, y = cstr_data(50)
     Phi = np.asarray(make_basis("paper").fit(X).transform(X))
     rows = []
@@ -123,18 +124,24 @@ def paper_problem(repeats, milp_time_limit):
             times.append(elapsed)
             result = (root, report, stats)
         root, ex, stats = result
-        plain, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit)
-        seeded, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit, seed=root)
+        plain_times, seeded_times = [], []
+        # Alternate the two so that a change in machine load hits both alike.
+        for _ in range(milp_repeats):
+            plain, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit)
+            seeded, _ = run_milp(X, Phi, y, 2, **params, time_limit=milp_time_limit, seed=root)
+            plain_times.append(plain.solve_time)
+            seeded_times.append(seeded.solve_time)
         best = min(times)
+        milp_time = float(np.median(plain_times))
         rows.append(dict(
             setting=name, n_samples=len(y), n_basis=Phi.shape[1],
             exact_time=best, exact_times=times, exact_objective=ex.objective,
             exact_leaf_lps=stats["leaf_solves"],
-            milp_time=plain.solve_time, milp_objective=plain.objective,
+            milp_time=milp_time, milp_times=plain_times, milp_objective=plain.objective,
             milp_status=plain.status, milp_gap=_gap(plain.objective, plain.bound),
-            seeded_milp_time=seeded.solve_time, seeded_milp_objective=seeded.objective,
-            seeded_milp_status=seeded.status,
-            ratio=plain.solve_time / best,
+            seeded_milp_time=float(np.median(seeded_times)), seeded_milp_times=seeded_times,
+            seeded_milp_objective=seeded.objective, seeded_milp_status=seeded.status,
+            ratio=milp_time / best,
             objective_diff=abs(ex.objective - plain.objective) if plain.objective else None,
         ))
     return rows
@@ -191,6 +198,35 @@ def _scaling_line(r):
             f"{r['exact_leaf_lps']:>7} | {milp_part}")
 
 
+def markdown(paper, table, big):
+    """The three tables as Markdown (for docs/exact_vs_milp.md)."""
+    out = ["| setting | exact (s) | leaf LPs | MILP (s) | MILP from exact start (s) | MILP / exact "
+           "| exact objective | MILP objective |", "|---|---|---|---|---|---|---|---|"]
+    for r in paper:
+        out.append(f"| {r['setting']} | {r['exact_time']:.3f} | {r['exact_leaf_lps']} | "
+                   f"{r['milp_time']:.2f} | {r['seeded_milp_time']:.2f} | {r['ratio']:.0f} | "
+                   f"{r['exact_objective']:.10f} | {_fmt(r['milp_objective'], '.10f')} |")
+    out += ["", "| features | N | depth | exact (s) | exact end | exact gap | leaf LPs "
+            "| MILP (s) | MILP end | MILP gap |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table:
+        if r["milp_status"] == "skipped":
+            milp_cells = "- | skipped | -"
+        else:
+            end = "optimal" if r["milp_status"] == "convergenceCriteriaSatisfied" else "time limit"
+            milp_cells = f"{r['milp_time']:.2f} | {end} | {_fmt(r['milp_gap'], '.3g')}"
+        out.append(f"| {r['n_features']} | {r['n_samples']} | {r['depth']} | {r['exact_time']:.3f} | "
+                   f"{'optimal' if r['exact_optimal'] else 'time limit'} | "
+                   f"{_fmt(r['exact_gap'], '.3g')} | {r['exact_leaf_lps']} | {milp_cells} |")
+    if big:
+        out += ["", "| setting | N | exact (s) | optimal | objective | leaf LPs | runs of samples |",
+                "|---|---|---|---|---|---|---|"]
+        for r in big:
+            out.append(f"| {r['setting']} | {r['n_samples']} | {r['exact_time']:.2f} | "
+                       f"{r['exact_optimal']} | {r['exact_objective']:.10f} | "
+                       f"{r['exact_leaf_lps']} | {r['interval_sets']} |")
+    return "\n".join(out)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
@@ -200,10 +236,13 @@ def main(argv=None):
                         help="seconds per method per scaling cell")
     parser.add_argument("--milp-time-limit", type=float, default=300.0,
                         help="seconds for the MILP on the paper problem")
+    parser.add_argument("--milp-repeats", type=int, default=1,
+                        help="MILP runs (plain and from the exact start, alternated; median)")
     parser.add_argument("--milp-max-size", type=int, default=800,
                         help="largest n_samples * 2**depth for which the MILP is run")
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
+    parser.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", ConvergenceWarning)
     if args.quick:
@@ -214,7 +253,7 @@ def main(argv=None):
     # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
     SymbolicTreeRegressor()
     print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
-    paper = paper_problem(repeats, args.milp_time_limit)
+    paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
     print(f"{'setting':<20} {'exact s':>8} {'LPs':>5} {'MILP s':>8} {'seeded s':>9} "
           f"{'ratio':>6} {'objective':>14} {'|diff|':>8}")
     for r in paper:
@@ -232,6 +271,8 @@ def main(argv=None):
             print(f"{r['setting']:<20} {r['exact_time']:8.2f} s  optimal={r['exact_optimal']} "
                   f"objective={r['exact_objective']:.10f} LPs={r['exact_leaf_lps']} "
                   f"(of {r['interval_sets']} runs)")
+    if args.markdown:
+        print("\n" + markdown(paper, table, big))
     if args.out:
         meta = dict(date=_dt.datetime.now().isoformat(timespec="seconds"),
                     machine=platform.platform(), cpus=os.cpu_count(),

@@ -82,7 +82,8 @@ import numpy as np
 from .._tree import Leaf, Split, goes_right
 from . import SolveReport
 
-__all__ = ["solve_exact", "candidate_splits", "LeafCache", "DEFAULT_CACHE_SIZE"]
+__all__ = ["solve_exact", "greedy_tree", "candidate_splits", "thin_thresholds", "LeafCache",
+           "DEFAULT_CACHE_SIZE"]
 
 DEFAULT_CACHE_SIZE = 200_000
 """Default number of entries of each cache (leaf costs and subproblems)."""
@@ -224,6 +225,11 @@ class _Search:
         # time-out can return it.
         self.root_best = None
 
+    def offer_root(self, cost, tree):
+        """Keep ``(cost, tree)`` as the root's incumbent if it is the best so far."""
+        if self.root_best is None or cost < self.root_best[0]:
+            self.root_best = (cost, tree)
+
     def _mask(self, rows):
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
@@ -254,7 +260,7 @@ class _Search:
         leaf = self.leaves.cost(mask, key[0])
         best, best_tree = leaf, None
         if is_root:
-            self.root_best = (best, best_tree)
+            self.offer_root(best, best_tree)
         if depth == 0 or leaf <= lam or mask.sum() < 2:
             # A split costs at least lambda_c: a leaf this cheap is optimal.
             entry = _Entry(leaf, leaf, None)
@@ -272,7 +278,7 @@ class _Search:
                 best, best_tree = shallow.cost, shallow.tree
                 bound = min(ub, best)
                 if is_root:
-                    self.root_best = (best, best_tree)
+                    self.offer_root(best, best_tree)
             if best_tree is not None:
                 feature, threshold = best_tree[0], best_tree[1]
                 right_side = mask & goes_right(self.X[:, feature], threshold)
@@ -284,7 +290,7 @@ class _Search:
                         best_tree = (feature, threshold, res_l.tree, res_r.tree)
                         bound = min(ub, best)
                         if is_root:
-                            self.root_best = (best, best_tree)
+                            self.offer_root(best, best_tree)
         for feature in self.splittable:
             rows, thresholds, n_left = self.node_splits(mask, feature)
             m = thresholds.size
@@ -304,7 +310,7 @@ class _Search:
                     best, best_tree = found
                     bound = min(ub, best)
                     if is_root:
-                        self.root_best = (best, best_tree)
+                        self.offer_root(best, best_tree)
             while stack:
                 a, b = stack.pop()
                 if b - a < 2:
@@ -320,7 +326,7 @@ class _Search:
                     best, best_tree = found
                     bound = min(ub, best)
                     if is_root:
-                        self.root_best = (best, best_tree)
+                        self.offer_root(best, best_tree)
                 stack += [(j, b), (a, j)]
             # The evaluated thresholds that did not improve: their bounds.
             done = ~np.isnan(left)
@@ -393,6 +399,55 @@ class _Search:
         return lb
 
 
+def thin_thresholds(n_candidates, max_thresholds):
+    """Indices of at most ``max_thresholds`` candidates, evenly spread (quantiles).
+
+    ``None`` keeps them all. The first and last candidates are always kept.
+    """
+    if max_thresholds is None or n_candidates <= max_thresholds:
+        return np.arange(n_candidates)
+    return np.unique(np.linspace(0, n_candidates - 1, max_thresholds).round().astype(np.intp))
+
+
+def greedy_tree(search, mask, depth, max_thresholds=16):
+    """Top-down tree: each node takes the split with the cheapest two leaves.
+
+    Every candidate split (thinned to ``max_thresholds`` quantiles per
+    feature) is scored by ``lambda_c + l(L) + l(R)`` with the leaf cache of
+    ``search``; a node splits when that beats its own leaf, then its children
+    are grown the same way. Not optimal, but cheap (at most ``2^D * p * 2 *
+    max_thresholds`` leaf LPs) and a valid tree.
+
+    Returns
+    -------
+    cost : float
+        The tree's objective on the samples of ``mask``.
+    tree : None or tuple
+        ``None`` for a leaf, else ``(feature, threshold, left, right)``.
+    """
+    lam = search.split_penalty
+    leaf = search.leaves.cost(mask)
+    if depth == 0 or leaf <= lam or mask.sum() < 2:
+        return leaf, None
+    best, best_split = leaf, None
+    for feature in search.splittable:
+        rows, thresholds, n_left = search.node_splits(mask, feature)
+        for j in thin_thresholds(thresholds.size, max_thresholds):
+            left = search._mask(rows[: n_left[j]])
+            total = lam + search.leaves.cost(left)
+            if total >= best:
+                continue
+            total += search.leaves.cost(mask & ~left)
+            if total < best:
+                best, best_split = total, (feature, float(thresholds[j]), left)
+    if best_split is None:
+        return leaf, None
+    feature, threshold, left = best_split
+    cost_l, tree_l = greedy_tree(search, left, depth - 1, max_thresholds)
+    cost_r, tree_r = greedy_tree(search, mask & ~left, depth - 1, max_thresholds)
+    return lam + cost_l + cost_r, (feature, threshold, tree_l, tree_r)
+
+
 def _build(tree, X, samples):
     """``Split``/``Leaf`` nodes of a search tree, with each node's training samples."""
     if tree is None:
@@ -405,7 +460,7 @@ def _build(tree, X, samples):
 
 
 def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
-                cache_size=DEFAULT_CACHE_SIZE, stats=None):
+                cache_size=DEFAULT_CACHE_SIZE, greedy_thresholds=16, stats=None):
     """Globally optimal symbolic tree by branch-and-bound dynamic programming.
 
     Parameters
@@ -422,6 +477,11 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
         Seconds after which the search stops with the best tree found so far.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of each of the two caches (leaf costs; subproblems).
+    greedy_thresholds : int or None, default=16
+        Thresholds per feature tried by the greedy tree (:func:`greedy_tree`)
+        that competes with the search's incumbent when ``time_limit`` stops
+        it (its at most ``2^D * n_features * 2 * greedy_thresholds`` leaf LPs
+        may overrun the limit slightly); ``None`` tries them all.
     stats : dict or None, default=None
         If given, filled with counters: ``leaf_solves``, ``cache_hits``,
         ``subproblems``, ``leaf_cache_evictions``, ``memo_evictions``.
@@ -443,6 +503,12 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
         objective, tree, bound, finished = entry.cost, entry.tree, entry.cost, True
     except _Timeout:
         finished = False
+        # The greedy tree competes with the search's incumbent. Its few LPs
+        # (mostly cached) ignore the deadline, so that a tree always exists.
+        # As the search's initial upper bound it did not save LPs on the
+        # paper's problem (its iterative deepening finds as good a bound).
+        search.leaves.deadline = None
+        search.offer_root(*greedy_tree(search, mask, search.max_depth, greedy_thresholds))
         objective, tree = search.root_best if search.root_best is not None else (None, None)
         bound = search.root_lower_bound(mask, search.max_depth)
         if objective is not None:
