@@ -208,3 +208,26 @@ def test_candidate_splits_separate_adjacent_floats():
     np.testing.assert_array_equal(n_left, [2, 3])
     assert lo < thresholds[0] <= hi
     assert hi < thresholds[1] <= 3.0
+
+
+def test_greedy_tree_is_valid_and_not_better_than_optimum():
+    X, y = _hard_problem(n=30, seed=4)
+    search = exact._Search(X, _leaf_problem(X, y), 2, 1e-3, 1000, None)
+    mask = np.ones(len(y), dtype=bool)
+    cost, tree = exact.greedy_tree(search, mask, 2, max_thresholds=4)
+    _, report = solve_exact(X, _leaf_problem(X, y), 2, 1e-3)
+    assert cost >= report.objective - 1e-9
+    assert cost <= search.leaves.cost(mask) + 1e-12  # never worse than the root leaf
+    # The greedy cost is the objective of the tree it describes.
+    root = exact._build(tree, X, np.arange(len(y)))
+    lp = _leaf_problem(X, y)
+    from sktree_symbolic._tree import count_splits, leaves_of
+    total = 1e-3 * count_splits(root) + sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root))
+    assert total == pytest.approx(cost, abs=1e-9)
+
+
+def test_thin_thresholds():
+    np.testing.assert_array_equal(exact.thin_thresholds(5, None), np.arange(5))
+    np.testing.assert_array_equal(exact.thin_thresholds(5, 8), np.arange(5))
+    idx = exact.thin_thresholds(100, 5)
+    np.testing.assert_array_equal(idx, [0, 25, 50, 74, 99])
