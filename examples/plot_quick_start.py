@@ -37,6 +37,18 @@ print(f"objective {model.objective_:.5f}, bound {model.objective_bound_:.5f}, "
       f"optimal {model.is_optimal_}, {model.solve_time_:.2f} s")
 
 # %%
+# The same problem as the paper's mixed-integer linear program, solved by
+# HiGHS (``method="milp"``, the default): the same optimum, certified by the
+# MILP solver, with the size of the model it solved.
+milp = SymbolicTreeRegressor(
+    max_depth=2, basis="polynomial", split_penalty=1e-2, coef_penalty=1e-4, method="milp",
+    time_limit=60,
+).fit(X, y)
+print(f"MILP objective {milp.objective_:.5f}, gap {milp.mip_gap_:.1e}, "
+      f"{milp.n_variables_} variables ({milp.n_binary_} binary), "
+      f"{milp.n_constraints_} constraints, {milp.solve_time_:.2f} s")
+
+# %%
 # The law as a formula (sympy) and as LaTeX:
 print(model.to_sympy(precision=3))
 print(model.to_latex(precision=3))
