@@ -107,8 +107,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         ``mip_gap`` and ``threads``); ``"auto"`` runs ``"exact"`` unless its
         worst-case number of leaf LPs
         (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
-        ``AUTO_MAX_LEAF_LPS`` (one million), ``"milp"`` otherwise; ``method_``
-        records which ran.
+        ``AUTO_MAX_LEAF_LPS`` (``1e8``), ``"milp"`` otherwise; ``method_``
+        records which ran. With ``solver="highs"`` the MILP starts from the
+        exact search's tree (given a fifth of ``time_limit``, 30 s without).
     solver : str, default="highs"
         Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
         installed) or any other MILP solver Pyomo can reach, e.g.

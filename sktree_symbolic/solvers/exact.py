@@ -533,9 +533,14 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
     return root, report
 
 
-AUTO_MAX_LEAF_LPS = 1_000_000
+AUTO_MAX_LEAF_LPS = 100_000_000
 """``method="auto"`` runs the exact search when :func:`estimated_leaf_lps` is at
-most this, the MILP otherwise."""
+most this, the MILP otherwise. In the scaling table of docs/exact_vs_milp.md
+the exact search finished first in every cell that either method finished
+within the time limit (e.g. 2 features, 500 samples, depth 2: an estimate of
+2e6, optimal in 5 s while the MILP of 100 samples stopped at a gap of 1), so
+the limit only sends problems to the MILP whose worst case is far beyond
+both."""
 
 
 def estimated_leaf_lps(X, max_depth):
