@@ -26,6 +26,13 @@ extensions = [
     "myst_parser",
 ]
 
+# Numbers the text quotes from the code, so that they cannot go stale.
+from sktree_symbolic.solvers.exact import AUTO_MAX_LEAF_LPS  # noqa: E402
+
+rst_epilog = f"""
+.. |AUTO_MAX_LEAF_LPS| replace:: {AUTO_MAX_LEAF_LPS:.0e}
+"""
+
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 templates_path = ["_templates"]
