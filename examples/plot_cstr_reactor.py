@@ -54,8 +54,8 @@ print(f"objective {model.objective_:.7f}, proven optimal: {model.is_optimal_}, "
 
 # %%
 # The tree with its leaf formulas:
-fig, ax = plt.subplots(figsize=(10, 4.5))
-plot_tree(model, ax=ax, precision=3)
+fig, ax = plt.subplots(figsize=(12, 5))
+plot_tree(model, ax=ax, precision=3, terms_per_line=2, fontsize=9)
 plt.show()
 
 # %%

@@ -95,7 +95,7 @@ def test_gallery_has_the_examples_the_issue_asks_for():
     for path in EXAMPLES:
         source = path.read_text()
         assert source.startswith('"""'), f"{path.name}: sphinx-gallery needs a docstring title"
-        assert "plt.show()" in source or "plot_" in source, f"{path.name} shows no figure"
+        assert "plt.show()" in source, f"{path.name} shows no figure"
 
 
 @pytest.fixture(scope="module")
