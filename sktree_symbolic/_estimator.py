@@ -108,8 +108,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         worst-case number of leaf LPs
         (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
         ``AUTO_MAX_LEAF_LPS`` (``1e8``), ``"milp"`` otherwise; ``method_``
-        records which ran. With ``solver="highs"`` the MILP starts from the
-        exact search's tree (given a fifth of ``time_limit``, 30 s without).
+        records which ran. With ``solver="highs"`` and a ``time_limit``, the
+        MILP starts from the exact search's tree (found within a fifth of
+        ``time_limit``), so it returns at least that tree.
     solver : str, default="highs"
         Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
         installed) or any other MILP solver Pyomo can reach, e.g.
@@ -334,14 +335,17 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             small = exact.estimated_leaf_lps(X, self.max_depth) <= exact.AUTO_MAX_LEAF_LPS
             method = "exact" if small else "milp"
         self.method_ = method
-        if method == "milp" and (self.solver != "highs" or self.max_depth == 0):
+        seed_milp = self.solver == "highs" and self.max_depth > 0 and self.time_limit is not None
+        if method == "milp" and not seed_milp:
             return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
         if method == "milp":
-            # Seed HiGHS with the exact search's tree (its incumbent when it
-            # does not finish within a fifth of the budget): on the paper's
-            # problem this halves the MILP's branch-and-bound nodes
-            # (docs/exact_vs_milp.md). Same steps as _solve_milp otherwise.
-            budget = 0.2 * self.time_limit if self.time_limit is not None else 30.0
+            # Under a time limit, seed HiGHS with the exact search's tree (its
+            # incumbent if it does not finish within a fifth of the budget):
+            # the MILP then returns at least that tree, where unseeded it
+            # stopped with trees 4 to 12 times worse. Without a time limit
+            # the start did not shorten the solve (docs/exact_vs_milp.md), so
+            # it is not used. Same steps as _solve_milp otherwise.
+            budget = 0.2 * self.time_limit
             seed, seed_report = exact.solve_exact(X, leaf_problem, self.max_depth,
                                                   self.split_penalty, time_limit=budget)
             for leaf in leaves_of(seed):
@@ -353,9 +357,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 self.coef_penalty, coef_bounds, prediction_bounds,
             )
             self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
-            time_limit = self.time_limit
-            if time_limit is not None:
-                time_limit = max(time_limit - seed_report.solve_time, 1e-3)
+            time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
             report = milp.solve_milp(
                 model, self.solver, time_limit, self.mip_gap, self.threads,
                 self.solver_options, bool(self.verbose),
