@@ -231,3 +231,16 @@ def test_thin_thresholds():
     np.testing.assert_array_equal(exact.thin_thresholds(5, 8), np.arange(5))
     idx = exact.thin_thresholds(100, 5)
     np.testing.assert_array_equal(idx, [0, 25, 50, 74, 99])
+
+
+def test_milp_under_time_limit_starts_from_exact_tree():
+    # The MIP start: under a time limit the MILP returns at least the exact tree.
+    X, y = _hard_problem(n=20, seed=5)
+    kwargs = dict(max_depth=1, coef_penalty=1e-3, split_penalty=1e-3, coef_bound=10.0)
+    ex = SymbolicTreeRegressor(method="exact", **kwargs).fit(X, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        mi = SymbolicTreeRegressor(method="milp", time_limit=30.0, mip_gap=1e-9, **kwargs).fit(X, y)
+    assert mi.method_ == "milp" and mi.n_binary_ > 0
+    assert mi.objective_ <= ex.objective_ + 1e-9
+    assert mi.objective_ == pytest.approx(ex.objective_, abs=1e-6)
