@@ -121,6 +121,11 @@ class _OutputLP:
         lp.a_matrix_.value_ = A.data
         self.highs = new_highs()
         self.highs.setOptionValue("random_seed", 0)
+        # Re-solves start from the previous basis, where presolve has nothing
+        # to do and "choose" only adds checks: about 25% less time per leaf
+        # LP in the exact search (benchmarks/exact_vs_milp.py).
+        self.highs.setOptionValue("presolve", "off")
+        self.highs.setOptionValue("solver", "simplex")
         self.highs.passModel(lp)
         self.bound = np.zeros(n)  # current |alpha_i| bound: w_i inside the leaf, else 0
         # Samples whose upper / lower prediction-bound column is in the model.
