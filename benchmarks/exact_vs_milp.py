@@ -198,16 +198,38 @@ def _scaling_line(r):
             f"{r['exact_leaf_lps']:>7} | {milp_part}")
 
 
+def growth_exponents(table):
+    """Least-squares slope of log(time) and log(leaf LPs) against log(N).
+
+    Per (features, depth), over the sample sizes the exact search finished
+    (at least three).
+    """
+    out = {}
+    for key in sorted({(r["n_features"], r["depth"]) for r in table}):
+        rows = [r for r in table if (r["n_features"], r["depth"]) == key and r["exact_optimal"]]
+        if len(rows) < 3:
+            continue
+        log_n = np.log([r["n_samples"] for r in rows])
+        k_time = np.polyfit(log_n, np.log([r["exact_time"] for r in rows]), 1)[0]
+        k_lps = np.polyfit(log_n, np.log([r["exact_leaf_lps"] for r in rows]), 1)[0]
+        out[key] = (rows[0]["n_samples"], rows[-1]["n_samples"], float(k_time), float(k_lps))
+    return out
+
+
 def markdown(paper, table, big):
     """The three tables as Markdown (for docs/exact_vs_milp.md)."""
-    out = ["| setting | exact (s) | leaf LPs | MILP (s) | MILP from exact start (s) | MILP / exact "
-           "| exact objective | MILP objective |", "|---|---|---|---|---|---|---|---|"]
+    out = []
+    if paper:
+        out += ["| setting | exact (s) | leaf LPs | MILP (s) | MILP from exact start (s) "
+                "| MILP / exact | exact objective | MILP objective |",
+                "|---|---|---|---|---|---|---|---|"]
     for r in paper:
         out.append(f"| {r['setting']} | {r['exact_time']:.3f} | {r['exact_leaf_lps']} | "
                    f"{r['milp_time']:.2f} | {r['seeded_milp_time']:.2f} | {r['ratio']:.0f} | "
                    f"{r['exact_objective']:.10f} | {_fmt(r['milp_objective'], '.10f')} |")
-    out += ["", "| features | N | depth | exact (s) | exact end | exact gap | leaf LPs "
-            "| MILP (s) | MILP end | MILP gap |", "|---|---|---|---|---|---|---|---|---|---|"]
+    if table:
+        out += ["", "| features | N | depth | exact (s) | exact end | exact gap | leaf LPs "
+                "| MILP (s) | MILP end | MILP gap |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         if r["milp_status"] == "skipped":
             milp_cells = "- | skipped | -"
@@ -217,6 +239,12 @@ def markdown(paper, table, big):
         out.append(f"| {r['n_features']} | {r['n_samples']} | {r['depth']} | {r['exact_time']:.3f} | "
                    f"{'optimal' if r['exact_optimal'] else 'time limit'} | "
                    f"{_fmt(r['exact_gap'], '.3g')} | {r['exact_leaf_lps']} | {milp_cells} |")
+    growth = growth_exponents(table)
+    if growth:
+        out += ["", "| features | depth | N range (exact optimal) | time ~ N^k: k | leaf LPs ~ N^k: k |",
+                "|---|---|---|---|---|"]
+        for (p, depth), (lo, hi, k_time, k_lps) in sorted(growth.items()):
+            out.append(f"| {p} | {depth} | {lo} to {hi} | {k_time:.2f} | {k_lps:.2f} |")
     if big:
         out += ["", "| setting | N | exact (s) | optimal | objective | leaf LPs | runs of samples |",
                 "|---|---|---|---|---|---|---|"]
@@ -241,6 +269,8 @@ def main(argv=None):
     parser.add_argument("--milp-max-size", type=int, default=800,
                         help="largest n_samples * 2**depth for which the MILP is run")
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
+    parser.add_argument("--parts", nargs="+", default=["paper", "scaling", "big"],
+                        choices=["paper", "scaling", "big"], help="which parts to run")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     args = parser.parse_args(argv)
@@ -252,19 +282,21 @@ def main(argv=None):
 
     # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
     SymbolicTreeRegressor()
-    print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
-    paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
-    print(f"{'setting':<20} {'exact s':>8} {'LPs':>5} {'MILP s':>8} {'seeded s':>9} "
-          f"{'ratio':>6} {'objective':>14} {'|diff|':>8}")
-    for r in paper:
-        print(f"{r['setting']:<20} {r['exact_time']:8.3f} {r['exact_leaf_lps']:>5} "
-              f"{r['milp_time']:8.2f} {r['seeded_milp_time']:9.2f} {r['ratio']:6.1f} "
-              f"{r['exact_objective']:14.10f} {_fmt(r['objective_diff'], '.1e'):>8}")
-    print(f"\n== Scaling (synthetic law, polynomial basis, time limit {args.time_limit:g} s) ==")
-    print(" p     N  D |  exact s   end       gap     LPs |   MILP s       status       gap")
-    table = scaling(ns, depths, features, args.time_limit, args.milp_max_size)
-    big = []
-    if not args.quick:
+    paper, table, big = [], [], []
+    if "paper" in args.parts:
+        print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
+        paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
+        print(f"{'setting':<20} {'exact s':>8} {'LPs':>5} {'MILP s':>8} {'seeded s':>9} "
+              f"{'ratio':>6} {'objective':>14} {'|diff|':>8}")
+        for r in paper:
+            print(f"{r['setting']:<20} {r['exact_time']:8.3f} {r['exact_leaf_lps']:>5} "
+                  f"{r['milp_time']:8.2f} {r['seeded_milp_time']:9.2f} {r['ratio']:6.1f} "
+                  f"{r['exact_objective']:14.10f} {_fmt(r['objective_diff'], '.1e'):>8}")
+    if "scaling" in args.parts:
+        print(f"\n== Scaling (synthetic law, polynomial basis, time limit {args.time_limit:g} s) ==")
+        print(" p     N  D |  exact s   end       gap     LPs |   MILP s       status       gap")
+        table = scaling(ns, depths, features, args.time_limit, args.milp_max_size)
+    if not args.quick and "big" in args.parts:
         print(f"\n== One feature, {args.big_n} CSTR states, depth 2, exact ==")
         big = big_one_feature(args.big_n, 1)
         for r in big:
