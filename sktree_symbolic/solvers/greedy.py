@@ -1,0 +1,312 @@
+r"""A scalable heuristic: top-down greedy growth scored by the leaf LPs.
+
+The algorithm
+-------------
+Like CART, the tree is grown from the root, one node at a time, but a
+candidate split is scored by the objective it would give if both children
+stayed leaves,
+
+.. math::
+
+    \lambda_c + \ell(L_{ft}) + \ell(R_{ft}),
+
+with :math:`\ell` the same leaf LP as everywhere else
+(:class:`~sktree_symbolic._leaf.LeafProblem`: all outputs, their weights, the
+coefficient and prediction bounds). A node splits on the best candidate when
+that is strictly below its own leaf cost :math:`\ell(S)` (so a split must pay
+for :math:`\lambda_c`); a node whose leaf costs at most :math:`\lambda_c`, or
+at depth ``max_depth``, stays a leaf. Nodes are grown breadth first, so a
+time limit cuts the tree at a uniform depth rather than leaving one deep
+branch.
+
+Thinning
+--------
+The candidates of a feature at a node are the midpoints between consecutive
+distinct values (:func:`~sktree_symbolic.solvers.exact.candidate_splits`).
+When there are more than ``max_thresholds`` of them only ``max_thresholds``
+are kept, evenly spread over the candidates' ranks (the quantiles of the
+node's distinct values, first and last always included;
+:func:`~sktree_symbolic.solvers.exact.thin_thresholds`). A node of ``m``
+samples and ``p`` features then costs at most ``2 p max_thresholds`` leaf
+LPs, whatever ``m``, and the whole tree at most ``(2^D - 1) 2 p
+max_thresholds``. For each feature the left children are solved with growing
+thresholds and then the right children with falling ones, so that
+consecutive leaf LPs differ by a few samples and HiGHS re-solves them from the
+previous basis (alternating left and right is about 2.5 times slower).
+
+Refinement
+----------
+``refine="exact"`` re-solves every subtree rooted ``refine_depth`` levels
+above the bottom (``refine_depth = max_depth``: the whole tree) with the
+exact branch-and-bound search of :mod:`~sktree_symbolic.solvers.exact`,
+restricted to the same thinned candidates and started with the greedy
+subtree's cost as its upper bound; a subtree is replaced only by a strictly
+cheaper one, so refinement never worsens the objective. The MILP refinement
+(``method="greedy"`` with ``refine="milp"`` in the estimator) is a
+time-limited MILP started from the greedy tree; it is done by the estimator,
+which owns the MILP model.
+
+Lower bound
+-----------
+A greedy tree is not optimal in general, and the only bounds reported are the
+ones this module can prove: when no node's candidates were thinned, the
+greedy tree is optimal for ``max_depth <= 1`` (it compares every split with
+the leaf), and so is a finished exact refinement of the whole tree
+(``refine_depth = max_depth``); a root leaf costing at most
+:math:`\lambda_c` is optimal at any depth (every split costs at least that).
+Then ``bound = objective``. Otherwise ``bound`` is ``None`` and no gap is
+claimed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+
+from .._tree import Leaf, Split, goes_right
+from . import SolveReport
+from .exact import DEFAULT_CACHE_SIZE, _Search, _Timeout, thin_thresholds
+
+__all__ = ["solve_greedy", "DEFAULT_MAX_THRESHOLDS"]
+
+DEFAULT_MAX_THRESHOLDS = 32
+"""Default number of candidate thresholds per feature and node of the greedy
+fit. With 6 features and 5000 samples a root costs 384 leaf LPs (about 9 s on
+one core, polynomial basis); 32 quantiles put a threshold within about 1.5 %
+of the samples' ranks of the best one."""
+
+
+class _ThinnedSearch(_Search):
+    """The exact search over at most ``max_thresholds`` candidates per feature and node.
+
+    ``thinned`` records whether some node had more candidates than that; if
+    not, every result of this search is exact for the full problem.
+    """
+
+    def __init__(self, *args, max_thresholds=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.max_thresholds = max_thresholds
+        self.thinned = False
+
+    def node_splits(self, mask, feature):
+        rows, thresholds, n_left = super().node_splits(mask, feature)
+        keep = thin_thresholds(thresholds.size, self.max_thresholds)
+        if keep.size < thresholds.size:
+            self.thinned = True
+            thresholds, n_left = thresholds[keep], n_left[keep]
+        return rows, thresholds, n_left
+
+
+class _Node:
+    """A node of the growing tree: its samples, leaf cost and (once split) children."""
+
+    __slots__ = ("mask", "leaf_cost", "level", "split", "children")
+
+    def __init__(self, mask, leaf_cost, level):
+        self.mask, self.leaf_cost, self.level = mask, leaf_cost, level
+        self.split = None  # (feature, threshold)
+        self.children = None  # (left _Node, right _Node)
+
+    def cost(self, lam):
+        if self.children is None:
+            return self.leaf_cost
+        return lam + self.children[0].cost(lam) + self.children[1].cost(lam)
+
+    def nodes_at(self, level):
+        if self.level == level:
+            return [self]
+        if self.children is None:
+            return []
+        return self.children[0].nodes_at(level) + self.children[1].nodes_at(level)
+
+
+def _best_split(search, mask, leaf_cost):
+    """The cheapest two-leaf split of ``mask``: ``(cost, feature, threshold, left, l_L, l_R)``.
+
+    ``None`` when no split is strictly below ``leaf_cost``. Features are tried
+    in index order and thresholds increasingly; ties keep the first, so the
+    result is deterministic. On a time-out the best split evaluated so far is
+    returned (every cost it holds was computed), and ``search.timed_out`` set.
+    """
+    lam = search.split_penalty
+    best = None
+    best_cost = leaf_cost
+    try:
+        for feature in search.splittable:
+            rows, thresholds, n_left = search.node_splits(mask, feature)
+            m = thresholds.size
+            if m == 0:
+                continue
+            lefts = [search._mask(rows[: n_left[j]]) for j in range(m)]
+            # Left children with growing, right ones with falling thresholds:
+            # each LP is a warm start from a neighbouring sample set.
+            left_cost = np.array([search.leaves.cost(left) for left in lefts])
+            right_cost = np.full(m, np.inf)
+            for j in range(m - 1, -1, -1):
+                if lam + left_cost[j] < best_cost:  # otherwise it cannot win
+                    right_cost[j] = search.leaves.cost(mask & ~lefts[j])
+                    total = lam + left_cost[j] + right_cost[j]
+                    # ``<=`` while sweeping down keeps the smallest threshold on ties.
+                    if total < best_cost or (best is not None and best[1] == feature
+                                             and total == best_cost):
+                        best_cost = total
+                        best = (total, feature, float(thresholds[j]), lefts[j],
+                                float(left_cost[j]), float(right_cost[j]))
+    except _Timeout:
+        search.timed_out = True
+    return best
+
+
+def _grow(search, root_mask, max_depth):
+    """Grow the greedy tree breadth first; return its root ``_Node``."""
+    lam = search.split_penalty
+    root = _Node(root_mask, search.leaves.cost(root_mask), 0)
+    queue = deque([root])
+    while queue and not search.timed_out:
+        node = queue.popleft()
+        if node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2:
+            continue
+        found = _best_split(search, node.mask, node.leaf_cost)
+        if found is None:
+            continue
+        _, feature, threshold, left, cost_l, cost_r = found
+        node.split = (feature, threshold)
+        node.children = (_Node(left, cost_l, node.level + 1),
+                         _Node(node.mask & ~left, cost_r, node.level + 1))
+        queue.extend(node.children)
+    return root
+
+
+def _from_search_tree(tree, mask, level, search):
+    """A ``_Node`` subtree from the exact search's ``(feature, threshold, left, right)`` form."""
+    node = _Node(mask, search.leaves.cost(mask), level)
+    if tree is not None:
+        feature, threshold, left, right = tree
+        right_side = mask & goes_right(search.X[:, feature], threshold)
+        node.split = (feature, threshold)
+        node.children = (_from_search_tree(left, mask & ~right_side, level + 1, search),
+                         _from_search_tree(right, right_side, level + 1, search))
+    return node
+
+
+def _refine_exact(search, root, max_depth, refine_depth):
+    """Re-solve each subtree rooted at level ``max_depth - refine_depth`` exactly.
+
+    Returns ``(root, finished)``; ``finished`` is False when the time limit
+    stopped some subtree's search (that subtree keeps its greedy form).
+    """
+    level = max_depth - refine_depth
+    for node in root.nodes_at(level):
+        ub = node.cost(search.split_penalty)
+        try:
+            entry = search.solve(node.mask, refine_depth, ub)
+        except _Timeout:
+            return root, False
+        if entry.cost is not None and entry.cost < ub:
+            new = _from_search_tree(entry.tree, node.mask, level, search)
+            if node is root:
+                root = new
+            else:
+                node.split, node.children = new.split, new.children
+    return root, True
+
+
+def _build(node, samples_of):
+    """``Split``/``Leaf`` structure of a ``_Node`` tree, each node with its samples."""
+    samples = samples_of(node.mask)
+    if node.children is None:
+        return Leaf(samples=samples, cost=node.leaf_cost)
+    feature, threshold = node.split
+    return Split(feature=feature, threshold=threshold, samples=samples,
+                 left=_build(node.children[0], samples_of),
+                 right=_build(node.children[1], samples_of))
+
+
+def solve_greedy(X, leaf_problem, max_depth, split_penalty,
+                 max_thresholds=DEFAULT_MAX_THRESHOLDS, time_limit=None, refine=None,
+                 refine_depth=2, cache_size=DEFAULT_CACHE_SIZE, stats=None):
+    """Greedy top-down symbolic tree, optionally refined by the exact search.
+
+    See the module docstring for the algorithm, the thinning and when a bound
+    is reported.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        Training inputs (thresholds are midpoints of their values).
+    leaf_problem : LeafProblem
+        The leaf LP of the training set; it defines the leaf costs.
+    max_depth : int
+        Largest depth of the tree.
+    split_penalty : float
+        Cost of one branching node.
+    max_thresholds : int or None, default=DEFAULT_MAX_THRESHOLDS
+        Candidate thresholds per feature and node (quantiles of the node's
+        distinct values); ``None`` tries every midpoint.
+    time_limit : float or None, default=None
+        Seconds after which growth stops: the nodes not yet split stay leaves
+        (the node being scored takes the best split it evaluated). An exact
+        refinement still running at that point keeps the greedy subtree.
+    refine : {None, "exact"}, default=None
+        ``"exact"``: re-solve the subtrees of depth ``refine_depth`` at the
+        bottom of the tree with the exact search over the same thinned
+        candidates, bounded by the greedy cost.
+    refine_depth : int, default=2
+        Depth of the refined subtrees (clipped to ``max_depth``);
+        ``max_depth`` refines the whole tree.
+    cache_size : int, default=DEFAULT_CACHE_SIZE
+        Entries of the leaf-cost and subproblem caches.
+    stats : dict or None, default=None
+        If given, filled with ``leaf_solves``, ``cache_hits``, ``thinned``
+        and ``refined`` (whether an exact refinement finished).
+
+    Returns
+    -------
+    root : Split or Leaf
+        The tree's structure, every node with its training samples.
+    report : SolveReport
+        ``solver="greedy"``; ``bound`` only when proven (module docstring).
+    """
+    if refine not in (None, "exact"):
+        raise ValueError(f"refine must be None or 'exact'; got {refine!r}.")
+    start = time.perf_counter()
+    deadline = None if time_limit is None else start + float(time_limit)
+    X = np.asarray(X, dtype=np.float64)
+    max_depth = int(max_depth)
+    search = _ThinnedSearch(X, leaf_problem, max_depth, split_penalty, cache_size, None,
+                            max_thresholds=max_thresholds)
+    search.timed_out = False
+    mask = np.ones(search.n, dtype=bool)
+    # The root leaf is always solved, so that a tree exists; the deadline
+    # applies from its first candidate split on.
+    search.leaves.cost(mask)
+    search.leaves.deadline = deadline
+    root = _grow(search, mask, max_depth)
+    refined = False
+    if refine == "exact" and not search.timed_out and max_depth > 0:
+        depth = min(int(refine_depth), max_depth)
+        root, finished = _refine_exact(search, root, max_depth, depth)
+        search.timed_out = not finished
+        # Only a finished search of the whole tree proves anything.
+        refined = finished and depth == max_depth
+    objective = root.cost(search.split_penalty)
+    proven = (not search.timed_out and not search.thinned
+              and (max_depth <= 1 or refined)) or root.leaf_cost <= search.split_penalty
+    elapsed = time.perf_counter() - start
+    if stats is not None:
+        stats.update(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+                     thinned=search.thinned, refined=refined)
+    report = SolveReport(
+        solver="greedy",
+        status="time_limit" if search.timed_out else ("optimal" if proven else "heuristic"),
+        is_optimal=bool(proven),
+        has_solution=True,
+        objective=objective,
+        bound=objective if proven else None,
+        solve_time=elapsed,
+        time_limit_reached=bool(search.timed_out),
+    )
+    index = np.arange(search.n)
+    return _build(root, lambda m: index[m]), report
