@@ -244,3 +244,16 @@ def test_milp_under_time_limit_starts_from_exact_tree():
     assert mi.method_ == "milp" and mi.n_binary_ > 0
     assert mi.objective_ <= ex.objective_ + 1e-9
     assert mi.objective_ == pytest.approx(ex.objective_, abs=1e-6)
+
+
+def test_multi_output_matches_milp():
+    rng = np.random.default_rng(6)
+    X = rng.uniform(0.1, 1.0, size=(14, 2)).round(1)
+    Y = np.column_stack([np.abs(X[:, 0] - 0.5), 10 * np.sin(3 * X[:, 1])])
+    kwargs = dict(max_depth=1, basis="linear", coef_penalty=1e-3, split_penalty=1e-2,
+                  coef_bound=50.0)
+    ex = SymbolicTreeRegressor(method="exact", **kwargs).fit(X, Y)
+    mi = SymbolicTreeRegressor(method="milp", mip_gap=1e-9, **kwargs).fit(X, Y)
+    assert ex.is_optimal_ and mi.is_optimal_
+    assert ex.objective_ == pytest.approx(mi.objective_, abs=1e-6 * max(1.0, mi.objective_))
+    assert ex.predict(X).shape == (14, 2)
