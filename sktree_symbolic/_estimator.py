@@ -98,19 +98,41 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         absolute deviation from its median (the MAE of the best constant
         law), so outputs in different units weigh alike. One output always
         has weight 1.
-    method : {"milp", "exact", "auto"}, default="milp"
-        How to solve the problem, all to the same global optimum:
-        ``"milp"`` solves the paper's MILP with ``solver``; ``"exact"`` runs a
-        branch-and-bound dynamic program over the nodes, solving one small LP
-        per candidate leaf (:mod:`sktree_symbolic.solvers.exact`; usually
-        much faster, it honours ``time_limit`` but ignores ``solver``,
-        ``mip_gap`` and ``threads``); ``"auto"`` runs ``"exact"`` unless its
+    method : {"milp", "exact", "greedy", "auto"}, default="milp"
+        How to solve the problem. ``"milp"`` and ``"exact"`` reach the same
+        global optimum: ``"milp"`` solves the paper's MILP with ``solver``;
+        ``"exact"`` runs a branch-and-bound dynamic program over the nodes,
+        solving one small LP per candidate leaf
+        (:mod:`sktree_symbolic.solvers.exact`; usually much faster, it
+        honours ``time_limit`` but ignores ``solver``, ``mip_gap`` and
+        ``threads``). ``"greedy"`` grows the tree top-down like CART, scoring
+        each candidate split by the leaf LPs of its two children, over at
+        most ``max_thresholds`` thresholds per feature
+        (:mod:`sktree_symbolic.solvers.greedy`): a heuristic for thousands
+        of samples, optionally improved by ``refine``; it reports a bound
+        only where it proves one. ``"auto"`` runs ``"exact"`` unless its
         worst-case number of leaf LPs
         (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
-        ``AUTO_MAX_LEAF_LPS`` (``1e8``), ``"milp"`` otherwise; ``method_``
-        records which ran. With ``solver="highs"`` and a ``time_limit``, the
+        ``AUTO_MAX_LEAF_LPS`` (``1e8``); then ``"milp"`` if the MILP is small
+        (``n_samples * 2**max_depth`` at most
+        :data:`~sktree_symbolic.solvers.greedy.AUTO_MAX_MILP_SIZE`),
+        ``"greedy"`` otherwise; ``method_`` records which ran. With ``solver="highs"`` and a ``time_limit``, the
         MILP starts from the exact search's tree (found within a fifth of
         ``time_limit``), so it returns at least that tree.
+    max_thresholds : int or None, default=32
+        ``method="greedy"`` only: candidate thresholds tried per feature at
+        each node. When a feature has more distinct values at a node, the
+        candidates are thinned to this many quantiles of them (first and
+        last kept), so a node costs at most ``2 * n_features *
+        max_thresholds`` leaf LPs whatever its number of samples. ``None``
+        tries every midpoint.
+    refine : {None, "exact", "milp"}, default=None
+        ``method="greedy"`` only. ``"exact"`` re-solves every depth-2
+        subtree at the bottom of the greedy tree (the whole tree at depth
+        <= 2) with the exact search over the same thinned thresholds,
+        keeping a subtree only if it is cheaper. ``"milp"`` then solves the
+        MILP with ``solver``, started from the greedy tree, for the rest of
+        ``time_limit`` (required), so it returns at least the greedy tree.
     solver : str, default="highs"
         Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
         installed) or any other MILP solver Pyomo can reach, e.g.
@@ -157,8 +179,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     is_optimal_ : bool
         Whether the solver proved optimality (within ``mip_gap``).
     method_ : str
-        The method that produced the tree, ``"milp"`` or ``"exact"`` (what
-        ``method="auto"`` picked).
+        The method that produced the tree, ``"milp"``, ``"exact"`` or
+        ``"greedy"`` (what ``method="auto"`` picked).
     solver_status_ : str
         The solver's termination condition.
     solve_time_ : float
@@ -195,7 +217,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "coef_bound": [Interval(Real, 0, None, closed="neither"), tuple, list],
         "prediction_bounds": [None, tuple, list],
         "output_weights": [None, "array-like"],
-        "method": [StrOptions({"milp", "exact", "auto"})],
+        "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
+        "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
+        "refine": [None, StrOptions({"exact", "milp"})],
         "solver": [str],
         "time_limit": [None, Interval(Real, 0, None, closed="neither")],
         "mip_gap": [Interval(Real, 0, 1, closed="both")],
@@ -214,6 +238,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         prediction_bounds=None,
         output_weights=None,
         method="milp",
+        max_thresholds=32,
+        refine=None,
         solver="highs",
         time_limit=None,
         mip_gap=1e-4,
@@ -229,6 +255,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.prediction_bounds = prediction_bounds
         self.output_weights = output_weights
         self.method = method
+        self.max_thresholds = max_thresholds
+        self.refine = refine
         self.solver = solver
         self.time_limit = time_limit
         self.mip_gap = mip_gap
@@ -324,7 +352,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     def _solve(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
         """Dispatch on ``method``; return the tree structure and the solver's report."""
-        from .solvers import exact
+        from .solvers import exact, greedy
 
         method = self.method
         if method == "auto":
@@ -332,9 +360,15 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             # the MILP's with samples x nodes; below the limit the exact
             # search was faster in every case measured
             # (docs/exact_vs_milp.md).
+            # Beyond it, a MILP of more than AUTO_MAX_MILP_SIZE sample-node
+            # pairs does not close its gap either (docs/scaling.md): greedy.
             small = exact.estimated_leaf_lps(X, self.max_depth) <= exact.AUTO_MAX_LEAF_LPS
-            method = "exact" if small else "milp"
+            small_milp = X.shape[0] * 2**self.max_depth <= greedy.AUTO_MAX_MILP_SIZE
+            method = "exact" if small else ("milp" if small_milp else "greedy")
         self.method_ = method
+        if method == "greedy":
+            return self._solve_greedy(X, Phi, Y, w, leaf_problem, coef_bounds,
+                                      prediction_bounds)
         seed_milp = self.solver == "highs" and self.max_depth > 0 and self.time_limit is not None
         if method == "milp" and not seed_milp:
             return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
@@ -348,29 +382,57 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             budget = 0.2 * self.time_limit
             seed, seed_report = exact.solve_exact(X, leaf_problem, self.max_depth,
                                                   self.split_penalty, time_limit=budget)
-            for leaf in leaves_of(seed):
-                leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
-            span = X.max(axis=0) - X.min(axis=0)
-            X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
-            model = milp.build_milp(
-                X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
-                self.coef_penalty, coef_bounds, prediction_bounds,
-            )
-            self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
-            time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
-            report = milp.solve_milp(
-                model, self.solver, time_limit, self.mip_gap, self.threads,
-                self.solver_options, bool(self.verbose),
-                mip_start=milp.mip_start_values(model, seed, X_scaled, self.max_depth),
-            )
-            report.solve_time += seed_report.solve_time
-            if not report.has_solution:
-                return None, report
-            return milp.extract_structure(model, X, self.max_depth), report
+            return self._solve_milp_from(X, Phi, Y, w, leaf_problem, coef_bounds,
+                                         prediction_bounds, seed, seed_report)
         # No MILP is built: its size attributes say so.
         self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
         return exact.solve_exact(X, leaf_problem, self.max_depth, self.split_penalty,
                                  time_limit=self.time_limit)
+
+    def _solve_milp_from(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds,
+                         seed, seed_report):
+        """The MILP for the rest of ``time_limit``, started from the tree ``seed``."""
+        for leaf in leaves_of(seed):
+            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+        span = X.max(axis=0) - X.min(axis=0)
+        X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
+        model = milp.build_milp(
+            X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
+            self.coef_penalty, coef_bounds, prediction_bounds,
+        )
+        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
+        time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
+        report = milp.solve_milp(
+            model, self.solver, time_limit, self.mip_gap, self.threads,
+            self.solver_options, bool(self.verbose),
+            mip_start=milp.mip_start_values(model, seed, X_scaled, self.max_depth),
+        )
+        report.solve_time += seed_report.solve_time
+        if not report.has_solution:
+            return None, report
+        return milp.extract_structure(model, X, self.max_depth), report
+
+    def _solve_greedy(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
+        """``method="greedy"``: the greedy tree, refined as ``refine`` says."""
+        from .solvers import greedy
+
+        if self.refine == "milp" and (self.time_limit is None or self.solver != "highs"):
+            raise ValueError(
+                "refine='milp' needs a time_limit (the MILP of a problem large enough "
+                "for the greedy fit rarely closes its gap) and solver='highs' (the only "
+                f"one started from the greedy tree); got time_limit={self.time_limit!r}, "
+                f"solver={self.solver!r}."
+            )
+        self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
+        root, report = greedy.solve_greedy(
+            X, leaf_problem, self.max_depth, self.split_penalty,
+            max_thresholds=self.max_thresholds, time_limit=self.time_limit,
+            refine="exact" if self.refine == "exact" else None,
+        )
+        if self.refine != "milp" or self.max_depth == 0 or report.is_optimal:
+            return root, report
+        return self._solve_milp_from(X, Phi, Y, w, leaf_problem, coef_bounds,
+                                     prediction_bounds, root, report)
 
     def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds):
         span = X.max(axis=0) - X.min(axis=0)
@@ -429,7 +491,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.is_optimal_ = bool(report.is_optimal)
         self.solver_status_ = report.status
         self.solve_time_ = report.solve_time
-        if not report.is_optimal:
+        # A greedy tree is a heuristic by request: warn only when it was cut short.
+        heuristic = report.solver == "greedy" and not report.time_limit_reached
+        if not report.is_optimal and not heuristic:
             gap = "unknown" if self.mip_gap_ is None else f"{self.mip_gap_:.3g}"
             warnings.warn(
                 f"The solver stopped before proving optimality (status: {report.status}, "

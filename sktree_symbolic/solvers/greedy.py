@@ -310,3 +310,12 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     )
     index = np.arange(search.n)
     return _build(root, lambda m: index[m]), report
+
+
+AUTO_MAX_MILP_SIZE = 800
+"""``method="auto"``, when the exact search is too large
+(:data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`), runs the MILP if
+``n_samples * 2**max_depth`` is at most this and the greedy fit otherwise.
+800 is the largest size the exact-vs-MILP benchmark still runs the MILP at
+(``--milp-max-size``); beyond it the MILP did not close its gap in its time
+limit."""
