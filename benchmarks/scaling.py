@@ -1,0 +1,210 @@
+"""Scaling of method="greedy" against the exact search and the MILP.
+
+The data is a cheap synthetic multi-state control law: states ``x`` uniform in
+``[-1, 1]^p`` and, for output ``o``, a saturated nonlinear feedback
+
+    u_o = clip(k_o . x + 0.5 * x_0 * x_{p-1} - 0.3 * x_{o mod p}^2, -1, 1) * s_o
+
+with fixed gains ``k_o`` (``k_0 = (2, 1, 0.5, ...)``, ``k_1 = (-1, 1.5, ...)``)
+and scales ``s = (1, 50)``: two actuators in different units that saturate in
+different places, so each output alone would want a different partition. The
+polynomial (degree 2) basis is used, ``split_penalty=1e-3``,
+``coef_penalty=1e-4``.
+
+Every fit goes through ``SymbolicTreeRegressor.fit`` with a fixed per-fit
+``time_limit``; a method stopped by it reports its incumbent and, where it has
+one, its proven gap. The MILP is only built when ``n_samples * 2**depth`` is
+at most ``--milp-max-size`` (building a Pyomo model of 10^4 samples alone
+takes minutes).
+
+Parts:
+
+* ``grid``: N in ``--ns``, features in ``--features``, depth in ``--depths``,
+  outputs in ``--outputs``; greedy, exact and MILP.
+* ``small``: problems the exact search solves to optimality (N in
+  ``--small-ns``), greedy (with and without ``refine="exact"``) against it:
+  the 5 % goal.
+* ``goal``: greedy on 5000 samples of 6 features at depth 3 (the 5-minute
+  goal), one and two outputs.
+
+Usage::
+
+    python benchmarks/scaling.py --out scaling.json --markdown
+    python benchmarks/scaling.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import time
+import warnings
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+
+from sktree_symbolic import SymbolicTreeRegressor
+
+GAINS = [np.array([2.0, 1.0, 0.5, -0.5, 0.3, -0.2]),
+         np.array([-1.0, 1.5, -0.5, 0.8, -0.3, 0.4])]
+SCALES = [1.0, 50.0]
+
+
+def make_law(n, p, n_outputs, seed=0):
+    """States and the saturated control actions (see the module docstring)."""
+    rng = np.random.RandomState(seed)
+    X = rng.uniform(-1.0, 1.0, size=(n, p))
+    cols = []
+    for o in range(n_outputs):
+        v = X @ GAINS[o][:p] + 0.5 * X[:, 0] * X[:, p - 1] - 0.3 * X[:, o % p] ** 2
+        cols.append(SCALES[o] * np.clip(v, -1.0, 1.0))
+    Y = np.column_stack(cols)
+    return X, (Y[:, 0] if n_outputs == 1 else Y)
+
+
+def fit_one(method, X, y, depth, time_limit, **extra):
+    model = SymbolicTreeRegressor(max_depth=depth, basis="polynomial", split_penalty=1e-3,
+                                  coef_penalty=1e-4, method=method, time_limit=time_limit,
+                                  **extra)
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        model.fit(X, y)
+    return {
+        "method": method if not extra.get("refine") else f"{method}+{extra['refine']}",
+        "time": time.perf_counter() - start,
+        "objective": float(model.objective_),
+        "gap": None if model.mip_gap_ is None else float(model.mip_gap_),
+        "optimal": bool(model.is_optimal_),
+        "status": model.solver_status_,
+        "leaves": int(model.n_leaves_),
+    }
+
+
+def _cell(n, p, depth, n_out, methods, args):
+    X, y = make_law(n, p, n_out, seed=n + p)
+    rows = []
+    for method, extra in methods:
+        if method == "milp" and n * 2**depth > args.milp_max_size:
+            rows.append({"method": "milp", "status": "skipped"})
+            continue
+        limit = args.greedy_time_limit if method == "greedy" else args.time_limit
+        rows.append(fit_one(method, X, y, depth, limit, **extra))
+    return {"n": n, "features": p, "depth": depth, "outputs": n_out, "fits": rows}
+
+
+def _print_cell(cell):
+    head = f"{cell['features']:>2} {cell['n']:>6} {cell['depth']:>2} {cell['outputs']:>2} |"
+    parts = []
+    for r in cell["fits"]:
+        if r["status"] == "skipped":
+            parts.append(f"{r['method']}: skipped")
+        else:
+            gap = "-" if r["gap"] is None else f"{r['gap']:.3g}"
+            parts.append(f"{r['method']}: {r['time']:.1f}s obj {r['objective']:.5g} "
+                         f"gap {gap} ({r['status']})")
+    print(head, " | ".join(parts), flush=True)
+
+
+def markdown(cells, title):
+    methods = []
+    for c in cells:
+        for r in c["fits"]:
+            if r["method"] not in methods:
+                methods.append(r["method"])
+    head = "| p | N | D | outputs | " + " | ".join(
+        f"{m} s | {m} objective | {m} gap" for m in methods) + " |"
+    out = [f"**{title}**", "", head, "|" + "---|" * (4 + 3 * len(methods))]
+    for c in cells:
+        by = {r["method"]: r for r in c["fits"]}
+        cells_txt = []
+        for m in methods:
+            r = by.get(m)
+            if r is None or r["status"] == "skipped":
+                cells_txt += ["skipped", "-", "-"]
+                continue
+            gap = "none" if r["gap"] is None else f"{r['gap']:.3g}"
+            end = "" if r["optimal"] or r["status"] not in ("time_limit", "maxTimeLimit") \
+                else " (limit)"
+            cells_txt += [f"{r['time']:.1f}{end}", f"{r['objective']:.5g}", gap]
+        out.append(f"| {c['features']} | {c['n']} | {c['depth']} | {c['outputs']} | "
+                   + " | ".join(cells_txt) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="a tiny grid (a smoke test)")
+    parser.add_argument("--parts", nargs="+", default=["small", "goal", "grid"],
+                        choices=["small", "goal", "grid"])
+    parser.add_argument("--ns", nargs="+", type=int, default=[1000, 10000])
+    parser.add_argument("--features", nargs="+", type=int, default=[1, 2, 6])
+    parser.add_argument("--depths", nargs="+", type=int, default=[2, 3])
+    parser.add_argument("--outputs", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--small-ns", nargs="+", type=int, default=[60, 150])
+    parser.add_argument("--time-limit", type=float, default=30.0,
+                        help="per-fit time limit of the exact search and the MILP")
+    parser.add_argument("--greedy-time-limit", type=float, default=300.0)
+    parser.add_argument("--milp-max-size", type=int, default=4000,
+                        help="largest n_samples * 2**depth for which the MILP is built")
+    parser.add_argument("--out", default=None, help="write the results as JSON here")
+    parser.add_argument("--markdown", action="store_true")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.ns, args.features, args.depths, args.outputs = [200], [1, 2], [2], [1, 2]
+        args.small_ns, args.time_limit, args.parts = [40], 5.0, ["small", "grid"]
+    SymbolicTreeRegressor()  # imports outside the timings
+    result = {"date": datetime.datetime.now().isoformat(timespec="seconds"),
+              "machine": platform.platform(), "cpus": os.cpu_count(), "args": vars(args)}
+    all_methods = [("greedy", {}), ("exact", {}), ("milp", {})]
+    if "small" in args.parts:
+        print("== greedy against the exact optimum (p n D outputs) ==")
+        cells = []
+        for n in args.small_ns:
+            for p in (1, 2):
+                for depth in (2, 3):
+                    for n_out in args.outputs:
+                        cell = _cell(n, p, depth, n_out, [("exact", {}), ("greedy", {}),
+                                     ("greedy", {"refine": "exact"})], args)
+                        ex = cell["fits"][0]
+                        for r in cell["fits"][1:]:
+                            r["vs_optimum"] = (r["objective"] / ex["objective"] - 1
+                                               if ex["optimal"] else None)
+                        _print_cell(cell)
+                        cells.append(cell)
+        result["small"] = cells
+    if "goal" in args.parts:
+        print("== goal: greedy, 5000 samples, 6 features, depth 3 ==")
+        result["goal"] = []
+        for n_out in args.outputs:
+            cell = _cell(5000, 6, 3, n_out, [("greedy", {})], args)
+            _print_cell(cell)
+            result["goal"].append(cell)
+    if "grid" in args.parts:
+        print(f"== grid (exact/MILP time limit {args.time_limit:g} s) ==")
+        result["grid"] = []
+        for n in args.ns:
+            for p in args.features:
+                for depth in args.depths:
+                    for n_out in args.outputs:
+                        cell = _cell(n, p, depth, n_out, all_methods, args)
+                        _print_cell(cell)
+                        result["grid"].append(cell)
+                        if args.out:  # keep partial results of a long run
+                            with open(args.out, "w") as fh:
+                                json.dump(result, fh, indent=1)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=1)
+    if args.markdown:
+        for part, title in (("small", "Against the optimum"), ("goal", "Goal"),
+                            ("grid", "Grid")):
+            if part in result:
+                print("\n" + markdown(result[part], title))
+
+
+if __name__ == "__main__":
+    main()
