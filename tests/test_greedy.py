@@ -1,0 +1,144 @@
+"""method="greedy": valid trees, never better than the optimum, thinning, limits."""
+
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.exceptions import ConvergenceWarning
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._leaf import LeafProblem
+from sktree_symbolic.basis import make_basis
+from sktree_symbolic.solvers.exact import solve_exact
+from sktree_symbolic.solvers.greedy import solve_greedy
+
+
+def _problem(n=40, p=2, seed=0, n_outputs=1):
+    rng = np.random.RandomState(seed)
+    X = rng.uniform(-1, 1, (n, p))
+    Y = np.column_stack([np.clip(2 * X[:, 0] + X[:, -1] ** 2 + o * X[:, 0] * X[:, -1], -1, 1)
+                         for o in range(n_outputs)])
+    return X, Y
+
+
+def _leaf_problem(X, Y, basis="linear"):
+    Phi = make_basis(basis).fit(X).transform(X)
+    n = len(X)
+    return LeafProblem(Phi, Y, np.full(n, 1 / n), np.ones(Y.shape[1]), (-100.0, 100.0), 1e-4)
+
+
+@pytest.mark.parametrize("seed, p, depth, n_outputs", [(0, 1, 2, 1), (1, 2, 2, 1),
+                                                       (2, 2, 3, 1), (3, 2, 2, 2)])
+def test_not_better_than_the_optimum_and_consistent(seed, p, depth, n_outputs):
+    X, Y = _problem(n=30, p=p, seed=seed, n_outputs=n_outputs)
+    lp = _leaf_problem(X, Y)
+    _, ex = solve_exact(X, lp, depth, 1e-3)
+    root, rep = solve_greedy(X, lp, depth, 1e-3, max_thresholds=None)
+    assert rep.solver == "greedy" and rep.has_solution
+    assert rep.objective >= ex.objective - 1e-9
+    _, refined = solve_greedy(X, lp, depth, 1e-3, max_thresholds=None, refine="exact",
+                              refine_depth=depth)
+    # Refining the whole tree exactly without thinning is the exact search.
+    assert refined.objective == pytest.approx(ex.objective, abs=1e-9)
+    assert refined.is_optimal and refined.bound == refined.objective
+    # The estimator's objective, recomputed from the tree, is the reported one.
+    model = SymbolicTreeRegressor(max_depth=depth, basis="linear", split_penalty=1e-3,
+                                  method="greedy", max_thresholds=None,
+                                  output_weights=np.ones(n_outputs)).fit(X, Y)
+    assert model.objective_ == pytest.approx(rep.objective, abs=1e-9)
+    assert model.method_ == "greedy" and model.n_variables_ is None
+
+
+def test_depth_one_without_thinning_is_proven_optimal():
+    X, Y = _problem(n=25, p=2, seed=4)
+    lp = _leaf_problem(X, Y)
+    _, ex = solve_exact(X, lp, 1, 1e-3)
+    _, rep = solve_greedy(X, lp, 1, 1e-3, max_thresholds=None)
+    assert rep.is_optimal and rep.objective == pytest.approx(ex.objective, abs=1e-12)
+    _, thinned = solve_greedy(X, lp, 1, 1e-3, max_thresholds=3)
+    assert not thinned.is_optimal and thinned.bound is None  # no fake gap
+
+
+def test_equals_the_cart_like_choice_on_a_constructed_case():
+    # y = |x0| on x0 in [-1, 1] and noise in x1: the two-leaf score picks x0
+    # at the kink (both halves then linear, cost 0), and stops there.
+    x0 = np.linspace(-1, 1, 21)
+    X = np.column_stack([x0, np.random.RandomState(0).uniform(size=21)])
+    y = np.abs(x0)
+    model = SymbolicTreeRegressor(max_depth=3, basis="linear", split_penalty=1e-3,
+                                  coef_penalty=0.0, method="greedy").fit(X, y)
+    assert model.tree_.feature[0] == 0
+    assert -0.1 < model.tree_.threshold[0] <= 0.1
+    assert model.n_leaves_ == 2
+    np.testing.assert_allclose(model.predict(X), y, atol=1e-8)
+
+
+def test_max_thresholds_bounds_the_leaf_lps():
+    X, Y = _problem(n=200, p=3, seed=5)
+    lp = _leaf_problem(X, Y)
+    stats = {}
+    solve_greedy(X, lp, 1, 1e-3, max_thresholds=4, stats=stats)
+    # root leaf + at most 2 LPs per candidate (3 features x 4 thresholds)
+    assert stats["thinned"] and stats["leaf_solves"] <= 1 + 2 * 3 * 4
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="greedy",
+                                  max_thresholds=4).fit(X, Y[:, 0])
+    # The threshold is one of the 4 quantile candidates of its feature.
+    f, t = model.tree_.feature[0], model.tree_.threshold[0]
+    xs = np.sort(X[:, f])
+    mids = 0.5 * (xs[1:] + xs[:-1])
+    kept = mids[np.unique(np.linspace(0, mids.size - 1, 4).round().astype(int))]
+    assert np.min(np.abs(kept - t)) < 1e-12
+
+
+def test_deterministic():
+    X, Y = _problem(n=60, p=3, seed=6, n_outputs=2)
+    kw = dict(max_depth=3, basis="linear", split_penalty=1e-3, method="greedy")
+    a = SymbolicTreeRegressor(**kw).fit(X, Y)
+    b = SymbolicTreeRegressor(**kw).fit(X, Y)
+    np.testing.assert_array_equal(a.tree_.feature, b.tree_.feature)
+    np.testing.assert_array_equal(a.tree_.threshold, b.tree_.threshold)
+    assert a.objective_ == b.objective_
+
+
+def test_time_limit_gives_a_valid_tree_and_a_warning():
+    X, Y = _problem(n=2000, p=4, seed=7)
+    model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method="greedy",
+                                  time_limit=0.5)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model.fit(X, Y[:, 0])
+    assert model.solve_time_ < 5
+    assert model.solver_status_ == "time_limit" and not model.is_optimal_
+    assert model.mip_gap_ is None
+    assert any(issubclass(w.category, ConvergenceWarning) for w in caught)
+    assert model.predict(X).shape == (2000,)
+
+
+def test_no_warning_for_a_finished_greedy_fit():
+    X, Y = _problem(n=50, p=2, seed=8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="greedy").fit(X, Y)
+    assert model.solver_status_ == "heuristic" and model.mip_gap_ is None
+
+
+def test_refine_milp_needs_a_time_limit_and_never_worsens():
+    X, Y = _problem(n=20, p=1, seed=9)
+    with pytest.raises(ValueError, match="refine='milp' needs a time_limit"):
+        SymbolicTreeRegressor(method="greedy", refine="milp").fit(X, Y)
+    kw = dict(max_depth=2, basis="linear", split_penalty=1e-3, method="greedy")
+    g = SymbolicTreeRegressor(**kw).fit(X, Y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        m = SymbolicTreeRegressor(refine="milp", time_limit=5.0, **kw).fit(X, Y)
+    assert m.objective_ <= g.objective_ + 1e-9
+
+
+def test_auto_picks_greedy_when_both_are_too_large(monkeypatch):
+    from sktree_symbolic.solvers import exact, greedy
+
+    X, Y = _problem(n=30, p=1, seed=10)
+    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
+    monkeypatch.setattr(greedy, "AUTO_MAX_MILP_SIZE", 0)
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="auto").fit(X, Y)
+    assert model.method_ == "greedy"
