@@ -41,25 +41,40 @@ right sets shrink, hence for :math:`t < t'`
 The search is a depth-first branch and bound on this recursion. A node is
 solved against an upper bound :math:`u` (the best tree found so far for it,
 or what its parent can afford) and either returns :math:`T(S, d)` exactly, if
-it is below :math:`u`, or a proven lower bound :math:`\ge u`. For each feature
-it first sweeps the right children from the largest threshold down, solving
-:math:`T(R_t, d-1)` against :math:`u - \lambda_c`, and stops at the first one
-that cannot fit (every smaller threshold has a larger right set); then it
-sweeps the left children upwards against :math:`u - \lambda_c - T(R_t, d-1)`,
-skipping a threshold when :math:`\lambda_c + \underline{T}(L_t) + T(R_t, d-1)
-\ge u` (with :math:`\underline{T}(L_t)` the largest cost or bound of a smaller
-left set) and stopping once :math:`\lambda_c + \underline{T}(L_t) \ge u`. A
-node whose leaf costs at most :math:`\lambda_c` is a leaf.
+it is below :math:`u`, or a proven lower bound :math:`\ge u`.
+
+* Iterative deepening: at depth :math:`d \ge 2` the node first solves
+  :math:`T(S, d-1)` (a valid tree of depth :math:`d`) and then the root split
+  of that tree with children of depth :math:`d-1`; both tighten :math:`u`
+  before the thresholds are searched.
+* For each feature the thresholds :math:`t_0 < \dots < t_{m-1}` are searched
+  by bisection: the two ends first, then the middle of every gap between two
+  evaluated thresholds :math:`t_a < t_b`. By monotonicity every threshold in
+  the gap costs at least :math:`\lambda_c + \underline{T}(L_{t_a}) +
+  \underline{T}(R_{t_b})` (:math:`\underline{T}` the exact cost or bound
+  found for the set), and the whole gap is discarded once that reaches
+  :math:`u`. A threshold is evaluated by solving the right child against
+  :math:`u - \lambda_c - \underline{T}(L_{t_a})`, then the left one against
+  :math:`u - \lambda_c - T(R_t)`.
+* A node whose leaf costs at most :math:`\lambda_c` is a leaf (a split costs
+  at least that).
+
+Ties are broken by the search order (leaf first, shallower tree first, then
+features in increasing order): a tree replaces the incumbent only when
+strictly cheaper, so the same data and parameters give the same tree.
 
 Leaf LPs are cached by sample set and subproblems by (sample set, depth), both
 in least-recently-used caches of bounded size; an evicted entry is only
-recomputed. The sweeps add or remove a few samples between consecutive leaf
-LPs, which is what the warm-started HiGHS model of ``LeafProblem`` is fast at.
+recomputed. Consecutive leaf LPs mostly differ by a few samples (neighbouring
+thresholds, nested sets), which is what the warm-started HiGHS model of
+``LeafProblem`` is fast at.
 With one feature every node set is a contiguous run of the sorted samples, so
-at most :math:`n(n+1)/2` leaf LPs are solved whatever the depth.
+at most :math:`n(n+1)/2` leaf LPs are solved whatever the depth (while the
+leaf cache holds them all).
 
-Stopped early (``time_limit``), the result is the best tree found at the root
-and the lower bound
+Stopped early (``time_limit``), the result is the better of the best tree
+found at the root and a greedy top-down tree (:func:`greedy_tree`), with the
+lower bound
 
 .. math::
 
