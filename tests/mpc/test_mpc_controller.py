@@ -113,3 +113,12 @@ def test_system_from_casadi_function():
     fun = ca.Function("f", [x, u], [-x + u])
     sys = NonlinearSystem(fun, [(-1, 1)], [(-1, 1)], setpoint=0.2)
     assert NonlinearMPC(sys, horizon=5, step=0.1)(0.0).shape == (1,)
+
+
+def test_system_with_local_dynamics_pickles_without_cloudpickle(two_by_two):
+    # only the traced casadi.Function is stored, not the Python callable
+    copy = pickle.loads(pickle.dumps(two_by_two))
+    np.testing.assert_allclose(copy.evaluate([1.0, 0.5], [0.2, 3.0]),
+                               two_by_two.evaluate([1.0, 0.5], [0.2, 3.0]))
+    mpc = NonlinearMPC(copy, horizon=6, step=0.2, terminal_weight=5.0, move_weight=1e-3)
+    assert mpc.solve([1.0, 1.0]).success
