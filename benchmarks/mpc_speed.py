@@ -175,7 +175,8 @@ def main(argv=None):
     print("Load average (1, 5, 15 min) at start: {:.2f} {:.2f} {:.2f}; at end: {:.2f} {:.2f} {:.2f}".format(
         *m["load_average_at_start"], *report["load_average_at_end"]))
     print(f"\nIPOPT solve time per state, isothermal CSTR, {args.n_states} uniform random states")
-    print(f"{'start':<6} {'median ms':>10} {'mean ms':>9} {'max ms':>8} {'med it':>7} {'max it':>7} {'failed':>7}")
+    print(f"{'start':<6} {'median ms':>10} {'mean ms':>9} {'max ms':>8} "
+          f"{'med it':>7} {'max it':>7} {'failed':>7}")
     for mode, r in report["solves"].items():
         print(f"{mode:<6} {r['median_s'] * 1e3:>10.3f} {r['mean_s'] * 1e3:>9.3f} {r['max_s'] * 1e3:>8.3f} "
               f"{r['median_iterations']:>7.0f} {r['max_iterations']:>7d} {r['n_failed']:>7d}")

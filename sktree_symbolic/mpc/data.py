@@ -5,7 +5,7 @@ from __future__ import annotations
 import pickle
 import threading
 import warnings
-from collections import OrderedDict, Counter
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +91,7 @@ def grid_states(bounds, n_points):
                 f"`n_points` has {len(counts)} entries but `bounds` has {d} states."
             )
     axes = [np.linspace(lo, hi, k) if k > 1 else np.array([(lo + hi) / 2])
-            for (lo, hi), k in zip(box, counts)]
+            for (lo, hi), k in zip(box, counts, strict=True)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.column_stack([m.ravel() for m in mesh])
 
@@ -354,7 +354,7 @@ def generate_dataset(
             bar.update(len(out))
     wall = time.perf_counter() - t0
     results = [None] * n
-    for i, r in zip(order, solved):
+    for i, r in zip(order, solved, strict=True):
         results[i] = r
 
     nu = system.n_inputs

@@ -150,7 +150,7 @@ class NonlinearSystem:
         self.input_names = _as_names(input_names, "u", self.n_inputs, "input_names")
         self.name = str(name)
         self.input_rate_bound = self._check_rate(input_rate_bound)
-        self.setpoint = None if setpoint is None else self.check_state(setpoint, "setpoint", check_bounds=True)
+        self.setpoint = None if setpoint is None else self.check_state(setpoint, "setpoint")
         self.rhs = self._trace(dynamics)
 
     # ------------------------------------------------------------------ checks
@@ -223,7 +223,7 @@ class NonlinearSystem:
         # float(x[0]) or math.exp(x[0]) on a CasADi symbol silently gives nan:
         # catch dynamics that are non-finite everywhere we look in the box.
         xs, us = _probe_points(self.state_bounds), _probe_points(self.input_bounds)
-        values = [np.asarray(fun(xp, up)).ravel() for xp, up in zip(xs, us)]
+        values = [np.asarray(fun(xp, up)).ravel() for xp, up in zip(xs, us, strict=True)]
         dead = np.flatnonzero(~np.isfinite(np.array(values)).any(axis=0))
         if dead.size:
             i = int(dead[0])

@@ -65,7 +65,10 @@ def test_serial_and_parallel_are_identical(case):
 def test_failed_solves_are_counted_reported_and_left_out():
     case = isothermal_cstr(ipopt_options={"max_iter": 10})
     states = grid_states(case.state_bounds, 9)
-    with pytest.warns(UserWarning, match=r"2 of 9 MPC solves failed .*Maximum_Iterations_Exceeded.*first failed state: \[0\.7\]"):
+    with pytest.warns(UserWarning, match=(
+        r"2 of 9 MPC solves failed "
+        r".*Maximum_Iterations_Exceeded.*first failed state: \[0\.7\]"
+    )):
         data = generate_dataset(case.controller, states, progress=False, warm_start=False)
     assert data.n_failed == 2 and data.n_samples == 7
     np.testing.assert_allclose(data.failed_states.ravel(), [0.7, 0.9])

@@ -18,9 +18,15 @@ from sktree_symbolic.mpc import (  # noqa: E402
 
 # ------------------------------------------------------------ state checks
 def test_state_outside_bounds(case):
-    with pytest.raises(ValueError, match=r"`x0` is outside the state bounds .*x = 0\.95 is not in \[0\.1, 0\.9\]"):
+    with pytest.raises(ValueError, match=(
+        r"`x0` is outside the state bounds .*x = 0\.95 is not in "
+        r"\[0\.1, 0\.9\]"
+    )):
         case.controller.solve([0.95])
-    with pytest.raises(ValueError, match=r"`states` has 2 row\(s\) outside the state bounds .*row 0: \[0\.0\]"):
+    with pytest.raises(ValueError, match=(
+        r"`states` has 2 row\(s\) outside the state bounds .*row 0: "
+        r"\[0\.0\]"
+    )):
         generate_dataset(case.controller, [0.0, 0.5, 1.0], progress=False)
     with pytest.raises(ValueError, match=r"`x0` is outside the state bounds"):
         simulate_closed_loop(case.system, case.controller, [0.05], dt=0.1, t_final=1.0)
@@ -42,7 +48,10 @@ def test_mpc_leaving_its_bounds_in_closed_loop_names_time():
     model = NonlinearSystem(lambda x, u: [u[0]], [(0, 1)], [(-1, 1)], setpoint=0.5)
     plant = NonlinearSystem(lambda x, u: [u[0] + 3.0], [(-10, 10)], [(-1, 1)])
     mpc = NonlinearMPC(model, horizon=3, step=0.1)
-    with pytest.raises(ValueError, match=r"The MPC could not be called at t = 0\.[0-9]+ .*outside the state bounds"):
+    with pytest.raises(ValueError, match=(
+        r"The MPC could not be called at t = 0\.[0-9]+ .*outside the "
+        r"state bounds"
+    )):
         simulate_closed_loop(plant, mpc, [0.5], dt=0.05, t_final=1.0)
 
 
@@ -51,7 +60,10 @@ def test_non_finite_dynamics():
     sys = NonlinearSystem(lambda x, u: [u[0] / (x[0] - 0.5)], [(0, 1)], [(0, 1)])
     with pytest.raises(FloatingPointError, match=r"not finite at x = \[0\.5\]"):
         sys.evaluate([0.5], [1.0])
-    with pytest.raises(FloatingPointError, match=r"Integration of the plant failed on \[0, 0\.1\] starting at t = 0 .*not finite"):
+    with pytest.raises(FloatingPointError, match=(
+        r"Integration of the plant failed on \[0, 0\.1\] starting at "
+        r"t = 0 .*not finite"
+    )):
         simulate_closed_loop(sys, lambda x: [1.0], [0.5], dt=0.1, t_final=0.2)
 
 
@@ -60,7 +72,10 @@ def test_dynamics_of_wrong_size_or_untraceable():
         NonlinearSystem(lambda x, u: [x[0], u[0]], [(0, 1)], [(0, 1)])
     with pytest.raises(TypeError, match=r"`dynamics` failed when called with CasADi symbols"):
         NonlinearSystem(lambda x, u: [x[0] if x[0] > 0.5 else u[0]], [(0, 1)], [(0, 1)])
-    with pytest.raises(ValueError, match=r"`dynamics` is not finite anywhere in the bounds for dx0/dt.*float\(\)"):
+    with pytest.raises(ValueError, match=(
+        r"`dynamics` is not finite anywhere in the bounds for "
+        r"dx0/dt.*float\(\)"
+    )):
         NonlinearSystem(lambda x, u: [float(x[0]) + u[0]], [(0, 1)], [(0, 1)])
     with pytest.raises(TypeError, match=r"`dynamics` must be a callable"):
         NonlinearSystem(3.0, [(0, 1)], [(0, 1)])
@@ -90,7 +105,10 @@ def test_bad_bounds_and_options():
 
 # ------------------------------------------------------------------ policies
 def test_policy_of_wrong_shape(case):
-    with pytest.raises(ValueError, match=r"`policy` returned an action of shape \(2,\) at t = 0 \(state x = \[0\.75\]\); expected 1 value"):
+    with pytest.raises(ValueError, match=(
+        r"`policy` returned an action of shape \(2,\) at t = 0 "
+        r"\(state x = \[0\.75\]\); expected 1 value"
+    )):
         simulate_closed_loop(case.system, lambda x: [1.0, 2.0], case.x0, dt=0.1, t_final=1.0)
 
 
@@ -98,7 +116,10 @@ def test_policy_returning_nan(case):
     def policy(x):
         return [np.nan] if x[0] < 0.7 else [75.0]
 
-    with pytest.raises(ValueError, match=r"`policy` returned a non-finite action \[nan\] at t = 0\.[0-9]+ \(state x = \[0\.6"):
+    with pytest.raises(ValueError, match=(
+        r"`policy` returned a non-finite action \[nan\] at t = "
+        r"0\.[0-9]+ \(state x = \[0\.6"
+    )):
         simulate_closed_loop(case.system, policy, case.x0, dt=0.1, t_final=2.0)
 
 
@@ -108,7 +129,10 @@ def test_policy_of_wrong_type(case):
 
 
 def test_time_grid_errors(case):
-    with pytest.raises(ValueError, match=r"`t_final` \(1\.05\) must be a positive whole multiple of `dt` \(0\.1\)"):
+    with pytest.raises(ValueError, match=(
+        r"`t_final` \(1\.05\) must be a positive whole multiple of "
+        r"`dt` \(0\.1\)"
+    )):
         simulate_closed_loop(case.system, lambda x: [54.0], case.x0, dt=0.1, t_final=1.05)
     with pytest.raises(ValueError, match=r"`dt` must be a positive finite number"):
         simulate_closed_loop(case.system, lambda x: [54.0], case.x0, dt=0.0, t_final=1.0)
@@ -117,14 +141,20 @@ def test_time_grid_errors(case):
 # -------------------------------------------------------------- failed IPOPT
 def test_failed_ipopt_solve_in_closed_loop_names_time_and_state():
     case = isothermal_cstr(ipopt_options={"max_iter": 2})
-    with pytest.raises(MPCSolveError, match=r"IPOPT failed in the closed loop at t = 0 \(state x = \[0\.75\]\) with status 'Maximum_Iterations_Exceeded'") as info:
+    with pytest.raises(MPCSolveError, match=(
+        r"IPOPT failed in the closed loop at t = 0 \(state x = "
+        r"\[0\.75\]\) with status 'Maximum_Iterations_Exceeded'"
+    )) as info:
         simulate_closed_loop(case.system, case.controller, case.x0, dt=0.1, t_final=1.0)
     assert info.value.result is not None and not info.value.result.success
 
 
 def test_failed_ipopt_solve_when_called_as_policy():
     mpc = isothermal_cstr(ipopt_options={"max_iter": 2}).controller
-    with pytest.raises(MPCSolveError, match=r"IPOPT failed at x = \[0\.75\] with status 'Maximum_Iterations_Exceeded'"):
+    with pytest.raises(MPCSolveError, match=(
+        r"IPOPT failed at x = \[0\.75\] with status "
+        r"'Maximum_Iterations_Exceeded'"
+    )):
         mpc([0.75])
     res = mpc.solve([0.75])  # solve() reports instead of raising
     assert not res.success and res.status == "Maximum_Iterations_Exceeded"
