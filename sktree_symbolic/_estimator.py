@@ -378,39 +378,16 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             # the MILP then returns at least that tree, where unseeded it
             # stopped with trees 4 to 12 times worse. Without a time limit
             # the start did not shorten the solve (docs/exact_vs_milp.md), so
-            # it is not used. Same steps as _solve_milp otherwise.
+            # it is not used.
             budget = 0.2 * self.time_limit
             seed, seed_report = exact.solve_exact(X, leaf_problem, self.max_depth,
                                                   self.split_penalty, time_limit=budget)
-            return self._solve_milp_from(X, Phi, Y, w, leaf_problem, coef_bounds,
-                                         prediction_bounds, seed, seed_report)
+            return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds,
+                                    leaf_problem, seed, seed_report)
         # No MILP is built: its size attributes say so.
         self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
         return exact.solve_exact(X, leaf_problem, self.max_depth, self.split_penalty,
                                  time_limit=self.time_limit)
-
-    def _solve_milp_from(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds,
-                         seed, seed_report):
-        """The MILP for the rest of ``time_limit``, started from the tree ``seed``."""
-        for leaf in leaves_of(seed):
-            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
-        span = X.max(axis=0) - X.min(axis=0)
-        X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
-        model = milp.build_milp(
-            X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
-            self.coef_penalty, coef_bounds, prediction_bounds,
-        )
-        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
-        time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
-        report = milp.solve_milp(
-            model, self.solver, time_limit, self.mip_gap, self.threads,
-            self.solver_options, bool(self.verbose),
-            mip_start=milp.mip_start_values(model, seed, X_scaled, self.max_depth),
-        )
-        report.solve_time += seed_report.solve_time
-        if not report.has_solution:
-            return None, report
-        return milp.extract_structure(model, X, self.max_depth), report
 
     def _solve_greedy(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
         """``method="greedy"``: the greedy tree, refined as ``refine`` says."""
@@ -431,10 +408,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         )
         if self.refine != "milp" or self.max_depth == 0 or report.is_optimal:
             return root, report
-        return self._solve_milp_from(X, Phi, Y, w, leaf_problem, coef_bounds,
-                                     prediction_bounds, root, report)
+        return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds,
+                                leaf_problem, root, report)
 
-    def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds):
+    def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds, leaf_problem=None,
+                    seed=None, seed_report=None):
+        """Build and solve the MILP; with a ``seed`` tree (and the report of the
+        search that made it), start HiGHS from it for the rest of ``time_limit``."""
         span = X.max(axis=0) - X.min(axis=0)
         X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
         model = milp.build_milp(
@@ -442,10 +422,18 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             self.coef_penalty, coef_bounds, prediction_bounds,
         )
         self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
+        time_limit, mip_start = self.time_limit, None
+        if seed is not None:
+            for leaf in leaves_of(seed):
+                leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+            mip_start = milp.mip_start_values(model, seed, X_scaled, self.max_depth)
+            time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
         report = milp.solve_milp(
-            model, self.solver, self.time_limit, self.mip_gap, self.threads,
-            self.solver_options, bool(self.verbose),
+            model, self.solver, time_limit, self.mip_gap, self.threads,
+            self.solver_options, bool(self.verbose), mip_start=mip_start,
         )
+        if seed_report is not None:
+            report.solve_time += seed_report.solve_time
         if not report.has_solution:
             return None, report
         return milp.extract_structure(model, X, self.max_depth), report
