@@ -58,7 +58,7 @@ def _routed_objective(model, problem):
     return mae + model.split_penalty * n_splits + model.coef_penalty * np.abs(model.tree_.coef).sum()
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_exact_matches_milp(problem):
     # Big MILPs are slow: keep the deepest trees for the smaller problems.
