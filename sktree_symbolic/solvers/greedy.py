@@ -34,17 +34,55 @@ thresholds and then the right children with falling ones, so that
 consecutive leaf LPs differ by a few samples and HiGHS re-solves them from the
 previous basis (alternating left and right is about 2.5 times slower).
 
-Refinement
-----------
-``refine="exact"`` re-solves every subtree rooted ``refine_depth`` levels
-above the bottom (``refine_depth = max_depth``: the whole tree) with the
-exact branch-and-bound search of :mod:`~sktree_symbolic.solvers.exact`,
-restricted to the same thinned candidates and started with the greedy
-subtree's cost as its upper bound; a subtree is replaced only by a strictly
-cheaper one, so refinement never worsens the objective. The MILP refinement
-(``method="greedy"`` with ``refine="milp"`` in the estimator) is a
-time-limited MILP started from the greedy tree; it is done by the estimator,
-which owns the MILP model.
+Refinement by the exact search (``refine="exact"``)
+---------------------------------------------------
+Plain greedy growth is myopic: the best two-leaf split of a node need not be
+the root of the best subtree (one feature with three regimes: the best
+two-leaf cut lies inside the middle regime, while the best depth-2 tree cuts
+at both kinks). The refinement replaces the two-leaf score by an exact
+lookahead of ``r = refine_depth`` levels, a rolling horizon:
+
+* A node at level :math:`l` with :math:`D - l` levels left solves the
+  *thinned* dynamic program :math:`T_K(S, w)` with :math:`w = \min(r, D - l)`:
+  the recursion of :mod:`~sktree_symbolic.solvers.exact` (the same
+  ``_Search``: leaf LP, branch and bound, leaf and subproblem caches, shared
+  by all nodes), but with each feature's candidates at each node thinned to
+  the ``max_thresholds`` quantiles as above.
+* If :math:`w = D - l` (the window reaches the bottom), the node takes that
+  whole subtree; otherwise it takes only its root split and both children
+  are treated the same way, breadth first.
+
+So the bottom ``r`` levels are an exact thinned subtree and every node above
+them is split by the best depth-``r`` subtree instead of the best two leaves.
+With ``refine_depth >= max_depth`` (or ``None``) this is the thinned dynamic
+program of the whole tree, :math:`T_K(\{1..n\}, D)`.
+
+Then a *threshold polish* undoes most of the loss of thinning: top-down, each
+split's threshold is moved among the full-resolution candidates between the
+two kept quantiles around it (coarse to fine: ``max_thresholds`` of them at a
+time, then the bracket around the best), with the subtree below it fixed
+(same features and thresholds, leaves re-solved on their new sample sets); a
+move is kept only when it strictly lowers the subtree's cost.
+
+The plain greedy tree is grown first (it is cheap) and the refined tree is
+kept only when strictly cheaper, so ``refine="exact"`` never returns a worse
+tree than ``refine=None``. If the time limit stops the lookahead the plain
+greedy tree is returned; if it stops the polish, the thresholds moved so far
+are kept.
+
+What is exact and what is not: :math:`T_K` is the optimum over trees whose
+thresholds are all kept quantiles of their node. It is *not* a lower bound
+on the true optimum (the true optimum may use a threshold that is not kept,
+so :math:`T_K \ge T`), and the rolling horizon above ``r`` levels is a
+heuristic. The cost of a lookahead node is that of an exact search of depth
+``r`` over ``p * max_thresholds`` candidates per node: about ``2 (2 p K)^r``
+leaf LPs before pruning (K = ``max_thresholds``), so ``r = 2`` suits hundreds
+to a few thousand samples of a few features, not the 5000 x 6 x depth 3 fit
+(that is why refinement is not the default of ``method="greedy"``).
+
+The MILP refinement (``method="greedy"`` with ``refine="milp"`` in the
+estimator) is a time-limited MILP started from the greedy tree; it is done by
+the estimator, which owns the MILP model.
 
 Lower bound
 -----------
@@ -52,10 +90,11 @@ A greedy tree is not optimal in general, and the only bounds reported are the
 ones this module can prove: when no node's candidates were thinned, the
 greedy tree is optimal for ``max_depth <= 1`` (it compares every split with
 the leaf), and so is a finished exact refinement of the whole tree
-(``refine_depth = max_depth``); a root leaf costing at most
-:math:`\lambda_c` is optimal at any depth (every split costs at least that).
-Then ``bound = objective``. Otherwise ``bound`` is ``None`` and no gap is
-claimed.
+(``refine_depth >= max_depth``: then it is the exact search itself); a root
+leaf costing at most :math:`\lambda_c` is optimal at any depth (every split
+costs at least that). Then ``bound = objective``. Otherwise (in particular
+whenever some node's thresholds were thinned) ``bound`` is ``None`` and no
+gap is claimed.
 """
 
 from __future__ import annotations
