@@ -22,8 +22,11 @@ Parts:
 * ``grid``: N in ``--ns``, features in ``--features``, depth in ``--depths``,
   outputs in ``--outputs``; greedy, exact and MILP.
 * ``small``: problems the exact search solves to optimality (N in
-  ``--small-ns``), greedy (with and without ``refine="exact"``) against it:
-  the 5 % goal.
+  ``--small-ns``), greedy against it: plain (``refine=None``), with the
+  exact lookahead ``refine="exact"`` (``refine_depth=2``, "greedy+exact") and
+  with the thinned exact search of the whole tree (``refine_depth=None``,
+  "greedy+exact(r=D)"): the 5 % goal. Results are written to ``--out``
+  after every cell.
 * ``goal``: greedy on 5000 samples of 6 features at depth 3 (the 5-minute
   goal), one and two outputs.
 
@@ -73,8 +76,11 @@ def fit_one(method, X, y, depth, time_limit, **extra):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, y)
+    label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
+    if "refine_depth" in extra:
+        label += f"(r={'D' if extra['refine_depth'] is None else extra['refine_depth']})"
     return {
-        "method": method if not extra.get("refine") else f"{method}+{extra['refine']}",
+        "method": label,
         "time": time.perf_counter() - start,
         "objective": float(model.objective_),
         "gap": None if model.mip_gap_ is None else float(model.mip_gap_),
@@ -115,21 +121,28 @@ def markdown(cells, title):
         for r in c["fits"]:
             if r["method"] not in methods:
                 methods.append(r["method"])
+    vs = any("vs_optimum" in r for c in cells for r in c["fits"])
+    per = 4 if vs else 3
     head = "| p | N | D | outputs | " + " | ".join(
-        f"{m} s | {m} objective | {m} gap" for m in methods) + " |"
-    out = [f"**{title}**", "", head, "|" + "---|" * (4 + 3 * len(methods))]
+        f"{m} s | {m} objective | {m} gap" + (f" | {m} / opt - 1" if vs else "")
+        for m in methods) + " |"
+    out = [f"**{title}**", "", head, "|" + "---|" * (4 + per * len(methods))]
     for c in cells:
         by = {r["method"]: r for r in c["fits"]}
         cells_txt = []
         for m in methods:
             r = by.get(m)
             if r is None or r["status"] == "skipped":
-                cells_txt += ["skipped", "-", "-"]
+                cells_txt += ["skipped", "-", "-"] + (["-"] if vs else [])
                 continue
             gap = "none" if r["gap"] is None else f"{r['gap']:.3g}"
             end = "" if r["optimal"] or r["status"] not in ("time_limit", "maxTimeLimit") \
                 else " (limit)"
             cells_txt += [f"{r['time']:.1f}{end}", f"{r['objective']:.5g}", gap]
+            if vs:
+                v = r.get("vs_optimum")
+                cells_txt.append("-" if "vs_optimum" not in r else
+                                 "(not solved)" if v is None else f"{100 * v:+.1f} %")
         out.append(f"| {c['features']} | {c['n']} | {c['depth']} | {c['outputs']} | "
                    + " | ".join(cells_txt) + " |")
     return "\n".join(out)
@@ -167,14 +180,19 @@ def main(argv=None):
             for p in (1, 2):
                 for depth in (2, 3):
                     for n_out in args.outputs:
-                        cell = _cell(n, p, depth, n_out, [("exact", {}), ("greedy", {}),
-                                     ("greedy", {"refine": "exact"})], args)
+                        cell = _cell(n, p, depth, n_out, [
+                            ("exact", {}), ("greedy", {}), ("greedy", {"refine": "exact"}),
+                            ("greedy", {"refine": "exact", "refine_depth": None})], args)
                         ex = cell["fits"][0]
                         for r in cell["fits"][1:]:
                             r["vs_optimum"] = (r["objective"] / ex["objective"] - 1
                                                if ex["optimal"] else None)
                         _print_cell(cell)
                         cells.append(cell)
+                        result["small"] = cells
+                        if args.out:
+                            with open(args.out, "w") as fh:
+                                json.dump(result, fh, indent=1)
         result["small"] = cells
     if "goal" in args.parts:
         print("== goal: greedy, 5000 samples, 6 features, depth 3 ==")

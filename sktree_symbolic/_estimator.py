@@ -127,12 +127,26 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         max_thresholds`` leaf LPs whatever its number of samples. ``None``
         tries every midpoint.
     refine : {None, "exact", "milp"}, default=None
-        ``method="greedy"`` only. ``"exact"`` re-solves every depth-2
-        subtree at the bottom of the greedy tree (the whole tree at depth
-        <= 2) with the exact search over the same thinned thresholds,
-        keeping a subtree only if it is cheaper. ``"milp"`` then solves the
-        MILP with ``solver``, started from the greedy tree, for the rest of
+        ``method="greedy"`` only. ``None``: the plain greedy tree.
+        ``"exact"``: an exact lookahead with the exact search's dynamic
+        program over the same thinned thresholds: each node whose subtree
+        is deeper than ``refine_depth`` is split by the root of its best
+        subtree of depth ``refine_depth``, and the bottom ``refine_depth``
+        levels are the best thinned subtree; then each threshold is polished
+        among the unthinned candidates next to it. It is kept only if
+        cheaper than the plain greedy tree (module docstring of
+        :mod:`sktree_symbolic.solvers.greedy`). It costs about ``2 * (2 *
+        n_features * max_thresholds) ** refine_depth`` leaf LPs per node
+        before pruning, so it is not the default. With thinned thresholds
+        its objective is no lower bound (no gap is claimed); without
+        thinning and with ``refine_depth >= max_depth`` it is the exact
+        search and proven optimal. ``"milp"`` solves the MILP with
+        ``solver``, started from the greedy tree, for the rest of
         ``time_limit`` (required), so it returns at least the greedy tree.
+    refine_depth : int or None, default=2
+        ``refine="exact"`` only: levels of the exact lookahead (clipped to
+        ``max_depth``); ``None`` is ``max_depth`` (the thinned exact search
+        of the whole tree).
     solver : str, default="highs"
         Pyomo solver name: ``"highs"`` (HiGHS through ``highspy``, always
         installed) or any other MILP solver Pyomo can reach, e.g.
@@ -220,6 +234,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
         "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
         "refine": [None, StrOptions({"exact", "milp"})],
+        "refine_depth": [None, Interval(Integral, 1, None, closed="left")],
         "solver": [str],
         "time_limit": [None, Interval(Real, 0, None, closed="neither")],
         "mip_gap": [Interval(Real, 0, 1, closed="both")],
@@ -240,6 +255,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         method="milp",
         max_thresholds=32,
         refine=None,
+        refine_depth=2,
         solver="highs",
         time_limit=None,
         mip_gap=1e-4,
@@ -257,6 +273,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.method = method
         self.max_thresholds = max_thresholds
         self.refine = refine
+        self.refine_depth = refine_depth
         self.solver = solver
         self.time_limit = time_limit
         self.mip_gap = mip_gap
@@ -405,6 +422,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             X, leaf_problem, self.max_depth, self.split_penalty,
             max_thresholds=self.max_thresholds, time_limit=self.time_limit,
             refine="exact" if self.refine == "exact" else None,
+            refine_depth=self.refine_depth,
         )
         if self.refine != "milp" or self.max_depth == 0 or report.is_optimal:
             return root, report

@@ -142,3 +142,67 @@ def test_auto_picks_greedy_when_both_are_too_large(monkeypatch):
     monkeypatch.setattr(greedy, "AUTO_MAX_MILP_SIZE", 0)
     model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="auto").fit(X, Y)
     assert model.method_ == "greedy"
+
+
+# --------------------------------------------------------- refine="exact"
+def _brute_thinned(X, lp, mask, depth, lam, k):
+    """T_K(S, d) by plain enumeration: every tree over the kept quantile thresholds."""
+    from sktree_symbolic.solvers.exact import candidate_splits, thin_thresholds
+
+    leaf = lp.solve(mask)[0]
+    if depth == 0 or mask.sum() < 2:
+        return leaf
+    best = leaf
+    for f in range(X.shape[1]):
+        rows = np.flatnonzero(mask)[np.argsort(X[mask, f], kind="stable")]
+        thresholds, n_left = candidate_splits(X[rows, f])
+        for j in thin_thresholds(thresholds.size, k):
+            left = np.zeros(len(X), dtype=bool)
+            left[rows[: n_left[j]]] = True
+            best = min(best, lam + _brute_thinned(X, lp, left, depth - 1, lam, k)
+                       + _brute_thinned(X, lp, mask & ~left, depth - 1, lam, k))
+    return best
+
+
+def test_refine_exact_whole_tree_is_the_thinned_dp():
+    X, Y = _problem(n=14, p=2, seed=11)
+    lp = _leaf_problem(X, Y)
+    expected = _brute_thinned(X, lp, np.ones(14, dtype=bool), 2, 1e-3, 3)
+    _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
+                          refine_depth=None, polish=False)
+    assert rep.objective == pytest.approx(expected, abs=1e-9)
+    # Thinned: the DP's value is no lower bound on the optimum, so no gap.
+    assert rep.bound is None and not rep.is_optimal and rep.status == "heuristic"
+    _, polished = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
+                               refine_depth=None)
+    assert polished.objective <= rep.objective + 1e-12 and polished.bound is None
+    _, ex = solve_exact(X, lp, 2, 1e-3)
+    assert polished.objective >= ex.objective - 1e-9
+
+
+@pytest.mark.parametrize("seed, p, depth, k", [(12, 1, 3, 4), (13, 2, 3, 4), (14, 2, 2, 3)])
+def test_refine_exact_never_below_the_optimum_nor_above_plain(seed, p, depth, k):
+    X, Y = _problem(n=30, p=p, seed=seed)
+    lp = _leaf_problem(X, Y)
+    _, ex = solve_exact(X, lp, depth, 1e-3)
+    _, plain = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k)
+    _, ref = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k, refine="exact")
+    assert ex.objective - 1e-9 <= ref.objective <= plain.objective + 1e-12
+    assert ref.bound is None  # thinned
+
+
+def test_refine_exact_within_five_percent_on_three_regimes():
+    # One feature, three regimes (saturated low, nonlinear middle, saturated
+    # high): the best two-leaf root split is not the root of the best tree,
+    # so plain greedy is far above the optimum; the lookahead is not.
+    x = np.random.RandomState(60).uniform(-1, 1, 60)
+    y = np.clip(2 * x + 0.2 * x**2, -1, 1)
+    X = x[:, None]
+    kw = dict(max_depth=3, basis="polynomial", split_penalty=1e-3, coef_penalty=1e-4)
+    opt = SymbolicTreeRegressor(method="exact", **kw).fit(X, y).objective_
+    plain = SymbolicTreeRegressor(method="greedy", **kw).fit(X, y)
+    ref = SymbolicTreeRegressor(method="greedy", refine="exact", **kw).fit(X, y)
+    assert plain.objective_ > 1.1 * opt
+    assert opt - 1e-9 <= ref.objective_ <= 1.05 * opt
+    # 60 samples, one feature, 32 thresholds: thinned at the root, no gap.
+    assert ref.mip_gap_ is None and ref.solver_status_ == "heuristic"

@@ -230,26 +230,101 @@ def _from_search_tree(tree, mask, level, search):
     return node
 
 
-def _refine_exact(search, root, max_depth, refine_depth):
-    """Re-solve each subtree rooted at level ``max_depth - refine_depth`` exactly.
+def _lookahead(search, root_mask, max_depth, refine_depth):
+    """The rolling-horizon tree of ``refine="exact"`` (module docstring); a ``_Node``.
 
-    Returns ``(root, finished)``; ``finished`` is False when the time limit
-    stopped some subtree's search (that subtree keeps its greedy form).
+    Raises ``_Timeout`` when the time limit stops a window's search.
     """
-    level = max_depth - refine_depth
-    for node in root.nodes_at(level):
-        ub = node.cost(search.split_penalty)
+    lam = search.split_penalty
+    root = _Node(root_mask, search.leaves.cost(root_mask), 0)
+    queue = deque([root])
+    while queue:
+        node = queue.popleft()
+        remaining = max_depth - node.level
+        if remaining == 0 or node.leaf_cost <= lam or node.mask.sum() < 2:
+            continue
+        window = min(refine_depth, remaining)
+        tree = search.solve(node.mask, window, np.inf).tree
+        if tree is None:
+            continue
+        if window == remaining:  # the window reaches the bottom: take it all
+            new = _from_search_tree(tree, node.mask, node.level, search)
+            node.split, node.children = new.split, new.children
+            continue
+        feature, threshold = tree[0], tree[1]
+        right = node.mask & goes_right(search.X[:, feature], threshold)
+        left = node.mask & ~right
+        node.split = (feature, threshold)
+        node.children = (_Node(left, search.leaves.cost(left), node.level + 1),
+                         _Node(right, search.leaves.cost(right), node.level + 1))
+        queue.extend(node.children)
+    return root
+
+
+def _as_tuple(node):
+    """The ``(feature, threshold, left, right)`` form of a ``_Node`` tree."""
+    if node.children is None:
+        return None
+    return (node.split[0], node.split[1], _as_tuple(node.children[0]),
+            _as_tuple(node.children[1]))
+
+
+def _fixed_cost(search, tree, mask):
+    """Cost of the fixed structure ``tree`` on the samples ``mask`` (inf if a leaf is empty)."""
+    if tree is None:
+        return search.leaves.cost(mask) if mask.any() else np.inf
+    feature, threshold, left, right = tree
+    right_side = mask & goes_right(search.X[:, feature], threshold)
+    cost_r = _fixed_cost(search, right, right_side)
+    if not np.isfinite(cost_r):
+        return np.inf
+    return search.split_penalty + _fixed_cost(search, left, mask & ~right_side) + cost_r
+
+
+def _polish(search, tree, mask, max_thresholds):
+    """Threshold polish (module docstring): ``tree`` with its thresholds moved, top-down.
+
+    Each split tries the full-resolution candidates between the kept
+    quantiles around its threshold, with the subtree below fixed, and keeps a
+    strictly cheaper one. Stops moving thresholds at a time-out
+    (``search.timed_out``); what was moved is kept.
+    """
+    if tree is None or search.timed_out:
+        return tree
+    feature, threshold, left, right = tree
+    rows, thresholds, n_left = _Search.node_splits(search, mask, feature)  # all candidates
+    m = thresholds.size
+    keep = thin_thresholds(m, max_thresholds)
+    if keep.size < m:
+        j = int(np.clip(np.searchsorted(thresholds, threshold), 0, m - 1))
+        below, above = keep[keep < j], keep[keep > j]
+        lo = int(below.max()) if below.size else -1
+        hi = int(above.min()) if above.size else m
+
+        def cost_at(c):
+            left_mask = search._mask(rows[: n_left[c]])
+            return (search.split_penalty + _fixed_cost(search, left, left_mask)
+                    + _fixed_cost(search, right, mask & ~left_mask))
+
         try:
-            entry = search.solve(node.mask, refine_depth, ub)
+            best_cost = _fixed_cost(search, tree, mask)
+            while hi - lo > 1:
+                inner = np.arange(lo + 1, hi)
+                final = inner.size <= max_thresholds
+                idx = inner if final else inner[thin_thresholds(inner.size, max_thresholds)]
+                costs = np.array([cost_at(c) for c in idx])
+                k = int(np.argmin(costs))
+                if costs[k] < best_cost:
+                    best_cost, threshold = float(costs[k]), float(thresholds[idx[k]])
+                if final:
+                    break
+                lo = int(idx[k - 1]) if k > 0 else lo
+                hi = int(idx[k + 1]) if k + 1 < idx.size else hi
         except _Timeout:
-            return root, False
-        if entry.cost is not None and entry.cost < ub:
-            new = _from_search_tree(entry.tree, node.mask, level, search)
-            if node is root:
-                root = new
-            else:
-                node.split, node.children = new.split, new.children
-    return root, True
+            search.timed_out = True
+    right_side = mask & goes_right(search.X[:, feature], threshold)
+    return (feature, threshold, _polish(search, left, mask & ~right_side, max_thresholds),
+            _polish(search, right, right_side, max_thresholds))
 
 
 def _build(node, samples_of):
@@ -265,7 +340,7 @@ def _build(node, samples_of):
 
 def solve_greedy(X, leaf_problem, max_depth, split_penalty,
                  max_thresholds=DEFAULT_MAX_THRESHOLDS, time_limit=None, refine=None,
-                 refine_depth=2, cache_size=DEFAULT_CACHE_SIZE, stats=None):
+                 refine_depth=2, polish=True, cache_size=DEFAULT_CACHE_SIZE, stats=None):
     """Greedy top-down symbolic tree, optionally refined by the exact search.
 
     See the module docstring for the algorithm, the thinning and when a bound
@@ -287,19 +362,23 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     time_limit : float or None, default=None
         Seconds after which growth stops: the nodes not yet split stay leaves
         (the node being scored takes the best split it evaluated). An exact
-        refinement still running at that point keeps the greedy subtree.
+        lookahead still running at that point returns the plain greedy tree.
     refine : {None, "exact"}, default=None
-        ``"exact"``: re-solve the subtrees of depth ``refine_depth`` at the
-        bottom of the tree with the exact search over the same thinned
-        candidates, bounded by the greedy cost.
-    refine_depth : int, default=2
-        Depth of the refined subtrees (clipped to ``max_depth``);
-        ``max_depth`` refines the whole tree.
+        ``"exact"``: the exact lookahead of ``refine_depth`` levels over the
+        same thinned candidates, then the threshold polish (module
+        docstring); kept only when cheaper than the plain greedy tree.
+    refine_depth : int or None, default=2
+        Levels of the exact lookahead (clipped to ``max_depth``); ``None`` or
+        ``>= max_depth``: the thinned exact search of the whole tree.
+    polish : bool, default=True
+        ``refine="exact"`` only: polish the lookahead tree's thresholds
+        (module docstring). ``False`` returns the lookahead tree itself, e.g.
+        :math:`T_K` of the whole tree with ``refine_depth=None``.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of the leaf-cost and subproblem caches.
     stats : dict or None, default=None
         If given, filled with ``leaf_solves``, ``cache_hits``, ``thinned``
-        and ``refined`` (whether an exact refinement finished).
+        and ``refined`` (whether the exact search of the whole tree finished).
 
     Returns
     -------
@@ -325,11 +404,21 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     root = _grow(search, mask, max_depth)
     refined = False
     if refine == "exact" and not search.timed_out and max_depth > 0:
-        depth = min(int(refine_depth), max_depth)
-        root, finished = _refine_exact(search, root, max_depth, depth)
-        search.timed_out = not finished
-        # Only a finished search of the whole tree proves anything.
-        refined = finished and depth == max_depth
+        depth = max_depth if refine_depth is None else min(int(refine_depth), max_depth)
+        try:
+            ahead = _lookahead(search, mask, max_depth, depth)
+        except _Timeout:
+            search.timed_out = True
+        else:
+            # Only a finished search of the whole tree proves anything.
+            refined = depth == max_depth
+            if polish and max_thresholds is not None and search.thinned:
+                tree = _polish(search, _as_tuple(ahead), mask, max_thresholds)
+                # The polished thresholds' leaves: a few LPs, past the deadline if need be.
+                search.leaves.deadline = None
+                ahead = _from_search_tree(tree, mask, 0, search)
+            if ahead.cost(search.split_penalty) < root.cost(search.split_penalty):
+                root = ahead
     objective = root.cost(search.split_penalty)
     proven = (not search.timed_out and not search.thinned
               and (max_depth <= 1 or refined)) or root.leaf_cost <= search.split_penalty
