@@ -283,7 +283,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ fit
     def fit(self, X, y, sample_weight=None):
-        """Learn the partition and the leaf expressions by solving the MILP.
+        """Learn the partition and the leaf expressions (as ``method`` says).
 
         Parameters
         ----------
@@ -464,7 +464,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         tree.set_node_samples(X, w)
         # The routing rule must reproduce the solver's assignment exactly.
         leaf_of = tree.apply(X)
-        for node_id, leaf in zip(np.flatnonzero(tree.is_leaf), leaves_of(root)):
+        for node_id, leaf in zip(np.flatnonzero(tree.is_leaf), leaves_of(root), strict=True):
             if not np.array_equal(np.flatnonzero(leaf_of == node_id), np.sort(leaf.samples)):
                 raise RuntimeError(
                     "Internal error: routing the training data through the extracted tree "

@@ -22,12 +22,21 @@ import numpy as np
 TREE_LEAF = -1
 TREE_UNDEFINED = -2
 
-__all__ = ["TREE_LEAF", "TREE_UNDEFINED", "Split", "Leaf", "SymbolicTree", "goes_right"]
+__all__ = ["TREE_LEAF", "TREE_UNDEFINED", "Split", "Leaf", "SymbolicTree", "goes_right",
+           "split_threshold"]
 
 
 def goes_right(x, threshold):
     """The routing rule: ``True`` where a sample goes to the right child."""
     return x >= threshold
+
+
+def split_threshold(lo, hi):
+    """The threshold between training values ``lo < hi`` (elementwise): their
+    midpoint, as CART places it, or ``hi`` where the midpoint of adjacent
+    floats rounds down onto ``lo`` (it must send ``lo`` left, ``hi`` right)."""
+    mid = 0.5 * (lo + hi)
+    return np.where(mid > lo, mid, hi)
 
 
 @dataclass

@@ -72,7 +72,7 @@ import time
 import numpy as np
 import pyomo.environ as pyo
 
-from .._tree import Leaf, Split
+from .._tree import Leaf, Split, split_threshold
 from . import SolveReport
 
 __all__ = ["build_milp", "solve_milp", "mip_start_values", "extract_structure", "SolveReport",
@@ -550,7 +550,7 @@ def extract_structure(model, X, max_depth):
                 "reproduces it (integrality or feasibility tolerance leaking through a "
                 "big-M). Tighten the solver's tolerances via solver_options."
             )
-        return Split(feature=feature, threshold=0.5 * (lo + hi), samples=samples,
+        return Split(feature=feature, threshold=float(split_threshold(lo, hi)), samples=samples,
                      left=build(2 * node, left), right=build(2 * node + 1, right))
 
     logging.getLogger(__name__).debug("assignment %s", assigned)
