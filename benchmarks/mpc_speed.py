@@ -28,42 +28,25 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import os
-import platform
 import statistics
 import sys
 import time
 
 import numpy as np
+from _machine import machine_info
 
 
 def _machine():
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     import casadi
     import joblib
     import scipy
 
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
-        "joblib": joblib.__version__,
-        "scipy": scipy.__version__,
-        "numpy": np.__version__,
-        "date": _dt.date.today().isoformat(),
-        "load_average_at_start": list(os.getloadavg()),
-    }
+    info = machine_info(casadi=casadi.__version__, joblib=joblib.__version__,
+                        scipy=scipy.__version__, numpy=np.__version__)
+    info["load_average_at_start"] = list(info.pop("load_average") or [])
+    return info
 
 
 def bench_solves(case, n_states, seed):

@@ -30,37 +30,19 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import datetime as _dt
 import json
-import os
-import platform
 import statistics
 import time
 import timeit
 
 import numpy as np
+from _machine import machine_info
 
 
 def _machine():
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     from sktree_symbolic.export import find_c_compiler
 
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "compiler": find_c_compiler(),
-        "date": _dt.date.today().isoformat(),
-    }
+    return machine_info(numpy=np.__version__, compiler=find_c_compiler())
 
 
 def per_call(fn, args, repeat):
