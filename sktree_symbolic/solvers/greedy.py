@@ -230,10 +230,62 @@ def _from_search_tree(tree, mask, level, search):
     return node
 
 
-def _lookahead(search, root_mask, max_depth, refine_depth):
+def _bracket(thresholds, threshold, keep):
+    """Indices ``(lo, hi)`` of the kept candidates just below and above ``threshold``.
+
+    ``-1`` / ``len(thresholds)`` at the ends; the unkept candidates strictly
+    between them are the ones thinning skipped next to ``threshold``.
+    """
+    m = thresholds.size
+    j = int(np.clip(np.searchsorted(thresholds, threshold), 0, m - 1))
+    below, above = keep[keep < j], keep[keep > j]
+    return (int(below.max()) if below.size else -1), (int(above.min()) if above.size else m)
+
+
+def _refine_split(search, mask, depth, cost, tree, max_thresholds):
+    """The window's root split moved among the unthinned candidates next to it.
+
+    ``(cost, tree)`` is ``T_K(S, depth)`` and its tree. The candidates of the
+    root split's feature between the two kept quantiles around its threshold
+    are scored by the same window objective, ``lambda_c + T_K(L, depth-1) +
+    T_K(R, depth-1)`` (the exact search's ``_split``, bounded by the best so
+    far), ``max_thresholds`` at a time and then the bracket around the best
+    (coarse to fine). Returns the best ``(cost, tree)``, the input if none is
+    strictly cheaper.
+    """
+    feature = tree[0]
+    rows, thresholds, n_left = _Search.node_splits(search, mask, feature)  # all candidates
+    m = thresholds.size
+    keep = thin_thresholds(m, max_thresholds)
+    if keep.size == m:
+        return cost, tree
+    lo, hi = _bracket(thresholds, tree[1], keep)
+    left, right = np.full(m, np.nan), np.full(m, np.nan)
+    while hi - lo > 1:
+        inner = np.arange(lo + 1, hi)
+        final = inner.size <= max_thresholds
+        idx = inner if final else inner[thin_thresholds(inner.size, max_thresholds)]
+        for c in idx:
+            found = search._split(mask, rows, feature, thresholds, n_left, int(c), 0.0, 0.0,
+                                  depth, cost, left, right)
+            if found is not None:
+                cost, tree = found
+        if final:
+            break
+        b = int(np.clip(np.searchsorted(thresholds, tree[1]), 0, m - 1))
+        lo = int(idx[idx < b].max()) if (idx < b).any() else lo
+        hi = int(idx[idx > b].min()) if (idx > b).any() else hi
+    return cost, tree
+
+
+def _lookahead(search, root_mask, max_depth, refine_depth, max_thresholds, polish):
     """The rolling-horizon tree of ``refine="exact"`` (module docstring); a ``_Node``.
 
-    Raises ``_Timeout`` when the time limit stops a window's search.
+    Every node takes the root split of its window's best thinned subtree,
+    moved by :func:`_refine_split` when ``polish``; without ``polish`` a
+    window reaching the bottom is taken whole (so that with
+    ``refine_depth >= max_depth`` the result is exactly ``T_K``). Raises
+    ``_Timeout`` when the time limit stops a window's search.
     """
     lam = search.split_penalty
     root = _Node(root_mask, search.leaves.cost(root_mask), 0)
@@ -244,13 +296,16 @@ def _lookahead(search, root_mask, max_depth, refine_depth):
         if remaining == 0 or node.leaf_cost <= lam or node.mask.sum() < 2:
             continue
         window = min(refine_depth, remaining)
-        tree = search.solve(node.mask, window, np.inf).tree
+        entry = search.solve(node.mask, window, np.inf)
+        tree = entry.tree
         if tree is None:
             continue
-        if window == remaining:  # the window reaches the bottom: take it all
+        if not polish and window == remaining:  # the window reaches the bottom: take it all
             new = _from_search_tree(tree, node.mask, node.level, search)
             node.split, node.children = new.split, new.children
             continue
+        if polish and max_thresholds is not None:
+            _, tree = _refine_split(search, node.mask, window, entry.cost, tree, max_thresholds)
         feature, threshold = tree[0], tree[1]
         right = node.mask & goes_right(search.X[:, feature], threshold)
         left = node.mask & ~right
@@ -296,10 +351,7 @@ def _polish(search, tree, mask, max_thresholds):
     m = thresholds.size
     keep = thin_thresholds(m, max_thresholds)
     if keep.size < m:
-        j = int(np.clip(np.searchsorted(thresholds, threshold), 0, m - 1))
-        below, above = keep[keep < j], keep[keep > j]
-        lo = int(below.max()) if below.size else -1
-        hi = int(above.min()) if above.size else m
+        lo, hi = _bracket(thresholds, threshold, keep)
 
         def cost_at(c):
             left_mask = search._mask(rows[: n_left[c]])
@@ -406,7 +458,7 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     if refine == "exact" and not search.timed_out and max_depth > 0:
         depth = max_depth if refine_depth is None else min(int(refine_depth), max_depth)
         try:
-            ahead = _lookahead(search, mask, max_depth, depth)
+            ahead = _lookahead(search, mask, max_depth, depth, max_thresholds, polish)
         except _Timeout:
             search.timed_out = True
         else:
