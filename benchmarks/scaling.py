@@ -142,7 +142,8 @@ def markdown(cells, title):
             if vs:
                 v = r.get("vs_optimum")
                 cells_txt.append("-" if "vs_optimum" not in r else
-                                 "(not solved)" if v is None else f"{100 * v:+.1f} %")
+                                 "(not solved)" if v is None else
+                                 f"{100 * (v if abs(v) >= 5e-5 else 0.0):+.1f} %")
         out.append(f"| {c['features']} | {c['n']} | {c['depth']} | {c['outputs']} | "
                    + " | ".join(cells_txt) + " |")
     return "\n".join(out)

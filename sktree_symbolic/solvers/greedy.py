@@ -48,21 +48,29 @@ lookahead of ``r = refine_depth`` levels, a rolling horizon:
   ``_Search``: leaf LP, branch and bound, leaf and subproblem caches, shared
   by all nodes), but with each feature's candidates at each node thinned to
   the ``max_thresholds`` quantiles as above.
-* If :math:`w = D - l` (the window reaches the bottom), the node takes that
-  whole subtree; otherwise it takes only its root split and both children
-  are treated the same way, breadth first.
+* The node takes the root split :math:`(f, t)` of that subtree, moved to the
+  best of the unthinned candidates of :math:`f` between the two kept
+  quantiles around :math:`t`, scored by the same window objective
+  :math:`\lambda_c + T_K(L, w-1) + T_K(R, w-1)` (coarse to fine:
+  ``max_thresholds`` of them at a time, then the bracket around the best;
+  :func:`_refine_split`). Both children are then treated the same way,
+  breadth first; below a window that reaches the bottom the children's
+  :math:`T_K(\cdot, w-1)` are cache hits of the same search.
 
-So the bottom ``r`` levels are an exact thinned subtree and every node above
-them is split by the best depth-``r`` subtree instead of the best two leaves.
-With ``refine_depth >= max_depth`` (or ``None``) this is the thinned dynamic
-program of the whole tree, :math:`T_K(\{1..n\}, D)`.
+So the bottom ``r`` levels are an exact thinned subtree (up to the moved
+thresholds) and every node above them is split by the best depth-``r``
+subtree instead of the best two leaves. With ``refine_depth >= max_depth``
+(or ``None``) and without the moves (``polish=False``) this is exactly the
+thinned dynamic program of the whole tree, :math:`T_K(\{1..n\}, D)`.
 
-Then a *threshold polish* undoes most of the loss of thinning: top-down, each
-split's threshold is moved among the full-resolution candidates between the
-two kept quantiles around it (coarse to fine: ``max_thresholds`` of them at a
-time, then the bracket around the best), with the subtree below it fixed
-(same features and thresholds, leaves re-solved on their new sample sets); a
-move is kept only when it strictly lowers the subtree's cost.
+Then a *threshold polish* recovers part of what is left of the loss of
+thinning: top-down, each split's threshold is moved among the
+full-resolution candidates between the two kept quantiles around it (coarse
+to fine as above), with the subtree below it fixed (same features and
+thresholds, leaves re-solved on their new sample sets); a move is kept only
+when it strictly lowers the subtree's cost. Neither step can recover a split
+on another feature, or far from every kept quantile, that the thinned search
+never saw.
 
 The plain greedy tree is grown first (it is cheap) and the refined tree is
 kept only when strictly cheaper, so ``refine="exact"`` never returns a worse
