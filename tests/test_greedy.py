@@ -206,3 +206,17 @@ def test_refine_exact_within_five_percent_on_three_regimes():
     assert opt - 1e-9 <= ref.objective_ <= 1.05 * opt
     # 60 samples, one feature, 32 thresholds: thinned at the root, no gap.
     assert ref.mip_gap_ is None and ref.solver_status_ == "heuristic"
+
+
+def test_refine_depth_is_validated_and_a_limited_refinement_is_valid():
+    X, Y = _problem(n=20, p=1, seed=15)
+    with pytest.raises(ValueError, match="refine_depth"):
+        SymbolicTreeRegressor(method="greedy", refine="exact", refine_depth=0).fit(X, Y)
+    X, Y = _problem(n=2000, p=4, seed=16)
+    model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method="greedy",
+                                  refine="exact", refine_depth=None, time_limit=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        model.fit(X, Y[:, 0])
+    assert model.solver_status_ == "time_limit" and model.mip_gap_ is None
+    assert model.solve_time_ < 5 and model.predict(X).shape == (2000,)
