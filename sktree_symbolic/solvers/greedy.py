@@ -84,9 +84,11 @@ on the true optimum (the true optimum may use a threshold that is not kept,
 so :math:`T_K \ge T`), and the rolling horizon above ``r`` levels is a
 heuristic. The cost of a lookahead node is that of an exact search of depth
 ``r`` over ``p * max_thresholds`` candidates per node: about ``2 (2 p K)^r``
-leaf LPs before pruning (K = ``max_thresholds``), so ``r = 2`` suits hundreds
-to a few thousand samples of a few features, not the 5000 x 6 x depth 3 fit
-(that is why refinement is not the default of ``method="greedy"``).
+leaf LPs before pruning (K = ``max_thresholds``), each on the node's samples.
+On the 60- and 150-sample problems of docs/scaling.md (1-2 features, depth
+2-3) it took at most 2.2 s with ``r = 2`` and 16.5 s with ``r = D``; for the
+5000 x 6 x depth 3 fit the bound is far beyond the 5-minute budget, which is
+why refinement is not the default of ``method="greedy"``.
 
 The MILP refinement (``method="greedy"`` with ``refine="milp"`` in the
 estimator) is a time-limited MILP started from the greedy tree; it is done by
