@@ -86,7 +86,8 @@ heuristic. The cost of a lookahead node is that of an exact search of depth
 ``r`` over ``p * max_thresholds`` candidates per node: about ``2 (2 p K)^r``
 leaf LPs before pruning (K = ``max_thresholds``), each on the node's samples.
 On the 60- and 150-sample problems of docs/scaling.md (1-2 features, depth
-2-3) it took at most 2.2 s with ``r = 2`` and 16.5 s with ``r = D``; for the
+2-3) it took at most 2.2 s with ``r = 2`` and 16.5 s with ``r = D``, with
+``r = 2`` on 1000 samples of 1 to 4 features 1 to 40 s; for the
 5000 x 6 x depth 3 fit the bound is far beyond the 5-minute budget, which is
 why refinement is not the default of ``method="greedy"``.
 
