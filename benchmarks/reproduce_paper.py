@@ -186,7 +186,8 @@ def run(args):
     t0 = time.perf_counter()
     train = generate_dataset(case.controller, grid_states(case.state_bounds, args.n_train), progress=False)
     test = generate_dataset(
-        case.controller, uniform_states(case.state_bounds, args.n_test, random_state=args.seed), progress=False
+        case.controller, uniform_states(case.state_bounds, args.n_test, random_state=args.seed),
+        progress=False
     )
     data_time = time.perf_counter() - t0
     Xtr, ytr = train.X, train.U[:, 0]
@@ -315,7 +316,8 @@ def markdown(out):
         f"Training: {out['data']['train']} ({out['data']['n_train']} MPC labels); "
         f"test: {out['data']['test']} ({out['data']['n_test']} labels).  ",
         f"Symbolic tree: penalties split = {out['penalties']['split_penalty']:g}, "
-        f"coef = {out['penalties']['coef_penalty']:g} (on the mean error), solver method `{out['method']}`.  ",
+        f"coef = {out['penalties']['coef_penalty']:g} (on the mean error), "
+        f"solver method `{out['method']}`.  ",
         f"Closed loop: x0 = {out['closed_loop_setup']['x0']}, dt = 0.1 min, "
         f"{out['closed_loop_setup']['t_final_min']:g} min.",
         "",
@@ -346,7 +348,8 @@ def markdown(out):
         "| | paper | ours |",
         "|---|---|---|",
         f"| method | Gurobi MILP | `{st['method']}` |",
-        f"| time to solve | {p['solve_time_s']} s | {st['solve_time_s']:.3g} s (fit {st['fit_time_s']:.3g} s) |",
+        f"| time to solve | {p['solve_time_s']} s | {st['solve_time_s']:.3g} s "
+        f"(fit {st['fit_time_s']:.3g} s) |",
         f"| objective | {p['objective']:g} | {st['objective']:.7g} (bound {st['objective_bound']:.7g}) |",
         f"| gap / optimal | – | {st['mip_gap']:.2g} / {fmt(st['is_optimal'])} |",
         f"| variables / constraints / binary | 1615 / 3662 / 363 | {st['n_variables']} / "
@@ -355,15 +358,18 @@ def markdown(out):
     if "milp" in st:
         mi = st["milp"]
         lines += [
-            f"| our MILP (HiGHS) on the same problem: time | {p['solve_time_s']} s | {mi['solve_time_s']:.3g} s "
+            f"| our MILP (HiGHS) on the same problem: time | {p['solve_time_s']} s | "
+            f"{mi['solve_time_s']:.3g} s "
             f"(fit {mi['fit_time_s']:.3g} s) |",
-            f"| our MILP: objective / bound / gap | – | {mi['objective']:.7g} / {mi['objective_bound']:.7g} / "
+            f"| our MILP: objective / bound / gap | – | {mi['objective']:.7g} / "
+            f"{mi['objective_bound']:.7g} / "
             f"{mi['mip_gap']:.2g} |",
             f"| our MILP: variables / constraints / binary | 1615 / 3662 / 363 | {mi['n_variables']} / "
             f"{mi['n_constraints']} / {mi['n_binary']} |",
         ]
     lines += [
-        f"| thresholds | 0.64, 0.56, 0.69 (Fig. 2; the text says 0.62, 0.48, 0.69) | {', '.join(f'{b:.4g}' for b in st['thresholds'])} |",
+        "| thresholds | 0.64, 0.56, 0.69 (Fig. 2; the text says 0.62, 0.48, 0.69) | "
+        f"{', '.join(f'{b:.4g}' for b in st['thresholds'])} |",
         f"| sum of abs coefficients | – | {st['sum_abs_coef']:.5g} |",
         "",
         "## Test MAE ratios (baseline / symbolic tree)",
@@ -374,7 +380,8 @@ def markdown(out):
     pr = {k: p["mae"][k] / p["mae"]["symbolic_tree"] for k in ("linear_tree", "sparse_regression", "cart")}
     r, g = out["mae_ratio_to_symbolic_tree"], out["goals"]
     lines += [
-        f"| Linear tree | {pr['linear_tree']:.3g} | {r['linear_tree']:.3g} | >= 5: {fmt(g['linear_tree_ratio_ge_5'])} |",
+        f"| Linear tree | {pr['linear_tree']:.3g} | {r['linear_tree']:.3g} | "
+        f">= 5: {fmt(g['linear_tree_ratio_ge_5'])} |",
         f"| Sparse regression | {pr['sparse_regression']:.3g} | {r['sparse_regression']:.3g} | "
         f">= 15: {fmt(g['sparse_ratio_ge_15'])} |",
         f"| CART | {pr['cart']:.3g} | {r['cart']:.3g} | >= 15: {fmt(g['cart_ratio_ge_15'])} |",

@@ -116,9 +116,10 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         ``AUTO_MAX_LEAF_LPS`` (``1e8``); then ``"milp"`` if the MILP is small
         (``n_samples * 2**max_depth`` at most
         :data:`~sktree_symbolic.solvers.greedy.AUTO_MAX_MILP_SIZE`),
-        ``"greedy"`` otherwise; ``method_`` records which ran. With ``solver="highs"`` and a ``time_limit``, the
-        MILP starts from the exact search's tree (found within a fifth of
-        ``time_limit``), so it returns at least that tree.
+        ``"greedy"`` otherwise; ``method_`` records which ran. With
+        ``solver="highs"`` and a ``time_limit``, the MILP starts from the
+        exact search's tree (found within a fifth of ``time_limit``), so it
+        returns at least that tree.
     max_thresholds : int or None, default=32
         ``method="greedy"`` only: candidate thresholds tried per feature at
         each node. When a feature has more distinct values at a node, the

@@ -183,7 +183,7 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
                 f"expressions: got {len(symbols)} symbols for a basis fitted on "
                 f"{self.n_features_in_} features; pass one symbol per feature."
             )
-        return [e.subs(dict(zip(self._symbols, symbols)), simultaneous=True)
+        return [e.subs(dict(zip(self._symbols, symbols, strict=True)), simultaneous=True)
                 for e in self._exprs]
 
     def transform(self, X):

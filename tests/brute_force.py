@@ -21,16 +21,22 @@ def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds):
     cost = np.concatenate([np.zeros(K), np.full(K, coef_penalty), w[S]])
     A, b = [], []
     I_K = np.eye(K)
-    A.append(np.hstack([I_K, -I_K, np.zeros((K, m))])); b.append(np.zeros(K))   # c - t <= 0
-    A.append(np.hstack([-I_K, -I_K, np.zeros((K, m))])); b.append(np.zeros(K))  # -c - t <= 0
+    A.append(np.hstack([I_K, -I_K, np.zeros((K, m))]))  # c - t <= 0
+    b.append(np.zeros(K))
+    A.append(np.hstack([-I_K, -I_K, np.zeros((K, m))]))  # -c - t <= 0
+    b.append(np.zeros(K))
     if m:
         P = Phi[S]
-        A.append(np.hstack([-P, np.zeros((m, K)), -np.eye(m)])); b.append(-y[S])  # y - Pc <= e
-        A.append(np.hstack([P, np.zeros((m, K)), -np.eye(m)])); b.append(y[S])    # Pc - y <= e
+        A.append(np.hstack([-P, np.zeros((m, K)), -np.eye(m)]))  # y - Pc <= e
+        b.append(-y[S])
+        A.append(np.hstack([P, np.zeros((m, K)), -np.eye(m)]))  # Pc - y <= e
+        b.append(y[S])
     if prediction_bounds is not None:
         lo, hi = prediction_bounds
-        A.append(np.hstack([Phi, np.zeros((n, K)), np.zeros((n, m))])); b.append(np.full(n, hi))
-        A.append(np.hstack([-Phi, np.zeros((n, K)), np.zeros((n, m))])); b.append(np.full(n, -lo))
+        A.append(np.hstack([Phi, np.zeros((n, K)), np.zeros((n, m))]))
+        b.append(np.full(n, hi))
+        A.append(np.hstack([-Phi, np.zeros((n, K)), np.zeros((n, m))]))
+        b.append(np.full(n, -lo))
     lb, ub = coef_bounds
     bounds = [(lb, ub)] * K + [(0, None)] * K + [(0, None)] * m
     res = linprog(cost, A_ub=np.vstack(A), b_ub=np.concatenate(b), bounds=bounds,
