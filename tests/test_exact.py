@@ -119,6 +119,23 @@ def test_time_limit_returns_incumbent_and_valid_bound():
     assert root.samples.size == X.shape[0]
 
 
+def test_time_limit_falls_back_to_the_root_leaf_when_greedy_overruns(monkeypatch):
+    from sktree_symbolic.solvers import exact
+
+    def too_slow(*args, **kwargs):
+        raise exact._Timeout()
+
+    monkeypatch.setattr(exact, "greedy_tree", too_slow)
+    X, y = _hard_problem()
+    lp = _leaf_problem(X, y)
+    root, report = solve_exact(X, lp, 2, 1e-3, time_limit=1e-4)
+    assert report.time_limit_reached and report.has_solution
+    # the search found nothing yet: the tree is the root leaf, at its LP cost
+    assert root.samples.size == X.shape[0] and not hasattr(root, "feature")
+    assert report.objective == pytest.approx(lp.solve(np.arange(X.shape[0]))[0], abs=1e-9)
+    assert report.bound <= report.objective
+
+
 def test_time_limit_warns_in_the_estimator():
     X, y = _hard_problem()
     model = SymbolicTreeRegressor(max_depth=2, method="exact", time_limit=0.05, coef_penalty=1e-3,

@@ -495,8 +495,8 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
     greedy_thresholds : int or None, default=16
         Thresholds per feature tried by the greedy tree (:func:`greedy_tree`)
         that competes with the search's incumbent when ``time_limit`` stops
-        it (its at most ``2^D * n_features * 2 * greedy_thresholds`` leaf LPs
-        may overrun the limit slightly); ``None`` tries them all.
+        it, for at most ``max(1 s, 0.1 * time_limit)`` past the limit (then
+        the root leaf is the fallback tree); ``None`` tries them all.
     stats : dict or None, default=None
         If given, filled with counters: ``leaf_solves``, ``cache_hits``,
         ``subproblems``, ``leaf_cache_evictions``, ``memo_evictions``.
@@ -518,13 +518,21 @@ def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
         objective, tree, bound, finished = entry.cost, entry.tree, entry.cost, True
     except _Timeout:
         finished = False
-        # The greedy tree competes with the search's incumbent. Its few LPs
-        # (mostly cached) ignore the deadline, so that a tree always exists.
-        # As the search's initial upper bound it did not save LPs on the
-        # paper's problem (its iterative deepening finds as good a bound).
+        # The greedy tree competes with the search's incumbent, within a grace
+        # period past the deadline (its LPs are mostly cached on small
+        # problems, but on 10^4 samples they took minutes); if it does not
+        # finish, the root leaf (one LP) guarantees a tree. As the search's
+        # initial upper bound the greedy tree did not save LPs on the paper's
+        # problem (its iterative deepening finds as good a bound).
+        search.leaves.deadline = deadline + max(1.0, 0.1 * float(time_limit))
+        try:
+            search.offer_root(*greedy_tree(search, mask, search.max_depth, greedy_thresholds))
+        except _Timeout:
+            pass
         search.leaves.deadline = None
-        search.offer_root(*greedy_tree(search, mask, search.max_depth, greedy_thresholds))
-        objective, tree = search.root_best if search.root_best is not None else (None, None)
+        if search.root_best is None:
+            search.offer_root(search.leaves.cost(mask), None)
+        objective, tree = search.root_best
         bound = search.root_lower_bound(mask, search.max_depth)
         if objective is not None:
             bound = min(bound, objective)
