@@ -94,7 +94,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .._tree import Leaf, Split, goes_right
+from .._tree import Leaf, Split, goes_right, split_threshold
 from . import SolveReport
 
 __all__ = ["solve_exact", "greedy_tree", "candidate_splits", "thin_thresholds", "LeafCache",
@@ -203,10 +203,7 @@ def candidate_splits(x_node):
     x_node = np.asarray(x_node, dtype=np.float64)
     n_left = np.flatnonzero(x_node[1:] > x_node[:-1]) + 1
     lo, hi = x_node[n_left - 1], x_node[n_left]
-    thresholds = 0.5 * (lo + hi)
-    # For adjacent floats the midpoint can round down onto ``lo``.
-    thresholds = np.where(thresholds > lo, thresholds, hi)
-    return thresholds, n_left
+    return split_threshold(lo, hi), n_left
 
 
 class _Entry:
