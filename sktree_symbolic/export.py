@@ -174,7 +174,8 @@ def leaf_expression_text(coef, basis_names, precision=4):
         if c == 0:
             continue
         mag = _fmt(abs(c), precision)
-        term = mag if name == "1" else f"{mag}*{name}"
+        # A unit coefficient is not written: "3 - x0", not "3 - 1*x0".
+        term = mag if name == "1" else (name if mag == "1" else f"{mag}*{name}")
         terms.append(("- " if c < 0 else "+ ") + term)
     if not terms:
         return "0"

@@ -168,9 +168,9 @@ def test_export_text_shows_splits_and_expressions():
     model = SymbolicTreeRegressor(max_depth=1, coef_penalty=0.0).fit(X, y)
     assert model.export_text() == (
         "|--- x0 <  1\n"
-        "|   |--- y = 1*x0**2  (samples: 6)\n"
+        "|   |--- y = x0**2  (samples: 6)\n"
         "|--- x0 >= 1\n"
-        "|   |--- y = 3 - 1*x0  (samples: 6)\n"
+        "|   |--- y = 3 - x0  (samples: 6)\n"
     )
 
 

@@ -65,7 +65,7 @@ def test_export_text_exact():
 def test_export_text_two_outputs_and_depth0():
     model, *_ = two_output_tree()
     text = export_text(model, precision=3)
-    assert "|   |--- y0 = 1*x1  (samples: 12)" in text
+    assert "|   |--- y0 = x1  (samples: 12)" in text
     assert "|   |--- y1 = 2  (samples: 12)" in text
     model0, *_ = ALL["depth0"]()
     assert export_text(model0, precision=3) == "|--- y = 1.5 - 0.5*x0**2  (samples: 10)\n"

@@ -58,7 +58,7 @@ def test_plot_tree_wraps_and_plain_text():
     ax.figure.canvas.draw()
     plain = plot_tree(model, precision=3, latex=False)
     assert _texts(plain, "split")["split-0"] == "x0 < 0.15"
-    assert _texts(plain, "leaf")["leaf-3"] == "y = 1 + 1*x1**2\nsamples: 9"
+    assert _texts(plain, "leaf")["leaf-3"] == "y = 1 + x1**2\nsamples: 9"
 
 
 def test_plot_tree_two_outputs_and_any_basis():
