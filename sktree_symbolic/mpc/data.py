@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controller import NonlinearMPC
+from .system import _as_bounds
 
 __all__ = [
     "MPCDataset",
@@ -26,26 +27,12 @@ def _box(bounds):
     """(n_states, 2) finite bounds from an array, a NonlinearSystem or a CaseStudy."""
     if hasattr(bounds, "state_bounds"):
         bounds = bounds.state_bounds
-    try:
-        arr = np.array(bounds, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"`bounds` must be an array of (low, high) pairs, one per state; got {bounds!r}."
-        ) from exc
-    if arr.ndim == 1 and arr.shape == (2,):
-        arr = arr.reshape(1, 2)
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
-        raise ValueError(
-            f"`bounds` must have shape (n_states, 2), one (low, high) pair per state; "
-            f"got shape {arr.shape}."
-        )
+    arr = _as_bounds(bounds, "bounds")
     if not np.isfinite(arr).all():
         raise ValueError(
             f"`bounds` must be finite to sample states from them; got {arr.tolist()}. "
             "Pass a finite box of states of interest."
         )
-    if (arr[:, 0] > arr[:, 1]).any():
-        raise ValueError(f"`bounds` must be ordered (low, high); got {arr.tolist()}.")
     return arr
 
 
