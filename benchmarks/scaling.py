@@ -22,13 +22,15 @@ Parts:
 * ``grid``: N in ``--ns``, features in ``--features``, depth in ``--depths``,
   outputs in ``--outputs``; greedy, exact and MILP.
 * ``small``: problems the exact search solves to optimality (N in
-  ``--small-ns``), greedy against it: plain (``refine=None``), with the
-  exact lookahead ``refine="exact"`` (``refine_depth=2``, "greedy+exact") and
-  with the thinned exact search of the whole tree (``refine_depth=None``,
-  "greedy+exact(r=D)"): the 5 % goal. Results are written to ``--out``
-  after every cell.
-* ``goal``: greedy on 5000 samples of 6 features at depth 3 (the 5-minute
-  goal), one and two outputs.
+  ``--small-ns``), greedy against it: plain (``refine=None``), with
+  ``refine="exact"`` (``refine_depth=2``: the exact lookahead, the threshold
+  polish and, on these small problems, the exact completion; "greedy+exact")
+  and with ``refine="milp"`` (the MILP started from the greedy tree,
+  "greedy+milp"): the 5 % goal. Every greedy variant gets
+  ``--greedy-time-limit``. Results are written to ``--out`` after every
+  cell.
+* ``goal``: 5000 samples of 6 features at depth 3 (the 5-minute goal), one
+  and two outputs, for each of ``--goal-methods`` (default plain greedy).
 
 Usage::
 
@@ -68,6 +70,10 @@ def make_law(n, p, n_outputs, seed=0):
     return X, (Y[:, 0] if n_outputs == 1 else Y)
 
 
+GREEDY_VARIANTS = {"greedy": {}, "greedy+exact": {"refine": "exact"},
+                   "greedy+milp": {"refine": "milp"}}
+
+
 def fit_one(method, X, y, depth, time_limit, **extra):
     model = SymbolicTreeRegressor(max_depth=depth, basis="polynomial", split_penalty=1e-3,
                                   coef_penalty=1e-4, method=method, time_limit=time_limit,
@@ -94,8 +100,9 @@ def _cell(n, p, depth, n_out, methods, args):
     X, y = make_law(n, p, n_out, seed=n + p)
     rows = []
     for method, extra in methods:
-        if method == "milp" and n * 2**depth > args.milp_max_size:
-            rows.append({"method": "milp", "status": "skipped"})
+        if "milp" in (method, extra.get("refine")) and n * 2**depth > args.milp_max_size:
+            label = "milp" if method == "milp" else "greedy+milp"
+            rows.append({"method": label, "status": "skipped"})
             continue
         limit = args.greedy_time_limit if method == "greedy" else args.time_limit
         rows.append(fit_one(method, X, y, depth, limit, **extra))
@@ -162,6 +169,8 @@ def main(argv=None):
     parser.add_argument("--time-limit", type=float, default=30.0,
                         help="per-fit time limit of the exact search and the MILP")
     parser.add_argument("--greedy-time-limit", type=float, default=300.0)
+    parser.add_argument("--goal-methods", nargs="+", default=["greedy"],
+                        choices=sorted(GREEDY_VARIANTS))
     parser.add_argument("--milp-max-size", type=int, default=4000,
                         help="largest n_samples * 2**depth for which the MILP is built")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
@@ -181,9 +190,9 @@ def main(argv=None):
             for p in (1, 2):
                 for depth in (2, 3):
                     for n_out in args.outputs:
-                        cell = _cell(n, p, depth, n_out, [
-                            ("exact", {}), ("greedy", {}), ("greedy", {"refine": "exact"}),
-                            ("greedy", {"refine": "exact", "refine_depth": None})], args)
+                        cell = _cell(n, p, depth, n_out, [("exact", {})] + [
+                            ("greedy", GREEDY_VARIANTS[m])
+                            for m in ("greedy", "greedy+exact", "greedy+milp")], args)
                         ex = cell["fits"][0]
                         for r in cell["fits"][1:]:
                             r["vs_optimum"] = (r["objective"] / ex["objective"] - 1
@@ -199,9 +208,13 @@ def main(argv=None):
         print("== goal: greedy, 5000 samples, 6 features, depth 3 ==")
         result["goal"] = []
         for n_out in args.outputs:
-            cell = _cell(5000, 6, 3, n_out, [("greedy", {})], args)
+            cell = _cell(5000, 6, 3, n_out,
+                         [("greedy", GREEDY_VARIANTS[m]) for m in args.goal_methods], args)
             _print_cell(cell)
             result["goal"].append(cell)
+            if args.out:
+                with open(args.out, "w") as fh:
+                    json.dump(result, fh, indent=1)
     if "grid" in args.parts:
         print(f"== grid (exact/MILP time limit {args.time_limit:g} s) ==")
         result["grid"] = []

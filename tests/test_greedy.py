@@ -169,12 +169,12 @@ def test_refine_exact_whole_tree_is_the_thinned_dp():
     lp = _leaf_problem(X, Y)
     expected = _brute_thinned(X, lp, np.ones(14, dtype=bool), 2, 1e-3, 3)
     _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
-                          refine_depth=None, polish=False)
+                          refine_depth=None, polish=False, complete=False)
     assert rep.objective == pytest.approx(expected, abs=1e-9)
     # Thinned: the DP's value is no lower bound on the optimum, so no gap.
     assert rep.bound is None and not rep.is_optimal and rep.status == "heuristic"
     _, polished = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
-                               refine_depth=None)
+                               refine_depth=None, complete=False)
     assert polished.objective <= rep.objective + 1e-12 and polished.bound is None
     _, ex = solve_exact(X, lp, 2, 1e-3)
     assert polished.objective >= ex.objective - 1e-9
@@ -186,7 +186,8 @@ def test_refine_exact_never_below_the_optimum_nor_above_plain(seed, p, depth, k)
     lp = _leaf_problem(X, Y)
     _, ex = solve_exact(X, lp, depth, 1e-3)
     _, plain = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k)
-    _, ref = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k, refine="exact")
+    _, ref = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k, refine="exact",
+                          complete=False)
     assert ex.objective - 1e-9 <= ref.objective <= plain.objective + 1e-12
     assert ref.bound is None  # thinned
 
@@ -201,11 +202,17 @@ def test_refine_exact_within_five_percent_on_three_regimes():
     kw = dict(max_depth=3, basis="polynomial", split_penalty=1e-3, coef_penalty=1e-4)
     opt = SymbolicTreeRegressor(method="exact", **kw).fit(X, y).objective_
     plain = SymbolicTreeRegressor(method="greedy", **kw).fit(X, y)
-    ref = SymbolicTreeRegressor(method="greedy", refine="exact", **kw).fit(X, y)
     assert plain.objective_ > 1.1 * opt
-    assert opt - 1e-9 <= ref.objective_ <= 1.05 * opt
-    # 60 samples, one feature, 32 thresholds: thinned at the root, no gap.
-    assert ref.mip_gap_ is None and ref.solver_status_ == "heuristic"
+    # The lookahead alone (no completion): within 5 %, thinned, so no gap.
+    lp = _leaf_problem(X, y[:, None], "polynomial")
+    _, ex = solve_exact(X, lp, 3, 1e-3)
+    _, ahead = solve_greedy(X, lp, 3, 1e-3, refine="exact", complete=False)
+    assert ex.objective - 1e-9 <= ahead.objective <= 1.05 * ex.objective
+    assert ahead.bound is None
+    ref = SymbolicTreeRegressor(method="greedy", refine="exact", **kw).fit(X, y)
+    # With the exact completion (a small problem): the optimum, proven.
+    assert ref.objective_ == pytest.approx(opt, abs=1e-9)
+    assert ref.mip_gap_ == 0 and ref.solver_status_ == "optimal"
 
 
 def test_refine_depth_is_validated_and_a_limited_refinement_is_valid():

@@ -78,6 +78,36 @@ tree than ``refine=None``. If the time limit stops the lookahead the plain
 greedy tree is returned; if it stops the polish, the thresholds moved so far
 are kept.
 
+Exact completion
+----------------
+Thinning can miss the optimum by far more than the gap between neighbouring
+quantiles, and no move among the thinned search's trees recovers it. On the
+150-sample, two-feature, depth-3 problem of docs/scaling.md the optimal root
+split is one candidate on feature 1 (the 55th of 149); the trees rooted at
+its neighbours cost 10 to 12 % more even with optimal subtrees, and with
+subtrees thinned to 32 thresholds per node even that root split costs 29 %
+more (one leaf of the optimum holds 3 samples), so every tree of the thinned
+search is at least 13.6 % above the optimum, whatever its root. Only a search
+over all candidates below the root finds it.
+
+So, last, ``refine="exact"`` runs the exact search itself (``_Search``: the
+branch and bound over *all* candidates, the same leaf LPs; those already
+solved are reused) with the refined tree's cost as the root's upper bound,
+for the rest of the time limit. If it finishes, the result is the optimum and
+proven (``bound = objective``): a strictly cheaper tree if there is one, else
+the search has proven that the refined tree is optimal. If the time limit
+stops it, the better of the refined tree and the search's incumbent is
+returned, with the search's proven root bound (as the exact search reports
+it at a time-out), so a gap is reported. By default (``complete="auto"``)
+the completion runs only on the problems ``method="auto"`` gives to the exact
+search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` at most
+:data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`): there it is
+expected to finish, elsewhere (e.g. 5000 samples of 6 features) it would
+only spend the time limit, or never end without one. The incumbent barely
+speeds the search up (its iterative deepening finds as good a bound by
+itself: 6.5 s instead of 7.5 s on that problem), so the completion costs
+about what ``method="exact"`` costs.
+
 What is exact and what is not: :math:`T_K` is the optimum over trees whose
 thresholds are all kept quantiles of their node. It is *not* a lower bound
 on the true optimum (the true optimum may use a threshold that is not kept,
@@ -87,9 +117,10 @@ heuristic. The cost of a lookahead node is that of an exact search of depth
 leaf LPs before pruning (K = ``max_thresholds``), each on the node's samples.
 On the 60- and 150-sample problems of docs/scaling.md (1-2 features, depth
 2-3) it took at most 2.2 s with ``r = 2`` and 16.5 s with ``r = D``, with
-``r = 2`` on 1000 samples of 1 to 4 features 1 to 40 s; for the
-5000 x 6 x depth 3 fit the bound is far beyond the 5-minute budget, which is
-why refinement is not the default of ``method="greedy"``.
+``r = 2`` on 1000 samples of 1 to 4 features 1 to 40 s. On 5000 samples of
+6 features at depth 3 (one output) the lookahead did not finish within a
+300 s time limit (the plain greedy tree, 75 s of it, was returned at the
+limit), which is why refinement is not the default of ``method="greedy"``.
 
 The MILP refinement (``method="greedy"`` with ``refine="milp"`` in the
 estimator) is a time-limited MILP started from the greedy tree; it is done by
@@ -101,11 +132,13 @@ A greedy tree is not optimal in general, and the only bounds reported are the
 ones this module can prove: when no node's candidates were thinned, the
 greedy tree is optimal for ``max_depth <= 1`` (it compares every split with
 the leaf), and so is a finished exact refinement of the whole tree
-(``refine_depth >= max_depth``: then it is the exact search itself); a root
+(``refine_depth >= max_depth``: then it is the exact search itself); a
+finished exact completion proves its tree optimal, thinned or not; a root
 leaf costing at most :math:`\lambda_c` is optimal at any depth (every split
-costs at least that). Then ``bound = objective``. Otherwise (in particular
-whenever some node's thresholds were thinned) ``bound`` is ``None`` and no
-gap is claimed.
+costs at least that). Then ``bound = objective``. A completion stopped by the
+time limit reports the exact search's root bound. Otherwise (in particular
+whenever some node's thresholds were thinned and no completion ran)
+``bound`` is ``None`` and no gap is claimed.
 """
 
 from __future__ import annotations
@@ -117,7 +150,14 @@ import numpy as np
 
 from .._tree import Leaf, Split, goes_right
 from . import SolveReport
-from .exact import DEFAULT_CACHE_SIZE, _Search, _Timeout, thin_thresholds
+from .exact import (
+    AUTO_MAX_LEAF_LPS,
+    DEFAULT_CACHE_SIZE,
+    _Search,
+    _Timeout,
+    estimated_leaf_lps,
+    thin_thresholds,
+)
 
 __all__ = ["solve_greedy", "DEFAULT_MAX_THRESHOLDS"]
 
@@ -390,6 +430,37 @@ def _polish(search, tree, mask, max_thresholds):
             _polish(search, right, right_side, max_thresholds))
 
 
+def _complete(search, root, mask, max_depth, deadline):
+    """The exact completion (module docstring): the unthinned search from ``root``.
+
+    Runs the exact search's dynamic program over *all* candidates, with the
+    cost of the ``_Node`` tree ``root`` as the root's upper bound and the
+    leaf costs ``search`` has already solved (same leaf LP, same keys).
+    Returns ``(root, finished, bound)``: the better of ``root`` and any
+    strictly cheaper tree found, whether the search finished (then the tree
+    is optimal) and a proven lower bound on the optimum (its objective when
+    finished; else the root bound of :meth:`_Search.root_lower_bound`).
+    """
+    lam = search.split_penalty
+    full = _Search(search.X, search.leaves.leaf_problem, max_depth, lam,
+                   search.memo.maxsize, None)
+    full.leaves = search.leaves  # leaf costs do not depend on the thinning
+    full.leaves.deadline = deadline
+    incumbent = root.cost(lam)
+    try:
+        entry = full.solve(mask, max_depth, incumbent, is_root=True)
+    except _Timeout:
+        best = full.root_best
+        if best is not None and best[0] < incumbent:
+            root = _from_search_tree(best[1], mask, 0, full)
+        objective = root.cost(lam)
+        return root, False, min(full.root_lower_bound(mask, max_depth), objective)
+    if entry.cost is not None:  # strictly below the incumbent: the optimum
+        root = _from_search_tree(entry.tree, mask, 0, full)
+    # Otherwise the search proved T(root, D) >= incumbent: the incumbent is optimal.
+    return root, True, root.cost(lam)
+
+
 def _build(node, samples_of):
     """``Split``/``Leaf`` structure of a ``_Node`` tree, each node with its samples."""
     samples = samples_of(node.mask)
@@ -403,7 +474,8 @@ def _build(node, samples_of):
 
 def solve_greedy(X, leaf_problem, max_depth, split_penalty,
                  max_thresholds=DEFAULT_MAX_THRESHOLDS, time_limit=None, refine=None,
-                 refine_depth=2, polish=True, cache_size=DEFAULT_CACHE_SIZE, stats=None):
+                 refine_depth=2, polish=True, complete="auto", cache_size=DEFAULT_CACHE_SIZE,
+                 stats=None):
     """Greedy top-down symbolic tree, optionally refined by the exact search.
 
     See the module docstring for the algorithm, the thinning and when a bound
@@ -429,7 +501,8 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     refine : {None, "exact"}, default=None
         ``"exact"``: the exact lookahead of ``refine_depth`` levels over the
         same thinned candidates, then the threshold polish (module
-        docstring); kept only when cheaper than the plain greedy tree.
+        docstring), kept only when cheaper than the plain greedy tree; then,
+        as ``complete`` says, the exact completion.
     refine_depth : int or None, default=2
         Levels of the exact lookahead (clipped to ``max_depth``); ``None`` or
         ``>= max_depth``: the thinned exact search of the whole tree.
@@ -437,11 +510,22 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
         ``refine="exact"`` only: polish the lookahead tree's thresholds
         (module docstring). ``False`` returns the lookahead tree itself, e.g.
         :math:`T_K` of the whole tree with ``refine_depth=None``.
+    complete : {"auto", True, False}, default="auto"
+        ``refine="exact"`` only: finish with the exact completion, the
+        unthinned exact search started from the refined tree, for the rest
+        of ``time_limit`` (module docstring). ``"auto"``: only when
+        :func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` is at most
+        :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS` (the problems
+        ``method="auto"`` gives to the exact search); ``True``: always;
+        ``False``: never.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of the leaf-cost and subproblem caches.
     stats : dict or None, default=None
-        If given, filled with ``leaf_solves``, ``cache_hits``, ``thinned``
-        and ``refined`` (whether the exact search of the whole tree finished).
+        If given, filled with ``leaf_solves``, ``cache_hits``, ``thinned``,
+        ``refined`` (whether a search of the whole tree finished: the
+        thinned one with ``refine_depth >= max_depth``, or the completion)
+        and ``completed`` (``None`` if the completion did not run, else
+        whether it finished).
 
     Returns
     -------
@@ -452,6 +536,8 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     """
     if refine not in (None, "exact"):
         raise ValueError(f"refine must be None or 'exact'; got {refine!r}.")
+    if complete not in ("auto", True, False):
+        raise ValueError(f"complete must be 'auto', True or False; got {complete!r}.")
     start = time.perf_counter()
     deadline = None if time_limit is None else start + float(time_limit)
     X = np.asarray(X, dtype=np.float64)
@@ -482,20 +568,34 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
                 ahead = _from_search_tree(tree, mask, 0, search)
             if ahead.cost(search.split_penalty) < root.cost(search.split_penalty):
                 root = ahead
+    completed, bound = None, None
+    if complete == "auto":
+        complete = estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
+    # The completion only adds something where the thinned search was not already exact.
+    if (refine == "exact" and complete and not search.timed_out and max_depth > 0
+            and not (refined and not search.thinned)):
+        search.leaves.deadline = deadline
+        root, completed, bound = _complete(search, root, mask, max_depth, deadline)
+        search.leaves.deadline = None
+        refined = refined or completed
+        if not completed:
+            search.timed_out = True
     objective = root.cost(search.split_penalty)
-    proven = (not search.timed_out and not search.thinned
+    proven = (not search.timed_out and (completed or not search.thinned)
               and (max_depth <= 1 or refined)) or root.leaf_cost <= search.split_penalty
+    if proven:
+        bound = objective
     elapsed = time.perf_counter() - start
     if stats is not None:
         stats.update(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
-                     thinned=search.thinned, refined=refined)
+                     thinned=search.thinned, refined=refined, completed=completed)
     report = SolveReport(
         solver="greedy",
         status="time_limit" if search.timed_out else ("optimal" if proven else "heuristic"),
         is_optimal=bool(proven),
         has_solution=True,
         objective=objective,
-        bound=objective if proven else None,
+        bound=bound,
         solve_time=elapsed,
         time_limit_reached=bool(search.timed_out),
     )
