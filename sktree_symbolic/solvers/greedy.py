@@ -569,7 +569,7 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
             if ahead.cost(search.split_penalty) < root.cost(search.split_penalty):
                 root = ahead
     completed, bound = None, None
-    if complete == "auto":
+    if refine == "exact" and complete == "auto":
         complete = estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not search.timed_out and max_depth > 0
