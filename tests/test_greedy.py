@@ -227,3 +227,67 @@ def test_refine_depth_is_validated_and_a_limited_refinement_is_valid():
         model.fit(X, Y[:, 0])
     assert model.solver_status_ == "time_limit" and model.mip_gap_ is None
     assert model.solve_time_ < 5 and model.predict(X).shape == (2000,)
+
+
+# ------------------------------------------------- the exact completion
+def test_completion_finds_the_optimum_the_thinned_search_misses():
+    # 30 samples, 4 thresholds per feature and node: the thinned lookahead,
+    # even of the whole tree, is >5 % above the optimum; the completion
+    # (the unthinned exact search from the refined tree) finds and proves it.
+    X, Y = _problem(n=30, p=2, seed=5)
+    lp = _leaf_problem(X, Y)
+    _, ex = solve_exact(X, lp, 2, 1e-3)
+    for depth in (2, None):
+        _, ahead = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact",
+                                refine_depth=depth, complete=False)
+        assert ahead.objective > 1.05 * ex.objective and ahead.bound is None
+    stats = {}
+    root, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", stats=stats)
+    assert stats["completed"] is True and stats["thinned"]
+    assert rep.objective == pytest.approx(ex.objective, abs=1e-12)
+    assert rep.is_optimal and rep.status == "optimal" and rep.bound == rep.objective
+    # The reported objective is that of the returned tree.
+    from sktree_symbolic._tree import leaves_of
+
+    assert sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root)) + 1e-3 * (
+        len(leaves_of(root)) - 1) == pytest.approx(rep.objective, abs=1e-12)
+
+
+def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
+    import time
+
+    from sktree_symbolic.solvers.greedy import _complete, _grow, _ThinnedSearch
+
+    X, Y = _problem(n=30, p=2, seed=0)
+    lp = _leaf_problem(X, Y)
+    _, ex = solve_exact(X, lp, 3, 1e-3)
+    search = _ThinnedSearch(X, lp, 3, 1e-3, 10_000, None, max_thresholds=4)
+    search.timed_out = False
+    mask = np.ones(30, dtype=bool)
+    search.leaves.cost(mask)
+    plain = _grow(search, mask, 3)
+    cost = plain.cost(1e-3)
+    assert cost > 1.05 * ex.objective
+    # A deadline already past: the first new leaf LP stops the search.
+    root, finished, bound = _complete(search, plain, mask, 3, time.perf_counter())
+    assert not finished and root.cost(1e-3) <= cost
+    assert 0 <= bound <= ex.objective + 1e-12
+    # Without a deadline the same call reaches the optimum.
+    root, finished, bound = _complete(search, plain, mask, 3, None)
+    assert finished and bound == root.cost(1e-3)
+    assert root.cost(1e-3) == pytest.approx(ex.objective, abs=1e-12)
+
+
+def test_completion_auto_skips_large_problems_and_is_validated(monkeypatch):
+    from sktree_symbolic.solvers import greedy
+
+    X, Y = _problem(n=30, p=2, seed=5)
+    lp = _leaf_problem(X, Y)
+    with pytest.raises(ValueError, match="complete"):
+        solve_greedy(X, lp, 2, 1e-3, refine="exact", complete="yes")
+    monkeypatch.setattr(greedy, "AUTO_MAX_LEAF_LPS", 0)  # every problem is "large"
+    stats = {}
+    _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", stats=stats)
+    assert stats["completed"] is None and rep.bound is None and not rep.is_optimal
+    _, forced = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", complete=True)
+    assert forced.is_optimal and forced.objective < rep.objective
