@@ -157,8 +157,9 @@ def test_fitted_attributes():
             assert not t.coef[n].any()
     assert model.solver_status_ == "convergenceCriteriaSatisfied"
     assert model.solve_time_ > 0 and model.method_ == "milp"
-    # depth-2 tree on 10 samples, 2 features, 3 bases: z (70) + d (3) + a (6) binaries
-    assert model.n_binary_ == 79
+    # depth-2 tree on 10 samples, 2 features, 3 bases: z over the 4 terminal nodes
+    # (40) + d (3) + a (6) binaries
+    assert model.n_binary_ == 49
     assert model.n_variables_ > model.n_binary_ and model.n_constraints_ > 0
 
 

@@ -1,0 +1,108 @@
+"""The MILP layer: lazy prediction bounds, one-feature cuts, HiGHS threads."""
+
+import warnings
+
+import numpy as np
+import pytest
+from brute_force import best_tree_cost
+from sklearn.exceptions import ConvergenceWarning
+
+from sktree_symbolic import PolynomialBasis, SymbolicTreeRegressor
+from sktree_symbolic.solvers import milp
+
+
+def _kinked(seed, n=14):
+    rng = np.random.default_rng(seed)
+    X = np.sort(rng.uniform(0, 1, n))[:, None]
+    y = np.where(X[:, 0] < 0.5, 8 * X[:, 0] ** 3, 1 - 3 * (X[:, 0] - 0.5))
+    return X, y + 0.05 * rng.normal(size=n)
+
+
+def _model(X, y, depth, prediction_bounds, coef_bounds=(-50.0, 50.0), lc=1e-3, lm=1e-4):
+    Phi = PolynomialBasis(degree=3).fit_transform(X)
+    Xs = (X - X.min(0)) / (X.max(0) - X.min(0))
+    w = np.full(len(y), 1.0 / len(y))
+    model = milp.build_milp(Xs, Phi, y[:, None], w, np.ones(1), depth, lc, lm, coef_bounds,
+                            prediction_bounds)
+    return model, Phi
+
+
+@pytest.mark.parametrize("seed, depth, bounds", [(1, 1, (0.0, 2.0)), (5, 1, (-0.2, 1.2)),
+                                                 (1, 2, (0.0, 2.0)), (0, 2, (-0.2, 1.2))])
+def test_lazy_prediction_bounds_reach_the_exhaustive_optimum(seed, depth, bounds):
+    X, y = _kinked(seed)
+    model, Phi = _model(X, y, depth, bounds)
+    assert len(model.prediction_bound) == 0  # built without the rows of (8)
+    report = milp.solve_milp(model, mip_gap=1e-9)
+    # The first incumbent left the bounds, so rows were added and the model re-solved.
+    assert len(model.prediction_bound) > 0
+    assert milp.prediction_bound_violations(model).size == 0
+    expected = best_tree_cost(X, Phi, y, np.ones(len(y)), depth, 1e-3, 1e-4, (-50, 50), bounds)
+    assert report.is_optimal
+    assert report.objective == pytest.approx(expected, abs=1e-6)
+    est = SymbolicTreeRegressor(max_depth=depth, basis="cubic", coef_bound=50,
+                                prediction_bounds=bounds, split_penalty=1e-3,
+                                coef_penalty=1e-4, mip_gap=1e-9).fit(X, y)
+    assert est.objective_ == pytest.approx(expected, abs=1e-6)
+
+
+def test_without_binding_bounds_no_rows_are_added():
+    X, y = _kinked(1)
+    model, _ = _model(X, y, 1, (-100.0, 100.0))
+    milp.solve_milp(model)
+    assert len(model.prediction_bound) == 0
+
+
+def test_time_limit_during_the_bound_rounds_returns_a_feasible_tree(monkeypatch):
+    # The first round's incumbent leaves the bounds; pretend it used the whole time limit.
+    real = milp._solve_highs
+
+    def slow(model, time_limit, *args, **kwargs):
+        report = real(model, time_limit, *args, **kwargs)
+        report.solve_time = max(report.solve_time, time_limit or 0.0)
+        return report
+
+    monkeypatch.setattr(milp, "_solve_highs", slow)
+    X, y = _kinked(1)
+    est = SymbolicTreeRegressor(max_depth=1, basis="cubic", coef_bound=50,
+                                prediction_bounds=(0.0, 2.0), split_penalty=1e-3,
+                                coef_penalty=1e-4, time_limit=30)
+    with pytest.warns(ConvergenceWarning, match="before proving optimality"):
+        est.fit(X, y)
+    assert not est.is_optimal_
+    assert "prediction bounds violated at the time limit" in est.solver_status_
+    Phi = est.basis_.transform(X)
+    for leaf in np.flatnonzero(est.tree_.is_leaf):  # the polish restored the bounds
+        pred = Phi @ est.tree_.coef[leaf]
+        assert pred.min() >= -1e-7 and pred.max() <= 2.0 + 1e-7
+    assert est.objective_bound_ <= est.objective_
+
+
+@pytest.mark.parametrize("lc", [0.0, 1e-3])
+def test_one_feature_cuts_keep_the_optimum_at_depth_3(lc):
+    # (1b) and (9) are only valid for one feature; depth 3 has rotations at two levels.
+    rng = np.random.RandomState(3)
+    X = rng.uniform(0, 1, size=(11, 1))
+    y = np.sin(9 * X[:, 0]) + 0.05 * rng.randn(11)
+    est = SymbolicTreeRegressor(max_depth=3, basis="linear", split_penalty=lc,
+                                coef_penalty=1e-3, coef_bound=20, mip_gap=1e-9).fit(X, y)
+    Phi = est.basis_.transform(X)
+    expected = best_tree_cost(X, Phi, y, np.ones(len(y)), 3, lc, 1e-3, (-20, 20))
+    assert est.is_optimal_
+    assert est.objective_ == pytest.approx(expected, abs=1e-6)
+
+
+def test_threads_option_works_after_other_highs_solves():
+    # HiGHS's process-wide thread pool is sized by the first solve; a later
+    # different ``threads`` used to be refused, and the fit found "no tree".
+    X, y = _kinked(2, n=12)
+    kwargs = dict(max_depth=1, basis="linear", split_penalty=1e-3)
+    default = SymbolicTreeRegressor(**kwargs).fit(X, y)
+    for threads in (1, 2, 1):
+        est = SymbolicTreeRegressor(threads=threads, **kwargs).fit(X, y)
+        assert est.is_optimal_
+        np.testing.assert_array_equal(est.tree_.threshold, default.tree_.threshold)
+        assert est.objective_ == pytest.approx(default.objective_, abs=1e-9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        SymbolicTreeRegressor(**kwargs).fit(X, y)
