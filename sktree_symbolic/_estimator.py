@@ -209,7 +209,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     n_leaves_ : int
         Number of leaves.
     n_variables_, n_constraints_, n_binary_ : int
-        Size of the MILP.
+        Size of the MILP as last solved (the rows of the prediction bounds
+        are added only for samples where a solution left them; ``None`` when
+        no MILP was solved).
     output_weights_ : ndarray of shape (n_outputs,)
         Weights used for the outputs.
 
@@ -446,7 +448,6 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
             self.coef_penalty, coef_bounds, prediction_bounds,
         )
-        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
         time_limit, mip_start = self.time_limit, None
         if seed is not None:
             for leaf in leaves_of(seed):
@@ -457,6 +458,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             model, self.solver, time_limit, self.mip_gap, self.threads,
             self.solver_options, bool(self.verbose), mip_start=mip_start,
         )
+        # After the solve: rows of the prediction bounds are added as needed.
+        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
         if seed_report is not None:
             report.solve_time += seed_report.solve_time
         if not report.has_solution:

@@ -404,13 +404,15 @@ _KNOWN_SOLVERS = ("highs", "appsi_highs", "gurobi", "gurobi_direct", "gurobi_per
 
 # HiGHS defaults. The integrality tolerance keeps the big-M constraints
 # honest: with HiGHS's default of 1e-6, a binary at 1e-6 times a big-M of
-# 1000 already moves a prediction by 1e-3. The other two make the branch and
-# bound cheaper on this model, whose LP bound is weak until most ``z`` are
-# fixed: cuts separated at every node and strong branching to build
-# reliable pseudo-costs cost more LP iterations than they save there
-# (measured in docs/milp_fit.md); ``solver_options`` overrides any of them.
+# 1000 already moves a prediction by 1e-3. The other three make the branch
+# and bound cheaper on this model, whose LP bound is weak until most ``z``
+# are fixed: cuts separated at every node, strong branching to build
+# reliable pseudo-costs and the RINS sub-MIPs cost more LP iterations than
+# they save there (measured in docs/milp_fit.md); ``solver_options``
+# overrides any of them.
 HIGHS_DEFAULTS = {"mip_feasibility_tolerance": 1e-9, "random_seed": 0,
-                  "mip_allow_cut_separation_at_nodes": False, "mip_pscost_minreliable": 0}
+                  "mip_allow_cut_separation_at_nodes": False, "mip_pscost_minreliable": 0,
+                  "mip_heuristic_run_rins": False}
 
 
 def available_solvers():
