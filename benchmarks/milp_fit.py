@@ -13,6 +13,12 @@ from what the settings give. The paper reports 3.4 s with Gurobi and a model of
 
     python benchmarks/milp_fit.py [--setting paper-reproduction|as-printed]
         [--repeats 3] [--threads N] [--out FILE]
+    python benchmarks/milp_fit.py --suite [--threads N] [--out FILE]
+
+``--suite`` checks that the package's HiGHS settings are not tuned to the
+paper's problem alone: our formulation with both settings on a few synthetic
+control laws of ``benchmarks/scaling.py`` (1 to 3 features, 1 or 2 outputs,
+depth 2 and 3, polynomial basis), one fit each, 60 s limit.
 """
 
 import argparse
@@ -88,6 +94,40 @@ def fit_literal(X, Phi, y, pen, options, args):
                 variables=n_var, constraints=n_con, binary=n_bin)
 
 
+SUITE = [(60, 2, 1, 2), (40, 1, 2, 2), (40, 2, 2, 2), (30, 1, 1, 3), (50, 3, 1, 2)]
+
+
+def run_suite(args):
+    import warnings
+
+    from scaling import make_law
+    from sklearn.exceptions import ConvergenceWarning
+
+    rows = []
+    print("| samples | features | outputs | depth | HiGHS settings | solve (s) | optimal "
+          "| gap | objective |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n, p, n_out, depth in SUITE:
+        X, Y = make_law(n, p, n_out, seed=1)
+        for settings, options in (("package", None), ("HiGHS's own", HIGHS_OWN)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                est = SymbolicTreeRegressor(max_depth=depth, basis="polynomial",
+                                            split_penalty=1e-3, coef_penalty=1e-4,
+                                            time_limit=60, threads=args.threads,
+                                            solver_options=options).fit(X, Y)
+            row = dict(n=n, p=p, outputs=n_out, depth=depth, settings=settings,
+                       solve_s=est.solve_time_, optimal=est.is_optimal_, gap=est.mip_gap_,
+                       objective=est.objective_)
+            rows.append(row)
+            print(f"| {n} | {p} | {n_out} | {depth} | {settings} | {row['solve_s']:.2f} | "
+                  f"{row['optimal']} | {row['gap']:.2g} | {row['objective']:.7f} |", flush=True)
+    for settings in ("package", "HiGHS's own"):
+        total = sum(r["solve_s"] for r in rows if r["settings"] == settings)
+        print(f"total solve time, {settings} settings: {total:.1f} s")
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--setting", choices=sorted(SETTINGS), default="paper-reproduction")
@@ -96,7 +136,17 @@ def main(argv=None):
     parser.add_argument("--threads", type=int, default=None,
                         help="HiGHS threads (default: HiGHS chooses, all cores)")
     parser.add_argument("--out", default="milp_fit.json")
+    parser.add_argument("--suite", action="store_true",
+                        help="the synthetic problems instead of the paper's")
     args = parser.parse_args(argv)
+    if args.suite:
+        info = machine_info(threads=args.threads, time_utc=time.strftime("%H:%M", time.gmtime()))
+        print(f"suite; HiGHS, {info['cpu']}, {info['cores']} cores, threads="
+              f"{args.threads or 'HiGHS default'}, load average {info['load_average']}")
+        rows = run_suite(args)
+        with open(args.out, "w") as fh:
+            json.dump({"suite": rows, "machine": info}, fh, indent=2)
+        return
     pen = SETTINGS[args.setting]
     X, y = paper_data()
     variants = [
