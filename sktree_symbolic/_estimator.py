@@ -169,7 +169,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         Solver threads (``None``: the solver's default).
     solver_options : dict or None, default=None
         Options passed to the solver verbatim (they override the defaults set
-        here; for HiGHS: ``mip_feasibility_tolerance=1e-9``, ``random_seed=0``).
+        here; for HiGHS
+        ``sktree_symbolic.solvers.milp.HIGHS_DEFAULTS``: an integrality
+        tolerance of 1e-9, ``random_seed=0`` and three search settings).
     verbose : bool, default=False
         Print the solver's log.
 

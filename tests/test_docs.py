@@ -34,7 +34,7 @@ PUBLIC_MODULES = [
     "sktree_symbolic.testing",
 ]
 # Constants are described in the text of api.rst rather than given a page.
-NOT_OBJECTS = {"__version__", "BASIS_PRESETS", "EXPECTED_FAILED_CHECKS"}
+NOT_OBJECTS = {"__version__", "BASIS_PRESETS", "EXPECTED_FAILED_CHECKS", "HIGHS_DEFAULTS"}
 
 DOCS_PACKAGES = ["sphinx", "numpydoc", "sphinx_gallery", "pydata_sphinx_theme", "myst_parser"]
 

@@ -100,7 +100,8 @@ from .._tree import Leaf, Split, split_threshold
 from . import SolveReport
 
 __all__ = ["build_milp", "solve_milp", "mip_start_values", "extract_structure", "SolveReport",
-           "model_size", "available_solvers"]
+           "model_size", "available_solvers", "add_prediction_bounds",
+           "prediction_bound_violations", "HIGHS_DEFAULTS"]
 
 
 PREDICTION_BOUND_TOL = 1e-9
