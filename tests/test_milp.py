@@ -106,3 +106,20 @@ def test_threads_option_works_after_other_highs_solves():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         SymbolicTreeRegressor(**kwargs).fit(X, y)
+
+
+def test_bounds_without_zero_and_unused_terminal_nodes():
+    # 0 is outside the bounds, and a split penalty that pays for one split only
+    # leaves terminal nodes unreachable (their coefficients are 0): they must
+    # not count as violations.
+    rng = np.random.RandomState(0)
+    X = np.sort(rng.uniform(0, 1, 12))[:, None]
+    y = np.where(X[:, 0] < 0.5, 1.2, 2.0) + 0.3 * X[:, 0]
+    bounds = (0.5, 3.0)
+    est = SymbolicTreeRegressor(max_depth=2, basis="linear", split_penalty=0.05,
+                                coef_penalty=1e-3, coef_bound=10, prediction_bounds=bounds,
+                                mip_gap=1e-9).fit(X, y)
+    Phi = est.basis_.transform(X)
+    expected = best_tree_cost(X, Phi, y, np.ones(len(y)), 2, 0.05, 1e-3, (-10, 10), bounds)
+    assert est.is_optimal_ and est.n_leaves_ == 2
+    assert est.objective_ == pytest.approx(expected, abs=1e-6)

@@ -186,14 +186,21 @@ def add_prediction_bounds(model, samples):
 
 
 def prediction_bound_violations(model, tol=PREDICTION_BOUND_TOL):
-    """Samples at which the loaded solution's leaf expressions leave the
-    prediction bounds by more than ``tol * max(1, |y^lb|, |y^ub|)``."""
+    """Samples at which the loaded solution's expressions of reachable terminal
+    nodes leave the prediction bounds by more than ``tol * max(1, |y^lb|, |y^ub|)``.
+
+    An unreachable node (:math:`r_q = 0`) is not part of the tree; (6) holds
+    its coefficients at 0, which need not lie within the bounds.
+    """
     if model._prediction_bounds is None:
         return np.zeros(0, dtype=np.intp)
     ylb, yub = model._prediction_bounds
     slack = tol * max(1.0, abs(ylb), abs(yub))
     bad = np.zeros(model._Phi.shape[0], dtype=bool)
     for q in model.L:
+        active = model._reachable[q]
+        if active is not None and pyo.value(active) < 0.5:
+            continue
         for o in model.O:
             c = np.array([pyo.value(model.cp[q, o, k]) - pyo.value(model.cm[q, o, k])
                           for k in model.K])
