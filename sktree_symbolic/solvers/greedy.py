@@ -103,7 +103,11 @@ the completion runs only on the problems ``method="auto"`` gives to the exact
 search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` at most
 :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`): there it is
 expected to finish, elsewhere (e.g. 5000 samples of 6 features) it would
-only spend the time limit, or never end without one. The incumbent barely
+only spend the time limit, or never end without one. The estimate is coarse:
+1000 samples of 4 features at depth 2 are below the limit, yet there the
+completion did not finish in the 80 s left of a 120 s limit
+(docs/scaling.md), so give such fits a
+``time_limit``. The incumbent barely
 speeds the search up (its iterative deepening finds as good a bound by
 itself: 6.5 s instead of 7.5 s on that problem), so the completion costs
 about what ``method="exact"`` costs.
