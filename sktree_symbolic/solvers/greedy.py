@@ -106,8 +106,7 @@ expected to finish, elsewhere (e.g. 5000 samples of 6 features) it would
 only spend the time limit, or never end without one. The estimate is coarse:
 1000 samples of 4 features at depth 2 are below the limit, yet there the
 completion did not finish in the 80 s left of a 120 s limit
-(docs/scaling.md), so give such fits a
-``time_limit``. The incumbent barely
+(docs/scaling.md), so give such fits a ``time_limit``. The incumbent barely
 speeds the search up (its iterative deepening finds as good a bound by
 itself: 6.5 s instead of 7.5 s on that problem), so the completion costs
 about what ``method="exact"`` costs.
@@ -454,11 +453,15 @@ def _complete(search, root, mask, max_depth, deadline):
     try:
         entry = full.solve(mask, max_depth, incumbent, is_root=True)
     except _Timeout:
+        # The incumbent's node sets were solved by the search (evicted ones
+        # are re-solved, past the deadline if need be).
+        full.leaves.deadline = None
         best = full.root_best
         if best is not None and best[0] < incumbent:
             root = _from_search_tree(best[1], mask, 0, full)
         objective = root.cost(lam)
         return root, False, min(full.root_lower_bound(mask, max_depth), objective)
+    full.leaves.deadline = None
     if entry.cost is not None:  # strictly below the incumbent: the optimum
         root = _from_search_tree(entry.tree, mask, 0, full)
     # Otherwise the search proved T(root, D) >= incumbent: the incumbent is optimal.
