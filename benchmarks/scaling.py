@@ -22,7 +22,8 @@ Parts:
 * ``grid``: N in ``--ns``, features in ``--features``, depth in ``--depths``,
   outputs in ``--outputs``; greedy, exact and MILP.
 * ``small``: problems the exact search solves to optimality (N in
-  ``--small-ns``), greedy against it: plain (``refine=None``), with
+  ``--small-ns``, features in ``--small-features``, depths in
+  ``--small-depths``), greedy against it (``--small-methods``, default all): plain (``refine=None``), with
   ``refine="exact"`` (``refine_depth=2``: the exact lookahead, the threshold
   polish and, on these small problems, the exact completion; "greedy+exact")
   and with ``refine="milp"`` (the MILP started from the greedy tree,
@@ -166,6 +167,10 @@ def main(argv=None):
     parser.add_argument("--depths", nargs="+", type=int, default=[2, 3])
     parser.add_argument("--outputs", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--small-ns", nargs="+", type=int, default=[60, 150])
+    parser.add_argument("--small-features", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--small-depths", nargs="+", type=int, default=[2, 3])
+    parser.add_argument("--small-methods", nargs="+", choices=sorted(GREEDY_VARIANTS),
+                        default=["greedy", "greedy+exact", "greedy+milp"])
     parser.add_argument("--time-limit", type=float, default=30.0,
                         help="per-fit time limit of the exact search and the MILP")
     parser.add_argument("--greedy-time-limit", type=float, default=300.0)
@@ -187,12 +192,11 @@ def main(argv=None):
         print("== greedy against the exact optimum (p n D outputs) ==")
         cells = []
         for n in args.small_ns:
-            for p in (1, 2):
-                for depth in (2, 3):
+            for p in args.small_features:
+                for depth in args.small_depths:
                     for n_out in args.outputs:
                         cell = _cell(n, p, depth, n_out, [("exact", {})] + [
-                            ("greedy", GREEDY_VARIANTS[m])
-                            for m in ("greedy", "greedy+exact", "greedy+milp")], args)
+                            ("greedy", GREEDY_VARIANTS[m]) for m in args.small_methods], args)
                         ex = cell["fits"][0]
                         for r in cell["fits"][1:]:
                             r["vs_optimum"] = (r["objective"] / ex["objective"] - 1

@@ -136,12 +136,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         levels are the best thinned subtree; then each threshold is polished
         among the unthinned candidates next to it. It is kept only if
         cheaper than the plain greedy tree (module docstring of
-        :mod:`sktree_symbolic.solvers.greedy`). Last, on a problem
-        ``method="auto"`` would give to the exact search (its size rule,
-        above), the exact search over all thresholds runs from that tree
-        for the rest of ``time_limit`` (without one, to the end): finished,
-        the tree is the optimum and proven so (``mip_gap_ = 0``); stopped,
-        it is at least the refined tree, with the search's proven gap. The
+        :mod:`sktree_symbolic.solvers.greedy`). Last, the exact search over
+        all thresholds runs from that tree for the rest of ``time_limit``
+        (so the fit uses all of it unless the search finishes), or, without
+        a time limit, to its end on a problem ``method="auto"`` would give
+        to the exact search (its size rule, above): finished, the tree is
+        the optimum and proven so (``mip_gap_ = 0``); stopped, it is at
+        least the refined tree, with the search's proven gap. The
         lookahead costs about ``2 * (2 * n_features * max_thresholds) **
         refine_depth`` leaf LPs per node before pruning (at 5000 samples of
         6 features and depth 3 it did not finish in 300 s), so it is not

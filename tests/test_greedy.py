@@ -278,7 +278,7 @@ def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
     assert root.cost(1e-3) == pytest.approx(ex.objective, abs=1e-12)
 
 
-def test_completion_auto_skips_large_problems_and_is_validated(monkeypatch):
+def test_completion_auto_skips_large_problems_without_a_limit(monkeypatch):
     from sktree_symbolic.solvers import greedy
 
     X, Y = _problem(n=30, p=2, seed=5)
@@ -291,3 +291,9 @@ def test_completion_auto_skips_large_problems_and_is_validated(monkeypatch):
     assert stats["completed"] is None and rep.bound is None and not rep.is_optimal
     _, forced = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", complete=True)
     assert forced.is_optimal and forced.objective < rep.objective
+    # Under a time limit "auto" completes whatever the estimate: the rest of the limit.
+    stats = {}
+    _, timed = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", time_limit=60.0,
+                            stats=stats)
+    assert stats["completed"] is True and timed.is_optimal
+    assert timed.objective == pytest.approx(forced.objective, abs=1e-12)

@@ -99,14 +99,18 @@ the search has proven that the refined tree is optimal. If the time limit
 stops it, the better of the refined tree and the search's incumbent is
 returned, with the search's proven root bound (as the exact search reports
 it at a time-out), so a gap is reported. By default (``complete="auto"``)
-the completion runs only on the problems ``method="auto"`` gives to the exact
-search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` at most
-:data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`): there it is
-expected to finish, elsewhere (e.g. 5000 samples of 6 features) it would
-only spend the time limit, or never end without one. The estimate is coarse:
-1000 samples of 4 features at depth 2 are below the limit, yet there the
-completion did not finish in the 80 s left of a 120 s limit
-(docs/scaling.md), so give such fits a ``time_limit``. The incumbent barely
+the completion runs whenever there is a time limit: a ``refine="exact"`` fit
+with a ``time_limit`` uses all of it unless the completion finishes first
+(like ``refine="milp"``), and returns the best tree found with a proven gap.
+Without a time limit it runs only on the problems ``method="auto"`` gives to
+the exact search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`
+at most :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`), where it
+is expected to finish; elsewhere (e.g. 5000 samples of 6 features) it might
+never end. The estimate is coarse both ways: 1000 samples of 4 features at
+depth 2 are below the limit, yet there the completion did not finish in the
+80 s left of a 120 s limit, while 200 and 300 samples of 2 features at
+depth 3 are above it and the exact search solves them in 13 and 70 s
+(docs/scaling.md); a ``time_limit`` decides by time instead. The incumbent barely
 speeds the search up (its iterative deepening finds as good a bound by
 itself: 6.5 s instead of 7.5 s on that problem), so the completion costs
 about what ``method="exact"`` costs.
@@ -520,10 +524,11 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     complete : {"auto", True, False}, default="auto"
         ``refine="exact"`` only: finish with the exact completion, the
         unthinned exact search started from the refined tree, for the rest
-        of ``time_limit`` (module docstring). ``"auto"``: only when
+        of ``time_limit`` (module docstring). ``"auto"``: whenever there is
+        a ``time_limit``; without one only when
         :func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` is at most
         :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS` (the problems
-        ``method="auto"`` gives to the exact search); ``True``: always;
+        ``method="auto"`` gives to the exact search). ``True``: always;
         ``False``: never.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of the leaf-cost and subproblem caches.
@@ -577,7 +582,10 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
                 root = ahead
     completed, bound = None, None
     if refine == "exact" and complete == "auto":
-        complete = estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
+        # Under a time limit, the rest of it; without one, only where the
+        # exact search is expected to finish.
+        complete = (time_limit is not None
+                    or estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS)
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not search.timed_out and max_depth > 0
             and not (refined and not search.thinned)):
