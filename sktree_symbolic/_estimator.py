@@ -391,7 +391,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             # (docs/exact_vs_milp.md).
             # Beyond it, a MILP of more than AUTO_MAX_MILP_SIZE sample-node
             # pairs does not close its gap either (docs/scaling.md): greedy.
-            small = exact.estimated_leaf_lps(X, self.max_depth) <= exact.AUTO_MAX_LEAF_LPS
+            small = exact.exact_search_fits(X, self.max_depth)
             small_milp = X.shape[0] * 2**self.max_depth <= greedy.AUTO_MAX_MILP_SIZE
             method = "exact" if small else ("milp" if small_milp else "greedy")
         self.method_ = method

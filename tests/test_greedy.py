@@ -279,13 +279,13 @@ def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
 
 
 def test_completion_auto_skips_large_problems_without_a_limit(monkeypatch):
-    from sktree_symbolic.solvers import greedy
+    from sktree_symbolic.solvers import exact
 
     X, Y = _problem(n=30, p=2, seed=5)
     lp = _leaf_problem(X, Y)
     with pytest.raises(ValueError, match="complete"):
         solve_greedy(X, lp, 2, 1e-3, refine="exact", complete="yes")
-    monkeypatch.setattr(greedy, "AUTO_MAX_LEAF_LPS", 0)  # every problem is "large"
+    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)  # every problem is "large"
     stats = {}
     _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", stats=stats)
     assert stats["completed"] is None and rep.bound is None and not rep.is_optimal

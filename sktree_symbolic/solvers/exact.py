@@ -590,3 +590,10 @@ def estimated_leaf_lps(X, max_depth):
         return min(u * (u + 1) / 2, 1.0 + 2.0 * (u - 1) ** max_depth)
     s = float((distinct - 1).sum())
     return 1.0 + 2.0 * s**max_depth
+
+
+def exact_search_fits(X, max_depth):
+    """The size rule of ``method="auto"`` (and of the greedy fit's exact
+    completion without a time limit): :func:`estimated_leaf_lps` is at most
+    :data:`AUTO_MAX_LEAF_LPS`."""
+    return estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS

@@ -158,11 +158,10 @@ import numpy as np
 from .._tree import Leaf, Split, goes_right
 from . import SolveReport
 from .exact import (
-    AUTO_MAX_LEAF_LPS,
     DEFAULT_CACHE_SIZE,
     _Search,
     _Timeout,
-    estimated_leaf_lps,
+    exact_search_fits,
     thin_thresholds,
 )
 
@@ -584,8 +583,7 @@ def solve_greedy(X, leaf_problem, max_depth, split_penalty,
     if refine == "exact" and complete == "auto":
         # Under a time limit, the rest of it; without one, only where the
         # exact search is expected to finish.
-        complete = (time_limit is not None
-                    or estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS)
+        complete = time_limit is not None or exact_search_fits(X, max_depth)
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not search.timed_out and max_depth > 0
             and not (refined and not search.thinned)):

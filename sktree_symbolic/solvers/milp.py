@@ -250,7 +250,6 @@ def build_milp(X_scaled, Phi, Y, sample_weight, output_weight, max_depth, split_
 
     m = pyo.ConcreteModel(name="symbolic_decision_tree")
     m.I = pyo.RangeSet(0, n - 1)
-    m.N = pyo.Set(initialize=nodes)
     m.Nint = pyo.Set(initialize=internal)
     m.F = pyo.Set(initialize=splittable)
     m.K = pyo.RangeSet(0, K - 1)
@@ -341,9 +340,10 @@ def build_milp(X_scaled, Phi, Y, sample_weight, output_weight, max_depth, split_
             node //= 2
         return None  # the left-most leaf is always reachable
 
+    m._reachable = {q: reachable(q) for q in leaves}
     m.coef_active = pyo.ConstraintList()
     for q in leaves:
-        active = reachable(q)
+        active = m._reachable[q]
         if active is None:
             continue
         for o in range(n_out):
@@ -366,7 +366,6 @@ def build_milp(X_scaled, Phi, Y, sample_weight, output_weight, max_depth, split_
     m.prediction_bound = pyo.ConstraintList()
     m._bounded_samples = set()
     m._prediction_bounds = prediction_bounds
-    m._reachable = {q: reachable(q) for q in leaves}
 
     w = [float(v) for v in sample_weight]
     om = [float(v) for v in output_weight]
