@@ -53,14 +53,17 @@ __all__ = ["LeafProblem", "clean_coef", "COEF_ZERO_TOL"]
 
 COEF_ZERO_TOL = 1e-9
 """A coefficient whose largest contribution on the training data,
-``|c_k| * max_i |phi_k(x_i)|``, is below ``COEF_ZERO_TOL * max(1, max|y|)`` is
-set to exactly zero: such values are solver noise, not part of the law."""
+``|c_k| * max_i |phi_k(x_i)|``, is at most ``COEF_ZERO_TOL * max_i |y_i|`` is
+set to exactly zero: such values are solver noise, not part of the law. The
+rule is relative, so it does not depend on the units of ``y`` (the solvers
+work on targets scaled to ``max |y| = 1``, see :mod:`sktree_symbolic._problem`)."""
 
 
 def clean_coef(coef, phi_scale, y_scale):
     """Zero the coefficients below :data:`COEF_ZERO_TOL` (see there)."""
     coef = np.array(coef, dtype=np.float64)
-    coef[np.abs(coef) * phi_scale <= COEF_ZERO_TOL * max(1.0, y_scale)] = 0.0
+    scale = y_scale if y_scale > 0 else 1.0
+    coef[np.abs(coef) * phi_scale <= COEF_ZERO_TOL * scale] = 0.0
     return coef
 
 
@@ -101,7 +104,10 @@ class _OutputLP:
         self.n, self.K = n, K
         self.Phi = Phi
         self.weight = weight
-        self.coef_bounds = coef_lb, coef_ub = coef_bounds
+        coef_lb = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (K,))
+        coef_ub = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (K,))
+        self.coef_bounds = coef_lb, coef_ub
+        coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
         self.prediction_bounds = prediction_bounds
         inf = highspy.kHighsInf
         eye = sp.identity(K, format="csc")
@@ -110,9 +116,9 @@ class _OutputLP:
         lp.num_col_ = n + 3 * K
         lp.num_row_ = K
         # min -sum alpha_i y_i - c^lb h+ + c^ub h-  (the dual's max, negated)
-        lp.col_cost_ = np.concatenate([-y, np.zeros(K), np.full(K, -coef_lb), np.full(K, coef_ub)])
-        lp.col_lower_ = np.concatenate([np.zeros(n), np.full(K, -coef_penalty), np.zeros(2 * K)])
-        lp.col_upper_ = np.concatenate([np.zeros(n), np.full(K, coef_penalty), np.full(2 * K, inf)])
+        lp.col_cost_ = np.concatenate([-y, np.zeros(K), -coef_lb, coef_ub])
+        lp.col_lower_ = np.concatenate([np.zeros(n), -coef_penalty, np.zeros(2 * K)])
+        lp.col_upper_ = np.concatenate([np.zeros(n), coef_penalty, np.full(2 * K, inf)])
         lp.row_lower_ = np.zeros(K)
         lp.row_upper_ = np.zeros(K)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
@@ -195,12 +201,15 @@ class LeafProblem:
         Weights normalised to sum to one.
     output_weight : ndarray of shape (n_outputs,)
         Weight of each output's error and coefficient penalty (1 for one output).
-    coef_bounds : (float, float)
-        ``(c^lb, c^ub)`` with ``c^lb <= 0 <= c^ub``.
-    coef_penalty : float
-        The paper's ``lambda_m``.
-    prediction_bounds : (float, float) or None
-        ``(y^lb, y^ub)`` on every training prediction of a leaf.
+    coef_bounds : (float or ndarray, float or ndarray)
+        ``(c^lb, c^ub)`` with ``c^lb <= 0 <= c^ub``: scalars, or arrays of
+        shape ``(n_outputs, n_basis)`` (one bound per output and column, as
+        the scaled problem of :mod:`sktree_symbolic._problem` has).
+    coef_penalty : float or ndarray of shape (n_basis,)
+        The paper's ``lambda_m``, or one weight per basis column.
+    prediction_bounds : (float or ndarray, float or ndarray) or None
+        ``(y^lb, y^ub)`` on every training prediction of a leaf: scalars or
+        arrays of shape ``(n_outputs,)``.
     """
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
@@ -209,13 +218,22 @@ class LeafProblem:
         self.Y = Y
         self.sample_weight = sample_weight
         self.output_weight = np.asarray(output_weight, dtype=np.float64)
-        self.coef_penalty = float(coef_penalty)
-        self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(Phi.shape[1])
-        self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(Y.shape[1])
+        n_out, K = Y.shape[1], Phi.shape[1]
+        self.coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
+        lower = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (n_out, K))
+        upper = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (n_out, K))
+        if prediction_bounds is None:
+            bounds = [None] * n_out
+        else:
+            p_lo = np.broadcast_to(np.asarray(prediction_bounds[0], dtype=np.float64), (n_out,))
+            p_hi = np.broadcast_to(np.asarray(prediction_bounds[1], dtype=np.float64), (n_out,))
+            bounds = [(float(p_lo[o]), float(p_hi[o])) for o in range(n_out)]
+        self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(K)
+        self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(n_out)
         self._lps = [
-            _OutputLP(Phi, Y[:, o], self.output_weight[o], coef_bounds, coef_penalty,
-                      prediction_bounds)
-            for o in range(Y.shape[1])
+            _OutputLP(Phi, Y[:, o], self.output_weight[o], (lower[o], upper[o]),
+                      self.coef_penalty, bounds[o])
+            for o in range(n_out)
         ]
         self.n_solves = 0
 
@@ -265,5 +283,5 @@ class LeafProblem:
         Phi, Y = self.Phi[samples], self.Y[samples]
         w = self.sample_weight[samples]
         err = w @ np.abs(Y - Phi @ coef.T)
-        l1 = np.abs(coef).sum(axis=1)
-        return float(self.output_weight @ (err + self.coef_penalty * l1))
+        l1 = np.abs(coef) @ self.coef_penalty
+        return float(self.output_weight @ (err + l1))
