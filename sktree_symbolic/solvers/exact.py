@@ -95,10 +95,10 @@ from collections import OrderedDict
 import numpy as np
 
 from .._tree import Leaf, Split, goes_right, split_threshold
-from . import SolveReport
+from . import SolveReport, _search
 
-__all__ = ["solve_exact", "greedy_tree", "candidate_splits", "thin_thresholds", "LeafCache",
-           "DEFAULT_CACHE_SIZE"]
+__all__ = ["solve", "check_depth", "solve_exact", "greedy_tree", "candidate_splits",
+           "thin_thresholds", "LeafCache", "DEFAULT_CACHE_SIZE"]
 
 DEFAULT_CACHE_SIZE = 200_000
 """Default number of entries of each cache (leaf costs and subproblems)."""
@@ -597,3 +597,55 @@ def exact_search_fits(X, max_depth):
     completion without a time limit): :func:`estimated_leaf_lps` is at most
     :data:`AUTO_MAX_LEAF_LPS`."""
     return estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
+
+
+def check_depth(problem):
+    """Raise ``ValueError`` if the exact search cannot take ``problem.max_depth``.
+
+    The search runs at :func:`~sktree_symbolic.solvers._search.usable_depth`
+    (``max_depth`` clipped to the number of distinct inputs minus one, an
+    exact reduction) and refuses more than
+    :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels, before
+    building anything.
+    """
+    return _search.check_depth(problem, "exact")
+
+
+def solve(problem, *, start=None):
+    """The exact search on a :class:`~sktree_symbolic._problem.TreeProblem`.
+
+    Parameters
+    ----------
+    problem : TreeProblem
+        Scaled data, penalties, bounds, ``max_depth`` and the fit's deadline.
+    start : Split or Leaf, optional
+        A tree with samples on every node; its cost is the root's initial
+        incumbent, and it is returned unless the search finds a tree cheaper
+        by more than the tolerance of
+        :func:`~sktree_symbolic.solvers._search.improves`.
+
+    Returns
+    -------
+    root : Split or Leaf
+        Every node with its training samples (thresholds in scaled units).
+    report : SolveReport
+        Objective and bound in the problem's scaled units.
+    """
+    t0 = time.perf_counter()
+    depth = check_depth(problem)
+    leaf_problem = problem.leaf_problem()
+    stats = {}
+    root, report = solve_exact(problem.X, leaf_problem, depth, problem.split_penalty,
+                               time_limit=problem.deadline.remaining(), stats=stats)
+    if start is not None:
+        start_cost, start_tree = _search.evaluate_start(start, leaf_problem,
+                                                        problem.split_penalty)
+        if root is None or not _search.improves(report.objective, start_cost):
+            root = start_tree
+            report.objective = start_cost
+            report.has_solution = True
+            if report.bound is not None:
+                report.bound = min(report.bound, start_cost)
+    report.stats = stats
+    report.solve_time = time.perf_counter() - t0
+    return root, report

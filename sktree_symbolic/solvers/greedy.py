@@ -156,7 +156,7 @@ from collections import deque
 import numpy as np
 
 from .._tree import Leaf, Split, goes_right
-from . import SolveReport
+from . import SolveReport, _search
 from .exact import (
     DEFAULT_CACHE_SIZE,
     _Search,
@@ -165,7 +165,7 @@ from .exact import (
     thin_thresholds,
 )
 
-__all__ = ["solve_greedy", "DEFAULT_MAX_THRESHOLDS"]
+__all__ = ["solve", "check_depth", "solve_greedy", "DEFAULT_MAX_THRESHOLDS"]
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
@@ -623,3 +623,60 @@ AUTO_MAX_MILP_SIZE = 800
 800 is the largest size the exact-vs-MILP benchmark still runs the MILP at
 (``--milp-max-size``); beyond it the MILP did not close its gap in its time
 limit."""
+
+
+def check_depth(problem):
+    """Raise ``ValueError`` if the greedy fit cannot take ``problem.max_depth``.
+
+    As for the exact search (:func:`~sktree_symbolic.solvers._search.check_depth`):
+    the fit runs at ``max_depth`` clipped to the distinct inputs minus one,
+    at most :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels.
+    """
+    return _search.check_depth(problem, "greedy")
+
+
+def solve(problem, *, start=None):
+    """The greedy fit on a :class:`~sktree_symbolic._problem.TreeProblem`.
+
+    ``problem.settings`` gives ``max_thresholds``, ``refine`` (``"exact"``:
+    the lookahead, polish and exact completion of the module docstring;
+    ``None`` or ``"milp"``: the plain greedy tree, the MILP refinement being
+    composed by :mod:`sktree_symbolic.solvers`) and ``refine_depth``.
+
+    Parameters
+    ----------
+    problem : TreeProblem
+    start : Split or Leaf, optional
+        A tree with samples on every node; it is returned instead of the
+        greedy tree unless the greedy tree is cheaper by more than the
+        tolerance of :func:`~sktree_symbolic.solvers._search.improves`.
+
+    Returns
+    -------
+    root : Split or Leaf
+        Every node with its training samples (thresholds in scaled units).
+    report : SolveReport
+        Objective and (when proven) bound in the problem's scaled units.
+    """
+    t0 = time.perf_counter()
+    depth = check_depth(problem)
+    settings = problem.settings
+    leaf_problem = problem.leaf_problem()
+    stats = {}
+    root, report = solve_greedy(
+        problem.X, leaf_problem, depth, problem.split_penalty,
+        max_thresholds=settings.max_thresholds, time_limit=problem.deadline.remaining(),
+        refine="exact" if settings.refine == "exact" else None,
+        refine_depth=settings.refine_depth, stats=stats,
+    )
+    if start is not None:
+        start_cost, start_tree = _search.evaluate_start(start, leaf_problem,
+                                                        problem.split_penalty)
+        if not _search.improves(report.objective, start_cost):
+            root = start_tree
+            report.objective = start_cost
+            if report.bound is not None:
+                report.bound = min(report.bound, start_cost)
+    report.stats = stats
+    report.solve_time = time.perf_counter() - t0
+    return root, report
