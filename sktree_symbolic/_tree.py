@@ -11,6 +11,13 @@ Routing rule (shared by the MILP's extraction check, ``predict``, ``apply``
 and the generated code): a sample goes to the right child when
 ``x[feature] >= threshold`` and to the left child otherwise. ``predict`` and
 ``apply`` refuse NaN inputs; the generated code propagates NaN.
+
+The one tree walker, :func:`walk`, folds a :class:`SymbolicTree` from its
+leaves up; :func:`leaf_paths` (every leaf with the :class:`Condition` s on
+its path), :func:`leaf_boxes` (every leaf's region within given limits) and
+:func:`route` (one state's leaf) are built on it or on :func:`goes_right`.
+Text, sympy, LaTeX, generated code, CasADi, plots and policies all use
+these, so they cannot disagree on a path.
 """
 
 from __future__ import annotations
@@ -23,12 +30,161 @@ TREE_LEAF = -1
 TREE_UNDEFINED = -2
 
 __all__ = ["TREE_LEAF", "TREE_UNDEFINED", "Split", "Leaf", "SymbolicTree", "goes_right",
-           "split_threshold"]
+           "split_threshold", "Condition", "walk", "leaf_paths", "leaf_boxes", "route"]
 
 
 def goes_right(x, threshold):
     """The routing rule: ``True`` where a sample goes to the right child."""
     return x >= threshold
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One test on the path to a leaf: the branch taken at branching node ``node``.
+
+    A state satisfies it when ``goes_right(a'x, threshold) == right``, where
+    the linear form ``a'x`` is given by :meth:`terms` (for an axis split, the
+    one term ``(feature, 1.0)``, i.e. ``x[feature]``). Emitters print a
+    condition from :meth:`terms`, ``threshold`` and ``right`` only, so an
+    oblique split (several terms) needs a new :meth:`terms`, not a new emitter.
+
+    Attributes
+    ----------
+    node : int
+        The branching node's id in the tree.
+    feature : int
+        The feature tested.
+    threshold : float
+        The split's threshold ``b``.
+    right : bool
+        ``True`` for the right branch (``a'x >= b``), ``False`` for the left
+        one (``a'x < b``).
+    """
+
+    node: int
+    feature: int
+    threshold: float
+    right: bool
+
+    def terms(self):
+        """The linear form ``a'x`` as ``((feature, coefficient), ...)``."""
+        return ((self.feature, 1.0),)
+
+    def value(self, x):
+        """``a'x`` for one state ``x`` (a sequence indexed by feature)."""
+        return sum(a * x[f] for f, a in self.terms()) if len(self.terms()) > 1 else x[self.feature]
+
+    def holds(self, x):
+        """Whether state ``x`` takes this branch (the routing rule; ``False`` for NaN on the right)."""
+        return bool(goes_right(self.value(x), self.threshold)) == self.right
+
+    def flipped(self):
+        """The same test, the other branch."""
+        return Condition(self.node, self.feature, self.threshold, not self.right)
+
+
+def walk(tree, on_leaf, on_split):
+    """The one tree walker: fold a :class:`SymbolicTree` from its leaves up.
+
+    Parameters
+    ----------
+    tree : SymbolicTree
+        The fitted arrays.
+    on_leaf : callable ``(node, path) -> value``
+        Called for every leaf with its id and its path, a tuple of
+        :class:`Condition` from the root down.
+    on_split : callable ``(condition, left_value, right_value, path) -> value``
+        Called for every branching node, after both children, with the
+        node's *right* branch as a :class:`Condition` (``condition.flipped()``
+        is the left one), the values of the left and right subtrees and the
+        path to the node.
+
+    Returns
+    -------
+    value
+        ``on_leaf``'s value for a tree of depth 0, else ``on_split``'s at the
+        root. Children are visited left first.
+    """
+
+    def visit(node, path):
+        if tree.children_left[node] == TREE_LEAF:
+            return on_leaf(node, path)
+        test = Condition(node, int(tree.feature[node]), float(tree.threshold[node]), True)
+        left = visit(int(tree.children_left[node]), path + (test.flipped(),))
+        right = visit(int(tree.children_right[node]), path + (test,))
+        return on_split(test, left, right, path)
+
+    return visit(0, ())
+
+
+def leaf_paths(tree):
+    """Every leaf, left to right, with the conditions on its path.
+
+    Returns
+    -------
+    paths : list of (int, tuple of Condition)
+        ``(leaf id, conditions from the root down)``; a state reaches the
+        leaf exactly when it satisfies all of them.
+    """
+    return walk(tree, lambda node, path: [(node, path)], lambda _c, left, right, _p: left + right)
+
+
+def leaf_boxes(tree, limits, reference=None):
+    """The region of every leaf within a box, in some of the features.
+
+    Parameters
+    ----------
+    tree : SymbolicTree
+        The fitted arrays.
+    limits : dict ``{feature: (lo, hi)}``
+        The box, in the features that are cut; a split on one of them cuts the
+        box (the left part ``[lo, min(hi, b)]``, the right ``[max(lo, b), hi]``).
+    reference : sequence of float, optional
+        Values of the other features: a split on one of them keeps only the
+        branch ``reference`` takes. Needed when the tree splits on a feature
+        not in ``limits``.
+
+    Returns
+    -------
+    boxes : list of (int, dict)
+        ``(leaf id, {feature: [lo, hi]})`` for the leaves whose region meets
+        the box, left to right.
+    """
+    out = []
+    for leaf, path in leaf_paths(tree):
+        box = {f: [float(lo), float(hi)] for f, (lo, hi) in limits.items()}
+        for cond in path:
+            f, t = cond.feature, cond.threshold
+            if f in box:
+                lo, hi = box[f]
+                # right: x >= t meets [lo, hi] when hi >= t; left: x < t when lo < t
+                if (hi < t) if cond.right else (lo >= t):
+                    break
+                box[f] = [max(lo, t), hi] if cond.right else [lo, min(hi, t)]
+            else:
+                if reference is None:
+                    raise ValueError(
+                        f"leaf_boxes: the tree splits on feature {f}, which is not in limits; "
+                        "pass reference= with a value for every feature."
+                    )
+                if not cond.holds(reference):
+                    break
+        else:
+            out.append((leaf, box))
+    return out
+
+
+def route(tree_arrays, x):
+    """The leaf of one state, from ``(left, right, feature, threshold)`` lists.
+
+    ``tree_arrays`` is :meth:`SymbolicTree.routing_lists` (plain lists: this
+    is the per-call path of a policy, where numpy scalars would be slow).
+    """
+    left, right, feature, threshold = tree_arrays
+    node = 0
+    while left[node] != TREE_LEAF:
+        node = right[node] if goes_right(x[feature[node]], threshold[node]) else left[node]
+    return node
 
 
 def split_threshold(lo, hi):
@@ -139,6 +295,11 @@ class SymbolicTree:
         self.is_leaf = self.children_left == TREE_LEAF
         self.n_leaves = int(self.is_leaf.sum())
         self.max_depth = int(self.node_depths().max())
+
+    def routing_lists(self):
+        """``(children_left, children_right, feature, threshold)`` as lists, for :func:`route`."""
+        return (self.children_left.tolist(), self.children_right.tolist(),
+                self.feature.tolist(), self.threshold.tolist())
 
     @property
     def coef3(self):

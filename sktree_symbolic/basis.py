@@ -31,6 +31,8 @@ __all__ = [
     "LinearBasis",
     "make_basis",
     "BASIS_PRESETS",
+    "ACCEPTED_FUNCTIONS",
+    "display_name",
 ]
 
 # The 18 non-constant functions of Table 1 of the paper, in the paper's order,
@@ -58,9 +60,95 @@ _PAPER_FUNCTIONS = (
 
 _X = sympy.Symbol("x", real=True)
 
+# The functions a FunctionBasis accepts: each one is evaluated by numpy (or
+# scipy.special) in predict and translated by every export (Python's math, C99's
+# math.h, sympy, LaTeX, CasADi). Keyed by the name a user writes.
+ACCEPTED_FUNCTIONS = {
+    "exp": sympy.exp, "log": sympy.log, "sqrt": sympy.sqrt,
+    "sin": sympy.sin, "cos": sympy.cos, "tan": sympy.tan,
+    "asin": sympy.asin, "acos": sympy.acos, "atan": sympy.atan,
+    "sinh": sympy.sinh, "cosh": sympy.cosh, "tanh": sympy.tanh,
+    "asinh": sympy.asinh, "acosh": sympy.acosh, "atanh": sympy.atanh,
+    "abs": sympy.Abs, "erf": sympy.erf, "erfc": sympy.erfc,
+}
+"""Functions ``FunctionBasis`` accepts (with ``+ - * / ** %``, numbers, ``pi`` and ``E``)."""
+
+# sympy classes allowed in a parsed expression (sqrt parses to a Pow; x % y to Mod).
+_ALLOWED_HEADS = (sympy.Add, sympy.Mul, sympy.Pow, sympy.Mod,
+                  *(f for f in ACCEPTED_FUNCTIONS.values() if isinstance(f, type)))
+_ALLOWED_CONSTANTS = (sympy.pi, sympy.E)
+
+# Evaluation in predict: numpy has no erf/erfc; scipy (a dependency) does.
+_NUMPY_MODULES = None
+
+
+def _numpy_modules():
+    global _NUMPY_MODULES
+    if _NUMPY_MODULES is None:
+        from scipy import special
+
+        _NUMPY_MODULES = [{"erf": special.erf, "erfc": special.erfc}, "numpy"]
+    return _NUMPY_MODULES
+
+
+# Names that would read as something else in a formula: sympy's constants.
+_AMBIGUOUS_NAMES = frozenset({"pi", "E", "I", "oo", "nan", "zoo"})
+
+
+def display_name(name):
+    """A feature's name as written in formulas: bracketed unless it is an identifier.
+
+    ``"x-1"`` becomes ``"[x-1]"`` and ``"1"`` becomes ``"[1]"``, so that
+    ``0.63*[x-1]`` and ``3*[1]`` cannot be misread as ``0.63*x - 1`` or
+    ``3``; a name that itself holds a bracket is quoted (``"'a[0]'"``). The
+    sympy symbols of the basis, the text export, sympy, LaTeX and the plots
+    all use this name.
+
+    Parameters
+    ----------
+    name : str
+        A feature name.
+
+    Returns
+    -------
+    name : str
+    """
+    name = str(name)
+    if name.isidentifier() and name not in _AMBIGUOUS_NAMES:
+        return name
+    if "[" in name or "]" in name:
+        return repr(name)
+    return f"[{name}]"
+
 
 def _feature_symbols(names):
-    return [sympy.Symbol(str(name), real=True) for name in names]
+    return [sympy.Symbol(display_name(name), real=True) for name in names]
+
+
+def _accepted_list():
+    return ", ".join(sorted(ACCEPTED_FUNCTIONS)) + ", the operators + - * / ** % and the constants pi, E"
+
+
+def _check_supported(text, expr):
+    """Raise a ValueError for any part of ``expr`` the exports cannot translate."""
+    for node in sympy.preorder_traversal(expr):
+        if node == _X or isinstance(node, _ALLOWED_HEADS):
+            continue
+        if node.is_Number:
+            if node.is_real and node.is_finite:
+                continue
+            what = f"the number {node}"
+        elif node in _ALLOWED_CONSTANTS:
+            continue
+        elif node.is_Function or isinstance(node, sympy.Basic) and node.args:
+            what = f"the function {type(node).__name__}"
+        else:
+            what = f"the symbol or constant {node}"
+        raise ValueError(
+            f"FunctionBasis: function {text!r} uses {what}, which is not supported "
+            f"(predict and every export must evaluate it); the accepted ones are "
+            f"{_accepted_list()}."
+        )
 
 
 def _parse_function(text):
@@ -71,8 +159,8 @@ def _parse_function(text):
             f"got {text!r} of type {type(text).__name__}."
         )
     try:
-        expr = sympy.sympify(text, locals={"x": _X})
-    except (sympy.SympifyError, SyntaxError, TypeError) as exc:
+        expr = sympy.sympify(text, locals={"x": _X, **ACCEPTED_FUNCTIONS})
+    except (sympy.SympifyError, SyntaxError, TypeError, AttributeError) as exc:
         raise ValueError(
             f"FunctionBasis: cannot parse function {text!r}: {exc}. "
             "Write it in Python syntax in the variable 'x', e.g. 'x*exp(1/x)'."
@@ -84,6 +172,7 @@ def _parse_function(text):
             f"FunctionBasis: function {text!r} uses unknown symbol(s) {names}; "
             "a function may only use the variable 'x'."
         )
+    _check_supported(text, expr)
     return expr
 
 
@@ -152,7 +241,7 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
         # module, so a pickled basis rebuilds them from the expressions.
         funcs = self.__dict__.get("_compiled")
         if funcs is None:
-            funcs = [sympy.lambdify([self._symbols], e, modules="numpy") for e in self._exprs]
+            funcs = [sympy.lambdify([self._symbols], e, modules=_numpy_modules()) for e in self._exprs]
             self.__dict__["_compiled"] = funcs
         return funcs
 
@@ -305,8 +394,16 @@ class FunctionBasis(SymbolicBasis):
 
     Each function is written in the variable ``x`` in Python syntax and parsed
     with sympy (``"x*exp(1/x)"``, ``"sin(x)"``, ``"log(1 + x**2)"``), then
-    evaluated through numpy. For several features every function is applied to
-    every feature; the constant column is included once.
+    evaluated through numpy. The accepted functions are those of
+    :data:`ACCEPTED_FUNCTIONS` (``exp``, ``log``, ``sqrt``, the trigonometric
+    and hyperbolic functions and their inverses, ``abs``, ``erf``, ``erfc``),
+    the operators ``+ - * / ** %`` (``%`` is the floored modulo of Python and
+    numpy) and the constants ``pi`` and ``E``: every one of them works in
+    ``predict`` and in every export (Python, C, sympy, LaTeX, CasADi). Any
+    other function raises a ``ValueError`` in ``fit`` that lists them.
+
+    For several features every function is applied to every feature; the
+    constant column is included once.
 
     Parameters
     ----------

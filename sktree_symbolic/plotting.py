@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
+from ._tree import leaf_boxes, walk
+from .basis import display_name
 from .export import (
     _basis_expressions,
     _check_precision,
@@ -17,13 +19,12 @@ from .export import (
     _feature_symbols,
     _fmt,
     _join_terms,
+    _latex_symbol_names,
     _latex_terms,
     leaf_expression_text,
 )
 
 __all__ = ["plot_tree", "plot_partition"]
-
-_TREE_LEAF = -1
 
 
 def _pyplot():
@@ -48,14 +49,16 @@ def _leaf_label(model, node, precision, latex, terms_per_line):
     exprs = None
     if latex:
         try:
-            exprs = _basis_expressions(model, _feature_symbols(model), "plot_tree")
+            symbols = _feature_symbols(model)
+            exprs = _basis_expressions(model, symbols, "plot_tree")
+            names = _latex_symbol_names(symbols)
         except ValueError:
             exprs = None  # a basis without formulas: fall back to its names
     for o in range(tree.n_outputs):
         target = "y" if tree.n_outputs == 1 else f"y_{{{o}}}" if exprs is not None else f"y{o}"
         coef = tree.coef3[node, o]
         if exprs is not None:
-            terms = _latex_terms(coef, exprs, precision)
+            terms = _latex_terms(coef, exprs, precision, names)
             chunks = _chunks(terms, terms_per_line)
             for i, chunk in enumerate(chunks):
                 text = _join_terms(chunk)
@@ -123,57 +126,47 @@ def plot_tree(model, ax=None, precision=3, latex=True, terms_per_line=3, fontsiz
     if ax is None:
         _, ax = plt.subplots(figsize=(max(4.0, 3.6 * tree.n_leaves), 1.6 * (depth + 1) + 0.6))
 
-    # Leaves sit at consecutive x positions left to right; a branching node
-    # sits midway between its children; depth runs downwards.
-    pos = {}
-    counter = iter(range(tree.n_leaves))
-
-    def place(node, level):
-        if tree.children_left[node] == _TREE_LEAF:
-            pos[node] = (float(next(counter)), -float(level))
-        else:
-            place(int(tree.children_left[node]), level + 1)
-            place(int(tree.children_right[node]), level + 1)
-            xl, xr = pos[int(tree.children_left[node])][0], pos[int(tree.children_right[node])][0]
-            pos[node] = ((xl + xr) / 2.0, -float(level))
-
-    place(0, 0)
     use_latex = bool(latex)
     if use_latex:
         try:
             symbols = _feature_symbols(model)
             _basis_expressions(model, symbols, "plot_tree")
+            latex_names = _latex_symbol_names(symbols)
         except ValueError:
             use_latex = False
-    features = _feature_names(model)
+    features = [display_name(f) for f in _feature_names(model)]
     box = {"boxstyle": "round,pad=0.4", "linewidth": 0.8}
+    counter = iter(range(tree.n_leaves))
 
-    def draw(node):
-        x, y = pos[node]
-        if tree.children_left[node] == _TREE_LEAF:
-            label = _leaf_label(model, node, precision, use_latex, terms_per_line)
-            ax.text(x, y, label, ha="center", va="top", fontsize=fontsize, zorder=3,
-                    bbox={**box, "facecolor": "#eef5e9", "edgecolor": "#4a7a3a"}, gid=f"leaf-{node}")
-            return
-        f, thr = int(tree.feature[node]), _fmt(tree.threshold[node], precision)
+    # One walk, leaves first: a leaf sits at the next x position left to
+    # right, a branching node midway between its children; depth runs down.
+    def on_leaf(node, path):
+        x, y = float(next(counter)), -float(len(path))
+        label = _leaf_label(model, node, precision, use_latex, terms_per_line)
+        ax.text(x, y, label, ha="center", va="top", fontsize=fontsize, zorder=3,
+                bbox={**box, "facecolor": "#eef5e9", "edgecolor": "#4a7a3a"}, gid=f"leaf-{node}")
+        return x, y
+
+    def on_split(cond, left, right, path):
+        x, y = (left[0] + right[0]) / 2.0, -float(len(path))
+        thr = _fmt(cond.threshold, precision)
         if use_latex:
             import sympy
 
-            label = f"${sympy.latex(symbols[f])} < {thr}$"
+            label = f"${sympy.latex(symbols[cond.feature], symbol_names=latex_names)} < {thr}$"
         else:
-            label = f"{features[f]} < {thr}"
+            label = f"{features[cond.feature]} < {thr}"
         ax.text(x, y, label, ha="center", va="center", fontsize=fontsize, zorder=3,
-                bbox={**box, "facecolor": "#e8eef7", "edgecolor": "#3a5a8a"}, gid=f"split-{node}")
-        for child, word in ((int(tree.children_left[node]), "yes"),
-                            (int(tree.children_right[node]), "no")):
-            cx, cy = pos[child]
+                bbox={**box, "facecolor": "#e8eef7", "edgecolor": "#3a5a8a"},
+                gid=f"split-{cond.node}")
+        for (cx, cy), word in ((left, "yes"), (right, "no")):
             ax.plot([x, cx], [y, cy], color="0.4", linewidth=1.0, zorder=1)
             ax.text((x + cx) / 2.0, (y + cy) / 2.0, word, ha="center", va="center",
                     fontsize=fontsize - 1, color="0.3", zorder=2,
                     bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none"})
-            draw(child)
+        return x, y
 
-    draw(0)
+    walk(tree, on_leaf, on_split)
     ax.set_xlim(-0.6, tree.n_leaves - 0.4)
     ax.set_ylim(-depth - 1.0, 0.5)
     ax.set_axis_off()
@@ -207,33 +200,6 @@ def _resolve_features(model, features):
             )
     if not 1 <= len(out) <= 2 or len(set(out)) != len(out):
         raise ValueError(f"features must name one or two distinct features; got {features!r}.")
-    return out
-
-
-def _regions(tree, plotted, reference, limits):
-    """``[(leaf, {feature: [lo, hi]})]``: the leaves' boxes in the plotted features.
-
-    Splits on a plotted feature cut the box; at a split on another feature
-    the reference value picks the branch.
-    """
-    out = []
-
-    def visit(node, box):
-        if tree.children_left[node] == _TREE_LEAF:
-            out.append((node, box))
-            return
-        f, t = int(tree.feature[node]), float(tree.threshold[node])
-        left, right = int(tree.children_left[node]), int(tree.children_right[node])
-        if f in box:
-            lo, hi = box[f]
-            if lo < t:
-                visit(left, {**box, f: [lo, min(hi, t)]})
-            if hi >= t:
-                visit(right, {**box, f: [max(lo, t), hi]})
-        else:
-            visit(right if reference[f] >= t else left, box)
-
-    visit(0, {f: list(limits[f]) for f in plotted})
     return out
 
 
@@ -315,8 +281,8 @@ def plot_partition(model, X, y=None, features=None, reference=None, output=0, ax
         if len(y) != len(X):
             raise ValueError(f"y has {len(y)} rows but X has {len(X)}.")
     limits = {f: (float(X[:, f].min()), float(X[:, f].max())) for f in plotted}
-    names = _feature_names(model)
-    regions = _regions(model.tree_, plotted, reference, limits)
+    names = [display_name(f) for f in _feature_names(model)]
+    regions = leaf_boxes(model.tree_, limits, reference)
     target = "y" if n_out == 1 else f"y{output}"
 
     def predict(points):

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
+from ._tree import route
 from .export import compile_c, compile_python, to_c, to_python
 
 __all__ = ["TreePolicy"]
@@ -59,6 +60,13 @@ class TreePolicy:
 
     Notes
     -----
+    A policy pickles (to be sent to worker processes, e.g. by
+    :func:`~sktree_symbolic.mpc.generate_dataset` or a
+    ``ProcessPoolExecutor``): the Python backend compiles its source again
+    on unpickling, the C backend compiles its C source again (so the
+    receiving machine needs a C compiler), the numpy backend keeps the
+    fitted tree and basis.
+
     A call does no validation: ``x`` must be one state, a sequence or a
     1-D array of ``n_features`` floats in the training columns' order. NaN
     in any input gives NaN in every output; states outside the training
@@ -88,16 +96,35 @@ class TreePolicy:
         self.n_outputs = int(model.tree_.n_outputs)
         self.source = None
         self.compiled = None
+        self._numpy = None
         if backend == "python":
             self.source = to_python(model)
-            self._fn = _list_input(compile_python(self.source))
         elif backend == "c":
             code = to_c(model, dtype=dtype)
             self.source = code.source
             self.compiled = compile_c(code, compiler=compiler)
-            self._fn = self.compiled
         else:
-            self._fn = _numpy_law(model)
+            # what the numpy law needs, and all a pickle of it holds
+            self._numpy = (model.tree_, model.basis_, self.n_features, self.n_outputs)
+        self._fn = self._make_law()
+
+    def _make_law(self):
+        if self.backend == "python":
+            return _list_input(compile_python(self.source))
+        if self.backend == "c":
+            return self.compiled
+        return _numpy_law(*self._numpy)
+
+    def __getstate__(self):
+        # The law is a closure or generated code, which pickle cannot carry;
+        # it is rebuilt from the source (or the C library from its code).
+        state = self.__dict__.copy()
+        state.pop("_fn", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._fn = self._make_law()
 
     def __call__(self, x):
         """The action for one state.
@@ -135,26 +162,17 @@ def _list_input(function):
     return law
 
 
-def _numpy_law(model):
+def _numpy_law(tree, basis, n_features, n_outputs):
     """Evaluate from the fitted arrays: route in Python, basis via its transform."""
-    tree = model.tree_
-    left = tree.children_left.tolist()
-    right = tree.children_right.tolist()
-    feature = tree.feature.tolist()
-    threshold = tree.threshold.tolist()
+    lists = tree.routing_lists()
     coef3 = tree.coef3
-    basis = model.basis_
-    n_features, n_outputs = int(model.n_features_in_), int(tree.n_outputs)
     nan = math.nan if n_outputs == 1 else (math.nan,) * n_outputs
 
     def law(x):
         x = np.asarray(x, dtype=np.float64).reshape(n_features)
         if np.isnan(x).any():
             return nan
-        node = 0
-        while left[node] != -1:
-            # The routing rule of _tree.goes_right: right when x >= threshold.
-            node = right[node] if x[feature[node]] >= threshold[node] else left[node]
+        node = route(lists, x.tolist())
         phi = np.asarray(basis.transform(x.reshape(1, -1)), dtype=np.float64)[0]
         y = coef3[node] @ phi
         return float(y[0]) if n_outputs == 1 else tuple(y.tolist())

@@ -1,0 +1,781 @@
+"""Generated code of a fitted tree: one emitter, with a Python and a C dialect.
+
+:func:`_emit_function_body` walks the tree once with
+:func:`sktree_symbolic._tree.walk` and writes nested ``if``/``else`` blocks
+whose leaves are sums of basis terms; a :class:`_Dialect` says how the target
+language writes a number, a condition, an assignment, a return, a block and
+the NaN guard. :func:`to_python` and :func:`to_c` only add what differs: the
+module around the function (``import math``; the header, the static
+evaluator and the batch entry point).
+
+Expressions are printed by sympy's code printers (which know operator
+precedence), with three changes: small integer powers of a symbol become
+products, every number (and ``pi``, ``E``) is written as a literal of the
+dialect (C99 has no ``M_PI``), and ``x % y`` keeps the floored modulo of
+numpy and Python in C (``fmod`` truncates).
+"""
+
+from __future__ import annotations
+
+import dis
+import keyword
+import linecache
+import os
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import sympy
+from sklearn.utils.validation import check_is_fitted
+
+from .._tree import walk
+from .text import _basis_expressions, _feature_names, _leaf_ids
+
+__all__ = ["to_python", "compile_python", "to_c", "CCode"]
+
+
+# ---------------------------------------------------------------- names
+_C_KEYWORDS = frozenset(
+    # C99, C11, C23
+    "auto break case char const continue default do double else enum extern float for goto if "
+    "inline int long register restrict return short signed sizeof static struct switch typedef "
+    "union unsigned void volatile while _Bool _Complex _Imaginary _Alignas _Alignof _Atomic "
+    "_Generic _Noreturn _Static_assert _Thread_local bool true false alignas alignof constexpr "
+    "nullptr static_assert thread_local typeof typeof_unqual _BitInt _Decimal32 _Decimal64 "
+    "_Decimal128 "
+    # C++ (the header declares the functions inside extern "C" for C++ callers)
+    "and and_eq asm bitand bitor catch class compl const_cast delete dynamic_cast explicit export "
+    "friend mutable namespace new noexcept not not_eq operator or or_eq private protected public "
+    "reinterpret_cast static_cast template this throw try typeid typename using virtual wchar_t "
+    "xor xor_eq char8_t char16_t char32_t concept consteval constinit co_await co_return co_yield "
+    "decltype requires".split()
+)
+
+_MATH_H_FUNCTIONS = (
+    "acos asin atan atan2 cos sin tan acosh asinh atanh cosh sinh tanh exp exp2 expm1 frexp ilogb "
+    "ldexp log log10 log1p log2 logb modf scalbn scalbln cbrt fabs hypot pow sqrt erf erfc lgamma "
+    "tgamma ceil floor nearbyint rint lrint llrint round lround llround trunc fmod remainder remquo "
+    "copysign nan nextafter nexttoward fdim fmax fmin fma "
+    # POSIX and glibc extensions declared by <math.h> without -std=c99
+    "j0 j1 jn y0 y1 yn gamma lgamma_r drem finite significand scalb exp10 pow10 sincos isinf "
+    "isnan"
+).split()
+_C_LIBRARY_NAMES = frozenset(
+    [f + suffix for f in _MATH_H_FUNCTIONS for suffix in ("", "f", "l")]
+    + (
+        # <math.h> macros and types
+        "HUGE_VAL HUGE_VALF HUGE_VALL INFINITY NAN FP_INFINITE FP_NAN FP_NORMAL FP_SUBNORMAL "
+        "FP_ZERO FP_FAST_FMA FP_FAST_FMAF FP_FAST_FMAL FP_ILOGB0 FP_ILOGBNAN MATH_ERRNO "
+        "MATH_ERREXCEPT math_errhandling fpclassify isfinite isnormal signbit isgreater "
+        "isgreaterequal isless islessequal islessgreater isunordered float_t double_t signgam "
+        "M_E M_LOG2E M_LOG10E M_LN2 M_LN10 M_PI M_PI_2 M_PI_4 M_1_PI M_2_PI M_2_SQRTPI M_SQRT2 "
+        "M_SQRT1_2 "
+        # <stddef.h>
+        "size_t ptrdiff_t max_align_t NULL offsetof "
+        # <stdlib.h>, C99/C11 and POSIX
+        "atof atoi atol atoll strtod strtof strtold strtol strtoll strtoul strtoull rand srand "
+        "calloc free malloc realloc aligned_alloc abort atexit at_quick_exit exit quick_exit "
+        "getenv system bsearch qsort abs labs llabs div ldiv lldiv mblen mbtowc wctomb mbstowcs "
+        "wcstombs EXIT_FAILURE EXIT_SUCCESS RAND_MAX MB_CUR_MAX div_t ldiv_t lldiv_t random "
+        "srandom initstate setstate drand48 erand48 lrand48 nrand48 mrand48 jrand48 srand48 "
+        "seed48 lcong48 rand_r mkstemp mkdtemp mktemp setenv unsetenv putenv realpath "
+        "posix_memalign a64l l64a grantpt ptsname unlockpt posix_openpt getsubopt ecvt fcvt gcvt "
+        "valloc alloca"
+    ).split()
+)
+# Identifiers of the generated C code itself; its helpers use the reserved prefix.
+_C_OWN_NAMES = frozenset("x y X Y n i".split())
+_C_OWN_PATTERN = re.compile(r"(x|t)[0-9]+|sks_.*")
+_C_PREFIX = "sks_"
+
+
+def _bad_name(name, language, why):
+    raise ValueError(
+        f"function_name={name!r} is not usable in the generated {language} code: {why}. "
+        "Choose another name (letters, digits and underscores, not starting with a digit)."
+    )
+
+
+def _check_identifier(name, language):
+    if not isinstance(name, str) or re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) is None:
+        raise ValueError(
+            f"function_name={name!r} is not a valid {language} identifier; use letters, digits "
+            "and underscores, not starting with a digit, and no keyword."
+        )
+    if language == "Python":
+        if keyword.iskeyword(name):
+            raise ValueError(f"function_name={name!r} is not a valid Python identifier: it is a "
+                             "keyword. Choose another name.")
+        return name
+    if name in _C_KEYWORDS:
+        raise ValueError(f"function_name={name!r} is not a valid C identifier: it is a C (or C++) "
+                         "keyword. Choose another name.")
+    if name in _C_LIBRARY_NAMES:
+        _bad_name(name, "C", "it is declared by <math.h>, <stddef.h> or <stdlib.h>")
+    if name in _C_OWN_NAMES or _C_OWN_PATTERN.fullmatch(name):
+        _bad_name(name, "C", "the generated code uses it itself (x, y, X, Y, n, i, x0, x1, ..., t0, "
+                             f"t1, ... and names starting with {_C_PREFIX!r})")
+    if name.startswith("__") or re.match(r"_[A-Z]", name):
+        _bad_name(name, "C", "names starting with two underscores or an underscore and a capital "
+                             "are reserved to the C implementation")
+    return name
+
+
+def _comment_safe(text):
+    # repr() escapes newlines; also break a C comment terminator inside a name.
+    return repr(str(text)).replace("*/", "* /")
+
+
+# ---------------------------------------------------------------- leaf programs
+def _code_symbols(n_features):
+    """The variables of generated code: ``x0, x1, ...`` holding ``x[0], x[1], ...``."""
+    return [sympy.Symbol(f"x{j}", real=True) for j in range(n_features)]
+
+
+def _share_reciprocal_exps(exprs, names):
+    """Compute ``exp(-u)`` as ``1/exp(u)`` when a leaf needs both.
+
+    The paper's basis uses ``exp(x)`` with ``exp(-x)`` and ``exp(1/x)`` with
+    ``exp(-1/x)``: one division instead of a second ``exp`` call halves the
+    work of such a leaf, at a cost of at most an ulp or so.
+
+    Returns
+    -------
+    temps : list of (Symbol, Expr)
+        ``t = exp(u)`` assignments, to be computed first.
+    exprs : list of Expr
+        The expressions in terms of those symbols.
+    """
+    atoms = set().union(*(e.atoms(sympy.exp) for e in exprs)) if exprs else set()
+    temps, subs = [], {}
+    for atom in sorted(atoms, key=sympy.default_sort_key):
+        arg = atom.args[0]
+        if atom in subs or arg.could_extract_minus_sign():
+            continue
+        negated = sympy.exp(-arg)
+        if negated in atoms:
+            sym = next(names)
+            temps.append((sym, atom))
+            subs[atom] = sym
+            subs[negated] = 1 / sym
+    if not subs:
+        return [], list(exprs)
+    return temps, [e.xreplace(subs) for e in exprs]
+
+
+def _fold_constants(expr):
+    """Replace constant subexpressions (``pi``, ``log(2)``, ``sqrt(3)``) by their double.
+
+    Code printers would write some of them as macros (``M_PI``, ``M_LN2``)
+    that C99 does not declare; a literal is portable and is what numpy uses.
+    """
+    return expr.replace(lambda e: e.is_number and not e.is_Number and not e.free_symbols,
+                        lambda e: sympy.Float(float(e.evalf(30)), 53))
+
+
+def _leaf_programs(model, what):
+    """Per leaf: common subexpressions and, per output, the (coef, expression) terms.
+
+    Subexpressions shared by the terms of a leaf (``exp(x0)``, ``1/x0``) are
+    computed once (``sympy.cse``).
+    """
+    tree = model.tree_
+    syms = _code_symbols(model.n_features_in_)
+    exprs = [_fold_constants(e) for e in _basis_expressions(model, syms, what)]
+    programs = {}
+    for leaf in _leaf_ids(tree):
+        coef = tree.coef3[leaf]  # (n_outputs, n_basis)
+        used = [k for k in range(coef.shape[1]) if np.any(coef[:, k] != 0)]
+        names = sympy.numbered_symbols("t")
+        pre, leaf_exprs = _share_reciprocal_exps([exprs[k] for k in used], names)
+        temps, reduced = sympy.cse(leaf_exprs, symbols=names, order="none")
+        temps = pre + temps
+        by_basis = dict(zip(used, reduced, strict=True))
+        outputs = [[(float(c), by_basis[k]) for k, c in enumerate(row) if c != 0] for row in coef]
+        programs[leaf] = (temps, outputs)
+    return programs
+
+
+# ---------------------------------------------------------------- printers
+def _law_printer(base_class, settings, dialect):
+    """A sympy code printer speaking ``dialect``'s numbers (see the module docstring)."""
+
+    class Printer(base_class):
+        def _print_Pow(self, expr, *args, **kwargs):
+            base, exp = expr.as_base_exp()
+            if base.is_Symbol and exp.is_Integer and 2 <= int(exp) <= 5:
+                # x0*x0*x0 is faster than pow in both languages and rounds at
+                # least as well for these small powers.
+                return "(" + "*".join([self._print(base)] * int(exp)) + ")"
+            if dialect.name == "Python" and not exp.is_Integer and exp not in (sympy.S.Half,
+                                                                               -sympy.S.Half):
+                # ** of a negative float to a fractional power is a complex
+                # number in Python; math.pow raises, as math does elsewhere.
+                return f"math.pow({self._print(base)}, {self._print(exp)})"
+            return super()._print_Pow(expr, *args, **kwargs)
+
+        def _print_Float(self, expr):
+            return dialect.number(float(expr))
+
+        def _print_NumberSymbol(self, expr):
+            return dialect.number(float(expr))
+
+        _print_Pi = _print_Exp1 = _print_NumberSymbol
+
+        def _print_Mod(self, expr):
+            if dialect.name == "C":
+                # numpy and Python: the result has the sign of the divisor
+                a, b = (self._print(arg) for arg in expr.args)
+                return f"{_C_PREFIX}mod({a}, {b})"
+            return super()._print_Mod(expr)
+
+    return Printer(settings)
+
+
+def _needs_parens(expr):
+    """Whether ``c*expr`` needs ``expr`` in parentheses (anything but an atom or a call)."""
+    if isinstance(expr, sympy.Mod):
+        return True  # a Function to sympy, but the operator % in Python
+    if expr.is_Atom or expr.is_Function:
+        return False
+    base, exp = expr.as_base_exp()
+    # printed as a parenthesised product by _law_printer
+    return not (expr.is_Pow and base.is_Symbol and exp.is_Integer and 2 <= int(exp) <= 5)
+
+
+def _sum_code(terms, dialect):
+    """``c0 + c1*phi1 - c2*phi2`` from (coef, expression) pairs, in the basis's order.
+
+    Each term is ``c*(phi)``: the basis function is computed first and then
+    scaled, as ``predict`` does, and an operator of the same precedence
+    inside ``phi`` (``x % 1``, ``x*exp(x)``) cannot bind to ``c``.
+    """
+    if not terms:
+        return dialect.number(0.0)
+    printer = dialect.printer
+    parts = []
+    for c, expr in terms:
+        mag = dialect.number(abs(c))
+        if expr == 1:
+            body = mag
+        elif expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol:
+            body = f"{mag}/{printer.doprint(expr.base)}"  # c/t rather than c*1/t
+        else:
+            code = printer.doprint(expr)
+            body = f"{mag}*({code})" if _needs_parens(expr) else f"{mag}*{code}"
+        parts.append((c < 0, body))
+    text = ("-" if parts[0][0] else "") + parts[0][1]
+    for negative, body in parts[1:]:
+        text += (" - " if negative else " + ") + body
+    return text
+
+
+# ---------------------------------------------------------------- dialects
+class _Dialect:
+    """How one target language writes the pieces of a law.
+
+    Subclasses set ``name`` and implement the methods; :attr:`printer` prints
+    sympy expressions. Blocks are lists of lines; the emitter indents them.
+    """
+
+    name = ""
+    indent = "    "
+
+    def number(self, value):
+        """A literal of the language for a coefficient or constant."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def threshold(self, value):
+        """The literal ``b`` such that ``a'x >= b`` in the language routes as in double."""
+        return self.number(value)
+
+    def linear_form(self, cond):
+        """``a'x`` of a condition, from its terms (one unit term for an axis split)."""
+        parts = []
+        for f, a in cond.terms():
+            parts.append(f"x{f}" if a == 1.0 else f"{self.number(a)}*x{f}")
+        return " + ".join(parts)
+
+    def condition(self, cond):
+        """The test of the right branch: ``a'x >= b`` (the routing rule)."""
+        return f"{self.linear_form(cond)} >= {self.threshold(cond.threshold)}"
+
+    def if_else(self, test, then_lines, else_lines):
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def assign(self, symbol, code):
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def leaf_return(self, values):
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def prologue(self, n_features, features):
+        """Copy the state into the locals ``x0, x1, ...``."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def nan_guard(self, n_features, n_outputs):
+        """Return NaN when any input is NaN (every comparison with NaN is false)."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+
+class _PythonDialect(_Dialect):
+    name = "Python"
+
+    def __init__(self):
+        from sympy.printing.pycode import PythonCodePrinter
+
+        self.printer = _law_printer(PythonCodePrinter,
+                                    {"fully_qualified_modules": True, "standard": "python3"}, self)
+
+    def number(self, value):
+        return repr(float(value))  # shortest decimal that parses back to the same double
+
+    def if_else(self, test, then_lines, else_lines):
+        return [f"if {test}:", *self._indent(then_lines), "else:", *self._indent(else_lines)]
+
+    def _indent(self, lines):
+        return [self.indent + line for line in lines]
+
+    def assign(self, symbol, code):
+        return f"{symbol} = {code}"
+
+    def leaf_return(self, values):
+        if len(values) == 1:
+            return [f"return {values[0]}"]
+        return [f"return ({', '.join(values)},)"]
+
+    def prologue(self, n_features, features):
+        return [f"x{j} = x[{j}]  # {_comment_safe(features[j])}" for j in range(n_features)]
+
+    def nan_guard(self, n_features, n_outputs):
+        # x != x holds only for NaN: one comparison per feature.
+        nan = "math.nan" if n_outputs == 1 else "(" + ", ".join(["math.nan"] * n_outputs) + ",)"
+        return ["if " + " or ".join(f"x{j} != x{j}" for j in range(n_features)) + ":",
+                f"{self.indent}return {nan}"]
+
+
+class _CDialect(_Dialect):
+    name = "C"
+
+    def __init__(self, dtype, n_outputs):
+        from sympy.codegen.ast import float32, real
+        from sympy.printing.c import C99CodePrinter
+
+        self.dtype = dtype
+        self.n_outputs = n_outputs
+        settings = {"type_aliases": {real: float32}} if dtype == "float" else {}
+        self.printer = _law_printer(C99CodePrinter, settings, self)
+
+    def _inf(self, negative):
+        inf = "HUGE_VALF" if self.dtype == "float" else "HUGE_VAL"
+        return f"(-{inf})" if negative else inf
+
+    def number(self, value):
+        value = float(value)
+        if self.dtype == "double":
+            if not np.isfinite(value):
+                return self._inf(value < 0)
+            return repr(value)
+        with np.errstate(over="ignore"):
+            f = np.float32(value)
+        if np.isinf(f):
+            return self._inf(f < 0)  # |value| > FLT_MAX: what float arithmetic gives
+        return repr(float(f)) + "f"  # repr of the float32 value, parsed by C as that float
+
+    def threshold(self, value):
+        if self.dtype == "double":
+            return self.number(value)
+        # For float inputs, x >= t (in double) exactly when x >= the smallest
+        # float not below t: round the threshold up, never to the nearest.
+        with np.errstate(over="ignore"):
+            f = np.float32(value)
+            if float(f) < value:
+                f = np.nextafter(f, np.float32(np.inf))
+        if np.isinf(f):
+            # t above FLT_MAX: only +inf goes right, as in double.
+            return self._inf(f < 0)
+        return repr(float(f)) + "f"
+
+    def if_else(self, test, then_lines, else_lines):
+        ind = self.indent
+        return [f"if ({test}) {{", *(ind + x for x in then_lines), "} else {",
+                *(ind + x for x in else_lines), "}"]
+
+    def assign(self, symbol, code):
+        return f"const {self.dtype} {symbol} = {code};"
+
+    def leaf_return(self, values):
+        if self.n_outputs == 1:
+            return [f"return {values[0]};"]
+        return [f"y[{o}] = {v};" for o, v in enumerate(values)] + ["return;"]
+
+    def prologue(self, n_features, features):
+        return [f"const {self.dtype} x{j} = x[{j}];" for j in range(n_features)]
+
+    def nan_guard(self, n_features, n_outputs):
+        test = " || ".join(f"isnan(x{j})" for j in range(n_features))
+        if n_outputs == 1:
+            return [f"if ({test}) return NAN;"]
+        return [f"if ({test}) {{", *(f"{self.indent}y[{o}] = NAN;" for o in range(n_outputs)),
+                f"{self.indent}return;", "}"]
+
+
+def _emit_function_body(model, dialect, what):
+    """The statements of the one-state function, unindented, and the leaf programs.
+
+    One walk of the tree: a branching node becomes ``if (right test) {right}
+    else {left}``, a leaf its temporaries and its return.
+    """
+    tree = model.tree_
+    programs = _leaf_programs(model, what)
+    printer = dialect.printer
+
+    def on_leaf(node, path):
+        temps, outputs = programs[node]
+        lines = [dialect.assign(sym, printer.doprint(expr)) for sym, expr in temps]
+        return lines + dialect.leaf_return([_sum_code(terms, dialect) for terms in outputs])
+
+    def on_split(cond, left, right, path):
+        return dialect.if_else(dialect.condition(cond), right, left)
+
+    n_features = model.n_features_in_
+    lines = (dialect.prologue(n_features, _feature_names(model))
+             + dialect.nan_guard(n_features, tree.n_outputs)
+             + walk(tree, on_leaf, on_split))
+    return lines, programs
+
+
+def _indented(lines, dialect, depth=1):
+    return [dialect.indent * depth + line for line in lines]
+
+
+# ---------------------------------------------------------------- Python
+def _python_globals(source):
+    """Names the generated module's function loads as globals (``math``, builtins)."""
+    module = compile(source, "<generated>", "exec")
+    names = set()
+    for const in module.co_consts:
+        if hasattr(const, "co_code"):
+            names.update(ins.argval for ins in dis.get_instructions(const)
+                         if ins.opname == "LOAD_GLOBAL")
+    return names
+
+
+def to_python(model, function_name="control_law"):
+    """Source of one dependency-free Python function computing the law for one state.
+
+    The function ``function_name(x)`` takes one state as a sequence of floats
+    (``x[0]``, ``x[1]``, ... in the order of the training columns) and
+    returns a float, or a tuple of ``n_outputs_`` floats. It uses only the
+    standard library's ``math`` (imported at the top of the source), routes
+    with nested ``if`` statements exactly as ``predict`` does (right when
+    ``x[f] >= threshold``), returns ``nan`` (or a tuple of them) when any
+    input is NaN, and agrees with ``predict`` to the last few bits.
+
+    Inputs outside the training range are extrapolated (the outermost leaves'
+    expressions, no clipping). Where a basis function is undefined (``1/x``
+    at 0, ``exp`` overflowing, a fractional power of a negative number)
+    ``math`` raises ``ZeroDivisionError``, ``OverflowError`` or
+    ``ValueError``.
+
+    Parameters
+    ----------
+    model : SymbolicTreeRegressor
+        A fitted estimator whose basis has sympy expressions.
+    function_name : str, default="control_law"
+        Name of the generated function: an identifier, not a keyword, and
+        not a name the generated module uses itself (``math``, or a builtin
+        it calls such as ``abs``).
+
+    Returns
+    -------
+    source : str
+        Python source: ``import math`` and the function definition. Pass it
+        to :func:`compile_python` to get the callable, or write it to a file.
+
+    Raises
+    ------
+    ValueError
+        If the basis has no sympy expressions or ``function_name`` is not
+        usable.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sktree_symbolic import SymbolicTreeRegressor
+    >>> from sktree_symbolic.export import compile_python
+    >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+    >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+    >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+    >>> law = compile_python(model.to_python())
+    >>> law([0.5]), law([1.5])  # doctest: +SKIP
+    (1.0, 3.0)
+    """
+    check_is_fitted(model, "tree_")
+    _check_identifier(function_name, "Python")
+    dialect = _PythonDialect()
+    n_features, n_outputs = model.n_features_in_, model.tree_.n_outputs
+    body, _ = _emit_function_body(model, dialect, "to_python")
+    out_doc = "a float" if n_outputs == 1 else f"a tuple of {n_outputs} floats"
+    lines = [
+        "import math",
+        "",
+        "",
+        f"def {function_name}(x):",
+        '    """Control law of a symbolic decision tree, generated by sktree-symbolic.',
+        "",
+        f"    x: one state, a sequence of {n_features} float(s) in the training columns' order.",
+        f"    Returns {out_doc}. A state goes right at a split when x[f] >= threshold;",
+        "    NaN in any input gives NaN; inputs outside the training range are",
+        "    extrapolated (no clipping).",
+        '    """',
+        *_indented(body, dialect),
+    ]
+    source = "\n".join(lines) + "\n"
+    used = _python_globals(source)
+    if function_name in used:
+        raise ValueError(
+            f"function_name={function_name!r} is not usable in the generated Python code: the "
+            f"code uses that name itself (it uses {sorted(used)}). Choose another name."
+        )
+    return source
+
+
+def compile_python(source, function_name=None):
+    """Compile the source from :func:`to_python` and return the function it defines.
+
+    Parameters
+    ----------
+    source : str
+        Source from :func:`to_python`.
+    function_name : str or None, default=None
+        Name of the function to return; ``None`` takes the first function
+        defined in ``source``.
+
+    Returns
+    -------
+    function : callable
+        ``function(x)`` for one state ``x`` (a sequence of floats). Its
+        ``__source__`` attribute holds ``source``; tracebacks show the
+        generated lines.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.export import compile_python
+    >>> f = compile_python("import math\\n\\ndef f(x):\\n    return math.exp(x[0])\\n")
+    >>> f([0.0])
+    1.0
+    """
+    if not isinstance(source, str):
+        raise TypeError(f"source must be a str (from to_python); got {type(source).__name__}.")
+    if function_name is None:
+        match = re.search(r"^def ([A-Za-z_][A-Za-z0-9_]*)\(", source, flags=re.MULTILINE)
+        if match is None:
+            raise ValueError("source defines no function; pass the output of to_python().")
+        function_name = match.group(1)
+    filename = f"<sktree_symbolic.generated:{function_name}:{abs(hash(source)):x}>"
+    # Registering the source lets tracebacks and inspect.getsource show it.
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    namespace = {"__name__": "sktree_symbolic.generated"}
+    exec(compile(source, filename, "exec"), namespace)
+    try:
+        function = namespace[function_name]
+    except KeyError:
+        raise ValueError(f"source defines no function named {function_name!r}.") from None
+    function.__source__ = source
+    return function
+
+
+# ---------------------------------------------------------------- C
+@dataclass(frozen=True)
+class CCode:
+    """Generated C99 code of a control law: a source file and its header.
+
+    Attributes
+    ----------
+    source : str
+        Self-contained C99 source (includes only ``<math.h>`` and
+        ``<stddef.h>``; link with ``-lm``).
+    header : str
+        Header declaring the two functions.
+    function_name : str
+        The one-state function: ``T name(const T *x)`` for one output,
+        ``void name(const T *x, T *y)`` for several, with ``T`` the ``dtype``.
+    batch_name : str
+        ``void batch_name(const T *X, T *Y, size_t n)``: ``n`` states stored
+        row-major in ``X`` (``n * n_features`` values), outputs row-major in
+        ``Y`` (``n * n_outputs``).
+    dtype : {"double", "float"}
+        C type of inputs, outputs and arithmetic.
+    n_features, n_outputs : int
+        Lengths of one state and one action.
+    """
+
+    source: str
+    header: str
+    function_name: str
+    batch_name: str
+    dtype: str
+    n_features: int
+    n_outputs: int
+
+    def write(self, directory, stem=None):
+        """Write ``<stem>.c`` and ``<stem>.h`` into ``directory``.
+
+        Parameters
+        ----------
+        directory : str or path-like
+            An existing directory.
+        stem : str, optional
+            File name without extension; default: ``function_name``.
+
+        Returns
+        -------
+        source_path, header_path : str
+        """
+        stem = stem or self.function_name
+        c_path = os.path.join(directory, f"{stem}.c")
+        h_path = os.path.join(directory, f"{stem}.h")
+        with open(c_path, "w") as fh:
+            fh.write(self.source)
+        with open(h_path, "w") as fh:
+            fh.write(self.header)
+        return c_path, h_path
+
+
+def _c_mod_helper(T):
+    f = "f" if T == "float" else ""
+    return (
+        f"/* x % y of numpy and Python (floored: the sign of y); fmod truncates. */\n"
+        f"static {T} {_C_PREFIX}mod({T} a, {T} b)\n{{\n"
+        f"    {T} m = fmod{f}(a, b);\n"
+        "    if (m != 0) {\n"
+        "        if ((b < 0) != (m < 0)) m += b;\n"
+        "    } else {\n"
+        f"        m = copysign{f}(0, b);\n"
+        "    }\n"
+        "    return m;\n}\n\n"
+    )
+
+
+def to_c(model, function_name="control_law", dtype="double"):
+    """Generate a self-contained C99 function (and header) computing the law.
+
+    The code has the splits as nested ``if`` statements following the
+    routing rule exactly (right when ``x[f] >= threshold``) and each leaf as
+    a sum of terms; it allocates nothing and needs only libm. NaN in any
+    input gives NaN in every output. Inputs outside the training range are
+    extrapolated (no clipping); where a basis function is undefined the
+    result is ``inf`` or ``nan``. Do not compile it with ``-ffast-math``:
+    that removes the NaN checks and changes the rounding.
+
+    The law itself is a ``static`` function; the public one-state function
+    and the batch entry point both call it, so a ``function_name`` that some
+    other library also defines (``time``, ``index``) cannot divert the batch
+    loop to that library's function.
+
+    Parameters
+    ----------
+    model : SymbolicTreeRegressor
+        A fitted estimator whose basis has sympy expressions.
+    function_name : str, default="control_law"
+        Name of the one-state function; the batch entry point is
+        ``<function_name>_batch``. Must be a C identifier that is not a C
+        or C++ keyword, not declared by ``<math.h>``, ``<stddef.h>`` or
+        ``<stdlib.h>`` (``exp``, ``abs``, ``size_t``, ``NAN``, ...), not an
+        identifier of the generated code (``x``, ``y``, ``X``, ``Y``, ``n``,
+        ``i``, ``x0``, ..., ``t0``, ..., ``sks_*``) and not reserved to the
+        C implementation (``__*``, ``_[A-Z]*``).
+    dtype : {"double", "float"}, default="double"
+        C type used throughout. ``"double"`` agrees with ``predict`` to about
+        1e-15 relative; ``"float"`` (``expf`` etc., ``f`` literals) to about
+        1e-6 relative. With ``"float"`` the thresholds are rounded up to the
+        next float, so a float state takes the branch ``predict`` gives
+        that same (float) state; a threshold above the largest float becomes
+        ``HUGE_VALF`` (only ``+inf`` goes right).
+
+    Returns
+    -------
+    code : CCode
+        ``.source``, ``.header``, the function names and sizes; ``.write(dir)``
+        saves both files; :func:`compile_c` builds and loads it.
+
+    Raises
+    ------
+    ValueError
+        If the basis has no sympy expressions, ``dtype`` is unknown or
+        ``function_name`` is not usable (the message says why).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sktree_symbolic import SymbolicTreeRegressor
+    >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
+    >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
+    >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
+    >>> code = model.to_c()
+    >>> print(code.header.splitlines()[-6])  # doctest: +SKIP
+    double control_law(const double *x);
+    """
+    check_is_fitted(model, "tree_")
+    _check_identifier(function_name, "C")
+    if dtype not in ("double", "float"):
+        raise ValueError(f'dtype must be "double" or "float"; got {dtype!r}.')
+    batch_name = f"{function_name}_batch"
+    tree = model.tree_
+    n_features, n_outputs = model.n_features_in_, tree.n_outputs
+    dialect = _CDialect(dtype, n_outputs)
+    body, programs = _emit_function_body(model, dialect, "to_c")
+    features = _feature_names(model)
+    T = dtype
+    single = n_outputs == 1
+    evaluator = f"{_C_PREFIX}law"
+    if single:
+        signature = f"{T} {function_name}(const {T} *x)"
+        static_signature = f"static {T} {evaluator}(const {T} *x)"
+        public_body = f"    return {evaluator}(x);"
+        batch_body = f"        Y[i] = {evaluator}(X + i * {n_features});"
+    else:
+        signature = f"void {function_name}(const {T} *x, {T} *y)"
+        static_signature = f"static void {evaluator}(const {T} *x, {T} *y)"
+        public_body = f"    {evaluator}(x, y);"
+        batch_body = f"        {evaluator}(X + i * {n_features}, Y + i * {n_outputs});"
+    batch_signature = f"void {batch_name}(const {T} *X, {T} *Y, size_t n)"
+    feature_doc = "\n".join(f" *   x[{j}] = {_comment_safe(features[j])}" for j in range(n_features))
+    doc = (
+        "/*\n"
+        " * Control law of a symbolic decision tree, generated by sktree-symbolic.\n"
+        f" * One state x has {n_features} value(s):\n{feature_doc}\n"
+        + (
+            f" * {function_name} returns the action.\n" if single
+            else f" * {function_name} writes the {n_outputs} outputs to y[0..{n_outputs - 1}].\n"
+        )
+        + f" * {batch_name} evaluates n states stored row-major in X into Y.\n"
+        " * A state goes right at a split when x[f] >= threshold. NaN in any input\n"
+        " * gives NaN. Inputs outside the training range are extrapolated (no\n"
+        " * clipping). Compile as C99 and link with -lm; not with -ffast-math\n"
+        " * (it removes the NaN checks).\n"
+        " */\n"
+    )
+    guard = f"SKTREE_SYMBOLIC_{function_name.upper()}_H"
+    header = (
+        f"#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n\n{doc}\n"
+        "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        f"{signature};\n{batch_signature};\n\n"
+        "#ifdef __cplusplus\n}\n#endif\n\n"
+        f"#endif /* {guard} */\n"
+    )
+    uses_mod = any(expr.has(sympy.Mod) for temps, outputs in programs.values()
+                   for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
+    source = (
+        f"{doc}\n#include <math.h>\n#include <stddef.h>\n\n"
+        + (_c_mod_helper(T) if uses_mod else "")
+        + f"{static_signature}\n{{\n" + "\n".join(_indented(body, dialect)) + "\n}\n\n"
+        f"{signature}\n{{\n{public_body}\n}}\n\n"
+        f"{batch_signature}\n{{\n"
+        "    for (size_t i = 0; i < n; ++i) {\n"
+        f"{batch_body}\n"
+        "    }\n}\n"
+    )
+    return CCode(source=source, header=header, function_name=function_name,
+                 batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs)
