@@ -6,17 +6,26 @@ nonlinear model predictive control laws via symbolic decision trees". It
 needs the optional ``mpc`` extra (``pip install sktree-symbolic[mpc]``:
 casadi, joblib, tqdm); the estimators never import it.
 
-- :class:`NonlinearSystem`: continuous dynamics ``dx/dt = f(x, u)`` written
-  with CasADi operations, with state, input and input-rate bounds.
-- :class:`NonlinearMPC`: the paper's MPC (explicit Euler, or RK4), built once
-  and solved by IPOPT at each state; ``controller(x)`` is the first move.
-- :func:`isothermal_cstr`: the paper's reactor case study, a
-  :class:`CaseStudy`.
+- :class:`NonlinearSystem`: continuous dynamics ``dx/dt = f(x, u)`` or
+  discrete-time ones ``x+ = f(x, u)`` written with CasADi operations, with
+  state, input and input-rate bounds.
+- :class:`NonlinearMPC`: a tracking MPC (the paper's, and more: input
+  reference, DARE terminal weight, move penalty from the last applied input,
+  soft state constraints, RK4 substeps), built once and solved by IPOPT at
+  each state; ``controller(x)`` (or ``controller(x, u_prev)``) is the first
+  move.
+- The case studies, each a :class:`CaseStudy`: :func:`isothermal_cstr` (the
+  paper's reactor), :func:`double_integrator`, :func:`exothermic_cstr`,
+  :func:`van_de_vusse_cstr`.
 - :func:`generate_dataset` with the samplers :func:`grid_states`,
   :func:`uniform_states`, :func:`latin_hypercube_states`: labelled states,
   in parallel through joblib, as an :class:`MPCDataset`.
 - :func:`simulate_closed_loop`: any policy on the true plant
-  (``solve_ivp``, zero-order hold), as a :class:`ClosedLoopResult`.
+  (``solve_ivp``, zero-order hold), as a :class:`ClosedLoopResult` with the
+  closed-loop cost, violations and settling time;
+  :func:`evaluate_closed_loop` runs it from many initial states (drawn by
+  :func:`feasible_initial_states`) in parallel and :func:`closed_loop_loss`
+  compares two such runs.
 
 Examples
 --------
@@ -33,16 +42,24 @@ Examples
 0.6
 """
 
-from .cases import CaseStudy, isothermal_cstr
+from .cases import CaseStudy, double_integrator, exothermic_cstr, isothermal_cstr, van_de_vusse_cstr
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
     MPCDataset,
+    feasible_initial_states,
     generate_dataset,
     grid_states,
     latin_hypercube_states,
     uniform_states,
 )
-from .simulate import ClosedLoopResult, simulate_closed_loop
+from .simulate import (
+    ClosedLoopEvaluation,
+    ClosedLoopResult,
+    PolicyError,
+    closed_loop_loss,
+    evaluate_closed_loop,
+    simulate_closed_loop,
+)
 from .system import NonlinearSystem
 
 __all__ = [
@@ -52,6 +69,9 @@ __all__ = [
     "MPCSolveError",
     "CaseStudy",
     "isothermal_cstr",
+    "double_integrator",
+    "exothermic_cstr",
+    "van_de_vusse_cstr",
     "MPCDataset",
     "generate_dataset",
     "grid_states",
@@ -59,4 +79,9 @@ __all__ = [
     "latin_hypercube_states",
     "ClosedLoopResult",
     "simulate_closed_loop",
+    "PolicyError",
+    "ClosedLoopEvaluation",
+    "evaluate_closed_loop",
+    "closed_loop_loss",
+    "feasible_initial_states",
 ]

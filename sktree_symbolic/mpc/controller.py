@@ -64,9 +64,9 @@ class MPCResult:
     u0 : ndarray of shape (n_inputs,)
         First move, the control action applied to the plant.
     x : ndarray of shape (horizon, n_states)
-        Predicted states ``x_1 = x0, ..., x_T``.
+        Predicted states ``x_0 = x0, ..., x_N`` (``N = horizon - 1``).
     u : ndarray of shape (horizon - 1, n_inputs)
-        Planned moves ``u_1, ..., u_{T-1}``, clipped to the input bounds (IPOPT
+        Planned moves ``u_0, ..., u_{N-1}``, clipped to the input bounds (IPOPT
         may exceed a bound by its relative bound relaxation, about 1e-8).
     objective : float
         Optimal value of the objective.
@@ -79,6 +79,15 @@ class MPCResult:
     solve_time : float
         Wall-clock seconds of the solve (``time.perf_counter``), including
         the CasADi call overhead.
+    violation : float, default=0.0
+        Largest amount by which a predicted state ``x_1..x_N`` lies outside
+        the state bounds (0 inside; positive only with soft constraints or
+        a failed solve).
+    constraint_status : {"satisfied", "violated", "failed"}, default="satisfied"
+        ``"violated"`` when a predicted state is outside its bounds by more
+        than 1e-6 of the bound's range (soft constraints gave a label to a
+        state outside the feasible set), ``"failed"`` when IPOPT failed
+        (for hard constraints, for example "Infeasible_Problem_Detected").
 
     Examples
     --------
@@ -96,6 +105,8 @@ class MPCResult:
     success: bool
     iterations: int
     solve_time: float
+    violation: float = 0.0
+    constraint_status: str = "satisfied"
 
 
 def _as_weight(w, n, name):
@@ -118,51 +129,131 @@ def _as_weight(w, n, name):
     return arr
 
 
+def _as_vector(v, n, name):
+    arr = np.asarray(v, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    arr = arr.reshape(-1)
+    if arr.shape != (n,) or not np.isfinite(arr).all():
+        raise ValueError(f"`{name}` must be a scalar or {n} finite numbers; got {np.asarray(v).tolist()}.")
+    return arr
+
+
+def _as_scale(v, n, name):
+    if v is None:
+        return np.ones(n)
+    arr = _as_vector(v, n, name)
+    if (arr <= 0).any():
+        raise ValueError(f"`{name}` must be positive (typical magnitudes); got {arr.tolist()}.")
+    return arr
+
+
+def _bound_excess(X, bounds):
+    """How far each row of ``X`` lies outside the box ``bounds`` (0 inside), per column."""
+    X = np.atleast_2d(X)
+    with np.errstate(invalid="ignore"):
+        return np.maximum(np.maximum(bounds[:, 0] - X, X - bounds[:, 1]), 0.0)
+
+
+def _violation_tolerance(bounds):
+    """Absolute tolerance on a bound: 1e-6 of the box's width (1e-6 for an infinite box)."""
+    width = bounds[:, 1] - bounds[:, 0]
+    return 1e-6 * np.where(np.isfinite(width), np.maximum(width, 1.0), 1.0)
+
+
+def _constraint_status(success, excess, bounds):
+    """"failed", "violated" (a predicted state beyond a bound by more than its tolerance) or "satisfied"."""
+    if not success:
+        return "failed"
+    return "violated" if (excess > _violation_tolerance(bounds)).any() else "satisfied"
+
+
 class NonlinearMPC:
     """Nonlinear model predictive controller solved with IPOPT.
 
-    At each state ``x0`` it solves the problem of Mitrai, "Discovering
-    interpretable piecewise nonlinear model predictive control laws via
-    symbolic decision trees"::
+    At each state ``x0`` (and, with ``previous_input=True``, the last
+    applied input ``u_prev``) it solves, with ``N = horizon - 1`` moves::
 
-        min   sum_{t=1..T} (x_t - x_sp)' Q (x_t - x_sp) + (x_T - x_sp)' P (x_T - x_sp)
-              + sum_{t=1..T-2} (u_{t+1} - u_t)' R (u_{t+1} - u_t)
-        s.t.  x_{t+1} = x_t + h f(x_t, u_t),  t = 1..T-1   (explicit Euler)
-              |u_{t+1} - u_t| <= h * Ubar,     t = 1..T-2
-              x_1 = x0,  x_lb <= x_t <= x_ub,  u_lb <= u_t <= u_ub
+        min   sum_{t=0..N} (x_t - x_sp)' Q (x_t - x_sp) + (x_N - x_sp)' P (x_N - x_sp)
+              + sum_{t=0..N-1} (u_t - u_sp)' R (u_t - u_sp)
+              + sum_t (u_t - u_{t-1})' S (u_t - u_{t-1})  +  sum_{t>=1} w' s_t
+        s.t.  x_{t+1} = F(x_t, u_t),               t = 0..N-1
+              |u_t - u_{t-1}| <= h * Ubar,
+              x_lb - s_t <= x_t <= x_ub + s_t,  s_t >= 0  (s_t = 0 unless soft)
+              x_0 = x0,  u_lb <= u_t <= u_ub
 
-    with ``T`` points of the predicted state and ``T - 1`` moves (``u_T``
-    would not affect the objective). ``R`` is zero in the paper. The NLP is
-    built once with ``x0`` as a parameter, traced to CasADi ``SX`` and
-    expanded, and each state is solved with IPOPT (bundled with CasADi).
+    ``F`` is one move of the model: explicit Euler or RK4 with ``substeps``
+    steps per move for a continuous system, the map itself for a
+    discrete-time one (:meth:`NonlinearSystem.discretize`). The moves
+    ``u_t - u_{t-1}`` run over ``t = 1..N-1`` and, with
+    ``previous_input=True``, also ``t = 0`` with ``u_{-1} = u_prev``.
+    With ``Q = 1``, ``P`` given, ``R = S = 0`` and no ``u_prev`` this is
+    the problem of Mitrai, "Discovering interpretable piecewise nonlinear
+    model predictive control laws via symbolic decision trees", with
+    ``T = horizon`` points of the predicted state.
 
-    A controller is a policy: ``controller(x)`` returns the first move
-    ``u_1``; :meth:`solve` returns the whole :class:`MPCResult`. Successive
-    solves are warm-started from the previous solution when
-    ``warm_start=True``; a warm-started solve that fails is retried once
-    from the cold initial guess. The controller can be pickled (it is rebuilt
-    lazily on first use), so it can be sent to joblib workers.
+    The NLP is built once with ``x0`` (and ``u_prev``) as parameters, traced
+    to CasADi ``SX`` and expanded, and each state is solved with IPOPT
+    (bundled with CasADi). A controller is a policy: ``controller(x)`` (or
+    ``controller(x, u_prev)``) returns the first move ``u_0``;
+    :meth:`solve` returns the whole :class:`MPCResult`. Successive solves
+    are warm-started from the previous solution when ``warm_start=True``; a
+    warm-started solve that fails is retried once from the cold initial
+    guess. The controller can be pickled (it is rebuilt lazily on first
+    use), so it can be sent to joblib workers.
 
     Parameters
     ----------
     system : NonlinearSystem
         Dynamics, bounds and input rate bound.
     horizon : int, default=10
-        Number ``T`` of predicted points, the initial state included.
-    step : float, default=0.5
-        Discretisation step ``h``, in the time unit of the dynamics.
+        Number ``T`` of predicted points, the initial state included
+        (``T - 1`` moves).
+    step : float, default=None
+        Length ``h`` of one move, in the time unit of the dynamics. For a
+        continuous system ``None`` means 0.5; for a discrete-time one it is
+        the system's ``sampling_period``.
     setpoint : float or array-like of shape (n_states,), default=None
         Set point ``x_sp``. Defaults to ``system.setpoint``.
     stage_weight : float, array-like of shape (n_states,) or (n_states, n_states), default=1.0
         ``Q``: a scalar, a diagonal or a full PSD matrix.
-    terminal_weight : float or array-like, default=0.0
-        ``P``, added to the stage weight of the last point.
+    terminal_weight : float, array-like or "dare", default=0.0
+        Weight added to ``Q`` on the last point (the terminal matrix is
+        ``P = Q + terminal_weight``). ``"dare"`` makes ``P`` the solution
+        of the discrete algebraic Riccati equation of the model linearised
+        at ``(x_sp, u_sp)`` with weights ``Q`` and ``R``
+        (:func:`scipy.linalg.solve_discrete_are`): the infinite-horizon cost
+        of the LQR, so that without active constraints the MPC's law is the
+        LQR's, ``u = u_sp - K (x - x_sp)``.
+    input_weight : float or array-like, default=0.0
+        ``R`` on ``u_t - u_sp``.
+    input_setpoint : float or array-like of shape (n_inputs,), default=None
+        ``u_sp``; ``None`` means zeros.
     move_weight : float or array-like of inputs, default=0.0
-        ``R`` on the moves ``u_{t+1} - u_t``; a small value makes the plan
+        ``S`` on the moves ``u_t - u_{t-1}``; a small value makes the plan
         unique when the inputs are redundant.
+    previous_input : bool, default=False
+        Whether the last applied input ``u_prev`` is a parameter of the
+        problem: the first move ``u_0 - u_prev`` is then penalised by ``S``
+        and bounded by the input rate bound, and the law maps
+        ``(x, u_prev)`` to ``u_0``.
+    soft_penalty : float or array-like of shape (n_states,), default=None
+        ``None``: hard state bounds on the predicted states (the default).
+        A positive weight ``w`` (one per state or a scalar) makes them soft
+        with an exact L1 penalty ``w' s_t`` on the slack of each predicted
+        point: inside the feasible set the solution equals the hard one as
+        long as ``w`` exceeds the bounds' multipliers, and outside it the
+        MPC still returns a move, with ``constraint_status == "violated"``.
+        The initial state may then lie outside the state bounds.
     discretization : {"euler", "rk4"}, default="euler"
-        Explicit Euler (the paper's) or one classical Runge-Kutta 4 step per
-        interval.
+        Explicit Euler (the paper's) or classical Runge-Kutta 4, for a
+        continuous system.
+    substeps : int, default=1
+        Integration steps per move, for a continuous system.
+    state_scale, input_scale : array-like, default=None
+        Positive typical magnitudes: IPOPT works on ``x / state_scale`` and
+        ``u / input_scale`` (the problem is the same; its conditioning is
+        better when states or inputs differ by orders of magnitude).
     warm_start : bool, default=True
         Start each solve of :meth:`solve` / ``__call__`` from the previous
         solution (primal and dual). Otherwise every solve starts from the
@@ -176,6 +267,13 @@ class NonlinearMPC:
     ----------
     setpoint : ndarray of shape (n_states,)
         Set point.
+    input_setpoint : ndarray of shape (n_inputs,)
+        Input reference ``u_sp``.
+    terminal_matrix : ndarray of shape (n_states, n_states)
+        ``P``, the whole weight of the last point.
+    n_law_inputs : int
+        Length of the law's argument: ``n_states`` (+ ``n_inputs`` with
+        ``previous_input``).
     n_variables : int
         Number of NLP decision variables.
 
@@ -200,12 +298,19 @@ class NonlinearMPC:
         system,
         *,
         horizon=10,
-        step=0.5,
+        step=None,
         setpoint=None,
         stage_weight=1.0,
         terminal_weight=0.0,
+        input_weight=0.0,
+        input_setpoint=None,
         move_weight=0.0,
+        previous_input=False,
+        soft_penalty=None,
         discretization="euler",
+        substeps=1,
+        state_scale=None,
+        input_scale=None,
         warm_start=True,
         ipopt_options=None,
     ):
@@ -214,10 +319,18 @@ class NonlinearMPC:
                 f"`system` must be a NonlinearSystem; got {type(system).__name__}."
             )
         self.system = system
+        nx, nu = system.n_states, system.n_inputs
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 2:
             raise ValueError(f"`horizon` must be an integer >= 2 (points, x0 included); got {horizon!r}.")
         self.horizon = int(horizon)
-        step = float(step)
+        if system.is_discrete:
+            if step is not None and not np.isclose(float(step), system.sampling_period, rtol=1e-12, atol=0):
+                raise ValueError(
+                    f"`step` ({step}) must be None or the sampling period {system.sampling_period} of "
+                    f"the discrete-time system {system.name!r}."
+                )
+            step = system.sampling_period
+        step = 0.5 if step is None else float(step)
         if not np.isfinite(step) or step <= 0:
             raise ValueError(f"`step` must be a positive finite number; got {step!r}.")
         self.step = step
@@ -228,16 +341,44 @@ class NonlinearMPC:
                 )
             setpoint = system.setpoint
         self.setpoint = system.check_state(setpoint, "setpoint", check_bounds=False)
-        self.stage_weight = _as_weight(stage_weight, system.n_states, "stage_weight")
-        self.terminal_weight = _as_weight(terminal_weight, system.n_states, "terminal_weight")
-        self.move_weight = _as_weight(move_weight, system.n_inputs, "move_weight")
+        self.input_setpoint = _as_vector(
+            np.zeros(nu) if input_setpoint is None else input_setpoint, nu, "input_setpoint")
+        self.stage_weight = _as_weight(stage_weight, nx, "stage_weight")
+        self.input_weight = _as_weight(input_weight, nu, "input_weight")
+        self.move_weight = _as_weight(move_weight, nu, "move_weight")
         if discretization not in ("euler", "rk4"):
             raise ValueError(
                 f"`discretization` must be 'euler' or 'rk4'; got {discretization!r}."
             )
         self.discretization = discretization
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"`substeps` must be a positive integer; got {substeps!r}.")
+        self.substeps = int(substeps)
+        self.previous_input = bool(previous_input)
+        if soft_penalty is None:
+            self.soft_penalty = None
+        else:
+            w = _as_vector(soft_penalty, nx, "soft_penalty")
+            if (w <= 0).any():
+                raise ValueError(
+                    f"`soft_penalty` must be positive (None for hard state bounds); got {w.tolist()}."
+                )
+            self.soft_penalty = w
+        self.state_scale = _as_scale(state_scale, nx, "state_scale")
+        self.input_scale = _as_scale(input_scale, nu, "input_scale")
+        if isinstance(terminal_weight, str):
+            if terminal_weight != "dare":
+                raise ValueError(
+                    f"`terminal_weight` must be a weight or 'dare'; got {terminal_weight!r}."
+                )
+            self.terminal_matrix = self._dare()
+            self.terminal_weight = self.terminal_matrix - self.stage_weight
+        else:
+            self.terminal_weight = _as_weight(terminal_weight, nx, "terminal_weight")
+            self.terminal_matrix = self.stage_weight + self.terminal_weight
         self.warm_start = bool(warm_start)
         self.ipopt_options = dict(ipopt_options or {})
+        self.n_law_inputs = nx + (nu if self.previous_input else 0)
         self._token = uuid.uuid4().hex  # identifies copies of this controller in workers
         self._dual_warm_start = True
         self._solver = None
@@ -246,66 +387,176 @@ class NonlinearMPC:
         self._build_spec()
 
     # ------------------------------------------------------------ construction
+    def model_step(self):
+        """The model of one move, ``F(x, u) -> x+``, as a CasADi function.
+
+        Returns
+        -------
+        F : casadi.Function
+            :meth:`NonlinearSystem.discretize` with this controller's step,
+            scheme and substeps.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import isothermal_cstr
+        >>> F = isothermal_cstr().controller.model_step()
+        >>> round(float(F([0.6], [54.0])), 12)     # the steady state stays
+        0.6
+        """
+        return self.system.discretize(
+            None if self.system.is_discrete else self.step,
+            method=self.discretization, substeps=self.substeps)
+
+    def linearization(self):
+        """``(A, B)`` of the one-move model at ``(setpoint, input_setpoint)``.
+
+        Returns
+        -------
+        A : ndarray of shape (n_states, n_states)
+        B : ndarray of shape (n_states, n_inputs)
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import double_integrator
+        >>> A, B = double_integrator().controller.linearization()
+        >>> A.tolist(), B.ravel().tolist()
+        ([[1.0, 1.0], [0.0, 1.0]], [1.0, 0.5])
+        """
+        F = self.model_step()
+        x = ca.SX.sym("x", self.system.n_states)
+        u = ca.SX.sym("u", self.system.n_inputs)
+        jac = ca.Function("linearization", [x, u], [ca.jacobian(F(x, u), x), ca.jacobian(F(x, u), u)])
+        A, B = jac(self.setpoint, self.input_setpoint)
+        return np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+
+    def lqr_gain(self):
+        """Gain ``K`` of the LQR of the linearisation, ``u = u_sp - K (x - x_sp)``.
+
+        Returns
+        -------
+        K : ndarray of shape (n_inputs, n_states)
+            ``(R + B' P B)^{-1} B' P A`` with ``P`` the DARE solution.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import double_integrator
+        >>> double_integrator().controller.lqr_gain().round(4)
+        array([[0.5198, 0.94  ]])
+        """
+        from scipy.linalg import solve_discrete_are
+
+        A, B = self.linearization()
+        R = self._check_dare_weight()
+        P = solve_discrete_are(A, B, self.stage_weight, R)
+        return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+    def _check_dare_weight(self):
+        R = self.input_weight
+        if np.linalg.eigvalsh(R).min() <= 0:
+            raise ValueError(
+                "`terminal_weight='dare'` needs a positive definite `input_weight` (R); "
+                f"got {R.tolist()}."
+            )
+        return R
+
+    def _dare(self):
+        from scipy.linalg import solve_discrete_are
+
+        A, B = self.linearization()
+        R = self._check_dare_weight()
+        try:
+            P = solve_discrete_are(A, B, self.stage_weight, R)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ValueError(
+                "`terminal_weight='dare'`: the Riccati equation of the model linearised at the "
+                f"set point has no stabilising solution ({exc}); give a terminal weight instead."
+            ) from exc
+        return (P + P.T) / 2
+
     def _build_spec(self):
         sysm, T = self.system, self.horizon
         nx, nu = sysm.n_states, sysm.n_inputs
-        self._nx_var = nx * (T - 1)  # x_2..x_T
-        self._nu_var = nu * (T - 1)  # u_1..u_{T-1}
-        self.n_variables = self._nx_var + self._nu_var
+        N = T - 1
+        self._nx_var = nx * N  # x_1..x_N
+        self._nu_var = nu * N  # u_0..u_{N-1}
+        soft = self.soft_penalty is not None
+        self._ns_var = nx * N if soft else 0  # slacks s_1..s_N
+        self.n_variables = self._nx_var + self._nu_var + self._ns_var
         xl, xu = sysm.state_bounds[:, 0], sysm.state_bounds[:, 1]
         ul, uu = sysm.input_bounds[:, 0], sysm.input_bounds[:, 1]
-        self._lbw = np.concatenate([np.tile(xl, T - 1), np.tile(ul, T - 1)])
-        self._ubw = np.concatenate([np.tile(xu, T - 1), np.tile(uu, T - 1)])
+        sx, su = self.state_scale, self.input_scale
+        if soft:
+            # the bounds move into the rows x_t + s_t >= x_lb, x_t - s_t <= x_ub
+            xlb, xub = np.full(nx, -np.inf), np.full(nx, np.inf)
+        else:
+            xlb, xub = xl / sx, xu / sx
+        self._lbw = np.concatenate([np.tile(xlb, N), np.tile(ul / su, N), np.zeros(self._ns_var)])
+        self._ubw = np.concatenate([np.tile(xub, N), np.tile(uu / su, N), np.full(self._ns_var, np.inf)])
         rate = sysm.input_rate_bound
-        n_rate = nu * (T - 2) if rate is not None else 0
-        ndyn = nx * (T - 1)
-        self._lbg = np.zeros(ndyn + n_rate)
-        self._ubg = np.zeros(ndyn + n_rate)
+        n_moves = N if self.previous_input else N - 1
+        n_rate = nu * n_moves if rate is not None else 0
+        ndyn = nx * N
+        lbg = [np.zeros(ndyn)]
+        ubg = [np.zeros(ndyn)]
         if n_rate:
-            move = np.tile(self.step * rate, T - 2)
-            self._lbg[ndyn:] = -move
-            self._ubg[ndyn:] = move
+            move = np.tile(self.step * rate, n_moves)
+            lbg.append(-move)
+            ubg.append(move)
+        if soft:
+            lbg += [np.tile(xl, N), np.full(ndyn, -np.inf)]
+            ubg += [np.full(ndyn, np.inf), np.tile(xu, N)]
+        self._lbg = np.concatenate(lbg)
+        self._ubg = np.concatenate(ubg)
         # cold guess for the inputs: middle of the bounds (0 if unbounded)
         mid = np.where(np.isfinite(ul) & np.isfinite(uu), 0.5 * (ul + uu), np.clip(0.0, ul, uu))
-        self._u_guess = np.tile(mid, T - 1)
-        self._x_guess = np.tile(np.clip(self.setpoint, xl, xu), T - 1)
+        self._u_guess = np.tile(mid, N)
+        self._x_guess = np.tile(np.clip(self.setpoint, xl, xu), N)
 
     def _build(self):
-        sysm, T, h = self.system, self.horizon, self.step
+        sysm, T = self.system, self.horizon
         nx, nu = sysm.n_states, sysm.n_inputs
-        f = sysm.rhs
-        p = ca.SX.sym("x0", nx)
-        X = ca.SX.sym("X", nx, T - 1)
-        U = ca.SX.sym("U", nu, T - 1)
+        N = T - 1
+        F = self.model_step()
+        x0 = ca.SX.sym("x0", nx)
+        up = ca.SX.sym("u_prev", nu)
+        Xs = ca.SX.sym("X", nx, N)
+        Us = ca.SX.sym("U", nu, N)
+        X = ca.diag(ca.DM(self.state_scale)) @ Xs
+        U = ca.diag(ca.DM(self.input_scale)) @ Us
         Q = ca.DM(self.stage_weight)
-        P = ca.DM(self.terminal_weight)
-        R = ca.DM(self.move_weight)
+        P = ca.DM(self.terminal_matrix)
+        R = ca.DM(self.input_weight)
+        S = ca.DM(self.move_weight)
         xsp = ca.DM(self.setpoint)
+        usp = ca.DM(self.input_setpoint)
 
-        def step_fn(x, u):
-            if self.discretization == "euler":
-                return x + h * f(x, u)
-            k1 = f(x, u)
-            k2 = f(x + h / 2 * k1, u)
-            k3 = f(x + h / 2 * k2, u)
-            k4 = f(x + h * k3, u)
-            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-        xs = [p] + [X[:, t] for t in range(T - 1)]
+        xs = [x0] + [X[:, t] for t in range(N)]
         J = 0
-        for t in range(T):
+        for t in range(N):
             e = xs[t] - xsp
             J += ca.mtimes([e.T, Q, e])
         eT = xs[-1] - xsp
         J += ca.mtimes([eT.T, P, eT])
-        g_dyn = [xs[t + 1] - step_fn(xs[t], U[:, t]) for t in range(T - 1)]
-        moves = [U[:, t + 1] - U[:, t] for t in range(T - 2)]
+        if np.any(self.input_weight):
+            for t in range(N):
+                d = U[:, t] - usp
+                J += ca.mtimes([d.T, R, d])
+        g_dyn = [xs[t + 1] - F(xs[t], U[:, t]) for t in range(N)]
+        moves = [U[:, t + 1] - U[:, t] for t in range(N - 1)]
+        if self.previous_input:
+            moves = [U[:, 0] - up] + moves
         if np.any(self.move_weight):
             for d in moves:
-                J += ca.mtimes([d.T, R, d])
+                J += ca.mtimes([d.T, S, d])
         g = g_dyn + (moves if self.system.input_rate_bound is not None else [])
-        w = ca.vertcat(ca.vec(X), ca.vec(U))
-        nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
+        w = [ca.vec(Xs), ca.vec(Us)]
+        if self.soft_penalty is not None:
+            Sl = ca.SX.sym("S", nx, N)
+            J += ca.sum1(ca.vec(ca.DM(np.tile(self.soft_penalty, N)) * ca.vec(Sl)))
+            g += [ca.vec(X + Sl), ca.vec(X - Sl)]
+            w.append(ca.vec(Sl))
+        p = ca.vertcat(x0, up) if self.previous_input else x0
+        nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
         ipopt = dict(DEFAULT_IPOPT_OPTIONS)
         ipopt.update(self.ipopt_options)
         opts = {
@@ -345,9 +596,10 @@ class NonlinearMPC:
         Returns
         -------
         w0 : ndarray of shape (n_variables,)
-            The predicted states ``x_2..x_T`` at the set point (clipped to
-            the state bounds) and the inputs at the middle of their bounds
-            (0 clipped to the bounds for an unbounded input). The same for
+            The predicted states ``x_1..x_N`` at the set point (clipped to
+            the state bounds), the inputs at the middle of their bounds
+            (0 clipped to the bounds for an unbounded input) and the slacks
+            of soft constraints at 0, in the units of the model. The same for
             every ``x0``, so cold solves are reproducible; on the reactor it
             needs fewer IPOPT iterations than holding the state at ``x0``
             (at most 14 instead of 45 over 200 random states).
@@ -358,15 +610,53 @@ class NonlinearMPC:
         >>> isothermal_cstr().controller.cold_guess([0.7])[:3]
         array([0.6, 0.6, 0.6])
         """
-        return np.concatenate([self._x_guess, self._u_guess])
+        return np.concatenate([self._x_guess, self._u_guess, np.zeros(self._ns_var)])
 
-    def solve(self, x0, *, warm_start=None):
+    def _scale_vector(self):
+        N = self.horizon - 1
+        return np.concatenate([np.tile(self.state_scale, N), np.tile(self.input_scale, N),
+                               np.ones(self._ns_var)])
+
+    def _check_u_prev(self, u_prev):
+        if not self.previous_input:
+            if u_prev is not None:
+                raise ValueError(
+                    "`u_prev` was given but this MPC has previous_input=False; build it with "
+                    "previous_input=True to penalise the move from the last input."
+                )
+            return None
+        if u_prev is None:
+            raise ValueError(
+                "`u_prev` is required: this MPC has previous_input=True, so its law is a function "
+                "of the state and the last applied input, controller(x, u_prev)."
+            )
+        nu = self.system.n_inputs
+        try:
+            arr = np.asarray(u_prev, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"`u_prev` must be numeric; got {u_prev!r}.") from exc
+        if arr.shape != (nu,) or not np.isfinite(arr).all():
+            raise ValueError(
+                f"`u_prev` must be {nu} finite number(s), one per input "
+                f"({', '.join(self.system.input_names)}); got {np.asarray(u_prev).tolist()}."
+            )
+        return arr
+
+    def _check_x0(self, x0):
+        # soft state constraints label states outside the bounds too
+        return self.system.check_state(x0, "x0", check_bounds=self.soft_penalty is None)
+
+    def solve(self, x0, u_prev=None, *, warm_start=None):
         """Solve the MPC problem from the state ``x0``.
 
         Parameters
         ----------
         x0 : float or array-like of shape (n_states,)
-            Current state; must lie inside ``system.state_bounds``.
+            Current state; must lie inside ``system.state_bounds`` unless
+            the state constraints are soft.
+        u_prev : array-like of shape (n_inputs,), default=None
+            Last applied input; required with ``previous_input=True`` and
+            refused otherwise.
         warm_start : bool, default=None
             Start from the previous solution; ``None`` uses the controller's
             ``warm_start``. Ignored for the first solve.
@@ -374,9 +664,9 @@ class NonlinearMPC:
         Returns
         -------
         result : MPCResult
-            First move, predicted trajectory, IPOPT status, iterations and
-            solve time. A failed solve is returned with ``success=False``;
-            it is not raised.
+            First move, predicted trajectory, IPOPT status, iterations,
+            solve time and the largest predicted bound violation. A failed
+            solve is returned with ``success=False``; it is not raised.
 
         Examples
         --------
@@ -385,53 +675,57 @@ class NonlinearMPC:
         >>> res.u0                     # saturated at the upper bound on F
         array([75.])
         """
-        x0 = self.system.check_state(x0, "x0")
+        x0 = self._check_x0(x0)
+        u_prev = self._check_u_prev(u_prev)
         warm = self.warm_start if warm_start is None else bool(warm_start)
-        result, raw = self._solve_from(x0, self._last if warm else None)
+        result, raw = self._solve_from(x0, self._last if warm else None, u_prev)
         if result.success:
             self._last = raw
         return result
 
-    def _solve_from(self, x0, start):
+    def _solve_from(self, x0, start, u_prev=None):
         """Solve from the primal-dual point ``start`` (cold if None); retry cold on failure."""
         if start is not None:
-            result, raw = self._solve(x0, start)
+            result, raw = self._solve(x0, start, u_prev)
             if result.success:
                 return result, raw
-            retry, raw = self._solve(x0, None)
+            retry, raw = self._solve(x0, None, u_prev)
             # report the total time spent on this state
             result = replace(retry, solve_time=retry.solve_time + result.solve_time)
             return result, raw
-        return self._solve(x0, None)
+        return self._solve(x0, None, u_prev)
 
-    def _solve(self, x0, start):
+    def _solve(self, x0, start, u_prev=None):
         solver = self._get_solver(start is not None)
         kwargs = {
-            "p": x0,
+            "p": x0 if u_prev is None else np.concatenate([x0, u_prev]),
             "lbx": self._lbw,
             "ubx": self._ubw,
             "lbg": self._lbg,
             "ubg": self._ubg,
         }
         if start is None:
-            kwargs["x0"] = self.cold_guess(x0)
+            kwargs["x0"] = self.cold_guess(x0) / self._scale_vector()
         else:
             kwargs["x0"], kwargs["lam_x0"], kwargs["lam_g0"] = start
         t0 = time.perf_counter()
         sol = solver(**kwargs)
         elapsed = time.perf_counter() - t0
         stats = solver.stats()
-        w = np.asarray(sol["x"]).ravel()
-        nx, nu, T = self.system.n_states, self.system.n_inputs, self.horizon
-        X = np.vstack([x0, w[: self._nx_var].reshape(T - 1, nx)])
+        ws = np.asarray(sol["x"]).ravel()
+        w = ws * self._scale_vector()
+        nx, nu, N = self.system.n_states, self.system.n_inputs, self.horizon - 1
+        X = np.vstack([x0, w[: self._nx_var].reshape(N, nx)])
         # IPOPT relaxes bounds by ~1e-8 relative (bound_relax_factor): clip the
         # moves back so that saturated labels sit exactly on the input bounds.
         U = np.clip(
-            w[self._nx_var :].reshape(T - 1, nu),
+            w[self._nx_var : self._nx_var + self._nu_var].reshape(N, nu),
             self.system.input_bounds[:, 0],
             self.system.input_bounds[:, 1],
         )
         success = bool(stats.get("success", False)) and bool(np.isfinite(w).all())
+        excess = _bound_excess(X[1:], self.system.state_bounds)
+        violation = float(excess.max(initial=0.0))
         result = MPCResult(
             u0=U[0].copy(),
             x=X,
@@ -441,17 +735,21 @@ class NonlinearMPC:
             success=success,
             iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed,
+            violation=violation,
+            constraint_status=_constraint_status(success, excess, self.system.state_bounds),
         )
-        raw = (w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
+        raw = (ws, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         return result, raw
 
-    def __call__(self, x):
+    def __call__(self, x, u_prev=None):
         """Return the first move of the MPC solution at ``x``.
 
         Parameters
         ----------
         x : float or array-like of shape (n_states,)
             Current state.
+        u_prev : array-like of shape (n_inputs,), default=None
+            Last applied input, with ``previous_input=True``.
 
         Returns
         -------
@@ -469,7 +767,7 @@ class NonlinearMPC:
         >>> isothermal_cstr().controller(0.6).round(6)   # the steady-state feed
         array([54.])
         """
-        res = self.solve(x)
+        res = self.solve(x, u_prev)
         if not res.success:
             raise MPCSolveError(
                 f"IPOPT failed at x = {np.asarray(x, dtype=float).ravel().tolist()} "
@@ -477,6 +775,38 @@ class NonlinearMPC:
                 res,
             )
         return res.u0
+
+    def stage_cost(self, x, u, u_prev=None):
+        """The MPC's stage cost ``l(x, u)`` at one sample, for closed-loop costs.
+
+        ``(x - x_sp)' Q (x - x_sp) + (u - u_sp)' R (u - u_sp)``, plus
+        ``(u - u_prev)' S (u - u_prev)`` when ``u_prev`` is given and the
+        controller has ``previous_input=True``. The soft-constraint penalty is
+        not part of it (violations are counted separately).
+
+        Parameters
+        ----------
+        x : array-like of shape (n_states,)
+        u : array-like of shape (n_inputs,)
+        u_prev : array-like of shape (n_inputs,), default=None
+
+        Returns
+        -------
+        cost : float
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import double_integrator
+        >>> double_integrator().controller.stage_cost([1.0, 2.0], [0.5])
+        5.25
+        """
+        e = np.asarray(x, dtype=float).ravel() - self.setpoint
+        d = np.asarray(u, dtype=float).ravel() - self.input_setpoint
+        cost = e @ self.stage_weight @ e + d @ self.input_weight @ d
+        if u_prev is not None and self.previous_input:
+            m = np.asarray(u, dtype=float).ravel() - np.asarray(u_prev, dtype=float).ravel()
+            cost += m @ self.move_weight @ m
+        return float(cost)
 
     def reset(self):
         """Forget the previous solution, so the next solve starts cold.

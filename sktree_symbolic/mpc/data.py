@@ -19,6 +19,7 @@ __all__ = [
     "grid_states",
     "uniform_states",
     "latin_hypercube_states",
+    "feasible_initial_states",
 ]
 
 
@@ -169,6 +170,10 @@ class MPCDataset:
         IPOPT return status of each failed solve.
     wall_time : float
         Seconds the whole generation took.
+    violated : ndarray of shape (n_samples,), dtype bool, default=None
+        Whether the kept solve's predicted states leave the state bounds
+        (possible only with soft state constraints: such a state is outside
+        the MPC's feasible set, and its label is the soft MPC's).
 
     Examples
     --------
@@ -188,6 +193,12 @@ class MPCDataset:
     failed_states: np.ndarray
     failed_status: np.ndarray
     wall_time: float = float("nan")
+    violated: np.ndarray | None = None
+
+    @property
+    def n_violated(self):
+        """Number of kept labels whose soft MPC violated a state bound."""
+        return 0 if self.violated is None else int(np.sum(self.violated))
 
     @property
     def n_samples(self):
@@ -237,13 +248,16 @@ def _worker_controller(controller):
 def _solve_chunk(controller, states, warm_start):
     """Solve a chunk of states in order; the first cold, the rest warm-started."""
     ctrl = _worker_controller(controller)
+    nx = ctrl.system.n_states
     start = None
     out = []
-    for x in states:
-        res, raw = ctrl._solve_from(x, start if warm_start else None)
+    for z in states:
+        x, u_prev = (z[:nx], z[nx:]) if ctrl.previous_input else (z, None)
+        res, raw = ctrl._solve_from(x, start if warm_start else None, u_prev)
         if res.success:
             start = raw
-        out.append((res.u0, res.status, res.success, res.iterations, res.solve_time))
+        out.append((res.u0, res.status, res.success, res.iterations, res.solve_time,
+                    res.constraint_status == "violated"))
     return out
 
 
@@ -280,9 +294,12 @@ def generate_dataset(
         with its own copy, built once and cached under the controller's
         identity, so do not change a controller's attributes after creating
         it (make a new one instead).
-    states : array-like of shape (n_samples, n_states)
-        States to label, inside the controller's state bounds. A 1-D array
-        is accepted for a one-state system.
+    states : array-like of shape (n_samples, n_states) or (n_samples, n_states + n_inputs)
+        States to label, inside the controller's state bounds (unless its
+        state constraints are soft). For a controller with
+        ``previous_input=True`` each row is the state followed by the last
+        applied input ``u_prev`` (inside the input bounds): the law's
+        argument. A 1-D array is accepted for a one-state system.
     n_jobs : int, default=None
         Number of joblib workers; ``None`` means 1 unless inside a
         ``joblib.parallel_config`` context, ``-1`` means all cores.
@@ -325,7 +342,7 @@ def generate_dataset(
             f"`controller` must be a NonlinearMPC; got {type(controller).__name__}."
         )
     system = controller.system
-    X = _check_states(states, system)
+    X = _check_states(states, controller)
     chunk_size = _n(chunk_size, "chunk_size")
     n = X.shape[0]
     # Solve in lexicographic order of the states (neighbours warm-start each
@@ -350,6 +367,7 @@ def generate_dataset(
     status = np.array([r[1] for r in results], dtype=object)
     iters = np.array([r[3] for r in results], dtype=int)
     times = np.array([r[4] for r in results], dtype=float)
+    violated = np.array([r[5] for r in results], dtype=bool)
     n_failed = int((~ok).sum())
     if n_failed:
         counts = Counter(status[~ok])
@@ -370,31 +388,99 @@ def generate_dataset(
         failed_states=X[~ok],
         failed_status=status[~ok],
         wall_time=wall,
+        violated=violated[ok],
     )
 
 
-def _check_states(states, system):
+def _check_states(states, controller):
+    system = controller.system
+    n = controller.n_law_inputs
+    what = "n_states" if n == system.n_states else "n_states + n_inputs (state, then u_prev)"
     try:
         X = np.array(states, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError("`states` must be a numeric array of shape (n_samples, n_states).") from exc
-    if X.ndim == 1 and system.n_states == 1:
+        raise ValueError(f"`states` must be a numeric array of shape (n_samples, {what}).") from exc
+    if X.ndim == 1 and n == 1:
         X = X.reshape(-1, 1)
-    if X.ndim != 2 or X.shape[1] != system.n_states or X.shape[0] == 0:
+    if X.ndim != 2 or X.shape[1] != n or X.shape[0] == 0:
         raise ValueError(
-            f"`states` must have shape (n_samples, {system.n_states}) for {system.name!r}; "
+            f"`states` must have shape (n_samples, {n}) for {system.name!r} ({what}); "
             f"got shape {X.shape}."
         )
     bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
     if bad.size:
         raise ValueError(f"`states` must be finite; row {int(bad[0])} is {X[bad[0]].tolist()}.")
-    lo, hi = system.state_bounds[:, 0], system.state_bounds[:, 1]
-    bad = np.flatnonzero(((X < lo) | (X > hi)).any(axis=1))
-    if bad.size:
-        raise ValueError(
-            f"`states` has {bad.size} row(s) outside the state bounds "
-            f"{system.state_bounds.tolist()} of {system.name!r}; the first is row "
-            f"{int(bad[0])}: {X[bad[0]].tolist()}. Sample inside the bounds, e.g. "
-            "with grid_states(system.state_bounds, n)."
-        )
+    boxes = []
+    if controller.soft_penalty is None:
+        boxes.append(("state bounds", slice(0, system.n_states), system.state_bounds))
+    if controller.previous_input:
+        boxes.append(("input bounds (u_prev)", slice(system.n_states, n), system.input_bounds))
+    for label, cols, box in boxes:
+        lo, hi = box[:, 0], box[:, 1]
+        bad = np.flatnonzero(((X[:, cols] < lo) | (X[:, cols] > hi)).any(axis=1))
+        if bad.size:
+            raise ValueError(
+                f"`states` has {bad.size} row(s) outside the {label} "
+                f"{box.tolist()} of {system.name!r}; the first is row "
+                f"{int(bad[0])}: {X[bad[0]].tolist()}. Sample inside the bounds, e.g. "
+                "with grid_states(system.state_bounds, n)."
+            )
     return X
+
+
+def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_draws=None):
+    """Seeded initial states from which the case's MPC is feasible.
+
+    States are drawn uniformly in ``box`` one at a time (a fixed sequence for
+    a given seed) and kept when the MPC solves from them with its predicted
+    states inside the state bounds (``constraint_status == "satisfied"``),
+    until ``n_states`` are kept.
+
+    Parameters
+    ----------
+    case : CaseStudy
+        The case; its ``u_prev0`` is used for an MPC with ``previous_input``.
+    n_states : int
+        Number of states to return.
+    random_state : int, numpy.random.Generator or None, default=None
+        Seed.
+    box : array-like of shape (n_states, 2), default=None
+        Where to draw; default ``case.initial_box``, then ``case.state_bounds``.
+    max_draws : int, default=None
+        Give up after this many draws (default ``50 * n_states``).
+
+    Returns
+    -------
+    states : ndarray of shape (n_states, n_states_of_the_system)
+
+    Raises
+    ------
+    RuntimeError
+        If fewer than ``n_states`` feasible states are found in ``max_draws``.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import double_integrator, feasible_initial_states
+    >>> X0 = feasible_initial_states(double_integrator(), 3, random_state=0)
+    >>> X0.shape
+    (3, 2)
+    """
+    n = _n(n_states, "n_states")
+    if box is None:
+        box = case.initial_box if case.initial_box is not None else case.state_bounds
+    box = _box(box)
+    rng = np.random.default_rng(random_state)
+    max_draws = 50 * n if max_draws is None else _n(max_draws, "max_draws")
+    mpc = pickle.loads(pickle.dumps(case.controller))  # the case's controller keeps its memory
+    kept = []
+    for _ in range(max_draws):
+        x = rng.uniform(box[:, 0], box[:, 1])
+        res = mpc.solve(x, case.u_prev0 if mpc.previous_input else None, warm_start=False)
+        if res.success and res.constraint_status == "satisfied":
+            kept.append(x)
+            if len(kept) == n:
+                return np.array(kept)
+    raise RuntimeError(
+        f"Only {len(kept)} of {n} feasible initial states found in {max_draws} draws in the box "
+        f"{box.tolist()}; pass a smaller `box` or a larger `max_draws`."
+    )

@@ -1,21 +1,51 @@
-"""Closed-loop simulation of a policy on the true (continuous) plant."""
+"""Closed-loop simulation of a policy on the plant, and closed-loop metrics."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controller import MPCSolveError, NonlinearMPC
+from .controller import MPCSolveError, NonlinearMPC, _bound_excess, _violation_tolerance
 from .system import NonlinearSystem
 
-__all__ = ["ClosedLoopResult", "simulate_closed_loop"]
+__all__ = [
+    "ClosedLoopResult",
+    "PolicyError",
+    "simulate_closed_loop",
+    "ClosedLoopEvaluation",
+    "evaluate_closed_loop",
+    "closed_loop_loss",
+]
+
+
+class PolicyError(RuntimeError):
+    """A policy raised inside :func:`simulate_closed_loop`.
+
+    The message names the step, the time and the state; the policy's own
+    exception is chained as ``__cause__``.
+
+    Attributes
+    ----------
+    step : int
+        Index ``k`` of the sampling instant.
+    t : float
+        Time ``t_k``.
+    state : ndarray
+        The argument the policy was called with.
+    """
+
+    def __init__(self, message, step, t, state):
+        super().__init__(message)
+        self.step = step
+        self.t = t
+        self.state = state
 
 
 @dataclass(frozen=True)
 class ClosedLoopResult:
-    """Trajectory of a closed-loop simulation.
+    """Trajectory of a closed-loop simulation and its metrics.
 
     Parameters
     ----------
@@ -30,12 +60,23 @@ class ClosedLoopResult:
         Seconds the policy took to compute each action
         (``time.perf_counter``; for an MPC, the IPOPT solve plus overhead).
     setpoint : ndarray of shape (n_states,) or None
-        Reference used for ``iae``.
+        Reference used for ``iae`` and the settling time.
     iae : float
         Integral absolute error ``sum_{k=1..n_steps} sum_i |x_k,i - x_sp,i|``:
         a sum over the sampling instants *after* the start (``x_0`` does not
         depend on the policy), over all states, without a ``dt`` factor.
         Multiply by ``dt`` for a time integral. ``nan`` without a set point.
+    stage_costs : ndarray of shape (n_steps,)
+        ``l(x_k, u_k)`` of the ``cost`` given to :func:`simulate_closed_loop`
+        (``nan`` without one).
+    state_violation : ndarray of shape (n_steps + 1, n_states)
+        How far each state lies outside ``system.state_bounds`` at each
+        sampling time (0 inside).
+    u_prev0 : ndarray of shape (n_inputs,) or None
+        Input applied before the start, for laws of ``(x, u_prev)``.
+    bounds_tolerance : ndarray of shape (n_states,)
+        Excess above which a sample counts as a violation (1e-6 of each
+        bound's range).
 
     Examples
     --------
@@ -52,15 +93,77 @@ class ClosedLoopResult:
     action_time: np.ndarray
     setpoint: np.ndarray | None
     iae: float
+    stage_costs: np.ndarray | None = None
+    state_violation: np.ndarray | None = None
+    u_prev0: np.ndarray | None = None
+    bounds_tolerance: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_steps(self):
         """Number of control actions."""
         return self.u.shape[0]
 
+    @property
+    def cost(self):
+        """Closed-loop cost ``J = sum_{k=0..n_steps-1} l(x_k, u_k)`` (``nan`` without a cost)."""
+        return float("nan") if self.stage_costs is None else float(np.sum(self.stage_costs))
+
+    @property
+    def n_violations(self):
+        """Number of sampling times ``k >= 1`` at which some state is outside its bounds."""
+        if self.state_violation is None:
+            return 0
+        return int((self.state_violation[1:] > self.bounds_tolerance).any(axis=1).sum())
+
+    @property
+    def max_violation(self):
+        """Largest amount by which a state left its bounds (0 if never)."""
+        if self.state_violation is None:
+            return 0.0
+        return float(self.state_violation[1:].max(initial=0.0))
+
+    def settling_time(self, band, states=None):
+        """First sampling time from which the states stay within ``band`` of the set point.
+
+        Parameters
+        ----------
+        band : float or array-like of shape (n_states,)
+            Half-width of the band for each state (``inf`` ignores a state).
+        states : sequence of int, default=None
+            Only these states (default: all).
+
+        Returns
+        -------
+        t_settle : float
+            The smallest ``t_k`` such that ``|x_j,i - x_sp,i| <= band_i``
+            for every ``j >= k`` and every state considered; ``inf`` if the
+            last sample is outside the band.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import NonlinearSystem, simulate_closed_loop
+        >>> sys = NonlinearSystem(lambda x, u: [u[0]], [(-5, 5)], [(-1, 1)], setpoint=0.0,
+        ...                       sampling_period=1.0)
+        >>> sim = simulate_closed_loop(sys, lambda x: [-0.5 * x[0]], [1.0], dt=1.0, t_final=6.0)
+        >>> sim.settling_time(0.1)          # 1, 0.5, 0.25, 0.125, 0.0625: inside from t = 4
+        4.0
+        """
+        if self.setpoint is None:
+            raise ValueError("`settling_time` needs a set point; simulate with setpoint=...")
+        err = np.abs(self.x - self.setpoint)
+        band = np.broadcast_to(np.asarray(band, dtype=float), (self.x.shape[1],))
+        if states is not None:
+            err, band = err[:, list(states)], band[list(states)]
+        inside = (err <= band).all(axis=1)
+        if not inside[-1]:
+            return float("inf")
+        outside = np.flatnonzero(~inside)
+        k = 0 if outside.size == 0 else int(outside[-1]) + 1
+        return float(self.t[k])
+
 
 def _policy_function(policy, system):
-    """Return ``(fun, kind)`` with ``fun(x) -> raw action``."""
+    """Return ``(fun, kind)`` with ``fun(z) -> raw action``."""
     if isinstance(policy, NonlinearMPC):
         if (policy.system.n_states, policy.system.n_inputs) != (system.n_states, system.n_inputs):
             raise ValueError(
@@ -70,7 +173,7 @@ def _policy_function(policy, system):
             )
         return policy, "mpc"
     if hasattr(policy, "predict") and callable(policy.predict):
-        return (lambda x: policy.predict(x.reshape(1, -1))), "estimator"
+        return (lambda z: policy.predict(z.reshape(1, -1))), "estimator"
     if callable(policy):
         return policy, "callable"
     raise TypeError(
@@ -83,6 +186,19 @@ def _where(t, x):
     return f"at t = {t:.6g} (state x = {np.asarray(x).tolist()})"
 
 
+def _cost_function(cost):
+    if cost is None:
+        return None
+    if isinstance(cost, NonlinearMPC):
+        return cost.stage_cost
+    if callable(cost):
+        return cost
+    raise TypeError(
+        "`cost` must be a NonlinearMPC (its stage cost), a callable l(x, u, u_prev) -> float "
+        f"or None; got {type(cost).__name__}."
+    )
+
+
 def simulate_closed_loop(
     system,
     policy,
@@ -91,17 +207,21 @@ def simulate_closed_loop(
     t_final,
     *,
     setpoint=None,
+    u_prev0=None,
+    cost=None,
     method="RK45",
     rtol=1e-8,
     atol=1e-10,
 ):
-    """Simulate a policy in closed loop with the true plant.
+    """Simulate a policy in closed loop with the plant.
 
     At each sampling time ``t_k = k * dt`` the policy maps the measured state
-    to an action, which is clipped to the input bounds and held constant
+    (and, for a law of ``(x, u_prev)``, the last applied input) to an
+    action, which is clipped to the input bounds and held constant
     (zero-order hold) while :func:`scipy.integrate.solve_ivp` integrates the
-    continuous dynamics ``dx/dt = f(x, u)`` to ``t_{k+1}``. The plant is the
-    continuous system, not the MPC's discretised model.
+    continuous dynamics ``dx/dt = f(x, u)`` to ``t_{k+1}``; a discrete-time
+    plant takes one step ``x+ = f(x, u)``. The plant is the continuous
+    system, not the MPC's discretised model.
 
     Parameters
     ----------
@@ -110,33 +230,47 @@ def simulate_closed_loop(
     policy : NonlinearMPC, estimator or callable
         The control law: a :class:`NonlinearMPC` (reset, then warm-started
         from one sample to the next), an estimator with ``.predict(X)``
-        taking ``X`` of shape ``(1, n_states)`` (e.g. a fitted
-        ``SymbolicTreeRegressor``), or any callable ``x -> u`` taking an
-        array of shape ``(n_states,)``. It must return ``n_inputs`` finite
-        numbers.
+        taking ``X`` of shape ``(1, n)`` (e.g. a fitted
+        ``SymbolicTreeRegressor``), or any callable taking an array of shape
+        ``(n,)``, where ``n = n_states``, or ``n_states + n_inputs`` (the
+        state, then the last applied input) when ``u_prev0`` is given. It
+        must return ``n_inputs`` finite numbers.
     x0 : float or array-like of shape (n_states,)
         Initial state, inside ``system.state_bounds``.
     dt : float
-        Sampling period, in the time unit of the dynamics.
+        Sampling period, in the time unit of the dynamics (for a
+        discrete-time plant, its ``sampling_period``).
     t_final : float
         Length of the simulation; must be a whole number of periods ``dt``.
     setpoint : float or array-like of shape (n_states,), default=None
-        Reference for the IAE. Defaults to the policy's ``setpoint`` (an
-        MPC), then ``system.setpoint``.
+        Reference for the IAE and the settling time. Defaults to the
+        policy's ``setpoint`` (an MPC), then ``system.setpoint``.
+    u_prev0 : array-like of shape (n_inputs,), default=None
+        Input applied before ``t = 0``. Required for an MPC with
+        ``previous_input=True``; for another policy, giving it makes the
+        policy a law of ``(x, u_prev)``.
+    cost : NonlinearMPC or callable, default=None
+        Stage cost ``l(x_k, u_k)`` summed into ``result.cost``: an MPC
+        (its :meth:`NonlinearMPC.stage_cost`, with the move from ``u_prev``
+        when it has ``previous_input``) or a callable ``l(x, u, u_prev)``.
+        Defaults to the policy when it is an MPC.
     method : str, default="RK45"
-        Integration method of ``solve_ivp``.
+        Integration method of ``solve_ivp`` (``"Radau"`` for a stiff plant).
     rtol, atol : float, default=1e-8, 1e-10
         Tolerances of ``solve_ivp``.
 
     Returns
     -------
     result : ClosedLoopResult
-        ``.t``, ``.x`` (start included), ``.u``, ``.action_time`` and ``.iae``
-        (the sum over samples ``k >= 1`` of ``|x_k - x_sp|``, see
-        :class:`ClosedLoopResult`).
+        ``.t``, ``.x`` (start included), ``.u``, ``.action_time``, ``.iae``,
+        ``.cost``, ``.n_violations``, ``.max_violation`` and
+        ``.settling_time(band)``.
 
     Raises
     ------
+    PolicyError
+        If the policy raises; the message gives the step, time and state
+        and the policy's exception is chained.
     MPCSolveError
         If the MPC's IPOPT solve fails; the message gives the time and state.
     ValueError
@@ -165,12 +299,34 @@ def simulate_closed_loop(
         raise ValueError(f"`dt` must be a positive finite number; got {dt!r}.")
     if not (np.isfinite(t_final) and t_final > 0):
         raise ValueError(f"`t_final` must be a positive finite number; got {t_final!r}.")
+    if system.is_discrete and not np.isclose(dt, system.sampling_period, rtol=1e-12, atol=0):
+        raise ValueError(
+            f"`dt` ({dt}) must equal the sampling period {system.sampling_period} of the "
+            f"discrete-time plant {system.name!r}."
+        )
     n_steps = int(round(t_final / dt))
     if n_steps < 1 or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
         raise ValueError(
             f"`t_final` ({t_final}) must be a positive whole multiple of `dt` ({dt})."
         )
     fun, kind = _policy_function(policy, system)
+    nx, nu = system.n_states, system.n_inputs
+    if kind == "mpc" and policy.previous_input and u_prev0 is None:
+        raise ValueError(
+            "`u_prev0` is required: the MPC has previous_input=True, so it needs the input "
+            "applied before the start."
+        )
+    if kind == "mpc" and not policy.previous_input and u_prev0 is not None:
+        raise ValueError(
+            "`u_prev0` was given but the MPC has previous_input=False; leave it out."
+        )
+    if u_prev0 is not None:
+        u_prev0 = np.asarray(u_prev0, dtype=float).reshape(-1)
+        if u_prev0.shape != (nu,) or not np.isfinite(u_prev0).all():
+            raise ValueError(
+                f"`u_prev0` must be {nu} finite number(s), one per input; got {u_prev0.tolist()}."
+            )
+    stage = _cost_function(policy if cost is None and kind == "mpc" else cost)
     if setpoint is None:
         setpoint = getattr(policy, "setpoint", None) if kind == "mpc" else None
         if setpoint is None:
@@ -181,19 +337,20 @@ def simulate_closed_loop(
         policy.reset()
         policy._get_solver(False)  # build before timing the first action
 
-    nx, nu = system.n_states, system.n_inputs
     lo, hi = system.input_bounds[:, 0], system.input_bounds[:, 1]
     t = dt * np.arange(n_steps + 1)
     X = np.empty((n_steps + 1, nx))
     U = np.empty((n_steps, nu))
+    costs = np.full(n_steps, np.nan)
     action_time = np.empty(n_steps)
     X[0] = x
+    u_prev = None if u_prev0 is None else u_prev0.copy()
     for k in range(n_steps):
         tk = t[k]
         start = time.perf_counter()
         if kind == "mpc":
             try:
-                res = policy.solve(x)
+                res = policy.solve(x, u_prev)
             except ValueError as exc:
                 raise ValueError(f"The MPC could not be called {_where(tk, x)}: {exc}") from exc
             if not res.success:
@@ -204,7 +361,16 @@ def simulate_closed_loop(
                 )
             raw = res.u0
         else:
-            raw = fun(x.copy())
+            z = x.copy() if u_prev is None else np.concatenate([x, u_prev])
+            try:
+                raw = fun(z)
+            except Exception as exc:
+                what = "state" if u_prev is None else "state and previous input"
+                raise PolicyError(
+                    f"The policy raised {type(exc).__name__} at step {k}, t = {tk:.6g} "
+                    f"({what} {z.tolist()}): {exc}",
+                    k, float(tk), z,
+                ) from exc
         try:
             a = np.asarray(raw, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -225,27 +391,205 @@ def simulate_closed_loop(
         a = np.clip(a, lo, hi)
         action_time[k] = time.perf_counter() - start
         U[k] = a
+        if stage is not None:
+            costs[k] = stage(x, a, u_prev)
 
-        def rhs(_t, s, a=a):
-            return system.evaluate(s, a)
+        if system.is_discrete:
+            try:
+                x = system.evaluate(x, a)
+            except FloatingPointError as exc:
+                raise FloatingPointError(
+                    f"The plant step failed {_where(tk, x)} with u = {a.tolist()}: {exc}"
+                ) from exc
+        else:
+            def rhs(_t, s, a=a):
+                return system.evaluate(s, a)
 
-        try:
-            sol = solve_ivp(rhs, (tk, t[k + 1]), x, method=method, rtol=rtol, atol=atol)
-        except FloatingPointError as exc:
-            raise FloatingPointError(
-                f"Integration of the plant failed on [{tk:.6g}, {t[k + 1]:.6g}] starting "
-                f"{_where(tk, x)}: {exc}"
-            ) from exc
-        if not sol.success:
-            raise RuntimeError(
-                f"solve_ivp failed on [{tk:.6g}, {t[k + 1]:.6g}] starting "
-                f"{_where(tk, x)} with u = {a.tolist()}: {sol.message}"
-            )
-        x = sol.y[:, -1].copy()
+            try:
+                sol = solve_ivp(rhs, (tk, t[k + 1]), x, method=method, rtol=rtol, atol=atol)
+            except FloatingPointError as exc:
+                raise FloatingPointError(
+                    f"Integration of the plant failed on [{tk:.6g}, {t[k + 1]:.6g}] starting "
+                    f"{_where(tk, x)}: {exc}"
+                ) from exc
+            if not sol.success:
+                raise RuntimeError(
+                    f"solve_ivp failed on [{tk:.6g}, {t[k + 1]:.6g}] starting "
+                    f"{_where(tk, x)} with u = {a.tolist()}: {sol.message}"
+                )
+            x = sol.y[:, -1].copy()
         if not np.isfinite(x).all():
             raise FloatingPointError(
                 f"The plant state became non-finite at t = {t[k + 1]:.6g}: {x.tolist()}."
             )
         X[k + 1] = x
+        if u_prev is not None:
+            u_prev = a.copy()
     iae = float(np.abs(X[1:] - setpoint).sum()) if setpoint is not None else float("nan")
-    return ClosedLoopResult(t=t, x=X, u=U, action_time=action_time, setpoint=setpoint, iae=iae)
+    return ClosedLoopResult(
+        t=t, x=X, u=U, action_time=action_time, setpoint=setpoint, iae=iae,
+        stage_costs=None if stage is None else costs,
+        state_violation=_bound_excess(X, system.state_bounds),
+        u_prev0=u_prev0,
+        bounds_tolerance=_violation_tolerance(system.state_bounds),
+    )
+
+
+# ------------------------------------------------------------ many initial states
+@dataclass(frozen=True)
+class ClosedLoopEvaluation:
+    """A policy's closed loops from a set of initial states.
+
+    Parameters
+    ----------
+    initial_states : ndarray of shape (n_runs, n_states)
+        The initial states, in the order given.
+    results : list of ClosedLoopResult or None
+        One simulation per initial state; ``None`` where it raised.
+    errors : list of str or None
+        The error message of each failed run (``None`` where it ran).
+    settle_band : ndarray of shape (n_states,) or None
+        Band used for :attr:`settling_time`.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import double_integrator, evaluate_closed_loop
+    >>> case = double_integrator()
+    >>> ev = evaluate_closed_loop(case, lambda x: [0.0], [[0.0, 0.0], [1.0, 0.0]], n_steps=3)
+    >>> ev.cost.tolist()          # x stays at 0 / x1 stays at 1: three stage costs of 1
+    [0.0, 3.0]
+    """
+
+    initial_states: np.ndarray
+    results: list
+    errors: list
+    settle_band: np.ndarray | None = None
+
+    def _metric(self, fun):
+        return np.array([np.nan if r is None else fun(r) for r in self.results], dtype=float)
+
+    @property
+    def cost(self):
+        """Closed-loop cost of each run (``nan`` where the run failed)."""
+        return self._metric(lambda r: r.cost)
+
+    @property
+    def n_violations(self):
+        """Number of samples outside the state bounds, per run."""
+        return self._metric(lambda r: r.n_violations)
+
+    @property
+    def max_violation(self):
+        """Largest state-bound excess of each run."""
+        return self._metric(lambda r: r.max_violation)
+
+    @property
+    def settling_time(self):
+        """Settling time of each run into ``settle_band`` (``inf`` if it never settles)."""
+        if self.settle_band is None:
+            return np.full(len(self.results), np.nan)
+        return self._metric(lambda r: r.settling_time(self.settle_band))
+
+    @property
+    def action_time(self):
+        """Mean seconds per control action of each run."""
+        return self._metric(lambda r: float(np.mean(r.action_time)))
+
+    @property
+    def n_failed(self):
+        """Number of runs that raised."""
+        return sum(r is None for r in self.results)
+
+
+def _one_run(case, policy, x0, n_steps, u_prev0, cost, method):
+    try:
+        return simulate_closed_loop(
+            case.system, policy, x0, case.dt, n_steps * case.dt, u_prev0=u_prev0,
+            cost=cost, method=method,
+        ), None
+    except (PolicyError, MPCSolveError, ValueError, FloatingPointError, RuntimeError) as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def evaluate_closed_loop(case, policy, initial_states, *, n_steps=None, cost=None, n_jobs=None):
+    """Run a policy in closed loop from many initial states, in parallel.
+
+    Parameters
+    ----------
+    case : CaseStudy
+        Plant, MPC (whose stage cost is the default ``cost``), sampling
+        period ``case.dt``, ``case.u_prev0`` for laws of ``(x, u_prev)``,
+        ``case.sim_method`` and ``case.settle_band``.
+    policy : NonlinearMPC, estimator or callable
+        As in :func:`simulate_closed_loop`. It is pickled to the workers
+        when ``n_jobs`` is not 1.
+    initial_states : array-like of shape (n_runs, n_states)
+        Initial states (draw them with a seeded sampler, e.g.
+        :func:`feasible_initial_states`).
+    n_steps : int, default=None
+        Control actions per run; default ``case.n_steps``.
+    cost : NonlinearMPC or callable, default=None
+        Stage cost; default ``case.controller``.
+    n_jobs : int, default=None
+        joblib workers (``None``: 1 unless in a ``parallel_config``).
+
+    Returns
+    -------
+    evaluation : ClosedLoopEvaluation
+        Per-run results and metrics; a run that raises is recorded with its
+        message, not raised.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import double_integrator, evaluate_closed_loop
+    >>> case = double_integrator()
+    >>> ev = evaluate_closed_loop(case, case.controller, [[1.0, 0.0]], n_steps=20)
+    >>> ev.n_failed, int(ev.n_violations[0])
+    (0, 0)
+    """
+    from joblib import Parallel, delayed
+
+    X0 = np.atleast_2d(np.asarray(initial_states, dtype=float))
+    n_steps = case.n_steps if n_steps is None else int(n_steps)
+    cost = case.controller if cost is None else cost
+    u_prev0 = case.u_prev0 if (case.u_prev0 is not None and (
+        not isinstance(policy, NonlinearMPC) or policy.previous_input)) else None
+    out = Parallel(n_jobs=n_jobs)(
+        delayed(_one_run)(case, policy, x0, n_steps, u_prev0, cost, case.sim_method) for x0 in X0
+    )
+    return ClosedLoopEvaluation(
+        initial_states=X0,
+        results=[r for r, _ in out],
+        errors=[e for _, e in out],
+        settle_band=case.settle_band,
+    )
+
+
+def closed_loop_loss(evaluation, reference):
+    """Relative closed-loop cost ``(J_law - J_ref) / J_ref`` per initial state.
+
+    Parameters
+    ----------
+    evaluation, reference : ClosedLoopEvaluation
+        The law's runs and the MPC's, from the same initial states.
+
+    Returns
+    -------
+    loss : ndarray of shape (n_runs,)
+        ``nan`` where either run failed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sktree_symbolic.mpc import double_integrator, evaluate_closed_loop, closed_loop_loss
+    >>> case = double_integrator()
+    >>> mpc = evaluate_closed_loop(case, case.controller, [[1.0, 0.0]], n_steps=20)
+    >>> zero = evaluate_closed_loop(case, lambda x: [0.0], [[1.0, 0.0]], n_steps=20)
+    >>> float(closed_loop_loss(mpc, mpc)[0])
+    0.0
+    """
+    if not np.array_equal(evaluation.initial_states, reference.initial_states):
+        raise ValueError(
+            "`evaluation` and `reference` must come from the same initial states."
+        )
+    return (evaluation.cost - reference.cost) / reference.cost

@@ -1,4 +1,4 @@
-"""Continuous-time nonlinear systems ``dx/dt = f(x, u)`` described for CasADi."""
+"""Nonlinear systems described for CasADi: continuous ``dx/dt = f(x, u)`` or discrete ``x+ = f(x, u)``."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def _probe_points(bounds):
 
 
 class NonlinearSystem:
-    """A continuous-time nonlinear system ``dx/dt = f(x, u)`` with bounds.
+    """A nonlinear system, ``dx/dt = f(x, u)`` or ``x+ = f(x, u)``, with bounds.
 
     The dynamics are a plain Python function of CasADi symbols, so the same
     description serves the MPC (which traces it into an NLP, see
@@ -80,7 +80,8 @@ class NonlinearSystem:
     Parameters
     ----------
     dynamics : callable
-        ``dynamics(x, u) -> dxdt``. ``x`` and ``u`` are CasADi column
+        ``dynamics(x, u) -> dxdt`` (or the next state ``x+`` for a
+        discrete-time system, see ``sampling_period``). ``x`` and ``u`` are CasADi column
         vectors of length ``n_states`` and ``n_inputs`` (index them as
         ``x[0]``, ``u[1]``); the function must use only operations CasADi
         can trace (arithmetic, ``casadi.exp``, ``casadi.sqrt``, ...;
@@ -106,6 +107,12 @@ class NonlinearSystem:
         ``u0, u1, ...``.
     name : str, default="system"
         Name of the system, used in messages.
+    sampling_period : float, default=None
+        ``None`` for continuous dynamics (``dynamics`` returns ``dx/dt``).
+        A positive number makes the system discrete-time: ``dynamics``
+        returns the next state ``x+ = f(x, u)``, one step of this length
+        (in the time unit of the experiment; an MPC of the system moves once
+        per step and the closed loop samples at this period).
 
     Attributes
     ----------
@@ -114,7 +121,9 @@ class NonlinearSystem:
     n_inputs : int
         Number of inputs.
     rhs : casadi.Function
-        The traced dynamics, ``rhs(x, u) -> dxdt``.
+        The traced dynamics, ``rhs(x, u) -> dxdt`` (or ``x+``).
+    is_discrete : bool
+        Whether ``sampling_period`` is set.
 
     Examples
     --------
@@ -141,7 +150,17 @@ class NonlinearSystem:
         state_names=None,
         input_names=None,
         name="system",
+        sampling_period=None,
     ):
+        if sampling_period is not None:
+            sampling_period = float(sampling_period)
+            if not (np.isfinite(sampling_period) and sampling_period > 0):
+                raise ValueError(
+                    "`sampling_period` must be None (continuous dynamics) or a positive finite "
+                    f"number (discrete-time dynamics x+ = f(x, u)); got {sampling_period!r}."
+                )
+        self.sampling_period = sampling_period
+        self.is_discrete = sampling_period is not None
         self.state_bounds = _as_bounds(state_bounds, "state_bounds")
         self.input_bounds = _as_bounds(input_bounds, "input_bounds")
         self.n_states = self.state_bounds.shape[0]
@@ -288,7 +307,7 @@ class NonlinearSystem:
 
     # --------------------------------------------------------------- numerics
     def evaluate(self, x, u):
-        """Evaluate ``dx/dt = f(x, u)`` numerically.
+        """Evaluate ``f(x, u)`` numerically: ``dx/dt``, or ``x+`` for a discrete-time system.
 
         Parameters
         ----------
@@ -300,7 +319,8 @@ class NonlinearSystem:
         Returns
         -------
         dxdt : ndarray of shape (n_states,)
-            Time derivative of the state.
+            Time derivative of the state (the next state for a discrete-time
+            system).
 
         Raises
         ------
@@ -324,8 +344,73 @@ class NonlinearSystem:
             )
         return dx
 
+    def discretize(self, period=None, *, method="rk4", substeps=1):
+        """One sampling period of the dynamics as a CasADi function ``F(x, u) -> x+``.
+
+        For a continuous system the input is held over the period and the
+        state is advanced by ``substeps`` explicit steps of length
+        ``period / substeps`` (classical Runge-Kutta 4 or Euler). More
+        substeps make a stiff model accurate at a long sampling period
+        without changing the number of MPC moves. A discrete-time system is
+        its own one-step map.
+
+        Parameters
+        ----------
+        period : float, default=None
+            Length of the period. Required for a continuous system; for a
+            discrete-time one it must be ``None`` or ``sampling_period``.
+        method : {"rk4", "euler"}, default="rk4"
+            Integration scheme of each substep (continuous systems only).
+        substeps : int, default=1
+            Number of integration steps per period (continuous systems only).
+
+        Returns
+        -------
+        F : casadi.Function
+            ``F(x, u) -> x+``, usable on numbers and on CasADi symbols.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import NonlinearSystem
+        >>> decay = NonlinearSystem(lambda x, u: [-x[0] + u[0]], [(-5, 5)], [(-1, 1)])
+        >>> F = decay.discretize(0.5, substeps=20)
+        >>> round(float(F([1.0], [0.0])), 8)       # exp(-0.5) = 0.60653066
+        0.60653066
+        """
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"`substeps` must be a positive integer; got {substeps!r}.")
+        if method not in ("rk4", "euler"):
+            raise ValueError(f"`method` must be 'rk4' or 'euler'; got {method!r}.")
+        if self.is_discrete:
+            if period is not None and not np.isclose(float(period), self.sampling_period, rtol=1e-12, atol=0):
+                raise ValueError(
+                    f"`period` ({period}) differs from the sampling period {self.sampling_period} of the "
+                    f"discrete-time system {self.name!r}; pass period=None."
+                )
+            return self.rhs
+        if period is None:
+            raise ValueError(f"`period` is required to discretize the continuous system {self.name!r}.")
+        period = float(period)
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"`period` must be a positive finite number; got {period!r}.")
+        f, h = self.rhs, period / int(substeps)
+        x = ca.SX.sym("x", self.n_states)
+        u = ca.SX.sym("u", self.n_inputs)
+        xn = x
+        for _ in range(int(substeps)):
+            if method == "euler":
+                xn = xn + h * f(xn, u)
+            else:
+                k1 = f(xn, u)
+                k2 = f(xn + h / 2 * k1, u)
+                k3 = f(xn + h / 2 * k2, u)
+                k4 = f(xn + h * k3, u)
+                xn = xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("F", [x, u], [xn], ["x", "u"], ["x_next"])
+
     def __repr__(self):
+        kind = "" if not self.is_discrete else f", sampling_period={self.sampling_period}"
         return (
             f"NonlinearSystem(name={self.name!r}, n_states={self.n_states}, "
-            f"n_inputs={self.n_inputs})"
+            f"n_inputs={self.n_inputs}{kind})"
         )
