@@ -5,10 +5,12 @@ import warnings
 import numpy as np
 import pytest
 from brute_force import best_tree_cost
-from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import PolynomialBasis, SymbolicTreeRegressor
+from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
+from sktree_symbolic._tree import leaves_of
 from sktree_symbolic.solvers import milp
+from sktree_symbolic.solvers.milp.highs import HighsSession
 
 
 def _kinked(seed, n=14):
@@ -18,28 +20,30 @@ def _kinked(seed, n=14):
     return X, y + 0.05 * rng.normal(size=n)
 
 
-def _model(X, y, depth, prediction_bounds, coef_bounds=(-50.0, 50.0), lc=1e-3, lm=1e-4):
-    Phi = PolynomialBasis(degree=3).fit_transform(X)
-    Xs = (X - X.min(0)) / (X.max(0) - X.min(0))
+def _problem(X, y, depth, prediction_bounds, coef_bounds=(-50.0, 50.0), lc=1e-3, lm=1e-4,
+             basis=None, deadline=None, **settings):
+    Phi = (basis or PolynomialBasis(degree=3)).fit_transform(X)
     w = np.full(len(y), 1.0 / len(y))
-    model = milp.build_milp(Xs, Phi, y[:, None], w, np.ones(1), depth, lc, lm, coef_bounds,
-                            prediction_bounds)
-    return model, Phi
+    problem = TreeProblem.from_user(X, Phi, y.reshape(len(y), -1), w, np.ones(1), depth, lc, lm,
+                                    coef_bounds, prediction_bounds, deadline=deadline,
+                                    settings=SolverSettings(**settings))
+    return problem, Phi
 
 
 @pytest.mark.parametrize("seed, depth, bounds", [(1, 1, (0.0, 2.0)), (5, 1, (-0.2, 1.2)),
                                                  (1, 2, (0.0, 2.0)), (0, 2, (-0.2, 1.2))])
 def test_lazy_prediction_bounds_reach_the_exhaustive_optimum(seed, depth, bounds):
     X, y = _kinked(seed)
-    model, Phi = _model(X, y, depth, bounds)
-    assert len(model.prediction_bound) == 0  # built without the rows of (8)
-    report = milp.solve_milp(model, mip_gap=1e-9)
+    problem, Phi = _problem(X, y, depth, bounds, mip_gap=1e-9)
+    root, report = milp.solve(problem)
     # The first incumbent left the bounds, so rows were added and the model re-solved.
-    assert len(model.prediction_bound) > 0
-    assert milp.prediction_bound_violations(model).size == 0
+    assert report.stats["rounds"] > 1
     expected = best_tree_cost(X, Phi, y, np.ones(len(y)), depth, 1e-3, 1e-4, (-50, 50), bounds)
     assert report.is_optimal
-    assert report.objective == pytest.approx(expected, abs=1e-6)
+    assert problem.scaling.objective_to_user(report.objective) == pytest.approx(expected, abs=1e-6)
+    for leaf in leaves_of(root):  # every leaf's expression within the bounds, in user units
+        pred = problem.Phi @ leaf.coef[0] * problem.scaling.y_scale[0]
+        assert pred.min() >= bounds[0] - 1e-7 and pred.max() <= bounds[1] + 1e-7
     est = SymbolicTreeRegressor(max_depth=depth, basis="cubic", coef_bound=50,
                                 prediction_bounds=bounds, split_penalty=1e-3,
                                 coef_penalty=1e-4, mip_gap=1e-9).fit(X, y)
@@ -48,34 +52,36 @@ def test_lazy_prediction_bounds_reach_the_exhaustive_optimum(seed, depth, bounds
 
 def test_without_binding_bounds_no_rows_are_added():
     X, y = _kinked(1)
-    model, _ = _model(X, y, 1, (-100.0, 100.0))
-    milp.solve_milp(model)
-    assert len(model.prediction_bound) == 0
+    problem, _ = _problem(X, y, 1, (-100.0, 100.0))
+    _, report = milp.solve(problem)
+    assert report.stats["rounds"] == 1
+    _, unbounded = milp.solve(_problem(X, y, 1, None)[0])
+    assert report.model_size == unbounded.model_size
 
 
 def test_time_limit_during_the_bound_rounds_returns_a_feasible_tree(monkeypatch):
     # The first round's incumbent leaves the bounds; pretend it used the whole time limit.
-    real = milp._solve_highs
+    real = HighsSession.solve
 
-    def slow(model, time_limit, *args, **kwargs):
-        report = real(model, time_limit, *args, **kwargs)
-        report.solve_time = max(report.solve_time, time_limit or 0.0)
-        return report
+    def timed_out(self, time_limit, start=None):
+        run = real(self, time_limit, start)
+        run.time_limit_reached = True
+        return run
 
-    monkeypatch.setattr(milp, "_solve_highs", slow)
+    monkeypatch.setattr(HighsSession, "solve", timed_out)
     X, y = _kinked(1)
-    est = SymbolicTreeRegressor(max_depth=1, basis="cubic", coef_bound=50,
-                                prediction_bounds=(0.0, 2.0), split_penalty=1e-3,
-                                coef_penalty=1e-4, time_limit=30)
-    with pytest.warns(ConvergenceWarning, match="before proving optimality"):
-        est.fit(X, y)
-    assert not est.is_optimal_
-    assert "prediction bounds violated at the time limit" in est.solver_status_
-    Phi = est.basis_.transform(X)
-    for leaf in np.flatnonzero(est.tree_.is_leaf):  # the polish restored the bounds
-        pred = Phi @ est.tree_.coef[leaf]
+    bounds = (0.0, 2.0)
+    problem, Phi = _problem(X, y, 1, bounds, deadline=Deadline(30))
+    root, report = milp.solve(problem)
+    assert report.stats["rounds"] == 1
+    assert "prediction bounds violated at the time limit" in report.status
+    assert report.time_limit_reached and not report.is_optimal
+    for leaf in leaves_of(root):  # the leaf LPs restored the bounds
+        pred = problem.Phi @ leaf.coef[0] * problem.scaling.y_scale[0]
         assert pred.min() >= -1e-7 and pred.max() <= 2.0 + 1e-7
-    assert est.objective_bound_ <= est.objective_
+    assert report.bound <= report.objective
+    expected = best_tree_cost(X, Phi, y, np.ones(len(y)), 1, 1e-3, 1e-4, (-50, 50), bounds)
+    assert problem.scaling.objective_to_user(report.objective) >= expected - 1e-9
 
 
 @pytest.mark.parametrize("lc", [0.0, 1e-3])

@@ -1,4 +1,4 @@
-r"""The symbolic decision tree MILP: arrays in, Pyomo model, arrays out.
+r"""The previous Pyomo-based MILP entry points, kept until the estimator uses :func:`solve`.
 
 Formulation
 -----------
@@ -96,8 +96,8 @@ import time
 import numpy as np
 import pyomo.environ as pyo
 
-from .._tree import Leaf, Split, split_threshold
-from . import SolveReport
+from ..._tree import Leaf, Split, split_threshold
+from .. import SolveReport
 
 __all__ = ["build_milp", "solve_milp", "mip_start_values", "extract_structure", "SolveReport",
            "model_size", "available_solvers", "add_prediction_bounds",
@@ -522,7 +522,7 @@ def mip_start_values(model, root, X_scaled, max_depth):
     """
     from pyomo.common.collections import ComponentMap
 
-    from .._tree import Leaf
+    from ..._tree import Leaf
 
     values = ComponentMap()
     for var in model.component_data_objects(pyo.Var):

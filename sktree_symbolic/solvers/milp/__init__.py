@@ -1,0 +1,258 @@
+"""The MILP solver: ``solve(problem, *, start=None) -> (root, report)``.
+
+The model (:mod:`.formulation`, math in its docstring) is built from the
+scaled :class:`~sktree_symbolic._problem.TreeProblem` and solved with HiGHS
+directly through highspy (:mod:`.highs`), or written as a Pyomo model for
+another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
+
+* a known tree before the solve: the start, if given, or the root leaf,
+  whichever is better. Its objective :math:`U` tightens the model's bounds
+  (:func:`.formulation.tightened_bounds`) and it is the MIP start, mapped
+  into the model's canonical form (:func:`.formulation.canonical_tree`) and
+  checked against every row before HiGHS sees it;
+* lazy prediction bounds: the model is solved without the rows (8); the rows
+  of the samples where a reachable node's expression leaves the bounds are
+  added and the model solved again (from the best tree so far), until there
+  are none. Each model solved is a relaxation of the full one, so its bound is
+  valid; every round's tree is made feasible by its leaf LPs;
+* honest numbers: the returned tree's objective is recomputed by the leaf LPs
+  of its partition (never above the solver's incumbent), the bound is the
+  solver's, and ``is_optimal`` holds only when the gap between the two is at
+  most ``mip_gap`` (:func:`relative_gap`);
+* one clock: building, every round and the leaf LPs read
+  ``problem.deadline``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from ..._tree import Leaf, count_splits, leaves_of
+from .. import SolveReport
+from .formulation import (
+    build_model,
+    canonical_tree,
+    effective_depth,
+    extract_tree,
+    infeasibilities,
+    model_nonzeros,
+    prediction_bound_rows,
+    prediction_bound_violations,
+    start_vector,
+)
+from .highs import HIGHS_DEFAULTS, HighsSession, check_options
+
+__all__ = ["solve", "check_depth", "available_solvers", "HIGHS_DEFAULTS", "MAX_MODEL_NONZEROS",
+           "relative_gap", "tree_objective"]
+
+MAX_MODEL_NONZEROS = 5_000_000
+"""Largest model :func:`check_depth` lets :func:`solve` build, in nonzeros of the
+constraint matrix (:func:`.formulation.model_nonzeros`): about 0.5 GB while it is
+built, and more than HiGHS closes the gap of in minutes (docs/scaling.md)."""
+
+ZERO_OBJECTIVE = 1e-12
+"""A scaled objective (of order 1, :mod:`sktree_symbolic._problem`) at most this
+far above the bound counts as closed when the objective itself is this small
+(the relative gap of a zero objective is undefined)."""
+
+_HIGHS_NAMES = ("highs", "appsi_highs")  # appsi_highs: an alias of the direct path
+
+log = logging.getLogger(__name__)
+
+
+def _nonzeros(problem, depth):
+    return model_nonzeros(problem.n_samples, len(problem.splittable), depth, problem.n_basis,
+                          problem.n_outputs)
+
+
+def check_depth(problem):
+    """Raise ``ValueError`` before anything is built if the model of ``problem`` is too large.
+
+    The model's depth is :func:`.formulation.effective_depth` (``max_depth``
+    capped by what the data can use); its size is limited by
+    :data:`MAX_MODEL_NONZEROS`.
+    """
+    depth = effective_depth(problem)
+    size = _nonzeros(problem, depth)
+    if size <= MAX_MODEL_NONZEROS:
+        return
+    largest = 0
+    while largest < depth and _nonzeros(problem, largest + 1) <= MAX_MODEL_NONZEROS:
+        largest += 1
+    raise ValueError(
+        f"max_depth={problem.max_depth} is too deep for method='milp' on this data: its model "
+        f"would have about {size:.3g} nonzeros (limit {MAX_MODEL_NONZEROS:.0e}). The MILP takes "
+        f"max_depth <= {largest} for {problem.n_samples} samples; use a smaller max_depth, or "
+        "method='exact' or 'greedy'."
+    )
+
+
+def available_solvers():
+    """Names of the MILP solvers reachable on this machine (``"highs"`` first)."""
+    from .pyomo import available_pyomo_solvers
+
+    return ["highs", "appsi_highs", *available_pyomo_solvers()]
+
+
+def relative_gap(objective, bound):
+    """``(objective - bound) / |objective|``, 0 when closed (see :data:`ZERO_OBJECTIVE`)."""
+    if objective is None or bound is None:
+        return float("inf")
+    diff = objective - bound
+    if diff <= 0 or (abs(objective) <= ZERO_OBJECTIVE and diff <= ZERO_OBJECTIVE):
+        return 0.0
+    return diff / abs(objective) if objective != 0 else float("inf")
+
+
+def tree_objective(root, leaf_problem, split_penalty):
+    """Objective of ``root``'s partition with every leaf's LP solved (sets ``coef``, ``cost``)."""
+    total = split_penalty * count_splits(root)
+    for leaf in leaves_of(root):
+        if leaf.coef is None or leaf.cost is None:
+            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+        total += leaf.cost
+    return float(total)
+
+
+def _session(model, settings, options):
+    if settings.solver in _HIGHS_NAMES:
+        return HighsSession(model, settings.mip_gap, settings.threads, options,
+                            bool(settings.verbose))
+    from .pyomo import PyomoSession
+
+    return PyomoSession(model, settings.solver, settings.mip_gap, settings.threads, options,
+                        bool(settings.verbose))
+
+
+def _check_settings(settings):
+    """Fail on a bad solver name or option before any work."""
+    options = dict(settings.solver_options or {})
+    if settings.solver in _HIGHS_NAMES:
+        check_options(options)
+    else:
+        from .pyomo import check_pyomo_solver
+
+        check_pyomo_solver(settings.solver)
+    return options
+
+
+def solve(problem, *, start=None):
+    """Solve the MILP of ``problem``; see the module docstring.
+
+    Parameters
+    ----------
+    problem : TreeProblem
+    start : Split or Leaf, optional
+        A tree with samples on every node; the result is at least as good.
+
+    Returns
+    -------
+    root : Split or Leaf
+        Every node with ``samples``, every leaf with ``coef`` and ``cost``
+        (scaled units).
+    report : SolveReport
+        ``stats`` holds ``gap``, ``rounds``, ``start_accepted`` (HiGHS took
+        the MIP start as its first incumbent; ``None`` without one),
+        ``start_infeasible`` (row families the mapped start violated, normally
+        empty), ``rerouted`` and ``depth`` (the model's depth).
+    """
+    t0 = time.perf_counter()
+    settings = problem.settings
+    check_depth(problem)
+    options = _check_settings(settings)
+    deadline = problem.deadline
+    leaf_problem = problem.leaf_problem()
+
+    best = Leaf(samples=np.arange(problem.n_samples))
+    best_obj = tree_objective(best, leaf_problem, problem.split_penalty)
+    if start is not None:
+        start_obj = tree_objective(start, leaf_problem, problem.split_penalty)
+        if start_obj < best_obj:
+            best, best_obj = start, start_obj
+    stats = {"rounds": 0, "start_accepted": None, "start_infeasible": [], "rerouted": False}
+    report = SolveReport(solver=settings.solver, status="not started", is_optimal=False,
+                         has_solution=True, objective=best_obj, bound=None, solve_time=0.0,
+                         time_limit_reached=False, stats=stats)
+    if problem.max_depth == 0 or not problem.splittable or effective_depth(problem) == 0:
+        # One leaf is the only tree: its LP is the proof.
+        stats["depth"] = 0
+        return _finish(report, best, best_obj, best_obj, settings.mip_gap, t0, "single leaf")
+    if deadline.expired():
+        report.time_limit_reached = True
+        return _finish(report, best, best_obj, None, settings.mip_gap, t0,
+                       "time limit before the model was built")
+
+    model = build_model(problem, upper_objective=best_obj)
+    stats["depth"] = model.depth
+    session = _session(model, settings, options)
+    bound = None
+    while True:
+        remaining = deadline.remaining()
+        if remaining is not None and remaining <= 0:
+            report.time_limit_reached = True
+            break
+        canon = canonical_tree(model, best)
+        x0, _ = start_vector(model, canon, leaf_problem)
+        bad = infeasibilities(model, x0)
+        if bad:  # a bug in the mapping; HiGHS would drop the start
+            log.warning("the MIP start violates %s; HiGHS will not use it", bad)
+            stats["start_infeasible"] = bad
+        run = session.solve(remaining, x0)
+        stats["rounds"] += 1
+        if stats["start_accepted"] is None:
+            stats["start_accepted"] = run.start_accepted
+        report.status = run.status
+        report.time_limit_reached = run.time_limit_reached
+        if run.bound is not None:
+            bound = run.bound if bound is None else max(bound, run.bound)
+        if run.x is None:
+            break
+        tree = extract_tree(model, run.x)
+        stats["rerouted"] |= model.rerouted
+        obj = tree_objective(tree, leaf_problem, problem.split_penalty)
+        if obj < best_obj:
+            best, best_obj = tree, obj
+        violated = prediction_bound_violations(model, run.x)
+        if violated.size == 0 or relative_gap(best_obj, bound) <= settings.mip_gap:
+            break
+        if run.time_limit_reached:
+            report.status += " (prediction bounds violated at the time limit)"
+            break
+        rows = prediction_bound_rows(model, violated)
+        log.debug("prediction bounds violated at %d samples; solving again", violated.size)
+        if not rows.n_rows:  # pragma: no cover - the solver ignored its own rows
+            raise RuntimeError("The solver's solution violates prediction bounds already in the "
+                               "model; tighten its feasibility tolerance via solver_options.")
+        model.rows.append(rows)
+        session.add_rows(rows)
+    report.model_size = model.size()
+    return _finish(report, best, best_obj, bound, settings.mip_gap, t0)
+
+
+def _finish(report, best, best_obj, bound, mip_gap, t0, status=None):
+    """Fill the report from the best tree and the best bound; ``is_optimal`` from the gap."""
+    report.objective = best_obj
+    report.bound = None if bound is None else min(bound, best_obj)
+    gap = relative_gap(best_obj, bound)
+    report.stats["gap"] = gap
+    report.is_optimal = gap <= mip_gap
+    if status is not None:
+        report.status = status
+    report.solve_time = time.perf_counter() - t0
+    return best, report
+
+
+# The previous Pyomo entry points, still used by the estimator until it calls solve().
+_LEGACY = ("build_milp", "solve_milp", "mip_start_values", "extract_structure", "model_size",
+           "add_prediction_bounds")
+
+
+def __getattr__(name):
+    if name in _LEGACY:
+        from . import _legacy
+
+        return getattr(_legacy, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,215 @@
+"""The direct HiGHS path: the model passed to ``highspy.Highs`` as arrays.
+
+No Pyomo here: the model is a :class:`~.formulation.MilpModel`, the MIP start
+goes in through ``Highs.setSolution``, and whether HiGHS took it is read from
+its improving-solution callback. Output is HiGHS's own log (``verbose``) or
+nothing: no output capture, so fits can run in threads.
+"""
+
+from __future__ import annotations
+
+import difflib
+import threading
+import time
+from dataclasses import dataclass
+
+import highspy
+import numpy as np
+
+from ..._leaf import new_highs
+
+__all__ = ["HIGHS_DEFAULTS", "HighsRun", "HighsSession", "check_options"]
+
+# HiGHS defaults of the package. The integrality tolerance keeps the big-M
+# rows honest (a binary at 1e-6 times a big-M of 10 already moves a
+# prediction by 1e-5); the absolute gap is in the scaled units of the
+# problem, whose objective is about 1 or less, so HiGHS's 1e-6 could end a
+# solve early on a small objective (only the relative ``mip_rel_gap`` set
+# from ``mip_gap`` ends it). The other three make the branch and bound
+# cheaper on this model, whose LP bound is weak until most ``z`` are fixed:
+# cuts separated at every node, strong branching to build reliable
+# pseudo-costs and the RINS sub-MIPs cost more LP iterations than they save
+# there (measured in docs/milp_fit.md); ``solver_options`` overrides any of
+# them.
+HIGHS_DEFAULTS = {"mip_feasibility_tolerance": 1e-9, "mip_abs_gap": 1e-12, "random_seed": 0,
+                  "mip_allow_cut_separation_at_nodes": False, "mip_pscost_minreliable": 0,
+                  "mip_heuristic_run_rins": False}
+
+def _option_names(h):
+    options = h.getOptions()
+    return sorted(name for name in dir(options) if not name.startswith("_"))
+
+
+def check_options(options, h=None):
+    """Set ``options`` on a ``Highs`` (a fresh one if ``h`` is None); raise on a bad one.
+
+    Raises
+    ------
+    ValueError
+        Naming the option: unknown (with the closest valid names), or a value
+        HiGHS refuses (with the type it expects).
+    """
+    h = new_highs() if h is None else h
+    for name, value in options.items():
+        status, kind = h.getOptionType(str(name))
+        if status != highspy.HighsStatus.kOk:
+            close = difflib.get_close_matches(str(name), _option_names(h), n=4, cutoff=0.5)
+            hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+            raise ValueError(
+                f"solver_options: {name!r} is not a HiGHS option.{hint} The options are "
+                "listed at https://ergo-code.github.io/HiGHS/stable/options/definitions/."
+            )
+        bad_type = (isinstance(value, bool) and kind != highspy.HighsOptionType.kBool) or (
+            kind == highspy.HighsOptionType.kInt and not isinstance(value, (int, np.integer)))
+        ok = not bad_type and h.setOptionValue(str(name), value) == highspy.HighsStatus.kOk
+        if not ok:
+            expected = str(kind).rsplit(".", 1)[-1].lstrip("k").lower()
+            raise ValueError(
+                f"solver_options: HiGHS refuses {name}={value!r} (it takes a value of type "
+                f"{expected}{', within its range' if not bad_type else ''}). Fix or drop the "
+                "option."
+            )
+    return h
+
+
+_SCHEDULER_LOCK = threading.Lock()
+_SCHEDULER = {"threads": None, "running": 0}
+
+
+def _enter_scheduler(threads):
+    """HiGHS keeps one thread pool per process, sized by the first solve; a later
+    different ``threads`` is refused and the solve returns nothing. Resize it when
+    the requested size changes and no other solve is running (else keep the size
+    it has: resizing under a running solve would break it)."""
+    wanted = 0 if threads is None else int(threads)
+    with _SCHEDULER_LOCK:
+        if _SCHEDULER["threads"] != wanted and _SCHEDULER["running"] == 0:
+            highspy.Highs.resetGlobalScheduler(True)
+            _SCHEDULER["threads"] = wanted
+        _SCHEDULER["running"] += 1
+        return _SCHEDULER["threads"]
+
+
+def _leave_scheduler():
+    with _SCHEDULER_LOCK:
+        _SCHEDULER["running"] -= 1
+
+
+@dataclass
+class HighsRun:
+    """What one HiGHS solve returned (objective and bound in the model's units)."""
+
+    status: str
+    optimal: bool
+    time_limit_reached: bool
+    x: np.ndarray | None
+    objective: float | None
+    bound: float | None
+    start_accepted: bool | None
+    seconds: float
+
+
+class HighsSession:
+    """One model in one ``highspy.Highs``; rows can be added between solves.
+
+    Parameters
+    ----------
+    model : MilpModel
+    mip_gap : float
+        HiGHS's ``mip_rel_gap``.
+    threads : int or None
+    options : dict
+        Checked by :func:`check_options` (after :data:`HIGHS_DEFAULTS`).
+    verbose : bool
+        Show HiGHS's log.
+    """
+
+    def __init__(self, model, mip_gap, threads, options, verbose):
+        self.model = model
+        self.threads = threads
+        h = new_highs()
+        check_options({**HIGHS_DEFAULTS, "mip_rel_gap": float(mip_gap), **options}, h)
+        if verbose:
+            h.setOptionValue("output_flag", True)
+            h.setOptionValue("log_to_console", True)
+        self.highs = h
+        A, lo, hi = model.matrix()
+        A = A.tocsr()
+        lp = highspy.HighsLp()
+        lp.num_col_ = model.n_col
+        lp.num_row_ = A.shape[0]
+        lp.col_cost_ = model.cost
+        lp.col_lower_ = model.lower
+        lp.col_upper_ = _finite(model.upper)
+        lp.row_lower_ = _finite(lo)
+        lp.row_upper_ = _finite(hi)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+        lp.a_matrix_.start_ = A.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = A.indices.astype(np.int32)
+        lp.a_matrix_.value_ = A.data
+        lp.integrality_ = [highspy.HighsVarType.kInteger if v else highspy.HighsVarType.kContinuous
+                           for v in model.integrality]
+        h.passModel(lp)
+
+    def add_rows(self, rows):
+        """Add a :class:`~.formulation.Rows` block to the HiGHS model."""
+        if not rows.n_rows:
+            return
+        import scipy.sparse as sp
+
+        A = sp.csr_matrix((rows.val, (rows.row, rows.col)),
+                          shape=(rows.n_rows, self.model.n_col))
+        self.highs.addRows(rows.n_rows, _finite(rows.lower), _finite(rows.upper), A.nnz,
+                           A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data)
+
+    def solve(self, time_limit, start=None):
+        """Run HiGHS for at most ``time_limit`` seconds (None: no limit) from ``start``."""
+        h = self.highs
+        h.setOptionValue("time_limit", float("inf") if time_limit is None
+                         else max(float(time_limit), 1e-3))
+        first = []
+        if start is not None:
+            sol = highspy.HighsSolution()
+            sol.col_value = np.asarray(start, dtype=np.float64)
+            sol.value_valid = True
+            h.setSolution(sol)
+
+            def on_improving(event):
+                if not first:
+                    first.append(np.array(event.data_out.mip_solution))
+
+            h.cbMipImprovingSolution.subscribe(on_improving)
+        h.setOptionValue("threads", int(_enter_scheduler(self.threads)))
+        t0 = time.perf_counter()
+        try:
+            h.run()
+        finally:
+            _leave_scheduler()
+            if start is not None:
+                h.cbMipImprovingSolution.unsubscribe(on_improving)
+        seconds = time.perf_counter() - t0
+        status = h.getModelStatus()
+        info = h.getInfo()
+        has = info.primal_solution_status == 2  # kSolutionStatusFeasible
+        x = np.asarray(h.getSolution().col_value) if has else None
+        accepted = None
+        if start is not None:
+            # HiGHS reports a start it takes as its first improving solution.
+            accepted = bool(first) and np.allclose(first[0], start, atol=1e-6)
+        bound = float(info.mip_dual_bound)
+        return HighsRun(
+            status=h.modelStatusToString(status),
+            optimal=status == highspy.HighsModelStatus.kOptimal,
+            time_limit_reached=status == highspy.HighsModelStatus.kTimeLimit,
+            x=x,
+            objective=float(info.objective_function_value) if has else None,
+            bound=bound if np.isfinite(bound) else None,
+            start_accepted=accepted,
+            seconds=seconds,
+        )
+
+
+def _finite(a):
+    """HiGHS's infinity for numpy's."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.where(np.isposinf(a), highspy.kHighsInf, np.where(np.isneginf(a), -highspy.kHighsInf, a))
