@@ -38,6 +38,7 @@ from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._leaf import LeafProblem
+from sktree_symbolic._problem import Deadline, TreeProblem, unscale_tree
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import exact, milp
 
@@ -76,12 +77,21 @@ def _leaf_problem(Phi, y, coef_penalty):
 
 
 def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None):
-    """One exact search on a fresh leaf model; the report and its counters."""
-    stats = {}
+    """One exact search (``exact.solve`` on the scaled problem, a fresh leaf model).
+
+    Returns the tree (thresholds in the user's units), the report with its
+    objective and bound in the user's units, the wall time and the counters.
+    """
     start = time.perf_counter()
-    root, report = exact.solve_exact(X, _leaf_problem(Phi, y, coef_penalty), depth, split_penalty,
-                                     time_limit=time_limit, stats=stats)
-    return root, report, time.perf_counter() - start, stats
+    n = len(y)
+    problem = TreeProblem.from_user(X, Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), depth,
+                                    split_penalty, coef_penalty, COEF_BOUNDS, PREDICTION_BOUNDS,
+                                    Deadline(time_limit))
+    root, report = exact.solve(problem)
+    elapsed = time.perf_counter() - start
+    report.objective = problem.scaling.objective_to_user(report.objective)
+    report.bound = problem.scaling.objective_to_user(report.bound)
+    return unscale_tree(root, X), report, elapsed, report.stats
 
 
 def run_milp(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, seed=None):

@@ -68,3 +68,25 @@ def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds
                     break
             best = min(best, total)
     return best
+
+
+def tree_problem(X, y, *, basis="linear", max_depth=2, split_penalty=1e-3, coef_penalty=1e-3,
+                 coef_bound=10.0, prediction_bounds=None, sample_weight=None, time_limit=None,
+                 **settings):
+    """The package's scaled ``TreeProblem`` of the same data, for calling the solvers directly.
+
+    ``settings`` are :class:`~sktree_symbolic._problem.SolverSettings` fields
+    (``max_thresholds``, ``refine``, ``refine_depth``, ...); the deadline
+    starts now.
+    """
+    from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
+    from sktree_symbolic.basis import make_basis
+
+    X = np.asarray(X, dtype=np.float64)
+    Y = np.asarray(y, dtype=np.float64).reshape(X.shape[0], -1)
+    Phi = np.asarray(make_basis(basis).fit(X).transform(X))
+    w = np.ones(X.shape[0]) if sample_weight is None else np.asarray(sample_weight, float)
+    bounds = coef_bound if isinstance(coef_bound, tuple) else (-coef_bound, coef_bound)
+    return TreeProblem.from_user(X, Phi, Y, w / w.sum(), np.ones(Y.shape[1]), max_depth,
+                                 split_penalty, coef_penalty, bounds, prediction_bounds,
+                                 Deadline(time_limit), SolverSettings(**settings))

@@ -4,16 +4,17 @@ import warnings
 
 import numpy as np
 import pytest
-from brute_force import best_tree_cost
+from brute_force import best_tree_cost, tree_problem
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic._leaf import LeafProblem
+from sktree_symbolic._tree import Leaf, Split, count_splits, leaves_of
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import exact
-from sktree_symbolic.solvers.exact import candidate_splits, estimated_leaf_lps, solve_exact
+from sktree_symbolic.solvers import _search, exact
+from sktree_symbolic.solvers._search import candidate_splits
+from sktree_symbolic.solvers.exact import estimated_leaf_lps
 
 
 @st.composite
@@ -91,11 +92,9 @@ def test_exact_matches_brute_force(problem):
     assert model.objective_ == pytest.approx(ref, abs=1e-7)
 
 
-def _leaf_problem(X, y, coef_penalty=1e-3, basis="polynomial"):
-    Phi = np.asarray(make_basis(basis).fit(X).transform(X))
-    n = len(y)
-    return LeafProblem(Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), (-10.0, 10.0),
-                       coef_penalty)
+def _problem(X, y, depth, split_penalty=1e-3, **kw):
+    return tree_problem(X, y, basis="polynomial", max_depth=depth, split_penalty=split_penalty,
+                        coef_penalty=1e-3, coef_bound=10.0, **kw)
 
 
 def _hard_problem(n=60, seed=0):
@@ -105,11 +104,18 @@ def _hard_problem(n=60, seed=0):
     return X, y
 
 
+def _objective(problem, root):
+    """The objective of a returned tree, from fresh leaf LPs on its leaves' samples."""
+    lp = problem.leaf_problem()
+    return (problem.split_penalty * count_splits(root)
+            + sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root)))
+
+
 def test_time_limit_returns_incumbent_and_valid_bound():
     X, y = _hard_problem()
-    full, report_full = solve_exact(X, _leaf_problem(X, y), 2, 1e-3)
+    full, report_full = exact.solve(_problem(X, y, 2))
     assert report_full.is_optimal
-    root, report = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, time_limit=0.05)
+    root, report = exact.solve(_problem(X, y, 2, time_limit=0.05))
     assert report.time_limit_reached and not report.is_optimal and report.has_solution
     assert report.status == "time_limit"
     # Incumbent no better than the optimum; bound no higher than it.
@@ -119,21 +125,17 @@ def test_time_limit_returns_incumbent_and_valid_bound():
     assert root.samples.size == X.shape[0]
 
 
-def test_time_limit_falls_back_to_the_root_leaf_when_greedy_overruns(monkeypatch):
-    from sktree_symbolic.solvers import exact
-
-    def too_slow(*args, **kwargs):
-        raise exact._Timeout()
-
-    monkeypatch.setattr(exact, "greedy_tree", too_slow)
+def test_expired_deadline_returns_the_root_leaf():
     X, y = _hard_problem()
-    lp = _leaf_problem(X, y)
-    root, report = solve_exact(X, lp, 2, 1e-3, time_limit=1e-4)
+    problem = _problem(X, y, 2, time_limit=0.0)
+    root, report = exact.solve(problem)
     assert report.time_limit_reached and report.has_solution
     # the search found nothing yet: the tree is the root leaf, at its LP cost
-    assert root.samples.size == X.shape[0] and not hasattr(root, "feature")
-    assert report.objective == pytest.approx(lp.solve(np.arange(X.shape[0]))[0], abs=1e-9)
+    assert isinstance(root, Leaf) and root.samples.size == X.shape[0]
+    lp = problem.leaf_problem()
+    assert report.objective == pytest.approx(lp.solve(np.arange(X.shape[0]))[0], abs=1e-12)
     assert report.bound <= report.objective
+    assert report.stats["leaf_solves"] == 1
 
 
 def test_time_limit_warns_in_the_estimator():
@@ -149,9 +151,9 @@ def test_time_limit_warns_in_the_estimator():
 
 def test_cache_limit_keeps_results():
     X, y = _hard_problem(n=30, seed=1)
-    stats_big, stats_small = {}, {}
-    _, big = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, stats=stats_big)
-    _, small = solve_exact(X, _leaf_problem(X, y), 2, 1e-3, cache_size=20, stats=stats_small)
+    _, big = exact.solve(_problem(X, y, 2))
+    _, small = exact.solve(_problem(X, y, 2), cache_size=20)
+    stats_big, stats_small = big.stats, small.stats
     assert small.objective == pytest.approx(big.objective, abs=1e-9)
     assert stats_big["leaf_cache_evictions"] == 0 and stats_big["memo_evictions"] == 0
     assert stats_small["leaf_cache_evictions"] > 0 and stats_small["memo_evictions"] > 0
@@ -160,7 +162,7 @@ def test_cache_limit_keeps_results():
 
 
 def test_lru_bounded():
-    lru = exact._LRU(3)
+    lru = _search.LRU(3)
     for i in range(10):
         lru.put(i, float(i))
     assert len(lru) == 3 and lru.evictions == 7
@@ -174,9 +176,8 @@ def test_one_feature_leaf_lps_bounded_by_intervals():
     X = np.sort(rng.uniform(0, 1, size=(n, 1)), axis=0)
     y = np.abs(X[:, 0] - 0.4) + 0.05 * rng.normal(size=n)
     for depth in (1, 2, 3):
-        stats = {}
-        solve_exact(X, _leaf_problem(X, y), depth, 0.0, stats=stats)
-        assert stats["leaf_solves"] <= n * (n + 1) // 2
+        _, report = exact.solve(_problem(X, y, depth, split_penalty=0.0))
+        assert report.stats["leaf_solves"] <= n * (n + 1) // 2
 
 
 def test_deterministic():
@@ -206,8 +207,7 @@ def test_auto_picks_by_estimate(monkeypatch):
     assert model.method_ == "exact"
     monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
     model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
-    assert model.method_ == "milp"
-    assert model.n_binary_ > 0
+    assert model.method_ == "greedy"
 
 
 def test_estimated_leaf_lps():
@@ -227,26 +227,30 @@ def test_candidate_splits_separate_adjacent_floats():
     assert hi < thresholds[1] <= 3.0
 
 
-def test_greedy_tree_is_valid_and_not_better_than_optimum():
+def test_returned_objective_is_the_trees_and_a_start_is_kept_or_beaten():
     X, y = _hard_problem(n=30, seed=4)
-    search = exact._Search(X, _leaf_problem(X, y), 2, 1e-3, 1000, None)
-    mask = np.ones(len(y), dtype=bool)
-    cost, tree = exact.greedy_tree(search, mask, 2, max_thresholds=4)
-    _, report = solve_exact(X, _leaf_problem(X, y), 2, 1e-3)
-    assert cost >= report.objective - 1e-9
-    assert cost <= search.leaves.cost(mask) + 1e-12  # never worse than the root leaf
-    # The greedy cost is the objective of the tree it describes.
-    root = exact._build(tree, X, np.arange(len(y)))
-    lp = _leaf_problem(X, y)
-    from sktree_symbolic._tree import count_splits, leaves_of
-    total = 1e-3 * count_splits(root) + sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root))
-    assert total == pytest.approx(cost, abs=1e-9)
+    root, report = exact.solve(_problem(X, y, 2))
+    assert report.objective == pytest.approx(_objective(_problem(X, y, 2), root), abs=1e-12)
+    # A worse start (a depth-1 split) is beaten by the optimum.
+    one, _ = exact.solve(_problem(X, y, 1))
+    beaten, rep_b = exact.solve(_problem(X, y, 2), start=one)
+    assert rep_b.is_optimal and rep_b.objective == pytest.approx(report.objective, abs=1e-12)
+    assert count_splits(beaten) > 1
+    # The optimum as the start is returned as given, proven optimal.
+    kept, rep_k = exact.solve(_problem(X, y, 2), start=root)
+    assert rep_k.is_optimal and rep_k.bound <= rep_k.objective
+    assert rep_k.objective == pytest.approx(report.objective, abs=1e-12)
+    assert kept is not root and np.array_equal(kept.samples, root.samples)
+    # Under an expired deadline the start is returned, not the root leaf.
+    late, rep_l = exact.solve(_problem(X, y, 2, time_limit=0.0), start=one)
+    assert isinstance(late, Split) and rep_l.time_limit_reached
+    assert rep_l.objective == pytest.approx(_objective(_problem(X, y, 2), one), abs=1e-12)
 
 
 def test_thin_thresholds():
-    np.testing.assert_array_equal(exact.thin_thresholds(5, None), np.arange(5))
-    np.testing.assert_array_equal(exact.thin_thresholds(5, 8), np.arange(5))
-    idx = exact.thin_thresholds(100, 5)
+    np.testing.assert_array_equal(_search.thin_thresholds(5, None), np.arange(5))
+    np.testing.assert_array_equal(_search.thin_thresholds(5, 8), np.arange(5))
+    idx = _search.thin_thresholds(100, 5)
     np.testing.assert_array_equal(idx, [0, 25, 50, 74, 99])
 
 

@@ -4,13 +4,13 @@ import warnings
 
 import numpy as np
 import pytest
+from brute_force import tree_problem
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic._leaf import LeafProblem
-from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers.exact import solve_exact
-from sktree_symbolic.solvers.greedy import solve_greedy
+from sktree_symbolic._tree import count_splits, leaves_of
+from sktree_symbolic.solvers import exact, greedy
+from sktree_symbolic.solvers._search import candidate_splits, thin_thresholds
 
 
 def _problem(n=40, p=2, seed=0, n_outputs=1):
@@ -21,41 +21,49 @@ def _problem(n=40, p=2, seed=0, n_outputs=1):
     return X, Y
 
 
-def _leaf_problem(X, Y, basis="linear"):
-    Phi = make_basis(basis).fit(X).transform(X)
-    n = len(X)
-    return LeafProblem(Phi, Y, np.full(n, 1 / n), np.ones(Y.shape[1]), (-100.0, 100.0), 1e-4)
+def _tp(X, Y, depth, basis="linear", **kw):
+    """The scaled problem of the tests: split penalty 1e-3, coef penalty 1e-4, |c| <= 100."""
+    return tree_problem(X, Y, basis=basis, max_depth=depth, split_penalty=1e-3,
+                        coef_penalty=1e-4, coef_bound=100.0, **kw)
+
+
+def _objective(problem, root):
+    """The objective of a returned tree, from fresh leaf LPs on its leaves' samples."""
+    lp = problem.leaf_problem()
+    return (problem.split_penalty * count_splits(root)
+            + sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root)))
 
 
 @pytest.mark.parametrize("seed, p, depth, n_outputs", [(0, 1, 2, 1), (1, 2, 2, 1),
                                                        (2, 2, 3, 1), (3, 2, 2, 2)])
 def test_not_better_than_the_optimum_and_consistent(seed, p, depth, n_outputs):
     X, Y = _problem(n=30, p=p, seed=seed, n_outputs=n_outputs)
-    lp = _leaf_problem(X, Y)
-    _, ex = solve_exact(X, lp, depth, 1e-3)
-    root, rep = solve_greedy(X, lp, depth, 1e-3, max_thresholds=None)
+    _, ex = exact.solve(_tp(X, Y, depth))
+    root, rep = greedy.solve(_tp(X, Y, depth, max_thresholds=None))
     assert rep.solver == "greedy" and rep.has_solution
     assert rep.objective >= ex.objective - 1e-9
-    _, refined = solve_greedy(X, lp, depth, 1e-3, max_thresholds=None, refine="exact",
-                              refine_depth=depth)
+    assert rep.objective == pytest.approx(_objective(_tp(X, Y, depth), root), abs=1e-12)
+    _, refined = greedy.solve(_tp(X, Y, depth, max_thresholds=None, refine="exact",
+                                  refine_depth=depth))
     # Refining the whole tree exactly without thinning is the exact search.
     assert refined.objective == pytest.approx(ex.objective, abs=1e-9)
     assert refined.is_optimal and refined.bound == refined.objective
     # The estimator's objective, recomputed from the tree, is the reported one.
     model = SymbolicTreeRegressor(max_depth=depth, basis="linear", split_penalty=1e-3,
+                                  coef_penalty=1e-4, coef_bound=100.0,
                                   method="greedy", max_thresholds=None,
                                   output_weights=np.ones(n_outputs)).fit(X, Y)
-    assert model.objective_ == pytest.approx(rep.objective, abs=1e-9)
+    scale = _tp(X, Y, depth).scaling.objective_scale
+    assert model.objective_ == pytest.approx(rep.objective * scale, rel=1e-9)
     assert model.method_ == "greedy" and model.n_variables_ is None
 
 
 def test_depth_one_without_thinning_is_proven_optimal():
     X, Y = _problem(n=25, p=2, seed=4)
-    lp = _leaf_problem(X, Y)
-    _, ex = solve_exact(X, lp, 1, 1e-3)
-    _, rep = solve_greedy(X, lp, 1, 1e-3, max_thresholds=None)
+    _, ex = exact.solve(_tp(X, Y, 1))
+    _, rep = greedy.solve(_tp(X, Y, 1, max_thresholds=None))
     assert rep.is_optimal and rep.objective == pytest.approx(ex.objective, abs=1e-12)
-    _, thinned = solve_greedy(X, lp, 1, 1e-3, max_thresholds=3)
+    _, thinned = greedy.solve(_tp(X, Y, 1, max_thresholds=3))
     assert not thinned.is_optimal and thinned.bound is None  # no fake gap
 
 
@@ -75,9 +83,7 @@ def test_equals_the_cart_like_choice_on_a_constructed_case():
 
 def test_max_thresholds_bounds_the_leaf_lps():
     X, Y = _problem(n=200, p=3, seed=5)
-    lp = _leaf_problem(X, Y)
-    stats = {}
-    solve_greedy(X, lp, 1, 1e-3, max_thresholds=4, stats=stats)
+    stats = greedy.solve(_tp(X, Y, 1, max_thresholds=4))[1].stats
     # root leaf + at most 2 LPs per candidate (3 features x 4 thresholds)
     assert stats["thinned"] and stats["leaf_solves"] <= 1 + 2 * 3 * 4
     model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="greedy",
@@ -135,8 +141,6 @@ def test_refine_milp_needs_a_time_limit_and_never_worsens():
 
 
 def test_auto_picks_greedy_when_both_are_too_large(monkeypatch):
-    from sktree_symbolic.solvers import exact, greedy
-
     X, Y = _problem(n=30, p=1, seed=10)
     monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
     monkeypatch.setattr(greedy, "AUTO_MAX_MILP_SIZE", 0)
@@ -145,49 +149,47 @@ def test_auto_picks_greedy_when_both_are_too_large(monkeypatch):
 
 
 # --------------------------------------------------------- refine="exact"
-def _brute_thinned(X, lp, mask, depth, lam, k):
+def _brute_thinned(problem, mask, depth, k):
     """T_K(S, d) by plain enumeration: every tree over the kept quantile thresholds."""
-    from sktree_symbolic.solvers.exact import candidate_splits, thin_thresholds
+    X, lp, lam = problem.X, problem.leaf_problem(), problem.split_penalty
 
-    leaf = lp.solve(mask)[0]
-    if depth == 0 or mask.sum() < 2:
-        return leaf
-    best = leaf
-    for f in range(X.shape[1]):
-        rows = np.flatnonzero(mask)[np.argsort(X[mask, f], kind="stable")]
-        thresholds, n_left = candidate_splits(X[rows, f])
-        for j in thin_thresholds(thresholds.size, k):
-            left = np.zeros(len(X), dtype=bool)
-            left[rows[: n_left[j]]] = True
-            best = min(best, lam + _brute_thinned(X, lp, left, depth - 1, lam, k)
-                       + _brute_thinned(X, lp, mask & ~left, depth - 1, lam, k))
-    return best
+    def best(mask, depth):
+        leaf = lp.solve(mask)[0]
+        if depth == 0 or mask.sum() < 2:
+            return leaf
+        value = leaf
+        for f in range(X.shape[1]):
+            rows = np.flatnonzero(mask)[np.argsort(X[mask, f], kind="stable")]
+            thresholds, n_left = candidate_splits(X[rows, f])
+            for j in thin_thresholds(thresholds.size, k):
+                left = np.zeros(len(X), dtype=bool)
+                left[rows[: n_left[j]]] = True
+                value = min(value, lam + best(left, depth - 1) + best(mask & ~left, depth - 1))
+        return value
+
+    return best(mask, depth)
 
 
 def test_refine_exact_whole_tree_is_the_thinned_dp():
     X, Y = _problem(n=14, p=2, seed=11)
-    lp = _leaf_problem(X, Y)
-    expected = _brute_thinned(X, lp, np.ones(14, dtype=bool), 2, 1e-3, 3)
-    _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
-                          refine_depth=None, polish=False, complete=False)
+    thinned = dict(max_thresholds=3, refine="exact", refine_depth=None)
+    expected = _brute_thinned(_tp(X, Y, 2), np.ones(14, dtype=bool), 2, 3)
+    _, rep = greedy.solve(_tp(X, Y, 2, **thinned), polish=False, complete=False)
     assert rep.objective == pytest.approx(expected, abs=1e-9)
     # Thinned: the DP's value is no lower bound on the optimum, so no gap.
     assert rep.bound is None and not rep.is_optimal and rep.status == "heuristic"
-    _, polished = solve_greedy(X, lp, 2, 1e-3, max_thresholds=3, refine="exact",
-                               refine_depth=None, complete=False)
+    _, polished = greedy.solve(_tp(X, Y, 2, **thinned), complete=False)
     assert polished.objective <= rep.objective + 1e-12 and polished.bound is None
-    _, ex = solve_exact(X, lp, 2, 1e-3)
+    _, ex = exact.solve(_tp(X, Y, 2))
     assert polished.objective >= ex.objective - 1e-9
 
 
 @pytest.mark.parametrize("seed, p, depth, k", [(12, 1, 3, 4), (13, 2, 3, 4), (14, 2, 2, 3)])
 def test_refine_exact_never_below_the_optimum_nor_above_plain(seed, p, depth, k):
     X, Y = _problem(n=30, p=p, seed=seed)
-    lp = _leaf_problem(X, Y)
-    _, ex = solve_exact(X, lp, depth, 1e-3)
-    _, plain = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k)
-    _, ref = solve_greedy(X, lp, depth, 1e-3, max_thresholds=k, refine="exact",
-                          complete=False)
+    _, ex = exact.solve(_tp(X, Y, depth))
+    _, plain = greedy.solve(_tp(X, Y, depth, max_thresholds=k))
+    _, ref = greedy.solve(_tp(X, Y, depth, max_thresholds=k, refine="exact"), complete=False)
     assert ex.objective - 1e-9 <= ref.objective <= plain.objective + 1e-12
     assert ref.bound is None  # thinned
 
@@ -204,9 +206,8 @@ def test_refine_exact_within_five_percent_on_three_regimes():
     plain = SymbolicTreeRegressor(method="greedy", **kw).fit(X, y)
     assert plain.objective_ > 1.1 * opt
     # The lookahead alone (no completion): within 5 %, thinned, so no gap.
-    lp = _leaf_problem(X, y[:, None], "polynomial")
-    _, ex = solve_exact(X, lp, 3, 1e-3)
-    _, ahead = solve_greedy(X, lp, 3, 1e-3, refine="exact", complete=False)
+    _, ex = exact.solve(_tp(X, y, 3, basis="polynomial"))
+    _, ahead = greedy.solve(_tp(X, y, 3, basis="polynomial", refine="exact"), complete=False)
     assert ex.objective - 1e-9 <= ahead.objective <= 1.05 * ex.objective
     assert ahead.bound is None
     ref = SymbolicTreeRegressor(method="greedy", refine="exact", **kw).fit(X, y)
@@ -235,65 +236,54 @@ def test_completion_finds_the_optimum_the_thinned_search_misses():
     # even of the whole tree, is >5 % above the optimum; the completion
     # (the unthinned exact search from the refined tree) finds and proves it.
     X, Y = _problem(n=30, p=2, seed=5)
-    lp = _leaf_problem(X, Y)
-    _, ex = solve_exact(X, lp, 2, 1e-3)
+    _, ex = exact.solve(_tp(X, Y, 2))
     for depth in (2, None):
-        _, ahead = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact",
-                                refine_depth=depth, complete=False)
+        _, ahead = greedy.solve(_tp(X, Y, 2, max_thresholds=4, refine="exact",
+                                    refine_depth=depth), complete=False)
         assert ahead.objective > 1.05 * ex.objective and ahead.bound is None
-    stats = {}
-    root, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", stats=stats)
-    assert stats["completed"] is True and stats["thinned"]
+    root, rep = greedy.solve(_tp(X, Y, 2, max_thresholds=4, refine="exact"))
+    assert rep.stats["completed"] is True and rep.stats["thinned"]
     assert rep.objective == pytest.approx(ex.objective, abs=1e-12)
     assert rep.is_optimal and rep.status == "optimal" and rep.bound == rep.objective
     # The reported objective is that of the returned tree.
-    from sktree_symbolic._tree import leaves_of
-
-    assert sum(lp.solve(leaf.samples)[0] for leaf in leaves_of(root)) + 1e-3 * (
-        len(leaves_of(root)) - 1) == pytest.approx(rep.objective, abs=1e-12)
+    assert _objective(_tp(X, Y, 2), root) == pytest.approx(rep.objective, abs=1e-12)
 
 
 def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
-    import time
-
-    from sktree_symbolic.solvers.greedy import _complete, _grow, _ThinnedSearch
+    from sktree_symbolic._problem import Deadline
+    from sktree_symbolic.solvers._search import Search
+    from sktree_symbolic.solvers.greedy import _complete, _grow
 
     X, Y = _problem(n=30, p=2, seed=0)
-    lp = _leaf_problem(X, Y)
-    _, ex = solve_exact(X, lp, 3, 1e-3)
-    search = _ThinnedSearch(X, lp, 3, 1e-3, 10_000, None, max_thresholds=4)
-    search.timed_out = False
+    problem = _tp(X, Y, 3)
+    lam = problem.split_penalty
+    _, ex = exact.solve(_tp(X, Y, 3))
+    search = Search(problem.X, problem.leaf_problem(), lam, max_thresholds=4)
     mask = np.ones(30, dtype=bool)
-    search.leaves.cost(mask)
-    plain = _grow(search, mask, 3)
-    cost = plain.cost(1e-3)
-    assert cost > 1.05 * ex.objective
+    plain, stopped = _grow(search, mask, 3)
+    cost = plain.cost(lam)
+    assert not stopped and cost > 1.05 * ex.objective
     # A deadline already past: the first new leaf LP stops the search.
-    root, finished, bound = _complete(search, plain, mask, 3, time.perf_counter())
-    assert not finished and root.cost(1e-3) <= cost
+    node, finished, bound = _complete(search, mask, 3, cost, Deadline(0.0))
+    assert not finished and (node is None or node.cost(lam) < cost)
     assert 0 <= bound <= ex.objective + 1e-12
     # Without a deadline the same call reaches the optimum.
-    root, finished, bound = _complete(search, plain, mask, 3, None)
-    assert finished and bound == root.cost(1e-3)
-    assert root.cost(1e-3) == pytest.approx(ex.objective, abs=1e-12)
+    node, finished, bound = _complete(search, mask, 3, cost, None)
+    assert finished and bound == node.cost(lam)
+    assert node.cost(lam) == pytest.approx(ex.objective, abs=1e-12)
 
 
 def test_completion_auto_skips_large_problems_without_a_limit(monkeypatch):
-    from sktree_symbolic.solvers import exact
-
     X, Y = _problem(n=30, p=2, seed=5)
-    lp = _leaf_problem(X, Y)
+    settings = dict(max_thresholds=4, refine="exact")
     with pytest.raises(ValueError, match="complete"):
-        solve_greedy(X, lp, 2, 1e-3, refine="exact", complete="yes")
+        greedy.solve(_tp(X, Y, 2, **settings), complete="yes")
     monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)  # every problem is "large"
-    stats = {}
-    _, rep = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", stats=stats)
-    assert stats["completed"] is None and rep.bound is None and not rep.is_optimal
-    _, forced = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", complete=True)
+    _, rep = greedy.solve(_tp(X, Y, 2, **settings))
+    assert rep.stats["completed"] is None and rep.bound is None and not rep.is_optimal
+    _, forced = greedy.solve(_tp(X, Y, 2, **settings), complete=True)
     assert forced.is_optimal and forced.objective < rep.objective
     # Under a time limit "auto" completes whatever the estimate: the rest of the limit.
-    stats = {}
-    _, timed = solve_greedy(X, lp, 2, 1e-3, max_thresholds=4, refine="exact", time_limit=60.0,
-                            stats=stats)
-    assert stats["completed"] is True and timed.is_optimal
+    _, timed = greedy.solve(_tp(X, Y, 2, time_limit=60.0, **settings))
+    assert timed.stats["completed"] is True and timed.is_optimal
     assert timed.objective == pytest.approx(forced.objective, abs=1e-12)

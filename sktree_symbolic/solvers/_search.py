@@ -1,18 +1,74 @@
-"""The search engine shared by ``method="exact"`` and ``method="greedy"``.
+r"""The one search engine of ``method="exact"`` and ``method="greedy"``.
 
-This module holds what both solvers need: the depth rule (:func:`usable_depth`,
-:func:`check_depth`), the evaluation of a start tree (:func:`evaluate_start`)
-and the cost comparison with its tolerance (:func:`improves`).
+:class:`Search` is the branch-and-bound dynamic program whose mathematics is
+in :mod:`sktree_symbolic.solvers.exact` (the recursion, its monotone bounds,
+iterative deepening, the bisection of each feature's thresholds). It serves
+
+* the exact search (all candidate thresholds: ``max_thresholds=None``);
+* greedy's lookahead (``max_thresholds=K``: each feature's candidates at each
+  node thinned to ``K`` quantiles, :func:`thin_thresholds`, so the result is
+  the optimum :math:`T_K` over the thinned candidates);
+* greedy's exact completion (all thresholds again, sharing the leaf cache).
+
+Besides the search it holds what the two solvers share: the leaf-cost cache
+(:class:`LeafCache`), the candidate thresholds (:func:`candidate_splits`),
+the conversion of search trees to ``Split``/``Leaf`` nodes
+(:func:`build_tree`), the evaluation of a start tree
+(:func:`evaluate_start`), the depth rule (:func:`usable_depth`,
+:func:`check_depth`) and the cost comparison (:func:`improves`).
+
+Depth
+-----
+Every candidate split sends at least one distinct input each way, so a tree
+on a set :math:`S` with :math:`u(S)` distinct inputs has at most
+:math:`u(S) - 1` splits on any path: :math:`T(S, d) = T(S, \min(d, u(S) -
+1))`. The search stores and looks up every subproblem at that clipped depth
+(one entry for all the depths that have the same optimum), which is what
+keeps a deep ``max_depth`` on few samples cheap.
+
+Ties and determinism
+--------------------
+Costs are compared with :func:`improves`: a tree replaces the incumbent only
+when cheaper by more than ``REL_TOL * |incumbent| + ABS_TOL``, and a gap or
+threshold is pruned when its lower bound does not improve on the incumbent
+in the same sense. So costs that differ by rounding only (a sample of weight
+2 or the same sample twice, a leaf LP solved from another basis) are ties,
+and a tie keeps the tree found first in the search order:
+
+1. the leaf,
+2. the shallower tree (iterative deepening: depth ``d - 1`` before ``d``),
+   then the root split of that tree with deeper children,
+3. features in increasing index,
+4. for one feature, the thresholds in bisection order: the smallest and the
+   largest candidate, then the midpoint of every gap, the lower gap first.
+
+The order depends only on the data (the distinct input values and their
+multiplicity do not enter it), so the returned tree is a function of the
+problem, not of the path or of how the data were passed.
+
+Time
+----
+The search reads one :class:`~sktree_symbolic._problem.Deadline` (the fit's
+wall clock). Every subproblem and every leaf LP that is not cached first
+checks it and raises :class:`SearchTimeout` once it has passed, so a search
+returns within one leaf LP of the deadline; what the root frame found so far
+is kept in :attr:`Search.root_best`. Building the returned tree
+(:func:`build_tree`) reads the cached leaf costs and re-solves only evicted
+ones, without the deadline.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
-from .._tree import Leaf, Split
+from .._tree import Leaf, Split, goes_right, split_threshold
 
-__all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "improves", "distinct_inputs",
-           "usable_depth", "check_depth", "evaluate_start"]
+__all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "SearchTimeout",
+           "cutoff", "improves", "distinct_inputs", "usable_depth", "check_depth", "LRU", "LeafCache",
+           "candidate_splits", "thin_thresholds", "Entry", "Search", "build_tree",
+           "evaluate_start"]
 
 MAX_SEARCH_DEPTH = 200
 """Largest effective depth (:func:`usable_depth`) the searches take. The
@@ -28,17 +84,30 @@ ABS_TOL = 1e-12
 """Absolute floor of the tolerance, in the scaled units of
 :class:`~sktree_symbolic._problem.TreeProblem` (where the root leaf costs at most 1)."""
 
+DEFAULT_CACHE_SIZE = 200_000
+"""Default number of entries of each cache (leaf costs and subproblems)."""
+
+
+class SearchTimeout(Exception):
+    """Raised inside a search when its deadline has passed."""
+
+
+def cutoff(incumbent):
+    """The cost a candidate must be below to improve on ``incumbent`` (:func:`improves`)."""
+    if incumbent == np.inf:
+        return np.inf
+    return incumbent - (REL_TOL * abs(incumbent) + ABS_TOL)
+
 
 def improves(cost, incumbent):
     """Whether ``cost`` beats ``incumbent`` by more than the tolerance.
 
-    A candidate replaces the incumbent only when ``cost < incumbent -
-    (REL_TOL * |incumbent| + ABS_TOL)``: two trees whose costs differ by
-    rounding only (for example a sample of weight 2 and the same sample
-    repeated) are a tie, and a tie keeps the tree found first in the search
-    order.
+    ``cost < incumbent - (REL_TOL * |incumbent| + ABS_TOL)`` (any finite cost
+    improves on ``inf``): two trees whose costs differ by rounding only are a
+    tie, and a tie keeps the incumbent (the tree found first in the search
+    order, module docstring).
     """
-    return cost < incumbent - (REL_TOL * abs(incumbent) + ABS_TOL)
+    return cost < cutoff(incumbent)
 
 
 def distinct_inputs(X):
@@ -50,12 +119,10 @@ def distinct_inputs(X):
 
 
 def usable_depth(X, max_depth):
-    """The depth a tree on ``X`` can use: ``min(max_depth, u - 1)``, ``u`` distinct inputs.
+    """``min(max_depth, u - 1)`` for ``u`` distinct rows of ``X`` (module docstring).
 
-    Every split of a search sends at least one distinct input each way, so a
-    path from the root meets at most ``u - 1`` splits: the optimum of depth
-    ``max_depth`` is that of depth ``min(max_depth, u - 1)``, and the searches
-    run at that depth (an exact reduction, not an approximation).
+    The optimum of depth ``max_depth`` is that of this depth (an exact
+    reduction), so the searches run at it.
     """
     return int(min(int(max_depth), max(distinct_inputs(X) - 1, 0)))
 
@@ -68,6 +135,11 @@ def check_depth(problem, method):
     problem : TreeProblem
     method : str
         The method's name, for the message.
+
+    Returns
+    -------
+    depth : int
+        The depth the search runs at (:func:`usable_depth`).
 
     Raises
     ------
@@ -86,39 +158,474 @@ def check_depth(problem, method):
     return depth
 
 
-def _copy_with_costs(node, leaf_problem):
+def _set_key(mask):
+    """A compact hashable key of a sample set (one bit per training sample)."""
+    return np.packbits(mask).tobytes()
+
+
+class LRU:
+    """A dictionary that forgets its least recently used entry beyond ``maxsize``."""
+
+    def __init__(self, maxsize):
+        self.maxsize = int(maxsize)
+        self.data = OrderedDict()
+        self.evictions = 0
+
+    def get(self, key):
+        value = self.data.get(key)
+        if value is not None:
+            self.data.move_to_end(key)
+        return value
+
+    def put(self, key, value):
+        self.data[key] = value
+        self.data.move_to_end(key)
+        if len(self.data) > self.maxsize:
+            self.data.popitem(last=False)
+            self.evictions += 1
+
+    def __len__(self):
+        return len(self.data)
+
+
+class LeafCache:
+    """Leaf costs by sample set, computed with a shared ``LeafProblem``.
+
+    Only the cost is kept (the estimator re-solves the final leaves for their
+    coefficients), so an entry is a key of ``n_samples / 8`` bytes and a float.
+
+    Parameters
+    ----------
+    leaf_problem : LeafProblem
+        The leaf LP of the training set.
+    maxsize : int
+        Largest number of cached sample sets.
+    deadline : Deadline or None
+        After its end a new leaf LP raises :class:`SearchTimeout` (cached
+        costs are still returned), unless asked with ``timed=False``.
+
+    Attributes
+    ----------
+    n_solves, n_hits : int
+        Leaf LPs solved and cache hits.
+    """
+
+    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, deadline=None):
+        self.leaf_problem = leaf_problem
+        self.cache = LRU(maxsize)
+        self.deadline = deadline
+        self.n_solves = 0
+        self.n_hits = 0
+
+    def cost(self, mask, key=None, timed=True):
+        """``l(S)`` for the boolean sample mask ``mask``.
+
+        ``timed=False`` solves past the deadline (for the bounded work of
+        building a returned tree).
+        """
+        key = _set_key(mask) if key is None else key
+        value = self.cache.get(key)
+        if value is not None:
+            self.n_hits += 1
+            return value
+        if timed and self.deadline is not None and self.deadline.expired():
+            raise SearchTimeout
+        value, _ = self.leaf_problem.solve(mask)
+        self.n_solves += 1
+        self.cache.put(key, value)
+        return value
+
+
+def candidate_splits(x_node):
+    """Candidate thresholds of one feature among a node's samples.
+
+    Parameters
+    ----------
+    x_node : ndarray of shape (m,)
+        The feature's values at the node's samples, sorted increasingly.
+
+    Returns
+    -------
+    thresholds : ndarray of shape (n_candidates,)
+        Midpoints between consecutive distinct values, increasing; each is
+        strictly above the value below it and at most the value above it, so
+        :func:`~sktree_symbolic._tree.goes_right` separates them.
+    n_left : ndarray of int, shape (n_candidates,)
+        Number of the node's samples that go left at each threshold (the
+        left set is ``x_node[:n_left]``).
+    """
+    x_node = np.asarray(x_node, dtype=np.float64)
+    n_left = np.flatnonzero(x_node[1:] > x_node[:-1]) + 1
+    lo, hi = x_node[n_left - 1], x_node[n_left]
+    return split_threshold(lo, hi), n_left
+
+
+def thin_thresholds(n_candidates, max_thresholds):
+    """Indices of at most ``max_thresholds`` candidates, evenly spread (quantiles).
+
+    ``None`` keeps them all. The first and last candidates are always kept.
+    """
+    if max_thresholds is None or n_candidates <= max_thresholds:
+        return np.arange(n_candidates)
+    return np.unique(np.linspace(0, n_candidates - 1, max_thresholds).round().astype(np.intp))
+
+
+class Entry:
+    """A solved or bounded subproblem: ``T(S, d) >= lb``; ``cost``/``tree`` when solved."""
+
+    __slots__ = ("lb", "cost", "tree")
+
+    def __init__(self, lb, cost=None, tree=None):
+        self.lb, self.cost, self.tree = lb, cost, tree
+
+
+# A tree during the search is ``None`` (a leaf) or ``(feature, threshold, left, right)``.
+
+
+class Search:
+    """The branch-and-bound dynamic program (:mod:`~sktree_symbolic.solvers.exact`).
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        Training inputs (thresholds are midpoints of their values).
+    leaf_problem : LeafProblem
+        The leaf LP; it defines the leaf costs.
+    split_penalty : float
+        Cost of one branching node.
+    max_thresholds : int or None, default=None
+        Thinning: candidate thresholds per feature and node kept
+        (:func:`thin_thresholds`); ``None`` keeps them all (the exact search).
+    deadline : Deadline or None, default=None
+        The fit's clock; past its end the search raises :class:`SearchTimeout`.
+    cache_size : int, default=DEFAULT_CACHE_SIZE
+        Entries of the subproblem cache and (unless ``leaves`` is given) of
+        the leaf cache.
+    leaves : LeafCache or None, default=None
+        A leaf cache to share (leaf costs do not depend on the thinning).
+
+    Attributes
+    ----------
+    root_best : (float, tree) or None
+        The best tree the root frame has found (kept outside the recursion,
+        so that a time-out can return it).
+    thinned : bool
+        Some node had more candidates than ``max_thresholds``; if not, every
+        result of this search is exact for the full problem.
+    n_subproblems : int
+        Subproblems searched (not answered from the cache).
+    """
+
+    def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
+                 cache_size=DEFAULT_CACHE_SIZE, leaves=None):
+        self.X = np.asarray(X, dtype=np.float64)
+        self.n = self.X.shape[0]
+        self.split_penalty = float(split_penalty)
+        self.max_thresholds = max_thresholds
+        self.deadline = deadline
+        self.leaves = LeafCache(leaf_problem, cache_size, deadline) if leaves is None else leaves
+        self.memo = LRU(cache_size)
+        # A stable sort per feature: a node's samples in feature order are a
+        # filter of it, which keeps equal values in a fixed (index) order.
+        self.order = [np.argsort(self.X[:, f], kind="stable") for f in range(self.X.shape[1])]
+        self.splittable = [f for f in range(self.X.shape[1]) if np.ptp(self.X[:, f]) > 0]
+        # Distinct input of each sample, for the depth clip (module docstring).
+        self.input_id = (np.unique(self.X, axis=0, return_inverse=True)[1].ravel()
+                         if self.n else np.zeros(0, dtype=np.intp))
+        self.n_subproblems = 0
+        self.thinned = False
+        self.root_best = None
+
+    # ------------------------------------------------------------- helpers
+    def mask(self, rows):
+        """The boolean mask of the sample indices ``rows``."""
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        return mask
+
+    def leaf_cost(self, mask, timed=True):
+        """``l(S)`` from the shared :class:`LeafCache`."""
+        return self.leaves.cost(mask, timed=timed)
+
+    def effective_depth(self, mask, depth):
+        """``min(depth, u(S) - 1)`` (module docstring); depths below 2 are kept as they are."""
+        if depth < 2:
+            return depth
+        u = np.unique(self.input_id[mask]).size
+        return min(depth, max(u - 1, 0))
+
+    def key(self, mask, depth):
+        """The cache key of ``T(S, depth)``."""
+        return _set_key(mask), self.effective_depth(mask, depth)
+
+    def check_time(self):
+        """Raise :class:`SearchTimeout` if the deadline has passed."""
+        if self.deadline is not None and self.deadline.expired():
+            raise SearchTimeout
+
+    def offer_root(self, cost, tree):
+        """Keep ``(cost, tree)`` as the root's incumbent if it improves on it."""
+        if self.root_best is None or improves(cost, self.root_best[0]):
+            self.root_best = (cost, tree)
+
+    def candidates(self, mask, feature, thin=True):
+        """The node's samples in ``feature`` order, its thresholds and left sizes.
+
+        ``thin=False`` gives every candidate whatever ``max_thresholds`` is.
+        """
+        rows = self.order[feature][mask[self.order[feature]]]
+        thresholds, n_left = candidate_splits(self.X[rows, feature])
+        if thin and self.max_thresholds is not None:
+            keep = thin_thresholds(thresholds.size, self.max_thresholds)
+            if keep.size < thresholds.size:
+                self.thinned = True
+                thresholds, n_left = thresholds[keep], n_left[keep]
+        return rows, thresholds, n_left
+
+    def lower_bound(self, mask, depth):
+        """The best bound known for ``T(S, depth)`` without solving anything."""
+        entry = self.memo.get(self.key(mask, depth))
+        return 0.0 if entry is None else entry.lb
+
+    # -------------------------------------------------------------- search
+    def solve(self, mask, depth, ub=np.inf, is_root=False):
+        """``T(S, depth)`` if it improves on ``ub``, else a lower bound that does not.
+
+        Returns an :class:`Entry`: solved when ``entry.cost`` is not ``None``
+        (then ``improves(entry.cost, ub)``), else ``entry.lb`` with ``not
+        improves(entry.lb, ub)``. ``is_root`` offers every tree found to
+        :attr:`root_best`.
+        """
+        self.check_time()
+        key = self.key(mask, depth)
+        depth = key[1]
+        entry = self.memo.get(key)
+        if entry is not None and (entry.cost is not None or not improves(entry.lb, ub)):
+            return entry
+        self.n_subproblems += 1
+        lam = self.split_penalty
+        leaf = self.leaves.cost(mask, key[0])
+        best, best_tree = leaf, None
+        if is_root:
+            self.offer_root(best, best_tree)
+        if depth == 0 or leaf <= lam or mask.sum() < 2:
+            # A split costs at least lambda_c: a leaf this cheap is optimal.
+            entry = Entry(leaf, leaf, None)
+            self.memo.put(key, entry)
+            return entry
+        bound = min(ub, best)  # what a split must improve on
+
+        def take(cost, tree):
+            # The one place an improving tree becomes this node's incumbent.
+            nonlocal best, best_tree, bound
+            best, best_tree = cost, tree
+            bound = min(ub, best)
+            if is_root:
+                self.offer_root(best, best_tree)
+
+        split_lb = np.inf  # smallest lower bound of the splits not taken
+        if depth >= 2:
+            # Iterative deepening: the best shallower tree is a valid tree of
+            # this depth, and its root split, given deeper subtrees, is
+            # usually close to the optimum. Both tighten ``bound`` before the
+            # sweeps, and their leaf LPs are among those the sweeps need.
+            shallow = self.solve(mask, depth - 1, bound, is_root)
+            if shallow.cost is not None and improves(shallow.cost, bound):
+                take(shallow.cost, shallow.tree)
+            if best_tree is not None:
+                found = self.evaluate_split(mask, best_tree[0], best_tree[1], depth, bound)
+                if found is not None:
+                    take(*found)
+        for feature in self.splittable:
+            rows, thresholds, n_left = self.candidates(mask, feature)
+            m = thresholds.size
+            if m == 0:
+                continue
+            # Bounds on T(L_j, d-1) and T(R_j, d-1) at the thresholds evaluated
+            # so far; between two evaluated thresholds a < b, monotonicity
+            # gives T(L_j) >= left[a] and T(R_j) >= right[b].
+            left = np.full(m, np.nan)
+            right = np.full(m, np.nan)
+            # Ends first (no neighbour bounds), then bisection of the gaps,
+            # lower gap first.
+            for j in (0, m - 1) if m > 1 else (0,):
+                found = self.split_at(mask, rows, feature, thresholds, n_left, j, 0.0, 0.0,
+                                      depth, bound, left, right)
+                if found is not None:
+                    take(*found)
+            stack = [(0, m - 1)]
+            while stack:
+                a, b = stack.pop()
+                if b - a < 2:
+                    continue
+                lb = lam + left[a] + right[b]
+                if not improves(lb, bound):
+                    split_lb = min(split_lb, lb)
+                    continue
+                j = (a + b) // 2
+                found = self.split_at(mask, rows, feature, thresholds, n_left, j, left[a],
+                                      right[b], depth, bound, left, right)
+                if found is not None:
+                    take(*found)
+                stack += [(j, b), (a, j)]
+            # The evaluated thresholds that did not improve: their bounds.
+            done = ~np.isnan(left)
+            if done.any():
+                totals = lam + left[done] + right[done]
+                losing = totals >= cutoff(bound)
+                split_lb = min(split_lb, float(totals[losing].min(initial=np.inf)))
+        if improves(best, ub):
+            entry = Entry(best, best, best_tree)
+        else:
+            entry = Entry(max(min(leaf, split_lb), entry.lb if entry is not None else 0.0))
+        self.memo.put(key, entry)
+        return entry
+
+    def split_at(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
+                 bound, left, right):
+        """Evaluate candidate ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
+
+        ``left_lb``/``right_lb`` are lower bounds on the two children known
+        from neighbouring thresholds. The right child is solved first against
+        what the left one's bound leaves, then the left one against what the
+        right one's cost leaves. Returns ``(cost, tree)`` when the split
+        improves on ``bound``, else ``None``.
+        """
+        lam = self.split_penalty
+        left[j], right[j] = left_lb, right_lb
+        if not improves(lam + left_lb + right_lb, bound):
+            return None
+        res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb)
+        right[j] = res_r.lb
+        if res_r.cost is None:
+            return None
+        res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost)
+        left[j] = res_l.lb
+        if res_l.cost is None:
+            return None
+        total = lam + res_l.cost + res_r.cost
+        if not improves(total, bound):
+            return None
+        return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def evaluate_split(self, mask, feature, threshold, depth, bound=np.inf):
+        """The split ``(feature, threshold)`` of ``mask`` with optimal children of ``depth - 1``.
+
+        Returns ``(cost, tree)`` when it improves on ``bound``, else ``None``.
+        """
+        right_side = mask & goes_right(self.X[:, feature], threshold)
+        lam = self.split_penalty
+        res_r = self.solve(right_side, depth - 1, bound - lam)
+        if res_r.cost is None:
+            return None
+        res_l = self.solve(mask & ~right_side, depth - 1, bound - lam - res_r.cost)
+        if res_l.cost is None or not improves(lam + res_l.cost + res_r.cost, bound):
+            return None
+        return lam + res_l.cost + res_r.cost, (feature, threshold, res_l.tree, res_r.tree)
+
+    def root_lower_bound(self, mask, depth):
+        r"""A valid lower bound on ``T(S, depth)`` from what is known, without solving.
+
+        The leaf's cost, or one split followed by two subtrees:
+        :math:`\min(\ell(S), \min_{f,t} \lambda_c + \underline{T}(L_{ft}, d-1)
+        + \underline{T}(R_{ft}, d-1))`, with :math:`\underline{T}` the best
+        bound cached for the set, made monotone along each feature's
+        thresholds (0 when nothing is known).
+        """
+        key = self.key(mask, depth)
+        depth = key[1]
+        entry = self.memo.get(key)
+        if entry is not None and entry.cost is not None:
+            return entry.cost
+        leaf = self.leaves.cache.get(key[0])
+        if depth == 0 or leaf is None:
+            return 0.0 if leaf is None else leaf
+        lb = leaf
+        lam = self.split_penalty
+        for feature in self.splittable:
+            rows, thresholds, n_left = self.candidates(mask, feature)
+            m = thresholds.size
+            if not m:
+                continue
+            left = np.array([self.lower_bound(self.mask(rows[: n_left[j]]), depth - 1)
+                             for j in range(m)])
+            right = np.array([self.lower_bound(self.mask(rows[n_left[j]:]), depth - 1)
+                              for j in range(m)])
+            # Monotone along the thresholds: left sets grow, right sets shrink.
+            left = np.maximum.accumulate(left)
+            right = np.maximum.accumulate(right[::-1])[::-1]
+            lb = min(lb, lam + float((left + right).min()))
+        return lb
+
+
+def build_tree(tree, X, samples, leaves):
+    """``Split``/``Leaf`` nodes of a search tree, with each node's samples and leaf costs.
+
+    Parameters
+    ----------
+    tree : None or tuple
+        ``None`` (a leaf) or ``(feature, threshold, left, right)``.
+    X : ndarray of shape (n_samples, n_features)
+        The inputs the thresholds refer to.
+    samples : ndarray of int
+        The training samples at the root of ``tree``.
+    leaves : LeafCache
+        Leaf costs (evicted ones are re-solved past any deadline: the bounded
+        work of building the returned tree).
+    """
+    if tree is None:
+        mask = np.zeros(X.shape[0], dtype=bool)
+        mask[samples] = True
+        return Leaf(samples=samples, cost=float(leaves.cost(mask, timed=False)))
+    feature, threshold, left, right = tree
+    right_side = goes_right(X[samples, feature], threshold)
+    return Split(feature=feature, threshold=threshold, samples=samples,
+                 left=build_tree(left, X, samples[~right_side], leaves),
+                 right=build_tree(right, X, samples[right_side], leaves))
+
+
+def _copy_with_costs(node, leaf_cost):
     """A copy of a ``Split``/``Leaf`` tree with every leaf's cost; returns ``(copy, leaf_sum)``."""
     samples = np.asarray(node.samples, dtype=np.intp)
     if isinstance(node, Leaf):
         cost = node.cost
         if cost is None:
-            cost = leaf_problem.solve(samples)[0]
+            cost = leaf_cost(samples)
         return Leaf(samples=samples, coef=node.coef, cost=float(cost)), float(cost)
-    left, cost_l = _copy_with_costs(node.left, leaf_problem)
-    right, cost_r = _copy_with_costs(node.right, leaf_problem)
+    left, cost_l = _copy_with_costs(node.left, leaf_cost)
+    right, cost_r = _copy_with_costs(node.right, leaf_cost)
     copy = Split(feature=node.feature, threshold=node.threshold, left=left, right=right,
                  samples=samples)
     return copy, cost_l + cost_r
 
 
-def evaluate_start(start, leaf_problem, split_penalty):
+def evaluate_start(start, leaves, split_penalty):
     """The objective of a start tree and a copy of it with every leaf's cost.
 
     Parameters
     ----------
     start : Split or Leaf
         Every node with its ``samples``; a leaf's ``cost`` is used when set,
-        else its leaf LP is solved (one per leaf, whatever the deadline: this
-        is the bounded work of evaluating what the caller already has).
-    leaf_problem : LeafProblem
+        else its leaf LP is solved (through ``leaves``, past any deadline:
+        one LP per leaf, the bounded work of evaluating what the caller
+        already has).
+    leaves : LeafCache
     split_penalty : float
 
     Returns
     -------
     cost : float
     tree : Split or Leaf
+        A copy of ``start`` (the caller's tree is not modified).
     """
-    tree, leaf_sum = _copy_with_costs(start, leaf_problem)
+    n = leaves.leaf_problem.Phi.shape[0]
+
+    def leaf_cost(samples):
+        mask = np.zeros(n, dtype=bool)
+        mask[samples] = True
+        return leaves.cost(mask, timed=False)
+
+    tree, leaf_sum = _copy_with_costs(start, leaf_cost)
     n_splits = 0
     stack = [tree]
     while stack:

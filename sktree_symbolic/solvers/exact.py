@@ -59,9 +59,19 @@ it is below :math:`u`, or a proven lower bound :math:`\ge u`.
 * A node whose leaf costs at most :math:`\lambda_c` is a leaf (a split costs
   at least that).
 
-Ties are broken by the search order (leaf first, shallower tree first, then
-features in increasing order): a tree replaces the incumbent only when
-strictly cheaper, so the same data and parameters give the same tree.
+* Depth: a path meets at most :math:`u(S) - 1` splits on a set with
+  :math:`u(S)` distinct inputs, so :math:`T(S, d) = T(S, \min(d, u(S) - 1))`
+  and the search runs (and caches) every subproblem at that depth; the root's
+  depth is ``max_depth`` clipped the same way (:func:`check_depth` refuses
+  more than :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH`).
+
+Ties are broken by the search order (leaf first, shallower tree first,
+features in increasing order, each feature's thresholds in bisection order),
+and costs are compared with a relative tolerance of ``1e-9``
+(:func:`~sktree_symbolic.solvers._search.improves`): a tree replaces the
+incumbent only when cheaper by more than that, so rounding (a sample of
+weight 2 against the same sample twice) cannot decide between equal optima
+and the same problem gives the same tree.
 
 Leaf LPs are cached by sample set and subproblems by (sample set, depth), both
 in least-recently-used caches of bounded size; an evicted entry is only
@@ -72,9 +82,11 @@ With one feature every node set is a contiguous run of the sorted samples, so
 at most :math:`n(n+1)/2` leaf LPs are solved whatever the depth (while the
 leaf cache holds them all).
 
-Stopped early (``time_limit``), the result is the better of the best tree
-found at the root and a greedy top-down tree (:func:`greedy_tree`), with the
-lower bound
+Stopped by the deadline (``problem.deadline``, the fit's one wall clock:
+every subproblem and every uncached leaf LP checks it, so the search stops
+within one leaf LP of it), the result is the best tree the root has found
+(the start tree, a shallower tree of the iterative deepening, or the root
+leaf, always solved first), with the lower bound
 
 .. math::
 
@@ -85,471 +97,109 @@ where :math:`\underline{T}` is the best bound proven for the set (its exact
 value, a pruning bound, the monotone bound along the feature's thresholds, or
 0), which is valid because every tree is either the root leaf or one root split
 followed by two subtrees.
+
+The engine (:class:`~sktree_symbolic.solvers._search.Search`) is shared with
+the greedy fit's lookahead and completion (:mod:`~sktree_symbolic.solvers.greedy`),
+which run it over thinned candidates; this module runs it over all of them.
 """
 
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 
 import numpy as np
 
-from .._tree import Leaf, Split, goes_right, split_threshold
+from .._tree import Leaf, Split
 from . import SolveReport, _search
+from ._search import DEFAULT_CACHE_SIZE, Search, SearchTimeout, build_tree, evaluate_start
 
-__all__ = ["solve", "check_depth", "solve_exact", "greedy_tree", "candidate_splits",
-           "thin_thresholds", "LeafCache", "DEFAULT_CACHE_SIZE"]
-
-DEFAULT_CACHE_SIZE = 200_000
-"""Default number of entries of each cache (leaf costs and subproblems)."""
+__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits",
+           "AUTO_MAX_LEAF_LPS"]
 
 
-class _Timeout(Exception):
-    """Raised inside the search when the time limit has passed."""
+def check_depth(problem):
+    """Raise ``ValueError`` if the exact search cannot take ``problem.max_depth``.
+
+    The search runs at :func:`~sktree_symbolic.solvers._search.usable_depth`
+    (``max_depth`` clipped to the number of distinct inputs minus one, an
+    exact reduction) and refuses more than
+    :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels, before
+    building anything. Returns the depth the search runs at.
+    """
+    return _search.check_depth(problem, "exact")
 
 
-def _set_key(mask):
-    """A compact hashable key of a sample set (one bit per training sample)."""
-    return np.packbits(mask).tobytes()
-
-
-class _LRU:
-    """A dictionary that forgets its least recently used entry beyond ``maxsize``."""
-
-    def __init__(self, maxsize):
-        self.maxsize = int(maxsize)
-        self.data = OrderedDict()
-        self.evictions = 0
-
-    def get(self, key):
-        value = self.data.get(key)
-        if value is not None:
-            self.data.move_to_end(key)
-        return value
-
-    def put(self, key, value):
-        self.data[key] = value
-        self.data.move_to_end(key)
-        if len(self.data) > self.maxsize:
-            self.data.popitem(last=False)
-            self.evictions += 1
-
-    def __len__(self):
-        return len(self.data)
-
-
-class LeafCache:
-    """Leaf costs by sample set, computed with a shared ``LeafProblem``.
-
-    Only the cost is kept (the estimator re-solves the final leaves for their
-    coefficients), so an entry is a key of ``n_samples / 8`` bytes and a float.
+def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
+    """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
     ----------
-    leaf_problem : LeafProblem
-        The leaf LP of the training set.
-    maxsize : int
-        Largest number of cached sample sets.
-    deadline : float or None
-        ``time.perf_counter()`` value after which a new leaf LP raises
-        ``_Timeout`` (cached costs are still returned).
-
-    Attributes
-    ----------
-    n_solves, n_hits : int
-        Leaf LPs solved and cache hits.
-    """
-
-    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, deadline=None):
-        self.leaf_problem = leaf_problem
-        self.cache = _LRU(maxsize)
-        self.deadline = deadline
-        self.n_solves = 0
-        self.n_hits = 0
-
-    def cost(self, mask, key=None):
-        """``l(S)`` for the boolean sample mask ``mask``."""
-        key = _set_key(mask) if key is None else key
-        value = self.cache.get(key)
-        if value is not None:
-            self.n_hits += 1
-            return value
-        if self.deadline is not None and time.perf_counter() > self.deadline:
-            raise _Timeout
-        value, _ = self.leaf_problem.solve(mask)
-        self.n_solves += 1
-        self.cache.put(key, value)
-        return value
-
-
-def candidate_splits(x_node):
-    """Candidate thresholds of one feature among a node's samples.
-
-    Parameters
-    ----------
-    x_node : ndarray of shape (m,)
-        The feature's values at the node's samples, sorted increasingly.
-
-    Returns
-    -------
-    thresholds : ndarray of shape (n_candidates,)
-        Midpoints between consecutive distinct values, increasing; each is
-        strictly above the value below it and at most the value above it, so
-        :func:`~sktree_symbolic._tree.goes_right` separates them.
-    n_left : ndarray of int, shape (n_candidates,)
-        Number of the node's samples that go left at each threshold (the
-        left set is ``x_node[:n_left]``).
-    """
-    x_node = np.asarray(x_node, dtype=np.float64)
-    n_left = np.flatnonzero(x_node[1:] > x_node[:-1]) + 1
-    lo, hi = x_node[n_left - 1], x_node[n_left]
-    return split_threshold(lo, hi), n_left
-
-
-class _Entry:
-    """A solved or bounded subproblem: ``T(S, d) >= lb``; ``cost``/``tree`` when solved."""
-
-    __slots__ = ("lb", "cost", "tree")
-
-    def __init__(self, lb, cost=None, tree=None):
-        self.lb, self.cost, self.tree = lb, cost, tree
-
-
-# A tree during the search is ``None`` (a leaf) or ``(feature, threshold, left, right)``.
-
-
-class _Search:
-    """The branch-and-bound dynamic program (see the module docstring)."""
-
-    def __init__(self, X, leaf_problem, max_depth, split_penalty, cache_size, deadline):
-        self.X = X
-        self.n = X.shape[0]
-        self.max_depth = int(max_depth)
-        self.split_penalty = float(split_penalty)
-        self.leaves = LeafCache(leaf_problem, cache_size, deadline)
-        self.memo = _LRU(cache_size)
-        # A stable sort per feature: a node's samples in feature order are a
-        # filter of it, which keeps equal values in a fixed (index) order.
-        self.order = [np.argsort(X[:, f], kind="stable") for f in range(X.shape[1])]
-        self.splittable = [f for f in range(X.shape[1]) if np.ptp(X[:, f]) > 0]
-        self.n_subproblems = 0
-        # What the root frame has found, kept outside the recursion so that a
-        # time-out can return it.
-        self.root_best = None
-
-    def offer_root(self, cost, tree):
-        """Keep ``(cost, tree)`` as the root's incumbent if it is the best so far."""
-        if self.root_best is None or cost < self.root_best[0]:
-            self.root_best = (cost, tree)
-
-    def _mask(self, rows):
-        mask = np.zeros(self.n, dtype=bool)
-        mask[rows] = True
-        return mask
-
-    def lower_bound(self, mask, depth):
-        """The best bound known for ``T(S, depth)`` without solving anything."""
-        entry = self.memo.get((_set_key(mask), depth))
-        return 0.0 if entry is None else entry.lb
-
-    def node_splits(self, mask, feature):
-        """The node's samples in ``feature`` order, thresholds and left sizes."""
-        rows = self.order[feature][mask[self.order[feature]]]
-        thresholds, n_left = candidate_splits(self.X[rows, feature])
-        return rows, thresholds, n_left
-
-    def solve(self, mask, depth, ub, is_root=False):
-        """``T(S, depth)`` if it is below ``ub``, else a lower bound ``>= ub``.
-
-        Returns an ``_Entry``: solved when ``entry.cost`` is not ``None``.
-        """
-        key = (_set_key(mask), depth)
-        entry = self.memo.get(key)
-        if entry is not None and (entry.cost is not None or entry.lb >= ub):
-            return entry
-        self.n_subproblems += 1
-        lam = self.split_penalty
-        leaf = self.leaves.cost(mask, key[0])
-        best, best_tree = leaf, None
-        if is_root:
-            self.offer_root(best, best_tree)
-        if depth == 0 or leaf <= lam or mask.sum() < 2:
-            # A split costs at least lambda_c: a leaf this cheap is optimal.
-            entry = _Entry(leaf, leaf, None)
-            self.memo.put(key, entry)
-            return entry
-        bound = min(ub, best)  # what a split must beat
-        split_lb = np.inf  # smallest lower bound of the splits not taken
-        if depth >= 2:
-            # Iterative deepening: the best shallower tree is a valid tree of
-            # this depth, and its root split, given deeper subtrees, is
-            # usually close to the optimum. Both tighten ``bound`` before the
-            # sweeps, and their leaf LPs are among those the sweeps need.
-            shallow = self.solve(mask, depth - 1, bound)
-            if shallow.cost is not None and shallow.cost < bound:
-                best, best_tree = shallow.cost, shallow.tree
-                bound = min(ub, best)
-                if is_root:
-                    self.offer_root(best, best_tree)
-            if best_tree is not None:
-                feature, threshold = best_tree[0], best_tree[1]
-                right_side = mask & goes_right(self.X[:, feature], threshold)
-                res_r = self.solve(right_side, depth - 1, bound - lam)
-                if res_r.cost is not None:
-                    res_l = self.solve(mask & ~right_side, depth - 1, bound - lam - res_r.cost)
-                    if res_l.cost is not None and lam + res_l.cost + res_r.cost < bound:
-                        best = lam + res_l.cost + res_r.cost
-                        best_tree = (feature, threshold, res_l.tree, res_r.tree)
-                        bound = min(ub, best)
-                        if is_root:
-                            self.offer_root(best, best_tree)
-        for feature in self.splittable:
-            rows, thresholds, n_left = self.node_splits(mask, feature)
-            m = thresholds.size
-            if m == 0:
-                continue
-            # Bounds on T(L_j, d-1) and T(R_j, d-1) at the thresholds evaluated
-            # so far; between two evaluated thresholds a < b, monotonicity
-            # gives T(L_j) >= left[a] and T(R_j) >= right[b].
-            left = np.full(m, np.nan)
-            right = np.full(m, np.nan)
-            # Ends first, then bisection of the gaps, left gap first.
-            stack = [(0, m - 1)]
-            for j in (0, m - 1) if m > 1 else (0,):
-                found = self._split(mask, rows, feature, thresholds, n_left, j, 0.0, 0.0,
-                                    depth, bound, left, right)
-                if found is not None:
-                    best, best_tree = found
-                    bound = min(ub, best)
-                    if is_root:
-                        self.offer_root(best, best_tree)
-            while stack:
-                a, b = stack.pop()
-                if b - a < 2:
-                    continue
-                lb = lam + left[a] + right[b]
-                if lb >= bound:
-                    split_lb = min(split_lb, lb)
-                    continue
-                j = (a + b) // 2
-                found = self._split(mask, rows, feature, thresholds, n_left, j, left[a], right[b],
-                                    depth, bound, left, right)
-                if found is not None:
-                    best, best_tree = found
-                    bound = min(ub, best)
-                    if is_root:
-                        self.offer_root(best, best_tree)
-                stack += [(j, b), (a, j)]
-            # The evaluated thresholds that did not improve: their bounds.
-            done = ~np.isnan(left)
-            if done.any():
-                totals = lam + left[done] + right[done]
-                split_lb = min(split_lb, float(totals[totals >= bound].min(initial=np.inf)))
-        if best < ub:
-            entry = _Entry(best, best, best_tree)
-        else:
-            entry = _Entry(max(min(leaf, split_lb), entry.lb if entry is not None else 0.0))
-        self.memo.put(key, entry)
-        return entry
-
-    def _split(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
-               bound, left, right):
-        """Evaluate threshold ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
-
-        ``left_lb``/``right_lb`` are lower bounds on the two children known
-        from neighbouring thresholds. Returns ``(cost, tree)`` when the split
-        beats ``bound``, else ``None``.
-        """
-        lam = self.split_penalty
-        left[j], right[j] = left_lb, right_lb
-        if lam + left_lb + right_lb >= bound:
-            return None
-        res_r = self.solve(self._mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb)
-        right[j] = res_r.lb
-        if res_r.cost is None:
-            return None
-        res_l = self.solve(self._mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost)
-        left[j] = res_l.lb
-        if res_l.cost is None:
-            return None
-        total = lam + res_l.cost + res_r.cost
-        if total >= bound:
-            return None
-        return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
-
-    def memo_tree(self, rows, depth):
-        """The solved subtree of the samples ``rows`` (re-solved if evicted)."""
-        mask = self._mask(rows)
-        entry = self.memo.get((_set_key(mask), depth))
-        if entry is None or entry.cost is None:
-            entry = self.solve(mask, depth, np.inf)
-        return entry.tree
-
-    def root_lower_bound(self, mask, depth):
-        """A valid lower bound on ``T(root, depth)`` from what is known (see module docstring)."""
-        key = _set_key(mask)
-        entry = self.memo.get((key, depth))
-        if entry is not None and entry.cost is not None:
-            return entry.cost
-        leaf = self.leaves.cache.get(key)
-        lb = np.inf if leaf is None else leaf
-        if depth == 0 or leaf is None:
-            return 0.0 if leaf is None else leaf
-        lam = self.split_penalty
-        for feature in self.splittable:
-            rows, thresholds, n_left = self.node_splits(mask, feature)
-            m = thresholds.size
-            left = np.array([self.lower_bound(self._mask(rows[: n_left[j]]), depth - 1)
-                             for j in range(m)])
-            right = np.array([self.lower_bound(self._mask(rows[n_left[j]:]), depth - 1)
-                              for j in range(m)])
-            if m:
-                # Monotone along the thresholds: left sets grow, right sets shrink.
-                left = np.maximum.accumulate(left)
-                right = np.maximum.accumulate(right[::-1])[::-1]
-                lb = min(lb, lam + float((left + right).min()))
-        return lb
-
-
-def thin_thresholds(n_candidates, max_thresholds):
-    """Indices of at most ``max_thresholds`` candidates, evenly spread (quantiles).
-
-    ``None`` keeps them all. The first and last candidates are always kept.
-    """
-    if max_thresholds is None or n_candidates <= max_thresholds:
-        return np.arange(n_candidates)
-    return np.unique(np.linspace(0, n_candidates - 1, max_thresholds).round().astype(np.intp))
-
-
-def greedy_tree(search, mask, depth, max_thresholds=16):
-    """Top-down tree: each node takes the split with the cheapest two leaves.
-
-    Every candidate split (thinned to ``max_thresholds`` quantiles per
-    feature) is scored by ``lambda_c + l(L) + l(R)`` with the leaf cache of
-    ``search``; a node splits when that beats its own leaf, then its children
-    are grown the same way. Not optimal, but cheap (at most ``2^D * p * 2 *
-    max_thresholds`` leaf LPs) and a valid tree.
-
-    Returns
-    -------
-    cost : float
-        The tree's objective on the samples of ``mask``.
-    tree : None or tuple
-        ``None`` for a leaf, else ``(feature, threshold, left, right)``.
-    """
-    lam = search.split_penalty
-    leaf = search.leaves.cost(mask)
-    if depth == 0 or leaf <= lam or mask.sum() < 2:
-        return leaf, None
-    best, best_split = leaf, None
-    for feature in search.splittable:
-        rows, thresholds, n_left = search.node_splits(mask, feature)
-        for j in thin_thresholds(thresholds.size, max_thresholds):
-            left = search._mask(rows[: n_left[j]])
-            total = lam + search.leaves.cost(left)
-            if total >= best:
-                continue
-            total += search.leaves.cost(mask & ~left)
-            if total < best:
-                best, best_split = total, (feature, float(thresholds[j]), left)
-    if best_split is None:
-        return leaf, None
-    feature, threshold, left = best_split
-    cost_l, tree_l = greedy_tree(search, left, depth - 1, max_thresholds)
-    cost_r, tree_r = greedy_tree(search, mask & ~left, depth - 1, max_thresholds)
-    return lam + cost_l + cost_r, (feature, threshold, tree_l, tree_r)
-
-
-def _build(tree, X, samples):
-    """``Split``/``Leaf`` nodes of a search tree, with each node's training samples."""
-    if tree is None:
-        return Leaf(samples=samples)
-    feature, threshold, left, right = tree
-    right_side = goes_right(X[samples, feature], threshold)
-    return Split(feature=feature, threshold=threshold, samples=samples,
-                 left=_build(left, X, samples[~right_side]),
-                 right=_build(right, X, samples[right_side]))
-
-
-def solve_exact(X, leaf_problem, max_depth, split_penalty, time_limit=None,
-                cache_size=DEFAULT_CACHE_SIZE, greedy_thresholds=16, stats=None):
-    """Globally optimal symbolic tree by branch-and-bound dynamic programming.
-
-    Parameters
-    ----------
-    X : ndarray of shape (n_samples, n_features)
-        Training inputs (original units: thresholds are midpoints of them).
-    leaf_problem : LeafProblem
-        The leaf LP of the training set; it defines the leaf costs.
-    max_depth : int
-        Largest depth of the tree.
-    split_penalty : float
-        Cost of one branching node.
-    time_limit : float or None, default=None
-        Seconds after which the search stops with the best tree found so far.
+    problem : TreeProblem
+        Scaled data, penalties, bounds, ``max_depth`` and the fit's deadline.
+    start : Split or Leaf, optional
+        A tree with samples on every node (leaf costs are solved if missing).
+        Its cost is the root's initial incumbent: the search returns it
+        unless it finds a tree cheaper by more than the tolerance of
+        :func:`~sktree_symbolic.solvers._search.improves`, and a finished
+        search then proves it optimal.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of each of the two caches (leaf costs; subproblems).
-    greedy_thresholds : int or None, default=16
-        Thresholds per feature tried by the greedy tree (:func:`greedy_tree`)
-        that competes with the search's incumbent when ``time_limit`` stops
-        it, for at most ``max(1 s, 0.1 * time_limit)`` past the limit (then
-        the root leaf is the fallback tree); ``None`` tries them all.
-    stats : dict or None, default=None
-        If given, filled with counters: ``leaf_solves``, ``cache_hits``,
-        ``subproblems``, ``leaf_cache_evictions``, ``memo_evictions``.
 
     Returns
     -------
     root : Split or Leaf
-        The tree's structure, every node with its training samples.
+        Every node with its training samples (thresholds in scaled units,
+        leaves with their cost).
     report : SolveReport
-        ``solver="exact"``; ``is_optimal`` only when the search finished.
+        ``solver="exact"``; objective and bound in the problem's scaled
+        units; ``is_optimal`` when the search finished; ``stats`` with
+        ``leaf_solves``, ``cache_hits``, ``subproblems``,
+        ``leaf_cache_evictions``, ``memo_evictions`` and ``depth`` (the
+        depth searched).
     """
-    start = time.perf_counter()
-    deadline = None if time_limit is None else start + float(time_limit)
-    search = _Search(np.asarray(X, dtype=np.float64), leaf_problem, max_depth, split_penalty,
-                     cache_size, deadline)
+    t0 = time.perf_counter()
+    depth = check_depth(problem)
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
+                    deadline=problem.deadline, cache_size=cache_size)
     mask = np.ones(search.n, dtype=bool)
+    ub = np.inf
+    if start is not None:
+        ub, start = evaluate_start(start, search.leaves, search.split_penalty)
+        search.root_best = (ub, start)
+    # The root leaf is solved whatever the deadline (one LP), so there is a
+    # tree; it replaces the start only when it improves on it.
+    search.offer_root(search.leaf_cost(mask, timed=False), None)
     try:
-        entry = search.solve(mask, search.max_depth, np.inf, is_root=True)
-        objective, tree, bound, finished = entry.cost, entry.tree, entry.cost, True
-    except _Timeout:
+        entry = search.solve(mask, depth, ub, is_root=True)
+    except SearchTimeout:
         finished = False
-        # The greedy tree competes with the search's incumbent, within a grace
-        # period past the deadline (its LPs are mostly cached on small
-        # problems, but on 10^4 samples they took minutes); if it does not
-        # finish, the root leaf (one LP) guarantees a tree. As the search's
-        # initial upper bound the greedy tree did not save LPs on the paper's
-        # problem (its iterative deepening finds as good a bound).
-        search.leaves.deadline = deadline + max(1.0, 0.1 * float(time_limit))
-        try:
-            search.offer_root(*greedy_tree(search, mask, search.max_depth, greedy_thresholds))
-        except _Timeout:
-            pass
-        search.leaves.deadline = None
-        if search.root_best is None:
-            search.offer_root(search.leaves.cost(mask), None)
         objective, tree = search.root_best
-        bound = search.root_lower_bound(mask, search.max_depth)
-        if objective is not None:
-            bound = min(bound, objective)
-    elapsed = time.perf_counter() - start
-    if stats is not None:
-        stats.update(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
-                     subproblems=search.n_subproblems,
-                     leaf_cache_evictions=search.leaves.cache.evictions,
-                     memo_evictions=search.memo.evictions)
+        bound = min(search.root_lower_bound(mask, depth), objective)
+    else:
+        finished = True
+        if entry.cost is not None:
+            objective, tree, bound = entry.cost, entry.tree, entry.cost
+        else:  # nothing improves on the start: it is optimal (within the tolerance)
+            objective, tree = search.root_best
+            bound = min(entry.lb, objective)
+    if isinstance(tree, (Leaf, Split)):
+        root = tree  # the start, unbeaten
+    else:
+        root = build_tree(tree, search.X, np.arange(search.n), search.leaves)
     report = SolveReport(
         solver="exact",
         status="optimal" if finished else "time_limit",
         is_optimal=finished,
-        has_solution=objective is not None,
-        objective=objective,
-        bound=bound,
-        solve_time=elapsed,
+        has_solution=True,
+        objective=float(objective),
+        bound=float(bound),
+        solve_time=time.perf_counter() - t0,
         time_limit_reached=not finished,
+        stats=dict(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+                   subproblems=search.n_subproblems,
+                   leaf_cache_evictions=search.leaves.cache.evictions,
+                   memo_evictions=search.memo.evictions, depth=depth),
     )
-    root = None if objective is None else _build(tree, search.X, np.arange(search.n))
     return root, report
 
 
@@ -597,55 +247,3 @@ def exact_search_fits(X, max_depth):
     completion without a time limit): :func:`estimated_leaf_lps` is at most
     :data:`AUTO_MAX_LEAF_LPS`."""
     return estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
-
-
-def check_depth(problem):
-    """Raise ``ValueError`` if the exact search cannot take ``problem.max_depth``.
-
-    The search runs at :func:`~sktree_symbolic.solvers._search.usable_depth`
-    (``max_depth`` clipped to the number of distinct inputs minus one, an
-    exact reduction) and refuses more than
-    :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels, before
-    building anything.
-    """
-    return _search.check_depth(problem, "exact")
-
-
-def solve(problem, *, start=None):
-    """The exact search on a :class:`~sktree_symbolic._problem.TreeProblem`.
-
-    Parameters
-    ----------
-    problem : TreeProblem
-        Scaled data, penalties, bounds, ``max_depth`` and the fit's deadline.
-    start : Split or Leaf, optional
-        A tree with samples on every node; its cost is the root's initial
-        incumbent, and it is returned unless the search finds a tree cheaper
-        by more than the tolerance of
-        :func:`~sktree_symbolic.solvers._search.improves`.
-
-    Returns
-    -------
-    root : Split or Leaf
-        Every node with its training samples (thresholds in scaled units).
-    report : SolveReport
-        Objective and bound in the problem's scaled units.
-    """
-    t0 = time.perf_counter()
-    depth = check_depth(problem)
-    leaf_problem = problem.leaf_problem()
-    stats = {}
-    root, report = solve_exact(problem.X, leaf_problem, depth, problem.split_penalty,
-                               time_limit=problem.deadline.remaining(), stats=stats)
-    if start is not None:
-        start_cost, start_tree = _search.evaluate_start(start, leaf_problem,
-                                                        problem.split_penalty)
-        if root is None or not _search.improves(report.objective, start_cost):
-            root = start_tree
-            report.objective = start_cost
-            report.has_solution = True
-            if report.bound is not None:
-                report.bound = min(report.bound, start_cost)
-    report.stats = stats
-    report.solve_time = time.perf_counter() - t0
-    return root, report

@@ -22,11 +22,11 @@ branch.
 Thinning
 --------
 The candidates of a feature at a node are the midpoints between consecutive
-distinct values (:func:`~sktree_symbolic.solvers.exact.candidate_splits`).
+distinct values (:func:`~sktree_symbolic.solvers._search.candidate_splits`).
 When there are more than ``max_thresholds`` of them only ``max_thresholds``
 are kept, evenly spread over the candidates' ranks (the quantiles of the
 node's distinct values, first and last always included;
-:func:`~sktree_symbolic.solvers.exact.thin_thresholds`). A node of ``m``
+:func:`~sktree_symbolic.solvers._search.thin_thresholds`). A node of ``m``
 samples and ``p`` features then costs at most ``2 p max_thresholds`` leaf
 LPs, whatever ``m``, and the whole tree at most ``(2^D - 1) 2 p
 max_thresholds``. For each feature the left children are solved with growing
@@ -45,9 +45,10 @@ lookahead of ``r = refine_depth`` levels, a rolling horizon:
 * A node at level :math:`l` with :math:`D - l` levels left solves the
   *thinned* dynamic program :math:`T_K(S, w)` with :math:`w = \min(r, D - l)`:
   the recursion of :mod:`~sktree_symbolic.solvers.exact` (the same
-  ``_Search``: leaf LP, branch and bound, leaf and subproblem caches, shared
-  by all nodes), but with each feature's candidates at each node thinned to
-  the ``max_thresholds`` quantiles as above.
+  engine, :class:`~sktree_symbolic.solvers._search.Search`: leaf LP, branch
+  and bound, leaf and subproblem caches, shared by all nodes), but with each
+  feature's candidates at each node thinned to the ``max_thresholds``
+  quantiles as above.
 * The node takes the root split :math:`(f, t)` of that subtree, moved to the
   best of the unthinned candidates of :math:`f` between the two kept
   quantiles around :math:`t`, scored by the same window objective
@@ -90,7 +91,7 @@ more (one leaf of the optimum holds 3 samples), so every tree of the thinned
 search is at least 13.6 % above the optimum, whatever its root. Only a search
 over all candidates below the root finds it.
 
-So, last, ``refine="exact"`` runs the exact search itself (``_Search``: the
+So, last, ``refine="exact"`` runs the exact search itself (the same engine: the
 branch and bound over *all* candidates, the same leaf LPs; those already
 solved are reused) with the refined tree's cost as the root's upper bound,
 for the rest of the time limit. If it finishes, the result is the optimum and
@@ -133,6 +134,21 @@ The MILP refinement (``method="greedy"`` with ``refine="milp"`` in the
 estimator) is a time-limited MILP started from the greedy tree; it is done by
 the estimator, which owns the MILP model.
 
+Time and ties
+-------------
+Every stage (growth, lookahead, polish, completion) reads the fit's one
+deadline (``problem.deadline``) and stops within one leaf LP of it; the root
+leaf is always solved, and the leaves of a returned tree whose costs are not
+cached (moved thresholds, evicted entries) are solved past it, so a fit
+overshoots by at most a few leaf LPs. What was found is kept: the nodes not
+yet split stay leaves, a stopped lookahead leaves the plain tree, a stopped
+polish keeps the thresholds moved so far, a stopped completion its best tree.
+Costs are compared with the tolerance of
+:func:`~sktree_symbolic.solvers._search.improves` (relative ``1e-9``): a
+split, a moved threshold or a refined tree replaces the current one only when
+cheaper by more than that, and equal candidates keep the first feature and,
+within a feature, the smallest threshold, so rounding never decides.
+
 Lower bound
 -----------
 A greedy tree is not optimal in general, and the only bounds reported are the
@@ -157,42 +173,23 @@ import numpy as np
 
 from .._tree import Leaf, Split, goes_right
 from . import SolveReport, _search
-from .exact import (
+from ._search import (
     DEFAULT_CACHE_SIZE,
-    _Search,
-    _Timeout,
-    exact_search_fits,
+    Search,
+    SearchTimeout,
+    evaluate_start,
+    improves,
     thin_thresholds,
 )
+from .exact import exact_search_fits
 
-__all__ = ["solve", "check_depth", "solve_greedy", "DEFAULT_MAX_THRESHOLDS"]
+__all__ = ["solve", "check_depth", "DEFAULT_MAX_THRESHOLDS", "AUTO_MAX_MILP_SIZE"]
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
 fit. With 6 features and 5000 samples a root costs 384 leaf LPs (about 9 s on
 one core, polynomial basis); 32 quantiles put a threshold within about 1.5 %
 of the samples' ranks of the best one."""
-
-
-class _ThinnedSearch(_Search):
-    """The exact search over at most ``max_thresholds`` candidates per feature and node.
-
-    ``thinned`` records whether some node had more candidates than that; if
-    not, every result of this search is exact for the full problem.
-    """
-
-    def __init__(self, *args, max_thresholds=None, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.max_thresholds = max_thresholds
-        self.thinned = False
-
-    def node_splits(self, mask, feature):
-        rows, thresholds, n_left = super().node_splits(mask, feature)
-        keep = thin_thresholds(thresholds.size, self.max_thresholds)
-        if keep.size < thresholds.size:
-            self.thinned = True
-            thresholds, n_left = thresholds[keep], n_left[keep]
-        return rows, thresholds, n_left
 
 
 class _Node:
@@ -210,61 +207,56 @@ class _Node:
             return self.leaf_cost
         return lam + self.children[0].cost(lam) + self.children[1].cost(lam)
 
-    def nodes_at(self, level):
-        if self.level == level:
-            return [self]
-        if self.children is None:
-            return []
-        return self.children[0].nodes_at(level) + self.children[1].nodes_at(level)
-
 
 def _best_split(search, mask, leaf_cost):
-    """The cheapest two-leaf split of ``mask``: ``(cost, feature, threshold, left, l_L, l_R)``.
+    """The cheapest two-leaf split of ``mask``: ``((cost, feature, threshold, left, l_L, l_R), stopped)``.
 
-    ``None`` when no split is strictly below ``leaf_cost``. Features are tried
-    in index order and thresholds increasingly; ties keep the first, so the
-    result is deterministic. On a time-out the best split evaluated so far is
-    returned (every cost it holds was computed), and ``search.timed_out`` set.
+    The split is ``None`` when none improves on ``leaf_cost``. Features are
+    tried in index order, a later one winning only when it improves; within a
+    feature a tie moves to the smaller threshold, so the result is
+    deterministic. ``stopped``: the deadline passed; the split is then the
+    best evaluated so far (every cost it holds was computed).
     """
     lam = search.split_penalty
     best = None
     best_cost = leaf_cost
     try:
         for feature in search.splittable:
-            rows, thresholds, n_left = search.node_splits(mask, feature)
+            rows, thresholds, n_left = search.candidates(mask, feature)
             m = thresholds.size
             if m == 0:
                 continue
-            lefts = [search._mask(rows[: n_left[j]]) for j in range(m)]
+            lefts = [search.mask(rows[: n_left[j]]) for j in range(m)]
             # Left children with growing, right ones with falling thresholds:
             # each LP is a warm start from a neighbouring sample set.
-            left_cost = np.array([search.leaves.cost(left) for left in lefts])
-            right_cost = np.full(m, np.inf)
+            left_cost = np.array([search.leaf_cost(left) for left in lefts])
             for j in range(m - 1, -1, -1):
-                if lam + left_cost[j] < best_cost:  # otherwise it cannot win
-                    right_cost[j] = search.leaves.cost(mask & ~lefts[j])
-                    total = lam + left_cost[j] + right_cost[j]
-                    # ``<=`` while sweeping down keeps the smallest threshold on ties.
-                    if total < best_cost or (best is not None and best[1] == feature
-                                             and total == best_cost):
-                        best_cost = total
-                        best = (total, feature, float(thresholds[j]), lefts[j],
-                                float(left_cost[j]), float(right_cost[j]))
-    except _Timeout:
-        search.timed_out = True
-    return best
+                if improves(best_cost, lam + left_cost[j]):
+                    continue  # it can neither win nor tie
+                right_cost = search.leaf_cost(mask & ~lefts[j])
+                total = lam + left_cost[j] + right_cost
+                tie = (best is not None and best[1] == feature
+                       and not improves(best_cost, total))
+                if improves(total, best_cost) or tie:
+                    best_cost = total
+                    best = (total, feature, float(thresholds[j]), lefts[j],
+                            float(left_cost[j]), float(right_cost))
+    except SearchTimeout:
+        return best, True
+    return best, False
 
 
 def _grow(search, root_mask, max_depth):
-    """Grow the greedy tree breadth first; return its root ``_Node``."""
+    """Grow the greedy tree breadth first; return ``(root _Node, stopped)``."""
     lam = search.split_penalty
-    root = _Node(root_mask, search.leaves.cost(root_mask), 0)
+    root = _Node(root_mask, search.leaf_cost(root_mask, timed=False), 0)
     queue = deque([root])
-    while queue and not search.timed_out:
+    stopped = False
+    while queue and not stopped:
         node = queue.popleft()
         if node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2:
             continue
-        found = _best_split(search, node.mask, node.leaf_cost)
+        found, stopped = _best_split(search, node.mask, node.leaf_cost)
         if found is None:
             continue
         _, feature, threshold, left, cost_l, cost_r = found
@@ -272,12 +264,16 @@ def _grow(search, root_mask, max_depth):
         node.children = (_Node(left, cost_l, node.level + 1),
                          _Node(node.mask & ~left, cost_r, node.level + 1))
         queue.extend(node.children)
-    return root
+    return root, stopped
 
 
 def _from_search_tree(tree, mask, level, search):
-    """A ``_Node`` subtree from the exact search's ``(feature, threshold, left, right)`` form."""
-    node = _Node(mask, search.leaves.cost(mask), level)
+    """A ``_Node`` subtree of the search's ``(feature, threshold, left, right)`` form.
+
+    Leaf costs come from the cache, solved past the deadline if evicted (the
+    bounded work of building a returned tree).
+    """
+    node = _Node(mask, search.leaf_cost(mask, timed=False), level)
     if tree is not None:
         feature, threshold, left, right = tree
         right_side = mask & goes_right(search.X[:, feature], threshold)
@@ -305,13 +301,13 @@ def _refine_split(search, mask, depth, cost, tree, max_thresholds):
     ``(cost, tree)`` is ``T_K(S, depth)`` and its tree. The candidates of the
     root split's feature between the two kept quantiles around its threshold
     are scored by the same window objective, ``lambda_c + T_K(L, depth-1) +
-    T_K(R, depth-1)`` (the exact search's ``_split``, bounded by the best so
-    far), ``max_thresholds`` at a time and then the bracket around the best
-    (coarse to fine). Returns the best ``(cost, tree)``, the input if none is
-    strictly cheaper.
+    T_K(R, depth-1)`` (:meth:`~sktree_symbolic.solvers._search.Search.split_at`,
+    bounded by the best so far), ``max_thresholds`` at a time and then the
+    bracket around the best (coarse to fine). Returns the best ``(cost,
+    tree)``, the input if none improves on it.
     """
     feature = tree[0]
-    rows, thresholds, n_left = _Search.node_splits(search, mask, feature)  # all candidates
+    rows, thresholds, n_left = search.candidates(mask, feature, thin=False)
     m = thresholds.size
     keep = thin_thresholds(m, max_thresholds)
     if keep.size == m:
@@ -323,8 +319,8 @@ def _refine_split(search, mask, depth, cost, tree, max_thresholds):
         final = inner.size <= max_thresholds
         idx = inner if final else inner[thin_thresholds(inner.size, max_thresholds)]
         for c in idx:
-            found = search._split(mask, rows, feature, thresholds, n_left, int(c), 0.0, 0.0,
-                                  depth, cost, left, right)
+            found = search.split_at(mask, rows, feature, thresholds, n_left, int(c), 0.0, 0.0,
+                                    depth, cost, left, right)
             if found is not None:
                 cost, tree = found
         if final:
@@ -342,10 +338,10 @@ def _lookahead(search, root_mask, max_depth, refine_depth, max_thresholds, polis
     moved by :func:`_refine_split` when ``polish``; without ``polish`` a
     window reaching the bottom is taken whole (so that with
     ``refine_depth >= max_depth`` the result is exactly ``T_K``). Raises
-    ``_Timeout`` when the time limit stops a window's search.
+    ``SearchTimeout`` when the deadline stops a window's search.
     """
     lam = search.split_penalty
-    root = _Node(root_mask, search.leaves.cost(root_mask), 0)
+    root = _Node(root_mask, search.leaf_cost(root_mask), 0)
     queue = deque([root])
     while queue:
         node = queue.popleft()
@@ -353,7 +349,7 @@ def _lookahead(search, root_mask, max_depth, refine_depth, max_thresholds, polis
         if remaining == 0 or node.leaf_cost <= lam or node.mask.sum() < 2:
             continue
         window = min(refine_depth, remaining)
-        entry = search.solve(node.mask, window, np.inf)
+        entry = search.solve(node.mask, window)
         tree = entry.tree
         if tree is None:
             continue
@@ -367,8 +363,8 @@ def _lookahead(search, root_mask, max_depth, refine_depth, max_thresholds, polis
         right = node.mask & goes_right(search.X[:, feature], threshold)
         left = node.mask & ~right
         node.split = (feature, threshold)
-        node.children = (_Node(left, search.leaves.cost(left), node.level + 1),
-                         _Node(right, search.leaves.cost(right), node.level + 1))
+        node.children = (_Node(left, search.leaf_cost(left), node.level + 1),
+                         _Node(right, search.leaf_cost(right), node.level + 1))
         queue.extend(node.children)
     return root
 
@@ -384,7 +380,7 @@ def _as_tuple(node):
 def _fixed_cost(search, tree, mask):
     """Cost of the fixed structure ``tree`` on the samples ``mask`` (inf if a leaf is empty)."""
     if tree is None:
-        return search.leaves.cost(mask) if mask.any() else np.inf
+        return search.leaf_cost(mask) if mask.any() else np.inf
     feature, threshold, left, right = tree
     right_side = mask & goes_right(search.X[:, feature], threshold)
     cost_r = _fixed_cost(search, right, right_side)
@@ -394,81 +390,91 @@ def _fixed_cost(search, tree, mask):
 
 
 def _polish(search, tree, mask, max_thresholds):
-    """Threshold polish (module docstring): ``tree`` with its thresholds moved, top-down.
+    """Threshold polish (module docstring): ``(tree with its thresholds moved, stopped)``.
 
-    Each split tries the full-resolution candidates between the kept
-    quantiles around its threshold, with the subtree below fixed, and keeps a
-    strictly cheaper one. Stops moving thresholds at a time-out
-    (``search.timed_out``); what was moved is kept.
+    Top-down, each split tries the full-resolution candidates between the
+    kept quantiles around its threshold, with the subtree below fixed, and
+    keeps one that improves on the current cost. At the deadline it stops
+    moving thresholds (``stopped``); what was moved is kept.
     """
-    if tree is None or search.timed_out:
-        return tree
-    feature, threshold, left, right = tree
-    rows, thresholds, n_left = _Search.node_splits(search, mask, feature)  # all candidates
-    m = thresholds.size
-    keep = thin_thresholds(m, max_thresholds)
-    if keep.size < m:
-        lo, hi = _bracket(thresholds, threshold, keep)
+    stopped = False
 
-        def cost_at(c):
-            left_mask = search._mask(rows[: n_left[c]])
-            return (search.split_penalty + _fixed_cost(search, left, left_mask)
-                    + _fixed_cost(search, right, mask & ~left_mask))
+    def visit(tree, mask):
+        nonlocal stopped
+        if tree is None or stopped:
+            return tree
+        feature, threshold, left, right = tree
+        rows, thresholds, n_left = search.candidates(mask, feature, thin=False)
+        m = thresholds.size
+        keep = thin_thresholds(m, max_thresholds)
+        if keep.size < m:
+            lo, hi = _bracket(thresholds, threshold, keep)
 
-        try:
-            best_cost = _fixed_cost(search, tree, mask)
-            while hi - lo > 1:
-                inner = np.arange(lo + 1, hi)
-                final = inner.size <= max_thresholds
-                idx = inner if final else inner[thin_thresholds(inner.size, max_thresholds)]
-                costs = np.array([cost_at(c) for c in idx])
-                k = int(np.argmin(costs))
-                if costs[k] < best_cost:
-                    best_cost, threshold = float(costs[k]), float(thresholds[idx[k]])
-                if final:
-                    break
-                lo = int(idx[k - 1]) if k > 0 else lo
-                hi = int(idx[k + 1]) if k + 1 < idx.size else hi
-        except _Timeout:
-            search.timed_out = True
-    right_side = mask & goes_right(search.X[:, feature], threshold)
-    return (feature, threshold, _polish(search, left, mask & ~right_side, max_thresholds),
-            _polish(search, right, right_side, max_thresholds))
+            def cost_at(c):
+                left_mask = search.mask(rows[: n_left[c]])
+                return (search.split_penalty + _fixed_cost(search, left, left_mask)
+                        + _fixed_cost(search, right, mask & ~left_mask))
+
+            try:
+                best_cost = _fixed_cost(search, tree, mask)
+                while hi - lo > 1:
+                    inner = np.arange(lo + 1, hi)
+                    final = inner.size <= max_thresholds
+                    idx = inner if final else inner[thin_thresholds(inner.size, max_thresholds)]
+                    costs = np.array([cost_at(c) for c in idx])
+                    k = int(np.argmin(costs))
+                    if improves(costs[k], best_cost):
+                        best_cost, threshold = float(costs[k]), float(thresholds[idx[k]])
+                    if final:
+                        break
+                    lo = int(idx[k - 1]) if k > 0 else lo
+                    hi = int(idx[k + 1]) if k + 1 < idx.size else hi
+            except SearchTimeout:
+                stopped = True
+        right_side = mask & goes_right(search.X[:, feature], threshold)
+        return (feature, threshold, visit(left, mask & ~right_side),
+                visit(right, right_side))
+
+    return visit(tree, mask), stopped
 
 
-def _complete(search, root, mask, max_depth, deadline):
-    """The exact completion (module docstring): the unthinned search from ``root``.
+def _complete(search, mask, max_depth, incumbent, deadline):
+    """The exact completion (module docstring): the unthinned search below ``incumbent``.
 
-    Runs the exact search's dynamic program over *all* candidates, with the
-    cost of the ``_Node`` tree ``root`` as the root's upper bound and the
-    leaf costs ``search`` has already solved (same leaf LP, same keys).
-    Returns ``(root, finished, bound)``: the better of ``root`` and any
-    strictly cheaper tree found, whether the search finished (then the tree
-    is optimal) and a proven lower bound on the optimum (its objective when
-    finished; else the root bound of :meth:`_Search.root_lower_bound`).
+    Runs the exact search's dynamic program over *all* candidates with the
+    cost ``incumbent`` as the root's upper bound, sharing the leaf costs
+    ``search`` has already solved (same leaf LP, same keys), until
+    ``deadline`` (a :class:`~sktree_symbolic._problem.Deadline` or ``None``).
+
+    Returns
+    -------
+    node : _Node or None
+        A tree improving on ``incumbent``, ``None`` if none was found.
+    finished : bool
+        The search finished: ``node`` is then optimal, or, if ``None``, the
+        incumbent is.
+    bound : float
+        A proven lower bound on the optimum (``min`` with ``incumbent``).
     """
-    lam = search.split_penalty
-    full = _Search(search.X, search.leaves.leaf_problem, max_depth, lam,
-                   search.memo.maxsize, None)
-    full.leaves = search.leaves  # leaf costs do not depend on the thinning
-    full.leaves.deadline = deadline
-    incumbent = root.cost(lam)
+    full = Search(search.X, search.leaves.leaf_problem, search.split_penalty,
+                  deadline=deadline, cache_size=search.memo.maxsize, leaves=search.leaves)
+    saved, search.leaves.deadline = search.leaves.deadline, deadline
     try:
         entry = full.solve(mask, max_depth, incumbent, is_root=True)
-    except _Timeout:
-        # The incumbent's node sets were solved by the search (evicted ones
-        # are re-solved, past the deadline if need be).
-        full.leaves.deadline = None
+    except SearchTimeout:
         best = full.root_best
-        if best is not None and best[0] < incumbent:
-            root = _from_search_tree(best[1], mask, 0, full)
-        objective = root.cost(lam)
-        return root, False, min(full.root_lower_bound(mask, max_depth), objective)
-    full.leaves.deadline = None
-    if entry.cost is not None:  # strictly below the incumbent: the optimum
-        root = _from_search_tree(entry.tree, mask, 0, full)
-    # Otherwise the search proved T(root, D) >= incumbent: the incumbent is optimal.
-    return root, True, root.cost(lam)
+        node = None
+        if best is not None and improves(best[0], incumbent):
+            node = _from_search_tree(best[1], mask, 0, full)
+        bound = min(full.root_lower_bound(mask, max_depth), incumbent)
+        return node, False, bound if node is None else min(bound, node.cost(full.split_penalty))
+    finally:
+        search.leaves.deadline = saved
+    if entry.cost is not None:  # it improves on the incumbent: the optimum
+        node = _from_search_tree(entry.tree, mask, 0, full)
+        return node, True, node.cost(full.split_penalty)
+    # Otherwise the search proved that nothing improves on the incumbent: it is optimal.
+    return None, True, min(entry.lb, incumbent)
 
 
 def _build(node, samples_of):
@@ -482,138 +488,144 @@ def _build(node, samples_of):
                  right=_build(node.children[1], samples_of))
 
 
-def solve_greedy(X, leaf_problem, max_depth, split_penalty,
-                 max_thresholds=DEFAULT_MAX_THRESHOLDS, time_limit=None, refine=None,
-                 refine_depth=2, polish=True, complete="auto", cache_size=DEFAULT_CACHE_SIZE,
-                 stats=None):
+def check_depth(problem):
+    """Raise ``ValueError`` if the greedy fit cannot take ``problem.max_depth``.
+
+    As for the exact search (:func:`~sktree_symbolic.solvers._search.check_depth`):
+    the fit runs at ``max_depth`` clipped to the distinct inputs minus one,
+    at most :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels.
+    Returns the depth the fit runs at.
+    """
+    return _search.check_depth(problem, "greedy")
+
+
+def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAULT_CACHE_SIZE):
     """Greedy top-down symbolic tree, optionally refined by the exact search.
 
-    See the module docstring for the algorithm, the thinning and when a bound
-    is reported.
+    See the module docstring for the algorithm, the thinning, the time and
+    when a bound is reported. ``problem.settings`` gives
+
+    * ``max_thresholds``: candidate thresholds per feature and node
+      (quantiles of the node's distinct values); ``None`` tries every
+      midpoint;
+    * ``refine``: ``"exact"``: the exact lookahead of ``refine_depth`` levels
+      over the same thinned candidates, then the threshold polish, kept
+      only when it improves on the plain greedy tree; then, as ``complete``
+      says, the exact completion. ``None`` or ``"milp"``: the plain greedy
+      tree (the MILP refinement is composed in :mod:`sktree_symbolic.solvers`);
+    * ``refine_depth``: levels of the lookahead (clipped to ``max_depth``);
+      ``None`` or ``>= max_depth``: the thinned exact search of the whole tree.
 
     Parameters
     ----------
-    X : ndarray of shape (n_samples, n_features)
-        Training inputs (thresholds are midpoints of their values).
-    leaf_problem : LeafProblem
-        The leaf LP of the training set; it defines the leaf costs.
-    max_depth : int
-        Largest depth of the tree.
-    split_penalty : float
-        Cost of one branching node.
-    max_thresholds : int or None, default=DEFAULT_MAX_THRESHOLDS
-        Candidate thresholds per feature and node (quantiles of the node's
-        distinct values); ``None`` tries every midpoint.
-    time_limit : float or None, default=None
-        Seconds after which growth stops: the nodes not yet split stay leaves
-        (the node being scored takes the best split it evaluated). An exact
-        lookahead still running at that point returns the plain greedy tree.
-    refine : {None, "exact"}, default=None
-        ``"exact"``: the exact lookahead of ``refine_depth`` levels over the
-        same thinned candidates, then the threshold polish (module
-        docstring), kept only when cheaper than the plain greedy tree; then,
-        as ``complete`` says, the exact completion.
-    refine_depth : int or None, default=2
-        Levels of the exact lookahead (clipped to ``max_depth``); ``None`` or
-        ``>= max_depth``: the thinned exact search of the whole tree.
+    problem : TreeProblem
+    start : Split or Leaf, optional
+        A tree with samples on every node (leaf costs solved if missing). It
+        is returned unless the fit finds a tree cheaper by more than the
+        tolerance of :func:`~sktree_symbolic.solvers._search.improves`; the
+        exact completion starts from the better of the two.
     polish : bool, default=True
-        ``refine="exact"`` only: polish the lookahead tree's thresholds
-        (module docstring). ``False`` returns the lookahead tree itself, e.g.
-        :math:`T_K` of the whole tree with ``refine_depth=None``.
+        ``refine="exact"`` only: polish the lookahead tree's thresholds.
+        ``False`` returns the lookahead tree itself, e.g. :math:`T_K` of the
+        whole tree with ``refine_depth=None``.
     complete : {"auto", True, False}, default="auto"
-        ``refine="exact"`` only: finish with the exact completion, the
-        unthinned exact search started from the refined tree, for the rest
-        of ``time_limit`` (module docstring). ``"auto"``: whenever there is
-        a ``time_limit``; without one only when
-        :func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps` is at most
-        :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS` (the problems
-        ``method="auto"`` gives to the exact search). ``True``: always;
-        ``False``: never.
+        ``refine="exact"`` only: finish with the exact completion for the
+        rest of the deadline. ``"auto"``: whenever the deadline has an end;
+        without one only when
+        :func:`~sktree_symbolic.solvers.exact.exact_search_fits` (the
+        problems ``method="auto"`` gives to the exact search). ``True``:
+        always; ``False``: never.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of the leaf-cost and subproblem caches.
-    stats : dict or None, default=None
-        If given, filled with ``leaf_solves``, ``cache_hits``, ``thinned``,
-        ``refined`` (whether a search of the whole tree finished: the
-        thinned one with ``refine_depth >= max_depth``, or the completion)
-        and ``completed`` (``None`` if the completion did not run, else
-        whether it finished).
 
     Returns
     -------
     root : Split or Leaf
-        The tree's structure, every node with its training samples.
+        Every node with its training samples and every leaf with its cost
+        (thresholds in scaled units).
     report : SolveReport
-        ``solver="greedy"``; ``bound`` only when proven (module docstring).
+        ``solver="greedy"``; objective and (when proven) bound in scaled
+        units; ``stats``: ``leaf_solves``, ``cache_hits``, ``thinned``,
+        ``refined`` (a search of the whole tree finished: the thinned one
+        with ``refine_depth >= max_depth``, or the completion),
+        ``completed`` (``None`` if the completion did not run, else whether
+        it finished), ``start_kept`` and ``depth``.
     """
-    if refine not in (None, "exact"):
-        raise ValueError(f"refine must be None or 'exact'; got {refine!r}.")
     if complete not in ("auto", True, False):
         raise ValueError(f"complete must be 'auto', True or False; got {complete!r}.")
-    start = time.perf_counter()
-    deadline = None if time_limit is None else start + float(time_limit)
-    X = np.asarray(X, dtype=np.float64)
-    max_depth = int(max_depth)
-    search = _ThinnedSearch(X, leaf_problem, max_depth, split_penalty, cache_size, None,
-                            max_thresholds=max_thresholds)
-    search.timed_out = False
+    t0 = time.perf_counter()
+    max_depth = check_depth(problem)
+    settings = problem.settings
+    refine = "exact" if settings.refine == "exact" else None
+    max_thresholds = settings.max_thresholds
+    deadline = problem.deadline
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
+                    max_thresholds=max_thresholds, deadline=deadline, cache_size=cache_size)
+    lam = search.split_penalty
     mask = np.ones(search.n, dtype=bool)
-    # The root leaf is always solved, so that a tree exists; the deadline
-    # applies from its first candidate split on.
-    search.leaves.cost(mask)
-    search.leaves.deadline = deadline
-    root = _grow(search, mask, max_depth)
+    start_cost = np.inf
+    if start is not None:
+        start_cost, start = evaluate_start(start, search.leaves, lam)
+    # The root leaf is solved whatever the deadline, so that a tree exists.
+    root, stopped = _grow(search, mask, max_depth)
     refined = False
-    if refine == "exact" and not search.timed_out and max_depth > 0:
-        depth = max_depth if refine_depth is None else min(int(refine_depth), max_depth)
+    if refine == "exact" and not stopped and max_depth > 0:
+        depth = (max_depth if settings.refine_depth is None
+                 else min(int(settings.refine_depth), max_depth))
         try:
             ahead = _lookahead(search, mask, max_depth, depth, max_thresholds, polish)
-        except _Timeout:
-            search.timed_out = True
+        except SearchTimeout:
+            stopped = True
         else:
             # Only a finished search of the whole tree proves anything.
             refined = depth == max_depth
             if polish and max_thresholds is not None and search.thinned:
-                tree = _polish(search, _as_tuple(ahead), mask, max_thresholds)
-                # The polished thresholds' leaves: a few LPs, past the deadline if need be.
-                search.leaves.deadline = None
+                tree, stopped = _polish(search, _as_tuple(ahead), mask, max_thresholds)
                 ahead = _from_search_tree(tree, mask, 0, search)
-            if ahead.cost(search.split_penalty) < root.cost(search.split_penalty):
+            if improves(ahead.cost(lam), root.cost(lam)):
                 root = ahead
     completed, bound = None, None
     if refine == "exact" and complete == "auto":
-        # Under a time limit, the rest of it; without one, only where the
+        # With a deadline, the rest of it; without one, only where the
         # exact search is expected to finish.
-        complete = time_limit is not None or exact_search_fits(X, max_depth)
+        complete = deadline.end is not None or exact_search_fits(search.X, max_depth)
     # The completion only adds something where the thinned search was not already exact.
-    if (refine == "exact" and complete and not search.timed_out and max_depth > 0
+    if (refine == "exact" and complete and not stopped and max_depth > 0
             and not (refined and not search.thinned)):
-        search.leaves.deadline = deadline
-        root, completed, bound = _complete(search, root, mask, max_depth, deadline)
-        search.leaves.deadline = None
+        incumbent = min(root.cost(lam), start_cost)
+        node, completed, bound = _complete(search, mask, max_depth, incumbent, deadline)
+        if node is not None:
+            root = node
         refined = refined or completed
-        if not completed:
-            search.timed_out = True
-    objective = root.cost(search.split_penalty)
-    proven = (not search.timed_out and (completed or not search.thinned)
-              and (max_depth <= 1 or refined)) or root.leaf_cost <= search.split_penalty
+        stopped = not completed
+    objective = root.cost(lam)
+    proven = (not stopped and (completed or not search.thinned)
+              and (max_depth <= 1 or refined)) or root.leaf_cost <= lam
     if proven:
-        bound = objective
-    elapsed = time.perf_counter() - start
-    if stats is not None:
-        stats.update(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
-                     thinned=search.thinned, refined=refined, completed=completed)
+        bound = objective if bound is None else min(bound, objective)
+    start_kept = start is not None and not improves(objective, start_cost)
+    if start_kept:
+        objective = start_cost
+        if bound is not None:
+            bound = min(bound, start_cost)
+        tree = start
+    else:
+        index = np.arange(search.n)
+        tree = _build(root, lambda m: index[m])
     report = SolveReport(
         solver="greedy",
-        status="time_limit" if search.timed_out else ("optimal" if proven else "heuristic"),
+        status="time_limit" if stopped else ("optimal" if proven else "heuristic"),
         is_optimal=bool(proven),
         has_solution=True,
-        objective=objective,
-        bound=bound,
-        solve_time=elapsed,
-        time_limit_reached=bool(search.timed_out),
+        objective=float(objective),
+        bound=None if bound is None else float(bound),
+        solve_time=time.perf_counter() - t0,
+        time_limit_reached=bool(stopped),
+        stats=dict(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+                   thinned=search.thinned, refined=refined, completed=completed,
+                   start_kept=start_kept, depth=max_depth),
     )
-    index = np.arange(search.n)
-    return _build(root, lambda m: index[m]), report
+    return tree, report
 
 
 AUTO_MAX_MILP_SIZE = 800
@@ -623,60 +635,3 @@ AUTO_MAX_MILP_SIZE = 800
 800 is the largest size the exact-vs-MILP benchmark still runs the MILP at
 (``--milp-max-size``); beyond it the MILP did not close its gap in its time
 limit."""
-
-
-def check_depth(problem):
-    """Raise ``ValueError`` if the greedy fit cannot take ``problem.max_depth``.
-
-    As for the exact search (:func:`~sktree_symbolic.solvers._search.check_depth`):
-    the fit runs at ``max_depth`` clipped to the distinct inputs minus one,
-    at most :data:`~sktree_symbolic.solvers._search.MAX_SEARCH_DEPTH` levels.
-    """
-    return _search.check_depth(problem, "greedy")
-
-
-def solve(problem, *, start=None):
-    """The greedy fit on a :class:`~sktree_symbolic._problem.TreeProblem`.
-
-    ``problem.settings`` gives ``max_thresholds``, ``refine`` (``"exact"``:
-    the lookahead, polish and exact completion of the module docstring;
-    ``None`` or ``"milp"``: the plain greedy tree, the MILP refinement being
-    composed by :mod:`sktree_symbolic.solvers`) and ``refine_depth``.
-
-    Parameters
-    ----------
-    problem : TreeProblem
-    start : Split or Leaf, optional
-        A tree with samples on every node; it is returned instead of the
-        greedy tree unless the greedy tree is cheaper by more than the
-        tolerance of :func:`~sktree_symbolic.solvers._search.improves`.
-
-    Returns
-    -------
-    root : Split or Leaf
-        Every node with its training samples (thresholds in scaled units).
-    report : SolveReport
-        Objective and (when proven) bound in the problem's scaled units.
-    """
-    t0 = time.perf_counter()
-    depth = check_depth(problem)
-    settings = problem.settings
-    leaf_problem = problem.leaf_problem()
-    stats = {}
-    root, report = solve_greedy(
-        problem.X, leaf_problem, depth, problem.split_penalty,
-        max_thresholds=settings.max_thresholds, time_limit=problem.deadline.remaining(),
-        refine="exact" if settings.refine == "exact" else None,
-        refine_depth=settings.refine_depth, stats=stats,
-    )
-    if start is not None:
-        start_cost, start_tree = _search.evaluate_start(start, leaf_problem,
-                                                        problem.split_penalty)
-        if not _search.improves(report.objective, start_cost):
-            root = start_tree
-            report.objective = start_cost
-            if report.bound is not None:
-                report.bound = min(report.bound, start_cost)
-    report.stats = stats
-    report.solve_time = time.perf_counter() - t0
-    return root, report
