@@ -107,12 +107,17 @@ def relative_gap(objective, bound):
     return diff / abs(objective) if objective != 0 else float("inf")
 
 
-def tree_objective(root, leaf_problem, split_penalty):
-    """Objective of ``root``'s partition with every leaf's LP solved (sets ``coef``, ``cost``)."""
-    total = split_penalty * count_splits(root)
+def tree_objective(root, problem, leaf_problem):
+    """Objective of ``root``'s partition with every leaf's LP solved; sets ``coef`` and ``cost``.
+
+    The same leaf LP as the estimator's polish, so the objective reported is
+    the one the fitted tree has. (That LP is solved to HiGHS's tolerances: on
+    the paper's problem it ends 9e-5 above the coefficients the MILP found
+    for one leaf; see docs/milp_fit.md.)
+    """
+    total = problem.split_penalty * count_splits(root)
     for leaf in leaves_of(root):
-        if leaf.coef is None or leaf.cost is None:
-            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+        leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
         total += leaf.cost
     return float(total)
 
@@ -167,9 +172,9 @@ def solve(problem, *, start=None):
     leaf_problem = problem.leaf_problem()
 
     best = Leaf(samples=np.arange(problem.n_samples))
-    best_obj = tree_objective(best, leaf_problem, problem.split_penalty)
+    best_obj = tree_objective(best, problem, leaf_problem)
     if start is not None:
-        start_obj = tree_objective(start, leaf_problem, problem.split_penalty)
+        start_obj = tree_objective(start, problem, leaf_problem)
         if start_obj < best_obj:
             best, best_obj = start, start_obj
     stats = {"rounds": 0, "start_accepted": None, "start_infeasible": [], "rerouted": False}
@@ -212,7 +217,7 @@ def solve(problem, *, start=None):
             break
         tree = extract_tree(model, run.x)
         stats["rerouted"] |= model.rerouted
-        obj = tree_objective(tree, leaf_problem, problem.split_penalty)
+        obj = tree_objective(tree, problem, leaf_problem)
         if obj < best_obj:
             best, best_obj = tree, obj
         violated = prediction_bound_violations(model, run.x)

@@ -807,8 +807,6 @@ def extract_tree(model, x):
     """
     p = model.problem
     model.rerouted = False
-    if model.n_internal == 0:
-        return Leaf(samples=np.arange(p.n_samples))
     z = x[model.col_z(np.arange(p.n_samples)[:, None], np.arange(model.n_leaves)[None, :])]
     terminal = np.argmax(z, axis=1)
     d = x[model.col_d(np.arange(1, model.n_internal + 1))] > 0.5
