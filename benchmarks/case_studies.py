@@ -1,0 +1,591 @@
+"""Case studies beyond one state: learned laws against their MPC in closed loop.
+
+One command per case (``--case all`` runs the three)::
+
+    python benchmarks/case_studies.py --case double_integrator [--quick]
+    python benchmarks/case_studies.py --case exothermic_cstr
+    python benchmarks/case_studies.py --case van_de_vusse_cstr
+    python benchmarks/case_studies.py --case all
+
+For each case it
+
+1. labels states with the case's MPC (a Latin hypercube over the law's box,
+   plus closed-loop trajectories of the MPC from seeded initial states where
+   the case asks for them), with joblib on at most ``--n-jobs`` (2) workers,
+   and caches the labels in ``<out>/<case>_labels[_quick].npz``;
+2. holds out 20 % of the hypercube labels as a test set, fits the symbolic
+   tree (settings chosen by ``GridSearchCV`` over the case's grid, 3-fold, mean
+   absolute error), linear-tree, CART, the sparse regression and an MLP
+   (3 x 50 tanh, the neural approximate MPC of do-mpc's example) on the rest;
+3. runs the MPC and every law in closed loop from 50 seeded initial states
+   from which the MPC is feasible (10 with ``--quick``), every action clipped
+   to the input bounds, and measures the closed-loop cost with the MPC's stage
+   cost, the loss ``(J_law - J_MPC) / J_MPC``, state-bound violations,
+   settling time and time per action (Python; C for the symbolic tree);
+4. writes ``<out>/<case>.json``, the figures and the law
+   (``to_python()`` of the fitted tree, then a clipping wrapper), and, unless
+   ``--quick`` (or with ``--docs``), copies them to ``docs/case_studies/<case>/``
+   and rewrites ``docs/case_studies.md`` from every case's JSON there.
+
+The symbolic trees have axis-aligned splits only (the oblique splits the
+double integrator's goal assumes do not exist yet).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import machine_info  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+SEED_DATA, SEED_TRAJ, SEED_EVAL, SEED_SPLIT = 0, 7, 2026, 1
+
+#: Per case: data, the symbolic tree's search grid, baselines' sizes, closed loop.
+CASES = {
+    "double_integrator": dict(
+        lhs=3000, traj=0, traj_steps=0,
+        quick=dict(lhs=150, traj=0, traj_steps=0, n_eval=6),
+        tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4, 1e-3]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
+        sparse_basis="polynomial", cart_depth=6,
+        goal="mean loss <= 0.5 %, no violation the MPC does not make, at most 16 leaves",
+    ),
+    "exothermic_cstr": dict(
+        lhs=1500, traj=30, traj_steps=30,
+        quick=dict(lhs=150, traj=3, traj_steps=10, n_eval=8),
+        tree_grid=dict(max_depth=[2, 3, 4], basis=["linear", "polynomial"], coef_penalty=[1e-4]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
+        sparse_basis="polynomial", cart_depth=6,
+        goal="mean loss <= 1 %, no violation, every trajectory within 0.01 of x_e by t = 60",
+    ),
+    "van_de_vusse_cstr": dict(
+        lhs=3000, traj=40, traj_steps=60,
+        law_box=[[0.3, 1.3], [0.3, 0.9], [110.0, 140.0], [100.0, 140.0], [5.0, 100.0], [-8500.0, 0.0]],
+        quick=dict(lhs=120, traj=2, traj_steps=15, n_eval=4),
+        tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
+        sparse_basis="linear", cart_depth=6,
+        goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
+             "no temperature-bound violation",
+    ),
+}
+
+
+def make_case(name):
+    from sktree_symbolic import mpc
+
+    return getattr(mpc, name)()
+
+
+# ------------------------------------------------------------------ data
+def generate_labels(case, spec, out, quick, n_jobs):
+    """LHS labels (+ MPC closed-loop trajectories), cached in an npz file."""
+    from sktree_symbolic.mpc import (
+        evaluate_closed_loop,
+        feasible_initial_states,
+        generate_dataset,
+        latin_hypercube_states,
+    )
+
+    s = spec["quick"] if quick else spec
+    cache = out / f"{case.name}_labels{'_quick' if quick else ''}.npz"
+    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box")))
+    if cache.exists():
+        z = np.load(cache, allow_pickle=False)
+        if str(z["key"]) == key:
+            print(f"[{case.name}] labels from {cache}")
+            return {k: z[k] for k in z.files if k != "key"}, json.loads(str(z["info"]))
+    t0 = time.perf_counter()
+    box = np.array(spec["law_box"]) if "law_box" in spec else case.law_bounds
+    Z = latin_hypercube_states(box, s["lhs"], random_state=SEED_DATA)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # failed solves are counted below
+        data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
+    t_lhs = time.perf_counter() - t0
+    Xt, Ut = np.empty((0, Z.shape[1])), np.empty((0, case.system.n_inputs))
+    t_traj, n_traj_fail = 0.0, 0
+    if s["traj"]:
+        t1 = time.perf_counter()
+        X0 = feasible_initial_states(case, s["traj"], random_state=SEED_TRAJ)
+        ev = evaluate_closed_loop(case, case.controller, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
+        rows, labels = [], []
+        for r in ev.results:
+            if r is None:
+                n_traj_fail += 1
+                continue
+            prev = np.vstack([r.u_prev0, r.u[:-1]]) if r.u_prev0 is not None else None
+            rows.append(r.x[:-1] if prev is None else np.hstack([r.x[:-1], prev]))
+            labels.append(r.u)
+        Xt, Ut = np.vstack(rows), np.vstack(labels)
+        t_traj = time.perf_counter() - t1
+    info = dict(n_lhs=int(s["lhs"]), n_lhs_labelled=int(data.n_samples), n_lhs_failed=int(data.n_failed),
+                failed_status={str(k): int(v) for k, v in
+                               zip(*np.unique(data.failed_status, return_counts=True), strict=True)},
+                n_violated=int(data.n_violated), n_traj_runs=int(s["traj"]),
+                n_traj_steps=int(s["traj_steps"]),
+                n_traj_labels=int(len(Ut)), n_traj_failed=n_traj_fail, lhs_seconds=t_lhs,
+                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist())
+    arrays = dict(X_lhs=data.X, U_lhs=data.U, X_traj=Xt, U_traj=Ut)
+    np.savez(cache, key=key, info=json.dumps(info), **arrays)
+    print(f"[{case.name}] {info['n_lhs_labelled']} LHS labels ({info['n_lhs_failed']} failed) in "
+          f"{t_lhs:.1f} s, {len(Ut)} trajectory labels in {t_traj:.1f} s")
+    return arrays, info
+
+
+# ------------------------------------------------------------------ models
+class Law:
+    """A fitted model as a picklable policy ``z -> u`` clipped to the input bounds.
+
+    ``source`` (the generated Python of ``to_python()``) is compiled lazily in
+    each worker; otherwise ``model.predict`` is called on one row.
+    """
+
+    def __init__(self, lo, hi, source=None, model=None):
+        self.lo, self.hi, self.source, self.model = lo, hi, source, model
+        self._fn = None
+
+    def __getstate__(self):
+        return {**self.__dict__, "_fn": None}
+
+    def __call__(self, z):
+        if self.source is not None:
+            if self._fn is None:
+                ns = {}
+                exec(compile(self.source, "<law>", "exec"), ns)  # noqa: S102 - our own generated code
+                self._fn = ns["control_law"]
+            u = self._fn(z)
+        else:
+            u = self.model.predict(np.asarray(z).reshape(1, -1))
+        return np.clip(np.asarray(u, dtype=float).ravel(), self.lo, self.hi)
+
+
+def _mlp():
+    from sklearn.compose import TransformedTargetRegressor
+    from sklearn.neural_network import MLPRegressor
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    net = MLPRegressor(hidden_layer_sizes=(50, 50, 50), activation="tanh", max_iter=3000, tol=1e-6,
+                       n_iter_no_change=50, random_state=0)
+    return make_pipeline(StandardScaler(), TransformedTargetRegressor(net, transformer=StandardScaler()))
+
+
+def _y(U):
+    return U[:, 0] if U.shape[1] == 1 else U
+
+
+def fit_models(case, spec, X, U, quick, time_limit):
+    """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP."""
+    from sklearn.linear_model import LinearRegression
+    from sklearn.model_selection import GridSearchCV, KFold
+    from sklearn.tree import DecisionTreeRegressor
+
+    from sktree_symbolic import SymbolicTreeRegressor
+    from sktree_symbolic.baselines import LinearTreeRegressor, sparse_regression
+
+    y = _y(U)
+    rng = case.system.input_bounds[:, 1] - case.system.input_bounds[:, 0]
+    # outputs of different units (F in 1/h, Q_dot in kJ/h) weigh by their input ranges
+    weights = None if U.shape[1] == 1 else (1.0 / rng).tolist()
+    base = dict(method="greedy", time_limit=time_limit, split_penalty=0.0, output_weights=weights)
+    search = None
+    if quick:
+        tree = SymbolicTreeRegressor(**base, **spec["tree_quick"])
+    else:
+        grid = GridSearchCV(SymbolicTreeRegressor(**base), spec["tree_grid"], cv=KFold(3, shuffle=True,
+                            random_state=0), scoring="neg_mean_absolute_error", n_jobs=1, refit=False)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            grid.fit(X, y)
+        search = dict(seconds=time.perf_counter() - t0, cv="3-fold, shuffled, seed 0",
+                      scoring="mean absolute error (sum over outputs, unweighted)",
+                      rows=[dict(params={k: v for k, v in p.items()}, cv_mae=float(-m))
+                            for p, m in zip(grid.cv_results_["params"], grid.cv_results_["mean_test_score"],
+                                            strict=True)],
+                      best=grid.best_params_)
+        tree = SymbolicTreeRegressor(**base, **grid.best_params_)
+    depth = tree.max_depth
+    models = {
+        "symbolic_tree": tree,
+        "linear_tree": LinearTreeRegressor(LinearRegression(), max_depth=depth),
+        "cart": DecisionTreeRegressor(max_depth=spec["cart_depth"], min_samples_leaf=3, random_state=0),
+        "sparse_regression": sparse_regression(basis=spec["sparse_basis"], method="exact",
+                                               time_limit=time_limit, coef_bound=1e6, output_weights=weights),
+        "mlp": _mlp(),
+    }
+    fit_time = {}
+    for name, est in models.items():
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            est.fit(X, y)
+        fit_time[name] = time.perf_counter() - t0
+        print(f"[{case.name}] fitted {name} in {fit_time[name]:.1f} s")
+    return models, fit_time, search
+
+
+def model_size(name, est, n_features, n_outputs):
+    """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold)."""
+    if name in ("symbolic_tree", "sparse_regression"):
+        tree = est.tree_
+        leaves = np.asarray(tree.children_left) < 0
+        nnz = int(np.count_nonzero(np.asarray(tree.coef)[leaves]))
+        splits = int((~leaves).sum())
+        return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=nnz + 2 * splits)
+    if name == "cart":
+        t = est.tree_
+        leaves = int(t.n_leaves)
+        return dict(leaves=leaves, nonzero=leaves * n_outputs,
+                    parameters=leaves * n_outputs + 2 * (leaves - 1))
+    if name == "linear_tree":
+        leaves = int(len(est._leaves))
+        coef = sum(int(np.count_nonzero(np.r_[np.ravel(v.model.coef_), np.ravel(v.model.intercept_)]))
+                   for v in est._leaves.values())
+        return dict(leaves=leaves, nonzero=coef, parameters=coef + 2 * (leaves - 1))
+    if name == "mlp":
+        net = est[-1].regressor_
+        p = sum(w.size for w in net.coefs_) + sum(b.size for b in net.intercepts_)
+        return dict(leaves=None, nonzero=p, parameters=int(p))
+    raise KeyError(name)
+
+
+def time_c(est, Z, repeats=2000):
+    """Median seconds per call of the tree's compiled C law (None if it cannot be built)."""
+    try:
+        pol = est.as_policy("c")
+    except Exception as exc:  # no compiler, or an export not available
+        print(f"  C policy unavailable: {exc}")
+        return None
+    rows = [np.ascontiguousarray(z) for z in Z[: min(len(Z), 200)]]
+    samples = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for i in range(repeats):
+            pol(rows[i % len(rows)])
+        samples.append((time.perf_counter() - t0) / repeats)
+    return float(np.median(samples))
+
+
+# ------------------------------------------------------------------ closed loop
+def closed_loop(case, laws, n_eval, n_jobs):
+    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop, feasible_initial_states
+
+    X0 = feasible_initial_states(case, n_eval, random_state=SEED_EVAL)
+    t0 = time.perf_counter()
+    evals = {"mpc": evaluate_closed_loop(case, case.controller, X0, n_jobs=n_jobs)}
+    print(f"[{case.name}] MPC closed loop from {n_eval} states in {time.perf_counter() - t0:.1f} s")
+    for name, law in laws.items():
+        evals[name] = evaluate_closed_loop(case, law, X0, n_jobs=n_jobs)
+    ref = evals["mpc"]
+    out = {}
+    for name, ev in evals.items():
+        loss = closed_loop_loss(ev, ref)
+        viol = ev.max_violation
+        mpc_viol = ref.max_violation
+        tviol = None
+        if case.name == "van_de_vusse_cstr":  # temperature bounds: states 2 and 3
+            tviol = float(max((r.state_violation[1:, 2:].max() if r is not None else np.nan)
+                              for r in ev.results))
+        settle = ev.settling_time
+        out[name] = dict(
+            cost=ev.cost.tolist(), loss_pct=(100 * loss).tolist(),
+            mean_loss_pct=float(np.nanmean(100 * loss)), worst_loss_pct=float(np.nanmax(100 * loss)),
+            worst_run=int(np.nanargmax(loss)), n_failed=int(ev.n_failed),
+            errors=[e for e in ev.errors if e][:3],
+            runs_with_violation=int(np.sum(ev.n_violations > 0)),
+            violating_samples=int(np.nansum(ev.n_violations)),
+            max_violation=float(np.nanmax(viol)),
+            runs_violating_where_mpc_does_not=int(np.sum((viol > 1e-6) & ~(mpc_viol > 1e-6))),
+            max_temperature_violation=tviol,
+            max_settling_time=float(np.nanmax(settle)) if np.isfinite(settle).any() or len(settle) else None,
+            n_not_settled=int(np.sum(~np.isfinite(settle))),
+            action_time_python_s=float(np.nanmedian(ev.action_time)),
+        )
+    return X0, evals, out
+
+
+# ------------------------------------------------------------------ figures
+def figures(case, models, evals, X0, out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    sel = list(range(min(6, len(X0))))
+    if case.system.n_states == 2:
+        box = case.state_bounds
+        g0, g1 = np.meshgrid(np.linspace(*box[0], 300), np.linspace(*box[1], 300))
+        G = np.column_stack([g0.ravel(), g1.ravel()])
+        tree = models["symbolic_tree"]
+        fig, ax = plt.subplots(figsize=(7, 5.5))
+        lo, hi = case.system.input_bounds[0]
+        pred = np.clip(tree.predict(G), lo, hi).reshape(g0.shape)
+        im = ax.pcolormesh(g0, g1, pred, cmap="coolwarm", shading="auto", vmin=lo, vmax=hi)
+        leaf = tree.apply(G).reshape(g0.shape)
+        ax.contour(g0, g1, leaf, levels=np.unique(leaf)[:-1] + 0.5, colors="k", linewidths=0.8)
+        fig.colorbar(im, ax=ax, label=f"tree's {case.system.input_names[0]} (clipped)")
+        for j, i in enumerate(sel):
+            for name, style in (("mpc", "-"), ("symbolic_tree", "--")):
+                r = evals[name].results[i]
+                if r is not None:
+                    ax.plot(r.x[:, 0], r.x[:, 1], style, color="k" if name == "mpc" else "C2", lw=1.2,
+                            label=("MPC" if name == "mpc" else "symbolic tree") if j == 0 else None)
+            ax.plot(*X0[i], "o", color="k", ms=4)
+        ax.plot(*case.setpoint, "*", color="gold", ms=12, mec="k", label="set point")
+        ax.set_xlabel(case.system.state_names[0])
+        ax.set_ylabel(case.system.state_names[1])
+        ax.set_title(f"{case.name}: tree's partition (black lines) and closed loops")
+        ax.legend(loc="best", fontsize=8)
+        p = out / "phase_portrait.png"
+        fig.savefig(p, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(p)
+    else:
+        names = case.system.state_names + case.system.input_names
+        fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+        for name, style in (("mpc", "-"), ("symbolic_tree", "--"), ("mlp", ":")):
+            r = evals[name].results[0]
+            if r is None:
+                continue
+            series = [r.x[:, i] for i in range(case.system.n_states)] + [
+                np.r_[r.u[:, i], r.u[-1, i]] for i in range(case.system.n_inputs)]
+            for ax, s, label in zip(axes.ravel(), series, names, strict=False):
+                where = "post" if label in case.system.input_names else "mid"
+                ax.step(r.t, s, style, where=where, label=name)
+                ax.set_ylabel(label)
+        for ax in axes[-1]:
+            ax.set_xlabel("t (h)")
+        axes[0, 0].axhline(0.7, color="grey", lw=0.5)
+        axes[0, 1].axhline(0.6, color="grey", lw=0.5)
+        axes[0, 0].legend(fontsize=8)
+        fig.suptitle(f"{case.name}: closed loop from the first evaluation state")
+        p = out / "time_series.png"
+        fig.savefig(p, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def law_file(case, tree):
+    """``to_python()`` of the tree verbatim, then a wrapper that clips to the input bounds."""
+    source = tree.to_python()
+    lo, hi = case.system.input_bounds[:, 0].tolist(), case.system.input_bounds[:, 1].tolist()
+    names = list(case.system.state_names)
+    if case.controller.previous_input:
+        names += [f"{n}_prev" for n in case.system.input_names]
+    args = ", ".join(names)
+    wrapper = f'''
+
+# ---------------------------------------------------------------------------------------
+# Appended by benchmarks/case_studies.py: to_python() above does not clip, so the law as
+# the closed loop applies it is control_law_clipped. Argument x = ({args}).
+_U_LOW = {lo!r}
+_U_HIGH = {hi!r}
+
+
+def control_law_clipped(x):
+    u = control_law(x)
+    u = (u,) if isinstance(u, float) else tuple(u)
+    out = tuple(min(max(v, a), b) for v, a, b in zip(u, _U_LOW, _U_HIGH))
+    return out[0] if len(out) == 1 else out
+'''
+    return source, source + wrapper
+
+
+# ------------------------------------------------------------------ one case
+def run_case(name, args):
+    from sklearn.model_selection import train_test_split
+
+    spec = CASES[name]
+    case = make_case(name)
+    out = Path(args.out)
+    case_out = out / name
+    case_out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    arrays, data_info = generate_labels(case, spec, out, args.quick, args.n_jobs)
+    Xl, Ul = arrays["X_lhs"], arrays["U_lhs"]
+    Xtr, Xte, Utr, Ute = train_test_split(Xl, Ul, test_size=0.2, random_state=SEED_SPLIT)
+    if len(arrays["U_traj"]):
+        Xtr, Utr = np.vstack([Xtr, arrays["X_traj"]]), np.vstack([Utr, arrays["U_traj"]])
+    data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
+    models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
+    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    laws = {}
+    for m, est in models.items():
+        src = est.to_python() if m in ("symbolic_tree", "sparse_regression") else None
+        laws[m] = Law(lo, hi, source=src, model=None if src else est)
+    n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
+    X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
+    rows = {}
+    nx_law, nu = Xtr.shape[1], Utr.shape[1]
+    for m, est in models.items():
+        pred = np.asarray(est.predict(Xte), dtype=float).reshape(len(Xte), nu)
+        rows[m] = dict(
+            test_mae=np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist(),
+            fit_seconds=fit_time[m], **model_size(m, est, nx_law, nu), **cl[m],
+            action_time_c_s=time_c(est, Xte) if m == "symbolic_tree" else None,
+        )
+    rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
+                       action_time_c_s=None)
+    tree = models["symbolic_tree"]
+    source, law_text = law_file(case, tree)
+    (case_out / "law.py").write_text(law_text)
+    fig_paths = [] if args.no_figures else figures(case, models, evals, X0, case_out)
+    result = dict(
+        case=name, quick=bool(args.quick),
+        command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
+        date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        machine=machine_info(note="2 cores shared with other agents' jobs (tests, benchmarks) "
+                                  "during the run"),
+        description=case.description, goal=spec["goal"], data=data_info,
+        tree_params={k: v for k, v in tree.get_params().items() if k in (
+            "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights")},
+        tree_method=str(getattr(tree, "method_", tree.method)), tree_is_optimal=bool(tree.is_optimal_),
+        tree_text=tree.export_text(), law_source=source, search=search, models=rows,
+        initial_states=X0.tolist(), n_eval=int(len(X0)),
+        figures=[p.name for p in fig_paths], seconds=time.perf_counter() - t_start,
+        input_names=list(case.system.input_names), law_inputs=case.controller.n_law_inputs,
+    )
+    (case_out / "results.json").write_text(json.dumps(result, indent=1, default=float))
+    print(format_case(result))
+    if args.docs or not args.quick:
+        dest = DOCS / "case_studies" / name
+        dest.mkdir(parents=True, exist_ok=True)
+        (dest / "law.py").write_text(law_text)
+        (dest / "results.json").write_text(json.dumps(result, indent=1, default=float))
+        for p in fig_paths:
+            (dest / p.name).write_bytes(p.read_bytes())
+        write_page()
+    return result
+
+
+# ------------------------------------------------------------------ the page
+LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree", "linear_tree": "linear tree",
+          "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
+
+
+def _f(v, fmt="{:.3g}"):
+    return "–" if v is None or (isinstance(v, float) and not np.isfinite(v)) else fmt.format(v)
+
+
+def format_case(res):
+    names = res["input_names"]
+    head = ("| law | test MAE (" + ", ".join(names) + ") | mean loss % | worst loss % | runs with violations"
+            " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
+            "| µs/action C |")
+    lines = [head, "|" + "---|" * 11]
+    for m in ("mpc", "symbolic_tree", "linear_tree", "cart", "sparse_regression", "mlp"):
+        r = res["models"][m]
+        mae = "–" if r["test_mae"] is None else ", ".join(_f(v) for v in r["test_mae"])
+        viol = f"{r['runs_with_violation']} ({_f(r['max_violation'])})"
+        if r.get("max_temperature_violation") is not None:
+            viol += f"; T: {_f(r['max_temperature_violation'])}"
+        settle = _f(r["max_settling_time"])
+        if r["n_not_settled"]:
+            settle += f" ({r['n_not_settled']} never)"
+        failed = f" ({r['n_failed']} runs failed)" if r["n_failed"] else ""
+        lines.append(
+            f"| {LABELS[m]}{failed} | {mae} | {_f(r['mean_loss_pct'], '{:.2f}')} | "
+            f"{_f(r['worst_loss_pct'], '{:.2f}')} | {viol} | {settle} | {_f(r['leaves'], '{}')} | "
+            f"{_f(r['nonzero'], '{}')} | {_f(r['parameters'], '{}')} | "
+            f"{_f(1e6 * r['action_time_python_s'], '{:.1f}')} | "
+            f"{_f(None if r['action_time_c_s'] is None else 1e6 * r['action_time_c_s'], '{:.2f}')} |")
+    return "\n".join(lines)
+
+
+def write_page():
+    """docs/case_studies.md from every case's results.json under docs/case_studies/."""
+    parts = [PAGE_HEAD]
+    for name in CASES:
+        f = DOCS / "case_studies" / name / "results.json"
+        if not f.exists():
+            parts.append(f"\n## {name}\n\nNot run yet.\n")
+            continue
+        res = json.loads(f.read_text())
+        d = res["data"]
+        notes = (DOCS / "case_studies" / name / "notes.md")
+        parts.append(f"""
+## {name}
+
+{res['description']}
+
+Command: `{res['command']}` ({res['date']}, {res['seconds']:.0f} s in all; {res['machine']['cores']}
+cores, load average {', '.join(f'{v:.1f}' for v in res['machine']['load_average'] or [])}
+at the end; {res['machine']['note']}).
+
+Goal: {res['goal']}.
+
+Data: {d['n_lhs']} Latin-hypercube states of the box {d['box']}, {d['n_lhs_labelled']} labelled,
+{d['n_lhs_failed']} failed solves ({d['failed_status'] or 'none'}), {d['n_violated']} labels from the
+soft MPC with a violated bound; {d['n_traj_labels']} labels from {d['n_traj_runs']} MPC closed loops of
+{d['n_traj_steps']} steps; {d['lhs_seconds'] + d['traj_seconds']:.0f} s on {d['n_jobs']} workers.
+Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test {d['n_test']}
+(20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded initial states from which the
+MPC is feasible, every action clipped to the input bounds.
+
+Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_method']}, proven optimal:
+{res['tree_is_optimal']}); law: [`case_studies/{name}/law.py`](case_studies/{name}/law.py).
+
+{format_case(res)}
+""")
+        if res["search"]:
+            rows = "\n".join(f"| `{json.dumps(r['params'])}` | {r['cv_mae']:.4g} |"
+                             for r in res["search"]["rows"])
+            parts.append(f"\nSearch ({res['search']['cv']}, {res['search']['seconds']:.0f} s; "
+                         f"{res['search']['scoring']}):\n\n| settings | CV MAE |\n|---|---|\n{rows}\n")
+        for fig in res["figures"]:
+            parts.append(f"\n![{name} {fig}](case_studies/{name}/{fig})\n")
+        if notes.exists():
+            parts.append("\n" + notes.read_text())
+    (DOCS / "case_studies.md").write_text("".join(parts))
+
+
+PAGE_HEAD = """# Case studies: learned laws in closed loop against their MPC
+
+Written by `python benchmarks/case_studies.py --case NAME` (one section per case, rewritten from
+`docs/case_studies/<case>/results.json` each time a case is run; `--case all` runs the three). Loss is
+`(J_law - J_MPC) / J_MPC` with `J` the sum of the MPC's stage cost over the closed loop (the same
+number of steps for every law), per initial state. "Runs with violations" counts closed loops in which
+a state left its bounds by more than 1e-6 of the bound's range. Time per action: median over every
+closed-loop action, in Python (generated code for the symbolic tree and the sparse regression,
+`predict` on one row for the others), and for the symbolic tree its compiled C law called through
+ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficients plus two per split
+(feature and threshold); for the MLP its weights and biases.
+
+The symbolic trees have axis-aligned splits only: oblique splits do not exist in the package yet.
+"""
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--case", required=True, choices=sorted(CASES) + ["all"])
+    p.add_argument("--quick", action="store_true", help="small data and few closed loops (a smoke test)")
+    p.add_argument("--out", default="benchmarks/results/case_studies",
+                   help="output folder (default: %(default)s)")
+    p.add_argument("--n-jobs", type=int, default=2, help="joblib workers, at most 2 (default: 2)")
+    p.add_argument("--n-eval", type=int, default=50, help="closed-loop initial states (default: 50)")
+    p.add_argument("--time-limit", type=float, default=60.0, help="seconds per tree fit (default: 60)")
+    p.add_argument("--docs", action="store_true", help="write docs/ also with --quick")
+    p.add_argument("--no-figures", action="store_true")
+    args = p.parse_args(argv)
+    if not 1 <= args.n_jobs <= 2:
+        p.error("--n-jobs must be 1 or 2 (the machine is shared)")
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    for name in (CASES if args.case == "all" else [args.case]):
+        run_case(name, args)
+
+
+if __name__ == "__main__":
+    main()

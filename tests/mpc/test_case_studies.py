@@ -1,0 +1,66 @@
+"""Smoke test of benchmarks/case_studies.py --quick on the double integrator."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("lineartree")
+pytest.importorskip("matplotlib")
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "benchmarks" / "case_studies.py"
+MODELS = {"mpc", "symbolic_tree", "linear_tree", "cart", "sparse_regression", "mlp"}
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case_studies")
+    page = ROOT / "docs" / "case_studies.md"
+    before = page.read_text() if page.exists() else None
+    subprocess.run([sys.executable, str(SCRIPT), "--case", "double_integrator", "--quick", "--out", str(out)],
+                   check=True, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    after = page.read_text() if page.exists() else None
+    assert before == after  # --quick leaves docs/ alone
+    return out
+
+
+def test_outputs_and_metrics(quick_run):
+    case_dir = quick_run / "double_integrator"
+    for name in ("results.json", "law.py", "phase_portrait.png"):
+        assert (case_dir / name).stat().st_size > 0, name
+    assert (quick_run / "double_integrator_labels_quick.npz").exists()  # the label cache
+    res = json.loads((case_dir / "results.json").read_text())
+    assert res["quick"] is True and set(res["models"]) == MODELS
+    d = res["data"]
+    # the corners of the box are infeasible: failed solves, counted
+    assert d["n_lhs_labelled"] + d["n_lhs_failed"] == d["n_lhs"] and d["n_lhs_failed"] > 0
+    assert d["n_train"] + d["n_test"] == d["n_lhs_labelled"]
+    mpc_cost = np.array(res["models"]["mpc"]["cost"])
+    assert len(mpc_cost) == res["n_eval"] and np.all(mpc_cost > 0)
+    for name, m in res["models"].items():
+        loss = 100 * (np.array(m["cost"]) - mpc_cost) / mpc_cost
+        np.testing.assert_allclose(m["loss_pct"], loss, rtol=1e-12)
+        assert m["mean_loss_pct"] == pytest.approx(loss.mean())
+        assert m["worst_loss_pct"] == pytest.approx(loss.max())
+        assert m["n_failed"] == 0 and m["action_time_python_s"] > 0, name
+    assert res["models"]["mpc"]["mean_loss_pct"] == 0.0 and res["models"]["mpc"]["runs_with_violation"] == 0
+    st = res["models"]["symbolic_tree"]
+    assert st["leaves"] <= 4 and st["parameters"] == st["nonzero"] + 2 * (st["leaves"] - 1)
+    assert res["models"]["mlp"]["parameters"] == 2 * 50 + 50 + 2 * (50 * 50 + 50) + 50 + 1
+
+
+def test_law_file_is_to_python_then_clipping(quick_run):
+    res = json.loads((quick_run / "double_integrator" / "results.json").read_text())
+    text = (quick_run / "double_integrator" / "law.py").read_text()
+    assert text.startswith(res["law_source"])
+    ns = {}
+    exec(compile(text, "law.py", "exec"), ns)
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(-5, 5, size=(50, 2)):
+        raw = ns["control_law"](x)
+        assert ns["control_law_clipped"](x) == min(max(raw, -1.0), 1.0)
