@@ -53,6 +53,11 @@ MAX_MODEL_NONZEROS = 5_000_000
 constraint matrix (:func:`.formulation.model_nonzeros`): about 0.5 GB while it is
 built, and more than HiGHS closes the gap of in minutes (docs/scaling.md)."""
 
+BUILD_SECONDS_PER_NONZERO = 1e-6
+"""Time to build the model and pass it to HiGHS, per nonzero (about 1 s per 1.5
+million on the 2-core machine of docs/milp_fit.md, under load): with less time
+left than that, :func:`solve` returns the tree it has without building."""
+
 ZERO_OBJECTIVE = 1e-12
 """A scaled objective (of order 1, :mod:`sktree_symbolic._problem`) at most this
 far above the bound counts as closed when the objective itself is this small
@@ -185,10 +190,12 @@ def solve(problem, *, start=None):
         # One leaf is the only tree: its LP is the proof.
         stats["depth"] = 0
         return _finish(report, best, best_obj, best_obj, settings.mip_gap, t0, "single leaf")
-    if deadline.expired():
+    remaining = deadline.remaining()
+    if remaining is not None and remaining < BUILD_SECONDS_PER_NONZERO * _nonzeros(
+            problem, effective_depth(problem)):
         report.time_limit_reached = True
         return _finish(report, best, best_obj, None, settings.mip_gap, t0,
-                       "time limit before the model was built")
+                       "time limit: no time left to build the model")
 
     model = build_model(problem, upper_objective=best_obj)
     stats["depth"] = model.depth
