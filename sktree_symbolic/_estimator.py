@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from importlib import import_module
 from numbers import Integral, Real
 
 import numpy as np
@@ -12,11 +13,32 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from ._leaf import LeafProblem
+from ._problem import Deadline, SolverSettings, TreeProblem, unscale_tree
 from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
-from .solvers import milp
+from .solvers import SOLVERS, choose_method, run
 
-__all__ = ["SymbolicTreeRegressor"]
+__all__ = ["SymbolicTreeRegressor", "BoundBindingWarning"]
+
+
+class BoundBindingWarning(UserWarning):
+    """``coef_bound`` or ``prediction_bounds`` limits the fitted law."""
+
+
+def _check_target(y):
+    """Refuse targets that are not numbers, with the reason (before numpy fails)."""
+    arr = np.asarray(y)
+    if arr.dtype.kind in "US" or (arr.dtype.kind == "O" and arr.size and any(
+            isinstance(v, (str, bytes)) for v in arr.ravel()[:100])):
+        sample = str(arr.ravel()[0])
+        raise ValueError(
+            f"y must hold numbers (the control actions or targets); got strings such as "
+            f"{sample!r}. Convert them to floats first."
+        )
+    if arr.dtype.kind == "b":
+        # A 0/1 target is a number here (as for DecisionTreeRegressor).
+        return arr.astype(np.float64)
+    return y
 
 
 def _as_bounds(value, name, must_contain_zero):
@@ -98,28 +120,27 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         absolute deviation from its median (the MAE of the best constant
         law), so outputs in different units weigh alike. One output always
         has weight 1.
-    method : {"milp", "exact", "greedy", "auto"}, default="milp"
-        How to solve the problem. ``"milp"`` and ``"exact"`` reach the same
-        global optimum: ``"milp"`` solves the paper's MILP with ``solver``;
-        ``"exact"`` runs a branch-and-bound dynamic program over the nodes,
-        solving one small LP per candidate leaf
-        (:mod:`sktree_symbolic.solvers.exact`; usually much faster, it
-        honours ``time_limit`` but ignores ``solver``, ``mip_gap`` and
-        ``threads``). ``"greedy"`` grows the tree top-down like CART, scoring
-        each candidate split by the leaf LPs of its two children, over at
-        most ``max_thresholds`` thresholds per feature
+    method : {"auto", "milp", "exact", "greedy"}, default="auto"
+        How to solve the problem. ``"milp"`` and ``"exact"`` reach the same global optimum:
+        ``"milp"`` solves the paper's MILP with ``solver``; ``"exact"`` runs
+        a branch-and-bound dynamic program over the nodes, solving one small
+        LP per candidate leaf (:mod:`sktree_symbolic.solvers.exact`; usually
+        much faster, it honours ``time_limit`` but ignores ``solver``,
+        ``mip_gap`` and ``threads``). ``"greedy"`` grows the tree top-down
+        like CART, scoring each candidate split by the leaf LPs of its two
+        children, over at most ``max_thresholds`` thresholds per feature
         (:mod:`sktree_symbolic.solvers.greedy`): a heuristic for thousands
         of samples, optionally improved by ``refine``; it reports a bound
-        only where it proves one. ``"auto"`` runs ``"exact"`` unless its
-        worst-case number of leaf LPs
-        (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
-        ``AUTO_MAX_LEAF_LPS`` (``1e8``); then ``"milp"`` if the MILP is small
-        (``n_samples * 2**max_depth`` at most
-        :data:`~sktree_symbolic.solvers.greedy.AUTO_MAX_MILP_SIZE`),
-        ``"greedy"`` otherwise; ``method_`` records which ran. With
-        ``solver="highs"`` and a ``time_limit``, the MILP starts from the
-        exact search's tree (found within a fifth of ``time_limit``), so it
-        returns at least that tree.
+        only where it proves one. ``"auto"`` (the default, so that a default
+        fit finishes) runs ``"exact"`` when its worst-case number of leaf
+        LPs (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) is at
+        most :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS` and
+        ``"greedy"`` otherwise (:func:`~sktree_symbolic.solvers.choose_method`);
+        ``method_`` records which ran and ``is_optimal_`` what it proved.
+        The rule reads the data only, not the clock, so the same data give
+        the same tree on any machine. With ``solver="highs"`` and a
+        ``time_limit``, ``"milp"`` starts from the exact search's tree (found
+        within a fifth of ``time_limit``), so it returns at least that tree.
     max_thresholds : int or None, default=32
         ``method="greedy"`` only: candidate thresholds tried per feature at
         each node. When a feature has more distinct values at a node, the
@@ -160,9 +181,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         installed) or any other MILP solver Pyomo can reach, e.g.
         ``"gurobi"``, ``"cplex"``, ``"scip"``, ``"cbc"``.
     time_limit : float or None, default=None
-        Seconds the solver may run. On reaching it the best tree found is
-        returned with a ``ConvergenceWarning``, ``is_optimal_ = False`` and
-        the gap it proved.
+        Wall-clock seconds of the whole ``fit`` (validation, model building,
+        every solver stage and the polish share one clock). On reaching it
+        the best tree any stage found is returned with a
+        ``ConvergenceWarning``, ``is_optimal_ = False`` and the gap proved.
+        A time limit makes the tree depend on the machine's speed when it is
+        reached; without one (the default) the result is a function of the
+        data and parameters alone.
     mip_gap : float, default=1e-4
         Relative optimality gap at which the solver stops and reports an
         optimum.
@@ -201,14 +226,18 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     mip_gap_ : float or None
         ``(objective_ - objective_bound_) / |objective_|`` (0 when both are 0).
     is_optimal_ : bool
-        Whether the solver proved optimality (within ``mip_gap``).
+        Whether optimality was proved within ``mip_gap``: never true when
+        ``mip_gap_`` exceeds ``mip_gap``, whatever the solver said.
+    optimality_scope_ : str
+        What ``objective_bound_`` bounds: ``"all splits"``, or ``"candidate
+        thresholds"`` when the candidates were thinned (``max_thresholds``).
     method_ : str
         The method that produced the tree, ``"milp"``, ``"exact"`` or
         ``"greedy"`` (what ``method="auto"`` picked).
     solver_status_ : str
         The solver's termination condition.
     solve_time_ : float
-        Seconds the solver ran.
+        Wall-clock seconds of the whole ``fit``.
     n_leaves_ : int
         Number of leaves.
     n_variables_, n_constraints_, n_binary_ : int
@@ -217,6 +246,14 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         no MILP was solved).
     output_weights_ : ndarray of shape (n_outputs,)
         Weights used for the outputs.
+
+    Warns
+    -----
+    BoundBindingWarning
+        When ``coef_bound`` holds a coefficient of the optimum at a bound, or
+        ``prediction_bounds`` makes a leaf's fit worse than without them.
+    ConvergenceWarning
+        When optimality was not proved (time limit, node limit).
 
     See Also
     --------
@@ -264,7 +301,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         coef_bound=100.0,
         prediction_bounds=None,
         output_weights=None,
-        method="milp",
+        method="auto",
         max_thresholds=32,
         refine=None,
         refine_depth=2,
@@ -312,7 +349,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self : object
             Fitted estimator.
         """
+        deadline = Deadline(self.time_limit)
         self._validate_params()
+        y = _check_target(y)
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1)
         self.n_outputs_ = Y.shape[1]
@@ -326,20 +365,52 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         self.basis_ = make_basis(self.basis).fit(X)
         Phi = self._transform(X)
-        leaf_problem = LeafProblem(Phi, Y, w, self.output_weights_, coef_bounds,
-                                   self.coef_penalty, prediction_bounds)
+        settings = SolverSettings(
+            solver=self.solver, mip_gap=float(self.mip_gap), threads=self.threads,
+            solver_options=self.solver_options, verbose=bool(self.verbose),
+            max_thresholds=self.max_thresholds, refine=self.refine,
+            refine_depth=self.refine_depth,
+        )
+        problem = TreeProblem.from_user(
+            X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
+            self.coef_penalty, coef_bounds, prediction_bounds, deadline, settings,
+        )
+        method = choose_method(problem) if self.method == "auto" else self.method
+        self._check_method(method, problem)
+        leaf_problem = problem.leaf_problem()
         leaf_problem.solve(np.zeros(0, dtype=int))  # infeasible bounds fail here, clearly
 
-        root, report = self._solve(X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds)
-        if not report.has_solution:
+        root, report = run(problem, method)
+        self.method_ = method
+        if root is None:
             raise RuntimeError(
                 f"The solver {report.solver!r} found no feasible tree (status: "
                 f"{report.status}) within time_limit={self.time_limit}. Raise time_limit "
                 "or shrink the problem (fewer samples, basis functions or depth)."
             )
-        tree = self._polish(root, leaf_problem, X, w)
-        self._set_result(tree, report, X, Phi, Y, w)
+        tree = self._polish(unscale_tree(root, X), leaf_problem, problem.scaling, X, w)
+        self._set_result(tree, report, problem, X, Phi, Y, w, deadline)
+        self.solve_time_ = deadline.elapsed()
         return self
+
+    def _check_method(self, method, problem):
+        """Errors that must come before any model is built."""
+        if self.refine == "milp" and method == "greedy" and (
+                self.time_limit is None or self.solver != "highs"):
+            raise ValueError(
+                "refine='milp' needs a time_limit (the MILP of a problem large enough "
+                "for the greedy fit rarely closes its gap) and solver='highs' (the only "
+                f"one started from the greedy tree); got time_limit={self.time_limit!r}, "
+                f"solver={self.solver!r}."
+            )
+        stages = {method, "exact"} if method == "milp" and problem.deadline.end else {method}
+        if method == "greedy" and self.refine == "milp":
+            stages.add("milp")
+        for name in sorted(stages):
+            check = getattr(import_module(SOLVERS[name], "sktree_symbolic.solvers"),
+                            "check_depth", None)
+            if check is not None:
+                check(problem)
 
     def _output_weights(self, Y, w):
         n_out = Y.shape[1]
@@ -379,100 +450,12 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             n = self.basis_.transform(np.zeros((1, self.n_features_in_))).shape[1]
             return np.asarray([f"phi{k}" for k in range(n)], dtype=object)
 
-    def _solve(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
-        """Dispatch on ``method``; return the tree structure and the solver's report."""
-        from .solvers import exact, greedy
-
-        method = self.method
-        if method == "auto":
-            # The exact search's worst case grows with the candidate splits,
-            # the MILP's with samples x nodes; below the limit the exact
-            # search was faster in every case measured
-            # (docs/exact_vs_milp.md).
-            # Beyond it, a MILP of more than AUTO_MAX_MILP_SIZE sample-node
-            # pairs does not close its gap either (docs/scaling.md): greedy.
-            small = exact.exact_search_fits(X, self.max_depth)
-            small_milp = X.shape[0] * 2**self.max_depth <= greedy.AUTO_MAX_MILP_SIZE
-            method = "exact" if small else ("milp" if small_milp else "greedy")
-        self.method_ = method
-        if method == "greedy":
-            return self._solve_greedy(X, Phi, Y, w, leaf_problem, coef_bounds,
-                                      prediction_bounds)
-        seed_milp = self.solver == "highs" and self.max_depth > 0 and self.time_limit is not None
-        if method == "milp" and not seed_milp:
-            return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds)
-        if method == "milp":
-            # Under a time limit, seed HiGHS with the exact search's tree (its
-            # incumbent if it does not finish within a fifth of the budget):
-            # the MILP then returns at least that tree, where unseeded it
-            # stopped with trees 4 to 12 times worse. Without a time limit
-            # the start did not shorten the solve (docs/exact_vs_milp.md), so
-            # it is not used.
-            budget = 0.2 * self.time_limit
-            seed, seed_report = exact.solve_exact(X, leaf_problem, self.max_depth,
-                                                  self.split_penalty, time_limit=budget)
-            return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds,
-                                    leaf_problem, seed, seed_report)
-        # No MILP is built: its size attributes say so.
-        self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
-        return exact.solve_exact(X, leaf_problem, self.max_depth, self.split_penalty,
-                                 time_limit=self.time_limit)
-
-    def _solve_greedy(self, X, Phi, Y, w, leaf_problem, coef_bounds, prediction_bounds):
-        """``method="greedy"``: the greedy tree, refined as ``refine`` says."""
-        from .solvers import greedy
-
-        if self.refine == "milp" and (self.time_limit is None or self.solver != "highs"):
-            raise ValueError(
-                "refine='milp' needs a time_limit (the MILP of a problem large enough "
-                "for the greedy fit rarely closes its gap) and solver='highs' (the only "
-                f"one started from the greedy tree); got time_limit={self.time_limit!r}, "
-                f"solver={self.solver!r}."
-            )
-        self.n_variables_ = self.n_constraints_ = self.n_binary_ = None
-        root, report = greedy.solve_greedy(
-            X, leaf_problem, self.max_depth, self.split_penalty,
-            max_thresholds=self.max_thresholds, time_limit=self.time_limit,
-            refine="exact" if self.refine == "exact" else None,
-            refine_depth=self.refine_depth,
-        )
-        if self.refine != "milp" or self.max_depth == 0 or report.is_optimal:
-            return root, report
-        return self._solve_milp(X, Phi, Y, w, coef_bounds, prediction_bounds,
-                                leaf_problem, root, report)
-
-    def _solve_milp(self, X, Phi, Y, w, coef_bounds, prediction_bounds, leaf_problem=None,
-                    seed=None, seed_report=None):
-        """Build and solve the MILP; with a ``seed`` tree (and the report of the
-        search that made it), start HiGHS from it for the rest of ``time_limit``."""
-        span = X.max(axis=0) - X.min(axis=0)
-        X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
-        model = milp.build_milp(
-            X_scaled, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
-            self.coef_penalty, coef_bounds, prediction_bounds,
-        )
-        time_limit, mip_start = self.time_limit, None
-        if seed is not None:
-            for leaf in leaves_of(seed):
-                leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
-            mip_start = milp.mip_start_values(model, seed, X_scaled, self.max_depth)
-            time_limit = max(self.time_limit - seed_report.solve_time, 1e-3)
-        report = milp.solve_milp(
-            model, self.solver, time_limit, self.mip_gap, self.threads,
-            self.solver_options, bool(self.verbose), mip_start=mip_start,
-        )
-        # After the solve: rows of the prediction bounds are added as needed.
-        self.n_variables_, self.n_constraints_, self.n_binary_ = milp.model_size(model)
-        if seed_report is not None:
-            report.solve_time += seed_report.solve_time
-        if not report.has_solution:
-            return None, report
-        return milp.extract_structure(model, X, self.max_depth), report
-
-    def _polish(self, root, leaf_problem, X, w):
-        """Re-solve each leaf's LP on its samples: exact coefficients for the partition."""
+    def _polish(self, root, leaf_problem, scaling, X, w):
+        """Re-solve each leaf's LP on its samples (scaled problem), map the
+        coefficients to the user's units, and check the routing."""
         for leaf in leaves_of(root):
-            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
+            _, coef = leaf_problem.solve(leaf.samples)
+            leaf.coef = scaling.coef_to_user(coef)
         tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1])
         tree.set_node_samples(X, w)
         # The routing rule must reproduce the solver's assignment exactly.
@@ -485,42 +468,96 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 )
         return tree
 
-    def _set_result(self, tree, report, X, Phi, Y, w):
+    def _set_result(self, tree, report, problem, X, Phi, Y, w, deadline):
         self.tree_ = tree
         self.basis_names_ = self._basis_names()
         self.n_leaves_ = tree.n_leaves
         objective, *_ = tree.objective(X, Phi, Y, w, self.split_penalty, self.coef_penalty,
                                        self.output_weights_)
-        tol = 1e-6 * max(1.0, abs(objective))
-        if report.objective is not None and objective > report.objective + tol:
+        scaling = problem.scaling
+        reported = scaling.objective_to_user(report.objective)
+        # Relative: the polish re-solves the solver's leaves, so it can only
+        # lower the objective, up to LP tolerances.
+        tol = 1e-6 * max(abs(objective), abs(reported or 0.0), 1e-300)
+        if reported is not None and objective > reported + tol:
             raise RuntimeError(
                 f"The extracted tree's objective {objective!r} exceeds the objective the "
-                f"solver reported, {report.objective!r}: the solver's solution leaks "
-                "through its integrality tolerance times a big-M. Tighten it, e.g. "
-                "solver_options={'mip_feasibility_tolerance': 1e-10} for HiGHS, or "
-                "narrow coef_bound / prediction_bounds."
+                f"solver reported, {reported!r}: the solver's solution leaks through its "
+                "tolerances. Tighten them, e.g. solver_options={'mip_feasibility_tolerance': "
+                "1e-10} for HiGHS, or narrow coef_bound / prediction_bounds."
             )
         self.objective_ = objective
-        self.objective_bound_ = report.bound
-        if report.bound is None:
+        bound = scaling.objective_to_user(report.bound)
+        self.objective_bound_ = bound
+        if bound is None:
             self.mip_gap_ = None
         else:
-            diff = max(objective - report.bound, 0.0)
-            self.mip_gap_ = 0.0 if diff <= 1e-12 else diff / max(abs(objective), 1e-12)
-        self.is_optimal_ = bool(report.is_optimal)
+            diff = max(objective - bound, 0.0)
+            self.mip_gap_ = 0.0 if diff <= 1e-12 * max(abs(objective), 1e-300) else (
+                diff / abs(objective) if objective != 0 else 1.0)
+        # Never "optimal" with a gap above the one asked for, whatever the solver said.
+        self.is_optimal_ = bool(report.is_optimal and self.mip_gap_ is not None
+                                and self.mip_gap_ <= self.mip_gap * (1 + 1e-9) + 1e-12)
+        self.optimality_scope_ = report.proven_over
         self.solver_status_ = report.status
-        self.solve_time_ = report.solve_time
+        size = report.model_size or (None, None, None)
+        self.n_variables_, self.n_constraints_, self.n_binary_ = size
         # A greedy tree is a heuristic by request: warn only when it was cut short.
         heuristic = report.solver == "greedy" and not report.time_limit_reached
-        if not report.is_optimal and not heuristic:
+        if not self.is_optimal_ and not heuristic:
             gap = "unknown" if self.mip_gap_ is None else f"{self.mip_gap_:.3g}"
             warnings.warn(
                 f"The solver stopped before proving optimality (status: {report.status}, "
-                f"time {report.solve_time:.1f} s, relative gap {gap}); the best tree found "
+                f"time {deadline.elapsed():.1f} s, relative gap {gap}); the best tree found "
                 "is returned. Raise time_limit for a certified optimum.",
                 ConvergenceWarning,
                 stacklevel=3,
             )
+        self._warn_binding_bounds(tree, problem, X, Phi, Y, w)
+
+    def _warn_binding_bounds(self, tree, problem, X, Phi, Y, w):
+        """Warn when ``coef_bound`` or ``prediction_bounds`` changes the optimum."""
+        lo, hi = _as_bounds(self.coef_bound, "coef_bound", must_contain_zero=True)
+        coef = tree.coef3[tree.is_leaf]
+        atol = 1e-9 * max(abs(lo), abs(hi))
+        at_bound = np.isclose(coef, hi, rtol=1e-7, atol=atol) | np.isclose(
+            coef, lo, rtol=1e-7, atol=atol)
+        at_bound &= coef != 0
+        if at_bound.any():
+            leaf, o, k = (int(v) for v in np.argwhere(at_bound)[0])
+            node = int(np.flatnonzero(tree.is_leaf)[leaf])
+            warnings.warn(
+                f"coef_bound=({lo:g}, {hi:g}) binds: {int(at_bound.sum())} coefficient(s) of "
+                f"the optimum sit at the bound (e.g. leaf {node}, output {o}, basis function "
+                f"{self.basis_names_[k]!r} = {coef[leaf, o, k]:g}), so the fit is limited by "
+                "it. Widen coef_bound (or rescale the inputs).",
+                BoundBindingWarning,
+                stacklevel=4,
+            )
+        if self.prediction_bounds is None:
+            return
+        # Binding means the leaves would be cheaper without the bounds.
+        free = LeafProblem(problem.Phi, problem.Y, problem.sample_weight,
+                           problem.output_weight, (problem.coef_lower, problem.coef_upper),
+                           problem.coef_penalty, None)
+        leaf_of = tree.apply(X)
+        bounded = problem.leaf_problem()
+        for node in np.flatnonzero(tree.is_leaf):
+            samples = np.flatnonzero(leaf_of == node)
+            with_bounds, _ = bounded.solve(samples)
+            without, _ = free.solve(samples)
+            if without < with_bounds - 1e-7 * max(with_bounds, 1e-12):
+                p_lo, p_hi = _as_bounds(self.prediction_bounds, "prediction_bounds", False)
+                warnings.warn(
+                    f"prediction_bounds=({p_lo:g}, {p_hi:g}) bind: leaf {int(node)} would "
+                    f"fit its samples better without them (objective term "
+                    f"{with_bounds * problem.scaling.objective_scale:.6g} instead of "
+                    f"{without * problem.scaling.objective_scale:.6g}). Widen them if the "
+                    "law need not stay within them.",
+                    BoundBindingWarning,
+                    stacklevel=4,
+                )
+                return
 
     # -------------------------------------------------------------- predict
     def _validate_X_predict(self, X):

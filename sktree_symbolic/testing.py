@@ -14,15 +14,19 @@ def check_estimator_instances():
     """The estimator configurations scikit-learn's checks run on.
 
     The checks fit up to 200 samples of 10 features and compare the
-    predictions of repeated fits, so each configuration must reach its
-    certified optimum quickly (a time limit would make repeated fits differ):
-    the MILP at depth 0 (a single leaf) and the exact search at depth 1, both
-    with the affine basis. The MILP with splits is tested against an
-    exhaustive reference in the package's own tests.
+    predictions of repeated fits (and of a weight of 2 against a repeated
+    sample), so each configuration must return the same tree for the same
+    data every time: the MILP at depth 0 (a single leaf), the exact search at
+    depth 1, ``method="auto"`` at depth 2 (the exact search or greedy, by the
+    data's size), and the same under a ``time_limit`` that these small fits
+    do not reach, all with the affine basis. The MILP with splits is tested
+    against an exhaustive reference in the package's own tests.
     """
     from ._estimator import SymbolicTreeRegressor
 
     return [
-        SymbolicTreeRegressor(max_depth=0, basis="linear"),
+        SymbolicTreeRegressor(max_depth=0, basis="linear", method="milp"),
         SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact"),
+        SymbolicTreeRegressor(max_depth=2, basis="linear"),
+        SymbolicTreeRegressor(max_depth=2, basis="linear", time_limit=60.0),
     ]

@@ -26,7 +26,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
-__all__ = ["SolveReport", "SOLVERS", "get_solver", "choose_method"]
+__all__ = ["SolveReport", "SOLVERS", "get_solver", "choose_method", "run",
+           "AUTO_EXACT_MAX_LEAF_LPS", "MILP_SEED_SHARE"]
 
 
 @dataclass
@@ -94,17 +95,80 @@ def get_solver(method):
     return importlib.import_module(module, __name__).solve
 
 
+AUTO_EXACT_MAX_LEAF_LPS = 2_000_000
+"""``method="auto"`` runs the exact search when its worst-case leaf-LP count
+(:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) is at most this,
+the greedy fit otherwise. 300 samples of 3 features at depth 2 (an estimate
+of 1.6e6) took 10.6 s with the exact search, 1000 samples of 5 features (5e7)
+did not finish in 290 s (one run each on this 2-core machine, loaded,
+2026-12-16, ``python benchmarks/default_fit.py``)."""
+
+
 def choose_method(problem):
     """The method ``method="auto"`` runs on ``problem``.
 
     ``"exact"`` unless its worst-case number of leaf LPs
     (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
-    :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`; then ``"greedy"``
-    (whose cost is bounded by its thinned candidates). The MILP is never
-    chosen: where the exact search is too large, the MILP did not close its
-    gap within minutes either (docs/scaling.md), and the greedy fit returns a
-    tree in a time that grows linearly with the data.
+    :data:`AUTO_EXACT_MAX_LEAF_LPS`; then ``"greedy"`` (whose cost is bounded
+    by its thinned candidates: at most ``(2^D - 1) 2 p max_thresholds`` leaf
+    LPs). The MILP is never chosen: where the exact search is too large, the
+    MILP did not close its gap within minutes either (docs/scaling.md). The
+    rule reads the data's size only, never the clock, so it is deterministic.
     """
-    from .exact import exact_search_fits
+    from .exact import estimated_leaf_lps
 
-    return "exact" if exact_search_fits(problem.X, problem.max_depth) else "greedy"
+    small = estimated_leaf_lps(problem.X, problem.max_depth) <= AUTO_EXACT_MAX_LEAF_LPS
+    return "exact" if small else "greedy"
+
+
+MILP_SEED_SHARE = 0.2
+"""Share of the time left that ``method="milp"`` under a ``time_limit`` gives
+the exact search to find the MILP's start: HiGHS then returns at least that
+tree, where unseeded it stopped with trees 4 to 12 times worse
+(docs/exact_vs_milp.md). Without a time limit the start did not shorten the
+solve, so it is not used."""
+
+
+def run(problem, method):
+    """Solve ``problem`` with ``method`` (not ``"auto"``), composite methods included.
+
+    * ``"exact"``, ``"greedy"``: the solver itself; ``"greedy"`` with
+      ``settings.refine="milp"`` then starts the MILP from the greedy tree
+      for the rest of the time.
+    * ``"milp"``: with a time limit, depth above 0 and HiGHS, the exact
+      search runs first for :data:`MILP_SEED_SHARE` of the time and its tree
+      starts the MILP; otherwise the MILP alone.
+
+    Returns
+    -------
+    root : Split or Leaf or None
+    report : SolveReport
+        The last stage's report; ``stats["stages"]`` lists every stage's
+        ``(solver, status, solve_time)``.
+    """
+    from dataclasses import replace
+
+    stages = []
+
+    def stage(name, prob, start=None):
+        root, report = get_solver(name)(prob, start=start)
+        stages.append((report.solver, report.status, report.solve_time))
+        return root, report
+
+    settings = problem.settings
+    if method == "greedy":
+        root, report = stage("greedy", problem)
+        if settings.refine == "milp" and problem.max_depth > 0 and not report.is_optimal:
+            root, report = stage("milp", problem, start=root)
+    elif method == "milp":
+        seeded = (problem.deadline.end is not None and problem.max_depth > 0
+                  and settings.solver == "highs")
+        start = None
+        if seeded:
+            seed_problem = replace(problem, deadline=problem.deadline.fraction(MILP_SEED_SHARE))
+            start, _ = stage("exact", seed_problem)
+        root, report = stage("milp", problem, start=start)
+    else:
+        root, report = stage(method, problem)
+    report.stats["stages"] = stages
+    return root, report

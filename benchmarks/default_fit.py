@@ -1,0 +1,59 @@
+"""Does a default fit finish? ``SymbolicTreeRegressor().fit(X, y)`` on growing data.
+
+The issue's promise for default parameters: up to 10^4 samples of 10 features
+return in under a minute on 2 cores and say what they proved. Data: states
+uniform in ``[-1, 1]^p`` and ``y = x_1^2`` where ``x_0 > 0.2``, ``1 - x_2``
+elsewhere, plus 5 % noise (seeded). Each row: the method ``auto`` chose, the
+wall time of ``fit``, ``is_optimal_``, ``mip_gap_`` and the objective.
+
+Usage::
+
+    python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--out default_fit.json]
+"""
+
+import argparse
+import json
+import time
+import warnings
+
+import numpy as np
+from _machine import machine_info
+
+from sktree_symbolic import SymbolicTreeRegressor
+
+
+def data(n, p, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, (n, p))
+    y = np.where(X[:, 0] > 0.2, X[:, 1] ** 2, 1 - X[:, 2 % p]) + 0.05 * rng.normal(size=n)
+    return X, y
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", nargs="+", default=["300x3", "1000x5", "10000x10"])
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    rows = []
+    print(f"{'n x p':>10} {'method':>7} {'seconds':>8} {'optimal':>8} {'gap':>8} {'objective':>11}")
+    for size in args.sizes:
+        n, p = (int(v) for v in size.split("x"))
+        X, y = data(n, p)
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = SymbolicTreeRegressor().fit(X, y)
+        wall = time.perf_counter() - start
+        gap = "-" if model.mip_gap_ is None else f"{model.mip_gap_:.2g}"
+        print(f"{size:>10} {model.method_:>7} {wall:8.1f} {model.is_optimal_!s:>8} {gap:>8} "
+              f"{model.objective_:11.5g}", flush=True)
+        rows.append(dict(n=n, p=p, method=model.method_, seconds=wall,
+                         is_optimal=model.is_optimal_, mip_gap=model.mip_gap_,
+                         objective=model.objective_, leaves=int(model.n_leaves_)))
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump({"machine": machine_info(), "rows": rows}, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
