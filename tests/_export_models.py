@@ -56,6 +56,29 @@ def exp_tree():
     return model, X, y
 
 
+_DOMAIN_ARG = {"acosh": "x + 1"}  # acosh needs x >= 1; every other one is defined on (0.1, 0.9)
+
+
+@functools.lru_cache(maxsize=None)
+def every_function_model():
+    """Depth 0, one feature: every function FunctionBasis accepts, each with a nonzero coefficient."""
+    from sktree_symbolic.basis import ACCEPTED_FUNCTIONS
+
+    funcs = [f"{name}({_DOMAIN_ARG.get(name, 'x')})" for name in sorted(ACCEPTED_FUNCTIONS)]
+    funcs += ["x % 0.3", "x**2.5", "pi*x", "E**x"]
+    X = np.linspace(0.1, 0.9, 60).reshape(-1, 1)
+    basis = FunctionBasis(funcs).fit(X)
+    rng = np.random.default_rng(7)
+    coef = rng.uniform(0.5, 1.5, basis.n_output_features_) * rng.choice([-1, 1], basis.n_output_features_)
+    y = basis.transform(X) @ coef
+    model = SymbolicTreeRegressor(max_depth=0, basis=basis, coef_penalty=0.0, method="exact").fit(X, y)
+    # The L1 fit keeps some of these near-collinear functions only: set every
+    # coefficient by hand so that each function appears in the law.
+    model.tree_.coef[0] = coef
+    np.testing.assert_allclose(model.predict(X), y, rtol=1e-12)
+    return model
+
+
 ALL = {
     "step": step_tree,
     "two_feature": two_feature_tree,

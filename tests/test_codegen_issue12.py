@@ -14,10 +14,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 import sympy
+from _export_models import every_function_model as _every_function_model
 from _export_models import predict2d, two_feature_tree, two_output_tree
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
-from sktree_symbolic.basis import ACCEPTED_FUNCTIONS
 from sktree_symbolic.export import (
     compile_c,
     compile_python,
@@ -183,25 +183,6 @@ def test_python_fractional_power_of_negative_raises_like_math():
 
 
 # ------------------------------------------------------------------ basis functions
-_DOMAIN_ARG = {"acosh": "x + 1"}  # acosh needs x >= 1; every other one is defined on (0.1, 0.9)
-
-
-def _every_function_model():
-    funcs = [f"{name}({_DOMAIN_ARG.get(name, 'x')})" for name in sorted(ACCEPTED_FUNCTIONS)]
-    funcs += ["x % 0.3", "x**2.5", "pi*x", "E**x"]
-    X = np.linspace(0.1, 0.9, 60).reshape(-1, 1)
-    basis = FunctionBasis(funcs).fit(X)
-    rng = np.random.default_rng(7)
-    coef = rng.uniform(0.5, 1.5, basis.n_output_features_) * rng.choice([-1, 1], basis.n_output_features_)
-    y = basis.transform(X) @ coef
-    model = SymbolicTreeRegressor(max_depth=0, basis=basis, coef_penalty=0.0, method="exact").fit(X, y)
-    # The L1 fit keeps some of these near-collinear functions only: set every
-    # coefficient by hand so that each function appears in the law.
-    model.tree_.coef[0] = coef
-    np.testing.assert_allclose(model.predict(X), y, rtol=1e-12)
-    return model
-
-
 def test_every_accepted_function_works_in_predict_python_sympy_latex():
     model = _every_function_model()
     states = np.linspace(0.12, 0.88, 31).reshape(-1, 1)

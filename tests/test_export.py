@@ -381,3 +381,16 @@ def test_exports_survive_pickling():
     clone = pickle.loads(pickle.dumps(model))
     assert to_python(clone) == to_python(model)
     assert to_c(clone).source == to_c(model).source
+
+
+@pytest.mark.parametrize("name", list(ALL))
+def test_python_and_c_come_from_one_walk(name):
+    # the same tests, in the same order, from the one emitter's two dialects
+    import re
+
+    model, *_ = ALL[name]()
+    py = re.findall(r"if (x\d+) >= ([^:]+):", to_python(model))
+    c = re.findall(r"if \((x\d+) >= ([^)]+)\) \{", to_c(model).source)
+    tree = model.tree_
+    assert py == c
+    assert len(py) == tree.node_count - tree.n_leaves

@@ -91,7 +91,7 @@ class _Translator:
             # numpy's and Python's floored modulo: the result has the sign of b
             a, b = (self(arg) for arg in expr.args)
             m = ca.fmod(a, b)
-            wrong_sign = ca.logic_and(m != 0, ca.logic_xor(b < 0, m < 0))
+            wrong_sign = ca.logic_and(m != 0, (b < 0) != (m < 0))
             return ca.if_else(wrong_sign, m + b, m)
         fn = self.functions.get(type(expr))
         if fn is None:
@@ -119,7 +119,8 @@ def to_casadi(model, function_name="control_law"):
     model : SymbolicTreeRegressor
         A fitted estimator whose basis has sympy expressions.
     function_name : str, default="control_law"
-        Name of the CasADi function (an identifier).
+        Name of the CasADi function: letters, digits and single underscores,
+        starting with a letter (CasADi's rule).
 
     Returns
     -------
@@ -149,11 +150,13 @@ def to_casadi(model, function_name="control_law"):
     (0.5, 3.0)
     """
     check_is_fitted(model, "tree_")
-    if not isinstance(function_name, str) or re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*",
-                                                          function_name) is None:
+    # CasADi's own rule for function names
+    if not isinstance(function_name, str) or function_name in ("null", "jac", "hess") \
+            or re.fullmatch(r"[A-Za-z](_?[A-Za-z0-9])*_?", function_name) is None:
         raise ValueError(
             f"function_name={function_name!r} is not usable as a CasADi function name; use "
-            "letters, digits and underscores, starting with a letter."
+            "letters, digits and single underscores, starting with a letter (and not 'null', "
+            "'jac' or 'hess')."
         )
     syms = _code_symbols(model.n_features_in_)
     exprs = _basis_expressions(model, syms, "to_casadi")
@@ -185,8 +188,10 @@ def to_casadi(model, function_name="control_law"):
         return [ca.if_else(test, r, le) for le, r in zip(left, right, strict=True)]
 
     outputs = walk(tree, on_leaf, on_split)
-    any_nan = xs[0] != xs[0]
+    # x <= inf fails for NaN only (CasADi simplifies x != x to 0)
+    inf = float("inf")
+    any_nan = ca.logic_not(xs[0] <= inf)
     for xj in xs[1:]:
-        any_nan = ca.logic_or(any_nan, xj != xj)
-    u = ca.vertcat(*(ca.if_else(any_nan, ca.nan, o) for o in outputs))
+        any_nan = ca.logic_or(any_nan, ca.logic_not(xj <= inf))
+    u = ca.vertcat(*(ca.if_else(any_nan, float("nan"), o) for o in outputs))
     return ca.Function(function_name, [x], [u], ["x"], ["u"])
