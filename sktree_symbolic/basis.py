@@ -31,7 +31,6 @@ __all__ = [
     "LinearBasis",
     "make_basis",
     "BASIS_PRESETS",
-    "ACCEPTED_FUNCTIONS",
     "display_name",
 ]
 
@@ -395,7 +394,7 @@ class FunctionBasis(SymbolicBasis):
     Each function is written in the variable ``x`` in Python syntax and parsed
     with sympy (``"x*exp(1/x)"``, ``"sin(x)"``, ``"log(1 + x**2)"``), then
     evaluated through numpy. The accepted functions are those of
-    :data:`ACCEPTED_FUNCTIONS` (``exp``, ``log``, ``sqrt``, the trigonometric
+    ``sktree_symbolic.basis.ACCEPTED_FUNCTIONS`` (``exp``, ``log``, ``sqrt``, the trigonometric
     and hyperbolic functions and their inverses, ``abs``, ``erf``, ``erfc``),
     the operators ``+ - * / ** %`` (``%`` is the floored modulo of Python and
     numpy) and the constants ``pi`` and ``E``: every one of them works in
