@@ -515,7 +515,7 @@ def write_page():
             continue
         res = json.loads(f.read_text())
         d = res["data"]
-        notes = (DOCS / "case_studies" / name / "notes.md")
+        notes = DOCS / "case_studies" / name / "notes.txt"  # .txt: not a page of its own for Sphinx
         parts.append(f"""
 ## {name}
 
@@ -536,7 +536,7 @@ Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test 
 MPC is feasible, every action clipped to the input bounds.
 
 Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_method']}, proven optimal:
-{res['tree_is_optimal']}); law: [`case_studies/{name}/law.py`](case_studies/{name}/law.py).
+{res['tree_is_optimal']}); the law is `docs/case_studies/{name}/law.py`.
 
 {format_case(res)}
 """)
