@@ -18,7 +18,7 @@ import numpy as np
 
 from ..._leaf import new_highs
 
-__all__ = ["HIGHS_DEFAULTS", "HighsRun", "HighsSession", "check_options"]
+__all__ = ["HIGHS_DEFAULTS", "OWN_PARAMETERS", "HighsRun", "HighsSession", "check_options"]
 
 # HiGHS defaults of the package. The integrality tolerance keeps the big-M
 # rows honest (a binary at 1e-6 times a big-M of 10 already moves a
@@ -40,34 +40,62 @@ def _option_names(h):
     return sorted(name for name in dir(options) if not name.startswith("_"))
 
 
-def check_options(options, h=None):
+# HiGHS options the estimator sets from its own parameters: in solver_options
+# they would be overwritten in silence, so they are refused.
+OWN_PARAMETERS = {"time_limit": "time_limit", "mip_rel_gap": "mip_gap", "threads": "threads",
+                  "output_flag": "verbose", "log_to_console": "verbose"}
+
+
+def _type_fits(value, kind):
+    if kind == highspy.HighsOptionType.kBool:
+        return isinstance(value, (bool, np.bool_))
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if kind == highspy.HighsOptionType.kInt:
+        return isinstance(value, (int, np.integer))
+    if kind == highspy.HighsOptionType.kDouble:
+        return isinstance(value, (int, float, np.integer, np.floating))
+    return isinstance(value, str)
+
+
+def check_options(options, h=None, own=()):
     """Set ``options`` on a ``Highs`` (a fresh one if ``h`` is None); raise on a bad one.
+
+    ``own`` names the options the caller sets itself (allowed in ``options``).
 
     Raises
     ------
     ValueError
-        Naming the option: unknown (with the closest valid names), or a value
-        HiGHS refuses (with the type it expects).
+        Naming the option: unknown (with the closest valid names), set by an
+        estimator parameter (:data:`OWN_PARAMETERS`), of the wrong type (with
+        the type HiGHS expects), or out of HiGHS's range.
     """
     h = new_highs() if h is None else h
     for name, value in options.items():
-        status, kind = h.getOptionType(str(name))
+        name = str(name)
+        status, kind = h.getOptionType(name)
         if status != highspy.HighsStatus.kOk:
-            close = difflib.get_close_matches(str(name), _option_names(h), n=4, cutoff=0.5)
+            close = difflib.get_close_matches(name, _option_names(h), n=3, cutoff=0.5)
             hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
             raise ValueError(
                 f"solver_options: {name!r} is not a HiGHS option.{hint} The options are "
                 "listed at https://ergo-code.github.io/HiGHS/stable/options/definitions/."
             )
-        bad_type = (isinstance(value, bool) and kind != highspy.HighsOptionType.kBool) or (
-            kind == highspy.HighsOptionType.kInt and not isinstance(value, (int, np.integer)))
-        ok = not bad_type and h.setOptionValue(str(name), value) == highspy.HighsStatus.kOk
-        if not ok:
-            expected = str(kind).rsplit(".", 1)[-1].lstrip("k").lower()
+        if name in OWN_PARAMETERS and name not in own:
             raise ValueError(
-                f"solver_options: HiGHS refuses {name}={value!r} (it takes a value of type "
-                f"{expected}{', within its range' if not bad_type else ''}). Fix or drop the "
-                "option."
+                f"solver_options: {name!r} is set from the estimator's parameter "
+                f"{OWN_PARAMETERS[name]!r}; set that instead."
+            )
+        expected = str(kind).rsplit(".", 1)[-1][1:].lower()
+        if not _type_fits(value, kind):
+            raise ValueError(
+                f"solver_options: HiGHS option {name!r} takes a value of type {expected}; got "
+                f"{value!r} ({type(value).__name__})."
+            )
+        if h.setOptionValue(name, value) != highspy.HighsStatus.kOk:
+            raise ValueError(
+                f"solver_options: HiGHS refuses {name}={value!r}: out of the option's range "
+                "(see https://ergo-code.github.io/HiGHS/stable/options/definitions/)."
             )
     return h
 
@@ -128,7 +156,8 @@ class HighsSession:
         self.model = model
         self.threads = threads
         h = new_highs()
-        check_options({**HIGHS_DEFAULTS, "mip_rel_gap": float(mip_gap), **options}, h)
+        check_options({**HIGHS_DEFAULTS, "mip_rel_gap": float(mip_gap), **options}, h,
+                      own=("mip_rel_gap",))
         if verbose:
             h.setOptionValue("output_flag", True)
             h.setOptionValue("log_to_console", True)
