@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sklearn.exceptions import ConvergenceWarning
 
-from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic import SymbolicTreeRegressor, solvers
 from sktree_symbolic._tree import Leaf, Split, count_splits, leaves_of
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import _search, exact
@@ -205,7 +205,7 @@ def test_auto_picks_by_estimate(monkeypatch):
     y = X[:, 0] ** 2
     model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
     assert model.method_ == "exact"
-    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
+    monkeypatch.setattr(solvers, "AUTO_EXACT_MAX_LEAF_LPS", 0)
     model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
     assert model.method_ == "greedy"
 

@@ -7,7 +7,7 @@ import pytest
 from brute_force import tree_problem
 from sklearn.exceptions import ConvergenceWarning
 
-from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic import SymbolicTreeRegressor, solvers
 from sktree_symbolic._tree import count_splits, leaves_of
 from sktree_symbolic.solvers import exact, greedy
 from sktree_symbolic.solvers._search import candidate_splits, thin_thresholds
@@ -142,8 +142,7 @@ def test_refine_milp_needs_a_time_limit_and_never_worsens():
 
 def test_auto_picks_greedy_when_both_are_too_large(monkeypatch):
     X, Y = _problem(n=30, p=1, seed=10)
-    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)
-    monkeypatch.setattr(greedy, "AUTO_MAX_MILP_SIZE", 0)
+    monkeypatch.setattr(solvers, "AUTO_EXACT_MAX_LEAF_LPS", 0)
     model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="auto").fit(X, Y)
     assert model.method_ == "greedy"
 
@@ -278,7 +277,7 @@ def test_completion_auto_skips_large_problems_without_a_limit(monkeypatch):
     settings = dict(max_thresholds=4, refine="exact")
     with pytest.raises(ValueError, match="complete"):
         greedy.solve(_tp(X, Y, 2, **settings), complete="yes")
-    monkeypatch.setattr(exact, "AUTO_MAX_LEAF_LPS", 0)  # every problem is "large"
+    monkeypatch.setattr(solvers, "AUTO_EXACT_MAX_LEAF_LPS", 0)  # every problem is "large"
     _, rep = greedy.solve(_tp(X, Y, 2, **settings))
     assert rep.stats["completed"] is None and rep.bound is None and not rep.is_optimal
     _, forced = greedy.solve(_tp(X, Y, 2, **settings), complete=True)

@@ -200,9 +200,6 @@ class LeafCache:
         The leaf LP of the training set.
     maxsize : int
         Largest number of cached sample sets.
-    deadline : Deadline or None
-        After its end a new leaf LP raises :class:`SearchTimeout` (cached
-        costs are still returned), unless asked with ``timed=False``.
 
     Attributes
     ----------
@@ -210,17 +207,18 @@ class LeafCache:
         Leaf LPs solved and cache hits.
     """
 
-    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, deadline=None):
+    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE):
         self.leaf_problem = leaf_problem
         self.cache = LRU(maxsize)
-        self.deadline = deadline
         self.n_solves = 0
         self.n_hits = 0
 
-    def cost(self, mask, key=None, timed=True):
+    def cost(self, mask, key=None, deadline=None):
         """``l(S)`` for the boolean sample mask ``mask``.
 
-        ``timed=False`` solves past the deadline (for the bounded work of
+        An LP that is not cached raises :class:`SearchTimeout` instead when
+        ``deadline`` (a :class:`~sktree_symbolic._problem.Deadline`) has
+        passed; ``None`` solves it whatever the time (the bounded work of
         building a returned tree).
         """
         key = _set_key(mask) if key is None else key
@@ -228,7 +226,7 @@ class LeafCache:
         if value is not None:
             self.n_hits += 1
             return value
-        if timed and self.deadline is not None and self.deadline.expired():
+        if deadline is not None and deadline.expired():
             raise SearchTimeout
         value, _ = self.leaf_problem.solve(mask)
         self.n_solves += 1
@@ -323,7 +321,7 @@ class Search:
         self.split_penalty = float(split_penalty)
         self.max_thresholds = max_thresholds
         self.deadline = deadline
-        self.leaves = LeafCache(leaf_problem, cache_size, deadline) if leaves is None else leaves
+        self.leaves = LeafCache(leaf_problem, cache_size) if leaves is None else leaves
         self.memo = LRU(cache_size)
         # A stable sort per feature: a node's samples in feature order are a
         # filter of it, which keeps equal values in a fixed (index) order.
@@ -332,6 +330,7 @@ class Search:
         # Distinct input of each sample, for the depth clip (module docstring).
         self.input_id = (np.unique(self.X, axis=0, return_inverse=True)[1].ravel()
                          if self.n else np.zeros(0, dtype=np.intp))
+        self.all_distinct = np.unique(self.input_id).size == self.n
         self.n_subproblems = 0
         self.thinned = False
         self.root_best = None
@@ -344,14 +343,17 @@ class Search:
         return mask
 
     def leaf_cost(self, mask, timed=True):
-        """``l(S)`` from the shared :class:`LeafCache`."""
-        return self.leaves.cost(mask, timed=timed)
+        """``l(S)`` from the shared :class:`LeafCache`; ``timed=False`` ignores the deadline."""
+        return self.leaves.cost(mask, deadline=self.deadline if timed else None)
 
     def effective_depth(self, mask, depth):
         """``min(depth, u(S) - 1)`` (module docstring); depths below 2 are kept as they are."""
         if depth < 2:
             return depth
-        u = np.unique(self.input_id[mask]).size
+        if self.all_distinct:
+            u = int(np.count_nonzero(mask))
+        else:
+            u = np.unique(self.input_id[mask]).size
         return min(depth, max(u - 1, 0))
 
     def key(self, mask, depth):
@@ -404,7 +406,7 @@ class Search:
             return entry
         self.n_subproblems += 1
         lam = self.split_penalty
-        leaf = self.leaves.cost(mask, key[0])
+        leaf = self.leaves.cost(mask, key[0], self.deadline)
         best, best_tree = leaf, None
         if is_root:
             self.offer_root(best, best_tree)
@@ -544,18 +546,55 @@ class Search:
         lam = self.split_penalty
         for feature in self.splittable:
             rows, thresholds, n_left = self.candidates(mask, feature)
-            m = thresholds.size
-            if not m:
+            if not thresholds.size:
                 continue
-            left = np.array([self.lower_bound(self.mask(rows[: n_left[j]]), depth - 1)
-                             for j in range(m)])
-            right = np.array([self.lower_bound(self.mask(rows[n_left[j]:]), depth - 1)
-                              for j in range(m)])
+            left, right = self._side_bounds(rows, n_left, depth - 1)
             # Monotone along the thresholds: left sets grow, right sets shrink.
             left = np.maximum.accumulate(left)
             right = np.maximum.accumulate(right[::-1])[::-1]
             lb = min(lb, lam + float((left + right).min()))
-        return lb
+        return max(lb, entry.lb) if entry is not None else lb
+
+    def _side_bounds(self, rows, n_left, depth):
+        """Cached bounds of ``T(L_j, depth)`` and ``T(R_j, depth)`` (0 if unknown).
+
+        ``rows`` are the node's samples in one feature's order and ``n_left``
+        its candidates' left sizes. Vectorised: the keys of a block of
+        candidates are packed at once (one lookup each, at the clipped depth
+        of :meth:`key`), which keeps this bound cheap after a time-out even
+        with thousands of candidates.
+        """
+        m, size = n_left.size, rows.size
+        pos = np.full(self.n, size)
+        pos[rows] = np.arange(size)
+        if self.all_distinct:
+            u_left, u_right = n_left, size - n_left
+        else:  # distinct inputs in each prefix and suffix of ``rows``
+            ids = self.input_id[rows]
+            first = np.zeros(size, dtype=np.intp)
+            first[np.unique(ids, return_index=True)[1]] = 1
+            last = np.zeros(size, dtype=np.intp)
+            last[size - 1 - np.unique(ids[::-1], return_index=True)[1]] = 1
+            u_left = np.cumsum(first)[n_left - 1]
+            u_right = np.cumsum(last[::-1])[::-1][n_left]
+        if depth < 2:
+            d_left = d_right = np.full(m, depth)
+        else:
+            d_left = np.minimum(depth, np.maximum(u_left - 1, 0))
+            d_right = np.minimum(depth, np.maximum(u_right - 1, 0))
+        left, right = np.zeros(m), np.zeros(m)
+        get = self.memo.data.get  # a read: it does not reorder the LRU
+        block = max(1, 4_000_000 // max(self.n, 1))
+        for lo in range(0, m, block):
+            nl = n_left[lo:lo + block, None]
+            left_keys = np.packbits(pos[None, :] < nl, axis=1)
+            right_keys = np.packbits((pos[None, :] >= nl) & (pos[None, :] < size), axis=1)
+            for i in range(nl.shape[0]):
+                entry = get((left_keys[i].tobytes(), int(d_left[lo + i])))
+                left[lo + i] = 0.0 if entry is None else entry.lb
+                entry = get((right_keys[i].tobytes(), int(d_right[lo + i])))
+                right[lo + i] = 0.0 if entry is None else entry.lb
+        return left, right
 
 
 def build_tree(tree, X, samples, leaves):
@@ -576,7 +615,7 @@ def build_tree(tree, X, samples, leaves):
     if tree is None:
         mask = np.zeros(X.shape[0], dtype=bool)
         mask[samples] = True
-        return Leaf(samples=samples, cost=float(leaves.cost(mask, timed=False)))
+        return Leaf(samples=samples, cost=float(leaves.cost(mask)))
     feature, threshold, left, right = tree
     right_side = goes_right(X[samples, feature], threshold)
     return Split(feature=feature, threshold=threshold, samples=samples,
@@ -623,7 +662,7 @@ def evaluate_start(start, leaves, split_penalty):
     def leaf_cost(samples):
         mask = np.zeros(n, dtype=bool)
         mask[samples] = True
-        return leaves.cost(mask, timed=False)
+        return leaves.cost(mask)
 
     tree, leaf_sum = _copy_with_costs(start, leaf_cost)
     n_splits = 0

@@ -86,7 +86,8 @@ Stopped by the deadline (``problem.deadline``, the fit's one wall clock:
 every subproblem and every uncached leaf LP checks it, so the search stops
 within one leaf LP of it), the result is the best tree the root has found
 (the start tree, a shallower tree of the iterative deepening, or the root
-leaf, always solved first), with the lower bound
+leaf, always solved first) or, if cheaper, the plain greedy tree grown in the
+first :data:`FALLBACK_SHARE` of the time, with the lower bound
 
 .. math::
 
@@ -111,10 +112,25 @@ import numpy as np
 
 from .._tree import Leaf, Split
 from . import SolveReport, _search
-from ._search import DEFAULT_CACHE_SIZE, Search, SearchTimeout, build_tree, evaluate_start
+from ._search import (
+    DEFAULT_CACHE_SIZE,
+    Search,
+    SearchTimeout,
+    build_tree,
+    evaluate_start,
+    improves,
+)
 
-__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits",
-           "AUTO_MAX_LEAF_LPS"]
+__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits", "FALLBACK_SHARE"]
+
+
+FALLBACK_SHARE = 0.2
+"""Share of the time left that the exact search under a deadline first gives
+the plain greedy tree (:func:`~sktree_symbolic.solvers.greedy.greedy_tree`,
+``settings.max_thresholds`` per feature and node), its fallback when the
+search stops early: the search's own incumbent at a time-out is often only a
+shallow tree. The greedy LPs are cached, and mostly needed by the search
+anyway."""
 
 
 def check_depth(problem):
@@ -169,11 +185,25 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
     # The root leaf is solved whatever the deadline (one LP), so there is a
     # tree; it replaces the start only when it improves on it.
     search.offer_root(search.leaf_cost(mask, timed=False), None)
+    fallback = None
+    if problem.deadline.end is not None and depth > 0:
+        # Under a deadline, the greedy tree first (within FALLBACK_SHARE of
+        # the time; its LPs are cached for the search): returned if the
+        # search stops with nothing better. Only a fallback, not the search's
+        # incumbent, so a search that finishes returns what it returns
+        # without a deadline.
+        from .greedy import greedy_tree
+
+        fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
+                               problem.settings.max_thresholds,
+                               problem.deadline.fraction(FALLBACK_SHARE))
     try:
         entry = search.solve(mask, depth, ub, is_root=True)
     except SearchTimeout:
         finished = False
         objective, tree = search.root_best
+        if fallback is not None and improves(fallback[0], objective):
+            objective, tree = fallback
         bound = min(search.root_lower_bound(mask, depth), objective)
     else:
         finished = True
@@ -201,16 +231,6 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
                    memo_evictions=search.memo.evictions, depth=depth),
     )
     return root, report
-
-
-AUTO_MAX_LEAF_LPS = 100_000_000
-"""``method="auto"`` runs the exact search when :func:`estimated_leaf_lps` is at
-most this, the MILP otherwise. In the scaling table of docs/exact_vs_milp.md
-the exact search finished first in every cell that either method finished
-within the time limit (e.g. 2 features, 500 samples, depth 2: an estimate of
-2e6, optimal in 5 s while the MILP of 100 samples stopped at a gap of 1), so
-the limit only sends problems to the MILP whose worst case is far beyond
-both."""
 
 
 def estimated_leaf_lps(X, max_depth):
@@ -243,7 +263,10 @@ def estimated_leaf_lps(X, max_depth):
 
 
 def exact_search_fits(X, max_depth):
-    """The size rule of ``method="auto"`` (and of the greedy fit's exact
-    completion without a time limit): :func:`estimated_leaf_lps` is at most
-    :data:`AUTO_MAX_LEAF_LPS`."""
-    return estimated_leaf_lps(X, max_depth) <= AUTO_MAX_LEAF_LPS
+    """The size rule of ``method="auto"`` (:func:`~sktree_symbolic.solvers.choose_method`),
+    also used by the greedy fit's exact completion without a time limit:
+    :func:`estimated_leaf_lps` is at most
+    :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`."""
+    from . import AUTO_EXACT_MAX_LEAF_LPS
+
+    return estimated_leaf_lps(X, max_depth) <= AUTO_EXACT_MAX_LEAF_LPS

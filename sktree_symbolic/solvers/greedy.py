@@ -105,7 +105,7 @@ with a ``time_limit`` uses all of it unless the completion finishes first
 (like ``refine="milp"``), and returns the best tree found with a proven gap.
 Without a time limit it runs only on the problems ``method="auto"`` gives to
 the exact search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`
-at most :data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`), where it
+at most :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`), where it
 is expected to finish; elsewhere (e.g. 5000 samples of 6 features) it might
 never end. The estimate is coarse both ways: 1000 samples of 4 features at
 depth 2 are below the limit, yet there the completion did not finish in the
@@ -183,7 +183,7 @@ from ._search import (
 )
 from .exact import exact_search_fits
 
-__all__ = ["solve", "check_depth", "DEFAULT_MAX_THRESHOLDS", "AUTO_MAX_MILP_SIZE"]
+__all__ = ["solve", "check_depth", "greedy_tree", "DEFAULT_MAX_THRESHOLDS"]
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
@@ -458,7 +458,6 @@ def _complete(search, mask, max_depth, incumbent, deadline):
     """
     full = Search(search.X, search.leaves.leaf_problem, search.split_penalty,
                   deadline=deadline, cache_size=search.memo.maxsize, leaves=search.leaves)
-    saved, search.leaves.deadline = search.leaves.deadline, deadline
     try:
         entry = full.solve(mask, max_depth, incumbent, is_root=True)
     except SearchTimeout:
@@ -468,8 +467,6 @@ def _complete(search, mask, max_depth, incumbent, deadline):
             node = _from_search_tree(best[1], mask, 0, full)
         bound = min(full.root_lower_bound(mask, max_depth), incumbent)
         return node, False, bound if node is None else min(bound, node.cost(full.split_penalty))
-    finally:
-        search.leaves.deadline = saved
     if entry.cost is not None:  # it improves on the incumbent: the optimum
         node = _from_search_tree(entry.tree, mask, 0, full)
         return node, True, node.cost(full.split_penalty)
@@ -486,6 +483,35 @@ def _build(node, samples_of):
     return Split(feature=feature, threshold=threshold, samples=samples,
                  left=_build(node.children[0], samples_of),
                  right=_build(node.children[1], samples_of))
+
+
+def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline):
+    """The plain greedy tree (no refinement) on a shared leaf cache.
+
+    What the exact search keeps as its fallback under a deadline
+    (:func:`sktree_symbolic.solvers.exact.solve`): grown until ``deadline``,
+    its LPs are cached for the search that follows.
+
+    Parameters
+    ----------
+    leaves : LeafCache
+    X : ndarray of shape (n_samples, n_features)
+    split_penalty : float
+    max_depth : int
+    max_thresholds : int or None
+    deadline : Deadline or None
+
+    Returns
+    -------
+    cost : float
+    root : Split or Leaf
+        Every node with its samples, every leaf with its cost.
+    """
+    search = Search(X, leaves.leaf_problem, split_penalty, max_thresholds=max_thresholds,
+                    deadline=deadline, leaves=leaves)
+    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth)
+    index = np.arange(search.n)
+    return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
 
 def check_depth(problem):
@@ -626,12 +652,3 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
                    start_kept=start_kept, depth=max_depth),
     )
     return tree, report
-
-
-AUTO_MAX_MILP_SIZE = 800
-"""``method="auto"``, when the exact search is too large
-(:data:`~sktree_symbolic.solvers.exact.AUTO_MAX_LEAF_LPS`), runs the MILP if
-``n_samples * 2**max_depth`` is at most this and the greedy fit otherwise.
-800 is the largest size the exact-vs-MILP benchmark still runs the MILP at
-(``--milp-max-size``); beyond it the MILP did not close its gap in its time
-limit."""
