@@ -21,6 +21,12 @@ from .solvers import SOLVERS, choose_method, run
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning"]
 
 
+OBJECTIVE_NOISE = 1e-9
+"""Objective differences below ``OBJECTIVE_NOISE`` times the targets' scale
+(``sum_o omega_o max_i |y_io|``, the objective scale of
+:mod:`sktree_symbolic._problem`) are solver noise: a gap that small is 0."""
+
+
 class BoundBindingWarning(UserWarning):
     """``coef_bound`` or ``prediction_bounds`` limits the fitted law."""
 
@@ -403,6 +409,17 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 f"one started from the greedy tree); got time_limit={self.time_limit!r}, "
                 f"solver={self.solver!r}."
             )
+        if self.solver not in ("highs", "appsi_highs"):
+            # Named explicitly: wrong even when this fit would not use the MILP.
+            from .solvers.milp import available_solvers
+
+            found = available_solvers()
+            if self.solver not in found:
+                raise ValueError(
+                    f"solver={self.solver!r} is not available through Pyomo on this "
+                    f"machine. Available: {found}. Install the solver (and its Pyomo "
+                    "interface) or pick one of those."
+                )
         stages = {method, "exact"} if method == "milp" and problem.deadline.end else {method}
         if method == "greedy" and self.refine == "milp":
             stages.add("milp")
@@ -476,9 +493,12 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                                        self.output_weights_)
         scaling = problem.scaling
         reported = scaling.objective_to_user(report.objective)
-        # Relative: the polish re-solves the solver's leaves, so it can only
-        # lower the objective, up to LP tolerances.
-        tol = 1e-6 * max(abs(objective), abs(reported or 0.0), 1e-300)
+        # The polish re-solves the solver's leaves, so it can only lower the
+        # objective, up to LP tolerances: relative to the objective, with a
+        # floor relative to the targets' scale (the objective of predicting 0
+        # is at most objective_scale), so that no unit makes noise an error.
+        noise = OBJECTIVE_NOISE * scaling.objective_scale
+        tol = 1e-6 * max(abs(objective), abs(reported or 0.0)) + noise
         if reported is not None and objective > reported + tol:
             raise RuntimeError(
                 f"The extracted tree's objective {objective!r} exceeds the objective the "
@@ -493,8 +513,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             self.mip_gap_ = None
         else:
             diff = max(objective - bound, 0.0)
-            self.mip_gap_ = 0.0 if diff <= 1e-12 * max(abs(objective), 1e-300) else (
-                diff / abs(objective) if objective != 0 else 1.0)
+            self.mip_gap_ = 0.0 if diff <= noise else diff / abs(objective)
         # Never "optimal" with a gap above the one asked for, whatever the solver said.
         self.is_optimal_ = bool(report.is_optimal and self.mip_gap_ is not None
                                 and self.mip_gap_ <= self.mip_gap * (1 + 1e-9) + 1e-12)

@@ -142,7 +142,7 @@ def test_same_data_same_tree():
 
 def test_fitted_attributes():
     X, y = _data(n=10, n_features=2, seed=9)
-    model = SymbolicTreeRegressor(max_depth=2, basis="linear").fit(X, y)
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="milp").fit(X, y)
     t = model.tree_
     assert t.coef.shape == (t.node_count, 3)
     assert list(model.basis_names_) == ["1", "x0", "x1"]
@@ -155,7 +155,7 @@ def test_fitted_attributes():
             assert t.n_node_samples[n] == (t.n_node_samples[t.children_left[n]]
                                            + t.n_node_samples[t.children_right[n]])
             assert not t.coef[n].any()
-    assert model.solver_status_ == "convergenceCriteriaSatisfied"
+    assert model.solver_status_ == "Optimal"
     assert model.solve_time_ > 0 and model.method_ == "milp"
     # depth-2 tree on 10 samples, 2 features, 3 bases: z over the 4 terminal nodes
     # (40) + d (3) + a (6) binaries
@@ -177,7 +177,8 @@ def test_export_text_shows_splits_and_expressions():
 
 def test_time_limited_solve_returns_best_tree_with_warning():
     X, y = _data(n=40, n_features=3, seed=10)
-    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", solver_options={"mip_max_nodes": 1})
+    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", method="milp",
+                                  solver_options={"mip_max_nodes": 1})
     with pytest.warns(ConvergenceWarning, match="stopped before proving optimality"):
         model.fit(X, y)
     assert not model.is_optimal_
@@ -188,11 +189,11 @@ def test_time_limited_solve_returns_best_tree_with_warning():
 
 def test_time_limit_is_honoured():
     X, y = _data(n=60, n_features=3, seed=11)
-    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", time_limit=1.0)
+    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", time_limit=1.0, method="milp")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X, y)
-    assert model.solver_status_ == "maxTimeLimit"
+    assert model.solver_status_ == "Time limit reached"
     assert not model.is_optimal_
     assert model.solve_time_ < 10
     assert any(issubclass(w.category, ConvergenceWarning) for w in caught)
