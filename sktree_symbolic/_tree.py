@@ -30,12 +30,25 @@ TREE_LEAF = -1
 TREE_UNDEFINED = -2
 
 __all__ = ["TREE_LEAF", "TREE_UNDEFINED", "Split", "Leaf", "SymbolicTree", "goes_right",
-           "split_threshold", "Condition", "walk", "leaf_paths", "leaf_boxes", "route"]
+           "split_threshold", "RIGHT_OPERATOR", "LEFT_OPERATOR", "Condition", "walk", "leaf_paths",
+           "leaf_boxes", "route"]
 
 
 def goes_right(x, threshold):
-    """The routing rule: ``True`` where a sample goes to the right child."""
+    """The routing rule: ``True`` where a sample goes to the right child.
+
+    Works on numbers, arrays and symbols alike (a sympy symbol gives the
+    relational ``x >= threshold``, a CasADi one its ``>=`` expression); the
+    generated code writes :data:`RIGHT_OPERATOR`, which is this comparison's
+    operator (a test checks the two agree).
+    """
     return x >= threshold
+
+
+RIGHT_OPERATOR = ">="
+"""The operator of :func:`goes_right`, written by the text and code exports."""
+LEFT_OPERATOR = "<"
+"""Its negation for non-NaN values: the test of the left branch."""
 
 
 @dataclass(frozen=True)

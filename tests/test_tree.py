@@ -86,3 +86,16 @@ def test_leaf_boxes_tile_the_box_and_follow_the_reference():
     assert sum(b[0][1] - b[0][0] for _, b in one) == pytest.approx(2.0)
     with pytest.raises(ValueError, match="pass reference= with a value for every feature"):
         leaf_boxes(tree, {0: (-1.0, 1.0)})
+
+
+def test_the_written_operators_are_the_routing_rule():
+    import operator
+
+    from sktree_symbolic._tree import LEFT_OPERATOR, RIGHT_OPERATOR
+
+    ops = {">=": operator.ge, ">": operator.gt, "<": operator.lt, "<=": operator.le}
+    values = np.array([-1.0, 0.0, np.nextafter(0.0, 1.0), 0.5, 1.0, -np.inf, np.inf])
+    for x in values:
+        for t in values:
+            assert ops[RIGHT_OPERATOR](x, t) == goes_right(x, t)
+            assert ops[LEFT_OPERATOR](x, t) == (not goes_right(x, t))

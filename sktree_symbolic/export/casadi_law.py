@@ -15,7 +15,7 @@ import re
 import sympy
 from sklearn.utils.validation import check_is_fitted
 
-from .._tree import walk
+from .._tree import goes_right, walk
 from .codegen import _code_symbols
 from .text import _basis_expressions
 
@@ -184,7 +184,7 @@ def to_casadi(model, function_name="control_law"):
         for f, a in cond.terms():
             term = xs[f] if a == 1.0 else a * xs[f]
             form = term if form is None else form + term
-        test = form >= cond.threshold
+        test = goes_right(form, cond.threshold)
         return [ca.if_else(test, r, le) for le, r in zip(left, right, strict=True)]
 
     outputs = walk(tree, on_leaf, on_split)

@@ -28,7 +28,7 @@ import numpy as np
 import sympy
 from sklearn.utils.validation import check_is_fitted
 
-from .._tree import walk
+from .._tree import RIGHT_OPERATOR, walk
 from .text import _basis_expressions, _feature_names, _leaf_ids
 
 __all__ = ["to_python", "compile_python", "to_c", "CCode"]
@@ -298,7 +298,7 @@ class _Dialect:
 
     def condition(self, cond):
         """The test of the right branch: ``a'x >= b`` (the routing rule)."""
-        return f"{self.linear_form(cond)} >= {self.threshold(cond.threshold)}"
+        return f"{self.linear_form(cond)} {RIGHT_OPERATOR} {self.threshold(cond.threshold)}"
 
     def if_else(self, test, then_lines, else_lines):
         raise NotImplementedError  # pragma: no cover - abstract

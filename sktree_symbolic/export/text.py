@@ -14,7 +14,7 @@ import numpy as np
 import sympy
 from sklearn.utils.validation import check_is_fitted
 
-from .._tree import leaf_paths, walk
+from .._tree import LEFT_OPERATOR, RIGHT_OPERATOR, goes_right, leaf_paths, walk
 from ..basis import display_name
 
 __all__ = [
@@ -133,8 +133,10 @@ def _latex(expr, symbol_names):
 
 def _relational(symbol, threshold, right, precision):
     t = _number(threshold, precision)
-    # The routing rule: right when x >= threshold, left when x < threshold.
-    return sympy.GreaterThan(symbol, t) if right else sympy.StrictLessThan(symbol, t)
+    # The routing rule itself; its negation is x < threshold (sympy.Not of a
+    # relational is the opposite relational).
+    rule = goes_right(symbol, t)
+    return rule if right else sympy.Not(rule)
 
 
 def _linear_combination(coef, exprs, precision):
@@ -212,7 +214,8 @@ def export_text(model, precision=4):
 
     def on_split(cond, left, right, path):
         name, thr = features[cond.feature], _fmt(cond.threshold, precision)
-        return [f"{indent(path)}{name} <  {thr}", *left, f"{indent(path)}{name} >= {thr}", *right]
+        return [f"{indent(path)}{name} {LEFT_OPERATOR:<2} {thr}", *left,
+                f"{indent(path)}{name} {RIGHT_OPERATOR:<2} {thr}", *right]
 
     return "\n".join(walk(tree, on_leaf, on_split)) + "\n"
 
