@@ -93,3 +93,18 @@ def test_greedy_keeps_a_better_start_and_says_so():
     root, report = greedy.solve(tree_problem(X, y, max_depth=2, max_thresholds=2), start=best)
     assert report.stats["start_kept"] and report.objective == pytest.approx(ex.objective, rel=1e-9)
     np.testing.assert_array_equal(root.samples, best.samples)
+
+
+def test_exact_stopped_early_is_at_least_the_greedy_tree():
+    # Depth 7 on 40 samples does not finish in 3 s; the search's own
+    # incumbent is then a shallow tree, the greedy fallback a deep one.
+    rng = np.random.default_rng(42)
+    X = rng.uniform(-1, 1, (40, 2))
+    y = np.sign(X[:, 0]) * X[:, 1] ** 2 + 0.2 * rng.normal(size=40)
+    kw = dict(max_depth=7, split_penalty=1e-4, coef_penalty=1e-4)
+    _, plain = greedy.solve(tree_problem(X, y, **kw))
+    problem = tree_problem(X, y, time_limit=3.0, **kw)
+    root, report = exact.solve(problem)
+    assert report.time_limit_reached
+    assert report.objective <= plain.objective * (1 + 1e-9)
+    _check_tree(problem, root, report)
