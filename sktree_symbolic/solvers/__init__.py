@@ -170,5 +170,46 @@ def run(problem, method):
         root, report = stage("milp", problem, start=start)
     else:
         root, report = stage(method, problem)
+    if report.solver not in ("exact", "greedy") and root is not None:
+        root, report = _canonical(problem, root, report, stage)
     report.stats["stages"] = stages
     return root, report
+
+
+TIE_TOLERANCE = 1e-9
+"""Relative difference of two objectives below which they are a tie."""
+
+
+def _canonical(problem, root, report, stage):
+    """The tie-break applied after the MILP: the exact search's tree, where it fits.
+
+    Equal-cost optima are common (mirror-image subtrees, thresholds between
+    the same samples on two features) and which one a MILP solver returns
+    depends on its path (threads, the start, the machine's speed under a time
+    limit). Where ``method="auto"`` would run the exact search, it runs now
+    for the time left; when it finishes (or finds a tree as cheap as the
+    MILP's within :data:`TIE_TOLERANCE`), its tree is returned: among the
+    optimal trees, the first in the exact search's order (a leaf before a
+    split, shallower trees first, features and thresholds increasing), so
+    the tree is a function of the data alone. Otherwise the MILP's tree
+    stays. The exact search's proven bound is kept when it finished (the
+    MILP's bound is only as good as its tolerances).
+    """
+    if choose_method(problem) != "exact" or problem.deadline.expired():
+        return root, report
+    exact_root, exact_report = stage("exact", problem)
+    if exact_root is None or exact_report.objective is None:
+        return root, report
+    objective = report.objective
+    ties = objective is None or exact_report.objective <= objective + TIE_TOLERANCE * max(
+        abs(objective), 1.0)
+    if not (exact_report.is_optimal or ties):
+        return root, report
+    exact_report.model_size = report.model_size
+    exact_report.solver = report.solver
+    if not exact_report.is_optimal and report.bound is not None:
+        exact_report.bound = max(report.bound, exact_report.bound or 0.0)
+        exact_report.is_optimal = report.is_optimal
+    exact_report.status = report.status
+    exact_report.time_limit_reached = report.time_limit_reached and not exact_report.is_optimal
+    return exact_root, exact_report
