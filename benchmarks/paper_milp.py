@@ -4,7 +4,8 @@ Raw (unscaled) features, one big-M of 1000 for routing and for the
 linearisation of ``delta_in = hat y_in z_in``, the root forced to branch
 (``d_1 = 1``), routing constraints per terminal node and ancestor, and the
 prediction bounds on every node's prediction for every sample. Variable names
-follow the package's model (``split``, ``z``) so the same extraction reads it.
+follow the package's former model (``split``, ``z``, ``a``); :class:`ArrayModel` hands it to
+the package's direct HiGHS session and :func:`literal_tree` reads its tree back.
 """
 
 import numpy as np
@@ -103,3 +104,77 @@ def build_paper_milp(X, Phi, y, max_depth, split_penalty, coef_penalty, coef_bou
     )
     m._splittable = list(range(n_features))
     return m
+
+
+class ArrayModel:
+    """A Pyomo model as the arrays :class:`sktree_symbolic.solvers.milp.highs.HighsSession`
+    takes, through Pyomo's public standard-form compiler (fixed variables folded in)."""
+
+    def __init__(self, model):
+        import scipy.sparse as sp
+        from pyomo.repn.plugins.standard_form import (
+            LinearStandardFormCompiler,
+            StandardFormFormat,
+        )
+
+        info = LinearStandardFormCompiler().write(model,
+                                                  format=StandardFormFormat.MIXED_STANDARD_FORM)
+        self.columns = list(info.columns)
+        self.n_col = len(self.columns)
+        self.cost = np.asarray(info.c.toarray()).ravel()
+        self.offset = float(np.ravel(info.c_offset)[0]) if np.size(info.c_offset) else 0.0
+        inf = np.inf
+        self.lower = np.array([-inf if v.lb is None else v.lb for v in self.columns], float)
+        self.upper = np.array([inf if v.ub is None else v.ub for v in self.columns], float)
+        self.integrality = np.array([int(v.is_integer()) for v in self.columns], np.int8)
+        kinds = np.array([int(row.bound_type) for row in info.rows])  # 1 <=, -1 >=, 0 ==
+        rhs = np.asarray(info.rhs, float)
+        self._A = sp.csr_matrix(info.A)
+        self._lo = np.where(kinds <= 0, rhs, -inf)
+        self._hi = np.where(kinds >= 0, rhs, inf)
+        self.n_row = self._A.shape[0]
+
+    def matrix(self):
+        return self._A, self._lo, self._hi
+
+    def size(self):
+        """``(n_variables, n_constraints, n_binary)`` after Pyomo's folding of fixed ones."""
+        return self.n_col, self.n_row, int(self.integrality.sum())
+
+    def values(self, x):
+        """Column values by Pyomo variable name; fixed variables at their value."""
+        return {v.name: float(val) for v, val in zip(self.columns, x, strict=True)}
+
+
+def literal_tree(model, values, X, max_depth):
+    """The literal model's tree (``Split``/``Leaf`` with samples) from solved values."""
+    from sktree_symbolic._tree import Leaf, Split, split_threshold
+
+    def value(var):
+        return var.value if var.fixed else values.get(var.name, 0.0)
+
+    n = X.shape[0]
+    nodes = list(range(1, 2 ** (max_depth + 1)))
+    z = np.array([[value(model.z[i, node]) for node in nodes] for i in range(n)])
+    assigned = np.asarray(nodes)[np.argmax(z, axis=1)]
+
+    def under(node):
+        a, hit = assigned.copy(), assigned == node
+        while np.any(a > node):
+            a = a // 2
+            hit |= a == node
+        return hit
+
+    def build(node, samples):
+        if node >= 2**max_depth or value(model.split[node]) < 0.5:
+            return Leaf(samples=samples)
+        feature = max(range(X.shape[1]), key=lambda f: value(model.a[f, node]))
+        left = samples[under(2 * node)[samples]]
+        right = samples[under(2 * node + 1)[samples]]
+        if left.size == 0 or right.size == 0:
+            return build(2 * node + (left.size == 0), samples)
+        lo, hi = X[left, feature].max(), X[right, feature].min()
+        return Split(feature=feature, threshold=float(split_threshold(lo, hi)), samples=samples,
+                     left=build(2 * node, left), right=build(2 * node + 1, right))
+
+    return build(1, np.arange(n))

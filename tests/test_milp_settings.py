@@ -15,9 +15,10 @@ def _fit(X, y, **kwargs):
                                  coef_penalty=1e-4, **kwargs).fit(X, y)
 
 
-def test_two_fits_in_threads_finish():
+def test_two_fits_in_threads_finish_in_silence(capfd):
     # Today: two MILP fits under joblib's threading backend hang for ever
-    # (Pyomo's output capture). Run them in a daemon thread and wait 60 s.
+    # (Pyomo's output capture), after HiGHS printed "Hessian has dimension 102
+    # but no nonzeros, so is ignored". Run them in a daemon thread, wait 60 s.
     from joblib import Parallel, delayed
 
     X, y = _kinked(3, n=16)
@@ -35,6 +36,7 @@ def test_two_fits_in_threads_finish():
     serial = _fit(X, y)
     assert a.objective_ == pytest.approx(serial.objective_, rel=1e-9)
     assert a.is_optimal_ and b.is_optimal_
+    assert capfd.readouterr() == ("", "")
 
 
 @pytest.mark.parametrize("options, message", [

@@ -167,7 +167,9 @@ def solve(problem, *, start=None):
         ``stats`` holds ``gap``, ``rounds``, ``start_accepted`` (HiGHS took
         the MIP start as its first incumbent; ``None`` without one),
         ``start_infeasible`` (row families the mapped start violated, normally
-        empty), ``rerouted`` and ``depth`` (the model's depth).
+        empty), ``rerouted`` (the solver's assignment leaked through a big-M
+        and samples were routed by its thresholds), ``depth`` (the model's
+        depth) and ``solver_seconds`` (time inside the solver).
     """
     t0 = time.perf_counter()
     settings = problem.settings
@@ -182,7 +184,8 @@ def solve(problem, *, start=None):
         start_obj = tree_objective(start, problem, leaf_problem)
         if start_obj < best_obj:
             best, best_obj = start, start_obj
-    stats = {"rounds": 0, "start_accepted": None, "start_infeasible": [], "rerouted": False}
+    stats = {"rounds": 0, "start_accepted": None, "start_infeasible": [], "rerouted": False,
+             "solver_seconds": 0.0}
     report = SolveReport(solver=settings.solver, status="not started", is_optimal=False,
                          has_solution=True, objective=best_obj, bound=None, solve_time=0.0,
                          time_limit_reached=False, stats=stats)
@@ -214,6 +217,7 @@ def solve(problem, *, start=None):
             stats["start_infeasible"] = bad
         run = session.solve(remaining, x0)
         stats["rounds"] += 1
+        stats["solver_seconds"] += run.seconds
         if stats["start_accepted"] is None:
             stats["start_accepted"] = run.start_accepted
         report.status = run.status
