@@ -34,3 +34,28 @@ def test_vectorised_side_bounds_equal_the_lookups_one_by_one(duplicates):
             np.testing.assert_array_equal(right, one_by_one_right)
             known += int((left > 0).sum() + (right > 0).sum())
     assert known > 0  # the comparison saw cached bounds, not only zeros
+
+
+def test_exact_over_thinned_candidates_is_the_thinned_optimum():
+    from test_greedy import _brute_thinned
+
+    from sktree_symbolic.solvers import exact, greedy
+
+    rng = np.random.default_rng(11)
+    X = rng.uniform(-1, 1, (16, 2))
+    y = np.clip(2 * X[:, 0] + X[:, 1] ** 2, -1, 1)
+    problem = tree_problem(X, y, max_depth=2)
+    expected = _brute_thinned(problem, np.ones(16, dtype=bool), 2, 3)
+    _, report = exact.solve(problem, max_thresholds=3)
+    assert report.objective == pytest.approx(expected, abs=1e-9)
+    assert report.is_optimal and report.proven_over == "candidate thresholds"
+    assert report.stats["thinned"]
+    # The same optimum as greedy's thinned search of the whole tree.
+    _, whole = greedy.solve(tree_problem(X, y, max_depth=2, max_thresholds=3, refine="exact",
+                                         refine_depth=None), polish=False, complete=False)
+    assert whole.objective == pytest.approx(report.objective, abs=1e-12)
+    # Enough thresholds for every candidate: the unthinned optimum, over all splits.
+    _, full = exact.solve(problem)
+    _, wide = exact.solve(problem, max_thresholds=100)
+    assert wide.proven_over == full.proven_over == "all splits"
+    assert wide.objective == full.objective <= report.objective

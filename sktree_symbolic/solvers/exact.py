@@ -101,7 +101,12 @@ followed by two subtrees.
 
 The engine (:class:`~sktree_symbolic.solvers._search.Search`) is shared with
 the greedy fit's lookahead and completion (:mod:`~sktree_symbolic.solvers.greedy`),
-which run it over thinned candidates; this module runs it over all of them.
+which run it over thinned candidates; this module runs it over all of them,
+or, with ``max_thresholds``, over each feature's candidates thinned to that
+many quantiles at every node: the recursion above with :math:`(f, t)` ranging
+over the kept thresholds only, whose optimum :math:`T_K \ge T` is certified
+over those candidates (``proven_over="candidate thresholds"``), not over all
+trees.
 """
 
 from __future__ import annotations
@@ -145,7 +150,7 @@ def check_depth(problem):
     return _search.check_depth(problem, "exact")
 
 
-def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
+def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -160,6 +165,16 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
         search then proves it optimal.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of each of the two caches (leaf costs; subproblems).
+    max_thresholds : int or None, default=None
+        ``None``: every candidate threshold (the optimum over all splits).
+        An int: each feature's candidates at each node thinned to that many
+        quantiles (:func:`~sktree_symbolic.solvers._search.thin_thresholds`,
+        the greedy fit's rule), and the search certifies the optimum over
+        those candidates only: ``report.proven_over`` is then ``"candidate
+        thresholds"`` (when some node had more candidates than that) and the
+        bound is a bound over the thinned trees, not over all trees.
+        (Not read from ``problem.settings``, whose ``max_thresholds`` is the
+        greedy fit's.)
 
     Returns
     -------
@@ -170,13 +185,14 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
         ``solver="exact"``; objective and bound in the problem's scaled
         units; ``is_optimal`` when the search finished; ``stats`` with
         ``leaf_solves``, ``cache_hits``, ``subproblems``,
-        ``leaf_cache_evictions``, ``memo_evictions`` and ``depth`` (the
-        depth searched).
+        ``leaf_cache_evictions``, ``memo_evictions``, ``depth`` (the
+        depth searched) and ``thinned``.
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
-                    deadline=problem.deadline, cache_size=cache_size)
+                    max_thresholds=max_thresholds, deadline=problem.deadline,
+                    cache_size=cache_size)
     mask = np.ones(search.n, dtype=bool)
     ub = np.inf
     if start is not None:
@@ -225,8 +241,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE):
         bound=float(bound),
         solve_time=time.perf_counter() - t0,
         time_limit_reached=not finished,
-        stats=dict(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
-                   subproblems=search.n_subproblems,
+        proven_over="candidate thresholds" if search.thinned else "all splits",
+        stats=dict(thinned=search.thinned, leaf_solves=search.leaves.n_solves,
+                   cache_hits=search.leaves.n_hits, subproblems=search.n_subproblems,
                    leaf_cache_evictions=search.leaves.cache.evictions,
                    memo_evictions=search.memo.evictions, depth=depth),
     )
