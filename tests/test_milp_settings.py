@@ -2,6 +2,7 @@
 
 import threading
 
+import numpy as np
 import pytest
 from test_milp import _kinked, _problem
 
@@ -109,3 +110,31 @@ def test_model_size_is_the_model_as_last_solved():
     _, plain = milp.solve(unbounded)
     rows_added = report.model_size[1] - plain.model_size[1]
     assert (rows_added > 0) == (report.stats["rounds"] > 1)
+
+
+def test_the_pyomo_model_is_the_same_model():
+    # For the solvers not installed here: rows, columns, domains and objective agree.
+    pyo = pytest.importorskip("pyomo.environ")
+    from sktree_symbolic.solvers.milp import formulation
+    from sktree_symbolic.solvers.milp.pyomo import to_pyomo
+
+    X, y = _kinked(2, n=8)
+    problem, _ = _problem(X, y, 2, (0.0, 2.0), basis=make_basis("linear"))
+    model = formulation.build_model(problem)
+    model.rows.append(formulation.prediction_bound_rows(model, [0, 3]))
+    m = to_pyomo(model)
+    assert len(m.rows) == model.n_row and len(m.x) == model.n_col
+    assert sum(m.x[j].is_binary() for j in m.x) == int(model.integrality.sum())
+    root = formulation.canonical_tree(model, milp.solve(problem)[0])
+    x, _ = formulation.start_vector(model, root, problem.leaf_problem())
+    for j, v in enumerate(x):
+        m.x[j].set_value(float(v), skip_validation=True)
+    assert pyo.value(m.objective) == pytest.approx(float(model.cost @ x), rel=1e-12)
+    def violation(c):
+        body = pyo.value(c.body)
+        low = -np.inf if c.lower is None else pyo.value(c.lower)
+        up = np.inf if c.upper is None else pyo.value(c.upper)
+        return max(low - body, body - up)
+
+    assert max(violation(c) for c in m.rows.values()) <= 1e-9
+    assert formulation.infeasibilities(model, x) == []
