@@ -99,3 +99,18 @@ def test_the_written_operators_are_the_routing_rule():
         for t in values:
             assert ops[RIGHT_OPERATOR](x, t) == goes_right(x, t)
             assert ops[LEFT_OPERATOR](x, t) == (not goes_right(x, t))
+
+
+def test_leaf_boxes_leave_out_the_leaves_outside_the_limits():
+    from sktree_symbolic._tree import leaf_boxes
+
+    tree, _ = _fitted()
+    root_t = float(tree.threshold[0])
+    f = int(tree.feature[0])
+    other = 1 - f
+    # the whole box right of the root's threshold: no left-subtree leaf remains
+    limits = {f: (root_t + 0.01, 1.0), other: (-1.0, 1.0)}
+    boxes = leaf_boxes(tree, limits)
+    grid = np.stack(np.meshgrid(np.linspace(*limits[0], 41), np.linspace(*limits[1], 41)), -1).reshape(-1, 2)
+    assert {leaf for leaf, _ in boxes} == set(tree.apply(grid).tolist())
+    assert all(b[f][0] >= root_t for _, b in boxes)
