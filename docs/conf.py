@@ -27,7 +27,7 @@ extensions = [
 ]
 
 # Numbers the text quotes from the code, so that they cannot go stale.
-from sktree_symbolic.solvers.exact import AUTO_MAX_LEAF_LPS  # noqa: E402
+from sktree_symbolic.solvers import AUTO_EXACT_MAX_LEAF_LPS as AUTO_MAX_LEAF_LPS  # noqa: E402
 
 rst_epilog = f"""
 .. |AUTO_MAX_LEAF_LPS| replace:: {AUTO_MAX_LEAF_LPS:.0e}
