@@ -32,11 +32,19 @@ Parts:
   cell.
 * ``goal``: 5000 samples of 6 features at depth 3 (the 5-minute goal), one
   and two outputs, for each of ``--goal-methods`` (default plain greedy).
+* ``--time-limit-check`` (the part ``timecheck``): every method (exact,
+  greedy, greedy+exact, greedy+milp, milp) through the estimator on the
+  largest problems (``--check-cells``, default N = 10^4 and 5000 samples of
+  6 features at depth 3) with ``time_limit=--check-time-limit``; the fit's
+  wall time is compared with ``1.5 * time_limit + 1 s`` (issue 12). The MILP
+  is built whatever its size here: its model build must fit in the limit
+  too.
 
 Usage::
 
     python benchmarks/scaling.py --out scaling.json --markdown
     python benchmarks/scaling.py --quick
+    python benchmarks/scaling.py --time-limit-check --out timecheck.json --markdown
 """
 
 from __future__ import annotations
@@ -73,6 +81,8 @@ def make_law(n, p, n_outputs, seed=0):
 
 GREEDY_VARIANTS = {"greedy": {}, "greedy+exact": {"refine": "exact"},
                    "greedy+milp": {"refine": "milp"}}
+CHECK_METHODS = [("exact", {}), ("greedy", {}), ("greedy", {"refine": "exact"}),
+                 ("greedy", {"refine": "milp"}), ("milp", {})]
 
 
 def fit_one(method, X, y, depth, time_limit, **extra):
@@ -123,6 +133,42 @@ def _print_cell(cell):
     print(head, " | ".join(parts), flush=True)
 
 
+def time_limit_check(cells, time_limit):
+    """Wall time of every method on ``cells`` against ``1.5 * time_limit + 1``."""
+    allowed = 1.5 * time_limit + 1.0
+    rows = []
+    for n, p, depth, n_out in cells:
+        X, y = make_law(n, p, n_out, seed=n + p)
+        for method, extra in CHECK_METHODS:
+            try:
+                r = fit_one(method, X, y, depth, time_limit, **extra)
+            except Exception as exc:  # a failure is a result here, not the end of the run
+                label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
+                r = {"method": label, "time": None, "status": f"error: {exc!r}"[:200],
+                     "objective": None, "gap": None}
+            r.update(n=n, features=p, depth=depth, outputs=n_out, time_limit=time_limit,
+                     allowed=allowed, within=r["time"] is not None and r["time"] <= allowed)
+            rows.append(r)
+            t = "-" if r["time"] is None else f"{r['time']:.2f}"
+            print(f"{p:>2} {n:>6} {depth:>2} {n_out:>2} | {r['method']:<13} {t:>7} s "
+                  f"(allowed {allowed:.1f}) {'ok' if r['within'] else 'OVER'} {r['status']}",
+                  flush=True)
+    return rows
+
+
+def markdown_check(rows):
+    out = ["| p | N | D | outputs | method | time_limit s | wall s | 1.5 T + 1 s | within | "
+           "status | objective | gap |", "|" + "---|" * 12]
+    for r in rows:
+        t = "-" if r["time"] is None else f"{r['time']:.2f}"
+        obj = "-" if r["objective"] is None else f"{r['objective']:.5g}"
+        gap = "none" if r["gap"] is None else f"{r['gap']:.3g}"
+        out.append(f"| {r['features']} | {r['n']} | {r['depth']} | {r['outputs']} | "
+                   f"{r['method']} | {r['time_limit']:g} | {t} | {r['allowed']:.1f} | "
+                   f"{'yes' if r['within'] else '**no**'} | {r['status']} | {obj} | {gap} |")
+    return "\n".join(out)
+
+
 def markdown(cells, title):
     methods = []
     for c in cells:
@@ -161,7 +207,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="a tiny grid (a smoke test)")
     parser.add_argument("--parts", nargs="+", default=["small", "goal", "grid"],
-                        choices=["small", "goal", "grid"])
+                        choices=["small", "goal", "grid", "timecheck"])
+    parser.add_argument("--time-limit-check", action="store_true",
+                        help="only the part 'timecheck': wall time vs 1.5 * time_limit + 1 s")
+    parser.add_argument("--check-time-limit", type=float, default=10.0)
+    parser.add_argument("--check-cells", nargs="+", default=["10000:6:3:1", "10000:6:3:2",
+                                                             "5000:6:3:1"],
+                        help="N:p:depth:outputs of the timecheck problems")
     parser.add_argument("--ns", nargs="+", type=int, default=[1000, 10000])
     parser.add_argument("--features", nargs="+", type=int, default=[1, 2, 6])
     parser.add_argument("--depths", nargs="+", type=int, default=[2, 3])
@@ -181,6 +233,8 @@ def main(argv=None):
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
+    if args.time_limit_check:
+        args.parts = ["timecheck"]
     if args.quick:
         args.ns, args.features, args.depths, args.outputs = [200], [1, 2], [2], [1, 2]
         args.small_ns, args.time_limit, args.parts = [40], 5.0, ["small", "grid"]
@@ -232,9 +286,15 @@ def main(argv=None):
                         if args.out:  # keep partial results of a long run
                             with open(args.out, "w") as fh:
                                 json.dump(result, fh, indent=1)
+    if "timecheck" in args.parts:
+        print(f"== time limit check (time_limit {args.check_time_limit:g} s) ==")
+        cells = [tuple(int(v) for v in c.split(":")) for c in args.check_cells]
+        result["timecheck"] = time_limit_check(cells, args.check_time_limit)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(result, fh, indent=1)
+    if args.markdown and "timecheck" in result:
+        print("\n" + markdown_check(result["timecheck"]))
     if args.markdown:
         for part, title in (("small", "Against the optimum"), ("goal", "Goal"),
                             ("grid", "Grid")):
