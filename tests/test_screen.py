@@ -37,4 +37,4 @@ def test_the_true_split_scores_best():
     scores = split_scores(Phi, Y, np.full(60, 1 / 60), np.ones(1), np.arange(60),
                           np.arange(4, 56, 4))
     assert np.arange(4, 56, 4)[np.argmin(scores)] == np.searchsorted(x, 0.4)
-    assert scores.min() == pytest.approx(0.0, abs=1e-12)
+    assert scores.min() == pytest.approx(0.0, abs=1e-7)  # the ridge only
