@@ -85,7 +85,10 @@ class Condition:
 
     def value(self, x):
         """``a'x`` for one state ``x`` (a sequence indexed by feature)."""
-        return sum(a * x[f] for f, a in self.terms()) if len(self.terms()) > 1 else x[self.feature]
+        (f, a), *rest = self.terms()
+        if not rest and a == 1.0:
+            return x[f]  # an axis split: the feature itself, no rounding
+        return sum((c * x[g] for g, c in rest), a * x[f])
 
     def holds(self, x):
         """Whether state ``x`` takes this branch (the routing rule; ``False`` for NaN on the right)."""

@@ -135,8 +135,11 @@ def _check_supported(text, expr):
             continue
         if node.is_Number:
             if node.is_real and node.is_finite:
-                continue
-            what = f"the number {node}"
+                if np.isfinite(float(node)):
+                    continue
+                what = f"the number {sympy.Float(node, 3)} (beyond the range of a double)"
+            else:
+                what = f"the number {node}"
         elif node in _ALLOWED_CONSTANTS:
             continue
         elif node.is_Function or isinstance(node, sympy.Basic) and node.args:

@@ -212,6 +212,7 @@ def test_every_accepted_function_works_in_c():
     ("Heaviside(x)", "the function Heaviside"),
     ("x*sqrt(-1)", "the symbol or constant I"),
     ("x + oo", "the number oo"),
+    ("x*1e400", "the number 1.00E+400 (beyond the range of a double)"),
 ])
 def test_unsupported_function_is_named_with_the_accepted_ones(text, what):
     with pytest.raises(ValueError, match=re.escape(

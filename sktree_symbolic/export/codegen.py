@@ -207,11 +207,10 @@ def _law_printer(base_class, settings, dialect):
                 # x0*x0*x0 is faster than pow in both languages and rounds at
                 # least as well for these small powers.
                 return "(" + "*".join([self._print(base)] * int(exp)) + ")"
-            if dialect.name == "Python" and not exp.is_Integer and exp not in (sympy.S.Half,
-                                                                               -sympy.S.Half):
-                # ** of a negative float to a fractional power is a complex
-                # number in Python; math.pow raises, as math does elsewhere.
-                return f"math.pow({self._print(base)}, {self._print(exp)})"
+            if not exp.is_Integer and exp not in (sympy.S.Half, -sympy.S.Half):
+                code = dialect.fractional_power(self._print(base), self._print(exp))
+                if code is not None:
+                    return code
             return super()._print_Pow(expr, *args, **kwargs)
 
         def _print_Float(self, expr):
@@ -223,11 +222,8 @@ def _law_printer(base_class, settings, dialect):
         _print_Pi = _print_Exp1 = _print_NumberSymbol
 
         def _print_Mod(self, expr):
-            if dialect.name == "C":
-                # numpy and Python: the result has the sign of the divisor
-                a, b = (self._print(arg) for arg in expr.args)
-                return f"{_C_PREFIX}mod({a}, {b})"
-            return super()._print_Mod(expr)
+            code = dialect.floored_mod(*(self._print(arg) for arg in expr.args))
+            return super()._print_Mod(expr) if code is None else code
 
     return Printer(settings)
 
@@ -300,6 +296,14 @@ class _Dialect:
         """The test of the right branch: ``a'x >= b`` (the routing rule)."""
         return f"{self.linear_form(cond)} {RIGHT_OPERATOR} {self.threshold(cond.threshold)}"
 
+    def fractional_power(self, base, exp):
+        """Code of ``base ** exp`` for a non-integer ``exp``; ``None``: the printer's."""
+        return None
+
+    def floored_mod(self, a, b):
+        """Code of numpy's ``a % b`` (the sign of ``b``); ``None``: the printer's."""
+        return None
+
     def if_else(self, test, then_lines, else_lines):
         raise NotImplementedError  # pragma: no cover - abstract
 
@@ -329,6 +333,11 @@ class _PythonDialect(_Dialect):
 
     def number(self, value):
         return repr(float(value))  # shortest decimal that parses back to the same double
+
+    def fractional_power(self, base, exp):
+        # ** of a negative float to a fractional power is a complex number in
+        # Python; math.pow raises ValueError, as math does elsewhere.
+        return f"math.pow({base}, {exp})"
 
     def if_else(self, test, then_lines, else_lines):
         return [f"if {test}:", *self._indent(then_lines), "else:", *self._indent(else_lines)]
@@ -395,6 +404,9 @@ class _CDialect(_Dialect):
             # t above FLT_MAX: only +inf goes right, as in double.
             return self._inf(f < 0)
         return repr(float(f)) + "f"
+
+    def floored_mod(self, a, b):
+        return f"{_C_PREFIX}mod({a}, {b})"  # fmod truncates; the helper floors
 
     def if_else(self, test, then_lines, else_lines):
         ind = self.indent
