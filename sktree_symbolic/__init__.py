@@ -15,6 +15,7 @@ __version__ = "0.1.0.dev0"
 # this package) needs none of them.
 _LAZY = {
     "SymbolicTreeRegressor": "._estimator",
+    "BoundBindingWarning": "._estimator",
     "PaperBasis": ".basis",
     "PolynomialBasis": ".basis",
     "LinearBasis": ".basis",
