@@ -71,9 +71,10 @@ def every_function_model():
     rng = np.random.default_rng(7)
     coef = rng.uniform(0.5, 1.5, basis.n_output_features_) * rng.choice([-1, 1], basis.n_output_features_)
     y = basis.transform(X) @ coef
-    model = SymbolicTreeRegressor(max_depth=0, basis=basis, coef_penalty=0.0, method="exact").fit(X, y)
-    # The L1 fit keeps some of these near-collinear functions only: set every
-    # coefficient by hand so that each function appears in the law.
+    # These functions are nearly collinear on the data, so an L1 fit keeps a
+    # few of them only: fit a trivial target and set every coefficient by
+    # hand, so that each function appears in the law.
+    model = SymbolicTreeRegressor(max_depth=0, basis=basis, method="exact").fit(X, np.zeros(len(X)))
     model.tree_.coef[0] = coef
     np.testing.assert_allclose(model.predict(X), y, rtol=1e-12)
     return model
