@@ -768,6 +768,51 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         return to_c(self, function_name=function_name, dtype=dtype)
 
+    def output_range(self, bounds, tol=1e-6, max_boxes=200_000):
+        """Certified range of the law over a box of states, leaf by leaf.
+
+        For each leaf, the minimum and maximum of its expression over the
+        part of the box the leaf covers, by a spatial branch and bound with
+        interval arithmetic (:mod:`sktree_symbolic._range`): the reported
+        ``lower``/``upper`` are certified (the law never leaves them inside
+        the box), and the extremes are attained to within ``tol`` at the
+        states ``argmin``/``argmax``. Every basis with sympy expressions is
+        supported (the presets, ``FunctionBasis``, ``PaperBasis``).
+
+        Parameters
+        ----------
+        bounds : array-like of shape (n_features, 2)
+            ``(lower, upper)`` of every feature: the operating box.
+        tol : float, default=1e-6
+            Absolute tolerance of the extremes, in the output's units.
+        max_boxes : int, default=200_000
+            Work bound of each search; a search stopped by it still returns
+            certified bounds, with the tolerance it reached in ``tol``.
+
+        Returns
+        -------
+        ranges : list of LeafRange
+            One per leaf that meets the box, left to right: ``leaf``,
+            ``box`` (the leaf's region within the box) and ``outputs``, one
+            :class:`~sktree_symbolic._range.OutputRange` per output
+            (``lower``, ``upper``, ``min_value``, ``argmin``, ``max_value``,
+            ``argmax``, ``tol``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sktree_symbolic import SymbolicTreeRegressor
+        >>> X = np.linspace(0, 2, 21).reshape(-1, 1)
+        >>> y = np.where(X[:, 0] < 1, X[:, 0] ** 2 - X[:, 0], 1.0)
+        >>> model = SymbolicTreeRegressor(max_depth=1, coef_penalty=0).fit(X, y)
+        >>> first = model.output_range([[0.0, 2.0]])[0].outputs[0]
+        >>> round(first.min_value, 6), round(float(first.argmin[0]), 3)
+        (-0.25, 0.5)
+        """
+        from ._range import output_range
+
+        return output_range(self, bounds, tol=tol, max_boxes=max_boxes)
+
     def as_policy(self, backend="python", **kwargs):
         """The fitted law as a callable ``x -> u`` with no validation per call.
 

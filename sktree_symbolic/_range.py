@@ -1,0 +1,332 @@
+r"""Certified range of a fitted law over a box of states.
+
+For every leaf and output the question is the exact minimum and maximum of
+the leaf's expression :math:`g(x) = \sum_k c_k \phi_k(x)` over the part of
+the box the leaf covers (a box itself, for axis-aligned splits: the closure
+of the leaf's region, which has the same infimum and supremum for a
+continuous :math:`g`). It is answered by a spatial branch and bound:
+
+* a *lower bound* of :math:`g` on a box comes from interval arithmetic on the
+  expression (every function the bases ship is monotone on known pieces, see
+  :func:`_interval`), each operation rounded outward by one ulp;
+* an *upper bound* of the minimum is the value of :math:`g` at the box's
+  centre, the best one so far being the incumbent;
+* boxes whose lower bound is within ``tol`` of the incumbent are dropped,
+  the others are halved along their widest side (relative to the leaf's box).
+
+When no box is left, the true minimum :math:`m^*` satisfies
+:math:`\underline{m} \le m^* \le g(x^*)` with :math:`\underline{m}` the
+smallest lower bound of the dropped boxes and :math:`g(x^*) - \underline{m}
+\le` ``tol``; the maximum is the minimum of :math:`-g`. The reported range is
+the certified one, :math:`[\underline{m}, \overline{M}]`, so it is never
+narrower than the law's true range, and :math:`x^*` is a state where the
+extreme is attained to within ``tol``. Interval arithmetic overestimates
+expressions in which a variable appears several times (``x exp(-x)``), but
+the overestimate shrinks with the box, so the search converges for every
+expression it accepts; ``max_boxes`` bounds its work (the result then says
+the tolerance it reached).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy
+
+__all__ = ["LeafRange", "OutputRange", "expression_range", "output_range"]
+
+
+def _out(lo, hi):
+    """Round an interval outward by one ulp (the operations' rounding)."""
+    return np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+
+
+def _monotone(fn, lo, hi, increasing=True):
+    with np.errstate(all="ignore"):
+        a, b = fn(lo), fn(hi)
+    return (a, b) if increasing else (b, a)
+
+
+def _pow(lo, hi, p):
+    """Interval of ``x**p`` for a constant ``p``."""
+    with np.errstate(all="ignore"):
+        if float(p).is_integer():
+            n = int(p)
+            if n == 0:
+                return np.ones_like(lo), np.ones_like(hi)
+            if n > 0:
+                a, b = lo**n, hi**n
+                if n % 2:
+                    return a, b
+                contains0 = (lo <= 0) & (hi >= 0)
+                return np.where(contains0, 0.0, np.minimum(a, b)), np.maximum(a, b)
+            # negative integer: 1 / x**|n|
+            plo, phi = _pow(lo, hi, -n)
+            pole = (plo <= 0) & (phi >= 0)
+            a, b = 1.0 / phi, 1.0 / plo
+            return np.where(pole, -np.inf, a), np.where(pole, np.inf, b)
+        # non-integer power: defined for x >= 0
+        lo_c = np.maximum(lo, 0.0)
+        a, b = lo_c**p, hi**p
+        return (a, b) if p > 0 else (b, a)
+
+
+def _periodic(lo, hi, fn, peak, trough, period):
+    """Interval of ``sin``/``cos``-like ``fn`` with maxima at ``peak + k period``."""
+    a, b = fn(lo), fn(hi)
+    low, high = np.minimum(a, b), np.maximum(a, b)
+    k_peak = np.ceil((lo - peak) / period)
+    has_peak = peak + k_peak * period <= hi
+    k_trough = np.ceil((lo - trough) / period)
+    has_trough = trough + k_trough * period <= hi
+    return np.where(has_trough, -1.0, low), np.where(has_peak, 1.0, high)
+
+
+def _interval(expr, env):
+    """``(lo, hi)`` arrays bounding ``expr`` on the boxes of ``env`` (symbol -> (lo, hi))."""
+    if expr.is_Symbol:
+        return env[expr]
+    if expr.is_Number or expr in (sympy.pi, sympy.E):
+        v = float(expr)
+        shape = next(iter(env.values()))[0].shape
+        return _out(np.full(shape, v), np.full(shape, v))
+    args = expr.args
+    if isinstance(expr, sympy.Add):
+        lo, hi = _interval(args[0], env)
+        for arg in args[1:]:
+            alo, ahi = _interval(arg, env)
+            lo, hi = lo + alo, hi + ahi
+        return _out(lo, hi)
+    if isinstance(expr, sympy.Mul):
+        lo, hi = _interval(args[0], env)
+        for arg in args[1:]:
+            alo, ahi = _interval(arg, env)
+            with np.errstate(invalid="ignore"):
+                products = np.stack([lo * alo, lo * ahi, hi * alo, hi * ahi])
+            products = np.where(np.isnan(products), 0.0, products)  # 0 * inf
+            lo, hi = products.min(axis=0), products.max(axis=0)
+        return _out(lo, hi)
+    if isinstance(expr, sympy.Pow):
+        base, exponent = args
+        if not exponent.is_Number:
+            # b**e = exp(e log b)
+            return _interval(sympy.exp(exponent * sympy.log(base)), env)
+        lo, hi = _interval(base, env)
+        return _out(*_pow(lo, hi, float(exponent)))
+    if isinstance(expr, sympy.Mod):
+        x, m = args
+        if not m.is_Number or float(m) <= 0:
+            raise ValueError(f"output_range: cannot bound {expr} (Mod by a non-positive or "
+                             "non-constant divisor).")
+        m = float(m)
+        lo, hi = _interval(x, env)
+        same = np.floor(lo / m) == np.floor(hi / m)
+        k = np.floor(lo / m)
+        return _out(np.where(same, lo - k * m, 0.0), np.where(same, hi - k * m, m))
+    if len(args) == 1:
+        lo, hi = _interval(args[0], env)
+        name = type(expr).__name__
+        increasing = {"exp": np.exp, "log": np.log, "asin": np.arcsin, "atan": np.arctan,
+                      "sinh": np.sinh, "tanh": np.tanh, "asinh": np.arcsinh,
+                      "acosh": np.arccosh, "atanh": np.arctanh}
+        if name in increasing:
+            fn = increasing[name]
+            clip = {"log": (0.0, np.inf), "acosh": (1.0, np.inf), "asin": (-1.0, 1.0),
+                    "atanh": (-1.0, 1.0)}.get(name)
+            if clip is not None:
+                lo, hi = np.clip(lo, *clip), np.clip(hi, *clip)
+            return _out(*_monotone(fn, lo, hi))
+        if name in ("erf", "erfc"):
+            from scipy import special
+
+            fn = special.erf if name == "erf" else special.erfc
+            return _out(*_monotone(fn, lo, hi, increasing=name == "erf"))
+        if name == "acos":
+            return _out(*_monotone(np.arccos, np.clip(lo, -1, 1), np.clip(hi, -1, 1), False))
+        if name in ("cosh", "Abs"):
+            fn = np.cosh if name == "cosh" else np.abs
+            a, b = fn(lo), fn(hi)
+            contains0 = (lo <= 0) & (hi >= 0)
+            return _out(np.where(contains0, fn(0.0), np.minimum(a, b)), np.maximum(a, b))
+        if name == "sin":
+            return _out(*_periodic(lo, hi, np.sin, np.pi / 2, -np.pi / 2, 2 * np.pi))
+        if name == "cos":
+            return _out(*_periodic(lo, hi, np.cos, 0.0, np.pi, 2 * np.pi))
+        if name == "tan":
+            k = np.floor((lo + np.pi / 2) / np.pi)
+            same = np.floor((hi + np.pi / 2) / np.pi) == k
+            with np.errstate(all="ignore"):
+                return _out(np.where(same, np.tan(lo), -np.inf), np.where(same, np.tan(hi), np.inf))
+    raise ValueError(
+        f"output_range: no interval rule for {type(expr).__name__} in {expr}; the ranges "
+        "of the functions sktree_symbolic.basis.ACCEPTED_FUNCTIONS accepts are known."
+    )
+
+
+@dataclass
+class OutputRange:
+    """Certified range of one expression over a box.
+
+    Attributes
+    ----------
+    lower, upper : float
+        Certified bounds: the expression's infimum is at least ``lower`` and
+        its supremum at most ``upper``.
+    min_value, max_value : float
+        Values attained at ``argmin`` and ``argmax``, within ``tol`` of the
+        true extremes (``min_value - lower <= tol``).
+    argmin, argmax : ndarray of shape (n_features,)
+        States where they are attained.
+    tol : float
+        The tolerance reached (``max(min_value - lower, upper - max_value)``).
+    """
+
+    lower: float
+    upper: float
+    min_value: float
+    max_value: float
+    argmin: np.ndarray
+    argmax: np.ndarray
+    tol: float
+
+
+def _minimize(point, bound, lo, hi, tol, max_boxes):
+    """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring)."""
+    width0 = np.where(hi > lo, hi - lo, 1.0)
+    boxes_lo, boxes_hi = lo[None, :].copy(), hi[None, :].copy()
+    # Incumbent from the centre and the corners of the box (cheap, often extreme).
+    d = lo.size
+    corners = np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(d)])).reshape(d, -1).T \
+        if d <= 10 else np.vstack([lo, hi])
+    starts = np.vstack([0.5 * (lo + hi), corners])
+    values = point(starts)
+    best = int(np.nanargmin(values))
+    best_value, best_x = float(values[best]), starts[best].copy()
+    pruned_lower = np.inf
+    n_boxes = 0
+    while boxes_lo.shape[0]:
+        lower = bound(boxes_lo, boxes_hi)
+        centres = 0.5 * (boxes_lo + boxes_hi)
+        values = point(centres)
+        j = int(np.nanargmin(values)) if np.isfinite(values).any() else -1
+        if j >= 0 and values[j] < best_value:
+            best_value, best_x = float(values[j]), centres[j].copy()
+        drop = ~(lower < best_value - tol)
+        if drop.any():
+            pruned_lower = min(pruned_lower, float(lower[drop].min()))
+        boxes_lo, boxes_hi = boxes_lo[~drop], boxes_hi[~drop]
+        n_boxes += boxes_lo.shape[0]
+        if n_boxes > max_boxes and boxes_lo.shape[0]:
+            pruned_lower = min(pruned_lower, float(lower[~drop].min()))
+            break
+        if not boxes_lo.shape[0]:
+            break
+        # Halve every box along its widest side, relative to the start box.
+        axis = np.argmax((boxes_hi - boxes_lo) / width0, axis=1)
+        rows = np.arange(boxes_lo.shape[0])
+        mid = 0.5 * (boxes_lo[rows, axis] + boxes_hi[rows, axis])
+        left_hi, right_lo = boxes_hi.copy(), boxes_lo.copy()
+        left_hi[rows, axis] = mid
+        right_lo[rows, axis] = mid
+        boxes_lo = np.vstack([boxes_lo, right_lo])
+        boxes_hi = np.vstack([left_hi, boxes_hi])
+    return min(pruned_lower, best_value), best_value, best_x
+
+
+def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000):
+    """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+    symbols : list of sympy.Symbol
+        One per coordinate of the box.
+    lo, hi : array-like of shape (n_features,)
+    tol : float, default=1e-6
+        Absolute tolerance of the extremes.
+    max_boxes : int, default=200_000
+        Work bound of each of the two searches.
+
+    Returns
+    -------
+    OutputRange
+    """
+    from .basis import _numpy_modules
+
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    fn = sympy.lambdify(symbols, expr, modules=_numpy_modules())
+
+    def point(P, sign=1.0):
+        with np.errstate(all="ignore"):
+            v = np.broadcast_to(np.asarray(fn(*P.T), dtype=np.float64), (P.shape[0],))
+        return sign * np.where(np.isnan(v), np.inf, v)
+
+    def bound(blo, bhi, sign=1.0):
+        env = {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
+        if expr.is_Number:
+            return np.full(blo.shape[0], sign * float(expr))
+        a, b = _interval(sympy.sympify(expr), env)
+        return a if sign > 0 else -b
+
+    lower, min_value, argmin = _minimize(point, bound, lo, hi, tol, max_boxes)
+    neg_upper, neg_max, argmax = _minimize(lambda P: point(P, -1.0),
+                                           lambda a, b: bound(a, b, -1.0), lo, hi, tol,
+                                           max_boxes)
+    upper, max_value = -neg_upper, -neg_max
+    return OutputRange(lower, upper, min_value, max_value, argmin, argmax,
+                       max(min_value - lower, upper - max_value))
+
+
+@dataclass
+class LeafRange:
+    """The certified range of one leaf's expression over its part of the box.
+
+    Attributes
+    ----------
+    leaf : int
+        Leaf id in ``tree_``.
+    box : ndarray of shape (n_features, 2)
+        The leaf's region within the box (its closure).
+    outputs : list of OutputRange
+        One per output.
+    """
+
+    leaf: int
+    box: np.ndarray
+    outputs: list
+
+
+def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
+    """Certified range of a fitted law over a box of states, leaf by leaf.
+
+    See :meth:`sktree_symbolic.SymbolicTreeRegressor.output_range`.
+    """
+    from sklearn.utils.validation import check_is_fitted
+
+    from ._tree import leaf_boxes
+    from .export import leaf_expressions
+
+    check_is_fitted(model, "tree_")
+    box = np.asarray(bounds, dtype=np.float64)
+    p = model.n_features_in_
+    if box.shape != (p, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] > box[:, 1]):
+        raise ValueError(
+            f"bounds must be finite (lower, upper) pairs, one per feature: an array of shape "
+            f"({p}, 2) with lower <= upper; got {bounds!r}."
+        )
+    if not (isinstance(tol, (int, float)) and tol > 0):
+        raise ValueError(f"tol must be a positive number; got {tol!r}.")
+    symbols = [sympy.Symbol(f"x{j}", real=True) for j in range(p)]
+    exprs = leaf_expressions(model, symbols=symbols)
+    out = []
+    for leaf, region in leaf_boxes(model.tree_, {j: tuple(box[j]) for j in range(p)}):
+        lo = np.array([region[j][0] for j in range(p)])
+        hi = np.array([region[j][1] for j in range(p)])
+        expr = exprs[leaf]
+        per_output = list(expr) if isinstance(expr, sympy.MatrixBase) else [expr]
+        out.append(LeafRange(int(leaf), np.column_stack([lo, hi]),
+                             [expression_range(e, symbols, lo, hi, tol, max_boxes)
+                              for e in per_output]))
+    return out
