@@ -129,3 +129,24 @@ def test_bounds_without_zero_and_unused_terminal_nodes():
     expected = best_tree_cost(X, Phi, y, np.ones(len(y)), 2, 0.05, 1e-3, (-10, 10), bounds)
     assert est.is_optimal_ and est.n_leaves_ == 2
     assert est.objective_ == pytest.approx(expected, abs=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_problems_reach_the_exhaustive_optimum(seed):
+    # two features, unequal weights, bounds that sometimes bind, depth 1 or 2
+    rng = np.random.default_rng(100 + seed)
+    n = 9
+    X = rng.integers(0, 4, size=(n, 2)).astype(float)  # ties and repeated rows
+    y = rng.normal(size=n)
+    w = rng.uniform(0.5, 2.0, size=n)
+    depth = 1 + seed % 2
+    bounds = None if seed % 3 == 0 else (-0.8, 0.8)
+    Phi = PolynomialBasis(degree=1).fit_transform(X)
+    problem = TreeProblem.from_user(X, Phi, y[:, None], w / w.sum(), np.ones(1), depth, 0.02,
+                                    1e-3, (-5.0, 5.0), bounds,
+                                    settings=SolverSettings(mip_gap=1e-9))
+    root, report = milp.solve(problem)
+    expected = best_tree_cost(X, Phi, y, w, depth, 0.02, 1e-3, (-5, 5), bounds)
+    assert report.is_optimal
+    assert problem.scaling.objective_to_user(report.objective) == pytest.approx(expected, abs=1e-7)
+    assert problem.scaling.objective_to_user(report.bound) <= expected + 1e-7

@@ -63,7 +63,7 @@ def test_tiny_targets_give_the_same_tree_and_an_honest_gap(scale):
 
 
 def test_is_optimal_only_with_a_gap_within_mip_gap():
-    X, y = _two_regimes(n=20, seed=3)
+    X, y = _two_regimes(n=16, seed=3)
     for gap in (1e-1, 1e-6):
         problem, _ = _problem(X, y, 2, None, basis=make_basis("linear"), mip_gap=gap)
         _, report = milp.solve(problem)
@@ -134,9 +134,10 @@ def test_features_of_magnitude_1e8_give_no_leak_error_and_no_false_optimum():
     Xb = 1e7 + 9e7 * X
     kw = dict(max_depth=2, basis="linear", split_penalty=1e-3, coef_penalty=1e-4)
     exact = SymbolicTreeRegressor(method="exact", **kw).fit(Xb, y)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         loose = SymbolicTreeRegressor(method="milp", mip_gap=1e-6, **kw).fit(Xb, y)
+    assert any("Narrow coef_bound or set prediction_bounds" in str(w.message) for w in caught)
     # coef_bound=100 on a 1e8 column allows predictions of 1e10: a huge big-M,
     # so HiGHS may not find the optimum, but it must not say it did.
     if loose.is_optimal_:

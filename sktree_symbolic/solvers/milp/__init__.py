@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import logging
 import time
+import warnings
 
 import numpy as np
 
@@ -57,6 +58,10 @@ BUILD_SECONDS_PER_NONZERO = 1e-6
 """Time to build the model and pass it to HiGHS, per nonzero (about 1 s per 1.5
 million on the 2-core machine of docs/milp_fit.md, under load): with less time
 left than that, :func:`solve` returns the tree it has without building."""
+
+LARGE_BIG_M = 1e6
+"""Above this (scaled) big-M of (7), the integrality tolerance times the big-M
+is no longer small against the scaled targets (of size 1): :func:`solve` warns."""
 
 ZERO_OBJECTIVE = 1e-12
 """A scaled objective (of order 1, :mod:`sktree_symbolic._problem`) at most this
@@ -169,7 +174,8 @@ def solve(problem, *, start=None):
         ``start_infeasible`` (row families the mapped start violated, normally
         empty), ``rerouted`` (the solver's assignment leaked through a big-M
         and samples were routed by its thresholds), ``depth`` (the model's
-        depth) and ``solver_seconds`` (time inside the solver).
+        depth), ``solver_seconds`` (time inside the solver) and ``max_big_m``
+        (see :data:`LARGE_BIG_M`).
     """
     t0 = time.perf_counter()
     settings = problem.settings
@@ -202,6 +208,14 @@ def solve(problem, *, start=None):
 
     model = build_model(problem, upper_objective=best_obj)
     stats["depth"] = model.depth
+    stats["max_big_m"] = float(max(np.max(m) for m in model.big_m))
+    if stats["max_big_m"] > LARGE_BIG_M:
+        warnings.warn(
+            f"The MILP's error big-M is {stats['max_big_m']:.3g} times the largest |y|: "
+            "coef_bound lets a leaf predict that far from the targets, and HiGHS's integrality "
+            "tolerance times it can hide errors, so the MILP may miss the optimum (its gap "
+            "says so). Narrow coef_bound or set prediction_bounds.", RuntimeWarning,
+            stacklevel=2)
     session = _session(model, settings, options)
     bound = None
     while True:

@@ -219,7 +219,7 @@ class HighsSession:
         seconds = time.perf_counter() - t0
         status = h.getModelStatus()
         info = h.getInfo()
-        has = info.primal_solution_status == 2  # kSolutionStatusFeasible
+        has = info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible
         x = np.asarray(h.getSolution().col_value) if has else None
         accepted = None
         if start is not None:
