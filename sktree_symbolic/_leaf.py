@@ -230,9 +230,17 @@ class LeafProblem:
             bounds = [(float(p_lo[o]), float(p_hi[o])) for o in range(n_out)]
         self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(K)
         self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(n_out)
+        # HiGHS's tolerances are absolute (about 1e-7), while with weights
+        # summing to one a leaf's cost can be 1e-4 or less: the LP is solved
+        # with its objective multiplied by ``lp_scale`` (mean weight 1), which
+        # leaves the minimiser, hence the coefficients, unchanged. Without it
+        # a 3-sample leaf of the paper's problem stopped 0.06 % above its
+        # optimum once the data were scaled.
+        total = float(np.sum(sample_weight))
+        self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         self._lps = [
             _OutputLP(Phi, Y[:, o], self.output_weight[o], (lower[o], upper[o]),
-                      self.coef_penalty, bounds[o])
+                      self.lp_scale * self.coef_penalty, bounds[o])
             for o in range(n_out)
         ]
         self.n_solves = 0
@@ -264,7 +272,7 @@ class LeafProblem:
         """
         mask = np.zeros(self.Phi.shape[0], dtype=bool)
         mask[samples] = True
-        w = np.where(mask, self.sample_weight, 0.0)
+        w = np.where(mask, self.lp_scale * self.sample_weight, 0.0)
         coef = np.empty((self.n_outputs, self.Phi.shape[1]))
         for o, lp in enumerate(self._lps):
             status, c = lp.solve(w)

@@ -70,3 +70,25 @@ def test_leaf_lp_keeps_coefficients_of_tiny_targets():
 
     tiny, ref = coef(1e-12 * y), coef(y)
     assert np.count_nonzero(tiny) == np.count_nonzero(ref) > 0
+
+
+def test_paper_problem_keeps_its_optimum_on_the_scaled_problem():
+    # Scaled to max |y| = 1 the leaf costs are 75 times smaller, below what
+    # HiGHS's absolute tolerances resolve unless the leaf LP rescales its
+    # objective: without that, a 3-sample leaf stopped 0.06 % above its
+    # optimum and the tree cost 0.1302834 instead of the paper's 0.1302713.
+    pytest.importorskip("casadi")
+    from sktree_symbolic._problem import Deadline, TreeProblem
+    from sktree_symbolic.mpc import generate_dataset, grid_states, isothermal_cstr
+
+    case = isothermal_cstr()
+    data = generate_dataset(case.controller, grid_states(case.state_bounds, 50), progress=False)
+    X, y = np.asarray(data.X, dtype=float), np.asarray(data.U[:, 0], dtype=float)
+    Phi = np.asarray(make_basis("paper").fit(X).transform(X))
+    n = len(y)
+    problem = TreeProblem.from_user(X, Phi, y[:, None], np.full(n, 1 / n), np.ones(1), 2, 2e-4,
+                                    2e-4, (-100.0, 100.0), (-1000.0, 1000.0), Deadline(None))
+    _, report = exact.solve(problem)
+    assert report.is_optimal
+    assert problem.scaling.objective_to_user(report.objective) == pytest.approx(0.1302713,
+                                                                                abs=5e-8)
