@@ -22,7 +22,7 @@ these, so they cannot disagree on a path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -96,7 +96,17 @@ class Condition:
 
     def flipped(self):
         """The same test, the other branch."""
-        return Condition(self.node, self.feature, self.threshold, not self.right)
+        return replace(self, right=not self.right)
+
+    def format_form(self, name, number):
+        """``a'x`` as text: ``name(f)`` per feature, ``number(|a|)`` per coefficient
+        (left out when 1), the signs between terms; the name alone for an axis split."""
+        text = ""
+        for i, (f, a) in enumerate(self.terms()):
+            body = name(f) if abs(a) == 1.0 else f"{number(abs(a))}*{name(f)}"
+            sign = ("-" if a < 0 else "") if i == 0 else (" - " if a < 0 else " + ")
+            text += sign + body
+        return text
 
 
 def walk(tree, on_leaf, on_split):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
-from ._tree import leaf_boxes, walk
+from ._tree import LEFT_OPERATOR, leaf_boxes, walk
 from .basis import display_name
 from .export import (
     _basis_expressions,
@@ -21,6 +21,8 @@ from .export import (
     _join_terms,
     _latex_symbol_names,
     _latex_terms,
+    _sympy_form,
+    _text_form,
     leaf_expression_text,
 )
 
@@ -153,9 +155,10 @@ def plot_tree(model, ax=None, precision=3, latex=True, terms_per_line=3, fontsiz
         if use_latex:
             import sympy
 
-            label = f"${sympy.latex(symbols[cond.feature], symbol_names=latex_names)} < {thr}$"
+            form = sympy.latex(_sympy_form(cond, symbols, precision), symbol_names=latex_names)
+            label = f"${form} {LEFT_OPERATOR} {thr}$"
         else:
-            label = f"{features[cond.feature]} < {thr}"
+            label = f"{_text_form(cond, features, precision)} {LEFT_OPERATOR} {thr}"
         ax.text(x, y, label, ha="center", va="center", fontsize=fontsize, zorder=3,
                 bbox={**box, "facecolor": "#e8eef7", "edgecolor": "#3a5a8a"},
                 gid=f"split-{cond.node}")

@@ -394,3 +394,24 @@ def test_python_and_c_come_from_one_walk(name):
     tree = model.tree_
     assert py == c
     assert len(py) == tree.node_count - tree.n_leaves
+
+
+def test_every_emitter_writes_a_condition_from_its_linear_form():
+    # Oblique splits are not implemented; a condition with several terms
+    # (a'x >= b) must already print in every dialect without a new emitter.
+    from sktree_symbolic._tree import Condition
+    from sktree_symbolic.export.codegen import _CDialect, _PythonDialect
+    from sktree_symbolic.export.text import _relational, _text_form
+
+    class Oblique(Condition):
+        def terms(self):
+            return ((0, 1.0), (1, -0.5))
+
+    cond = Oblique(0, 0, 1.25, True)
+    assert _PythonDialect().condition(cond) == "x0 - 0.5*x1 >= 1.25"
+    assert _CDialect("float", 1).condition(cond) == "x0 - 0.5f*x1 >= 1.25f"
+    assert _text_form(cond, ["a", "b"], 3) == "a - 0.5*b"
+    s0, s1 = sympy.symbols("s0 s1")
+    assert _relational(cond, [s0, s1], None) == (s0 - 0.5 * s1 >= 1.25)
+    assert _relational(cond.flipped(), [s0, s1], None) == (s0 - 0.5 * s1 < 1.25)
+    assert cond.holds([2.0, 1.0]) and not cond.holds([1.0, 0.0])

@@ -46,6 +46,8 @@ from .text import (
     _join_terms,
     _latex_symbol_names,
     _latex_terms,
+    _sympy_form,
+    _text_form,
     export_text,
     leaf_expression_text,
     leaf_expressions,
@@ -71,4 +73,5 @@ __all__ = [
 
 # plotting.py uses these helpers of the text views
 _PRIVATE_FOR_PLOTTING = (_basis_expressions, _check_precision, _feature_names, _feature_symbols,
-                         _fmt, _join_terms, _latex_symbol_names, _latex_terms)
+                         _fmt, _join_terms, _latex_symbol_names, _latex_terms, _sympy_form,
+                         _text_form)

@@ -287,10 +287,7 @@ class _Dialect:
 
     def linear_form(self, cond):
         """``a'x`` of a condition, from its terms (one unit term for an axis split)."""
-        parts = []
-        for f, a in cond.terms():
-            parts.append(f"x{f}" if a == 1.0 else f"{self.number(a)}*x{f}")
-        return " + ".join(parts)
+        return cond.format_form(lambda f: f"x{f}", self.number)
 
     def condition(self, cond):
         """The test of the right branch: ``a'x >= b`` (the routing rule)."""

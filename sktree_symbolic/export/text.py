@@ -131,12 +131,25 @@ def _latex(expr, symbol_names):
     return sympy.latex(expr, symbol_names=symbol_names) if symbol_names else sympy.latex(expr)
 
 
-def _relational(symbol, threshold, right, precision):
-    t = _number(threshold, precision)
+def _sympy_form(cond, syms, precision=None):
+    """The linear form ``a'x`` of a condition in the feature symbols (the symbol itself
+    for an axis split)."""
+    terms = [syms[f] if a == 1.0 else _number(a, precision) * syms[f] for f, a in cond.terms()]
+    return sympy.Add(*terms)
+
+
+def _text_form(cond, names, precision):
+    """The linear form ``a'x`` of a condition as text (the feature's name for an axis split)."""
+    return cond.format_form(names.__getitem__, lambda a: _fmt(a, precision))
+
+
+def _relational(cond, syms, precision):
+    """The condition as a sympy relational (``x0 >= 1`` right, ``x0 < 1`` left)."""
+    t = _number(cond.threshold, precision)
     # The routing rule itself; its negation is x < threshold (sympy.Not of a
     # relational is the opposite relational).
-    rule = goes_right(symbol, t)
-    return rule if right else sympy.Not(rule)
+    rule = goes_right(_sympy_form(cond, syms, precision), t)
+    return rule if cond.right else sympy.Not(rule)
 
 
 def _linear_combination(coef, exprs, precision):
@@ -213,7 +226,7 @@ def export_text(model, precision=4):
         return lines
 
     def on_split(cond, left, right, path):
-        name, thr = features[cond.feature], _fmt(cond.threshold, precision)
+        name, thr = _text_form(cond, features, precision), _fmt(cond.threshold, precision)
         return [f"{indent(path)}{name} {LEFT_OPERATOR:<2} {thr}", *left,
                 f"{indent(path)}{name} {RIGHT_OPERATOR:<2} {thr}", *right]
 
@@ -261,7 +274,7 @@ def leaf_expressions(model, precision=None, symbols=None):
 
 def _leaf_conditions(model, symbols, precision):
     syms = _feature_symbols(model, symbols)
-    return {leaf: [_relational(syms[c.feature], c.threshold, c.right, precision) for c in path]
+    return {leaf: [_relational(c, syms, precision) for c in path]
             for leaf, path in leaf_paths(model.tree_)}
 
 
