@@ -285,3 +285,13 @@ def test_policy_runs_in_a_spawned_worker(backend):
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
         got = list(pool.map(operator.call, [policy] * 4, [x.tolist() for x in X[:4]]))
     assert _close(got, predict2d(model, X[:4])[:, 0])
+
+
+@needs_cc
+@pytest.mark.parametrize("dtype", ["double", "float"])
+def test_c_compiles_cleanly_with_strict_warnings(dtype):
+    from _export_models import ALL, every_function_model
+
+    flags = ("-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-Wconversion" if dtype == "float" else "-O2")
+    for model in [every_function_model(), *(make()[0] for make in ALL.values())]:
+        compile_c(to_c(model, dtype=dtype), flags=flags)
