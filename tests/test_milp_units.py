@@ -138,11 +138,11 @@ def test_features_of_magnitude_1e8_give_no_leak_error_and_no_false_optimum():
         warnings.simplefilter("always")
         loose = SymbolicTreeRegressor(method="milp", mip_gap=1e-6, **kw).fit(Xb, y)
     assert any("Narrow coef_bound or set prediction_bounds" in str(w.message) for w in caught)
-    # coef_bound=100 on a 1e8 column allows predictions of 1e10: a huge big-M,
-    # so HiGHS may not find the optimum, but it must not say it did.
-    if loose.is_optimal_:
-        assert loose.objective_ == pytest.approx(exact.objective_, rel=1e-6)
-    else:
+    # coef_bound=100 on a 1e8 column allows predictions of 1e10: a huge big-M.
+    # The MILP first solves within trusted coefficient bounds and starts the
+    # full model from that tree: it finds the optimum, and says so honestly.
+    assert loose.objective_ == pytest.approx(exact.objective_, rel=1e-6)
+    if not loose.is_optimal_:
         assert loose.mip_gap_ > 1e-6
     bounded = SymbolicTreeRegressor(method="milp", mip_gap=1e-6, prediction_bounds=(-10, 10),
                                     **kw).fit(Xb, y)

@@ -19,6 +19,11 @@ another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
   of its partition (never above the solver's incumbent), the bound is the
   solver's, and ``is_optimal`` holds only when the gap between the two is at
   most ``mip_gap`` (:func:`relative_gap`);
+* loose coefficient bounds: when they make the error big-M huge against the
+  (scaled) targets, so that HiGHS's integrality tolerance times the big-M can
+  hide errors, a warning names ``coef_bound`` and the problem is first solved
+  with the scaled coefficients within :data:`TRUSTED_COEF`; its tree starts the
+  full model, whose bound is the one reported;
 * one clock: building, every round and the leaf LPs read
   ``problem.deadline``.
 """
@@ -28,6 +33,7 @@ from __future__ import annotations
 import logging
 import time
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -62,6 +68,14 @@ left than that, :func:`solve` returns the tree it has without building."""
 LARGE_BIG_M = 1e6
 """Above this (scaled) big-M of (7), the integrality tolerance times the big-M
 is no longer small against the scaled targets (of size 1): :func:`solve` warns."""
+
+TRUSTED_COEF = 100.0
+"""With a big-M above :data:`LARGE_BIG_M`, :func:`solve` first solves the problem
+with every scaled coefficient within ``[-TRUSTED_COEF, TRUSTED_COEF]`` (scaled
+columns and targets are of size 1, so this still allows predictions 100 times
+the targets' range per column) for half the time left, and starts the full
+model from its tree: the full model's bound is the one reported, so the gap
+stays honest, and the tree is at least the restricted optimum."""
 
 ZERO_OBJECTIVE = 1e-12
 """A scaled objective (of order 1, :mod:`sktree_symbolic._problem`) at most this
@@ -206,6 +220,7 @@ def solve(problem, *, start=None):
         return _finish(report, best, best_obj, None, settings.mip_gap, t0,
                        "time limit: no time left to build the model")
 
+    incumbent = {"tree": best, "objective": best_obj}
     model = build_model(problem, upper_objective=best_obj)
     stats["depth"] = model.depth
     stats["max_big_m"] = float(max(np.max(m) for m in model.big_m))
@@ -213,23 +228,43 @@ def solve(problem, *, start=None):
         warnings.warn(
             f"The MILP's error big-M is {stats['max_big_m']:.3g} times the largest |y|: "
             "coef_bound lets a leaf predict that far from the targets, and HiGHS's integrality "
-            "tolerance times it can hide errors, so the MILP may miss the optimum (its gap "
-            "says so). Narrow coef_bound or set prediction_bounds.", RuntimeWarning,
+            "tolerance times it can hide errors, so the MILP may not prove the optimum (its "
+            "gap says so). Narrow coef_bound or set prediction_bounds.", RuntimeWarning,
             stacklevel=2)
-    session = _session(model, settings, options)
-    bound = None
+        # First the trusted region: the same problem with |c'| <= TRUSTED_COEF, whose
+        # trees are trees of the full problem (their leaves re-solved with its bounds).
+        trusted = replace(problem, coef_lower=np.maximum(problem.coef_lower, -TRUSTED_COEF),
+                          coef_upper=np.minimum(problem.coef_upper, TRUSTED_COEF))
+        small = build_model(trusted)
+        stats["trusted_rounds"] = _rounds(small, _session(small, settings, options),
+                                          deadline.fraction(0.5), incumbent, problem,
+                                          leaf_problem, report, settings.mip_gap)[0]
+    rounds, bound = _rounds(model, _session(model, settings, options), deadline, incumbent,
+                            problem, leaf_problem, report, settings.mip_gap)
+    report.model_size = model.size()
+    return _finish(report, incumbent["tree"], incumbent["objective"], bound, settings.mip_gap, t0)
+
+
+def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, mip_gap):
+    """Solve ``model`` from the incumbent, adding rows (8) where they are violated, until
+    none are, the gap closes or the deadline passes. Updates ``incumbent`` (a dict with
+    ``tree`` and ``objective``) and ``report``; returns ``(rounds, bound)``, the bound
+    valid for ``model``'s problem."""
+    stats = report.stats
+    bound, rounds = None, 0
     while True:
         remaining = deadline.remaining()
         if remaining is not None and remaining <= 0:
             report.time_limit_reached = True
             break
-        canon = canonical_tree(model, best)
+        canon = canonical_tree(model, incumbent["tree"])
         x0, _ = start_vector(model, canon, leaf_problem)
         bad = infeasibilities(model, x0)
         if bad:  # a bug in the mapping; HiGHS would drop the start
             log.warning("the MIP start violates %s; HiGHS will not use it", bad)
             stats["start_infeasible"] = bad
         run = session.solve(remaining, x0)
+        rounds += 1
         stats["rounds"] += 1
         stats["solver_seconds"] += run.seconds
         if stats["start_accepted"] is None:
@@ -243,10 +278,10 @@ def solve(problem, *, start=None):
         tree = extract_tree(model, run.x)
         stats["rerouted"] |= model.rerouted
         obj = tree_objective(tree, problem, leaf_problem)
-        if obj < best_obj:
-            best, best_obj = tree, obj
+        if obj < incumbent["objective"]:
+            incumbent["tree"], incumbent["objective"] = tree, obj
         violated = prediction_bound_violations(model, run.x)
-        if violated.size == 0 or relative_gap(best_obj, bound) <= settings.mip_gap:
+        if violated.size == 0 or relative_gap(incumbent["objective"], bound) <= mip_gap:
             break
         if run.time_limit_reached:
             report.status += " (prediction bounds violated at the time limit)"
@@ -258,8 +293,7 @@ def solve(problem, *, start=None):
                                "model; tighten its feasibility tolerance via solver_options.")
         model.rows.append(rows)
         session.add_rows(rows)
-    report.model_size = model.size()
-    return _finish(report, best, best_obj, bound, settings.mip_gap, t0)
+    return rounds, bound
 
 
 def _finish(report, best, best_obj, bound, mip_gap, t0, status=None):
