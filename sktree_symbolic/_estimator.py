@@ -154,6 +154,16 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         last kept), so a node costs at most ``2 * n_features *
         max_thresholds`` leaf LPs whatever its number of samples. ``None``
         tries every midpoint.
+    screen_splits : int or None, default=16
+        ``method="greedy"`` only: at a node of more than
+        :data:`~sktree_symbolic.solvers.greedy.SCREEN_MIN_SAMPLES` samples,
+        the leaf LPs score only the ``screen_splits`` candidate splits (of all
+        features together) that a weighted least-squares fit of the two
+        children ranks best (:mod:`sktree_symbolic.solvers._screen`); the
+        split is still chosen by the leaf LPs. A leaf LP on 10^4 samples
+        costs about half a second, so scoring all ``2 * n_features *
+        max_thresholds`` candidates of a large node costs minutes; screened,
+        seconds. ``None`` scores every candidate.
     refine : {None, "exact", "milp"}, default=None
         ``method="greedy"`` only. ``None``: the plain greedy tree.
         ``"exact"``: an exact lookahead with the exact search's dynamic
@@ -288,6 +298,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "output_weights": [None, "array-like"],
         "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
         "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
+        "screen_splits": [None, Interval(Integral, 1, None, closed="left")],
         "refine": [None, StrOptions({"exact", "milp"})],
         "refine_depth": [None, Interval(Integral, 1, None, closed="left")],
         "solver": [str],
@@ -309,6 +320,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         output_weights=None,
         method="auto",
         max_thresholds=32,
+        screen_splits=16,
         refine=None,
         refine_depth=2,
         solver="highs",
@@ -327,6 +339,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.output_weights = output_weights
         self.method = method
         self.max_thresholds = max_thresholds
+        self.screen_splits = screen_splits
         self.refine = refine
         self.refine_depth = refine_depth
         self.solver = solver
@@ -375,7 +388,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             solver=self.solver, mip_gap=float(self.mip_gap), threads=self.threads,
             solver_options=self.solver_options, verbose=bool(self.verbose),
             max_thresholds=self.max_thresholds, refine=self.refine,
-            refine_depth=self.refine_depth,
+            refine_depth=self.refine_depth, screen_splits=self.screen_splits,
         )
         problem = TreeProblem.from_user(
             X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,

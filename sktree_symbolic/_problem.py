@@ -146,6 +146,7 @@ class SolverSettings:
     max_thresholds: int | None = 32
     refine: str | None = None
     refine_depth: int | None = 2
+    screen_splits: int | None = None
 
 
 def _column_scale(A):

@@ -208,29 +208,60 @@ class _Node:
         return lam + self.children[0].cost(lam) + self.children[1].cost(lam)
 
 
-def _best_split(search, mask, leaf_cost):
+SCREEN_MIN_SAMPLES = 1000
+"""Nodes with more samples than this are screened when ``screen_splits`` is set
+(:mod:`sktree_symbolic.solvers._screen`): below it, the leaf LPs of every
+candidate cost less than a second."""
+
+
+def _candidates(search, mask, screen):
+    """``[(feature, rows, thresholds, n_left, js)]``: the candidates the leaf LPs score.
+
+    ``js`` indexes the feature's (thinned) candidates; all of them, or, at a
+    node of more than :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set,
+    the ``screen`` best of all features' candidates by the least-squares
+    proxy (ties by feature, then threshold), in increasing order.
+    """
+    found = []
+    for feature in search.splittable:
+        rows, thresholds, n_left = search.candidates(mask, feature)
+        if thresholds.size:
+            found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
+    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES:
+        return found
+    from ._screen import split_scores
+
+    lp = search.leaves.leaf_problem
+    ranked = []
+    for index, (_, rows, _, n_left, _) in enumerate(found):
+        scores = split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, rows, n_left)
+        ranked += [(float(v), index, j) for j, v in enumerate(scores)]
+    keep = sorted(ranked)[:screen]
+    return [(f, rows, thr, nl, np.array(sorted(j for _, i, j in keep if i == index), dtype=int))
+            for index, (f, rows, thr, nl, _) in enumerate(found)
+            if any(i == index for _, i, _ in keep)]
+
+
+def _best_split(search, mask, leaf_cost, screen=None):
     """The cheapest two-leaf split of ``mask``: ``((cost, feature, threshold, left, l_L, l_R), stopped)``.
 
     The split is ``None`` when none improves on ``leaf_cost``. Features are
     tried in index order, a later one winning only when it improves; within a
     feature a tie moves to the smaller threshold, so the result is
     deterministic. ``stopped``: the deadline passed; the split is then the
-    best evaluated so far (every cost it holds was computed).
+    best evaluated so far (every cost it holds was computed). ``screen``: see
+    :func:`_candidates`.
     """
     lam = search.split_penalty
     best = None
     best_cost = leaf_cost
     try:
-        for feature in search.splittable:
-            rows, thresholds, n_left = search.candidates(mask, feature)
-            m = thresholds.size
-            if m == 0:
-                continue
-            lefts = [search.mask(rows[: n_left[j]]) for j in range(m)]
+        for feature, rows, thresholds, n_left, js in _candidates(search, mask, screen):
+            lefts = {j: search.mask(rows[: n_left[j]]) for j in js}
             # Left children with growing, right ones with falling thresholds:
             # each LP is a warm start from a neighbouring sample set.
-            left_cost = np.array([search.leaf_cost(left) for left in lefts])
-            for j in range(m - 1, -1, -1):
+            left_cost = {j: search.leaf_cost(lefts[j]) for j in js}
+            for j in js[::-1]:
                 if improves(best_cost, lam + left_cost[j]):
                     continue  # it can neither win nor tie
                 right_cost = search.leaf_cost(mask & ~lefts[j])
@@ -246,7 +277,7 @@ def _best_split(search, mask, leaf_cost):
     return best, False
 
 
-def _grow(search, root_mask, max_depth):
+def _grow(search, root_mask, max_depth, screen=None):
     """Grow the greedy tree breadth first; return ``(root _Node, stopped)``."""
     lam = search.split_penalty
     root = _Node(root_mask, search.leaf_cost(root_mask, timed=False), 0)
@@ -256,7 +287,7 @@ def _grow(search, root_mask, max_depth):
         node = queue.popleft()
         if node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2:
             continue
-        found, stopped = _best_split(search, node.mask, node.leaf_cost)
+        found, stopped = _best_split(search, node.mask, node.leaf_cost, screen)
         if found is None:
             continue
         _, feature, threshold, left, cost_l, cost_r = found
@@ -593,7 +624,7 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if start is not None:
         start_cost, start = evaluate_start(start, search.leaves, lam)
     # The root leaf is solved whatever the deadline, so that a tree exists.
-    root, stopped = _grow(search, mask, max_depth)
+    root, stopped = _grow(search, mask, max_depth, settings.screen_splits)
     refined = False
     if refine == "exact" and not stopped and max_depth > 0:
         depth = (max_depth if settings.refine_depth is None
