@@ -37,8 +37,7 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic._leaf import LeafProblem
-from sktree_symbolic._problem import Deadline, TreeProblem, unscale_tree
+from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import exact, milp
 
@@ -70,50 +69,41 @@ def synthetic_data(n_samples, n_features, seed=0):
     return X, np.clip(drive, -1.0, 1.0)
 
 
-def _leaf_problem(Phi, y, coef_penalty):
+def _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit):
     n = len(y)
-    return LeafProblem(Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), COEF_BOUNDS,
-                       coef_penalty, PREDICTION_BOUNDS)
+    return TreeProblem.from_user(X, Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), depth,
+                                 split_penalty, coef_penalty, COEF_BOUNDS, PREDICTION_BOUNDS,
+                                 Deadline(time_limit), SolverSettings(solver="highs", mip_gap=1e-4))
+
+
+def _to_user(problem, report):
+    report.objective = problem.scaling.objective_to_user(report.objective)
+    report.bound = problem.scaling.objective_to_user(report.bound)
+    return report
 
 
 def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None):
     """One exact search (``exact.solve`` on the scaled problem, a fresh leaf model).
 
-    Returns the tree (thresholds in the user's units), the report with its
-    objective and bound in the user's units, the wall time and the counters.
+    Returns the tree (``Split``/``Leaf`` with samples, scaled thresholds), the
+    report with its objective and bound in the user's units, the wall time
+    and the counters.
     """
     start = time.perf_counter()
-    n = len(y)
-    problem = TreeProblem.from_user(X, Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), depth,
-                                    split_penalty, coef_penalty, COEF_BOUNDS, PREDICTION_BOUNDS,
-                                    Deadline(time_limit))
+    problem = _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit)
     root, report = exact.solve(problem)
     elapsed = time.perf_counter() - start
-    report.objective = problem.scaling.objective_to_user(report.objective)
-    report.bound = problem.scaling.objective_to_user(report.bound)
-    return unscale_tree(root, X), report, elapsed, report.stats
+    return root, _to_user(problem, report), elapsed, report.stats
 
 
 def run_milp(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, seed=None):
-    """Build and solve the MILP (optionally from the exact tree ``seed``)."""
-    span = X.max(axis=0) - X.min(axis=0)
-    X_scaled = (X - X.min(axis=0)) / np.where(span > 0, span, 1.0)
-    n = len(y)
-    start = time.perf_counter()
-    model = milp.build_milp(X_scaled, Phi, y[:, None], np.full(n, 1.0 / n), np.ones(1), depth,
-                            split_penalty, coef_penalty, COEF_BOUNDS, PREDICTION_BOUNDS)
-    build = time.perf_counter() - start
-    start_values = None
-    if seed is not None:
-        leaf_problem = _leaf_problem(Phi, y, coef_penalty)
-        from sktree_symbolic._tree import leaves_of
-
-        for leaf in leaves_of(seed):
-            leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
-        start_values = milp.mip_start_values(model, seed, X_scaled, depth)
-    report = milp.solve_milp(model, "highs", time_limit=time_limit, mip_gap=1e-4,
-                             mip_start=start_values)
-    return report, build
+    """The MILP with HiGHS (``milp.solve``): cold, or from the tree ``seed`` as an explicit
+    MIP start. Returns the report (user units; ``solve_time`` the wall time of the call,
+    model build included) and the seconds outside the solver (build and lazy rounds)."""
+    problem = _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit)
+    _, report = milp.solve(problem, start=seed)
+    build = report.solve_time - report.stats.get("solver_seconds", 0.0)
+    return _to_user(problem, report), build
 
 
 def _gap(objective, bound):
