@@ -138,3 +138,19 @@ def test_the_pyomo_model_is_the_same_model():
 
     assert max(violation(c) for c in m.rows.values()) <= 1e-9
     assert formulation.infeasibilities(model, x) == []
+
+
+def test_the_pyomo_path_solves_the_same_model():
+    # Pyomo's own appsi_highs plugin stands in for the solvers not installed here.
+    from sktree_symbolic.solvers.milp import formulation
+    from sktree_symbolic.solvers.milp.highs import HighsSession
+    from sktree_symbolic.solvers.milp.pyomo import PyomoSession
+
+    X, y = _kinked(1)
+    problem, _ = _problem(X, y, 2, None)
+    model = formulation.build_model(problem)
+    direct = HighsSession(model, 1e-9, None, {}, False).solve(None)
+    via_pyomo = PyomoSession(model, "appsi_highs", 1e-9, None, {}, False).solve(None)
+    assert via_pyomo.optimal and direct.optimal
+    assert via_pyomo.objective == pytest.approx(direct.objective, rel=1e-7)
+    assert formulation.infeasibilities(model, via_pyomo.x, tol=1e-6) == []

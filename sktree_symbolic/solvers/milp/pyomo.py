@@ -121,7 +121,6 @@ class PyomoSession:
         _add_rows(self.pyomo_model, A, rows.lower, rows.upper)
 
     def solve(self, time_limit, start=None):
-        import pyomo.environ as pyo
         from pyomo.opt import SolutionStatus, TerminationCondition
 
         for key, value in self.options.items():
@@ -138,9 +137,12 @@ class PyomoSession:
         x = None
         if has:
             self.pyomo_model.solutions.load_from(results)
-            x = np.array([pyo.value(self.pyomo_model.x[j]) or 0.0 for j in range(self.model.n_col)])
-        bound = results.problem.lower_bound
-        bound = float(bound) if bound is not None and math.isfinite(float(bound)) else None
+            x = np.array([self.pyomo_model.x[j].value or 0.0 for j in range(self.model.n_col)])
+        try:  # some interfaces leave it undefined (pyomo's UndefinedData)
+            bound = float(results.problem.lower_bound)
+        except (TypeError, ValueError):
+            bound = None
+        bound = bound if bound is not None and math.isfinite(bound) else None
         return HighsRun(status=str(term), optimal=term == TerminationCondition.optimal,
                         time_limit_reached=term == TerminationCondition.maxTimeLimit, x=x,
                         objective=float(self.model.cost @ x) if has else None, bound=bound,
