@@ -308,15 +308,3 @@ def _finish(report, best, best_obj, bound, mip_gap, t0, status=None):
     report.solve_time = time.perf_counter() - t0
     return best, report
 
-
-# The previous Pyomo entry points, still used by the estimator until it calls solve().
-_LEGACY = ("build_milp", "solve_milp", "mip_start_values", "extract_structure", "model_size",
-           "add_prediction_bounds")
-
-
-def __getattr__(name):
-    if name in _LEGACY:
-        from . import _legacy
-
-        return getattr(_legacy, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
