@@ -150,3 +150,20 @@ def test_random_problems_reach_the_exhaustive_optimum(seed):
     assert report.is_optimal
     assert problem.scaling.objective_to_user(report.objective) == pytest.approx(expected, abs=1e-7)
     assert problem.scaling.objective_to_user(report.bound) <= expected + 1e-7
+
+
+def test_two_outputs_agree_with_the_exact_search():
+    from sktree_symbolic.solvers import exact
+
+    rng = np.random.default_rng(8)
+    X = rng.uniform(0, 1, size=(14, 2))
+    Y = np.column_stack([np.where(X[:, 0] < 0.5, X[:, 1], 1 - X[:, 1]),
+                         100 * np.where(X[:, 1] < 0.3, 0.2, 0.9 * X[:, 0])])
+    Phi = PolynomialBasis(degree=1).fit_transform(X)
+    problem = TreeProblem.from_user(X, Phi, Y, np.full(14, 1 / 14), np.array([1.0, 0.01]), 2,
+                                    1e-3, 1e-4, (-200.0, 200.0), (-1.0, 120.0),
+                                    settings=SolverSettings(mip_gap=1e-9))
+    _, report = milp.solve(problem)
+    _, reference = exact.solve(problem)
+    assert report.is_optimal and reference.is_optimal
+    assert report.objective == pytest.approx(reference.objective, rel=1e-6)

@@ -16,9 +16,10 @@ another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
   are none. Each model solved is a relaxation of the full one, so its bound is
   valid; every round's tree is made feasible by its leaf LPs;
 * honest numbers: the returned tree's objective is recomputed by the leaf LPs
-  of its partition (never above the solver's incumbent), the bound is the
-  solver's, and ``is_optimal`` holds only when the gap between the two is at
-  most ``mip_gap`` (:func:`relative_gap`);
+  of its partition (the same LPs as the estimator's polish; up to their
+  tolerances never above the solver's incumbent), the bound is the solver's,
+  and ``is_optimal`` holds only when the gap between the two is at most
+  ``mip_gap`` (:func:`relative_gap`);
 * loose coefficient bounds: when they make the error big-M huge against the
   (scaled) targets, so that HiGHS's integrality tolerance times the big-M can
   hide errors, a warning names ``coef_bound`` and the problem is first solved
@@ -57,8 +58,9 @@ __all__ = ["solve", "check_depth", "available_solvers", "HIGHS_DEFAULTS", "MAX_M
 
 MAX_MODEL_NONZEROS = 5_000_000
 """Largest model :func:`check_depth` lets :func:`solve` build, in nonzeros of the
-constraint matrix (:func:`.formulation.model_nonzeros`): about 0.5 GB while it is
-built, and more than HiGHS closes the gap of in minutes (docs/scaling.md)."""
+constraint matrix (:func:`.formulation.model_nonzeros`): a few hundred MB while it
+is built and passed to HiGHS, and about 5 s of building
+(:data:`BUILD_SECONDS_PER_NONZERO`)."""
 
 BUILD_SECONDS_PER_NONZERO = 1e-6
 """Time to build the model and pass it to HiGHS, per nonzero (about 1 s per 1.5
