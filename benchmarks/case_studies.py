@@ -57,7 +57,7 @@ CASES = {
         quick=dict(lhs=150, traj=0, traj_steps=0, n_eval=6),
         tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4, 1e-3]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        sparse_basis="polynomial", cart_depth=6,
+        sparse_basis="polynomial", cart_depth=6, oblique_emulation=True,
         goal="mean loss <= 0.5 %, no violation the MPC does not make, at most 16 leaves",
     ),
     "exothermic_cstr": dict(
@@ -72,8 +72,13 @@ CASES = {
         lhs=3000, traj=40, traj_steps=60,
         law_box=[[0.3, 1.3], [0.3, 0.9], [110.0, 140.0], [100.0, 140.0], [5.0, 100.0], [-8500.0, 0.0]],
         quick=dict(lhs=120, traj=2, traj_steps=15, n_eval=4),
-        tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4]),
-        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
+        # Q_dot is thousands of kJ/h: the default coef_bound=100 binds (a first run held the Q_dot
+        # leaves' coefficients at +-100, test MAE 485 kJ/h), and a coefficient penalty on raw
+        # coefficients of that size outweighs the (range-weighted) error, so both are set here
+        tree_fixed=dict(coef_bound=1e5),
+        tree_grid=dict(max_depth=[3, 4], basis=["linear"], coef_penalty=[0.0]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=0.0),
+        tree_time_limit=120.0,
         sparse_basis="linear", cart_depth=6,
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
@@ -150,14 +155,17 @@ class Law:
     each worker; otherwise ``model.predict`` is called on one row.
     """
 
-    def __init__(self, lo, hi, source=None, model=None):
+    def __init__(self, lo, hi, source=None, model=None, direction=None):
         self.lo, self.hi, self.source, self.model = lo, hi, source, model
+        self.direction = direction  # extra feature W z (the oblique-split emulation)
         self._fn = None
 
     def __getstate__(self):
         return {**self.__dict__, "_fn": None}
 
     def __call__(self, z):
+        if self.direction is not None:
+            z = np.r_[z, self.direction @ np.asarray(z)]
         if self.source is not None:
             if self._fn is None:
                 ns = {}
@@ -186,6 +194,7 @@ def _y(U):
 
 def fit_models(case, spec, X, U, quick, time_limit):
     """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP."""
+    from sklearn.base import clone
     from sklearn.linear_model import LinearRegression
     from sklearn.model_selection import GridSearchCV, KFold
     from sklearn.tree import DecisionTreeRegressor
@@ -197,7 +206,8 @@ def fit_models(case, spec, X, U, quick, time_limit):
     rng = case.system.input_bounds[:, 1] - case.system.input_bounds[:, 0]
     # outputs of different units (F in 1/h, Q_dot in kJ/h) weigh by their input ranges
     weights = None if U.shape[1] == 1 else (1.0 / rng).tolist()
-    base = dict(method="greedy", time_limit=time_limit, split_penalty=0.0, output_weights=weights)
+    base = dict(method="greedy", time_limit=spec.get("tree_time_limit", time_limit), split_penalty=0.0,
+                output_weights=weights, **spec.get("tree_fixed", {}))
     search = None
     if quick:
         tree = SymbolicTreeRegressor(**base, **spec["tree_quick"])
@@ -224,6 +234,11 @@ def fit_models(case, spec, X, U, quick, time_limit):
                                                time_limit=time_limit, coef_bound=1e6, output_weights=weights),
         "mlp": _mlp(),
     }
+    if spec.get("oblique_emulation") and not quick:
+        # What oblique splits would give: the same tree search with one extra feature K x (the LQR
+        # gain's direction, the slant of the explicit MPC's saturation edges). A split on it is an
+        # oblique split in x; the package cannot search such directions itself yet.
+        models["symbolic_tree_lqr_feature"] = WithDirection(clone(tree), case.controller.lqr_gain())
     fit_time = {}
     for name, est in models.items():
         t0 = time.perf_counter()
@@ -235,14 +250,35 @@ def fit_models(case, spec, X, U, quick, time_limit):
     return models, fit_time, search
 
 
+class WithDirection:
+    """A tree fitted on ``[x, W x]``: splits on the extra columns are oblique splits in ``x``."""
+
+    def __init__(self, tree, W):
+        self.tree, self.W = tree, np.atleast_2d(W)
+
+    def _aug(self, X):
+        return np.hstack([X, X @ self.W.T])
+
+    def fit(self, X, y):
+        self.tree.fit(self._aug(X), y)
+        return self
+
+    def predict(self, X):
+        return self.tree.predict(self._aug(np.asarray(X, dtype=float)))
+
+
 def model_size(name, est, n_features, n_outputs):
     """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold)."""
-    if name in ("symbolic_tree", "sparse_regression"):
-        tree = est.tree_
+    if name in ("symbolic_tree", "sparse_regression", "symbolic_tree_lqr_feature"):
+        extra = isinstance(est, WithDirection)
+        tree = est.tree.tree_ if extra else est.tree_
         leaves = np.asarray(tree.children_left) < 0
         nnz = int(np.count_nonzero(np.asarray(tree.coef)[leaves]))
-        splits = int((~leaves).sum())
-        return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=nnz + 2 * splits)
+        feat = np.asarray(tree.feature)[~leaves]
+        oblique = int(np.sum(feat >= n_features)) if extra else 0
+        # an oblique split costs its direction (n_features numbers) and a threshold
+        params = nnz + 2 * (len(feat) - oblique) + (n_features + 1) * oblique
+        return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=params, oblique_splits=oblique)
     if name == "cart":
         t = est.tree_
         leaves = int(t.n_leaves)
@@ -424,6 +460,9 @@ def run_case(name, args):
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     laws = {}
     for m, est in models.items():
+        if isinstance(est, WithDirection):
+            laws[m] = Law(lo, hi, source=est.tree.to_python(), direction=est.W)
+            continue
         src = est.to_python() if m in ("symbolic_tree", "sparse_regression") else None
         laws[m] = Law(lo, hi, source=src, model=None if src else est)
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
@@ -451,7 +490,8 @@ def run_case(name, args):
                                   "during the run"),
         description=case.description, goal=spec["goal"], data=data_info,
         tree_params={k: v for k, v in tree.get_params().items() if k in (
-            "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights")},
+            "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights",
+            "coef_bound")},
         tree_method=str(getattr(tree, "method_", tree.method)), tree_is_optimal=bool(tree.is_optimal_),
         tree_text=tree.export_text(), law_source=source, search=search, models=rows,
         initial_states=X0.tolist(), n_eval=int(len(X0)),
@@ -472,7 +512,9 @@ def run_case(name, args):
 
 
 # ------------------------------------------------------------------ the page
-LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree", "linear_tree": "linear tree",
+LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
+          "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
+          "linear_tree": "linear tree",
           "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
 
 
@@ -486,7 +528,10 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree", "linear_tree", "cart", "sparse_regression", "mlp"):
+    for m in ("mpc", "symbolic_tree", "symbolic_tree_lqr_feature", "linear_tree", "cart",
+              "sparse_regression", "mlp"):
+        if m not in res["models"]:
+            continue
         r = res["models"][m]
         mae = "–" if r["test_mae"] is None else ", ".join(_f(v) for v in r["test_mae"])
         viol = f"{r['runs_with_violation']} ({_f(r['max_violation'])})"
