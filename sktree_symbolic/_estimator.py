@@ -407,8 +407,10 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 f"{report.status}) within time_limit={self.time_limit}. Raise time_limit "
                 "or shrink the problem (fewer samples, basis functions or depth)."
             )
-        tree = self._polish(unscale_tree(root, X), leaf_problem, problem.scaling, X, w)
-        self._set_result(tree, report, problem, X, Phi, Y, w, deadline)
+        tree, leaf_costs = self._polish(unscale_tree(root, X), leaf_problem, problem.scaling,
+                                        X, w)
+        polished = leaf_costs + problem.split_penalty * (tree.node_count - tree.n_leaves)
+        self._set_result(tree, report, problem, X, Phi, Y, w, deadline, polished)
         self.solve_time_ = deadline.elapsed()
         return self
 
@@ -482,9 +484,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     def _polish(self, root, leaf_problem, scaling, X, w):
         """Re-solve each leaf's LP on its samples (scaled problem), map the
-        coefficients to the user's units, and check the routing."""
+        coefficients to the user's units, and check the routing.
+
+        Returns the tree and the sum of the leaves' LP costs (scaled units)."""
+        leaf_costs = 0.0
         for leaf in leaves_of(root):
-            _, coef = leaf_problem.solve(leaf.samples)
+            cost, coef = leaf_problem.solve(leaf.samples)
+            leaf_costs += cost
             leaf.coef = scaling.coef_to_user(coef)
         tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1])
         tree.set_node_samples(X, w)
@@ -496,37 +502,39 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                     "Internal error: routing the training data through the extracted tree "
                     "does not reproduce the solver's assignment; please report this."
                 )
-        return tree
+        return tree, leaf_costs
 
-    def _set_result(self, tree, report, problem, X, Phi, Y, w, deadline):
+    def _set_result(self, tree, report, problem, X, Phi, Y, w, deadline, polished=None):
         self.tree_ = tree
         self.basis_names_ = self._basis_names()
         self.n_leaves_ = tree.n_leaves
         objective, *_ = tree.objective(X, Phi, Y, w, self.split_penalty, self.coef_penalty,
                                        self.output_weights_)
         scaling = problem.scaling
-        reported = scaling.objective_to_user(report.objective)
-        # The polish re-solves the solver's leaves, so it can only lower the
-        # objective, up to LP tolerances: relative to the objective, with a
-        # floor relative to the targets' scale (the objective of predicting 0
-        # is at most objective_scale), so that no unit makes noise an error.
-        noise = OBJECTIVE_NOISE * scaling.objective_scale
-        tol = 1e-6 * max(abs(objective), abs(reported or 0.0)) + noise
-        if reported is not None and objective > reported + tol:
+        # The polish re-solves the solver's leaves, so (in the solver's own,
+        # scaled units) it can only lower the objective, up to LP tolerances;
+        # more means the solver's solution leaked through its tolerances.
+        reported = report.objective
+        if polished is not None and reported is not None and polished > (
+                reported + 1e-6 * max(abs(polished), abs(reported)) + OBJECTIVE_NOISE):
             raise RuntimeError(
-                f"The extracted tree's objective {objective!r} exceeds the objective the "
-                f"solver reported, {reported!r}: the solver's solution leaks through its "
-                "tolerances. Tighten them, e.g. solver_options={'mip_feasibility_tolerance': "
-                "1e-10} for HiGHS, or narrow coef_bound / prediction_bounds."
+                f"The extracted tree's objective {scaling.objective_to_user(polished)!r} "
+                "exceeds the objective the solver reported, "
+                f"{scaling.objective_to_user(reported)!r}: the solver's solution leaks "
+                "through its tolerances. Tighten them, e.g. solver_options="
+                "{'mip_feasibility_tolerance': 1e-10} for HiGHS, or narrow coef_bound / "
+                "prediction_bounds."
             )
         self.objective_ = objective
-        bound = scaling.objective_to_user(report.bound)
-        self.objective_bound_ = bound
-        if bound is None:
+        self.objective_bound_ = scaling.objective_to_user(report.bound)
+        if report.bound is None:
             self.mip_gap_ = None
         else:
-            diff = max(objective - bound, 0.0)
-            self.mip_gap_ = 0.0 if diff <= noise else diff / abs(objective)
+            # In the solver's units, where the bound was proven (the user-unit
+            # objective carries the rounding of mapping coefficients back).
+            scaled = objective / scaling.objective_scale if polished is None else polished
+            diff = max(scaled - report.bound, 0.0)
+            self.mip_gap_ = 0.0 if diff <= OBJECTIVE_NOISE else diff / abs(scaled)
         # Never "optimal" with a gap above the one asked for, whatever the solver said.
         self.is_optimal_ = bool(report.is_optimal and self.mip_gap_ is not None
                                 and self.mip_gap_ <= self.mip_gap * (1 + 1e-9) + 1e-12)
@@ -825,6 +833,27 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         from ._range import output_range
 
         return output_range(self, bounds, tol=tol, max_boxes=max_boxes)
+
+    def to_casadi(self, function_name="control_law"):
+        """The law as a ``casadi.Function`` ``u = f(x)`` (nested ``if_else``).
+
+        Equal to ``predict`` and differentiable inside each leaf: for a
+        CasADi simulation, a verifier, or the initial guess of an NMPC.
+
+        Parameters
+        ----------
+        function_name : str, default="control_law"
+            Name of the CasADi function.
+
+        Returns
+        -------
+        law : casadi.Function
+            Input ``x`` (``n_features_in_`` values), output ``u``
+            (``n_outputs_`` values). See :func:`sktree_symbolic.export.to_casadi`.
+        """
+        from .export import to_casadi
+
+        return to_casadi(self, function_name=function_name)
 
     def as_policy(self, backend="python", **kwargs):
         """The fitted law as a callable ``x -> u`` with no validation per call.

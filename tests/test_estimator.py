@@ -176,15 +176,17 @@ def test_export_text_shows_splits_and_expressions():
 
 
 def test_time_limited_solve_returns_best_tree_with_warning():
-    X, y = _data(n=40, n_features=3, seed=10)
-    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", method="milp",
+    # Too large for the exact search's tie-break after the MILP (auto's rule),
+    # so the MILP's own unfinished result is what the fit returns.
+    X, y = _data(n=400, n_features=3, seed=10)
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="milp",
                                   solver_options={"mip_max_nodes": 1})
     with pytest.warns(ConvergenceWarning, match="stopped before proving optimality"):
         model.fit(X, y)
     assert not model.is_optimal_
     assert model.mip_gap_ > 0
     assert model.objective_bound_ < model.objective_
-    assert model.predict(X).shape == (40,)
+    assert model.predict(X).shape == (400,)
 
 
 def test_time_limit_is_honoured():
