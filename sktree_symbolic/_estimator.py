@@ -154,6 +154,19 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         last kept), so a node costs at most ``2 * n_features *
         max_thresholds`` leaf LPs whatever its number of samples. ``None``
         tries every midpoint.
+    split_type : {"axis", "oblique"}, default="axis"
+        ``"axis"``: splits ``x_f >= b`` (the paper's). ``"oblique"``:
+        hyperplane splits ``a . x >= b`` with at most ``max_split_features``
+        nonzero weights, the normal ``a`` scaled to unit Euclidean length in
+        the user's units (user guide, "Oblique splits"); the MILP and the
+        greedy fit take them, the exact search does not.
+    max_split_features : int, default=2
+        ``split_type="oblique"`` only: most nonzero weights of a split's normal.
+    split_margin : float, default=1e-4
+        ``split_type="oblique"`` only: the MILP's routing margin, in the units
+        of the features scaled to ``[0, 1]``: a sample goes left when
+        ``a . x' + split_margin <= b'``, so that the fitted tree's routing
+        rule reproduces the solver's assignment exactly.
     screen_splits : int or None, default=16
         ``method="greedy"`` only: at a node of more than
         :data:`~sktree_symbolic.solvers.greedy.SCREEN_MIN_SAMPLES` samples,
@@ -299,6 +312,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
         "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
         "screen_splits": [None, Interval(Integral, 1, None, closed="left")],
+        "split_type": [StrOptions({"axis", "oblique"})],
+        "max_split_features": [Interval(Integral, 1, None, closed="left")],
+        "split_margin": [Interval(Real, 0, 1, closed="neither")],
         "refine": [None, StrOptions({"exact", "milp"})],
         "refine_depth": [None, Interval(Integral, 1, None, closed="left")],
         "solver": [str],
@@ -320,6 +336,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         output_weights=None,
         method="auto",
         max_thresholds=32,
+        split_type="axis",
+        max_split_features=2,
+        split_margin=1e-4,
         screen_splits=16,
         refine=None,
         refine_depth=2,
@@ -339,6 +358,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.output_weights = output_weights
         self.method = method
         self.max_thresholds = max_thresholds
+        self.split_type = split_type
+        self.max_split_features = max_split_features
+        self.split_margin = split_margin
         self.screen_splits = screen_splits
         self.refine = refine
         self.refine_depth = refine_depth
@@ -389,6 +411,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             solver_options=self.solver_options, verbose=bool(self.verbose),
             max_thresholds=self.max_thresholds, refine=self.refine,
             refine_depth=self.refine_depth, screen_splits=self.screen_splits,
+            split_type=self.split_type, max_split_features=self.max_split_features,
+            split_margin=float(self.split_margin),
         )
         problem = TreeProblem.from_user(
             X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
@@ -416,6 +440,12 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     def _check_method(self, method, problem):
         """Errors that must come before any model is built."""
+        if self.split_type == "oblique" and method == "exact":
+            raise ValueError(
+                "split_type='oblique' is solved by method='milp' (certified) or "
+                "method='greedy'; the exact search enumerates axis-aligned splits only. "
+                "Use method='milp', 'greedy' or 'auto'."
+            )
         if self.refine == "milp" and method == "greedy" and (
                 self.time_limit is None or self.solver != "highs"):
             raise ValueError(

@@ -147,6 +147,9 @@ class SolverSettings:
     refine: str | None = None
     refine_depth: int | None = 2
     screen_splits: int | None = None
+    split_type: str = "axis"
+    max_split_features: int = 2
+    split_margin: float = 1e-4
 
 
 def _column_scale(A):

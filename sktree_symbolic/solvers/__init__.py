@@ -104,6 +104,12 @@ did not finish in 290 s (one run each on this 2-core machine, loaded,
 2026-12-16, ``python benchmarks/default_fit.py``)."""
 
 
+AUTO_OBLIQUE_MAX_MILP_SIZE = 800
+"""With ``split_type="oblique"`` (which the exact search does not take),
+``method="auto"`` runs the MILP when ``n_samples * 2**max_depth`` is at most
+this, the greedy fit otherwise."""
+
+
 def choose_method(problem):
     """The method ``method="auto"`` runs on ``problem``.
 
@@ -117,6 +123,9 @@ def choose_method(problem):
     """
     from .exact import estimated_leaf_lps
 
+    if problem.settings.split_type == "oblique":
+        small = problem.n_samples * 2**problem.max_depth <= AUTO_OBLIQUE_MAX_MILP_SIZE
+        return "milp" if small else "greedy"
     small = estimated_leaf_lps(problem.X, problem.max_depth) <= AUTO_EXACT_MAX_LEAF_LPS
     return "exact" if small else "greedy"
 
@@ -135,8 +144,8 @@ def run(problem, method):
     * ``"exact"``, ``"greedy"``: the solver itself; ``"greedy"`` with
       ``settings.refine="milp"`` then starts the MILP from the greedy tree
       for the rest of the time.
-    * ``"milp"``: with a time limit, depth above 0 and HiGHS, the exact
-      search runs first for :data:`MILP_SEED_SHARE` of the time and its tree
+    * ``"milp"``: with a time limit, depth above 0, HiGHS and axis-aligned
+      splits, the exact search runs first for :data:`MILP_SEED_SHARE` of the time and its tree
       starts the MILP; otherwise the MILP alone.
 
     Returns
@@ -162,7 +171,7 @@ def run(problem, method):
             root, report = stage("milp", problem, start=root)
     elif method == "milp":
         seeded = (problem.deadline.end is not None and problem.max_depth > 0
-                  and settings.solver == "highs")
+                  and settings.solver == "highs" and settings.split_type == "axis")
         start = None
         if seeded:
             seed_problem = replace(problem, deadline=problem.deadline.fraction(MILP_SEED_SHARE))
@@ -195,7 +204,8 @@ def _canonical(problem, root, report, stage):
     stays. The exact search's proven bound is kept when it finished (the
     MILP's bound is only as good as its tolerances).
     """
-    if choose_method(problem) != "exact" or problem.deadline.expired():
+    if choose_method(problem) != "exact" or problem.deadline.expired() or (
+            problem.settings.split_type != "axis"):
         return root, report
     exact_root, exact_report = stage("exact", problem)
     if exact_root is None or exact_report.objective is None:
