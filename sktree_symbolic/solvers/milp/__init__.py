@@ -99,8 +99,16 @@ def check_depth(problem):
 
     The model's depth is :func:`.formulation.effective_depth` (``max_depth``
     capped by what the data can use); its size is limited by
-    :data:`MAX_MODEL_NONZEROS`.
+    :data:`MAX_MODEL_NONZEROS`. Also refuses ``split_type="oblique"``, which
+    the model does not have yet (issue 14): solving it with axis splits would
+    call a tree optimal that is not.
     """
+    split_type = getattr(problem.settings, "split_type", "axis")
+    if split_type != "axis":
+        raise ValueError(
+            f"split_type={split_type!r} is not implemented in method='milp' yet: its model "
+            "has axis-aligned splits only. Use split_type='axis', or method='greedy'."
+        )
     depth = effective_depth(problem)
     size = _nonzeros(problem, depth)
     if size <= MAX_MODEL_NONZEROS:
