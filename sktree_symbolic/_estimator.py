@@ -522,7 +522,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             cost, coef = leaf_problem.solve(leaf.samples)
             leaf_costs += cost
             leaf.coef = scaling.coef_to_user(coef)
-        tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1])
+        tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1], n_features=X.shape[1])
         tree.set_node_samples(X, w)
         # The routing rule must reproduce the solver's assignment exactly.
         leaf_of = tree.apply(X)
