@@ -56,7 +56,7 @@ import numpy as np
 
 from ._tree import Leaf, Split, split_threshold
 
-__all__ = ["Deadline", "Scaling", "SolverSettings", "TreeProblem", "unscale_tree"]
+__all__ = ["Deadline", "Scaling", "SolverSettings", "TreeProblem", "unscale_tree", "user_normal"]
 
 
 class Deadline:
@@ -300,14 +300,33 @@ class TreeProblem:
                            (self.coef_lower, self.coef_upper), self.coef_penalty, bounds)
 
 
+def user_normal(normal, X_user):
+    r"""An oblique split's normal in the user's units, of unit Euclidean length.
+
+    With :math:`x'_f = (x_f - o_f) / s_f` (the scaling of :meth:`TreeProblem.from_user`,
+    recomputed here from ``X_user``), :math:`a' x' = \sum_f (a_f / s_f) x_f -
+    \mathrm{const}`, so the user's normal is :math:`w_f = a_f / s_f`, divided by
+    :math:`\lVert w \rVert_2`; the threshold is recomputed from the samples.
+    """
+    X_user = np.asarray(X_user, dtype=np.float64)
+    span = X_user.max(axis=0) - X_user.min(axis=0) if X_user.shape[0] else np.ones(X_user.shape[1])
+    w = np.asarray(normal, dtype=np.float64) / np.where(span > 0, span, 1.0)
+    return w / np.linalg.norm(w)
+
+
 def unscale_tree(node, X_user):
-    """The same partition with thresholds in the user's units.
+    """The same partition with thresholds (and oblique normals) in the user's units.
 
     Each split's threshold is recomputed between the largest user value its
     samples send left and the smallest they send right
     (:func:`~sktree_symbolic._tree.split_threshold`), so routing in the user's
-    units reproduces the solver's assignment exactly. Leaves keep their
-    samples; coefficients are not touched (the polish solves them).
+    units reproduces the solver's assignment exactly. For an oblique split the
+    value is the projection ``w . x`` on the normal :func:`user_normal`
+    (unit length in the user's units), summed as the routing rule sums it
+    (:meth:`~sktree_symbolic._tree.Split.project`); an oblique split with one
+    nonzero weight becomes the axis split on that feature (its children
+    swapped when the weight is negative). Leaves keep their samples;
+    coefficients are not touched (the polish solves them).
 
     Raises
     ------
@@ -316,14 +335,24 @@ def unscale_tree(node, X_user):
     """
     if isinstance(node, Leaf):
         return Leaf(samples=node.samples)
-    left, right = node.left.samples, node.right.samples
-    lo = X_user[left, node.feature].max()
-    hi = X_user[right, node.feature].min()
+    left, right = node.left, node.right
+    feature, normal = node.feature, None
+    if node.is_oblique:
+        normal = user_normal(node.normal, X_user)
+        support = np.flatnonzero(normal)
+        if support.size == 1:  # +-x_f >= b: an axis split on f
+            feature, normal = int(support[0]), None
+            if node.normal[feature] < 0:
+                left, right = right, left
+    probe = Split(feature=feature, threshold=0.0, left=left, right=right, normal=normal)
+    lo = probe.project(X_user[left.samples]).max()
+    hi = probe.project(X_user[right.samples]).min()
     if not lo < hi:
+        what = f"feature {feature}" if normal is None else f"the normal {normal.tolist()}"
         raise RuntimeError(
-            f"Internal error: a split on feature {node.feature} sends {hi!r} right and "
+            f"Internal error: a split on {what} sends {hi!r} right and "
             f"{lo!r} left; please report this."
         )
-    return Split(feature=node.feature, threshold=float(split_threshold(lo, hi)),
-                 samples=node.samples, left=unscale_tree(node.left, X_user),
-                 right=unscale_tree(node.right, X_user))
+    return Split(feature=feature, threshold=float(split_threshold(lo, hi)), normal=normal,
+                 samples=node.samples, left=unscale_tree(left, X_user),
+                 right=unscale_tree(right, X_user))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
-from ._tree import LEFT_OPERATOR, leaf_boxes, walk
+from ._tree import LEFT_OPERATOR, leaf_boxes, leaf_regions, walk
 from .basis import display_name
 from .export import (
     _basis_expressions,
@@ -213,8 +213,13 @@ def plot_partition(model, X, y=None, features=None, reference=None, output=0, ax
     With one feature: the prediction against the feature, each leaf's
     interval shaded and labelled with its leaf id, dashed lines at the
     thresholds and the data ``(X, y)`` as points. With two features: the
-    prediction as a colour map, each leaf's rectangle outlined and labelled,
-    and the data as points coloured by ``y`` on the same scale.
+    prediction as a colour map, each leaf's rectangle (a ``Rectangle``
+    patch; for a tree with oblique splits its convex polygon, a ``Polygon``
+    patch, whose edges are the hyperplanes at any angle) outlined and
+    labelled, and the data as points coloured by ``y`` on the same scale.
+    Splits on features that are not plotted are evaluated at ``reference``
+    (an oblique split on plotted and other features becomes a line shifted
+    by the other features' terms).
 
     Parameters
     ----------
@@ -285,7 +290,14 @@ def plot_partition(model, X, y=None, features=None, reference=None, output=0, ax
             raise ValueError(f"y has {len(y)} rows but X has {len(X)}.")
     limits = {f: (float(X[:, f].min()), float(X[:, f].max())) for f in plotted}
     names = [display_name(f) for f in _feature_names(model)]
-    regions = leaf_boxes(model.tree_, limits, reference)
+    oblique = bool(model.tree_.is_oblique.any())
+    if oblique:
+        # Oblique splits: intervals (one feature) or polygons (two), cut by lines at any angle.
+        found = leaf_regions(model.tree_, limits, reference)
+        regions = ([(leaf, {plotted[0]: list(r)}) for leaf, r in found] if len(plotted) == 1
+                   else found)
+    else:
+        regions = leaf_boxes(model.tree_, limits, reference)
     target = "y" if n_out == 1 else f"y{output}"
 
     def predict(points):
@@ -318,7 +330,7 @@ def plot_partition(model, X, y=None, features=None, reference=None, output=0, ax
         ax.set_xlim(*limits[f])
         return ax
 
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Polygon, Rectangle
 
     fx, fy = plotted
     gx = np.linspace(*limits[fx], resolution)
@@ -331,11 +343,18 @@ def plot_partition(model, X, y=None, features=None, reference=None, output=0, ax
     hi_c = max(Z.max(), y.max()) if y is not None else Z.max()
     mesh = ax.pcolormesh(GX, GY, Z, shading="auto", cmap=cmap, vmin=lo_c, vmax=hi_c)
     ax.figure.colorbar(mesh, ax=ax, label=target)
-    for leaf, box in regions:
-        (x0, x1), (y0, y1) = box[fx], box[fy]
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="k",
-                               linewidth=1.2, gid=f"leaf-{leaf}"))
-        ax.text((x0 + x1) / 2.0, (y0 + y1) / 2.0, f"leaf {leaf}", ha="center", va="center",
+    for leaf, region in regions:
+        if oblique:
+            patch = Polygon(region, closed=True, fill=False, edgecolor="k", linewidth=1.2,
+                            gid=f"leaf-{leaf}")
+            cx, cy = region.mean(axis=0)  # inside: the polygon is convex
+        else:
+            (x0, x1), (y0, y1) = region[fx], region[fy]
+            patch = Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="k",
+                              linewidth=1.2, gid=f"leaf-{leaf}")
+            cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+        ax.add_patch(patch)
+        ax.text(cx, cy, f"leaf {leaf}", ha="center", va="center",
                 fontsize=9, bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.7})
     if y is not None:
         ax.scatter(X[:, fx], X[:, fy], c=y, cmap=cmap, vmin=lo_c, vmax=hi_c, s=18,

@@ -15,7 +15,7 @@ import re
 import sympy
 from sklearn.utils.validation import check_is_fitted
 
-from .._tree import goes_right, walk
+from .._tree import goes_right, linear_form, walk
 from .codegen import _code_symbols
 from .text import _basis_expressions
 
@@ -180,11 +180,9 @@ def to_casadi(model, function_name="control_law"):
         return outputs
 
     def on_split(cond, left, right, path):
-        form = None
-        for f, a in cond.terms():
-            term = xs[f] if a == 1.0 else a * xs[f]
-            form = term if form is None else form + term
-        test = goes_right(form, cond.threshold)
+        # the one summation order (linear_form), so that CasADi routes states on a
+        # hyperplane as predict does
+        test = goes_right(linear_form(cond.terms(), xs.__getitem__), cond.threshold)
         return [ca.if_else(test, r, le) for le, r in zip(left, right, strict=True)]
 
     outputs = walk(tree, on_leaf, on_split)

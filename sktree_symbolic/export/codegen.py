@@ -402,6 +402,18 @@ class _CDialect(_Dialect):
             return self._inf(f < 0)
         return repr(float(f)) + "f"
 
+    def linear_form(self, cond):
+        if self.dtype == "float" and cond.is_oblique:
+            # An oblique form is computed in double, as predict computes it, so
+            # that a float state takes the branch predict gives that state.
+            return cond.format_form(lambda f: f"(double)x{f}", lambda a: repr(float(a)))
+        return super().linear_form(cond)
+
+    def condition(self, cond):
+        if self.dtype == "float" and cond.is_oblique:
+            return f"{self.linear_form(cond)} {RIGHT_OPERATOR} {repr(float(cond.threshold))}"
+        return super().condition(cond)
+
     def floored_mod(self, a, b):
         return f"{_C_PREFIX}mod({a}, {b})"  # fmod truncates; the helper floors
 
