@@ -610,6 +610,10 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     """
     if complete not in ("auto", True, False):
         raise ValueError(f"complete must be 'auto', True or False; got {complete!r}.")
+    if problem.settings.split_type == "oblique":
+        from ._oblique import solve as solve_oblique  # hyperplane candidates (issue 14)
+
+        return solve_oblique(problem, start=start)
     t0 = time.perf_counter()
     max_depth = check_depth(problem)
     settings = problem.settings

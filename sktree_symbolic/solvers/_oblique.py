@@ -1,0 +1,424 @@
+r"""Greedy growth with oblique (hyperplane) splits: candidate directions and their scores.
+
+``method="greedy"`` with ``split_type="oblique"`` grows the tree top-down and
+breadth first as the axis-aligned greedy fit does
+(:mod:`sktree_symbolic.solvers.greedy`): a node splits on the candidate
+whose two children, scored as leaves by the shared leaf LP, cost least,
+
+.. math::
+
+    \lambda_c + \ell(\{i : a'x_i < b\}) + \ell(\{i : a'x_i \ge b\}),
+
+when that is below the node's own leaf cost. The candidates are hyperplanes
+``a'x >= b`` with at most ``max_split_features`` nonzero weights; the axis
+splits are among them (one-hot ``a``), so an oblique tree can always use one.
+
+Directions
+----------
+The normal ``a`` is searched in the scaled units of
+:class:`~sktree_symbolic._problem.TreeProblem` (every feature in ``[0, 1]``),
+from directions that are cheap and good:
+
+* the axes;
+* for every pair of features, the angles ``k pi / N_ANGLES`` (``k = 1 ..
+  N_ANGLES - 1``, the axes left out);
+* the gradient of a least-squares affine fit of the node's targets (one per
+  output): the direction along which the law changes most;
+* *piece differences*: for the best few axis splits, an affine fit of each
+  child by trimmed least squares (refitted on the ``TRIM`` share of samples
+  it fits best, which recovers one affine piece exactly when most of a
+  child's samples lie on it) and the difference of the two slopes. Two
+  affine pieces of a continuous piecewise-affine law meet on the hyperplane
+  ``(c_R - c_L)'x = d_L - d_R``: this is the direction of that face, exact
+  when each child is dominated by one piece;
+* a local search from the best of these: the normal is rotated in the plane
+  of two features (one of its support and any other while the sparsity limit
+  allows) by ``+-delta``, ``delta`` halved from ``pi / 16`` to ``pi /
+  1024``, a move kept when it lowers the score.
+
+Every direction keeps its ``max_split_features`` largest weights (in
+magnitude). Along one direction the candidates are the thresholds between
+consecutive distinct projections of the node's samples (at least
+``MIN_GAP`` apart, in scaled units); a least-squares proxy scores all of
+them in one pass (:func:`~sktree_symbolic.solvers._screen.split_scores`),
+the leaf LPs score the ``LP_PER_DIRECTION`` best of every direction, and
+then all the ``max_thresholds`` quantile thresholds of the ``REFINE_TOP``
+best directions.
+
+Units and routing
+-----------------
+Projections are computed in the *user's* units with the normal the fitted
+tree will have (:func:`~sktree_symbolic._problem.user_normal`, unit length),
+summed as the routing rule sums them
+(:meth:`~sktree_symbolic._tree.Split.project`), so the sample sets scored
+here are exactly the ones the fitted tree routes, and
+:func:`~sktree_symbolic._problem.unscale_tree` separates them.
+
+What it costs and proves
+------------------------
+A node of ``m`` samples and ``p`` features scores about ``p + 6 p (p - 1) /
+2 + n_outputs + 3`` directions plus the local search's moves, each with one
+proxy pass and ``2 LP_PER_DIRECTION`` leaf LPs. No bound is claimed (the
+directions are heuristics) except when the root leaf costs at most
+:math:`\lambda_c` (nothing can beat it). ``refine="exact"`` enumerates
+axis-aligned splits only and is refused.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from itertools import combinations
+
+import numpy as np
+
+from .._problem import user_normal
+from .._tree import Leaf, Split
+from . import SolveReport
+from ._screen import split_scores
+from ._search import LeafCache, SearchTimeout, improves, thin_thresholds
+
+__all__ = ["solve", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP", "LP_PER_DIRECTION",
+           "REFINE_TOP"]
+
+N_ANGLES = 8
+"""Angles per pair of features: ``k pi / N_ANGLES`` for ``k = 1 .. N_ANGLES - 1`` but the axes."""
+TRIM = 0.6
+"""Share of a child's samples a trimmed least-squares piece is refitted on."""
+MIN_GAP = 1e-9
+"""Smallest gap between consecutive projections (scaled units) a threshold is put in."""
+LP_PER_DIRECTION = 3
+"""Candidates per direction that the leaf LPs score (the proxy's best)."""
+REFINE_TOP = 3
+"""Directions whose ``max_thresholds`` quantile thresholds the leaf LPs all score."""
+N_PIECE_SPLITS = 3
+"""Best axis splits whose children's affine pieces give a direction."""
+
+
+def _sparsify(a, k):
+    """``a`` with only its ``k`` largest weights in magnitude, unit length; ``None`` if zero."""
+    a = np.asarray(a, dtype=np.float64).copy()
+    if k < a.size:
+        a[np.argsort(-np.abs(a), kind="stable")[k:]] = 0.0
+    norm = np.linalg.norm(a)
+    if not np.isfinite(norm) or norm == 0:
+        return None
+    a = a / norm
+    a[np.abs(a) < 1e-12] = 0.0
+    return a if a.any() else None
+
+
+def _affine_slopes(X, Y, w):
+    """Slopes of the weighted least-squares affine fit of each output: shape (n_outputs, p)."""
+    A = np.column_stack([np.ones(len(X)), X]) * np.sqrt(w)[:, None]
+    coef, *_ = np.linalg.lstsq(A, Y * np.sqrt(w)[:, None], rcond=None)
+    return coef[1:].T
+
+
+def _trimmed_slopes(X, Y, w):
+    """Affine slopes refitted twice on the ``TRIM`` share of samples fitted best."""
+    keep = np.arange(len(X))
+    for _ in range(3):
+        A = np.column_stack([np.ones(keep.size), X[keep]]) * np.sqrt(w[keep])[:, None]
+        coef, *_ = np.linalg.lstsq(A, Y[keep] * np.sqrt(w[keep])[:, None], rcond=None)
+        resid = np.abs(np.column_stack([np.ones(len(X)), X]) @ coef - Y).sum(axis=1)
+        n_keep = max(X.shape[1] + 2, int(np.ceil(TRIM * len(X))))
+        if n_keep >= len(X):
+            break
+        keep = np.sort(np.argsort(resid, kind="stable")[:n_keep])
+    return coef[1:].T
+
+
+def node_directions(X, Y, w, features, max_split_features, piece_splits=()):
+    """Candidate normals (scaled units, unit length) of one node, without duplicates.
+
+    Parameters
+    ----------
+    X : ndarray (m, p)
+        The node's scaled features.
+    Y : ndarray (m, n_outputs)
+    w : ndarray (m,)
+        Sample weights.
+    features : list of int
+        The splittable features.
+    max_split_features : int
+    piece_splits : sequence of ndarray of bool
+        Left masks (within the node) of good axis splits, for the piece
+        differences.
+
+    Returns
+    -------
+    directions : list of ndarray (p,)
+        Axes first, then pairs with angles, least-squares gradients and piece
+        differences (module docstring).
+    """
+    p = X.shape[1]
+    out = []
+
+    def add(a):
+        a = _sparsify(a, max_split_features)
+        if a is None:
+            return
+        # a and -a are the same hyperplane: keep the first nonzero weight positive
+        a = a * np.sign(a[np.flatnonzero(a)[0]])
+        if not any(np.allclose(a, b, rtol=0, atol=1e-12) for b in out):
+            out.append(a)
+
+    for f in features:
+        add(np.eye(p)[f])
+    if max_split_features >= 2:
+        for i, j in combinations(features, 2):
+            for k in range(1, N_ANGLES):
+                if 2 * k == N_ANGLES:
+                    continue
+                a = np.zeros(p)
+                a[i], a[j] = np.cos(k * np.pi / N_ANGLES), np.sin(k * np.pi / N_ANGLES)
+                add(a)
+        cols = np.zeros(p, dtype=bool)
+        cols[features] = True
+        if len(X) > cols.sum() + 1:
+            for g in _affine_slopes(X[:, cols], Y, w):
+                a = np.zeros(p)
+                a[cols] = g
+                add(a)
+            for left in piece_splits:
+                if min(left.sum(), (~left).sum()) < cols.sum() + 2:
+                    continue
+                sl = _trimmed_slopes(X[left][:, cols], Y[left], w[left])
+                sr = _trimmed_slopes(X[~left][:, cols], Y[~left], w[~left])
+                for d in sr - sl:
+                    a = np.zeros(p)
+                    a[cols] = d
+                    add(a)
+    return out
+
+
+class _Scorer:
+    """Scores of candidate splits of one node along directions, by proxy and leaf LPs."""
+
+    def __init__(self, problem, leaves, deadline):
+        self.problem = problem
+        self.leaves = leaves
+        self.deadline = deadline
+        self.lp = leaves.leaf_problem
+        self.lam = float(problem.split_penalty)
+        self.n = problem.n_samples
+
+    def cost(self, rows):
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        return float(self.leaves.cost(mask, deadline=self.deadline))
+
+    def along(self, samples, a):
+        """``(rows sorted by projection, values, n_left of every candidate)`` of direction ``a``."""
+        support = np.flatnonzero(a)
+        if support.size == 1:  # an axis split, as unscale_tree makes it: the feature itself
+            f = int(support[0])
+            values = np.sign(a[f]) * self.problem.X_user[samples, f]
+        else:
+            # the user normal unscale_tree will compute from a, summed as routing sums it
+            normal = user_normal(a, self.problem.X_user)
+            probe = Split(feature=0, threshold=0.0, left=None, right=None, normal=normal)
+            values = probe.project(self.problem.X_user[samples])
+        scaled = self.problem.X[samples] @ a  # for the gap test only
+        order = np.argsort(values, kind="stable")
+        rows, v, vs = samples[order], values[order], scaled[order]
+        n_left = np.flatnonzero((v[1:] > v[:-1]) & (np.abs(vs[1:] - vs[:-1]) > MIN_GAP)) + 1
+        return rows, vs, n_left
+
+    def proxy(self, rows, n_left):
+        if n_left.size == 0:
+            return np.zeros(0)
+        return split_scores(self.lp.Phi, self.lp.Y, self.lp.sample_weight, self.lp.output_weight,
+                            rows, n_left)
+
+    def lp_score(self, rows, n_left, js):
+        """Best ``(cost, j)`` among candidates ``js`` by the leaf LPs (inf if none)."""
+        best = (np.inf, -1)
+        for j in js:
+            total = self.lam + self.cost(rows[: n_left[j]]) + self.cost(rows[n_left[j]:])
+            if improves(total, best[0]):
+                best = (total, int(j))
+        return best
+
+
+def _best_split(scorer, samples, leaf_cost, settings):
+    """The cheapest split of a node: ``(cost, normal_user, threshold, left_rows, right_rows)`` or None.
+
+    Raises SearchTimeout at the deadline (the caller keeps the tree so far).
+    """
+    problem = scorer.problem
+    features = [f for f in problem.splittable if np.ptp(problem.X[samples, f]) > 0]
+    if not features:
+        return None
+    k = int(settings.max_split_features)
+    Xn, Yn = problem.X[samples], problem.Y[samples]
+    wn = problem.sample_weight[samples] / problem.sample_weight[samples].sum()
+    K = settings.max_thresholds
+
+    evaluated = {}
+
+    def evaluate(a, lp_top=LP_PER_DIRECTION):
+        key = tuple(np.round(a, 15))
+        if key in evaluated and lp_top <= evaluated[key][-1]:
+            return evaluated[key]
+        rows, v, n_left = scorer.along(samples, a)
+        if n_left.size == 0:
+            entry = (np.inf, a, None, rows, v, n_left, -1, lp_top)
+        else:
+            if lp_top is None:  # every quantile threshold
+                js = thin_thresholds(n_left.size, K)
+            else:
+                js = np.sort(np.argsort(scorer.proxy(rows, n_left), kind="stable")[:lp_top])
+            cost, j = scorer.lp_score(rows, n_left, js)
+            entry = (cost, a, None, rows, v, n_left, j, np.inf if lp_top is None else lp_top)
+        evaluated[key] = entry
+        return entry
+
+    # the axes first: their best splits seed the piece differences
+    axes = [evaluate(np.eye(problem.n_features)[f]) for f in features]
+    order = sorted(range(len(axes)), key=lambda i: axes[i][0])
+    pieces = []
+    for i in order[:N_PIECE_SPLITS]:
+        cost, _, _, rows, _, n_left, j, _ = axes[i]
+        if j >= 0:
+            left = np.isin(samples, rows[: n_left[j]])
+            pieces.append(left)
+    for a in node_directions(Xn, Yn, wn, features, k, pieces):
+        evaluate(a)
+    ranked = sorted(evaluated.values(), key=lambda e: e[0])
+    for entry in ranked[:REFINE_TOP]:
+        evaluate(entry[1], lp_top=None)
+    best = min(evaluated.values(), key=lambda e: e[0])
+    # local search: rotations of the best normal in planes of two features
+    if k >= 2 and len(features) >= 2 and np.isfinite(best[0]):
+        delta = np.pi / 16
+        while delta >= np.pi / 1024:
+            improved = False
+            a = best[1]
+            support = [f for f in features if a[f] != 0]
+            for i in support:
+                for j in features:
+                    if j == i or (a[j] == 0 and len(support) >= k):
+                        continue
+                    for sign in (1.0, -1.0):
+                        c, s = np.cos(sign * delta), np.sin(sign * delta)
+                        b = a.copy()
+                        b[i], b[j] = c * a[i] - s * a[j], s * a[i] + c * a[j]
+                        b = _sparsify(b, k)
+                        if b is None:
+                            continue
+                        entry = evaluate(b)
+                        if improves(entry[0], best[0]):
+                            best, improved = entry, True
+            if improved:
+                best = min(best, evaluate(best[1], lp_top=None), key=lambda e: e[0])
+            else:
+                delta /= 2
+    cost, a, _, rows, v, n_left, j, _ = best
+    if j < 0 or not improves(cost, leaf_cost):
+        return None
+    # the scaled threshold between the two sides (unscale_tree recomputes it in user units)
+    lo, hi = v[: n_left[j]].max(), v[n_left[j]:].min()
+    return cost, a, float(0.5 * (lo + hi)), rows[: n_left[j]], rows[n_left[j]:]
+
+
+def _tree_cost(node, leaves_cost, lam):
+    if isinstance(node, Leaf):
+        return leaves_cost(node.samples)
+    return lam + _tree_cost(node.left, leaves_cost, lam) + _tree_cost(node.right, leaves_cost, lam)
+
+
+def solve(problem, *, start=None):
+    """Greedy tree with oblique splits (module docstring); ``solve(problem)`` of the interface.
+
+    Parameters
+    ----------
+    problem : TreeProblem
+        ``settings.split_type == "oblique"``; ``max_split_features``,
+        ``max_thresholds`` are used.
+    start : Split or Leaf, optional
+        Returned if the grown tree is not cheaper.
+
+    Returns
+    -------
+    root : Split or Leaf
+        Every node with its samples; splits carry their normal and threshold
+        in scaled units (every split is given as a normal, axis ones one-hot:
+        :func:`~sktree_symbolic._problem.unscale_tree` maps the normal to the
+        user's units, turns one-hot ones into axis splits and recomputes the
+        thresholds from the samples, with the very projections scored here).
+    report : SolveReport
+    """
+    settings = problem.settings
+    if settings.refine == "exact":
+        raise ValueError(
+            "refine='exact' runs the exact search, which enumerates axis-aligned splits only; "
+            "with split_type='oblique' use refine=None (the oblique greedy fit) or "
+            "method='milp'."
+        )
+    from .greedy import check_depth
+
+    t0 = time.perf_counter()
+    max_depth = check_depth(problem)
+    deadline = problem.deadline
+    leaves = LeafCache(problem.leaf_problem())
+    scorer = _Scorer(problem, leaves, deadline)
+    lam = scorer.lam
+    all_rows = np.arange(problem.n_samples)
+    root_cost = float(leaves.cost(np.ones(problem.n_samples, dtype=bool)))
+    # a growing node: its samples, leaf cost, level and (once split) (normal, threshold, children)
+    root = {"samples": all_rows, "cost": root_cost, "level": 0, "split": None}
+    queue = deque([root])
+    stopped = False
+    while queue and not stopped:
+        node = queue.popleft()
+        if node["level"] == max_depth or node["cost"] <= lam or node["samples"].size < 2:
+            continue
+        try:
+            found = _best_split(scorer, node["samples"], node["cost"], settings)
+        except SearchTimeout:
+            stopped = True
+            break
+        if found is None:
+            continue
+        _, normal, threshold, left, right = found
+        children = [{"samples": np.sort(rows), "cost": scorer.cost(rows),
+                     "level": node["level"] + 1, "split": None} for rows in (left, right)]
+        node["split"] = (normal, threshold, children)
+        queue.extend(children)
+
+    def build(node):
+        if node["split"] is None:
+            return Leaf(samples=node["samples"], cost=node["cost"])
+        normal, threshold, (left, right) = node["split"]
+        return Split(feature=0, threshold=threshold, normal=normal, samples=node["samples"],
+                     left=build(left), right=build(right))
+
+    tree = build(root)
+    objective = _tree_cost(tree, lambda s: float(leaves.cost(_mask(problem.n_samples, s))), lam)
+    start_kept = False
+    if start is not None:
+        start_cost = _tree_cost(start, lambda s: float(leaves.cost(_mask(problem.n_samples, s))), lam)
+        if not improves(objective, start_cost):
+            tree, objective, start_kept = start, start_cost, True
+    proven = root_cost <= lam and not start_kept
+    report = SolveReport(
+        solver="greedy",
+        status="time_limit" if stopped else ("optimal" if proven else "heuristic"),
+        is_optimal=bool(proven),
+        has_solution=True,
+        objective=float(objective),
+        bound=float(objective) if proven else None,
+        solve_time=time.perf_counter() - t0,
+        time_limit_reached=bool(stopped),
+        stats=dict(leaf_solves=leaves.n_solves, cache_hits=leaves.n_hits, start_kept=start_kept,
+                   depth=max_depth, split_type="oblique"),
+    )
+    return tree, report
+
+
+def _mask(n, rows):
+    mask = np.zeros(n, dtype=bool)
+    mask[rows] = True
+    return mask
