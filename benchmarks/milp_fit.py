@@ -24,7 +24,7 @@ estimator without ``time_limit`` runs its MILP cold too.
 
     python benchmarks/milp_fit.py [--setting paper-reproduction|as-printed]
         [--repeats 3] [--threads N] [--old-src DIR] [--out FILE]
-    python benchmarks/milp_fit.py --suite [--threads N] [--out FILE]
+    python benchmarks/milp_fit.py --suite [--threads N] [--old-src DIR] [--out FILE]
 
 ``--suite`` checks that the package's HiGHS settings are not tuned to the
 paper's problem alone: our formulation with both settings on a few synthetic
@@ -140,13 +140,34 @@ print(json.dumps(dict(solve_s=est.solve_time_, total_s=time.perf_counter() - sta
 """
 
 
-def fit_old(pen, args):
-    """The package of ``--old-src`` on the same problem, cold (no time_limit: no seed)."""
+_OLD_SUITE_FIT = """
+import json, sys, time, warnings
+sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[1] + "/benchmarks")
+warnings.simplefilter("ignore")
+from scaling import make_law
+from sktree_symbolic import SymbolicTreeRegressor
+n, p, n_out, depth = json.loads(sys.argv[2])
+X, Y = make_law(n, p, n_out, seed=1)
+# HiGHS's own time limit: the estimator's time_limit would seed the MILP
+est = SymbolicTreeRegressor(max_depth=depth, basis="polynomial", split_penalty=1e-3,
+                            coef_penalty=1e-4, method="milp",
+                            solver_options={"time_limit": 60.0}).fit(X, Y)
+print(json.dumps(dict(solve_s=est.solve_time_, optimal=bool(est.is_optimal_),
+                      gap=est.mip_gap_, objective=est.objective_)))
+"""
+
+
+def _run_old(code, arg, args):
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([sys.executable, "-c", _OLD_FIT, os.path.abspath(args.old_src),
-                          json.dumps(pen)], capture_output=True, text=True, check=True,
+    out = subprocess.run([sys.executable, "-c", code, os.path.abspath(args.old_src), arg],
+                         capture_output=True, text=True, check=True,
                          cwd=os.path.abspath(args.old_src), env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def fit_old(pen, args):
+    """The package of ``--old-src`` on the same problem, cold (no time_limit: no seed)."""
+    return _run_old(_OLD_FIT, json.dumps(pen), args)
 
 
 SUITE = [(60, 2, 1, 2), (40, 1, 2, 2), (40, 2, 2, 2), (30, 1, 1, 3), (50, 3, 1, 2)]
@@ -178,7 +199,16 @@ def run_suite(args):
             rows.append(row)
             print(f"| {n} | {p} | {n_out} | {depth} | {settings} | {row['solve_s']:.2f} | "
                   f"{row['optimal']} | {row['gap']:.2g} | {row['objective']:.7f} |", flush=True)
-    for settings in ("package", "HiGHS's own"):
+        if args.old_src:  # the older package, cold too, with its own (package) settings
+            old = _run_old(_OLD_SUITE_FIT, json.dumps([n, p, n_out, depth]), args)
+            rows.append(dict(n=n, p=p, outputs=n_out, depth=depth, settings="package (then)",
+                             **old))
+            print(f"| {n} | {p} | {n_out} | {depth} | package, {args.old_src} | "
+                  f"{old['solve_s']:.2f} | {old['optimal']} | {old['gap']:.2g} | "
+                  f"{old['objective']:.7f} |", flush=True)
+    for settings in ("package", "HiGHS's own", "package (then)"):
+        if not any(r["settings"] == settings for r in rows):
+            continue
         total = sum(r["solve_s"] for r in rows if r["settings"] == settings)
         print(f"total solve time, {settings} settings: {total:.1f} s")
     return rows

@@ -738,7 +738,7 @@ def start_vector(model, root, leaf_problem):
                          f"{model.depth}.")
     x = np.zeros(model.n_col)
     index = {f: k for k, f in enumerate(model.splittable)}
-    ks, samples_all = np.arange(p.n_basis), np.arange(p.n_samples)
+    ks = np.arange(p.n_basis)
     total = [0.0]
 
     def visit(node, heap):
@@ -769,7 +769,6 @@ def start_vector(model, root, leaf_problem):
         visit(node.right, 2 * heap + 1)
 
     visit(root, 1)
-    del samples_all
     return x, total[0]
 
 
