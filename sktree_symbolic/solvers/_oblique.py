@@ -25,9 +25,10 @@ from directions that are cheap and good:
 * the gradient of a least-squares affine fit of the node's targets (one per
   output): the direction along which the law changes most;
 * *piece differences*: for the best few axis splits, an affine fit of each
-  child by trimmed least squares (refitted on the ``TRIM`` share of samples
-  it fits best, which recovers one affine piece exactly when most of a
-  child's samples lie on it) and the difference of the two slopes. Two
+  child, by least absolute deviations (an LP; it passes through data points
+  and ignores a minority of samples on another piece) and by trimmed least
+  squares (refitted on the ``TRIM`` share of samples it fits best), and the
+  difference of the two children's slopes. Two
   affine pieces of a continuous piecewise-affine law meet on the hyperplane
   ``(c_R - c_L)'x = d_L - d_R``: this is the direction of that face, exact
   when each child is dominated by one piece;
@@ -129,6 +130,37 @@ def _trimmed_slopes(X, Y, w):
     return coef[1:].T
 
 
+L1_MAX_SAMPLES = 1000
+"""Samples (evenly spaced) an L1 piece fit uses at most."""
+
+
+def _l1_slopes(X, Y, w):
+    """Slopes of the weighted least-absolute-deviations affine fit of each output, (n_outputs, p).
+
+    An L1 fit passes through data points and ignores a minority that another
+    affine piece holds, which least squares cannot; one small LP per output
+    (HiGHS through scipy).
+    """
+    from scipy import sparse
+    from scipy.optimize import linprog
+
+    if len(X) > L1_MAX_SAMPLES:
+        idx = np.unique(np.linspace(0, len(X) - 1, L1_MAX_SAMPLES).round().astype(int))
+        X, Y, w = X[idx], Y[idx], w[idx]
+    n, p = X.shape
+    A = sparse.csr_matrix(np.column_stack([np.ones(n), X]))
+    eye = sparse.identity(n, format="csr")
+    A_ub = sparse.vstack([sparse.hstack([A, -eye]), sparse.hstack([-A, -eye])], format="csr")
+    cost = np.concatenate([np.zeros(p + 1), w / w.sum()])
+    bounds = [(None, None)] * (p + 1) + [(0, None)] * n
+    out = []
+    for o in range(Y.shape[1]):
+        res = linprog(cost, A_ub=A_ub, b_ub=np.concatenate([Y[:, o], -Y[:, o]]), bounds=bounds,
+                      method="highs")
+        out.append(res.x[1:p + 1] if res.status == 0 else np.zeros(p))
+    return np.array(out)
+
+
 def node_directions(X, Y, w, features, max_split_features, piece_splits=()):
     """Candidate normals (scaled units, unit length) of one node, without duplicates.
 
@@ -184,12 +216,13 @@ def node_directions(X, Y, w, features, max_split_features, piece_splits=()):
             for left in piece_splits:
                 if min(left.sum(), (~left).sum()) < cols.sum() + 2:
                     continue
-                sl = _trimmed_slopes(X[left][:, cols], Y[left], w[left])
-                sr = _trimmed_slopes(X[~left][:, cols], Y[~left], w[~left])
-                for d in sr - sl:
-                    a = np.zeros(p)
-                    a[cols] = d
-                    add(a)
+                for fit in (_l1_slopes, _trimmed_slopes):
+                    sl = fit(X[left][:, cols], Y[left], w[left])
+                    sr = fit(X[~left][:, cols], Y[~left], w[~left])
+                    for d in sr - sl:
+                        a = np.zeros(p)
+                        a[cols] = d
+                        add(a)
     return out
 
 
@@ -258,20 +291,20 @@ def _best_split(scorer, samples, leaf_cost, settings):
 
     evaluated = {}
 
-    def evaluate(a, lp_top=LP_PER_DIRECTION):
+    def evaluate(a, full=False):
+        """Score direction ``a``: the proxy's best candidates, and with ``full`` every quantile."""
         key = tuple(np.round(a, 15))
-        if key in evaluated and lp_top <= evaluated[key][-1]:
+        if key in evaluated and (evaluated[key][-1] or not full):
             return evaluated[key]
         rows, v, n_left = scorer.along(samples, a)
         if n_left.size == 0:
-            entry = (np.inf, a, None, rows, v, n_left, -1, lp_top)
+            entry = (np.inf, a, rows, v, n_left, -1, full)
         else:
-            if lp_top is None:  # every quantile threshold
-                js = thin_thresholds(n_left.size, K)
-            else:
-                js = np.sort(np.argsort(scorer.proxy(rows, n_left), kind="stable")[:lp_top])
-            cost, j = scorer.lp_score(rows, n_left, js)
-            entry = (cost, a, None, rows, v, n_left, j, np.inf if lp_top is None else lp_top)
+            js = np.argsort(scorer.proxy(rows, n_left), kind="stable")[:LP_PER_DIRECTION]
+            if full:
+                js = np.union1d(js, thin_thresholds(n_left.size, K))
+            cost, j = scorer.lp_score(rows, n_left, np.sort(js))
+            entry = (cost, a, rows, v, n_left, j, full)
         evaluated[key] = entry
         return entry
 
@@ -280,7 +313,7 @@ def _best_split(scorer, samples, leaf_cost, settings):
     order = sorted(range(len(axes)), key=lambda i: axes[i][0])
     pieces = []
     for i in order[:N_PIECE_SPLITS]:
-        cost, _, _, rows, _, n_left, j, _ = axes[i]
+        cost, _, rows, _, n_left, j, _ = axes[i]
         if j >= 0:
             left = np.isin(samples, rows[: n_left[j]])
             pieces.append(left)
@@ -288,7 +321,7 @@ def _best_split(scorer, samples, leaf_cost, settings):
         evaluate(a)
     ranked = sorted(evaluated.values(), key=lambda e: e[0])
     for entry in ranked[:REFINE_TOP]:
-        evaluate(entry[1], lp_top=None)
+        evaluate(entry[1], full=True)
     best = min(evaluated.values(), key=lambda e: e[0])
     # local search: rotations of the best normal in planes of two features
     if k >= 2 and len(features) >= 2 and np.isfinite(best[0]):
@@ -312,10 +345,10 @@ def _best_split(scorer, samples, leaf_cost, settings):
                         if improves(entry[0], best[0]):
                             best, improved = entry, True
             if improved:
-                best = min(best, evaluate(best[1], lp_top=None), key=lambda e: e[0])
+                best = min(best, evaluate(best[1], full=True), key=lambda e: e[0])
             else:
                 delta /= 2
-    cost, a, _, rows, v, n_left, j, _ = best
+    cost, a, rows, v, n_left, j, _ = best
     if j < 0 or not improves(cost, leaf_cost):
         return None
     # the scaled threshold between the two sides (unscale_tree recomputes it in user units)
