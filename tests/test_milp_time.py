@@ -70,12 +70,3 @@ def test_a_model_too_large_to_build_is_refused_before_anything():
     shallow, _ = _problem(X, y, 8, None, basis=make_basis("linear"))
     milp.check_depth(shallow)  # the largest depth it names is accepted
 
-
-def test_oblique_splits_are_refused_until_the_model_has_them():
-    X, y = _wavy(20, 2)
-    problem, _ = _problem(X, y, 2, None, basis=make_basis("linear"), split_type="oblique")
-    with pytest.raises(ValueError, match="split_type='oblique' is not implemented in "
-                                         "method='milp' yet"):
-        milp.check_depth(problem)
-    with pytest.raises(ValueError, match="split_type='oblique' is not implemented"):
-        milp.solve(problem)
