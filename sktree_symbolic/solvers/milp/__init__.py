@@ -99,16 +99,9 @@ def check_depth(problem):
 
     The model's depth is :func:`.formulation.effective_depth` (``max_depth``
     capped by what the data can use); its size is limited by
-    :data:`MAX_MODEL_NONZEROS`. Also refuses ``split_type="oblique"``, which
-    the model does not have yet (issue 14): solving it with axis splits would
-    call a tree optimal that is not.
+    :data:`MAX_MODEL_NONZEROS` (an oblique model, :mod:`.oblique`, has the same
+    routing rows and twice the split columns: the same estimate).
     """
-    split_type = getattr(problem.settings, "split_type", "axis")
-    if split_type != "axis":
-        raise ValueError(
-            f"split_type={split_type!r} is not implemented in method='milp' yet: its model "
-            "has axis-aligned splits only. Use split_type='axis', or method='greedy'."
-        )
     depth = effective_depth(problem)
     size = _nonzeros(problem, depth)
     if size <= MAX_MODEL_NONZEROS:
@@ -154,6 +147,29 @@ def tree_objective(root, problem, leaf_problem):
         leaf.cost, leaf.coef = leaf_problem.solve(leaf.samples)
         total += leaf.cost
     return float(total)
+
+
+def _oblique(problem):
+    """Whether ``problem`` takes the oblique model (with one splittable feature an oblique
+    split is an axis split, and the axis model is the same problem)."""
+    return problem.settings.split_type == "oblique" and len(problem.splittable) >= 2
+
+
+def _build_model(problem, upper_objective=None):
+    if _oblique(problem):
+        from . import oblique
+
+        return oblique.build_model(problem, upper_objective=upper_objective)
+    return build_model(problem, upper_objective=upper_objective)
+
+
+def _trees(model):
+    """``(canonical_tree, start_vector, extract_tree)`` of the model's split type."""
+    if getattr(model, "oblique", False):
+        from . import oblique
+
+        return oblique.canonical_tree, oblique.start_vector, oblique.extract_tree
+    return canonical_tree, start_vector, extract_tree
 
 
 def _session(model, settings, options):
@@ -231,7 +247,7 @@ def solve(problem, *, start=None):
                        "time limit: no time left to build the model")
 
     incumbent = {"tree": best, "objective": best_obj}
-    model = build_model(problem, upper_objective=best_obj)
+    model = _build_model(problem, upper_objective=best_obj)
     stats["depth"] = model.depth
     stats["max_big_m"] = float(max(np.max(m) for m in model.big_m))
     if stats["max_big_m"] > LARGE_BIG_M:
@@ -245,7 +261,7 @@ def solve(problem, *, start=None):
         # trees are trees of the full problem (their leaves re-solved with its bounds).
         trusted = replace(problem, coef_lower=np.maximum(problem.coef_lower, -TRUSTED_COEF),
                           coef_upper=np.minimum(problem.coef_upper, TRUSTED_COEF))
-        small = build_model(trusted)
+        small = _build_model(trusted)
         stats["trusted_rounds"] = _rounds(small, _session(small, settings, options),
                                           deadline.fraction(0.5), incumbent, problem,
                                           leaf_problem, report, settings.mip_gap)[0]
@@ -267,8 +283,9 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
         if remaining is not None and remaining <= 0:
             report.time_limit_reached = True
             break
-        canon = canonical_tree(model, incumbent["tree"])
-        x0, _ = start_vector(model, canon, leaf_problem)
+        canonical, to_vector, extract = _trees(model)
+        canon = canonical(model, incumbent["tree"])
+        x0, _ = to_vector(model, canon, leaf_problem)
         bad = infeasibilities(model, x0)
         if bad:  # a bug in the mapping; HiGHS would drop the start
             log.warning("the MIP start violates %s; HiGHS will not use it", bad)
@@ -285,7 +302,7 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
             bound = run.bound if bound is None else max(bound, run.bound)
         if run.x is None:
             break
-        tree = extract_tree(model, run.x)
+        tree = extract(model, run.x)
         stats["rerouted"] |= model.rerouted
         obj = tree_objective(tree, problem, leaf_problem)
         if obj < incumbent["objective"]:

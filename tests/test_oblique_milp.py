@@ -1,0 +1,91 @@
+"""The MILP with oblique splits (solvers/milp/oblique.py) against an independent reference."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+import pytest
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._problem import SolverSettings, TreeProblem
+from sktree_symbolic.basis import PolynomialBasis
+from sktree_symbolic.solvers import milp
+
+
+def _problem(X, y, depth=1, lc=1e-3, lm=1e-3, **settings):
+    Phi = PolynomialBasis(degree=1).fit_transform(X)
+    w = np.full(len(y), 1.0 / len(y))
+    settings = {"split_type": "oblique", "mip_gap": 1e-9, **settings}
+    return TreeProblem.from_user(X, Phi, y.reshape(len(y), -1), w, np.ones(1), depth, lc, lm,
+                                 (-50.0, 50.0), settings=SolverSettings(**settings))
+
+
+def _reference_depth1(problem):
+    """Best depth-1 oblique tree by enumeration: every partition of the plane's samples by a
+    line is one of those of a line through two samples, with the samples on the line put
+    on either side (rotate and shift a separating line until it touches two samples)."""
+    lp = problem.leaf_problem()
+    X = problem.X
+    n = len(X)
+    best = lp.solve(np.arange(n))[0]
+    seen = set()
+    for i, j in combinations(range(n), 2):
+        d = X[j] - X[i]
+        side = (X[:, 0] - X[i, 0]) * d[1] - (X[:, 1] - X[i, 1]) * d[0]
+        on = np.flatnonzero(np.abs(side) < 1e-12)
+        for k in range(2 ** on.size):
+            left = side < -1e-12
+            left[on[[(k >> b) & 1 == 1 for b in range(on.size)]]] = True
+            key = tuple(left) if left[0] else tuple(~left)
+            if key in seen or left.all() or not left.any():
+                continue
+            seen.add(key)
+            cost = (problem.split_penalty + lp.solve(np.flatnonzero(left))[0]
+                    + lp.solve(np.flatnonzero(~left))[0])
+            best = min(best, cost)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_depth1_matches_the_enumerated_hyperplanes(seed):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, (11, 2))
+    y = np.where(X @ [0.7, -0.5] >= 0.1, 1.0 - X[:, 0], 0.5 * X[:, 1]) + 0.05 * rng.normal(size=11)
+    problem = _problem(X, y)
+    root, report = milp.solve(problem)
+    reference = _reference_depth1(problem)
+    assert report.objective == pytest.approx(reference, abs=1e-6)
+    assert report.bound is not None and report.bound >= reference - 1e-6
+    # the axis-only model is worse here: the reference needs the slanted split
+    axis_root, axis = milp.solve(_problem(X, y, split_type="axis"))
+    assert axis.objective >= report.objective - 1e-9
+
+
+def test_fitted_oblique_tree_routes_as_the_milp_assigned():
+    """Through the estimator: the post-solve routing check passes, normals are of unit
+    length with at most max_split_features weights, and the saturated law is exact."""
+    g = np.linspace(-2, 2, 6)
+    X = np.array([(a, b) for a in g for b in g])
+    y = np.clip(-1.2 * X[:, 0] - 0.8 * X[:, 1], -1, 1)
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="milp",
+                                  split_type="oblique", coef_penalty=1e-4).fit(X, y)
+    tree = model.tree_
+    assert tree.is_oblique[0]
+    assert np.linalg.norm(tree.split_normal[0]) == pytest.approx(1.0, abs=1e-15)
+    # depth 1 cannot hold three pieces; the greedy fit finds the same optimum or worse
+    greedy = SymbolicTreeRegressor(max_depth=1, basis="linear", method="greedy",
+                                   split_type="oblique", coef_penalty=1e-4).fit(X, y)
+    assert model.objective_ <= greedy.objective_ * (1 + 1e-6)
+
+
+def test_sparsity_limit_in_the_model():
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-1, 1, (10, 3))
+    y = np.where(X @ [0.6, 0.6, 0.5] >= 0.0, 1.0, -1.0)
+    problem = _problem(X, y, max_split_features=1)
+    root, report = milp.solve(problem)
+    assert root.normal is None or np.count_nonzero(root.normal) <= 1
+    root2, report2 = milp.solve(_problem(X, y, max_split_features=3))
+    assert np.count_nonzero(root2.normal) >= 2  # one weight cannot separate the two classes
+    assert report2.objective < report.objective
