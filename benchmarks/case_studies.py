@@ -219,7 +219,7 @@ def fit_models(case, spec, X, U, quick, time_limit):
             warnings.simplefilter("ignore")
             grid.fit(X, y)
         search = dict(seconds=time.perf_counter() - t0, cv="3-fold, shuffled, seed 0",
-                      scoring="mean absolute error (sum over outputs, unweighted)",
+                      scoring="mean absolute error (mean over outputs, unweighted)",
                       rows=[dict(params={k: v for k, v in p.items()}, cv_mae=float(-m))
                             for p, m in zip(grid.cv_results_["params"], grid.cv_results_["mean_test_score"],
                                             strict=True)],
@@ -398,8 +398,10 @@ def figures(case, models, evals, X0, out):
             series = [r.x[:, i] for i in range(case.system.n_states)] + [
                 np.r_[r.u[:, i], r.u[-1, i]] for i in range(case.system.n_inputs)]
             for ax, s, label in zip(axes.ravel(), series, names, strict=False):
-                where = "post" if label in case.system.input_names else "mid"
-                ax.step(r.t, s, style, where=where, label=name)
+                if label in case.system.input_names:  # held over each period
+                    ax.step(r.t, s, style, where="post", label=name)
+                else:  # sampled states
+                    ax.plot(r.t, s, style, label=name)
                 ax.set_ylabel(label)
         for ax in axes[-1]:
             ax.set_xlabel("t (h)")
