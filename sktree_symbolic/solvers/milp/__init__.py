@@ -268,6 +268,9 @@ def solve(problem, *, start=None):
     rounds, bound = _rounds(model, _session(model, settings, options), deadline, incumbent,
                             problem, leaf_problem, report, settings.mip_gap)
     report.model_size = model.size()
+    if getattr(model, "oblique", False):
+        # the model holds the hyperplanes that separate their two sides by split_margin only
+        report.proven_over = "oblique splits with split_margin"
     return _finish(report, incumbent["tree"], incumbent["objective"], bound, settings.mip_gap, t0)
 
 
