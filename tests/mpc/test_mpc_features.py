@@ -282,3 +282,22 @@ def test_a_policy_that_raises_names_step_time_and_state():
         r"'missing column'$"
     )):
         simulate_closed_loop(sys, Estimator(), [1.0], dt=1.0, t_final=1.0, u_prev0=[0.0])
+
+
+def test_a_failing_run_is_recorded_not_raised(di):
+    from sktree_symbolic.mpc import feasible_initial_states
+
+    def law(x):
+        if x[0] > 0.5:
+            raise RuntimeError("out of the training range")
+        return [0.0]
+
+    ev = evaluate_closed_loop(di, law, [[0.0, 0.0], [1.0, 0.0]], n_steps=3)
+    assert ev.n_failed == 1 and ev.results[1] is None and ev.errors[0] is None
+    assert ev.errors[1] == (
+        "PolicyError: The policy raised RuntimeError at step 0, t = 0 (state [1.0, 0.0]): "
+        "out of the training range"
+    )
+    assert ev.cost[0] == 0.0 and np.isnan(ev.cost[1])
+    with pytest.raises(RuntimeError, match=r"Only 0 of 2 feasible initial states found in 3 draws"):
+        feasible_initial_states(di, 2, random_state=0, box=[(4.9, 5.0), (4.9, 5.0)], max_draws=3)
