@@ -39,8 +39,10 @@ from directions that are cheap and good:
 
 Every direction keeps its ``max_split_features`` largest weights (in
 magnitude). Along one direction the candidates are the thresholds between
-consecutive distinct projections of the node's samples (at least
-``MIN_GAP`` apart, in scaled units); a least-squares proxy scores all of
+consecutive distinct projections of the node's samples at least
+``split_margin`` apart (in scaled units, the normal of unit length; so the
+greedy tree is a feasible start of the oblique MILP, whose normals are
+bounded by 1 in every weight); a least-squares proxy scores all of
 them in one pass (:func:`~sktree_symbolic.solvers._screen.split_scores`),
 the leaf LPs score the ``LP_PER_DIRECTION`` best of every direction, and
 then all the ``max_thresholds`` quantile thresholds of the ``REFINE_TOP``
@@ -256,7 +258,9 @@ class _Scorer:
         scaled = self.problem.X[samples] @ a  # for the gap test only
         order = np.argsort(values, kind="stable")
         rows, v, vs = samples[order], values[order], scaled[order]
-        n_left = np.flatnonzero((v[1:] > v[:-1]) & (np.abs(vs[1:] - vs[:-1]) > MIN_GAP)) + 1
+        # split_margin as the MILP's: a greedy tree is a feasible start of the oblique MILP
+        gap = max(MIN_GAP, float(self.problem.settings.split_margin))
+        n_left = np.flatnonzero((v[1:] > v[:-1]) & (np.abs(vs[1:] - vs[:-1]) >= gap)) + 1
         return rows, vs, n_left
 
     def proxy(self, rows, n_left):

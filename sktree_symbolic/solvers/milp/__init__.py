@@ -226,6 +226,13 @@ def solve(problem, *, start=None):
 
     best = Leaf(samples=np.arange(problem.n_samples))
     best_obj = tree_objective(best, problem, leaf_problem)
+    if start is None and _oblique(problem):
+        # No exact search seeds oblique trees: the oblique greedy fit does (a second or so).
+        from .._oblique import solve as oblique_greedy
+
+        seed = replace(problem, deadline=deadline.fraction(0.2),
+                       settings=replace(settings, refine=None))
+        start, _ = oblique_greedy(seed)
     if start is not None:
         start_obj = tree_objective(start, problem, leaf_problem)
         if start_obj < best_obj:
