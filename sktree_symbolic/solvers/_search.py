@@ -398,7 +398,6 @@ class Search:
         improves(entry.lb, ub)``. ``is_root`` offers every tree found to
         :attr:`root_best`.
         """
-        self.check_time()
         key = self.key(mask, depth)
         depth = key[1]
         entry = self.memo.get(key)
@@ -415,6 +414,9 @@ class Search:
             entry = Entry(leaf, leaf, None)
             self.memo.put(key, entry)
             return entry
+        # Every subproblem that searches splits reads the clock, also when
+        # all its leaf LPs are cached (deep trees on few samples).
+        self.check_time()
         bound = min(ub, best)  # what a split must improve on
 
         def take(cost, tree):
