@@ -34,11 +34,13 @@ Parts:
   and two outputs, for each of ``--goal-methods`` (default plain greedy).
 * ``--time-limit-check`` (the part ``timecheck``): every method (exact,
   greedy, greedy+exact, greedy+milp, milp) through the estimator on the
-  largest problems (``--check-cells``, default N = 10^4 and 5000 samples of
-  6 features at depth 3) with ``time_limit=--check-time-limit``; the fit's
-  wall time is compared with ``1.5 * time_limit + 1 s`` (issue 12). The MILP
-  is built whatever its size here: its model build must fit in the limit
-  too.
+  largest problems (``--check-cells``, default N = 10^4 samples of 6
+  features at depth 3, one and two outputs, and the largest the MILP accepts
+  there: depth 1, and 2000 samples at depth 3) with
+  ``time_limit=--check-time-limit``; the fit's wall time is compared with
+  ``1.5 * time_limit + 1 s`` (issue 12). The MILP is built whatever
+  ``--milp-max-size`` says (its build must fit in the limit too); a fit its
+  ``check_depth`` refuses before building is recorded as refused.
 
 Usage::
 
@@ -142,17 +144,21 @@ def time_limit_check(cells, time_limit):
         for method, extra in CHECK_METHODS:
             try:
                 r = fit_one(method, X, y, depth, time_limit, **extra)
-            except Exception as exc:  # a failure is a result here, not the end of the run
+            except ValueError as exc:  # refused before building (check_depth): a result too
                 label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
-                r = {"method": label, "time": None, "status": f"error: {exc!r}"[:200],
-                     "objective": None, "gap": None}
+                r = {"method": label, "time": None, "objective": None, "gap": None,
+                     "status": "refused: " + str(exc).split(": ", 1)[0][:120]}
+            except Exception as exc:  # any other failure is a result, not the end of the run
+                label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
+                r = {"method": label, "time": None, "objective": None, "gap": None,
+                     "status": f"error: {exc!r}"[:200]}
             r.update(n=n, features=p, depth=depth, outputs=n_out, time_limit=time_limit,
-                     allowed=allowed, within=r["time"] is not None and r["time"] <= allowed)
+                     allowed=allowed, within=None if r["time"] is None else r["time"] <= allowed)
             rows.append(r)
             t = "-" if r["time"] is None else f"{r['time']:.2f}"
+            verdict = {True: "ok", False: "OVER", None: "-"}[r["within"]]
             print(f"{p:>2} {n:>6} {depth:>2} {n_out:>2} | {r['method']:<13} {t:>7} s "
-                  f"(allowed {allowed:.1f}) {'ok' if r['within'] else 'OVER'} {r['status']}",
-                  flush=True)
+                  f"(allowed {allowed:.1f}) {verdict} {r['status']}", flush=True)
     return rows
 
 
@@ -165,7 +171,8 @@ def markdown_check(rows):
         gap = "none" if r["gap"] is None else f"{r['gap']:.3g}"
         out.append(f"| {r['features']} | {r['n']} | {r['depth']} | {r['outputs']} | "
                    f"{r['method']} | {r['time_limit']:g} | {t} | {r['allowed']:.1f} | "
-                   f"{'yes' if r['within'] else '**no**'} | {r['status']} | {obj} | {gap} |")
+                   f"{ {True: 'yes', False: '**no**', None: '-'}[r['within']] } | {r['status']} | "
+                   f"{obj} | {gap} |")
     return "\n".join(out)
 
 
@@ -212,7 +219,7 @@ def main(argv=None):
                         help="only the part 'timecheck': wall time vs 1.5 * time_limit + 1 s")
     parser.add_argument("--check-time-limit", type=float, default=10.0)
     parser.add_argument("--check-cells", nargs="+", default=["10000:6:3:1", "10000:6:3:2",
-                                                             "5000:6:3:1"],
+                                                             "10000:6:1:1", "2000:6:3:1"],
                         help="N:p:depth:outputs of the timecheck problems")
     parser.add_argument("--ns", nargs="+", type=int, default=[1000, 10000])
     parser.add_argument("--features", nargs="+", type=int, default=[1, 2, 6])
