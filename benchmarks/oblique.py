@@ -14,6 +14,12 @@ Problems (affine leaves, ``basis="linear"``, ``coef_penalty=1e-4``):
   caches (``benchmarks/results/case_studies/double_integrator_labels.npz``),
   when that file exists, split 80/20 at random (seed 0).
 
+``--closed-loop`` instead runs the double integrator's laws in closed loop
+(greedy fits on the same labels, axis at depths 2-4, oblique at 2-3, every
+action clipped to the input bounds, from ``--n-eval`` seeded initial states
+where the MPC is feasible; the initial states and the loss are those of
+``benchmarks/case_studies.py``) and writes ``oblique_closed_loop.json``.
+
 For each problem and depth 1 to 4 the greedy fit with each split type
 (training samples: 400 uniform states, test: 2000), and the MILP with each
 split type at depths 1 and 2 on a 60-sample subset (its proven gap; the
@@ -109,6 +115,39 @@ HEADER = ("| problem | method | split type | depth | training samples | test MAE
           "| leaves | oblique splits | fit s | proven gap |\n|---|---|---|---|---|---|---|---|---|---|---|")
 
 
+def closed_loop(args):
+    """Mean and worst closed-loop loss against the MPC on the double integrator."""
+    from case_studies import SEED_EVAL, Law
+
+    from sktree_symbolic.mpc import (
+        closed_loop_loss,
+        double_integrator,
+        evaluate_closed_loop,
+        feasible_initial_states,
+    )
+
+    X, y, Xte, yte = datasets(10, 10)["double_integrator"]
+    case = double_integrator()
+    X0 = feasible_initial_states(case, args.n_eval, random_state=SEED_EVAL)
+    ref = evaluate_closed_loop(case, case.controller, X0, n_jobs=2)
+    rows = []
+    for split_type, depth in (("axis", 2), ("axis", 3), ("axis", 4), ("oblique", 2),
+                              ("oblique", 3)):
+        model = SymbolicTreeRegressor(max_depth=depth, basis="linear", coef_penalty=1e-4,
+                                      method="greedy", split_type=split_type,
+                                      time_limit=args.greedy_time).fit(X, y)
+        law = Law(np.array([-1.0]), np.array([1.0]), source=model.to_python())
+        loss = 100 * closed_loop_loss(evaluate_closed_loop(case, law, X0, n_jobs=2), ref)
+        rows.append(dict(split_type=split_type, depth=depth, leaves=int(model.n_leaves_),
+                         test_mae=float(np.abs(model.predict(Xte) - yte).mean()),
+                         mean_loss_pct=float(np.nanmean(loss)), worst_loss_pct=float(np.nanmax(loss)),
+                         text=model.export_text()))
+        r = rows[-1]
+        print(f"| {split_type} | {depth} | {r['leaves']} | {r['test_mae']:.4g} | "
+              f"{r['mean_loss_pct']:.3f} | {r['worst_loss_pct']:.3f} |", flush=True)
+    return rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--quick", action="store_true", help="150 samples, depths 1-2 (a smoke run)")
@@ -117,8 +156,20 @@ def main(argv=None):
     p.add_argument("--milp-samples", type=int, default=60, help="training subset of the MILP")
     p.add_argument("--out", default="benchmarks/results/oblique.json")
     p.add_argument("--page", default=None, help="also write the table to this Markdown file")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="the double integrator's closed-loop loss instead of the table")
+    p.add_argument("--n-eval", type=int, default=50, help="closed-loop initial states")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
+    if args.closed_loop:
+        print("| split type | depth | leaves | test MAE | mean loss % | worst loss % |\n"
+              "|---|---|---|---|---|---|")
+        rows = closed_loop(args)
+        info = machine_info(command="python benchmarks/oblique.py " + " ".join(argv or sys.argv[1:]),
+                            seconds=time.perf_counter() - t0)
+        out = Path(args.out).with_name("oblique_closed_loop.json")
+        out.write_text(json.dumps(dict(machine=info, rows=rows), indent=1))
+        return rows
     print(HEADER)
     rows = run(args)
     info = machine_info(command="python benchmarks/oblique.py " + " ".join(argv or sys.argv[1:]),
