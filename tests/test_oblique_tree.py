@@ -258,3 +258,19 @@ def test_plot_partition_draws_polygons(model):
     ax = plot_tree(model)
     labels = [t.get_text() for t in ax.texts if t.get_gid() == "split-0"]
     assert labels == ["$0.8 x_{0} + 0.6 x_{1} < 0.31$"]
+
+
+def test_one_feature_partition_and_box_tools_refuse(model):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sktree_symbolic.plotting import plot_partition
+
+    X = np.random.default_rng(0).uniform(-1, 1, (50, 3))
+    ax = plot_partition(model, X, features=[0], reference=[0.0, 0.2, 0.5])
+    # x1 = 0.2, x2 = 0.5: root 0.8 x0 + 0.12 >= 0.31 at x0 >= 0.2375; then node 4 at
+    # 0.48 x0 - 0.128 + 0.3 >= -0.1, true on [0.2375, 1]: leaves 3 and 6
+    assert sorted(t.get_text() for t in ax.texts) == ["leaf 3", "leaf 6"]
+    with pytest.raises(ValueError, match=r"is oblique .*not boxes.*\(output_range\)"):
+        model.output_range([(-1, 1)] * 3)
