@@ -59,9 +59,11 @@ here are exactly the ones the fitted tree routes, and
 
 What it costs and proves
 ------------------------
-A node of ``m`` samples and ``p`` features scores about ``p + 6 p (p - 1) /
-2 + n_outputs + 3`` directions plus the local search's moves, each with one
-proxy pass and ``2 LP_PER_DIRECTION`` leaf LPs. No bound is claimed (the
+A node of ``m`` samples and ``p`` features scores at most ``p + 3 p (p - 1)
++ 7 n_outputs`` directions (axes, six angles per pair, one gradient and six
+piece differences per output) plus the local search's moves, each with one
+proxy pass and ``2 LP_PER_DIRECTION`` leaf LPs, and ``2 max_thresholds``
+leaf LPs for each of the ``REFINE_TOP`` best directions. No bound is claimed (the
 directions are heuristics) except when the root leaf costs at most
 :math:`\lambda_c` (nothing can beat it). ``refine="exact"`` enumerates
 axis-aligned splits only and is refused.
