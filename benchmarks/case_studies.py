@@ -27,8 +27,9 @@ For each case it
    ``--quick`` (or with ``--docs``), copies them to ``docs/case_studies/<case>/``
    and rewrites ``docs/case_studies.md`` from every case's JSON there.
 
-The symbolic trees have axis-aligned splits only (the oblique splits the
-double integrator's goal assumes do not exist yet).
+The symbolic trees have axis-aligned splits; the double integrator also gets
+a row with ``split_type="oblique"`` (greedy) and one with the LQR direction
+``K x`` given as an extra feature.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ CASES = {
         quick=dict(lhs=150, traj=0, traj_steps=0, n_eval=6),
         tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4, 1e-3]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        sparse_basis="polynomial", cart_depth=6, oblique_emulation=True,
+        sparse_basis="polynomial", cart_depth=6, oblique_emulation=True, oblique=True,
         goal="mean loss <= 0.5 %, no violation the MPC does not make, at most 16 leaves",
     ),
     "exothermic_cstr": dict(
@@ -234,6 +235,10 @@ def fit_models(case, spec, X, U, quick, time_limit):
                                                time_limit=time_limit, coef_bound=1e6, output_weights=weights),
         "mlp": _mlp(),
     }
+    if spec.get("oblique") and not quick:
+        # the same search with hyperplane splits (split_type="oblique", greedy), the split type the
+        # goal assumes
+        models["symbolic_tree_oblique"] = clone(tree).set_params(split_type="oblique")
     if spec.get("oblique_emulation") and not quick:
         # What oblique splits would give: the same tree search with one extra feature K x (the LQR
         # gain's direction, the slant of the explicit MPC's saturation edges). A split on it is an
@@ -269,11 +274,16 @@ class WithDirection:
 
 def model_size(name, est, n_features, n_outputs):
     """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold)."""
-    if name in ("symbolic_tree", "sparse_regression", "symbolic_tree_lqr_feature"):
+    if name in ("symbolic_tree", "sparse_regression", "symbolic_tree_lqr_feature", "symbolic_tree_oblique"):
         extra = isinstance(est, WithDirection)
         tree = est.tree.tree_ if extra else est.tree_
         leaves = np.asarray(tree.children_left) < 0
         nnz = int(np.count_nonzero(np.asarray(tree.coef)[leaves]))
+        if np.any(getattr(tree, "is_oblique", False)):
+            normals = np.asarray(tree.split_normal)[~leaves]
+            weights = int(np.count_nonzero(normals))
+            return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=nnz + weights + len(normals),
+                        oblique_splits=int(np.sum(np.count_nonzero(normals, axis=1) > 1)))
         feat = np.asarray(tree.feature)[~leaves]
         oblique = int(np.sum(feat >= n_features)) if extra else 0
         # an oblique split costs its direction (n_features numbers) and a threshold
@@ -465,7 +475,8 @@ def run_case(name, args):
         if isinstance(est, WithDirection):
             laws[m] = Law(lo, hi, source=est.tree.to_python(), direction=est.W)
             continue
-        src = est.to_python() if m in ("symbolic_tree", "sparse_regression") else None
+        generated = ("symbolic_tree", "sparse_regression", "symbolic_tree_oblique")
+        src = est.to_python() if m in generated else None
         laws[m] = Law(lo, hi, source=src, model=None if src else est)
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
     X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
@@ -476,13 +487,17 @@ def run_case(name, args):
         rows[m] = dict(
             test_mae=np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist(),
             fit_seconds=fit_time[m], **model_size(m, est, nx_law, nu), **cl[m],
-            action_time_c_s=time_c(est, Xte) if m == "symbolic_tree" else None,
+            action_time_c_s=time_c(est, Xte) if m in ("symbolic_tree", "symbolic_tree_oblique") else None,
         )
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
     tree = models["symbolic_tree"]
     source, law_text = law_file(case, tree)
     (case_out / "law.py").write_text(law_text)
+    extra_laws = {}
+    if "symbolic_tree_oblique" in models:
+        extra_laws["law_oblique.py"] = law_file(case, models["symbolic_tree_oblique"])[1]
+        (case_out / "law_oblique.py").write_text(extra_laws["law_oblique.py"])
     fig_paths = [] if args.no_figures else figures(case, models, evals, X0, case_out)
     result = dict(
         case=name, quick=bool(args.quick),
@@ -506,6 +521,8 @@ def run_case(name, args):
         dest = DOCS / "case_studies" / name
         dest.mkdir(parents=True, exist_ok=True)
         (dest / "law.py").write_text(law_text)
+        for fname, text in extra_laws.items():
+            (dest / fname).write_text(text)
         (dest / "results.json").write_text(json.dumps(result, indent=1, default=float))
         for p in fig_paths:
             (dest / p.name).write_bytes(p.read_bytes())
@@ -515,6 +532,7 @@ def run_case(name, args):
 
 # ------------------------------------------------------------------ the page
 LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
+          "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "linear_tree": "linear tree",
           "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
@@ -530,8 +548,8 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree", "symbolic_tree_lqr_feature", "linear_tree", "cart",
-              "sparse_regression", "mlp"):
+    for m in ("mpc", "symbolic_tree", "symbolic_tree_oblique", "symbolic_tree_lqr_feature", "linear_tree",
+              "cart", "sparse_regression", "mlp"):
         if m not in res["models"]:
             continue
         r = res["models"][m]
@@ -613,7 +631,8 @@ closed-loop action, in Python (generated code for the symbolic tree and the spar
 ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficients plus two per split
 (feature and threshold); for the MLP its weights and biases.
 
-The symbolic trees have axis-aligned splits only: oblique splits do not exist in the package yet.
+The symbolic trees have axis-aligned splits, except the double integrator's row "oblique splits",
+fitted with `split_type="oblique"` (greedy), which the package gained while these runs were made.
 """
 
 
