@@ -25,7 +25,8 @@ casadi, joblib, tqdm); the estimators never import it.
   closed-loop cost, violations and settling time;
   :func:`evaluate_closed_loop` runs it from many initial states (drawn by
   :func:`feasible_initial_states`) in parallel and :func:`closed_loop_loss`
-  compares two such runs.
+  compares two such runs; :func:`validate_policy` bounds a policy's
+  closed-loop success probability from sampled initial states.
 
 Examples
 --------
@@ -61,6 +62,7 @@ from .simulate import (
     simulate_closed_loop,
 )
 from .system import NonlinearSystem
+from .validate import ValidationResult, validate_policy
 
 __all__ = [
     "NonlinearSystem",
@@ -84,4 +86,6 @@ __all__ = [
     "evaluate_closed_loop",
     "closed_loop_loss",
     "feasible_initial_states",
+    "validate_policy",
+    "ValidationResult",
 ]
