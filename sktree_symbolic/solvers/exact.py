@@ -87,7 +87,8 @@ every subproblem and every uncached leaf LP checks it, so the search stops
 within one leaf LP of it), the result is the best tree the root has found
 (the start tree, a shallower tree of the iterative deepening, or the root
 leaf, always solved first) or, if cheaper, the plain greedy tree grown in the
-first :data:`FALLBACK_SHARE` of the time, with the lower bound
+first :data:`FALLBACK_SHARE` of the time (:data:`LARGE_FALLBACK_SHARE` when
+the search is not expected to finish), with the lower bound
 
 .. math::
 
@@ -126,16 +127,24 @@ from ._search import (
     improves,
 )
 
-__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits", "FALLBACK_SHARE"]
+__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits", "FALLBACK_SHARE",
+           "LARGE_FALLBACK_SHARE"]
 
 
 FALLBACK_SHARE = 0.2
 """Share of the time left that the exact search under a deadline first gives
 the plain greedy tree (:func:`~sktree_symbolic.solvers.greedy.greedy_tree`,
-``settings.max_thresholds`` per feature and node), its fallback when the
-search stops early: the search's own incumbent at a time-out is often only a
-shallow tree. The greedy LPs are cached, and mostly needed by the search
-anyway."""
+``settings.max_thresholds`` per feature and node, ``settings.screen_splits``),
+its fallback when the search stops early: the search's own incumbent at a
+time-out is often only a shallow tree. The greedy LPs are cached, and mostly
+needed by the search anyway."""
+
+LARGE_FALLBACK_SHARE = 0.5
+"""The share instead when the search is not expected to finish
+(:func:`exact_search_fits` is false): then the fallback is the likely
+result. With 0.2 on 10^4 samples of 6 features at depth 3 and a 10 s limit
+the search returned a depth-1 tree 33 % above plain greedy's
+(docs/scaling.md, time-limit check)."""
 
 
 def check_depth(problem):
@@ -210,9 +219,10 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         # without a deadline.
         from .greedy import greedy_tree
 
+        share = FALLBACK_SHARE if exact_search_fits(search.X, depth) else LARGE_FALLBACK_SHARE
         fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
-                               problem.settings.max_thresholds,
-                               problem.deadline.fraction(FALLBACK_SHARE))
+                               problem.settings.max_thresholds, problem.deadline.fraction(share),
+                               problem.settings.screen_splits)
     try:
         entry = search.solve(mask, depth, ub, is_root=True)
     except SearchTimeout:

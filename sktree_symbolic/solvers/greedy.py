@@ -516,7 +516,7 @@ def _build(node, samples_of):
                  right=_build(node.children[1], samples_of))
 
 
-def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline):
+def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, screen=None):
     """The plain greedy tree (no refinement) on a shared leaf cache.
 
     What the exact search keeps as its fallback under a deadline
@@ -531,6 +531,8 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline):
     max_depth : int
     max_thresholds : int or None
     deadline : Deadline or None
+    screen : int or None, default=None
+        ``settings.screen_splits`` (:func:`_candidates`).
 
     Returns
     -------
@@ -540,7 +542,7 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline):
     """
     search = Search(X, leaves.leaf_problem, split_penalty, max_thresholds=max_thresholds,
                     deadline=deadline, leaves=leaves)
-    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth)
+    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen)
     index = np.arange(search.n)
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
