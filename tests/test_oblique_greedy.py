@@ -83,3 +83,25 @@ def test_directions_hold_the_pieces_face():
     assert max(abs(d @ face) for d in dirs) == pytest.approx(1.0, abs=1e-9)
     # no duplicates, each of unit length, first weight positive
     assert all(np.linalg.norm(d) == pytest.approx(1.0) and d[np.flatnonzero(d)[0]] > 0 for d in dirs)
+
+
+def test_time_limit_returns_the_best_split_scored_so_far():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1, 1, (3000, 3))
+    y = np.clip(-X @ [1.0, 0.7, -0.5], -0.5, 0.5)
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.warns(Warning):  # the time limit is reported
+        model = _fit(X, y, split_type="oblique", max_depth=4, time_limit=2.0)
+    assert time.perf_counter() - t0 < 2.0 + 3.0  # a few leaf LPs and L1 fits past it
+    assert model.solver_status_ == "time_limit"
+    assert model.n_leaves_ >= 2  # the root's split scored before the deadline is kept
+
+
+def test_refine_milp_starts_from_the_oblique_greedy_tree():
+    X, y = _saturated_grid(7)
+    greedy = _fit(X, y, split_type="oblique", coef_penalty=1e-3)
+    refined = _fit(X, y, split_type="oblique", coef_penalty=1e-3, refine="milp", time_limit=8.0)
+    assert refined.objective_ <= greedy.objective_ * (1 + 1e-9)
+    assert np.abs(refined.predict(X) - y).mean() < 1e-6

@@ -282,14 +282,16 @@ class _Scorer:
 
 
 def _best_split(scorer, samples, leaf_cost, settings):
-    """The cheapest split of a node: ``(cost, normal_user, threshold, left_rows, right_rows)`` or None.
+    """The cheapest split of a node and whether the deadline stopped its search.
 
-    Raises SearchTimeout at the deadline (the caller keeps the tree so far).
+    Returns ``((cost, scaled normal, scaled threshold, left rows, right rows), stopped)``,
+    the split ``None`` when none improves on ``leaf_cost``. At the deadline the
+    best split scored so far is returned with ``stopped=True``.
     """
     problem = scorer.problem
     features = [f for f in problem.splittable if np.ptp(problem.X[samples, f]) > 0]
     if not features:
-        return None
+        return None, False
     k = int(settings.max_split_features)
     Xn, Yn = problem.X[samples], problem.Y[samples]
     wn = problem.sample_weight[samples] / problem.sample_weight[samples].sum()
@@ -314,52 +316,62 @@ def _best_split(scorer, samples, leaf_cost, settings):
         evaluated[key] = entry
         return entry
 
-    # the axes first: their best splits seed the piece differences
-    axes = [evaluate(np.eye(problem.n_features)[f]) for f in features]
-    order = sorted(range(len(axes)), key=lambda i: axes[i][0])
-    pieces = []
-    for i in order[:N_PIECE_SPLITS]:
-        cost, _, rows, _, n_left, j, _ = axes[i]
-        if j >= 0:
-            left = np.isin(samples, rows[: n_left[j]])
-            pieces.append(left)
-    for a in node_directions(Xn, Yn, wn, features, k, pieces):
-        evaluate(a)
-    ranked = sorted(evaluated.values(), key=lambda e: e[0])
-    for entry in ranked[:REFINE_TOP]:
-        evaluate(entry[1], full=True)
-    best = min(evaluated.values(), key=lambda e: e[0])
-    # local search: rotations of the best normal in planes of two features
-    if k >= 2 and len(features) >= 2 and np.isfinite(best[0]):
-        delta = np.pi / 16
-        while delta >= np.pi / 1024:
-            improved = False
-            a = best[1]
-            support = [f for f in features if a[f] != 0]
-            for i in support:
-                for j in features:
-                    if j == i or (a[j] == 0 and len(support) >= k):
-                        continue
-                    for sign in (1.0, -1.0):
-                        c, s = np.cos(sign * delta), np.sin(sign * delta)
-                        b = a.copy()
-                        b[i], b[j] = c * a[i] - s * a[j], s * a[i] + c * a[j]
-                        b = _sparsify(b, k)
-                        if b is None:
+    def search():
+        # the axes first: their best splits seed the piece differences
+        axes = [evaluate(np.eye(problem.n_features)[f]) for f in features]
+        order = sorted(range(len(axes)), key=lambda i: axes[i][0])
+        pieces = []
+        for i in order[:N_PIECE_SPLITS]:
+            cost, _, rows, _, n_left, j, _ = axes[i]
+            if j >= 0:
+                left = np.isin(samples, rows[: n_left[j]])
+                pieces.append(left)
+        for a in node_directions(Xn, Yn, wn, features, k, pieces):
+            evaluate(a)
+        ranked = sorted(evaluated.values(), key=lambda e: e[0])
+        for entry in ranked[:REFINE_TOP]:
+            evaluate(entry[1], full=True)
+        best = min(evaluated.values(), key=lambda e: e[0])
+        # local search: rotations of the best normal in planes of two features
+        if k >= 2 and len(features) >= 2 and np.isfinite(best[0]):
+            delta = np.pi / 16
+            while delta >= np.pi / 1024:
+                improved = False
+                a = best[1]
+                support = [f for f in features if a[f] != 0]
+                for i in support:
+                    for j in features:
+                        if j == i or (a[j] == 0 and len(support) >= k):
                             continue
-                        entry = evaluate(b)
-                        if improves(entry[0], best[0]):
-                            best, improved = entry, True
-            if improved:
-                best = min(best, evaluate(best[1], full=True), key=lambda e: e[0])
-            else:
-                delta /= 2
+                        for sign in (1.0, -1.0):
+                            c, s = np.cos(sign * delta), np.sin(sign * delta)
+                            b = a.copy()
+                            b[i], b[j] = c * a[i] - s * a[j], s * a[i] + c * a[j]
+                            b = _sparsify(b, k)
+                            if b is None:
+                                continue
+                            entry = evaluate(b)
+                            if improves(entry[0], best[0]):
+                                best, improved = entry, True
+                if improved:
+                    best = min(best, evaluate(best[1], full=True), key=lambda e: e[0])
+                else:
+                    delta /= 2
+
+    stopped = False
+    try:
+        search()
+    except SearchTimeout:  # keep the best split scored so far (every cost it holds was computed)
+        stopped = True
+    if not evaluated:
+        return None, stopped
+    best = min(evaluated.values(), key=lambda e: e[0])
     cost, a, rows, v, n_left, j, _ = best
     if j < 0 or not improves(cost, leaf_cost):
-        return None
+        return None, stopped
     # the scaled threshold between the two sides (unscale_tree recomputes it in user units)
     lo, hi = v[: n_left[j]].max(), v[n_left[j]:].min()
-    return cost, a, float(0.5 * (lo + hi)), rows[: n_left[j]], rows[n_left[j]:]
+    return (cost, a, float(0.5 * (lo + hi)), rows[: n_left[j]], rows[n_left[j]:]), stopped
 
 
 def _tree_cost(node, leaves_cost, lam):
@@ -414,15 +426,13 @@ def solve(problem, *, start=None):
         node = queue.popleft()
         if node["level"] == max_depth or node["cost"] <= lam or node["samples"].size < 2:
             continue
-        try:
-            found = _best_split(scorer, node["samples"], node["cost"], settings)
-        except SearchTimeout:
-            stopped = True
-            break
+        found, stopped = _best_split(scorer, node["samples"], node["cost"], settings)
         if found is None:
             continue
         _, normal, threshold, left, right = found
-        children = [{"samples": np.sort(rows), "cost": scorer.cost(rows),
+        # the children's LPs were solved while scoring (cache hits): no deadline here
+        children = [{"samples": np.sort(rows),
+                     "cost": float(leaves.cost(_mask(problem.n_samples, rows))),
                      "level": node["level"] + 1, "split": None} for rows in (left, right)]
         node["split"] = (normal, threshold, children)
         queue.extend(children)
