@@ -104,10 +104,13 @@ did not finish in 290 s (one run each on this 2-core machine, loaded,
 2026-12-16, ``python benchmarks/default_fit.py``)."""
 
 
-AUTO_OBLIQUE_MAX_MILP_SIZE = 800
+AUTO_OBLIQUE_MAX_MILP_SIZE = 120
 """With ``split_type="oblique"`` (which the exact search does not take),
 ``method="auto"`` runs the MILP when ``n_samples * 2**max_depth`` is at most
-this, the greedy fit otherwise."""
+this, the greedy fit otherwise. The oblique MILP's relaxation is weak: on 60
+samples it proved depth 1 in 3 to 15 s on four of five problems and depth 2
+on none within 30 s (gaps of 56 to 99.7 %, docs/oblique.md), so 120 is depth 1
+on 60 samples."""
 
 
 def choose_method(problem):
