@@ -105,3 +105,12 @@ def test_refine_milp_starts_from_the_oblique_greedy_tree():
     refined = _fit(X, y, split_type="oblique", coef_penalty=1e-3, refine="milp", time_limit=8.0)
     assert refined.objective_ <= greedy.objective_ * (1 + 1e-9)
     assert np.abs(refined.predict(X) - y).mean() < 1e-6
+
+
+def test_the_fit_is_deterministic():
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-1, 1, (120, 3))
+    y = np.clip(-X @ [1.0, 0.6, 0.3], -0.6, 0.6)
+    a = _fit(X, y, split_type="oblique", max_depth=2)
+    b = _fit(X.tolist(), y.tolist(), split_type="oblique", max_depth=2)
+    assert a.export_text(precision=17) == b.export_text(precision=17)

@@ -274,3 +274,17 @@ def test_one_feature_partition_and_box_tools_refuse(model):
     assert sorted(t.get_text() for t in ax.texts) == ["leaf 3", "leaf 6"]
     with pytest.raises(ValueError, match=r"is oblique .*not boxes.*\(output_range\)"):
         model.output_range([(-1, 1)] * 3)
+
+
+def test_trees_pickled_before_split_normals_still_route():
+    """A SymbolicTree pickled by a version without split_normal: every split is axis."""
+    rng = np.random.default_rng(0)
+    tree = SymbolicTree(Split(1, 0.25, _leaf(rng), _leaf(rng)), 1, 4, n_features=3)
+    old = tree.__dict__.copy()
+    for name in ("split_normal", "is_oblique", "n_features"):
+        del old[name]
+    again = SymbolicTree.__new__(SymbolicTree)
+    again.__setstate__(old)
+    X = rng.uniform(-1, 1, (200, 3))
+    np.testing.assert_array_equal(again.apply(X), tree.apply(X))
+    assert not again.is_oblique.any() and again.split_normal[0].tolist() == [0.0, 1.0]

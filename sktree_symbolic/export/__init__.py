@@ -26,7 +26,8 @@ emitter with its Python and C dialects), ``cbuild`` (compile and load C),
 
 Zero coefficients vanish from every view. The generated code follows the
 routing rule of :func:`sktree_symbolic._tree.goes_right` exactly (right when
-``x[feature] >= threshold``) and returns NaN when any input is NaN, so that a
+``x[feature] >= threshold``, or ``a'x >= threshold`` at an oblique split, with
+``a'x`` summed in the order ``predict`` sums it) and returns NaN when any input is NaN, so that a
 missing measurement never selects a leaf silently. Inputs outside the
 training data's range are *not* clipped: they fall into the outermost leaves,
 whose expressions are then extrapolated (where a basis function is undefined,
