@@ -202,7 +202,8 @@ def _canonical(problem, root, report, stage):
     for the time left; when it finishes (or finds a tree as cheap as the
     MILP's within :data:`TIE_TOLERANCE`), its tree is returned: among the
     optimal trees, the first in the exact search's order (a leaf before a
-    split, shallower trees first, features and thresholds increasing), so
+    split, shallower trees first, features increasing, thresholds in its
+    bisection order), so
     the tree is a function of the data alone. Otherwise the MILP's tree
     stays. The exact search's proven bound is kept when it finished (the
     MILP's bound is only as good as its tolerances).
