@@ -43,6 +43,7 @@ Examples
 0.6
 """
 
+from .adapters import CallableController, DoMPCController, as_labeller
 from .cases import CaseStudy, double_integrator, exothermic_cstr, isothermal_cstr, van_de_vusse_cstr
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (

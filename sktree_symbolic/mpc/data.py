@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import pickle
-import threading
 import warnings
-from collections import Counter, OrderedDict
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import NonlinearMPC
 from .system import _as_bounds
 
 __all__ = [
@@ -174,6 +172,10 @@ class MPCDataset:
         Whether the kept solve's predicted states leave the state bounds
         (possible only with soft state constraints: such a state is outside
         the MPC's feasible set, and its label is the soft MPC's).
+    n_chunks_solved : int, default=0
+        Chunks of states that the call solved.
+    n_chunks_loaded : int, default=0
+        Chunks read from the label store instead (a resumed run).
 
     Examples
     --------
@@ -194,6 +196,8 @@ class MPCDataset:
     failed_status: np.ndarray
     wall_time: float = float("nan")
     violated: np.ndarray | None = None
+    n_chunks_solved: int = 0
+    n_chunks_loaded: int = 0
 
     @property
     def n_violated(self):
@@ -220,45 +224,100 @@ class MPCDataset:
         )
 
 
-# Controllers already built in this process, keyed by the token that pickled
-# copies share and by thread, so that a joblib worker (process or thread)
-# builds the CasADi solver once and no two threads share an IPOPT instance.
-_WORKER_CACHE: OrderedDict = OrderedDict()
-_WORKER_CACHE_SIZE = 8
-_WORKER_LOCK = threading.Lock()
+def _pack(records, nu):
+    """A chunk's records as arrays (failed moves are NaN; ``nu`` 0 when unknown)."""
+    k = len(records)
+    widths = {r.u.size for r in records if r.success and r.u is not None}
+    if len(widths) > 1:
+        raise ValueError(f"The controller returned moves of different lengths {sorted(widths)}.")
+    nu = widths.pop() if widths else nu
+    U = np.full((k, nu), np.nan)
+    for i, r in enumerate(records):
+        if r.success and r.u is not None:
+            U[i] = r.u
+    return {
+        "U": U,
+        "status": np.array([r.status for r in records], dtype=str).reshape(k),
+        "success": np.array([r.success for r in records], dtype=bool),
+        "iterations": np.array([r.iterations for r in records], dtype=np.int64),
+        "solve_time": np.array([r.solve_time for r in records], dtype=float),
+        "violated": np.array([r.violated for r in records], dtype=bool),
+    }
 
 
-def _worker_controller(controller):
-    key = (controller._token, threading.get_ident())
-    with _WORKER_LOCK:
-        cached = _WORKER_CACHE.get(key)
-        if cached is not None:
-            _WORKER_CACHE.move_to_end(key)
-            return cached
-    # a private copy: the caller's controller and its warm-start memory stay untouched
-    copy = pickle.loads(pickle.dumps(controller))
-    copy._get_solver(False)
-    with _WORKER_LOCK:
-        _WORKER_CACHE[key] = copy
-        while len(_WORKER_CACHE) > _WORKER_CACHE_SIZE:
-            _WORKER_CACHE.popitem(last=False)
-    return copy
+def _chunk_task(labeller, index, states, warm_start):
+    from .adapters import label_chunk
+
+    return index, label_chunk(labeller, states, warm_start)
 
 
-def _solve_chunk(controller, states, warm_start):
-    """Solve a chunk of states in order; the first cold, the rest warm-started."""
-    ctrl = _worker_controller(controller)
-    nx = ctrl.system.n_states
-    start = None
-    out = []
-    for z in states:
-        x, u_prev = (z[:nx], z[nx:]) if ctrl.previous_input else (z, None)
-        res, raw = ctrl._solve_from(x, start if warm_start else None, u_prev)
-        if res.success:
-            start = raw
-        out.append((res.u0, res.status, res.success, res.iterations, res.solve_time,
-                    res.constraint_status == "violated"))
-    return out
+_BACKENDS = (None, "loky", "threading", "multiprocessing", "dask", "ray")
+
+
+def _active_dask_client():
+    """The client of an active ``joblib.parallel_config(backend="dask")``, else None."""
+    from joblib.parallel import get_active_backend
+
+    backend = get_active_backend()[0]
+    if type(backend).__name__ == "DaskDistributedBackend":
+        return backend.client
+    return None
+
+
+def _run_dask(labeller, todo, warm_start, client):
+    from distributed import as_completed
+
+    if client is None:
+        from distributed import get_client
+
+        try:
+            client = get_client()
+        except ValueError as exc:
+            raise ValueError(
+                "backend='dask' needs a running dask.distributed Client: create one first, e.g. "
+                "`client = Client(LocalCluster(n_workers=2))`."
+            ) from exc
+    # the controller travels once to every worker; each task receives a reference to it
+    remote = client.scatter(labeller, broadcast=True, hash=False)
+    futures = [client.submit(_chunk_task, remote, i, c, warm_start, pure=False) for i, c in todo]
+    try:
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.cancel(futures)
+
+
+def _run_ray(labeller, todo, warm_start):
+    import ray
+
+    if not ray.is_initialized():
+        raise ValueError("backend='ray' needs a running Ray: call ray.init() first.")
+    ref = ray.put(labeller)  # stored once in the object store, fetched once per worker
+    task = ray.remote(_chunk_task)
+    pending = [task.remote(ref, i, c, warm_start) for i, c in todo]
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        for p in pending:
+            ray.cancel(p)
+
+
+def _run(labeller, todo, warm_start, n_jobs, backend):
+    """(chunk index, records) of every chunk in ``todo``, as they finish."""
+    if backend is None:
+        client = _active_dask_client()
+        if client is not None:
+            return _run_dask(labeller, todo, warm_start, client)
+    if backend == "dask":
+        return _run_dask(labeller, todo, warm_start, _active_dask_client())
+    if backend == "ray":
+        return _run_ray(labeller, todo, warm_start)
+    from joblib import Parallel, delayed
+
+    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
+    return parallel(delayed(_chunk_task)(labeller, i, c, warm_start) for i, c in todo)
 
 
 def generate_dataset(
@@ -270,43 +329,52 @@ def generate_dataset(
     chunk_size=100,
     warm_start=True,
     sort=True,
+    store=None,
+    backend=None,
 ):
-    """Label states with the first move of an MPC, in parallel.
+    """Label states with the first move of a controller, in parallel.
 
     The states are sorted lexicographically (so that neighbours follow each
     other; ``sort=False`` keeps the order given) and split into consecutive
-    chunks of ``chunk_size``. Each chunk is one joblib task: its first state
-    is solved cold (from :meth:`NonlinearMPC.cold_guess`) and each following
-    state is warm-started from the solution of the previous one (a failed
-    warm solve is retried cold). The chunks depend only on ``states``,
-    ``chunk_size`` and ``sort``, so the dataset is identical whatever
-    ``n_jobs`` or the joblib backend; to run on a cluster, wrap the call in
-    ``joblib.parallel_config(backend="dask")`` (or ray, ...). Results are
-    returned in the order of ``states``.
+    chunks of ``chunk_size``. Each chunk is one task: its first state is
+    solved cold (for a :class:`NonlinearMPC`, from
+    :meth:`NonlinearMPC.cold_guess`) and each following state is
+    warm-started from the solution of the previous one (a failed warm solve
+    is retried cold). The chunks depend only on ``states``, ``chunk_size``
+    and ``sort``, so the dataset is identical whatever ``n_jobs``, the
+    backend or the order in which the chunks finish. Results are returned in
+    the order of ``states``.
 
-    Failed solves are counted, reported with a :class:`UserWarning` and left
-    out of ``X`` and ``U``; they are kept in ``failed_states``.
+    Failed solves, and states whose solve raised, are counted, reported with
+    a :class:`UserWarning` and left out of ``X`` and ``U``; they are kept in
+    ``failed_states`` with their status (``"error: <type>: <message>"`` for
+    an exception). See :ref:`mpc-labels-at-scale` in the user guide.
 
     Parameters
     ----------
-    controller : NonlinearMPC
-        The MPC. It is not modified: each worker process or thread solves
-        with its own copy, built once and cached under the controller's
-        identity, so do not change a controller's attributes after creating
-        it (make a new one instead).
-    states : array-like of shape (n_samples, n_states) or (n_samples, n_states + n_inputs)
-        States to label, inside the controller's state bounds (unless its
-        state constraints are soft). For a controller with
+    controller : NonlinearMPC, do-mpc MPC, DoMPCController, CallableController or callable
+        What labels a state: this package's MPC; a do-mpc ``MPC`` (wrapped
+        by :class:`DoMPCController`); or any picklable ``u = f(x)`` or
+        ``(u, info) = f(x)`` (wrapped by :class:`CallableController`). It is
+        not modified: each worker process or thread solves with its own
+        copy, built once and cached under the controller's identity, so do
+        not change a controller's attributes after creating it (make a new
+        one instead).
+    states : array-like of shape (n_samples, n_features)
+        States to label (for a :class:`NonlinearMPC`: inside its state
+        bounds unless its state constraints are soft; with
         ``previous_input=True`` each row is the state followed by the last
-        applied input ``u_prev`` (inside the input bounds): the law's
-        argument. A 1-D array is accepted for a one-state system.
+        applied input ``u_prev``). A 1-D array is accepted for a one-state
+        system.
     n_jobs : int, default=None
         Number of joblib workers; ``None`` means 1 unless inside a
-        ``joblib.parallel_config`` context, ``-1`` means all cores.
+        ``joblib.parallel_config`` context, ``-1`` means all cores. Not used
+        with ``backend="dask"`` or ``"ray"`` (the cluster's workers run).
     progress : bool, default=True
-        Show a tqdm progress bar.
+        Show a tqdm progress bar, counting labels as chunks finish on any
+        worker.
     chunk_size : int, default=100
-        States per task (and per warm-start sequence).
+        States per task (and per warm-start sequence, and per store file).
     warm_start : bool, default=True
         Warm-start each state of a chunk from the previous solution. With
         ``False`` every state is solved cold, and the labels do not depend
@@ -314,13 +382,29 @@ def generate_dataset(
     sort : bool, default=True
         Solve the states in lexicographic order rather than in the order
         given.
+    store : str or os.PathLike, default=None
+        A directory that keeps every finished chunk (see
+        :class:`~sktree_symbolic.mpc.store.LabelStore`). Calling again with
+        the same arguments after a crash or Ctrl-C loads the chunks found
+        there and solves only the missing ones; the dataset is the one an
+        uninterrupted run gives. A store written for other controller
+        settings, states or chunking is refused with a :class:`ValueError`.
+    backend : {None, "loky", "threading", "multiprocessing", "dask", "ray"}, default=None
+        Where the chunks run. ``None``: joblib's active backend (a
+        ``joblib.parallel_config(backend="dask")`` context runs on its Dask
+        client as ``"dask"`` does). ``"dask"``: the current
+        ``dask.distributed`` client's workers, the controller scattered once
+        to each worker. ``"ray"``: the running Ray (``ray.init()`` first),
+        the controller put once in its object store.
 
     Returns
     -------
     dataset : MPCDataset
         ``.X``, ``.U``, ``.status``, ``.solve_time``, ``.iterations`` of the
         successful solves, ``.failed_states``, ``.failed_status`` and
-        ``.n_failed`` for the others.
+        ``.n_failed`` for the others; ``.n_chunks_solved`` and
+        ``.n_chunks_loaded`` say how many chunks this call solved and how
+        many it read from ``store``.
 
     Examples
     --------
@@ -334,50 +418,87 @@ def generate_dataset(
     """
     import time
 
-    from joblib import Parallel, delayed
     from tqdm.auto import tqdm
 
-    if not isinstance(controller, NonlinearMPC):
-        raise TypeError(
-            f"`controller` must be a NonlinearMPC; got {type(controller).__name__}."
-        )
-    system = controller.system
-    X = _check_states(states, controller)
+    from .adapters import as_labeller, fingerprint
+
+    if backend not in _BACKENDS:
+        raise ValueError(f"`backend` must be one of {list(_BACKENDS)}; got {backend!r}.")
+    labeller = as_labeller(controller)
+    X = labeller.check_states(states)
     chunk_size = _n(chunk_size, "chunk_size")
     n = X.shape[0]
+    warm_start, sort = bool(warm_start), bool(sort)
     # Solve in lexicographic order of the states (neighbours warm-start each
     # other), in fixed chunks; map the results back to the order given.
     order = np.lexsort(X.T[::-1]) if sort else np.arange(n)
     chunks = [X[order[i : i + chunk_size]] for i in range(0, n, chunk_size)]
-    t0 = time.perf_counter()
-    solved = []
-    with tqdm(total=n, disable=not progress, desc="MPC solves", unit="state") as bar:
-        parallel = Parallel(n_jobs=n_jobs, return_as="generator")
-        for out in parallel(delayed(_solve_chunk)(controller, c, bool(warm_start)) for c in chunks):
-            solved.extend(out)
-            bar.update(len(out))
-    wall = time.perf_counter() - t0
-    results = [None] * n
-    for i, r in zip(order, solved, strict=True):
-        results[i] = r
+    nu = getattr(labeller, "n_inputs", None) or 0  # a callable's is learnt from its moves
+    done = {}
+    label_store = None
+    if store is not None:
+        from .store import LabelStore, states_digest
 
-    nu = system.n_inputs
-    ok = np.array([r[2] for r in results], dtype=bool)
-    U = np.array([r[0] for r in results], dtype=float).reshape(n, nu)
-    status = np.array([r[1] for r in results], dtype=object)
-    iters = np.array([r[3] for r in results], dtype=int)
-    times = np.array([r[4] for r in results], dtype=float)
-    violated = np.array([r[5] for r in results], dtype=bool)
+        settings = labeller.settings()
+        label_store = LabelStore(store, {
+            "fingerprint": fingerprint(settings), "settings": settings,
+            "states_sha256": states_digest(X), "n_samples": n, "n_features": X.shape[1],
+            "chunk_size": chunk_size, "sort": sort, "warm_start": warm_start,
+            "n_chunks": len(chunks)})
+        for i, c in enumerate(chunks):
+            arrays = label_store.load(i, len(c))
+            if arrays is not None:
+                done[i] = arrays
+    n_loaded = len(done)
+    todo = [(i, c) for i, c in enumerate(chunks) if i not in done]
+    t0 = time.perf_counter()
+    with tqdm(total=n, initial=sum(len(chunks[i]) for i in done), disable=not progress,
+              desc="MPC solves", unit="state") as bar:
+        if todo:
+            for i, records in _run(labeller, todo, warm_start, n_jobs, backend):
+                arrays = _pack(records, nu)
+                if label_store is not None:
+                    label_store.save(i, arrays)
+                done[i] = arrays
+                bar.update(len(records))
+    wall = time.perf_counter() - t0
+    return _assemble(X, order, [done[i] for i in range(len(chunks))], wall,
+                     n_loaded, len(todo))
+
+
+def _assemble(X, order, parts, wall, n_loaded, n_solved):
+    n = X.shape[0]
+    nu = max(p["U"].shape[1] for p in parts)
+    for p in parts:
+        if p["U"].shape[1] not in (0, nu):
+            raise ValueError(f"The controller returned moves of different lengths ({p['U'].shape[1]}, {nu}).")
+    inv = np.empty(n, dtype=np.int64)
+    inv[order] = np.arange(n)  # position of each given state in the solve order
+
+    def column(key):
+        if key == "U":
+            values = np.vstack([p["U"] if p["U"].shape[1] == nu else np.full((len(p["status"]), nu), np.nan)
+                                for p in parts])
+        else:
+            values = np.concatenate([p[key] for p in parts])
+        return values[inv]
+
+    ok = column("success")
+    U = column("U")
+    status = column("status").astype(object)
+    iters = column("iterations").astype(int)
+    times = column("solve_time")
+    violated = column("violated")
     n_failed = int((~ok).sum())
     if n_failed:
         counts = Counter(status[~ok])
         first = [float(f"{v:.6g}") for v in X[~ok][0]]
         warnings.warn(
             f"{n_failed} of {n} MPC solves failed and were left out of the dataset "
-            f"(IPOPT statuses: {dict(counts)}; first failed state: {first}). "
+            f"(statuses: {dict(counts)}; first failed state: {first}). "
             "See `.failed_states` and `.failed_status`.",
             UserWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     return MPCDataset(
         X=X[ok],
@@ -389,6 +510,8 @@ def generate_dataset(
         failed_status=status[~ok],
         wall_time=wall,
         violated=violated[ok],
+        n_chunks_solved=n_solved,
+        n_chunks_loaded=n_loaded,
     )
 
 
