@@ -99,10 +99,14 @@ class _OutputLP:
     docstring).
     """
 
-    def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds):
+    def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds,
+                 bound_Phi=None):
         n, K = Phi.shape
         self.n, self.K = n, K
         self.Phi = Phi
+        # Rows where the prediction bounds hold: the samples, plus any
+        # constraint-only points (no error term).
+        self.bound_Phi = Phi if bound_Phi is None else bound_Phi
         self.weight = weight
         coef_lb = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (K,))
         coef_ub = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (K,))
@@ -135,14 +139,14 @@ class _OutputLP:
         self.highs.passModel(lp)
         self.bound = np.zeros(n)  # current |alpha_i| bound: w_i inside the leaf, else 0
         # Samples whose upper / lower prediction-bound column is in the model.
-        self.has_upper = np.zeros(n, dtype=bool)
-        self.has_lower = np.zeros(n, dtype=bool)
+        self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
+        self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
 
     def _add_bound_columns(self, rows, upper):
         """Add ``beta_j`` (``upper``) or ``gamma_j`` columns for the samples ``rows``."""
         ylb, yub = self.prediction_bounds
         sign, cost = (1.0, yub) if upper else (-1.0, -ylb)
-        block = sp.csc_matrix(sign * self.Phi[rows].T)
+        block = sp.csc_matrix(sign * self.bound_Phi[rows].T)
         self.highs.addCols(
             rows.size, np.full(rows.size, cost), np.zeros(rows.size),
             np.full(rows.size, highspy.kHighsInf), block.nnz,
@@ -176,7 +180,7 @@ class _OutputLP:
             if self.prediction_bounds is None:
                 return "Optimal", coef
             ylb, yub = self.prediction_bounds
-            pred = self.Phi @ coef
+            pred = self.bound_Phi @ coef
             tol = 1e-9
             over = np.flatnonzero((pred > yub + tol * max(1.0, abs(yub))) & ~self.has_upper)
             under = np.flatnonzero((pred < ylb - tol * max(1.0, abs(ylb))) & ~self.has_lower)
@@ -210,10 +214,14 @@ class LeafProblem:
     prediction_bounds : (float or ndarray, float or ndarray) or None
         ``(y^lb, y^ub)`` on every training prediction of a leaf: scalars or
         arrays of shape ``(n_outputs,)``.
+    constraint_Phi : ndarray of shape (n_points, n_basis) or None
+        Basis values of constraint-only points: the prediction bounds hold
+        there too, but they carry no error term (``prediction_bounds_on="box"``
+        adds the states where a leaf's range leaves the bounds).
     """
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
-                 prediction_bounds=None):
+                 prediction_bounds=None, constraint_Phi=None):
         self.Phi = Phi
         self.Y = Y
         self.sample_weight = sample_weight
@@ -228,6 +236,8 @@ class LeafProblem:
             p_lo = np.broadcast_to(np.asarray(prediction_bounds[0], dtype=np.float64), (n_out,))
             p_hi = np.broadcast_to(np.asarray(prediction_bounds[1], dtype=np.float64), (n_out,))
             bounds = [(float(p_lo[o]), float(p_hi[o])) for o in range(n_out)]
+        bound_Phi = None if constraint_Phi is None or len(constraint_Phi) == 0 else np.vstack(
+            [Phi, constraint_Phi])
         self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(K)
         self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(n_out)
         # HiGHS's tolerances are absolute (about 1e-7), while with weights
@@ -240,7 +250,7 @@ class LeafProblem:
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         self._lps = [
             _OutputLP(Phi, Y[:, o], self.output_weight[o], (lower[o], upper[o]),
-                      self.lp_scale * self.coef_penalty, bounds[o])
+                      self.lp_scale * self.coef_penalty, bounds[o], bound_Phi)
             for o in range(n_out)
         ]
         self.n_solves = 0
