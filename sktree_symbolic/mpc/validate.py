@@ -105,7 +105,7 @@ def hoeffding_lower(n_success, n, confidence):
     --------
     >>> from sktree_symbolic.mpc.validate import hoeffding_lower
     >>> round(hoeffding_lower(1000, 1000, 0.95), 6)        # 1 - sqrt(ln 20 / 2000)
-    0.961297
+    0.961298
     """
     k, n = _check_counts(n_success, n)
     c = _check_confidence(confidence)
