@@ -89,4 +89,7 @@ __all__ = [
     "feasible_initial_states",
     "validate_policy",
     "ValidationResult",
+    "DoMPCController",
+    "CallableController",
+    "as_labeller",
 ]

@@ -275,14 +275,18 @@ class DoMPCController(_Labeller):
         self._new_token()
         self._ready()
 
+    @property
+    def in_process_only(self):
+        """Why this labeller must stay in the calling process ('' if it need not)."""
+        if self._factory is None:
+            return ("a do-mpc MPC object holds CasADi SX graphs, which do not pickle. Pass "
+                    "DoMPCController(build) with a picklable function `build()` that returns the set-up MPC.")
+        return ""
+
     # the MPC object itself never travels: the factory rebuilds it
     def __getstate__(self):
         if self._factory is None:
-            raise TypeError(
-                "A do-mpc MPC object cannot be sent to worker processes (its CasADi SX graphs do not "
-                "pickle). Pass DoMPCController(build) with a picklable function `build()` that returns "
-                "the set-up MPC, or label with n_jobs=1."
-            )
+            raise TypeError(f"{self!r} cannot be pickled: {self.in_process_only}")
         state = self.__dict__.copy()
         for key in ("_mpc", "_lock", "_guess", "_saved"):  # rebuilt by _ready in the worker
             state[key] = None

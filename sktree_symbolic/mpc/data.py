@@ -306,10 +306,20 @@ def _run_ray(labeller, todo, warm_start):
 
 def _run(labeller, todo, warm_start, n_jobs, backend):
     """(chunk index, records) of every chunk in ``todo``, as they finish."""
-    if backend is None:
-        client = _active_dask_client()
-        if client is not None:
-            return _run_dask(labeller, todo, warm_start, client)
+    client = _active_dask_client() if backend is None else None
+    if getattr(labeller, "in_process_only", False):
+        if backend in ("loky", "multiprocessing", "dask", "ray") or client is not None:
+            engine = backend or "dask"
+            raise ValueError(
+                f"{labeller!r} cannot be sent to worker processes (backend {engine!r}): "
+                f"{labeller.in_process_only} Or label with the default backend, in threads of this process."
+            )
+        from joblib import Parallel, delayed
+
+        parallel = Parallel(n_jobs=n_jobs, require="sharedmem", return_as="generator_unordered")
+        return parallel(delayed(_chunk_task)(labeller, i, c, warm_start) for i, c in todo)
+    if client is not None:
+        return _run_dask(labeller, todo, warm_start, client)
     if backend == "dask":
         return _run_dask(labeller, todo, warm_start, _active_dask_client())
     if backend == "ray":
