@@ -296,6 +296,23 @@ class LeafProblem:
             coef[o] = clean_coef(c, self.phi_scale, self.y_scale[o])
         return self.cost(mask, coef), coef
 
+    def last_dual(self):
+        """The ``alpha`` part of the last solve's dual solution, per output.
+
+        Returns
+        -------
+        alpha : ndarray of shape (n_outputs, n_samples)
+            In the units of :meth:`cost` (the LP's ``lp_scale`` divided out),
+            so ``|alpha[o, i]| <= sample_weight[i]`` on the last leaf's samples
+            up to HiGHS's tolerance, 0 elsewhere. Any such point, restricted or
+            extended to another sample set and clipped to its weights, gives a
+            lower bound on that set's leaf cost
+            (:func:`sktree_symbolic.solvers._search.dual_bound`).
+        """
+        n = self.Phi.shape[0]
+        return np.array([np.asarray(lp.highs.getSolution().col_value[:n]) for lp in self._lps]
+                        ) / self.lp_scale
+
     def cost(self, samples, coef):
         """Exact cost of the coefficients ``coef`` (n_outputs, n_basis) on ``samples``."""
         Phi, Y = self.Phi[samples], self.Y[samples]
