@@ -153,6 +153,23 @@ def leaf_intervals(model):
     return out
 
 
+def law_range(model, bounds, input_bounds):
+    """Certified range of the law over the state box, per leaf and overall, against the input bounds."""
+    ranges = model.output_range(bounds)
+    leaves = [{"leaf": int(r.leaf), "interval": [float(r.box[0, 0]), float(r.box[0, 1])],
+               "lower": float(r.outputs[0].lower), "upper": float(r.outputs[0].upper),
+               "min_value": float(r.outputs[0].min_value), "argmin": float(r.outputs[0].argmin[0]),
+               "max_value": float(r.outputs[0].max_value), "argmax": float(r.outputs[0].argmax[0]),
+               "tol": float(r.outputs[0].tol)} for r in ranges]
+    low = min(leaves, key=lambda e: e["lower"])
+    high = max(leaves, key=lambda e: e["upper"])
+    lo_u, hi_u = input_bounds
+    return {"bounds": [list(map(float, b)) for b in bounds], "input_bounds": [lo_u, hi_u], "leaves": leaves,
+            "lower": low["lower"], "argmin": low["argmin"], "min_value": low["min_value"],
+            "upper": high["upper"], "argmax": high["argmax"], "max_value": high["max_value"],
+            "within_input_bounds": bool(low["lower"] >= lo_u and high["upper"] <= hi_u)}
+
+
 def _size(est):
     def num(v):
         return None if v is None else int(v)
@@ -293,6 +310,8 @@ def run(args):
     }
     leaves, rows = leaf_table(models["symbolic_tree"])
     out["table1"] = {"leaves": leaves, "rows": rows}
+    out["law_range"] = law_range(models["symbolic_tree"], case.state_bounds.tolist(),
+                                 [float(v) for v in case.system.input_bounds[0]])
     return out, models, sims, (Xtr, ytr, Xte, yte)
 
 
@@ -393,6 +412,33 @@ def markdown(out):
         "alone cost 3 x 1e-2 = 0.03 at lambda_c = 1e-2.",
         "",
         f"gplearn program: `{m['gplearn']['program']}`",
+        "",
+    ]
+    rg = out["law_range"]
+    lo_u, hi_u = rg["input_bounds"]
+    lines += [
+        f"## Range of the symbolic tree over x in [{rg['bounds'][0][0]:g}, {rg['bounds'][0][1]:g}]",
+        "",
+        "Certified by `model.output_range` (interval branch and bound; the law never leaves "
+        "[lower, upper] in the box, and the extremes are attained within `tol` at the states given), "
+        f"against the input bounds F in [{lo_u:g}, {hi_u:g}] L/min:",
+        "",
+        "| leaf | x interval | lower (certified) | min, attained at x | upper (certified) | "
+        "max, attained at x | tol |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for e in rg["leaves"]:
+        lines.append(
+            f"| {e['leaf']} | [{e['interval'][0]:.4g}, {e['interval'][1]:.4g}] | {e['lower']:.6g} | "
+            f"{e['min_value']:.6g} at {e['argmin']:.6g} | {e['upper']:.6g} | "
+            f"{e['max_value']:.6g} at {e['argmax']:.6g} | {e['tol']:.1g} |"
+        )
+    inside = "inside" if rg["within_input_bounds"] else "**not** inside"
+    lines += [
+        "",
+        f"The law ranges over [{rg['lower']:.6g}, {rg['upper']:.6g}] L/min (minimum {rg['min_value']:.6g} at "
+        f"x = {rg['argmin']:.6g}, maximum {rg['max_value']:.6g} at x = {rg['argmax']:.6g}): {inside} the "
+        f"input bounds [{lo_u:g}, {hi_u:g}]; the closed loop clips it to them.",
         "",
     ]
     return "\n".join(lines)
