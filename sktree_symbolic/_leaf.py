@@ -230,6 +230,7 @@ class LeafProblem:
         self.coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
         lower = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (n_out, K))
         upper = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (n_out, K))
+        self.coef_lower, self.coef_upper = lower, upper
         if prediction_bounds is None:
             bounds = [None] * n_out
         else:
