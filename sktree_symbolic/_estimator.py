@@ -27,6 +27,15 @@ OBJECTIVE_NOISE = 1e-9
 :mod:`sktree_symbolic._problem`) are solver noise: a gap that small is 0."""
 
 
+MAX_BOX_ROUNDS = 30
+"""Most re-solves of ``prediction_bounds_on="box"`` (each adds the states where
+the law leaves the bounds as constraint points)."""
+
+BOX_TOLERANCE = 1e-6
+"""``prediction_bounds_on="box"``: how far (relative to the bounds' magnitude)
+the law may leave ``prediction_bounds`` inside the box."""
+
+
 class BoundBindingWarning(UserWarning):
     """``coef_bound`` or ``prediction_bounds`` limits the fitted law."""
 
@@ -120,6 +129,19 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         The paper's ``[y^lb, y^ub]``: every leaf's expression must stay within
         them on every training sample (not only its own). ``None`` sets no
         bound. Bounds also tighten the MILP's big-M constants, often a lot.
+    prediction_bounds_on : {"samples", "box"}, default="samples"
+        Where ``prediction_bounds`` hold. ``"samples"``: on every training
+        sample (the paper's). ``"box"``: everywhere in ``prediction_box``
+        (an actuator's range over the operating box): the fit is repeated,
+        each time adding the states where a leaf's certified range
+        (:meth:`output_range`) leaves the bounds as constraint points (the
+        bounds hold there, with no error term), until the range lies within
+        the bounds to ``BOX_TOLERANCE`` (1e-6 of their magnitude) or
+        ``MAX_BOX_ROUNDS`` (30) rounds. Each round costs a fit, plus a range
+        search per leaf.
+    prediction_box : array-like of shape (n_features, 2) or None, default=None
+        ``prediction_bounds_on="box"`` only: ``(lower, upper)`` of every
+        feature. ``None``: the training data's bounding box.
     output_weights : array-like of shape (n_outputs,) or None, default=None
         For several outputs: weight of each output's error and coefficient
         penalty. ``None`` divides each output by its scale, the weighted mean
@@ -275,6 +297,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         no MILP was solved).
     output_weights_ : ndarray of shape (n_outputs,)
         Weights used for the outputs.
+    n_constraint_points_ : int
+        Constraint points added by ``prediction_bounds_on="box"`` (0 otherwise).
+    prediction_range_ : ndarray of shape (n_outputs, 2)
+        ``prediction_bounds_on="box"`` only: the certified range of the law
+        over ``prediction_box``.
 
     Warns
     -----
@@ -308,6 +335,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "coef_penalty": [Interval(Real, 0, None, closed="left")],
         "coef_bound": [Interval(Real, 0, None, closed="neither"), tuple, list],
         "prediction_bounds": [None, tuple, list],
+        "prediction_bounds_on": [StrOptions({"samples", "box"})],
+        "prediction_box": [None, "array-like"],
         "output_weights": [None, "array-like"],
         "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
         "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
@@ -333,6 +362,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         coef_penalty=1e-4,
         coef_bound=100.0,
         prediction_bounds=None,
+        prediction_bounds_on="samples",
+        prediction_box=None,
         output_weights=None,
         method="auto",
         max_thresholds=32,
@@ -355,6 +386,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.coef_penalty = coef_penalty
         self.coef_bound = coef_bound
         self.prediction_bounds = prediction_bounds
+        self.prediction_bounds_on = prediction_bounds_on
+        self.prediction_box = prediction_box
         self.output_weights = output_weights
         self.method = method
         self.max_thresholds = max_thresholds
@@ -414,15 +447,46 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             split_type=self.split_type, max_split_features=self.max_split_features,
             split_margin=float(self.split_margin),
         )
-        problem = TreeProblem.from_user(
-            X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
-            self.coef_penalty, coef_bounds, prediction_bounds, deadline, settings,
-        )
+        box = self._prediction_box(X, prediction_bounds)
+        constraint_X = np.zeros((0, X.shape[1]))
+        self.n_constraint_points_ = 0
+        for round_ in range(1, MAX_BOX_ROUNDS + 1):
+            problem = TreeProblem.from_user(
+                X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
+                self.coef_penalty, coef_bounds, prediction_bounds, deadline, settings,
+                constraint_Phi=self._transform(constraint_X) if len(constraint_X) else None,
+            )
+            final = box is None
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                self._fit_problem(problem, X, Phi, Y, w, deadline)
+                if not final:
+                    points = self._box_violations(box, prediction_bounds)
+                    final = (not len(points) or round_ == MAX_BOX_ROUNDS
+                             or deadline.expired())
+                    if len(points) and final:
+                        warnings.warn(
+                            f"prediction_bounds_on='box': after {round_} rounds "
+                            f"({len(constraint_X)} constraint points) the law still leaves "
+                            f"prediction_bounds={prediction_bounds} inside the box, e.g. at "
+                            f"{points[0].tolist()}; the law is returned as it is. Raise "
+                            "time_limit or widen the bounds.",
+                            BoundBindingWarning, stacklevel=2)
+            if final:
+                for w_ in caught:  # only the last round's warnings matter
+                    warnings.warn_explicit(w_.message, w_.category, w_.filename, w_.lineno)
+                break
+            constraint_X = np.vstack([constraint_X, points])
+            self.n_constraint_points_ = len(constraint_X)
+        self.solve_time_ = deadline.elapsed()
+        return self
+
+    def _fit_problem(self, problem, X, Phi, Y, w, deadline):
+        """Choose, solve, unscale, polish and check one problem."""
         method = choose_method(problem) if self.method == "auto" else self.method
         self._check_method(method, problem)
         leaf_problem = problem.leaf_problem()
         leaf_problem.solve(np.zeros(0, dtype=int))  # infeasible bounds fail here, clearly
-
         root, report = run(problem, method)
         self.method_ = method
         if root is None:
@@ -435,8 +499,45 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                                         X, w)
         polished = leaf_costs + problem.split_penalty * (tree.node_count - tree.n_leaves)
         self._set_result(tree, report, problem, X, Phi, Y, w, deadline, polished)
-        self.solve_time_ = deadline.elapsed()
-        return self
+
+    def _prediction_box(self, X, prediction_bounds):
+        """The box where ``prediction_bounds_on="box"`` enforces the bounds (or ``None``)."""
+        if self.prediction_bounds_on == "samples":
+            return None
+        if prediction_bounds is None:
+            raise ValueError(
+                "prediction_bounds_on='box' enforces prediction_bounds over a box of "
+                "states, but prediction_bounds is None. Set prediction_bounds=(lower, upper)."
+            )
+        if self.prediction_box is None:
+            return np.column_stack([X.min(axis=0), X.max(axis=0)])
+        box = np.asarray(self.prediction_box, dtype=np.float64)
+        if box.shape != (X.shape[1], 2) or not np.all(np.isfinite(box)) or np.any(
+                box[:, 0] > box[:, 1]):
+            raise ValueError(
+                f"prediction_box must be finite (lower, upper) pairs, one per feature: an "
+                f"array of shape ({X.shape[1]}, 2) with lower <= upper; got "
+                f"{self.prediction_box!r}."
+            )
+        return box
+
+    def _box_violations(self, box, prediction_bounds):
+        """States of the box where a leaf's expression leaves the bounds (attained extremes)."""
+        lo, hi = prediction_bounds
+        scale = max(abs(lo), abs(hi), 1e-300)
+        tol = BOX_TOLERANCE * scale
+        points = []
+        ranges = self.output_range(box, tol=0.1 * tol)
+        for leaf in ranges:
+            for o in leaf.outputs:
+                if o.min_value < lo - tol:
+                    points.append(o.argmin)
+                if o.max_value > hi + tol:
+                    points.append(o.argmax)
+        self.prediction_range_ = np.array(
+            [[min(r.outputs[k].lower for r in ranges), max(r.outputs[k].upper for r in ranges)]
+             for k in range(self.n_outputs_)])
+        return np.array(points).reshape(-1, box.shape[0])
 
     def _check_method(self, method, problem):
         """Errors that must come before any model is built."""

@@ -190,6 +190,10 @@ class TreeProblem:
     X_user : ndarray of shape (n_samples, n_features)
         The training features in the user's units (thresholds are mapped back
         with them).
+    constraint_Phi : ndarray of shape (n_points, n_basis) or None
+        Scaled basis values of constraint-only points: the prediction bounds
+        hold there as on the samples, with no error term
+        (``prediction_bounds_on="box"``).
     """
 
     X: np.ndarray
@@ -208,11 +212,12 @@ class TreeProblem:
     settings: SolverSettings
     scaling: Scaling
     X_user: np.ndarray = field(repr=False)
+    constraint_Phi: np.ndarray | None = field(default=None, repr=False)
 
     @classmethod
     def from_user(cls, X, Phi, Y, sample_weight, output_weight, max_depth, split_penalty,
                   coef_penalty, coef_bounds, prediction_bounds=None, deadline=None,
-                  settings=None):
+                  settings=None, constraint_Phi=None):
         """Scale a problem given in the user's units.
 
         Parameters
@@ -232,6 +237,8 @@ class TreeProblem:
         deadline : Deadline or None
             ``None``: no time limit.
         settings : SolverSettings or None
+        constraint_Phi : ndarray (n_points, n_basis) or None
+            Basis values (user units) of constraint-only points.
         """
         X = np.asarray(X, dtype=np.float64)
         Phi = np.asarray(Phi, dtype=np.float64)
@@ -267,6 +274,8 @@ class TreeProblem:
             settings=SolverSettings() if settings is None else settings,
             scaling=scaling,
             X_user=X,
+            constraint_Phi=(None if constraint_Phi is None or len(constraint_Phi) == 0
+                            else np.asarray(constraint_Phi, dtype=np.float64) / phi_scale),
         )
 
     @property
@@ -290,6 +299,13 @@ class TreeProblem:
         """Features with more than one distinct value (the others are never split on)."""
         return [f for f in range(self.n_features) if np.ptp(self.X[:, f]) > 0]
 
+    @property
+    def Phi_bound(self):
+        """Rows where the prediction bounds hold: the samples', then the constraint points'."""
+        if self.constraint_Phi is None:
+            return self.Phi
+        return np.vstack([self.Phi, self.constraint_Phi])
+
     def leaf_problem(self):
         """The shared leaf LP of this problem (:class:`~sktree_symbolic._leaf.LeafProblem`)."""
         from ._leaf import LeafProblem
@@ -297,7 +313,8 @@ class TreeProblem:
         bounds = (None if self.prediction_lower is None
                   else (self.prediction_lower, self.prediction_upper))
         return LeafProblem(self.Phi, self.Y, self.sample_weight, self.output_weight,
-                           (self.coef_lower, self.coef_upper), self.coef_penalty, bounds)
+                           (self.coef_lower, self.coef_upper), self.coef_penalty, bounds,
+                           self.constraint_Phi)
 
 
 def user_normal(normal, X_user):

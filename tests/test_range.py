@@ -1,9 +1,11 @@
 """output_range: certified extremes of the law over a box, against closed forms and sampling."""
 
+import warnings
+
 import numpy as np
 import pytest
 
-from sktree_symbolic import FunctionBasis, PaperBasis, SymbolicTreeRegressor
+from sktree_symbolic import BoundBindingWarning, FunctionBasis, PaperBasis, SymbolicTreeRegressor
 from sktree_symbolic._range import expression_range
 
 
@@ -103,3 +105,40 @@ def test_paper_basis_law_stays_in_its_input_bounds():
                                   prediction_bounds=(0, 75), coef_bound=1e4).fit(X, y)
     ranges = model.output_range([[0.1, 0.9]])
     assert min(r.outputs[0].lower for r in ranges) <= model.predict(X).min() + 1e-9
+
+
+def _overshooting_data():
+    # Samples at both ends only: a quadratic through them overshoots in the gap.
+    X = np.concatenate([np.linspace(0, 0.3, 4), np.linspace(0.7, 1.0, 4)]).reshape(-1, 1)
+    y = np.clip(1 - 4 * (X[:, 0] - 0.5) ** 2, 0, 0.9)
+    return X, y
+
+
+@pytest.mark.parametrize("method", ["exact", "milp"])
+def test_box_enforced_bounds_hold_over_the_whole_box(method):
+    X, y = _overshooting_data()
+    params = dict(max_depth=1, basis="polynomial", coef_penalty=0.0, split_penalty=0.05,
+                  prediction_bounds=(0.0, 0.9), method=method)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BoundBindingWarning)
+        loose = SymbolicTreeRegressor(**params).fit(X, y)
+    upper = max(r.outputs[0].upper for r in loose.output_range([[0.0, 1.0]]))
+    assert upper > 0.95  # on the samples only, the law leaves its bounds between them
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BoundBindingWarning)
+        boxed = SymbolicTreeRegressor(prediction_bounds_on="box", **params).fit(X, y)
+    ranges = boxed.output_range([[0.0, 1.0]], tol=1e-8)
+    assert max(r.outputs[0].upper for r in ranges) <= 0.9 + 1e-6 * 0.9 + 2e-8
+    assert min(r.outputs[0].lower for r in ranges) >= -1e-6
+    assert boxed.n_constraint_points_ >= 1
+    np.testing.assert_allclose(boxed.prediction_range_[0, 1], 0.9, atol=2e-6)
+    assert boxed.objective_ >= loose.objective_ - 1e-12  # a tighter problem
+
+
+def test_box_mode_needs_bounds_and_a_valid_box():
+    X, y = _overshooting_data()
+    with pytest.raises(ValueError, match="prediction_bounds_on='box' enforces prediction_bounds"):
+        SymbolicTreeRegressor(prediction_bounds_on="box", method="exact").fit(X, y)
+    with pytest.raises(ValueError, match=r"prediction_box must be finite \(lower, upper\) pairs"):
+        SymbolicTreeRegressor(prediction_bounds_on="box", prediction_bounds=(0, 1),
+                              prediction_box=[[1.0, 0.0]], method="exact").fit(X, y)

@@ -614,7 +614,7 @@ def prediction_bound_rows(model, samples):
         return rb.rows()
     K = p.n_basis
     ks = np.arange(K)
-    Phi = p.Phi[new]
+    Phi = p.Phi_bound[new]
     for q in range(model.n_leaves):
         r = model.reach_col(q)
         for o in range(p.n_outputs):
@@ -870,7 +870,7 @@ def prediction_bound_violations(model, x, tol=PREDICTION_BOUND_TOL):
     p = model.problem
     if p.prediction_lower is None:
         return np.zeros(0, dtype=np.intp)
-    bad = np.zeros(p.n_samples, dtype=bool)
+    bad = np.zeros(p.Phi_bound.shape[0], dtype=bool)
     ks = np.arange(p.n_basis)
     for q in range(model.n_leaves):
         r = model.reach_col(q)
@@ -878,7 +878,7 @@ def prediction_bound_violations(model, x, tol=PREDICTION_BOUND_TOL):
             continue
         for o in range(p.n_outputs):
             c = x[model.col_c(q, o, ks, +1)] - x[model.col_c(q, o, ks, -1)]
-            pred = p.Phi @ c
+            pred = p.Phi_bound @ c
             lo, hi = p.prediction_lower[o], p.prediction_upper[o]
             bad |= (pred < lo - tol * max(1.0, abs(lo))) | (pred > hi + tol * max(1.0, abs(hi)))
     return np.flatnonzero(bad)
