@@ -174,3 +174,13 @@ def test_bad_controller_and_backend_are_refused():
         generate_dataset(cubic_law, [[0.0]], progress=False, backend="spark")
     with pytest.raises(ValueError, match=r"`states` must have shape \(n_samples, 2\)"):
         generate_dataset(CallableController(cubic_law, n_law_inputs=2), [[0.0]], progress=False)
+
+
+@pytest.mark.parametrize("name", ["adapters", "store"])
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(f"sktree_symbolic.mpc.{name}"),
+                             optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0
