@@ -393,8 +393,8 @@ def generate_dataset(
         Solve the states in lexicographic order rather than in the order
         given.
     store : str or os.PathLike, default=None
-        A directory that keeps every finished chunk (see
-        :class:`~sktree_symbolic.mpc.store.LabelStore`). Calling again with
+        A directory that keeps every finished chunk (npz files, see
+        :ref:`mpc-labels-at-scale`). Calling again with
         the same arguments after a crash or Ctrl-C loads the chunks found
         there and solves only the missing ones; the dataset is the one an
         uninterrupted run gives. A store written for other controller
