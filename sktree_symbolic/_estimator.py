@@ -769,6 +769,24 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         """
         return self.tree_.apply(self._validate_X_predict(X))
 
+    def decision_path(self, X):
+        """The nodes each sample passes through, as in scikit-learn's trees.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        indicator : sparse matrix of shape (n_samples, node_count)
+            CSR matrix with ``indicator[i, n] = 1`` when sample ``i`` passes
+            through node ``n`` of ``tree_`` (the routing rule of ``apply``).
+        """
+        from scipy.sparse import csr_matrix
+
+        path = self.tree_.decision_path_nodes(self._validate_X_predict(X))
+        return csr_matrix(path.astype(np.int64))
+
     def get_depth(self):
         """Depth of the fitted tree (0 for a single leaf)."""
         check_is_fitted(self)

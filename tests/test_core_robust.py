@@ -206,3 +206,16 @@ def test_default_is_auto_and_says_what_it_proved():
     model = SymbolicTreeRegressor().fit(X, y)
     assert model.method_ == "exact"
     assert model.is_optimal_ and model.mip_gap_ <= 1e-4
+
+
+def test_decision_path_follows_apply():
+    X, y = _steps(n=30, seed=6, n_features=2)
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="exact").fit(X, y)
+    path = model.decision_path(X).toarray().astype(bool)
+    leaves = model.apply(X)
+    assert path[:, 0].all()
+    assert np.array_equal(path[np.arange(len(X)), leaves], np.ones(len(X), dtype=bool))
+    # one node per level along each path: depth + 1 nodes for a sample at a leaf of that depth
+    depths = model.tree_.node_depths()
+    np.testing.assert_array_equal(path.sum(axis=1), depths[leaves] + 1)
+    assert path[:, model.tree_.is_leaf].sum(axis=1).tolist() == [1] * len(X)
