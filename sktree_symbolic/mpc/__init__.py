@@ -52,6 +52,7 @@ from .data import (
     generate_dataset,
     grid_states,
     latin_hypercube_states,
+    trajectory_states,
     uniform_states,
 )
 from .simulate import (
@@ -92,4 +93,5 @@ __all__ = [
     "DoMPCController",
     "CallableController",
     "as_labeller",
+    "trajectory_states",
 ]

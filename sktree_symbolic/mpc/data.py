@@ -18,6 +18,7 @@ __all__ = [
     "uniform_states",
     "latin_hypercube_states",
     "feasible_initial_states",
+    "trajectory_states",
 ]
 
 
@@ -617,3 +618,73 @@ def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_
         f"Only {len(kept)} of {n} feasible initial states found in {max_draws} draws in the box "
         f"{box.tolist()}; pass a smaller `box` or a larger `max_draws`."
     )
+
+
+def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, box=None, n_jobs=None):
+    """States visited by the case's MPC in closed loop from seeded start states.
+
+    Box samplers spread labels evenly; a law is used along the trajectories
+    the controller drives, so labels there matter most. This draws
+    ``n_trajectories`` start states with :func:`feasible_initial_states`
+    (seeded), runs the case's MPC on the plant with
+    :func:`evaluate_closed_loop` for ``n_steps`` actions each, and returns
+    the state at every action (with the previous input appended for an MPC
+    with ``previous_input``): the law's arguments along the way. Label them
+    with :func:`generate_dataset` (any backend, with a ``store``); the labels
+    are the MPC's at those states.
+
+    Parameters
+    ----------
+    case : CaseStudy
+        Plant, MPC, sampling period and ``u_prev0``.
+    n_trajectories : int
+        Closed-loop runs.
+    random_state : int, numpy.random.Generator or None, default=None
+        Seed of the start states.
+    n_steps : int, default=None
+        Actions per run; default ``case.n_steps``.
+    box : array-like of shape (n_states, 2), default=None
+        Where start states are drawn (as in :func:`feasible_initial_states`).
+    n_jobs : int, default=None
+        joblib workers for the runs.
+
+    Returns
+    -------
+    states : ndarray of shape (n_rows, n_law_inputs)
+        The visited states, run after run, in time order; at most
+        ``n_trajectories * n_steps`` rows (a run that fails is left out, and
+        with hard state bounds a plant state outside them is dropped, both
+        with a :class:`UserWarning`).
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import double_integrator, trajectory_states
+    >>> trajectory_states(double_integrator(), 2, random_state=0, n_steps=5).shape
+    (10, 2)
+    """
+    from .simulate import evaluate_closed_loop
+
+    n_steps = case.n_steps if n_steps is None else _n(n_steps, "n_steps")
+    X0 = feasible_initial_states(case, n_trajectories, random_state, box=box)
+    ev = evaluate_closed_loop(case, case.controller, X0, n_steps=n_steps, n_jobs=n_jobs)
+    mpc = case.controller
+    rows = []
+    for r, err in zip(ev.results, ev.errors, strict=True):
+        if r is None:
+            warnings.warn(f"A closed-loop run failed and was left out: {err}", UserWarning, stacklevel=2)
+            continue
+        x = r.x[:-1]
+        if mpc.previous_input:
+            x = np.hstack([x, np.vstack([r.u_prev0, r.u[:-1]])])
+        rows.append(x)
+    states = np.vstack(rows) if rows else np.empty((0, mpc.n_law_inputs))
+    if mpc.soft_penalty is None:
+        box = mpc.system.state_bounds
+        nx = mpc.system.n_states
+        inside = ((states[:, :nx] >= box[:, 0]) & (states[:, :nx] <= box[:, 1])).all(axis=1)
+        if not inside.all():
+            warnings.warn(
+                f"{int((~inside).sum())} visited state(s) outside the MPC's hard state bounds were "
+                "dropped (the plant is not the MPC's model).", UserWarning, stacklevel=2)
+            states = states[inside]
+    return states

@@ -105,3 +105,25 @@ def test_any_joblib_backend_gives_the_same_dataset(case):
     with joblib.parallel_config(backend="threading", n_jobs=2):
         threaded = generate_dataset(case.controller, states, progress=False, chunk_size=10)
     np.testing.assert_array_equal(serial.U, threaded.U)
+
+
+def test_trajectory_states_follow_the_mpc_closed_loop():
+    from sktree_symbolic.mpc import (
+        double_integrator,
+        feasible_initial_states,
+        simulate_closed_loop,
+        trajectory_states,
+    )
+
+    case = double_integrator()
+    S = trajectory_states(case, 3, random_state=1, n_steps=6)
+    assert S.shape == (18, 2)
+    np.testing.assert_array_equal(S, trajectory_states(case, 3, random_state=1, n_steps=6))  # seeded
+    X0 = feasible_initial_states(case, 3, random_state=1)
+    np.testing.assert_array_equal(S[::6], X0)
+    sim = simulate_closed_loop(case.system, case.controller.reset(), X0[1], case.dt, 6 * case.dt,
+                               method=case.sim_method)
+    np.testing.assert_allclose(S[6:12], sim.x[:-1], atol=1e-9)
+    # labelled by generate_dataset: the MPC's own actions along the run
+    data = generate_dataset(case.controller, S[6:12], progress=False, sort=False)
+    np.testing.assert_allclose(data.U, sim.u, atol=1e-5)
