@@ -278,14 +278,69 @@ def _run_dask(labeller, todo, warm_start, client):
                 "backend='dask' needs a running dask.distributed Client: create one first, e.g. "
                 "`client = Client(LocalCluster(n_workers=2))`."
             ) from exc
-    # the controller travels once to every worker; each task receives a reference to it
-    remote = client.scatter(labeller, broadcast=True, hash=False)
-    futures = [client.submit(_chunk_task, remote, i, c, warm_start, pure=False) for i, c in todo]
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+
+    # The controller travels once to every worker; each task receives a reference to it. A
+    # worker that dies takes its copy along: a task whose copy is lost everywhere is submitted
+    # again with a fresh scatter (a few times at most).
+    remote = [client.scatter(labeller, broadcast=True, hash=False)]
+    pending, resubmits = {}, {}
+
+    def submit(i, c):
+        fut = client.submit(_chunk_task, remote[0], i, c, warm_start, pure=False)
+        pending[fut] = (i, c)
+        return fut
+
+    stream = as_completed([submit(i, c) for i, c in todo])
     try:
-        for fut in as_completed(futures):
-            yield fut.result()
+        for fut in stream:
+            i, c = pending.pop(fut)
+            try:
+                yield fut.result()
+            except KilledWorker:
+                # the scheduler re-ran the chunk on other workers and they died too: a state of
+                # it kills its worker. Solve the chunk's states one per task (cold) and record
+                # those that still kill a worker as failed, instead of retrying for ever.
+                yield i, _isolate_crash(client, labeller, c)
+            except CancelledError:
+                resubmits[i] = resubmits.get(i, 0) + 1
+                if resubmits[i] > 3:
+                    raise
+                remote[0] = client.scatter(labeller, broadcast=True, hash=False)
+                stream.add(submit(i, c))
     finally:
-        client.cancel(futures)
+        client.cancel(list(pending))
+
+
+def _isolate_crash(client, labeller, states):
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker, wait
+
+    from .adapters import LabelRecord
+
+    def single(j):
+        # the labeller goes with each task here: a dying worker must not take a shared copy along
+        return client.submit(_chunk_task, labeller, j, states[j : j + 1], False, pure=False)
+
+    def outcome(fut):
+        try:
+            return fut.result()[1][0]
+        except (KilledWorker, CancelledError):
+            return None
+
+    futs = [single(j) for j in range(len(states))]
+    wait(futs)
+    out = [outcome(f) for f in futs]
+    # A task queued on a worker that dies counts as one of its victims too: each state that
+    # failed so is solved again alone on the cluster, where only its own solve can kill a worker.
+    for j, rec in enumerate(out):
+        if rec is None:
+            out[j] = outcome(single(j)) or LabelRecord(
+                None, "crashed: the solve killed its worker (dask KilledWorker)", False, -1, float("nan"))
+    return out
 
 
 def _run_ray(labeller, todo, warm_start):

@@ -80,3 +80,26 @@ def test_joblib_dask_config_runs_on_the_cluster_with_the_controller_shipped_once
     # per worker: one copy from the scatter, one private copy for its thread (not one per task)
     assert len(pids) <= 2 * 2, pids
     assert len(set(pids)) <= 2
+
+
+def crash_at_half(x):
+    """u = x + 1, except at x = 0.5, where the process dies at once (as a segfault would)."""
+    if x[0] == 0.5:
+        os._exit(139)
+    return x + 1.0
+
+
+def test_a_state_that_kills_its_worker_is_one_failed_record():
+    import dask
+    from distributed import Client, LocalCluster
+
+    # one death per task before dask gives up on it (the default, 3, only makes the test slower)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+                Client(cl):
+            states = np.linspace(0, 1, 11).reshape(-1, 1)
+            with pytest.warns(UserWarning, match="1 of 11"):
+                data = generate_dataset(crash_at_half, states, progress=False, chunk_size=4, backend="dask")
+    np.testing.assert_array_equal(data.failed_states, [[0.5]])
+    assert list(data.failed_status) == ["crashed: the solve killed its worker (dask KilledWorker)"]
+    np.testing.assert_array_equal(data.U.ravel(), np.delete(states.ravel(), 5) + 1.0)
