@@ -103,7 +103,7 @@ def cstr_states():
     return latin_hypercube_states([(0.1, 0.9)], 60, random_state=0)
 
 
-def test_mpc_store_resumes_lost_and_damaged_chunks(tmp_path, cstr_states):
+def test_mpc_store_resumes_lost_and_damaged_chunks(tmp_path, cstr_states, capsys):
     mpc = isothermal_cstr().controller
     store = tmp_path / "cstr"
     full = generate_dataset(mpc, cstr_states, store=store, chunk_size=10, progress=False)
@@ -112,8 +112,11 @@ def test_mpc_store_resumes_lost_and_damaged_chunks(tmp_path, cstr_states):
     assert manifest["n_chunks"] == 6 and manifest["settings"]["horizon"] == 10
     (store / "chunk-000001.npz").unlink()
     (store / "chunk-000004.npz").write_bytes(b"half a file")  # damaged: solved again
-    resumed = generate_dataset(mpc, cstr_states, store=store, chunk_size=10, progress=False)
+    capsys.readouterr()
+    resumed = generate_dataset(mpc, cstr_states, store=store, chunk_size=10, progress=True)
     assert (resumed.n_chunks_solved, resumed.n_chunks_loaded) == (2, 4)
+    bar = capsys.readouterr().err
+    assert "40/60" in bar and "60/60" in bar  # the bar starts from the labels in the store
     _same(resumed, full)
     # a copy of the controller (same settings) resumes the same store
     same = isothermal_cstr().controller
