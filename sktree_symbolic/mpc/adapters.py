@@ -436,6 +436,19 @@ class CallableController(_Labeller):
         return {"controller": "callable", "name": self.name,
                 "pickle_sha256": hashlib.sha256(blob).hexdigest()}
 
+    def _worker_copy(self):
+        # a private copy per thread for a stateful callable; a lambda or closure (no plain pickle)
+        # goes through cloudpickle, and one that cannot be copied at all is called as it is
+        try:
+            return pickle.loads(pickle.dumps(self))
+        except Exception:  # noqa: BLE001
+            try:
+                import cloudpickle
+
+                return pickle.loads(cloudpickle.dumps(self))
+            except Exception:  # noqa: BLE001
+                return self
+
     def label_one(self, z, start):
         t = time.perf_counter()
         out = self.func(np.array(z, dtype=float))

@@ -115,6 +115,13 @@ def test_callable_u_of_x():
     assert data.n_chunks_solved == 3 and data.n_chunks_loaded == 0
 
 
+def test_lambda_in_this_process_and_in_workers():
+    X = np.linspace(0, 1, 8).reshape(-1, 1)
+    for n_jobs in (1, 2):  # loky sends it with cloudpickle
+        data = generate_dataset(lambda x: 3 * x, X, progress=False, chunk_size=3, n_jobs=n_jobs)
+        np.testing.assert_array_equal(data.U, 3 * X)
+
+
 def test_callable_with_info_records_status_iterations_time():
     X = np.linspace(0, 1, 6).reshape(-1, 1)
     with pytest.warns(UserWarning, match=r"1 of 6 MPC solves failed .*'infeasible': 1"):
