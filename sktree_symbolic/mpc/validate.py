@@ -141,6 +141,8 @@ class ValidationResult:
         Half-width of the convergence band around the set point.
     max_loss : float
         Largest relative cost loss allowed.
+    cost_floor : float
+        Cost below which the loss is judged in absolute terms (see :func:`validate_policy`).
     state_names : tuple of str, default=()
         Names of the states, for the plot's axes.
     """
@@ -156,6 +158,7 @@ class ValidationResult:
     reference: ClosedLoopEvaluation
     band: np.ndarray
     max_loss: float
+    cost_floor: float = 0.0
     state_names: tuple = ()
 
     @property
@@ -182,6 +185,26 @@ class ValidationResult:
     def failures(self):
         """``(initial_state, reason)`` of every failed run, in sampling order."""
         return [(self.initial_states[i], self.reasons[i]) for i in np.flatnonzero(~self.success)]
+
+    def rejudge(self, *, max_loss=None, cost_floor=None, band=None, confidence=None):
+        """The same runs judged with other thresholds (nothing is simulated again).
+
+        Parameters
+        ----------
+        max_loss, cost_floor, band, confidence : default=None
+            As in :func:`validate_policy`; ``None`` keeps this result's value.
+
+        Returns
+        -------
+        result : ValidationResult
+        """
+        band = self.band if band is None else band
+        max_loss, cost_floor, band, confidence = _check_thresholds(
+            self.max_loss if max_loss is None else max_loss,
+            self.cost_floor if cost_floor is None else cost_floor,
+            band, self.confidence if confidence is None else confidence, self.initial_states.shape[1])
+        return _result(self.initial_states, self.evaluation, self.reference, band, max_loss, cost_floor,
+                       confidence, self.state_names)
 
     def summary(self):
         """One line: success rate and both bounds."""
@@ -230,9 +253,10 @@ class ValidationResult:
         return ax
 
 
-def _judge(evaluation, reference, band, max_loss):
+def _judge(evaluation, reference, band, max_loss, cost_floor):
     """Success flags, reasons and losses of every run (one criterion list per run)."""
     loss = closed_loop_loss(evaluation, reference)
+    cost, ref_cost = evaluation.cost, reference.cost
     ok = np.ones(len(evaluation.results), dtype=bool)
     reasons = []
     for i, (run, ref) in enumerate(zip(evaluation.results, reference.results, strict=True)):
@@ -250,15 +274,43 @@ def _judge(evaluation, reference, band, max_loss):
             if ref is None:
                 # the cost loss is undefined; counting the state as a failure keeps the bound valid
                 why.append(f"MPC reference run failed ({reference.errors[i]}), cost loss undefined")
-            elif loss[i] > max_loss:
+            elif ref_cost[i] >= cost_floor and loss[i] > max_loss:
                 why.append(f"cost loss {loss[i]:.4g} > max_loss {max_loss:g}")
+            elif ref_cost[i] < cost_floor and cost[i] - ref_cost[i] > max_loss * cost_floor:
+                why.append(f"cost excess {cost[i] - ref_cost[i]:.4g} > max_loss * cost_floor = "
+                           f"{max_loss * cost_floor:.4g} (MPC cost {ref_cost[i]:.4g} < cost_floor)")
         ok[i] = not why
         reasons.append("; ".join(why))
     return ok, reasons, loss
 
 
+def _check_thresholds(max_loss, cost_floor, band, confidence, nx):
+    """Validated ``(max_loss, cost_floor, band, confidence)`` (band broadcast to ``nx`` states)."""
+    confidence = _check_confidence(confidence)
+    values = []
+    for name, v, example in (("max_loss", max_loss, "0.05 for 5 %"), ("cost_floor", cost_floor,
+                                                                      "0: the loss is always relative")):
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise TypeError(f"`{name}` must be a non-negative number; got {v!r}.") from None
+        if not v >= 0 or (name == "cost_floor" and not np.isfinite(v)):
+            raise ValueError(f"`{name}` must be a non-negative number ({example}); got {v!r}.")
+        values.append(v)
+    band = np.asarray(band, dtype=float)
+    try:
+        band = np.broadcast_to(band, (nx,)).copy()
+    except ValueError:
+        raise ValueError(f"`band` must be a number or {nx} numbers, one per state; got "
+                         f"{band.tolist()}.") from None
+    if np.isnan(band).any() or (band <= 0).any():
+        raise ValueError(f"`band` must be positive (inf ignores a state); got {band.tolist()}.")
+    return values[0], values[1], band, confidence
+
+
 def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *, max_loss=0.05,
-                    band=None, n_steps=None, initial_states=None, reference=None, n_jobs=None):
+                    cost_floor=0.0, band=None, n_steps=None, initial_states=None, reference=None,
+                    n_jobs=None):
     """Probabilistic closed-loop validation of a policy from ``n`` sampled initial states.
 
     Draws ``n`` initial states with :func:`feasible_initial_states` (uniform
@@ -271,8 +323,11 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
        inputs are clipped to their bounds by the simulation),
     3. its last state lies within ``band`` of the set point,
     4. its cost is within ``max_loss`` of the MPC's from the same state,
-       ``(J - J_MPC) / J_MPC <= max_loss`` (a state where the MPC's own run
-       fails counts as a failure).
+       ``(J - J_MPC) / max(J_MPC, cost_floor) <= max_loss`` (a state where
+       the MPC's own run fails counts as a failure). Near the set point
+       ``J_MPC`` tends to 0 and the relative loss of any law with a small
+       offset grows without bound; ``cost_floor`` judges those states by
+       the absolute excess ``J - J_MPC <= max_loss * cost_floor`` instead.
 
     The success count is binomial, so the success probability ``p`` over the
     sampling distribution satisfies, with probability at least
@@ -295,6 +350,9 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
     max_loss : float, default=0.05
         Largest relative closed-loop cost loss counted as a success
         (``inf`` ignores the cost).
+    cost_floor : float, default=0.0
+        MPC cost below which the excess cost is judged in absolute terms
+        (0: always relative).
     band : float or array-like of shape (n_states,), default=None
         Half-width of the convergence band (``inf`` ignores a state);
         default ``case.settle_band``.
@@ -325,27 +383,12 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
     >>> "not converged" in res.reasons[0]
     True
     """
-    confidence = _check_confidence(confidence)
-    try:
-        max_loss = float(max_loss)
-    except (TypeError, ValueError):
-        raise TypeError(f"`max_loss` must be a non-negative number; got {max_loss!r}.") from None
-    if not max_loss >= 0:
-        raise ValueError(f"`max_loss` must be a non-negative number (e.g. 0.05 for 5 %); got {max_loss!r}.")
-    nx = case.system.n_states
+    band = case.settle_band if band is None else band
     if band is None:
-        band = case.settle_band
-        if band is None:
-            raise ValueError(f"The case {case.name!r} has no settle_band; pass `band` (one half-width "
-                             "per state, inf to ignore a state).")
-    band = np.asarray(band, dtype=float)
-    try:
-        band = np.broadcast_to(band, (nx,)).copy()
-    except ValueError:
-        raise ValueError(f"`band` must be a number or {nx} numbers, one per state; got "
-                         f"{band.tolist()}.") from None
-    if np.isnan(band).any() or (band <= 0).any():
-        raise ValueError(f"`band` must be positive (inf ignores a state); got {band.tolist()}.")
+        raise ValueError(f"The case {case.name!r} has no settle_band; pass `band` (one half-width "
+                         "per state, inf to ignore a state).")
+    nx = case.system.n_states
+    max_loss, cost_floor, band, confidence = _check_thresholds(max_loss, cost_floor, band, confidence, nx)
     if initial_states is None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"`n` must be a positive integer (number of initial states); got {n!r}.")
@@ -376,12 +419,17 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
         else:
             raise TypeError("`policy` must be a NonlinearMPC, an estimator with `.predict(X)` or a "
                             f"callable x -> u; got {type(policy).__name__}.")
-    ok, reasons, loss = _judge(evaluation, reference, band, max_loss)
+    return _result(X0, evaluation, reference, band, max_loss, cost_floor, confidence,
+                   tuple(case.system.state_names))
+
+
+def _result(X0, evaluation, reference, band, max_loss, cost_floor, confidence, state_names):
+    ok, reasons, loss = _judge(evaluation, reference, band, max_loss, cost_floor)
     k, m = int(ok.sum()), int(ok.size)
     return ValidationResult(
         initial_states=X0, success=ok, reasons=reasons, confidence=confidence,
         clopper_pearson_bound=clopper_pearson_lower(k, m, confidence),
         hoeffding_bound=hoeffding_lower(k, m, confidence),
         loss=loss, evaluation=evaluation, reference=reference, band=band, max_loss=max_loss,
-        state_names=tuple(case.system.state_names),
+        cost_floor=cost_floor, state_names=state_names,
     )

@@ -111,6 +111,30 @@ def test_slow_but_stable_law_fails_on_cost_only(di, di_mpc):
     np.testing.assert_array_equal(lenient.loss, res.loss)
 
 
+def test_cost_floor_judges_small_costs_in_absolute_terms(di, di_mpc):
+    def slow(x):
+        return [-0.2 * x[0] - 0.6 * x[1]]
+
+    res = validate_policy(di, slow, initial_states=di_mpc.initial_states, reference=di_mpc.reference)
+    J, J_mpc = res.evaluation.cost, res.reference.cost
+    floor = float(np.median(J_mpc))
+    floored = res.rejudge(cost_floor=floor)
+    small = J_mpc < floor
+    expected = np.where(small, J - J_mpc <= 0.05 * floor, (J - J_mpc) / J_mpc <= 0.05)
+    assert 0 < expected.sum() < res.n  # the floor changes some verdicts, not all
+    np.testing.assert_array_equal(floored.success, expected)
+    for i in np.flatnonzero(small & ~expected):
+        assert floored.reasons[i] == (f"cost excess {J[i] - J_mpc[i]:.4g} > max_loss * cost_floor = "
+                                      f"{0.05 * floor:.4g} (MPC cost {J_mpc[i]:.4g} < cost_floor)")
+    # the same verdicts when the floor is given to validate_policy (rejudge re-simulates nothing)
+    direct = validate_policy(di, slow, initial_states=res.initial_states, reference=res.reference,
+                             cost_floor=floor)
+    np.testing.assert_array_equal(direct.success, floored.success)
+    assert floored.evaluation is res.evaluation and floored.cost_floor == floor
+    assert res.rejudge(max_loss=np.inf).n_success == res.n
+    assert res.rejudge(confidence=0.99).confidence == 0.99
+
+
 def test_band_decides_convergence(case):
     # F = 54 settles at x_sp = 0.6 up to ~1e-7 after 5 min; a band of 1e-12 is not met
     res = validate_policy(case, lambda x: [54.0], n=3, random_state=1, max_loss=np.inf, band=1e-12)
@@ -146,6 +170,9 @@ def test_seeded_reproducibility(di):
     (dict(confidence=95), ValueError, r"`confidence` must lie strictly between 0 and 1"),
     (dict(confidence="high"), TypeError, r"`confidence` must be a number in \(0, 1\); got 'high'"),
     (dict(max_loss=-0.1), ValueError, r"`max_loss` must be a non-negative number"),
+    (dict(cost_floor=-1.0), ValueError, r"`cost_floor` must be a non-negative number \(0: the loss"),
+    (dict(cost_floor=np.inf), ValueError, r"`cost_floor` must be a non-negative number"),
+    (dict(cost_floor="x"), TypeError, r"`cost_floor` must be a non-negative number; got 'x'"),
     (dict(band=[0.1, 0.1, 0.1]), ValueError, r"`band` must be a number or 2 numbers, one per state"),
     (dict(band=0.0), ValueError, r"`band` must be positive \(inf ignores a state\)"),
     (dict(initial_states=[[0.0, 0.0, 0.0]]), ValueError, r"`initial_states` must have shape \(n, 2\)"),
