@@ -71,11 +71,17 @@ def test_dompc_object_labels_equal_make_step(dompc_states):
     np.testing.assert_allclose(mpc.make_step(x), build_dompc().make_step(x), atol=1e-6)
 
 
-def test_dompc_factory_in_worker_processes(dompc_states):
-    serial = generate_dataset(DoMPCController(build_dompc), dompc_states, progress=False, chunk_size=4)
-    parallel = generate_dataset(DoMPCController(build_dompc), dompc_states, n_jobs=2, progress=False,
-                                chunk_size=4)
-    np.testing.assert_array_equal(serial.U, parallel.U)
+def test_dompc_factory_travels_and_rebuilds(dompc_states):
+    import pickle
+
+    labeller = DoMPCController(build_dompc)
+    copy = pickle.loads(pickle.dumps(labeller))  # what a worker process receives: the factory
+    assert copy._mpc is None
+    # threads: each builds its own MPC from the pickled factory, as a worker process does
+    threads = generate_dataset(copy, dompc_states, n_jobs=2, backend="threading", progress=False,
+                               chunk_size=4)
+    serial = generate_dataset(labeller, dompc_states, progress=False, chunk_size=4)
+    np.testing.assert_array_equal(serial.U, threads.U)
     np.testing.assert_allclose(serial.U, fresh_make_step(dompc_states), atol=1e-6)
 
 

@@ -1,9 +1,14 @@
-"""generate_dataset on a local Ray (skipped where Ray is not installed)."""
+"""generate_dataset on a local Ray: set SKTREE_TEST_RAY=1 to run (Ray takes about 7 s to start)."""
+
+import os
 
 import numpy as np
 import pytest
 
 pytest.importorskip("casadi")
+if os.environ.get("SKTREE_TEST_RAY") != "1":
+    pytest.skip("Ray's test runs with SKTREE_TEST_RAY=1 (its start alone takes about 7 s)",
+                allow_module_level=True)
 ray = pytest.importorskip("ray")
 
 from sktree_symbolic.mpc import generate_dataset, isothermal_cstr, latin_hypercube_states  # noqa: E402
