@@ -45,6 +45,9 @@ def parse_args(argv=None):
     p.add_argument("--confidence", type=float, default=0.95)
     p.add_argument("--max-loss", type=float, default=0.05,
                    help="largest relative cost loss counted as success (default: %(default)s)")
+    p.add_argument("--cost-floor-fraction", type=float, default=0.01,
+                   help="also judge with cost_floor = this fraction of the median MPC cost over the states "
+                        "(default: %(default)s)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "validate_policy.json"))
     p.add_argument("--figures", default=None, help="folder for one PNG per law (default: none)")
     return p.parse_args(argv)
@@ -78,7 +81,7 @@ def cached_laws(name):
     return laws
 
 
-def record(res, seconds):
+def record(res, seconds, floor=None):
     reasons = {}
     for r in res.reasons:
         for part in filter(None, r.split("; ")):
@@ -95,6 +98,7 @@ def record(res, seconds):
         "max_loss_observed": float(loss.max()) if loss.size else None,
         "failures": [{"x0": x.tolist(), "reason": why} for x, why in res.failures[:20]],
         "seconds": seconds,
+        **({} if floor is None else {"with_cost_floor": record(res.rejudge(cost_floor=floor), seconds)}),
     }
 
 
@@ -115,14 +119,16 @@ def run(args):
         ref = mpc.validate_policy(case, case.controller, confidence=args.confidence, max_loss=args.max_loss,
                                   initial_states=X0)
         t_mpc = time.perf_counter() - t0
+        floor = args.cost_floor_fraction * float(np.nanmedian(ref.reference.cost))
         entry = {"n": n, "band": ref.band.tolist(), "n_steps": case.n_steps, "dt": case.dt,
-                 "sampling_seconds": t_sample, "mpc": record(ref, t_mpc), "laws": {}}
+                 "cost_floor": floor, "sampling_seconds": t_sample, "mpc": record(ref, t_mpc, floor),
+                 "laws": {}}
         print(f"{name}: MPC {ref.summary()} ({t_mpc:.0f} s)", flush=True)
         for label, law in laws.items():
             t0 = time.perf_counter()
             res = mpc.validate_policy(case, law, confidence=args.confidence, max_loss=args.max_loss,
                                       initial_states=X0, reference=ref.reference)
-            entry["laws"][label] = record(res, time.perf_counter() - t0)
+            entry["laws"][label] = record(res, time.perf_counter() - t0, floor)
             print(f"{name}: {label} {res.summary()}", flush=True)
             if args.figures:
                 import matplotlib
@@ -147,16 +153,19 @@ def run(args):
 def markdown(out):
     c = 100 * out["confidence"]
     lines = [f"| case | policy | n | success | success rate | Clopper-Pearson bound ({c:g} %) | "
-             f"Hoeffding bound ({c:g} %) | mean loss | failures by reason | time (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"Hoeffding bound ({c:g} %) | mean loss | failures by reason | time (s) | "
+             f"with cost floor: success, Clopper-Pearson bound |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, e in out["cases"].items():
         for label, r in [("MPC", e["mpc"])] + list(e["laws"].items()):
             reasons = ", ".join(f"{k}: {v}" for k, v in r["failure_reasons"].items()) or "–"
             loss = "–" if r["mean_loss"] is None else f"{100 * r['mean_loss']:.3g} %"
             rate = 100 * r["success_rate"]
+            fl = r.get("with_cost_floor")
+            floored = "–" if fl is None else f"{fl['n_success']}, {fl['clopper_pearson_bound']:.4f}"
             lines.append(f"| {name} | {label} | {r['n']} | {r['n_success']} | {rate:.2f} % "
                          f"| {r['clopper_pearson_bound']:.4f} | {r['hoeffding_bound']:.4f} | {loss} | "
-                         f"{reasons} | {r['seconds']:.0f} |")
+                         f"{reasons} | {r['seconds']:.0f} | {floored} |")
     return "\n".join(lines)
 
 
