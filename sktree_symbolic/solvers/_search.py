@@ -87,6 +87,15 @@ ABS_TOL = 1e-12
 DEFAULT_CACHE_SIZE = 200_000
 """Default number of entries of each cache (leaf costs and subproblems)."""
 
+DUAL_CACHE_FLOATS = 25_000_000
+"""Floats (200 MB) the leaf cache may keep for the dual points of solved sets
+(:class:`DualBounds`): at most this many divided by ``n_samples * n_outputs``
+sets, and never fewer than 256."""
+
+BOUND_SAFETY = 1e-12
+"""Subtracted (relative to ``1 + |bound|``) from every dual bound: a margin for
+the rounding of its sums, far below the search's tolerance :data:`REL_TOL`."""
+
 
 class SearchTimeout(Exception):
     """Raised inside a search when its deadline has passed."""
@@ -207,11 +216,16 @@ class LeafCache:
         Leaf LPs solved and cache hits.
     """
 
-    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE):
+    def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, keep_duals=False):
         self.leaf_problem = leaf_problem
         self.cache = LRU(maxsize)
         self.n_solves = 0
         self.n_hits = 0
+        # The dual points of recently solved sets (DualBounds): n_outputs * n
+        # floats each, so fewer of them than costs.
+        self.keep_duals = keep_duals
+        n = leaf_problem.Phi.shape[0] * max(leaf_problem.Y.shape[1], 1)
+        self.duals = LRU(max(256, min(maxsize, DUAL_CACHE_FLOATS // max(n, 1))))
 
     def cost(self, mask, key=None, deadline=None):
         """``l(S)`` for the boolean sample mask ``mask``.
@@ -228,10 +242,150 @@ class LeafCache:
             return value
         if deadline is not None and deadline.expired():
             raise SearchTimeout
-        value, _ = self.leaf_problem.solve(mask)
+        value, coef = self.leaf_problem.solve(mask)
         self.n_solves += 1
         self.cache.put(key, value)
+        if self.keep_duals:
+            self.duals.put(key, (mask, coef, self.leaf_problem.last_dual()))
         return value
+
+
+class DualBounds:
+    r"""Lower bounds on leaf costs without an LP, from the dual of a neighbouring set.
+
+    For one output, any :math:`\alpha` with :math:`|\alpha_i| \le w_i` on a
+    set :math:`S` (0 elsewhere) and :math:`r = \Phi^T \alpha` bounds the leaf
+    cost from below (weak duality of the leaf LP without its prediction-bound
+    rows, which only raise the minimum):
+
+    .. math::
+
+        \ell(S) \ge \sum_i \alpha_i y_i - \sum_k \big(c^{ub}_k \max(r_k - \lambda_k, 0)
+            + (-c^{lb}_k) \max(-r_k - \lambda_k, 0)\big),
+
+    since :math:`w_i |y_i - \Phi_i c| \ge \alpha_i (y_i - \Phi_i c)` and the
+    minimum over the box of :math:`\lambda_k |c_k| - r_k c_k` is the
+    subtracted term (``c^lb <= 0 <= c^ub``); outputs add with their weights.
+    The leaf cost the search uses is evaluated from coefficients within the
+    box, so it is at least this.
+
+    The point: the optimal dual :math:`\alpha'` of a solved set :math:`S'`
+    (``LeafProblem.last_dual``), written as :math:`w_i\,\mathrm{sign}(y_i -
+    \Phi_i c')` off its basic samples :math:`B` (those strictly inside their
+    bounds) and its own values on :math:`B`. A set :math:`S` that differs
+    from :math:`S'` by the samples :math:`D` gets :math:`w_i\,\mathrm{sign}(y_i
+    - \Phi_i c')` on the added ones, 0 on the removed ones, and then the
+    basic values move by :math:`\delta = -(\Phi_B^T)^+ e` (clipped to their
+    bounds, 0 for removed basic samples) to undo the change :math:`e` of
+    :math:`r`. Without clipping the bound is :math:`\ell(S') \pm \sum_{i \in D}
+    w_i |y_i - \Phi_i c'|` (the first step of a dual simplex); with it, it is
+    weaker but still valid, because the point stays feasible whatever the
+    repair does. Along one feature's sorted samples the sets of a sweep are
+    nested, so one call gives the bounds of every prefix of the changes with
+    cumulative sums: one pass over the changed rows, no LP.
+    """
+
+    def __init__(self, leaf_problem):
+        self.Phi = leaf_problem.Phi
+        self.Y = leaf_problem.Y
+        self.w = np.asarray(leaf_problem.sample_weight, dtype=np.float64)
+        self.output_weight = leaf_problem.output_weight
+        self.penalty = np.asarray(leaf_problem.coef_penalty, dtype=np.float64)
+        self.lower = np.asarray(leaf_problem.coef_lower, dtype=np.float64)
+        self.upper = np.asarray(leaf_problem.coef_upper, dtype=np.float64)
+        self.n_calls = 0
+
+    def point(self, mask, coef, alpha):
+        """The dual point of a solved set (see the class docstring), one tuple per output."""
+        w = np.where(mask, self.w, 0.0)
+        out = []
+        for o in range(self.Y.shape[1]):
+            a = w * np.sign(self.Y[:, o] - self.Phi @ coef[o])
+            given = np.clip(alpha[o], -w, w)
+            basic = np.flatnonzero(mask & (np.abs(given) < w * (1.0 - 1e-7)))
+            a[basic] = given[basic]
+            pinv = (np.linalg.pinv(self.Phi[basic].T) if basic.size
+                    else np.zeros((0, self.Phi.shape[1])))
+            out.append((coef[o], basic, a, float(a @ self.Y[:, o]), self.Phi.T @ a, pinv))
+        return out
+
+    def value(self, o, val, r):
+        """The bound of output ``o`` for dual objective parts ``val`` (t,) and ``r`` (t, K).
+
+        The better of the point itself and the point scaled by the largest
+        ``s <= 1`` with ``|s r_k| <= lambda_k`` (no box term at all: the one
+        finite choice when a coefficient bound is infinite and ``r`` is past
+        the penalty by rounding only).
+        """
+        over = r - self.penalty
+        under = -r - self.penalty
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            h = (np.where(over > 0, self.upper[o] * over, 0.0)
+                 + np.where(under > 0, -self.lower[o] * under, 0.0)).sum(axis=-1)
+            scale = np.minimum(1.0, np.where(np.abs(r) > self.penalty,
+                                             self.penalty / np.abs(r), 1.0).min(axis=-1))
+        return np.maximum(val - h, scale * val)
+
+    def along(self, point, seq, add):
+        """Bounds of the sets after the first ``t`` changes ``seq``, ``t = 0..len(seq)``.
+
+        Parameters
+        ----------
+        point : list
+            :meth:`point` of the solved set.
+        seq : ndarray of int
+            Samples added to it (``add=True``; none of them in it) or removed
+            from it (``add=False``; all of them in it), in this order.
+
+        Returns
+        -------
+        bounds : ndarray of shape (len(seq) + 1,)
+        """
+        self.n_calls += 1
+        Phi, w = self.Phi[seq], self.w[seq]
+        steps = seq.size + 1
+        total = np.zeros(steps)
+        for o, (coef, basic, a_set, base_val, base_r, pinv) in enumerate(point):
+            y = self.Y[seq, o]
+            lo, hi = -self.w[basic] - a_set[basic], self.w[basic] - a_set[basic]
+            if add:
+                a = w * np.sign(y - Phi @ coef)
+                gone = None
+            else:
+                # A removed sample takes its value with it (the point's own
+                # values, not recomputed signs, so the sums stay exact); a
+                # removed basic sample is no longer moved.
+                a = -a_set[seq]
+                where = np.searchsorted(basic, seq)
+                hit = where < basic.size
+                hit[hit] = basic[where[hit]] == seq[hit]
+                gone = np.zeros((steps, basic.size), dtype=bool)
+                gone[np.flatnonzero(hit) + 1, where[hit]] = True
+                gone = np.logical_or.accumulate(gone, axis=0)
+            V = np.concatenate([[0.0], np.cumsum(a * y)])
+            E = np.vstack([np.zeros((1, Phi.shape[1])), np.cumsum(a[:, None] * Phi, axis=0)])
+            if add:
+                # Added samples may enter at a fraction theta of their value:
+                # the bound is concave in theta, with kinks where a component
+                # of r (after the repair, unclipped) reaches its penalty; try
+                # theta = 1 and every kink (each try is a feasible point).
+                q = E - (E @ pinv.T) @ self.Phi[basic]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    kink = (np.sign(q) * self.penalty - base_r) / q
+                kink = np.where(np.isfinite(kink) & (kink > 0) & (kink < 1), kink, 1.0)
+                theta = np.column_stack([np.ones(steps), kink])  # (steps, K + 1)
+            else:
+                theta = np.ones((steps, 1))
+            Et = theta[:, :, None] * E[:, None, :]  # (steps, tries, K)
+            d = -Et @ pinv.T
+            if gone is None:
+                d = np.clip(d, lo, hi)
+            else:
+                d = np.clip(d, np.where(gone, 0.0, lo)[:, None, :], np.where(gone, 0.0, hi)[:, None, :])
+            val = base_val + theta * V[:, None] + d @ self.Y[basic, o]
+            r = base_r + Et + d @ self.Phi[basic]
+            total += self.output_weight[o] * self.value(o, val, r).max(axis=1)
+        return total - BOUND_SAFETY * (1.0 + np.abs(total))
 
 
 def candidate_splits(x_node):
@@ -301,6 +455,14 @@ class Search:
         the leaf cache.
     leaves : LeafCache or None, default=None
         A leaf cache to share (leaf costs do not depend on the thinning).
+    dual_bounds : bool, default=False
+        In depth-1 subproblems, bound the leaves of every threshold of a gap
+        from the duals of the gap's ends (:class:`DualBounds`, no LP),
+        discard the gap when no threshold can improve, and skip a leaf LP
+        when its bound alone decides. Off by default: measured slower, with
+        *more* leaf LPs in all (a skipped LP's exact cost is information the
+        later, looser re-solves of the same subproblems then lack; issue 15,
+        docs/exact_vs_milp.md). The optimum is the same either way.
 
     Attributes
     ----------
@@ -315,13 +477,21 @@ class Search:
     """
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
-                 cache_size=DEFAULT_CACHE_SIZE, leaves=None):
+                 cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
         self.max_thresholds = max_thresholds
         self.deadline = deadline
         self.leaves = LeafCache(leaf_problem, cache_size) if leaves is None else leaves
+        # LP-free bounds of the leaves of depth-1 subproblems (DualBounds):
+        # they need the duals of the sets solved.
+        self.duals = DualBounds(leaf_problem) if dual_bounds else None
+        if dual_bounds:
+            self.leaves.keep_duals = True
+        self.skip_leaves = dual_bounds
+        self.n_gap_prunes = 0  # gaps discarded by dual bounds
+        self.n_leaf_skips = 0  # leaf LPs not solved because a dual bound decided
         self.memo = LRU(cache_size)
         # A stable sort per feature: a node's samples in feature order are a
         # filter of it, which keeps equal values in a fixed (index) order.
@@ -390,18 +560,26 @@ class Search:
         return 0.0 if entry is None else entry.lb
 
     # -------------------------------------------------------------- search
-    def solve(self, mask, depth, ub=np.inf, is_root=False):
+    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0):
         """``T(S, depth)`` if it improves on ``ub``, else a lower bound that does not.
 
         Returns an :class:`Entry`: solved when ``entry.cost`` is not ``None``
         (then ``improves(entry.cost, ub)``), else ``entry.lb`` with ``not
         improves(entry.lb, ub)``. ``is_root`` offers every tree found to
-        :attr:`root_best`.
+        :attr:`root_best`. ``lb`` is a lower bound of a leaf's cost known to
+        the caller (a dual bound): a leaf (depth 0) that it proves not to
+        improve on ``ub`` is not solved, unless its cost is cached.
         """
         key = self.key(mask, depth)
         depth = key[1]
         entry = self.memo.get(key)
         if entry is not None and (entry.cost is not None or not improves(entry.lb, ub)):
+            return entry
+        if (depth == 0 and lb > 0.0 and self.skip_leaves and not improves(lb, ub)
+                and self.leaves.cache.data.get(key[0]) is None):
+            self.n_leaf_skips += 1
+            entry = Entry(lb if entry is None else max(lb, entry.lb))
+            self.memo.put(key, entry)
             return entry
         self.n_subproblems += 1
         lam = self.split_penalty
@@ -467,8 +645,20 @@ class Search:
                     split_lb = min(split_lb, lb)
                     continue
                 j = (a + b) // 2
-                found = self.split_at(mask, rows, feature, thresholds, n_left, j, left[a],
-                                      right[b], depth, bound, left, right)
+                left_lb, right_lb = left[a], right[b]
+                if depth == 1 and self.duals is not None:
+                    # The children are leaves: bound every threshold of the
+                    # gap from the duals of its ends' sets, and discard the
+                    # gap when none can improve.
+                    lb_left, lb_right = self.gap_bounds(rows, n_left, a, b, left[a], right[b])
+                    totals = lam + lb_left + lb_right
+                    if not improves(float(totals.min()), bound):
+                        self.n_gap_prunes += 1
+                        split_lb = min(split_lb, float(totals.min()))
+                        continue
+                    left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
+                found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb,
+                                      right_lb, depth, bound, left, right)
                 if found is not None:
                     take(*found)
                 stack += [(j, b), (a, j)]
@@ -503,7 +693,8 @@ class Search:
         right[j] = res_r.lb
         if res_r.cost is None:
             return None
-        res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost)
+        res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
+                           lb=left_lb)
         left[j] = res_l.lb
         if res_l.cost is None:
             return None
@@ -511,6 +702,42 @@ class Search:
         if not improves(total, bound):
             return None
         return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def dual_point(self, rows):
+        """The :class:`DualBounds` point of the leaf holding ``rows``, or ``None`` if not kept."""
+        key = _set_key(self.mask(rows))
+        found = self.leaves.duals.get(key)
+        if isinstance(found, tuple):  # raw (mask, coef, alpha): build it once
+            found = self.duals.point(*found)
+            self.leaves.duals.put(key, found)
+        return found
+
+    def gap_bounds(self, rows, n_left, a, b, left_a, right_b):
+        """Lower bounds on the leaf costs of both sides at the thresholds ``a < j < b``.
+
+        From the dual points of the sets at the gap's ends (:class:`DualBounds`):
+        :math:`L_j` is :math:`L_a` plus samples and :math:`L_b` minus samples,
+        :math:`R_j` is :math:`R_b` plus samples and :math:`R_a` minus samples;
+        each bound is at least ``left_a`` / ``right_b`` (monotonicity).
+        Returns two arrays of length ``b - a - 1``.
+        """
+        j = np.arange(a + 1, b)
+        lo, hi = n_left[a], n_left[b]
+        up = n_left[j] - lo  # changes counted from the low end of the gap
+        down = hi - n_left[j]  # from the high end
+        inner = rows[lo:n_left[b - 1]]  # samples between L_a and L_{b-1}
+        outer = rows[n_left[a + 1]:hi][::-1]  # between L_{a+1} and L_b, from the top
+        lb_left = np.full(j.size, left_a)
+        lb_right = np.full(j.size, right_b)
+        for side, sample_rows, seq, add, t in (
+                (lb_left, rows[:lo], inner, True, up),
+                (lb_left, rows[:hi], outer, False, down),
+                (lb_right, rows[hi:], outer, True, down),
+                (lb_right, rows[lo:], inner, False, up)):
+            point = self.dual_point(sample_rows)
+            if point is not None:
+                np.maximum(side, self.duals.along(point, seq, add)[t], out=side)
+        return lb_left, lb_right
 
     def evaluate_split(self, mask, feature, threshold, depth, bound=np.inf):
         """The split ``(feature, threshold)`` of ``mask`` with optimal children of ``depth - 1``.

@@ -159,7 +159,8 @@ def check_depth(problem):
     return _search.check_depth(problem, "exact")
 
 
-def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None):
+def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None,
+          dual_bounds=False):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -184,6 +185,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         bound is a bound over the thinned trees, not over all trees.
         (Not read from ``problem.settings``, whose ``max_thresholds`` is the
         greedy fit's.)
+    dual_bounds : bool, default=False
+        LP-free dual bounds on the leaves of depth-1 subproblems
+        (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
+        name): the same optimum; off by default because it was measured to
+        cost more leaf LPs and time, not less (docs/exact_vs_milp.md).
 
     Returns
     -------
@@ -195,13 +201,15 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         units; ``is_optimal`` when the search finished; ``stats`` with
         ``leaf_solves``, ``cache_hits``, ``subproblems``,
         ``leaf_cache_evictions``, ``memo_evictions``, ``depth`` (the
-        depth searched) and ``thinned``.
+        depth searched), ``thinned``, and with ``dual_bounds``
+        ``gap_prunes`` (gaps discarded by dual bounds) and ``leaf_skips``
+        (leaf LPs a dual bound made unnecessary).
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
-                    cache_size=cache_size)
+                    cache_size=cache_size, dual_bounds=dual_bounds)
     mask = np.ones(search.n, dtype=bool)
     ub = np.inf
     if start is not None:
@@ -255,7 +263,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         stats=dict(thinned=search.thinned, leaf_solves=search.leaves.n_solves,
                    cache_hits=search.leaves.n_hits, subproblems=search.n_subproblems,
                    leaf_cache_evictions=search.leaves.cache.evictions,
-                   memo_evictions=search.memo.evictions, depth=depth),
+                   memo_evictions=search.memo.evictions, depth=depth,
+                   gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips),
     )
     return root, report
 
