@@ -19,7 +19,8 @@ Measures, for ``sktree_symbolic.mpc.isothermal_cstr()``:
    on ``--engine-case`` (default the Van de Vusse CSTR, 6 law inputs, on the
    law box of ``benchmarks/case_studies.py``) with 1 joblib job, 2 loky jobs
    and a 2-worker ``dask.distributed.LocalCluster`` (processes, one thread
-   each), each after one untimed call; the cluster's overhead against loky;
+   each), each after one untimed call, in ``--engine-repeats`` rounds in
+   which the engines take turns; the cluster's overhead against loky;
    the cost of ``store=`` (a fresh store against none) and of a resumed run
    with half of the chunk files deleted (it solves only those).
 
@@ -161,26 +162,31 @@ def bench_engines(case_name, n_states, chunk_size, repeats, seed):
     mpc = case.controller
     out = {"case": case_name, "n_states": n_states, "chunk_size": chunk_size, "repeats": repeats}
 
-    def run(label, **kw):
-        generate_dataset(mpc, states, progress=False, chunk_size=chunk_size, **kw)  # untimed: pools, builds
-        walls, data = [], None
-        for _ in range(repeats):
-            data, wall = _timed(lambda: generate_dataset(mpc, states, progress=False,
-                                                         chunk_size=chunk_size, **kw))
-            walls.append(wall)
-        med = statistics.median(walls)
-        out[label] = {"median_wall_s": med, "labels_per_s": n_states / med, "n_failed": data.n_failed}
-        return data
-
-    serial = run("1 job", n_jobs=1)
-    loky = run("2 loky jobs", n_jobs=2, backend="loky")
+    engines = {"1 job": dict(n_jobs=1), "2 loky jobs": dict(n_jobs=2, backend="loky"),
+               "2-worker LocalCluster": dict(backend="dask")}
+    walls = {k: [] for k in engines}
+    data = {}
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster):
-        dask = run("2-worker LocalCluster", backend="dask")
-    for key, data in (("2 loky jobs", loky), ("2-worker LocalCluster", dask)):
-        out[key]["identical_to_serial"] = bool(np.array_equal(data.U, serial.U))
+        for kw in engines.values():  # untimed: worker pools start, solvers are built
+            generate_dataset(mpc, states, progress=False, chunk_size=chunk_size, **kw)
+        # the engines take turns in every round, so that a change of load hits them alike
+        for _ in range(repeats):
+            for key, kw in engines.items():
+                data[key], wall = _timed(lambda kw=kw: generate_dataset(
+                    mpc, states, progress=False, chunk_size=chunk_size, **kw))
+                walls[key].append(wall)
+    serial = data["1 job"]
+    for key in engines:
+        med, best = statistics.median(walls[key]), min(walls[key])
+        out[key] = {"walls_s": walls[key], "median_wall_s": med, "best_wall_s": best,
+                    "labels_per_s": n_states / med, "best_labels_per_s": n_states / best,
+                    "n_failed": data[key].n_failed,
+                    "identical_to_serial": bool(np.array_equal(data[key].U, serial.U))}
     out["cluster_overhead_vs_loky"] = (out["2-worker LocalCluster"]["median_wall_s"]
                                        / out["2 loky jobs"]["median_wall_s"] - 1.0)
+    out["cluster_overhead_vs_loky_best"] = (out["2-worker LocalCluster"]["best_wall_s"]
+                                            / out["2 loky jobs"]["best_wall_s"] - 1.0)
 
     tmp = tempfile.mkdtemp(prefix="mpc_speed_store_")
     try:
@@ -208,13 +214,14 @@ def bench_engines(case_name, n_states, chunk_size, repeats, seed):
 
 def print_engines(r):
     print(f"\nLabels per second, {r['case']}, {r['n_states']} Latin-hypercube states, "
-          f"chunk_size={r['chunk_size']}, median of {r['repeats']} after one untimed call")
-    print(f"{'engine':<24} {'labels/s':>9} {'median wall s':>14} {'identical':>10}")
+          f"chunk_size={r['chunk_size']}, {r['repeats']} rounds (engines in turn), one untimed call each")
+    print(f"{'engine':<24} {'labels/s':>9} {'best labels/s':>14} {'median wall s':>14} {'identical':>10}")
     for key in ("1 job", "2 loky jobs", "2-worker LocalCluster"):
         e = r[key]
-        print(f"{key:<24} {e['labels_per_s']:>9.1f} {e['median_wall_s']:>14.2f} "
-              f"{str(e.get('identical_to_serial', True)):>10}")
-    print(f"cluster overhead against loky: {100 * r['cluster_overhead_vs_loky']:+.1f} %")
+        print(f"{key:<24} {e['labels_per_s']:>9.1f} {e['best_labels_per_s']:>14.1f} "
+              f"{e['median_wall_s']:>14.2f} {str(e['identical_to_serial']):>10}")
+    print(f"cluster overhead against loky: {100 * r['cluster_overhead_vs_loky']:+.1f} % (medians), "
+          f"{100 * r['cluster_overhead_vs_loky_best']:+.1f} % (best)")
     s = r["store"]
     print(f"store: fresh {s['fresh_store_wall_s']:.2f} s ({100 * s['store_overhead_vs_1_job']:+.1f} % "
           f"against 1 job without); {s['chunks_deleted']} of {s['n_chunks']} chunks deleted, the resume "
@@ -236,7 +243,7 @@ def main(argv=None):
     parser.add_argument("--engine-case", default="van_de_vusse_cstr", help="case of the engines part")
     parser.add_argument("--engine-states", type=int, default=200, help="states of the engines part")
     parser.add_argument("--engine-chunk", type=int, default=20, help="chunk_size of the engines part")
-    parser.add_argument("--engine-repeats", type=int, default=1, help="timed calls per engine")
+    parser.add_argument("--engine-repeats", type=int, default=3, help="timed rounds of the engines")
     args = parser.parse_args(argv)
     sections = set(args.sections.split(","))
 
