@@ -82,7 +82,7 @@ def _to_user(problem, report):
     return report
 
 
-def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None):
+def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, **solve_kw):
     """One exact search (``exact.solve`` on the scaled problem, a fresh leaf model).
 
     Returns the tree (``Split``/``Leaf`` with samples, scaled thresholds), the
@@ -91,7 +91,7 @@ def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None):
     """
     start = time.perf_counter()
     problem = _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit)
-    root, report = exact.solve(problem)
+    root, report = exact.solve(problem, **solve_kw)
     elapsed = time.perf_counter() - start
     return root, _to_user(problem, report), elapsed, report.stats
 
@@ -186,6 +186,39 @@ def big_one_feature(n, repeats):
     return out
 
 
+def dual_bounds_ab(repeats):
+    """The search without and with its LP-free dual bounds (``exact.solve(dual_bounds=...)``).
+
+    On the paper's problem (both settings, best of ``repeats``) and on 200
+    synthetic samples of 2 features at depth 3 with linear leaves (once each),
+    the two alternated in the same run: objective, leaf LPs, gaps discarded
+    and leaf LPs skipped by the bounds, and wall time.
+    """
+    X, y = cstr_data(50)
+    Phi = np.asarray(make_basis("paper").fit(X).transform(X))
+    cases = [(f"paper {name}", X, Phi, y, 2, params, repeats) for name, params in SETTINGS.items()]
+    X2, y2 = synthetic_data(200, 2)
+    Phi2 = np.asarray(make_basis("linear").fit(X2).transform(X2))
+    cases.append(("200 x 2, depth 3, linear", X2, Phi2, y2, 3, SETTINGS["paper-reproduction"], 1))
+    rows = []
+    for name, X_, Phi_, y_, depth, params, reps in cases:
+        for on in (False, True):
+            times = []
+            for _ in range(reps):
+                _, report, elapsed, stats = run_exact(X_, Phi_, y_, depth, **params, dual_bounds=on)
+                times.append(elapsed)
+            rows.append(dict(case=name, dual_bounds=on, time=min(times), times=times,
+                             objective=report.objective, leaf_lps=stats["leaf_solves"],
+                             subproblems=stats["subproblems"],
+                             gap_prunes=stats.get("gap_prunes", 0),
+                             leaf_skips=stats.get("leaf_skips", 0)))
+            r = rows[-1]
+            print(f"{name:<26} {'on' if on else 'off':>3} {r['time']:8.3f} s  objective "
+                  f"{r['objective']:.10f}  LPs {r['leaf_lps']:>6}  subproblems {r['subproblems']:>6}"
+                  f"  gaps cut {r['gap_prunes']:>5}  LPs skipped {r['leaf_skips']:>5}", flush=True)
+    return rows
+
+
 def _fmt(value, spec):
     return "-" if value is None else format(value, spec)
 
@@ -270,7 +303,9 @@ def main(argv=None):
                         help="largest n_samples * 2**depth for which the MILP is run")
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
     parser.add_argument("--parts", nargs="+", default=["paper", "scaling", "big"],
-                        choices=["paper", "scaling", "big"], help="which parts to run")
+                        choices=["paper", "scaling", "big", "bounds"],
+                        help="which parts to run ('bounds': the search without and with its dual "
+                             "bounds)")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     args = parser.parse_args(argv)
@@ -282,7 +317,7 @@ def main(argv=None):
 
     # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
     SymbolicTreeRegressor()
-    paper, table, big = [], [], []
+    paper, table, big, bounds = [], [], [], []
     if "paper" in args.parts:
         print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
         paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
@@ -303,6 +338,9 @@ def main(argv=None):
             print(f"{r['setting']:<20} {r['exact_time']:8.2f} s  optimal={r['exact_optimal']} "
                   f"objective={r['exact_objective']:.10f} LPs={r['exact_leaf_lps']} "
                   f"(of {r['interval_sets']} runs)")
+    if "bounds" in args.parts:
+        print("\n== The exact search without / with its LP-free dual bounds ==")
+        bounds = dual_bounds_ab(repeats)
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:
@@ -311,7 +349,8 @@ def main(argv=None):
                     processor=platform.processor(), python=platform.python_version(),
                     args=vars(args))
         with open(args.out, "w") as fh:
-            json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big), fh, indent=1)
+            json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big,
+                           dual_bounds=bounds), fh, indent=1)
         print(f"\nwrote {args.out}")
 
 
