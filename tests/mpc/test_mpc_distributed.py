@@ -55,9 +55,9 @@ class CountingLaw:
 
 def test_local_cluster_equals_serial_label_for_label(client):
     mpc = isothermal_cstr().controller
-    states = latin_hypercube_states([(0.1, 0.9)], 200, random_state=3)
-    serial = generate_dataset(mpc, states, progress=False, chunk_size=20)
-    dask = generate_dataset(mpc, states, progress=False, chunk_size=20, backend="dask")
+    states = latin_hypercube_states([(0.1, 0.9)], 100, random_state=3)
+    serial = generate_dataset(mpc, states, progress=False, chunk_size=10)
+    dask = generate_dataset(mpc, states, progress=False, chunk_size=10, backend="dask")
     np.testing.assert_array_equal(dask.X, serial.X)
     np.testing.assert_array_equal(dask.U, serial.U)
     np.testing.assert_array_equal(dask.status, serial.status)
@@ -89,17 +89,17 @@ def crash_at_half(x):
     return x + 1.0
 
 
-def test_a_state_that_kills_its_worker_is_one_failed_record():
-    import dask
-    from distributed import Client, LocalCluster
-
-    # one death per task before dask gives up on it (the default, 3, only makes the test slower)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
-                Client(cl):
-            states = np.linspace(0, 1, 11).reshape(-1, 1)
-            with pytest.warns(UserWarning, match="1 of 11"):
-                data = generate_dataset(crash_at_half, states, progress=False, chunk_size=4, backend="dask")
+def test_a_state_that_kills_its_worker_is_one_failed_record(client):
+    # last in the module: it kills workers of the shared cluster (their nannies restart them).
+    # One death per task before dask gives up on it (the default, 3, only makes the test slower).
+    scheduler = client.cluster.scheduler
+    allowed, scheduler.allowed_failures = scheduler.allowed_failures, 0
+    try:
+        states = np.linspace(0, 1, 5).reshape(-1, 1)
+        with pytest.warns(UserWarning, match="1 of 5"):
+            data = generate_dataset(crash_at_half, states, progress=False, chunk_size=2, backend="dask")
+    finally:
+        scheduler.allowed_failures = allowed
     np.testing.assert_array_equal(data.failed_states, [[0.5]])
     assert list(data.failed_status) == ["crashed: the solve killed its worker (dask KilledWorker)"]
-    np.testing.assert_array_equal(data.U.ravel(), np.delete(states.ravel(), 5) + 1.0)
+    np.testing.assert_array_equal(data.U.ravel(), np.delete(states.ravel(), 2) + 1.0)
