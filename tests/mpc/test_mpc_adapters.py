@@ -197,3 +197,19 @@ def test_docstring_examples(name):
     result = doctest.testmod(importlib.import_module(f"sktree_symbolic.mpc.{name}"),
                              optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0
+
+
+def test_dompc_law_of_state_and_previous_input(dompc_states):
+    rows = np.column_stack([dompc_states[:6], np.linspace(-1, 1, 6)])  # (x1, x2, u_prev)
+    data = generate_dataset(DoMPCController(build_dompc(), previous_input=True), rows, progress=False)
+
+    def reference(z):
+        mpc = build_dompc()
+        mpc.u0 = z[2:]  # do-mpc's previous input, penalised by its rterm
+        return mpc.make_step(z[:2].reshape(-1, 1)).ravel()
+
+    ref = np.array([reference(z) for z in rows])
+    np.testing.assert_allclose(data.U, ref, atol=1e-6)
+    # the move penalty matters: the same states with u_prev = 0 give other labels
+    plain = generate_dataset(build_dompc(), dompc_states[:6], progress=False)
+    assert np.abs(plain.U - data.U).max() > 1e-2
