@@ -219,7 +219,8 @@ class ValidationResult:
         ----------
         dims : tuple of two int, default=(0, 1)
             States on the horizontal and vertical axes. For a one-state
-            system the vertical axis is the relative cost loss instead.
+            system the vertical axis is the relative cost loss instead
+            (symmetric log scale, linear below 1e-3).
         ax : matplotlib.axes.Axes, default=None
             Where to draw (default: a new figure).
 
@@ -247,6 +248,9 @@ class ValidationResult:
         ax.scatter(xv[~ok], yv[~ok], s=14, c="tab:red", marker="x", label=f"failure ({(~ok).sum()})")
         ax.set_xlabel(names[0] if one else names[dims[0]])
         ax.set_ylabel("relative cost loss vs MPC" if one else names[dims[1]])
+        if one:
+            # a few states near the set point, where the MPC's cost is ~0, have huge relative losses
+            ax.set_yscale("symlog", linthresh=1e-3)
         ax.set_title(f"success rate {100 * self.success_rate:.1f} %, "
                      f"bound {self.clopper_pearson_bound:.3f} at {100 * self.confidence:g} %")
         ax.legend(fontsize=8)
