@@ -213,3 +213,15 @@ def test_dompc_law_of_state_and_previous_input(dompc_states):
     # the move penalty matters: the same states with u_prev = 0 give other labels
     plain = generate_dataset(build_dompc(), dompc_states[:6], progress=False)
     assert np.abs(plain.U - data.U).max() > 1e-2
+
+
+def test_dompc_store_fingerprint(dompc_states, tmp_path):
+    store = tmp_path / "dompc"
+    first = generate_dataset(build_dompc(), dompc_states, progress=False, chunk_size=6, store=store)
+    again = generate_dataset(DoMPCController(build_dompc), dompc_states, progress=False, chunk_size=6,
+                             store=store)  # the same MPC built again: same settings
+    assert (again.n_chunks_loaded, again.n_chunks_solved) == (2, 0)
+    np.testing.assert_array_equal(again.U, first.U)
+    with pytest.raises(ValueError, match=r"different controller settings \(settings that differ: "
+                                         r"bounds, cold_guess, nlp_sha256, settings\)"):
+        generate_dataset(build_dompc(n_horizon=8), dompc_states, progress=False, chunk_size=6, store=store)
