@@ -48,6 +48,7 @@ from .cases import CaseStudy, double_integrator, exothermic_cstr, isothermal_cst
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
     MPCDataset,
+    active_states,
     feasible_initial_states,
     generate_dataset,
     grid_states,
@@ -94,4 +95,5 @@ __all__ = [
     "CallableController",
     "as_labeller",
     "trajectory_states",
+    "active_states",
 ]

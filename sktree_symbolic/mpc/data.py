@@ -19,6 +19,7 @@ __all__ = [
     "latin_hypercube_states",
     "feasible_initial_states",
     "trajectory_states",
+    "active_states",
 ]
 
 
@@ -743,3 +744,97 @@ def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, 
                 "dropped (the plant is not the MPC's model).", UserWarning, stacklevel=2)
             states = states[inside]
     return states
+
+
+def active_states(estimator, X, U, bounds, n_samples, random_state=None, *, max_rounds=20):
+    """New states where a fitted tree's error is largest (stratified by its leaves).
+
+    A first law is fitted on ``(X, U)``; its leaves split the box into
+    regions. Each leaf gets a share of the ``n_samples`` new states in
+    proportion to the sum of the law's absolute errors on the training
+    states it holds (each output's error divided by that output's range in
+    ``U``, so that the outputs count alike); the shares are rounded by
+    largest remainders. The new states of a leaf are drawn uniformly in
+    ``bounds`` and kept when the law routes them to that leaf (batches of
+    draws, a fixed sequence for a given seed). Label them with
+    :func:`generate_dataset` and refit on both sets.
+
+    Parameters
+    ----------
+    estimator : fitted estimator with ``predict`` and ``apply``
+        The first law, e.g. a :class:`~sktree_symbolic.SymbolicTreeRegressor`
+        or a scikit-learn tree.
+    X : array-like of shape (n_train, n_features)
+        Its training states.
+    U : array-like of shape (n_train,) or (n_train, n_outputs)
+        Their labels.
+    bounds : array-like of shape (n_features, 2), NonlinearSystem or CaseStudy
+        The box to draw in (finite).
+    n_samples : int
+        Number of new states.
+    random_state : int, numpy.random.Generator or None, default=None
+        Seed.
+    max_rounds : int, default=20
+        Batches of ``10 * n_samples`` draws at most; a leaf too small to
+        be hit that often gets fewer states, with a :class:`UserWarning`.
+
+    Returns
+    -------
+    states : ndarray of shape (n_new, n_features)
+        The new states, leaf after leaf (largest error first); ``n_new`` is
+        ``n_samples`` unless a leaf could not be filled. Empty when the law
+        fits the training labels exactly.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn.tree import DecisionTreeRegressor
+    >>> from sktree_symbolic.mpc import active_states
+    >>> X = np.linspace(0, 1, 50).reshape(-1, 1)
+    >>> U = np.where(X[:, 0] < 0.5, 0.0, 1.0 + 0.3 * np.sin(30 * X[:, 0]))
+    >>> tree = DecisionTreeRegressor(max_depth=1).fit(X, U)
+    >>> new = active_states(tree, X, U, [(0, 1)], 20, random_state=0)
+    >>> new.shape, bool((new >= 0.5).all())       # all where the tree is wrong
+    ((20, 1), True)
+    """
+    box = _box(bounds)
+    n = _n(n_samples, "n_samples")
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[1] != box.shape[0]:
+        raise ValueError(f"`X` must have shape (n_train, {box.shape[0]}) to match `bounds`; got {X.shape}.")
+    U = np.asarray(U, dtype=float).reshape(X.shape[0], -1)
+    if not (hasattr(estimator, "predict") and hasattr(estimator, "apply")):
+        raise TypeError(
+            f"`estimator` must be a fitted tree with `predict` and `apply`; got {type(estimator).__name__}."
+        )
+    span = U.max(axis=0) - U.min(axis=0)
+    span[span == 0] = 1.0
+    err = (np.abs(np.asarray(estimator.predict(X), dtype=float).reshape(U.shape) - U) / span).sum(axis=1)
+    leaves = np.asarray(estimator.apply(X))
+    ids, where = np.unique(leaves, return_inverse=True)
+    mass = np.bincount(where, weights=err, minlength=ids.size)
+    if mass.sum() <= 0:
+        return np.empty((0, box.shape[0]))
+    share = n * mass / mass.sum()
+    quota = np.floor(share).astype(int)
+    order = np.lexsort((ids, -(share - quota)))  # largest remainders first, ties by leaf id
+    quota[order[: n - quota.sum()]] += 1
+    rng = np.random.default_rng(random_state)
+    found = {leaf: [] for leaf, q in zip(ids, quota, strict=True) if q > 0}
+    need = {leaf: q for leaf, q in zip(ids, quota, strict=True) if q > 0}
+    for _ in range(_n(max_rounds, "max_rounds")):
+        if all(len(found[k]) >= need[k] for k in need):
+            break
+        cand = rng.uniform(box[:, 0], box[:, 1], size=(10 * n, box.shape[0]))
+        hit = np.asarray(estimator.apply(cand))
+        for k in need:
+            room = need[k] - len(found[k])
+            if room > 0:
+                found[k].extend(cand[hit == k][:room])
+    short = {int(k): need[k] - len(found[k]) for k in need if len(found[k]) < need[k]}
+    if short:
+        warnings.warn(f"Leaves too small to fill in {max_rounds} rounds of draws (leaf: states missing): "
+                      f"{short}.", UserWarning, stacklevel=2)
+    by_error = sorted(need, key=lambda k: (-mass[np.searchsorted(ids, k)], k))
+    rows = [np.array(found[k]).reshape(-1, box.shape[0]) for k in by_error]
+    return np.vstack(rows)

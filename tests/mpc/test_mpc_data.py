@@ -127,3 +127,28 @@ def test_trajectory_states_follow_the_mpc_closed_loop():
     # labelled by generate_dataset: the MPC's own actions along the run
     data = generate_dataset(case.controller, S[6:12], progress=False, sort=False)
     np.testing.assert_allclose(data.U, sim.u, atol=1e-5)
+
+
+def test_active_states_go_where_the_first_tree_errs():
+    from sklearn.tree import DecisionTreeRegressor
+
+    from sktree_symbolic.mpc import active_states
+
+    X = grid_states([(0, 1), (0, 1)], 11)
+    # exact (constant) on x0 < 0.5; on x0 >= 0.5 the error grows with x1
+    U = np.where(X[:, 0] < 0.5, 0.0, 1.0 + X[:, 1] * np.sin(25 * X[:, 0]))
+    tree = DecisionTreeRegressor(max_depth=2, random_state=0).fit(X, U)
+    new = active_states(tree, X, U, [(0, 1), (0, 1)], 40, random_state=3)
+    assert new.shape == (40, 2)
+    np.testing.assert_array_equal(new, active_states(tree, X, U, [(0, 1), (0, 1)], 40, random_state=3))
+    # the leaves' shares follow their error mass (largest remainders); none where the tree is exact
+    err = np.abs(tree.predict(X) - U) / np.ptp(U)
+    leaves, where = np.unique(tree.apply(X), return_inverse=True)
+    mass = np.bincount(where, weights=err)
+    assert mass.min() < 1e-12 < mass.max()
+    counts = np.array([(tree.apply(new) == k).sum() for k in leaves])
+    assert counts[mass < 1e-12].sum() == 0
+    assert counts.sum() == 40 and np.all(np.abs(counts - 40 * mass / mass.sum()) < 1)
+    assert active_states(tree, X, tree.predict(X), [(0, 1), (0, 1)], 5).shape == (0, 2)  # exact fit
+    with pytest.raises(TypeError, match="`estimator` must be a fitted tree with `predict` and `apply`"):
+        active_states(object(), X, U, [(0, 1), (0, 1)], 5)
