@@ -371,19 +371,23 @@ def _run(labeller, todo, warm_start, n_jobs, backend):
                 f"{labeller!r} cannot be sent to worker processes (backend {engine!r}): "
                 f"{labeller.in_process_only} Or label with the default backend, in threads of this process."
             )
-        from joblib import Parallel, delayed
-
-        parallel = Parallel(n_jobs=n_jobs, require="sharedmem", return_as="generator_unordered")
-        return parallel(delayed(_chunk_task)(labeller, i, c, warm_start) for i, c in todo)
+        return _joblib(labeller, todo, warm_start, n_jobs=n_jobs, require="sharedmem")
     if client is not None:
         return _run_dask(labeller, todo, warm_start, client)
     if backend == "dask":
         return _run_dask(labeller, todo, warm_start, _active_dask_client())
     if backend == "ray":
         return _run_ray(labeller, todo, warm_start)
+    return _joblib(labeller, todo, warm_start, n_jobs=n_jobs, backend=backend)
+
+
+def _joblib(labeller, todo, warm_start, **kwargs):
+    import joblib
     from joblib import Parallel, delayed
 
-    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
+    # chunks are yielded as they finish (joblib >= 1.4), so the store keeps each at once
+    unordered = tuple(int(v) for v in joblib.__version__.split(".")[:2]) >= (1, 4)
+    parallel = Parallel(return_as="generator_unordered" if unordered else "generator", **kwargs)
     return parallel(delayed(_chunk_task)(labeller, i, c, warm_start) for i, c in todo)
 
 
