@@ -266,7 +266,18 @@ def _active_dask_client():
     return None
 
 
+def _require(module, backend, extra):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        msg = f"backend={backend!r} needs {module}: pip install sktree-symbolic[{extra}]"
+        raise ImportError(msg) from exc
+
+
 def _run_dask(labeller, todo, warm_start, client):
+    _require("distributed", "dask", "distributed")
     from distributed import as_completed
 
     if client is None:
@@ -345,7 +356,7 @@ def _isolate_crash(client, labeller, states):
 
 
 def _run_ray(labeller, todo, warm_start):
-    import ray
+    ray = _require("ray", "ray", "ray")
 
     if not ray.is_initialized():
         raise ValueError("backend='ray' needs a running Ray: call ray.init() first.")
