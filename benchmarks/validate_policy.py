@@ -81,13 +81,21 @@ def cached_laws(name):
     return laws
 
 
+def _reason_key(part):
+    """The criterion a reason names, without its numbers."""
+    for start, key in (("cost loss", "cost loss > max_loss"),
+                       ("cost excess", "cost excess > max_loss * floor"),
+                       ("state constraints", "state constraints violated")):
+        if part.startswith(start):
+            return key
+    return part.split(" (")[0].split(":")[0]
+
+
 def record(res, seconds, floor=None):
     reasons = {}
     for r in res.reasons:
         for part in filter(None, r.split("; ")):
-            key = part.split(" (")[0].split(":")[0]
-            key = "cost loss > max_loss" if key.startswith("cost loss") else key
-            key = "state constraints violated" if key.startswith("state constraints") else key
+            key = _reason_key(part)
             reasons[key] = reasons.get(key, 0) + 1
     loss = res.loss[np.isfinite(res.loss)]
     return {
@@ -158,7 +166,10 @@ def markdown(out):
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, e in out["cases"].items():
         for label, r in [("MPC", e["mpc"])] + list(e["laws"].items()):
-            reasons = ", ".join(f"{k}: {v}" for k, v in r["failure_reasons"].items()) or "–"
+            counts = {}
+            for k, v in r["failure_reasons"].items():
+                counts[_reason_key(k)] = counts.get(_reason_key(k), 0) + v
+            reasons = ", ".join(f"{k}: {v}" for k, v in counts.items()) or "–"
             loss = "–" if r["mean_loss"] is None else f"{100 * r['mean_loss']:.3g} %"
             rate = 100 * r["success_rate"]
             fl = r.get("with_cost_floor")
