@@ -463,6 +463,15 @@ class Search:
         *more* leaf LPs in all (a skipped LP's exact cost is information the
         later, looser re-solves of the same subproblems then lack; issue 15,
         docs/exact_vs_milp.md). The optimum is the same either way.
+    solve_depth_one : bool, default=False
+        Search every depth-1 subproblem (one split, two leaves; not the root)
+        to its optimum whatever the caller's bound, so that it is searched
+        once: a later query with a larger bound then finds its cost, instead
+        of searching it again from a lower bound that only said "not below
+        the earlier bound". Pays when depth-1 subproblems are queried again
+        and again (trees of depth 3 and more), costs LPs when they are not
+        (depth 2: the root's children are mostly queried once); measured in
+        docs/exact_vs_milp.md. The optimum is the same either way.
 
     Attributes
     ----------
@@ -477,7 +486,8 @@ class Search:
     """
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
-                 cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False):
+                 cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
+                 solve_depth_one=False):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -490,6 +500,7 @@ class Search:
         if dual_bounds:
             self.leaves.keep_duals = True
         self.skip_leaves = dual_bounds
+        self.solve_depth_one = solve_depth_one
         self.n_gap_prunes = 0  # gaps discarded by dual bounds
         self.n_leaf_skips = 0  # leaf LPs not solved because a dual bound decided
         self.memo = LRU(cache_size)
@@ -582,6 +593,8 @@ class Search:
             self.memo.put(key, entry)
             return entry
         self.n_subproblems += 1
+        if depth == 1 and self.solve_depth_one and not is_root:
+            ub = np.inf  # searched once, to its optimum (``solve_depth_one``)
         lam = self.split_penalty
         leaf = self.leaves.cost(mask, key[0], self.deadline)
         best, best_tree = leaf, None

@@ -128,7 +128,7 @@ from ._search import (
 )
 
 __all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits", "FALLBACK_SHARE",
-           "LARGE_FALLBACK_SHARE"]
+           "LARGE_FALLBACK_SHARE", "SOLVE_DEPTH_ONE_FROM"]
 
 
 FALLBACK_SHARE = 0.2
@@ -138,6 +138,16 @@ the plain greedy tree (:func:`~sktree_symbolic.solvers.greedy.greedy_tree`,
 its fallback when the search stops early: the search's own incumbent at a
 time-out is often only a shallow tree. The greedy LPs are cached, and mostly
 needed by the search anyway."""
+
+SOLVE_DEPTH_ONE_FROM = (3, 100)
+"""``(depth, n_samples)``: from this searched depth and number of samples on,
+:func:`solve` searches its depth-1 subproblems to their optimum by default
+(``solve_depth_one=None``). From depth 3 they are queried again and again (a
+depth-2 node's sweeps, under growing bounds), at depth 2 mostly once; and
+below about 80 samples searching them in full cost more leaf LPs than the
+repeated searches it saves (2 features, depth 3, linear leaves: 4308 instead
+of 3152 LPs at 40 samples, 11825 instead of 13039 at 80, 71146 instead of
+80246 at 200; docs/exact_vs_milp.md)."""
 
 LARGE_FALLBACK_SHARE = 0.5
 """The share instead when the search is not expected to finish
@@ -160,7 +170,7 @@ def check_depth(problem):
 
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None,
-          dual_bounds=False):
+          dual_bounds=False, solve_depth_one=None):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -190,6 +200,15 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
         name): the same optimum; off by default because it was measured to
         cost more leaf LPs and time, not less (docs/exact_vs_milp.md).
+    solve_depth_one : bool or None, default=None
+        Every depth-1 subproblem below the root is searched to its optimum
+        whatever its parent's bound, so it is searched once (``Search``'s
+        option of that name); ``None``: when the depth searched and the
+        number of samples reach :data:`SOLVE_DEPTH_ONE_FROM`. The same optimum
+        either way; on large depth-3 searches fewer subproblems and leaf LPs
+        (200 samples x 2 features, linear leaves: 71146 LPs instead of
+        80246), on small or depth-2 ones more (the paper's problem: 422
+        instead of 324), docs/exact_vs_milp.md.
 
     Returns
     -------
@@ -209,7 +228,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     depth = check_depth(problem)
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
-                    cache_size=cache_size, dual_bounds=dual_bounds)
+                    cache_size=cache_size, dual_bounds=dual_bounds,
+                    solve_depth_one=(
+                        depth >= SOLVE_DEPTH_ONE_FROM[0]
+                        and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
+                        if solve_depth_one is None else bool(solve_depth_one)))
     mask = np.ones(search.n, dtype=bool)
     ub = np.inf
     if start is not None:
