@@ -12,7 +12,12 @@ continuous :math:`g`). It is answered by a spatial branch and bound:
 * an *upper bound* of the minimum is the value of :math:`g` at the box's
   centre, the best one so far being the incumbent;
 * boxes whose lower bound is within ``tol`` of the incumbent are dropped,
-  the others are halved along their widest side (relative to the leaf's box).
+  the others are halved along their widest side (relative to the leaf's box);
+* for a leaf cut by oblique splits the region is a polytope, the leaf's box
+  intersected with half-spaces :math:`a^T x \ge b` (:class:`Halfspaces`, the
+  closure of each branch): boxes that lie outside a half-space are dropped,
+  and only points inside the polytope become incumbents, while the interval
+  bound of a box that straddles a face stays valid for the part inside.
 
 When no box is left, the true minimum :math:`m^*` satisfies
 :math:`\underline{m} \le m^* \le g(x^*)` with :math:`\underline{m}` the
@@ -34,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-__all__ = ["LeafRange", "OutputRange", "expression_range", "output_range"]
+__all__ = ["Halfspaces", "LeafRange", "OutputRange", "expression_range", "output_range"]
 
 
 def _out(lo, hi):
@@ -191,25 +196,61 @@ class OutputRange:
     tol: float
 
 
-def _minimize(point, bound, lo, hi, tol, max_boxes):
-    """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring)."""
+class Halfspaces:
+    """The closure of a leaf's region cut by oblique splits: ``a_i . x >= b_i`` rows.
+
+    A left branch ``a . x < b`` is stored as ``-a . x >= -b`` (its closure).
+    """
+
+    def __init__(self, A, b):
+        self.A = np.asarray(A, dtype=np.float64).reshape(-1, len(A[0]) if len(A) else 0)
+        self.b = np.asarray(b, dtype=np.float64)
+
+    def contains(self, P):
+        """Which rows of ``P`` lie in the region (within a rounding margin)."""
+        if not self.b.size:
+            return np.ones(P.shape[0], dtype=bool)
+        slack = P @ self.A.T - self.b
+        return np.all(slack >= -1e-12 * (1 + np.abs(self.b)), axis=1)
+
+    def misses(self, blo, bhi):
+        """Which boxes lie entirely outside the region (some row fails on all of the box)."""
+        if not self.b.size:
+            return np.zeros(blo.shape[0], dtype=bool)
+        top = np.where(self.A > 0, 1.0, 0.0)
+        # max over the box of a . x: upper corner where a > 0, lower where a < 0
+        largest = bhi @ (self.A * top).T + blo @ (self.A * (1 - top)).T
+        return np.any(largest < self.b - 1e-12 * (1 + np.abs(self.b)), axis=1)
+
+
+def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
+    """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring),
+    within ``region`` (:class:`Halfspaces`) when given: boxes outside it are dropped
+    and only points inside it are incumbents. Returns ``None`` when the region
+    misses the box."""
     width0 = np.where(hi > lo, hi - lo, 1.0)
     boxes_lo, boxes_hi = lo[None, :].copy(), hi[None, :].copy()
+    inside = (lambda P: np.ones(P.shape[0], dtype=bool)) if region is None else region.contains
     # Incumbent from the centre and the corners of the box (cheap, often extreme).
     d = lo.size
     corners = np.array(np.meshgrid(*[[lo[j], hi[j]] for j in range(d)])).reshape(d, -1).T \
         if d <= 10 else np.vstack([lo, hi])
     starts = np.vstack([0.5 * (lo + hi), corners])
-    values = point(starts)
-    best = int(np.nanargmin(values))
+    values = np.where(inside(starts), point(starts), np.inf)
+    best = int(np.argmin(values))
     best_value, best_x = float(values[best]), starts[best].copy()
     pruned_lower = np.inf
     n_boxes = 0
     while boxes_lo.shape[0]:
+        if region is not None:
+            keep = ~region.misses(boxes_lo, boxes_hi)
+            boxes_lo, boxes_hi = boxes_lo[keep], boxes_hi[keep]
+            if not boxes_lo.shape[0]:
+                break
         lower = bound(boxes_lo, boxes_hi)
         centres = 0.5 * (boxes_lo + boxes_hi)
-        values = point(centres)
-        j = int(np.nanargmin(values)) if np.isfinite(values).any() else -1
+        values = np.where(inside(centres), point(centres), np.inf)
+        j = int(np.argmin(values)) if np.isfinite(values).any() else -1
         if j >= 0 and values[j] < best_value:
             best_value, best_x = float(values[j]), centres[j].copy()
         drop = ~(lower < best_value - tol)
@@ -231,11 +272,14 @@ def _minimize(point, bound, lo, hi, tol, max_boxes):
         right_lo[rows, axis] = mid
         boxes_lo = np.vstack([boxes_lo, right_lo])
         boxes_hi = np.vstack([left_hi, boxes_hi])
+    if not np.isfinite(best_value):
+        return None
     return min(pruned_lower, best_value), best_value, best_x
 
 
-def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000):
-    """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``.
+def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None):
+    """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``
+    (intersected with ``region``, a :class:`Halfspaces`, when given).
 
     Parameters
     ----------
@@ -247,10 +291,13 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000):
         Absolute tolerance of the extremes.
     max_boxes : int, default=200_000
         Work bound of each of the two searches.
+    region : Halfspaces or None
+        Halfspaces the states must also satisfy (a leaf's oblique splits).
 
     Returns
     -------
-    OutputRange
+    OutputRange or None
+        ``None`` when ``region`` misses the box.
     """
     from .basis import _numpy_modules
 
@@ -270,10 +317,13 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000):
         a, b = _interval(sympy.sympify(expr), env)
         return a if sign > 0 else -b
 
-    lower, min_value, argmin = _minimize(point, bound, lo, hi, tol, max_boxes)
+    low = _minimize(point, bound, lo, hi, tol, max_boxes, region)
+    if low is None:
+        return None
+    lower, min_value, argmin = low
     neg_upper, neg_max, argmax = _minimize(lambda P: point(P, -1.0),
                                            lambda a, b: bound(a, b, -1.0), lo, hi, tol,
-                                           max_boxes)
+                                           max_boxes, region)
     upper, max_value = -neg_upper, -neg_max
     return OutputRange(lower, upper, min_value, max_value, argmin, argmax,
                        max(min_value - lower, upper - max_value))
@@ -305,7 +355,6 @@ def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
     """
     from sklearn.utils.validation import check_is_fitted
 
-    from ._tree import leaf_boxes
     from .export import leaf_expressions
 
     check_is_fitted(model, "tree_")
@@ -321,12 +370,43 @@ def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
     symbols = [sympy.Symbol(f"x{j}", real=True) for j in range(p)]
     exprs = leaf_expressions(model, symbols=symbols)
     out = []
-    for leaf, region in leaf_boxes(model.tree_, {j: tuple(box[j]) for j in range(p)}):
-        lo = np.array([region[j][0] for j in range(p)])
-        hi = np.array([region[j][1] for j in range(p)])
+    for leaf, lo, hi, region in _leaf_regions(model.tree_, box):
         expr = exprs[leaf]
         per_output = list(expr) if isinstance(expr, sympy.MatrixBase) else [expr]
-        out.append(LeafRange(int(leaf), np.column_stack([lo, hi]),
-                             [expression_range(e, symbols, lo, hi, tol, max_boxes)
-                              for e in per_output]))
+        ranges = [expression_range(e, symbols, lo, hi, tol, max_boxes, region)
+                  for e in per_output]
+        if any(r is None for r in ranges):
+            continue  # the leaf's region misses the box
+        out.append(LeafRange(int(leaf), np.column_stack([lo, hi]), ranges))
     return out
+
+
+def _leaf_regions(tree, box):
+    """``(leaf, lo, hi, region)``: each leaf's box (axis splits cut it) and, for its
+    oblique splits, the :class:`Halfspaces` the states must also satisfy."""
+    from ._tree import leaf_paths
+
+    p = box.shape[0]
+    for leaf, path in leaf_paths(tree):
+        lo, hi = box[:, 0].copy(), box[:, 1].copy()
+        rows, rhs = [], []
+        empty = False
+        for cond in path:
+            if not cond.is_oblique:
+                f, t = cond.feature, cond.threshold
+                if cond.right:
+                    empty |= hi[f] < t
+                    lo[f] = max(lo[f], t)
+                else:
+                    empty |= lo[f] >= t
+                    hi[f] = min(hi[f], t)
+                continue
+            a = np.zeros(p)
+            for f, w in cond.terms():
+                a[f] = w
+            sign = 1.0 if cond.right else -1.0
+            rows.append(sign * a)
+            rhs.append(sign * cond.threshold)
+        if empty:
+            continue
+        yield leaf, lo, hi, (Halfspaces(rows, rhs) if rows else None)

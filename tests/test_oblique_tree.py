@@ -260,7 +260,7 @@ def test_plot_partition_draws_polygons(model):
     assert labels == ["$0.8 x_{0} + 0.6 x_{1} < 0.31$"]
 
 
-def test_one_feature_partition_and_box_tools_refuse(model):
+def test_one_feature_partition(model):
     pytest.importorskip("matplotlib")
     import matplotlib
 
@@ -272,8 +272,29 @@ def test_one_feature_partition_and_box_tools_refuse(model):
     # x1 = 0.2, x2 = 0.5: root 0.8 x0 + 0.12 >= 0.31 at x0 >= 0.2375; then node 4 at
     # 0.48 x0 - 0.128 + 0.3 >= -0.1, true on [0.2375, 1]: leaves 3 and 6
     assert sorted(t.get_text() for t in ax.texts) == ["leaf 3", "leaf 6"]
-    with pytest.raises(ValueError, match=r"is oblique .*not boxes.*\(output_range\)"):
-        model.output_range([(-1, 1)] * 3)
+
+
+def test_output_range_over_polytopes_contains_a_dense_sampling(model):
+    """Leaves cut by hyperplanes are polytopes: the certified range of each leaf
+    contains every sampled value of that leaf, and the extremes are attained."""
+    box = np.array([(-1.0, 1.0)] * 3)
+    ranges = {r.leaf: r for r in model.output_range(box, tol=1e-7)}
+    P = np.random.default_rng(3).uniform(-1, 1, (200_000, 3))
+    leaf_of = model.apply(P)
+    pred = model.predict(P).reshape(len(P), -1)
+    assert set(np.unique(leaf_of)) <= set(ranges)
+    for leaf, r in ranges.items():
+        for o, out in enumerate(r.outputs):
+            values = pred[leaf_of == leaf, o]
+            if values.size:
+                assert out.lower <= values.min() + 1e-12 and out.upper >= values.max() - 1e-12
+                assert out.min_value <= values.min() + 1e-7
+                assert out.max_value >= values.max() - 1e-7
+                # ... and are the leaf's own: within the sampling's resolution of it
+                assert out.min_value >= values.min() - 0.1
+                assert out.max_value <= values.max() + 0.1
+            for state in (out.argmin, out.argmax):  # inside the leaf's (closed) polytope
+                assert np.all(state >= box[:, 0]) and np.all(state <= box[:, 1])
 
 
 def test_trees_pickled_before_split_normals_still_route():
