@@ -186,13 +186,21 @@ def big_one_feature(n, repeats):
     return out
 
 
+SEARCH_VARIANTS = {
+    "plain": dict(solve_depth_one=False, dual_bounds=False),
+    "depth-1 once": dict(solve_depth_one=True, dual_bounds=False),
+    "dual bounds": dict(solve_depth_one=False, dual_bounds=True),
+}
+
+
 def dual_bounds_ab(repeats):
-    """The search without and with its LP-free dual bounds (``exact.solve(dual_bounds=...)``).
+    """The search's variants (``exact.solve(solve_depth_one=..., dual_bounds=...)``).
 
     On the paper's problem (both settings, best of ``repeats``) and on 200
     synthetic samples of 2 features at depth 3 with linear leaves (once each),
-    the two alternated in the same run: objective, leaf LPs, gaps discarded
-    and leaf LPs skipped by the bounds, and wall time.
+    :data:`SEARCH_VARIANTS` one after the other in the same run: objective,
+    leaf LPs, subproblems, gaps discarded and leaf LPs skipped by the dual
+    bounds, and wall time.
     """
     X, y = cstr_data(50)
     Phi = np.asarray(make_basis("paper").fit(X).transform(X))
@@ -202,18 +210,18 @@ def dual_bounds_ab(repeats):
     cases.append(("200 x 2, depth 3, linear", X2, Phi2, y2, 3, SETTINGS["paper-reproduction"], 1))
     rows = []
     for name, X_, Phi_, y_, depth, params, reps in cases:
-        for on in (False, True):
+        for variant, options in SEARCH_VARIANTS.items():
             times = []
             for _ in range(reps):
-                _, report, elapsed, stats = run_exact(X_, Phi_, y_, depth, **params, dual_bounds=on)
+                _, report, elapsed, stats = run_exact(X_, Phi_, y_, depth, **params, **options)
                 times.append(elapsed)
-            rows.append(dict(case=name, dual_bounds=on, time=min(times), times=times,
+            rows.append(dict(case=name, variant=variant, time=min(times), times=times,
                              objective=report.objective, leaf_lps=stats["leaf_solves"],
                              subproblems=stats["subproblems"],
                              gap_prunes=stats.get("gap_prunes", 0),
                              leaf_skips=stats.get("leaf_skips", 0)))
             r = rows[-1]
-            print(f"{name:<26} {'on' if on else 'off':>3} {r['time']:8.3f} s  objective "
+            print(f"{name:<26} {variant:>12} {r['time']:8.3f} s  objective "
                   f"{r['objective']:.10f}  LPs {r['leaf_lps']:>6}  subproblems {r['subproblems']:>6}"
                   f"  gaps cut {r['gap_prunes']:>5}  LPs skipped {r['leaf_skips']:>5}", flush=True)
     return rows
@@ -304,8 +312,8 @@ def main(argv=None):
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
     parser.add_argument("--parts", nargs="+", default=["paper", "scaling", "big"],
                         choices=["paper", "scaling", "big", "bounds"],
-                        help="which parts to run ('bounds': the search without and with its dual "
-                             "bounds)")
+                        help="which parts to run ('bounds': the exact search's variants, "
+                             "SEARCH_VARIANTS)")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     args = parser.parse_args(argv)
@@ -339,7 +347,7 @@ def main(argv=None):
                   f"objective={r['exact_objective']:.10f} LPs={r['exact_leaf_lps']} "
                   f"(of {r['interval_sets']} runs)")
     if "bounds" in args.parts:
-        print("\n== The exact search without / with its LP-free dual bounds ==")
+        print("\n== The exact search's variants (plain, depth-1 subproblems once, dual bounds) ==")
         bounds = dual_bounds_ab(repeats)
     if args.markdown:
         print("\n" + markdown(paper, table, big))
