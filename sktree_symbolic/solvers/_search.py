@@ -46,6 +46,15 @@ The order depends only on the data (the distinct input values and their
 multiplicity do not enter it), so the returned tree is a function of the
 problem, not of the path or of how the data were passed.
 
+Options
+-------
+``solve_depth_one`` searches every depth-1 subproblem below the root to its
+optimum the first time it is searched (the exact solver's default from depth
+3 and 100 samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
+the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
+valid, but measured to cost more leaf LPs and time than it saves, so off
+(docs/exact_vs_milp.md). Neither changes a returned tree.
+
 Time
 ----
 The search reads one :class:`~sktree_symbolic._problem.Deadline` (the fit's
@@ -65,7 +74,8 @@ import numpy as np
 
 from .._tree import Leaf, Split, goes_right, split_threshold
 
-__all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "SearchTimeout",
+__all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "DUAL_CACHE_FLOATS",
+           "BOUND_SAFETY", "DualBounds", "SearchTimeout",
            "cutoff", "improves", "distinct_inputs", "usable_depth", "check_depth", "LRU", "LeafCache",
            "candidate_splits", "thin_thresholds", "Entry", "Search", "build_tree",
            "evaluate_start"]

@@ -58,6 +58,11 @@ it is below :math:`u`, or a proven lower bound :math:`\ge u`.
   :math:`u - \lambda_c - T(R_t)`.
 * A node whose leaf costs at most :math:`\lambda_c` is a leaf (a split costs
   at least that).
+* From depth 3 and 100 samples (:data:`SOLVE_DEPTH_ONE_FROM`) a depth-1
+  subproblem below the root is searched to its optimum whatever its caller's
+  bound, so it is searched once: its parents' sweeps query it again and again
+  under growing bounds, and a bound "not below the last one" decides only
+  the query it answered.
 
 * Depth: a path meets at most :math:`u(S) - 1` splits on a set with
   :math:`u(S)` distinct inputs, so :math:`T(S, d) = T(S, \min(d, u(S) - 1))`
