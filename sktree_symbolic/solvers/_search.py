@@ -886,7 +886,7 @@ def _copy_with_costs(node, leaf_cost):
     left, cost_l = _copy_with_costs(node.left, leaf_cost)
     right, cost_r = _copy_with_costs(node.right, leaf_cost)
     copy = Split(feature=node.feature, threshold=node.threshold, left=left, right=right,
-                 samples=samples)
+                 samples=samples, normal=getattr(node, "normal", None))
     return copy, cost_l + cost_r
 
 
