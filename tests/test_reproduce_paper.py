@@ -60,6 +60,15 @@ def test_json_keys_and_values(quick_run):
     r = res["mae_ratio_to_symbolic_tree"]
     assert r["cart"] == pytest.approx(res["models"]["cart"]["test_mae"] / st["test_mae"])
     assert len(res["table1"]["rows"]) == 19
+    rg = res["law_range"]  # the law's certified range over the state box
+    assert rg["bounds"] == [[0.1, 0.9]] and rg["input_bounds"] == [0.0, 75.0]
+    for leaf in rg["leaves"]:
+        assert leaf["lower"] <= leaf["min_value"] <= leaf["max_value"] <= leaf["upper"]
+        assert leaf["min_value"] - leaf["lower"] <= leaf["tol"] + 1e-12
+        assert leaf["interval"][0] <= leaf["argmin"] <= leaf["interval"][1]
+    assert rg["lower"] == min(leaf["lower"] for leaf in rg["leaves"])
+    assert rg["upper"] == max(leaf["upper"] for leaf in rg["leaves"])
+    assert rg["within_input_bounds"] == (rg["lower"] >= 0.0 and rg["upper"] <= 75.0)
 
 
 def test_markdown_numbers_from_json(quick_run):
