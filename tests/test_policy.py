@@ -83,13 +83,19 @@ def reactor_law():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_closed_loop_with_policy_matches_estimator(reactor_law, backend):
+def test_closed_loop_with_policy_matches_estimator(reactor_law, backend, monkeypatch):
     from sktree_symbolic.mpc import simulate_closed_loop
 
     case, model = reactor_law
     ref = simulate_closed_loop(case.system, model, case.x0, dt=0.1, t_final=2.0)
-    sim = simulate_closed_loop(case.system, model.as_policy(backend), case.x0, dt=0.1, t_final=2.0)
+    policy = model.as_policy(backend)
+
+    def no_predict(*args, **kwargs):
+        raise AssertionError("the policy must not go through predict's per-call validation")
+
+    # No per-call validation: the policy never calls predict (its speed is measured in
+    # benchmarks/policy_speed.py, not here).
+    monkeypatch.setattr(type(model), "predict", no_predict)
+    sim = simulate_closed_loop(case.system, policy, case.x0, dt=0.1, t_final=2.0)
     assert np.allclose(sim.u, ref.u, rtol=0, atol=1e-10)
     assert np.allclose(sim.x, ref.x, rtol=0, atol=1e-10)
-    # no per-call validation: the policy is much cheaper per action than predict
-    assert np.median(sim.action_time) < np.median(ref.action_time)
