@@ -137,6 +137,11 @@ class HighsRun:
     seconds: float
 
 
+TIMED_PRESOLVE_MAX_NONZEROS = 100_000
+"""Under a time limit, models with more nonzeros than this are solved without
+HiGHS's presolve, which cannot be interrupted (see :meth:`HighsSession.solve`)."""
+
+
 class HighsSession:
     """One model in one ``highspy.Highs``; rows can be added between solves.
 
@@ -155,6 +160,7 @@ class HighsSession:
     def __init__(self, model, mip_gap, threads, options, verbose):
         self.model = model
         self.threads = threads
+        self.options = dict(options)
         h = new_highs()
         check_options({**HIGHS_DEFAULTS, "mip_rel_gap": float(mip_gap), **options}, h,
                       own=("mip_rel_gap",))
@@ -179,6 +185,7 @@ class HighsSession:
         lp.integrality_ = [highspy.HighsVarType.kInteger if v else highspy.HighsVarType.kContinuous
                            for v in model.integrality]
         h.passModel(lp)
+        self.n_nonzeros = int(A.nnz)
 
     def add_rows(self, rows):
         """Add a :class:`~.formulation.Rows` block to the HiGHS model."""
@@ -196,6 +203,13 @@ class HighsSession:
         h = self.highs
         h.setOptionValue("time_limit", float("inf") if time_limit is None
                          else max(float(time_limit), 1e-3))
+        if (time_limit is not None and self.n_nonzeros > TIMED_PRESOLVE_MAX_NONZEROS
+                and "presolve" not in self.options):
+            # HiGHS's presolve cannot be interrupted and ignores time_limit: on a
+            # model of 10^4 samples it ran 7 s past a 10 s limit. Under a time
+            # limit a large model is solved without it (the rule reads the
+            # model's size only); solver_options={"presolve": "on"} overrides.
+            h.setOptionValue("presolve", "off")
         first = []
         if start is not None:
             sol = highspy.HighsSolution()
@@ -210,10 +224,27 @@ class HighsSession:
             h.cbMipImprovingSolution.subscribe(on_improving)
         h.setOptionValue("threads", int(_enter_scheduler(self.threads)))
         t0 = time.perf_counter()
+        # HiGHS checks its time_limit between phases only: on large models its
+        # root LP and heuristics ran 7 s past it. The interrupt callbacks are
+        # polled inside the simplex, the IPM and the MIP search, so a wall-clock
+        # test there stops it at the deadline.
+        end = None if time_limit is None else t0 + max(float(time_limit), 1e-3)
+        interrupted = []
+
+        def on_interrupt(event):
+            if end is not None and time.perf_counter() > end:
+                event.data_in.user_interrupt = True
+                interrupted.append(True)
+
+        interrupts = (h.cbSimplexInterrupt, h.cbIpmInterrupt, h.cbMipInterrupt)
+        for cb in interrupts:
+            cb.subscribe(on_interrupt)
         try:
             h.run()
         finally:
             _leave_scheduler()
+            for cb in interrupts:
+                cb.unsubscribe(on_interrupt)
             if start is not None:
                 h.cbMipImprovingSolution.unsubscribe(on_improving)
         seconds = time.perf_counter() - t0
@@ -226,10 +257,11 @@ class HighsSession:
             # HiGHS reports a start it takes as its first improving solution.
             accepted = bool(first) and np.allclose(first[0], start, atol=1e-6)
         bound = float(info.mip_dual_bound)
+        stopped = bool(interrupted) and status != highspy.HighsModelStatus.kOptimal
         return HighsRun(
-            status=h.modelStatusToString(status),
+            status="Time limit reached" if stopped else h.modelStatusToString(status),
             optimal=status == highspy.HighsModelStatus.kOptimal,
-            time_limit_reached=status == highspy.HighsModelStatus.kTimeLimit,
+            time_limit_reached=stopped or status == highspy.HighsModelStatus.kTimeLimit,
             x=x,
             objective=float(info.objective_function_value) if has else None,
             bound=bound if np.isfinite(bound) else None,
