@@ -190,12 +190,7 @@ class MilpModel:
                  ("cp", self.n_leaves * p.n_outputs * p.n_basis),
                  ("cm", self.n_leaves * p.n_outputs * p.n_basis),
                  ("e", p.n_samples * p.n_outputs)]
-        self.offset = {}
-        start = 0
-        for name, size in sizes:
-            self.offset[name] = start
-            start += size
-        self.n_col = start
+        self.offset, self.n_col = column_offsets(sizes)
 
     @property
     def one_feature(self):
@@ -858,7 +853,16 @@ def extract_tree(model, x):
 
 
 class _Leak(Exception):
-    pass
+    """The solver's assignment is not reproduced by any threshold (tolerances leaked)."""
+
+
+def column_offsets(sizes):
+    """``({name: first column}, n_columns)`` of variable blocks ``[(name, size), ...]`` in order."""
+    offset, start = {}, 0
+    for name, size in sizes:
+        offset[name] = start
+        start += size
+    return offset, start
 
 
 def prediction_bound_violations(model, x, tol=PREDICTION_BOUND_TOL):

@@ -56,9 +56,11 @@ from ..._tree import Leaf, Split, split_threshold
 from .formulation import (
     MilpModel,
     _columns,
+    _Leak,
     _RowBuilder,
     assignment_rows,
     coefficient_activation_rows,
+    column_offsets,
     effective_depth,
     error_big_m,
     error_rows,
@@ -94,12 +96,7 @@ class ObliqueMilpModel(MilpModel):
                  ("cp", self.n_leaves * p.n_outputs * p.n_basis),
                  ("cm", self.n_leaves * p.n_outputs * p.n_basis),
                  ("e", p.n_samples * p.n_outputs)]
-        self.offset = {}
-        start = 0
-        for name, size in sizes:
-            self.offset[name] = start
-            start += size
-        self.n_col = start
+        self.offset, self.n_col = column_offsets(sizes)
 
     @property
     def one_feature(self):
@@ -340,6 +337,3 @@ def extract_tree(model, x):
         model.rerouted = True
         return by_threshold(1, samples)
 
-
-class _Leak(Exception):
-    pass
