@@ -222,6 +222,8 @@ class LeafProblem:
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
                  prediction_bounds=None, constraint_Phi=None):
+        self._args = (Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
+                      prediction_bounds, constraint_Phi)
         self.Phi = Phi
         self.Y = Y
         self.sample_weight = sample_weight
@@ -255,6 +257,15 @@ class LeafProblem:
             for o in range(n_out)
         ]
         self.n_solves = 0
+
+    def copy(self):
+        """An independent model of the same leaf LP (same data, its own HiGHS models).
+
+        For a second thread: the arrays are shared, not copied, so memory
+        grows by the HiGHS models only. Its lazily generated prediction-bound
+        columns start empty, which leaves every optimum unchanged.
+        """
+        return LeafProblem(*self._args)
 
     @property
     def n_outputs(self):

@@ -68,6 +68,7 @@ ones, without the deadline.
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -189,19 +190,24 @@ class LRU:
         self.maxsize = int(maxsize)
         self.data = OrderedDict()
         self.evictions = 0
+        # Greedy's threads share one table (LeafCache.for_thread); a get's
+        # move_to_end must not race another thread's eviction.
+        self.lock = threading.Lock()
 
     def get(self, key):
-        value = self.data.get(key)
-        if value is not None:
-            self.data.move_to_end(key)
-        return value
+        with self.lock:
+            value = self.data.get(key)
+            if value is not None:
+                self.data.move_to_end(key)
+            return value
 
     def put(self, key, value):
-        self.data[key] = value
-        self.data.move_to_end(key)
-        if len(self.data) > self.maxsize:
-            self.data.popitem(last=False)
-            self.evictions += 1
+        with self.lock:
+            self.data[key] = value
+            self.data.move_to_end(key)
+            if len(self.data) > self.maxsize:
+                self.data.popitem(last=False)
+                self.evictions += 1
 
     def __len__(self):
         return len(self.data)
@@ -236,6 +242,21 @@ class LeafCache:
         self.keep_duals = keep_duals
         n = leaf_problem.Phi.shape[0] * max(leaf_problem.Y.shape[1], 1)
         self.duals = LRU(max(256, min(maxsize, DUAL_CACHE_FLOATS // max(n, 1))))
+
+    def for_thread(self):
+        """A cache on the same cost table with its own copy of the leaf LP.
+
+        A HiGHS model must not be solved by two threads at once, the cost
+        table can be shared (it is locked): a set one thread solved is a hit
+        for every other. The copy's ``n_solves`` and ``n_hits`` count its
+        own work only; it keeps no dual points.
+        """
+        view = LeafCache.__new__(LeafCache)
+        view.__dict__.update(self.__dict__)
+        view.leaf_problem = self.leaf_problem.copy()
+        view.n_solves = view.n_hits = 0
+        view.keep_duals = False
+        return view
 
     def cost(self, mask, key=None, deadline=None):
         """``l(S)`` for the boolean sample mask ``mask``.
