@@ -230,6 +230,9 @@ class LeafCache:
     ----------
     n_solves, n_hits : int
         Leaf LPs solved and cache hits.
+    progress : Progress or None
+        The ``verbose`` log (:mod:`~sktree_symbolic.solvers._progress`),
+        told of every cost; ``None`` (the default): nothing is printed.
     """
 
     def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, keep_duals=False):
@@ -237,6 +240,7 @@ class LeafCache:
         self.cache = LRU(maxsize)
         self.n_solves = 0
         self.n_hits = 0
+        self.progress = None
         # The dual points of recently solved sets (DualBounds): n_outputs * n
         # floats each, so fewer of them than costs.
         self.keep_duals = keep_duals
@@ -270,11 +274,15 @@ class LeafCache:
         value = self.cache.get(key)
         if value is not None:
             self.n_hits += 1
+            if self.progress is not None:
+                self.progress.leaf(hit=True)
             return value
         if deadline is not None and deadline.expired():
             raise SearchTimeout
         value, coef = self.leaf_problem.solve(mask)
         self.n_solves += 1
+        if self.progress is not None:
+            self.progress.leaf(hit=False)
         self.cache.put(key, value)
         if self.keep_duals:
             self.duals.put(key, (mask, coef, self.leaf_problem.last_dual()))
@@ -503,6 +511,12 @@ class Search:
         and again (trees of depth 3 and more), costs LPs when they are not
         (depth 2: the root's children are mostly queried once); measured in
         docs/exact_vs_milp.md. The optimum is the same either way.
+    progress : Progress or None, default=None
+        The ``verbose`` log (:mod:`~sktree_symbolic.solvers._progress`),
+        attached to the leaf cache, so every search sharing that cache
+        reports to it: leaf LPs, the root's incumbents, and a search of the
+        whole tree (``solve(..., is_root=True)``) its lower bound. ``None``
+        keeps the cache's (none unless set).
 
     Attributes
     ----------
@@ -518,13 +532,15 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False):
+                 solve_depth_one=False, progress=None):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
         self.max_thresholds = max_thresholds
         self.deadline = deadline
         self.leaves = LeafCache(leaf_problem, cache_size) if leaves is None else leaves
+        if progress is not None:
+            self.leaves.progress = progress
         # LP-free bounds of the leaves of depth-1 subproblems (DualBounds):
         # they need the duals of the sets solved.
         self.duals = DualBounds(leaf_problem) if dual_bounds else None
@@ -546,6 +562,11 @@ class Search:
         self.n_subproblems = 0
         self.thinned = False
         self.root_best = None
+
+    @property
+    def progress(self):
+        """The ``verbose`` log of the shared leaf cache, or ``None``."""
+        return self.leaves.progress
 
     # ------------------------------------------------------------- helpers
     def mask(self, rows):
@@ -581,18 +602,21 @@ class Search:
         """Keep ``(cost, tree)`` as the root's incumbent if it improves on it."""
         if self.root_best is None or improves(cost, self.root_best[0]):
             self.root_best = (cost, tree)
+            if self.leaves.progress is not None:
+                self.leaves.progress.incumbent(cost)
 
-    def candidates(self, mask, feature, thin=True):
+    def candidates(self, mask, feature, thin=True, mark=True):
         """The node's samples in ``feature`` order, its thresholds and left sizes.
 
         ``thin=False`` gives every candidate whatever ``max_thresholds`` is.
+        ``mark=False`` leaves :attr:`thinned` as it is (a look, not a search).
         """
         rows = self.order[feature][mask[self.order[feature]]]
         thresholds, n_left = candidate_splits(self.X[rows, feature])
         if thin and self.max_thresholds is not None:
             keep = thin_thresholds(thresholds.size, self.max_thresholds)
             if keep.size < thresholds.size:
-                self.thinned = True
+                self.thinned = self.thinned or mark
                 thresholds, n_left = thresholds[keep], n_left[keep]
         return rows, thresholds, n_left
 
@@ -624,6 +648,10 @@ class Search:
             self.memo.put(key, entry)
             return entry
         self.n_subproblems += 1
+        if is_root and self.leaves.progress is not None:
+            # A look at the caches, without side effects: the tree and the
+            # counts do not depend on when the log's lines fall.
+            self.leaves.progress.root(depth, lambda: self.root_lower_bound(mask, depth, peek=True))
         if depth == 1 and self.solve_depth_one and not is_root:
             ub = np.inf  # searched once, to its optimum (``solve_depth_one``)
         lam = self.split_penalty
@@ -798,27 +826,29 @@ class Search:
             return None
         return lam + res_l.cost + res_r.cost, (feature, threshold, res_l.tree, res_r.tree)
 
-    def root_lower_bound(self, mask, depth):
+    def root_lower_bound(self, mask, depth, peek=False):
         r"""A valid lower bound on ``T(S, depth)`` from what is known, without solving.
 
         The leaf's cost, or one split followed by two subtrees:
         :math:`\min(\ell(S), \min_{f,t} \lambda_c + \underline{T}(L_{ft}, d-1)
         + \underline{T}(R_{ft}, d-1))`, with :math:`\underline{T}` the best
         bound cached for the set, made monotone along each feature's
-        thresholds (0 when nothing is known).
+        thresholds (0 when nothing is known). ``peek=True`` leaves the caches'
+        order and :attr:`thinned` as they are (the ``verbose`` log's bound,
+        read while the search runs).
         """
         key = self.key(mask, depth)
         depth = key[1]
-        entry = self.memo.get(key)
+        entry = self.memo.data.get(key) if peek else self.memo.get(key)
         if entry is not None and entry.cost is not None:
             return entry.cost
-        leaf = self.leaves.cache.get(key[0])
+        leaf = self.leaves.cache.data.get(key[0]) if peek else self.leaves.cache.get(key[0])
         if depth == 0 or leaf is None:
             return 0.0 if leaf is None else leaf
         lb = leaf
         lam = self.split_penalty
         for feature in self.splittable:
-            rows, thresholds, n_left = self.candidates(mask, feature)
+            rows, thresholds, n_left = self.candidates(mask, feature, mark=not peek)
             if not thresholds.size:
                 continue
             left, right = self._side_bounds(rows, n_left, depth - 1)

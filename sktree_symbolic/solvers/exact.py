@@ -123,6 +123,7 @@ import numpy as np
 
 from .._tree import Leaf, Split
 from . import SolveReport, _search
+from ._progress import Progress
 from ._search import (
     DEFAULT_CACHE_SIZE,
     Search,
@@ -231,7 +232,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
-    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
+    # verbose: a line every few seconds (solvers/_progress.py); else None.
+    progress = Progress.for_problem(problem, "exact search")
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
                     cache_size=cache_size, dual_bounds=dual_bounds,
                     solve_depth_one=(
@@ -243,6 +246,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     if start is not None:
         ub, start = evaluate_start(start, search.leaves, search.split_penalty)
         search.root_best = (ub, start)
+        if progress is not None:
+            progress.incumbent(ub)
     # The root leaf is solved whatever the deadline (one LP), so there is a
     # tree; it replaces the start only when it improves on it.
     search.offer_root(search.leaf_cost(mask, timed=False), None)
@@ -259,6 +264,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
                                problem.settings.max_thresholds, problem.deadline.fraction(share),
                                problem.settings.screen_splits)
+        if progress is not None:
+            progress.incumbent(fallback[0])
     try:
         entry = search.solve(mask, depth, ub, is_root=True)
     except SearchTimeout:
@@ -294,6 +301,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                    memo_evictions=search.memo.evictions, depth=depth,
                    gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips),
     )
+    if progress is not None:
+        progress.finish(report)
     return root, report
 
 
