@@ -243,7 +243,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         Relative optimality gap at which the solver stops and reports an
         optimum.
     threads : int or None, default=None
-        Solver threads (``None``: the solver's default).
+        Threads of the fit. ``method="milp"``: HiGHS's threads (``None``:
+        its default). ``method="greedy"``: threads scoring each node's
+        candidate splits, each with its own copy of the leaf LP (``None``:
+        one); the tree depends on ``threads`` only through the warm starts
+        of the leaf LPs, never on the threads' timing, and is the one-thread
+        tree wherever no two candidates cost the same to within the LP's
+        tolerance (``benchmarks/scaling.py --parts threads``).
     solver_options : dict or None, default=None
         Options passed to the solver verbatim (they override the defaults set
         here; for HiGHS
@@ -287,6 +293,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         ``"greedy"`` (what ``method="auto"`` picked).
     solver_status_ : str
         The solver's termination condition.
+    solver_stats_ : dict
+        The solver's own counters: for the exact search and greedy
+        ``leaf_solves`` (leaf LPs solved), ``cache_hits``, ``thinned`` (some
+        node's candidates were thinned to ``max_thresholds``) and, for
+        greedy, ``threads``; for the MILP its ``rounds`` and whether the MIP
+        start was accepted; always ``stages``, one ``(solver, status,
+        seconds)`` per stage the fit ran.
     solve_time_ : float
         Wall-clock seconds of the whole ``fit``.
     n_leaves_ : int
@@ -671,6 +684,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                                 and self.mip_gap_ <= self.mip_gap * (1 + 1e-9) + 1e-12)
         self.optimality_scope_ = report.proven_over
         self.solver_status_ = report.status
+        self.solver_stats_ = dict(report.stats or {})
         size = report.model_size or (None, None, None)
         self.n_variables_, self.n_constraints_, self.n_binary_ = size
         # A greedy tree is a heuristic by request: warn only when it was cut short.

@@ -168,6 +168,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -242,42 +243,163 @@ def _candidates(search, mask, screen):
             if any(i == index for _, i, _ in keep)]
 
 
-def _best_split(search, mask, leaf_cost, screen=None):
+class _Choice:
+    """The rule that picks a node's split among scored candidates.
+
+    Candidates are offered features in index order and, within a feature,
+    with falling thresholds; a later feature wins only when it improves, a
+    tie within a feature moves to the smaller threshold, so the result is
+    deterministic. ``can_win(lower)``: a candidate whose cost is at least
+    ``lower`` can still win or tie (otherwise its right LP is not solved).
+    """
+
+    def __init__(self, cost):
+        self.cost, self.feature, self.item = cost, None, None
+
+    def can_win(self, lower):
+        return not improves(self.cost, lower)
+
+    def offer(self, total, feature, item):
+        tie = self.item is not None and self.feature == feature and not improves(self.cost, total)
+        if improves(total, self.cost) or tie:
+            self.cost, self.feature, self.item = total, feature, item
+
+
+def _score(leaves, deadline, lam, mask, found, piece, leaf_cost):
+    """Leaf LPs of the candidates ``piece``: ``([(index, j, l_L, l_R)], stopped)``.
+
+    ``piece`` is ``[(index, js)]`` into ``found`` (:func:`_candidates`).
+    Left children are solved with growing, right ones with falling
+    thresholds: each LP is a warm start from a neighbouring sample set. A
+    right LP is skipped when the left cost alone loses to the best candidate
+    of this piece (:class:`_Choice`), so a piece scores a superset of what
+    the one-piece scan would have: replaying the choice over all pieces gives
+    the one-piece result.
+    """
+    choice = _Choice(leaf_cost)
+    scored = []
+    n = mask.size
+    try:
+        for index, js in piece:
+            feature, rows, _, n_left, _ = found[index]
+            lefts = []
+            for j in js:
+                left = np.zeros(n, dtype=bool)
+                left[rows[: n_left[j]]] = True
+                lefts.append(left)
+            left_cost = [leaves.cost(left, deadline=deadline) for left in lefts]
+            for k in range(len(js) - 1, -1, -1):
+                if not choice.can_win(lam + left_cost[k]):
+                    continue
+                right_cost = leaves.cost(mask & ~lefts[k], deadline=deadline)
+                scored.append((index, int(js[k]), left_cost[k], right_cost))
+                choice.offer(lam + left_cost[k] + right_cost, feature, True)
+    except SearchTimeout:
+        return scored, True
+    return scored, False
+
+
+def _pieces(found, n_pieces):
+    """The candidates of ``found`` cut into ``n_pieces`` runs of (almost) equal length.
+
+    In the order features, then growing thresholds, so that consecutive LPs
+    of a piece stay neighbours; a run is ``[(index, js)]``.
+    """
+    items = [(index, int(j)) for index, (*_, js) in enumerate(found) for j in js]
+    n_pieces = max(1, min(n_pieces, len(items)))
+    runs = []
+    for part in np.array_split(np.arange(len(items)), n_pieces):
+        run = []
+        for i in part:
+            index, j = items[i]
+            if run and run[-1][0] == index:
+                run[-1][1].append(j)
+            else:
+                run.append((index, [j]))
+        runs.append([(index, np.asarray(js)) for index, js in run])
+    return runs
+
+
+class _Threads:
+    """Leaf caches, one per thread, that score a node's candidates in parallel.
+
+    Threads rather than processes: HiGHS releases the GIL while it solves
+    (about all of a large node's time), so threads share the data, the
+    sample masks and the cost table instead of copying them, and memory grows
+    by one HiGHS model per extra thread only (linear in the data). Each
+    thread scores a fixed run of the candidates (:func:`_pieces`) with its
+    own model, so the warm starts, hence the result, depend on the number of
+    threads only, never on their timing. ``n=1`` scores in the caller's
+    thread with the search's own cache.
+    """
+
+    def __init__(self, leaves, n):
+        self.caches = [leaves] + [leaves.for_thread() for _ in range(n - 1)]
+        self.executor = ThreadPoolExecutor(n - 1, thread_name_prefix="greedy") if n > 1 else None
+
+    def __len__(self):
+        return len(self.caches)
+
+    def map(self, fn, pieces):
+        """``[fn(cache_i, piece_i)]``, piece 0 in this thread."""
+        futures = [self.executor.submit(fn, self.caches[i], piece)
+                   for i, piece in enumerate(pieces[1:], start=1)]
+        first = fn(self.caches[0], pieces[0])
+        return [first] + [f.result() for f in futures]
+
+    @property
+    def n_solves(self):
+        return sum(cache.n_solves for cache in self.caches)
+
+    @property
+    def n_hits(self):
+        return sum(cache.n_hits for cache in self.caches)
+
+    def close(self):
+        if self.executor is not None:
+            self.executor.shutdown(wait=True)
+            self.executor = None
+
+
+def _best_split(search, mask, leaf_cost, screen=None, threads=None):
     """The cheapest two-leaf split of ``mask``: ``((cost, feature, threshold, left, l_L, l_R), stopped)``.
 
-    The split is ``None`` when none improves on ``leaf_cost``. Features are
-    tried in index order, a later one winning only when it improves; within a
-    feature a tie moves to the smaller threshold, so the result is
-    deterministic. ``stopped``: the deadline passed; the split is then the
-    best evaluated so far (every cost it holds was computed). ``screen``: see
-    :func:`_candidates`.
+    The split is ``None`` when none improves on ``leaf_cost``; ties are
+    broken by :class:`_Choice`. ``stopped``: the deadline passed; the split
+    is then the best evaluated so far (every cost it holds was computed).
+    ``screen``: see :func:`_candidates`. ``threads``: a :class:`_Threads`
+    (``None``: score in this thread).
     """
     lam = search.split_penalty
-    best = None
-    best_cost = leaf_cost
-    try:
-        for feature, rows, thresholds, n_left, js in _candidates(search, mask, screen):
-            lefts = {j: search.mask(rows[: n_left[j]]) for j in js}
-            # Left children with growing, right ones with falling thresholds:
-            # each LP is a warm start from a neighbouring sample set.
-            left_cost = {j: search.leaf_cost(lefts[j]) for j in js}
-            for j in js[::-1]:
-                if improves(best_cost, lam + left_cost[j]):
-                    continue  # it can neither win nor tie
-                right_cost = search.leaf_cost(mask & ~lefts[j])
-                total = lam + left_cost[j] + right_cost
-                tie = (best is not None and best[1] == feature
-                       and not improves(best_cost, total))
-                if improves(total, best_cost) or tie:
-                    best_cost = total
-                    best = (total, feature, float(thresholds[j]), lefts[j],
-                            float(left_cost[j]), float(right_cost))
-    except SearchTimeout:
-        return best, True
-    return best, False
+    found = _candidates(search, mask, screen)
+    if not found:
+        return None, False
+    pieces = _pieces(found, 1 if threads is None else len(threads))
+
+    def score(leaves, piece):
+        return _score(leaves, search.deadline, lam, mask, found, piece, leaf_cost)
+
+    if threads is None or len(pieces) == 1:
+        results = [score(search.leaves, pieces[0])]
+    else:
+        results = threads.map(score, pieces)
+    scored = [row for rows, _ in results for row in rows]
+    stopped = any(stop for _, stop in results)
+    # The one-piece order: features, then falling thresholds.
+    scored.sort(key=lambda row: (row[0], -row[1]))
+    choice = _Choice(leaf_cost)
+    for row in scored:
+        index, _, cost_l, cost_r = row
+        choice.offer(lam + cost_l + cost_r, found[index][0], row)
+    if choice.item is None:
+        return None, stopped
+    index, j, cost_l, cost_r = choice.item
+    feature, rows, thresholds, n_left, _ = found[index]
+    return (choice.cost, feature, float(thresholds[j]), search.mask(rows[: n_left[j]]),
+            float(cost_l), float(cost_r)), stopped
 
 
-def _grow(search, root_mask, max_depth, screen=None):
+def _grow(search, root_mask, max_depth, screen=None, threads=None):
     """Grow the greedy tree breadth first; return ``(root _Node, stopped)``."""
     lam = search.split_penalty
     root = _Node(root_mask, search.leaf_cost(root_mask, timed=False), 0)
@@ -287,7 +409,7 @@ def _grow(search, root_mask, max_depth, screen=None):
         node = queue.popleft()
         if node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2:
             continue
-        found, stopped = _best_split(search, node.mask, node.leaf_cost, screen)
+        found, stopped = _best_split(search, node.mask, node.leaf_cost, screen, threads)
         if found is None:
             continue
         _, feature, threshold, left, cost_l, cost_r = found
@@ -547,6 +669,11 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
 
+def n_threads(threads):
+    """Threads of the greedy growth for the ``threads`` setting (``None``: one)."""
+    return 1 if threads is None else max(1, int(threads))
+
+
 def check_depth(problem):
     """Raise ``ValueError`` if the greedy fit cannot take ``problem.max_depth``.
 
@@ -630,7 +757,11 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if start is not None:
         start_cost, start = evaluate_start(start, search.leaves, lam)
     # The root leaf is solved whatever the deadline, so that a tree exists.
-    root, stopped = _grow(search, mask, max_depth, settings.screen_splits)
+    threads = _Threads(search.leaves, n_threads(settings.threads))
+    try:
+        root, stopped = _grow(search, mask, max_depth, settings.screen_splits, threads)
+    finally:
+        threads.close()
     refined = False
     if refine == "exact" and not stopped and max_depth > 0:
         depth = (max_depth if settings.refine_depth is None
@@ -684,7 +815,7 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         bound=None if bound is None else float(bound),
         solve_time=time.perf_counter() - t0,
         time_limit_reached=bool(stopped),
-        stats=dict(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+        stats=dict(leaf_solves=threads.n_solves, cache_hits=threads.n_hits, threads=len(threads),
                    thinned=search.thinned, refined=refined, completed=completed,
                    start_kept=start_kept, depth=max_depth),
     )

@@ -1,0 +1,120 @@
+"""Greedy's candidate splits scored by several threads (``threads``, issue 16 item 5).
+
+Each thread scores a fixed run of a node's candidates with its own HiGHS
+model; the choice is replayed in the one-thread order afterwards, so the tree
+is the one-thread tree, whatever the threads' timing.
+"""
+
+import threading
+
+import numpy as np
+import pytest
+from brute_force import tree_problem
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._tree import leaves_of
+from sktree_symbolic.solvers import greedy
+
+
+def _structure(node):
+    """Features, thresholds and leaf sample sets of a solver tree, comparable with ==."""
+    if not hasattr(node, "left"):
+        return ("leaf", tuple(np.sort(node.samples)))
+    return (node.feature, round(float(node.threshold), 12), _structure(node.left), _structure(node.right))
+
+
+def _data(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0, 1, (n, 4))
+    y = (np.where(X[:, 2] > 0.6, 2 * X[:, 0], -X[:, 1]) + np.sin(4 * X[:, 3])
+         + 0.05 * rng.normal(size=n))
+    return X, y
+
+
+@pytest.mark.parametrize("n_threads", [2, 3])
+def test_threads_give_the_one_thread_tree(n_threads):
+    X, y = _data()
+    one_root, one = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16))
+    root, report = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16, threads=n_threads))
+    assert _structure(root) == _structure(one_root)
+    assert report.objective == pytest.approx(one.objective, rel=1e-9)
+    assert report.stats["threads"] == n_threads and one.stats["threads"] == 1
+
+
+def test_every_thread_solves_leaf_lps(monkeypatch):
+    seen = set()
+    original = greedy._score
+
+    def spy(leaves, *args):
+        seen.add(threading.get_ident())
+        return original(leaves, *args)
+
+    monkeypatch.setattr(greedy, "_score", spy)
+    X, y = _data()
+    greedy.solve(tree_problem(X, y, max_depth=2, max_thresholds=16, threads=2))
+    assert len(seen) == 2
+
+
+def test_a_tie_across_threads_keeps_the_first_feature():
+    # Features 0 and 2 are the same column: every split on 2 ties one on 0.
+    # With two threads feature 0 is scored by the first, feature 2 by the
+    # second; the replayed choice must still take feature 0 (a plain minimum
+    # over the threads' results may take either).
+    X, y = _data(seed=1)
+    X = np.column_stack([X[:, 2], X[:, 1], X[:, 2]])
+    for n_threads in (1, 2):
+        root, _ = greedy.solve(tree_problem(X, y, max_depth=1, max_thresholds=8,
+                                            threads=n_threads))
+        assert root.feature == 0, n_threads
+
+
+def test_pieces_cover_every_candidate_once_in_order():
+    found = [(f, None, None, None, np.arange(m)) for f, m in ((0, 5), (1, 0), (3, 7))]
+    for n_pieces in (1, 2, 3, 12, 50):
+        pieces = greedy._pieces(found, n_pieces)
+        assert len(pieces) == min(n_pieces, 12)
+        flat = [(index, int(j)) for piece in pieces for index, js in piece for j in js]
+        assert flat == [(0, j) for j in range(5)] + [(2, j) for j in range(7)]
+        sizes = [sum(len(js) for _, js in piece) for piece in pieces]
+        assert max(sizes) - min(sizes) <= 1
+
+
+def test_an_error_in_a_worker_thread_reaches_the_caller():
+    # prediction bounds no leaf can meet: the leaf LPs of the second thread fail too.
+    X, y = _data(n=200)
+    problem = tree_problem(X, y, max_depth=2, max_thresholds=8, threads=2)
+    calls = {"n": 0}
+    original = greedy._score
+
+    def failing(leaves, *args):
+        calls["n"] += 1
+        if threading.current_thread() is not threading.main_thread():
+            raise RuntimeError("worker failed")
+        return original(leaves, *args)
+
+    greedy._score, saved = failing, greedy._score
+    try:
+        with pytest.raises(RuntimeError, match="worker failed"):
+            greedy.solve(problem)
+    finally:
+        greedy._score = saved
+    assert calls["n"] >= 2
+
+
+def test_a_deadline_stops_every_thread():
+    X, y = _data(n=3000, seed=2)
+    problem = tree_problem(X, y, basis="polynomial", max_depth=3, max_thresholds=32, threads=2,
+                           time_limit=0.3)
+    root, report = greedy.solve(problem)
+    assert report.time_limit_reached and report.status == "time_limit"
+    assert report.solve_time < 0.3 + 1.0
+    samples = np.sort(np.concatenate([leaf.samples for leaf in leaves_of(root)]))
+    np.testing.assert_array_equal(samples, np.arange(3000))
+
+
+def test_estimator_threads_reach_greedy():
+    X, y = _data(n=300)
+    one = SymbolicTreeRegressor(max_depth=2, method="greedy").fit(X, y)
+    two = SymbolicTreeRegressor(max_depth=2, method="greedy", threads=2).fit(X, y)
+    np.testing.assert_array_equal(one.predict(X), two.predict(X))
+    assert two.solver_stats_["threads"] == 2
