@@ -31,13 +31,17 @@ def _number(text):
     return None if text == "-" else float(text)
 
 
-def _rows(out):
-    """The log's rows as dicts, checking the header first."""
+def _rows(out, phases=None):
+    """The log's rows as dicts, checking the header first; phase lines go to ``phases``."""
     lines = out.splitlines()
     assert lines[0].startswith(HEADER) and "objectives in the fit's units" in lines[0]
     assert COLUMNS in lines[1]
     rows = []
     for line in lines[2:]:
+        if line.startswith(HEADER):
+            if phases is not None:
+                phases.append(line[len(HEADER):])
+            continue
         parts = line.split()
         assert re.fullmatch(r"\d+\.\d\ds", parts[0]), line
         gap = None if parts[5] == "-" else float(parts[5].rstrip("%"))
@@ -138,7 +142,10 @@ def test_a_stopped_search_logs_its_gap(capsys):
                            coef_bound=1e7, verbose=True)
     _, report = exact.solve(problem)
     assert report.time_limit_reached
-    final = _rows(capsys.readouterr().out)[-1]
+    phases = []
+    final = _rows(capsys.readouterr().out, phases)[-1]
+    assert len(phases) == 2 and phases[0].startswith("the greedy tree first, for 50% of the time")
+    assert phases[1] == "branch and bound"
     scale = problem.scaling.objective_scale
     assert final["status"] == "time_limit"
     assert final["incumbent"] == pytest.approx(report.objective * scale, rel=1e-9)
@@ -168,3 +175,30 @@ def test_threads_share_one_log(capsys):
     # Whole lines only (the lock), objectives times the scale, the gap of 3 against 1.
     assert all(len(line.split()) == 6 for line in lines[2:])
     assert last[1:] == ["4000", "4000", "6", "2", "66.67%"]
+
+
+def test_a_search_sharing_the_leaf_cache_reports_to_its_log(capsys):
+    # Greedy's pattern: a thinned search (its lookahead) holds the log, and
+    # the exact completion, a second search on the same leaf cache, reports
+    # to it without being told: its LPs, its incumbents and its root's bound.
+    from sktree_symbolic.solvers._search import Search
+
+    X, y = _data(n=30, seed=5)
+    problem = tree_problem(X, y, max_depth=2, coef_bound=1e7)
+    scale = problem.scaling.objective_scale
+    progress = _progress.Progress("greedy", scale, interval=0.0)
+    lp = problem.leaf_problem()
+    mask = np.ones(problem.n_samples, dtype=bool)
+    thinned = Search(problem.X, lp, problem.split_penalty, max_thresholds=4, progress=progress)
+    thinned.solve(mask, 2)
+    full = Search(problem.X, lp, problem.split_penalty, leaves=thinned.leaves)
+    assert full.progress is progress
+    entry = full.solve(mask, 2, np.inf, is_root=True)
+    assert (progress.n_solves, progress.n_hits) == (thinned.leaves.n_solves,
+                                                    thinned.leaves.n_hits)
+    progress.leaf(hit=True)  # one more line, after the search
+    last = capsys.readouterr().out.splitlines()[-1].split()
+    assert float(last[3]) == pytest.approx(entry.cost * scale, rel=1e-9)
+    # The finished root's bound is its optimum: the gap is closed.
+    assert float(last[4]) == pytest.approx(entry.cost * scale, rel=1e-9)
+    assert last[5] == "0.00%"

@@ -17,6 +17,8 @@ The searches drive it through three hooks:
 * :meth:`Progress.incumbent`, from
   :meth:`~sktree_symbolic.solvers._search.Search.offer_root` and wherever a
   solver holds a better tree of the whole problem;
+* :meth:`Progress.phase`, a line naming the part of the stage that starts
+  (the exact search's greedy fallback, greedy's exact completion);
 * :meth:`Progress.root`, from a search of the whole tree
   (:meth:`~sktree_symbolic.solvers._search.Search.solve` with ``is_root``):
   its :meth:`~sktree_symbolic.solvers._search.Search.root_lower_bound` is
@@ -143,6 +145,11 @@ class Progress:
         with self.lock:
             if self._bound_source is None or depth > self._bound_source[0]:
                 self._bound_source = (depth, bound_source)
+
+    def phase(self, name):
+        """A line ``"<stage>: <name>"``: a new part of the stage starts (e.g. the exact completion)."""
+        with self.lock:
+            self._print(f"{self.stage}: {name}")
 
     def finish(self, report):
         """The last line, from the stage's :class:`~sktree_symbolic.solvers.SolveReport`."""

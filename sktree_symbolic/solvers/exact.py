@@ -261,11 +261,14 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         from .greedy import greedy_tree
 
         share = FALLBACK_SHARE if exact_search_fits(search.X, depth) else LARGE_FALLBACK_SHARE
+        if progress is not None:
+            progress.phase(f"the greedy tree first, for {share:.0%} of the time (the fallback)")
         fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
                                problem.settings.max_thresholds, problem.deadline.fraction(share),
                                problem.settings.screen_splits)
         if progress is not None:
             progress.incumbent(fallback[0])
+            progress.phase("branch and bound")
     try:
         entry = search.solve(mask, depth, ub, is_root=True)
     except SearchTimeout:
