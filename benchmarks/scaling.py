@@ -32,6 +32,13 @@ Parts:
   cell.
 * ``goal``: 5000 samples of 6 features at depth 3 (the 5-minute goal), one
   and two outputs, for each of ``--goal-methods`` (default plain greedy).
+* ``threads``: plain greedy with each of ``--threads-list`` (default 1
+  and 2) on ``--threads-cells`` (N:p:depth:outputs, default 5000 samples of 6
+  features at depth 3 with one and two outputs, and 10^5 samples of 6
+  features at depth 3), every fit in a fresh Python process so that its peak
+  resident memory (``ru_maxrss``) is its own: wall time, objective, leaves,
+  leaf LPs, peak memory, and whether the tree is the one-thread tree
+  (``export_text(precision=12)`` equal). ``greedy_time_limit`` applies.
 * ``--time-limit-check`` (the part ``timecheck``): every method (exact,
   greedy, greedy+exact, greedy+milp, milp) through the estimator on the
   largest problems (``--check-cells``, default N = 10^4 samples of 6
@@ -47,6 +54,7 @@ Usage::
     python benchmarks/scaling.py --out scaling.json --markdown
     python benchmarks/scaling.py --quick
     python benchmarks/scaling.py --time-limit-check --out timecheck.json --markdown
+    python benchmarks/scaling.py --parts threads --out threads.json --markdown
 """
 
 from __future__ import annotations
@@ -56,6 +64,9 @@ import datetime
 import json
 import os
 import platform
+import resource
+import subprocess
+import sys
 import time
 import warnings
 
@@ -87,7 +98,7 @@ CHECK_METHODS = [("exact", {}), ("greedy", {}), ("greedy", {"refine": "exact"}),
                  ("greedy", {"refine": "milp"}), ("milp", {})]
 
 
-def fit_one(method, X, y, depth, time_limit, **extra):
+def fit_one(method, X, y, depth, time_limit, keep_text=False, **extra):
     model = SymbolicTreeRegressor(max_depth=depth, basis="polynomial", split_penalty=1e-3,
                                   coef_penalty=1e-4, method=method, time_limit=time_limit,
                                   **extra)
@@ -98,7 +109,7 @@ def fit_one(method, X, y, depth, time_limit, **extra):
     label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
     if "refine_depth" in extra:
         label += f"(r={'D' if extra['refine_depth'] is None else extra['refine_depth']})"
-    return {
+    row = {
         "method": label,
         "time": time.perf_counter() - start,
         "objective": float(model.objective_),
@@ -106,7 +117,53 @@ def fit_one(method, X, y, depth, time_limit, **extra):
         "optimal": bool(model.is_optimal_),
         "status": model.solver_status_,
         "leaves": int(model.n_leaves_),
+        "leaf_lps": model.solver_stats_.get("leaf_solves"),
     }
+    if keep_text:
+        row["_text"] = model.export_text(precision=12)
+    return row
+
+
+def _threads_fit(spec):
+    """One greedy fit of ``spec`` (a dict) in this process; its row, with the peak memory."""
+    X, y = make_law(spec["n"], spec["p"], spec["outputs"], seed=spec["n"] + spec["p"])
+    data_mb = (X.nbytes + y.nbytes) / 2**20
+    row = fit_one("greedy", X, y, spec["depth"], spec["time_limit"], keep_text=True,
+                  threads=spec["threads"])
+    row.update(spec, data_mb=data_mb, tree=row.pop("_text"),
+               peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    return row
+
+
+def threads_part(cells, thread_counts, time_limit):
+    """The ``threads`` part: every fit in a fresh process (module docstring)."""
+    rows = []
+    for n, p, depth, n_out in cells:
+        first_tree = None
+        for threads in thread_counts:
+            spec = dict(n=n, p=p, depth=depth, outputs=n_out, threads=threads, time_limit=time_limit)
+            out = subprocess.run([sys.executable, __file__, "--one-threads-fit", json.dumps(spec)],
+                                 check=True, capture_output=True, text=True).stdout
+            row = json.loads(out.strip().splitlines()[-1])
+            tree = row.pop("tree")
+            first_tree = tree if first_tree is None else first_tree
+            row["same_tree"] = tree == first_tree
+            print(f"{p:>2} {n:>6} {depth:>2} {n_out:>2} | threads {threads}: {row['time']:.1f} s, "
+                  f"obj {row['objective']:.8g}, {row['leaves']} leaves, {row['leaf_lps']} leaf LPs, "
+                  f"peak {row['peak_mb']:.0f} MB, same tree as threads={thread_counts[0]}: "
+                  f"{row['same_tree']}", flush=True)
+            rows.append(row)
+    return rows
+
+
+def markdown_threads(rows):
+    lines = ["| N | features | depth | outputs | threads | time (s) | objective | leaves | leaf LPs "
+             "| peak memory (MB) | same tree |", "|" + "---|" * 11]
+    for r in rows:
+        lines.append(f"| {r['n']} | {r['p']} | {r['depth']} | {r['outputs']} | {r['threads']} | "
+                     f"{r['time']:.1f} | {r['objective']:.8g} | {r['leaves']} | {r['leaf_lps']} | "
+                     f"{r['peak_mb']:.0f} | {'yes' if r['same_tree'] else 'no'} |")
+    return "\n".join(lines)
 
 
 def _cell(n, p, depth, n_out, methods, args):
@@ -214,13 +271,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="a tiny grid (a smoke test)")
     parser.add_argument("--parts", nargs="+", default=["small", "goal", "grid"],
-                        choices=["small", "goal", "grid", "timecheck"])
+                        choices=["small", "goal", "grid", "timecheck", "threads"])
     parser.add_argument("--time-limit-check", action="store_true",
                         help="only the part 'timecheck': wall time vs 1.5 * time_limit + 1 s")
     parser.add_argument("--check-time-limit", type=float, default=10.0)
     parser.add_argument("--check-cells", nargs="+", default=["10000:6:3:1", "10000:6:3:2",
                                                              "10000:6:1:1", "2000:6:3:1"],
                         help="N:p:depth:outputs of the timecheck problems")
+    parser.add_argument("--threads-cells", nargs="+", default=["5000:6:3:1", "5000:6:3:2", "100000:6:3:1"],
+                        help="N:p:depth:outputs of the threads part")
+    parser.add_argument("--threads-list", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--one-threads-fit", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--ns", nargs="+", type=int, default=[1000, 10000])
     parser.add_argument("--features", nargs="+", type=int, default=[1, 2, 6])
     parser.add_argument("--depths", nargs="+", type=int, default=[2, 3])
@@ -240,6 +301,9 @@ def main(argv=None):
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
+    if args.one_threads_fit:
+        print(json.dumps(_threads_fit(json.loads(args.one_threads_fit))))
+        return
     if args.time_limit_check:
         args.parts = ["timecheck"]
     if args.quick:
@@ -297,9 +361,15 @@ def main(argv=None):
         print(f"== time limit check (time_limit {args.check_time_limit:g} s) ==")
         cells = [tuple(int(v) for v in c.split(":")) for c in args.check_cells]
         result["timecheck"] = time_limit_check(cells, args.check_time_limit)
+    if "threads" in args.parts:
+        print(f"== greedy threads (time limit {args.greedy_time_limit:g} s) ==")
+        cells = [tuple(int(v) for v in c.split(":")) for c in args.threads_cells]
+        result["threads"] = threads_part(cells, args.threads_list, args.greedy_time_limit)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(result, fh, indent=1)
+    if args.markdown and "threads" in result:
+        print("\n" + markdown_threads(result["threads"]))
     if args.markdown and "timecheck" in result:
         print("\n" + markdown_check(result["timecheck"]))
     if args.markdown:
