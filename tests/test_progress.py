@@ -177,12 +177,15 @@ def test_threads_share_one_log(capsys):
     assert last[1:] == ["4000", "4000", "6", "2", "66.67%"]
 
 
-def test_a_search_sharing_the_leaf_cache_reports_to_its_log(capsys):
+def test_a_search_sharing_the_leaf_cache_reports_to_its_log(capsys, monkeypatch):
     # Greedy's pattern: a thinned search (its lookahead) holds the log, and
     # the exact completion, a second search on the same leaf cache, reports
     # to it without being told: its LPs, its incumbents and its root's bound.
     from sktree_symbolic.solvers._search import Search
 
+    # The bound read at every line (not delayed after a read's cost), so the
+    # line after the search has the final one.
+    monkeypatch.setattr(_progress, "BOUND_COST_SHARE", np.inf)
     X, y = _data(n=30, seed=5)
     problem = tree_problem(X, y, max_depth=2, coef_bound=1e7)
     scale = problem.scaling.objective_scale
