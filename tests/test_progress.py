@@ -8,6 +8,7 @@ thousands, so a log in the solvers' scaled units would be off by that factor.
 
 import re
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -205,3 +206,34 @@ def test_a_search_sharing_the_leaf_cache_reports_to_its_log(capsys, monkeypatch)
     # The finished root's bound is its optimum: the gap is closed.
     assert float(last[4]) == pytest.approx(entry.cost * scale, rel=1e-9)
     assert last[5] == "0.00%"
+
+
+class _Clock:
+    """A deadline with ``left`` seconds to go."""
+
+    def __init__(self, left):
+        self.left = left
+
+    def remaining(self):
+        return self.left
+
+
+@pytest.mark.parametrize("left, reads", [(None, 3), (10.0, 3), (0.01, 1)])
+def test_the_bound_is_not_read_when_the_deadline_is_near(capsys, monkeypatch, left, reads):
+    # A read of 0.02 s with 0.01 s left would delay the time-out: skipped.
+    monkeypatch.setattr(_progress, "BOUND_COST_SHARE", np.inf)  # no delay between reads
+    calls = []
+
+    def bound():
+        calls.append(1)
+        time.sleep(0.02)
+        return 0.5
+
+    progress = _progress.Progress("exact search", 1.0, interval=0.0,
+                                  deadline=None if left is None else _Clock(left))
+    progress.incumbent(1.0)
+    progress.root(2, bound)
+    for _ in range(3):
+        progress.leaf(hit=False)
+    assert len(calls) == reads
+    assert capsys.readouterr().out.splitlines()[-1].split()[4:] == ["0.5", "50.00%"]

@@ -74,6 +74,9 @@ class Progress:
         The problem, for the header (samples, features, depth).
     interval : float or None, default=None
         Seconds between two lines, at least; ``None``: :data:`INTERVAL`.
+    deadline : Deadline or None, default=None
+        The fit's clock: the bound is not read again when less than twice
+        its last read's time is left, so the log does not delay a time-out.
 
     Attributes
     ----------
@@ -85,7 +88,7 @@ class Progress:
         The best proven lower bound, scaled (0 before the first).
     """
 
-    def __init__(self, stage, objective_scale, description="", interval=None):
+    def __init__(self, stage, objective_scale, description="", interval=None, deadline=None):
         self.stage = stage
         self.objective_scale = float(objective_scale)
         self.interval = INTERVAL if interval is None else float(interval)
@@ -97,6 +100,8 @@ class Progress:
         self.bound_known = False
         self._bound_source = None  # (depth, callable) of the search of the whole tree
         self._bound_next = 0.0  # monotonic time before which the bound is not recomputed
+        self._bound_cost = 0.0  # seconds the last bound read took
+        self.deadline = deadline
         self.t0 = time.monotonic()
         self._next = self.t0 + self.interval
         header = f"{stage}: {description}; " if description else f"{stage}: "
@@ -110,7 +115,7 @@ class Progress:
             return None
         description = (f"{problem.n_samples} samples, {problem.X.shape[1]} features, "
                        f"max_depth {problem.max_depth}")
-        return cls(stage, problem.scaling.objective_scale, description)
+        return cls(stage, problem.scaling.objective_scale, description, deadline=problem.deadline)
 
     # --------------------------------------------------------------- hooks
     def leaf(self, hit):
@@ -169,11 +174,13 @@ class Progress:
         self.bound_known = True
 
     def _line(self, now, final=None):
-        if final is None and self._bound_source is not None and now >= self._bound_next:
+        left = None if self.deadline is None else self.deadline.remaining()
+        if (final is None and self._bound_source is not None and now >= self._bound_next
+                and (left is None or left >= 2.0 * self._bound_cost)):
             start = time.perf_counter()
             self._raise_bound(self._bound_source[1]())
-            cost = time.perf_counter() - start
-            self._bound_next = now + cost / BOUND_COST_SHARE
+            self._bound_cost = time.perf_counter() - start
+            self._bound_next = now + self._bound_cost / BOUND_COST_SHARE
         best = self.best if np.isfinite(self.best) else None
         lower = min(self.lower, self.best) if self.bound_known else None
         gap = "-"
