@@ -75,6 +75,8 @@ def test_exact_fit_logs_its_search_in_the_users_units(capsys, monkeypatch):
     assert final["incumbent"] == pytest.approx(model.objective_, rel=1e-9)
     assert final["bound"] == pytest.approx(model.objective_bound_, rel=1e-9)
     assert final["gap"] == 0.0
+    assert (final["lps"], final["hits"]) == (model.solver_stats_["leaf_solves"],
+                                             model.solver_stats_["cache_hits"])
     # Before the end the bound was below the incumbent (a real gap), and it
     # never passed the optimum.
     assert any(r["gap"] is not None and r["gap"] > 1.0 for r in rows[:-1])

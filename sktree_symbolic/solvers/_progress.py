@@ -157,15 +157,17 @@ class Progress:
             self._print(f"{self.stage}: {name}")
 
     def finish(self, report):
-        """The last line, from the stage's :class:`~sktree_symbolic.solvers.SolveReport`."""
+        """The last line: the stage's :class:`~sktree_symbolic.solvers.SolveReport`.
+
+        Its objective and bound exactly (``-`` for no bound), as the fit
+        reports them (``objective_bound_``), even where a line before showed
+        a higher bound (read before the caches evicted what proved it).
+        """
         with self.lock:
             if report.objective is not None:
                 self.best = float(report.objective)
-            if report.bound is not None:
-                self._raise_bound(report.bound)
-                # The report's bound is the stage's result: a search that
-                # ended proves exactly it (min with the objective).
-                self.lower = min(self.lower, self.best)
+            self.bound_known = report.bound is not None
+            self.lower = float(report.bound) if self.bound_known else 0.0
             self._line(time.monotonic(), final=report.status)
 
     # ------------------------------------------------------------ printing
