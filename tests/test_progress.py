@@ -15,7 +15,7 @@ import pytest
 from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic.solvers import _progress, exact
+from sktree_symbolic.solvers import _progress, exact, greedy
 
 HEADER = "exact search: "
 COLUMNS = "time    leaf LPs  cache hits"
@@ -32,16 +32,16 @@ def _number(text):
     return None if text == "-" else float(text)
 
 
-def _rows(out, phases=None):
+def _rows(out, phases=None, header=HEADER):
     """The log's rows as dicts, checking the header first; phase lines go to ``phases``."""
     lines = out.splitlines()
-    assert lines[0].startswith(HEADER) and "objectives in the fit's units" in lines[0]
+    assert lines[0].startswith(header) and "objectives in the fit's units" in lines[0]
     assert COLUMNS in lines[1]
     rows = []
     for line in lines[2:]:
-        if line.startswith(HEADER):
+        if line.startswith(header):
             if phases is not None:
-                phases.append(line[len(HEADER):])
+                phases.append(line[len(header):])
             continue
         parts = line.split()
         assert re.fullmatch(r"\d+\.\d\ds", parts[0]), line
@@ -239,3 +239,25 @@ def test_the_bound_is_not_read_when_the_deadline_is_near(capsys, monkeypatch, le
         progress.leaf(hit=False)
     assert len(calls) == reads
     assert capsys.readouterr().out.splitlines()[-1].split()[4:] == ["0.5", "50.00%"]
+
+
+@pytest.mark.skipif(not hasattr(greedy, "Progress"),
+                    reason="greedy.solve does not create the progress log yet")
+def test_greedy_fit_logs_growth_lookahead_and_completion(capsys, monkeypatch):
+    monkeypatch.setattr(_progress, "INTERVAL", 0.0)
+    X, y = _data(n=60, seed=6)
+    model = SymbolicTreeRegressor(max_depth=2, method="greedy", refine="exact", max_thresholds=6,
+                                  basis="linear", split_penalty=1e-3, coef_bound=1e7,
+                                  verbose=True).fit(X, y)
+    phases = []
+    rows = _rows(capsys.readouterr().out, phases, header="greedy, refine='exact': ")
+    assert phases == ["lookahead of 2 levels", "exact completion"]
+    for key in ("lps", "hits"):
+        assert _monotone([r[key] for r in rows]), key
+    incumbents = [r["incumbent"] for r in rows if r["incumbent"] is not None]
+    assert _monotone(incumbents, increasing=False) and len(set(incumbents)) >= 3
+    final = rows[-1]
+    assert model.is_optimal_ and final["status"] == "optimal" and final["gap"] == 0.0
+    assert final["incumbent"] == pytest.approx(model.objective_, rel=1e-9)
+    assert (final["lps"], final["hits"]) == (model.solver_stats_["leaf_solves"],
+                                             model.solver_stats_["cache_hits"])
