@@ -129,7 +129,7 @@ def _threads_fit(spec):
     X, y = make_law(spec["n"], spec["p"], spec["outputs"], seed=spec["n"] + spec["p"])
     data_mb = (X.nbytes + y.nbytes) / 2**20
     row = fit_one("greedy", X, y, spec["depth"], spec["time_limit"], keep_text=True,
-                  threads=spec["threads"])
+                  n_jobs=spec["threads"])
     row.update(spec, data_mb=data_mb, tree=row.pop("_text"),
                peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     return row

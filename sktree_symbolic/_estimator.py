@@ -243,13 +243,17 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         Relative optimality gap at which the solver stops and reports an
         optimum.
     threads : int or None, default=None
-        Threads of the fit. ``method="milp"``: HiGHS's threads (``None``:
-        its default). ``method="greedy"``: threads scoring each node's
-        candidate splits, each with its own copy of the leaf LP (``None``:
-        one); the tree depends on ``threads`` only through the warm starts
-        of the leaf LPs, never on the threads' timing, and is the one-thread
-        tree wherever no two candidates cost the same to within the LP's
-        tolerance (``benchmarks/scaling.py --parts threads``).
+        HiGHS's threads for ``method="milp"`` (``None``: its default).
+    n_jobs : int or None, default=None
+        Parallel jobs of ``method="greedy"``: threads scoring each node's
+        candidate splits, each with its own copy of the leaf LP (HiGHS
+        releases the GIL while it solves, so the data are shared, not
+        copied). ``None`` means 1 and ``-1`` all cores, as in joblib. The
+        tree depends on ``n_jobs`` only through the warm starts of the leaf
+        LPs, never on the threads' timing, and is the one-job tree wherever
+        no two candidates cost the same to within the LP's tolerance
+        (``benchmarks/scaling.py --parts threads``). The other methods run
+        in one thread.
     solver_options : dict or None, default=None
         Options passed to the solver verbatim (they override the defaults set
         here; for HiGHS
@@ -363,6 +367,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "time_limit": [None, Interval(Real, 0, None, closed="neither")],
         "mip_gap": [Interval(Real, 0, 1, closed="both")],
         "threads": [None, Interval(Integral, 1, None, closed="left")],
+        "n_jobs": [None, Interval(Integral, None, -1, closed="right"),
+                   Interval(Integral, 1, None, closed="left")],
         "solver_options": [None, dict],
         "verbose": ["verbose"],
     }
@@ -390,6 +396,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         time_limit=None,
         mip_gap=1e-4,
         threads=None,
+        n_jobs=None,
         solver_options=None,
         verbose=False,
     ):
@@ -414,6 +421,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.time_limit = time_limit
         self.mip_gap = mip_gap
         self.threads = threads
+        self.n_jobs = n_jobs
         self.solver_options = solver_options
         self.verbose = verbose
 
@@ -453,7 +461,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.basis_ = make_basis(self.basis).fit(X)
         Phi = self._transform(X)
         settings = SolverSettings(
-            solver=self.solver, mip_gap=float(self.mip_gap), threads=self.threads,
+            solver=self.solver, mip_gap=float(self.mip_gap), threads=self.threads, n_jobs=self.n_jobs,
             solver_options=self.solver_options, verbose=bool(self.verbose),
             max_thresholds=self.max_thresholds, refine=self.refine,
             refine_depth=self.refine_depth, screen_splits=self.screen_splits,

@@ -141,6 +141,7 @@ class SolverSettings:
     solver: str = "highs"
     mip_gap: float = 1e-4
     threads: int | None = None
+    n_jobs: int | None = None
     solver_options: dict | None = None
     verbose: bool = False
     max_thresholds: int | None = 32

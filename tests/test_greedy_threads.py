@@ -35,7 +35,7 @@ def _data(n=400, seed=0):
 def test_threads_give_the_one_thread_tree(n_threads):
     X, y = _data()
     one_root, one = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16))
-    root, report = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16, threads=n_threads))
+    root, report = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16, n_jobs=n_threads))
     assert _structure(root) == _structure(one_root)
     assert report.objective == pytest.approx(one.objective, rel=1e-9)
     assert report.stats["threads"] == n_threads and one.stats["threads"] == 1
@@ -51,7 +51,7 @@ def test_every_thread_solves_leaf_lps(monkeypatch):
 
     monkeypatch.setattr(greedy, "_score", spy)
     X, y = _data()
-    greedy.solve(tree_problem(X, y, max_depth=2, max_thresholds=16, threads=2))
+    greedy.solve(tree_problem(X, y, max_depth=2, max_thresholds=16, n_jobs=2))
     assert len(seen) == 2
 
 
@@ -64,7 +64,7 @@ def test_a_tie_across_threads_keeps_the_first_feature():
     X = np.column_stack([X[:, 2], X[:, 1], X[:, 2]])
     for n_threads in (1, 2):
         root, _ = greedy.solve(tree_problem(X, y, max_depth=1, max_thresholds=8,
-                                            threads=n_threads))
+                                            n_jobs=n_threads))
         assert root.feature == 0, n_threads
 
 
@@ -82,7 +82,7 @@ def test_pieces_cover_every_candidate_once_in_order():
 def test_an_error_in_a_worker_thread_reaches_the_caller():
     # prediction bounds no leaf can meet: the leaf LPs of the second thread fail too.
     X, y = _data(n=200)
-    problem = tree_problem(X, y, max_depth=2, max_thresholds=8, threads=2)
+    problem = tree_problem(X, y, max_depth=2, max_thresholds=8, n_jobs=2)
     calls = {"n": 0}
     original = greedy._score
 
@@ -103,7 +103,7 @@ def test_an_error_in_a_worker_thread_reaches_the_caller():
 
 def test_a_deadline_stops_every_thread():
     X, y = _data(n=3000, seed=2)
-    problem = tree_problem(X, y, basis="polynomial", max_depth=3, max_thresholds=32, threads=2,
+    problem = tree_problem(X, y, basis="polynomial", max_depth=3, max_thresholds=32, n_jobs=2,
                            time_limit=0.3)
     root, report = greedy.solve(problem)
     assert report.time_limit_reached and report.status == "time_limit"
@@ -115,6 +115,16 @@ def test_a_deadline_stops_every_thread():
 def test_estimator_threads_reach_greedy():
     X, y = _data(n=300)
     one = SymbolicTreeRegressor(max_depth=2, method="greedy").fit(X, y)
-    two = SymbolicTreeRegressor(max_depth=2, method="greedy", threads=2).fit(X, y)
+    two = SymbolicTreeRegressor(max_depth=2, method="greedy", n_jobs=2).fit(X, y)
     np.testing.assert_array_equal(one.predict(X), two.predict(X))
     assert two.solver_stats_["threads"] == 2
+
+
+def test_n_jobs_follows_joblib_and_refuses_zero():
+    import os
+
+    X, y = _data(n=120)
+    model = SymbolicTreeRegressor(max_depth=1, method="greedy", n_jobs=-1).fit(X, y)
+    assert model.solver_stats_["threads"] == os.cpu_count()
+    with pytest.raises(ValueError, match="The 'n_jobs' parameter of SymbolicTreeRegressor must be"):
+        SymbolicTreeRegressor(max_depth=1, method="greedy", n_jobs=0).fit(X, y)

@@ -669,9 +669,11 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
 
-def n_threads(threads):
-    """Threads of the greedy growth for the ``threads`` setting (``None``: one)."""
-    return 1 if threads is None else max(1, int(threads))
+def n_threads(n_jobs):
+    """Threads of the greedy growth for the ``n_jobs`` setting (joblib's convention: ``None`` is one)."""
+    from joblib import effective_n_jobs
+
+    return max(1, int(effective_n_jobs(1 if n_jobs is None else n_jobs)))
 
 
 def check_depth(problem):
@@ -757,7 +759,7 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if start is not None:
         start_cost, start = evaluate_start(start, search.leaves, lam)
     # The root leaf is solved whatever the deadline, so that a tree exists.
-    threads = _Threads(search.leaves, n_threads(settings.threads))
+    threads = _Threads(search.leaves, n_threads(settings.n_jobs))
     try:
         root, stopped = _grow(search, mask, max_depth, settings.screen_splits, threads)
     finally:
