@@ -260,7 +260,14 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         ``sktree_symbolic.solvers.milp.HIGHS_DEFAULTS``: an integrality
         tolerance of 1e-9, ``random_seed=0`` and three search settings).
     verbose : bool, default=False
-        Print the solver's log.
+        Print the solver's progress. ``method="milp"`` prints HiGHS's own log;
+        the exact search and the greedy fit print a header and then, at most
+        once a second and once at the end, the elapsed time, the leaf LPs
+        solved, the leaf-cache hits, the incumbent's objective, the proven
+        lower bound and the gap, with objectives in the units of
+        ``objective_`` (user guide, "Watching a long fit"). The log reads the
+        search's caches without changing them: the tree is the same with or
+        without it.
 
     Attributes
     ----------

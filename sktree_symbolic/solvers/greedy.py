@@ -174,6 +174,7 @@ import numpy as np
 
 from .._tree import Leaf, Split, goes_right
 from . import SolveReport, _search
+from ._progress import Progress
 from ._search import (
     DEFAULT_CACHE_SIZE,
     Search,
@@ -417,6 +418,8 @@ def _grow(search, root_mask, max_depth, screen=None, threads=None):
         node.children = (_Node(left, cost_l, node.level + 1),
                          _Node(node.mask & ~left, cost_r, node.level + 1))
         queue.extend(node.children)
+        if search.progress is not None:  # verbose: the tree so far is a tree of the problem
+            search.progress.incumbent(root.cost(lam))
     return root, stopped
 
 
@@ -751,13 +754,16 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     refine = "exact" if settings.refine == "exact" else None
     max_thresholds = settings.max_thresholds
     deadline = problem.deadline
-    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
+    progress = Progress.for_problem(problem, "greedy" if refine is None else "greedy, refine='exact'")
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
                     max_thresholds=max_thresholds, deadline=deadline, cache_size=cache_size)
     lam = search.split_penalty
     mask = np.ones(search.n, dtype=bool)
     start_cost = np.inf
     if start is not None:
         start_cost, start = evaluate_start(start, search.leaves, lam)
+        if progress is not None:
+            progress.incumbent(start_cost)
     # The root leaf is solved whatever the deadline, so that a tree exists.
     threads = _Threads(search.leaves, n_threads(settings.n_jobs))
     try:
@@ -768,6 +774,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if refine == "exact" and not stopped and max_depth > 0:
         depth = (max_depth if settings.refine_depth is None
                  else min(int(settings.refine_depth), max_depth))
+        if progress is not None:
+            progress.phase(f"lookahead of {depth} levels")
         try:
             ahead = _lookahead(search, mask, max_depth, depth, max_thresholds, polish)
         except SearchTimeout:
@@ -780,6 +788,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
                 ahead = _from_search_tree(tree, mask, 0, search)
             if improves(ahead.cost(lam), root.cost(lam)):
                 root = ahead
+                if progress is not None:
+                    progress.incumbent(root.cost(lam))
     completed, bound = None, None
     if refine == "exact" and complete == "auto":
         # With a deadline, the rest of it; without one, only where the
@@ -789,6 +799,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if (refine == "exact" and complete and not stopped and max_depth > 0
             and not (refined and not search.thinned)):
         incumbent = min(root.cost(lam), start_cost)
+        if progress is not None:
+            progress.phase("exact completion")
         node, completed, bound = _complete(search, mask, max_depth, incumbent, deadline)
         if node is not None:
             root = node
@@ -821,4 +833,6 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
                    thinned=search.thinned, refined=refined, completed=completed,
                    start_kept=start_kept, depth=max_depth),
     )
+    if progress is not None:
+        progress.finish(report)
     return tree, report
