@@ -78,8 +78,8 @@ from .._tree import Leaf, Split, goes_right, split_threshold
 __all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "DUAL_CACHE_FLOATS",
            "BOUND_SAFETY", "DualBounds", "SearchTimeout",
            "cutoff", "improves", "distinct_inputs", "usable_depth", "check_depth", "LRU", "LeafCache",
-           "candidate_splits", "thin_thresholds", "Entry", "Search", "build_tree",
-           "evaluate_start"]
+           "candidate_splits", "thin_thresholds", "bisection_order", "Entry", "Frame", "Search",
+           "build_tree", "evaluate_start"]
 
 MAX_SEARCH_DEPTH = 200
 """Largest effective depth (:func:`usable_depth`) the searches take. The
@@ -247,17 +247,18 @@ class LeafCache:
         n = leaf_problem.Phi.shape[0] * max(leaf_problem.Y.shape[1], 1)
         self.duals = LRU(max(256, min(maxsize, DUAL_CACHE_FLOATS // max(n, 1))))
 
-    def for_thread(self):
+    def for_thread(self, rows=None):
         """A cache on the same cost table with its own copy of the leaf LP.
 
         A HiGHS model must not be solved by two threads at once, the cost
         table can be shared (it is locked): a set one thread solved is a hit
         for every other. The copy's ``n_solves`` and ``n_hits`` count its
-        own work only; it keeps no dual points.
+        own work only; it keeps no dual points. ``rows``: its LP holds only
+        these samples (``LeafProblem.copy``), for the leaves within them.
         """
         view = LeafCache.__new__(LeafCache)
         view.__dict__.update(self.__dict__)
-        view.leaf_problem = self.leaf_problem.copy()
+        view.leaf_problem = self.leaf_problem.copy(rows)
         view.n_solves = view.n_hits = 0
         view.keep_duals = False
         return view
@@ -473,6 +474,55 @@ class Entry:
 # A tree during the search is ``None`` (a leaf) or ``(feature, threshold, left, right)``.
 
 
+def bisection_order(m):
+    """The order in which :meth:`Search.sweep` evaluates ``m`` thresholds (indices).
+
+    The smallest and the largest, then the midpoint ``(a + b) // 2`` of every
+    gap ``(a, b)`` between two evaluated thresholds, depth first, the lower gap
+    first. Pruning only skips parts of it, so it is the search's tie order
+    along one feature (module docstring), and a contiguous run of it is a
+    piece of the root's parallel search.
+    """
+    if m <= 0:
+        return np.zeros(0, dtype=np.intp)
+    order = [0, m - 1] if m > 1 else [0]
+    stack = [(0, m - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a >= 2:
+            j = (a + b) // 2
+            order.append(j)
+            stack += [(j, b), (a, j)]
+    return np.asarray(order, dtype=np.intp)
+
+
+class Frame:
+    """The incumbent of one node's search (:meth:`Search.solve`).
+
+    Attributes
+    ----------
+    best, tree :
+        The cheapest tree found for the node (at first its leaf: ``tree=None``).
+    bound : float
+        What a split must improve on: ``min(ub, best)``.
+    split_lb : float
+        Smallest lower bound of the splits not taken.
+    """
+
+    def __init__(self, search, ub, best, is_root):
+        self.search, self.ub, self.is_root = search, ub, is_root
+        self.best, self.tree = best, None
+        self.bound = min(ub, best)
+        self.split_lb = np.inf
+
+    def take(self, cost, tree):
+        """The one place an improving tree becomes the node's incumbent."""
+        self.best, self.tree = cost, tree
+        self.bound = min(self.ub, cost)
+        if self.is_root:
+            self.search.offer_root(cost, tree)
+
+
 class Search:
     """The branch-and-bound dynamic program (:mod:`~sktree_symbolic.solvers.exact`).
 
@@ -562,6 +612,8 @@ class Search:
         self.n_subproblems = 0
         self.thinned = False
         self.root_best = None
+        # The parallel search of the root's splits (solvers/_parallel.py), or None.
+        self.root_sweep = None
 
     @property
     def progress(self):
@@ -667,85 +719,103 @@ class Search:
         # Every subproblem that searches splits reads the clock, also when
         # all its leaf LPs are cached (deep trees on few samples).
         self.check_time()
-        bound = min(ub, best)  # what a split must improve on
-
-        def take(cost, tree):
-            # The one place an improving tree becomes this node's incumbent.
-            nonlocal best, best_tree, bound
-            best, best_tree = cost, tree
-            bound = min(ub, best)
-            if is_root:
-                self.offer_root(best, best_tree)
-
-        split_lb = np.inf  # smallest lower bound of the splits not taken
+        frame = Frame(self, ub, best, is_root)
         if depth >= 2:
             # Iterative deepening: the best shallower tree is a valid tree of
             # this depth, and its root split, given deeper subtrees, is
             # usually close to the optimum. Both tighten ``bound`` before the
             # sweeps, and their leaf LPs are among those the sweeps need.
-            shallow = self.solve(mask, depth - 1, bound, is_root)
-            if shallow.cost is not None and improves(shallow.cost, bound):
-                take(shallow.cost, shallow.tree)
-            if best_tree is not None:
-                found = self.evaluate_split(mask, best_tree[0], best_tree[1], depth, bound)
+            shallow = self.solve(mask, depth - 1, frame.bound, is_root)
+            if shallow.cost is not None and improves(shallow.cost, frame.bound):
+                frame.take(shallow.cost, shallow.tree)
+            if frame.tree is not None:
+                found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
-                    take(*found)
-        for feature in self.splittable:
-            rows, thresholds, n_left = self.candidates(mask, feature)
-            m = thresholds.size
-            if m == 0:
-                continue
-            # Bounds on T(L_j, d-1) and T(R_j, d-1) at the thresholds evaluated
-            # so far; between two evaluated thresholds a < b, monotonicity
-            # gives T(L_j) >= left[a] and T(R_j) >= right[b].
-            left = np.full(m, np.nan)
-            right = np.full(m, np.nan)
-            # Ends first (no neighbour bounds), then bisection of the gaps,
-            # lower gap first.
-            for j in (0, m - 1) if m > 1 else (0,):
-                found = self.split_at(mask, rows, feature, thresholds, n_left, j, 0.0, 0.0,
-                                      depth, bound, left, right)
-                if found is not None:
-                    take(*found)
-            stack = [(0, m - 1)]
-            while stack:
-                a, b = stack.pop()
-                if b - a < 2:
-                    continue
-                lb = lam + left[a] + right[b]
-                if not improves(lb, bound):
-                    split_lb = min(split_lb, lb)
-                    continue
-                j = (a + b) // 2
-                left_lb, right_lb = left[a], right[b]
-                if depth == 1 and self.duals is not None:
-                    # The children are leaves: bound every threshold of the
-                    # gap from the duals of its ends' sets, and discard the
-                    # gap when none can improve.
-                    lb_left, lb_right = self.gap_bounds(rows, n_left, a, b, left[a], right[b])
-                    totals = lam + lb_left + lb_right
-                    if not improves(float(totals.min()), bound):
-                        self.n_gap_prunes += 1
-                        split_lb = min(split_lb, float(totals.min()))
-                        continue
-                    left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
-                found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb,
-                                      right_lb, depth, bound, left, right)
-                if found is not None:
-                    take(*found)
-                stack += [(j, b), (a, j)]
-            # The evaluated thresholds that did not improve: their bounds.
-            done = ~np.isnan(left)
-            if done.any():
-                totals = lam + left[done] + right[done]
-                losing = totals >= cutoff(bound)
-                split_lb = min(split_lb, float(totals[losing].min(initial=np.inf)))
+                    frame.take(*found)
+        if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
+            self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
+        else:
+            for feature in self.splittable:
+                self.sweep(mask, feature, depth, frame)
+        best, best_tree = frame.best, frame.tree
         if improves(best, ub):
             entry = Entry(best, best, best_tree)
         else:
-            entry = Entry(max(min(leaf, split_lb), entry.lb if entry is not None else 0.0))
+            entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
         self.memo.put(key, entry)
         return entry
+
+    def sweep(self, mask, feature, depth, frame, span=None):
+        """Search the splits of ``mask`` on ``feature`` (module docstring), offering them to ``frame``.
+
+        The ends first (no neighbour bounds), then the bisection of the gaps,
+        lower gap first: the order of :func:`bisection_order`. A gap is
+        discarded when its bound does not improve on ``frame.bound`` (read
+        before every gap and threshold); every split that improves on it goes
+        to ``frame.take``, and the bounds of those that do not to
+        ``frame.split_lb``.
+
+        ``span=(lo, hi)`` (a piece of the root's parallel search,
+        :mod:`~sktree_symbolic.solvers._parallel`): only the thresholds at
+        positions ``lo..hi-1`` of :func:`bisection_order` are offered; of the
+        others only the anchors of the span are evaluated (the ends and the
+        midpoints of the gaps that contain it), for their bounds, and their
+        trees are not taken. ``None``: every threshold.
+        """
+        lam = self.split_penalty
+        rows, thresholds, n_left = self.candidates(mask, feature)
+        m = thresholds.size
+        if m == 0:
+            return
+        lo, hi = (0, m) if span is None else span
+        # Bounds on T(L_j, d-1) and T(R_j, d-1) at the thresholds evaluated
+        # so far; between two evaluated thresholds a < b, monotonicity
+        # gives T(L_j) >= left[a] and T(R_j) >= right[b].
+        left = np.full(m, np.nan)
+        right = np.full(m, np.nan)
+
+        def visit(j, position, left_lb, right_lb):
+            found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
+                                  depth, frame.bound, left, right)
+            if found is not None and lo <= position < hi:
+                frame.take(*found)
+
+        ends = (0, m - 1) if m > 1 else (0,)
+        for position, j in enumerate(ends):
+            if lo <= position < hi or hi > len(ends):  # offered, or an anchor of the gaps
+                visit(j, position, 0.0, 0.0)
+        # A gap (a, b) holds the positions start .. start + b - a - 2 of the
+        # order: its midpoint, then its lower gap, then its upper gap.
+        stack = [(0, m - 1, len(ends))]
+        while stack:
+            a, b, start = stack.pop()
+            if b - a < 2 or start >= hi or start + b - a - 1 <= lo:
+                continue
+            lb = lam + left[a] + right[b]
+            if not improves(lb, frame.bound):
+                frame.split_lb = min(frame.split_lb, lb)
+                continue
+            j = (a + b) // 2
+            left_lb, right_lb = left[a], right[b]
+            if depth == 1 and self.duals is not None:
+                # The children are leaves: bound every threshold of the
+                # gap from the duals of its ends' sets, and discard the
+                # gap when none can improve.
+                lb_left, lb_right = self.gap_bounds(rows, n_left, a, b, left[a], right[b])
+                totals = lam + lb_left + lb_right
+                if not improves(float(totals.min()), frame.bound):
+                    self.n_gap_prunes += 1
+                    frame.split_lb = min(frame.split_lb, float(totals.min()))
+                    continue
+                left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
+            visit(j, start, left_lb, right_lb)
+            stack += [(j, b, start + j - a), (a, j, start + 1)]
+        # The evaluated thresholds that did not improve: their bounds.
+        done = ~np.isnan(left)
+        if done.any():
+            totals = lam + left[done] + right[done]
+            losing = totals >= cutoff(frame.bound)
+            frame.split_lb = min(frame.split_lb, float(totals[losing].min(initial=np.inf)))
 
     def split_at(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
                  bound, left, right):
@@ -845,18 +915,31 @@ class Search:
         leaf = self.leaves.cache.data.get(key[0]) if peek else self.leaves.cache.get(key[0])
         if depth == 0 or leaf is None:
             return 0.0 if leaf is None else leaf
-        lb = leaf
-        lam = self.split_penalty
+        lb = min([leaf] + [float(b.min()) for b in self.split_bounds(mask, depth, peek) if b.size])
+        return max(lb, entry.lb) if entry is not None else lb
+
+    def split_bounds(self, mask, depth, peek=False):
+        r"""Lower bounds of the splits of ``mask`` at ``depth`` from the cached bounds, without solving.
+
+        One array per feature of :attr:`splittable`, over its candidates
+        (:meth:`candidates`): :math:`\lambda_c + \underline{T}(L_{ft}, d-1)
+        + \underline{T}(R_{ft}, d-1)`, made monotone along the thresholds
+        (:meth:`root_lower_bound`; ``peek`` as there). The parallel search
+        combines these arrays of its processes.
+        """
+        depth = self.key(mask, depth)[1]
+        out = []
         for feature in self.splittable:
             rows, thresholds, n_left = self.candidates(mask, feature, mark=not peek)
             if not thresholds.size:
+                out.append(np.zeros(0))
                 continue
             left, right = self._side_bounds(rows, n_left, depth - 1)
             # Monotone along the thresholds: left sets grow, right sets shrink.
             left = np.maximum.accumulate(left)
             right = np.maximum.accumulate(right[::-1])[::-1]
-            lb = min(lb, lam + float((left + right).min()))
-        return max(lb, entry.lb) if entry is not None else lb
+            out.append(self.split_penalty + left + right)
+        return out
 
     def _side_bounds(self, rows, n_left, depth):
         """Cached bounds of ``T(L_j, depth)`` and ``T(R_j, depth)`` (0 if unknown).
