@@ -123,6 +123,7 @@ import numpy as np
 
 from .._tree import Leaf, Split
 from . import SolveReport, _search
+from ._parallel import PARALLEL_MIN_WORK, RootSweep
 from ._progress import Progress
 from ._search import (
     DEFAULT_CACHE_SIZE,
@@ -176,7 +177,7 @@ def check_depth(problem):
 
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None,
-          dual_bounds=False, solve_depth_one=None):
+          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -215,6 +216,19 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         (200 samples x 2 features, linear leaves: 71146 LPs instead of
         80246), on small or depth-2 ones more (the paper's problem: 422
         instead of 324), docs/exact_vs_milp.md.
+    n_jobs : int or None, default=None
+        Processes of the root's last sweep
+        (:mod:`~sktree_symbolic.solvers._parallel`: the root's candidate
+        splits cut into fixed pieces, one shared incumbent, the trees merged
+        in the serial order); ``None``: ``problem.settings.n_jobs`` (joblib's
+        convention, ``None`` is 1 and ``-1`` all cores). The same optimum as
+        one process, and the same tree also on exact ties, whatever the
+        timing.
+    parallel_min_work : int, default=PARALLEL_MIN_WORK
+        The size rule below which the sweep stays in one process (a process
+        costs tens of milliseconds): the subproblems searched before the
+        root's last sweep plus two per root candidate
+        (:data:`~sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK`).
 
     Returns
     -------
@@ -228,7 +242,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         ``leaf_cache_evictions``, ``memo_evictions``, ``depth`` (the
         depth searched), ``thinned``, and with ``dual_bounds``
         ``gap_prunes`` (gaps discarded by dual bounds) and ``leaf_skips``
-        (leaf LPs a dual bound made unnecessary).
+        (leaf LPs a dual bound made unnecessary), and ``jobs``, the
+        processes the root's last sweep ran in (1 when serial); the counts
+        are summed over them.
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
@@ -241,6 +257,12 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
                         if solve_depth_one is None else bool(solve_depth_one)))
+    if n_jobs is None:
+        from .greedy import n_threads  # joblib's convention for n_jobs
+
+        n_jobs = n_threads(problem.settings.n_jobs)
+    if n_jobs > 1 and depth > 0:
+        search.root_sweep = RootSweep(n_jobs, depth, parallel_min_work)
     mask = np.ones(search.n, dtype=bool)
     ub = np.inf
     if start is not None:
@@ -276,7 +298,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         objective, tree = search.root_best
         if fallback is not None and improves(fallback[0], objective):
             objective, tree = fallback
-        bound = min(search.root_lower_bound(mask, depth), objective)
+        sweep = search.root_sweep
+        if sweep is not None and sweep.lower_bound is not None:  # stopped in the parallel sweep
+            bound = min(sweep.lower_bound, objective)
+        else:
+            bound = min(search.root_lower_bound(mask, depth), objective)
     else:
         finished = True
         if entry.cost is not None:
@@ -298,15 +324,26 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         solve_time=time.perf_counter() - t0,
         time_limit_reached=not finished,
         proven_over="candidate thresholds" if search.thinned else "all splits",
-        stats=dict(thinned=search.thinned, leaf_solves=search.leaves.n_solves,
-                   cache_hits=search.leaves.n_hits, subproblems=search.n_subproblems,
-                   leaf_cache_evictions=search.leaves.cache.evictions,
-                   memo_evictions=search.memo.evictions, depth=depth,
-                   gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips),
+        stats=_stats(search, depth),
     )
     if progress is not None:
         progress.finish(report)
     return root, report
+
+
+def _stats(search, depth):
+    """``report.stats``: the search's counters plus its workers' (:class:`RootSweep`)."""
+    sweep = search.root_sweep
+    extra = sweep.stats if sweep is not None else {}
+    stats = dict(thinned=search.thinned, leaf_solves=search.leaves.n_solves,
+                 cache_hits=search.leaves.n_hits, subproblems=search.n_subproblems,
+                 leaf_cache_evictions=search.leaves.cache.evictions,
+                 memo_evictions=search.memo.evictions, depth=depth,
+                 gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips)
+    for key, value in extra.items():
+        stats[key] += value
+    stats["jobs"] = sweep.jobs if sweep is not None else 1
+    return stats
 
 
 def estimated_leaf_lps(X, max_depth):

@@ -1,0 +1,375 @@
+r"""Both cores for the exact search: the root's splits in parallel, with one shared incumbent.
+
+What runs in parallel
+---------------------
+The exact search (:mod:`~sktree_symbolic.solvers.exact`) spends most of its
+time in the root's last sweep: after iterative deepening has found the best
+tree of depth ``D - 1`` (200 samples x 2 features at depth 3 with linear
+leaves: 0.4 s of 3.8 s), every root split ``(f, t)`` is evaluated with
+children of depth ``D - 1``. :class:`RootSweep` cuts that sweep into fixed
+*pieces*, contiguous runs of the serial order of the root's candidates
+(features in increasing index, each feature's thresholds in
+:func:`~sktree_symbolic.solvers._search.bisection_order`), so a piece is some
+features, or part of one feature's thresholds. Worker processes (``fork``:
+they inherit the data, the leaf cache and the subproblem memo built so far,
+and each has its own HiGHS model) take the next piece not yet taken, the
+parent being one of them, and search it with
+:meth:`~sktree_symbolic.solvers._search.Search.sweep` (``span``): a piece
+in the middle of a feature first evaluates its anchors (the ends and the
+midpoints of the gaps that contain it) for their bounds only.
+
+Processes, not threads: a leaf LP costs about 0.3 ms on small sets, of which
+about a third is Python (masks, keys, the cache), which the GIL serialises;
+greedy's threads (:mod:`~sktree_symbolic.solvers.greedy`) pay off only on
+large nodes, where HiGHS's own time (which releases the GIL) dominates.
+
+The shared incumbent
+--------------------
+Every piece publishes the cost of each tree it takes in its slot of a shared
+array, and reads the others' slots before every candidate and gap of the
+root: it prunes against ``min(its own incumbent, c + SLACK(c))`` over the
+others' costs ``c``, with :data:`SHARED_SLACK`. The slack, far above the
+search's tie tolerance (:data:`~sktree_symbolic.solvers._search.REL_TOL`),
+is what makes the result independent of the timing: a piece still finds the
+trees that tie with another piece's, so that the merge can prefer the first
+in the serial order. (Pruning against ``c`` itself would lose the tie of an
+earlier piece whenever a later piece happened to publish first.) Subtrees
+deeper than the root are searched against the bound their root candidate was
+given, so a new incumbent tightens the next candidate, not the current one.
+
+The merge
+---------
+Each piece returns the trees it took, in its search order. The parent
+replays them piece after piece, in the serial order, through the root's own
+rule (a tree replaces the incumbent when it improves on it by more than the
+tolerance, :func:`~sktree_symbolic.solvers._search.improves`). Every tree the
+serial search would take is among them (its incumbent at that point is never
+above the piece's, up to the slack), so the replay takes the same ones and
+the result is the one-process tree: the same optimum always, and the same
+tree wherever optima are not tied within the tolerance and on exact ties
+(the same sets, e.g. a duplicated feature), whatever the timing.
+(Distinct costs chained within ``1e-9`` of each other may resolve otherwise.)
+
+Time, bounds and failures
+-------------------------
+Every worker reads the fit's one :class:`~sktree_symbolic._problem.Deadline`
+(``time.perf_counter`` is the system's monotonic clock, the same in every
+process) and stops within one leaf LP of it. Then the parent merges what
+every piece took (the best tree found by any worker) and raises
+:class:`~sktree_symbolic.solvers._search.SearchTimeout`, with
+:attr:`RootSweep.lower_bound` valid for the whole problem: per root
+candidate, the largest of the processes' cached bounds
+(:meth:`~sktree_symbolic.solvers._search.Search.split_bounds`) and, on a
+finished piece, the piece's own bound (the cheapest of its trees and of the
+bounds of the splits it did not take); then the minimum over the candidates
+and the root leaf. Workers are terminated in a ``finally`` (they never
+outlive the fit), and one that raises or dies becomes a ``RuntimeError``
+naming it, never a hang.
+
+When it runs
+------------
+A process costs tens of milliseconds to start and to return its pieces, so
+small searches stay in one process. The rule (:data:`PARALLEL_MIN_WORK`) is
+counted, not timed, so that whether a search runs in parallel depends on the
+problem only: the subproblems the root's iterative deepening searched before
+the last sweep plus two per root candidate (the children a sweep visits at
+least) must reach it. The last sweep is usually several times the search
+before it (200 x 2 at depth 3: 1175 subproblems, then 13391).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import traceback
+from multiprocessing.connection import wait
+
+import numpy as np
+
+from ._search import Frame, SearchTimeout, bisection_order, improves
+
+__all__ = ["RootSweep", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE"]
+
+PARALLEL_MIN_WORK = 1000
+"""Least work, in subproblems (module docstring, "When it runs"), for which
+the root's last sweep runs in several processes: about 0.3 s of leaf LPs at
+0.3 ms each, against tens of milliseconds to start the workers and collect
+their pieces."""
+
+SHARED_SLACK = 1e-6
+"""Relative margin added to the other pieces' incumbents before a piece
+prunes against them (module docstring): far above the tie tolerance ``1e-9``,
+so ties are still found, and far below any gain of pruning."""
+
+RESULT_GRACE = 60.0
+"""Seconds past the fit's deadline after which the parent stops waiting for a
+worker's result (a worker stops within one leaf LP of the deadline, then
+computes its bounds) and raises instead of hanging."""
+
+
+def _slack(cost):
+    return cost + SHARED_SLACK * abs(cost) + 1e-12
+
+
+class _PieceFrame(Frame):
+    """The incumbent of one piece: its own trees, and the others' costs from the shared array."""
+
+    def __init__(self, search, ub, index, shared):
+        self.index, self.shared, self.chain = index, shared, []
+        super().__init__(search, ub, np.inf, is_root=False)
+
+    @property
+    def bound(self):
+        others = self.shared.copy()
+        others[self.index] = np.inf
+        best = float(others.min())
+        return self._bound if best == np.inf else min(self._bound, _slack(best))
+
+    @bound.setter
+    def bound(self, value):
+        self._bound = value
+
+    def take(self, cost, tree):
+        super().take(cost, tree)
+        self.chain.append((cost, tree))
+        self.shared[self.index] = cost
+        if self.search.progress is not None:  # the parent's log
+            self.search.progress.incumbent(cost)
+
+
+class RootSweep:
+    """The root's last sweep in ``n_jobs`` processes (module docstring).
+
+    Set as :attr:`Search.root_sweep <sktree_symbolic.solvers._search.Search>`;
+    the root frame of :meth:`~sktree_symbolic.solvers._search.Search.solve`
+    at ``depth`` calls :meth:`sweep` instead of its own loop over the features.
+
+    Parameters
+    ----------
+    n_jobs : int
+        Processes, the parent included (at least 1).
+    depth : int
+        The depth of the whole search (iterative deepening's shallower root
+        searches stay serial).
+    min_work : int, default=PARALLEL_MIN_WORK
+        The size rule; below it the sweep runs in the parent alone.
+    order : sequence of int or None, default=None
+        For tests: run the pieces in this order in the parent alone (no
+        process), to check that the result does not depend on which piece
+        finishes first.
+
+    Attributes
+    ----------
+    jobs : int
+        Processes the sweep ran in (1: serial).
+    stats : dict
+        The workers' counters (``leaf_solves``, ``cache_hits``,
+        ``subproblems``, ``leaf_cache_evictions``, ``memo_evictions``,
+        ``gap_prunes``, ``leaf_skips``), the parent's excluded.
+    lower_bound : float or None
+        After a time-out in the sweep, a lower bound of the whole problem.
+    """
+
+    def __init__(self, n_jobs, depth, min_work=PARALLEL_MIN_WORK, order=None):
+        self.n_jobs = max(1, int(n_jobs))
+        self.depth = int(depth)
+        self.min_work = min_work
+        self.order = order
+        self.jobs = 1
+        self.stats = dict.fromkeys(_COUNTERS, 0)
+        self.lower_bound = None
+
+    def takes(self, depth):
+        """Whether the root frame at ``depth`` runs its sweep here."""
+        return depth == self.depth
+
+    def plan(self, search, mask):
+        """The pieces, in the serial order: lists of ``(feature, lo, hi)`` spans of :func:`bisection_order`.
+
+        One piece per feature when there are at least as many features as
+        jobs; else each feature cut into ``ceil(jobs / features)`` runs of
+        its order (module docstring, "Pieces"). Also returns the number of
+        root candidates.
+        """
+        sizes = [search.candidates(mask, f)[1].size for f in search.splittable]
+        parts = -(-self.n_jobs // max(len(sizes), 1))
+        pieces = []
+        for f, m in zip(search.splittable, sizes, strict=True):
+            cuts = np.linspace(0, m, min(parts, m) + 1).round().astype(int)
+            pieces += [[(f, int(lo), int(hi))] for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)
+                       if lo < hi]
+        return pieces, sum(sizes)
+
+    def sweep(self, search, mask, depth, frame):
+        """The root's sweep of every feature, offering the merged trees to ``frame``."""
+        pieces, total = self.plan(search, mask)
+        work = search.n_subproblems + 2 * total
+        jobs = min(self.n_jobs, len(pieces))
+        if self.order is None and (jobs < 2 or work < self.min_work
+                                   or multiprocessing.current_process().daemon):
+            for feature in search.splittable:  # serial (a daemon may not start processes)
+                search.sweep(mask, feature, depth, frame)
+            return
+        shared = np.frombuffer(multiprocessing.get_context("fork").RawArray("d", len(pieces)))
+        shared[:] = np.inf
+        run = _Run(search, mask, depth, pieces, shared, frame.bound)
+        if self.order is not None:
+            results = [run.work(iter(self.order))]
+        else:
+            self.jobs = jobs
+            results = run.in_processes(jobs)
+        for own in results[1:]:
+            for key in _COUNTERS:
+                self.stats[key] += own["counts"][key]
+            search.thinned = search.thinned or own["thinned"]
+        if search.progress is not None:
+            with search.progress.lock:
+                search.progress.n_solves += self.stats["leaf_solves"]
+                search.progress.n_hits += self.stats["cache_hits"]
+        # The merge, in the serial order (module docstring).
+        found = {}
+        for own in results:
+            found.update(own["pieces"])
+        complete = True
+        for k in range(len(pieces)):
+            chain, split_lb, done = found.get(k, ((), np.inf, False))
+            for cost, tree in chain:
+                if improves(cost, frame.bound):
+                    frame.take(cost, tree)
+            frame.split_lb = min(frame.split_lb, split_lb)
+            complete = complete and done
+        if not complete:
+            self.lower_bound = self._bound(search, mask, depth, pieces, found, results)
+            raise SearchTimeout
+
+    def _bound(self, search, mask, depth, pieces, found, results):
+        """:attr:`lower_bound` after a time-out (module docstring)."""
+        arrays = [own["bounds"] for own in results if own["bounds"] is not None]
+        bounds = [np.max(np.vstack(col), axis=0) if col[0].size else col[0]
+                  for col in zip(*arrays, search.split_bounds(mask, depth), strict=True)]
+        index = {f: i for i, f in enumerate(search.splittable)}
+        for k, spans in enumerate(pieces):
+            chain, split_lb, done = found.get(k, ((), np.inf, False))
+            if not done:
+                continue
+            # Every candidate of a finished piece costs at least this.
+            piece_lb = min([split_lb] + [cost for cost, _ in chain])
+            for f, lo, hi in spans:
+                at = bisection_order(bounds[index[f]].size)[lo:hi]
+                bounds[index[f]][at] = np.maximum(bounds[index[f]][at], piece_lb)
+        leaf = search.leaf_cost(mask, timed=False)
+        return float(min([leaf] + [float(b.min()) for b in bounds if b.size]))
+
+
+_COUNTERS = ("leaf_solves", "cache_hits", "subproblems", "leaf_cache_evictions", "memo_evictions",
+             "gap_prunes", "leaf_skips")
+
+
+def _counts(search):
+    return dict(leaf_solves=search.leaves.n_solves, cache_hits=search.leaves.n_hits,
+                subproblems=search.n_subproblems, leaf_cache_evictions=search.leaves.cache.evictions,
+                memo_evictions=search.memo.evictions, gap_prunes=search.n_gap_prunes,
+                leaf_skips=search.n_leaf_skips)
+
+
+class _Run:
+    """One parallel sweep: the pieces, the shared array, the next-piece counter."""
+
+    def __init__(self, search, mask, depth, pieces, shared, bound):
+        self.search, self.mask, self.depth = search, mask, depth
+        self.pieces, self.shared, self.bound = pieces, shared, bound
+        ctx = multiprocessing.get_context("fork")
+        self.next = ctx.RawValue("i", 0)
+        self.lock = ctx.Lock()
+
+    def _taken(self):
+        """The pieces this process takes: the next one not yet taken, until none is left."""
+        while True:
+            with self.lock:
+                k = self.next.value
+                self.next.value += 1
+            if k >= len(self.pieces):
+                return
+            yield k
+
+    def work(self, indices):
+        """Search the pieces ``indices`` in this process; its results (picklable)."""
+        search = self.search
+        before = _counts(search)
+        results = {}
+        stopped = False
+        for k in indices:
+            frame = _PieceFrame(search, self.bound, k, self.shared)
+            try:
+                for feature, lo, hi in self.pieces[k]:
+                    search.sweep(self.mask, feature, self.depth, frame, span=(lo, hi))
+            except SearchTimeout:
+                stopped = True
+            results[k] = (frame.chain, frame.split_lb, not stopped)
+            if stopped:
+                break
+        expired = stopped or (search.deadline is not None and search.deadline.expired())
+        after = _counts(search)
+        return dict(pieces=results, thinned=search.thinned,
+                    counts={key: after[key] - before[key] for key in _COUNTERS},
+                    bounds=search.split_bounds(self.mask, self.depth) if expired else None)
+
+    def _child(self, send):
+        # In the worker: the parent's log is not printed from here (its last
+        # line gets the summed counts).
+        self.search.leaves.progress = None
+        try:
+            send.send(("ok", self.work(self._taken())))
+        except BaseException:  # noqa: BLE001 - reported to the parent, which raises
+            send.send(("error", traceback.format_exc()))
+        finally:
+            send.close()
+
+    def in_processes(self, jobs):
+        """The parent's results and those of ``jobs - 1`` forked workers, in that order."""
+        ctx = multiprocessing.get_context("fork")
+        children = []
+        try:
+            for _ in range(jobs - 1):
+                recv, send = ctx.Pipe(duplex=False)
+                process = ctx.Process(target=self._child, args=(send,), daemon=True,
+                                      name="sktree-exact-worker")
+                process.start()
+                send.close()
+                children.append((process, recv))
+            results = [self.work(self._taken())]
+            for i, (process, recv) in enumerate(children, start=1):
+                results.append(self._collect(i, process, recv))
+            return results
+        finally:
+            for process, recv in children:
+                if process.is_alive():
+                    process.terminate()
+                process.join()
+                recv.close()
+
+    def _collect(self, i, process, recv):
+        """Worker ``i``'s results, or a ``RuntimeError`` if it failed, died or does not answer."""
+        deadline = self.search.deadline
+        while True:
+            timeout = None
+            if deadline is not None and deadline.end is not None:
+                timeout = deadline.remaining() + RESULT_GRACE
+            ready = wait([recv, process.sentinel], timeout)
+            if not ready:
+                raise RuntimeError(
+                    f"worker {i} of the exact search (process {process.pid}) sent no result "
+                    f"{RESULT_GRACE:.0f} s after the fit's deadline; it was terminated.")
+            if recv in ready:
+                try:
+                    status, payload = recv.recv()
+                except EOFError:  # closed without a result: the worker died
+                    process.join(RESULT_GRACE)
+                else:
+                    if status == "ok":
+                        return payload
+                    raise RuntimeError(f"worker {i} of the exact search failed:\n{payload}")
+            if not process.is_alive():
+                raise RuntimeError(
+                    f"worker {i} of the exact search (process {process.pid}) ended with exit "
+                    f"code {process.exitcode} without sending its result (killed, or out of "
+                    f"memory?); run with n_jobs=1 to search in one process.")
