@@ -221,9 +221,11 @@ class LeafProblem:
     """
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
-                 prediction_bounds=None, constraint_Phi=None):
+                 prediction_bounds=None, constraint_Phi=None, rows=None):
         self._args = (Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
                       prediction_bounds, constraint_Phi)
+        # ``rows``: the HiGHS models hold these samples' columns only (see copy).
+        self.rows = None if rows is None else np.asarray(rows, dtype=np.intp)
         self.Phi = Phi
         self.Y = Y
         self.sample_weight = sample_weight
@@ -241,6 +243,11 @@ class LeafProblem:
             bounds = [(float(p_lo[o]), float(p_hi[o])) for o in range(n_out)]
         bound_Phi = None if constraint_Phi is None or len(constraint_Phi) == 0 else np.vstack(
             [Phi, constraint_Phi])
+        lp_Phi, lp_Y = Phi, Y
+        if self.rows is not None:
+            # The prediction bounds still hold on every training sample.
+            bound_Phi = Phi if bound_Phi is None else bound_Phi
+            lp_Phi, lp_Y = Phi[self.rows], Y[self.rows]
         self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(K)
         self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(n_out)
         # HiGHS's tolerances are absolute (about 1e-7), while with weights
@@ -252,20 +259,28 @@ class LeafProblem:
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         self._lps = [
-            _OutputLP(Phi, Y[:, o], self.output_weight[o], (lower[o], upper[o]),
+            _OutputLP(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
                       self.lp_scale * self.coef_penalty, bounds[o], bound_Phi)
             for o in range(n_out)
         ]
         self.n_solves = 0
 
-    def copy(self):
+    def copy(self, rows=None):
         """An independent model of the same leaf LP (same data, its own HiGHS models).
 
         For a second thread: the arrays are shared, not copied, so memory
         grows by the HiGHS models only. Its lazily generated prediction-bound
         columns start empty, which leaves every optimum unchanged.
+
+        ``rows`` (training-sample indices): the models hold only these
+        samples' ``alpha`` columns, for leaves within them (a node's
+        children). The costs are the same LP's (same weights and scale, the
+        prediction bounds on every training sample), while every simplex
+        iteration prices ``len(rows)`` columns instead of ``n_samples``: at
+        10^5 samples that is most of a leaf LP's time. :meth:`solve` refuses
+        a sample outside ``rows``.
         """
-        return LeafProblem(*self._args)
+        return LeafProblem(*self._args, rows=self.rows if rows is None else rows)
 
     @property
     def n_outputs(self):
@@ -295,6 +310,11 @@ class LeafProblem:
         mask = np.zeros(self.Phi.shape[0], dtype=bool)
         mask[samples] = True
         w = np.where(mask, self.lp_scale * self.sample_weight, 0.0)
+        if self.rows is not None:
+            if np.count_nonzero(mask[self.rows]) != np.count_nonzero(mask):
+                raise ValueError("This leaf LP holds the columns of its rows only: a leaf "
+                                 "with samples outside them needs LeafProblem.copy() of all rows.")
+            w = w[self.rows]
         coef = np.empty((self.n_outputs, self.Phi.shape[1]))
         for o, lp in enumerate(self._lps):
             status, c = lp.solve(w)
@@ -322,8 +342,14 @@ class LeafProblem:
             (:func:`sktree_symbolic.solvers._search.dual_bound`).
         """
         n = self.Phi.shape[0]
-        return np.array([np.asarray(lp.highs.getSolution().col_value[:n]) for lp in self._lps]
-                        ) / self.lp_scale
+        m = n if self.rows is None else self.rows.size
+        alpha = np.array([np.asarray(lp.highs.getSolution().col_value[:m]) for lp in self._lps]
+                         ) / self.lp_scale
+        if self.rows is None:
+            return alpha
+        full = np.zeros((len(self._lps), n))
+        full[:, self.rows] = alpha
+        return full
 
     def cost(self, samples, coef):
         """Exact cost of the coefficients ``coef`` (n_outputs, n_basis) on ``samples``."""

@@ -30,9 +30,21 @@ node's distinct values, first and last always included;
 samples and ``p`` features then costs at most ``2 p max_thresholds`` leaf
 LPs, whatever ``m``, and the whole tree at most ``(2^D - 1) 2 p
 max_thresholds``. For each feature the left children are solved with growing
-thresholds and then the right children with falling ones, so that
-consecutive leaf LPs differ by a few samples and HiGHS re-solves them from the
-previous basis (alternating left and right is about 2.5 times slower).
+thresholds and then the right children, also with growing thresholds, so
+that consecutive leaf LPs differ by a few samples and HiGHS re-solves them
+from the previous basis (alternating left and right is about 2.5 times
+slower). A node of at most :data:`NODE_MODEL_SHARE` of the samples solves its
+candidates' LPs on models of its own samples, since the simplex prices every
+column of a model, also the samples outside the leaf.
+
+Threads (``n_jobs``)
+--------------------
+A node's candidates, in the order features then thresholds, are cut into
+one run per thread (:func:`_pieces`); each thread scores its run with its
+own model (:class:`_Threads`) and the split is chosen afterwards by the same
+rule, in the same order, as with one thread (:class:`_Choice`), so the tree
+does not depend on the threads' timing. Memory grows by one model per
+thread. The exact stages (``refine="exact"``) run in one thread.
 
 Refinement by the exact search (``refine="exact"``)
 ---------------------------------------------------
@@ -270,8 +282,11 @@ def _score(leaves, deadline, lam, mask, found, piece, leaf_cost):
     """Leaf LPs of the candidates ``piece``: ``([(index, j, l_L, l_R)], stopped)``.
 
     ``piece`` is ``[(index, js)]`` into ``found`` (:func:`_candidates`).
-    Left children are solved with growing, right ones with falling
-    thresholds: each LP is a warm start from a neighbouring sample set. A
+    Left and right children are both solved with growing thresholds: each
+    LP is a warm start from a neighbouring sample set, and the step from the
+    largest left set to the largest right set changes only the samples
+    outside the thresholds' range (falling thresholds on the right would
+    start from the whole node's complement). A
     right LP is skipped when the left cost alone loses to the best candidate
     of this piece (:class:`_Choice`), so a piece scores a superset of what
     the one-piece scan would have: replaying the choice over all pieces gives
@@ -289,7 +304,7 @@ def _score(leaves, deadline, lam, mask, found, piece, leaf_cost):
                 left[rows[: n_left[j]]] = True
                 lefts.append(left)
             left_cost = [leaves.cost(left, deadline=deadline) for left in lefts]
-            for k in range(len(js) - 1, -1, -1):
+            for k in range(len(js)):
                 if not choice.can_win(lam + left_cost[k]):
                     continue
                 right_cost = leaves.cost(mask & ~lefts[k], deadline=deadline)
@@ -335,31 +350,71 @@ class _Threads:
     """
 
     def __init__(self, leaves, n):
+        self.leaves = leaves
         self.caches = [leaves] + [leaves.for_thread() for _ in range(n - 1)]
         self.executor = ThreadPoolExecutor(n - 1, thread_name_prefix="greedy") if n > 1 else None
+        self._node_solves = self._node_hits = 0
 
     def __len__(self):
         return len(self.caches)
 
-    def map(self, fn, pieces):
-        """``[fn(cache_i, piece_i)]``, piece 0 in this thread."""
-        futures = [self.executor.submit(fn, self.caches[i], piece)
+    def for_node(self, mask):
+        """The caches that score the candidates of the node ``mask``, one per thread.
+
+        A node of at most :data:`NODE_MODEL_SHARE` of the training samples
+        (and at least :data:`NODE_MODEL_MIN_SAMPLES`) gets models of its own
+        samples only (:meth:`LeafProblem.copy` with ``rows``), since every
+        leaf LP of its candidates lies within it; :meth:`release` adds
+        their counts when the node is done.
+        """
+        size = int(np.count_nonzero(mask))
+        if size > NODE_MODEL_SHARE * mask.size or size < NODE_MODEL_MIN_SAMPLES:
+            return self.caches
+        rows = np.flatnonzero(mask)
+        return [self.leaves.for_thread(rows) for _ in self.caches]
+
+    def release(self, caches):
+        if caches is not self.caches:
+            self._node_solves += sum(cache.n_solves for cache in caches)
+            self._node_hits += sum(cache.n_hits for cache in caches)
+
+    def map(self, fn, pieces, caches):
+        """``[fn(caches[i], pieces[i])]``, piece 0 in this thread."""
+        futures = [self.executor.submit(fn, caches[i], piece)
                    for i, piece in enumerate(pieces[1:], start=1)]
-        first = fn(self.caches[0], pieces[0])
+        first = fn(caches[0], pieces[0])
         return [first] + [f.result() for f in futures]
 
     @property
     def n_solves(self):
-        return sum(cache.n_solves for cache in self.caches)
+        return self._node_solves + sum(cache.n_solves for cache in self.caches)
 
     @property
     def n_hits(self):
-        return sum(cache.n_hits for cache in self.caches)
+        return self._node_hits + sum(cache.n_hits for cache in self.caches)
 
     def close(self):
         if self.executor is not None:
             self.executor.shutdown(wait=True)
             self.executor = None
+
+
+NODE_MODEL_SHARE = 0.75
+"""Nodes holding at most this share of the training samples score their
+candidates on leaf-LP models of their own samples (:meth:`_Threads.for_node`).
+A simplex iteration of the leaf LP prices every column of the model, fixed
+or not, so on a node of ``m`` of ``n`` samples the node's model makes each
+LP about ``n / m`` times cheaper, at the price of one cold start per node
+and thread (measured in docs/scaling.md, "Threads")."""
+
+NODE_MODEL_MIN_SAMPLES = 200
+"""Smaller nodes keep the shared models: their LPs are cheap either way, and
+building and cold-starting a model per node and thread would cost about as
+much as it saves. (5000 samples of 6 features at depth 3, one thread, the
+same objective: 4.3-4.5 s with node models from 500 samples against 12-15 s
+with node models from 2000 samples only, whose depth-2 nodes of about 1250
+samples then priced all 5000 columns; 3000 samples at depth 5: 25.5 s
+against 59.8 s without node models; loaded machine, same run each.)"""
 
 
 def _best_split(search, mask, leaf_cost, screen=None, threads=None):
@@ -380,10 +435,17 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None):
     def score(leaves, piece):
         return _score(leaves, search.deadline, lam, mask, found, piece, leaf_cost)
 
-    if threads is None or len(pieces) == 1:
+    if threads is None:
         results = [score(search.leaves, pieces[0])]
     else:
-        results = threads.map(score, pieces)
+        caches = threads.for_node(mask)
+        try:
+            if len(pieces) == 1:
+                results = [score(caches[0], pieces[0])]
+            else:
+                results = threads.map(score, pieces, caches)
+        finally:
+            threads.release(caches)
     scored = [row for rows, _ in results for row in rows]
     stopped = any(stop for _, stop in results)
     # The one-piece order: features, then falling thresholds.
