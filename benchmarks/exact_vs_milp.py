@@ -16,11 +16,20 @@
    takes minutes to build there, and HiGHS does not get near optimality.
 3. The one-feature goal: the CSTR law on ``--big-n`` grid states, depth 2,
    paper basis, exact search only.
+4. ``--parts jobs``: the exact search in one process and in ``--n-jobs``
+   (issue 15, ``solvers/_parallel.py``) on 200 synthetic samples of 2
+   features at depth 3, linear leaves, all thresholds: the two alternated
+   ``--repeats`` times, median wall times, their ratio, leaf LPs, and
+   whether the trees are the same.
+
+``--n-jobs`` also sets the processes of every other exact search here
+(default 1).
 
 Usage::
 
     python benchmarks/exact_vs_milp.py --out exact_vs_milp.json
     python benchmarks/exact_vs_milp.py --quick
+    python benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3
 """
 
 from __future__ import annotations
@@ -47,6 +56,8 @@ SETTINGS = {
 }
 COEF_BOUNDS = (-100.0, 100.0)
 PREDICTION_BOUNDS = (-1000.0, 1000.0)
+N_JOBS = 1
+"""Processes of every exact search of this script (``--n-jobs``; ``exact.solve(n_jobs=...)``)."""
 
 
 def cstr_data(n_states):
@@ -91,7 +102,7 @@ def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, **
     """
     start = time.perf_counter()
     problem = _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit)
-    root, report = exact.solve(problem, **solve_kw)
+    root, report = exact.solve(problem, **{"n_jobs": N_JOBS, **solve_kw})
     elapsed = time.perf_counter() - start
     return root, _to_user(problem, report), elapsed, report.stats
 
@@ -227,6 +238,38 @@ def dual_bounds_ab(repeats):
     return rows
 
 
+def _shape(node):
+    """A tree as nested tuples (features, thresholds, leaf samples), to compare two fits."""
+    if not hasattr(node, "left"):
+        return tuple(np.sort(node.samples).tolist())
+    return node.feature, float(node.threshold), _shape(node.left), _shape(node.right)
+
+
+def jobs_ab(repeats, n_jobs):
+    """One process against ``n_jobs`` (part 4 of the module docstring), alternated."""
+    X, y = synthetic_data(200, 2)
+    Phi = np.asarray(make_basis("linear").fit(X).transform(X))
+    params = SETTINGS["paper-reproduction"]
+    runs = {1: [], n_jobs: []}
+    for _ in range(repeats):
+        for jobs in runs:
+            root, report, elapsed, stats = run_exact(X, Phi, y, 3, **params, n_jobs=jobs)
+            runs[jobs].append((elapsed, report.objective, stats, _shape(root)))
+            print(f"n_jobs={jobs}: {elapsed:8.3f} s  objective {report.objective:.12f}  "
+                  f"LPs {stats['leaf_solves']:>6}  processes {stats['jobs']}", flush=True)
+    one, many = (float(np.median([r[0] for r in runs[j]])) for j in (1, n_jobs))
+    row = dict(case="200 x 2, depth 3, linear, all thresholds", n_jobs=n_jobs,
+               time_1=one, times_1=[r[0] for r in runs[1]], time_n=many,
+               times_n=[r[0] for r in runs[n_jobs]], speedup=one / many,
+               leaf_lps_1=runs[1][0][2]["leaf_solves"], leaf_lps_n=runs[n_jobs][0][2]["leaf_solves"],
+               processes=runs[n_jobs][0][2]["jobs"],
+               same_tree=all(r[3] == runs[1][0][3] for r in runs[1] + runs[n_jobs]),
+               load=os.getloadavg())
+    print(f"median {one:.3f} s (1 process) / {many:.3f} s ({row['processes']} processes) = "
+          f"{row['speedup']:.2f}x; same tree: {row['same_tree']}; load {row['load'][0]:.1f}")
+    return [row]
+
+
 def _fmt(value, spec):
     return "-" if value is None else format(value, spec)
 
@@ -311,12 +354,16 @@ def main(argv=None):
                         help="largest n_samples * 2**depth for which the MILP is run")
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
     parser.add_argument("--parts", nargs="+", default=["paper", "scaling", "big"],
-                        choices=["paper", "scaling", "big", "bounds"],
+                        choices=["paper", "scaling", "big", "bounds", "jobs"],
                         help="which parts to run ('bounds': the exact search's variants, "
-                             "SEARCH_VARIANTS)")
+                             "SEARCH_VARIANTS; 'jobs': one process against --n-jobs)")
+    parser.add_argument("--n-jobs", type=int, default=1,
+                        help="processes of the exact search (exact.solve n_jobs; -1: all cores)")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--markdown", action="store_true", help="also print Markdown tables")
     args = parser.parse_args(argv)
+    global N_JOBS
+    N_JOBS = args.n_jobs
     warnings.simplefilter("ignore", ConvergenceWarning)
     if args.quick:
         ns, depths, features, repeats = [50, 100], [1, 2], [1, 2], 1
@@ -325,7 +372,7 @@ def main(argv=None):
 
     # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
     SymbolicTreeRegressor()
-    paper, table, big, bounds = [], [], [], []
+    paper, table, big, bounds, jobs = [], [], [], [], []
     if "paper" in args.parts:
         print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
         paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
@@ -349,6 +396,9 @@ def main(argv=None):
     if "bounds" in args.parts:
         print("\n== The exact search's variants (plain, depth-1 subproblems once, dual bounds) ==")
         bounds = dual_bounds_ab(repeats)
+    if "jobs" in args.parts:
+        print(f"\n== One process against n_jobs={args.n_jobs} (200 x 2, depth 3, linear) ==")
+        jobs = jobs_ab(repeats, args.n_jobs)
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:
@@ -358,7 +408,7 @@ def main(argv=None):
                     args=vars(args))
         with open(args.out, "w") as fh:
             json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big,
-                           dual_bounds=bounds), fh, indent=1)
+                           dual_bounds=bounds, jobs=jobs), fh, indent=1)
         print(f"\nwrote {args.out}")
 
 

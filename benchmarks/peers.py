@@ -20,7 +20,11 @@ the wall time of ``fit``.
 Usage::
 
     python benchmarks/peers.py --n 200 --depth 3 --thresholds 32
-    python benchmarks/peers.py --n 200 --depth 3            # ours over all thresholds
+    python benchmarks/peers.py --n 200 --depth 3 --thresholds 0   # ours over all thresholds
+    python benchmarks/peers.py --n 200 --depth 3 --thresholds 32 --n-jobs 2  # ours on 2 cores
+
+``--n-jobs`` is the estimator's ``n_jobs`` (our exact search's worker
+processes, greedy's threads); STreeD runs as it does by default.
 """
 
 from __future__ import annotations
@@ -61,10 +65,10 @@ def errors(model, X, y):
     return float(np.mean(np.abs(pred - y))), float(np.mean((pred - y) ** 2))
 
 
-def run_ours(method, X, y, X_test, y_test, depth, time_limit):
+def run_ours(method, X, y, X_test, y_test, depth, time_limit, n_jobs=None):
     params = SETTINGS["paper-reproduction"]
     model = SymbolicTreeRegressor(max_depth=depth, basis="linear", method=method,
-                                  time_limit=time_limit, **params)
+                                  time_limit=time_limit, n_jobs=n_jobs, **params)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -72,6 +76,7 @@ def run_ours(method, X, y, X_test, y_test, depth, time_limit):
     elapsed = time.perf_counter() - start
     train, test = errors(model, X, y), errors(model, X_test, y_test)
     return dict(method=f"ours {method}", time=elapsed, objective=float(model.objective_),
+                jobs=model.solver_stats_.get("jobs"),
                 proven=bool(model.is_optimal_), leaves=int(model.n_leaves_),
                 train_mae=train[0], train_mse=train[1], test_mae=test[0], test_mse=test[1])
 
@@ -110,6 +115,8 @@ def main(argv=None):
                         help="snap each feature to this many thresholds (0: no snapping)")
     parser.add_argument("--time-limit", type=float, default=600.0)
     parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"])
+    parser.add_argument("--n-jobs", type=int, default=None,
+                        help="our n_jobs (exact: worker processes; greedy: threads)")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     args = parser.parse_args(argv)
     X, y = synthetic_data(args.n, 2, seed=0)
@@ -122,7 +129,7 @@ def main(argv=None):
             row = run_streed(X, y, X_test, y_test, args.depth, args.thresholds or 1024,
                              args.time_limit)
         else:
-            row = run_ours(method, X, y, X_test, y_test, args.depth, args.time_limit)
+            row = run_ours(method, X, y, X_test, y_test, args.depth, args.time_limit, args.n_jobs)
         rows.append(row)
         if "error" in row:
             print(f"{row['method']:>14}: {row['error']}", flush=True)
@@ -130,7 +137,8 @@ def main(argv=None):
         print(f"{row['method']:>14} {row['time']:9.3f} s  objective {_fmt(row['objective'], '.6g'):>9}"
               f"  proven {str(row['proven']):>5}  leaves {_fmt(row['leaves'], 'd'):>3}"
               f"  train MAE {row['train_mae']:.4f} MSE {row['train_mse']:.5f}"
-              f"  test MAE {row['test_mae']:.4f} MSE {row['test_mse']:.5f}", flush=True)
+              f"  test MAE {row['test_mae']:.4f} MSE {row['test_mse']:.5f}"
+              f"  jobs {_fmt(row.get('jobs'), 'd')}", flush=True)
     info = dict(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 cpus=os.cpu_count(), load=os.getloadavg(), args=vars(args), rows=rows)
     print(f"# {info['date']}, {info['cpus']} CPUs, load {info['load'][0]:.1f}")
