@@ -23,7 +23,7 @@ from sktree_symbolic._problem import Deadline
 from sktree_symbolic._tree import Leaf, count_splits, leaves_of
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import _search, exact
-from sktree_symbolic.solvers._parallel import RootSweep
+from sktree_symbolic.solvers._parallel import RootSweep, SharedCosts
 from sktree_symbolic.solvers._search import Frame, Search, bisection_order
 
 
@@ -274,3 +274,39 @@ def test_a_failing_worker_is_an_error_not_a_hang(monkeypatch, how, message):
     assert time.perf_counter() - t0 < 30
     assert not multiprocessing.active_children()
     assert info.type is RuntimeError
+
+
+def test_shared_costs_are_seen_by_the_other_workers_only():
+    costs = SharedCosts(2, 3)
+    keys = [bytes([i, 7, 200]) for i in range(50)]
+    for i, key in enumerate(keys):
+        costs.put(key, float(i))
+    assert costs.get(keys[3]) is None  # its own table: already in its own cache
+    costs.own = 1
+    assert [costs.get(key) for key in keys] == [float(i) for i in range(50)]
+    assert costs.get(b"abc") is None
+    # Written in a forked worker, read in the parent.
+    ctx = multiprocessing.get_context("fork")
+    costs.own = 0
+
+    def write():
+        costs.own = 1
+        costs.put(b"xyz", 2.5)
+
+    worker = ctx.Process(target=write)
+    worker.start()
+    worker.join()
+    assert worker.exitcode == 0 and costs.get(b"xyz") == 2.5
+    # A table half full takes no more sets.
+    small = SharedCosts(2, 3)
+    small.slots, small.count = 4, 2
+    small.put(b"new", 1.0)
+    small.own = 1
+    assert small.get(b"new") is None
+
+
+def test_without_shared_costs_the_same_tree(monkeypatch):
+    monkeypatch.setattr(SharedCosts, "for_machine", classmethod(lambda cls, n, k: None))
+    root_1, _ = exact.solve(_tied_problem(2), n_jobs=1)
+    root, report = _solve(_tied_problem(2), 2)
+    assert report.stats["jobs"] == 2 and _shape(root) == _shape(root_1)

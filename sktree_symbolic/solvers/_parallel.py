@@ -87,7 +87,8 @@ import numpy as np
 
 from ._search import Frame, SearchTimeout, bisection_order, improves
 
-__all__ = ["RootSweep", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE"]
+__all__ = ["RootSweep", "SharedCosts", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE",
+           "SHARED_TABLE_BYTES"]
 
 PARALLEL_MIN_WORK = 1000
 """Least work, in subproblems (module docstring, "When it runs"), for which
@@ -104,6 +105,91 @@ RESULT_GRACE = 60.0
 """Seconds past the fit's deadline after which the parent stops waiting for a
 worker's result (a worker stops within one leaf LP of the deadline, then
 computes its bounds) and raises instead of hanging."""
+
+
+SHARED_TABLE_BYTES = 64 * 2**20
+"""Bytes of each worker's table of solved leaf costs (:class:`SharedCosts`):
+at most ``2**18`` sets, fewer when a set's key (``n_samples / 8`` bytes) is
+long."""
+
+
+class SharedCosts:
+    """Leaf costs solved by the worker processes, readable by all of them.
+
+    Within one feature's sweep, and even more between features, the workers
+    meet the same sample sets (200 x 2 at depth 3: 2820 of the 7126 and 6061
+    LPs of the two workers were the same sets); a cost one worker solved is
+    a cache hit for the others. One open-addressing table per worker in
+    shared memory, written by its owner only (no lock): the key, the value,
+    then the flag that makes the slot visible, in that order. A reader that
+    sees the flag sees the rest on x86-64, whose stores are not reordered
+    (:meth:`for_machine` gives ``None`` elsewhere: no sharing). A full table
+    (half its slots) takes no more sets; the worker's own cache still does.
+
+    Parameters
+    ----------
+    n_tables : int
+        Worker processes.
+    key_bytes : int
+        Length of a set's key (``ceil(n_samples / 8)``).
+    """
+
+    MAX_SLOTS = 2**18
+
+    def __init__(self, n_tables, key_bytes):
+        slots = SHARED_TABLE_BYTES // (key_bytes + 9)
+        self.slots = int(min(self.MAX_SLOTS, 2 ** int(np.log2(max(slots, 2)))))
+        ctx = multiprocessing.get_context("fork")
+
+        def array(code, shape, dtype):
+            return np.frombuffer(ctx.RawArray(code, int(np.prod(shape))), dtype=dtype).reshape(shape)
+
+        self.keys = array("B", (n_tables, self.slots, key_bytes), np.uint8)
+        self.values = array("d", (n_tables, self.slots), np.float64)
+        self.full = array("B", (n_tables, self.slots), np.uint8)
+        self.n_tables = n_tables
+        self.own = 0  # the table this process writes (set in each worker after the fork)
+        self.count = 0
+
+    @classmethod
+    def for_machine(cls, n_tables, key_bytes):
+        """A :class:`SharedCosts`, or ``None`` where the store order it relies on is not given."""
+        import platform
+
+        if platform.machine().lower() not in ("x86_64", "amd64"):
+            return None
+        return cls(n_tables, key_bytes)
+
+    def get(self, key):
+        """The cost of the set ``key`` if another worker solved it, else ``None``."""
+        mask = self.slots - 1
+        start = hash(key) & mask
+        for t in range(self.n_tables):
+            if t == self.own:
+                continue
+            full, keys = self.full[t], self.keys[t]
+            slot = start
+            while full[slot]:
+                if keys[slot].tobytes() == key:
+                    return float(self.values[t, slot])
+                slot = (slot + 1) & mask
+        return None
+
+    def put(self, key, value):
+        """Publish the cost ``value`` of the set ``key`` in this worker's table."""
+        if 2 * self.count >= self.slots:
+            return
+        mask = self.slots - 1
+        full, keys = self.full[self.own], self.keys[self.own]
+        slot = hash(key) & mask
+        while full[slot]:
+            if keys[slot].tobytes() == key:
+                return
+            slot = (slot + 1) & mask
+        keys[slot] = np.frombuffer(key, dtype=np.uint8)
+        self.values[self.own, slot] = value
+        full[slot] = 1  # last: the slot becomes visible to the readers
+        self.count += 1
 
 
 def _slack(cost):
@@ -280,6 +366,7 @@ class _Run:
         ctx = multiprocessing.get_context("fork")
         self.next = ctx.RawValue("i", 0)
         self.lock = ctx.Lock()
+        self.shared_costs = None
 
     def _taken(self):
         """The pieces this process takes: the next one not yet taken, until none is left."""
@@ -313,10 +400,12 @@ class _Run:
                     counts={key: after[key] - before[key] for key in _COUNTERS},
                     bounds=search.split_bounds(self.mask, self.depth) if expired else None)
 
-    def _child(self, send):
+    def _child(self, index, send):
         # In the worker: the parent's log is not printed from here (its last
         # line gets the summed counts).
         self.search.leaves.progress = None
+        if self.shared_costs is not None:
+            self.shared_costs.own = index
         try:
             send.send(("ok", self.work(self._taken())))
         except BaseException:  # noqa: BLE001 - reported to the parent, which raises
@@ -328,10 +417,13 @@ class _Run:
         """The parent's results and those of ``jobs - 1`` forked workers, in that order."""
         ctx = multiprocessing.get_context("fork")
         children = []
+        leaves = self.search.leaves
+        self.shared_costs = SharedCosts.for_machine(jobs, (self.search.n + 7) // 8)
+        leaves.shared = self.shared_costs
         try:
-            for _ in range(jobs - 1):
+            for index in range(1, jobs):
                 recv, send = ctx.Pipe(duplex=False)
-                process = ctx.Process(target=self._child, args=(send,), daemon=True,
+                process = ctx.Process(target=self._child, args=(index, send), daemon=True,
                                       name="sktree-exact-worker")
                 process.start()
                 send.close()
@@ -341,6 +433,7 @@ class _Run:
                 results.append(self._collect(i, process, recv))
             return results
         finally:
+            leaves.shared = None
             for process, recv in children:
                 if process.is_alive():
                     process.terminate()

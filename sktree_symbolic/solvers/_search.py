@@ -233,6 +233,10 @@ class LeafCache:
     progress : Progress or None
         The ``verbose`` log (:mod:`~sktree_symbolic.solvers._progress`),
         told of every cost; ``None`` (the default): nothing is printed.
+    shared : SharedCosts or None
+        In a worker process of the parallel search
+        (:mod:`~sktree_symbolic.solvers._parallel`): the costs the other
+        workers solved, read before an LP and told of every LP solved here.
     """
 
     def __init__(self, leaf_problem, maxsize=DEFAULT_CACHE_SIZE, keep_duals=False):
@@ -241,6 +245,7 @@ class LeafCache:
         self.n_solves = 0
         self.n_hits = 0
         self.progress = None
+        self.shared = None
         # The dual points of recently solved sets (DualBounds): n_outputs * n
         # floats each, so fewer of them than costs.
         self.keep_duals = keep_duals
@@ -273,6 +278,10 @@ class LeafCache:
         """
         key = _set_key(mask) if key is None else key
         value = self.cache.get(key)
+        if value is None and self.shared is not None:
+            value = self.shared.get(key)  # solved by another worker
+            if value is not None:
+                self.cache.put(key, value)
         if value is not None:
             self.n_hits += 1
             if self.progress is not None:
@@ -281,6 +290,8 @@ class LeafCache:
         if deadline is not None and deadline.expired():
             raise SearchTimeout
         value, coef = self.leaf_problem.solve(mask)
+        if self.shared is not None:
+            self.shared.put(key, value)
         self.n_solves += 1
         if self.progress is not None:
             self.progress.leaf(hit=False)
