@@ -128,3 +128,21 @@ def test_n_jobs_follows_joblib_and_refuses_zero():
     assert model.solver_stats_["threads"] == os.cpu_count()
     with pytest.raises(ValueError, match="The 'n_jobs' parameter of SymbolicTreeRegressor must be"):
         SymbolicTreeRegressor(max_depth=1, method="greedy", n_jobs=0).fit(X, y)
+
+
+def test_the_nodes_of_a_level_are_split_in_parallel(monkeypatch):
+    seen = []
+    original = greedy._split_alone
+
+    def spy(search, node, *args):
+        seen.append((node.level, threading.get_ident()))
+        return original(search, node, *args)
+
+    monkeypatch.setattr(greedy, "_split_alone", spy)
+    X, y = _data()
+    root, report = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16, n_jobs=2))
+    levels = {level for level, _ in seen}
+    assert levels == {1, 2}  # the root level (one node) shares its candidates instead
+    assert len({ident for _, ident in seen}) == 2
+    one_root, _ = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16))
+    assert _structure(root) == _structure(one_root)

@@ -178,6 +178,7 @@ whenever some node's thresholds were thinned and no completion ran)
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -354,6 +355,7 @@ class _Threads:
         self.caches = [leaves] + [leaves.for_thread() for _ in range(n - 1)]
         self.executor = ThreadPoolExecutor(n - 1, thread_name_prefix="greedy") if n > 1 else None
         self._node_solves = self._node_hits = 0
+        self._lock = threading.Lock()
 
     def __len__(self):
         return len(self.caches)
@@ -375,8 +377,34 @@ class _Threads:
 
     def release(self, caches):
         if caches is not self.caches:
-            self._node_solves += sum(cache.n_solves for cache in caches)
-            self._node_hits += sum(cache.n_hits for cache in caches)
+            with self._lock:
+                self._node_solves += sum(cache.n_solves for cache in caches)
+                self._node_hits += sum(cache.n_hits for cache in caches)
+
+    def run(self, fn, tasks):
+        """``[fn(task) for task in tasks]``, the tasks taken in turn by every thread (this one too).
+
+        For tasks whose results do not depend on the thread that runs them.
+        """
+        results = [None] * len(tasks)
+        lock = threading.Lock()
+        next_task = iter(range(len(tasks)))
+
+        def work():
+            while True:
+                with lock:
+                    i = next(next_task, None)
+                if i is None:
+                    return
+                results[i] = fn(tasks[i])
+
+        futures = [self.executor.submit(work) for _ in range(len(self.caches) - 1)]
+        try:
+            work()
+        finally:
+            for f in futures:
+                f.result()
+        return results
 
     def map(self, fn, pieces, caches):
         """``[fn(caches[i], pieces[i])]``, piece 0 in this thread."""
@@ -417,14 +445,15 @@ samples then priced all 5000 columns; 3000 samples at depth 5: 25.5 s
 against 59.8 s without node models; loaded machine, same run each.)"""
 
 
-def _best_split(search, mask, leaf_cost, screen=None, threads=None):
+def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None):
     """The cheapest two-leaf split of ``mask``: ``((cost, feature, threshold, left, l_L, l_R), stopped)``.
 
     The split is ``None`` when none improves on ``leaf_cost``; ties are
     broken by :class:`_Choice`. ``stopped``: the deadline passed; the split
     is then the best evaluated so far (every cost it holds was computed).
     ``screen``: see :func:`_candidates`. ``threads``: a :class:`_Threads`
-    (``None``: score in this thread).
+    whose threads share the node's candidates; ``cache``: score them all
+    with this leaf cache, in this thread; neither: with the search's own.
     """
     lam = search.split_penalty
     found = _candidates(search, mask, screen)
@@ -436,7 +465,7 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None):
         return _score(leaves, search.deadline, lam, mask, found, piece, leaf_cost)
 
     if threads is None:
-        results = [score(search.leaves, pieces[0])]
+        results = [score(search.leaves if cache is None else cache, pieces[0])]
     else:
         caches = threads.for_node(mask)
         try:
@@ -463,26 +492,52 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None):
 
 
 def _grow(search, root_mask, max_depth, screen=None, threads=None):
-    """Grow the greedy tree breadth first; return ``(root _Node, stopped)``."""
+    """Grow the greedy tree breadth first; return ``(root _Node, stopped)``.
+
+    With several ``threads`` a level of two or more nodes is split node by
+    node in parallel, each node scored in one thread on a new model of its
+    own samples (the nodes of a level are disjoint, so these models hold at
+    most ``n_samples`` columns in all, and a node's result does not depend on
+    which thread scored it); a level of one node shares its candidates
+    between the threads (:func:`_best_split`).
+    """
     lam = search.split_penalty
     root = _Node(root_mask, search.leaf_cost(root_mask, timed=False), 0)
-    queue = deque([root])
+    level = [root]
     stopped = False
-    while queue and not stopped:
-        node = queue.popleft()
-        if node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2:
-            continue
-        found, stopped = _best_split(search, node.mask, node.leaf_cost, screen, threads)
-        if found is None:
-            continue
-        _, feature, threshold, left, cost_l, cost_r = found
-        node.split = (feature, threshold)
-        node.children = (_Node(left, cost_l, node.level + 1),
-                         _Node(node.mask & ~left, cost_r, node.level + 1))
-        queue.extend(node.children)
-        if search.progress is not None:  # verbose: the tree so far is a tree of the problem
-            search.progress.incumbent(root.cost(lam))
+    while level and not stopped:
+        todo = [node for node in level
+                if not (node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2)]
+        if threads is not None and len(threads) > 1 and len(todo) > 1:
+            results = threads.run(lambda node: _split_alone(search, node, screen, threads), todo)
+        else:
+            results = []
+            for node in todo:
+                results.append(_best_split(search, node.mask, node.leaf_cost, screen, threads))
+                if results[-1][1]:
+                    break
+        level = []
+        for node, (found, stop) in zip(todo, results, strict=False):  # results stop at a time-out
+            stopped = stopped or stop
+            if found is None:
+                continue
+            _, feature, threshold, left, cost_l, cost_r = found
+            node.split = (feature, threshold)
+            node.children = (_Node(left, cost_l, node.level + 1),
+                             _Node(node.mask & ~left, cost_r, node.level + 1))
+            level.extend(node.children)
+            if search.progress is not None:  # verbose: the tree so far is a tree of the problem
+                search.progress.incumbent(root.cost(lam))
     return root, stopped
+
+
+def _split_alone(search, node, screen, threads):
+    """:func:`_best_split` of one node in this thread, on a new model of its samples."""
+    cache = threads.leaves.for_thread(np.flatnonzero(node.mask))
+    try:
+        return _best_split(search, node.mask, node.leaf_cost, screen, cache=cache)
+    finally:
+        threads.release([cache])
 
 
 def _from_search_tree(tree, mask, level, search):
