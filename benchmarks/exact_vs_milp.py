@@ -20,7 +20,9 @@
    (issue 15, ``solvers/_parallel.py``) on 200 synthetic samples of 2
    features at depth 3, linear leaves, all thresholds: the two alternated
    ``--repeats`` times, median wall times, their ratio, leaf LPs, and
-   whether the trees are the same.
+   whether the trees are the same; and the small searches the size rule
+   keeps in one process (``PARALLEL_MIN_WORK``), timed both ways with the
+   rule off (``parallel_min_work=0``).
 
 ``--n-jobs`` also sets the processes of every other exact search here
 (default 1).
@@ -270,6 +272,34 @@ def jobs_ab(repeats, n_jobs):
     return [row]
 
 
+def jobs_rule(repeats, n_jobs):
+    """Small searches in one process and in ``n_jobs`` with the size rule off (part 4), median."""
+    from sktree_symbolic.solvers import _parallel
+
+    rng = np.random.default_rng(4)
+    rows = []
+    for n, depth in ((40, 1), (200, 1), (40, 2), (100, 2), (200, 2)):
+        X = rng.uniform(0.1, 0.9, (n, 2))
+        y = np.sin(5 * X[:, 0]) + X[:, 1] + 0.05 * rng.normal(size=n)
+        Phi = np.asarray(make_basis("linear").fit(X).transform(X))
+        times = {1: [], n_jobs: []}
+        for _ in range(repeats):
+            for jobs in times:
+                _, _, elapsed, stats = run_exact(X, Phi, y, depth, **SETTINGS["paper-reproduction"],
+                                                 n_jobs=jobs, parallel_min_work=0)
+                times[jobs].append(elapsed)
+        _, _, _, serial = run_exact(X, Phi, y, depth, **SETTINGS["paper-reproduction"], n_jobs=2)
+        rows.append(dict(n_samples=n, depth=depth, time_1=float(np.median(times[1])),
+                         time_n=float(np.median(times[n_jobs])), processes=stats["jobs"],
+                         rule_keeps_serial=serial["jobs"] == 1))
+        r = rows[-1]
+        print(f"{n:>4} x 2, depth {depth}: {1000 * r['time_1']:7.1f} ms in one process, "
+              f"{1000 * r['time_n']:7.1f} ms in {r['processes']}; the rule "
+              f"(PARALLEL_MIN_WORK={_parallel.PARALLEL_MIN_WORK}) keeps it serial: "
+              f"{r['rule_keeps_serial']}", flush=True)
+    return rows
+
+
 def _fmt(value, spec):
     return "-" if value is None else format(value, spec)
 
@@ -398,7 +428,7 @@ def main(argv=None):
         bounds = dual_bounds_ab(repeats)
     if "jobs" in args.parts:
         print(f"\n== One process against n_jobs={args.n_jobs} (200 x 2, depth 3, linear) ==")
-        jobs = jobs_ab(repeats, args.n_jobs)
+        jobs = jobs_ab(repeats, args.n_jobs) + jobs_rule(max(repeats, 3), args.n_jobs)
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:

@@ -94,11 +94,14 @@ def test_exact_ties_resolve_as_in_one_process_whatever_order_the_pieces_run_in(d
     problem = _tied_problem(depth)
     serial = _search_with(problem, depth)
     assert serial.tree[0] == 0  # the tie goes to the first feature
-    # Pieces 0, 1, 2 are the features (3 features, 2 jobs). Run in one process
-    # in reverse order, piece 1 (the twin) publishes its cost before piece 0
-    # is searched: piece 0 must still find its equal tree, and the merge
-    # prefer it.
-    for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0]):
+    # Pieces 0, 1 are feature 0's two runs, 2, 3 its twin's, 4, 5 feature 2's
+    # (3 features, 2 jobs). Run in one process with the twin's pieces first,
+    # those publish their costs before feature 0 is searched: feature 0 must
+    # still find its equal tree, and the merge prefer it.
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty)
+    pieces, _ = RootSweep(2, depth).plan(search, np.ones(problem.n_samples, dtype=bool))
+    assert [spans[0][0] for spans in pieces] == [0, 0, 1, 1, 2, 2]
+    for order in ([0, 1, 2, 3, 4, 5], [5, 4, 3, 2, 1, 0], [2, 3, 4, 5, 0, 1]):
         entry = _search_with(problem, depth, RootSweep(2, depth, min_work=0, order=order))
         assert entry.tree == serial.tree, order
         assert entry.cost == pytest.approx(serial.cost, rel=1e-12)
@@ -230,7 +233,7 @@ def test_the_bound_after_a_time_out_in_the_sweep_combines_the_pieces(monkeypatch
     _, full = exact.solve(_larger_problem(), n_jobs=1)
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
                     deadline=Deadline(None))
-    sweep = RootSweep(2, 3, min_work=0, order=[0, 1])
+    sweep = RootSweep(2, 3, min_work=0, order=[0, 1, 2, 3])
     search.root_sweep = sweep
     original = sweep.sweep
 

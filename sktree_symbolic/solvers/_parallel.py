@@ -9,19 +9,23 @@ leaves: 0.4 s of 3.8 s), every root split ``(f, t)`` is evaluated with
 children of depth ``D - 1``. :class:`RootSweep` cuts that sweep into fixed
 *pieces*, contiguous runs of the serial order of the root's candidates
 (features in increasing index, each feature's thresholds in
-:func:`~sktree_symbolic.solvers._search.bisection_order`), so a piece is some
-features, or part of one feature's thresholds. Worker processes (``fork``:
-they inherit the data, the leaf cache and the subproblem memo built so far,
-and each has its own HiGHS model) take the next piece not yet taken, the
-parent being one of them, and search it with
-:meth:`~sktree_symbolic.solvers._search.Search.sweep` (``span``): a piece
-in the middle of a feature first evaluates its anchors (the ends and the
-midpoints of the gaps that contain it) for their bounds only.
+:func:`~sktree_symbolic.solvers._search.bisection_order`), each feature cut
+into :data:`RUNS_PER_FEATURE` runs (more when there are fewer features than
+jobs). Worker processes (``fork``: they inherit the data, the leaf cache and
+the subproblem memo built so far, and each has its own HiGHS model) take
+the next piece not yet taken, the parent being one of them, and search it
+with :meth:`~sktree_symbolic.solvers._search.Search.sweep` (``span``): a
+piece in the middle of a feature first evaluates its anchors (the ends and
+the midpoints of the gaps that contain it) for their bounds only. The leaf
+costs one worker solves are read by the others (:class:`SharedCosts`): the
+workers meet many of the same sample sets.
 
 Processes, not threads: a leaf LP costs about 0.3 ms on small sets, of which
 about a third is Python (masks, keys, the cache), which the GIL serialises;
 greedy's threads (:mod:`~sktree_symbolic.solvers.greedy`) pay off only on
 large nodes, where HiGHS's own time (which releases the GIL) dominates.
+Only the last sweep: the shallower searches of iterative deepening are
+short (above), and their caches are what the workers start from.
 
 The shared incumbent
 --------------------
@@ -68,17 +72,27 @@ naming it, never a hang.
 
 When it runs
 ------------
-A process costs tens of milliseconds to start and to return its pieces, so
-small searches stay in one process. The rule (:data:`PARALLEL_MIN_WORK`) is
+A process costs tens of milliseconds to start and to return its pieces, and
+on a busy machine a second process may not get a core at all, so small
+searches stay in one process. The rule (:data:`PARALLEL_MIN_WORK`) is
 counted, not timed, so that whether a search runs in parallel depends on the
 problem only: the subproblems the root's iterative deepening searched before
-the last sweep plus two per root candidate (the children a sweep visits at
-least) must reach it. The last sweep is usually several times the search
-before it (200 x 2 at depth 3: 1175 subproblems, then 13391).
+the last sweep must reach it. The last sweep is several times that search
+(200 x 2 snapped to 32 thresholds at depth 3: 2439 subproblems before it,
+14141 in it; at depth 2: 158, then 1017), while a depth-1 sweep is a few
+leaf LPs per feature once bisection prunes (200 x 2 at depth 1: 20 ms), so
+depth-1 searches (one subproblem before the sweep) stay serial.
+Measured (``python benchmarks/exact_vs_milp.py --parts jobs``, its last
+table; docs/exact_vs_milp.md) on this 2-core machine under a load of 3
+(other jobs running), median of 5, one process against two with the rule
+off: 40 x 2 at depth 1, 16 ms against 37 ms; 200 x 2 at depth 1, 20 against
+43 ms; 40 x 2 at depth 2, 176 against 252 ms; 100 x 2 at depth 2, 388
+against 480 ms; the peers problem at depth 2, 321 against 390 ms.
 """
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing
 import traceback
 from multiprocessing.connection import wait
@@ -91,10 +105,11 @@ __all__ = ["RootSweep", "SharedCosts", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RES
            "SHARED_TABLE_BYTES"]
 
 PARALLEL_MIN_WORK = 1000
-"""Least work, in subproblems (module docstring, "When it runs"), for which
-the root's last sweep runs in several processes: about 0.3 s of leaf LPs at
-0.3 ms each, against tens of milliseconds to start the workers and collect
-their pieces."""
+"""Least number of subproblems searched before the root's last sweep for
+which that sweep runs in several processes (module docstring, "When it
+runs"): then the search has taken about 0.3 s (0.3 ms a subproblem on small
+sets) and its last sweep several times that, against tens of milliseconds to
+start the workers and collect their pieces."""
 
 SHARED_SLACK = 1e-6
 """Relative margin added to the other pieces' incumbents before a piece
@@ -139,14 +154,16 @@ class SharedCosts:
     def __init__(self, n_tables, key_bytes):
         slots = SHARED_TABLE_BYTES // (key_bytes + 9)
         self.slots = int(min(self.MAX_SLOTS, 2 ** int(np.log2(max(slots, 2)))))
-        ctx = multiprocessing.get_context("fork")
 
-        def array(code, shape, dtype):
-            return np.frombuffer(ctx.RawArray(code, int(np.prod(shape))), dtype=dtype).reshape(shape)
+        def array(shape, dtype):
+            # Anonymous shared memory: inherited by the forked workers, and
+            # its zero pages are only allocated once written.
+            size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+            return np.frombuffer(mmap.mmap(-1, size), dtype=dtype).reshape(shape)
 
-        self.keys = array("B", (n_tables, self.slots, key_bytes), np.uint8)
-        self.values = array("d", (n_tables, self.slots), np.float64)
-        self.full = array("B", (n_tables, self.slots), np.uint8)
+        self.keys = array((n_tables, self.slots, key_bytes), np.uint8)
+        self.values = array((n_tables, self.slots), np.float64)
+        self.full = array((n_tables, self.slots), np.uint8)
         self.n_tables = n_tables
         self.own = 0  # the table this process writes (set in each worker after the fork)
         self.count = 0
@@ -190,6 +207,18 @@ class SharedCosts:
         self.values[self.own, slot] = value
         full[slot] = 1  # last: the slot becomes visible to the readers
         self.count += 1
+
+
+RUNS_PER_FEATURE = 2
+"""Each feature's thresholds are cut into at least this many runs of their
+order (pieces): a worker that is done takes the next run, which balances the
+work better than whole features, while each run in the middle of a feature
+first evaluates its anchors. On 2 cores, the leaf LPs of the longest worker
+(plus the parent's before the sweep), for whole features and 2 runs: 1647
+and 1319 (100 samples x 2 features, depth 2), 1859 and 1525 (100 x 3, depth
+2), 23177 and 20634 (100 x 2, depth 3), 42502 and 39932 (60 x 3, depth 3),
+8042 and 7601 (the peers benchmark, 200 x 2 snapped to 32 thresholds, depth
+3); 3 runs were no better."""
 
 
 def _slack(cost):
@@ -277,7 +306,7 @@ class RootSweep:
         root candidates.
         """
         sizes = [search.candidates(mask, f)[1].size for f in search.splittable]
-        parts = -(-self.n_jobs // max(len(sizes), 1))
+        parts = max(RUNS_PER_FEATURE, -(-self.n_jobs // max(len(sizes), 1)))
         pieces = []
         for f, m in zip(search.splittable, sizes, strict=True):
             cuts = np.linspace(0, m, min(parts, m) + 1).round().astype(int)
@@ -287,10 +316,9 @@ class RootSweep:
 
     def sweep(self, search, mask, depth, frame):
         """The root's sweep of every feature, offering the merged trees to ``frame``."""
-        pieces, total = self.plan(search, mask)
-        work = search.n_subproblems + 2 * total
+        pieces, _ = self.plan(search, mask)
         jobs = min(self.n_jobs, len(pieces))
-        if self.order is None and (jobs < 2 or work < self.min_work
+        if self.order is None and (jobs < 2 or search.n_subproblems < self.min_work
                                    or multiprocessing.current_process().daemon):
             for feature in search.splittable:  # serial (a daemon may not start processes)
                 search.sweep(mask, feature, depth, frame)
@@ -372,11 +400,11 @@ class _Run:
         """The pieces this process takes: the next one not yet taken, until none is left."""
         while True:
             with self.lock:
-                k = self.next.value
+                i = self.next.value
                 self.next.value += 1
-            if k >= len(self.pieces):
+            if i >= len(self.pieces):
                 return
-            yield k
+            yield i
 
     def work(self, indices):
         """Search the pieces ``indices`` in this process; its results (picklable)."""

@@ -225,9 +225,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         one process, and the same tree also on exact ties, whatever the
         timing.
     parallel_min_work : int, default=PARALLEL_MIN_WORK
-        The size rule below which the sweep stays in one process (a process
-        costs tens of milliseconds): the subproblems searched before the
-        root's last sweep plus two per root candidate
+        The size rule: the root's last sweep runs in processes only when the
+        search has searched at least this many subproblems before it (a
+        process costs tens of milliseconds, and the sweep is several times
+        the search before it), so small searches, and every depth-1 search,
+        stay in one process
         (:data:`~sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK`).
 
     Returns
