@@ -180,7 +180,9 @@ def test_the_verbose_log_ends_with_the_summed_counts(capsys, monkeypatch):
     # The estimator's path, with the size rule forced (the problem is small).
     monkeypatch.setitem(exact.solve.__kwdefaults__, "parallel_min_work", 0)
     model.fit(X, y)
-    last = capsys.readouterr().out.strip().splitlines()[-1].split()
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "exact search: the root's last sweep: 6 pieces in 2 processes" in lines
+    last = lines[-1].split()
     assert model.solver_stats_["jobs"] == 2
     assert int(last[1]) == model.solver_stats_["leaf_solves"]
     assert int(last[2]) == model.solver_stats_["cache_hits"]
@@ -194,7 +196,11 @@ def test_small_problems_stay_serial_and_n_jobs_minus_one_is_all_cores():
     cores = os.cpu_count()
     problem = tree_problem(_tied_problem(1).X, np.arange(40.0), max_depth=1, n_jobs=-1)
     _, report = exact.solve(problem, parallel_min_work=0)
-    assert report.stats["jobs"] == min(cores, 3)
+    assert report.stats["jobs"] == min(cores, 6)
+    _, report = exact.solve(_tied_problem(1), n_jobs=-1, parallel_min_work=0)
+    assert report.stats["jobs"] == min(cores, 6)
+    with pytest.raises(ValueError, match="n_jobs == 0"):
+        exact.solve(_tied_problem(1), n_jobs=0)
 
 
 def _larger_problem(time_limit=None):

@@ -298,12 +298,12 @@ class RootSweep:
         return depth == self.depth
 
     def plan(self, search, mask):
-        """The pieces, in the serial order: lists of ``(feature, lo, hi)`` spans of :func:`bisection_order`.
+        """The pieces in the serial order, and the number of root candidates.
 
-        One piece per feature when there are at least as many features as
-        jobs; else each feature cut into ``ceil(jobs / features)`` runs of
-        its order (module docstring, "Pieces"). Also returns the number of
-        root candidates.
+        A piece is a list of ``(feature, lo, hi)``: the positions ``lo..hi-1``
+        of the feature's :func:`bisection_order`. Each feature is cut into
+        ``max(RUNS_PER_FEATURE, ceil(jobs / features))`` runs of about the
+        same length (fewer when it has fewer thresholds).
         """
         sizes = [search.candidates(mask, f)[1].size for f in search.splittable]
         parts = max(RUNS_PER_FEATURE, -(-self.n_jobs // max(len(sizes), 1)))
@@ -330,6 +330,8 @@ class RootSweep:
             results = [run.work(iter(self.order))]
         else:
             self.jobs = jobs
+            if search.progress is not None:
+                search.progress.phase(f"the root's last sweep: {len(pieces)} pieces in {jobs} processes")
             results = run.in_processes(jobs)
         for own in results[1:]:
             for key in _COUNTERS:

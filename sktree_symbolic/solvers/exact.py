@@ -259,12 +259,13 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
                         if solve_depth_one is None else bool(solve_depth_one)))
-    if n_jobs is None:
-        from .greedy import n_threads  # joblib's convention for n_jobs
+    from .greedy import n_threads  # joblib's convention for n_jobs
 
-        n_jobs = n_threads(problem.settings.n_jobs)
+    n_jobs = n_threads(problem.settings.n_jobs if n_jobs is None else n_jobs)
     if n_jobs > 1 and depth > 0:
         search.root_sweep = RootSweep(n_jobs, depth, parallel_min_work)
+        if progress is not None:
+            progress.phase(f"up to {n_jobs} processes for the root's last sweep (n_jobs)")
     mask = np.ones(search.n, dtype=bool)
     ub = np.inf
     if start is not None:
