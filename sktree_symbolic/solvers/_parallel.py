@@ -214,11 +214,20 @@ RUNS_PER_FEATURE = 2
 order (pieces): a worker that is done takes the next run, which balances the
 work better than whole features, while each run in the middle of a feature
 first evaluates its anchors. On 2 cores, the leaf LPs of the longest worker
-(plus the parent's before the sweep), for whole features and 2 runs: 1647
-and 1319 (100 samples x 2 features, depth 2), 1859 and 1525 (100 x 3, depth
-2), 23177 and 20634 (100 x 2, depth 3), 42502 and 39932 (60 x 3, depth 3),
-8042 and 7601 (the peers benchmark, 200 x 2 snapped to 32 thresholds, depth
-3); 3 runs were no better."""
+(plus the parent's before the sweep), for whole features and 2 runs
+(without :class:`SharedCosts`): 1647 and 1319 (100 samples x 2 features,
+depth 2), 1859 and 1525 (100 x 3, depth 2), 23177 and 20634 (100 x 2, depth
+3), 42502 and 39932 (60 x 3, depth 3), 8042 and 7601 (the peers benchmark,
+200 x 2 snapped to 32 thresholds, depth 3); 3 runs were no better there."""
+
+RUN_LENGTH = 50
+"""... and into runs of at most about this many thresholds: a long run's
+anchors (about ``log2`` of its length) are a small part of it. On the peers
+problem over all thresholds (199 per feature, depth 3), the longest worker's
+CPU time with 2, 4 and 8 runs per feature: 10.9, 10.1 and 9.7 s (7.2, 10.0
+and 9.7 s for the other: 2 runs left one worker idle), 17.6 s in one process;
+with 32 thresholds, 2, 3 and 4 runs: 1.33, 1.48 and 1.66 s (2.9 s in one
+process). Measured under a load of about 3 (other jobs running)."""
 
 
 def _slack(cost):
@@ -301,15 +310,16 @@ class RootSweep:
         """The pieces in the serial order, and the number of root candidates.
 
         A piece is a list of ``(feature, lo, hi)``: the positions ``lo..hi-1``
-        of the feature's :func:`bisection_order`. Each feature is cut into
-        ``max(RUNS_PER_FEATURE, ceil(jobs / features))`` runs of about the
-        same length (fewer when it has fewer thresholds).
+        of the feature's :func:`bisection_order`. Each feature of ``m``
+        thresholds is cut into ``max(RUNS_PER_FEATURE, ceil(jobs / features),
+        ceil(m / RUN_LENGTH))`` runs of about the same length (at most ``m``).
         """
         sizes = [search.candidates(mask, f)[1].size for f in search.splittable]
         parts = max(RUNS_PER_FEATURE, -(-self.n_jobs // max(len(sizes), 1)))
         pieces = []
         for f, m in zip(search.splittable, sizes, strict=True):
-            cuts = np.linspace(0, m, min(parts, m) + 1).round().astype(int)
+            runs = min(max(parts, -(-m // RUN_LENGTH)), m)
+            cuts = np.linspace(0, m, runs + 1).round().astype(int)
             pieces += [[(f, int(lo), int(hi))] for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)
                        if lo < hi]
         return pieces, sum(sizes)
