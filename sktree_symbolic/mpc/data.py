@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import pickle
 import warnings
 from collections import Counter
@@ -305,10 +306,20 @@ def _run_dask(labeller, todo, warm_start, client):
         pending[fut] = (i, c)
         return fut
 
-    stream = as_completed([submit(i, c) for i, c in todo])
+    # One chunk per worker thread is in flight, the next one submitted as one finishes (a
+    # free worker takes it), as joblib's dispatch does: submitted all at once, the chunks are
+    # assigned to workers before any duration is known, and with few chunks per worker the
+    # unlucky worker's extra chunks are the run's tail (+33 % against loky on 10 chunks of 12
+    # states). The cost is one round trip per chunk, milliseconds against its solves.
+    queue = iter(todo)
+    in_flight = max(1, sum(client.nthreads().values()))
+    stream = as_completed([submit(i, c) for i, c in itertools.islice(queue, in_flight)])
     try:
         for fut in stream:
             i, c = pending.pop(fut)
+            following = next(queue, None)
+            if following is not None:
+                stream.add(submit(*following))
             try:
                 yield fut.result()
             except KilledWorker:
