@@ -102,10 +102,11 @@ def run_exact(X, Phi, y, depth, split_penalty, coef_penalty, time_limit=None, **
     report with its objective and bound in the user's units, the wall time
     and the counters.
     """
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     problem = _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit)
     root, report = exact.solve(problem, **{"n_jobs": N_JOBS, **solve_kw})
     elapsed = time.perf_counter() - start
+    report.stats["process_cpu"] = time.process_time() - cpu  # this process only
     return root, _to_user(problem, report), elapsed, report.stats
 
 
@@ -248,7 +249,14 @@ def _shape(node):
 
 
 def jobs_ab(repeats, n_jobs):
-    """One process against ``n_jobs`` (part 4 of the module docstring), alternated."""
+    """One process against ``n_jobs`` (part 4 of the module docstring), alternated.
+
+    Besides the wall times, the CPU seconds on the critical path: this
+    process's, with its own share of the parallel sweep replaced by the
+    longest worker's (``stats["sweep_cpu"]``). On a busy machine the wall
+    time of the processes depends on the cores the other jobs leave; this
+    is about the wall time they would take with a core each.
+    """
     X, y = synthetic_data(200, 2)
     Phi = np.asarray(make_basis("linear").fit(X).transform(X))
     params = SETTINGS["paper-reproduction"]
@@ -256,19 +264,28 @@ def jobs_ab(repeats, n_jobs):
     for _ in range(repeats):
         for jobs in runs:
             root, report, elapsed, stats = run_exact(X, Phi, y, 3, **params, n_jobs=jobs)
+            sweep = stats.get("sweep_cpu")
+            stats["critical_cpu"] = (stats["process_cpu"] if not sweep
+                                     else stats["process_cpu"] - sweep[0] + max(sweep))
             runs[jobs].append((elapsed, report.objective, stats, _shape(root)))
             print(f"n_jobs={jobs}: {elapsed:8.3f} s  objective {report.objective:.12f}  "
-                  f"LPs {stats['leaf_solves']:>6}  processes {stats['jobs']}", flush=True)
+                  f"LPs {stats['leaf_solves']:>6}  processes {stats['jobs']}  critical CPU "
+                  f"{stats['critical_cpu']:7.3f} s (last sweep per process {sweep or '-'})",
+                  flush=True)
     one, many = (float(np.median([r[0] for r in runs[j]])) for j in (1, n_jobs))
+    cpu_1, cpu_n = (float(np.median([r[2]["critical_cpu"] for r in runs[j]])) for j in (1, n_jobs))
     row = dict(case="200 x 2, depth 3, linear, all thresholds", n_jobs=n_jobs,
                time_1=one, times_1=[r[0] for r in runs[1]], time_n=many,
                times_n=[r[0] for r in runs[n_jobs]], speedup=one / many,
                leaf_lps_1=runs[1][0][2]["leaf_solves"], leaf_lps_n=runs[n_jobs][0][2]["leaf_solves"],
                processes=runs[n_jobs][0][2]["jobs"],
+               sweep_cpu=[r[2].get("sweep_cpu") for r in runs[n_jobs]],
+               critical_cpu_1=cpu_1, critical_cpu_n=cpu_n, cpu_speedup=cpu_1 / cpu_n,
                same_tree=all(r[3] == runs[1][0][3] for r in runs[1] + runs[n_jobs]),
                load=os.getloadavg())
     print(f"median {one:.3f} s (1 process) / {many:.3f} s ({row['processes']} processes) = "
-          f"{row['speedup']:.2f}x; same tree: {row['same_tree']}; load {row['load'][0]:.1f}")
+          f"{row['speedup']:.2f}x wall; critical CPU {cpu_1:.3f} / {cpu_n:.3f} s = "
+          f"{row['cpu_speedup']:.2f}x; same tree: {row['same_tree']}; load {row['load'][0]:.1f}")
     return [row]
 
 

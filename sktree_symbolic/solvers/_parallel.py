@@ -94,6 +94,7 @@ from __future__ import annotations
 
 import mmap
 import multiprocessing
+import time
 import traceback
 from multiprocessing.connection import wait
 
@@ -291,6 +292,10 @@ class RootSweep:
         ``gap_prunes``, ``leaf_skips``), the parent's excluded.
     lower_bound : float or None
         After a time-out in the sweep, a lower bound of the whole problem.
+    cpu : list of float
+        CPU seconds of each process in the sweep, the parent's first
+        (``report.stats["sweep_cpu"]``): on an idle machine the sweep takes
+        about the largest.
     """
 
     def __init__(self, n_jobs, depth, min_work=PARALLEL_MIN_WORK, order=None):
@@ -299,6 +304,7 @@ class RootSweep:
         self.min_work = min_work
         self.order = order
         self.jobs = 1
+        self.cpu = []
         self.stats = dict.fromkeys(_COUNTERS, 0)
         self.lower_bound = None
 
@@ -343,6 +349,7 @@ class RootSweep:
             if search.progress is not None:
                 search.progress.phase(f"the root's last sweep: {len(pieces)} pieces in {jobs} processes")
             results = run.in_processes(jobs)
+        self.cpu = [own["cpu"] for own in results]
         for own in results[1:]:
             for key in _COUNTERS:
                 self.stats[key] += own["counts"][key]
@@ -421,7 +428,7 @@ class _Run:
     def work(self, indices):
         """Search the pieces ``indices`` in this process; its results (picklable)."""
         search = self.search
-        before = _counts(search)
+        before, cpu = _counts(search), time.process_time()
         results = {}
         stopped = False
         for k in indices:
@@ -436,7 +443,7 @@ class _Run:
                 break
         expired = stopped or (search.deadline is not None and search.deadline.expired())
         after = _counts(search)
-        return dict(pieces=results, thinned=search.thinned,
+        return dict(pieces=results, thinned=search.thinned, cpu=time.process_time() - cpu,
                     counts={key: after[key] - before[key] for key in _COUNTERS},
                     bounds=search.split_bounds(self.mask, self.depth) if expired else None)
 

@@ -246,7 +246,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         ``gap_prunes`` (gaps discarded by dual bounds) and ``leaf_skips``
         (leaf LPs a dual bound made unnecessary), and ``jobs``, the
         processes the root's last sweep ran in (1 when serial); the counts
-        are summed over them.
+        are summed over them; with several, ``sweep_cpu``, the CPU seconds
+        of each in that sweep (the parent's first).
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
@@ -346,6 +347,8 @@ def _stats(search, depth):
     for key, value in extra.items():
         stats[key] += value
     stats["jobs"] = sweep.jobs if sweep is not None else 1
+    if sweep is not None and sweep.jobs > 1:
+        stats["sweep_cpu"] = [round(seconds, 3) for seconds in sweep.cpu]
     return stats
 
 
