@@ -308,12 +308,14 @@ def jobs_rule(repeats, n_jobs):
         _, _, _, serial = run_exact(X, Phi, y, depth, **SETTINGS["paper-reproduction"], n_jobs=2)
         rows.append(dict(n_samples=n, depth=depth, time_1=float(np.median(times[1])),
                          time_n=float(np.median(times[n_jobs])), processes=stats["jobs"],
+                         work=serial.get("sweep_estimate"),
                          rule_keeps_serial=serial["jobs"] == 1))
         r = rows[-1]
         print(f"{n:>4} x 2, depth {depth}: {1000 * r['time_1']:7.1f} ms in one process, "
-              f"{1000 * r['time_n']:7.1f} ms in {r['processes']}; the rule "
-              f"(PARALLEL_MIN_WORK={_parallel.PARALLEL_MIN_WORK}) keeps it serial: "
-              f"{r['rule_keeps_serial']}", flush=True)
+              f"{1000 * r['time_n']:7.1f} ms in {r['processes']}; estimated sweep {r['work']} "
+              f"subproblems, the rule (PARALLEL_MIN_WORK="
+              f"{_parallel.PARALLEL_MIN_WORK}) keeps it serial: {r['rule_keeps_serial']}",
+              flush=True)
     return rows
 
 

@@ -76,18 +76,23 @@ A process costs tens of milliseconds to start and to return its pieces, and
 on a busy machine a second process may not get a core at all, so small
 searches stay in one process. The rule (:data:`PARALLEL_MIN_WORK`) is
 counted, not timed, so that whether a search runs in parallel depends on the
-problem only: the subproblems the root's iterative deepening searched before
-the last sweep must reach it. The last sweep is several times that search
-(200 x 2 snapped to 32 thresholds at depth 3: 2439 subproblems before it,
-14141 in it; at depth 2: 158, then 1017), while a depth-1 sweep is a few
-leaf LPs per feature once bisection prunes (200 x 2 at depth 1: 20 ms), so
-depth-1 searches (one subproblem before the sweep) stay serial.
-Measured (``python benchmarks/exact_vs_milp.py --parts jobs``, its last
-table; docs/exact_vs_milp.md) on this 2-core machine under a load of 3
-(other jobs running), median of 5, one process against two with the rule
-off: 40 x 2 at depth 1, 16 ms against 37 ms; 200 x 2 at depth 1, 20 against
-43 ms; 40 x 2 at depth 2, 176 against 252 ms; 100 x 2 at depth 2, 388
-against 480 ms; the peers problem at depth 2, 321 against 390 ms.
+problem only: the sweep's size is estimated as the subproblems the root's
+iterative deepening searched before it times the square root of the number
+of root candidates. Measured, the sweep was 10, 15 and 25 times the search
+before it for 40, 100 and 200 samples of 2 features at depth 2 (78, 198 and
+398 candidates: square roots 9, 14 and 20), 6 times on the peers problem at
+depth 2 and 3 (200 x 2 snapped to 32 thresholds, 64 candidates), 10 times
+for 200 x 2 at depth 3 over all thresholds. A depth-1 search (one
+subproblem before its sweep, which bisection prunes to a few leaf LPs per
+feature) stays serial.
+With the rule off, one process against two (``python
+benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3``, its last
+table, median of 3, 2026-12-16 on this 2-core machine under a load of 3.6,
+other jobs running): 40 x 2 at depth 1, 7.9 ms against 32.5 ms; 200 x 2 at
+depth 1, 18.5 against 44.4 ms; 40 x 2 at depth 2, 177 against 242 ms; 100 x
+2 at depth 2, 461 against 539 ms; 200 x 2 at depth 2, 1.56 against 1.73 s.
+(On that busy machine the second process hardly got a core; the rule is
+set for one with a free core.)
 """
 
 from __future__ import annotations
@@ -105,12 +110,11 @@ from ._search import Frame, SearchTimeout, bisection_order, improves
 __all__ = ["RootSweep", "SharedCosts", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE",
            "SHARED_TABLE_BYTES"]
 
-PARALLEL_MIN_WORK = 1000
-"""Least number of subproblems searched before the root's last sweep for
-which that sweep runs in several processes (module docstring, "When it
-runs"): then the search has taken about 0.3 s (0.3 ms a subproblem on small
-sets) and its last sweep several times that, against tens of milliseconds to
-start the workers and collect their pieces."""
+PARALLEL_MIN_WORK = 2000
+"""Least estimated size of the root's last sweep, in subproblems, for which
+it runs in several processes (module docstring, "When it runs"): about 0.6 s
+at 0.3 ms a subproblem on small sets, against tens of milliseconds to start
+the workers and collect their pieces."""
 
 SHARED_SLACK = 1e-6
 """Relative margin added to the other pieces' incumbents before a piece
@@ -292,6 +296,10 @@ class RootSweep:
         ``gap_prunes``, ``leaf_skips``), the parent's excluded.
     lower_bound : float or None
         After a time-out in the sweep, a lower bound of the whole problem.
+    work : int or None
+        The size rule's estimate of the sweep's subproblems
+        (``report.stats["sweep_estimate"]``; ``None`` if the search stopped
+        before the sweep).
     cpu : list of float
         CPU seconds of each process in the sweep, the parent's first
         (``report.stats["sweep_cpu"]``): on an idle machine the sweep takes
@@ -304,6 +312,7 @@ class RootSweep:
         self.min_work = min_work
         self.order = order
         self.jobs = 1
+        self.work = None
         self.cpu = []
         self.stats = dict.fromkeys(_COUNTERS, 0)
         self.lower_bound = None
@@ -332,9 +341,10 @@ class RootSweep:
 
     def sweep(self, search, mask, depth, frame):
         """The root's sweep of every feature, offering the merged trees to ``frame``."""
-        pieces, _ = self.plan(search, mask)
+        pieces, total = self.plan(search, mask)
         jobs = min(self.n_jobs, len(pieces))
-        if self.order is None and (jobs < 2 or search.n_subproblems < self.min_work
+        self.work = int(round(search.n_subproblems * np.sqrt(total)))  # the size rule's estimate
+        if self.order is None and (jobs < 2 or self.work < self.min_work
                                    or multiprocessing.current_process().daemon):
             for feature in search.splittable:  # serial (a daemon may not start processes)
                 search.sweep(mask, feature, depth, frame)

@@ -225,11 +225,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         one process, and the same tree also on exact ties, whatever the
         timing.
     parallel_min_work : int, default=PARALLEL_MIN_WORK
-        The size rule: the root's last sweep runs in processes only when the
-        search has searched at least this many subproblems before it (a
-        process costs tens of milliseconds, and the sweep is several times
-        the search before it), so small searches, and every depth-1 search,
-        stay in one process
+        The size rule: the root's last sweep runs in processes only when its
+        estimated size reaches this many subproblems (the subproblems
+        searched before it times the square root of the root's candidates;
+        a process costs tens of milliseconds), so small searches, and every
+        depth-1 search, stay in one process
         (:data:`~sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK`).
 
     Returns
@@ -247,7 +247,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         (leaf LPs a dual bound made unnecessary), and ``jobs``, the
         processes the root's last sweep ran in (1 when serial); the counts
         are summed over them; with several, ``sweep_cpu``, the CPU seconds
-        of each in that sweep (the parent's first).
+        of each in that sweep (the parent's first); with ``n_jobs > 1``,
+        ``sweep_estimate``, what the size rule compared with
+        ``parallel_min_work``.
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
@@ -347,6 +349,8 @@ def _stats(search, depth):
     for key, value in extra.items():
         stats[key] += value
     stats["jobs"] = sweep.jobs if sweep is not None else 1
+    if sweep is not None:
+        stats["sweep_estimate"] = sweep.work
     if sweep is not None and sweep.jobs > 1:
         stats["sweep_cpu"] = [round(seconds, 3) for seconds in sweep.cpu]
     return stats
