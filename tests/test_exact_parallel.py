@@ -22,7 +22,7 @@ from sktree_symbolic._leaf import LeafProblem
 from sktree_symbolic._problem import Deadline
 from sktree_symbolic._tree import Leaf, count_splits, leaves_of
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import _search, exact
+from sktree_symbolic.solvers import _parallel, _search, exact
 from sktree_symbolic.solvers._parallel import RootSweep, SharedCosts
 from sktree_symbolic.solvers._search import Frame, Search, bisection_order
 
@@ -312,6 +312,14 @@ def test_shared_costs_are_seen_by_the_other_workers_only():
     small.put(b"new", 1.0)
     small.own = 1
     assert small.get(b"new") is None
+
+
+def test_where_processes_cannot_be_forked_the_search_stays_serial(monkeypatch):
+    monkeypatch.setattr(_parallel, "can_fork", lambda: False)
+    root_1, one = exact.solve(_tied_problem(2), n_jobs=1)
+    root, report = _solve(_tied_problem(2), 2)
+    assert report.stats["jobs"] == 1 and _shape(root) == _shape(root_1)
+    assert report.stats["leaf_solves"] == one.stats["leaf_solves"]
 
 
 def test_without_shared_costs_the_same_tree(monkeypatch):

@@ -84,7 +84,9 @@ before it for 40, 100 and 200 samples of 2 features at depth 2 (78, 198 and
 depth 2 and 3 (200 x 2 snapped to 32 thresholds, 64 candidates), 10 times
 for 200 x 2 at depth 3 over all thresholds. A depth-1 search (one
 subproblem before its sweep, which bisection prunes to a few leaf LPs per
-feature) stays serial.
+feature) stays serial. So does every search where processes cannot be
+forked (:func:`can_fork`: Windows has no ``fork``, a daemon process may not
+have children).
 With the rule off, one process against two (``python
 benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3``, its last
 table, median of 3, 2026-12-16 on this 2-core machine under a load of 3.6,
@@ -107,7 +109,7 @@ import numpy as np
 
 from ._search import Frame, SearchTimeout, bisection_order, improves
 
-__all__ = ["RootSweep", "SharedCosts", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE",
+__all__ = ["RootSweep", "SharedCosts", "can_fork", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE",
            "SHARED_TABLE_BYTES"]
 
 PARALLEL_MIN_WORK = 2000
@@ -235,6 +237,13 @@ with 32 thresholds, 2, 3 and 4 runs: 1.33, 1.48 and 1.66 s (2.9 s in one
 process). Measured under a load of about 3 (other jobs running)."""
 
 
+def can_fork():
+    """Whether this process can fork workers: a ``fork`` start method (not on
+    Windows) and not a daemon process (which may not have children)."""
+    return ("fork" in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)
+
+
 def _slack(cost):
     return cost + SHARED_SLACK * abs(cost) + 1e-12
 
@@ -344,9 +353,8 @@ class RootSweep:
         pieces, total = self.plan(search, mask)
         jobs = min(self.n_jobs, len(pieces))
         self.work = int(round(search.n_subproblems * np.sqrt(total)))  # the size rule's estimate
-        if self.order is None and (jobs < 2 or self.work < self.min_work
-                                   or multiprocessing.current_process().daemon):
-            for feature in search.splittable:  # serial (a daemon may not start processes)
+        if self.order is None and (jobs < 2 or self.work < self.min_work or not can_fork()):
+            for feature in search.splittable:
                 search.sweep(mask, feature, depth, frame)
             return
         shared = np.frombuffer(multiprocessing.get_context("fork").RawArray("d", len(pieces)))
