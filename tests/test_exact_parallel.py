@@ -327,3 +327,15 @@ def test_without_shared_costs_the_same_tree(monkeypatch):
     root_1, _ = exact.solve(_tied_problem(2), n_jobs=1)
     root, report = _solve(_tied_problem(2), 2)
     assert report.stats["jobs"] == 2 and _shape(root) == _shape(root_1)
+
+
+def test_a_start_tree_is_kept_when_optimal_and_beaten_when_not():
+    optimum, report = exact.solve(_tied_problem(2), n_jobs=1)
+    one, _ = exact.solve(_tied_problem(1), n_jobs=1)
+    beaten, rep_b = _solve(_tied_problem(2), 2, start=one)
+    assert rep_b.stats["jobs"] == 2 and rep_b.is_optimal
+    assert _shape(beaten) == _shape(optimum)
+    kept, rep_k = _solve(_tied_problem(2), 2, start=optimum)
+    assert rep_k.stats["jobs"] == 2 and rep_k.is_optimal
+    assert rep_k.objective == pytest.approx(report.objective, rel=1e-12)
+    assert rep_k.bound <= rep_k.objective and _shape(kept) == _shape(optimum)
