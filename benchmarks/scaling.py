@@ -130,8 +130,11 @@ def _threads_fit(spec):
     data_mb = (X.nbytes + y.nbytes) / 2**20
     row = fit_one("greedy", X, y, spec["depth"], spec["time_limit"], keep_text=True,
                   n_jobs=spec["threads"])
-    row.update(spec, data_mb=data_mb, tree=row.pop("_text"),
-               peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    # CPU seconds of the whole process (data, imports and fit): against the fit's wall time,
+    # the parallelism the threads got, whatever else the machine runs.
+    row.update(spec, data_mb=data_mb, tree=row.pop("_text"), peak_mb=usage.ru_maxrss / 1024,
+               cpu_s=usage.ru_utime + usage.ru_stime)
     return row
 
 
@@ -157,11 +160,12 @@ def threads_part(cells, thread_counts, time_limit):
 
 
 def markdown_threads(rows):
-    lines = ["| N | features | depth | outputs | threads | time (s) | objective | leaves | leaf LPs "
-             "| peak memory (MB) | same tree |", "|" + "---|" * 11]
+    lines = ["| N | features | depth | outputs | n_jobs | time (s) | process CPU (s) | objective | leaves "
+             "| leaf LPs | peak memory (MB) | same tree |", "|" + "---|" * 12]
     for r in rows:
+        cpu = f"{r['cpu_s']:.1f}" if "cpu_s" in r else "-"
         lines.append(f"| {r['n']} | {r['p']} | {r['depth']} | {r['outputs']} | {r['threads']} | "
-                     f"{r['time']:.1f} | {r['objective']:.8g} | {r['leaves']} | {r['leaf_lps']} | "
+                     f"{r['time']:.1f} | {cpu} | {r['objective']:.8g} | {r['leaves']} | {r['leaf_lps']} | "
                      f"{r['peak_mb']:.0f} | {'yes' if r['same_tree'] else 'no'} |")
     return "\n".join(lines)
 
