@@ -589,6 +589,10 @@ class Search:
         result of this search is exact for the full problem.
     n_subproblems : int
         Subproblems searched (not answered from the cache).
+    root_sweep : RootSweep or None
+        Set by the exact solver with ``n_jobs > 1``: the root's last sweep
+        in worker processes (:mod:`~sktree_symbolic.solvers._parallel`);
+        ``None``: every sweep runs here.
     """
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
