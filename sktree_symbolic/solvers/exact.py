@@ -113,6 +113,13 @@ many quantiles at every node: the recursion above with :math:`(f, t)` ranging
 over the kept thresholds only, whose optimum :math:`T_K \ge T` is certified
 over those candidates (``proven_over="candidate thresholds"``), not over all
 trees.
+
+With ``n_jobs > 1`` (``settings.n_jobs``), the root's last sweep, most of a
+large search, runs in forked worker processes
+(:mod:`~sktree_symbolic.solvers._parallel`): fixed pieces of the root's
+candidates in the serial order, one shared incumbent, the workers' leaf
+costs shared, the pieces' trees merged in the serial order, so the result is
+the one-process tree; small searches stay in one process (its size rule).
 """
 
 from __future__ import annotations
