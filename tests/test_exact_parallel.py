@@ -271,6 +271,25 @@ def _fail_in_workers(monkeypatch, how):
     monkeypatch.setattr(Search, "sweep", failing)
 
 
+def test_a_failing_parent_terminates_its_workers(monkeypatch):
+    parent = os.getpid()
+    sweep = Search.sweep
+
+    def failing(self, mask, feature, depth, frame, span=None):
+        if span is not None:
+            if os.getpid() == parent:
+                raise KeyboardInterrupt  # e.g. Ctrl-C while the workers run
+            time.sleep(60)  # a worker that would run long
+        return sweep(self, mask, feature, depth, frame, span)
+
+    monkeypatch.setattr(Search, "sweep", failing)
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        _solve(_tied_problem(2), 2)
+    assert time.perf_counter() - t0 < 20  # terminated, not waited for
+    assert not multiprocessing.active_children()
+
+
 @pytest.mark.parametrize("how, message", [
     ("raise", r"(?s)worker 1 of the exact search failed:\n.*ValueError: injected failure"),
     ("exit", r"worker 1 of the exact search \(process \d+\) ended with exit code 7 without"),
