@@ -20,7 +20,8 @@
    (issue 15, ``solvers/_parallel.py``) on 200 synthetic samples of 2
    features at depth 3, linear leaves, all thresholds: the two alternated
    ``--repeats`` times, median wall times, their ratio, leaf LPs, and
-   whether the trees are the same; and the small searches the size rule
+   whether the trees are the same (``--jobs-thresholds T``: each feature
+   snapped to ``T`` thresholds first, as in ``peers.py``); and the small searches the size rule
    keeps in one process (``PARALLEL_MIN_WORK``), timed both ways with the
    rule off (``parallel_min_work=0``).
 
@@ -32,6 +33,7 @@ Usage::
     python benchmarks/exact_vs_milp.py --out exact_vs_milp.json
     python benchmarks/exact_vs_milp.py --quick
     python benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3
+    python benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3 --jobs-thresholds 32
 """
 
 from __future__ import annotations
@@ -248,7 +250,7 @@ def _shape(node):
     return node.feature, float(node.threshold), _shape(node.left), _shape(node.right)
 
 
-def jobs_ab(repeats, n_jobs):
+def jobs_ab(repeats, n_jobs, thresholds=0):
     """One process against ``n_jobs`` (part 4 of the module docstring), alternated.
 
     Besides the wall times, the CPU seconds on the critical path: this
@@ -258,6 +260,12 @@ def jobs_ab(repeats, n_jobs):
     is about the wall time they would take with a core each.
     """
     X, y = synthetic_data(200, 2)
+    if thresholds:  # peers.py's snapping: T + 1 training-quantile levels per feature
+        try:
+            from benchmarks.peers import snap
+        except ImportError:  # pragma: no cover - run as a script
+            from peers import snap
+        X = snap(X, X, thresholds)[0]
     Phi = np.asarray(make_basis("linear").fit(X).transform(X))
     params = SETTINGS["paper-reproduction"]
     runs = {1: [], n_jobs: []}
@@ -274,7 +282,7 @@ def jobs_ab(repeats, n_jobs):
                   flush=True)
     one, many = (float(np.median([r[0] for r in runs[j]])) for j in (1, n_jobs))
     cpu_1, cpu_n = (float(np.median([r[2]["critical_cpu"] for r in runs[j]])) for j in (1, n_jobs))
-    row = dict(case="200 x 2, depth 3, linear, all thresholds", n_jobs=n_jobs,
+    row = dict(case=f"200 x 2, depth 3, linear, {thresholds or 'all'} thresholds", n_jobs=n_jobs,
                time_1=one, times_1=[r[0] for r in runs[1]], time_n=many,
                times_n=[r[0] for r in runs[n_jobs]], speedup=one / many,
                leaf_lps_1=runs[1][0][2]["leaf_solves"], leaf_lps_n=runs[n_jobs][0][2]["leaf_solves"],
@@ -406,6 +414,8 @@ def main(argv=None):
                         choices=["paper", "scaling", "big", "bounds", "jobs"],
                         help="which parts to run ('bounds': the exact search's variants, "
                              "SEARCH_VARIANTS; 'jobs': one process against --n-jobs)")
+    parser.add_argument("--jobs-thresholds", type=int, default=0,
+                        help="part 'jobs': snap each feature to this many thresholds (0: all)")
     parser.add_argument("--n-jobs", type=int, default=1,
                         help="processes of the exact search (exact.solve n_jobs; -1: all cores)")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
@@ -446,8 +456,11 @@ def main(argv=None):
         print("\n== The exact search's variants (plain, depth-1 subproblems once, dual bounds) ==")
         bounds = dual_bounds_ab(repeats)
     if "jobs" in args.parts:
-        print(f"\n== One process against n_jobs={args.n_jobs} (200 x 2, depth 3, linear) ==")
-        jobs = jobs_ab(repeats, args.n_jobs) + jobs_rule(max(repeats, 3), args.n_jobs)
+        print(f"\n== One process against n_jobs={args.n_jobs} (200 x 2, depth 3, linear, "
+              f"{args.jobs_thresholds or 'all'} thresholds) ==")
+        jobs = jobs_ab(repeats, args.n_jobs, args.jobs_thresholds)
+        if not args.jobs_thresholds:
+            jobs += jobs_rule(max(repeats, 3), args.n_jobs)
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:
