@@ -89,12 +89,12 @@ forked (:func:`can_fork`: Windows has no ``fork``, a daemon process may not
 have children).
 With the rule off, one process against two (``python
 benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3``, its last
-table, median of 3, 2026-12-16 on this 2-core machine under a load of 3.6,
-other jobs running): 40 x 2 at depth 1, 7.9 ms against 32.5 ms; 200 x 2 at
-depth 1, 18.5 against 44.4 ms; 40 x 2 at depth 2, 177 against 242 ms; 100 x
-2 at depth 2, 461 against 539 ms; 200 x 2 at depth 2, 1.56 against 1.73 s.
-(On that busy machine the second process hardly got a core; the rule is
-set for one with a free core.)
+table, median of 3, 2026-12-16 on this 2-core machine under a load of about
+2, other jobs running; docs/exact_vs_milp.md): 40 x 2 at depth 1, 8.3 ms
+against 24.5 ms; 200 x 2 at depth 1, 20.5 against 37.8 ms; 40 x 2 at depth
+2 (estimate 1077, serial), 181 against 160 ms; 100 x 2 at depth 2 (2505,
+parallel), 493 against 374 ms; 200 x 2 at depth 2 (4489), 1336 against 850
+ms.
 """
 
 from __future__ import annotations
