@@ -245,15 +245,22 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     threads : int or None, default=None
         HiGHS's threads for ``method="milp"`` (``None``: its default).
     n_jobs : int or None, default=None
-        Parallel jobs of ``method="greedy"``: threads scoring each node's
-        candidate splits, each with its own copy of the leaf LP (HiGHS
-        releases the GIL while it solves, so the data are shared, not
-        copied). ``None`` means 1 and ``-1`` all cores, as in joblib. The
-        tree depends on ``n_jobs`` only through the warm starts of the leaf
-        LPs, never on the threads' timing, and is the one-job tree wherever
-        no two candidates cost the same to within the LP's tolerance
-        (``benchmarks/scaling.py --parts threads``). The other methods run
-        in one thread.
+        Parallel jobs of ``method="greedy"`` and ``method="exact"``. Greedy
+        (axis-aligned splits): threads splitting the nodes of a level and
+        sharing the root's candidate splits, each with its own leaf-LP model
+        (HiGHS releases the GIL while it solves, so the data are shared, not
+        copied); the tree depends on ``n_jobs`` only through the LPs' warm
+        starts, never on the threads' timing, and is the one-job tree
+        wherever no two candidates cost the same to within the LP's
+        tolerance (``benchmarks/scaling.py --parts threads``). Exact: worker
+        processes (``fork``; not on Windows) searching fixed pieces of the
+        root's candidate splits with one shared incumbent and shared leaf
+        costs, merged in the serial order, so the result is the one-process
+        tree, ties included, whatever the timing; searches below a size rule
+        stay in one process
+        (``sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK``). ``None``
+        means 1 and ``-1`` all cores, as in joblib. The MILP uses
+        ``threads``.
     solver_options : dict or None, default=None
         Options passed to the solver verbatim (they override the defaults set
         here; for HiGHS
