@@ -70,7 +70,12 @@ def test_parallel_matches_brute_force_and_the_serial_tree(case):
     assert _shape(root) == _shape(serial_root)
     assert report.objective == pytest.approx(serial.objective, rel=1e-9, abs=1e-12)
     assert 1 <= report.stats["jobs"] <= case["n_jobs"]
-    assert not multiprocessing.active_children()  # every worker was joined
+    assert not _exact_workers()  # every worker was joined
+
+
+def _exact_workers():
+    """The exact search's worker processes still alive (other tests leave joblib's loky pool)."""
+    return [p for p in multiprocessing.active_children() if p.name.startswith("sktree-exact-worker")]
 
 
 def _tied_problem(depth):
@@ -221,7 +226,7 @@ def test_a_time_limited_parallel_fit_stops_with_a_valid_bound():
     elapsed = time.perf_counter() - t0
     assert report.stats["jobs"] == 2  # stopped in the parallel sweep
     assert elapsed <= limit + 0.5
-    assert not multiprocessing.active_children()
+    assert not _exact_workers()
     assert report.time_limit_reached and not report.is_optimal
     # The best tree found by any worker, at its cost; a bound below the optimum.
     lp = problem.leaf_problem()
@@ -287,7 +292,7 @@ def test_a_failing_parent_terminates_its_workers(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         _solve(_tied_problem(2), 2)
     assert time.perf_counter() - t0 < 20  # terminated, not waited for
-    assert not multiprocessing.active_children()
+    assert not _exact_workers()
 
 
 @pytest.mark.parametrize("how, message", [
@@ -300,7 +305,7 @@ def test_a_failing_worker_is_an_error_not_a_hang(monkeypatch, how, message):
     with pytest.raises(RuntimeError, match=message) as info:
         _solve(_tied_problem(2), 2)
     assert time.perf_counter() - t0 < 30
-    assert not multiprocessing.active_children()
+    assert not _exact_workers()
     assert info.type is RuntimeError
 
 
