@@ -82,3 +82,22 @@ def test_greedy_uses_node_models_and_keeps_the_tree(monkeypatch):
     assert copies == []
     assert report.objective == pytest.approx(shared.objective, rel=1e-9)
     assert report.stats["leaf_solves"] == shared.stats["leaf_solves"]
+
+
+def test_a_node_model_keeps_the_constraint_points():
+    # prediction_bounds_on="box" adds constraint-only points (no error term): a node model
+    # must keep the bound on them as on every training sample.
+    X, free = _problem()
+    leaf = np.flatnonzero(X[:, 0] < 0.3)
+    _, coef = free.solve(leaf)
+    outside = np.asarray(make_basis("polynomial").fit(X).transform(np.array([[0.95, 0.95], [0.9, 0.1]])))
+    hi = float((outside @ coef[0]).max()) - 0.2
+    assert hi > float((free.Phi[leaf] @ coef[0]).max())  # only the points bind
+    w = np.full(300, 1 / 300)
+    bounded = LeafProblem(free.Phi, free.Y, w, np.ones(1), (-50.0, 50.0), 1e-3, (-10.0, hi),
+                          constraint_Phi=outside)
+    cost_full, _ = bounded.solve(leaf)
+    cost_part, coef_part = bounded.copy(np.flatnonzero(X[:, 0] < 0.5)).solve(leaf)
+    assert cost_part == pytest.approx(cost_full, rel=1e-9)
+    assert (outside @ coef_part[0]).max() <= hi + 1e-7
+    assert cost_full > free.solve(leaf)[0] + 1e-9  # the points did bind
