@@ -90,9 +90,11 @@ def test_a_node_model_keeps_the_constraint_points():
     X, free = _problem()
     leaf = np.flatnonzero(X[:, 0] < 0.3)
     _, coef = free.solve(leaf)
-    outside = np.asarray(make_basis("polynomial").fit(X).transform(np.array([[0.95, 0.95], [0.9, 0.1]])))
-    hi = float((outside @ coef[0]).max()) - 0.2
-    assert hi > float((free.Phi[leaf] @ coef[0]).max())  # only the points bind
+    # states beyond the training box, where the leaf's expression extrapolates past the bound
+    outside = np.asarray(make_basis("polynomial").fit(X).transform(np.array([[1.6, 1.6], [1.6, -0.6],
+                                                                              [-0.6, 1.6]])))
+    hi = float((free.Phi @ coef[0]).max()) + 0.01  # no training sample binds
+    assert (outside @ coef[0]).max() > hi + 0.1  # the points do
     w = np.full(300, 1 / 300)
     bounded = LeafProblem(free.Phi, free.Y, w, np.ones(1), (-50.0, 50.0), 1e-3, (-10.0, hi),
                           constraint_Phi=outside)
