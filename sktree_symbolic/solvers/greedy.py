@@ -784,7 +784,12 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     """
     search = Search(X, leaves.leaf_problem, split_penalty, max_thresholds=max_thresholds,
                     deadline=deadline, leaves=leaves)
-    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen)
+    # One thread, with node models (the leaf costs land in the shared table all the same).
+    threads = _Threads(leaves, 1)
+    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen, threads)
+    # The caller's counts cover every LP solved on its table, the node models' too.
+    leaves.n_solves += threads._node_solves
+    leaves.n_hits += threads._node_hits
     index = np.arange(search.n)
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
