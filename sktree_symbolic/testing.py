@@ -19,8 +19,11 @@ def check_estimator_instances():
     data every time: the MILP at depth 0 (a single leaf), the exact search at
     depth 1, ``method="auto"`` at depth 2 (the exact search or greedy, by the
     data's size), and the same under a ``time_limit`` that these small fits
-    do not reach, all with the affine basis. The MILP with splits is tested
-    against an exhaustive reference in the package's own tests.
+    do not reach, all with the affine basis; and ``method="auto"`` with
+    ``n_jobs=2`` (greedy's threads, the exact search's worker processes
+    where its size rule allows them), whose results must not depend on the
+    workers' timing either. The MILP with splits is tested against an
+    exhaustive reference in the package's own tests.
     """
     from ._estimator import SymbolicTreeRegressor
 
@@ -29,4 +32,6 @@ def check_estimator_instances():
         SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact"),
         SymbolicTreeRegressor(max_depth=2, basis="linear"),
         SymbolicTreeRegressor(max_depth=2, basis="linear", time_limit=60.0),
+        SymbolicTreeRegressor(max_depth=2, basis="linear", n_jobs=2),
+        SymbolicTreeRegressor(max_depth=2, basis="linear", method="greedy", n_jobs=2),
     ]
