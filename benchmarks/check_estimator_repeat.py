@@ -4,7 +4,8 @@ Equal-cost optima broken by timing, or a weight of 2 and a repeated sample
 giving different trees, show up as checks that fail in some runs only. This
 runs ``sklearn.utils.estimator_checks.check_estimator`` on the package's check
 configurations (``sktree_symbolic.testing.check_estimator_instances``: with
-and without a ``time_limit``) ``--runs`` times and prints every failure.
+and without a ``time_limit``, with ``n_jobs=2``) ``--runs`` times and prints
+every failure.
 
 Usage::
 
