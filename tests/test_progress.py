@@ -261,3 +261,17 @@ def test_greedy_fit_logs_growth_lookahead_and_completion(capsys, monkeypatch):
     assert final["incumbent"] == pytest.approx(model.objective_, rel=1e-9)
     assert (final["lps"], final["hits"]) == (model.solver_stats_["leaf_solves"],
                                              model.solver_stats_["cache_hits"])
+
+
+def test_the_oblique_greedy_fit_logs_too(capsys, monkeypatch):
+    monkeypatch.setattr(_progress, "INTERVAL", 0.0)
+    X, y = _data(n=80, seed=3)
+    model = SymbolicTreeRegressor(max_depth=2, method="greedy", split_type="oblique", basis="linear",
+                                  split_penalty=1e-3, coef_bound=1e7, verbose=True).fit(X, y)
+    rows = _rows(capsys.readouterr().out, header="greedy, oblique splits: ")
+    incumbents = [r["incumbent"] for r in rows if r["incumbent"] is not None]
+    assert _monotone(incumbents, increasing=False) and len(set(incumbents)) >= 2  # the growing tree
+    final = rows[-1]
+    assert final["incumbent"] == pytest.approx(model.objective_, rel=1e-9)
+    assert (final["lps"], final["hits"]) == (model.solver_stats_["leaf_solves"],
+                                             model.solver_stats_["cache_hits"])

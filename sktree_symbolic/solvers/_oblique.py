@@ -80,6 +80,7 @@ import numpy as np
 from .._problem import user_normal
 from .._tree import Leaf, Split
 from . import SolveReport
+from ._progress import Progress
 from ._screen import split_scores
 from ._search import LeafCache, SearchTimeout, improves, thin_thresholds
 
@@ -414,10 +415,13 @@ def solve(problem, *, start=None):
     max_depth = check_depth(problem)
     deadline = problem.deadline
     leaves = LeafCache(problem.leaf_problem())
+    # verbose: the same log as the axis-aligned searches (solvers/_progress.py)
+    progress = leaves.progress = Progress.for_problem(problem, "greedy, oblique splits")
     scorer = _Scorer(problem, leaves, deadline)
     lam = scorer.lam
     all_rows = np.arange(problem.n_samples)
     root_cost = float(leaves.cost(np.ones(problem.n_samples, dtype=bool)))
+    grown = root_cost  # the cost of the tree grown so far
     # a growing node: its samples, leaf cost, level and (once split) (normal, threshold, children)
     root = {"samples": all_rows, "cost": root_cost, "level": 0, "split": None}
     queue = deque([root])
@@ -436,6 +440,9 @@ def solve(problem, *, start=None):
                      "level": node["level"] + 1, "split": None} for rows in (left, right)]
         node["split"] = (normal, threshold, children)
         queue.extend(children)
+        if progress is not None:
+            grown += lam + children[0]["cost"] + children[1]["cost"] - node["cost"]
+            progress.incumbent(grown)
 
     def build(node):
         if node["split"] is None:
@@ -464,6 +471,8 @@ def solve(problem, *, start=None):
         stats=dict(leaf_solves=leaves.n_solves, cache_hits=leaves.n_hits, start_kept=start_kept,
                    depth=max_depth, split_type="oblique"),
     )
+    if progress is not None:
+        progress.finish(report)
     return tree, report
 
 
