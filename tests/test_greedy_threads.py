@@ -146,3 +146,47 @@ def test_the_nodes_of_a_level_are_split_in_parallel(monkeypatch):
     assert len({ident for _, ident in seen}) == 2
     one_root, _ = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16))
     assert _structure(root) == _structure(one_root)
+
+
+@pytest.mark.parametrize("depth", [1, 2])
+def test_an_interrupt_stops_the_other_threads_at_their_next_lp(monkeypatch, depth):
+    # Ctrl-C (or any error) in one thread must not wait for the other threads to finish
+    # their runs of leaf LPs: they stop at their next LP, and the error is raised.
+    from sktree_symbolic._leaf import LeafProblem
+
+    X, y = _data(n=6000, seed=8)
+    problem = tree_problem(X, y, basis="polynomial", max_depth=depth, max_thresholds=32, n_jobs=2,
+                           screen_splits=None)
+    solved_after = []
+    interrupted = threading.Event()
+    original_solve = LeafProblem.solve
+
+    def solve(self, samples):
+        if interrupted.is_set():
+            solved_after.append(threading.current_thread().name)
+        return original_solve(self, samples)
+
+    original_split = greedy._best_split if depth == 1 else greedy._split_alone
+
+    def interrupting(*args, **kwargs):
+        if threading.current_thread() is threading.main_thread():
+            threading.Timer(0.3, interrupted.set).start()
+            interrupted.wait()
+            raise KeyboardInterrupt
+        return original_split(*args, **kwargs)
+
+    monkeypatch.setattr(LeafProblem, "solve", solve)
+    if depth == 1:
+        # the root's candidates: the main thread's run raises, the other thread's stops
+        monkeypatch.setattr(greedy, "_score", lambda leaves, *a: (
+            interrupting() if threading.current_thread() is threading.main_thread()
+            else _score_original(leaves, *a)))
+    else:
+        monkeypatch.setattr(greedy, "_split_alone", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        greedy.solve(problem)
+    # at most the LP each other thread was in when it was cancelled (one per output model)
+    assert len(solved_after) <= 1, solved_after
+
+
+_score_original = greedy._score

@@ -337,6 +337,16 @@ def _pieces(found, n_pieces):
     return runs
 
 
+class _Watch:
+    """A deadline that has also expired once ``event`` is set (a cancelled threaded fit)."""
+
+    def __init__(self, deadline, event):
+        self.deadline, self.event = deadline, event
+
+    def expired(self):
+        return self.event.is_set() or (self.deadline is not None and self.deadline.expired())
+
+
 class _Threads:
     """Leaf caches, one per thread, that score a node's candidates in parallel.
 
@@ -356,6 +366,7 @@ class _Threads:
         self.executor = ThreadPoolExecutor(n - 1, thread_name_prefix="greedy") if n > 1 else None
         self._node_solves = self._node_hits = 0
         self._lock = threading.Lock()
+        self.cancelled = threading.Event()
 
     def __len__(self):
         return len(self.caches)
@@ -391,7 +402,7 @@ class _Threads:
         next_task = iter(range(len(tasks)))
 
         def work():
-            while True:
+            while not self.cancelled.is_set():
                 with lock:
                     i = next(next_task, None)
                 if i is None:
@@ -401,17 +412,37 @@ class _Threads:
         futures = [self.executor.submit(work) for _ in range(len(self.caches) - 1)]
         try:
             work()
-        finally:
             for f in futures:
                 f.result()
+        except BaseException:
+            self._cancel(futures)
+            raise
         return results
 
     def map(self, fn, pieces, caches):
         """``[fn(caches[i], pieces[i])]``, piece 0 in this thread."""
         futures = [self.executor.submit(fn, caches[i], piece)
                    for i, piece in enumerate(pieces[1:], start=1)]
-        first = fn(caches[0], pieces[0])
-        return [first] + [f.result() for f in futures]
+        try:
+            first = fn(caches[0], pieces[0])
+            return [first] + [f.result() for f in futures]
+        except BaseException:
+            self._cancel(futures)
+            raise
+
+    def watch(self, deadline):
+        """``deadline`` (or none) that also expires when the fit is cancelled (:meth:`_cancel`)."""
+        return _Watch(deadline, self.cancelled)
+
+    def _cancel(self, futures):
+        # An error or Ctrl-C in one thread stops the others at their next leaf LP instead of
+        # letting them finish their runs (minutes at 10^5 samples) before it is raised.
+        self.cancelled.set()
+        for f in futures:
+            try:
+                f.result()
+            except BaseException:  # the first error is the one raised
+                pass
 
     @property
     def n_solves(self):
@@ -445,7 +476,7 @@ samples then priced all 5000 columns; 3000 samples at depth 5: 25.5 s
 against 59.8 s without node models; loaded machine, same run each.)"""
 
 
-def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None):
+def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, deadline=None):
     """The cheapest two-leaf split of ``mask``: ``((cost, feature, threshold, left, l_L, l_R), stopped)``.
 
     The split is ``None`` when none improves on ``leaf_cost``; ties are
@@ -454,6 +485,7 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None):
     ``screen``: see :func:`_candidates`. ``threads``: a :class:`_Threads`
     whose threads share the node's candidates; ``cache``: score them all
     with this leaf cache, in this thread; neither: with the search's own.
+    ``deadline``: instead of the search's (a :class:`_Watch` of it).
     """
     lam = search.split_penalty
     found = _candidates(search, mask, screen)
@@ -461,8 +493,11 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None):
         return None, False
     pieces = _pieces(found, 1 if threads is None else len(threads))
 
+    if deadline is None:
+        deadline = search.deadline if threads is None else threads.watch(search.deadline)
+
     def score(leaves, piece):
-        return _score(leaves, search.deadline, lam, mask, found, piece, leaf_cost)
+        return _score(leaves, deadline, lam, mask, found, piece, leaf_cost)
 
     if threads is None:
         results = [score(search.leaves if cache is None else cache, pieces[0])]
@@ -535,7 +570,8 @@ def _split_alone(search, node, screen, threads):
     """:func:`_best_split` of one node in this thread, on a new model of its samples."""
     cache = threads.leaves.for_thread(np.flatnonzero(node.mask))
     try:
-        return _best_split(search, node.mask, node.leaf_cost, screen, cache=cache)
+        return _best_split(search, node.mask, node.leaf_cost, screen, cache=cache,
+                           deadline=threads.watch(search.deadline))
     finally:
         threads.release([cache])
 
