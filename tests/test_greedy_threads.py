@@ -79,8 +79,8 @@ def test_pieces_cover_every_candidate_once_in_order():
         assert max(sizes) - min(sizes) <= 1
 
 
-def test_an_error_in_a_worker_thread_reaches_the_caller():
-    # prediction bounds no leaf can meet: the leaf LPs of the second thread fail too.
+def test_an_error_in_a_worker_thread_reaches_the_caller(monkeypatch):
+    # the second thread's run of the root's candidates fails
     X, y = _data(n=200)
     problem = tree_problem(X, y, max_depth=2, max_thresholds=8, n_jobs=2)
     calls = {"n": 0}
@@ -92,12 +92,9 @@ def test_an_error_in_a_worker_thread_reaches_the_caller():
             raise RuntimeError("worker failed")
         return original(leaves, *args)
 
-    greedy._score, saved = failing, greedy._score
-    try:
-        with pytest.raises(RuntimeError, match="worker failed"):
-            greedy.solve(problem)
-    finally:
-        greedy._score = saved
+    monkeypatch.setattr(greedy, "_score", failing)
+    with pytest.raises(RuntimeError, match="worker failed"):
+        greedy.solve(problem)
     assert calls["n"] >= 2
 
 
@@ -166,27 +163,22 @@ def test_an_interrupt_stops_the_other_threads_at_their_next_lp(monkeypatch, dept
             solved_after.append(threading.current_thread().name)
         return original_solve(self, samples)
 
-    original_split = greedy._best_split if depth == 1 else greedy._split_alone
+    # depth 1: the root's candidates, shared by the threads (_score per run); depth 2: the
+    # two nodes of level 1, one per thread (_split_alone). The main thread's part is
+    # interrupted 0.3 s in; the other thread's must stop.
+    name = "_score" if depth == 1 else "_split_alone"
+    original = getattr(greedy, name)
 
     def interrupting(*args, **kwargs):
         if threading.current_thread() is threading.main_thread():
             threading.Timer(0.3, interrupted.set).start()
             interrupted.wait()
             raise KeyboardInterrupt
-        return original_split(*args, **kwargs)
+        return original(*args, **kwargs)
 
     monkeypatch.setattr(LeafProblem, "solve", solve)
-    if depth == 1:
-        # the root's candidates: the main thread's run raises, the other thread's stops
-        monkeypatch.setattr(greedy, "_score", lambda leaves, *a: (
-            interrupting() if threading.current_thread() is threading.main_thread()
-            else _score_original(leaves, *a)))
-    else:
-        monkeypatch.setattr(greedy, "_split_alone", interrupting)
+    monkeypatch.setattr(greedy, name, interrupting)
     with pytest.raises(KeyboardInterrupt):
         greedy.solve(problem)
     # at most the LP each other thread was in when it was cancelled (one per output model)
     assert len(solved_after) <= 1, solved_after
-
-
-_score_original = greedy._score

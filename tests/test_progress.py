@@ -15,7 +15,7 @@ import pytest
 from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic.solvers import _progress, exact, greedy
+from sktree_symbolic.solvers import _progress, exact
 
 HEADER = "exact search: "
 COLUMNS = "time    leaf LPs  cache hits"
@@ -241,8 +241,6 @@ def test_the_bound_is_not_read_when_the_deadline_is_near(capsys, monkeypatch, le
     assert capsys.readouterr().out.splitlines()[-1].split()[4:] == ["0.5", "50.00%"]
 
 
-@pytest.mark.skipif(not hasattr(greedy, "Progress"),
-                    reason="greedy.solve does not create the progress log yet")
 def test_greedy_fit_logs_growth_lookahead_and_completion(capsys, monkeypatch):
     monkeypatch.setattr(_progress, "INTERVAL", 0.0)
     X, y = _data(n=60, seed=6)

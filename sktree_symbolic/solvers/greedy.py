@@ -364,7 +364,6 @@ class _Threads:
         self.leaves = leaves
         self.caches = [leaves] + [leaves.for_thread() for _ in range(n - 1)]
         self.executor = ThreadPoolExecutor(n - 1, thread_name_prefix="greedy") if n > 1 else None
-        self._node_solves = self._node_hits = 0
         self._lock = threading.Lock()
         self.cancelled = threading.Event()
 
@@ -378,7 +377,8 @@ class _Threads:
         (and at least :data:`NODE_MODEL_MIN_SAMPLES`) gets models of its own
         samples only (:meth:`LeafProblem.copy` with ``rows``), since every
         leaf LP of its candidates lies within it; :meth:`release` adds
-        their counts when the node is done.
+        their counts to the search's cache when the node is done, so that
+        its ``n_solves`` and ``n_hits`` count every LP solved on its table.
         """
         size = int(np.count_nonzero(mask))
         if size > NODE_MODEL_SHARE * mask.size or size < NODE_MODEL_MIN_SAMPLES:
@@ -389,8 +389,8 @@ class _Threads:
     def release(self, caches):
         if caches is not self.caches:
             with self._lock:
-                self._node_solves += sum(cache.n_solves for cache in caches)
-                self._node_hits += sum(cache.n_hits for cache in caches)
+                self.leaves.n_solves += sum(cache.n_solves for cache in caches)
+                self.leaves.n_hits += sum(cache.n_hits for cache in caches)
 
     def run(self, fn, tasks):
         """``[fn(task) for task in tasks]``, the tasks taken in turn by every thread (this one too).
@@ -446,11 +446,11 @@ class _Threads:
 
     @property
     def n_solves(self):
-        return self._node_solves + sum(cache.n_solves for cache in self.caches)
+        return sum(cache.n_solves for cache in self.caches)
 
     @property
     def n_hits(self):
-        return self._node_hits + sum(cache.n_hits for cache in self.caches)
+        return sum(cache.n_hits for cache in self.caches)
 
     def close(self):
         if self.executor is not None:
@@ -820,12 +820,8 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     """
     search = Search(X, leaves.leaf_problem, split_penalty, max_thresholds=max_thresholds,
                     deadline=deadline, leaves=leaves)
-    # One thread, with node models (the leaf costs land in the shared table all the same).
-    threads = _Threads(leaves, 1)
-    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen, threads)
-    # The caller's counts cover every LP solved on its table, the node models' too.
-    leaves.n_solves += threads._node_solves
-    leaves.n_hits += threads._node_hits
+    # One thread, with node models (their LPs are counted in ``leaves``, see _Threads.release).
+    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen, _Threads(leaves, 1))
     index = np.arange(search.n)
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
