@@ -177,19 +177,165 @@ class _OutputLP:
             if status != highspy.HighsModelStatus.kOptimal:
                 return self.highs.modelStatusToString(status), None
             coef = np.clip(np.asarray(self.highs.getSolution().row_dual), *self.coef_bounds)
-            if self.prediction_bounds is None:
-                return "Optimal", coef
-            ylb, yub = self.prediction_bounds
-            pred = self.bound_Phi @ coef
-            tol = 1e-9
-            over = np.flatnonzero((pred > yub + tol * max(1.0, abs(yub))) & ~self.has_upper)
-            under = np.flatnonzero((pred < ylb - tol * max(1.0, abs(ylb))) & ~self.has_lower)
+            over, under = _violated_bounds(self, coef)
             if not (over.size or under.size):
                 return "Optimal", coef
             if over.size:
                 self._add_bound_columns(over, upper=True)
             if under.size:
                 self._add_bound_columns(under, upper=False)
+
+    def alpha(self, m):
+        """The first ``m`` columns' values (the ``alpha`` part) of the last solve."""
+        return np.asarray(self.highs.getSolution().col_value[:m])
+
+
+
+def _violated_bounds(lp, coef):
+    """Samples whose prediction-bound column ``lp`` lacks and ``coef`` violates: ``(over, under)``."""
+    if lp.prediction_bounds is None:
+        return _NONE, _NONE
+    ylb, yub = lp.prediction_bounds
+    pred = lp.bound_Phi @ coef
+    tol = 1e-9
+    over = np.flatnonzero((pred > yub + tol * max(1.0, abs(yub))) & ~lp.has_upper)
+    under = np.flatnonzero((pred < ylb - tol * max(1.0, abs(ylb))) & ~lp.has_lower)
+    return over, under
+
+
+_NONE = np.empty(0, dtype=np.intp)
+
+
+class _CompiledOutputLP:
+    """The same LP as :class:`_OutputLP`, solved by :func:`sktree_symbolic._simplex.dual_simplex`.
+
+    The columns and their order are :class:`_OutputLP`'s; the model is a
+    dense ``K x N`` matrix with bounds, the basis is kept between solves
+    (the warm start). A solve the kernel cannot finish (see
+    :mod:`sktree_symbolic._simplex`) is retried from the cold basis, and then
+    solved by a HiGHS :class:`_OutputLP` of the same data, which also has
+    the last word whenever the kernel finds the LP infeasible, so the
+    statuses and errors are HiGHS's. ``n_fallbacks`` counts those solves.
+    """
+
+    def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds,
+                 bound_Phi=None):
+        from . import _simplex
+
+        self._simplex = _simplex
+        self._args = (Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds, bound_Phi)
+        n, K = Phi.shape
+        self.n, self.K = n, K
+        self.bound_Phi = Phi if bound_Phi is None else bound_Phi
+        coef_lb = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (K,))
+        coef_ub = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (K,))
+        self.coef_bounds = coef_lb, coef_ub
+        coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
+        self.prediction_bounds = prediction_bounds
+        eye = np.eye(K)
+        self.A = np.ascontiguousarray(np.hstack([-Phi.T, eye, -eye, eye]))
+        self.c = np.concatenate([-np.asarray(y, dtype=np.float64), np.zeros(K), -coef_lb, coef_ub])
+        self.lower = np.concatenate([np.zeros(n), -coef_penalty, np.zeros(2 * K)])
+        self.upper = np.concatenate([np.zeros(n), coef_penalty, np.full(2 * K, np.inf)])
+        self.x = np.zeros(self.A.shape[1])
+        self.y = np.zeros(K)
+        self._cold()
+        self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
+        self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
+        self.max_iter = 200 + 50 * K
+        self.n_fallbacks = 0
+        self.iterations = 0  # simplex iterations of every solve (tests, benchmarks)
+        self._highs = None
+
+    def _cold(self):
+        """The basis of the ``mu`` columns (an identity block)."""
+        self.basis = np.arange(self.n, self.n + self.K, dtype=np.int64)
+        self.pos = np.full(self.A.shape[1], self._simplex.AT_LOWER, dtype=np.int8)
+        self.pos[self.basis] = self._simplex.BASIC
+
+    def _add_bound_columns(self, rows, upper):
+        """Add ``beta_j`` (``upper``) or ``gamma_j`` columns for the samples ``rows``."""
+        ylb, yub = self.prediction_bounds
+        sign, cost = (1.0, yub) if upper else (-1.0, -ylb)
+        m = rows.size
+        self.A = np.ascontiguousarray(np.hstack([self.A, sign * self.bound_Phi[rows].T]))
+        self.c = np.concatenate([self.c, np.full(m, cost)])
+        self.lower = np.concatenate([self.lower, np.zeros(m)])
+        self.upper = np.concatenate([self.upper, np.full(m, np.inf)])
+        self.x = np.concatenate([self.x, np.zeros(m)])
+        self.pos = np.concatenate([self.pos, np.full(m, self._simplex.AT_LOWER, dtype=np.int8)])
+        (self.has_upper if upper else self.has_lower)[rows] = True
+
+    def _run(self):
+        kernel = self._simplex.dual_simplex
+        status, it = kernel(self.A, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
+                            self.y, self.max_iter)
+        self.iterations += it
+        if status == self._simplex.FAILED:
+            self._cold()
+            status, it = kernel(self.A, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
+                                self.y, self.max_iter)
+            self.iterations += it
+        return status
+
+    def solve(self, sample_weight):
+        """Solve with ``|alpha_i| <= sample_weight[i]`` (n,); return ``(status, coef)``."""
+        self.lower[: self.n] = -sample_weight
+        self.upper[: self.n] = sample_weight
+        while True:
+            if self._run() != self._simplex.OPTIMAL:
+                return self._fallback(sample_weight)
+            coef = np.clip(self.y, *self.coef_bounds)
+            over, under = _violated_bounds(self, coef)
+            if not (over.size or under.size):
+                return "Optimal", coef
+            if over.size:
+                self._add_bound_columns(over, upper=True)
+            if under.size:
+                self._add_bound_columns(under, upper=False)
+
+    def _fallback(self, sample_weight):
+        self.n_fallbacks += 1
+        self._cold()
+        if self._highs is None:
+            self._highs = _OutputLP(*self._args)
+        status, coef = self._highs.solve(sample_weight)
+        if coef is not None:
+            self.x[: self.n] = self._highs.alpha(self.n)
+        return status, coef
+
+    def alpha(self, m):
+        """The first ``m`` columns' values (the ``alpha`` part) of the last solve."""
+        return self.x[:m].copy()
+
+
+LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
+"""Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
+the compiled dual simplex of :mod:`sktree_symbolic._simplex` when numba is
+installed and ``K <= COMPILED_MAX_BASIS``, else HiGHS) or ``"highs"``."""
+
+COMPILED_MAX_BASIS = 64
+"""Largest number of basis functions the compiled kernel takes (its basis
+inverse is dense, ``K x K``)."""
+
+
+def leaf_lp_engine(n_basis):
+    """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions gets.
+
+    Raises
+    ------
+    ValueError
+        If :data:`LEAF_LP_ENV` holds anything but ``"auto"`` or ``"highs"``.
+    """
+    choice = os.environ.get(LEAF_LP_ENV, "auto").strip().lower() or "auto"
+    if choice not in ("auto", "highs"):
+        raise ValueError(f"{LEAF_LP_ENV}={choice!r}: use 'auto' (compiled when numba is installed) "
+                         "or 'highs'.")
+    from ._simplex import AVAILABLE
+
+    if choice == "auto" and AVAILABLE and n_basis <= COMPILED_MAX_BASIS:
+        return "compiled"
+    return "highs"
 
 
 class LeafProblem:
@@ -258,9 +404,11 @@ class LeafProblem:
         # optimum once the data were scaled.
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
+        self.engine = leaf_lp_engine(K)
+        model = _CompiledOutputLP if self.engine == "compiled" else _OutputLP
         self._lps = [
-            _OutputLP(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
-                      self.lp_scale * self.coef_penalty, bounds[o], bound_Phi)
+            model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
+                  self.lp_scale * self.coef_penalty, bounds[o], bound_Phi)
             for o in range(n_out)
         ]
         self.n_solves = 0
@@ -343,8 +491,7 @@ class LeafProblem:
         """
         n = self.Phi.shape[0]
         m = n if self.rows is None else self.rows.size
-        alpha = np.array([np.asarray(lp.highs.getSolution().col_value[:m]) for lp in self._lps]
-                         ) / self.lp_scale
+        alpha = np.array([lp.alpha(m) for lp in self._lps]) / self.lp_scale
         if self.rows is None:
             return alpha
         full = np.zeros((len(self._lps), n))

@@ -1,0 +1,389 @@
+"""A small bounded dual simplex for the leaf LP, compiled with numba when it is installed.
+
+The leaf LP of :mod:`sktree_symbolic._leaf` is solved in dual form: ``K``
+equality rows (one per basis function), one column per sample whose only
+change between leaves is its bounds, a few more columns per basis function:
+
+.. math::
+
+    \\min_x\\; c^T x \\quad\\text{s.t.}\\quad A x = 0,\\; l \\le x \\le u,
+    \\qquad A \\in \\mathbb{R}^{K \\times N},\\; K \\ll N.
+
+HiGHS solves such an LP in a fraction of a millisecond, most of it the cost of
+a call (setting up a run, checks, solution objects) rather than simplex
+iterations, of which a warm-started leaf needs a handful. For ``K`` of a few
+to a few dozen this module does the same dual simplex with the ``K x K``
+basis inverse held densely:
+
+* **Basis.** ``B`` holds ``K`` column indices; ``B^{-1}`` is refactored at
+  the start of every solve and every :data:`REFACTOR_EVERY` iterations
+  (Gauss-Jordan with partial pivoting) and updated by the product form in
+  between. Duals ``y = B^{-T} c_B`` (the leaf's coefficients), reduced costs
+  ``d = c - A^T y``.
+* **Warm start.** A new leaf changes only bounds, so the previous basis stays
+  dual feasible once each nonbasic column sits at the bound its reduced cost
+  asks for (boxed columns always can); the dual simplex then restores primal
+  feasibility. The cold start is the basis of the ``mu`` columns (an
+  identity block of the leaf LP), dual feasible by construction when the
+  costs of the one-sided columns are nonnegative.
+* **Iteration.** The leaving row has the largest bound violation; the
+  entering column comes from the bound-flipping ratio test (boxed columns
+  whose breakpoints are passed flip to their other bound while the dual
+  objective still rises, which crosses many sample "kinks" of an L1 fit in
+  one iteration); among ties at the breakpoint the largest pivot wins.
+* **Exit.** Optimal (primal feasible after a fresh refactorisation, dual
+  feasible within :data:`DUAL_TOL`), infeasible (no entering column: the
+  dual LP is unbounded, the leaf LP has no solution), or a failure
+  (singular basis, a dual infeasibility it cannot fix, the iteration limit).
+  The caller (``_leaf``) retries a failure from the cold start and then hands
+  the LP to HiGHS, which stays the reference: every result that is not
+  "optimal" here is HiGHS's.
+
+Without numba the module still imports (the kernel is plain Python then, far
+too slow to use): :data:`AVAILABLE` tells ``_leaf`` whether to use it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # the optional extra ``sktree-symbolic[fast]``
+    import numba as _numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    _numba = None
+
+__all__ = ["AVAILABLE", "OPTIMAL", "INFEASIBLE", "FAILED", "dual_simplex", "AT_LOWER", "AT_UPPER",
+           "BASIC", "AT_ZERO"]
+
+AVAILABLE = _numba is not None
+"""Whether the compiled kernel exists (numba importable)."""
+
+OPTIMAL, INFEASIBLE, FAILED = 0, 1, 2
+AT_LOWER, AT_UPPER, BASIC, AT_ZERO = 0, 1, 2, 3
+
+PRIMAL_TOL = 1e-9
+"""Largest bound violation of a basic variable at an optimum (the LP is scaled
+so that a sample's bound is about 1)."""
+DUAL_TOL = 1e-9
+"""Largest wrong-signed reduced cost at an optimum."""
+PIVOT_TOL = 1e-9
+"""Smallest pivot-row entry a column may enter on."""
+REFACTOR_EVERY = 32
+
+
+def _jit(fn):
+    if _numba is None:
+        return fn
+    return _numba.njit(cache=True, nogil=True)(fn)
+
+
+@_jit
+def _invert(A, basis, Binv):
+    """``Binv = A[:, basis]^{-1}`` by Gauss-Jordan with partial pivoting; False if singular."""
+    K = basis.shape[0]
+    M = np.empty((K, 2 * K))
+    scale = 0.0
+    for i in range(K):
+        for k in range(K):
+            v = A[i, basis[k]]
+            M[i, k] = v
+            if abs(v) > scale:
+                scale = abs(v)
+            M[i, K + k] = 1.0 if i == k else 0.0
+    if scale == 0.0:
+        return False
+    for col in range(K):
+        piv = col
+        best = abs(M[col, col])
+        for i in range(col + 1, K):
+            if abs(M[i, col]) > best:
+                best = abs(M[i, col])
+                piv = i
+        if best <= 1e-11 * scale:
+            return False
+        if piv != col:
+            for k in range(2 * K):
+                t = M[col, k]
+                M[col, k] = M[piv, k]
+                M[piv, k] = t
+        inv = 1.0 / M[col, col]
+        for k in range(2 * K):
+            M[col, k] *= inv
+        for i in range(K):
+            if i != col:
+                f = M[i, col]
+                if f != 0.0:
+                    for k in range(2 * K):
+                        M[i, k] -= f * M[col, k]
+    for i in range(K):
+        for k in range(K):
+            Binv[i, k] = M[i, K + k]
+    return True
+
+
+@_jit
+def _refresh(A, c, basis, pos, x, Binv, y, d, xB):
+    """Recompute ``y``, ``d`` and ``x_B`` from the current inverse and nonbasic values."""
+    K, N = A.shape
+    for k in range(K):
+        s = 0.0
+        for i in range(K):
+            s += Binv[i, k] * c[basis[i]]
+        y[k] = s
+    for j in range(N):
+        s = c[j]
+        for k in range(K):
+            s -= A[k, j] * y[k]
+        d[j] = s
+    r = np.zeros(K)
+    for j in range(N):
+        if pos[j] != BASIC and x[j] != 0.0:
+            for k in range(K):
+                r[k] -= A[k, j] * x[j]
+    for i in range(K):
+        s = 0.0
+        for k in range(K):
+            s += Binv[i, k] * r[k]
+        xB[i] = s
+
+
+@_jit
+def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
+    """Solve ``min c x, A x = 0, lower <= x <= upper`` from the basis ``basis``.
+
+    Parameters
+    ----------
+    A : ndarray of shape (K, N)
+    c, lower, upper : ndarray of shape (N,)
+        ``lower`` may be ``-inf`` and ``upper`` ``inf``.
+    basis : ndarray of int64, shape (K,)
+        Basic columns; updated in place.
+    pos : ndarray of int8, shape (N,)
+        :data:`BASIC`, :data:`AT_LOWER`, :data:`AT_UPPER` or :data:`AT_ZERO`
+        (a free nonbasic column); updated in place. Nonbasic positions are
+        corrected to the reduced costs' signs first.
+    x : ndarray of shape (N,)
+        Column values; written (nonbasic at their bounds, basic solved).
+    y : ndarray of shape (K,)
+        Written: the row duals ``B^{-T} c_B``.
+    max_iter : int
+
+    Returns
+    -------
+    status : int
+        :data:`OPTIMAL`, :data:`INFEASIBLE` or :data:`FAILED`.
+    iterations : int
+    """
+    K, N = A.shape
+    inf = np.inf
+    Binv = np.empty((K, K))
+    d = np.empty(N)
+    xB = np.empty(K)
+    ar = np.empty(N)
+    aq = np.empty(K)
+    ratio = np.empty(N)
+    cand = np.empty(N, dtype=np.int64)
+    flip = np.empty(N, dtype=np.int64)
+    if not _invert(A, basis, Binv):
+        return FAILED, 0
+    for i in range(K):
+        pos[basis[i]] = BASIC
+    _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+    # nonbasic columns to the bound their reduced cost asks for
+    for j in range(N):
+        if pos[j] == BASIC:
+            continue
+        lo, hi = lower[j], upper[j]
+        if lo == hi:
+            pos[j] = AT_LOWER
+        elif d[j] > DUAL_TOL:
+            if lo == -inf:
+                return FAILED, 0
+            pos[j] = AT_LOWER
+        elif d[j] < -DUAL_TOL:
+            if hi == inf:
+                return FAILED, 0
+            pos[j] = AT_UPPER
+        elif pos[j] == AT_LOWER and lo > -inf:
+            pass
+        elif pos[j] == AT_UPPER and hi < inf:
+            pass
+        elif lo > -inf:
+            pos[j] = AT_LOWER
+        elif hi < inf:
+            pos[j] = AT_UPPER
+        else:
+            pos[j] = AT_ZERO
+        x[j] = lower[j] if pos[j] == AT_LOWER else (upper[j] if pos[j] == AT_UPPER else 0.0)
+    _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+    fresh = True
+    since = 0
+    for it in range(max_iter):
+        # leaving row: the largest bound violation
+        r = -1
+        worst = PRIMAL_TOL
+        for i in range(K):
+            p = basis[i]
+            v = xB[i]
+            if v < lower[p] - worst:
+                worst = lower[p] - v
+                r = i
+            elif v > upper[p] + worst:
+                worst = v - upper[p]
+                r = i
+        if r < 0:
+            if fresh:
+                for i in range(K):
+                    x[basis[i]] = xB[i]
+                # dual feasibility check on the fresh duals
+                for j in range(N):
+                    if pos[j] == AT_LOWER and lower[j] < upper[j] and d[j] < -1e3 * DUAL_TOL:
+                        return FAILED, it
+                    if pos[j] == AT_UPPER and lower[j] < upper[j] and d[j] > 1e3 * DUAL_TOL:
+                        return FAILED, it
+                    if pos[j] == AT_ZERO and abs(d[j]) > 1e3 * DUAL_TOL:
+                        return FAILED, it
+                return OPTIMAL, it
+            if not _invert(A, basis, Binv):
+                return FAILED, it
+            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            fresh = True
+            since = 0
+            continue
+        p = basis[r]
+        below = xB[r] < lower[p]
+        s = -1.0 if below else 1.0
+        target = lower[p] if below else upper[p]
+        # pivot row
+        for j in range(N):
+            if pos[j] == BASIC or lower[j] == upper[j]:
+                continue
+            t = 0.0
+            for k in range(K):
+                t += Binv[r, k] * A[k, j]
+            ar[j] = t
+        n_cand = 0
+        for j in range(N):
+            if pos[j] == BASIC or lower[j] == upper[j]:
+                continue
+            a = s * ar[j]
+            if pos[j] == AT_LOWER and a > PIVOT_TOL:
+                ratio[j] = max(d[j], 0.0) / a
+            elif pos[j] == AT_UPPER and a < -PIVOT_TOL:
+                ratio[j] = min(d[j], 0.0) / a
+            elif pos[j] == AT_ZERO and abs(a) > PIVOT_TOL:
+                ratio[j] = 0.0
+            else:
+                continue
+            cand[n_cand] = j
+            n_cand += 1
+        if n_cand == 0:
+            if fresh:
+                return INFEASIBLE, it
+            if not _invert(A, basis, Binv):
+                return FAILED, it
+            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            fresh = True
+            since = 0
+            continue
+        order = np.argsort(ratio[cand[:n_cand]], kind="mergesort")
+        slope = worst
+        q = -1
+        n_flip = 0
+        k_q = -1
+        for k in range(n_cand):
+            j = cand[order[k]]
+            if lower[j] > -inf and upper[j] < inf and pos[j] != AT_ZERO:
+                step = abs(ar[j]) * (upper[j] - lower[j])
+                if slope - step > 0.0:
+                    slope -= step
+                    flip[n_flip] = j
+                    n_flip += 1
+                    continue
+            q = j
+            k_q = k
+            break
+        if q < 0:
+            if fresh:
+                return INFEASIBLE, it
+            if not _invert(A, basis, Binv):
+                return FAILED, it
+            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            fresh = True
+            since = 0
+            continue
+        # among the columns tied at this breakpoint, the largest pivot
+        t_q = ratio[q]
+        for k in range(k_q + 1, n_cand):
+            j = cand[order[k]]
+            if ratio[j] > t_q + 1e-12:
+                break
+            if abs(ar[j]) > abs(ar[q]):
+                q = j
+        t_q = ratio[q]
+        # duals
+        for j in range(N):
+            if pos[j] != BASIC and lower[j] != upper[j]:
+                d[j] -= t_q * s * ar[j]
+        d[p] = -t_q * s
+        d[q] = 0.0
+        # flips
+        if n_flip:
+            rhs = np.zeros(K)
+            for f in range(n_flip):
+                j = flip[f]
+                if pos[j] == AT_LOWER:
+                    delta = upper[j] - lower[j]
+                    pos[j] = AT_UPPER
+                    x[j] = upper[j]
+                else:
+                    delta = lower[j] - upper[j]
+                    pos[j] = AT_LOWER
+                    x[j] = lower[j]
+                for k in range(K):
+                    rhs[k] += A[k, j] * delta
+            for i in range(K):
+                t = 0.0
+                for k in range(K):
+                    t += Binv[i, k] * rhs[k]
+                xB[i] -= t
+        # entering column and primal step
+        for i in range(K):
+            t = 0.0
+            for k in range(K):
+                t += Binv[i, k] * A[k, q]
+            aq[i] = t
+        piv = aq[r]
+        if abs(piv) <= PIVOT_TOL:
+            return FAILED, it
+        theta = (xB[r] - target) / piv
+        for i in range(K):
+            xB[i] -= theta * aq[i]
+        xB[r] = x[q] + theta
+        x[p] = target
+        pos[p] = AT_LOWER if below else AT_UPPER
+        basis[r] = q
+        pos[q] = BASIC
+        # product-form update of the inverse
+        inv = 1.0 / piv
+        for k in range(K):
+            Binv[r, k] *= inv
+        for i in range(K):
+            if i != r and aq[i] != 0.0:
+                f = aq[i]
+                for k in range(K):
+                    Binv[i, k] -= f * Binv[r, k]
+        for k in range(K):
+            t = 0.0
+            for i in range(K):
+                t += Binv[i, k] * c[basis[i]]
+            y[k] = t
+        fresh = False
+        since += 1
+        if since >= REFACTOR_EVERY:
+            if not _invert(A, basis, Binv):
+                return FAILED, it
+            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            fresh = True
+            since = 0
+    return FAILED, max_iter

@@ -1,0 +1,163 @@
+"""The compiled leaf-LP dual simplex (sktree_symbolic._simplex) against HiGHS, the reference."""
+
+import numpy as np
+import pytest
+
+from sktree_symbolic import SymbolicTreeRegressor, _leaf, _simplex
+
+pytestmark = pytest.mark.skipif(not _simplex.AVAILABLE, reason="numba not installed (extra [fast])")
+
+
+def _pair(monkeypatch, *args):
+    """The same LeafProblem with HiGHS and with the compiled kernel."""
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "highs")
+    ref = _leaf.LeafProblem(*args)
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+    fast = _leaf.LeafProblem(*args)
+    assert (ref.engine, fast.engine) == ("highs", "compiled")
+    return ref, fast
+
+
+def _random_leaf_problem(rng):
+    n, K, n_out = int(rng.integers(5, 90)), int(rng.integers(1, 7)), int(rng.integers(1, 3))
+    Phi = rng.normal(size=(n, K))
+    Phi[:, 0] = 1.0
+    Y = rng.normal(size=(n, n_out)) * rng.choice([0.1, 1.0, 10.0])
+    w = rng.uniform(0.2, 1.0, size=n)
+    cb = float(rng.choice([0.5, 3.0, 100.0]))
+    pb = None if rng.random() < 0.3 else (float(-rng.uniform(0.2, 3)), float(rng.uniform(0.2, 3)))
+    pen = float(rng.choice([0.0, 1e-4, 1e-2, 0.3]))
+    return Phi, Y, w / w.sum(), np.ones(n_out), (-cb, cb), pen, pb
+
+
+def _leaves(rng, n, count):
+    for _ in range(count):
+        if rng.random() < 0.7:  # the exact search's sets: runs of sorted samples
+            a = int(rng.integers(0, n))
+            yield np.arange(a, int(rng.integers(a, n)) + 1)
+        else:
+            yield np.flatnonzero(rng.random(n) < 0.5)
+
+
+def _solve(lp, samples):
+    try:
+        return lp.solve(samples)
+    except ValueError as exc:
+        return str(exc), None
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_leaf_costs_match_highs_on_random_problems(monkeypatch, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(12):
+        args = _random_leaf_problem(rng)
+        ref, fast = _pair(monkeypatch, *args)
+        for samples in _leaves(rng, args[0].shape[0], 25):
+            before = sum(lp.n_fallbacks for lp in fast._lps)
+            (c_ref, coef_ref), (c_fast, coef_fast) = _solve(ref, samples), _solve(fast, samples)
+            if coef_ref is None or coef_fast is None:  # infeasible: the same error, from HiGHS
+                assert c_ref == c_fast
+                continue
+            # solved by the kernel itself, not by its HiGHS fallback
+            assert sum(lp.n_fallbacks for lp in fast._lps) == before
+            assert abs(c_fast - c_ref) <= 1e-8 * max(abs(c_ref), 1e-6)
+            # the compiled optimum is feasible: coefficients within their bounds, predictions
+            # within the prediction bounds on every training sample
+            assert np.all(np.abs(coef_fast) <= args[4][1] + 1e-12)
+            if args[6] is not None:
+                pred = args[0] @ coef_fast.T
+                assert pred.min() >= args[6][0] - 1e-7 and pred.max() <= args[6][1] + 1e-7
+
+
+def test_weighted_median_is_the_known_optimum(monkeypatch):
+    # one constant basis function: the L1 optimum is the weighted median
+    Phi = np.ones((5, 1))
+    Y = np.array([[1.0], [2.0], [7.0], [8.0], [30.0]])
+    w = np.array([0.1, 0.1, 0.4, 0.2, 0.2])
+    ref, fast = _pair(monkeypatch, Phi, Y, w, np.ones(1), (-100.0, 100.0), 0.0, None)
+    cost, coef = fast.solve(np.arange(5))
+    assert coef[0, 0] == pytest.approx(7.0, abs=1e-12)
+    assert cost == pytest.approx(0.1 * 6 + 0.1 * 5 + 0.2 * 1 + 0.2 * 23, abs=1e-12)
+    # a bound that binds: the best coefficient within [-5, 5] is 5
+    ref, fast = _pair(monkeypatch, Phi, Y, w, np.ones(1), (-5.0, 5.0), 0.0, None)
+    assert fast.solve(np.arange(5))[1][0, 0] == pytest.approx(5.0, abs=1e-12)
+
+
+def test_infeasible_leaf_gives_the_highs_error(monkeypatch):
+    # predictions must lie in [2, 3] but the coefficient is bounded by 1: no solution
+    Phi = np.ones((4, 1))
+    Y = np.arange(4.0).reshape(-1, 1)
+    ref, fast = _pair(monkeypatch, Phi, Y, np.full(4, 0.25), np.ones(1), (-1.0, 1.0), 0.0, (2.0, 3.0))
+    with pytest.raises(ValueError) as e_ref:
+        ref.solve(np.arange(4))
+    with pytest.raises(ValueError) as e_fast:
+        fast.solve(np.arange(4))
+    assert str(e_fast.value) == str(e_ref.value)
+    assert "no coefficients within coef_bound keep every training prediction" in str(e_fast.value)
+
+
+def test_a_failing_kernel_falls_back_to_highs(monkeypatch):
+    rng = np.random.default_rng(3)
+    args = _random_leaf_problem(rng)
+    ref, fast = _pair(monkeypatch, *args)
+    monkeypatch.setattr(_simplex, "dual_simplex",
+                        lambda *a: (_simplex.FAILED, 0))
+    for samples in _leaves(rng, args[0].shape[0], 10):
+        c_ref, c_fast = _solve(ref, samples)[0], _solve(fast, samples)[0]
+        assert c_fast == pytest.approx(c_ref, rel=1e-12, abs=1e-15)
+    assert sum(lp.n_fallbacks for lp in fast._lps) == 10 * len(fast._lps)
+
+
+def test_warm_start_saves_iterations(monkeypatch):
+    """A sweep of neighbouring leaves re-solves from the previous basis."""
+    rng = np.random.default_rng(0)
+    X = np.sort(rng.uniform(size=200))
+    Phi = np.column_stack([np.ones(200), X, X ** 2])
+    Y = (np.sin(6 * X) + 0.1 * rng.normal(size=200)).reshape(-1, 1)
+    w = np.full(200, 1 / 200)
+
+    def sweep_iterations(cold):
+        monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+        lp = _leaf.LeafProblem(Phi, Y, w, np.ones(1), (-100.0, 100.0), 1e-4, (-1000.0, 1000.0))
+        costs = []
+        for end in range(20, 200, 3):
+            if cold:
+                lp._lps[0]._cold()
+            costs.append(lp.solve(np.arange(end))[0])
+        return lp._lps[0].iterations, costs
+
+    warm, warm_costs = sweep_iterations(cold=False)
+    cold, cold_costs = sweep_iterations(cold=True)
+    np.testing.assert_allclose(warm_costs, cold_costs, rtol=1e-10)
+    assert warm < cold / 2, (warm, cold)
+
+
+def test_engine_choice(monkeypatch):
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "highs")
+    assert _leaf.leaf_lp_engine(3) == "highs"
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+    assert _leaf.leaf_lp_engine(3) == "compiled"
+    assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
+    monkeypatch.setattr(_simplex, "AVAILABLE", False)
+    assert _leaf.leaf_lp_engine(3) == "highs"
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "numba")
+    with pytest.raises(ValueError, match=r"SKTREE_SYMBOLIC_LEAF_LP='numba': use 'auto'"):
+        _leaf.leaf_lp_engine(3)
+
+
+def test_exact_search_same_optimum_and_leaf_lps_with_either_engine(monkeypatch):
+    rng = np.random.default_rng(5)
+    X = rng.uniform(size=(60, 2))
+    y = np.clip(3 * X[:, 0] - 1 + np.sin(5 * X[:, 1]), -1, 1)
+    fits = {}
+    for engine in ("highs", "auto"):
+        monkeypatch.setenv(_leaf.LEAF_LP_ENV, engine)
+        model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="exact",
+                                      split_penalty=1e-3, coef_penalty=1e-3).fit(X, y)
+        fits[engine] = model
+    a, b = fits["highs"], fits["auto"]
+    assert a.is_optimal_ and b.is_optimal_
+    assert b.objective_ == pytest.approx(a.objective_, rel=1e-9)
+    assert b.solver_stats_["leaf_solves"] == a.solver_stats_["leaf_solves"]
+    np.testing.assert_array_equal(a.tree_.threshold, b.tree_.threshold)
+    np.testing.assert_allclose(a.predict(X), b.predict(X), atol=1e-8)
