@@ -297,6 +297,117 @@ def jobs_ab(repeats, n_jobs, thresholds=0):
     return [row]
 
 
+GOAL_ENGINES = ("highs", "auto")
+"""Leaf-LP solvers of part 'goals' (``SKTREE_SYMBOLIC_LEAF_LP``): HiGHS, and the compiled
+kernel where numba is installed."""
+
+
+def _goal_problems():
+    """The problems of issue 15's goals: (name, X, Phi, y, depth, params, goal text)."""
+    try:
+        from benchmarks.peers import snap
+    except ImportError:  # pragma: no cover - run as a script
+        from peers import snap
+    X50, y50 = cstr_data(50)
+    P50 = np.asarray(make_basis("paper").fit(X50).transform(X50))
+    X1k, y1k = cstr_data(1000)
+    P1k = np.asarray(make_basis("paper").fit(X1k).transform(X1k))
+    X2, y2 = synthetic_data(200, 2)
+    X32 = snap(X2, X2, 32)[0]
+    lin = make_basis("linear")
+    repro = SETTINGS["paper-reproduction"]
+    return [
+        ("paper's problem, paper-reproduction", X50, P50, y50, 2, repro, ">= 40x faster than the cold MILP"),
+        ("paper's problem, as-printed", X50, P50, y50, 2, SETTINGS["as-printed"], "(as above)"),
+        ("1000 x 1, depth 2, paper basis", X1k, P1k, y1k, 2, repro,
+         "faster than the cold MILP on the paper's 50 samples"),
+        ("200 x 2, depth 3, linear, all thresholds", X2, np.asarray(lin.fit(X2).transform(X2)), y2, 3, repro,
+         "under twice the cold MILP's time"),
+        ("200 x 2, depth 3, linear, 32 thresholds", X32, np.asarray(lin.fit(X32).transform(X32)), y2, 3,
+         repro, "within 4x of STreeD"),
+    ]
+
+
+def goals(repeats, n_jobs, milp_time_limit):
+    """Issue 15's goal problems: each leaf-LP engine with 1 and ``n_jobs`` processes, alternated.
+
+    Per problem and configuration the median of ``repeats`` wall times of
+    ``exact.solve`` (the leaf model built inside, so its set-up is timed);
+    in the same run the cold MILP on the paper's problem (median of
+    ``repeats``, no start, ``mip_gap`` 1e-4) and STreeD on the 32-threshold
+    data (median of ``repeats``). Every configuration must reach the same
+    objective; the row records it and the tree's shape.
+    """
+    try:
+        from benchmarks.peers import run_streed
+    except ImportError:  # pragma: no cover - run as a script
+        from peers import run_streed
+    from sktree_symbolic import _leaf
+
+    problems = _goal_problems()
+    X50, P50, y50 = problems[0][1:4]
+    milp_times = []
+    for _ in range(repeats):
+        report, _ = run_milp(X50, P50, y50, 2, **SETTINGS["paper-reproduction"], time_limit=milp_time_limit)
+        milp_times.append(report.solve_time)
+    milp_time = float(np.median(milp_times))
+    print(f"cold MILP, paper's problem: median {milp_time:.3f} s of {np.round(milp_times, 3).tolist()}",
+          flush=True)
+    X32, y32 = problems[4][1], problems[4][3]
+    streed = [run_streed(X32, y32, X32, y32, 3, 32, 600.0) for _ in range(repeats)]
+    streed_time = float(np.median([r["time"] for r in streed])) if "time" in streed[0] else None
+    print(f"STreeD, 32 thresholds: median {streed_time} s", flush=True)
+    configs = [(engine, jobs) for engine in GOAL_ENGINES for jobs in dict.fromkeys((1, n_jobs))]
+    rows = []
+    saved = os.environ.get(_leaf.LEAF_LP_ENV)
+    try:
+        for name, X, Phi, y, depth, params, goal in problems:
+            runs = {c: [] for c in configs}
+            for _ in range(repeats):
+                for engine, jobs in configs:
+                    os.environ[_leaf.LEAF_LP_ENV] = engine
+                    used = _leaf.leaf_lp_engine(Phi.shape[1])
+                    root, report, elapsed, stats = run_exact(X, Phi, y, depth, **params, n_jobs=jobs)
+                    runs[(engine, jobs)].append((elapsed, report.objective, stats["leaf_solves"], used,
+                                                 _shape(root), report.is_optimal))
+            row = dict(problem=name, goal=goal, n_samples=len(y), n_basis=Phi.shape[1], depth=depth,
+                       milp_time=milp_time, streed_time=streed_time, load=os.getloadavg())
+            shapes = set()
+            for (_engine, jobs), rs in runs.items():
+                key = f"{rs[0][3]}_{jobs}"
+                row[f"time_{key}"] = float(np.median([r[0] for r in rs]))
+                row[f"times_{key}"] = [r[0] for r in rs]
+                row[f"objective_{key}"] = rs[0][1]
+                row[f"leaf_lps_{key}"] = rs[0][2]
+                row[f"proven_{key}"] = all(r[5] for r in rs)
+                shapes.update(r[4] for r in rs)
+                print(f"{name:<42} {rs[0][3]:>8} n_jobs={jobs}: median {row[f'time_{key}']:8.3f} s "
+                      f"objective {rs[0][1]:.10f} LPs {rs[0][2]:>6} proven {row[f'proven_{key}']}",
+                      flush=True)
+            row["same_tree"] = len(shapes) == 1
+            rows.append(row)
+    finally:
+        if saved is None:
+            os.environ.pop(_leaf.LEAF_LP_ENV, None)
+        else:
+            os.environ[_leaf.LEAF_LP_ENV] = saved
+    return rows
+
+
+def goals_markdown(rows, n_jobs):
+    """The goal table of part 'goals'."""
+    engines = [e for e in ("highs", "compiled") if f"time_{e}_1" in rows[0]]
+    cols = [(e, j) for e in engines for j in dict.fromkeys((1, n_jobs))]
+    head = " | ".join(f"{e}, {j} proc." for e, j in cols)
+    lines = [f"| problem | {head} | cold MILP (paper) | STreeD | goal |",
+             "|---" * (len(cols) + 4) + "|"]
+    for r in rows:
+        cells = " | ".join(f"{r[f'time_{e}_{j}']:.3f} s" for e, j in cols)
+        lines.append(f"| {r['problem']} | {cells} | {r['milp_time']:.2f} s | "
+                     f"{_fmt(r['streed_time'], '.3f')} s | {r['goal']} |")
+    return "\n".join(lines)
+
+
 def jobs_rule(repeats, n_jobs):
     """Small searches in one process and in ``n_jobs`` with the size rule off (part 4), median."""
     from sktree_symbolic.solvers import _parallel
@@ -411,9 +522,11 @@ def main(argv=None):
                         help="largest n_samples * 2**depth for which the MILP is run")
     parser.add_argument("--big-n", type=int, default=1000, help="samples of the one-feature goal")
     parser.add_argument("--parts", nargs="+", default=["paper", "scaling", "big"],
-                        choices=["paper", "scaling", "big", "bounds", "jobs"],
+                        choices=["paper", "scaling", "big", "bounds", "jobs", "goals"],
                         help="which parts to run ('bounds': the exact search's variants, "
-                             "SEARCH_VARIANTS; 'jobs': one process against --n-jobs)")
+                             "SEARCH_VARIANTS; 'jobs': one process against --n-jobs; 'goals': "
+                             "issue 15's goal problems with each leaf-LP solver, 1 and --n-jobs "
+                             "processes, --repeats runs each, medians)")
     parser.add_argument("--jobs-thresholds", type=int, default=0,
                         help="part 'jobs': snap each feature to this many thresholds (0: all)")
     parser.add_argument("--n-jobs", type=int, default=1,
@@ -431,7 +544,7 @@ def main(argv=None):
 
     # Import once so that HiGHS' banner and Pyomo's start-up are not timed.
     SymbolicTreeRegressor()
-    paper, table, big, bounds, jobs = [], [], [], [], []
+    paper, table, big, bounds, jobs, goal_rows = [], [], [], [], [], []
     if "paper" in args.parts:
         print("== The paper's problem (CSTR, 50 states, depth 2, paper basis) ==")
         paper = paper_problem(repeats, args.milp_time_limit, args.milp_repeats)
@@ -461,6 +574,11 @@ def main(argv=None):
         jobs = jobs_ab(repeats, args.n_jobs, args.jobs_thresholds)
         if not args.jobs_thresholds:
             jobs += jobs_rule(max(repeats, 3), args.n_jobs)
+    if "goals" in args.parts:
+        print(f"\n== Issue 15's goal problems: leaf-LP solvers x (1, {args.n_jobs}) processes, "
+              f"median of {args.repeats} ==")
+        goal_rows = goals(args.repeats, args.n_jobs, args.milp_time_limit)
+        print("\n" + goals_markdown(goal_rows, args.n_jobs))
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:
@@ -470,7 +588,7 @@ def main(argv=None):
                     args=vars(args))
         with open(args.out, "w") as fh:
             json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big,
-                           dual_bounds=bounds, jobs=jobs), fh, indent=1)
+                           dual_bounds=bounds, jobs=jobs, goals=goal_rows), fh, indent=1)
         print(f"\nwrote {args.out}")
 
 

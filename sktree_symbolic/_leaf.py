@@ -233,11 +233,12 @@ class _CompiledOutputLP:
         coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
         self.prediction_bounds = prediction_bounds
         eye = np.eye(K)
-        self.A = np.ascontiguousarray(np.hstack([-Phi.T, eye, -eye, eye]))
+        # A^T, row j the column j of the LP (see _simplex.dual_simplex)
+        self.AT = np.ascontiguousarray(np.vstack([-Phi, eye, -eye, eye]))
         self.c = np.concatenate([-np.asarray(y, dtype=np.float64), np.zeros(K), -coef_lb, coef_ub])
         self.lower = np.concatenate([np.zeros(n), -coef_penalty, np.zeros(2 * K)])
         self.upper = np.concatenate([np.zeros(n), coef_penalty, np.full(2 * K, np.inf)])
-        self.x = np.zeros(self.A.shape[1])
+        self.x = np.zeros(self.AT.shape[0])
         self.y = np.zeros(K)
         self._cold()
         self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
@@ -250,7 +251,7 @@ class _CompiledOutputLP:
     def _cold(self):
         """The basis of the ``mu`` columns (an identity block)."""
         self.basis = np.arange(self.n, self.n + self.K, dtype=np.int64)
-        self.pos = np.full(self.A.shape[1], self._simplex.AT_LOWER, dtype=np.int8)
+        self.pos = np.full(self.AT.shape[0], self._simplex.AT_LOWER, dtype=np.int8)
         self.pos[self.basis] = self._simplex.BASIC
 
     def _add_bound_columns(self, rows, upper):
@@ -258,7 +259,7 @@ class _CompiledOutputLP:
         ylb, yub = self.prediction_bounds
         sign, cost = (1.0, yub) if upper else (-1.0, -ylb)
         m = rows.size
-        self.A = np.ascontiguousarray(np.hstack([self.A, sign * self.bound_Phi[rows].T]))
+        self.AT = np.ascontiguousarray(np.vstack([self.AT, sign * self.bound_Phi[rows]]))
         self.c = np.concatenate([self.c, np.full(m, cost)])
         self.lower = np.concatenate([self.lower, np.zeros(m)])
         self.upper = np.concatenate([self.upper, np.full(m, np.inf)])
@@ -268,12 +269,12 @@ class _CompiledOutputLP:
 
     def _run(self):
         kernel = self._simplex.dual_simplex
-        status, it = kernel(self.A, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
+        status, it = kernel(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
                             self.y, self.max_iter)
         self.iterations += it
         if status == self._simplex.FAILED:
             self._cold()
-            status, it = kernel(self.A, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
+            status, it = kernel(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
                                 self.y, self.max_iter)
             self.iterations += it
         return status
@@ -319,8 +320,13 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 
-def leaf_lp_engine(n_basis):
+def leaf_lp_engine(n_basis, time_limited=False):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions gets.
+
+    The compiled kernel is loaded once per process, from numba's cache in
+    about half a second, or compiled in several seconds the first time after
+    an install; so a fit under a time limit (``time_limited``) uses it only
+    once it is loaded, and that time never counts against a limit.
 
     Raises
     ------
@@ -331,9 +337,11 @@ def leaf_lp_engine(n_basis):
     if choice not in ("auto", "highs"):
         raise ValueError(f"{LEAF_LP_ENV}={choice!r}: use 'auto' (compiled when numba is installed) "
                          "or 'highs'.")
-    from ._simplex import AVAILABLE
+    from . import _simplex
 
-    if choice == "auto" and AVAILABLE and n_basis <= COMPILED_MAX_BASIS:
+    if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS:
+        if time_limited and not _simplex.is_loaded():
+            return "highs"
         return "compiled"
     return "highs"
 
@@ -367,7 +375,7 @@ class LeafProblem:
     """
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
-                 prediction_bounds=None, constraint_Phi=None, rows=None):
+                 prediction_bounds=None, constraint_Phi=None, rows=None, engine=None):
         self._args = (Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
                       prediction_bounds, constraint_Phi)
         # ``rows``: the HiGHS models hold these samples' columns only (see copy).
@@ -404,7 +412,7 @@ class LeafProblem:
         # optimum once the data were scaled.
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
-        self.engine = leaf_lp_engine(K)
+        self.engine = leaf_lp_engine(K) if engine is None else engine
         model = _CompiledOutputLP if self.engine == "compiled" else _OutputLP
         self._lps = [
             model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
@@ -428,7 +436,7 @@ class LeafProblem:
         10^5 samples that is most of a leaf LP's time. :meth:`solve` refuses
         a sample outside ``rows``.
         """
-        return LeafProblem(*self._args, rows=self.rows if rows is None else rows)
+        return LeafProblem(*self._args, rows=self.rows if rows is None else rows, engine=self.engine)
 
     @property
     def n_outputs(self):

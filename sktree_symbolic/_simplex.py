@@ -52,8 +52,8 @@ try:  # the optional extra ``sktree-symbolic[fast]``
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _numba = None
 
-__all__ = ["AVAILABLE", "OPTIMAL", "INFEASIBLE", "FAILED", "dual_simplex", "AT_LOWER", "AT_UPPER",
-           "BASIC", "AT_ZERO"]
+__all__ = ["AVAILABLE", "is_loaded", "OPTIMAL", "INFEASIBLE", "FAILED", "dual_simplex", "AT_LOWER",
+           "AT_UPPER", "BASIC", "AT_ZERO"]
 
 AVAILABLE = _numba is not None
 """Whether the compiled kernel exists (numba importable)."""
@@ -71,6 +71,14 @@ PIVOT_TOL = 1e-9
 REFACTOR_EVERY = 32
 
 
+def is_loaded():
+    """Whether :func:`dual_simplex` is compiled (or loaded from numba's cache) in this process."""
+    return AVAILABLE and bool(dual_simplex.signatures)
+SCAN_FLIPS = 8
+"""Bound flips after which the ratio test sorts the remaining breakpoints instead of
+scanning for the smallest."""
+
+
 def _jit(fn):
     if _numba is None:
         return fn
@@ -78,14 +86,14 @@ def _jit(fn):
 
 
 @_jit
-def _invert(A, basis, Binv):
-    """``Binv = A[:, basis]^{-1}`` by Gauss-Jordan with partial pivoting; False if singular."""
+def _invert(AT, basis, Binv):
+    """``Binv = A[:, basis]^{-1}`` (``AT = A^T``) by Gauss-Jordan with partial pivoting; False if singular."""
     K = basis.shape[0]
     M = np.empty((K, 2 * K))
     scale = 0.0
     for i in range(K):
         for k in range(K):
-            v = A[i, basis[k]]
+            v = AT[basis[k], i]
             M[i, k] = v
             if abs(v) > scale:
                 scale = abs(v)
@@ -122,9 +130,9 @@ def _invert(A, basis, Binv):
 
 
 @_jit
-def _refresh(A, c, basis, pos, x, Binv, y, d, xB):
+def _refresh(AT, c, basis, pos, x, Binv, y, d, xB):
     """Recompute ``y``, ``d`` and ``x_B`` from the current inverse and nonbasic values."""
-    K, N = A.shape
+    N, K = AT.shape
     for k in range(K):
         s = 0.0
         for i in range(K):
@@ -133,13 +141,13 @@ def _refresh(A, c, basis, pos, x, Binv, y, d, xB):
     for j in range(N):
         s = c[j]
         for k in range(K):
-            s -= A[k, j] * y[k]
+            s -= AT[j, k] * y[k]
         d[j] = s
     r = np.zeros(K)
     for j in range(N):
         if pos[j] != BASIC and x[j] != 0.0:
             for k in range(K):
-                r[k] -= A[k, j] * x[j]
+                r[k] -= AT[j, k] * x[j]
     for i in range(K):
         s = 0.0
         for k in range(K):
@@ -148,12 +156,14 @@ def _refresh(A, c, basis, pos, x, Binv, y, d, xB):
 
 
 @_jit
-def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
+def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     """Solve ``min c x, A x = 0, lower <= x <= upper`` from the basis ``basis``.
 
     Parameters
     ----------
-    A : ndarray of shape (K, N)
+    AT : ndarray of shape (N, K)
+        The constraint matrix transposed, C-contiguous (a column of ``A`` is a
+        row here, so pricing reads memory in order).
     c, lower, upper : ndarray of shape (N,)
         ``lower`` may be ``-inf`` and ``upper`` ``inf``.
     basis : ndarray of int64, shape (K,)
@@ -174,7 +184,7 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
         :data:`OPTIMAL`, :data:`INFEASIBLE` or :data:`FAILED`.
     iterations : int
     """
-    K, N = A.shape
+    N, K = AT.shape
     inf = np.inf
     Binv = np.empty((K, K))
     d = np.empty(N)
@@ -184,11 +194,11 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
     ratio = np.empty(N)
     cand = np.empty(N, dtype=np.int64)
     flip = np.empty(N, dtype=np.int64)
-    if not _invert(A, basis, Binv):
+    if not _invert(AT, basis, Binv):
         return FAILED, 0
     for i in range(K):
         pos[basis[i]] = BASIC
-    _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+    _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
     # nonbasic columns to the bound their reduced cost asks for
     for j in range(N):
         if pos[j] == BASIC:
@@ -215,7 +225,7 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
         else:
             pos[j] = AT_ZERO
         x[j] = lower[j] if pos[j] == AT_LOWER else (upper[j] if pos[j] == AT_UPPER else 0.0)
-    _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+    _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
     fresh = True
     since = 0
     for it in range(max_iter):
@@ -244,9 +254,9 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
                     if pos[j] == AT_ZERO and abs(d[j]) > 1e3 * DUAL_TOL:
                         return FAILED, it
                 return OPTIMAL, it
-            if not _invert(A, basis, Binv):
+            if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
             fresh = True
             since = 0
             continue
@@ -260,7 +270,7 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
                 continue
             t = 0.0
             for k in range(K):
-                t += Binv[r, k] * A[k, j]
+                t += Binv[r, k] * AT[j, k]
             ar[j] = t
         n_cand = 0
         for j in range(N):
@@ -280,19 +290,37 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
         if n_cand == 0:
             if fresh:
                 return INFEASIBLE, it
-            if not _invert(A, basis, Binv):
+            if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
             fresh = True
             since = 0
             continue
-        order = np.argsort(ratio[cand[:n_cand]], kind="mergesort")
+        # Breakpoints in increasing order: the smallest of the rest, found by a scan while few
+        # columns flip (the usual case), the rest sorted once when many do.
         slope = worst
         q = -1
         n_flip = 0
-        k_q = -1
-        for k in range(n_cand):
-            j = cand[order[k]]
+        used = 0
+        while used < n_cand:
+            if n_flip == SCAN_FLIPS:
+                rest = cand[used:n_cand].copy()
+                order = np.argsort(ratio[rest])
+                for k in range(rest.shape[0]):
+                    cand[used + k] = rest[order[k]]
+            if n_flip >= SCAN_FLIPS:
+                k_min = used
+            else:
+                k_min = used
+                t_min = ratio[cand[used]]
+                for k in range(used + 1, n_cand):
+                    if ratio[cand[k]] < t_min:
+                        t_min = ratio[cand[k]]
+                        k_min = k
+            j = cand[k_min]
+            cand[k_min] = cand[used]
+            cand[used] = j
+            used += 1
             if lower[j] > -inf and upper[j] < inf and pos[j] != AT_ZERO:
                 step = abs(ar[j]) * (upper[j] - lower[j])
                 if slope - step > 0.0:
@@ -301,24 +329,21 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
                     n_flip += 1
                     continue
             q = j
-            k_q = k
             break
         if q < 0:
             if fresh:
                 return INFEASIBLE, it
-            if not _invert(A, basis, Binv):
+            if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
             fresh = True
             since = 0
             continue
         # among the columns tied at this breakpoint, the largest pivot
         t_q = ratio[q]
-        for k in range(k_q + 1, n_cand):
-            j = cand[order[k]]
-            if ratio[j] > t_q + 1e-12:
-                break
-            if abs(ar[j]) > abs(ar[q]):
+        for k in range(used, n_cand):
+            j = cand[k]
+            if ratio[j] <= t_q + 1e-12 and abs(ar[j]) > abs(ar[q]):
                 q = j
         t_q = ratio[q]
         # duals
@@ -341,7 +366,7 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
                     pos[j] = AT_LOWER
                     x[j] = lower[j]
                 for k in range(K):
-                    rhs[k] += A[k, j] * delta
+                    rhs[k] += AT[j, k] * delta
             for i in range(K):
                 t = 0.0
                 for k in range(K):
@@ -351,7 +376,7 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
         for i in range(K):
             t = 0.0
             for k in range(K):
-                t += Binv[i, k] * A[k, q]
+                t += Binv[i, k] * AT[q, k]
             aq[i] = t
         piv = aq[r]
         if abs(piv) <= PIVOT_TOL:
@@ -381,9 +406,9 @@ def dual_simplex(A, c, lower, upper, basis, pos, x, y, max_iter):
         fresh = False
         since += 1
         if since >= REFACTOR_EVERY:
-            if not _invert(A, basis, Binv):
+            if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(A, c, basis, pos, x, Binv, y, d, xB)
+            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
             fresh = True
             since = 0
     return FAILED, max_iter

@@ -161,3 +161,22 @@ def test_exact_search_same_optimum_and_leaf_lps_with_either_engine(monkeypatch):
     assert b.solver_stats_["leaf_solves"] == a.solver_stats_["leaf_solves"]
     np.testing.assert_array_equal(a.tree_.threshold, b.tree_.threshold)
     np.testing.assert_allclose(a.predict(X), b.predict(X), atol=1e-8)
+
+
+def test_a_time_limited_fit_does_not_wait_for_the_kernel_to_load(monkeypatch):
+    from sktree_symbolic._problem import Deadline, TreeProblem
+
+    X = np.linspace(0, 1, 20).reshape(-1, 1)
+    Phi = np.column_stack([np.ones(20), X[:, 0]])
+
+    def engine(time_limit):
+        problem = TreeProblem.from_user(X, Phi, X, np.full(20, 1 / 20), np.ones(1), 1, 0.0, 0.0,
+                                        (-10.0, 10.0), None, Deadline(time_limit))
+        return problem.leaf_problem().engine
+
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+    assert engine(None) == "compiled" and _simplex.is_loaded() in (True, False)
+    monkeypatch.setattr(_simplex, "is_loaded", lambda: False)
+    assert (engine(None), engine(5.0)) == ("compiled", "highs")
+    monkeypatch.setattr(_simplex, "is_loaded", lambda: True)
+    assert engine(5.0) == "compiled"
