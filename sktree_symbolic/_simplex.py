@@ -130,19 +130,26 @@ def _invert(AT, basis, Binv):
 
 
 @_jit
-def _refresh(AT, c, basis, pos, x, Binv, y, d, xB):
-    """Recompute ``y``, ``d`` and ``x_B`` from the current inverse and nonbasic values."""
-    N, K = AT.shape
+def _duals(AT, c, basis, Binv, y, d, act, n_act):
+    """``y = B^{-T} c_B`` and the reduced costs ``d`` of the columns ``act[:n_act]``."""
+    K = basis.shape[0]
     for k in range(K):
         s = 0.0
         for i in range(K):
             s += Binv[i, k] * c[basis[i]]
         y[k] = s
-    for j in range(N):
+    for a in range(n_act):
+        j = act[a]
         s = c[j]
         for k in range(K):
             s -= AT[j, k] * y[k]
         d[j] = s
+
+
+@_jit
+def _primal(AT, pos, x, Binv, xB):
+    """``x_B = -B^{-1} A_N x_N`` (the right-hand side is 0)."""
+    N, K = AT.shape
     r = np.zeros(K)
     for j in range(N):
         if pos[j] != BASIC and x[j] != 0.0:
@@ -194,11 +201,19 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     ratio = np.empty(N)
     cand = np.empty(N, dtype=np.int64)
     flip = np.empty(N, dtype=np.int64)
+    # Columns with equal bounds (the samples outside the leaf) never enter: every loop over
+    # columns runs over the others only.
+    act = np.empty(N, dtype=np.int64)
+    n_act = 0
+    for j in range(N):
+        if lower[j] != upper[j]:
+            act[n_act] = j
+            n_act += 1
     if not _invert(AT, basis, Binv):
         return FAILED, 0
     for i in range(K):
         pos[basis[i]] = BASIC
-    _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+    _duals(AT, c, basis, Binv, y, d, act, n_act)
     # nonbasic columns to the bound their reduced cost asks for
     for j in range(N):
         if pos[j] == BASIC:
@@ -225,38 +240,49 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         else:
             pos[j] = AT_ZERO
         x[j] = lower[j] if pos[j] == AT_LOWER else (upper[j] if pos[j] == AT_UPPER else 0.0)
-    _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+    _primal(AT, pos, x, Binv, xB)
     fresh = True
     since = 0
     for it in range(max_iter):
-        # leaving row: the largest bound violation
+        # leaving row: dual steepest edge, the largest violation^2 / |row r of B^-1|^2 (exact
+        # weights: K is small)
         r = -1
-        worst = PRIMAL_TOL
+        worst = 0.0
+        score = 0.0
         for i in range(K):
             p = basis[i]
             v = xB[i]
-            if v < lower[p] - worst:
-                worst = lower[p] - v
-                r = i
-            elif v > upper[p] + worst:
-                worst = v - upper[p]
+            if v < lower[p] - PRIMAL_TOL:
+                viol = lower[p] - v
+            elif v > upper[p] + PRIMAL_TOL:
+                viol = v - upper[p]
+            else:
+                continue
+            weight = 0.0
+            for k in range(K):
+                weight += Binv[i, k] * Binv[i, k]
+            if viol * viol > score * weight:
+                score = viol * viol / weight
+                worst = viol
                 r = i
         if r < 0:
             if fresh:
                 for i in range(K):
                     x[basis[i]] = xB[i]
                 # dual feasibility check on the fresh duals
-                for j in range(N):
-                    if pos[j] == AT_LOWER and lower[j] < upper[j] and d[j] < -1e3 * DUAL_TOL:
+                for ia in range(n_act):
+                    j = act[ia]
+                    if pos[j] == AT_LOWER and d[j] < -1e3 * DUAL_TOL:
                         return FAILED, it
-                    if pos[j] == AT_UPPER and lower[j] < upper[j] and d[j] > 1e3 * DUAL_TOL:
+                    if pos[j] == AT_UPPER and d[j] > 1e3 * DUAL_TOL:
                         return FAILED, it
                     if pos[j] == AT_ZERO and abs(d[j]) > 1e3 * DUAL_TOL:
                         return FAILED, it
                 return OPTIMAL, it
             if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+            _duals(AT, c, basis, Binv, y, d, act, n_act)
+            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
             continue
@@ -265,16 +291,18 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         s = -1.0 if below else 1.0
         target = lower[p] if below else upper[p]
         # pivot row
-        for j in range(N):
-            if pos[j] == BASIC or lower[j] == upper[j]:
+        for ia in range(n_act):
+            j = act[ia]
+            if pos[j] == BASIC:
                 continue
             t = 0.0
             for k in range(K):
                 t += Binv[r, k] * AT[j, k]
             ar[j] = t
         n_cand = 0
-        for j in range(N):
-            if pos[j] == BASIC or lower[j] == upper[j]:
+        for ia in range(n_act):
+            j = act[ia]
+            if pos[j] == BASIC:
                 continue
             a = s * ar[j]
             if pos[j] == AT_LOWER and a > PIVOT_TOL:
@@ -292,7 +320,8 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 return INFEASIBLE, it
             if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+            _duals(AT, c, basis, Binv, y, d, act, n_act)
+            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
             continue
@@ -335,7 +364,8 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 return INFEASIBLE, it
             if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+            _duals(AT, c, basis, Binv, y, d, act, n_act)
+            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
             continue
@@ -347,8 +377,9 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 q = j
         t_q = ratio[q]
         # duals
-        for j in range(N):
-            if pos[j] != BASIC and lower[j] != upper[j]:
+        for ia in range(n_act):
+            j = act[ia]
+            if pos[j] != BASIC:
                 d[j] -= t_q * s * ar[j]
         d[p] = -t_q * s
         d[q] = 0.0
@@ -408,7 +439,8 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         if since >= REFACTOR_EVERY:
             if not _invert(AT, basis, Binv):
                 return FAILED, it
-            _refresh(AT, c, basis, pos, x, Binv, y, d, xB)
+            _duals(AT, c, basis, Binv, y, d, act, n_act)
+            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
     return FAILED, max_iter
