@@ -226,10 +226,10 @@ class _CompiledOutputLP:
         self._args = (Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds, bound_Phi)
         n, K = Phi.shape
         self.n, self.K = n, K
-        self.bound_Phi = Phi if bound_Phi is None else bound_Phi
+        self.bound_Phi = np.ascontiguousarray(Phi if bound_Phi is None else bound_Phi, dtype=np.float64)
         coef_lb = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (K,))
         coef_ub = np.broadcast_to(np.asarray(coef_bounds[1], dtype=np.float64), (K,))
-        self.coef_bounds = coef_lb, coef_ub
+        self.coef_bounds = np.ascontiguousarray(coef_lb), np.ascontiguousarray(coef_ub)
         coef_penalty = np.broadcast_to(np.asarray(coef_penalty, dtype=np.float64), (K,))
         self.prediction_bounds = prediction_bounds
         eye = np.eye(K)
@@ -240,6 +240,7 @@ class _CompiledOutputLP:
         self.upper = np.concatenate([np.zeros(n), coef_penalty, np.full(2 * K, np.inf)])
         self.x = np.zeros(self.AT.shape[0])
         self.y = np.zeros(K)
+        self.coef = np.zeros(K)
         self._cold()
         self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
         self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
@@ -279,17 +280,31 @@ class _CompiledOutputLP:
             self.iterations += it
         return status
 
-    def solve(self, sample_weight):
-        """Solve with ``|alpha_i| <= sample_weight[i]`` (n,); return ``(status, coef)``."""
-        self.lower[: self.n] = -sample_weight
-        self.upper[: self.n] = sample_weight
+    def _step(self, mask, weight, rows):
+        sx = self._simplex
+        lo, hi = (-np.inf, np.inf) if self.prediction_bounds is None else self.prediction_bounds
+        return sx.leaf_step(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
+                            self.y, self.max_iter, mask, weight, rows, self.coef_bounds[0],
+                            self.coef_bounds[1], self.coef, self.bound_Phi, float(lo), float(hi),
+                            self.has_upper, self.has_lower)
+
+    def solve(self, mask, weight, rows):
+        """Solve with ``|alpha_i| <= weight[rows[i]]`` where ``mask[rows[i]]`` (else 0).
+
+        Returns ``(status, coef)`` as :meth:`_OutputLP.solve`.
+        """
         while True:
-            if self._run() != self._simplex.OPTIMAL:
-                return self._fallback(sample_weight)
-            coef = np.clip(self.y, *self.coef_bounds)
-            over, under = _violated_bounds(self, coef)
-            if not (over.size or under.size):
-                return "Optimal", coef
+            status, it, violated = self._step(mask, weight, rows)
+            self.iterations += it
+            if status == self._simplex.FAILED:
+                self._cold()
+                status, it, violated = self._step(mask, weight, rows)
+                self.iterations += it
+            if status != self._simplex.OPTIMAL:
+                return self._fallback(np.where(mask, weight, 0.0)[rows])
+            if not violated:
+                return "Optimal", self.coef.copy()
+            over, under = _violated_bounds(self, self.coef)
             if over.size:
                 self._add_bound_columns(over, upper=True)
             if under.size:
@@ -413,6 +428,18 @@ class LeafProblem:
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         self.engine = leaf_lp_engine(K) if engine is None else engine
+        self.lp_weight = self.lp_scale * np.asarray(sample_weight, dtype=np.float64)
+        if self.engine == "compiled":
+            from . import _simplex
+
+            # C-contiguous float64 everywhere: one compiled specialisation of each function
+            self._simplex = _simplex
+            self._lp_rows = (np.arange(Phi.shape[0], dtype=np.int64) if self.rows is None
+                             else self.rows.astype(np.int64))
+            self._cost_args = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
+                Phi, Y, sample_weight))
+            self._cost_tail = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
+                self.coef_penalty, self.output_weight, self.phi_scale, self.y_scale))
         model = _CompiledOutputLP if self.engine == "compiled" else _OutputLP
         self._lps = [
             model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
@@ -465,15 +492,18 @@ class LeafProblem:
         """
         mask = np.zeros(self.Phi.shape[0], dtype=bool)
         mask[samples] = True
-        w = np.where(mask, self.lp_scale * self.sample_weight, 0.0)
         if self.rows is not None:
             if np.count_nonzero(mask[self.rows]) != np.count_nonzero(mask):
                 raise ValueError("This leaf LP holds the columns of its rows only: a leaf "
                                  "with samples outside them needs LeafProblem.copy() of all rows.")
-            w = w[self.rows]
+        compiled = self.engine == "compiled"
+        if not compiled:
+            w = np.where(mask, self.lp_weight, 0.0)
+            if self.rows is not None:
+                w = w[self.rows]
         coef = np.empty((self.n_outputs, self.Phi.shape[1]))
         for o, lp in enumerate(self._lps):
-            status, c = lp.solve(w)
+            status, c = lp.solve(mask, self.lp_weight, self._lp_rows) if compiled else lp.solve(w)
             self.n_solves += 1
             if c is None:
                 raise ValueError(
@@ -481,7 +511,11 @@ class LeafProblem:
                     "coefficients within coef_bound keep every training prediction "
                     "within prediction_bounds. Widen prediction_bounds or coef_bound."
                 )
-            coef[o] = clean_coef(c, self.phi_scale, self.y_scale[o])
+            coef[o] = c if compiled else clean_coef(c, self.phi_scale, self.y_scale[o])
+        if compiled:  # clean_coef and cost in one compiled pass
+            cost = self._simplex.leaf_cost(*self._cost_args, np.flatnonzero(mask), coef,
+                                           *self._cost_tail, COEF_ZERO_TOL)
+            return cost, coef
         return self.cost(mask, coef), coef
 
     def last_dual(self):

@@ -444,3 +444,72 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
             fresh = True
             since = 0
     return FAILED, max_iter
+
+
+# ---------------------------------------------------------------- the leaf LP around the kernel
+@_jit
+def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, coef_lb, coef_ub,
+              coef, bound_Phi, ylb, yub, has_upper, has_lower):
+    """One solve of a leaf LP (``_leaf._CompiledOutputLP``) in compiled code.
+
+    Sets the ``alpha`` bounds to ``+-weight[rows[i]]`` for the samples of
+    ``mask`` (0 for the others), runs :func:`dual_simplex`, writes the
+    coefficients clipped to ``[coef_lb, coef_ub]`` into ``coef`` and checks
+    the prediction bounds ``[ylb, yub]`` on the rows of ``bound_Phi`` whose
+    bound column is not in the model yet (``has_upper`` / ``has_lower``),
+    with the tolerance of ``_leaf._violated_bounds``.
+
+    Returns
+    -------
+    status, iterations : int
+        As :func:`dual_simplex`.
+    violated : bool
+        Whether a missing prediction-bound column is violated (the caller
+        adds the columns and solves again).
+    """
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        v = weight[r] if mask[r] else 0.0
+        lower[i] = -v
+        upper[i] = v
+    status, it = dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter)
+    if status != OPTIMAL:
+        return status, it, False
+    K = coef.shape[0]
+    for k in range(K):
+        coef[k] = min(max(y[k], coef_lb[k]), coef_ub[k])
+    if ylb == -np.inf and yub == np.inf:
+        return status, it, False
+    hi_tol = yub + 1e-9 * max(1.0, abs(yub))
+    lo_tol = ylb - 1e-9 * max(1.0, abs(ylb))
+    for j in range(bound_Phi.shape[0]):
+        p = 0.0
+        for k in range(K):
+            p += bound_Phi[j, k] * coef[k]
+        if (p > hi_tol and not has_upper[j]) or (p < lo_tol and not has_lower[j]):
+            return status, it, True
+    return status, it, False
+
+
+@_jit
+def leaf_cost(Phi, Y, sample_weight, samples, coef, coef_penalty, output_weight, phi_scale, y_scale,
+              zero_tol):
+    """``_leaf.LeafProblem.cost`` after ``_leaf.clean_coef`` (applied to ``coef`` in place)."""
+    n_out, K = coef.shape
+    total = 0.0
+    for o in range(n_out):
+        scale = y_scale[o] if y_scale[o] > 0 else 1.0
+        l1 = 0.0
+        for k in range(K):
+            if abs(coef[o, k]) * phi_scale[k] <= zero_tol * scale:
+                coef[o, k] = 0.0
+            l1 += abs(coef[o, k]) * coef_penalty[k]
+        err = 0.0
+        for a in range(samples.shape[0]):
+            i = samples[a]
+            p = 0.0
+            for k in range(K):
+                p += Phi[i, k] * coef[o, k]
+            err += sample_weight[i] * abs(Y[i, o] - p)
+        total += output_weight[o] * (err + l1)
+    return total

@@ -100,8 +100,7 @@ def test_a_failing_kernel_falls_back_to_highs(monkeypatch):
     rng = np.random.default_rng(3)
     args = _random_leaf_problem(rng)
     ref, fast = _pair(monkeypatch, *args)
-    monkeypatch.setattr(_simplex, "dual_simplex",
-                        lambda *a: (_simplex.FAILED, 0))
+    monkeypatch.setattr(_simplex, "leaf_step", lambda *a: (_simplex.FAILED, 0, False))
     for samples in _leaves(rng, args[0].shape[0], 10):
         c_ref, c_fast = _solve(ref, samples)[0], _solve(fast, samples)[0]
         assert c_fast == pytest.approx(c_ref, rel=1e-12, abs=1e-15)
