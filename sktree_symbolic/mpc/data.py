@@ -702,18 +702,26 @@ def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_
     )
 
 
-def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, box=None, n_jobs=None):
-    """States visited by the case's MPC in closed loop from seeded start states.
+def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, box=None, n_jobs=None,
+                      policy=None):
+    """States visited in closed loop, by the case's MPC or by a law, from seeded start states.
 
     Box samplers spread labels evenly; a law is used along the trajectories
     the controller drives, so labels there matter most. This draws
     ``n_trajectories`` start states with :func:`feasible_initial_states`
-    (seeded), runs the case's MPC on the plant with
+    (seeded), runs the case's MPC (or ``policy``) on the plant with
     :func:`evaluate_closed_loop` for ``n_steps`` actions each, and returns
     the state at every action (with the previous input appended for an MPC
     with ``previous_input``): the law's arguments along the way. Label them
     with :func:`generate_dataset` (any backend, with a ``store``); the labels
     are the MPC's at those states.
+
+    With a fitted law as ``policy`` these are the states the *law* drives the
+    plant through, where its own errors have taken it: labelling them with
+    the MPC and refitting on all labels is one round of on-policy data
+    aggregation (DAgger: Ross, Gordon and Bagnell, "A reduction of imitation
+    learning and structured prediction to no-regret online learning", 2011),
+    the usual cure when a law that fits its labels well drifts in closed loop.
 
     Parameters
     ----------
@@ -729,6 +737,10 @@ def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, 
         Where start states are drawn (as in :func:`feasible_initial_states`).
     n_jobs : int, default=None
         joblib workers for the runs.
+    policy : estimator or callable, default=None
+        The law to run (as in :func:`evaluate_closed_loop`: a function of the
+        state, and of ``u_prev`` where the MPC has ``previous_input``); default
+        the case's MPC.
 
     Returns
     -------
@@ -748,7 +760,8 @@ def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, 
 
     n_steps = case.n_steps if n_steps is None else _n(n_steps, "n_steps")
     X0 = feasible_initial_states(case, n_trajectories, random_state, box=box)
-    ev = evaluate_closed_loop(case, case.controller, X0, n_steps=n_steps, n_jobs=n_jobs)
+    ev = evaluate_closed_loop(case, case.controller if policy is None else policy, X0, n_steps=n_steps,
+                              n_jobs=n_jobs)
     mpc = case.controller
     rows = []
     for r, err in zip(ev.results, ev.errors, strict=True):

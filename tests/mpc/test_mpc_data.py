@@ -129,6 +129,28 @@ def test_trajectory_states_follow_the_mpc_closed_loop():
     np.testing.assert_allclose(data.U, sim.u, atol=1e-5)
 
 
+def test_trajectory_states_of_a_law_follow_the_law():
+    from sktree_symbolic.mpc import (
+        double_integrator,
+        feasible_initial_states,
+        simulate_closed_loop,
+        trajectory_states,
+    )
+
+    case = double_integrator()
+
+    def law(x):  # a saturated LQR-like law, not the MPC
+        return np.clip([-0.4 * x[0] - 1.0 * x[1]], -1.0, 1.0)
+
+    S = trajectory_states(case, 2, random_state=4, n_steps=8, policy=law)
+    X0 = feasible_initial_states(case, 2, random_state=4)
+    sim = simulate_closed_loop(case.system, law, X0[1], case.dt, 8 * case.dt, method=case.sim_method)
+    np.testing.assert_allclose(S[8:16], sim.x[:-1], atol=1e-9)
+    # not the MPC's trajectory from the same state
+    mpc = trajectory_states(case, 2, random_state=4, n_steps=8)
+    assert np.abs(mpc[8:16] - S[8:16]).max() > 1e-2
+
+
 def test_active_states_go_where_the_first_tree_errs():
     from sklearn.tree import DecisionTreeRegressor
 
