@@ -50,6 +50,9 @@ from _machine import machine_info  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 SEED_DATA, SEED_TRAJ, SEED_EVAL, SEED_SPLIT = 0, 7, 2026, 1
+SEED_DAGGER, SEED_VALIDATION = 1000, 3000
+"""Start states of the on-policy rounds (round r draws with SEED_DAGGER + r - 1) and of the
+validation closed loops that choose a round; neither meets the 50 evaluation states (SEED_EVAL)."""
 
 #: Per case: data, the symbolic tree's search grid, baselines' sizes, closed loop.
 CASES = {
@@ -80,6 +83,11 @@ CASES = {
         tree_grid=dict(max_depth=[3, 4], basis=["linear"], coef_penalty=[0.0]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=0.0),
         tree_time_limit=120.0,
+        # on-policy labels (DAgger) for the symbolic tree and the MLP alike: each round runs the
+        # current law from 40 start states for 60 steps, labels the visited states with the MPC
+        # and refits on everything; the round with the lowest mean loss on 20 validation start
+        # states is kept
+        dagger=dict(models=["symbolic_tree", "mlp"], rounds=2, trajectories=40, steps=60, validation=20),
         sparse_basis="linear", cart_depth=6,
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
@@ -324,6 +332,83 @@ def time_c(est, Z, repeats=2000):
 
 
 # ------------------------------------------------------------------ closed loop
+def law_of(name, est, lo, hi):
+    """The closed-loop policy of a fitted model (generated code for the symbolic ones)."""
+    if isinstance(est, WithDirection):
+        return Law(lo, hi, source=est.tree.to_python(), direction=est.W)
+    generated = ("symbolic_tree", "sparse_regression", "symbolic_tree_oblique")
+    src = est.to_python() if base_name(name) in generated else None
+    return Law(lo, hi, source=src, model=None if src else est)
+
+
+def base_name(name):
+    """The model a row derives from: ``symbolic_tree_dagger`` -> ``symbolic_tree``."""
+    return name.removesuffix("_dagger")
+
+
+def dagger(case, d, name, est, X, U, n_jobs, validation=None):
+    """Rounds of on-policy labels (DAgger, Ross et al. 2011) for one fitted model.
+
+    Round ``r`` runs the current law in closed loop from ``d["trajectories"]``
+    start states (seed ``SEED_DAGGER + r - 1``) for ``d["steps"]`` actions
+    (:func:`sktree_symbolic.mpc.trajectory_states` with ``policy``), labels
+    every visited state with the case's MPC, and refits a clone of ``est``
+    on all labels so far. The round with the lowest mean closed-loop loss
+    from ``d["validation"]`` validation start states (seed
+    ``SEED_VALIDATION``, against the MPC's runs from them) is returned,
+    round 0 (``est`` itself) included. ``validation``: the MPC's evaluation
+    from those states, if already computed.
+    """
+    from sklearn.base import clone
+
+    from sktree_symbolic.mpc import (
+        closed_loop_loss,
+        evaluate_closed_loop,
+        feasible_initial_states,
+        generate_dataset,
+        trajectory_states,
+    )
+
+    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    if validation is None:
+        V0 = feasible_initial_states(case, d["validation"], random_state=SEED_VALIDATION)
+        validation = evaluate_closed_loop(case, case.controller, V0, n_jobs=n_jobs)
+
+    def validation_loss(model):
+        ev = evaluate_closed_loop(case, law_of(name, model, lo, hi), validation.initial_states, n_jobs=n_jobs)
+        loss = closed_loop_loss(ev, validation)
+        return float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")
+
+    rounds = [dict(round=0, n_train=int(len(X)), validation_loss_pct=validation_loss(est))]
+    best, current = (rounds[0]["validation_loss_pct"], 0, est), est
+    for r in range(1, d["rounds"] + 1):
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            Z = trajectory_states(case, d["trajectories"], random_state=SEED_DAGGER + r - 1,
+                                  n_steps=d["steps"], n_jobs=n_jobs, policy=law_of(name, current, lo, hi))
+            data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
+        t_label = time.perf_counter() - t0
+        X, U = np.vstack([X, data.X]), np.vstack([U, data.U])
+        t1 = time.perf_counter()
+        current = clone(est)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            current.fit(X, _y(U))
+        t_fit = time.perf_counter() - t1
+        loss = validation_loss(current)
+        rounds.append(dict(round=r, n_visited=int(len(Z)), n_labelled=int(data.n_samples),
+                           n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=loss,
+                           label_seconds=t_label, fit_seconds=t_fit))
+        print(f"[{case.name}] {name} on-policy round {r}: {data.n_samples} new labels, validation loss "
+              f"{loss:.3f} % ({t_label:.0f} s labels, {t_fit:.0f} s fit)", flush=True)
+        if loss < best[0]:
+            best = (loss, r, current)
+    info = dict(rounds=rounds, chosen_round=best[1], validation_states=int(len(validation.initial_states)),
+                n_rounds=d["rounds"], trajectories=d["trajectories"], steps=d["steps"])
+    return best[2], info, validation
+
+
 def closed_loop(case, laws, n_eval, n_jobs):
     from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop, feasible_initial_states
 
@@ -401,7 +486,8 @@ def figures(case, models, evals, X0, out):
     else:
         names = case.system.state_names + case.system.input_names
         fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
-        for name, style in (("mpc", "-"), ("symbolic_tree", "--"), ("mlp", ":")):
+        shown = [("mpc", "-"), ("symbolic_tree", "--"), ("symbolic_tree_dagger", "-."), ("mlp", ":")]
+        for name, style in [(n, st) for n, st in shown if n in evals]:
             r = evals[name].results[0]
             if r is None:
                 continue
@@ -470,14 +556,15 @@ def run_case(name, args):
     data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
     models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
-    laws = {}
-    for m, est in models.items():
-        if isinstance(est, WithDirection):
-            laws[m] = Law(lo, hi, source=est.tree.to_python(), direction=est.W)
-            continue
-        generated = ("symbolic_tree", "sparse_regression", "symbolic_tree_oblique")
-        src = est.to_python() if m in generated else None
-        laws[m] = Law(lo, hi, source=src, model=None if src else est)
+    on_policy, validation = {}, None
+    if spec.get("dagger") and not args.quick:
+        for m in spec["dagger"]["models"]:
+            t0 = time.perf_counter()
+            est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
+                                                   validation)
+            models[f"{m}_dagger"] = est
+            fit_time[f"{m}_dagger"] = time.perf_counter() - t0
+    laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
     X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
     rows = {}
@@ -486,12 +573,14 @@ def run_case(name, args):
         pred = np.asarray(est.predict(Xte), dtype=float).reshape(len(Xte), nu)
         rows[m] = dict(
             test_mae=np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist(),
-            fit_seconds=fit_time[m], **model_size(m, est, nx_law, nu), **cl[m],
-            action_time_c_s=time_c(est, Xte) if m in ("symbolic_tree", "symbolic_tree_oblique") else None,
+            fit_seconds=fit_time[m], **model_size(base_name(m), est, nx_law, nu), **cl[m],
+            action_time_c_s=(time_c(est, Xte) if base_name(m) in ("symbolic_tree", "symbolic_tree_oblique")
+                             else None),
         )
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
-    tree = models["symbolic_tree"]
+    # the case's law: the on-policy tree where the case has rounds
+    tree = models.get("symbolic_tree_dagger", models["symbolic_tree"])
     source, law_text = law_file(case, tree)
     (case_out / "law.py").write_text(law_text)
     extra_laws = {}
@@ -510,7 +599,7 @@ def run_case(name, args):
             "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights",
             "coef_bound")},
         tree_method=str(getattr(tree, "method_", tree.method)), tree_is_optimal=bool(tree.is_optimal_),
-        tree_text=tree.export_text(), law_source=source, search=search, models=rows,
+        tree_text=tree.export_text(), law_source=source, search=search, models=rows, on_policy=on_policy,
         initial_states=X0.tolist(), n_eval=int(len(X0)),
         figures=[p.name for p in fig_paths], seconds=time.perf_counter() - t_start,
         input_names=list(case.system.input_names), law_inputs=case.controller.n_law_inputs,
@@ -532,6 +621,8 @@ def run_case(name, args):
 
 # ------------------------------------------------------------------ the page
 LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
+          "symbolic_tree_dagger": "symbolic tree + on-policy labels (DAgger)",
+          "mlp_dagger": "MLP 3x50 tanh + on-policy labels (DAgger)",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "linear_tree": "linear tree",
@@ -548,8 +639,8 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree", "symbolic_tree_oblique", "symbolic_tree_lqr_feature", "linear_tree",
-              "cart", "sparse_regression", "mlp"):
+    for m in ("mpc", "symbolic_tree", "symbolic_tree_dagger", "symbolic_tree_oblique",
+              "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger"):
         if m not in res["models"]:
             continue
         r = res["models"][m]
@@ -568,6 +659,24 @@ def format_case(res):
             f"{_f(1e6 * r['action_time_python_s'], '{:.1f}')} | "
             f"{_f(None if r['action_time_c_s'] is None else 1e6 * r['action_time_c_s'], '{:.2f}')} |")
     return "\n".join(lines)
+
+
+def format_on_policy(on_policy):
+    """The on-policy rounds of each model: labels added, training size, validation loss."""
+    first = next(iter(on_policy.values()))
+    lines = [f"\nOn-policy rounds (DAgger): each round runs the law from {first['trajectories']} start "
+             f"states (seeded, not the evaluation states) for {first['steps']} steps, labels the visited "
+             "states with the MPC and refits on all labels; the round with the lowest mean loss from "
+             f"{first['validation_states']} validation start states (seeded, not the evaluation states) "
+             "is the row \"+ on-policy labels\" above.\n",
+             "| model | round | new labels | training labels | validation mean loss % | chosen |",
+             "|---|---|---|---|---|---|"]
+    for name, info in on_policy.items():
+        for r in info["rounds"]:
+            lines.append(f"| {LABELS[name]} | {r['round']} | {r.get('n_labelled', '–')} | {r['n_train']} | "
+                         f"{_f(r['validation_loss_pct'], '{:.3f}')} | "
+                         f"{'yes' if r['round'] == info['chosen_round'] else ''} |")
+    return "\n".join(lines) + "\n"
 
 
 def write_page():
@@ -607,6 +716,8 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
 
 {format_case(res)}
 """)
+        if res.get("on_policy"):
+            parts.append(format_on_policy(res["on_policy"]))
         if res["search"]:
             rows = "\n".join(f"| `{json.dumps(r['params'])}` | {r['cv_mae']:.4g} |"
                              for r in res["search"]["rows"])

@@ -64,3 +64,34 @@ def test_law_file_is_to_python_then_clipping(quick_run):
     for x in rng.uniform(-5, 5, size=(50, 2)):
         raw = ns["control_law"](x)
         assert ns["control_law_clipped"](x) == min(max(raw, -1.0), 1.0)
+
+
+def test_on_policy_rounds_label_the_laws_own_states_and_keep_the_best_round():
+    import importlib.util
+
+    from sklearn.tree import DecisionTreeRegressor
+
+    from sktree_symbolic.mpc import generate_dataset, latin_hypercube_states
+
+    spec = importlib.util.spec_from_file_location("case_studies_under_test", SCRIPT)
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    case = cs.make_case("double_integrator")
+    data = generate_dataset(case.controller, latin_hypercube_states(case.law_bounds, 40, random_state=0),
+                            progress=False)
+    first = DecisionTreeRegressor(max_depth=2, random_state=0).fit(data.X, data.U[:, 0])
+    d = dict(rounds=2, trajectories=2, steps=5, validation=3)
+    best, info, validation = cs.dagger(case, d, "cart", first, data.X, data.U, 1)
+    rounds = info["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1, 2]
+    assert rounds[0]["n_train"] == data.n_samples
+    for prev, r in zip(rounds, rounds[1:], strict=False):
+        # at most 2 runs x 5 steps (states outside the hard bounds are dropped)
+        assert 0 < r["n_visited"] <= 2 * 5 and r["n_labelled"] + r["n_failed"] == r["n_visited"]
+        assert r["n_train"] == prev["n_train"] + r["n_labelled"]
+    losses = [r["validation_loss_pct"] for r in rounds]
+    assert info["chosen_round"] == int(np.argmin(losses))
+    # the returned law is the chosen round's: its validation loss is the recorded one
+    _, again, _v = cs.dagger(case, dict(d, rounds=0), "cart", best, data.X, data.U, 1, validation)
+    assert again["rounds"][0]["validation_loss_pct"] == pytest.approx(min(losses), rel=1e-12)
+    assert len(validation.initial_states) == 3
