@@ -72,8 +72,9 @@ REFACTOR_EVERY = 32
 
 
 def is_loaded():
-    """Whether :func:`dual_simplex` is compiled (or loaded from numba's cache) in this process."""
-    return AVAILABLE and bool(dual_simplex.signatures)
+    """Whether the entry points ``_leaf`` calls (:func:`leaf_step`, :func:`leaf_cost`) are
+    compiled, or loaded from numba's cache, in this process."""
+    return AVAILABLE and bool(leaf_step.signatures) and bool(leaf_cost.signatures)
 SCAN_FLIPS = 8
 """Bound flips after which the ratio test sorts the remaining breakpoints instead of
 scanning for the smallest."""

@@ -219,7 +219,11 @@ def _larger_problem(time_limit=None):
 def test_a_time_limited_parallel_fit_stops_with_a_valid_bound():
     _, full = exact.solve(_larger_problem(), n_jobs=1)
     assert full.is_optimal
-    limit = 0.2 * full.solve_time + 0.3
+    # a deadline a third of the way into the parallel sweep: the serial part before it (iterative
+    # deepening) is the wall time less the sweep's, measured without a limit
+    _, both = _solve(_larger_problem(), 2)
+    sweep = max(both.stats["sweep_cpu"])
+    limit = both.solve_time - sweep + sweep / 3
     problem = _larger_problem(limit)
     t0 = time.perf_counter()
     root, report = _solve(problem, 2)

@@ -174,7 +174,10 @@ def test_a_time_limited_fit_does_not_wait_for_the_kernel_to_load(monkeypatch):
         return problem.leaf_problem().engine
 
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
-    assert engine(None) == "compiled" and _simplex.is_loaded() in (True, False)
+    assert engine(None) == "compiled"
+    # one solve loads the kernel's entry points: from then on time-limited fits use it too
+    _leaf.LeafProblem(Phi, X, np.full(20, 1 / 20), np.ones(1), (-10.0, 10.0), 0.0).solve(np.arange(20))
+    assert _simplex.is_loaded() and engine(5.0) == "compiled"
     monkeypatch.setattr(_simplex, "is_loaded", lambda: False)
     assert (engine(None), engine(5.0)) == ("compiled", "highs")
     monkeypatch.setattr(_simplex, "is_loaded", lambda: True)
