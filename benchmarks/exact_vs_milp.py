@@ -336,7 +336,8 @@ def goals(repeats, n_jobs, milp_time_limit):
     in the same run the cold MILP on the paper's problem (median of
     ``repeats``, no start, ``mip_gap`` 1e-4) and STreeD on the 32-threshold
     data (median of ``repeats``). Every configuration must reach the same
-    objective; the row records it and the tree's shape.
+    objective; the row records it and the tree's shape. The compiled
+    kernel's one-time load per process is timed first, apart from the fits.
     """
     try:
         from benchmarks.peers import run_streed
@@ -346,6 +347,13 @@ def goals(repeats, n_jobs, milp_time_limit):
 
     problems = _goal_problems()
     X50, P50, y50 = problems[0][1:4]
+    # The compiled kernel loads once per process (numba's cache; compiled the first time after an
+    # install): timed here, outside the fits'.
+    start = time.perf_counter()
+    _leaf.LeafProblem(P50, y50[:, None], np.full(len(y50), 1 / len(y50)), np.ones(1), COEF_BOUNDS,
+                      0.0).solve(np.arange(len(y50)))
+    kernel_load = time.perf_counter() - start
+    print(f"leaf-LP kernel load: {kernel_load:.3f} s ({_leaf.leaf_lp_engine(P50.shape[1])})", flush=True)
     milp_times = []
     for _ in range(repeats):
         report, _ = run_milp(X50, P50, y50, 2, **SETTINGS["paper-reproduction"], time_limit=milp_time_limit)
@@ -371,7 +379,8 @@ def goals(repeats, n_jobs, milp_time_limit):
                     runs[(engine, jobs)].append((elapsed, report.objective, stats["leaf_solves"], used,
                                                  _shape(root), report.is_optimal))
             row = dict(problem=name, goal=goal, n_samples=len(y), n_basis=Phi.shape[1], depth=depth,
-                       milp_time=milp_time, streed_time=streed_time, load=os.getloadavg())
+                       milp_time=milp_time, milp_times=milp_times, streed_time=streed_time,
+                       kernel_load=kernel_load, load=os.getloadavg())
             shapes = set()
             for (_engine, jobs), rs in runs.items():
                 key = f"{rs[0][3]}_{jobs}"
