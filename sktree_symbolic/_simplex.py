@@ -164,6 +164,16 @@ def _primal(AT, pos, x, Binv, xB):
 
 
 @_jit
+def _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
+    """A fresh inverse, duals and basic values (False if the basis is singular)."""
+    if not _invert(AT, basis, Binv):
+        return False
+    _duals(AT, c, basis, Binv, y, d, act, n_act)
+    _primal(AT, pos, x, Binv, xB)
+    return True
+
+
+@_jit
 def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     """Solve ``min c x, A x = 0, lower <= x <= upper`` from the basis ``basis``.
 
@@ -280,10 +290,8 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                     if pos[j] == AT_ZERO and abs(d[j]) > 1e3 * DUAL_TOL:
                         return FAILED, it
                 return OPTIMAL, it
-            if not _invert(AT, basis, Binv):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
                 return FAILED, it
-            _duals(AT, c, basis, Binv, y, d, act, n_act)
-            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
             continue
@@ -316,16 +324,6 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 continue
             cand[n_cand] = j
             n_cand += 1
-        if n_cand == 0:
-            if fresh:
-                return INFEASIBLE, it
-            if not _invert(AT, basis, Binv):
-                return FAILED, it
-            _duals(AT, c, basis, Binv, y, d, act, n_act)
-            _primal(AT, pos, x, Binv, xB)
-            fresh = True
-            since = 0
-            continue
         # Breakpoints in increasing order: the smallest of the rest, found by a scan while few
         # columns flip (the usual case), the rest sorted once when many do.
         slope = worst
@@ -360,13 +358,11 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                     continue
             q = j
             break
-        if q < 0:
+        if q < 0:  # no entering column (or only flips): the dual is unbounded
             if fresh:
                 return INFEASIBLE, it
-            if not _invert(AT, basis, Binv):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
                 return FAILED, it
-            _duals(AT, c, basis, Binv, y, d, act, n_act)
-            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
             continue
@@ -438,10 +434,8 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         fresh = False
         since += 1
         if since >= REFACTOR_EVERY:
-            if not _invert(AT, basis, Binv):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
                 return FAILED, it
-            _duals(AT, c, basis, Binv, y, d, act, n_act)
-            _primal(AT, pos, x, Binv, xB)
             fresh = True
             since = 0
     return FAILED, max_iter
