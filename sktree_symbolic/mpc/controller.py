@@ -824,6 +824,72 @@ class NonlinearMPC:
         self._last = None
         return self
 
+    def tightened(self, state_margin):
+        """A copy whose state constraints are tightened by ``state_margin``.
+
+        A learned law is within some error of the MPC it imitates, so where the
+        MPC drives a state onto its bound (the Van de Vusse reactor holds
+        ``T_R`` at 140 degC) the law crosses it by about that error. Labels
+        from an MPC whose bounds sit ``state_margin`` inside the true ones give
+        the law that margin; this is the constraint tightening of robust
+        approximate MPC (Hertneck, Koehler, Trimpe and Allgoewer, "Learning an
+        approximate model predictive controller with guarantees", 2018). The
+        plant, the cost and every other setting are this controller's; only
+        the constraints the NLP sees change.
+
+        Parameters
+        ----------
+        state_margin : float or array-like of shape (n_states,)
+            Nonnegative, in each state's units; each finite bound moves inward
+            by it (infinite bounds stay).
+
+        Returns
+        -------
+        controller : NonlinearMPC
+            A new controller (its own solver, built on first use).
+
+        Raises
+        ------
+        ValueError
+            If a margin is negative or not finite, or leaves a state's lower
+            bound above its upper one.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import van_de_vusse_cstr
+        >>> mpc = van_de_vusse_cstr().controller
+        >>> mpc.tightened([0, 0, 0.2, 0]).system.state_bounds[2].tolist()
+        [50.2, 139.8]
+        """
+        import copy
+
+        nx = self.system.n_states
+        margin = np.asarray(state_margin, dtype=float)
+        if margin.ndim == 0:
+            margin = np.full(nx, float(margin))
+        if margin.shape != (nx,) or not np.all(np.isfinite(margin)) or np.any(margin < 0):
+            raise ValueError(
+                f"`state_margin` must be a nonnegative finite number or {nx} of them (one per state); "
+                f"got {state_margin!r}."
+            )
+        bounds = self.system.state_bounds.astype(float).copy()
+        bounds[:, 0] += np.where(np.isfinite(bounds[:, 0]), margin, 0.0)
+        bounds[:, 1] -= np.where(np.isfinite(bounds[:, 1]), margin, 0.0)
+        if np.any(bounds[:, 0] > bounds[:, 1]):
+            bad = int(np.flatnonzero(bounds[:, 0] > bounds[:, 1])[0])
+            raise ValueError(
+                f"`state_margin` {margin[bad]} closes the bounds "
+                f"{self.system.state_bounds[bad].tolist()} of state {self.system.state_names[bad]!r}."
+            )
+        system = copy.copy(self.system)
+        system.state_bounds = bounds
+        new = copy.copy(self)
+        new.__setstate__(self.__getstate__())  # no solver: it is built for the new bounds
+        new.system = system
+        new._build_spec()
+        new._token = uuid.uuid4().hex
+        return new
+
     # --------------------------------------------------------------- pickling
     def __getstate__(self):
         state = self.__dict__.copy()

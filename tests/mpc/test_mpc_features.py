@@ -199,6 +199,24 @@ def test_soft_constraints_label_an_infeasible_state(di):
         NonlinearMPC(di.system, horizon=3, soft_penalty=0.0)
 
 
+def test_tightened_constraints_hold_the_margin_and_leave_the_original_alone(di):
+    # a set point beyond the bound x0 <= 5: the MPC drives x0 onto 5, the tightened one onto 4.5
+    x = [4.0, 0.0]
+    mpc = NonlinearMPC(di.system, horizon=8, input_weight=1.0, setpoint=[6.0, 0.0])
+    tight = mpc.tightened([0.5, 0.0])
+    assert tight.system.state_bounds.tolist() == [[-4.5, 4.5], [-5.0, 5.0]]
+    assert di.system.state_bounds.tolist() == [[-5.0, 5.0], [-5.0, 5.0]] and tight.system is not di.system
+    full, held = mpc.solve(x), tight.solve(x)
+    assert full.success and held.success
+    assert full.x[1:, 0].max() == pytest.approx(5.0, abs=1e-6)  # the bound is active
+    assert held.x[1:, 0].max() == pytest.approx(4.5, abs=1e-6)
+    assert mpc.solve(x).x[1:, 0].max() == pytest.approx(5.0, abs=1e-6)  # the original is unchanged
+    with pytest.raises(ValueError, match=r"`state_margin` must be a nonnegative finite number or 2"):
+        mpc.tightened([-0.1, 0.0])
+    with pytest.raises(ValueError, match=r"`state_margin` 6.0 closes the bounds \[-5.0, 5.0\] of state"):
+        mpc.tightened(6.0)
+
+
 def test_the_l1_penalty_is_exact_above_the_multiplier():
     # x+ = x + u, x <= 2, set point 3, 1 move from 0: hard optimum x1 = 2 (multiplier 2 (x1 - 3) = -2);
     # soft, min (x1 - 3)^2 + w s: x1 = 3 - w / 2 for w < 2, and exactly 2 for w > 2
