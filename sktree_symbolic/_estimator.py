@@ -12,7 +12,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
-from ._leaf import LeafProblem
+from ._leaf import LeafProblem, load_compiled_kernel
 from ._problem import Deadline, SolverSettings, TreeProblem, unscale_tree
 from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
@@ -458,6 +458,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self : object
             Fitted estimator.
         """
+        # Outside the time limit: once per process (see load_compiled_kernel).
+        load_compiled_kernel()
         deadline = Deadline(self.time_limit)
         self._validate_params()
         y = _check_target(y)

@@ -335,13 +335,8 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 
-def leaf_lp_engine(n_basis, time_limited=False):
+def leaf_lp_engine(n_basis):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions gets.
-
-    The compiled kernel is loaded once per process, from numba's cache in
-    about half a second, or compiled in several seconds the first time after
-    an install; so a fit under a time limit (``time_limited``) uses it only
-    once it is loaded, and that time never counts against a limit.
 
     Raises
     ------
@@ -355,10 +350,25 @@ def leaf_lp_engine(n_basis, time_limited=False):
     from . import _simplex
 
     if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS:
-        if time_limited and not _simplex.is_loaded():
-            return "highs"
         return "compiled"
     return "highs"
+
+
+def load_compiled_kernel():
+    """Load the compiled leaf-LP kernel in this process, if it will be used and is not loaded.
+
+    About half a second from numba's cache, several seconds the first time
+    after an install (numba compiles it then). ``SymbolicTreeRegressor.fit``
+    calls this before its time limit starts, so that the load never counts
+    against a limit and every fit of a process solves its leaf LPs the same
+    way (the engine does not depend on what the process did before).
+    """
+    from . import _simplex
+
+    if leaf_lp_engine(1) != "compiled" or _simplex.is_loaded():
+        return
+    LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0), 0.0,
+                (-2.0, 2.0)).solve(np.arange(2))
 
 
 class LeafProblem:

@@ -309,15 +309,13 @@ class TreeProblem:
 
     def leaf_problem(self):
         """The shared leaf LP of this problem (:class:`~sktree_symbolic._leaf.LeafProblem`)."""
-        from ._leaf import LeafProblem, leaf_lp_engine
+        from ._leaf import LeafProblem
 
         bounds = (None if self.prediction_lower is None
                   else (self.prediction_lower, self.prediction_upper))
-        engine = leaf_lp_engine(self.Phi.shape[1],
-                                time_limited=self.deadline.time_limit is not None)
         return LeafProblem(self.Phi, self.Y, self.sample_weight, self.output_weight,
                            (self.coef_lower, self.coef_upper), self.coef_penalty, bounds,
-                           self.constraint_Phi, engine=engine)
+                           self.constraint_Phi)
 
 
 def user_normal(normal, X_user):

@@ -278,18 +278,31 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 r = i
         if r < 0:
             if fresh:
-                for i in range(K):
-                    x[basis[i]] = xB[i]
-                # dual feasibility check on the fresh duals
+                # Dual feasibility on the fresh duals. A boxed column whose reduced cost has
+                # drifted to the wrong sign goes to its other bound and the iterations go on
+                # (each such column would cost |d_j| (u_j - l_j) of objective); a one-sided one
+                # cannot be fixed here.
+                flipped = False
                 for ia in range(n_act):
                     j = act[ia]
-                    if pos[j] == AT_LOWER and d[j] < -1e3 * DUAL_TOL:
-                        return FAILED, it
-                    if pos[j] == AT_UPPER and d[j] > 1e3 * DUAL_TOL:
-                        return FAILED, it
-                    if pos[j] == AT_ZERO and abs(d[j]) > 1e3 * DUAL_TOL:
-                        return FAILED, it
-                return OPTIMAL, it
+                    wrong = ((pos[j] == AT_LOWER and d[j] < -DUAL_TOL)
+                             or (pos[j] == AT_UPPER and d[j] > DUAL_TOL)
+                             or (pos[j] == AT_ZERO and abs(d[j]) > DUAL_TOL))
+                    if not wrong:
+                        continue
+                    if lower[j] == -inf or upper[j] == inf:
+                        if abs(d[j]) > 1e3 * DUAL_TOL:
+                            return FAILED, it
+                        continue
+                    pos[j] = AT_UPPER if d[j] < 0.0 else AT_LOWER
+                    x[j] = upper[j] if d[j] < 0.0 else lower[j]
+                    flipped = True
+                if not flipped:
+                    for i in range(K):
+                        x[basis[i]] = xB[i]
+                    return OPTIMAL, it
+                _primal(AT, pos, x, Binv, xB)
+                continue
             if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
                 return FAILED, it
             fresh = True

@@ -162,23 +162,24 @@ def test_exact_search_same_optimum_and_leaf_lps_with_either_engine(monkeypatch):
     np.testing.assert_allclose(a.predict(X), b.predict(X), atol=1e-8)
 
 
-def test_a_time_limited_fit_does_not_wait_for_the_kernel_to_load(monkeypatch):
-    from sktree_symbolic._problem import Deadline, TreeProblem
+def test_a_fit_loads_the_kernel_before_its_time_limit_starts(monkeypatch):
+    from sktree_symbolic import _estimator
 
-    X = np.linspace(0, 1, 20).reshape(-1, 1)
-    Phi = np.column_stack([np.ones(20), X[:, 0]])
+    events = []
+    real = _estimator.Deadline
+    monkeypatch.setattr(_estimator, "Deadline", lambda limit: (events.append("deadline"), real(limit))[1])
+    monkeypatch.setattr(_estimator, "load_compiled_kernel", lambda: events.append("load"))
+    X = np.linspace(0, 1, 30).reshape(-1, 1)
+    SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact", time_limit=5.0).fit(X, X[:, 0] ** 2)
+    assert events[:2] == ["load", "deadline"]
 
-    def engine(time_limit):
-        problem = TreeProblem.from_user(X, Phi, X, np.full(20, 1 / 20), np.ones(1), 1, 0.0, 0.0,
-                                        (-10.0, 10.0), None, Deadline(time_limit))
-        return problem.leaf_problem().engine
 
-    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
-    assert engine(None) == "compiled"
-    # one solve loads the kernel's entry points: from then on time-limited fits use it too
-    _leaf.LeafProblem(Phi, X, np.full(20, 1 / 20), np.ones(1), (-10.0, 10.0), 0.0).solve(np.arange(20))
-    assert _simplex.is_loaded() and engine(5.0) == "compiled"
-    monkeypatch.setattr(_simplex, "is_loaded", lambda: False)
-    assert (engine(None), engine(5.0)) == ("compiled", "highs")
-    monkeypatch.setattr(_simplex, "is_loaded", lambda: True)
-    assert engine(5.0) == "compiled"
+def test_the_loader_loads_the_kernel_in_a_fresh_process():
+    import subprocess
+    import sys
+
+    code = ("from sktree_symbolic import _leaf, _simplex; assert not _simplex.is_loaded(); "
+            "_leaf.load_compiled_kernel(); assert _simplex.is_loaded(); print('loaded')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**__import__("os").environ, _leaf.LEAF_LP_ENV: "auto"})
+    assert out.returncode == 0 and out.stdout.strip() == "loaded", out.stderr
