@@ -656,8 +656,19 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         Returns the tree and the sum of the leaves' LP costs (scaled units)."""
         leaf_costs = 0.0
+        second = None
         for leaf in leaves_of(root):
             cost, coef = leaf_problem.solve(leaf.samples)
+            if leaf.cost is not None and cost > leaf.cost * (1 + 1e-9) + 1e-15:
+                # The solver reached a cheaper solution of this leaf LP (its cost is exact, from
+                # coefficients) than the re-solve did: an ill-conditioned LP (e.g. a coef_bound of
+                # 1e5 that binds) can stop in different places within tolerances. Solve it once
+                # more from scratch with the other leaf-LP solver and keep the better.
+                second = second or leaf_problem.other_engine()
+                if second is not None:
+                    cost2, coef2 = second.solve(leaf.samples)
+                    if cost2 < cost:
+                        cost, coef = cost2, coef2
             leaf_costs += cost
             leaf.coef = scaling.coef_to_user(coef)
         tree = SymbolicTree(root, self.n_outputs_, leaf_problem.Phi.shape[1], n_features=X.shape[1])

@@ -475,6 +475,16 @@ class LeafProblem:
         """
         return LeafProblem(*self._args, rows=self.rows if rows is None else rows, engine=self.engine)
 
+    def other_engine(self):
+        """The same leaf LP on the other solver (HiGHS or the compiled kernel), or ``None``
+        where only one is available."""
+        from . import _simplex
+
+        other = "highs" if self.engine == "compiled" else "compiled"
+        if other == "compiled" and not (_simplex.AVAILABLE and self.Phi.shape[1] <= COMPILED_MAX_BASIS):
+            return None
+        return LeafProblem(*self._args, rows=self.rows, engine=other)
+
     @property
     def n_outputs(self):
         return self.Y.shape[1]

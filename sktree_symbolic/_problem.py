@@ -352,7 +352,7 @@ def unscale_tree(node, X_user):
         If a split's two sides overlap in the user's units.
     """
     if isinstance(node, Leaf):
-        return Leaf(samples=node.samples)
+        return Leaf(samples=node.samples, cost=node.cost)  # the polish compares with it
     left, right = node.left, node.right
     feature, normal = node.feature, None
     if node.is_oblique:

@@ -65,7 +65,7 @@ PRIMAL_TOL = 1e-9
 """Largest bound violation of a basic variable at an optimum (the LP is scaled
 so that a sample's bound is about 1)."""
 DUAL_TOL = 1e-9
-"""Largest wrong-signed reduced cost at an optimum."""
+"""Largest wrong-signed reduced cost at an optimum, relative to the size of its terms."""
 PIVOT_TOL = 1e-9
 """Smallest pivot-row entry a column may enter on."""
 REFACTOR_EVERY = 32
@@ -131,8 +131,11 @@ def _invert(AT, basis, Binv):
 
 
 @_jit
-def _duals(AT, c, basis, Binv, y, d, act, n_act):
-    """``y = B^{-T} c_B`` and the reduced costs ``d`` of the columns ``act[:n_act]``."""
+def _duals(AT, c, basis, Binv, y, d, dtol, act, n_act):
+    """``y = B^{-T} c_B``, the reduced costs ``d`` of the columns ``act[:n_act]`` and their
+    tolerances ``dtol``: :data:`DUAL_TOL` relative to the terms of ``c_j - a_j^T y`` (a large
+    coefficient bound makes costs of 1e7 beside costs of 1, whose rounding an absolute
+    tolerance would call dual infeasible)."""
     K = basis.shape[0]
     for k in range(K):
         s = 0.0
@@ -142,9 +145,13 @@ def _duals(AT, c, basis, Binv, y, d, act, n_act):
     for a in range(n_act):
         j = act[a]
         s = c[j]
+        size = 1.0 + abs(c[j])
         for k in range(K):
-            s -= AT[j, k] * y[k]
+            t = AT[j, k] * y[k]
+            s -= t
+            size += abs(t)
         d[j] = s
+        dtol[j] = DUAL_TOL * size
 
 
 @_jit
@@ -164,11 +171,11 @@ def _primal(AT, pos, x, Binv, xB):
 
 
 @_jit
-def _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
+def _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
     """A fresh inverse, duals and basic values (False if the basis is singular)."""
     if not _invert(AT, basis, Binv):
         return False
-    _duals(AT, c, basis, Binv, y, d, act, n_act)
+    _duals(AT, c, basis, Binv, y, d, dtol, act, n_act)
     _primal(AT, pos, x, Binv, xB)
     return True
 
@@ -206,6 +213,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     inf = np.inf
     Binv = np.empty((K, K))
     d = np.empty(N)
+    dtol = np.empty(N)
     xB = np.empty(K)
     ar = np.empty(N)
     aq = np.empty(K)
@@ -224,7 +232,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         return FAILED, 0
     for i in range(K):
         pos[basis[i]] = BASIC
-    _duals(AT, c, basis, Binv, y, d, act, n_act)
+    _duals(AT, c, basis, Binv, y, d, dtol, act, n_act)
     # nonbasic columns to the bound their reduced cost asks for
     for j in range(N):
         if pos[j] == BASIC:
@@ -232,11 +240,11 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         lo, hi = lower[j], upper[j]
         if lo == hi:
             pos[j] = AT_LOWER
-        elif d[j] > DUAL_TOL:
+        elif d[j] > dtol[j]:
             if lo == -inf:
                 return FAILED, 0
             pos[j] = AT_LOWER
-        elif d[j] < -DUAL_TOL:
+        elif d[j] < -dtol[j]:
             if hi == inf:
                 return FAILED, 0
             pos[j] = AT_UPPER
@@ -285,13 +293,13 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 flipped = False
                 for ia in range(n_act):
                     j = act[ia]
-                    wrong = ((pos[j] == AT_LOWER and d[j] < -DUAL_TOL)
-                             or (pos[j] == AT_UPPER and d[j] > DUAL_TOL)
-                             or (pos[j] == AT_ZERO and abs(d[j]) > DUAL_TOL))
+                    wrong = ((pos[j] == AT_LOWER and d[j] < -dtol[j])
+                             or (pos[j] == AT_UPPER and d[j] > dtol[j])
+                             or (pos[j] == AT_ZERO and abs(d[j]) > dtol[j]))
                     if not wrong:
                         continue
                     if lower[j] == -inf or upper[j] == inf:
-                        if abs(d[j]) > 1e3 * DUAL_TOL:
+                        if abs(d[j]) > 1e3 * dtol[j]:
                             return FAILED, it
                         continue
                     pos[j] = AT_UPPER if d[j] < 0.0 else AT_LOWER
@@ -303,7 +311,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                     return OPTIMAL, it
                 _primal(AT, pos, x, Binv, xB)
                 continue
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
                 return FAILED, it
             fresh = True
             since = 0
@@ -374,7 +382,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         if q < 0:  # no entering column (or only flips): the dual is unbounded
             if fresh:
                 return INFEASIBLE, it
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
                 return FAILED, it
             fresh = True
             since = 0
@@ -447,7 +455,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         fresh = False
         since += 1
         if since >= REFACTOR_EVERY:
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
                 return FAILED, it
             fresh = True
             since = 0

@@ -183,3 +183,36 @@ def test_the_loader_loads_the_kernel_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          env={**__import__("os").environ, _leaf.LEAF_LP_ENV: "auto"})
     assert out.returncode == 0 and out.stdout.strip() == "loaded", out.stderr
+
+
+def test_the_polish_keeps_the_better_of_two_solvers_when_its_re_solve_is_worse(monkeypatch):
+    """A re-solve that stops worse than the search's own leaf cost (an ill-conditioned leaf LP)
+    is solved once more with the other solver; the better is kept."""
+    from sktree_symbolic import _estimator
+
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+    rng = np.random.default_rng(2)
+    X = rng.uniform(size=(40, 1))
+    y = np.sin(5 * X[:, 0])
+    params = dict(max_depth=1, basis="linear", method="exact", split_penalty=1e-3, coef_penalty=1e-3)
+    clean = SymbolicTreeRegressor(**params).fit(X, y)
+    polishing = []
+    real_polish, real_solve = _estimator.SymbolicTreeRegressor._polish, _leaf.LeafProblem.solve
+
+    def polish(self, *args):
+        polishing.append(True)
+        try:
+            return real_polish(self, *args)
+        finally:
+            polishing.pop()
+
+    def solve(self, samples):
+        cost, coef = real_solve(self, samples)
+        if polishing and self.engine == "compiled":  # the first re-solve stops 1 % worse
+            return cost * 1.01, coef
+        return cost, coef
+
+    monkeypatch.setattr(_estimator.SymbolicTreeRegressor, "_polish", polish)
+    monkeypatch.setattr(_leaf.LeafProblem, "solve", solve)
+    model = SymbolicTreeRegressor(**params).fit(X, y)
+    assert model.objective_ == pytest.approx(clean.objective_, rel=1e-9)
