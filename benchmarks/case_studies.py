@@ -101,6 +101,14 @@ def make_case(name):
     return getattr(mpc, name)()
 
 
+def labeller(case, spec):
+    """The MPC whose moves are the labels: the case's, with its state bounds tightened by
+    ``spec["label_margin"]`` where the case has one (``NonlinearMPC.tightened``). Losses and
+    violations are always measured against the case's own MPC and bounds."""
+    margin = spec.get("label_margin")
+    return case.controller if margin is None else case.controller.tightened(margin)
+
+
 # ------------------------------------------------------------------ data
 def generate_labels(case, spec, out, quick, n_jobs):
     """LHS labels (+ MPC closed-loop trajectories), cached in an npz file."""
@@ -113,7 +121,9 @@ def generate_labels(case, spec, out, quick, n_jobs):
 
     s = spec["quick"] if quick else spec
     cache = out / f"{case.name}_labels{'_quick' if quick else ''}.npz"
-    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box")))
+    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box"),
+                          **({"label_margin": spec["label_margin"]} if "label_margin" in spec else {})))
+    mpc = labeller(case, spec)
     if cache.exists():
         z = np.load(cache, allow_pickle=False)
         if str(z["key"]) == key:
@@ -124,14 +134,14 @@ def generate_labels(case, spec, out, quick, n_jobs):
     Z = latin_hypercube_states(box, s["lhs"], random_state=SEED_DATA)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # failed solves are counted below
-        data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
+        data = generate_dataset(mpc, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
     t_lhs = time.perf_counter() - t0
     Xt, Ut = np.empty((0, Z.shape[1])), np.empty((0, case.system.n_inputs))
     t_traj, n_traj_fail = 0.0, 0
     if s["traj"]:
         t1 = time.perf_counter()
         X0 = feasible_initial_states(case, s["traj"], random_state=SEED_TRAJ)
-        ev = evaluate_closed_loop(case, case.controller, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
+        ev = evaluate_closed_loop(case, mpc, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
         rows, labels = [], []
         for r in ev.results:
             if r is None:
@@ -148,7 +158,8 @@ def generate_labels(case, spec, out, quick, n_jobs):
                 n_violated=int(data.n_violated), n_traj_runs=int(s["traj"]),
                 n_traj_steps=int(s["traj_steps"]),
                 n_traj_labels=int(len(Ut)), n_traj_failed=n_traj_fail, lhs_seconds=t_lhs,
-                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist())
+                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist(),
+                label_margin=spec.get("label_margin"))
     arrays = dict(X_lhs=data.X, U_lhs=data.U, X_traj=Xt, U_traj=Ut)
     np.savez(cache, key=key, info=json.dumps(info), **arrays)
     print(f"[{case.name}] {info['n_lhs_labelled']} LHS labels ({info['n_lhs_failed']} failed) in "
@@ -346,7 +357,7 @@ def base_name(name):
     return name.removesuffix("_dagger")
 
 
-def dagger(case, d, name, est, X, U, n_jobs, validation=None):
+def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     """Rounds of on-policy labels (DAgger, Ross et al. 2011) for one fitted model.
 
     Round ``r`` runs the current law in closed loop from ``d["trajectories"]``
@@ -357,7 +368,8 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None):
     from ``d["validation"]`` validation start states (seed
     ``SEED_VALIDATION``, against the MPC's runs from them) is returned,
     round 0 (``est`` itself) included. ``validation``: the MPC's evaluation
-    from those states, if already computed.
+    from those states, if already computed; ``mpc``: the labeller (default
+    the case's MPC).
     """
     from sklearn.base import clone
 
@@ -370,6 +382,7 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None):
     )
 
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    mpc = case.controller if mpc is None else mpc
     if validation is None:
         V0 = feasible_initial_states(case, d["validation"], random_state=SEED_VALIDATION)
         validation = evaluate_closed_loop(case, case.controller, V0, n_jobs=n_jobs)
@@ -387,7 +400,7 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None):
             warnings.simplefilter("ignore", UserWarning)
             Z = trajectory_states(case, d["trajectories"], random_state=SEED_DAGGER + r - 1,
                                   n_steps=d["steps"], n_jobs=n_jobs, policy=law_of(name, current, lo, hi))
-            data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
+            data = generate_dataset(mpc, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
         t_label = time.perf_counter() - t0
         X, U = np.vstack([X, data.X]), np.vstack([U, data.U])
         t1 = time.perf_counter()
@@ -561,7 +574,7 @@ def run_case(name, args):
         for m in spec["dagger"]["models"]:
             t0 = time.perf_counter()
             est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
-                                                   validation)
+                                                   validation, labeller(case, spec))
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
     laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
@@ -661,6 +674,15 @@ def format_case(res):
     return "\n".join(lines)
 
 
+def _margin_text(d):
+    margin = d.get("label_margin")
+    if not margin:
+        return ""
+    return (f"Every label (hypercube, trajectories, on-policy rounds) is the move of the case's MPC with its "
+            f"state bounds tightened by {margin} (`NonlinearMPC.tightened`), for every learned law alike; "
+            "losses and violations are measured against the case's own MPC and bounds.\n")
+
+
 def format_on_policy(on_policy):
     """The on-policy rounds of each model: labels added, training size, validation loss."""
     first = next(iter(on_policy.values()))
@@ -707,9 +729,9 @@ Data: {d['n_lhs']} Latin-hypercube states of the box {d['box']}, {d['n_lhs_label
 {d['n_lhs_failed']} failed solves ({d['failed_status'] or 'none'}), {d['n_violated']} labels from the
 soft MPC with a violated bound; {d['n_traj_labels']} labels from {d['n_traj_runs']} MPC closed loops of
 {d['n_traj_steps']} steps; {d['lhs_seconds'] + d['traj_seconds']:.0f} s on {d['n_jobs']} workers{cached}.
-Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test {d['n_test']}
-(20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded initial states from which the
-MPC is feasible, every action clipped to the input bounds.
+{_margin_text(d)}Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test
+{d['n_test']} (20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded initial states from
+which the MPC is feasible, every action clipped to the input bounds.
 
 Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_method']}, proven optimal:
 {res['tree_is_optimal']}); the law is `docs/case_studies/{name}/law.py`.
