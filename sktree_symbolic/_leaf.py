@@ -246,6 +246,8 @@ class _CompiledOutputLP:
         self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
         self.max_iter = 200 + 50 * K
         self.n_fallbacks = 0
+        self.n_calls = 0
+        self.handed_over = False  # every further solve goes to HiGHS (see _fallback)
         self.iterations = 0  # simplex iterations of every solve (tests, benchmarks)
         self._highs = None
 
@@ -293,6 +295,9 @@ class _CompiledOutputLP:
 
         Returns ``(status, coef)`` as :meth:`_OutputLP.solve`.
         """
+        self.n_calls += 1
+        if self.handed_over:
+            return self._fallback(np.where(mask, weight, 0.0)[rows])
         while True:
             status, it, violated = self._step(mask, weight, rows)
             self.iterations += it
@@ -312,6 +317,11 @@ class _CompiledOutputLP:
 
     def _fallback(self, sample_weight):
         self.n_fallbacks += 1
+        if (not self.handed_over and self.n_calls >= HAND_OVER_AFTER
+                and HAND_OVER_SHARE * self.n_calls < self.n_fallbacks):
+            # This model's LPs stall the kernel (degenerate bases: the polynomial basis on
+            # correlated features); each costs two iteration limits before HiGHS gets it.
+            self.handed_over = True
         self._cold()
         if self._highs is None:
             self._highs = _OutputLP(*self._args)
@@ -325,6 +335,13 @@ class _CompiledOutputLP:
         return self.x[:m].copy()
 
 
+HAND_OVER_AFTER, HAND_OVER_SHARE = 8, 0.25
+"""A compiled leaf-LP model that has handed more than a quarter of its first
+8 or more solves to HiGHS hands over all the rest: it depends only on the
+sequence of leaves the model solved (deterministic), and bounds the time lost
+to LPs the kernel stalls on (greedy's 5000 x 6 cell: 1800 iterations per LP
+before the fallback)."""
+
 LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
 """Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
 the compiled dual simplex of :mod:`sktree_symbolic._simplex` when numba is
@@ -334,9 +351,19 @@ COMPILED_MAX_BASIS = 64
 """Largest number of basis functions the compiled kernel takes (its basis
 inverse is dense, ``K x K``)."""
 
+COMPILED_MAX_ROWS = 1000
+"""Largest number of samples in a leaf-LP model the compiled kernel takes. On
+the exact search's 1000 x 1 (19 basis functions) it is four times faster than
+HiGHS (benchmarks/exact_vs_milp.py --parts goals); on greedy's node models of
+1800-1900 samples of the 5000 x 6 cell (28 functions) its cold starts took
+600 iterations per LP, slower than HiGHS (benchmarks/scaling.py --parts
+threads)."""
 
-def leaf_lp_engine(n_basis):
-    """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions gets.
+
+def leaf_lp_engine(n_basis, n_rows=0):
+    """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
+    model of ``n_rows`` samples gets (the kernel above :data:`COMPILED_MAX_ROWS` samples is
+    slower than HiGHS: its dense pricing and cold starts cost ``O(n_rows K)`` per iteration).
 
     Raises
     ------
@@ -349,7 +376,8 @@ def leaf_lp_engine(n_basis):
                          "or 'highs'.")
     from . import _simplex
 
-    if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS:
+    if (choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS
+            and n_rows <= COMPILED_MAX_ROWS):
         return "compiled"
     return "highs"
 
@@ -437,7 +465,8 @@ class LeafProblem:
         # optimum once the data were scaled.
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
-        self.engine = leaf_lp_engine(K) if engine is None else engine
+        n_rows = Phi.shape[0] if self.rows is None else self.rows.size
+        self.engine = leaf_lp_engine(K, n_rows) if engine is None else engine
         self.lp_weight = self.lp_scale * np.asarray(sample_weight, dtype=np.float64)
         if self.engine == "compiled":
             from . import _simplex
@@ -473,7 +502,9 @@ class LeafProblem:
         10^5 samples that is most of a leaf LP's time. :meth:`solve` refuses
         a sample outside ``rows``.
         """
-        return LeafProblem(*self._args, rows=self.rows if rows is None else rows, engine=self.engine)
+        if rows is None:
+            return LeafProblem(*self._args, rows=self.rows, engine=self.engine)
+        return LeafProblem(*self._args, rows=rows)  # its own engine, for its size
 
     def other_engine(self):
         """The same leaf LP on the other solver (HiGHS or the compiled kernel), or ``None``

@@ -131,12 +131,41 @@ def test_warm_start_saves_iterations(monkeypatch):
     assert warm < cold / 2, (warm, cold)
 
 
+def test_a_model_the_kernel_keeps_failing_on_is_handed_to_highs(monkeypatch):
+    rng = np.random.default_rng(3)
+    args = _random_leaf_problem(rng)
+    ref, fast = _pair(monkeypatch, *args)
+    calls = []
+    real = _simplex.leaf_step
+
+    def failing(*a):
+        calls.append(1)
+        return (_simplex.FAILED, 0, False)
+
+    monkeypatch.setattr(_simplex, "leaf_step", failing)
+    leaves = list(_leaves(rng, args[0].shape[0], 20))
+    for samples in leaves:
+        assert _solve(fast, samples)[0] == pytest.approx(_solve(ref, samples)[0], rel=1e-12, abs=1e-15)
+    lp = fast._lps[0]
+    # two attempts (warm, cold) per solve until the hand-over after the 8th, none after it
+    assert lp.handed_over and len(calls) == 2 * _leaf.HAND_OVER_AFTER * len(fast._lps)
+    assert lp.n_fallbacks == len(leaves)
+    monkeypatch.setattr(_simplex, "leaf_step", real)
+
+
 def test_engine_choice(monkeypatch):
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "highs")
     assert _leaf.leaf_lp_engine(3) == "highs"
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
     assert _leaf.leaf_lp_engine(3) == "compiled"
     assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
+    assert _leaf.leaf_lp_engine(3, _leaf.COMPILED_MAX_ROWS) == "compiled"
+    assert _leaf.leaf_lp_engine(3, _leaf.COMPILED_MAX_ROWS + 1) == "highs"
+    # a node model of few rows (greedy's deep nodes) gets the kernel, the full model HiGHS
+    n = _leaf.COMPILED_MAX_ROWS + 5
+    Phi = np.ones((n, 1))
+    big = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
+    assert big.engine == "highs" and big.copy(np.arange(10)).engine == "compiled"
     monkeypatch.setattr(_simplex, "AVAILABLE", False)
     assert _leaf.leaf_lp_engine(3) == "highs"
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "numba")
