@@ -605,8 +605,7 @@ def run_case(name, args):
         case=name, quick=bool(args.quick),
         command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        machine=machine_info(note="2 cores shared with other agents' jobs (tests, benchmarks) "
-                                  "during the run"),
+        machine=machine_info(note=args.machine_note),
         description=case.description, goal=spec["goal"], data=data_info,
         tree_params={k: v for k, v in tree.get_params().items() if k in (
             "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights",
@@ -780,6 +779,8 @@ def main(argv=None):
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds per tree fit (default: 60)")
     p.add_argument("--docs", action="store_true", help="write docs/ also with --quick")
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--machine-note", default="no other job running",
+                   help="what else ran on the machine, for the page (default: %(default)s)")
     args = p.parse_args(argv)
     if not 1 <= args.n_jobs <= 2:
         p.error("--n-jobs must be 1 or 2 (the machine is shared)")
