@@ -88,6 +88,9 @@ CASES = {
         # and refits on everything; the round with the lowest mean loss on 20 validation start
         # states is kept
         dagger=dict(models=["symbolic_tree", "mlp"], rounds=2, trajectories=40, steps=60, validation=20),
+        # one more tree row: the same tree and rounds on labels of the MPC whose T_R bound is 0.2 degC
+        # tighter (NonlinearMPC.tightened), the margin for the tree's own error at T_R = 140
+        tightened=dict(label_margin=[0.0, 0.0, 0.2, 0.0]),
         sparse_basis="linear", cart_depth=6,
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
@@ -353,8 +356,36 @@ def law_of(name, est, lo, hi):
 
 
 def base_name(name):
-    """The model a row derives from: ``symbolic_tree_dagger`` -> ``symbolic_tree``."""
-    return name.removesuffix("_dagger")
+    """The model a row derives from: ``symbolic_tree_tightened_dagger`` -> ``symbolic_tree``."""
+    return name.removesuffix("_dagger").removesuffix("_tightened")
+
+
+def tightened_labels(case, spec, arrays, out, n_jobs):
+    """The hypercube and trajectory states relabelled by the MPC tightened by
+    ``spec["tightened"]["label_margin"]`` (same states, same order), cached in
+    ``<out>/<case>_labels_tightened.npz``."""
+    from sktree_symbolic.mpc import generate_dataset
+
+    margin = spec["tightened"]["label_margin"]
+    cache = out / f"{case.name}_labels_tightened.npz"
+    key = json.dumps(dict(margin=margin, n_lhs=len(arrays["X_lhs"]), n_traj=len(arrays["X_traj"])))
+    if cache.exists():
+        z = np.load(cache, allow_pickle=False)
+        if str(z["key"]) == key:
+            return z["U_lhs"], z["U_traj"], float(z["seconds"])
+    t0 = time.perf_counter()
+    mpc = case.controller.tightened(margin)
+    labels = []
+    for X in (arrays["X_lhs"], arrays["X_traj"]):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            data = generate_dataset(mpc, X, n_jobs=n_jobs, progress=False, chunk_size=50, sort=False)
+        if data.n_failed or not np.array_equal(data.X, X):
+            raise RuntimeError(f"{data.n_failed} tightened labels failed; the rows must stay paired.")
+        labels.append(data.U)
+    seconds = time.perf_counter() - t0
+    np.savez(cache, key=key, U_lhs=labels[0], U_traj=labels[1], seconds=seconds)
+    return labels[0], labels[1], seconds
 
 
 def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
@@ -577,6 +608,26 @@ def run_case(name, args):
                                                    validation, labeller(case, spec))
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
+    if spec.get("tightened") and not args.quick:
+        # the same tree and rounds on labels of the MPC with tightened state bounds
+        from sklearn.base import clone
+
+        U_lhs_t, U_traj_t, t_labels = tightened_labels(case, spec, arrays, out, args.n_jobs)
+        Xt_tr, _, Ut_tr, _ = train_test_split(Xl, U_lhs_t, test_size=0.2, random_state=SEED_SPLIT)
+        if len(U_traj_t):
+            Xt_tr, Ut_tr = np.vstack([Xt_tr, arrays["X_traj"]]), np.vstack([Ut_tr, U_traj_t])
+        t0 = time.perf_counter()
+        first = clone(models["symbolic_tree"])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            first.fit(Xt_tr, _y(Ut_tr))
+        row = "symbolic_tree_tightened_dagger"
+        est, on_policy[row], validation = dagger(
+            case, spec["dagger"], "symbolic_tree", first, Xt_tr, Ut_tr, args.n_jobs, validation,
+            case.controller.tightened(spec["tightened"]["label_margin"]))
+        models[row] = est
+        fit_time[row] = time.perf_counter() - t0
+        data_info["tightened"] = dict(label_margin=spec["tightened"]["label_margin"], label_seconds=t_labels)
     laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
     X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
@@ -634,6 +685,7 @@ def run_case(name, args):
 # ------------------------------------------------------------------ the page
 LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_dagger": "symbolic tree + on-policy labels (DAgger)",
+          "symbolic_tree_tightened_dagger": "symbolic tree, labels of the tightened MPC + on-policy labels",
           "mlp_dagger": "MLP 3x50 tanh + on-policy labels (DAgger)",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
@@ -651,7 +703,8 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree", "symbolic_tree_dagger", "symbolic_tree_oblique",
+    for m in ("mpc", "symbolic_tree", "symbolic_tree_dagger", "symbolic_tree_tightened_dagger",
+              "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger"):
         if m not in res["models"]:
             continue
@@ -675,6 +728,13 @@ def format_case(res):
 
 def _margin_text(d):
     margin = d.get("label_margin")
+    if d.get("tightened"):
+        t = d["tightened"]
+        return (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
+                f"label (the same hypercube and trajectory states, relabelled in {t['label_seconds']:.0f} s, "
+                f"and its rounds) from the case's MPC with its state bounds tightened by {t['label_margin']} "
+                "(`NonlinearMPC.tightened`); its loss and violations are measured against the case's own MPC "
+                "and bounds like every row's.\n")
     if not margin:
         return ""
     return (f"Every label (hypercube, trajectories, on-policy rounds) is the move of the case's MPC with its "
