@@ -104,14 +104,6 @@ def make_case(name):
     return getattr(mpc, name)()
 
 
-def labeller(case, spec):
-    """The MPC whose moves are the labels: the case's, with its state bounds tightened by
-    ``spec["label_margin"]`` where the case has one (``NonlinearMPC.tightened``). Losses and
-    violations are always measured against the case's own MPC and bounds."""
-    margin = spec.get("label_margin")
-    return case.controller if margin is None else case.controller.tightened(margin)
-
-
 # ------------------------------------------------------------------ data
 def generate_labels(case, spec, out, quick, n_jobs):
     """LHS labels (+ MPC closed-loop trajectories), cached in an npz file."""
@@ -124,9 +116,7 @@ def generate_labels(case, spec, out, quick, n_jobs):
 
     s = spec["quick"] if quick else spec
     cache = out / f"{case.name}_labels{'_quick' if quick else ''}.npz"
-    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box"),
-                          **({"label_margin": spec["label_margin"]} if "label_margin" in spec else {})))
-    mpc = labeller(case, spec)
+    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box")))
     if cache.exists():
         z = np.load(cache, allow_pickle=False)
         if str(z["key"]) == key:
@@ -137,14 +127,14 @@ def generate_labels(case, spec, out, quick, n_jobs):
     Z = latin_hypercube_states(box, s["lhs"], random_state=SEED_DATA)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # failed solves are counted below
-        data = generate_dataset(mpc, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
+        data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
     t_lhs = time.perf_counter() - t0
     Xt, Ut = np.empty((0, Z.shape[1])), np.empty((0, case.system.n_inputs))
     t_traj, n_traj_fail = 0.0, 0
     if s["traj"]:
         t1 = time.perf_counter()
         X0 = feasible_initial_states(case, s["traj"], random_state=SEED_TRAJ)
-        ev = evaluate_closed_loop(case, mpc, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
+        ev = evaluate_closed_loop(case, case.controller, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
         rows, labels = [], []
         for r in ev.results:
             if r is None:
@@ -161,8 +151,7 @@ def generate_labels(case, spec, out, quick, n_jobs):
                 n_violated=int(data.n_violated), n_traj_runs=int(s["traj"]),
                 n_traj_steps=int(s["traj_steps"]),
                 n_traj_labels=int(len(Ut)), n_traj_failed=n_traj_fail, lhs_seconds=t_lhs,
-                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist(),
-                label_margin=spec.get("label_margin"))
+                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist())
     arrays = dict(X_lhs=data.X, U_lhs=data.U, X_traj=Xt, U_traj=Ut)
     np.savez(cache, key=key, info=json.dumps(info), **arrays)
     print(f"[{case.name}] {info['n_lhs_labelled']} LHS labels ({info['n_lhs_failed']} failed) in "
@@ -605,7 +594,7 @@ def run_case(name, args):
         for m in spec["dagger"]["models"]:
             t0 = time.perf_counter()
             est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
-                                                   validation, labeller(case, spec))
+                                                   validation)
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
     if spec.get("tightened") and not args.quick:
@@ -726,20 +715,15 @@ def format_case(res):
     return "\n".join(lines)
 
 
-def _margin_text(d):
-    margin = d.get("label_margin")
-    if d.get("tightened"):
-        t = d["tightened"]
-        return (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
-                f"label (the same hypercube and trajectory states, relabelled in {t['label_seconds']:.0f} s, "
-                f"and its rounds) from the case's MPC with its state bounds tightened by {t['label_margin']} "
-                "(`NonlinearMPC.tightened`); its loss and violations are measured against the case's own MPC "
-                "and bounds like every row's.\n")
-    if not margin:
+def _tightened_text(d):
+    if not d.get("tightened"):
         return ""
-    return (f"Every label (hypercube, trajectories, on-policy rounds) is the move of the case's MPC with its "
-            f"state bounds tightened by {margin} (`NonlinearMPC.tightened`), for every learned law alike; "
-            "losses and violations are measured against the case's own MPC and bounds.\n")
+    t = d["tightened"]
+    return (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
+            f"label (the same hypercube and trajectory states, relabelled in {t['label_seconds']:.0f} s, "
+            f"and its rounds) from the case's MPC with its state bounds tightened by {t['label_margin']} "
+            "(`NonlinearMPC.tightened`); its loss and violations are measured against the case's own MPC "
+            "and bounds like every row's.\n")
 
 
 def format_on_policy(on_policy):
@@ -788,7 +772,7 @@ Data: {d['n_lhs']} Latin-hypercube states of the box {d['box']}, {d['n_lhs_label
 {d['n_lhs_failed']} failed solves ({d['failed_status'] or 'none'}), {d['n_violated']} labels from the
 soft MPC with a violated bound; {d['n_traj_labels']} labels from {d['n_traj_runs']} MPC closed loops of
 {d['n_traj_steps']} steps; {d['lhs_seconds'] + d['traj_seconds']:.0f} s on {d['n_jobs']} workers{cached}.
-{_margin_text(d)}Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test
+{_tightened_text(d)}Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test
 {d['n_test']} (20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded initial states from
 which the MPC is feasible, every action clipped to the input bounds.
 

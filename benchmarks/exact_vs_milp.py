@@ -374,7 +374,7 @@ def goals(repeats, n_jobs, milp_time_limit):
             for _ in range(repeats):
                 for engine, jobs in configs:
                     os.environ[_leaf.LEAF_LP_ENV] = engine
-                    used = _leaf.leaf_lp_engine(Phi.shape[1])
+                    used = _leaf.leaf_lp_engine(Phi.shape[1], len(y))
                     root, report, elapsed, stats = run_exact(X, Phi, y, depth, **params, n_jobs=jobs)
                     runs[(engine, jobs)].append((elapsed, report.objective, stats["leaf_solves"], used,
                                                  _shape(root), report.is_optimal))

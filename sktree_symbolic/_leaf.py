@@ -270,18 +270,6 @@ class _CompiledOutputLP:
         self.pos = np.concatenate([self.pos, np.full(m, self._simplex.AT_LOWER, dtype=np.int8)])
         (self.has_upper if upper else self.has_lower)[rows] = True
 
-    def _run(self):
-        kernel = self._simplex.dual_simplex
-        status, it = kernel(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
-                            self.y, self.max_iter)
-        self.iterations += it
-        if status == self._simplex.FAILED:
-            self._cold()
-            status, it = kernel(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
-                                self.y, self.max_iter)
-            self.iterations += it
-        return status
-
     def _step(self, mask, weight, rows):
         sx = self._simplex
         lo, hi = (-np.inf, np.inf) if self.prediction_bounds is None else self.prediction_bounds
