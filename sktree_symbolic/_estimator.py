@@ -12,7 +12,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
-from ._leaf import LeafProblem, load_compiled_kernel
+from ._leaf import LeafProblem, censored_targets, load_compiled_kernel
 from ._problem import Deadline, SolverSettings, TreeProblem, unscale_tree
 from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
@@ -142,6 +142,20 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     prediction_box : array-like of shape (n_features, 2) or None, default=None
         ``prediction_bounds_on="box"`` only: ``(lower, upper)`` of every
         feature. ``None``: the training data's bounding box.
+    clip_bounds : (float, float), array-like of shape (n_outputs, 2) or None, default=None
+        The law is ``clip(tree(x), lower, upper)``, as a controller clips its
+        inputs to the actuators' range: ``predict`` and every export clip to
+        these bounds (a pair for all outputs, or one row per output; ``-inf``
+        / ``inf`` or ``None`` leave a side open). The fit uses them too:
+        targets are clipped to them, and a target at a bound (within
+        ``CLIP_TOL`` = 1e-6 of the output's scale) counts its error only
+        where the unclipped prediction falls short of the bound (a
+        saturated MPC label is met by any prediction beyond it), so the
+        leaves spend no accuracy on the saturated region. The objective is
+        then that one-sided error, an upper bound of the clipped law's
+        weighted MAE that equals it wherever the label is at a bound or the
+        prediction within the bounds. Still a linear program per leaf and a
+        MILP: every solver and its optimality certificate are unchanged.
     output_weights : array-like of shape (n_outputs,) or None, default=None
         For several outputs: weight of each output's error and coefficient
         penalty. ``None`` divides each output by its scale, the weighted mean
@@ -328,6 +342,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         no MILP was solved).
     output_weights_ : ndarray of shape (n_outputs,)
         Weights used for the outputs.
+    clip_bounds_ : ndarray of shape (n_outputs, 2) or None
+        ``clip_bounds`` per output (``[lower, upper]``, infinite for an open
+        side), or ``None``.
+    n_censored_ : ndarray of shape (n_outputs,) or None
+        ``clip_bounds`` only: training targets at a bound, per output.
     n_constraint_points_ : int
         Constraint points added by ``prediction_bounds_on="box"`` (0 otherwise).
     prediction_range_ : ndarray of shape (n_outputs, 2)
@@ -368,6 +387,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         "prediction_bounds": [None, tuple, list],
         "prediction_bounds_on": [StrOptions({"samples", "box"})],
         "prediction_box": [None, "array-like"],
+        "clip_bounds": [None, "array-like"],
         "output_weights": [None, "array-like"],
         "method": [StrOptions({"milp", "exact", "greedy", "auto"})],
         "max_thresholds": [None, Interval(Integral, 1, None, closed="left")],
@@ -397,6 +417,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         prediction_bounds=None,
         prediction_bounds_on="samples",
         prediction_box=None,
+        clip_bounds=None,
         output_weights=None,
         method="auto",
         max_thresholds=32,
@@ -422,6 +443,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.prediction_bounds = prediction_bounds
         self.prediction_bounds_on = prediction_bounds_on
         self.prediction_box = prediction_box
+        self.clip_bounds = clip_bounds
         self.output_weights = output_weights
         self.method = method
         self.max_thresholds = max_thresholds
@@ -472,6 +494,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         X, Y, w = X[keep], Y[keep], w[keep] / w[keep].sum()
         coef_bounds = _as_bounds(self.coef_bound, "coef_bound", must_contain_zero=True)
         prediction_bounds = _as_bounds(self.prediction_bounds, "prediction_bounds", False)
+        self.clip_bounds_ = self._clip_bounds(Y.shape[1])
+        censored = None
+        self.n_censored_ = None
+        if self.clip_bounds_ is not None:
+            Y = np.clip(Y, self.clip_bounds_[:, 0], self.clip_bounds_[:, 1])
+            censored = censored_targets(Y, self.clip_bounds_[:, 0], self.clip_bounds_[:, 1])
+            self.n_censored_ = np.count_nonzero(censored, axis=0)
         self.output_weights_ = self._output_weights(Y, w)
 
         self.basis_ = make_basis(self.basis).fit(X)
@@ -492,6 +521,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 X, Phi, Y, w, self.output_weights_, self.max_depth, self.split_penalty,
                 self.coef_penalty, coef_bounds, prediction_bounds, deadline, settings,
                 constraint_Phi=self._transform(constraint_X) if len(constraint_X) else None,
+                censored=censored,
             )
             final = box is None
             with warnings.catch_warnings(record=True) as caught:
@@ -612,6 +642,28 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             if check is not None:
                 check(problem)
 
+    def _clip_bounds(self, n_out):
+        """``clip_bounds`` as an array ``(n_out, 2)`` with infinite open sides, or ``None``."""
+        if self.clip_bounds is None:
+            return None
+        try:
+            raw = np.array(self.clip_bounds, dtype=object)
+            b = np.where(raw == None, np.nan, raw).astype(np.float64)  # noqa: E711 - elementwise
+        except (TypeError, ValueError):
+            b = None
+        if b is not None and b.shape == (2,):
+            b = np.tile(b, (n_out, 1))
+        if b is not None and b.shape == (n_out, 2):
+            lo = np.where(np.isnan(b[:, 0]), -np.inf, b[:, 0])
+            hi = np.where(np.isnan(b[:, 1]), np.inf, b[:, 1])
+            if np.all(lo < hi) and not np.any(lo == np.inf) and not np.any(hi == -np.inf):
+                return np.column_stack([lo, hi])
+        raise ValueError(
+            f"clip_bounds must be a pair (lower, upper) for every output or one pair per "
+            f"output (shape ({n_out}, 2)), with lower < upper (None or -inf / inf for an "
+            f"open side); got {self.clip_bounds!r}."
+        )
+
     def _output_weights(self, Y, w):
         n_out = Y.shape[1]
         if self.output_weights is not None:
@@ -688,7 +740,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.basis_names_ = self._basis_names()
         self.n_leaves_ = tree.n_leaves
         objective, *_ = tree.objective(X, Phi, Y, w, self.split_penalty, self.coef_penalty,
-                                       self.output_weights_)
+                                       self.output_weights_, problem.censored)
         scaling = problem.scaling
         # The polish re-solves the solver's leaves, so (in the solver's own,
         # scaled units) it can only lower the objective, up to LP tolerances;
@@ -759,7 +811,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         # Binding means the leaves would be cheaper without the bounds.
         free = LeafProblem(problem.Phi, problem.Y, problem.sample_weight,
                            problem.output_weight, (problem.coef_lower, problem.coef_upper),
-                           problem.coef_penalty, None)
+                           problem.coef_penalty, None, censored=problem.censored)
         leaf_of = tree.apply(X)
         bounded = problem.leaf_problem()
         for node in np.flatnonzero(tree.is_leaf):
@@ -795,7 +847,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         Returns
         -------
         y : ndarray of shape (n_samples,) or (n_samples, n_outputs)
-            ``sum_k c_{kn} phi_k(x)`` with ``n`` the leaf ``x`` falls into.
+            ``sum_k c_{kn} phi_k(x)`` with ``n`` the leaf ``x`` falls into,
+            clipped to ``clip_bounds_`` if set.
         """
         X = self._validate_X_predict(X)
         if isinstance(self.basis_, SymbolicBasis):
@@ -803,6 +856,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             out = self.tree_.predict(X, self.basis_.evaluate(X, columns), columns)
         else:
             out = self.tree_.predict(X, self._transform(X))
+        if self.clip_bounds_ is not None:
+            out = np.clip(out, self.clip_bounds_[:, 0], self.clip_bounds_[:, 1])
         return out[:, 0] if self._y_1d else out
 
     def apply(self, X):

@@ -38,6 +38,16 @@ The prediction-bound columns ``beta_j, gamma_j`` are generated lazily: a
 sample's columns join the model (for good) only once some leaf's coefficients
 violate its bound, which leaves the optimum unchanged (a relaxation whose
 optimum is feasible is optimal) and keeps inactive bounds out of every solve.
+
+Censored targets (``clip_bounds``): a law clipped to ``[u^lb, u^ub]`` is
+exact on a sample whose target is at a bound wherever its unclipped
+prediction lies beyond that bound, so such a sample's error is one-sided:
+:math:`\\max(0, y_i - \\Phi_i c)` at the upper bound and :math:`\\max(0,
+\\Phi_i c - y_i)` at the lower one (:func:`censored_targets`, side ``+1`` /
+``-1``). With :math:`\\max(0, r) = \\max_{0 \\le a \\le 1} a r` that only
+halves the box of :math:`\\alpha_i`: :math:`[0, w_i]` or :math:`[-w_i, 0]`.
+Every other part of the LP, its warm starts and the monotonicity of the leaf
+cost in the sample set are unchanged.
 """
 
 from __future__ import annotations
@@ -49,7 +59,7 @@ import highspy
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["LeafProblem", "clean_coef", "COEF_ZERO_TOL"]
+__all__ = ["LeafProblem", "clean_coef", "censored_targets", "sided_error", "COEF_ZERO_TOL", "CLIP_TOL"]
 
 COEF_ZERO_TOL = 1e-9
 """A coefficient whose largest contribution on the training data,
@@ -65,6 +75,47 @@ def clean_coef(coef, phi_scale, y_scale):
     scale = y_scale if y_scale > 0 else 1.0
     coef[np.abs(coef) * phi_scale <= COEF_ZERO_TOL * scale] = 0.0
     return coef
+
+
+CLIP_TOL = 1e-6
+"""A target within ``CLIP_TOL * s`` of a clip bound is at that bound, with ``s``
+the output's scale (its largest finite bound or target magnitude): relative,
+so the same data in other units are censored alike, and loose enough for the
+bounds an MPC's solver meets to its tolerance."""
+
+
+def censored_targets(Y, lower, upper):
+    """Which targets sit at a clip bound: int8 array of ``Y``'s shape.
+
+    ``+1``: at (or above) ``upper``, the error counts only where the
+    prediction is below it; ``-1``: at (or below) ``lower``; ``0``: two-sided.
+    ``lower``, ``upper``: arrays of shape ``(n_outputs,)``, infinite for an
+    unbounded side (see :data:`CLIP_TOL`).
+    """
+    Y = np.asarray(Y, dtype=np.float64)
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    scale = np.max(np.vstack([np.abs(Y).max(axis=0) if Y.shape[0] else np.zeros(Y.shape[1]),
+                              np.where(np.isfinite(lower), np.abs(lower), 0.0),
+                              np.where(np.isfinite(upper), np.abs(upper), 0.0)]), axis=0)
+    tol = CLIP_TOL * np.where(scale > 0, scale, 1.0)
+    side = np.zeros(Y.shape, dtype=np.int8)
+    side[Y >= (upper - tol)[None, :]] = 1
+    side[Y <= (lower + tol)[None, :]] = -1
+    return side
+
+
+def sided_error(R, censored=None):
+    """``|R|``, one-sided where ``censored`` (:func:`censored_targets`) says so.
+
+    ``R = y - prediction``; side ``+1`` counts ``max(R, 0)``, side ``-1``
+    counts ``max(-R, 0)``.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if censored is None:
+        return np.abs(R)
+    return np.where(censored == 1, np.maximum(R, 0.0),
+                    np.where(censored == -1, np.maximum(-R, 0.0), np.abs(R)))
 
 
 _BANNER_SHOWN = False
@@ -100,10 +151,14 @@ class _OutputLP:
     """
 
     def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds,
-                 bound_Phi=None):
+                 bound_Phi=None, side=None):
         n, K = Phi.shape
         self.n, self.K = n, K
         self.Phi = Phi
+        # alpha_i's box is [lower_share_i * -w_i, upper_share_i * w_i] (module docstring)
+        side = np.zeros(n, dtype=np.int8) if side is None else np.asarray(side, dtype=np.int8)
+        self.lower_share = (side != 1).astype(np.float64)
+        self.upper_share = (side != -1).astype(np.float64)
         # Rows where the prediction bounds hold: the samples, plus any
         # constraint-only points (no error term).
         self.bound_Phi = Phi if bound_Phi is None else bound_Phi
@@ -155,25 +210,29 @@ class _OutputLP:
         (self.has_upper if upper else self.has_lower)[rows] = True
 
     def solve(self, sample_weight):
-        """Solve with ``|alpha_i| <= sample_weight[i]`` (n,); return ``(status, coef)``."""
+        """Solve with ``|alpha_i| <= sample_weight[i]`` (n,) (one-sided where censored);
+        return ``(status, coef)``."""
         changed = np.flatnonzero(sample_weight != self.bound)
         if changed.size:
             self.highs.changeColsBounds(
-                changed.size, changed.astype(np.int32), -sample_weight[changed],
-                sample_weight[changed],
+                changed.size, changed.astype(np.int32),
+                -sample_weight[changed] * self.lower_share[changed],
+                sample_weight[changed] * self.upper_share[changed],
             )
             self.bound = sample_weight.copy()
         while True:
             self.highs.run()
             status = self.highs.getModelStatus()
-            if status not in (highspy.HighsModelStatus.kOptimal,
-                              highspy.HighsModelStatus.kUnbounded,
-                              highspy.HighsModelStatus.kInfeasible):
+            if status not in _SOLVED:
                 # A long chain of warm starts can end in numerical trouble
-                # (status "Unknown"): solve once more from scratch.
+                # (status "Unknown"): solve once more from scratch, then with
+                # presolve and HiGHS's own choice of method (an ill-conditioned
+                # LP, e.g. a coef_bound of 1e5 that binds, can fail both).
                 self.highs.clearSolver()
                 self.highs.run()
                 status = self.highs.getModelStatus()
+                if status not in _SOLVED:
+                    status = self._solve_with_presolve()
             if status != highspy.HighsModelStatus.kOptimal:
                 return self.highs.modelStatusToString(status), None
             coef = np.clip(np.asarray(self.highs.getSolution().row_dual), *self.coef_bounds)
@@ -185,9 +244,25 @@ class _OutputLP:
             if under.size:
                 self._add_bound_columns(under, upper=False)
 
+    def _solve_with_presolve(self):
+        h = self.highs
+        h.clearSolver()
+        h.setOptionValue("presolve", "on")
+        h.setOptionValue("solver", "choose")
+        try:
+            h.run()
+            return h.getModelStatus()
+        finally:
+            h.setOptionValue("presolve", "off")
+            h.setOptionValue("solver", "simplex")
+
     def alpha(self, m):
         """The first ``m`` columns' values (the ``alpha`` part) of the last solve."""
         return np.asarray(self.highs.getSolution().col_value[:m])
+
+
+_SOLVED = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kUnbounded,
+           highspy.HighsModelStatus.kInfeasible)
 
 
 
@@ -219,12 +294,14 @@ class _CompiledOutputLP:
     """
 
     def __init__(self, Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds,
-                 bound_Phi=None):
+                 bound_Phi=None, side=None):
         from . import _simplex
 
         self._simplex = _simplex
-        self._args = (Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds, bound_Phi)
+        self._args = (Phi, y, weight, coef_bounds, coef_penalty, prediction_bounds, bound_Phi, side)
         n, K = Phi.shape
+        self.side = (np.zeros(n, dtype=np.int8) if side is None
+                     else np.ascontiguousarray(side, dtype=np.int8))
         self.n, self.K = n, K
         self.bound_Phi = np.ascontiguousarray(Phi if bound_Phi is None else bound_Phi, dtype=np.float64)
         coef_lb = np.broadcast_to(np.asarray(coef_bounds[0], dtype=np.float64), (K,))
@@ -274,7 +351,7 @@ class _CompiledOutputLP:
         sx = self._simplex
         lo, hi = (-np.inf, np.inf) if self.prediction_bounds is None else self.prediction_bounds
         return sx.leaf_step(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
-                            self.y, self.max_iter, mask, weight, rows, self.coef_bounds[0],
+                            self.y, self.max_iter, mask, weight, rows, self.side, self.coef_bounds[0],
                             self.coef_bounds[1], self.coef, self.bound_Phi, float(lo), float(hi),
                             self.has_upper, self.has_lower)
 
@@ -413,12 +490,17 @@ class LeafProblem:
         Basis values of constraint-only points: the prediction bounds hold
         there too, but they carry no error term (``prediction_bounds_on="box"``
         adds the states where a leaf's range leaves the bounds).
+    censored : ndarray of int8, shape (n_samples, n_outputs), or None
+        :func:`censored_targets`: which targets sit at a clip bound and count
+        their error on one side only (module docstring). ``None``: none.
     """
 
     def __init__(self, Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
-                 prediction_bounds=None, constraint_Phi=None, rows=None, engine=None):
+                 prediction_bounds=None, constraint_Phi=None, censored=None, rows=None, engine=None):
         self._args = (Phi, Y, sample_weight, output_weight, coef_bounds, coef_penalty,
-                      prediction_bounds, constraint_Phi)
+                      prediction_bounds, constraint_Phi, censored)
+        self.censored = (None if censored is None or not np.any(censored)
+                         else np.asarray(censored, dtype=np.int8))
         # ``rows``: the HiGHS models hold these samples' columns only (see copy).
         self.rows = None if rows is None else np.asarray(rows, dtype=np.intp)
         self.Phi = Phi
@@ -439,10 +521,12 @@ class LeafProblem:
         bound_Phi = None if constraint_Phi is None or len(constraint_Phi) == 0 else np.vstack(
             [Phi, constraint_Phi])
         lp_Phi, lp_Y = Phi, Y
+        lp_side = self.censored
         if self.rows is not None:
             # The prediction bounds still hold on every training sample.
             bound_Phi = Phi if bound_Phi is None else bound_Phi
             lp_Phi, lp_Y = Phi[self.rows], Y[self.rows]
+            lp_side = None if lp_side is None else lp_side[self.rows]
         self.phi_scale = np.abs(Phi).max(axis=0) if Phi.shape[0] else np.ones(K)
         self.y_scale = np.abs(Y).max(axis=0) if Y.shape[0] else np.ones(n_out)
         # HiGHS's tolerances are absolute (about 1e-7), while with weights
@@ -463,14 +547,18 @@ class LeafProblem:
             self._simplex = _simplex
             self._lp_rows = (np.arange(Phi.shape[0], dtype=np.int64) if self.rows is None
                              else self.rows.astype(np.int64))
-            self._cost_args = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
-                Phi, Y, sample_weight))
+            self._cost_args = (np.ascontiguousarray(Phi, dtype=np.float64),
+                               np.ascontiguousarray(Y, dtype=np.float64),
+                               np.zeros(Y.shape, dtype=np.int8) if self.censored is None
+                               else np.ascontiguousarray(self.censored),
+                               np.ascontiguousarray(sample_weight, dtype=np.float64))
             self._cost_tail = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
                 self.coef_penalty, self.output_weight, self.phi_scale, self.y_scale))
         model = _CompiledOutputLP if self.engine == "compiled" else _OutputLP
         self._lps = [
             model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
-                  self.lp_scale * self.coef_penalty, bounds[o], bound_Phi)
+                  self.lp_scale * self.coef_penalty, bounds[o], bound_Phi,
+                  None if lp_side is None else lp_side[:, o])
             for o in range(n_out)
         ]
         self.n_solves = 0
@@ -503,6 +591,15 @@ class LeafProblem:
         if other == "compiled" and not (_simplex.AVAILABLE and self.Phi.shape[1] <= COMPILED_MAX_BASIS):
             return None
         return LeafProblem(*self._args, rows=self.rows, engine=other)
+
+    def _second_opinion(self):
+        """:meth:`other_engine`, made once, for LPs HiGHS fails on numerically (``None``
+        where this is the compiled kernel, whose failures already went to HiGHS)."""
+        if self.engine != "highs":
+            return None
+        if not hasattr(self, "_second"):
+            self._second = self.other_engine()
+        return self._second
 
     @property
     def n_outputs(self):
@@ -544,6 +641,18 @@ class LeafProblem:
         for o, lp in enumerate(self._lps):
             status, c = lp.solve(mask, self.lp_weight, self._lp_rows) if compiled else lp.solve(w)
             self.n_solves += 1
+            # the dual of an infeasible leaf LP is unbounded (or infeasible)
+            if c is None and not ("nfeasible" in status or "nbounded" in status):
+                # numerical trouble, not infeasibility: the other solver's answer
+                second = self._second_opinion()
+                if second is not None:
+                    return second.solve(samples)
+                raise ValueError(
+                    f"HiGHS could not solve a leaf LP (status: {status}), also from scratch "
+                    "and with presolve: the LP is numerically hard. Usual causes: a "
+                    "coef_bound far above what the coefficients need, or features and "
+                    "targets of very different magnitudes; lower coef_bound or rescale."
+                )
             if c is None:
                 raise ValueError(
                     f"The leaf problem has no solution (HiGHS status: {status}): no "
@@ -583,6 +692,6 @@ class LeafProblem:
         """Exact cost of the coefficients ``coef`` (n_outputs, n_basis) on ``samples``."""
         Phi, Y = self.Phi[samples], self.Y[samples]
         w = self.sample_weight[samples]
-        err = w @ np.abs(Y - Phi @ coef.T)
+        err = w @ sided_error(Y - Phi @ coef.T, None if self.censored is None else self.censored[samples])
         l1 = np.abs(coef) @ self.coef_penalty
         return float(self.output_weight @ (err + l1))

@@ -195,6 +195,10 @@ class TreeProblem:
         Scaled basis values of constraint-only points: the prediction bounds
         hold there as on the samples, with no error term
         (``prediction_bounds_on="box"``).
+    censored : ndarray of int8, shape (n_samples, n_outputs), or None
+        Targets at a clip bound (``clip_bounds``), whose error is one-sided
+        (:func:`~sktree_symbolic._leaf.censored_targets`); unit-free, so not
+        scaled.
     """
 
     X: np.ndarray
@@ -214,11 +218,12 @@ class TreeProblem:
     scaling: Scaling
     X_user: np.ndarray = field(repr=False)
     constraint_Phi: np.ndarray | None = field(default=None, repr=False)
+    censored: np.ndarray | None = field(default=None, repr=False)
 
     @classmethod
     def from_user(cls, X, Phi, Y, sample_weight, output_weight, max_depth, split_penalty,
                   coef_penalty, coef_bounds, prediction_bounds=None, deadline=None,
-                  settings=None, constraint_Phi=None):
+                  settings=None, constraint_Phi=None, censored=None):
         """Scale a problem given in the user's units.
 
         Parameters
@@ -240,6 +245,8 @@ class TreeProblem:
         settings : SolverSettings or None
         constraint_Phi : ndarray (n_points, n_basis) or None
             Basis values (user units) of constraint-only points.
+        censored : ndarray (n_samples, n_outputs) of int8 or None
+            :func:`~sktree_symbolic._leaf.censored_targets` of ``Y``.
         """
         X = np.asarray(X, dtype=np.float64)
         Phi = np.asarray(Phi, dtype=np.float64)
@@ -277,6 +284,8 @@ class TreeProblem:
             X_user=X,
             constraint_Phi=(None if constraint_Phi is None or len(constraint_Phi) == 0
                             else np.asarray(constraint_Phi, dtype=np.float64) / phi_scale),
+            censored=(None if censored is None or not np.any(censored)
+                      else np.asarray(censored, dtype=np.int8).reshape(Y.shape)),
         )
 
     @property
@@ -315,7 +324,7 @@ class TreeProblem:
                   else (self.prediction_lower, self.prediction_upper))
         return LeafProblem(self.Phi, self.Y, self.sample_weight, self.output_weight,
                            (self.coef_lower, self.coef_upper), self.coef_penalty, bounds,
-                           self.constraint_Phi)
+                           self.constraint_Phi, self.censored)
 
 
 def user_normal(normal, X_user):

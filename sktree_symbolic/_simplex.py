@@ -464,12 +464,14 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
 
 # ---------------------------------------------------------------- the leaf LP around the kernel
 @_jit
-def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, coef_lb, coef_ub,
+def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, side, coef_lb, coef_ub,
               coef, bound_Phi, ylb, yub, has_upper, has_lower):
     """One solve of a leaf LP (``_leaf._CompiledOutputLP``) in compiled code.
 
     Sets the ``alpha`` bounds to ``+-weight[rows[i]]`` for the samples of
-    ``mask`` (0 for the others), runs :func:`dual_simplex`, writes the
+    ``mask`` (0 for the others; the lower bound 0 where ``side[i] == 1``,
+    the upper bound 0 where ``side[i] == -1``: the censored targets of
+    ``_leaf.censored_targets``), runs :func:`dual_simplex`, writes the
     coefficients clipped to ``[coef_lb, coef_ub]`` into ``coef`` and checks
     the prediction bounds ``[ylb, yub]`` on the rows of ``bound_Phi`` whose
     bound column is not in the model yet (``has_upper`` / ``has_lower``),
@@ -486,8 +488,8 @@ def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, row
     for i in range(rows.shape[0]):
         r = rows[i]
         v = weight[r] if mask[r] else 0.0
-        lower[i] = -v
-        upper[i] = v
+        lower[i] = 0.0 if side[i] == 1 else -v
+        upper[i] = 0.0 if side[i] == -1 else v
     status, it = dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter)
     if status != OPTIMAL:
         return status, it, False
@@ -508,9 +510,10 @@ def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, row
 
 
 @_jit
-def leaf_cost(Phi, Y, sample_weight, samples, coef, coef_penalty, output_weight, phi_scale, y_scale,
-              zero_tol):
-    """``_leaf.LeafProblem.cost`` after ``_leaf.clean_coef`` (applied to ``coef`` in place)."""
+def leaf_cost(Phi, Y, censored, sample_weight, samples, coef, coef_penalty, output_weight, phi_scale,
+              y_scale, zero_tol):
+    """``_leaf.LeafProblem.cost`` after ``_leaf.clean_coef`` (applied to ``coef`` in place);
+    ``censored`` as ``_leaf.censored_targets`` (all 0: none)."""
     n_out, K = coef.shape
     total = 0.0
     for o in range(n_out):
@@ -526,6 +529,11 @@ def leaf_cost(Phi, Y, sample_weight, samples, coef, coef_penalty, output_weight,
             p = 0.0
             for k in range(K):
                 p += Phi[i, k] * coef[o, k]
-            err += sample_weight[i] * abs(Y[i, o] - p)
+            r = Y[i, o] - p
+            if censored[i, o] == 1:
+                r = max(r, 0.0)
+            elif censored[i, o] == -1:
+                r = min(r, 0.0)
+            err += sample_weight[i] * abs(r)
         total += output_weight[o] * (err + l1)
     return total

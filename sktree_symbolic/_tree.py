@@ -665,20 +665,25 @@ class SymbolicTree:
         self.n_node_samples = path.sum(axis=0).astype(np.int64)
         self.weighted_n_node_samples = (path * sample_weight[:, None]).sum(axis=0)
 
-    def objective(self, X, Phi, Y, sample_weight, split_penalty, coef_penalty, output_weight):
+    def objective(self, X, Phi, Y, sample_weight, split_penalty, coef_penalty, output_weight,
+                  censored=None):
         """The paper's objective for this tree on the training data.
 
         ``sum_o output_weight[o] * (MAE_o + coef_penalty * sum |c_o|)
         + split_penalty * (number of branching nodes)``, with the MAE weighted
         by ``sample_weight`` (normalised to sum to 1). For one output with
         weight 1 this is the paper's ``L_acc + lambda_c L_c + lambda_m L_m``.
+        ``censored`` (:func:`~sktree_symbolic._leaf.censored_targets`): those
+        targets' errors are one-sided (``clip_bounds``).
 
         Returns
         -------
         total, mae, n_splits, l1 : float, ndarray (n_outputs,), int, ndarray (n_outputs,)
         """
         pred = self.predict(X, Phi)
-        mae = sample_weight @ np.abs(Y - pred)
+        from ._leaf import sided_error
+
+        mae = sample_weight @ sided_error(Y - pred, censored)
         l1 = np.abs(self.coef3).sum(axis=(0, 2))
         n_splits = self.node_count - self.n_leaves
         total = float(output_weight @ (mae + coef_penalty * l1) + split_penalty * n_splits)

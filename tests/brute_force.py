@@ -12,8 +12,12 @@ import numpy as np
 from scipy.optimize import linprog
 
 
-def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds):
-    """min sum_{i in rows} w_i |y_i - Phi_i c| + lambda_m |c|_1 within the bounds."""
+def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds, side=None):
+    """min sum_{i in rows} w_i |y_i - Phi_i c| + lambda_m |c|_1 within the bounds.
+
+    ``side`` (n,): +1 keeps only ``y - Phi c <= e`` for that sample (a target at an
+    upper clip bound), -1 only ``Phi c - y <= e``.
+    """
     n, K = Phi.shape
     S = np.flatnonzero(rows)
     m = S.size
@@ -27,10 +31,12 @@ def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds):
     b.append(np.zeros(K))
     if m:
         P = Phi[S]
-        A.append(np.hstack([-P, np.zeros((m, K)), -np.eye(m)]))  # y - Pc <= e
-        b.append(-y[S])
-        A.append(np.hstack([P, np.zeros((m, K)), -np.eye(m)]))  # Pc - y <= e
-        b.append(y[S])
+        s = np.zeros(m, dtype=int) if side is None else np.asarray(side)[S]
+        under, over = s != -1, s != 1
+        A.append(np.hstack([-P, np.zeros((m, K)), -np.eye(m)])[under])  # y - Pc <= e
+        b.append(-y[S][under])
+        A.append(np.hstack([P, np.zeros((m, K)), -np.eye(m)])[over])  # Pc - y <= e
+        b.append(y[S][over])
     if prediction_bounds is not None:
         lo, hi = prediction_bounds
         A.append(np.hstack([Phi, np.zeros((n, K)), np.zeros((n, m))]))
@@ -47,12 +53,12 @@ def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds):
 
 
 def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds,
-                   prediction_bounds=None, rows=None):
+                   prediction_bounds=None, rows=None, side=None):
     """Optimal objective over all trees of depth <= ``depth`` (exhaustive)."""
     w = w / w.sum()
     if rows is None:
         rows = np.ones(X.shape[0], dtype=bool)
-    best = leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds)
+    best = leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds, side)
     if depth == 0:
         return best
     for f in range(X.shape[1]):
@@ -61,9 +67,9 @@ def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds
             right = rows & (X[:, f] >= 0.5 * (lo + hi))
             left = rows & ~right
             total = split_penalty
-            for side in (left, right):
+            for part in (left, right):
                 total += best_tree_cost(X, Phi, y, w, depth - 1, split_penalty, coef_penalty,
-                                        coef_bounds, prediction_bounds, side)
+                                        coef_bounds, prediction_bounds, part, side)
                 if total >= best:
                     break
             best = min(best, total)

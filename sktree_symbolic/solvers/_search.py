@@ -608,7 +608,9 @@ class Search:
             self.leaves.progress = progress
         # LP-free bounds of the leaves of depth-1 subproblems (DualBounds):
         # they need the duals of the sets solved.
-        self.duals = DualBounds(leaf_problem) if dual_bounds else None
+        # Their dual point assumes two-sided errors: off for censored targets (clip_bounds).
+        censored = getattr(leaf_problem, "censored", None) is not None
+        self.duals = DualBounds(leaf_problem) if dual_bounds and not censored else None
         if dual_bounds:
             self.leaves.keep_duals = True
         self.skip_leaves = dual_bounds

@@ -99,6 +99,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from ..._leaf import sided_error
 from ..._tree import Leaf, Split, split_threshold
 
 __all__ = ["MilpModel", "Rows", "build_model", "effective_depth", "model_nonzeros",
@@ -543,6 +544,10 @@ def error_rows(model):
 
     :math:`e_{io} + \\sum_k \\phi_{ik}(c^+ - c^-)_{oqk} - M^-_{io} z_{iq} \\ge y_{io} - M^-_{io}`,
     :math:`e_{io} - \\sum_k \\phi_{ik}(c^+ - c^-)_{oqk} - M^+_{io} z_{iq} \\ge -y_{io} - M^+_{io}`.
+
+    A censored target (``clip_bounds``: ``problem.censored``) keeps one side:
+    the first at the upper bound (only a prediction below ``y`` costs), the
+    second at the lower bound.
     """
     rb = _RowBuilder("error")
     p = model.problem
@@ -560,7 +565,9 @@ def error_rows(model):
             for sign, M in ((+1.0, m_under[:, o]), (-1.0, m_over[:, o])):
                 vals = np.concatenate([np.ones((n, 1)), sign * p.Phi, -sign * p.Phi, -M[:, None]],
                                       axis=1)
-                rb.add(cols, vals, sign * p.Y[:, o] - M, np.inf)
+                keep = (slice(None) if p.censored is None
+                        else p.censored[:, o] != (-1 if sign > 0 else 1))
+                rb.add(cols[keep], vals[keep], (sign * p.Y[:, o] - M)[keep], np.inf)
     return rb.rows()
 
 
@@ -750,7 +757,8 @@ def start_vector(model, root, leaf_problem):
             for o in range(p.n_outputs):
                 x[model.col_c(q, o, ks, +1)] = np.maximum(coef[o], 0.0)
                 x[model.col_c(q, o, ks, -1)] = np.maximum(-coef[o], 0.0)
-                x[model.col_e(s, o)] = np.abs(p.Y[s, o] - p.Phi[s] @ coef[o])
+                x[model.col_e(s, o)] = sided_error(p.Y[s, o] - p.Phi[s] @ coef[o],
+                                                   None if p.censored is None else p.censored[s, o])
             total[0] += leaf_problem.cost(s, coef)
             return
         if node.feature not in index:
