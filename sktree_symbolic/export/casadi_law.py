@@ -17,7 +17,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._tree import goes_right, linear_form, walk
 from .codegen import _code_symbols
-from .text import _basis_expressions
+from .text import _basis_expressions, _clip_bounds, _clip_sides
 
 __all__ = ["to_casadi"]
 
@@ -112,7 +112,11 @@ def to_casadi(model, function_name="control_law"):
     expression's) and can be embedded in CasADi integrators, simulations and
     optimisation problems, e.g. as the initial guess of an NMPC. NaN in any
     input gives NaN in every output, as the generated code does; inputs
-    outside the training range are extrapolated.
+    outside the training range are extrapolated. A model with output
+    clipping (``clip_bounds_`` not ``None``) gives ``clip(tree(x), lower,
+    upper)`` as ``predict`` does: ``if_else(u < lo, lo, if_else(u > hi, hi,
+    u))`` on the finite sides only (``fmin`` / ``fmax`` would turn a NaN
+    into the bound); its jacobian is 0 where an output is clipped.
 
     Parameters
     ----------
@@ -186,6 +190,16 @@ def to_casadi(model, function_name="control_law"):
         return [ca.if_else(test, r, le) for le, r in zip(left, right, strict=True)]
 
     outputs = walk(tree, on_leaf, on_split)
+    bounds = _clip_bounds(model)
+    if bounds is not None:
+        # np.clip on the finite sides. if_else keeps a NaN value NaN (every comparison
+        # with NaN is false), where fmin/fmax would return the bound.
+        for o, (lo, hi) in enumerate(bounds):
+            lo, hi = _clip_sides(lo, hi)
+            if hi is not None:
+                outputs[o] = ca.if_else(outputs[o] > hi, hi, outputs[o])
+            if lo is not None:
+                outputs[o] = ca.if_else(outputs[o] < lo, lo, outputs[o])
     # x <= inf fails for NaN only (CasADi simplifies x != x to 0)
     inf = float("inf")
     any_nan = ca.logic_not(xs[0] <= inf)

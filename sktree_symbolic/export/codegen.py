@@ -29,7 +29,7 @@ import sympy
 from sklearn.utils.validation import check_is_fitted
 
 from .._tree import RIGHT_OPERATOR, walk
-from .text import _basis_expressions, _feature_names, _leaf_ids
+from .text import _basis_expressions, _clip_bounds, _clip_lines, _clip_sides, _feature_names, _leaf_ids
 
 __all__ = ["to_python", "compile_python", "to_c", "CCode"]
 
@@ -276,6 +276,8 @@ class _Dialect:
 
     name = ""
     indent = "    "
+    clip_bounds = None  # None, or [(lower, upper), ...] per output (see text._clip_bounds)
+    clip_prefix = "u"  # the locals holding a clipped output's value: u0, u1, ...
 
     def number(self, value):
         """A literal of the language for a coefficient or constant."""
@@ -307,7 +309,40 @@ class _Dialect:
     def assign(self, symbol, code):
         raise NotImplementedError  # pragma: no cover - abstract
 
+    def select(self, test, then_code, else_code):
+        """Code of the conditional expression ``test ? then_code : else_code``."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def clip(self, values):
+        """The statements and the values of a leaf after the output clipping.
+
+        An output with a finite bound has its value stored once in a local
+        (``u0``, ...) and becomes ``lo if u < lo else (hi if u > hi else u)``
+        on its finite sides, which is ``np.clip(u, lo, hi)`` for ``lo <= hi``
+        and keeps a NaN value NaN (every comparison with NaN is false), where
+        ``fmin``/``fmax`` or Python's ``max(lo, u)`` would return the bound.
+        Without ``clip_bounds`` the values are returned unchanged.
+        """
+        if self.clip_bounds is None:
+            return [], list(values)
+        lines, out = [], []
+        for o, (value, (lo, hi)) in enumerate(zip(values, self.clip_bounds, strict=True)):
+            lo, hi = _clip_sides(lo, hi)
+            if lo is None and hi is None:
+                out.append(value)
+                continue
+            u = f"{self.clip_prefix}{o}"
+            lines.append(self.assign(u, value))
+            code = u
+            if hi is not None:
+                code = self.select(f"{u} > {self.number(hi)}", self.number(hi), code)
+            if lo is not None:
+                code = self.select(f"{u} < {self.number(lo)}", self.number(lo), code)
+            out.append(code)
+        return lines, out
+
     def leaf_return(self, values):
+        """Return (or store) a leaf's output values, clipped by :meth:`clip`."""
         raise NotImplementedError  # pragma: no cover - abstract
 
     def prologue(self, n_features, features):
@@ -322,9 +357,10 @@ class _Dialect:
 class _PythonDialect(_Dialect):
     name = "Python"
 
-    def __init__(self):
+    def __init__(self, clip_bounds=None):
         from sympy.printing.pycode import PythonCodePrinter
 
+        self.clip_bounds = clip_bounds
         self.printer = _law_printer(PythonCodePrinter,
                                     {"fully_qualified_modules": True, "standard": "python3"}, self)
 
@@ -345,10 +381,14 @@ class _PythonDialect(_Dialect):
     def assign(self, symbol, code):
         return f"{symbol} = {code}"
 
+    def select(self, test, then_code, else_code):
+        return f"({then_code} if {test} else {else_code})"
+
     def leaf_return(self, values):
+        lines, values = self.clip(values)
         if len(values) == 1:
-            return [f"return {values[0]}"]
-        return [f"return ({', '.join(values)},)"]
+            return lines + [f"return {values[0]}"]
+        return lines + [f"return ({', '.join(values)},)"]
 
     def prologue(self, n_features, features):
         return [f"x{j} = x[{j}]  # {_comment_safe(features[j])}" for j in range(n_features)]
@@ -362,13 +402,15 @@ class _PythonDialect(_Dialect):
 
 class _CDialect(_Dialect):
     name = "C"
+    clip_prefix = f"{_C_PREFIX}u"
 
-    def __init__(self, dtype, n_outputs):
+    def __init__(self, dtype, n_outputs, clip_bounds=None):
         from sympy.codegen.ast import float32, real
         from sympy.printing.c import C99CodePrinter
 
         self.dtype = dtype
         self.n_outputs = n_outputs
+        self.clip_bounds = clip_bounds
         settings = {"type_aliases": {real: float32}} if dtype == "float" else {}
         self.printer = _law_printer(C99CodePrinter, settings, self)
 
@@ -425,10 +467,14 @@ class _CDialect(_Dialect):
     def assign(self, symbol, code):
         return f"const {self.dtype} {symbol} = {code};"
 
+    def select(self, test, then_code, else_code):
+        return f"({test} ? {then_code} : {else_code})"
+
     def leaf_return(self, values):
+        lines, values = self.clip(values)
         if self.n_outputs == 1:
-            return [f"return {values[0]};"]
-        return [f"y[{o}] = {v};" for o, v in enumerate(values)] + ["return;"]
+            return lines + [f"return {values[0]};"]
+        return lines + [f"y[{o}] = {v};" for o, v in enumerate(values)] + ["return;"]
 
     def prologue(self, n_features, features):
         return [f"const {self.dtype} x{j} = x[{j}];" for j in range(n_features)]
@@ -495,7 +541,11 @@ def to_python(model, function_name="control_law"):
     input is NaN, and agrees with ``predict`` to the last few bits.
 
     Inputs outside the training range are extrapolated (the outermost leaves'
-    expressions, no clipping). Where a basis function is undefined (``1/x``
+    expressions). A model with output clipping (``clip_bounds_`` not
+    ``None``) returns ``clip(tree(x), lower, upper)`` as ``predict`` does:
+    each leaf stores an output in a local ``u0``, ... and returns
+    ``lo if u0 < lo else (hi if u0 > hi else u0)`` on its finite sides only,
+    which keeps a NaN value NaN. Where a basis function is undefined (``1/x``
     at 0, ``exp`` overflowing, a fractional power of a negative number)
     ``math`` raises ``ZeroDivisionError``, ``OverflowError`` or
     ``ValueError``.
@@ -535,10 +585,16 @@ def to_python(model, function_name="control_law"):
     """
     check_is_fitted(model, "tree_")
     _check_identifier(function_name, "Python")
-    dialect = _PythonDialect()
+    bounds = _clip_bounds(model)
+    dialect = _PythonDialect(bounds)
     n_features, n_outputs = model.n_features_in_, model.tree_.n_outputs
     body, _ = _emit_function_body(model, dialect, "to_python")
     out_doc = "a float" if n_outputs == 1 else f"a tuple of {n_outputs} floats"
+    if bounds is None:
+        range_doc = ["    extrapolated (no clipping)."]
+    else:
+        range_doc = ["    extrapolated, and the result is clipped (a NaN stays NaN):",
+                     *(f"    {line}" for line in _clip_lines(bounds, n_outputs, repr))]
     lines = [
         "import math",
         "",
@@ -550,7 +606,7 @@ def to_python(model, function_name="control_law"):
         f"    Returns {out_doc}. A state goes right at a split when its test (x[f], or",
         "    a weighted sum of the x[f] for an oblique split) is >= the threshold;",
         "    NaN in any input gives NaN; inputs outside the training range are",
-        "    extrapolated (no clipping).",
+        *range_doc,
         '    """',
         *_indented(body, dialect),
     ]
@@ -688,8 +744,14 @@ def to_c(model, function_name="control_law", dtype="double"):
     routing rule exactly (right when ``x[f] >= threshold``) and each leaf as
     a sum of terms; it allocates nothing and needs only libm. NaN in any
     input gives NaN in every output. Inputs outside the training range are
-    extrapolated (no clipping); where a basis function is undefined the
-    result is ``inf`` or ``nan``. Do not compile it with ``-ffast-math``:
+    extrapolated; where a basis function is undefined the result is ``inf``
+    or ``nan``. A model with output clipping (``clip_bounds_`` not ``None``)
+    returns ``clip(tree(x), lower, upper)`` as ``predict`` does, in the
+    one-state function and the batch entry point alike: each leaf stores an
+    output in ``sks_u0``, ... and returns ``sks_u0 < lo ? lo : (sks_u0 > hi ?
+    hi : sks_u0)`` on its finite sides only (comparisons, not ``fmin`` /
+    ``fmax``, which would turn a NaN into the bound; with ``"float"`` the
+    bounds are the nearest floats). Do not compile it with ``-ffast-math``:
     that removes the NaN checks and changes the rounding.
 
     The law itself is a ``static`` function; the public one-state function
@@ -747,7 +809,8 @@ def to_c(model, function_name="control_law", dtype="double"):
     batch_name = f"{function_name}_batch"
     tree = model.tree_
     n_features, n_outputs = model.n_features_in_, tree.n_outputs
-    dialect = _CDialect(dtype, n_outputs)
+    bounds = _clip_bounds(model)
+    dialect = _CDialect(dtype, n_outputs, bounds)
     body, programs = _emit_function_body(model, dialect, "to_c")
     features = _feature_names(model)
     T = dtype
@@ -776,8 +839,16 @@ def to_c(model, function_name="control_law", dtype="double"):
         + f" * {batch_name} evaluates n states stored row-major in X into Y.\n"
         " * A state goes right at a split when its test (x[f], or a weighted sum of\n"
         " * the x[f] for an oblique split) is >= the threshold. NaN in any input\n"
-        " * gives NaN. Inputs outside the training range are extrapolated (no\n"
-        " * clipping). Compile as C99 and link with -lm; not with -ffast-math\n"
+        + (
+            " * gives NaN. Inputs outside the training range are extrapolated (no\n"
+            " * clipping)."
+            if bounds is None else
+            " * gives NaN. Inputs outside the training range are extrapolated, and\n"
+            " * the result is clipped (a NaN stays NaN):\n"
+            + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr))
+            + " *"
+        )
+        + " Compile as C99 and link with -lm; not with -ffast-math\n"
         " * (it removes the NaN checks).\n"
         " */\n"
     )

@@ -100,6 +100,56 @@ def _number(value, precision):
     return sympy.Float(text, precision)
 
 
+def _clip_bounds(model):
+    """The output clipping of the law: ``None``, or ``[(lower, upper), ...]`` per output.
+
+    Read from the fitted attribute ``clip_bounds_`` (absent or ``None``: no
+    clipping), an array of shape ``(n_outputs_, 2)`` whose sides may be
+    ``-inf`` / ``inf`` (unbounded). ``None`` too when every side is infinite,
+    so that such a model exports exactly as an unclipped one. The law is
+    ``np.clip(tree(x), lower, upper)``, which every export writes out on the
+    finite sides only, keeping a NaN value NaN.
+    """
+    bounds = getattr(model, "clip_bounds_", None)
+    if bounds is None:
+        return None
+    n_outputs = model.tree_.n_outputs
+    bounds = np.asarray(bounds, dtype=float)
+    if bounds.shape != (n_outputs, 2):
+        raise ValueError(
+            f"clip_bounds_ must have shape (n_outputs_, 2) = ({n_outputs}, 2), one "
+            f"[lower, upper] row per output; got shape {bounds.shape}."
+        )
+    if (np.isnan(bounds).any() or np.any(bounds[:, 0] > bounds[:, 1])
+            or np.any(bounds[:, 0] == np.inf) or np.any(bounds[:, 1] == -np.inf)):
+        raise ValueError(
+            "clip_bounds_ must hold lower <= upper in every row, lower < inf and upper > "
+            f"-inf (-inf / inf for an unbounded side), and no NaN; got {bounds.tolist()}."
+        )
+    if np.all(np.isinf(bounds)):
+        return None
+    return [(float(lo), float(hi)) for lo, hi in bounds]
+
+
+def _clip_sides(lo, hi):
+    """``(lower or None, upper or None)``: the finite sides of one output's clipping."""
+    return (lo if np.isfinite(lo) else None), (hi if np.isfinite(hi) else None)
+
+
+def _clip_lines(bounds, n_outputs, fmt):
+    """``["y clipped to [-1, 1]", ...]``, one per output with a finite side (``fmt``: number -> text)."""
+    lines = []
+    for o, (lo, hi) in enumerate(bounds or ()):
+        lo, hi = _clip_sides(lo, hi)
+        if lo is None and hi is None:
+            continue
+        target = "y" if n_outputs == 1 else f"y{o}"
+        left = "(-inf" if lo is None else f"[{fmt(lo)}"
+        right = "inf)" if hi is None else f"{fmt(hi)}]"
+        lines.append(f"{target} clipped to {left}, {right}")
+    return lines
+
+
 def _leaf_ids(tree):
     """The leaves, left to right."""
     return [leaf for leaf, _ in leaf_paths(tree)]
@@ -191,7 +241,9 @@ def export_text(model, precision=4):
     -------
     text : str
         One line per branch (``|--- x0 <  0.64``) and per leaf and output
-        (``|--- y = 6.241 + 73.19*x0**3*exp(x0) ...``).
+        (``|--- y = 6.241 + 73.19*x0**3*exp(x0) ...``). A model with output
+        clipping (``clip_bounds_``) ends with one line per clipped output:
+        ``y clipped to [-1, 1]`` (``(-inf, 1]``, ``[-1, inf)`` for one side).
 
     Examples
     --------
@@ -230,7 +282,9 @@ def export_text(model, precision=4):
         return [f"{indent(path)}{name} {LEFT_OPERATOR:<2} {thr}", *left,
                 f"{indent(path)}{name} {RIGHT_OPERATOR:<2} {thr}", *right]
 
-    return "\n".join(walk(tree, on_leaf, on_split)) + "\n"
+    # The law's output clipping (clip_bounds_), one line per clipped output.
+    clips = _clip_lines(_clip_bounds(model), tree.n_outputs, lambda v: _fmt(v, precision))
+    return "\n".join(walk(tree, on_leaf, on_split) + clips) + "\n"
 
 
 # ---------------------------------------------------------------- sympy
@@ -302,7 +356,11 @@ def to_sympy(model, precision=None, symbols=None):
     law : sympy.Expr or sympy.Matrix
         A ``Piecewise`` (for a tree of depth 0, the single leaf's expression
         itself). For several outputs, a column ``Matrix`` holding one such
-        expression per output.
+        expression per output. A model with output clipping
+        (``clip_bounds_``) gives ``Min(Max(law, lower), upper)`` per output,
+        on its finite sides only (``np.clip``); lambdified with numpy
+        (``amin`` / ``amax``) a NaN stays NaN, with ``modules="math"``
+        Python's ``min`` / ``max`` may return the bound instead.
 
     Raises
     ------
@@ -335,9 +393,23 @@ def to_sympy(model, precision=None, symbols=None):
         # turn the last one into True, which a NaN input would satisfy.
         return sympy.Piecewise(*pieces, evaluate=False)
 
+    bounds = _clip_bounds(model)
+
+    def clipped(o):
+        law = piecewise(o)
+        if bounds is None:
+            return law
+        lo, hi = _clip_sides(*bounds[o])
+        # np.clip(law, lo, hi) = min(max(law, lo), hi), on the finite sides only
+        if lo is not None:
+            law = sympy.Max(law, _number(lo, precision))
+        if hi is not None:
+            law = sympy.Min(law, _number(hi, precision))
+        return law
+
     if model.tree_.n_outputs == 1:
-        return piecewise(0)
-    return sympy.Matrix([piecewise(o) for o in range(model.tree_.n_outputs)])
+        return clipped(0)
+    return sympy.Matrix([clipped(o) for o in range(model.tree_.n_outputs)])
 
 
 def _latex_terms(coef, exprs, precision, symbol_names=None):
@@ -394,7 +466,12 @@ def to_latex(model, precision=4, leaf=None):
     -------
     latex : str
         Without surrounding ``$``. For several outputs each leaf is a
-        ``pmatrix`` column of its expressions.
+        ``pmatrix`` column of its expressions. A model with output clipping
+        (``clip_bounds_``) wraps the whole law in
+        ``\\min\\left(\\max\\left(law, lower\\right), upper\\right)`` on the
+        finite sides (for several outputs elementwise, with ``pmatrix``
+        columns of bounds and ``\\infty`` for an open side of one output);
+        ``leaf=n`` gives the leaf's expression unclipped.
 
     Raises
     ------
@@ -430,12 +507,38 @@ def to_latex(model, precision=4, leaf=None):
             raise ValueError(f"leaf={leaf!r} is not a leaf of the tree; its leaves are {leaves}.")
         return leaf_latex(int(leaf))
     if len(leaves) == 1:
-        return leaf_latex(leaves[0])
+        return _latex_clip(leaf_latex(leaves[0]), _clip_bounds(model), precision)
     conditions = _leaf_conditions(model, None, precision)
     pieces = []
     for node in leaves:
         cond = " \\wedge ".join(_latex(c, names) for c in conditions[node])
         pieces.append(f"{leaf_latex(node)} & \\text{{if }} {cond}")
-    return "\\begin{cases} " + " \\\\ ".join(pieces) + " \\end{cases}"
+    law = "\\begin{cases} " + " \\\\ ".join(pieces) + " \\end{cases}"
+    return _latex_clip(law, _clip_bounds(model), precision)
+
+
+def _latex_clip(law, bounds, precision):
+    """``\\min\\left(\\max\\left(law, lower\\right), upper\\right)`` on the finite sides.
+
+    For several outputs the bounds are columns (``pmatrix``) and ``\\min`` /
+    ``\\max`` act elementwise; an output unbounded on a side that another
+    output bounds shows ``-\\infty`` / ``\\infty`` there.
+    """
+    if bounds is None:
+        return law
+    sides = [_clip_sides(lo, hi) for lo, hi in bounds]
+
+    def column(values, infinity):
+        texts = [infinity if v is None else sympy.latex(_number(v, precision)) for v in values]
+        if len(texts) == 1:
+            return texts[0]
+        return "\\begin{pmatrix} " + " \\\\ ".join(texts) + " \\end{pmatrix}"
+
+    lower, upper = [lo for lo, _ in sides], [hi for _, hi in sides]
+    if any(v is not None for v in lower):
+        law = "\\max\\left(" + law + ", " + column(lower, "-\\infty") + "\\right)"
+    if any(v is not None for v in upper):
+        law = "\\min\\left(" + law + ", " + column(upper, "\\infty") + "\\right)"
+    return law
 
 
