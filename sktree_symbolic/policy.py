@@ -105,7 +105,8 @@ class TreePolicy:
             self.compiled = compile_c(code, compiler=compiler)
         else:
             # what the numpy law needs, and all a pickle of it holds
-            self._numpy = (model.tree_, model.basis_, self.n_features, self.n_outputs)
+            self._numpy = (model.tree_, model.basis_, self.n_features, self.n_outputs,
+                           getattr(model, "clip_bounds_", None))
         self._fn = self._make_law()
 
     def _make_law(self):
@@ -162,8 +163,9 @@ def _list_input(function):
     return law
 
 
-def _numpy_law(tree, basis, n_features, n_outputs):
-    """Evaluate from the fitted arrays: route in Python, basis via its transform."""
+def _numpy_law(tree, basis, n_features, n_outputs, clip_bounds=None):
+    """Evaluate from the fitted arrays: route in Python, basis via its transform, clip
+    to ``clip_bounds`` (the estimator's ``clip_bounds_``) as ``predict`` does."""
     lists = tree.routing_lists()
     coef3 = tree.coef3
     nan = math.nan if n_outputs == 1 else (math.nan,) * n_outputs
@@ -175,6 +177,8 @@ def _numpy_law(tree, basis, n_features, n_outputs):
         node = route(lists, x.tolist())
         phi = np.asarray(basis.transform(x.reshape(1, -1)), dtype=np.float64)[0]
         y = coef3[node] @ phi
+        if clip_bounds is not None:
+            y = np.clip(y, clip_bounds[:, 0], clip_bounds[:, 1])
         return float(y[0]) if n_outputs == 1 else tuple(y.tolist())
 
     return law

@@ -146,3 +146,18 @@ def test_an_infeasible_leaf_keeps_its_message(monkeypatch):
                            (5.0, 6.0), engine="highs")
     with pytest.raises(ValueError, match="no coefficients within coef_bound keep every training"):
         lp.solve(np.arange(5))
+
+
+@pytest.mark.parametrize("backend", ["python", "numpy"])
+def test_every_policy_backend_clips_like_predict(backend):
+    from sktree_symbolic import TreePolicy
+
+    X, y = _saturated(noise=0.0)
+    Y = np.column_stack([y, 2 * y])
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact", coef_penalty=0.0,
+                                  clip_bounds=[(-0.4, 0.6), (-np.inf, 1.0)]).fit(X, Y)
+    Z = np.random.default_rng(5).uniform(-2, 2, (50, 2))
+    policy = TreePolicy(model, backend=backend)
+    got = np.array([policy(z) for z in Z])
+    np.testing.assert_allclose(got, model.predict(Z), rtol=1e-12, atol=1e-12)
+    assert got[:, 0].max() == 0.6 and got[:, 1].max() == 1.0

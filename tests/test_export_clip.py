@@ -316,8 +316,6 @@ def test_bad_clip_bounds_are_refused(bounds, match):
 
 
 # ------------------------------------------------------------------ with the estimator's parameter
-@pytest.mark.skipif("clip_bounds" not in SymbolicTreeRegressor().get_params(),
-                    reason="SymbolicTreeRegressor has no clip_bounds parameter yet")
 @pytest.mark.parametrize("evaluate", list(EVALUATORS.values()), ids=list(EVALUATORS))
 def test_exports_equal_predict_of_a_model_fitted_with_clip_bounds(evaluate):
     X = np.linspace(0, 2, 12).reshape(-1, 1)

@@ -32,7 +32,9 @@ missing measurement never selects a leaf silently. Inputs outside the
 training data's range are *not* clipped: they fall into the outermost leaves,
 whose expressions are then extrapolated (where a basis function is undefined,
 e.g. ``exp(1/x)`` at ``x = 0``, the generated Python raises the ``math``
-module's error and the C code returns ``inf`` or ``nan``).
+module's error and the C code returns ``inf`` or ``nan``). The *outputs* are
+clipped to the estimator's ``clip_bounds_`` where it has them, exactly as
+``predict`` clips.
 """
 
 from .casadi_law import to_casadi
