@@ -156,6 +156,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         weighted MAE that equals it wherever the label is at a bound or the
         prediction within the bounds. Still a linear program per leaf and a
         MILP: every solver and its optimality certificate are unchanged.
+        Keep ``coef_penalty > 0`` with it: a leaf whose targets sit mostly
+        at a bound has many optimal expressions (any that stay beyond the
+        bound there), and only the penalty picks one, the smallest; without
+        it the solver returns some vertex, which may use coefficients at
+        ``coef_bound`` and extrapolate wildly off the training states.
     output_weights : array-like of shape (n_outputs,) or None, default=None
         For several outputs: weight of each output's error and coefficient
         penalty. ``None`` divides each output by its scale, the weighted mean
