@@ -77,11 +77,18 @@ CASES = {
         law_box=[[0.3, 1.3], [0.3, 0.9], [110.0, 140.0], [100.0, 140.0], [5.0, 100.0], [-8500.0, 0.0]],
         quick=dict(lhs=120, traj=2, traj_steps=15, n_eval=4),
         # Q_dot is thousands of kJ/h: the default coef_bound=100 binds (a first run held the Q_dot
-        # leaves' coefficients at +-100, test MAE 485 kJ/h), and a coefficient penalty on raw
-        # coefficients of that size outweighs the (range-weighted) error, so both are set here
+        # leaves' coefficients at +-100, test MAE 485 kJ/h), so it is set here
         tree_fixed=dict(coef_bound=1e5),
-        tree_grid=dict(max_depth=[3, 4], basis=["linear"], coef_penalty=[0.0]),
-        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=0.0),
+        # the law is clip(tree, input bounds) and the fit knows it (clip_bounds): 51 % of the Q_dot
+        # labels sit at 0 and 62 % of the F labels at 5
+        clip_inputs=True,
+        # F's errors cost the closed-loop loss, Q_dot's hardly: a law with the MPC's F and the tree's
+        # Q_dot lost 0.06 % on the validation states, one with the tree's F and the MPC's Q_dot 1.2 %
+        # (measured again by every run: "output sensitivity" below), so F weighs 10 x its range share
+        output_weight_scale=[10.0, 1.0],
+        # a small coefficient penalty picks the smallest of a censored leaf's many optimal expressions
+        tree_grid=dict(max_depth=[3, 4], basis=["linear"], coef_penalty=[1e-5, 1e-4]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-5),
         tree_time_limit=120.0,
         # on-policy labels (DAgger) for the symbolic tree and the MLP alike: each round runs the
         # current law from 40 start states for 60 steps, labels the visited states with the MPC
@@ -89,8 +96,13 @@ CASES = {
         # states is kept
         dagger=dict(models=["symbolic_tree", "mlp"], rounds=2, trajectories=40, steps=60, validation=20),
         # one more tree row: the same tree and rounds on labels of the MPC whose T_R bound is 0.2 degC
-        # tighter (NonlinearMPC.tightened), the margin for the tree's own error at T_R = 140
-        tightened=dict(label_margin=[0.0, 0.0, 0.2, 0.0]),
+        # tighter (NonlinearMPC.tightened), the margin for the tree's own error at T_R = 140; its
+        # trajectory states come from the tightened MPC's own closed loops (relabelling the case's
+        # trajectories, which settle at T_R = 140 outside the tightened bound, gave the tree a jump
+        # in Q_dot at its set point and unstable rounds: 1.13 % in session 5)
+        tightened=dict(label_margin=[0.0, 0.0, 0.2, 0.0], own_trajectories=True),
+        # the case's law (law.py): the row that meets the goals
+        law="symbolic_tree_tightened_dagger",
         sparse_basis="linear", cart_depth=6,
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
@@ -108,8 +120,6 @@ def make_case(name):
 def generate_labels(case, spec, out, quick, n_jobs):
     """LHS labels (+ MPC closed-loop trajectories), cached in an npz file."""
     from sktree_symbolic.mpc import (
-        evaluate_closed_loop,
-        feasible_initial_states,
         generate_dataset,
         latin_hypercube_states,
     )
@@ -133,17 +143,7 @@ def generate_labels(case, spec, out, quick, n_jobs):
     t_traj, n_traj_fail = 0.0, 0
     if s["traj"]:
         t1 = time.perf_counter()
-        X0 = feasible_initial_states(case, s["traj"], random_state=SEED_TRAJ)
-        ev = evaluate_closed_loop(case, case.controller, X0, n_steps=s["traj_steps"], n_jobs=n_jobs)
-        rows, labels = [], []
-        for r in ev.results:
-            if r is None:
-                n_traj_fail += 1
-                continue
-            prev = np.vstack([r.u_prev0, r.u[:-1]]) if r.u_prev0 is not None else None
-            rows.append(r.x[:-1] if prev is None else np.hstack([r.x[:-1], prev]))
-            labels.append(r.u)
-        Xt, Ut = np.vstack(rows), np.vstack(labels)
+        Xt, Ut, n_traj_fail = mpc_trajectories(case, case.controller, s["traj"], s["traj_steps"], n_jobs)
         t_traj = time.perf_counter() - t1
     info = dict(n_lhs=int(s["lhs"]), n_lhs_labelled=int(data.n_samples), n_lhs_failed=int(data.n_failed),
                 failed_status={str(k): int(v) for k, v in
@@ -157,6 +157,24 @@ def generate_labels(case, spec, out, quick, n_jobs):
     print(f"[{case.name}] {info['n_lhs_labelled']} LHS labels ({info['n_lhs_failed']} failed) in "
           f"{t_lhs:.1f} s, {len(Ut)} trajectory labels in {t_traj:.1f} s")
     return arrays, info
+
+
+def mpc_trajectories(case, controller, n_runs, n_steps, n_jobs):
+    """The law inputs and actions of ``controller``'s closed loops from ``n_runs`` seeded
+    feasible start states (seed ``SEED_TRAJ``): ``(X, U, n_failed_runs)``."""
+    from sktree_symbolic.mpc import evaluate_closed_loop, feasible_initial_states
+
+    X0 = feasible_initial_states(case, n_runs, random_state=SEED_TRAJ)
+    ev = evaluate_closed_loop(case, controller, X0, n_steps=n_steps, n_jobs=n_jobs)
+    rows, labels, n_failed = [], [], 0
+    for r in ev.results:
+        if r is None:
+            n_failed += 1
+            continue
+        prev = np.vstack([r.u_prev0, r.u[:-1]]) if r.u_prev0 is not None else None
+        rows.append(r.x[:-1] if prev is None else np.hstack([r.x[:-1], prev]))
+        labels.append(r.u)
+    return np.vstack(rows), np.vstack(labels), n_failed
 
 
 # ------------------------------------------------------------------ models
@@ -217,9 +235,11 @@ def fit_models(case, spec, X, U, quick, time_limit):
     y = _y(U)
     rng = case.system.input_bounds[:, 1] - case.system.input_bounds[:, 0]
     # outputs of different units (F in 1/h, Q_dot in kJ/h) weigh by their input ranges
-    weights = None if U.shape[1] == 1 else (1.0 / rng).tolist()
+    weights = None if U.shape[1] == 1 else (np.asarray(spec.get("output_weight_scale", 1.0)) / rng).tolist()
     base = dict(method="greedy", time_limit=spec.get("tree_time_limit", time_limit), split_penalty=0.0,
                 output_weights=weights, **spec.get("tree_fixed", {}))
+    if spec.get("clip_inputs"):
+        base["clip_bounds"] = case.system.input_bounds.tolist()
     search = None
     if quick:
         tree = SymbolicTreeRegressor(**base, **spec["tree_quick"])
@@ -350,31 +370,44 @@ def base_name(name):
 
 
 def tightened_labels(case, spec, arrays, out, n_jobs):
-    """The hypercube and trajectory states relabelled by the MPC tightened by
-    ``spec["tightened"]["label_margin"]`` (same states, same order), cached in
-    ``<out>/<case>_labels_tightened.npz``."""
+    """Labels of the MPC tightened by ``spec["tightened"]["label_margin"]``: ``(U_lhs, X_traj,
+    U_traj, seconds)``, cached in ``<out>/<case>_labels_tightened.npz``.
+
+    The hypercube states are relabelled (same states, same order); the trajectory states are
+    the case's, relabelled, or with ``own_trajectories`` those of the tightened MPC's own
+    closed loops from the same start states (:func:`mpc_trajectories`).
+    """
     from sktree_symbolic.mpc import generate_dataset
 
     margin = spec["tightened"]["label_margin"]
+    own = bool(spec["tightened"].get("own_trajectories"))
     cache = out / f"{case.name}_labels_tightened.npz"
-    key = json.dumps(dict(margin=margin, n_lhs=len(arrays["X_lhs"]), n_traj=len(arrays["X_traj"])))
+    key = json.dumps(dict(margin=margin, n_lhs=len(arrays["X_lhs"]), n_traj=len(arrays["X_traj"]),
+                          own_trajectories=own))
     if cache.exists():
         z = np.load(cache, allow_pickle=False)
         if str(z["key"]) == key:
-            return z["U_lhs"], z["U_traj"], float(z["seconds"])
+            return z["U_lhs"], z["X_traj"], z["U_traj"], float(z["seconds"])
     t0 = time.perf_counter()
     mpc = case.controller.tightened(margin)
-    labels = []
-    for X in (arrays["X_lhs"], arrays["X_traj"]):
+
+    def relabel(X):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             data = generate_dataset(mpc, X, n_jobs=n_jobs, progress=False, chunk_size=50, sort=False)
         if data.n_failed or not np.array_equal(data.X, X):
             raise RuntimeError(f"{data.n_failed} tightened labels failed; the rows must stay paired.")
-        labels.append(data.U)
+        return data.U
+
+    U_lhs = relabel(arrays["X_lhs"])
+    if own:
+        X_traj, U_traj, _ = mpc_trajectories(case, mpc, spec["traj"], spec["traj_steps"], n_jobs)
+    else:
+        X_traj = arrays["X_traj"]
+        U_traj = relabel(X_traj)
     seconds = time.perf_counter() - t0
-    np.savez(cache, key=key, U_lhs=labels[0], U_traj=labels[1], seconds=seconds)
-    return labels[0], labels[1], seconds
+    np.savez(cache, key=key, U_lhs=U_lhs, X_traj=X_traj, U_traj=U_traj, seconds=seconds)
+    return U_lhs, X_traj, U_traj, seconds
 
 
 def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
@@ -440,6 +473,34 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     info = dict(rounds=rounds, chosen_round=best[1], validation_states=int(len(validation.initial_states)),
                 n_rounds=d["rounds"], trajectories=d["trajectories"], steps=d["steps"])
     return best[2], info, validation
+
+
+class WithMPCOutput:
+    """A law whose output ``output`` is the MPC's action instead (a diagnostic policy)."""
+
+    def __init__(self, law, controller, output):
+        self.law, self.controller, self.output = law, controller, output
+
+    def __call__(self, z):
+        u = np.array(self.law(z), dtype=float)
+        nx = self.controller.system.n_states
+        z = np.asarray(z, dtype=float)
+        u[self.output] = np.ravel(self.controller(z[:nx], z[nx:] if z.size > nx else None))[self.output]
+        return u
+
+
+def output_sensitivity(case, law, validation, n_jobs):
+    """Which output's errors cost the closed-loop loss: the mean loss % from the validation
+    start states of ``law`` with each output in turn replaced by the MPC's action."""
+    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop
+
+    out = {}
+    for o, name in enumerate(case.system.input_names):
+        ev = evaluate_closed_loop(case, WithMPCOutput(law, case.controller, o), validation.initial_states,
+                                  n_jobs=n_jobs)
+        loss = 100 * closed_loop_loss(ev, validation)
+        out[name] = float(np.mean(loss)) if np.all(np.isfinite(loss)) else float("inf")
+    return out
 
 
 def closed_loop(case, laws, n_eval, n_jobs):
@@ -601,10 +662,10 @@ def run_case(name, args):
         # the same tree and rounds on labels of the MPC with tightened state bounds
         from sklearn.base import clone
 
-        U_lhs_t, U_traj_t, t_labels = tightened_labels(case, spec, arrays, out, args.n_jobs)
+        U_lhs_t, X_traj_t, U_traj_t, t_labels = tightened_labels(case, spec, arrays, out, args.n_jobs)
         Xt_tr, _, Ut_tr, _ = train_test_split(Xl, U_lhs_t, test_size=0.2, random_state=SEED_SPLIT)
         if len(U_traj_t):
-            Xt_tr, Ut_tr = np.vstack([Xt_tr, arrays["X_traj"]]), np.vstack([Ut_tr, U_traj_t])
+            Xt_tr, Ut_tr = np.vstack([Xt_tr, X_traj_t]), np.vstack([Ut_tr, U_traj_t])
         t0 = time.perf_counter()
         first = clone(models["symbolic_tree"])
         with warnings.catch_warnings():
@@ -616,8 +677,19 @@ def run_case(name, args):
             case.controller.tightened(spec["tightened"]["label_margin"]))
         models[row] = est
         fit_time[row] = time.perf_counter() - t0
-        data_info["tightened"] = dict(label_margin=spec["tightened"]["label_margin"], label_seconds=t_labels)
+        data_info["tightened"] = dict(label_margin=spec["tightened"]["label_margin"], label_seconds=t_labels,
+                                      own_trajectories=bool(spec["tightened"].get("own_trajectories")),
+                                      n_traj_labels=int(len(U_traj_t)))
     laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
+    sensitivity = None
+    if spec.get("output_weight_scale") and validation is not None:
+        # why the outputs weigh as they do (see the spec): the case's law with each output the MPC's
+        row = spec.get("law") if spec.get("law") in laws else "symbolic_tree_dagger"
+        t0 = time.perf_counter()
+        losses = output_sensitivity(case, laws[row], validation, args.n_jobs)
+        sensitivity = dict(row=row, mean_loss_pct=losses, seconds=time.perf_counter() - t0,
+                           validation_states=int(len(validation.initial_states)))
+        print(f"[{case.name}] output sensitivity of {row}: {sensitivity['mean_loss_pct']}")
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
     X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
     rows = {}
@@ -632,8 +704,8 @@ def run_case(name, args):
         )
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
-    # the case's law: the on-policy tree where the case has rounds
-    tree = models.get("symbolic_tree_dagger", models["symbolic_tree"])
+    # the case's law: the spec's row, else the on-policy tree where the case has rounds
+    tree = models.get(spec.get("law"), models.get("symbolic_tree_dagger", models["symbolic_tree"]))
     source, law_text = law_file(case, tree)
     (case_out / "law.py").write_text(law_text)
     extra_laws = {}
@@ -652,6 +724,7 @@ def run_case(name, args):
             "coef_bound")},
         tree_method=str(getattr(tree, "method_", tree.method)), tree_is_optimal=bool(tree.is_optimal_),
         tree_text=tree.export_text(), law_source=source, search=search, models=rows, on_policy=on_policy,
+        output_sensitivity=sensitivity, output_weights=list(map(float, tree.output_weights_)),
         initial_states=X0.tolist(), n_eval=int(len(X0)),
         figures=[p.name for p in fig_paths], seconds=time.perf_counter() - t_start,
         input_names=list(case.system.input_names), law_inputs=case.controller.n_law_inputs,
@@ -719,11 +792,13 @@ def _tightened_text(d):
     if not d.get("tightened"):
         return ""
     t = d["tightened"]
+    states = ("the same hypercube states relabelled, and the states of the tightened MPC's own closed "
+              f"loops from the trajectories' start states ({t.get('n_traj_labels')} labels), "
+              if t.get("own_trajectories") else "the same hypercube and trajectory states, relabelled, ")
     return (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
-            f"label (the same hypercube and trajectory states, relabelled in {t['label_seconds']:.0f} s, "
-            f"and its rounds) from the case's MPC with its state bounds tightened by {t['label_margin']} "
-            "(`NonlinearMPC.tightened`); its loss and violations are measured against the case's own MPC "
-            "and bounds like every row's.\n")
+            f"label ({states}{t['label_seconds']:.0f} s, and its rounds) from the case's MPC with its state "
+            f"bounds tightened by {t['label_margin']} (`NonlinearMPC.tightened`); its loss and violations "
+            "are measured against the case's own MPC and bounds like every row's.\n")
 
 
 def format_on_policy(on_policy):
@@ -783,6 +858,14 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
 """)
         if res.get("on_policy"):
             parts.append(format_on_policy(res["on_policy"]))
+        if res.get("output_sensitivity"):
+            sen = res["output_sensitivity"]
+            others = ", ".join(f"with the MPC's {k}: {v:.3f} %" for k, v in sen["mean_loss_pct"].items())
+            parts.append(f"\nOutput sensitivity (why the outputs weigh {res['output_weights']}): the row "
+                         f"\"{LABELS[sen['row']]}\" with one output replaced by the MPC's action, mean loss "
+                         f"from the {sen['validation_states']} validation start states: {others} "
+                         f"({sen['seconds']:.0f} s). The output whose replacement removes the loss is the "
+                         "one whose errors cost it.\n")
         if res["search"]:
             rows = "\n".join(f"| `{json.dumps(r['params'])}` | {r['cv_mae']:.4g} |"
                              for r in res["search"]["rows"])

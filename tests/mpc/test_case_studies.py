@@ -95,3 +95,53 @@ def test_on_policy_rounds_label_the_laws_own_states_and_keep_the_best_round():
     _, again, _v = cs.dagger(case, dict(d, rounds=0), "cart", best, data.X, data.U, 1, validation)
     assert again["rounds"][0]["validation_loss_pct"] == pytest.approx(min(losses), rel=1e-12)
     assert len(validation.initial_states) == 3
+
+
+def _module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("case_studies_under_test", SCRIPT)
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    return cs
+
+
+def test_output_sensitivity_of_a_law_whose_only_output_is_the_mpcs_is_zero():
+    from sklearn.tree import DecisionTreeRegressor
+
+    from sktree_symbolic.mpc import (
+        evaluate_closed_loop,
+        feasible_initial_states,
+        generate_dataset,
+        latin_hypercube_states,
+    )
+
+    cs = _module()
+    case = cs.make_case("double_integrator")
+    data = generate_dataset(case.controller, latin_hypercube_states(case.law_bounds, 40, random_state=0),
+                            progress=False)
+    tree = DecisionTreeRegressor(max_depth=1, random_state=0).fit(data.X, data.U[:, 0])
+    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    law = cs.Law(lo, hi, model=tree)
+    X0 = feasible_initial_states(case, 3, random_state=1)
+    validation = evaluate_closed_loop(case, case.controller, X0, n_jobs=1)
+    own = evaluate_closed_loop(case, law, X0, n_jobs=1)
+    from sktree_symbolic.mpc import closed_loop_loss
+
+    assert np.mean(closed_loop_loss(own, validation)) > 0.01  # the depth-1 tree alone loses
+    sens = cs.output_sensitivity(case, law, validation, 1)
+    assert list(sens) == list(case.system.input_names)
+    assert abs(sens[case.system.input_names[0]]) < 1e-9  # every action the MPC's: its own cost
+
+
+def test_mpc_trajectories_are_the_closed_loops_states_and_actions():
+    from sktree_symbolic.mpc import evaluate_closed_loop, feasible_initial_states
+
+    cs = _module()
+    case = cs.make_case("double_integrator")
+    X, U, n_failed = cs.mpc_trajectories(case, case.controller, 2, 5, 1)
+    assert X.shape == (10, 2) and U.shape == (10, 1) and n_failed == 0
+    X0 = feasible_initial_states(case, 2, random_state=cs.SEED_TRAJ)
+    ev = evaluate_closed_loop(case, case.controller, X0, n_steps=5, n_jobs=1)
+    np.testing.assert_array_equal(X, np.vstack([r.x[:-1] for r in ev.results]))
+    np.testing.assert_array_equal(U, np.vstack([r.u for r in ev.results]))
