@@ -304,21 +304,26 @@ class WithDirection:
 
 
 def model_size(name, est, n_features, n_outputs):
-    """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold)."""
+    """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold, a
+    clipped law its finite clip bounds)."""
     if name in ("symbolic_tree", "sparse_regression", "symbolic_tree_lqr_feature", "symbolic_tree_oblique"):
         extra = isinstance(est, WithDirection)
-        tree = est.tree.tree_ if extra else est.tree_
+        fitted = est.tree if extra else est
+        tree = fitted.tree_
+        clip = getattr(fitted, "clip_bounds_", None)
+        n_clip = 0 if clip is None else int(np.isfinite(clip).sum())
         leaves = np.asarray(tree.children_left) < 0
         nnz = int(np.count_nonzero(np.asarray(tree.coef)[leaves]))
         if np.any(getattr(tree, "is_oblique", False)):
             normals = np.asarray(tree.split_normal)[~leaves]
             weights = int(np.count_nonzero(normals))
-            return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=nnz + weights + len(normals),
+            return dict(leaves=int(leaves.sum()), nonzero=nnz,
+                        parameters=nnz + weights + len(normals) + n_clip,
                         oblique_splits=int(np.sum(np.count_nonzero(normals, axis=1) > 1)))
         feat = np.asarray(tree.feature)[~leaves]
         oblique = int(np.sum(feat >= n_features)) if extra else 0
         # an oblique split costs its direction (n_features numbers) and a threshold
-        params = nnz + 2 * (len(feat) - oblique) + (n_features + 1) * oblique
+        params = nnz + 2 * (len(feat) - oblique) + (n_features + 1) * oblique + n_clip
         return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=params, oblique_splits=oblique)
     if name == "cart":
         t = est.tree_
@@ -888,7 +893,8 @@ a state left its bounds by more than 1e-6 of the bound's range. Time per action:
 closed-loop action, in Python (generated code for the symbolic tree and the sparse regression,
 `predict` on one row for the others), and for the symbolic tree its compiled C law called through
 ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficients plus two per split
-(feature and threshold); for the MLP its weights and biases.
+(feature and threshold), plus the clip bounds of a law fitted with `clip_bounds`; for the MLP its
+weights and biases.
 
 The symbolic trees have axis-aligned splits, except the double integrator's row "oblique splits",
 fitted with `split_type="oblique"` (greedy), which the package gained while these runs were made.
