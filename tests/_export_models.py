@@ -5,8 +5,13 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import pytest
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
+from sktree_symbolic.export import find_c_compiler
+
+needs_cc = pytest.mark.skipif(find_c_compiler() is None,
+                              reason="no C compiler (cc, gcc, clang or $CC) on this machine")
 
 
 @functools.lru_cache(maxsize=None)

@@ -15,22 +15,19 @@ import numpy as np
 import pytest
 import sympy
 from _export_models import every_function_model as _every_function_model
-from _export_models import predict2d, two_feature_tree, two_output_tree
+from _export_models import needs_cc, predict2d, two_feature_tree, two_output_tree
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
 from sktree_symbolic.export import (
     compile_c,
     compile_python,
     export_text,
-    find_c_compiler,
     to_c,
     to_latex,
     to_python,
     to_sympy,
 )
 from sktree_symbolic.policy import TreePolicy
-
-needs_cc = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler on this machine")
 
 
 def _close(a, b, rtol=1e-12):

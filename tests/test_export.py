@@ -11,6 +11,7 @@ import sympy
 from _export_models import (
     ALL,
     exp_tree,
+    needs_cc,
     predict2d,
     random_states,
     step_tree,
@@ -32,9 +33,6 @@ from sktree_symbolic.export import (
     to_python,
     to_sympy,
 )
-
-needs_cc = pytest.mark.skipif(find_c_compiler() is None,
-                              reason="no C compiler (cc, gcc, clang or $CC) on this machine")
 
 
 def _close(a, b, rtol=1e-12):

@@ -13,13 +13,13 @@ import functools
 import numpy as np
 import pytest
 import sympy
+from _export_models import needs_cc
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.export import (
     compile_c,
     compile_python,
     export_text,
-    find_c_compiler,
     to_c,
     to_latex,
     to_python,
@@ -27,8 +27,6 @@ from sktree_symbolic.export import (
 )
 from sktree_symbolic.export.codegen import _PythonDialect
 
-needs_cc = pytest.mark.skipif(find_c_compiler() is None,
-                              reason="no C compiler (cc, gcc, clang or $CC) on this machine")
 INF = np.inf
 
 

@@ -14,6 +14,7 @@ import pickle
 import numpy as np
 import pytest
 import sympy
+from _export_models import needs_cc
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._tree import (
@@ -27,9 +28,7 @@ from sktree_symbolic._tree import (
     linear_form,
     route,
 )
-from sktree_symbolic.export import compile_c, compile_python, find_c_compiler, to_c
-
-needs_cc = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler on this machine")
+from sktree_symbolic.export import compile_c, compile_python, to_c
 
 # Normals of unit length with weights that are not exactly representable sums:
 # rounding of a'x matters on the hyperplane.
