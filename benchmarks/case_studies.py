@@ -422,10 +422,12 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     start states (seed ``SEED_DAGGER + r - 1``) for ``d["steps"]`` actions
     (:func:`sktree_symbolic.mpc.trajectory_states` with ``policy``), labels
     every visited state with the case's MPC, and refits a clone of ``est``
-    on all labels so far. The round with the lowest mean closed-loop loss
-    from ``d["validation"]`` validation start states (seed
-    ``SEED_VALIDATION``, against the MPC's runs from them) is returned,
-    round 0 (``est`` itself) included. ``validation``: the MPC's evaluation
+    on all labels so far. Of the rounds whose closed loops from
+    ``d["validation"]`` validation start states (seed ``SEED_VALIDATION``)
+    leave the state bounds in no run where the MPC's run from the same state
+    does not, the one with the lowest mean closed-loop loss (against the
+    MPC's runs) is returned, round 0 (``est`` itself) included; if every
+    round violates, the lowest loss. ``validation``: the MPC's evaluation
     from those states, if already computed; ``mpc``: the labeller (default
     the case's MPC).
     """
@@ -448,10 +450,16 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     def validation_loss(model):
         ev = evaluate_closed_loop(case, law_of(name, model, lo, hi), validation.initial_states, n_jobs=n_jobs)
         loss = closed_loop_loss(ev, validation)
-        return float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")
+        new_violations = int(np.sum((ev.max_violation > 1e-6) & ~(validation.max_violation > 1e-6)))
+        return (float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")), new_violations
 
-    rounds = [dict(round=0, n_train=int(len(X)), validation_loss_pct=validation_loss(est))]
-    best, current = (rounds[0]["validation_loss_pct"], 0, est), est
+    def rank(row):
+        return (row["validation_violating_runs"] > 0, row["validation_loss_pct"])
+
+    loss, violating = validation_loss(est)
+    rounds = [dict(round=0, n_train=int(len(X)), validation_loss_pct=loss,
+                   validation_violating_runs=violating)]
+    best, current = (rank(rounds[0]), 0, est), est
     for r in range(1, d["rounds"] + 1):
         t0 = time.perf_counter()
         with warnings.catch_warnings():
@@ -467,14 +475,15 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
             warnings.simplefilter("ignore")
             current.fit(X, _y(U))
         t_fit = time.perf_counter() - t1
-        loss = validation_loss(current)
+        loss, violating = validation_loss(current)
         rounds.append(dict(round=r, n_visited=int(len(Z)), n_labelled=int(data.n_samples),
                            n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=loss,
-                           label_seconds=t_label, fit_seconds=t_fit))
+                           validation_violating_runs=violating, label_seconds=t_label, fit_seconds=t_fit))
         print(f"[{case.name}] {name} on-policy round {r}: {data.n_samples} new labels, validation loss "
-              f"{loss:.3f} % ({t_label:.0f} s labels, {t_fit:.0f} s fit)", flush=True)
-        if loss < best[0]:
-            best = (loss, r, current)
+              f"{loss:.3f} %, {violating} runs with new violations ({t_label:.0f} s labels, "
+              f"{t_fit:.0f} s fit)", flush=True)
+        if rank(rounds[-1]) < best[0]:
+            best = (rank(rounds[-1]), r, current)
     info = dict(rounds=rounds, chosen_round=best[1], validation_states=int(len(validation.initial_states)),
                 n_rounds=d["rounds"], trajectories=d["trajectories"], steps=d["steps"])
     return best[2], info, validation
@@ -812,14 +821,17 @@ def format_on_policy(on_policy):
     lines = [f"\nOn-policy rounds (DAgger): each round runs the law from {first['trajectories']} start "
              f"states (seeded, not the evaluation states) for {first['steps']} steps, labels the visited "
              "states with the MPC and refits on all labels; the round with the lowest mean loss from "
-             f"{first['validation_states']} validation start states (seeded, not the evaluation states) "
+             f"{first['validation_states']} validation start states (seeded, not the evaluation states), "
+             "among the rounds with no run leaving a state bound where the MPC's does not (if any), "
              "is the row \"+ on-policy labels\" above.\n",
-             "| model | round | new labels | training labels | validation mean loss % | chosen |",
-             "|---|---|---|---|---|---|"]
+             "| model | round | new labels | training labels | validation mean loss % | validation runs "
+             "with new violations | chosen |",
+             "|---|---|---|---|---|---|---|"]
     for name, info in on_policy.items():
         for r in info["rounds"]:
             lines.append(f"| {LABELS[name]} | {r['round']} | {r.get('n_labelled', '–')} | {r['n_train']} | "
                          f"{_f(r['validation_loss_pct'], '{:.3f}')} | "
+                         f"{r.get('validation_violating_runs', '–')} | "
                          f"{'yes' if r['round'] == info['chosen_round'] else ''} |")
     return "\n".join(lines) + "\n"
 

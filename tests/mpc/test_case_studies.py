@@ -90,10 +90,12 @@ def test_on_policy_rounds_label_the_laws_own_states_and_keep_the_best_round():
         assert 0 < r["n_visited"] <= 2 * 5 and r["n_labelled"] + r["n_failed"] == r["n_visited"]
         assert r["n_train"] == prev["n_train"] + r["n_labelled"]
     losses = [r["validation_loss_pct"] for r in rounds]
-    assert info["chosen_round"] == int(np.argmin(losses))
+    # the lowest loss among the rounds without new violations (all of them if every round violates)
+    ranked = [(r["validation_violating_runs"] > 0, r["validation_loss_pct"]) for r in rounds]
+    assert info["chosen_round"] == min(range(len(rounds)), key=ranked.__getitem__)
     # the returned law is the chosen round's: its validation loss is the recorded one
     _, again, _v = cs.dagger(case, dict(d, rounds=0), "cart", best, data.X, data.U, 1, validation)
-    assert again["rounds"][0]["validation_loss_pct"] == pytest.approx(min(losses), rel=1e-12)
+    assert again["rounds"][0]["validation_loss_pct"] == pytest.approx(losses[info["chosen_round"]], rel=1e-12)
     assert len(validation.initial_states) == 3
 
 
