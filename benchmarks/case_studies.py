@@ -62,6 +62,9 @@ CASES = {
         tree_grid=dict(max_depth=[2, 3, 4], basis=["linear"], coef_penalty=[1e-4, 1e-3]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
         sparse_basis="polynomial", cart_depth=6, oblique_emulation=True, oblique=True,
+        # the law is clip(tree, [-1, 1]) and the fit knows it (clip_bounds): 68 % of the labels are
+        # saturated, and a clipped affine leaf is the MPC's law on both sides of a saturation edge
+        clip_inputs=True,
         goal="mean loss <= 0.5 %, no violation the MPC does not make, at most 16 leaves",
     ),
     "exothermic_cstr": dict(
@@ -69,7 +72,7 @@ CASES = {
         quick=dict(lhs=150, traj=3, traj_steps=10, n_eval=8),
         tree_grid=dict(max_depth=[2, 3, 4], basis=["linear", "polynomial"], coef_penalty=[1e-4]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        sparse_basis="polynomial", cart_depth=6,
+        sparse_basis="polynomial", cart_depth=6, clip_inputs=True,
         goal="mean loss <= 1 %, no violation, every trajectory within 0.01 of x_e by t = 60",
     ),
     "van_de_vusse_cstr": dict(
@@ -100,7 +103,13 @@ CASES = {
         # trajectory states come from the tightened MPC's own closed loops (relabelling the case's
         # trajectories, which settle at T_R = 140 outside the tightened bound, gave the tree a jump
         # in Q_dot at its set point and unstable rounds: 1.13 % in session 5)
-        tightened=dict(label_margin=[0.0, 0.0, 0.2, 0.0], own_trajectories=True),
+        tightened=dict(label_margin=[0.0, 0.0, 0.2, 0.0], own_trajectories=True,
+                       # its output weights (x the range share) and the weight of the trajectory
+                       # and on-policy rows against the hypercube's, chosen by the closed-loop loss
+                       # from the validation start states (fits on these data swing by tenfold
+                       # from one such setting to the next; CV MAE does not see it)
+                       search=dict(output_weight_scale=[[5.0, 1.0], [10.0, 1.0], [20.0, 1.0]],
+                                   trajectory_weight=[1.0, 3.0])),
         # the case's law (law.py): the row that meets the goals
         law="symbolic_tree_tightened_dagger",
         sparse_basis="linear", cart_depth=6,
@@ -222,8 +231,11 @@ def _y(U):
     return U[:, 0] if U.shape[1] == 1 else U
 
 
-def fit_models(case, spec, X, U, quick, time_limit):
-    """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP."""
+def fit_models(case, spec, X, U, quick, time_limit, sample_weight=None):
+    """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP.
+
+    ``sample_weight`` (:func:`training_weights`) goes to the symbolic trees only.
+    """
     from sklearn.base import clone
     from sklearn.linear_model import LinearRegression
     from sklearn.model_selection import GridSearchCV, KFold
@@ -249,7 +261,7 @@ def fit_models(case, spec, X, U, quick, time_limit):
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            grid.fit(X, y)
+            grid.fit(X, y, **_weights("symbolic_tree", sample_weight))
         search = dict(seconds=time.perf_counter() - t0, cv="3-fold, shuffled, seed 0",
                       scoring="mean absolute error (mean over outputs, unweighted)",
                       rows=[dict(params={k: v for k, v in p.items()}, cv_mae=float(-m))
@@ -280,10 +292,26 @@ def fit_models(case, spec, X, U, quick, time_limit):
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            est.fit(X, y)
+            est.fit(X, y, **_weights(name, sample_weight))
         fit_time[name] = time.perf_counter() - t0
         print(f"[{case.name}] fitted {name} in {fit_time[name]:.1f} s")
     return models, fit_time, search
+
+
+def _weights(name, sample_weight):
+    """``fit`` keyword arguments: the sample weights for a symbolic tree, nothing otherwise."""
+    return {} if sample_weight is None or not name.startswith("symbolic_tree") else dict(
+        sample_weight=sample_weight)
+
+
+def training_weights(trajectory_weight, n_lhs, n_total):
+    """``None`` (``trajectory_weight`` None), or weight 1 for the first ``n_lhs`` (hypercube)
+    training rows and ``trajectory_weight`` for the rest (closed-loop and on-policy states)."""
+    if trajectory_weight is None:
+        return None
+    w = np.full(n_total, float(trajectory_weight))
+    w[:n_lhs] = 1.0
+    return w
 
 
 class WithDirection:
@@ -295,8 +323,8 @@ class WithDirection:
     def _aug(self, X):
         return np.hstack([X, X @ self.W.T])
 
-    def fit(self, X, y):
-        self.tree.fit(self._aug(X), y)
+    def fit(self, X, y, **kwargs):
+        self.tree.fit(self._aug(X), y, **kwargs)
         return self
 
     def predict(self, X):
@@ -415,7 +443,58 @@ def tightened_labels(case, spec, arrays, out, n_jobs):
     return U_lhs, X_traj, U_traj, seconds
 
 
-def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
+def validation_runs(case, n, n_jobs):
+    """The MPC's closed loops from ``n`` validation start states (seed ``SEED_VALIDATION``)."""
+    from sktree_symbolic.mpc import evaluate_closed_loop, feasible_initial_states
+
+    V0 = feasible_initial_states(case, n, random_state=SEED_VALIDATION)
+    return evaluate_closed_loop(case, case.controller, V0, n_jobs=n_jobs)
+
+
+def closed_loop_search(case, est, search, X, U, n_lhs, validation, n_jobs):
+    """The settings of ``search`` (``output_weight_scale`` x ``trajectory_weight``) for a clone of
+    the symbolic tree ``est`` on ``(X, U)``, ranked like the on-policy rounds (:func:`dagger`) by
+    their validation closed loops: ``(best fitted tree, its trajectory weight, rows)``."""
+    from sklearn.base import clone
+
+    rng = case.system.input_bounds[:, 1] - case.system.input_bounds[:, 0]
+    rows, best = [], None
+    for scale in search["output_weight_scale"]:
+        for tw in search["trajectory_weight"]:
+            t0 = time.perf_counter()
+            model = clone(est).set_params(output_weights=(np.asarray(scale) / rng).tolist())
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model.fit(X, _y(U), **_weights("symbolic_tree", training_weights(tw, n_lhs, len(X))))
+            loss, violating = validation_loss(case, "symbolic_tree", model, validation, n_jobs)
+            rows.append(dict(output_weight_scale=list(map(float, scale)), trajectory_weight=float(tw),
+                             validation_loss_pct=loss, validation_violating_runs=violating,
+                             seconds=time.perf_counter() - t0))
+            key = (violating > 0, loss)
+            print(f"[{case.name}] tightened-label tree, weights {scale} x range share, trajectory "
+                  f"weight {tw}: validation loss {loss:.3f} %, {violating} runs with new violations",
+                  flush=True)
+            if best is None or key < best[0]:
+                best = (key, model, float(tw), len(rows) - 1)
+    rows[best[3]]["chosen"] = True
+    return best[1], best[2], rows
+
+
+def validation_loss(case, name, model, validation, n_jobs):
+    """``(mean loss %, runs with new violations)`` of ``model``'s law from the validation start
+    states of ``validation`` (the MPC's evaluation there): a violation is new where the MPC's
+    run from the same state keeps the bounds."""
+    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop
+
+    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    ev = evaluate_closed_loop(case, law_of(name, model, lo, hi), validation.initial_states, n_jobs=n_jobs)
+    loss = closed_loop_loss(ev, validation)
+    new_violations = int(np.sum((ev.max_violation > 1e-6) & ~(validation.max_violation > 1e-6)))
+    return (float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")), new_violations
+
+
+def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None, sample_weight=None,
+           new_weight=1.0):
     """Rounds of on-policy labels (DAgger, Ross et al. 2011) for one fitted model.
 
     Round ``r`` runs the current law in closed loop from ``d["trajectories"]``
@@ -427,16 +506,14 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     leave the state bounds in no run where the MPC's run from the same state
     does not, the one with the lowest mean closed-loop loss (against the
     MPC's runs) is returned, round 0 (``est`` itself) included; if every
-    round violates, the lowest loss. ``validation``: the MPC's evaluation
+    round violates, the lowest loss. ``sample_weight``: the weights of ``X``
+    for a symbolic tree (each round's new rows weigh ``new_weight``). ``validation``: the MPC's evaluation
     from those states, if already computed; ``mpc``: the labeller (default
     the case's MPC).
     """
     from sklearn.base import clone
 
     from sktree_symbolic.mpc import (
-        closed_loop_loss,
-        evaluate_closed_loop,
-        feasible_initial_states,
         generate_dataset,
         trajectory_states,
     )
@@ -444,19 +521,12 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     mpc = case.controller if mpc is None else mpc
     if validation is None:
-        V0 = feasible_initial_states(case, d["validation"], random_state=SEED_VALIDATION)
-        validation = evaluate_closed_loop(case, case.controller, V0, n_jobs=n_jobs)
-
-    def validation_loss(model):
-        ev = evaluate_closed_loop(case, law_of(name, model, lo, hi), validation.initial_states, n_jobs=n_jobs)
-        loss = closed_loop_loss(ev, validation)
-        new_violations = int(np.sum((ev.max_violation > 1e-6) & ~(validation.max_violation > 1e-6)))
-        return (float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")), new_violations
+        validation = validation_runs(case, d["validation"], n_jobs)
 
     def rank(row):
         return (row["validation_violating_runs"] > 0, row["validation_loss_pct"])
 
-    loss, violating = validation_loss(est)
+    loss, violating = validation_loss(case, name, est, validation, n_jobs)
     rounds = [dict(round=0, n_train=int(len(X)), validation_loss_pct=loss,
                    validation_violating_runs=violating)]
     best, current = (rank(rounds[0]), 0, est), est
@@ -469,13 +539,15 @@ def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None):
             data = generate_dataset(mpc, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
         t_label = time.perf_counter() - t0
         X, U = np.vstack([X, data.X]), np.vstack([U, data.U])
+        if sample_weight is not None:
+            sample_weight = np.r_[sample_weight, np.full(len(data.X), float(new_weight))]
         t1 = time.perf_counter()
         current = clone(est)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            current.fit(X, _y(U))
+            current.fit(X, _y(U), **_weights(name, sample_weight))
         t_fit = time.perf_counter() - t1
-        loss, violating = validation_loss(current)
+        loss, violating = validation_loss(case, name, current, validation, n_jobs)
         rounds.append(dict(round=r, n_visited=int(len(Z)), n_labelled=int(data.n_samples),
                            n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=loss,
                            validation_violating_runs=violating, label_seconds=t_label, fit_seconds=t_fit))
@@ -662,14 +734,17 @@ def run_case(name, args):
     if len(arrays["U_traj"]):
         Xtr, Utr = np.vstack([Xtr, arrays["X_traj"]]), np.vstack([Utr, arrays["U_traj"]])
     data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
-    models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
+    n_lhs_train = len(Xl) - len(Xte)
+    tw = spec.get("trajectory_weight")
+    weights = training_weights(tw, n_lhs_train, len(Xtr))
+    models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit, weights)
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     on_policy, validation = {}, None
     if spec.get("dagger") and not args.quick:
         for m in spec["dagger"]["models"]:
             t0 = time.perf_counter()
             est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
-                                                   validation)
+                                                   validation, sample_weight=weights, new_weight=tw or 1.0)
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
     if spec.get("tightened") and not args.quick:
@@ -681,17 +756,28 @@ def run_case(name, args):
         if len(U_traj_t):
             Xt_tr, Ut_tr = np.vstack([Xt_tr, X_traj_t]), np.vstack([Ut_tr, U_traj_t])
         t0 = time.perf_counter()
-        first = clone(models["symbolic_tree"])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            first.fit(Xt_tr, _y(Ut_tr))
+        tw_t, weight_search = tw, None
+        if spec["tightened"].get("search"):
+            if validation is None:
+                validation = validation_runs(case, spec["dagger"]["validation"], args.n_jobs)
+            first, tw_t, weight_search = closed_loop_search(case, models["symbolic_tree"],
+                                                            spec["tightened"]["search"], Xt_tr, Ut_tr,
+                                                            n_lhs_train, validation, args.n_jobs)
+        else:
+            first = clone(models["symbolic_tree"])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                first.fit(Xt_tr, _y(Ut_tr), **_weights("symbolic_tree", training_weights(
+                    tw_t, n_lhs_train, len(Xt_tr))))
         row = "symbolic_tree_tightened_dagger"
         est, on_policy[row], validation = dagger(
             case, spec["dagger"], "symbolic_tree", first, Xt_tr, Ut_tr, args.n_jobs, validation,
-            case.controller.tightened(spec["tightened"]["label_margin"]))
+            case.controller.tightened(spec["tightened"]["label_margin"]),
+            sample_weight=training_weights(tw_t, n_lhs_train, len(Xt_tr)), new_weight=tw_t or 1.0)
         models[row] = est
         fit_time[row] = time.perf_counter() - t0
         data_info["tightened"] = dict(label_margin=spec["tightened"]["label_margin"], label_seconds=t_labels,
+                                      weight_search=weight_search,
                                       own_trajectories=bool(spec["tightened"].get("own_trajectories")),
                                       n_traj_labels=int(len(U_traj_t)))
     laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
@@ -809,10 +895,21 @@ def _tightened_text(d):
     states = ("the same hypercube states relabelled, and the states of the tightened MPC's own closed "
               f"loops from the trajectories' start states ({t.get('n_traj_labels')} labels), "
               if t.get("own_trajectories") else "the same hypercube and trajectory states, relabelled, ")
-    return (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
+    text = (f"The row \"labels of the tightened MPC\" is the same tree and on-policy rounds with every "
             f"label ({states}{t['label_seconds']:.0f} s, and its rounds) from the case's MPC with its state "
             f"bounds tightened by {t['label_margin']} (`NonlinearMPC.tightened`); its loss and violations "
             "are measured against the case's own MPC and bounds like every row's.\n")
+    if t.get("weight_search"):
+        rows = "\n".join(
+            f"| {r['output_weight_scale']} | {r['trajectory_weight']:g} | {r['validation_loss_pct']:.3f} | "
+            f"{r['validation_violating_runs']} | {'yes' if r.get('chosen') else ''} |"
+            for r in t["weight_search"])
+        text += ("\nIts output weights (times each input's range share) and the weight of the trajectory and "
+                 "on-policy rows (the hypercube's weigh 1), chosen before its rounds by the closed-loop loss "
+                 "from the validation start states (first no new violation, then the lowest loss):\n\n"
+                 "| output weight scale | trajectory weight | validation mean loss % | validation runs with "
+                 "new violations | chosen |\n|---|---|---|---|---|\n" + rows + "\n\n")
+    return text
 
 
 def format_on_policy(on_policy):

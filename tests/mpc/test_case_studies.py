@@ -50,7 +50,8 @@ def test_outputs_and_metrics(quick_run):
         assert m["n_failed"] == 0 and m["action_time_python_s"] > 0, name
     assert res["models"]["mpc"]["mean_loss_pct"] == 0.0 and res["models"]["mpc"]["runs_with_violation"] == 0
     st = res["models"]["symbolic_tree"]
-    assert st["leaves"] <= 4 and st["parameters"] == st["nonzero"] + 2 * (st["leaves"] - 1)
+    # a clipped law (clip_bounds = u in [-1, 1]): its two clip bounds count too
+    assert st["leaves"] <= 4 and st["parameters"] == st["nonzero"] + 2 * (st["leaves"] - 1) + 2
     assert res["models"]["mlp"]["parameters"] == 2 * 50 + 50 + 2 * (50 * 50 + 50) + 50 + 1
 
 
