@@ -1006,7 +1006,9 @@ ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficie
 weights and biases.
 
 The symbolic trees have axis-aligned splits, except the double integrator's row "oblique splits",
-fitted with `split_type="oblique"` (greedy), which the package gained while these runs were made.
+fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
+`clip_bounds` = the case's input bounds (`predict`, `law.py` and the C law clip; a label at a bound
+counts its error one-sided).
 """
 
 
