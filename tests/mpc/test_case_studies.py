@@ -148,3 +148,26 @@ def test_mpc_trajectories_are_the_closed_loops_states_and_actions():
     ev = evaluate_closed_loop(case, case.controller, X0, n_steps=5, n_jobs=1)
     np.testing.assert_array_equal(X, np.vstack([r.x[:-1] for r in ev.results]))
     np.testing.assert_array_equal(U, np.vstack([r.u for r in ev.results]))
+
+
+def test_rounds_without_new_violations_win_over_lower_losses(monkeypatch):
+    from sklearn.tree import DecisionTreeRegressor
+
+    from sktree_symbolic.mpc import generate_dataset, latin_hypercube_states
+
+    cs = _module()
+    case = cs.make_case("double_integrator")
+    data = generate_dataset(case.controller, latin_hypercube_states(case.law_bounds, 30, random_state=0),
+                            progress=False)
+    first = DecisionTreeRegressor(max_depth=1, random_state=0).fit(data.X, data.U[:, 0])
+    validation = cs.validation_runs(case, 2, 1)
+    # rounds 0, 1, 2, 3: (loss %, runs with new violations)
+    scripted = iter([(0.5, 0), (0.2, 3), (0.3, 0), (0.4, 0)])
+    monkeypatch.setattr(cs, "validation_loss", lambda *args: next(scripted))
+    _, info, _ = cs.dagger(case, dict(rounds=3, trajectories=1, steps=3, validation=2), "cart", first,
+                           data.X, data.U, 1, validation)
+    assert info["chosen_round"] == 2  # round 1 is cheaper but leaves a bound the MPC keeps
+    scripted = iter([(0.5, 1), (0.2, 3)])  # every round violates: the lowest loss
+    _, info, _ = cs.dagger(case, dict(rounds=1, trajectories=1, steps=3, validation=2), "cart", first,
+                           data.X, data.U, 1, validation)
+    assert info["chosen_round"] == 1
