@@ -50,6 +50,8 @@ def parse_args(argv=None):
                         "(default: %(default)s)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "validate_policy.json"))
     p.add_argument("--figures", default=None, help="folder for one PNG per law (default: none)")
+    p.add_argument("--machine-note", default="no other job running",
+                   help="what else ran on the machine, for the record (default: %(default)s)")
     return p.parse_args(argv)
 
 
@@ -115,7 +117,7 @@ def run(args):
 
     out = {"command": "python benchmarks/validate_policy.py " + " ".join(sys.argv[1:]),
            "confidence": args.confidence, "max_loss": args.max_loss, "seed": args.seed,
-           "machine": machine_info(shared="yes: about five agents on 2 cores"), "cases": {}}
+           "machine": machine_info(note=args.machine_note), "cases": {}}
     for name in args.cases:
         case = getattr(mpc, name)()
         laws = paper_law() if name == "isothermal_cstr" else cached_laws(name)
