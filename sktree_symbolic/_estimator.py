@@ -653,9 +653,12 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             return None
         try:
             raw = np.array(self.clip_bounds, dtype=object)
-            b = np.where(raw == None, np.nan, raw).astype(np.float64)  # noqa: E711 - elementwise
+            is_open = raw == None  # noqa: E711 - elementwise: None leaves a side open
+            b = np.where(is_open, np.nan, raw).astype(np.float64)
         except (TypeError, ValueError):
             b = None
+        if b is not None and np.any(np.isnan(b) & ~is_open):
+            b = None  # a NaN bound is a mistake, not an open side
         if b is not None and b.shape == (2,):
             b = np.tile(b, (n_out, 1))
         if b is not None and b.shape == (n_out, 2):
@@ -666,7 +669,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         raise ValueError(
             f"clip_bounds must be a pair (lower, upper) for every output or one pair per "
             f"output (shape ({n_out}, 2)), with lower < upper (None or -inf / inf for an "
-            f"open side); got {self.clip_bounds!r}."
+            f"open side, never NaN); got {self.clip_bounds!r}."
         )
 
     def _output_weights(self, Y, w):

@@ -115,6 +115,7 @@ def test_same_tree_in_other_units():
     ([(0, 1), (0, 1), (0, 1)], "shape (1, 2)"),
     (("a", 1.0), "clip_bounds must be a pair"),
     ((np.inf, np.inf), "lower < upper"),
+    ((np.nan, 1.0), "never NaN"),
 ])
 def test_bad_clip_bounds(bounds, text):
     X, y = _saturated()
