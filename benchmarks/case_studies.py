@@ -231,11 +231,8 @@ def _y(U):
     return U[:, 0] if U.shape[1] == 1 else U
 
 
-def fit_models(case, spec, X, U, quick, time_limit, sample_weight=None):
-    """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP.
-
-    ``sample_weight`` (:func:`training_weights`) goes to the symbolic trees only.
-    """
+def fit_models(case, spec, X, U, quick, time_limit):
+    """The symbolic tree (grid search), linear tree, CART, sparse regression, MLP."""
     from sklearn.base import clone
     from sklearn.linear_model import LinearRegression
     from sklearn.model_selection import GridSearchCV, KFold
@@ -261,7 +258,7 @@ def fit_models(case, spec, X, U, quick, time_limit, sample_weight=None):
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            grid.fit(X, y, **_weights("symbolic_tree", sample_weight))
+            grid.fit(X, y)
         search = dict(seconds=time.perf_counter() - t0, cv="3-fold, shuffled, seed 0",
                       scoring="mean absolute error (mean over outputs, unweighted)",
                       rows=[dict(params={k: v for k, v in p.items()}, cv_mae=float(-m))
@@ -292,7 +289,7 @@ def fit_models(case, spec, X, U, quick, time_limit, sample_weight=None):
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            est.fit(X, y, **_weights(name, sample_weight))
+            est.fit(X, y)
         fit_time[name] = time.perf_counter() - t0
         print(f"[{case.name}] fitted {name} in {fit_time[name]:.1f} s")
     return models, fit_time, search
@@ -735,16 +732,14 @@ def run_case(name, args):
         Xtr, Utr = np.vstack([Xtr, arrays["X_traj"]]), np.vstack([Utr, arrays["U_traj"]])
     data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
     n_lhs_train = len(Xl) - len(Xte)
-    tw = spec.get("trajectory_weight")
-    weights = training_weights(tw, n_lhs_train, len(Xtr))
-    models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit, weights)
+    models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     on_policy, validation = {}, None
     if spec.get("dagger") and not args.quick:
         for m in spec["dagger"]["models"]:
             t0 = time.perf_counter()
             est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
-                                                   validation, sample_weight=weights, new_weight=tw or 1.0)
+                                                   validation)
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
     if spec.get("tightened") and not args.quick:
@@ -756,7 +751,7 @@ def run_case(name, args):
         if len(U_traj_t):
             Xt_tr, Ut_tr = np.vstack([Xt_tr, X_traj_t]), np.vstack([Ut_tr, U_traj_t])
         t0 = time.perf_counter()
-        tw_t, weight_search = tw, None
+        tw_t, weight_search = None, None  # no trajectory weight unless the search picks one
         if spec["tightened"].get("search"):
             if validation is None:
                 validation = validation_runs(case, spec["dagger"]["validation"], args.n_jobs)
@@ -767,8 +762,7 @@ def run_case(name, args):
             first = clone(models["symbolic_tree"])
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                first.fit(Xt_tr, _y(Ut_tr), **_weights("symbolic_tree", training_weights(
-                    tw_t, n_lhs_train, len(Xt_tr))))
+                first.fit(Xt_tr, _y(Ut_tr))
         row = "symbolic_tree_tightened_dagger"
         est, on_policy[row], validation = dagger(
             case, spec["dagger"], "symbolic_tree", first, Xt_tr, Ut_tr, args.n_jobs, validation,

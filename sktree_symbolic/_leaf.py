@@ -265,7 +265,6 @@ _SOLVED = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kUnbounde
            highspy.HighsModelStatus.kInfeasible)
 
 
-
 def _violated_bounds(lp, coef):
     """Samples whose prediction-bound column ``lp`` lacks and ``coef`` violates: ``(over, under)``."""
     if lp.prediction_bounds is None:
