@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _clock import PastTheDeadline
 from test_milp import _problem
 
 from sktree_symbolic import SymbolicTreeRegressor
@@ -28,11 +29,10 @@ def test_deep_models_return_by_the_deadline(n, p, depth, limit):
     X, y = _wavy(n, p)
     problem, _ = _problem(X, y, depth, None, basis=make_basis("linear"),
                           deadline=Deadline(limit))
-    t0 = time.perf_counter()
-    root, report = milp.solve(problem)
-    elapsed = time.perf_counter() - t0
-    assert elapsed <= 1.5 * limit + 1.0
-    assert report.solve_time == pytest.approx(elapsed, abs=0.05)
+    with PastTheDeadline(limit) as clock:
+        root, report = milp.solve(problem)
+    assert clock.work_after <= 0.5 * limit + 1.0, clock
+    assert report.solve_time == pytest.approx(clock.wall, abs=0.05)
     assert report.stats["depth"] <= n - 1  # the depth the data can use
     assert sorted(np.concatenate([leaf.samples for leaf in leaves_of(root)])) == list(range(n))
     assert report.bound is None or report.bound <= report.objective
@@ -41,11 +41,10 @@ def test_deep_models_return_by_the_deadline(n, p, depth, limit):
 def test_a_fit_with_a_time_limit_takes_its_wall_time():
     X, y = _wavy(30, 2, seed=1)
     est = SymbolicTreeRegressor(method="milp", max_depth=8, basis="linear", time_limit=2.0)
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
+    with PastTheDeadline(2.0) as clock, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est.fit(X, y)
-    assert time.perf_counter() - t0 <= 1.5 * 2.0 + 1.0
+    assert clock.work_after <= 0.5 * 2.0 + 1.0, clock
 
 
 def test_no_time_to_build_the_model_returns_the_best_tree_known():
@@ -70,3 +69,20 @@ def test_a_model_too_large_to_build_is_refused_before_anything():
     shallow, _ = _problem(X, y, 8, None, basis=make_basis("linear"))
     milp.check_depth(shallow)  # the largest depth it names is accepted
 
+
+
+@pytest.mark.parametrize("limit, options, expected", [
+    (1.0, {}, False),  # ignores HiGHS's interrupts: off under a time limit
+    (None, {}, True),  # HiGHS's own default without one
+    (1.0, {"mip_heuristic_run_feasibility_jump": True}, True),  # the user's word stands
+])
+def test_the_feasibility_jump_runs_only_where_it_cannot_overrun(limit, options, expected):
+    from sktree_symbolic.solvers.milp.highs import HighsSession
+
+    X, y = _wavy(12, 2)
+    problem, _ = _problem(X, y, 2, None, basis=make_basis("linear"))
+    model = milp._build_model(problem)
+    session = HighsSession(model, 1e-4, None, options, False)
+    session.solve(limit)
+    status, value = session.highs.getOptionValue("mip_heuristic_run_feasibility_jump")
+    assert value is expected

@@ -142,6 +142,14 @@ TIMED_PRESOLVE_MAX_NONZEROS = 100_000
 HiGHS's presolve, which cannot be interrupted (see :meth:`HighsSession.solve`)."""
 
 
+UNINTERRUPTIBLE_HEURISTICS = ("mip_heuristic_run_feasibility_jump",)
+"""HiGHS heuristics that run before the root LP without polling the interrupt
+callbacks: under a time limit they are switched off (unless ``solver_options``
+names them), since every solve here already starts from a feasible tree, and
+the feasibility jump ran past the deadline by as much as the whole limit
+(docs/milp_fit.md, "Time limits")."""
+
+
 class HighsSession:
     """One model in one ``highspy.Highs``; rows can be added between solves.
 
@@ -210,6 +218,10 @@ class HighsSession:
             # limit a large model is solved without it (the rule reads the
             # model's size only); solver_options={"presolve": "on"} overrides.
             h.setOptionValue("presolve", "off")
+        if time_limit is not None:
+            for name in UNINTERRUPTIBLE_HEURISTICS:
+                if name not in self.options and h.getOptionType(name)[0] == highspy.HighsStatus.kOk:
+                    h.setOptionValue(name, False)
         first = []
         if start is not None:
             sol = highspy.HighsSolution()
