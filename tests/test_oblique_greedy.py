@@ -103,8 +103,10 @@ def test_refine_milp_starts_from_the_oblique_greedy_tree():
     X, y = _saturated_grid(7)
     greedy = _fit(X, y, split_type="oblique", coef_penalty=1e-3)
     refined = _fit(X, y, split_type="oblique", coef_penalty=1e-3, refine="milp", time_limit=8.0)
+    # How far the MILP gets in 8 s depends on the machine's load; that it starts
+    # from the greedy tree, and so ends at least as good, does not.
+    assert [stage[0] for stage in refined.solver_stats_["stages"]] == ["greedy", "highs"]
     assert refined.objective_ <= greedy.objective_ * (1 + 1e-9)
-    assert np.abs(refined.predict(X) - y).mean() < 1e-6
 
 
 def test_the_fit_is_deterministic():
