@@ -10,6 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _clock import PastTheDeadline
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sklearn.exceptions import ConvergenceWarning
@@ -143,17 +144,15 @@ def test_time_limit_bounds_the_whole_fit(method):
     X = rng.uniform(size=(300, 3))
     y = np.sin(4 * X[:, 0]) * X[:, 1] + X[:, 2] ** 2 + 0.1 * rng.randn(300)
     limit = 1.0
-    start = time.perf_counter()
-    with warnings.catch_warnings():
+    with PastTheDeadline(limit) as clock, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method=method,
                                       time_limit=limit, refine="exact" if method == "greedy"
                                       else None).fit(X, y)
-    wall = time.perf_counter() - start
     # The limit is a wall-clock limit of fit: 1.5 x time_limit + 1 s (the
-    # issue's tolerance), plus 1 s for a loaded test machine.
-    assert wall <= 1.5 * limit + 2.0
-    assert model.solve_time_ <= wall
+    # issue's tolerance), counted as work so that a loaded machine does not decide.
+    assert clock.work_after <= 0.5 * limit + 1.0, clock
+    assert model.solve_time_ <= clock.wall
     assert model.predict(X).shape == (300,)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _clock import PastTheDeadline
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.solvers._oblique import node_directions
@@ -89,12 +90,9 @@ def test_time_limit_returns_the_best_split_scored_so_far():
     rng = np.random.default_rng(1)
     X = rng.uniform(-1, 1, (3000, 3))
     y = np.clip(-X @ [1.0, 0.7, -0.5], -0.5, 0.5)
-    import time
-
-    t0 = time.perf_counter()
-    with pytest.warns(Warning):  # the time limit is reported
+    with PastTheDeadline(2.0) as clock, pytest.warns(Warning):  # the time limit is reported
         model = _fit(X, y, split_type="oblique", max_depth=4, time_limit=2.0)
-    assert time.perf_counter() - t0 < 2.0 + 3.0  # a few leaf LPs and L1 fits past it
+    assert clock.work_after < 3.0, clock  # a few leaf LPs and L1 fits past it
     assert model.solver_status_ == "time_limit"
     assert model.n_leaves_ >= 2  # the root's split scored before the deadline is kept
 

@@ -2,15 +2,15 @@
 
 A search returns by ``problem.deadline`` (plus at most a leaf LP and the
 build of the returned tree) with the best tree it has, never raising. The
-margins below (0.5 s) are far below what today's code overshot by on the same
-problems: the exact search's greedy "grace period" (1.5 s for a 0.4 s limit)
-and greedy's exact completion running on cached LPs (2.0 s for 0.5 s).
+margins below (0.5 s of work after the deadline, tests/_clock.py) are far
+below what the code once overshot by on the same problems: the exact
+search's greedy "grace period" (1.5 s for a 0.4 s limit) and greedy's exact
+completion running on cached LPs (2.0 s for 0.5 s).
 """
-
-import time
 
 import numpy as np
 import pytest
+from _clock import PastTheDeadline
 from brute_force import tree_problem
 
 from sktree_symbolic._tree import Leaf, count_splits, leaves_of
@@ -39,12 +39,11 @@ def test_exact_returns_by_the_deadline_on_many_samples():
     X = rng.uniform(0, 1, (1500, 3))
     y = np.abs(X[:, 0] - 0.3) * np.cos(3 * X[:, 1]) + X[:, 2] ** 2 + 0.05 * rng.normal(size=1500)
     problem = tree_problem(X, y, basis="polynomial", max_depth=3, time_limit=0.4)
-    t0 = time.perf_counter()
-    root, report = exact.solve(problem)
-    elapsed = time.perf_counter() - t0
-    assert elapsed <= 0.4 + MARGIN
+    with PastTheDeadline(0.4) as clock:
+        root, report = exact.solve(problem)
+    assert clock.work_after <= MARGIN, clock
     assert report.time_limit_reached and report.status == "time_limit" and not report.is_optimal
-    assert report.solve_time == pytest.approx(elapsed, abs=0.05)
+    assert report.solve_time == pytest.approx(clock.wall, abs=0.05)
     _check_tree(problem, root, report)
     # At least the root leaf, which is always solved.
     assert report.objective <= problem.leaf_problem().solve(np.arange(1500))[0] + 1e-12
@@ -59,9 +58,9 @@ def test_greedy_and_its_completion_return_by_the_deadline(refine):
     y = np.sin(7 * X[:, 0]) + 0.3 * rng.normal(size=9)
     problem = tree_problem(X, y, max_depth=10, time_limit=0.5, split_penalty=1e-4,
                            coef_penalty=1e-4, refine=refine, max_thresholds=3)
-    t0 = time.perf_counter()
-    root, report = greedy.solve(problem)
-    assert time.perf_counter() - t0 <= 0.5 + MARGIN
+    with PastTheDeadline(0.5) as clock:
+        root, report = greedy.solve(problem)
+    assert clock.work_after <= MARGIN, clock
     _check_tree(problem, root, report)
     if refine == "exact":
         assert report.stats["completed"] is False and report.time_limit_reached
@@ -74,9 +73,9 @@ def test_an_expired_deadline_returns_at_least_the_start(module):
     y = np.where(X[:, 0] < 0.5, X[:, 1], -X[:, 1]) + 0.05 * rng.normal(size=40)
     start, _ = exact.solve(tree_problem(X, y, max_depth=1))
     problem = tree_problem(X, y, max_depth=4, time_limit=0.0, refine="exact")
-    t0 = time.perf_counter()
-    root, report = module.solve(problem, start=start)
-    assert time.perf_counter() - t0 <= MARGIN
+    with PastTheDeadline(0.0) as clock:
+        root, report = module.solve(problem, start=start)
+    assert clock.work_after <= MARGIN, clock
     assert not isinstance(root, Leaf) and report.has_solution
     _check_tree(problem, root, report)
     start_cost = exact.solve(tree_problem(X, y, max_depth=1))[1].objective
