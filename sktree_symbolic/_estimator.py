@@ -281,10 +281,14 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         means 1 and ``-1`` all cores, as in joblib. The MILP uses
         ``threads``.
     solver_options : dict or None, default=None
-        Options passed to the solver verbatim (they override the defaults set
-        here; for HiGHS
+        Options passed to the MILP solver verbatim (they override the defaults
+        set here; for HiGHS
         ``sktree_symbolic.solvers.milp.HIGHS_DEFAULTS``: an integrality
         tolerance of 1e-9, ``random_seed=0`` and three search settings).
+        With HiGHS every name, type and range is checked whatever the method
+        (an error names the option); a fit that runs no MILP (``method_`` is
+        ``"exact"`` or ``"greedy"`` without ``refine="milp"``) warns that they
+        are ignored.
     verbose : bool, default=False
         Print the solver's progress. ``method="milp"`` prints HiGHS's own log;
         the exact search and the greedy fit print a header and then, at most
@@ -646,6 +650,24 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                             "check_depth", None)
             if check is not None:
                 check(problem)
+        self._check_solver_options(method, "milp" in stages)
+
+    def _check_solver_options(self, method, runs_milp):
+        """HiGHS option names are checked whatever the method; unused options are warned of."""
+        if not self.solver_options:
+            return
+        if self.solver in ("highs", "appsi_highs"):
+            from .solvers.milp.highs import check_options
+
+            check_options(dict(self.solver_options))
+        if not runs_milp:
+            chosen = f"method='auto' chose {method!r}" if self.method == "auto" else (
+                f"method={method!r}")
+            warnings.warn(
+                f"solver_options={self.solver_options!r} are options of the MILP solver "
+                f"{self.solver!r}, but {chosen}, which runs no MILP: they are ignored. Use "
+                "method='milp' (or refine='milp') for them to apply, or drop solver_options.",
+                UserWarning, stacklevel=5)
 
     def _clip_bounds(self, n_out):
         """``clip_bounds`` as an array ``(n_out, 2)`` with infinite open sides, or ``None``."""

@@ -1,6 +1,8 @@
 """Issue 12, items 6, 8 and 12 (the MILP's side): threads, solver settings, output."""
 
+import re
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -54,6 +56,39 @@ def test_bad_solver_options_are_errors_naming_the_option(options, message):
     problem, _ = _problem(X, y, 1, None, solver_options=options)
     with pytest.raises(ValueError, match=message):
         milp.solve(problem)
+
+
+@pytest.mark.parametrize("method", ["exact", "greedy", "auto"])
+@pytest.mark.parametrize("options, message", [
+    ({"mip_rel_gapp": 1e-3}, r"'mip_rel_gapp' is not a HiGHS option\. Did you mean 'mip_rel_gap'"),
+    ({"presolve": True}, r"'presolve' takes a value of type string; got True \(bool\)"),
+])
+def test_bad_solver_options_are_errors_whatever_the_method(method, options, message):
+    X, y = _kinked(3, n=10)
+    with pytest.raises(ValueError, match=message):
+        SymbolicTreeRegressor(method=method, basis="linear", solver_options=options).fit(X, y)
+
+
+@pytest.mark.parametrize("method, chosen", [("exact", "method='exact'"),
+                                            ("greedy", "method='greedy'"),
+                                            ("auto", "method='auto' chose 'exact'")])
+def test_solver_options_a_fit_without_milp_ignores_are_warned_of(method, chosen):
+    X, y = _kinked(3, n=10)
+    options = {"mip_max_nodes": 0}
+    message = (f"solver_options={options!r} are options of the MILP solver 'highs', but {chosen}, "
+               "which runs no MILP: they are ignored")
+    with pytest.warns(UserWarning, match=re.escape(message)) as caught:
+        SymbolicTreeRegressor(method=method, basis="linear", solver_options=options).fit(X, y)
+    assert all(w.filename == __file__ for w in caught)  # points at the caller's fit
+
+
+def test_solver_options_the_milp_uses_are_not_warned_of():
+    X, y = _kinked(3, n=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _fit(X, y, solver_options={"presolve": "off"})
+        SymbolicTreeRegressor(method="greedy", refine="milp", time_limit=5.0, basis="linear",
+                              solver_options={"presolve": "off"}).fit(X, y)
 
 
 def test_valid_solver_options_reach_highs():
