@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from .system import NonlinearSystem
+from .system import NonlinearSystem, _positive_int
 
 __all__ = ["NonlinearMPC", "MPCResult", "MPCSolveError"]
 
@@ -351,9 +351,7 @@ class NonlinearMPC:
                 f"`discretization` must be 'euler' or 'rk4'; got {discretization!r}."
             )
         self.discretization = discretization
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"`substeps` must be a positive integer; got {substeps!r}.")
-        self.substeps = int(substeps)
+        self.substeps = _positive_int(substeps, "substeps")
         self.previous_input = bool(previous_input)
         if soft_penalty is None:
             self.soft_penalty = None

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .system import _as_bounds
+from .system import _as_bounds, _positive_int
 
 __all__ = [
     "MPCDataset",
@@ -25,23 +25,17 @@ __all__ = [
 
 
 # ------------------------------------------------------------------ samplers
-def _box(bounds):
+def _box(bounds, name="bounds", n=None):
     """(n_states, 2) finite bounds from an array, a NonlinearSystem or a CaseStudy."""
     if hasattr(bounds, "state_bounds"):
         bounds = bounds.state_bounds
-    arr = _as_bounds(bounds, "bounds")
+    arr = _as_bounds(bounds, name, n)
     if not np.isfinite(arr).all():
         raise ValueError(
-            f"`bounds` must be finite to sample states from them; got {arr.tolist()}. "
+            f"`{name}` must be finite to sample states from them; got {arr.tolist()}. "
             "Pass a finite box of states of interest."
         )
     return arr
-
-
-def _n(n, name):
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"`{name}` must be a positive integer; got {n!r}.")
-    return int(n)
 
 
 def grid_states(bounds, n_points):
@@ -72,9 +66,9 @@ def grid_states(bounds, n_points):
     box = _box(bounds)
     d = box.shape[0]
     if np.ndim(n_points) == 0:
-        counts = [_n(n_points, "n_points")] * d
+        counts = [_positive_int(n_points, "n_points")] * d
     else:
-        counts = [_n(k, "n_points") for k in n_points]
+        counts = [_positive_int(k, "n_points") for k in n_points]
         if len(counts) != d:
             raise ValueError(
                 f"`n_points` has {len(counts)} entries but `bounds` has {d} states."
@@ -111,7 +105,7 @@ def uniform_states(bounds, n_samples, random_state=None):
     """
     box = _box(bounds)
     rng = np.random.default_rng(random_state)
-    return rng.uniform(box[:, 0], box[:, 1], size=(_n(n_samples, "n_samples"), box.shape[0]))
+    return rng.uniform(box[:, 0], box[:, 1], size=(_positive_int(n_samples, "n_samples"), box.shape[0]))
 
 
 def latin_hypercube_states(bounds, n_samples, random_state=None):
@@ -142,7 +136,7 @@ def latin_hypercube_states(bounds, n_samples, random_state=None):
     from scipy.stats import qmc
 
     box = _box(bounds)
-    n = _n(n_samples, "n_samples")
+    n = _positive_int(n_samples, "n_samples")
     sampler = qmc.LatinHypercube(d=box.shape[0], rng=np.random.default_rng(random_state))
     unit = sampler.random(n)
     return box[:, 0] + unit * (box[:, 1] - box[:, 0])
@@ -519,7 +513,7 @@ def generate_dataset(
         raise ValueError(f"`backend` must be one of {list(_BACKENDS)}; got {backend!r}.")
     labeller = as_labeller(controller)
     X = labeller.check_states(states)
-    chunk_size = _n(chunk_size, "chunk_size")
+    chunk_size = _positive_int(chunk_size, "chunk_size")
     n = X.shape[0]
     warm_start, sort = bool(warm_start), bool(sort)
     # Solve in lexicographic order of the states (neighbours warm-start each
@@ -661,7 +655,8 @@ def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_
     random_state : int, numpy.random.Generator or None, default=None
         Seed.
     box : array-like of shape (n_states, 2), default=None
-        Where to draw; default ``case.initial_box``, then ``case.state_bounds``.
+        Where to draw, finite and (for hard state bounds) inside the state
+        bounds; default ``case.initial_box``, then ``case.state_bounds``.
     max_draws : int, default=None
         Give up after this many draws (default ``50 * n_states``).
 
@@ -681,12 +676,26 @@ def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_
     >>> X0.shape
     (3, 2)
     """
-    n = _n(n_states, "n_states")
+    n = _positive_int(n_states, "n_states")
+    name = "box"
     if box is None:
+        name = "case.initial_box" if case.initial_box is not None else "case.state_bounds"
         box = case.initial_box if case.initial_box is not None else case.state_bounds
-    box = _box(box)
+    system = case.system
+    box = _box(box, name, system.n_states)
+    if case.controller.soft_penalty is None:
+        # the MPC refuses a state outside hard bounds: drawing one would be an error mid-way
+        lo, hi = system.state_bounds[:, 0], system.state_bounds[:, 1]
+        out = np.flatnonzero((box[:, 0] < lo) | (box[:, 1] > hi))
+        if out.size:
+            i = int(out[0])
+            raise ValueError(
+                f"`{name}` must lie inside the state bounds of {system.name!r}: {system.state_names[i]} "
+                f"in {box[i].tolist()} is not inside {system.state_bounds[i].tolist()}. Pass a box "
+                "inside `case.system.state_bounds`."
+            )
     rng = np.random.default_rng(random_state)
-    max_draws = 50 * n if max_draws is None else _n(max_draws, "max_draws")
+    max_draws = 50 * n if max_draws is None else _positive_int(max_draws, "max_draws")
     mpc = pickle.loads(pickle.dumps(case.controller))  # the case's controller keeps its memory
     kept = []
     for _ in range(max_draws):
@@ -758,7 +767,7 @@ def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, 
     """
     from .simulate import evaluate_closed_loop
 
-    n_steps = case.n_steps if n_steps is None else _n(n_steps, "n_steps")
+    n_steps = case.n_steps if n_steps is None else _positive_int(n_steps, "n_steps")
     X0 = feasible_initial_states(case, n_trajectories, random_state, box=box)
     ev = evaluate_closed_loop(case, case.controller if policy is None else policy, X0, n_steps=n_steps,
                               n_jobs=n_jobs)
@@ -837,7 +846,7 @@ def active_states(estimator, X, U, bounds, n_samples, random_state=None, *, max_
     ((20, 1), True)
     """
     box = _box(bounds)
-    n = _n(n_samples, "n_samples")
+    n = _positive_int(n_samples, "n_samples")
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != box.shape[0]:
         raise ValueError(f"`X` must have shape (n_train, {box.shape[0]}) to match `bounds`; got {X.shape}.")
@@ -861,7 +870,7 @@ def active_states(estimator, X, U, bounds, n_samples, random_state=None, *, max_
     rng = np.random.default_rng(random_state)
     found = {leaf: [] for leaf, q in zip(ids, quota, strict=True) if q > 0}
     need = {leaf: q for leaf, q in zip(ids, quota, strict=True) if q > 0}
-    for _ in range(_n(max_rounds, "max_rounds")):
+    for _ in range(_positive_int(max_rounds, "max_rounds")):
         if all(len(found[k]) >= need[k] for k in need):
             break
         cand = rng.uniform(box[:, 0], box[:, 1], size=(10 * n, box.shape[0]))

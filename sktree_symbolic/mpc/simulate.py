@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controller import MPCSolveError, NonlinearMPC, _bound_excess, _violation_tolerance
-from .system import NonlinearSystem
+from .system import NonlinearSystem, _positive_int
 
 __all__ = [
     "ClosedLoopResult",
@@ -199,6 +199,60 @@ def _cost_function(cost):
     )
 
 
+# solve_ivp's methods by name (an OdeSolver subclass is accepted too)
+_IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def _check_method(method, name="method"):
+    from scipy.integrate import OdeSolver
+
+    if isinstance(method, type) and issubclass(method, OdeSolver):
+        return method
+    if not (isinstance(method, str) and method in _IVP_METHODS):
+        raise ValueError(f"`{name}` must be one of {list(_IVP_METHODS)} (an integration method of "
+                         f"scipy's solve_ivp) or an OdeSolver subclass; got {method!r}.")
+    return method
+
+
+def _check_tolerance(value, name):
+    if isinstance(value, (bool, str)) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(value) and value > 0):
+        raise ValueError(f"`{name}` must be a positive finite number (a tolerance of solve_ivp); "
+                         f"got {value!r}.")
+    return float(value)
+
+
+def _time_grid(system, dt, t_final, dt_name="dt"):
+    """Number of sampling periods ``dt`` in ``t_final`` (each a positive finite number)."""
+    for name, v in ((dt_name, dt), ("t_final", t_final)):
+        if isinstance(v, (bool, str)) or not isinstance(v, (int, float, np.integer, np.floating)) or not (
+                np.isfinite(v) and v > 0):
+            raise ValueError(f"`{name}` must be a positive finite number; got {v!r}.")
+    dt, t_final = float(dt), float(t_final)
+    if system.is_discrete and not np.isclose(dt, system.sampling_period, rtol=1e-12, atol=0):
+        raise ValueError(
+            f"`{dt_name}` ({dt}) must equal the sampling period {system.sampling_period} of the "
+            f"discrete-time plant {system.name!r}."
+        )
+    n_steps = int(round(t_final / dt))
+    if n_steps < 1 or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
+        raise ValueError(
+            f"`t_final` ({t_final}) must be a positive whole multiple of `{dt_name}` ({dt})."
+        )
+    return dt, t_final, n_steps
+
+
+def _check_u_prev0(u_prev0, nu, name="u_prev0"):
+    try:
+        arr = np.asarray(u_prev0, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (nu,) or not np.isfinite(arr).all():
+        shown = u_prev0 if arr is None else arr.tolist()
+        raise ValueError(f"`{name}` must be {nu} finite number(s), one per input; got {shown!r}.")
+    return arr
+
+
 def simulate_closed_loop(
     system,
     policy,
@@ -293,22 +347,9 @@ def simulate_closed_loop(
     if not isinstance(system, NonlinearSystem):
         raise TypeError(f"`system` must be a NonlinearSystem; got {type(system).__name__}.")
     x = system.check_state(x0, "x0")
-    dt = float(dt)
-    t_final = float(t_final)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"`dt` must be a positive finite number; got {dt!r}.")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ValueError(f"`t_final` must be a positive finite number; got {t_final!r}.")
-    if system.is_discrete and not np.isclose(dt, system.sampling_period, rtol=1e-12, atol=0):
-        raise ValueError(
-            f"`dt` ({dt}) must equal the sampling period {system.sampling_period} of the "
-            f"discrete-time plant {system.name!r}."
-        )
-    n_steps = int(round(t_final / dt))
-    if n_steps < 1 or abs(n_steps * dt - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(
-            f"`t_final` ({t_final}) must be a positive whole multiple of `dt` ({dt})."
-        )
+    dt, t_final, n_steps = _time_grid(system, dt, t_final)
+    method = _check_method(method)
+    rtol, atol = _check_tolerance(rtol, "rtol"), _check_tolerance(atol, "atol")
     fun, kind = _policy_function(policy, system)
     nx, nu = system.n_states, system.n_inputs
     if kind == "mpc" and policy.previous_input and u_prev0 is None:
@@ -321,11 +362,7 @@ def simulate_closed_loop(
             "`u_prev0` was given but the MPC has previous_input=False; leave it out."
         )
     if u_prev0 is not None:
-        u_prev0 = np.asarray(u_prev0, dtype=float).reshape(-1)
-        if u_prev0.shape != (nu,) or not np.isfinite(u_prev0).all():
-            raise ValueError(
-                f"`u_prev0` must be {nu} finite number(s), one per input; got {u_prev0.tolist()}."
-            )
+        u_prev0 = _check_u_prev0(u_prev0, nu)
     stage = _cost_function(policy if cost is None and kind == "mpc" else cost)
     if setpoint is None:
         setpoint = getattr(policy, "setpoint", None) if kind == "mpc" else None
@@ -501,6 +538,55 @@ class ClosedLoopEvaluation:
         return sum(r is None for r in self.results)
 
 
+def _check_initial_states(initial_states, n_states, name="initial_states"):
+    """``initial_states`` as a finite float array of shape (n_runs >= 1, n_states).
+
+    A 1-D array is one state, or ``n_runs`` states of a one-state system.
+    """
+    try:
+        X0 = np.asarray(initial_states, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"`{name}` must be a numeric array of shape (n, {n_states}); got "
+                         f"{initial_states!r}.") from None
+    if X0.ndim <= 1:
+        X0 = X0.reshape(-1, 1) if n_states == 1 else X0.reshape(1, -1)
+    if X0.ndim != 2 or X0.shape[1] != n_states or X0.shape[0] < 1:
+        raise ValueError(f"`{name}` must have shape (n, {n_states}), one state per row, n >= 1; got "
+                         f"{X0.shape}.")
+    bad = np.flatnonzero(~np.isfinite(X0).all(axis=1))
+    if bad.size:
+        raise ValueError(f"`{name}` must be finite; row {int(bad[0])} is {X0[bad[0]].tolist()} "
+                         f"({bad.size} non-finite row(s) in all). Drop or replace those rows.")
+    return X0
+
+
+def _check_run(case, policy, n_steps):
+    """Check what every closed loop of ``case`` shares; return the number of control actions.
+
+    Done before any run, because :func:`evaluate_closed_loop` records a run's error as that
+    run's failure: a bad argument would otherwise count every run, the MPC's too, as failed.
+    """
+    from .cases import CaseStudy
+
+    if not isinstance(case, CaseStudy):
+        raise TypeError(f"`case` must be a CaseStudy (e.g. double_integrator()); got {type(case).__name__}.")
+    _policy_function(policy, case.system)
+    if n_steps is None:
+        if case.n_steps is None:
+            raise ValueError(f"The case {case.name!r} has no `n_steps`; pass `n_steps` (control actions "
+                             "per run).")
+        n_steps = _positive_int(case.n_steps, "case.n_steps", "control actions per run")
+    else:
+        n_steps = _positive_int(n_steps, "n_steps", "control actions per run")
+    if case.dt is None:
+        raise ValueError(f"The case {case.name!r} has no sampling period `dt`; set `case.dt`.")
+    _time_grid(case.system, case.dt, n_steps * case.dt, dt_name="case.dt")
+    _check_method(case.sim_method, "case.sim_method")
+    if case.u_prev0 is not None:
+        _check_u_prev0(case.u_prev0, case.system.n_inputs, "case.u_prev0")
+    return n_steps
+
+
 def _one_run(case, policy, x0, n_steps, u_prev0, cost, method):
     try:
         return simulate_closed_loop(
@@ -524,10 +610,11 @@ def evaluate_closed_loop(case, policy, initial_states, *, n_steps=None, cost=Non
         As in :func:`simulate_closed_loop`. It is pickled to the workers
         when ``n_jobs`` is not 1.
     initial_states : array-like of shape (n_runs, n_states)
-        Initial states (draw them with a seeded sampler, e.g.
-        :func:`feasible_initial_states`).
+        Initial states, finite (draw them with a seeded sampler, e.g.
+        :func:`feasible_initial_states`). A 1-D array is one state (or, for
+        a one-state system, one state per entry).
     n_steps : int, default=None
-        Control actions per run; default ``case.n_steps``.
+        Control actions per run, a positive integer; default ``case.n_steps``.
     cost : NonlinearMPC or callable, default=None
         Stage cost; default ``case.controller``.
     n_jobs : int, default=None
@@ -539,6 +626,16 @@ def evaluate_closed_loop(case, policy, initial_states, *, n_steps=None, cost=Non
         Per-run results and metrics; a run that raises is recorded with its
         message, not raised.
 
+    Raises
+    ------
+    ValueError
+        Before any run, for what every run shares: a non-finite initial
+        state (its row is named), ``n_steps`` not a positive integer, or a
+        case without a valid ``dt``, ``sim_method`` or ``u_prev0``.
+    TypeError
+        If ``case`` is not a :class:`CaseStudy` or ``policy`` or ``cost``
+        is of the wrong type.
+
     Examples
     --------
     >>> from sktree_symbolic.mpc import double_integrator, evaluate_closed_loop
@@ -549,9 +646,10 @@ def evaluate_closed_loop(case, policy, initial_states, *, n_steps=None, cost=Non
     """
     from joblib import Parallel, delayed
 
-    X0 = np.atleast_2d(np.asarray(initial_states, dtype=float))
-    n_steps = case.n_steps if n_steps is None else int(n_steps)
+    n_steps = _check_run(case, policy, n_steps)
+    X0 = _check_initial_states(initial_states, case.system.n_states)
     cost = case.controller if cost is None else cost
+    _cost_function(cost)
     u_prev0 = case.u_prev0 if (case.u_prev0 is not None and (
         not isinstance(policy, NonlinearMPC) or policy.previous_input)) else None
     out = Parallel(n_jobs=n_jobs)(

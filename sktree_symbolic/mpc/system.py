@@ -17,6 +17,25 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 __all__ = ["NonlinearSystem"]
 
 
+def _positive_int(value, name, meaning=None):
+    """``value`` as an int >= 1, or a ValueError naming ``name`` (bools and floats are refused).
+
+    A float is refused even when integral, as scikit-learn's parameter checks do: a count
+    computed in floating point (``t_final / dt``) is better rounded by the caller, who knows how.
+    """
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)) or value < 1:
+        what = f" ({meaning})" if meaning else ""
+        hint = ""
+        if isinstance(value, bool):
+            hint = " (a bool); pass a whole number"
+        elif isinstance(value, (numbers.Integral, np.integer)):
+            hint = ""
+        elif isinstance(value, (numbers.Real, np.floating)):
+            hint = f" (a {type(value).__name__}); pass a whole number as an int"
+        raise ValueError(f"`{name}` must be a positive integer{what}; got {value!r}{hint}.")
+    return int(value)
+
+
 def _as_bounds(bounds, name, n=None):
     """Validate ``bounds`` as an array of shape (n, 2) of (low, high) pairs."""
     try:
@@ -377,8 +396,7 @@ class NonlinearSystem:
         >>> round(float(F([1.0], [0.0])), 8)       # exp(-0.5) = 0.60653066
         0.60653066
         """
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"`substeps` must be a positive integer; got {substeps!r}.")
+        _positive_int(substeps, "substeps")
         if method not in ("rk4", "euler"):
             raise ValueError(f"`method` must be 'rk4' or 'euler'; got {method!r}.")
         if self.is_discrete:

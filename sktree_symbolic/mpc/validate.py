@@ -14,30 +14,40 @@ bound is on the probability that a run from such a state succeeds.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import NonlinearMPC
 from .data import feasible_initial_states
-from .simulate import ClosedLoopEvaluation, closed_loop_loss, evaluate_closed_loop
+from .simulate import (
+    ClosedLoopEvaluation,
+    _check_initial_states,
+    _check_run,
+    closed_loop_loss,
+    evaluate_closed_loop,
+)
+from .system import _positive_int
 
 __all__ = ["ValidationResult", "validate_policy", "clopper_pearson_lower", "hoeffding_lower"]
 
 
+def _is_real(value):
+    """A real number, not a bool or a string (``float("0.9")`` would take a string)."""
+    return not isinstance(value, bool) and isinstance(value, (numbers.Real, np.floating, np.integer))
+
+
 def _check_confidence(confidence):
-    try:
-        c = float(confidence)
-    except (TypeError, ValueError):
-        raise TypeError(f"`confidence` must be a number in (0, 1); got {confidence!r}.") from None
+    if not _is_real(confidence):
+        raise TypeError(f"`confidence` must be a number in (0, 1); got {confidence!r}.")
+    c = float(confidence)
     if not (0.0 < c < 1.0):
         raise ValueError(f"`confidence` must lie strictly between 0 and 1 (e.g. 0.95); got {confidence!r}.")
     return c
 
 
 def _check_counts(n_success, n):
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"`n` must be a positive integer; got {n!r}.")
+    n = _positive_int(n, "n")
     if isinstance(n_success, bool) or not isinstance(n_success, (int, np.integer)) or not (
             0 <= n_success <= n):
         raise ValueError(f"`n_success` must be an integer in [0, n] = [0, {n}]; got {n_success!r}.")
@@ -294,19 +304,17 @@ def _check_thresholds(max_loss, cost_floor, band, confidence, nx):
     values = []
     for name, v, example in (("max_loss", max_loss, "0.05 for 5 %"), ("cost_floor", cost_floor,
                                                                       "0: the loss is always relative")):
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            raise TypeError(f"`{name}` must be a non-negative number; got {v!r}.") from None
+        if not _is_real(v):
+            raise TypeError(f"`{name}` must be a non-negative number; got {v!r}.")
+        v = float(v)
         if not v >= 0 or (name == "cost_floor" and not np.isfinite(v)):
             raise ValueError(f"`{name}` must be a non-negative number ({example}); got {v!r}.")
         values.append(v)
-    band = np.asarray(band, dtype=float)
     try:
-        band = np.broadcast_to(band, (nx,)).copy()
-    except ValueError:
+        band = np.broadcast_to(np.asarray(band, dtype=float), (nx,)).copy()
+    except (TypeError, ValueError):
         raise ValueError(f"`band` must be a number or {nx} numbers, one per state; got "
-                         f"{band.tolist()}.") from None
+                         f"{np.asarray(band, dtype=object).tolist()!r}.") from None
     if np.isnan(band).any() or (band <= 0).any():
         raise ValueError(f"`band` must be positive (inf ignores a state); got {band.tolist()}.")
     return values[0], values[1], band, confidence
@@ -346,7 +354,8 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
         As in :func:`simulate_closed_loop`. When it is ``case.controller``
         the MPC's runs are used for both (not run twice).
     n : int, default=1000
-        Number of initial states (ignored if ``initial_states`` is given).
+        Number of initial states, a positive integer (ignored if
+        ``initial_states`` is given).
     confidence : float, default=0.95
         Confidence level of the bounds, in (0, 1).
     random_state : int, numpy.random.Generator or None, default=None
@@ -361,10 +370,10 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
         Half-width of the convergence band (``inf`` ignores a state);
         default ``case.settle_band``.
     n_steps : int, default=None
-        Control actions per run; default ``case.n_steps``.
+        Control actions per run, a positive integer; default ``case.n_steps``.
     initial_states : array-like of shape (n, n_states), default=None
-        Use these states instead of sampling (they must be independent
-        draws from the distribution the bound is to be about).
+        Use these states instead of sampling (they must be finite and
+        independent draws from the distribution the bound is to be about).
     reference : ClosedLoopEvaluation, default=None
         The MPC's runs from the same initial states, to reuse (e.g. the
         ``reference`` of an earlier result); computed when not given.
@@ -377,6 +386,18 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
         ``success_rate``, ``clopper_pearson_bound``, ``hoeffding_bound``,
         ``failures`` (state and reason), ``summary()`` and ``plot()``.
 
+    Raises
+    ------
+    ValueError
+        Before any run, for a bad argument: ``n`` or ``n_steps`` not a
+        positive integer, a non-finite initial state (its row is named), a
+        ``confidence`` outside (0, 1), a negative ``max_loss`` or
+        ``cost_floor``, a ``band`` of the wrong size or not positive, a
+        ``reference`` from other states or with other ``n_steps``.
+    TypeError
+        If ``case``, ``policy`` or ``reference`` is of the wrong type, or a
+        number is given as a string or a bool.
+
     Examples
     --------
     >>> from sktree_symbolic.mpc import double_integrator, validate_policy
@@ -387,6 +408,8 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
     >>> "not converged" in res.reasons[0]
     True
     """
+    # every argument is checked before the first (costly) MPC solve
+    steps = _check_run(case, policy, n_steps)
     band = case.settle_band if band is None else band
     if band is None:
         raise ValueError(f"The case {case.name!r} has no settle_band; pass `band` (one half-width "
@@ -394,35 +417,28 @@ def validate_policy(case, policy, n=1000, confidence=0.95, random_state=None, *,
     nx = case.system.n_states
     max_loss, cost_floor, band, confidence = _check_thresholds(max_loss, cost_floor, band, confidence, nx)
     if initial_states is None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"`n` must be a positive integer (number of initial states); got {n!r}.")
-        X0 = feasible_initial_states(case, int(n), random_state)
+        n = _positive_int(n, "n", "number of initial states")
     else:
-        X0 = np.atleast_2d(np.asarray(initial_states, dtype=float))
-        if X0.ndim != 2 or X0.shape[1] != nx or X0.shape[0] < 1:
-            raise ValueError(f"`initial_states` must have shape (n, {nx}); got {X0.shape}.")
+        X0 = _check_initial_states(initial_states, nx)
     if reference is not None:
         if not isinstance(reference, ClosedLoopEvaluation):
             raise TypeError("`reference` must be a ClosedLoopEvaluation (the MPC's runs); got "
                             f"{type(reference).__name__}.")
-        if not np.array_equal(reference.initial_states, X0):
-            raise ValueError("`reference` must come from the same initial states as the validation; "
-                             "pass `initial_states=reference.initial_states`.")
-        steps = case.n_steps if n_steps is None else int(n_steps)
         ran = [r.n_steps for r in reference.results if r is not None]
         if ran and ran[0] != steps:
             raise ValueError(f"`reference` runs have {ran[0]} steps but this validation uses {steps}; "
                              "pass the same `n_steps`.")
-    else:
-        reference = evaluate_closed_loop(case, case.controller, X0, n_steps=n_steps, n_jobs=n_jobs)
+    if initial_states is None:
+        X0 = feasible_initial_states(case, n, random_state)
+    if reference is not None and not np.array_equal(reference.initial_states, X0):
+        raise ValueError("`reference` must come from the same initial states as the validation; "
+                         "pass `initial_states=reference.initial_states`.")
+    if reference is None:
+        reference = evaluate_closed_loop(case, case.controller, X0, n_steps=steps, n_jobs=n_jobs)
     if policy is case.controller:
         evaluation = reference
     else:
-        if isinstance(policy, NonlinearMPC) or callable(policy) or hasattr(policy, "predict"):
-            evaluation = evaluate_closed_loop(case, policy, X0, n_steps=n_steps, n_jobs=n_jobs)
-        else:
-            raise TypeError("`policy` must be a NonlinearMPC, an estimator with `.predict(X)` or a "
-                            f"callable x -> u; got {type(policy).__name__}.")
+        evaluation = evaluate_closed_loop(case, policy, X0, n_steps=steps, n_jobs=n_jobs)
     return _result(X0, evaluation, reference, band, max_loss, cost_floor, confidence,
                    tuple(case.system.state_names))
 

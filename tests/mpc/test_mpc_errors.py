@@ -1,5 +1,7 @@
 """Every documented error, with its message."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,9 @@ from sktree_symbolic.mpc import (  # noqa: E402
     MPCSolveError,
     NonlinearMPC,
     NonlinearSystem,
+    double_integrator,
+    evaluate_closed_loop,
+    feasible_initial_states,
     generate_dataset,
     grid_states,
     isothermal_cstr,
@@ -136,6 +141,82 @@ def test_time_grid_errors(case):
         simulate_closed_loop(case.system, lambda x: [54.0], case.x0, dt=0.1, t_final=1.05)
     with pytest.raises(ValueError, match=r"`dt` must be a positive finite number"):
         simulate_closed_loop(case.system, lambda x: [54.0], case.x0, dt=0.0, t_final=1.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(rtol=-1e-8), "`rtol` must be a positive finite number (a tolerance of solve_ivp); got -1e-08."),
+    (dict(atol=np.nan), "`atol` must be a positive finite number (a tolerance of solve_ivp); got nan."),
+    (dict(method="RK99"), "`method` must be one of ['RK45', 'RK23', 'DOP853', 'Radau', 'BDF', 'LSODA'] (an "
+                          "integration method of scipy's solve_ivp) or an OdeSolver subclass; got 'RK99'."),
+    (dict(dt="0.1"), "`dt` must be a positive finite number; got '0.1'."),
+    (dict(u_prev0=[1.0, 2.0]), "`u_prev0` must be 1 finite number(s), one per input; got [1.0, 2.0]."),
+])
+def test_integration_arguments(case, kwargs, match):
+    args = {"dt": 0.1, "t_final": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=f"^{re.escape(match)}$"):
+        simulate_closed_loop(case.system, lambda x: [54.0], case.x0, **args)
+
+
+# ------------------------------------------------------- many closed loops
+def test_evaluate_closed_loop_checks_what_every_run_shares(case, monkeypatch):
+    import dataclasses
+
+    import sktree_symbolic.mpc.simulate as simulate
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a closed loop was started before the arguments were checked")
+
+    monkeypatch.setattr(simulate, "_one_run", no_run)
+    law = lambda x: [54.0]  # noqa: E731
+    for kwargs, match in [
+        (dict(initial_states=[[0.7], [np.nan]]), "`initial_states` must be finite; row 1 is [nan] (1 "
+                                                 "non-finite row(s) in all). Drop or replace those rows."),
+        (dict(initial_states=[[0.7, 0.1]]), "`initial_states` must have shape (n, 1), one state per row, "
+                                            "n >= 1; got (1, 2)."),
+        (dict(n_steps=0), "`n_steps` must be a positive integer (control actions per run); got 0."),
+        (dict(n_steps=2.5), "`n_steps` must be a positive integer (control actions per run); got 2.5 (a "
+                            "float); pass a whole number as an int."),
+    ]:
+        args = {"initial_states": [[0.7]], **kwargs}
+        with pytest.raises(ValueError, match=f"^{re.escape(match)}$"):
+            evaluate_closed_loop(case, law, **args)
+    # an argument error of the case would have made every run fail with the same message
+    for changes, match in [
+        (dict(n_steps=None), "The case 'isothermal_cstr' has no `n_steps`; pass `n_steps` (control actions "
+                             "per run)."),
+        (dict(dt=None), "The case 'isothermal_cstr' has no sampling period `dt`; set `case.dt`."),
+        (dict(dt=-1.0), "`case.dt` must be a positive finite number; got -1.0."),
+        (dict(sim_method="rk4"), "`case.sim_method` must be one of ['RK45', 'RK23', 'DOP853', 'Radau', "
+                                 "'BDF', 'LSODA'] (an integration method of scipy's solve_ivp) or an "
+                                 "OdeSolver subclass; got 'rk4'."),
+        (dict(u_prev0=np.array([np.nan])), "`case.u_prev0` must be 1 finite number(s), one per input; got "
+                                           "[nan]."),
+    ]:
+        with pytest.raises(ValueError, match=f"^{re.escape(match)}$"):
+            evaluate_closed_loop(dataclasses.replace(case, **changes), law, [[0.7]])
+    other = double_integrator().controller  # an MPC of 2 states for a 1-state plant
+    with pytest.raises(ValueError, match=r"^`policy` is an MPC for 2 states and 1 inputs but `system` has 1"):
+        evaluate_closed_loop(case, other, [[0.7]])
+    with pytest.raises(TypeError, match=r"^`cost` must be a NonlinearMPC \(its stage cost\), a callable"):
+        evaluate_closed_loop(case, law, [[0.7]], cost=3.0)
+
+
+def test_evaluate_closed_loop_takes_a_vector_of_one_state_states(case):
+    ev = evaluate_closed_loop(case, lambda x: [54.0], [0.7, 0.5], n_steps=2)
+    assert ev.initial_states.tolist() == [[0.7], [0.5]] and ev.n_failed == 0
+
+
+def test_feasible_initial_states_box():
+    di = double_integrator()
+    with pytest.raises(ValueError, match=r"^`box` has 3 \(low, high\) pairs but 2 were expected\.$"):
+        feasible_initial_states(di, 2, random_state=0, box=[(-1, 1)] * 3)
+    # drawn outside the hard state bounds, a state made the MPC raise "`x0` is outside ..." mid-way
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "`box` must lie inside the state bounds of 'double_integrator': x1 in [-10.0, 10.0] is not "
+            "inside [-5.0, 5.0]. Pass a box inside `case.system.state_bounds`.") + "$"):
+        feasible_initial_states(di, 2, random_state=0, box=[(-10, 10), (-1, 1)])
+    with pytest.raises(ValueError, match=r"^`n_states` must be a positive integer; got 2\.0 \(a float\)"):
+        feasible_initial_states(di, 2.0, random_state=0)
 
 
 # -------------------------------------------------------------- failed IPOPT

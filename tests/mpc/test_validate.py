@@ -1,6 +1,7 @@
 """validate_policy: the bounds, the criteria with their reasons, reproducibility, errors, plot."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -180,6 +181,69 @@ def test_seeded_reproducibility(di):
 def test_bad_arguments(di, kwargs, exc, match):
     with pytest.raises(exc, match=match):
         validate_policy(di, lambda x: [0.0], **kwargs)
+
+
+NAN_ROW = [[1.0, 0.0], [0.5, np.nan], [np.inf, 0.0]]
+STEPS = "`n_steps` must be a positive integer (control actions per run); got "
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    # a NaN state used to reach closed_loop_loss: "evaluation and reference must come from the same ..."
+    (dict(initial_states=NAN_ROW), "`initial_states` must be finite; row 1 is [0.5, nan] (2 non-finite "
+                                   "row(s) in all). Drop or replace those rows."),
+    (dict(initial_states=np.zeros((0, 2))), "`initial_states` must have shape (n, 2), one state per row, "
+                                            "n >= 1; got (0, 2)."),
+    (dict(initial_states=[["a", "b"]]), "`initial_states` must be a numeric array of shape (n, 2); got "
+                                        "[['a', 'b']]."),
+    # 0 and -1 counted every run, the MPC's too, as failed; 1.5 ran 1 step; nan failed in int()
+    (dict(n_steps=0), STEPS + "0."),
+    (dict(n_steps=-1), STEPS + "-1."),
+    (dict(n_steps=1.5), STEPS + "1.5 (a float); pass a whole number as an int."),
+    (dict(n_steps=30.0), STEPS + "30.0 (a float); pass a whole number as an int."),
+    (dict(n_steps=float("nan")), STEPS + "nan (a float); pass a whole number as an int."),
+    (dict(n_steps=True), STEPS + "True (a bool); pass a whole number."),
+    (dict(n=True), "`n` must be a positive integer (number of initial states); got True (a bool); pass a "
+                   "whole number."),
+    (dict(n=np.float64(10)), "`n` must be a positive integer (number of initial states); got "
+                             "np.float64(10.0) (a float64); pass a whole number as an int."),
+    (dict(band="wide"), "`band` must be a number or 2 numbers, one per state; got 'wide'."),
+    (dict(band=[0.1, "x"]), "`band` must be a number or 2 numbers, one per state; got [0.1, 'x']."),
+    (dict(band=np.nan), "`band` must be positive (inf ignores a state); got [nan, nan]."),
+    (dict(max_loss=np.nan), "`max_loss` must be a non-negative number (0.05 for 5 %); got nan."),
+])
+def test_bad_arguments_are_refused_before_any_run(di, monkeypatch, kwargs, match):
+    import sktree_symbolic.mpc.simulate as simulate
+    import sktree_symbolic.mpc.validate as validate
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a closed loop or a sample was started before the arguments were checked")
+
+    monkeypatch.setattr(validate, "feasible_initial_states", no_run)
+    monkeypatch.setattr(simulate, "_one_run", no_run)
+    with pytest.raises(ValueError, match=f"^{re.escape(match)}$"):
+        validate_policy(di, lambda x: [0.0], **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(confidence=True), "`confidence` must be a number in (0, 1); got True."),
+    (dict(confidence="0.9"), "`confidence` must be a number in (0, 1); got '0.9'."),
+    (dict(max_loss=True), "`max_loss` must be a non-negative number; got True."),
+    (dict(case=None), "`case` must be a CaseStudy (e.g. double_integrator()); got NoneType."),
+    (dict(policy="mpc"), "`policy` must be a NonlinearMPC, an estimator with `.predict(X)` or a callable "
+                         "x -> u; got str."),
+])
+def test_bad_types_are_refused_before_any_run(di, monkeypatch, kwargs, match):
+    import sktree_symbolic.mpc.validate as validate
+
+    monkeypatch.setattr(validate, "feasible_initial_states", None)  # calling it would be a TypeError too
+    args = {"case": di, "policy": lambda x: [0.0], **kwargs}
+    with pytest.raises(TypeError, match=f"^{re.escape(match)}$"):
+        validate_policy(args.pop("case"), args.pop("policy"), **args)
+
+
+def test_a_numpy_integer_is_a_count(di, di_mpc):
+    res = validate_policy(di, di.controller, initial_states=di_mpc.initial_states[:2], n_steps=np.int64(4))
+    assert [r.n_steps for r in res.evaluation.results] == [4, 4]
 
 
 def test_bad_policy_and_reference(di, di_mpc):
