@@ -475,7 +475,11 @@ def generate_dataset(
         the same arguments after a crash or Ctrl-C loads the chunks found
         there and solves only the missing ones; the dataset is the one an
         uninterrupted run gives. A store written for other controller
-        settings, states or chunking is refused with a :class:`ValueError`.
+        settings, states or chunking is refused with a :class:`ValueError`,
+        and so is a chunk file whose recorded states, controller or
+        ``warm_start`` are not its chunk's (files swapped or copied in), a
+        damaged ``manifest.json`` or a path that is a file; the message
+        names the store and what to do.
     backend : {None, "loky", "threading", "multiprocessing", "dask", "ray"}, default=None
         Where the chunks run. ``None``: joblib's active backend (a
         ``joblib.parallel_config(backend="dask")`` context runs on its Dask
@@ -531,11 +535,8 @@ def generate_dataset(
             "fingerprint": fingerprint(settings), "settings": settings,
             "states_sha256": states_digest(X), "n_samples": n, "n_features": X.shape[1],
             "chunk_size": chunk_size, "sort": sort, "warm_start": warm_start,
-            "n_chunks": len(chunks)})
-        for i, c in enumerate(chunks):
-            arrays = label_store.load(i, len(c))
-            if arrays is not None:
-                done[i] = arrays
+            "n_chunks": len(chunks), "chunk_states_sha256": [states_digest(c) for c in chunks]})
+        done = label_store.load_chunks([len(c) for c in chunks])
     n_loaded = len(done)
     todo = [(i, c) for i, c in enumerate(chunks) if i not in done]
     t0 = time.perf_counter()
