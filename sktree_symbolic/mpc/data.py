@@ -766,12 +766,12 @@ def trajectory_states(case, n_trajectories, random_state=None, *, n_steps=None, 
     >>> trajectory_states(double_integrator(), 2, random_state=0, n_steps=5).shape
     (10, 2)
     """
-    from .simulate import evaluate_closed_loop
+    from .simulate import _check_run, evaluate_closed_loop
 
-    n_steps = case.n_steps if n_steps is None else _positive_int(n_steps, "n_steps")
+    policy = case.controller if policy is None else policy
+    n_steps = _check_run(case, policy, n_steps)  # before the start states' MPC solves
     X0 = feasible_initial_states(case, n_trajectories, random_state, box=box)
-    ev = evaluate_closed_loop(case, case.controller if policy is None else policy, X0, n_steps=n_steps,
-                              n_jobs=n_jobs)
+    ev = evaluate_closed_loop(case, policy, X0, n_steps=n_steps, n_jobs=n_jobs)
     mpc = case.controller
     rows = []
     for r, err in zip(ev.results, ev.errors, strict=True):

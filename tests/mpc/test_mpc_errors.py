@@ -219,6 +219,17 @@ def test_feasible_initial_states_box():
         feasible_initial_states(di, 2.0, random_state=0)
 
 
+def test_trajectory_states_checks_the_runs_before_sampling(monkeypatch):
+    import sktree_symbolic.mpc.data as data
+
+    monkeypatch.setattr(data, "feasible_initial_states", None)  # sampling first would be a TypeError
+    import dataclasses
+
+    case = dataclasses.replace(double_integrator(), sim_method="Euler")
+    with pytest.raises(ValueError, match=r"^`case.sim_method` must be one of \['RK45', "):
+        data.trajectory_states(case, 2, random_state=0)
+
+
 # -------------------------------------------------------------- failed IPOPT
 def test_failed_ipopt_solve_in_closed_loop_names_time_and_state():
     case = isothermal_cstr(ipopt_options={"max_iter": 2})
