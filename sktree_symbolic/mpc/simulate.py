@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controller import MPCSolveError, NonlinearMPC, _bound_excess, _violation_tolerance
-from .system import NonlinearSystem, _positive_int
+from .system import NonlinearSystem, _positive_finite, _positive_int
 
 __all__ = [
     "ClosedLoopResult",
@@ -214,21 +214,9 @@ def _check_method(method, name="method"):
     return method
 
 
-def _check_tolerance(value, name):
-    if isinstance(value, (bool, str)) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-            np.isfinite(value) and value > 0):
-        raise ValueError(f"`{name}` must be a positive finite number (a tolerance of solve_ivp); "
-                         f"got {value!r}.")
-    return float(value)
-
-
 def _time_grid(system, dt, t_final, dt_name="dt"):
-    """Number of sampling periods ``dt`` in ``t_final`` (each a positive finite number)."""
-    for name, v in ((dt_name, dt), ("t_final", t_final)):
-        if isinstance(v, (bool, str)) or not isinstance(v, (int, float, np.integer, np.floating)) or not (
-                np.isfinite(v) and v > 0):
-            raise ValueError(f"`{name}` must be a positive finite number; got {v!r}.")
-    dt, t_final = float(dt), float(t_final)
+    """``(dt, t_final, n_steps)``: the number of sampling periods ``dt`` in ``t_final``."""
+    dt, t_final = _positive_finite(dt, dt_name), _positive_finite(t_final, "t_final")
     if system.is_discrete and not np.isclose(dt, system.sampling_period, rtol=1e-12, atol=0):
         raise ValueError(
             f"`{dt_name}` ({dt}) must equal the sampling period {system.sampling_period} of the "
@@ -349,7 +337,8 @@ def simulate_closed_loop(
     x = system.check_state(x0, "x0")
     dt, t_final, n_steps = _time_grid(system, dt, t_final)
     method = _check_method(method)
-    rtol, atol = _check_tolerance(rtol, "rtol"), _check_tolerance(atol, "atol")
+    rtol = _positive_finite(rtol, "rtol", "a tolerance of solve_ivp")
+    atol = _positive_finite(atol, "atol", "a tolerance of solve_ivp")
     fun, kind = _policy_function(policy, system)
     nx, nu = system.n_states, system.n_inputs
     if kind == "mpc" and policy.previous_input and u_prev0 is None:

@@ -17,6 +17,11 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 __all__ = ["NonlinearSystem"]
 
 
+def _is_real(value):
+    """A real number, not a bool or a string (``float("0.9")`` would take a string)."""
+    return not isinstance(value, bool) and isinstance(value, (numbers.Real, np.floating, np.integer))
+
+
 def _positive_int(value, name, meaning=None):
     """``value`` as an int >= 1, or a ValueError naming ``name`` (bools and floats are refused).
 
@@ -28,12 +33,18 @@ def _positive_int(value, name, meaning=None):
         hint = ""
         if isinstance(value, bool):
             hint = " (a bool); pass a whole number"
-        elif isinstance(value, (numbers.Integral, np.integer)):
-            hint = ""
-        elif isinstance(value, (numbers.Real, np.floating)):
+        elif _is_real(value) and not isinstance(value, (numbers.Integral, np.integer)):
             hint = f" (a {type(value).__name__}); pass a whole number as an int"
         raise ValueError(f"`{name}` must be a positive integer{what}; got {value!r}{hint}.")
     return int(value)
+
+
+def _positive_finite(value, name, meaning=None):
+    """``value`` as a float in (0, inf), or a ValueError naming ``name``."""
+    if not (_is_real(value) and np.isfinite(value) and value > 0):
+        what = f" ({meaning})" if meaning else ""
+        raise ValueError(f"`{name}` must be a positive finite number{what}; got {value!r}.")
+    return float(value)
 
 
 def _as_bounds(bounds, name, n=None):

@@ -14,7 +14,6 @@ bound is on the probability that a run from such a state succeeds.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,14 +26,9 @@ from .simulate import (
     closed_loop_loss,
     evaluate_closed_loop,
 )
-from .system import _positive_int
+from .system import _is_real, _positive_int
 
 __all__ = ["ValidationResult", "validate_policy", "clopper_pearson_lower", "hoeffding_lower"]
-
-
-def _is_real(value):
-    """A real number, not a bool or a string (``float("0.9")`` would take a string)."""
-    return not isinstance(value, bool) and isinstance(value, (numbers.Real, np.floating, np.integer))
 
 
 def _check_confidence(confidence):
