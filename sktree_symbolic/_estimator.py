@@ -16,15 +16,9 @@ from ._leaf import LeafProblem, censored_targets, load_compiled_kernel
 from ._problem import Deadline, SolverSettings, TreeProblem, unscale_tree
 from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
-from .solvers import SOLVERS, choose_method, run
+from .solvers import OBJECTIVE_NOISE, SOLVERS, choose_method, relative_gap, run, within_gap
 
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning"]
-
-
-OBJECTIVE_NOISE = 1e-9
-"""Objective differences below ``OBJECTIVE_NOISE`` times the targets' scale
-(``sum_o omega_o max_i |y_io|``, the objective scale of
-:mod:`sktree_symbolic._problem`) are solver noise: a gap that small is 0."""
 
 
 MAX_BOX_ROUNDS = 30
@@ -772,11 +766,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             # In the solver's units, where the bound was proven (the user-unit
             # objective carries the rounding of mapping coefficients back).
             scaled = objective / scaling.objective_scale if polished is None else polished
-            diff = max(scaled - report.bound, 0.0)
-            self.mip_gap_ = 0.0 if diff <= OBJECTIVE_NOISE else diff / abs(scaled)
-        # Never "optimal" with a gap above the one asked for, whatever the solver said.
-        self.is_optimal_ = bool(report.is_optimal and self.mip_gap_ is not None
-                                and self.mip_gap_ <= self.mip_gap * (1 + 1e-9) + 1e-12)
+            self.mip_gap_ = relative_gap(scaled, report.bound)
+        # Never "optimal" with a gap above the one asked for, whatever the solver said; the
+        # solvers' own rule (within_gap), so a gap closed to noise is closed with mip_gap=0.
+        self.is_optimal_ = bool(report.is_optimal and report.bound is not None
+                                and within_gap(scaled, report.bound, self.mip_gap))
         self.optimality_scope_ = report.proven_over
         self.solver_status_ = report.status
         self.solver_stats_ = dict(report.stats or {})

@@ -17,7 +17,7 @@ from test_milp import _problem
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._tree import Leaf, Split
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import exact, milp
+from sktree_symbolic.solvers import exact, milp, relative_gap, within_gap
 from sktree_symbolic.solvers.milp import formulation
 
 
@@ -68,7 +68,7 @@ def test_is_optimal_only_with_a_gap_within_mip_gap():
         problem, _ = _problem(X, y, 2, None, basis=make_basis("linear"), mip_gap=gap)
         _, report = milp.solve(problem)
         assert report.is_optimal == (report.stats["gap"] <= gap)
-        assert report.stats["gap"] == milp.relative_gap(report.objective, report.bound)
+        assert report.stats["gap"] == relative_gap(report.objective, report.bound)
         assert report.bound <= report.objective
 
 
@@ -149,3 +149,32 @@ def test_features_of_magnitude_1e8_give_no_leak_error_and_no_false_optimum():
     ref = SymbolicTreeRegressor(method="exact", prediction_bounds=(-10, 10), **kw).fit(Xb, y)
     assert bounded.is_optimal_
     assert bounded.objective_ == pytest.approx(ref.objective_, rel=1e-6)
+
+
+def test_mip_gap_zero_is_proven_by_axis_and_oblique_models_alike():
+    """Issue 28 item 6, the rule itself: HiGHS proves the optimum with mip_rel_gap=0, and
+    the tree's objective recomputed by the leaf LPs lies up to 1e-13 above its bound; both
+    MILPs call that optimal (one rule, solvers.within_gap), with the exact search's
+    objective."""
+    X, y = _two_regimes(n=20, seed=0)
+    for split_type in ("axis", "oblique"):
+        problem, _ = _problem(X, y, 1, None, coef_bounds=(-50.0, 50.0), lc=1e-3, lm=1e-3,
+                              basis=make_basis("linear"), mip_gap=0.0, split_type=split_type)
+        _, report = milp.solve(problem)
+        assert report.status == "Optimal"
+        assert report.is_optimal and report.stats["gap"] == 0.0, split_type
+        if split_type == "axis":
+            _, reference = exact.solve(problem)
+            assert reference.is_optimal
+            assert report.objective == pytest.approx(reference.objective, abs=1e-12)
+
+
+def test_gap_rule_closes_noise_only():
+    # a noise-level difference is closed, on any objective; a real one is not, even on a
+    # small objective (the absolute floor is 1e-9 of the scaled objective's order, 1)
+    assert relative_gap(0.04, 0.04 - 5e-14) == 0.0 and within_gap(0.04, 0.04 - 5e-14, 0.0)
+    assert relative_gap(0.0, -1e-12) == 0.0
+    assert relative_gap(1e-5, 1e-5 - 1e-8) == pytest.approx(1e-3)
+    assert not within_gap(1e-5, 1e-5 - 1e-8, 1e-4) and within_gap(1e-5, 1e-5 - 1e-8, 1e-3)
+    assert relative_gap(1.0, None) == np.inf and relative_gap(0.0, -1e-6) == np.inf
+    assert within_gap(1.0, 1.0 - 1e-4, 1e-4)  # exactly at the requested gap

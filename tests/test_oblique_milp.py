@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from itertools import combinations
 
 import numpy as np
@@ -89,3 +90,24 @@ def test_sparsity_limit_in_the_model():
     root2, report2 = milp.solve(_problem(X, y, max_split_features=3))
     assert np.count_nonzero(root2.normal) >= 2  # one weight cannot separate the two classes
     assert report2.objective < report.objective
+
+
+def test_mip_gap_zero_is_proven_optimal_without_warning():
+    """Issue 28 item 6: with mip_gap=0 HiGHS proves the optimum, but the tree's objective
+    recomputed by the leaf LPs sits a few ulps above its bound (5e-14 here): that gap is
+    closed (solvers.within_gap), so is_optimal_ holds, no ConvergenceWarning is raised and
+    the objective is the enumerated optimum."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (11, 2))
+    y = np.where(X @ [0.7, -0.5] >= 0.1, 1.0 - X[:, 0], 0.5 * X[:, 1]) + 0.05 * rng.normal(size=11)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="milp",
+                                      split_type="oblique", mip_gap=0.0, split_penalty=1e-3,
+                                      coef_penalty=1e-3, coef_bound=50.0).fit(X, y)
+    assert model.solver_status_ == "Optimal"
+    assert model.is_optimal_ and model.mip_gap_ == 0.0
+    problem = _problem(X, y)
+    reference = problem.scaling.objective_to_user(_reference_depth1(problem))
+    assert model.objective_ == pytest.approx(reference, abs=1e-9)
+    assert model.tree_.is_oblique[0]  # the optimum needs the slanted split

@@ -27,7 +27,8 @@ import importlib
 from dataclasses import dataclass, field
 
 __all__ = ["SolveReport", "SOLVERS", "get_solver", "choose_method", "run",
-           "AUTO_EXACT_MAX_LEAF_LPS", "MILP_SEED_SHARE"]
+           "AUTO_EXACT_MAX_LEAF_LPS", "MILP_SEED_SHARE", "OBJECTIVE_NOISE", "relative_gap",
+           "within_gap"]
 
 
 @dataclass
@@ -73,6 +74,44 @@ class SolveReport:
     model_size: tuple | None = None
     proven_over: str = "all splits"
     stats: dict = field(default_factory=dict)
+
+
+OBJECTIVE_NOISE = 1e-9
+"""Differences of scaled objectives (of order 1: :mod:`sktree_symbolic._problem`)
+at most this large are solver noise: the leaf LPs that recompute a tree's
+objective and the MILP solver's bound both carry tolerances of about this
+size, so such a gap is closed (:func:`relative_gap`)."""
+
+
+def relative_gap(objective, bound):
+    """The relative gap ``(objective - bound) / |objective|`` of scaled objectives.
+
+    It is 0 when the difference is at most :data:`OBJECTIVE_NOISE` (the
+    absolute part of the rule: a proven optimum recomputed by the leaf LPs
+    lies a few ulps above the solver's bound, and a zero objective has no
+    relative gap), infinite without a bound or with a zero objective above
+    its bound. With :func:`within_gap` this is the rule of every solver and
+    of the estimator's ``mip_gap_`` and ``is_optimal_``; it has the form of
+    HiGHS's own stopping rule (closed when the absolute gap is at most
+    ``mip_abs_gap`` or the relative one at most ``mip_rel_gap``), with the
+    absolute tolerance the package's noise floor, not HiGHS's option.
+    """
+    if objective is None or bound is None:
+        return float("inf")
+    diff = objective - bound
+    if diff <= OBJECTIVE_NOISE:
+        return 0.0
+    return diff / abs(objective) if objective != 0 else float("inf")
+
+
+def within_gap(objective, bound, mip_gap):
+    """Whether ``bound`` proves ``objective`` optimal within the relative gap ``mip_gap``.
+
+    :func:`relative_gap` at most ``mip_gap`` (with a relative ``1e-9`` for
+    the rounding of the division): with ``mip_gap=0``, a gap closed up to
+    :data:`OBJECTIVE_NOISE`.
+    """
+    return relative_gap(objective, bound) <= mip_gap * (1 + 1e-9)
 
 
 # Method name -> module whose ``solve(problem, *, start=None)`` implements it.

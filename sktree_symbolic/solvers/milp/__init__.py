@@ -19,7 +19,8 @@ another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
   of its partition (the same LPs as the estimator's polish; up to their
   tolerances never above the solver's incumbent), the bound is the solver's,
   and ``is_optimal`` holds only when the gap between the two is at most
-  ``mip_gap`` (:func:`relative_gap`);
+  ``mip_gap`` (:func:`~sktree_symbolic.solvers.within_gap`, the rule of every
+  solver and of the estimator);
 * loose coefficient bounds: when they make the error big-M huge against the
   (scaled) targets, so that HiGHS's integrality tolerance times the big-M can
   hide errors, a warning names ``coef_bound`` and the problem is first solved
@@ -39,7 +40,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..._tree import Leaf, count_splits, leaves_of
-from .. import SolveReport
+from .. import SolveReport, relative_gap, within_gap
 from .formulation import (
     build_model,
     canonical_tree,
@@ -54,7 +55,7 @@ from .formulation import (
 from .highs import HIGHS_DEFAULTS, HighsSession, check_options
 
 __all__ = ["solve", "check_depth", "available_solvers", "HIGHS_DEFAULTS", "MAX_MODEL_NONZEROS",
-           "relative_gap", "tree_objective"]
+           "tree_objective"]
 
 MAX_MODEL_NONZEROS = 5_000_000
 """Largest model :func:`check_depth` lets :func:`solve` build, in nonzeros of the
@@ -78,11 +79,6 @@ columns and targets are of size 1, so this still allows predictions 100 times
 the targets' range per column) for half the time left, and starts the full
 model from its tree: the full model's bound is the one reported, so the gap
 stays honest, and the tree is at least the restricted optimum."""
-
-ZERO_OBJECTIVE = 1e-12
-"""A scaled objective (of order 1, :mod:`sktree_symbolic._problem`) at most this
-far above the bound counts as closed when the objective itself is this small
-(the relative gap of a zero objective is undefined)."""
 
 _HIGHS_NAMES = ("highs", "appsi_highs")  # appsi_highs: an alias of the direct path
 
@@ -122,16 +118,6 @@ def available_solvers():
     from .pyomo import available_pyomo_solvers
 
     return ["highs", "appsi_highs", *available_pyomo_solvers()]
-
-
-def relative_gap(objective, bound):
-    """``(objective - bound) / |objective|``, 0 when closed (see :data:`ZERO_OBJECTIVE`)."""
-    if objective is None or bound is None:
-        return float("inf")
-    diff = objective - bound
-    if diff <= 0 or (abs(objective) <= ZERO_OBJECTIVE and diff <= ZERO_OBJECTIVE):
-        return 0.0
-    return diff / abs(objective) if objective != 0 else float("inf")
 
 
 def tree_objective(root, problem, leaf_problem):
@@ -318,7 +304,7 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
         if obj < incumbent["objective"]:
             incumbent["tree"], incumbent["objective"] = tree, obj
         violated = prediction_bound_violations(model, run.x)
-        if violated.size == 0 or relative_gap(incumbent["objective"], bound) <= mip_gap:
+        if violated.size == 0 or within_gap(incumbent["objective"], bound, mip_gap):
             break
         if run.time_limit_reached:
             report.status += " (prediction bounds violated at the time limit)"
@@ -337,9 +323,8 @@ def _finish(report, best, best_obj, bound, mip_gap, t0, status=None):
     """Fill the report from the best tree and the best bound; ``is_optimal`` from the gap."""
     report.objective = best_obj
     report.bound = None if bound is None else min(bound, best_obj)
-    gap = relative_gap(best_obj, bound)
-    report.stats["gap"] = gap
-    report.is_optimal = gap <= mip_gap
+    report.stats["gap"] = relative_gap(best_obj, bound)
+    report.is_optimal = within_gap(best_obj, bound, mip_gap)
     if status is not None:
         report.status = status
     report.solve_time = time.perf_counter() - t0
