@@ -21,6 +21,22 @@ from .solvers import OBJECTIVE_NOISE, SOLVERS, choose_method, relative_gap, run,
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning"]
 
 
+NEARLY_CONSTANT_SPREAD = 1e-8
+"""A basis column whose values on the training data vary by less than this
+share of its largest magnitude is, scaled to a unit maximum (as every solver
+sees it: :mod:`sktree_symbolic._problem`), the constant function to within
+that share. Two such columns (the constant among them) cannot be told apart
+by the leaf LPs, whose tolerances are about 1e-9: ``fit`` refuses the basis
+(:meth:`SymbolicTreeRegressor._check_basis_spread`). Measured on linear leaves
+over two features of spread 2: offsets of 1e8 (a share of 2e-8) fit as at 0,
+offsets of 1e9 (2e-9) gave leaf LPs that disagree by 10-200 % between two
+solves of the same samples, and 1e10 trees 3000 times worse than at 0."""
+
+FAR_FEATURE_SPREAD = 1e-4
+"""The error of :data:`NEARLY_CONSTANT_SPREAD` names the features whose spread
+on the training data is below this share of their magnitude (their powers and
+products are then almost constant)."""
+
 MAX_BOX_ROUNDS = 30
 """Most re-solves of ``prediction_bounds_on="box"`` (each adds the states where
 the law leaves the bounds as constraint points)."""
@@ -103,6 +119,11 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         1, for features > 0); or any scikit-learn transformer, e.g.
         :class:`~sktree_symbolic.PolynomialBasis`,
         :class:`~sktree_symbolic.FunctionBasis`, ``SplineTransformer``.
+        Two or more functions that are almost constant on the training data
+        (they vary by less than ``NEARLY_CONSTANT_SPREAD``, 1e-8, of their
+        magnitude, as ``1, x`` with ``x`` within ``1e9 +- 1``) are refused
+        with a ``ValueError``: the leaf LPs cannot tell them apart. Centre
+        such features first.
     split_penalty : float, default=0.0
         The paper's ``lambda_c``: cost of one branching node, in units of the
         target (a split must lower the MAE by at least this much). The
@@ -504,6 +525,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         self.basis_ = make_basis(self.basis).fit(X)
         Phi = self._transform(X)
+        self._check_basis_spread(X, Phi)
         settings = SolverSettings(
             solver=self.solver, mip_gap=float(self.mip_gap), threads=self.threads, n_jobs=self.n_jobs,
             solver_options=self.solver_options, verbose=bool(self.verbose),
@@ -694,6 +716,38 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             )
         return Phi
 
+    def _check_basis_spread(self, X, Phi):
+        """Refuse a basis with two or more almost constant columns (:data:`NEARLY_CONSTANT_SPREAD`)."""
+        size = np.abs(Phi).max(axis=0) if len(Phi) else np.zeros(Phi.shape[1])
+        nonzero = size > 0
+        spread = np.full(Phi.shape[1], np.inf)
+        spread[nonzero] = np.ptp(Phi[:, nonzero], axis=0) / size[nonzero]
+        flat = np.flatnonzero(spread < NEARLY_CONSTANT_SPREAD)
+        if flat.size < 2:  # one almost constant column is a constant, well scaled
+            return
+        names = self._basis_names()
+        varying = [k for k in flat if spread[k] > 0]
+        if not varying:  # exact duplicates of a constant: degenerate, but not ill-conditioned
+            return
+        k = min(varying, key=lambda j: spread[j])
+        # the usual cause: features whose distance from 0 dwarfs their spread
+        x_size, x_spread = np.abs(X).max(axis=0), np.ptp(X, axis=0)
+        far = [f for f in range(X.shape[1]) if 0 < x_spread[f] < FAR_FEATURE_SPREAD * x_size[f]]
+        where = ""
+        if far:
+            f = min(far, key=lambda g: x_spread[g] / x_size[g])
+            where = (f" Features {far} lie far from 0 against their spread (e.g. feature {f} "
+                     f"within [{float(X[:, f].min())!r}, {float(X[:, f].max())!r}]).")
+        raise ValueError(
+            f"The basis functions {[str(names[j]) for j in flat]} are almost constant on the "
+            f"training data: e.g. {str(names[k])!r} varies by {spread[k]:.1g} of its magnitude "
+            f"(below NEARLY_CONSTANT_SPREAD={NEARLY_CONSTANT_SPREAD:g}), so, scaled to a unit "
+            "maximum, they are the same function to within the leaf LPs' tolerances and no "
+            f"fit of them would be reliable.{where} Centre the features before fitting (e.g. "
+            "X - X.mean(axis=0), and the same shift before predict), or choose a basis without "
+            "such functions."
+        )
+
     def _basis_names(self):
         names = getattr(self, "feature_names_in_", None)
         try:
@@ -750,14 +804,8 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         reported = report.objective
         if polished is not None and reported is not None and polished > (
                 reported + 1e-6 * max(abs(polished), abs(reported)) + OBJECTIVE_NOISE):
-            raise RuntimeError(
-                f"The extracted tree's objective {scaling.objective_to_user(polished)!r} "
-                "exceeds the objective the solver reported, "
-                f"{scaling.objective_to_user(reported)!r}: the solver's solution leaks "
-                "through its tolerances. Tighten them, e.g. solver_options="
-                "{'mip_feasibility_tolerance': 1e-10} for HiGHS, or narrow coef_bound / "
-                "prediction_bounds."
-            )
+            self._objective_leaked(report, scaling.objective_to_user(polished),
+                                   scaling.objective_to_user(reported))
         self.objective_ = objective
         self.objective_bound_ = scaling.objective_to_user(report.bound)
         if report.bound is None:
@@ -788,6 +836,36 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 stacklevel=3,
             )
         self._warn_binding_bounds(tree, problem, X, Phi, Y, w)
+
+    def _objective_leaked(self, report, polished, reported):
+        """The polished tree costs more than its solver said: raise, or for a greedy tree warn.
+
+        After a MILP, its solution leaked through the MILP solver's
+        tolerances. After the exact or greedy search, which solve the same leaf
+        LPs as the polish, two solves of one leaf's samples disagree: the leaf
+        LPs are ill-conditioned. A greedy tree claims no optimum, so it is
+        kept, with its polished objective (``objective_``); the exact
+        search's certificate rests on those LPs, so it raises.
+        """
+        found = (f"The extracted tree's objective {polished!r} exceeds the objective "
+                 f"{reported!r} the {report.solver!r} solver reported for the same partition")
+        if report.solver not in ("exact", "greedy"):
+            raise RuntimeError(
+                f"{found}: the MILP solver's solution leaks through its tolerances. Tighten "
+                "them, e.g. solver_options={'mip_feasibility_tolerance': 1e-10} for HiGHS, or "
+                "narrow coef_bound / prediction_bounds."
+            )
+        message = (
+            f"{found}: solved twice on the same samples, a leaf LP stopped at different "
+            "costs, so the leaf LPs are ill-conditioned (basis functions almost collinear on "
+            "the data, e.g. of features far from 0 against their spread, or a wide coef_bound "
+            "that binds). Centre and scale the features, narrow coef_bound, or choose a basis "
+            "whose functions differ more on the data."
+        )
+        if report.solver == "exact":
+            raise RuntimeError(message)
+        warnings.warn(f"{message} The greedy tree is returned with its polished objective.",
+                      RuntimeWarning, stacklevel=4)
 
     def _warn_binding_bounds(self, tree, problem, X, Phi, Y, w):
         """Warn when ``coef_bound`` or ``prediction_bounds`` changes the optimum."""
