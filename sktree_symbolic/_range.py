@@ -277,13 +277,33 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
     return min(pruned_lower, best_value), best_value, best_x
 
 
+def _as_expression(expr, symbols):
+    """``expr`` as a sympy expression, never by evaluating a string: ``lambdify``
+    would paste a string into the code it runs."""
+    from .basis import _parse_expression
+
+    if isinstance(expr, str):
+        return _parse_expression(expr, list(symbols), owner="expression_range")
+    if isinstance(expr, sympy.Expr):
+        return expr
+    if isinstance(expr, (int, np.integer)) and not isinstance(expr, bool):
+        return sympy.Integer(int(expr))
+    if isinstance(expr, (float, np.floating)):
+        return sympy.Float(float(expr))
+    raise TypeError(f"expression_range: expr must be a sympy expression, a string or a real "
+                    f"number; got {type(expr).__name__}.")
+
+
 def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None):
     """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``
     (intersected with ``region``, a :class:`Halfspaces`, when given).
 
     Parameters
     ----------
-    expr : sympy.Expr
+    expr : sympy.Expr, str or real number
+        A string is read with the grammar of
+        :class:`~sktree_symbolic.FunctionBasis` in the names of ``symbols``
+        (nothing in it is evaluated).
     symbols : list of sympy.Symbol
         One per coordinate of the box.
     lo, hi : array-like of shape (n_features,)
@@ -301,6 +321,7 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
     """
     from .basis import _numpy_modules
 
+    expr = _as_expression(expr, symbols)
     lo = np.asarray(lo, dtype=np.float64)
     hi = np.asarray(hi, dtype=np.float64)
     fn = sympy.lambdify(symbols, expr, modules=_numpy_modules())
@@ -314,7 +335,7 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
         env = {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
         if expr.is_Number:
             return np.full(blo.shape[0], sign * float(expr))
-        a, b = _interval(sympy.sympify(expr), env)
+        a, b = _interval(expr, env)
         return a if sign > 0 else -b
 
     low = _minimize(point, bound, lo, hi, tol, max_boxes, region)

@@ -23,6 +23,8 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from ._formula import parse_formula
+
 __all__ = [
     "SymbolicBasis",
     "FunctionBasis",
@@ -70,12 +72,14 @@ ACCEPTED_FUNCTIONS = {
     "asinh": sympy.asinh, "acosh": sympy.acosh, "atanh": sympy.atanh,
     "abs": sympy.Abs, "erf": sympy.erf, "erfc": sympy.erfc,
 }
-"""Functions ``FunctionBasis`` accepts (with ``+ - * / ** %``, numbers, ``pi`` and ``E``)."""
+"""Functions ``FunctionBasis`` accepts (with ``+ - * / ** %``, numbers, ``pi`` and ``E``).
 
-# sympy classes allowed in a parsed expression (sqrt parses to a Pow; x % y to Mod).
-_ALLOWED_HEADS = (sympy.Add, sympy.Mul, sympy.Pow, sympy.Mod,
-                  *(f for f in ACCEPTED_FUNCTIONS.values() if isinstance(f, type)))
-_ALLOWED_CONSTANTS = (sympy.pi, sympy.E)
+The strings are read by a parser of that grammar alone (:mod:`sktree_symbolic._formula`):
+nothing in them is evaluated as Python."""
+
+# The named constants a formula may use (printed as literals by every export).
+_CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
+_ARITIES = {"log": (1, 2)}  # log(x, b) is log(x)/log(b), as in sympy
 
 # Evaluation in predict: numpy has no erf/erfc; scipy (a dependency) does.
 _NUMPY_MODULES = None
@@ -124,58 +128,22 @@ def _feature_symbols(names):
     return [sympy.Symbol(display_name(name), real=True) for name in names]
 
 
-def _accepted_list():
-    return ", ".join(sorted(ACCEPTED_FUNCTIONS)) + ", the operators + - * / ** % and the constants pi, E"
-
-
-def _check_supported(text, expr):
-    """Raise a ValueError for any part of ``expr`` the exports cannot translate."""
-    for node in sympy.preorder_traversal(expr):
-        if node == _X or isinstance(node, _ALLOWED_HEADS):
-            continue
-        if node.is_Number:
-            if node.is_real and node.is_finite:
-                if np.isfinite(float(node)):
-                    continue
-                what = f"the number {sympy.Float(node, 3)} (beyond the range of a double)"
-            else:
-                what = f"the number {node}"
-        elif node in _ALLOWED_CONSTANTS:
-            continue
-        elif node.is_Function or isinstance(node, sympy.Basic) and node.args:
-            what = f"the function {type(node).__name__}"
-        else:
-            what = f"the symbol or constant {node}"
-        raise ValueError(
-            f"FunctionBasis: function {text!r} uses {what}, which is not supported "
-            f"(predict and every export must evaluate it); the accepted ones are "
-            f"{_accepted_list()}."
-        )
-
-
 def _parse_function(text):
-    """Parse one univariate function of ``x`` with sympy, with a clear error."""
+    """Parse one univariate function of ``x``, evaluating nothing (see :mod:`._formula`)."""
     if not isinstance(text, str):
         raise TypeError(
             f"FunctionBasis: each function must be a string in the variable 'x', "
             f"got {text!r} of type {type(text).__name__}."
         )
-    try:
-        expr = sympy.sympify(text, locals={"x": _X, **ACCEPTED_FUNCTIONS})
-    except (sympy.SympifyError, SyntaxError, TypeError, AttributeError) as exc:
-        raise ValueError(
-            f"FunctionBasis: cannot parse function {text!r}: {exc}. "
-            "Write it in Python syntax in the variable 'x', e.g. 'x*exp(1/x)'."
-        ) from None
-    free = expr.free_symbols - {_X}
-    if free:
-        names = ", ".join(sorted(str(s) for s in free))
-        raise ValueError(
-            f"FunctionBasis: function {text!r} uses unknown symbol(s) {names}; "
-            "a function may only use the variable 'x'."
-        )
-    _check_supported(text, expr)
-    return expr
+    return parse_formula(text, {"x": _X}, ACCEPTED_FUNCTIONS, _CONSTANTS, arities=_ARITIES,
+                         owner="FunctionBasis", noun="function", example="x*exp(1/x)")
+
+
+def _parse_expression(text, symbols, owner):
+    """Parse a formula in the named ``symbols`` with the grammar of FunctionBasis."""
+    return parse_formula(text, {str(s): s for s in symbols}, ACCEPTED_FUNCTIONS, _CONSTANTS,
+                         arities=_ARITIES, owner=owner, noun="expression",
+                         example=f"exp(-{symbols[0]})" if symbols else "2*pi")
 
 
 class SymbolicBasis(TransformerMixin, BaseEstimator):
@@ -243,6 +211,14 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
         # module, so a pickled basis rebuilds them from the expressions.
         funcs = self.__dict__.get("_compiled")
         if funcs is None:
+            # lambdify pastes a string into the code it runs: only expressions go in.
+            bad = [e for e in self._exprs if not isinstance(e, sympy.Expr)]
+            if bad:
+                raise TypeError(
+                    f"{type(self).__name__}: the fitted basis holds {bad[0]!r} of type "
+                    f"{type(bad[0]).__name__} where a sympy expression belongs (was it altered "
+                    "after fit?); fit the basis again."
+                )
             funcs = [sympy.lambdify([self._symbols], e, modules=_numpy_modules()) for e in self._exprs]
             self.__dict__["_compiled"] = funcs
         return funcs
@@ -394,9 +370,16 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
 class FunctionBasis(SymbolicBasis):
     """Basis from user-written univariate functions, applied to every feature.
 
-    Each function is written in the variable ``x`` in Python syntax and parsed
-    with sympy (``"x*exp(1/x)"``, ``"sin(x)"``, ``"log(1 + x**2)"``), then
-    evaluated through numpy. The accepted functions are those of
+    Each function is written in the variable ``x`` in Python syntax
+    (``"x*exp(1/x)"``, ``"sin(x)"``, ``"log(1 + x**2)"``), read into a sympy
+    expression by a parser of that grammar alone, which evaluates nothing
+    (a string is never run as Python), then evaluated through numpy. A
+    function is made of numbers (``2``, ``0.5``, ``1e-3``), ``x``, the
+    constants ``pi`` and ``E``, parentheses, the operators ``+ - * / ** %``
+    (``^`` is read as ``**``, as sympy does) with Python's precedence, and
+    calls of the accepted functions (``log(x, b)`` is the logarithm to base
+    ``b``). Anything else (another name, a string, ``.``, ``[``, a keyword)
+    raises a ``ValueError`` in ``fit`` naming it. The accepted functions are those of
     ``sktree_symbolic.basis.ACCEPTED_FUNCTIONS`` (``exp``, ``log``, ``sqrt``, the trigonometric
     and hyperbolic functions and their inverses, ``abs``, ``erf``, ``erfc``),
     the operators ``+ - * / ** %`` (``%`` is the floored modulo of Python and
@@ -483,7 +466,7 @@ class PaperBasis(SymbolicBasis):
     _parameter_constraints: dict = {}
 
     def _univariate(self):
-        return [sympy.sympify(f, locals={"x": _X}) for f in _PAPER_FUNCTIONS]
+        return [_parse_function(f) for f in _PAPER_FUNCTIONS]
 
     def _check_domain(self, X):
         # exp(-1/x) and friends are finite for x < 0, but the paper's basis is
