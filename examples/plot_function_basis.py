@@ -3,10 +3,11 @@ A custom basis of your own functions
 ====================================
 
 :class:`~sktree_symbolic.FunctionBasis` turns formulas written in ``x``
-(parsed with sympy) into basis functions, applied to every feature. Here the
-data follow an exponential decay in one regime and a sine in the other; with
-those two functions in the basis the tree recovers both formulas exactly,
-where a quadratic basis only approximates them.
+(read into sympy expressions without running them) into basis functions,
+applied to every feature. Here the data follow an exponential decay in one
+regime and a sine in the other; with those two functions in the basis the
+tree recovers both formulas exactly, where a quadratic basis only
+approximates them.
 """
 
 import matplotlib.pyplot as plt
