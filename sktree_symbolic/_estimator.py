@@ -195,7 +195,9 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         of samples, optionally improved by ``refine``; it reports a bound
         only where it proves one. ``"auto"`` (the default, so that a default
         fit finishes) runs ``"exact"`` when its worst-case number of leaf
-        LPs (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) is at
+        LPs (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`),
+        each priced by its number of samples and basis functions
+        (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`), is at
         most :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS` and
         ``"greedy"`` otherwise (:func:`~sktree_symbolic.solvers.choose_method`);
         ``method_`` records which ran and ``is_optimal_`` what it proved.

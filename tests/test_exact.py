@@ -14,7 +14,7 @@ from sktree_symbolic._tree import Leaf, Split, count_splits, leaves_of
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import _search, exact
 from sktree_symbolic.solvers._search import candidate_splits
-from sktree_symbolic.solvers.exact import estimated_leaf_lps
+from sktree_symbolic.solvers.exact import estimated_leaf_lps, exact_search_fits, leaf_lp_price
 
 
 @st.composite
@@ -208,6 +208,27 @@ def test_auto_picks_by_estimate(monkeypatch):
     monkeypatch.setattr(solvers, "AUTO_EXACT_MAX_LEAF_LPS", 0)
     model = SymbolicTreeRegressor(max_depth=1, method="auto").fit(X, y)
     assert model.method_ == "greedy"
+
+
+def test_leaf_lp_price_grows_with_samples_and_the_square_of_the_basis():
+    assert leaf_lp_price(300, 10) == 1.0  # the reference size
+    assert leaf_lp_price(30, 3) == 1.0  # never below 1: small problems are priced as before
+    assert leaf_lp_price(600, 10) == pytest.approx(2.0)
+    assert leaf_lp_price(300, 20) == pytest.approx(4.0)
+    assert leaf_lp_price(300, 20, n_outputs=2) == pytest.approx(8.0)
+
+
+def test_auto_prices_each_leaf_lp_by_its_basis():
+    # 40 x 12 with the default degree-2 basis: 91 basis functions. Its leaf-LP
+    # count (4.4e5) is under the limit, but each LP costs 11 reference LPs.
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, (40, 12))
+    y = np.where(X[:, 0] > 0.2, X[:, 1] ** 2, 1 - X[:, 2])
+    assert estimated_leaf_lps(X, 2) <= solvers.AUTO_EXACT_MAX_LEAF_LPS
+    assert not exact_search_fits(X, 2, 91)
+    assert exact_search_fits(X[:, :3], 2, 10)  # the same samples on 3 features: exact
+    model = SymbolicTreeRegressor().fit(X, y)
+    assert model.method_ == "greedy" and model.basis_.n_output_features_ == 91
 
 
 def test_estimated_leaf_lps():

@@ -156,20 +156,23 @@ def choose_method(problem):
     """The method ``method="auto"`` runs on ``problem``.
 
     ``"exact"`` unless its worst-case number of leaf LPs
-    (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`) exceeds
-    :data:`AUTO_EXACT_MAX_LEAF_LPS`; then ``"greedy"`` (whose cost is bounded
+    (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`), each priced
+    by its size (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`: many
+    basis functions make every LP dearer), exceeds
+    :data:`AUTO_EXACT_MAX_LEAF_LPS` (:func:`~sktree_symbolic.solvers.exact.exact_search_fits`);
+    then ``"greedy"`` (whose cost is bounded
     by its thinned candidates: at most ``(2^D - 1) 2 p max_thresholds`` leaf
     LPs). The MILP is never chosen: where the exact search is too large, the
     MILP did not close its gap within minutes either (docs/scaling.md). The
     rule reads the data's size only, never the clock, so it is deterministic.
     """
-    from .exact import estimated_leaf_lps
+    from .exact import exact_search_fits
 
     if problem.settings.split_type == "oblique":
         small = problem.n_samples * 2**problem.max_depth <= AUTO_OBLIQUE_MAX_MILP_SIZE
         return "milp" if small else "greedy"
-    small = estimated_leaf_lps(problem.X, problem.max_depth) <= AUTO_EXACT_MAX_LEAF_LPS
-    return "exact" if small else "greedy"
+    fits = exact_search_fits(problem.X, problem.max_depth, problem.n_basis, problem.n_outputs)
+    return "exact" if fits else "greedy"
 
 
 MILP_SEED_SHARE = 0.2

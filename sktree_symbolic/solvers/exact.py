@@ -141,8 +141,8 @@ from ._search import (
     improves,
 )
 
-__all__ = ["solve", "check_depth", "estimated_leaf_lps", "exact_search_fits", "FALLBACK_SHARE",
-           "LARGE_FALLBACK_SHARE", "SOLVE_DEPTH_ONE_FROM"]
+__all__ = ["solve", "check_depth", "estimated_leaf_lps", "leaf_lp_price", "exact_search_fits",
+           "FALLBACK_SHARE", "LARGE_FALLBACK_SHARE", "SOLVE_DEPTH_ONE_FROM"]
 
 
 FALLBACK_SHARE = 0.2
@@ -295,7 +295,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         # without a deadline.
         from .greedy import greedy_tree
 
-        share = FALLBACK_SHARE if exact_search_fits(search.X, depth) else LARGE_FALLBACK_SHARE
+        fits = exact_search_fits(search.X, depth, problem.n_basis, problem.n_outputs)
+        share = FALLBACK_SHARE if fits else LARGE_FALLBACK_SHARE
         if progress is not None:
             progress.phase(f"the greedy tree first, for {share:.0%} of the time (the fallback)")
         fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
@@ -392,11 +393,34 @@ def estimated_leaf_lps(X, max_depth):
     return 1.0 + 2.0 * s**max_depth
 
 
-def exact_search_fits(X, max_depth):
+LEAF_LP_REFERENCE = (300, 10)
+"""``(n_samples, n_basis)`` of the leaf LPs the count
+:data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS` was measured with
+(a degree-2 polynomial of 3 features on 300 samples)."""
+
+
+def leaf_lp_price(n_samples, n_basis, n_outputs=1):
+    """What one leaf LP costs, in leaf LPs of :data:`LEAF_LP_REFERENCE`'s size; at least 1.
+
+    A leaf LP's dual has one row per basis function and one column per
+    sample: each simplex iteration touches about ``n_samples * n_basis``
+    numbers and the iterations grow with ``n_basis``, so the price is
+    ``n_outputs * (n_samples / n_ref) * (n_basis / K_ref)**2``. It is never
+    below 1, so a small problem is priced as before (the rule only moves
+    large ones to the greedy fit).
+    """
+    n_ref, k_ref = LEAF_LP_REFERENCE
+    return max(1.0, n_outputs * (n_samples / n_ref) * (n_basis / k_ref) ** 2)
+
+
+def exact_search_fits(X, max_depth, n_basis, n_outputs=1):
     """The size rule of ``method="auto"`` (:func:`~sktree_symbolic.solvers.choose_method`),
-    also used by the greedy fit's exact completion without a time limit:
-    :func:`estimated_leaf_lps` is at most
-    :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`."""
+    also used by the greedy fit's exact completion without a time limit: the
+    worst-case leaf LPs (:func:`estimated_leaf_lps`) times what each costs
+    (:func:`leaf_lp_price`) are at most
+    :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`. It reads the
+    data's size only, never the clock."""
     from . import AUTO_EXACT_MAX_LEAF_LPS
 
-    return estimated_leaf_lps(X, max_depth) <= AUTO_EXACT_MAX_LEAF_LPS
+    price = leaf_lp_price(X.shape[0], n_basis, n_outputs)
+    return estimated_leaf_lps(X, max_depth) * price <= AUTO_EXACT_MAX_LEAF_LPS

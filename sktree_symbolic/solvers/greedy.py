@@ -948,7 +948,9 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if refine == "exact" and complete == "auto":
         # With a deadline, the rest of it; without one, only where the
         # exact search is expected to finish.
-        complete = deadline.end is not None or exact_search_fits(search.X, max_depth)
+        lp = search.leaves.leaf_problem
+        complete = deadline.end is not None or exact_search_fits(
+            search.X, max_depth, lp.Phi.shape[1], lp.n_outputs)
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not stopped and max_depth > 0
             and not (refined and not search.thinned)):
