@@ -119,11 +119,13 @@ def built_docs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_docs_build_without_warnings(built_docs):
     for page in ["index", "api", "benchmarks", "user_guide/index", "auto_examples/index"]:
         assert (built_docs / f"{page}.html").is_file(), page
 
 
+@pytest.mark.slow
 def test_every_example_executes_and_shows_a_figure(built_docs):
     for path in EXAMPLES:
         page = built_docs / "auto_examples" / f"{path.stem}.html"
@@ -134,6 +136,7 @@ def test_every_example_executes_and_shows_a_figure(built_docs):
         assert images, f"{path.name}: no image in the build"
 
 
+@pytest.mark.slow
 def test_every_public_name_has_an_api_page(built_docs):
     pages = {p.stem for p in (built_docs / "gen_modules").glob("*.html")}
     missing = [f"{m}.{n}" for m, n in _public_names()

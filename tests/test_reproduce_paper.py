@@ -13,6 +13,8 @@ pytest.importorskip("lineartree")
 pytest.importorskip("gplearn")
 pytest.importorskip("matplotlib")
 
+pytestmark = pytest.mark.slow  # the paper's quick run: a subprocess of about 15 s
+
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "reproduce_paper.py"
 MODELS = {"symbolic_tree", "sparse_regression", "cart", "linear_tree", "gplearn"}
 

@@ -29,6 +29,7 @@ def quick_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_outputs_and_metrics(quick_run):
     case_dir = quick_run / "double_integrator"
     for name in ("results.json", "law.py", "phase_portrait.png"):
@@ -55,6 +56,7 @@ def test_outputs_and_metrics(quick_run):
     assert res["models"]["mlp"]["parameters"] == 2 * 50 + 50 + 2 * (50 * 50 + 50) + 50 + 1
 
 
+@pytest.mark.slow
 def test_law_file_is_to_python_then_clipping(quick_run):
     res = json.loads((quick_run / "double_integrator" / "results.json").read_text())
     text = (quick_run / "double_integrator" / "law.py").read_text()
