@@ -16,6 +16,7 @@ __version__ = "0.1.0.dev0"
 _LAZY = {
     "SymbolicTreeRegressor": "._estimator",
     "BoundBindingWarning": "._estimator",
+    "UncertifiedBoundsWarning": "._estimator",
     "PaperBasis": ".basis",
     "PolynomialBasis": ".basis",
     "LinearBasis": ".basis",

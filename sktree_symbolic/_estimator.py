@@ -18,7 +18,7 @@ from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
 from .solvers import SOLVERS, choose_method, run
 
-__all__ = ["SymbolicTreeRegressor", "BoundBindingWarning"]
+__all__ = ["SymbolicTreeRegressor", "BoundBindingWarning", "UncertifiedBoundsWarning"]
 
 
 OBJECTIVE_NOISE = 1e-9
@@ -38,6 +38,11 @@ the law may leave ``prediction_bounds`` inside the box."""
 
 class BoundBindingWarning(UserWarning):
     """``coef_bound`` or ``prediction_bounds`` limits the fitted law."""
+
+
+class UncertifiedBoundsWarning(BoundBindingWarning):
+    """``prediction_bounds_on="box"`` returns a law whose bounds over the box are not
+    certified (``prediction_bounds_certified_`` is ``False``)."""
 
 
 def _check_target(y):
@@ -138,7 +143,12 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         bounds hold there, with no error term), until the range lies within
         the bounds to ``BOX_TOLERANCE`` (1e-6 of their magnitude) or
         ``MAX_BOX_ROUNDS`` (30) rounds. Each round costs a fit, plus a range
-        search per leaf.
+        search per leaf (within ``time_limit``, like the fit). The bounds
+        constrain the leaves' expressions, before any ``clip_bounds``. A law
+        whose range could not be certified within them (the search stopped
+        by its work bound or the time limit) is returned with
+        ``prediction_bounds_certified_=False`` and an
+        :class:`UncertifiedBoundsWarning`.
     prediction_box : array-like of shape (n_features, 2) or None, default=None
         ``prediction_bounds_on="box"`` only: ``(lower, upper)`` of every
         feature. ``None``: the training data's bounding box.
@@ -355,14 +365,29 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     n_constraint_points_ : int
         Constraint points added by ``prediction_bounds_on="box"`` (0 otherwise).
     prediction_range_ : ndarray of shape (n_outputs, 2)
-        ``prediction_bounds_on="box"`` only: the certified range of the law
-        over ``prediction_box``.
+        ``prediction_bounds_on="box"`` only: the certified range of the
+        leaves' expressions (unclipped) over ``prediction_box``.
+    prediction_range_tol_ : ndarray of shape (n_outputs,)
+        ``prediction_bounds_on="box"`` only: the tolerance the range search
+        reached, per output (at most ``0.1 * BOX_TOLERANCE`` of the bounds'
+        magnitude when it converged; more when ``max_boxes`` or the time
+        limit stopped it).
+    prediction_bounds_certified_ : bool
+        ``prediction_bounds_on="box"`` only: whether ``prediction_range_``
+        lies within ``prediction_bounds`` (to ``BOX_TOLERANCE``), i.e. the
+        bounds are proven over the whole box. ``False`` comes with an
+        :class:`UncertifiedBoundsWarning`.
 
     Warns
     -----
     BoundBindingWarning
         When ``coef_bound`` holds a coefficient of the optimum at a bound, or
         ``prediction_bounds`` makes a leaf's fit worse than without them.
+    UncertifiedBoundsWarning
+        ``prediction_bounds_on="box"`` only: when the returned law's bounds
+        over the box are not certified (the law still leaves them after the
+        last round, or the range search was stopped by its work bound or the
+        time limit before proving them).
     ConvergenceWarning
         When optimality was not proved (time limit, node limit).
 
@@ -533,17 +558,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
                 warnings.simplefilter("always")
                 self._fit_problem(problem, X, Phi, Y, w, deadline)
                 if not final:
-                    points = self._box_violations(box, prediction_bounds)
-                    final = (not len(points) or round_ == MAX_BOX_ROUNDS
+                    points, stopped = self._box_violations(box, prediction_bounds, deadline)
+                    certified = self.prediction_bounds_certified_
+                    final = (certified or not len(points) or round_ == MAX_BOX_ROUNDS
                              or deadline.expired())
-                    if len(points) and final:
-                        warnings.warn(
-                            f"prediction_bounds_on='box': after {round_} rounds "
-                            f"({len(constraint_X)} constraint points) the law still leaves "
-                            f"prediction_bounds={prediction_bounds} inside the box, e.g. at "
-                            f"{points[0].tolist()}; the law is returned as it is. Raise "
-                            "time_limit or widen the bounds.",
-                            BoundBindingWarning, stacklevel=2)
+                    if final and not certified:
+                        self._warn_uncertified(round_, len(constraint_X), prediction_bounds,
+                                               points, stopped)
             if final:
                 for w_ in caught:  # only the last round's warnings matter
                     warnings.warn_explicit(w_.message, w_.category, w_.filename, w_.lineno)
@@ -593,23 +614,51 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             )
         return box
 
-    def _box_violations(self, box, prediction_bounds):
-        """States of the box where a leaf's expression leaves the bounds (attained extremes)."""
+    def _box_violations(self, box, prediction_bounds, deadline):
+        """States of the box where a leaf's expression leaves the bounds (attained
+        extremes) and what stopped a range search early (a set of reasons); sets
+        ``prediction_range_`` and whether it lies within the bounds."""
+        from ._range import output_range
+
         lo, hi = prediction_bounds
-        scale = max(abs(lo), abs(hi), 1e-300)
-        tol = BOX_TOLERANCE * scale
+        tol = BOX_TOLERANCE * max(abs(lo), abs(hi), 1e-300)
+        # The raw expressions: the leaf LP constrains them, not the clipped law.
+        ranges = output_range(self, box, tol=0.1 * tol, clipped=False, deadline=deadline)
         points = []
-        ranges = self.output_range(box, tol=0.1 * tol)
         for leaf in ranges:
             for o in leaf.outputs:
-                if o.min_value < lo - tol:
+                # a search closed to 0.1 tol without such a point certifies the bound to tol
+                if o.min_value < lo - 0.9 * tol:
                     points.append(o.argmin)
-                if o.max_value > hi + tol:
+                if o.max_value > hi + 0.9 * tol:
                     points.append(o.argmax)
+        outputs = [[leaf.outputs[k] for leaf in ranges] for k in range(self.n_outputs_)]
         self.prediction_range_ = np.array(
-            [[min(r.outputs[k].lower for r in ranges), max(r.outputs[k].upper for r in ranges)]
-             for k in range(self.n_outputs_)])
-        return np.array(points).reshape(-1, box.shape[0])
+            [[min(o.lower for o in out), max(o.upper for o in out)] for out in outputs])
+        self.prediction_range_tol_ = np.array([max(o.tol for o in out) for out in outputs])
+        self.prediction_bounds_certified_ = bool(
+            np.all(self.prediction_range_[:, 0] >= lo - tol)
+            and np.all(self.prediction_range_[:, 1] <= hi + tol))
+        stopped = {o.stopped_by for out in outputs for o in out} - {None}
+        return np.array(points).reshape(-1, box.shape[0]), stopped
+
+    def _warn_uncertified(self, rounds, n_points, prediction_bounds, points, stopped):
+        """The last round of ``prediction_bounds_on="box"`` left the bounds uncertified."""
+        bounds = tuple(float(b) for b in prediction_bounds)
+        ranges = self.prediction_range_.tolist()
+        if len(points):
+            why = (f"the law still leaves prediction_bounds={bounds} inside the box, e.g. at "
+                   f"{points[0].tolist()} (certified range {ranges})")
+        else:
+            why = (f"the range search stopped ({' and '.join(sorted(stopped))}) before it "
+                   f"certified prediction_bounds={bounds}: the law keeps them at every state "
+                   f"it tried, but its certified range is {ranges} (tolerance reached "
+                   f"{self.prediction_range_tol_.tolist()})")
+        warnings.warn(
+            f"prediction_bounds_on='box': after {rounds} rounds ({n_points} constraint points) "
+            f"{why}; the law is returned as it is, with prediction_bounds_certified_=False. "
+            "Raise time_limit or widen the bounds.",
+            UncertifiedBoundsWarning, stacklevel=3)
 
     def _check_method(self, method, problem):
         """Errors that must come before any model is built."""
@@ -1050,16 +1099,18 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         return to_c(self, function_name=function_name, dtype=dtype)
 
-    def output_range(self, bounds, tol=1e-6, max_boxes=200_000):
+    def output_range(self, bounds, tol=1e-6, max_boxes=200_000, *, clipped=True,
+                     time_limit=None):
         """Certified range of the law over a box of states, leaf by leaf.
 
-        For each leaf, the minimum and maximum of its expression over the
-        part of the box the leaf covers, by a spatial branch and bound with
-        interval arithmetic (:mod:`sktree_symbolic._range`): the reported
-        ``lower``/``upper`` are certified (the law never leaves them inside
-        the box), and the extremes are attained to within ``tol`` at the
-        states ``argmin``/``argmax``. Every basis with sympy expressions is
-        supported (the presets, ``FunctionBasis``, ``PaperBasis``).
+        For each leaf, the minimum and maximum of the law (``predict``) over
+        the part of the box the leaf covers, by a spatial branch and bound
+        with interval arithmetic (:mod:`sktree_symbolic._range`): the
+        reported ``lower``/``upper`` are certified (the law never leaves them
+        inside the box), and the extremes are attained to within ``tol`` at
+        the states ``argmin``/``argmax``. Every basis with sympy expressions
+        is supported (the presets, ``FunctionBasis``, ``PaperBasis``), and
+        leaves cut by oblique splits (polytopes) as well as by axis splits.
 
         Parameters
         ----------
@@ -1069,7 +1120,16 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             Absolute tolerance of the extremes, in the output's units.
         max_boxes : int, default=200_000
             Work bound of each search; a search stopped by it still returns
-            certified bounds, with the tolerance it reached in ``tol``.
+            certified bounds, with the tolerance it reached in ``tol`` and
+            ``converged=False``.
+        clipped : bool, default=True
+            With ``clip_bounds``: ``True`` gives the range of the clipped law
+            (what ``predict`` returns), ``False`` the range of the leaves' raw
+            expressions (what ``prediction_bounds`` constrain). Without
+            ``clip_bounds`` both are the same.
+        time_limit : float or None, default=None
+            Wall-clock seconds for all the searches; one stopped by it returns
+            certified bounds as ``max_boxes`` does (``stopped_by="time_limit"``).
 
         Returns
         -------
@@ -1078,7 +1138,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             ``box`` (the leaf's region within the box) and ``outputs``, one
             :class:`~sktree_symbolic._range.OutputRange` per output
             (``lower``, ``upper``, ``min_value``, ``argmin``, ``max_value``,
-            ``argmax``, ``tol``).
+            ``argmax``, ``tol``, ``converged``, ``stopped_by``).
 
         Examples
         --------
@@ -1093,7 +1153,13 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         """
         from ._range import output_range
 
-        return output_range(self, bounds, tol=tol, max_boxes=max_boxes)
+        if time_limit is not None and not (isinstance(time_limit, (int, float))
+                                           and not isinstance(time_limit, bool)
+                                           and time_limit > 0):
+            raise ValueError(f"time_limit must be a positive number of seconds or None; got "
+                             f"{time_limit!r}.")
+        return output_range(self, bounds, tol=tol, max_boxes=max_boxes, clipped=bool(clipped),
+                            deadline=None if time_limit is None else Deadline(time_limit))
 
     def to_casadi(self, function_name="control_law"):
         """The law as a ``casadi.Function`` ``u = f(x)`` (nested ``if_else``).

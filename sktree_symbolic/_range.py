@@ -28,8 +28,13 @@ narrower than the law's true range, and :math:`x^*` is a state where the
 extreme is attained to within ``tol``. Interval arithmetic overestimates
 expressions in which a variable appears several times (``x exp(-x)``), but
 the overestimate shrinks with the box, so the search converges for every
-expression it accepts; ``max_boxes`` bounds its work (the result then says
-the tolerance it reached).
+expression it accepts; ``max_boxes`` and a deadline bound its work (the
+result then says the tolerance it reached, with ``converged=False``: its
+bounds stay certified, only looser).
+
+A law with ``clip_bounds`` is ``clip(g, lo, hi)``: its range is the clipped
+range of ``g`` (clipping is monotone), which :func:`output_range` reports
+unless asked for the leaves' raw expressions.
 """
 
 from __future__ import annotations
@@ -185,6 +190,12 @@ class OutputRange:
         States where they are attained.
     tol : float
         The tolerance reached (``max(min_value - lower, upper - max_value)``).
+    converged : bool
+        Whether both searches closed to the requested tolerance. When
+        ``False`` (``stopped_by`` says why) ``lower`` and ``upper`` are still
+        certified bounds, only looser: ``tol`` says by how much at most.
+    stopped_by : {None, "max_boxes", "time_limit"}
+        What stopped a search before it closed (``None`` when it converged).
     """
 
     lower: float
@@ -194,6 +205,8 @@ class OutputRange:
     argmin: np.ndarray
     argmax: np.ndarray
     tol: float
+    converged: bool = True
+    stopped_by: str | None = None
 
 
 class Halfspaces:
@@ -223,13 +236,20 @@ class Halfspaces:
         return np.any(largest < self.b - 1e-12 * (1 + np.abs(self.b)), axis=1)
 
 
-def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
+CHUNK = 4096
+"""Most boxes one step of the search bounds at once: the lowest-bounded open
+boxes first (best first), so a step's work, and so the delay before the
+search looks at its deadline again, stays small however many boxes are open."""
+
+
+def _minimize(point, bound, lo, hi, tol, max_boxes, region=None, deadline=None):
     """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring),
     within ``region`` (:class:`Halfspaces`) when given: boxes outside it are dropped
-    and only points inside it are incumbents. Returns ``None`` when the region
-    misses the box."""
+    and only points inside it are incumbents. Returns ``(lower, value, x, stopped_by)``
+    (``stopped_by`` is ``None``, ``"max_boxes"`` or ``"time_limit"``: ``deadline``,
+    a :class:`~sktree_symbolic._problem.Deadline`, is looked at after every step
+    of at most :data:`CHUNK` boxes), or ``None`` when the region misses the box."""
     width0 = np.where(hi > lo, hi - lo, 1.0)
-    boxes_lo, boxes_hi = lo[None, :].copy(), hi[None, :].copy()
     inside = (lambda P: np.ones(P.shape[0], dtype=bool)) if region is None else region.contains
     # Incumbent from the centre and the corners of the box (cheap, often extreme).
     d = lo.size
@@ -239,29 +259,51 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
     values = np.where(inside(starts), point(starts), np.inf)
     best = int(np.argmin(values))
     best_value, best_x = float(values[best]), starts[best].copy()
+    # The open boxes, each with a lower bound inherited from its parent.
+    open_lo, open_hi = lo[None, :].copy(), hi[None, :].copy()
+    open_bound = np.array([-np.inf])
     pruned_lower = np.inf
     n_boxes = 0
-    while boxes_lo.shape[0]:
+    stopped_by = None
+    while open_lo.shape[0]:
         if region is not None:
-            keep = ~region.misses(boxes_lo, boxes_hi)
-            boxes_lo, boxes_hi = boxes_lo[keep], boxes_hi[keep]
-            if not boxes_lo.shape[0]:
+            keep = ~region.misses(open_lo, open_hi)
+            open_lo, open_hi, open_bound = open_lo[keep], open_hi[keep], open_bound[keep]
+            if not open_lo.shape[0]:
                 break
-        lower = bound(boxes_lo, boxes_hi)
+        if open_lo.shape[0] > CHUNK:
+            take = np.zeros(open_lo.shape[0], dtype=bool)
+            take[np.argpartition(open_bound, CHUNK)[:CHUNK]] = True
+        else:
+            take = np.ones(open_lo.shape[0], dtype=bool)
+        boxes_lo, boxes_hi = open_lo[take], open_hi[take]
+        # a sub-box's minimum is at least its parent's bound
+        lower = np.maximum(bound(boxes_lo, boxes_hi), open_bound[take])
+        open_lo, open_hi, open_bound = open_lo[~take], open_hi[~take], open_bound[~take]
         centres = 0.5 * (boxes_lo + boxes_hi)
         values = np.where(inside(centres), point(centres), np.inf)
         j = int(np.argmin(values)) if np.isfinite(values).any() else -1
         if j >= 0 and values[j] < best_value:
             best_value, best_x = float(values[j]), centres[j].copy()
         drop = ~(lower < best_value - tol)
+        waiting = ~(open_bound < best_value - tol)  # a better incumbent settles them too
         if drop.any():
             pruned_lower = min(pruned_lower, float(lower[drop].min()))
-        boxes_lo, boxes_hi = boxes_lo[~drop], boxes_hi[~drop]
+        if waiting.any():
+            pruned_lower = min(pruned_lower, float(open_bound[waiting].min()))
+            open_lo, open_hi, open_bound = open_lo[~waiting], open_hi[~waiting], open_bound[~waiting]
+        boxes_lo, boxes_hi, lower = boxes_lo[~drop], boxes_hi[~drop], lower[~drop]
         n_boxes += boxes_lo.shape[0]
-        if n_boxes > max_boxes and boxes_lo.shape[0]:
-            pruned_lower = min(pruned_lower, float(lower[~drop].min()))
+        if not boxes_lo.shape[0] and not open_lo.shape[0]:
             break
-        if not boxes_lo.shape[0]:
+        if n_boxes > max_boxes:
+            stopped_by = "max_boxes"
+        elif deadline is not None and deadline.expired():
+            stopped_by = "time_limit"
+        if stopped_by is not None:
+            # the open boxes' bounds keep the result certified, only looser
+            pruned_lower = min(pruned_lower, float(lower.min(initial=np.inf)),
+                               float(open_bound.min(initial=np.inf)))
             break
         # Halve every box along its widest side, relative to the start box.
         axis = np.argmax((boxes_hi - boxes_lo) / width0, axis=1)
@@ -270,14 +312,16 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
         left_hi, right_lo = boxes_hi.copy(), boxes_lo.copy()
         left_hi[rows, axis] = mid
         right_lo[rows, axis] = mid
-        boxes_lo = np.vstack([boxes_lo, right_lo])
-        boxes_hi = np.vstack([left_hi, boxes_hi])
+        open_lo = np.vstack([open_lo, boxes_lo, right_lo])
+        open_hi = np.vstack([open_hi, left_hi, boxes_hi])
+        open_bound = np.concatenate([open_bound, lower, lower])
     if not np.isfinite(best_value):
         return None
-    return min(pruned_lower, best_value), best_value, best_x
+    return min(pruned_lower, best_value), best_value, best_x, stopped_by
 
 
-def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None):
+def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None,
+                     deadline=None):
     """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``
     (intersected with ``region``, a :class:`Halfspaces`, when given).
 
@@ -293,6 +337,8 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
         Work bound of each of the two searches.
     region : Halfspaces or None
         Halfspaces the states must also satisfy (a leaf's oblique splits).
+    deadline : Deadline or None
+        Stops both searches once it has passed (an unconverged result).
 
     Returns
     -------
@@ -317,16 +363,17 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
         a, b = _interval(sympy.sympify(expr), env)
         return a if sign > 0 else -b
 
-    low = _minimize(point, bound, lo, hi, tol, max_boxes, region)
+    low = _minimize(point, bound, lo, hi, tol, max_boxes, region, deadline)
     if low is None:
         return None
-    lower, min_value, argmin = low
-    neg_upper, neg_max, argmax = _minimize(lambda P: point(P, -1.0),
-                                           lambda a, b: bound(a, b, -1.0), lo, hi, tol,
-                                           max_boxes, region)
+    lower, min_value, argmin, low_stop = low
+    neg_upper, neg_max, argmax, high_stop = _minimize(
+        lambda P: point(P, -1.0), lambda a, b: bound(a, b, -1.0), lo, hi, tol, max_boxes,
+        region, deadline)
     upper, max_value = -neg_upper, -neg_max
+    stopped_by = low_stop or high_stop
     return OutputRange(lower, upper, min_value, max_value, argmin, argmax,
-                       max(min_value - lower, upper - max_value))
+                       max(min_value - lower, upper - max_value), stopped_by is None, stopped_by)
 
 
 @dataclass
@@ -348,10 +395,11 @@ class LeafRange:
     outputs: list
 
 
-def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
+def output_range(model, bounds, tol=1e-6, max_boxes=200_000, clipped=True, deadline=None):
     """Certified range of a fitted law over a box of states, leaf by leaf.
 
-    See :meth:`sktree_symbolic.SymbolicTreeRegressor.output_range`.
+    See :meth:`sktree_symbolic.SymbolicTreeRegressor.output_range`; ``deadline``
+    (a :class:`~sktree_symbolic._problem.Deadline`) stops the searches.
     """
     from sklearn.utils.validation import check_is_fitted
 
@@ -373,12 +421,27 @@ def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
     for leaf, lo, hi, region in _leaf_regions(model.tree_, box):
         expr = exprs[leaf]
         per_output = list(expr) if isinstance(expr, sympy.MatrixBase) else [expr]
-        ranges = [expression_range(e, symbols, lo, hi, tol, max_boxes, region)
+        ranges = [expression_range(e, symbols, lo, hi, tol, max_boxes, region, deadline)
                   for e in per_output]
         if any(r is None for r in ranges):
             continue  # the leaf's region misses the box
+        if clipped and getattr(model, "clip_bounds_", None) is not None:
+            ranges = [_clip(r, *b, tol) for r, b in zip(ranges, model.clip_bounds_, strict=True)]
         out.append(LeafRange(int(leaf), np.column_stack([lo, hi]), ranges))
     return out
+
+
+def _clip(r, lo, hi, tol):
+    """The range of ``clip(g, lo, hi)`` from the range ``r`` of ``g``: clipping is
+    monotone, so it maps the extremes (and their states) to the clipped law's, and
+    1-Lipschitz, so the tolerance can only shrink (a search stopped early may
+    still give the clipped range to ``tol``, when the open part lies beyond a bound)."""
+    lower, upper, min_value, max_value = np.clip([r.lower, r.upper, r.min_value, r.max_value],
+                                                 lo, hi).tolist()
+    reached = max(min_value - lower, upper - max_value)
+    converged = r.converged or reached <= tol
+    return OutputRange(lower, upper, min_value, max_value, r.argmin, r.argmax, reached,
+                       converged, None if converged else r.stopped_by)
 
 
 def _leaf_regions(tree, box):

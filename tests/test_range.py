@@ -1,9 +1,11 @@
 """output_range: certified extremes of the law over a box, against closed forms and sampling."""
 
+import time
 import warnings
 
 import numpy as np
 import pytest
+from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import BoundBindingWarning, FunctionBasis, PaperBasis, SymbolicTreeRegressor
 from sktree_symbolic._range import expression_range
@@ -131,6 +133,8 @@ def test_box_enforced_bounds_hold_over_the_whole_box(method):
     assert max(r.outputs[0].upper for r in ranges) <= 0.9 + 1e-6 * 0.9 + 2e-8
     assert min(r.outputs[0].lower for r in ranges) >= -1e-6
     assert boxed.n_constraint_points_ >= 1
+    assert boxed.prediction_bounds_certified_ is True
+    assert boxed.prediction_range_tol_[0] <= 1e-7 * 0.9
     np.testing.assert_allclose(boxed.prediction_range_[0, 1], 0.9, atol=2e-6)
     assert boxed.objective_ >= loose.objective_ - 1e-12  # a tighter problem
 
@@ -142,3 +146,161 @@ def test_box_mode_needs_bounds_and_a_valid_box():
     with pytest.raises(ValueError, match=r"prediction_box must be finite \(lower, upper\) pairs"):
         SymbolicTreeRegressor(prediction_bounds_on="box", prediction_bounds=(0, 1),
                               prediction_box=[[1.0, 0.0]], method="exact").fit(X, y)
+
+
+def _clipped_model():
+    # The leaves' quadratics run far past the clip bounds at the ends of the box.
+    X = np.linspace(-1, 1, 40).reshape(-1, 1)
+    y = np.clip(2 * X[:, 0] + 0.3 * np.sin(5 * X[:, 0]), -0.5, 0.5)
+    return SymbolicTreeRegressor(max_depth=1, basis="polynomial", clip_bounds=(-0.5, 0.5),
+                                 method="exact").fit(X, y)
+
+
+def _per_leaf_samples(model, values, grid):
+    leaf_of = model.apply(grid)
+    return {leaf: values[leaf_of == leaf] for leaf in np.unique(leaf_of)}
+
+
+def test_the_range_of_a_clipped_law_is_the_range_of_predict():
+    model = _clipped_model()
+    grid = np.linspace(-1, 1, 400_001).reshape(-1, 1)  # spacing 5e-6: slopes < 5 move < 2.5e-5
+    sampled = _per_leaf_samples(model, model.predict(grid), grid)
+    raw = _per_leaf_samples(model, model.tree_.predict(grid, model.basis_.transform(grid))[:, 0],
+                            grid)
+    clipped = model.output_range([[-1.0, 1.0]], tol=1e-8)
+    unclipped = model.output_range([[-1.0, 1.0]], tol=1e-8, clipped=False)
+    assert [r.leaf for r in clipped] == [r.leaf for r in unclipped] == sorted(sampled)
+    for ranges, values in ((clipped, sampled), (unclipped, raw)):
+        for r in ranges:
+            o, v = r.outputs[0], values[r.leaf]
+            assert o.converged and o.stopped_by is None and o.tol <= 1e-8
+            assert o.lower <= v.min() + 1e-12 and o.upper >= v.max() - 1e-12  # contains them
+            assert o.min_value == pytest.approx(v.min(), abs=3e-5)  # and is no wider
+            assert o.max_value == pytest.approx(v.max(), abs=3e-5)
+    # the clipped law stays in its clip bounds, reached at both ends; its raw leaves do not
+    assert min(r.outputs[0].lower for r in clipped) == -0.5
+    assert max(r.outputs[0].upper for r in clipped) == 0.5
+    assert min(r.outputs[0].min_value for r in unclipped) < -1.0
+    assert max(r.outputs[0].max_value for r in unclipped) > 1.0
+
+
+def _counting_searches(monkeypatch, max_boxes=None):
+    """Wrap the range search: record the boxes of every bound evaluation, per search,
+    and (given ``max_boxes``) cap each search's work, as a law too hard for it would."""
+    from sktree_symbolic import _range
+
+    minimize, searches = _range._minimize, []
+
+    def wrapped(point, bound, lo, hi, tol, boxes, *args, **kwargs):
+        calls = []
+        searches.append(calls)
+
+        def counted(blo, bhi):
+            calls.append(blo.shape[0])
+            return bound(blo, bhi)
+
+        return minimize(point, counted, lo, hi, tol, boxes if max_boxes is None else max_boxes,
+                        *args, **kwargs)
+
+    monkeypatch.setattr(_range, "_minimize", wrapped)
+    return searches
+
+
+def test_a_search_past_its_deadline_stops_after_one_box_with_certified_bounds(monkeypatch):
+    from sktree_symbolic._problem import Deadline
+    from sktree_symbolic._range import output_range
+
+    model = _quadratic_model()
+    searches = _counting_searches(monkeypatch)
+    ranges = output_range(model, np.array([[0.0, 2.0]]), tol=1e-12, deadline=Deadline(0.0))
+    assert searches == [[1]] * 4  # min and max of two leaves, one box each: no more work
+    grid = np.linspace(0.0, 2.0, 200_001).reshape(-1, 1)
+    sampled = _per_leaf_samples(model, model.predict(grid), grid)
+    # the left leaf's quadratic has an interior minimum: one box cannot settle it (the
+    # right leaf is linear, which a single interval evaluation bounds exactly)
+    assert [r.outputs[0].converged for r in ranges] == [False, True]
+    for r in ranges:
+        o = r.outputs[0]
+        assert o.stopped_by == (None if o.converged else "time_limit")
+        assert o.converged or o.tol > 1e-12
+        v = sampled[r.leaf]
+        assert o.lower <= v.min() and o.upper >= v.max()  # still certified, only looser
+        assert o.tol == max(o.min_value - o.lower, o.upper - o.max_value)
+    # the public method takes a time limit in seconds, checked
+    late = model.output_range([[0.0, 2.0]], tol=1e-12, time_limit=1e-9)
+    assert [r.outputs[0].stopped_by for r in late] == ["time_limit", None]
+    with pytest.raises(ValueError, match=r"time_limit must be a positive number of seconds or "
+                                         r"None; got -1\."):
+        model.output_range([[0.0, 2.0]], time_limit=-1)
+
+
+def test_a_search_stopped_by_max_boxes_says_so():
+    model = _quadratic_model()
+    ranges = model.output_range([[0.0, 2.0]], tol=1e-12, max_boxes=3)
+    assert [r.outputs[0].stopped_by for r in ranges] == ["max_boxes", None]  # as above
+    assert [r.outputs[0].converged for r in ranges] == [False, True]
+    assert ranges[0].outputs[0].tol > 1e-12
+    assert all(r.outputs[0].converged for r in model.output_range([[0.0, 2.0]], tol=1e-6))
+
+
+BOX_PARAMS = dict(max_depth=1, basis="polynomial", coef_penalty=0.0, split_penalty=0.05,
+                  prediction_bounds=(0.0, 0.9), prediction_bounds_on="box")
+
+
+def test_box_bounds_the_range_search_did_not_prove_are_not_claimed(monkeypatch):
+    # A law too hard for the range search (here: its work capped at 20 boxes) is not
+    # certified within the bounds: the fit says so, in an attribute and a warning.
+    from sktree_symbolic import UncertifiedBoundsWarning
+
+    X, y = _overshooting_data()
+    _counting_searches(monkeypatch, max_boxes=20)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "prediction_bounds=.* bind", BoundBindingWarning)
+        with pytest.warns(UncertifiedBoundsWarning,
+                          match=r"prediction_bounds_on='box': after \d+ rounds \(\d+ constraint "
+                                r"points\) the range search stopped \(max_boxes\) before it "
+                                r"certified prediction_bounds=\(0\.0, 0\.9\): the law keeps them "
+                                r"at every state it tried, but its certified range is .*; the "
+                                r"law is returned as it is, with "
+                                r"prediction_bounds_certified_=False\."):
+            model = SymbolicTreeRegressor(method="exact", **BOX_PARAMS).fit(X, y)
+    assert model.prediction_bounds_certified_ is False
+    tol = 1e-6 * 0.9
+    lo, hi = model.prediction_range_[0]
+    assert lo < -tol or hi > 0.9 + tol  # what is reported as not proven is not proven
+    assert model.prediction_range_tol_[0] > 0.1 * tol
+    grid = np.linspace(0, 1, 100_001).reshape(-1, 1)
+    pred = model.predict(grid)
+    assert lo <= pred.min() and hi >= pred.max()  # ... and still a valid enclosure
+
+
+def test_a_box_fit_keeps_its_time_limit_in_the_range_search(monkeypatch):
+    # The deadline (1 ms) has passed when the range search starts: it bounds one box per
+    # search and the fit returns at once, uncertified, with the warning.
+    from sktree_symbolic import UncertifiedBoundsWarning
+
+    X, y = _overshooting_data()
+    searches = _counting_searches(monkeypatch)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        warnings.filterwarnings("ignore", "prediction_bounds=.* bind", BoundBindingWarning)
+        with pytest.warns(UncertifiedBoundsWarning, match=r"after 1 rounds \(0 constraint "
+                                                          r"points\)"):
+            model = SymbolicTreeRegressor(method="exact", time_limit=1e-3, **BOX_PARAMS).fit(X, y)
+    assert model.prediction_bounds_certified_ is False
+    assert searches and all(calls == [1] for calls in searches)
+
+
+def test_a_box_fit_with_a_time_limit_returns_by_it():
+    # Wall clock, generous margin (1.5 x the limit + 1 s, the issue's): a cubic law in two
+    # features, whose range search takes far longer than the limit (3.6 s before the fix).
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(30, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.normal(size=30)
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = SymbolicTreeRegressor(max_depth=1, basis="cubic", prediction_bounds=(-1, 1),
+                                      prediction_bounds_on="box", time_limit=1.0).fit(X, y)
+    assert time.perf_counter() - start <= 1.5 * 1.0 + 1.0
+    assert model.solve_time_ <= 1.5 * 1.0 + 1.0
