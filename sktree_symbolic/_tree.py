@@ -237,9 +237,7 @@ def leaf_boxes(tree, limits, reference=None):
                 raise ValueError(
                     f"leaf_boxes: split {cond.node} is oblique "
                     f"({cond.format_form(lambda g: f'x{g}', repr)} >= {t!r}), so the leaves' "
-                    "regions are not boxes; use leaf_regions for their polygons. Functions "
-                    "built on boxes (output_range) take trees with axis-aligned splits only "
-                    "(split_type='axis')."
+                    "regions are not boxes; use leaf_regions for their polygons."
                 )
             if cond.is_oblique:
                 if reference is None:
