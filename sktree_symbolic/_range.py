@@ -174,6 +174,70 @@ def _interval(expr, env):
     )
 
 
+SMOOTH = frozenset({"exp", "sin", "cos", "sinh", "cosh", "tanh", "atan", "asinh", "erf",
+                    "erfc"})
+"""Functions defined and smooth on the whole real line: an expression built from
+them, sums, products and integer powers gets the centred bound."""
+
+
+def _smooth(expr):
+    """Whether ``expr`` is differentiable wherever it is defined, with its poles
+    (negative integer powers) the only exception: there its gradient's interval
+    is infinite and the centred bound falls back to the natural one."""
+    if expr.is_Symbol or expr.is_Number or expr in (sympy.pi, sympy.E):
+        return True
+    if isinstance(expr, sympy.Pow):
+        return expr.args[1].is_Integer and _smooth(expr.args[0])
+    if isinstance(expr, (sympy.Add, sympy.Mul)) or type(expr).__name__ in SMOOTH:
+        return all(_smooth(a) for a in expr.args)
+    return False
+
+
+def _env(symbols, blo, bhi):
+    return {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
+
+
+def _signed(interval, sign):
+    """``(lo, hi)`` of ``sign * g`` from those of ``g``."""
+    lo, hi = interval
+    return (lo, hi) if sign > 0 else (-hi, -lo)
+
+
+def _centred_bound(expr, gradient, symbols, blo, bhi, sign, monotone_faces):
+    r"""Lower bound of ``sign * g`` on boxes, the better of the natural interval and
+    the centred (mean-value) form :math:`g(c) - \sum_j |G_j| r_j`, with :math:`G_j`
+    the interval of :math:`\partial g / \partial x_j` on the box, :math:`c` its
+    centre and :math:`r_j` its half-widths. The natural bound's overestimate
+    shrinks like the box's width, the centred one's like its square, so near an
+    extreme the search needs far fewer boxes. With ``monotone_faces`` (a box, no
+    half-spaces) a box on which ``g`` is monotone in :math:`x_j` shrinks to the
+    face where the minimum is (the minimum over the box is the minimum there).
+    Returns ``(lower, blo, bhi)`` with the boxes as shrunk."""
+    n, d = blo.shape
+    env = _env(symbols, blo, bhi)
+    glo, ghi = np.empty((n, d)), np.empty((n, d))
+    for j, g in enumerate(gradient):
+        with np.errstate(all="ignore"):
+            glo[:, j], ghi[:, j] = _signed(_interval(g, env), sign)
+    if monotone_faces:
+        blo, bhi = blo.copy(), bhi.copy()
+        up, down = glo > 0, ghi < 0  # NaN is neither
+        bhi[up] = blo[up]
+        blo[down] = bhi[down]
+        env = _env(symbols, blo, bhi)
+    with np.errstate(all="ignore"):
+        natural = _signed(_interval(expr, env), sign)[0]
+        c = 0.5 * (blo + bhi)
+        at_c = _signed(_interval(expr, _env(symbols, c, c)), sign)[0]
+        radius = np.nextafter(np.maximum(bhi - c, c - blo), np.inf)
+        terms = np.where(radius > 0, np.maximum(np.abs(glo), np.abs(ghi)) * radius, 0.0)
+        # the terms are non-negative: a relative margin covers the rounding of the sum
+        spread = np.nextafter(terms.sum(axis=1) * (1 + 4 * (d + 1) * np.finfo(float).eps), np.inf)
+        centred = np.nextafter(at_c - spread, -np.inf)
+    centred = np.where(np.isnan(centred), -np.inf, centred)
+    return np.where(centred > natural, centred, natural), blo, bhi
+
+
 @dataclass
 class OutputRange:
     """Certified range of one expression over a box.
@@ -245,7 +309,9 @@ search looks at its deadline again, stays small however many boxes are open."""
 def _minimize(point, bound, lo, hi, tol, max_boxes, region=None, deadline=None):
     """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring),
     within ``region`` (:class:`Halfspaces`) when given: boxes outside it are dropped
-    and only points inside it are incumbents. Returns ``(lower, value, x, stopped_by)``
+    and only points inside it are incumbents. ``bound(lo, hi)`` gives a lower bound
+    per box and the boxes, possibly shrunk to a part holding their minimum (the
+    incumbents are the shrunk boxes' centres). Returns ``(lower, value, x, stopped_by)``
     (``stopped_by`` is ``None``, ``"max_boxes"`` or ``"time_limit"``: ``deadline``,
     a :class:`~sktree_symbolic._problem.Deadline`, is looked at after every step
     of at most :data:`CHUNK` boxes), or ``None`` when the region misses the box."""
@@ -276,9 +342,9 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None, deadline=None):
             take[np.argpartition(open_bound, CHUNK)[:CHUNK]] = True
         else:
             take = np.ones(open_lo.shape[0], dtype=bool)
-        boxes_lo, boxes_hi = open_lo[take], open_hi[take]
-        # a sub-box's minimum is at least its parent's bound
-        lower = np.maximum(bound(boxes_lo, boxes_hi), open_bound[take])
+        # (bound may shrink a box to the part that holds its minimum)
+        lower, boxes_lo, boxes_hi = bound(open_lo[take], open_hi[take])
+        lower = np.maximum(lower, open_bound[take])  # a sub-box's minimum is its parent's at least
         open_lo, open_hi, open_bound = open_lo[~take], open_hi[~take], open_bound[~take]
         centres = 0.5 * (boxes_lo + boxes_hi)
         values = np.where(inside(centres), point(centres), np.inf)
@@ -353,15 +419,18 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
 
     def point(P, sign=1.0):
         with np.errstate(all="ignore"):
-            v = np.broadcast_to(np.asarray(fn(*P.T), dtype=np.float64), (P.shape[0],))
-        return sign * np.where(np.isnan(v), np.inf, v)
+            v = sign * np.broadcast_to(np.asarray(fn(*P.T), dtype=np.float64), (P.shape[0],))
+        return np.where(np.isnan(v), np.inf, v)  # never an incumbent where undefined
+
+    expr = sympy.sympify(expr)
+    gradient = [sympy.diff(expr, s) for s in symbols] if _smooth(expr) else None
 
     def bound(blo, bhi, sign=1.0):
-        env = {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
         if expr.is_Number:
-            return np.full(blo.shape[0], sign * float(expr))
-        a, b = _interval(sympy.sympify(expr), env)
-        return a if sign > 0 else -b
+            return np.full(blo.shape[0], sign * float(expr)), blo, bhi
+        if gradient is None:
+            return _signed(_interval(expr, _env(symbols, blo, bhi)), sign)[0], blo, bhi
+        return _centred_bound(expr, gradient, symbols, blo, bhi, sign, region is None)
 
     low = _minimize(point, bound, lo, hi, tol, max_boxes, region, deadline)
     if low is None:

@@ -304,3 +304,66 @@ def test_a_box_fit_with_a_time_limit_returns_by_it():
                                       prediction_bounds_on="box", time_limit=1.0).fit(X, y)
     assert time.perf_counter() - start <= 1.5 * 1.0 + 1.0
     assert model.solve_time_ <= 1.5 * 1.0 + 1.0
+
+
+@pytest.mark.parametrize("text", ["x0**3 - 2*x0*x1**2 + 0.5*x1 - 0.3",
+                                  "exp(-x0)*sin(3*x1) + x0**2*tanh(x1)",
+                                  "x0*x1/(x0**2 + 0.1) + erf(x1 - x0)"])
+def test_the_centred_bound_holds_on_random_boxes(text):
+    # lower <= the expression at every sampled state of the box, and where the
+    # expression is monotone the box shrinks to the face that keeps its minimum:
+    # moving a state onto that face never raises the expression.
+    import sympy
+    from scipy import special
+
+    from sktree_symbolic._range import _centred_bound, _smooth
+
+    x0, x1 = symbols = [sympy.Symbol("x0", real=True), sympy.Symbol("x1", real=True)]
+    expr = sympy.sympify(text, locals={"x0": x0, "x1": x1})
+    assert _smooth(expr)
+    gradient = [sympy.diff(expr, s) for s in symbols]
+    fn = sympy.lambdify(symbols, expr, [{"erf": special.erf}, "numpy"])
+    rng = np.random.default_rng(0)
+    centre = rng.uniform(-1, 1, size=(400, 2))
+    width = 10.0 ** rng.uniform(-6, 0, size=(400, 1)) * rng.uniform(0.2, 1, size=(400, 2))
+    blo, bhi = centre - width, centre + width
+    u = rng.uniform(size=(400, 2000, 2))
+    P = blo[:, None, :] + u * (bhi - blo)[:, None, :]
+    shrunk = 0
+    for sign in (1.0, -1.0):
+        lower, slo, shi = _centred_bound(expr, gradient, symbols, blo, bhi, sign, True)
+        values = sign * fn(P[..., 0], P[..., 1])
+        assert np.all(lower[:, None] <= values)
+        assert np.all((slo >= blo) & (shi <= bhi) & (slo <= shi))
+        on_face = np.clip(P, slo[:, None, :], shi[:, None, :])
+        assert np.all(sign * fn(on_face[..., 0], on_face[..., 1]) <= values + 1e-12 * (
+            1 + np.abs(values)))
+        shrunk += int(np.count_nonzero(shi - slo < bhi - blo))
+    assert shrunk > 100  # (its tightness: the next test's box count)
+
+
+def test_a_cubic_law_in_two_features_closes_to_a_tight_tolerance(monkeypatch):
+    # The case (cubic basis, depth 1, 30 x 2): the natural interval bound
+    # alone stopped at max_boxes 1e4 times above tol; counted in boxes, not seconds.
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(30, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.normal(size=30)
+    model = SymbolicTreeRegressor(max_depth=1, basis="cubic", method="exact").fit(X, y)
+    box = np.array([[-1.0, 1.0], [-1.0, 1.0]])
+    searches = _counting_searches(monkeypatch)
+    ranges = model.output_range(box, tol=1e-9)
+    assert max(sum(calls) for calls in searches) < 20_000
+    P = np.vstack([rng.uniform(-1, 1, size=(1_000_000, 2)),
+                   np.stack(np.meshgrid(*[np.linspace(-1, 1, 1001)] * 2), -1).reshape(-1, 2)])
+    sampled = _per_leaf_samples(model, model.predict(P), P)
+    for r in ranges:
+        o, v = r.outputs[0], sampled[r.leaf]
+        assert o.converged and o.tol <= 1e-9
+        assert o.lower <= v.min() and o.upper >= v.max()  # contains every sample
+        # and is tight: its extremes are attained (on the leaf's closed region) and at
+        # least as extreme as any sample
+        assert o.min_value <= v.min() + 1e-12 and o.max_value >= v.max() - 1e-12
+        for state, value in ((o.argmin, o.min_value), (o.argmax, o.max_value)):
+            assert np.all(state >= r.box[:, 0]) and np.all(state <= r.box[:, 1])
+            leaf_value = model.basis_.transform(state[None, :])[0] @ model.tree_.coef3[r.leaf][0]
+            assert leaf_value == pytest.approx(value, abs=1e-12)
