@@ -381,7 +381,7 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None, deadline=None):
         open_lo = np.vstack([open_lo, boxes_lo, right_lo])
         open_hi = np.vstack([open_hi, left_hi, boxes_hi])
         open_bound = np.concatenate([open_bound, lower, lower])
-    if not np.isfinite(best_value):
+    if best_value == np.inf:  # no state of the region (where defined) was found
         return None
     return min(pruned_lower, best_value), best_value, best_x, stopped_by
 
@@ -442,7 +442,8 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
     upper, max_value = -neg_upper, -neg_max
     stopped_by = low_stop or high_stop
     return OutputRange(lower, upper, min_value, max_value, argmin, argmax,
-                       max(min_value - lower, upper - max_value), stopped_by is None, stopped_by)
+                       _reached(lower, upper, min_value, max_value), stopped_by is None,
+                       stopped_by)
 
 
 @dataclass
@@ -500,6 +501,12 @@ def output_range(model, bounds, tol=1e-6, max_boxes=200_000, clipped=True, deadl
     return out
 
 
+def _reached(lower, upper, min_value, max_value):
+    """The tolerance of a range (0 on a side where an unbounded extreme is attained)."""
+    return max(0.0 if min_value == lower else min_value - lower,
+               0.0 if max_value == upper else upper - max_value)
+
+
 def _clip(r, lo, hi, tol):
     """The range of ``clip(g, lo, hi)`` from the range ``r`` of ``g``: clipping is
     monotone, so it maps the extremes (and their states) to the clipped law's, and
@@ -507,7 +514,7 @@ def _clip(r, lo, hi, tol):
     still give the clipped range to ``tol``, when the open part lies beyond a bound)."""
     lower, upper, min_value, max_value = np.clip([r.lower, r.upper, r.min_value, r.max_value],
                                                  lo, hi).tolist()
-    reached = max(min_value - lower, upper - max_value)
+    reached = _reached(lower, upper, min_value, max_value)
     converged = r.converged or reached <= tol
     return OutputRange(lower, upper, min_value, max_value, r.argmin, r.argmax, reached,
                        converged, None if converged else r.stopped_by)

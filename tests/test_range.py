@@ -367,3 +367,16 @@ def test_a_cubic_law_in_two_features_closes_to_a_tight_tolerance(monkeypatch):
             assert np.all(state >= r.box[:, 0]) and np.all(state <= r.box[:, 1])
             leaf_value = model.basis_.transform(state[None, :])[0] @ model.tree_.coef3[r.leaf][0]
             assert leaf_value == pytest.approx(value, abs=1e-12)
+
+
+def test_states_where_the_expression_is_undefined_or_unbounded():
+    # sqrt is undefined left of 0: such a state is never taken as attaining the maximum
+    # (it made the maximum +inf, then the search failed); log is unbounded below at 0.
+    import sympy
+
+    x = sympy.Symbol("x0", real=True)
+    r = expression_range(sympy.sqrt(x), [x], [-1.0], [1.0], tol=1e-9)
+    assert (r.min_value, r.max_value) == (0.0, 1.0) and r.converged
+    assert r.lower <= 0.0 and 1.0 <= r.upper <= 1.0 + 1e-9
+    r = expression_range(sympy.log(x), [x], [-1.0], [1.0], tol=1e-9, max_boxes=1000)
+    assert r.lower == r.min_value == -np.inf and r.max_value == 0.0 and r.tol <= 1e-9
