@@ -380,3 +380,32 @@ def test_states_where_the_expression_is_undefined_or_unbounded():
     assert r.lower <= 0.0 and 1.0 <= r.upper <= 1.0 + 1e-9
     r = expression_range(sympy.log(x), [x], [-1.0], [1.0], tol=1e-9, max_boxes=1000)
     assert r.lower == r.min_value == -np.inf and r.max_value == 0.0 and r.tol <= 1e-9
+
+
+def test_box_bounds_constrain_the_raw_leaves_of_a_clipped_law():
+    # Clipped to the same bounds the law always looks within them; the box loop still
+    # makes the leaves' expressions keep them (the leaf LP constrains the expressions).
+    X, y = _overshooting_data()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BoundBindingWarning)
+        model = SymbolicTreeRegressor(method="exact", clip_bounds=(0.0, 0.9), **BOX_PARAMS).fit(X, y)
+    assert model.prediction_bounds_certified_ is True and model.n_constraint_points_ >= 1
+    raw = model.output_range([[0.0, 1.0]], tol=1e-8, clipped=False)
+    assert max(r.outputs[0].upper for r in raw) <= 0.9 + 1e-6 * 0.9 + 2e-8
+    np.testing.assert_allclose(model.prediction_range_[0, 1], 0.9, atol=2e-6)
+
+
+def test_a_search_step_bounds_at_most_chunk_boxes(monkeypatch):
+    # Abs has no centred bound, so this search opens many boxes: each step still
+    # bounds at most CHUNK of them (the deadline is looked at after every step).
+    import sympy
+
+    from sktree_symbolic._range import CHUNK
+
+    x0, x1 = sympy.symbols("x0 x1", real=True)
+    searches = _counting_searches(monkeypatch)
+    expr = sympy.Abs(x0 - 0.3) + x0 * x1 - x1**2 + 0.2 * sympy.Abs(x1 + 0.1)
+    r = expression_range(expr, [x0, x1], [-1.0, -1.0], [1.0, 1.0], tol=1e-12, max_boxes=40_000)
+    assert r.stopped_by == "max_boxes"
+    assert max(max(calls) for calls in searches) == CHUNK
+    assert sum(searches[0]) > 40_000
