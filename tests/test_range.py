@@ -297,6 +297,7 @@ def test_a_box_fit_with_a_time_limit_returns_by_it():
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, size=(30, 2))
     y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.normal(size=30)
+    SymbolicTreeRegressor(max_depth=0, basis="cubic").fit(X, y)  # once per process: imports
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
