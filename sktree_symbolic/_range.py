@@ -8,11 +8,17 @@ continuous :math:`g`). It is answered by a spatial branch and bound:
 
 * a *lower bound* of :math:`g` on a box comes from interval arithmetic on the
   expression (every function the bases ship is monotone on known pieces, see
-  :func:`_interval`), each operation rounded outward by one ulp;
+  :func:`_interval`), each operation rounded outward by one ulp; for an
+  expression that is smooth wherever defined (:func:`_smooth`: polynomials,
+  ``exp``, ``sin``, ...) also from the centred form :math:`g(c) - \sum_j
+  |G_j| r_j` (:func:`_centred_bound`, :math:`G_j` the interval of
+  :math:`\partial g / \partial x_j`), the better of the two; where
+  :math:`G_j` has one sign the box shrinks to the face holding its minimum;
 * an *upper bound* of the minimum is the value of :math:`g` at the box's
   centre, the best one so far being the incumbent;
 * boxes whose lower bound is within ``tol`` of the incumbent are dropped,
-  the others are halved along their widest side (relative to the leaf's box);
+  the others are halved along their widest side (relative to the leaf's box),
+  at most :data:`CHUNK` at a time, the lowest-bounded first;
 * for a leaf cut by oblique splits the region is a polytope, the leaf's box
   intersected with half-spaces :math:`a^T x \ge b` (:class:`Halfspaces`, the
   closure of each branch): boxes that lie outside a half-space are dropped,
@@ -27,7 +33,9 @@ the certified one, :math:`[\underline{m}, \overline{M}]`, so it is never
 narrower than the law's true range, and :math:`x^*` is a state where the
 extreme is attained to within ``tol``. Interval arithmetic overestimates
 expressions in which a variable appears several times (``x exp(-x)``), but
-the overestimate shrinks with the box, so the search converges for every
+the overestimate shrinks with the box (like its width for the natural
+bound, like its square for the centred one, which is why a smooth law
+closes to a tight ``tol`` in few boxes), so the search converges for every
 expression it accepts; ``max_boxes`` and a deadline bound its work (the
 result then says the tolerance it reached, with ``converged=False``: its
 bounds stay certified, only looser).
