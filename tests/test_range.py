@@ -410,3 +410,44 @@ def test_a_search_step_bounds_at_most_chunk_boxes(monkeypatch):
     assert r.stopped_by == "max_boxes"
     assert max(max(calls) for calls in searches) == CHUNK
     assert sum(searches[0]) > 40_000
+
+
+# The right leaf of the law the issue's box fit (cubic, depth 1, 30 x 2, seed 4) returned:
+# the natural interval bound stopped at max_boxes with tolerance 4.9e-3, its maximum found
+# within the bound 1, so the fit took the law for certified. It leaves the bound by 3.8e-4.
+ISSUE_LEAF = dict(
+    coef=[0.6334863889917413, 0.8078263448597153, 0.053939722164304635, 0.6592814200162149,
+          -1.1224757996490857, -1.8318183761526647, -1.9970942382025052, 0.8417350214134038,
+          2.741318960860806, 0.3417947617094527],
+    lo=[0.5413744501208512, -0.916063925637459], hi=[0.9683059998622427, 0.9250148226527568])
+
+
+def _issue_leaf():
+    import sympy
+
+    x0, x1 = symbols = [sympy.Symbol("x0", real=True), sympy.Symbol("x1", real=True)]
+    terms = [1, x0, x1, x0**2, x0 * x1, x1**2, x0**3, x0**2 * x1, x0 * x1**2, x1**3]
+    expr = sum(float(c) * t for c, t in zip(ISSUE_LEAF["coef"], terms, strict=True))
+    fn = sympy.lambdify(symbols, expr, "numpy")
+    return expr, symbols, fn
+
+
+def test_the_issue_law_closes_and_shows_where_it_leaves_the_bound(monkeypatch):
+    from sktree_symbolic import _range
+
+    expr, symbols, fn = _issue_leaf()
+    lo, hi = ISSUE_LEAF["lo"], ISSUE_LEAF["hi"]
+    searches = _counting_searches(monkeypatch)
+    r = expression_range(expr, symbols, lo, hi, tol=2e-7)
+    assert r.converged and r.tol <= 2e-7
+    assert max(sum(calls) for calls in searches) < 5_000  # boxes, not seconds
+    assert r.max_value > 1 + 3e-4 and fn(*r.argmax) == pytest.approx(r.max_value, abs=1e-12)
+    rng = np.random.default_rng(0)
+    P = rng.uniform(lo, hi, size=(1_000_000, 2))
+    values = fn(P[:, 0], P[:, 1])
+    assert r.lower <= values.min() and r.upper >= values.max()
+    assert r.max_value >= values.max() - 1e-12 and r.min_value <= values.min() + 1e-12
+    # the natural bound alone, as before: stopped by the work bound, far from tol
+    monkeypatch.setattr(_range, "_smooth", lambda expr: False)
+    natural = expression_range(expr, symbols, lo, hi, tol=2e-7, max_boxes=20_000)
+    assert natural.stopped_by == "max_boxes" and natural.tol > 1e-4
