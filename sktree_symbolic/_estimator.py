@@ -650,7 +650,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             why = (f"the law still leaves prediction_bounds={bounds} inside the box, e.g. at "
                    f"{points[0].tolist()} (certified range {ranges})")
         else:
-            why = (f"the range search stopped ({' and '.join(sorted(stopped))}) before it "
+            why = (f"the range search stopped ({' and '.join(sorted(stopped)) or 'at tol'}) before it "
                    f"certified prediction_bounds={bounds}: the law keeps them at every state "
                    f"it tried, but its certified range is {ranges} (tolerance reached "
                    f"{self.prediction_range_tol_.tolist()})")

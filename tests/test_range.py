@@ -451,3 +451,21 @@ def test_the_issue_law_closes_and_shows_where_it_leaves_the_bound(monkeypatch):
     monkeypatch.setattr(_range, "_smooth", lambda expr: False)
     natural = expression_range(expr, symbols, lo, hi, tol=2e-7, max_boxes=20_000)
     assert natural.stopped_by == "max_boxes" and natural.tol > 1e-4
+
+
+def test_a_law_still_leaving_the_bounds_after_the_last_round_is_not_certified(monkeypatch):
+    from sktree_symbolic import UncertifiedBoundsWarning, _estimator
+
+    monkeypatch.setattr(_estimator, "MAX_BOX_ROUNDS", 1)
+    X, y = _overshooting_data()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "prediction_bounds=.* bind", BoundBindingWarning)
+        with pytest.warns(UncertifiedBoundsWarning,
+                          match=r"after 1 rounds \(0 constraint points\) the law still leaves "
+                                r"prediction_bounds=\(0\.0, 0\.9\) inside the box, e\.g\. at "
+                                r"\[0\.\d+\] \(certified range \[\[.*\]\]\); the law is returned "
+                                r"as it is, with prediction_bounds_certified_=False\. Raise "
+                                r"time_limit or widen the bounds\."):
+            model = SymbolicTreeRegressor(method="exact", **BOX_PARAMS).fit(X, y)
+    assert model.prediction_bounds_certified_ is False
+    assert model.prediction_range_[0, 1] > 0.95  # the overshoot between the samples
