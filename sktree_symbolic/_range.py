@@ -47,6 +47,7 @@ unless asked for the leaves' raw expressions.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,6 +200,25 @@ def _smooth(expr):
     if isinstance(expr, (sympy.Add, sympy.Mul)) or type(expr).__name__ in SMOOTH:
         return all(_smooth(a) for a in expr.args)
     return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _term_derivative(term, symbol):
+    return sympy.diff(term, symbol)
+
+
+def _derivative(expr, symbol):
+    """``d expr / d symbol`` term by term, ``c * phi`` giving ``c * d phi``: a leaf's
+    terms are the basis functions times its coefficients, so the derivatives of
+    the basis functions are taken once for every leaf and round (``sympy.diff``
+    of a whole leaf took most of a range search's time)."""
+    out = []
+    for term in expr.args if isinstance(expr, sympy.Add) else (expr,):
+        coef, rest = term.as_coeff_Mul()
+        d = _term_derivative(rest, symbol)
+        if d != 0:
+            out.append(coef * d)
+    return sympy.Add(*out)
 
 
 def _env(symbols, blo, bhi):
@@ -431,7 +451,7 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
         return np.where(np.isnan(v), np.inf, v)  # never an incumbent where undefined
 
     expr = sympy.sympify(expr)
-    gradient = [sympy.diff(expr, s) for s in symbols] if _smooth(expr) else None
+    gradient = [_derivative(expr, s) for s in symbols] if _smooth(expr) else None
 
     def bound(blo, bhi, sign=1.0):
         if expr.is_Number:
