@@ -8,11 +8,17 @@ continuous :math:`g`). It is answered by a spatial branch and bound:
 
 * a *lower bound* of :math:`g` on a box comes from interval arithmetic on the
   expression (every function the bases ship is monotone on known pieces, see
-  :func:`_interval`), each operation rounded outward by one ulp;
+  :func:`_interval`), each operation rounded outward by one ulp; for an
+  expression that is smooth wherever defined (:func:`_smooth`: polynomials,
+  ``exp``, ``sin``, ...) also from the centred form :math:`g(c) - \sum_j
+  |G_j| r_j` (:func:`_centred_bound`, :math:`G_j` the interval of
+  :math:`\partial g / \partial x_j`), the better of the two; where
+  :math:`G_j` has one sign the box shrinks to the face holding its minimum;
 * an *upper bound* of the minimum is the value of :math:`g` at the box's
   centre, the best one so far being the incumbent;
 * boxes whose lower bound is within ``tol`` of the incumbent are dropped,
-  the others are halved along their widest side (relative to the leaf's box);
+  the others are halved along their widest side (relative to the leaf's box),
+  at most :data:`CHUNK` at a time, the lowest-bounded first;
 * for a leaf cut by oblique splits the region is a polytope, the leaf's box
   intersected with half-spaces :math:`a^T x \ge b` (:class:`Halfspaces`, the
   closure of each branch): boxes that lie outside a half-space are dropped,
@@ -27,13 +33,21 @@ the certified one, :math:`[\underline{m}, \overline{M}]`, so it is never
 narrower than the law's true range, and :math:`x^*` is a state where the
 extreme is attained to within ``tol``. Interval arithmetic overestimates
 expressions in which a variable appears several times (``x exp(-x)``), but
-the overestimate shrinks with the box, so the search converges for every
-expression it accepts; ``max_boxes`` bounds its work (the result then says
-the tolerance it reached).
+the overestimate shrinks with the box (like its width for the natural
+bound, like its square for the centred one, which is why a smooth law
+closes to a tight ``tol`` in few boxes), so the search converges for every
+expression it accepts; ``max_boxes`` and a deadline bound its work (the
+result then says the tolerance it reached, with ``converged=False``: its
+bounds stay certified, only looser).
+
+A law with ``clip_bounds`` is ``clip(g, lo, hi)``: its range is the clipped
+range of ``g`` (clipping is monotone), which :func:`output_range` reports
+unless asked for the leaves' raw expressions.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,6 +183,89 @@ def _interval(expr, env):
     )
 
 
+SMOOTH = frozenset({"exp", "sin", "cos", "sinh", "cosh", "tanh", "atan", "asinh", "erf",
+                    "erfc"})
+"""Functions defined and smooth on the whole real line: an expression built from
+them, sums, products and integer powers gets the centred bound."""
+
+
+def _smooth(expr):
+    """Whether ``expr`` is differentiable wherever it is defined, with its poles
+    (negative integer powers) the only exception: there its gradient's interval
+    is infinite and the centred bound falls back to the natural one."""
+    if expr.is_Symbol or expr.is_Number or expr in (sympy.pi, sympy.E):
+        return True
+    if isinstance(expr, sympy.Pow):
+        return expr.args[1].is_Integer and _smooth(expr.args[0])
+    if isinstance(expr, (sympy.Add, sympy.Mul)) or type(expr).__name__ in SMOOTH:
+        return all(_smooth(a) for a in expr.args)
+    return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _term_derivative(term, symbol):
+    return sympy.diff(term, symbol)
+
+
+def _derivative(expr, symbol):
+    """``d expr / d symbol`` term by term, ``c * phi`` giving ``c * d phi``: a leaf's
+    terms are the basis functions times its coefficients, so the derivatives of
+    the basis functions are taken once for every leaf and round (``sympy.diff``
+    of a whole leaf took most of a range search's time)."""
+    out = []
+    for term in expr.args if isinstance(expr, sympy.Add) else (expr,):
+        coef, rest = term.as_coeff_Mul()
+        d = _term_derivative(rest, symbol)
+        if d != 0:
+            out.append(coef * d)
+    return sympy.Add(*out)
+
+
+def _env(symbols, blo, bhi):
+    return {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
+
+
+def _signed(interval, sign):
+    """``(lo, hi)`` of ``sign * g`` from those of ``g``."""
+    lo, hi = interval
+    return (lo, hi) if sign > 0 else (-hi, -lo)
+
+
+def _centred_bound(expr, gradient, symbols, blo, bhi, sign, monotone_faces):
+    r"""Lower bound of ``sign * g`` on boxes, the better of the natural interval and
+    the centred (mean-value) form :math:`g(c) - \sum_j |G_j| r_j`, with :math:`G_j`
+    the interval of :math:`\partial g / \partial x_j` on the box, :math:`c` its
+    centre and :math:`r_j` its half-widths. The natural bound's overestimate
+    shrinks like the box's width, the centred one's like its square, so near an
+    extreme the search needs far fewer boxes. With ``monotone_faces`` (a box, no
+    half-spaces) a box on which ``g`` is monotone in :math:`x_j` shrinks to the
+    face where the minimum is (the minimum over the box is the minimum there).
+    Returns ``(lower, blo, bhi)`` with the boxes as shrunk."""
+    n, d = blo.shape
+    env = _env(symbols, blo, bhi)
+    glo, ghi = np.empty((n, d)), np.empty((n, d))
+    for j, g in enumerate(gradient):
+        with np.errstate(all="ignore"):
+            glo[:, j], ghi[:, j] = _signed(_interval(g, env), sign)
+    if monotone_faces:
+        blo, bhi = blo.copy(), bhi.copy()
+        up, down = glo > 0, ghi < 0  # NaN is neither
+        bhi[up] = blo[up]
+        blo[down] = bhi[down]
+        env = _env(symbols, blo, bhi)
+    with np.errstate(all="ignore"):
+        natural = _signed(_interval(expr, env), sign)[0]
+        c = 0.5 * (blo + bhi)
+        at_c = _signed(_interval(expr, _env(symbols, c, c)), sign)[0]
+        radius = np.nextafter(np.maximum(bhi - c, c - blo), np.inf)
+        terms = np.where(radius > 0, np.maximum(np.abs(glo), np.abs(ghi)) * radius, 0.0)
+        # the terms are non-negative: a relative margin covers the rounding of the sum
+        spread = np.nextafter(terms.sum(axis=1) * (1 + 4 * (d + 1) * np.finfo(float).eps), np.inf)
+        centred = np.nextafter(at_c - spread, -np.inf)
+    centred = np.where(np.isnan(centred), -np.inf, centred)
+    return np.where(centred > natural, centred, natural), blo, bhi
+
+
 @dataclass
 class OutputRange:
     """Certified range of one expression over a box.
@@ -185,6 +282,12 @@ class OutputRange:
         States where they are attained.
     tol : float
         The tolerance reached (``max(min_value - lower, upper - max_value)``).
+    converged : bool
+        Whether both searches closed to the requested tolerance. When
+        ``False`` (``stopped_by`` says why) ``lower`` and ``upper`` are still
+        certified bounds, only looser: ``tol`` says by how much at most.
+    stopped_by : {None, "max_boxes", "time_limit"}
+        What stopped a search before it closed (``None`` when it converged).
     """
 
     lower: float
@@ -194,6 +297,8 @@ class OutputRange:
     argmin: np.ndarray
     argmax: np.ndarray
     tol: float
+    converged: bool = True
+    stopped_by: str | None = None
 
 
 class Halfspaces:
@@ -223,13 +328,22 @@ class Halfspaces:
         return np.any(largest < self.b - 1e-12 * (1 + np.abs(self.b)), axis=1)
 
 
-def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
+CHUNK = 4096
+"""Most boxes one step of the search bounds at once: the lowest-bounded open
+boxes first (best first), so a step's work, and so the delay before the
+search looks at its deadline again, stays small however many boxes are open."""
+
+
+def _minimize(point, bound, lo, hi, tol, max_boxes, region=None, deadline=None):
     """Branch and bound for the minimum of ``point`` over ``[lo, hi]`` (module docstring),
     within ``region`` (:class:`Halfspaces`) when given: boxes outside it are dropped
-    and only points inside it are incumbents. Returns ``None`` when the region
-    misses the box."""
+    and only points inside it are incumbents. ``bound(lo, hi)`` gives a lower bound
+    per box and the boxes, possibly shrunk to a part holding their minimum (the
+    incumbents are the shrunk boxes' centres). Returns ``(lower, value, x, stopped_by)``
+    (``stopped_by`` is ``None``, ``"max_boxes"`` or ``"time_limit"``: ``deadline``,
+    a :class:`~sktree_symbolic._problem.Deadline`, is looked at after every step
+    of at most :data:`CHUNK` boxes), or ``None`` when the region misses the box."""
     width0 = np.where(hi > lo, hi - lo, 1.0)
-    boxes_lo, boxes_hi = lo[None, :].copy(), hi[None, :].copy()
     inside = (lambda P: np.ones(P.shape[0], dtype=bool)) if region is None else region.contains
     # Incumbent from the centre and the corners of the box (cheap, often extreme).
     d = lo.size
@@ -239,29 +353,51 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
     values = np.where(inside(starts), point(starts), np.inf)
     best = int(np.argmin(values))
     best_value, best_x = float(values[best]), starts[best].copy()
+    # The open boxes, each with a lower bound inherited from its parent.
+    open_lo, open_hi = lo[None, :].copy(), hi[None, :].copy()
+    open_bound = np.array([-np.inf])
     pruned_lower = np.inf
     n_boxes = 0
-    while boxes_lo.shape[0]:
+    stopped_by = None
+    while open_lo.shape[0]:
         if region is not None:
-            keep = ~region.misses(boxes_lo, boxes_hi)
-            boxes_lo, boxes_hi = boxes_lo[keep], boxes_hi[keep]
-            if not boxes_lo.shape[0]:
+            keep = ~region.misses(open_lo, open_hi)
+            open_lo, open_hi, open_bound = open_lo[keep], open_hi[keep], open_bound[keep]
+            if not open_lo.shape[0]:
                 break
-        lower = bound(boxes_lo, boxes_hi)
+        if open_lo.shape[0] > CHUNK:
+            take = np.zeros(open_lo.shape[0], dtype=bool)
+            take[np.argpartition(open_bound, CHUNK)[:CHUNK]] = True
+        else:
+            take = np.ones(open_lo.shape[0], dtype=bool)
+        # (bound may shrink a box to the part that holds its minimum)
+        lower, boxes_lo, boxes_hi = bound(open_lo[take], open_hi[take])
+        lower = np.maximum(lower, open_bound[take])  # a sub-box's minimum is its parent's at least
+        open_lo, open_hi, open_bound = open_lo[~take], open_hi[~take], open_bound[~take]
         centres = 0.5 * (boxes_lo + boxes_hi)
         values = np.where(inside(centres), point(centres), np.inf)
         j = int(np.argmin(values)) if np.isfinite(values).any() else -1
         if j >= 0 and values[j] < best_value:
             best_value, best_x = float(values[j]), centres[j].copy()
         drop = ~(lower < best_value - tol)
+        waiting = ~(open_bound < best_value - tol)  # a better incumbent settles them too
         if drop.any():
             pruned_lower = min(pruned_lower, float(lower[drop].min()))
-        boxes_lo, boxes_hi = boxes_lo[~drop], boxes_hi[~drop]
+        if waiting.any():
+            pruned_lower = min(pruned_lower, float(open_bound[waiting].min()))
+            open_lo, open_hi, open_bound = open_lo[~waiting], open_hi[~waiting], open_bound[~waiting]
+        boxes_lo, boxes_hi, lower = boxes_lo[~drop], boxes_hi[~drop], lower[~drop]
         n_boxes += boxes_lo.shape[0]
-        if n_boxes > max_boxes and boxes_lo.shape[0]:
-            pruned_lower = min(pruned_lower, float(lower[~drop].min()))
+        if not boxes_lo.shape[0] and not open_lo.shape[0]:
             break
-        if not boxes_lo.shape[0]:
+        if n_boxes > max_boxes:
+            stopped_by = "max_boxes"
+        elif deadline is not None and deadline.expired():
+            stopped_by = "time_limit"
+        if stopped_by is not None:
+            # the open boxes' bounds keep the result certified, only looser
+            pruned_lower = min(pruned_lower, float(lower.min(initial=np.inf)),
+                               float(open_bound.min(initial=np.inf)))
             break
         # Halve every box along its widest side, relative to the start box.
         axis = np.argmax((boxes_hi - boxes_lo) / width0, axis=1)
@@ -270,11 +406,12 @@ def _minimize(point, bound, lo, hi, tol, max_boxes, region=None):
         left_hi, right_lo = boxes_hi.copy(), boxes_lo.copy()
         left_hi[rows, axis] = mid
         right_lo[rows, axis] = mid
-        boxes_lo = np.vstack([boxes_lo, right_lo])
-        boxes_hi = np.vstack([left_hi, boxes_hi])
-    if not np.isfinite(best_value):
+        open_lo = np.vstack([open_lo, boxes_lo, right_lo])
+        open_hi = np.vstack([open_hi, left_hi, boxes_hi])
+        open_bound = np.concatenate([open_bound, lower, lower])
+    if best_value == np.inf:  # no state of the region (where defined) was found
         return None
-    return min(pruned_lower, best_value), best_value, best_x
+    return min(pruned_lower, best_value), best_value, best_x, stopped_by
 
 
 def _as_expression(expr, symbols):
@@ -294,7 +431,8 @@ def _as_expression(expr, symbols):
                     f"number; got {type(expr).__name__}.")
 
 
-def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None):
+def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=None,
+                     deadline=None):
     """Certified range of the sympy expression ``expr`` over the box ``[lo, hi]``
     (intersected with ``region``, a :class:`Halfspaces`, when given).
 
@@ -313,6 +451,8 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
         Work bound of each of the two searches.
     region : Halfspaces or None
         Halfspaces the states must also satisfy (a leaf's oblique splits).
+    deadline : Deadline or None
+        Stops both searches once it has passed (an unconverged result).
 
     Returns
     -------
@@ -328,26 +468,30 @@ def expression_range(expr, symbols, lo, hi, tol=1e-6, max_boxes=200_000, region=
 
     def point(P, sign=1.0):
         with np.errstate(all="ignore"):
-            v = np.broadcast_to(np.asarray(fn(*P.T), dtype=np.float64), (P.shape[0],))
-        return sign * np.where(np.isnan(v), np.inf, v)
+            v = sign * np.broadcast_to(np.asarray(fn(*P.T), dtype=np.float64), (P.shape[0],))
+        return np.where(np.isnan(v), np.inf, v)  # never an incumbent where undefined
+
+    gradient = [_derivative(expr, s) for s in symbols] if _smooth(expr) else None
 
     def bound(blo, bhi, sign=1.0):
-        env = {s: (blo[:, j], bhi[:, j]) for j, s in enumerate(symbols)}
         if expr.is_Number:
-            return np.full(blo.shape[0], sign * float(expr))
-        a, b = _interval(expr, env)
-        return a if sign > 0 else -b
+            return np.full(blo.shape[0], sign * float(expr)), blo, bhi
+        if gradient is None:
+            return _signed(_interval(expr, _env(symbols, blo, bhi)), sign)[0], blo, bhi
+        return _centred_bound(expr, gradient, symbols, blo, bhi, sign, region is None)
 
-    low = _minimize(point, bound, lo, hi, tol, max_boxes, region)
+    low = _minimize(point, bound, lo, hi, tol, max_boxes, region, deadline)
     if low is None:
         return None
-    lower, min_value, argmin = low
-    neg_upper, neg_max, argmax = _minimize(lambda P: point(P, -1.0),
-                                           lambda a, b: bound(a, b, -1.0), lo, hi, tol,
-                                           max_boxes, region)
+    lower, min_value, argmin, low_stop = low
+    neg_upper, neg_max, argmax, high_stop = _minimize(
+        lambda P: point(P, -1.0), lambda a, b: bound(a, b, -1.0), lo, hi, tol, max_boxes,
+        region, deadline)
     upper, max_value = -neg_upper, -neg_max
+    stopped_by = low_stop or high_stop
     return OutputRange(lower, upper, min_value, max_value, argmin, argmax,
-                       max(min_value - lower, upper - max_value))
+                       _reached(lower, upper, min_value, max_value), stopped_by is None,
+                       stopped_by)
 
 
 @dataclass
@@ -369,10 +513,11 @@ class LeafRange:
     outputs: list
 
 
-def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
+def output_range(model, bounds, tol=1e-6, max_boxes=200_000, clipped=True, deadline=None):
     """Certified range of a fitted law over a box of states, leaf by leaf.
 
-    See :meth:`sktree_symbolic.SymbolicTreeRegressor.output_range`.
+    See :meth:`sktree_symbolic.SymbolicTreeRegressor.output_range`; ``deadline``
+    (a :class:`~sktree_symbolic._problem.Deadline`) stops the searches.
     """
     from sklearn.utils.validation import check_is_fitted
 
@@ -394,12 +539,33 @@ def output_range(model, bounds, tol=1e-6, max_boxes=200_000):
     for leaf, lo, hi, region in _leaf_regions(model.tree_, box):
         expr = exprs[leaf]
         per_output = list(expr) if isinstance(expr, sympy.MatrixBase) else [expr]
-        ranges = [expression_range(e, symbols, lo, hi, tol, max_boxes, region)
+        ranges = [expression_range(e, symbols, lo, hi, tol, max_boxes, region, deadline)
                   for e in per_output]
         if any(r is None for r in ranges):
             continue  # the leaf's region misses the box
+        if clipped and getattr(model, "clip_bounds_", None) is not None:
+            ranges = [_clip(r, *b, tol) for r, b in zip(ranges, model.clip_bounds_, strict=True)]
         out.append(LeafRange(int(leaf), np.column_stack([lo, hi]), ranges))
     return out
+
+
+def _reached(lower, upper, min_value, max_value):
+    """The tolerance of a range (0 on a side where an unbounded extreme is attained)."""
+    return max(0.0 if min_value == lower else min_value - lower,
+               0.0 if max_value == upper else upper - max_value)
+
+
+def _clip(r, lo, hi, tol):
+    """The range of ``clip(g, lo, hi)`` from the range ``r`` of ``g``: clipping is
+    monotone, so it maps the extremes (and their states) to the clipped law's, and
+    1-Lipschitz, so the tolerance can only shrink (a search stopped early may
+    still give the clipped range to ``tol``, when the open part lies beyond a bound)."""
+    lower, upper, min_value, max_value = np.clip([r.lower, r.upper, r.min_value, r.max_value],
+                                                 lo, hi).tolist()
+    reached = _reached(lower, upper, min_value, max_value)
+    converged = r.converged or reached <= tol
+    return OutputRange(lower, upper, min_value, max_value, r.argmin, r.argmax, reached,
+                       converged, None if converged else r.stopped_by)
 
 
 def _leaf_regions(tree, box):
