@@ -15,14 +15,16 @@ expressions (:meth:`~sktree_symbolic.basis.SymbolicBasis.expressions`):
   callable it defines;
 - :func:`to_c` / :func:`compile_c`: a self-contained C99 function, its
   header and a batch entry point (``double`` or ``float``, no allocation,
-  libm only), and a helper that builds it with the system's C compiler and
+  libm only; or fixed point ``q15``/``q31``/``q<n>``, integers only, with
+  :func:`fixed_point_law`'s certified error), and a helper that builds it with the system's C compiler and
   loads it through :mod:`ctypes`;
 - :func:`to_casadi`: a ``casadi.Function`` (nested ``if_else``) for
   simulation and NMPC with CasADi.
 
 The modules: ``text`` (text, sympy, LaTeX), ``codegen`` (the one code
-emitter with its Python and C dialects), ``cbuild`` (compile and load C),
-``casadi_law`` (CasADi).
+emitter with its Python and C dialects), ``fixed`` (the fixed-point program
+and its error bound), ``cbuild`` (compile and load C), ``casadi_law``
+(CasADi).
 
 Zero coefficients vanish from every view. The generated code follows the
 routing rule of :func:`sktree_symbolic._tree.goes_right` exactly (right when
@@ -40,6 +42,7 @@ clipped to the estimator's ``clip_bounds_`` where it has them, exactly as
 from .casadi_law import to_casadi
 from .cbuild import CompiledC, compile_c, find_c_compiler
 from .codegen import CCode, compile_python, to_c, to_python
+from .fixed import FixedPointLaw, fixed_point_law
 from .text import (
     _basis_expressions,
     _check_precision,
@@ -68,6 +71,8 @@ __all__ = [
     "compile_python",
     "to_c",
     "CCode",
+    "fixed_point_law",
+    "FixedPointLaw",
     "compile_c",
     "CompiledC",
     "find_c_compiler",

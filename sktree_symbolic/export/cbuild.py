@@ -66,8 +66,13 @@ class CompiledC:
         # (compiler, flags) as given to compile_c, for __reduce__.
         self._build = build or (None, ("-O2",))
         self._lib = ctypes.CDLL(library_path)
-        ctype = ctypes.c_double if code.dtype == "double" else ctypes.c_float
-        self._np_dtype = np.float64 if code.dtype == "double" else np.float32
+        if code.fixed is not None:
+            bits = code.fixed.fmt.io_bits
+            ctype = {8: ctypes.c_int8, 16: ctypes.c_int16, 32: ctypes.c_int32}[bits]
+            self._np_dtype = code.fixed.fmt.np_io
+        else:
+            ctype = ctypes.c_double if code.dtype == "double" else ctypes.c_float
+            self._np_dtype = np.float64 if code.dtype == "double" else np.float32
         self._in_type = ctype * code.n_features
         fn = getattr(self._lib, code.function_name)
         # argtypes left unset on purpose: a ctypes array is passed as a pointer
@@ -132,8 +137,16 @@ class CompiledC:
         Returns
         -------
         Y : ndarray of shape (n_samples,) or (n_samples, n_outputs)
-            In the code's ``dtype`` (float64 or float32).
+            In the code's ``dtype`` (float64 or float32; for a fixed-point
+            law the integers of its format, ``X`` too: see
+            ``code.fixed.quantize``).
         """
+        if self.code.fixed is not None:
+            X = np.asarray(X)
+            lo, hi = self.code.fixed.fmt.lo, self.code.fixed.fmt.hi
+            if X.dtype.kind not in "iu" or (X.size and (X.min() < lo or X.max() > hi)):
+                raise ValueError(f"X must hold integers of the law's format in [{lo}, {hi}] "
+                                 "(code.fixed.quantize(states) gives them).")
         X = np.ascontiguousarray(X, dtype=self._np_dtype)
         if X.ndim != 2 or X.shape[1] != self.n_features:
             raise ValueError(

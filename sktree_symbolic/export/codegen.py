@@ -353,6 +353,16 @@ class _Dialect:
         """Return NaN when any input is NaN (every comparison with NaN is false)."""
         raise NotImplementedError  # pragma: no cover - abstract
 
+    def leaf_programs(self, model, what):
+        """``{leaf: program}`` that :meth:`leaf_lines` writes out (see :func:`_leaf_programs`)."""
+        return _leaf_programs(model, what)
+
+    def leaf_lines(self, node, program):
+        """A leaf's statements: its temporaries, then its (clipped) return."""
+        temps, outputs = program
+        lines = [self.assign(sym, self.printer.doprint(expr)) for sym, expr in temps]
+        return lines + self.leaf_return([_sum_code(terms, self) for terms in outputs])
+
 
 class _PythonDialect(_Dialect):
     name = "Python"
@@ -487,6 +497,72 @@ class _CDialect(_Dialect):
                 f"{self.indent}return;", "}"]
 
 
+class _FixedDialect(_Dialect):
+    """Integer C of a :class:`~sktree_symbolic.export.fixed.FixedPointLaw`: no float, no division."""
+
+    name = "C"
+
+    def __init__(self, law):
+        self.law = law
+        self.printer = None
+
+    def integer(self, value, bits=None):
+        """A C literal of ``value`` in the arithmetic's (or a ``bits``-wide) type."""
+        bits = bits or self.law.fmt.acc_bits
+        value = int(value)
+        if value == -(2 ** (bits - 1)):
+            return f"(-INT{bits}_C({2 ** (bits - 1) - 1}) - 1)"
+        return f"INT{bits}_C({value})"
+
+    def condition(self, cond):
+        return f"x{cond.feature} {RIGHT_OPERATOR} {self.integer(self.law.thresholds[cond.node])}"
+
+    def if_else(self, test, then_lines, else_lines):
+        return _CDialect.if_else(self, test, then_lines, else_lines)
+
+    def prologue(self, n_features, features):
+        acc = self.law.acc_type
+        return [f"const {acc} x{j} = x[{j}];" for j in range(n_features)]
+
+    def nan_guard(self, n_features, n_outputs):
+        return []  # integers have no NaN
+
+    def leaf_programs(self, model, what):
+        return {leaf: self.law.leaves.get(leaf) for leaf in _leaf_ids(model.tree_)}
+
+    def _store(self, values):
+        io = self.law.io_type
+        values = [f"({io}){v}" for v in values]
+        if self.law.n_outputs == 1:
+            return [f"return {values[0]};"]
+        return [f"y[{o}] = {v};" for o, v in enumerate(values)] + ["return;"]
+
+    def leaf_lines(self, node, prog):
+        law, acc, n = self.law, self.law.acc_type, self.law.n
+        if prog is None:
+            return ["/* no integer state reaches this leaf */", *self._store(["0"] * law.n_outputs)]
+        lines = [f"const {acc} {_C_PREFIX}d{j} = x{j} {'-' if prog.center[j] >= 0 else '+'} "
+                 f"{self.integer(abs(prog.center[j]))};" for j in prog.variables]
+        names = {}
+        for j in prog.variables:
+            e = [0] * law.n_features
+            e[j] = 1
+            names[tuple(e)] = f"{_C_PREFIX}d{j}"
+        for k, (exps, parent, j) in enumerate(prog.monomials):
+            names[exps] = f"{_C_PREFIX}m{k}"
+            lines.append(f"const {acc} {names[exps]} = ({names[parent]} * {_C_PREFIX}d{j}) >> {n};")
+        values = []
+        for o, out in enumerate(prog.outputs):
+            total = self.integer(out["const"])
+            for B, exps in out["terms"]:
+                total += f" + {self.integer(B)} * {names[exps]}"
+            r = f"{_C_PREFIX}r{o}"
+            lines.append(f"const {acc} {r} = ({total}) >> {out['F']};")
+            lo, hi = (self.integer(v) for v in law.clip[o])
+            values.append(f"({r} < {lo} ? {lo} : ({r} > {hi} ? {hi} : {r}))")
+        return lines + self._store(values)
+
+
 def _emit_function_body(model, dialect, what):
     """The statements of the one-state function, unindented, and the leaf programs.
 
@@ -494,13 +570,10 @@ def _emit_function_body(model, dialect, what):
     else {left}``, a leaf its temporaries and its return.
     """
     tree = model.tree_
-    programs = _leaf_programs(model, what)
-    printer = dialect.printer
+    programs = dialect.leaf_programs(model, what)
 
     def on_leaf(node, path):
-        temps, outputs = programs[node]
-        lines = [dialect.assign(sym, printer.doprint(expr)) for sym, expr in temps]
-        return lines + dialect.leaf_return([_sum_code(terms, dialect) for terms in outputs])
+        return dialect.leaf_lines(node, programs[node])
 
     def on_split(cond, left, right, path):
         return dialect.if_else(dialect.condition(cond), right, left)
@@ -684,10 +757,15 @@ class CCode:
         ``void batch_name(const T *X, T *Y, size_t n)``: ``n`` states stored
         row-major in ``X`` (``n * n_features`` values), outputs row-major in
         ``Y`` (``n * n_outputs``).
-    dtype : {"double", "float"}
-        C type of inputs, outputs and arithmetic.
+    dtype : str
+        ``"double"``, ``"float"`` (the C type of inputs, outputs and
+        arithmetic) or a fixed-point format (``"q15"``, ``"q31"``, ...).
     n_features, n_outputs : int
         Lengths of one state and one action.
+    fixed : FixedPointLaw or None
+        For a fixed-point ``dtype``: the integer program, its scaling
+        (``quantize`` / ``dequantize``), its Python model (``evaluate``) and
+        its certified error (``bound``, ``bound_away``).
     """
 
     source: str
@@ -697,6 +775,7 @@ class CCode:
     dtype: str
     n_features: int
     n_outputs: int
+    fixed: object = None
 
     def write(self, directory, stem=None):
         """Write ``<stem>.c`` and ``<stem>.h`` into ``directory``.
@@ -737,7 +816,7 @@ def _c_mod_helper(T):
     )
 
 
-def to_c(model, function_name="control_law", dtype="double"):
+def to_c(model, function_name="control_law", dtype="double", box=None):
     """Generate a self-contained C99 function (and header) computing the law.
 
     The code has the splits as nested ``if`` statements following the
@@ -771,13 +850,31 @@ def to_c(model, function_name="control_law", dtype="double"):
         identifier of the generated code (``x``, ``y``, ``X``, ``Y``, ``n``,
         ``i``, ``x0``, ..., ``t0``, ..., ``sks_*``) and not reserved to the
         C implementation (``__*``, ``_[A-Z]*``).
-    dtype : {"double", "float"}, default="double"
+    dtype : {"double", "float", "q15", "q31", "q<n>"}, default="double"
         C type used throughout. ``"double"`` agrees with ``predict`` to about
         1e-15 relative; ``"float"`` (``expf`` etc., ``f`` literals) to about
         1e-6 relative. With ``"float"`` the thresholds are rounded up to the
         next float, so a float state takes the branch ``predict`` gives
         that same (float) state; a threshold above the largest float becomes
-        ``HUGE_VALF`` (only ``+inf`` goes right).
+        ``HUGE_VALF`` (only ``+inf`` goes right). An oblique split's form is
+        computed in double even then (so that it routes as ``predict``).
+
+        ``"q15"``, ``"q31"`` or ``"q<n>"`` (``1 <= n <= 31``): fixed point
+        Q0.n over ``box``, integers only (no floating point, no division,
+        ``<stdint.h>``; ``int16_t`` in and out with ``int32_t`` arithmetic for
+        q15, ``int32_t`` and ``int64_t`` for q31). Inputs and outputs are the
+        scaled integers of :class:`~sktree_symbolic.export.FixedPointLaw`
+        (``code.fixed.quantize`` / ``dequantize``); the formats are chosen
+        per leaf and output so that nothing overflows over the box, output
+        clipping is applied in integers, and outputs saturate to the format.
+        Only polynomial leaves (products and integer powers of the inputs)
+        and axis-aligned splits are accepted; a basis function using
+        ``exp``, ``sin``, a division, ... is refused with a ``ValueError``
+        naming it. ``code.fixed.bound`` is the certified error against the
+        law over the box (see :mod:`sktree_symbolic.export.fixed`).
+    box : array-like of shape (n_features, 2), optional
+        ``(lower, upper)`` per feature: the states a fixed-point law covers.
+        Required by the fixed-point dtypes, refused by the others.
 
     Returns
     -------
@@ -802,18 +899,33 @@ def to_c(model, function_name="control_law", dtype="double"):
     >>> print(code.header.splitlines()[-6])  # doctest: +SKIP
     double control_law(const double *x);
     """
+    from .fixed import fixed_point_law, parse_fixed_dtype
+
     check_is_fitted(model, "tree_")
     _check_identifier(function_name, "C")
-    if dtype not in ("double", "float"):
-        raise ValueError(f'dtype must be "double" or "float"; got {dtype!r}.')
+    fmt = parse_fixed_dtype(dtype)
+    if dtype not in ("double", "float") and fmt is None:
+        raise ValueError(f'dtype must be "double" or "float", or a fixed-point format "q15", "q31" '
+                         f'or "q<n>"; got {dtype!r}.')
+    if fmt is not None and box is None:
+        raise ValueError(f"dtype={dtype!r} needs box=[(lower, upper), ...] per feature: the states the "
+                         "fixed-point law must cover (its scaling and error bound are over that box).")
+    if fmt is None and box is not None:
+        raise ValueError(f"box is used by the fixed-point dtypes only; dtype={dtype!r} takes none.")
     batch_name = f"{function_name}_batch"
     tree = model.tree_
     n_features, n_outputs = model.n_features_in_, tree.n_outputs
     bounds = _clip_bounds(model)
-    dialect = _CDialect(dtype, n_outputs, bounds)
+    fixed = None
+    if fmt is None:
+        dialect = _CDialect(dtype, n_outputs, bounds)
+        T = dtype
+    else:
+        fixed = fixed_point_law(model, box, dtype)
+        dialect = _FixedDialect(fixed)
+        T = fixed.io_type
     body, programs = _emit_function_body(model, dialect, "to_c")
     features = _feature_names(model)
-    T = dtype
     single = n_outputs == 1
     evaluator = f"{_C_PREFIX}law"
     if single:
@@ -848,22 +960,29 @@ def to_c(model, function_name="control_law", dtype="double"):
             + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr))
             + " *"
         )
-        + " Compile as C99 and link with -lm; not with -ffast-math\n"
-        " * (it removes the NaN checks).\n"
-        " */\n"
+        + (" Compile as C99 and link with -lm; not with -ffast-math\n"
+           " * (it removes the NaN checks).\n" if fixed is None else _fixed_doc(fixed))
+        + " */\n"
     )
     guard = f"SKTREE_SYMBOLIC_{function_name.upper()}_H"
     header = (
-        f"#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n\n{doc}\n"
+        f"#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n"
+        + ("" if fixed is None else "#include <stdint.h>\n")
+        + f"\n{doc}\n"
         "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
         f"{signature};\n{batch_signature};\n\n"
         "#ifdef __cplusplus\n}\n#endif\n\n"
         f"#endif /* {guard} */\n"
     )
-    uses_mod = any(expr.has(sympy.Mod) for temps, outputs in programs.values()
-                   for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
+    uses_mod = fixed is None and any(
+        expr.has(sympy.Mod) for temps, outputs in programs.values()
+        for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
+    includes = ("#include <math.h>\n#include <stddef.h>\n\n" if fixed is None else
+                "#include <stddef.h>\n#include <stdint.h>\n\n"
+                "/* The code needs >> of a negative value to be arithmetic (gcc, clang, armcc). */\n"
+                f"typedef char {_C_PREFIX}arithmetic_shift[((-1) >> 1) == -1 ? 1 : -1];\n\n")
     source = (
-        f"{doc}\n#include <math.h>\n#include <stddef.h>\n\n"
+        f"{doc}\n{includes}"
         + (_c_mod_helper(T) if uses_mod else "")
         + f"{static_signature}\n{{\n" + "\n".join(_indented(body, dialect)) + "\n}\n\n"
         f"{signature}\n{{\n{public_body}\n}}\n\n"
@@ -873,4 +992,23 @@ def to_c(model, function_name="control_law", dtype="double"):
         "    }\n}\n"
     )
     return CCode(source=source, header=header, function_name=function_name,
-                 batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs)
+                 batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs,
+                 fixed=fixed)
+
+
+def _fixed_doc(law):
+    """The header comment's lines on a fixed-point law's scaling and certified error."""
+    n = law.n
+    lines = [f" Fixed point Q0.{n} ({law.io_type} in and out, {law.acc_type}",
+             " * arithmetic, no floating point, no division). Over the box",
+             " * it was designed for:"]
+    for j, (lo, hi) in enumerate(law.box):
+        c, h = float(law.input_center[j]), float(law.input_scale[j])
+        lines.append(f" *   x[{j}] in [{float(lo)!r}, {float(hi)!r}]: state = {c!r} + {h!r} * x[{j}] / 2^{n}")
+    for o in range(law.n_outputs):
+        target = "y" if law.n_outputs == 1 else f"y[{o}]"
+        c, s = float(law.output_center[o]), float(law.output_scale[o])
+        lines.append(f" *   {target}: action = {c!r} + {s!r} * {target} / 2^{n}, certified |error| <= "
+                     f"{law.bound_away[o]:.3g} away from")
+        lines.append(f" *     split thresholds, <= {law.bound[o]:.3g} over the whole box")
+    return "\n".join(lines) + "\n"
