@@ -1,0 +1,83 @@
+"""Cross-compiled laws in QEMU: flash, stack, instruction counts, bit-for-bit equal to the host build."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _export_models import needs_cc, step_tree, two_feature_tree, two_output_tree
+
+from sktree_symbolic.embedded import APT_PACKAGES, TARGETS, leaf_states, measure, missing_tools
+from sktree_symbolic.embedded._build import build_object, target
+from sktree_symbolic.embedded._qemu import run_law
+from sktree_symbolic.export import to_c
+
+_MISSING = missing_tools()
+needs_arm = pytest.mark.skipif(
+    bool(_MISSING),
+    reason=f"{', '.join(_MISSING)} not installed (apt-get install -y {' '.join(APT_PACKAGES)})",
+)
+
+
+def _box(X):
+    return np.column_stack([X.min(axis=0), X.max(axis=0)])
+
+
+@needs_cc
+@needs_arm
+@pytest.mark.parametrize(("target_name", "dtype", "name"), [
+    ("cortex-m4", "float", "two_feature"),  # a*b + c: fused on the M4 unless contraction is off
+    ("cortex-m4", "float", "two_output"),
+    ("cortex-m3", "float", "two_feature"),
+    ("cortex-m0plus", "q15", "two_feature"),
+    ("cortex-m0plus", "q31", "two_output"),
+    ("cortex-m4", "q15", "two_output"),
+])
+def test_law_runs_in_qemu_bit_for_bit(target_name, dtype, name):
+    model, X, _ = {"two_feature": two_feature_tree, "two_output": two_output_tree}[name]()
+    r = measure(model, target_name, dtype, _box(X), n_states=150, seed=3)
+    assert r.board == TARGETS[target_name].board
+    assert r.bit_exact_vs_host and r.n_differ_from_host == 0 and r.batch_mismatches == 0
+    assert r.n_states == 150 + model.tree_.n_leaves
+    assert 0 < r.flash < 512 and r.bss == 0 and r.data == 0
+    assert r.stack_qemu >= r.stack - 8 and r.stack_qemu <= 128
+    assert r.worst_instructions >= r.mean_instructions > 5
+    if dtype == "float":
+        np.testing.assert_array_less(r.max_abs_error, 1e-6 * (1 + np.abs(r.output_span)))
+        soft = target_name != "cortex-m4"
+        assert any(c.startswith("__aeabi_f") for c in r.library_calls) == soft
+    else:
+        assert np.all(np.array(r.max_abs_error) <= np.array(r.bound))
+        # integer only: no float or double helper, no division
+        assert not [c for c in r.library_calls if c.startswith(("__aeabi_f", "__aeabi_d")) or "div" in c]
+
+
+@needs_cc
+@needs_arm
+def test_instruction_counts_are_per_call_and_per_leaf(tmp_path):
+    # Integer code has no data-dependent timing: every state of a leaf costs the same
+    # number of instructions, and the leaves of a deeper path cost more.
+    model, X, _ = two_feature_tree()
+    box = _box(X)
+    code = to_c(model, dtype="q15", box=box)
+    law = code.fixed
+    rng = np.random.default_rng(0)
+    S = np.vstack([leaf_states(model, box), rng.uniform(box[:, 0], box[:, 1], (60, 2))])
+    Q = law.quantize(S)
+    tgt = target("cortex-m3")
+    obj = build_object(code, tgt, str(tmp_path))
+    run = run_law(code, obj.path, tgt, Q.astype(np.int16), str(tmp_path))
+    assert run.instructions.shape == (len(S),)
+    np.testing.assert_array_equal(run.Y.astype(np.int64), law.evaluate(Q))
+    leaves = law.route(Q)
+    for leaf in np.unique(leaves):
+        assert len(set(run.instructions[leaves == leaf])) == 1
+    assert len(set(run.instructions)) > 1
+
+
+def test_measure_without_toolchain_says_what_to_install(monkeypatch):
+    monkeypatch.setenv("PATH", "/nonexistent")
+    model, X, _ = step_tree()
+    with pytest.raises(ValueError, match="target must be one of"):
+        measure(model, "cortex-a53", "float", _box(X))
+    with pytest.raises(RuntimeError, match="apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi"):
+        measure(model, "cortex-m4", "float", _box(X))
