@@ -81,3 +81,23 @@ def test_measure_without_toolchain_says_what_to_install(monkeypatch):
         measure(model, "cortex-a53", "float", _box(X))
     with pytest.raises(RuntimeError, match="apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi"):
         measure(model, "cortex-m4", "float", _box(X))
+
+
+@needs_cc
+@needs_arm
+def test_command_line(tmp_path, capsys):
+    import json
+    import pickle
+
+    from sktree_symbolic.embedded.__main__ import main
+
+    model, X, _ = two_feature_tree()
+    path = tmp_path / "law.pkl"
+    path.write_bytes(pickle.dumps(model))
+    box = json.dumps(_box(X).tolist())
+    assert main([str(path), "--target", "cortex-m0plus", "--dtype", "q15", "--box", box,
+                 "--n-states", "40"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["target"] == "cortex-m0plus" and report["bit_exact_vs_host"] is True
+    assert main([str(path), "--target", "cortex-m4", "--dtype", "q15", "--box", "[[0, 1]]"]) == 2
+    assert "box must be finite" in capsys.readouterr().err
