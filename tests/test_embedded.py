@@ -101,3 +101,41 @@ def test_command_line(tmp_path, capsys):
     assert report["target"] == "cortex-m0plus" and report["bit_exact_vs_host"] is True
     assert main([str(path), "--target", "cortex-m4", "--dtype", "q15", "--box", "[[0, 1]]"]) == 2
     assert "box must be finite" in capsys.readouterr().err
+
+
+def _van_de_vusse_sized():
+    """6 inputs, 2 outputs, 16 leaves (depth 4), 7 linear terms per leaf and output: 224 coefficients."""
+    from sktree_symbolic import SymbolicTreeRegressor
+    from sktree_symbolic._tree import Leaf, Split, SymbolicTree
+
+    rng = np.random.default_rng(26)
+    box = np.array([[0.3, 1.3], [0.3, 0.9], [110, 140], [100, 140], [5, 100], [-8500, 0]], dtype=float)
+    X = rng.uniform(box[:, 0], box[:, 1], (50, 6))
+    model = SymbolicTreeRegressor(max_depth=0, basis="linear", clip_bounds=[[5, 100], [-8500, 0]]).fit(
+        X, rng.normal(size=(50, 2)))
+
+    def grow(depth, lo, hi):
+        if depth == 0:
+            return Leaf(samples=np.zeros(0, dtype=int), coef=rng.normal(size=(2, 7)) * [[50], [4000]])
+        f = int(rng.integers(6))
+        t = float(rng.uniform(lo[f] + 0.3 * (hi[f] - lo[f]), hi[f] - 0.3 * (hi[f] - lo[f])))
+        left_hi, right_lo = hi.copy(), lo.copy()
+        left_hi[f], right_lo[f] = t, t
+        return Split(f, t, left=grow(depth - 1, lo, left_hi), right=grow(depth - 1, right_lo, hi))
+
+    model.tree_ = SymbolicTree(grow(4, box[:, 0].copy(), box[:, 1].copy()), 2, 7, 6)
+    return model, box
+
+
+@needs_cc
+@needs_arm
+def test_van_de_vusse_sized_law_fits_the_goals_with_the_table_layout():
+    # the issue's goal on a Cortex-M4F: flash <= 2 kB, stack <= 64 B, worst path <= 400 instructions
+    model, box = _van_de_vusse_sized()
+    assert model.tree_.n_leaves == 16 and np.count_nonzero(model.tree_.coef3[model.tree_.is_leaf]) == 224
+    table = measure(model, "cortex-m4", "float", box, n_states=100, layout="table")
+    assert table.bit_exact_vs_host and table.batch_mismatches == 0
+    assert table.flash <= 2048 and table.stack <= 64 and table.stack_qemu <= 64
+    assert table.worst_instructions <= 400
+    unrolled = measure(model, "cortex-m4", "float", box, n_states=20)
+    assert unrolled.flash > 2048 > table.flash

@@ -46,3 +46,33 @@ def test_every_function_in_float_uses_the_f_variant():
     X = np.linspace(0.15, 0.85, 50).reshape(-1, 1)
     expected = model.predict(X)
     np.testing.assert_allclose(law.predict(X), expected, rtol=1e-5, atol=1e-5 * np.abs(expected).max())
+
+
+@needs_cc
+@pytest.mark.parametrize("dtype", ["float", "double"])
+@pytest.mark.parametrize("name", ["step", "two_feature", "depth0", "two_output"])
+def test_table_layout_equals_unrolled_bit_for_bit(name, dtype):
+    model, X, _ = ALL[name]()
+    flags = STRICT if dtype == "float" else ("-O2", "-Wall", "-Wextra", "-Werror")
+    table = to_c(model, dtype=dtype, layout="table")
+    assert "static const" in table.source and ("double" not in table.source) == (dtype == "float")
+    a = compile_c(to_c(model, dtype=dtype), flags=flags)
+    b = compile_c(table, flags=flags)
+    S = np.vstack([X, random_states(X, 2000, seed=5, widen=0.5)])
+    S[::97, 0] = np.nan
+    ya, yb = a.predict(S), b.predict(S)
+    np.testing.assert_array_equal(ya.view(np.uint8), yb.view(np.uint8))
+    assert np.isnan(yb.reshape(len(S), -1)[::97]).all()
+
+
+def test_table_layout_refusals():
+    from _export_models import exp_tree
+
+    model, X, _ = exp_tree()
+    with pytest.raises(ValueError, match=r'layout="table" needs every used basis function to be a product'):
+        to_c(model, layout="table")
+    with pytest.raises(ValueError, match='layout must be "unrolled" or "table"'):
+        to_c(model, layout="tables")
+    model, X, _ = ALL["two_feature"]()
+    with pytest.raises(ValueError, match='layout="table" is implemented for dtype="double" and "float"'):
+        to_c(model, dtype="q15", box=[[-1, 1], [-1, 1]], layout="table")

@@ -53,6 +53,7 @@ class EmbeddedReport:
     target: str
     board: str
     dtype: str
+    layout: str
     opt: str
     flash: int
     text: int
@@ -91,7 +92,7 @@ def leaf_states(model, box):
 
 
 def measure(model, target_name, dtype="float", box=None, n_states=300, seed=0, opt="-Os",
-            function_name="control_law", directory=None):
+            function_name="control_law", directory=None, layout="unrolled"):
     """Cross-compile, measure and run a law on an emulated Cortex-M.
 
     Parameters
@@ -110,6 +111,8 @@ def measure(model, target_name, dtype="float", box=None, n_states=300, seed=0, o
     opt : str, default="-Os"
         Optimisation flag of the cross compiler.
     function_name : str, default="control_law"
+    layout : {"unrolled", "table"}, default="unrolled"
+        Of :func:`~sktree_symbolic.export.to_c`.
     directory : str or None
         Where to build (kept); ``None``: a temporary directory.
 
@@ -148,7 +151,7 @@ def measure(model, target_name, dtype="float", box=None, n_states=300, seed=0, o
 
     box = _check_box(model, box)
     fixed = parse_fixed_dtype(dtype) is not None
-    code = to_c(model, function_name=function_name, dtype=dtype, box=box if fixed else None)
+    code = to_c(model, function_name=function_name, dtype=dtype, box=box if fixed else None, layout=layout)
     rng = np.random.default_rng(seed)
     S = np.vstack([leaf_states(model, box), rng.uniform(box[:, 0], box[:, 1], (n_states, len(box)))])
     if fixed:
@@ -179,7 +182,7 @@ def measure(model, target_name, dtype="float", box=None, n_states=300, seed=0, o
     counts = run.instructions
     worst = int(counts.max()) if counts.size else 0
     return EmbeddedReport(
-        target=tgt.name, board=tgt.board, dtype=dtype, opt=opt, flash=obj.flash, text=obj.text,
+        target=tgt.name, board=tgt.board, dtype=dtype, layout=layout, opt=opt, flash=obj.flash, text=obj.text,
         data=obj.data, bss=obj.bss, stack=obj.stack, stack_qemu=run.stack, library_calls=helpers,
         n_states=len(S), worst_instructions=worst,
         mean_instructions=float(counts.mean()) if counts.size else 0.0,

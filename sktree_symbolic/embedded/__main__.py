@@ -28,6 +28,7 @@ def main(argv=None):
     parser.add_argument("--n-states", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--opt", default="-Os", help="optimisation flag (-Os, -O2)")
+    parser.add_argument("--layout", choices=("unrolled", "table"), default="unrolled")
     parser.add_argument("--keep", help="build in this directory and keep the files")
     args = parser.parse_args(argv)
     text = open(args.box).read() if os.path.exists(args.box) else args.box
@@ -41,7 +42,7 @@ def main(argv=None):
         os.makedirs(args.keep, exist_ok=True)
     try:
         report = measure(model, args.target, args.dtype, box, n_states=args.n_states, seed=args.seed,
-                         opt=args.opt, directory=args.keep)
+                         opt=args.opt, directory=args.keep, layout=args.layout)
     except (RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -585,6 +585,117 @@ def _emit_function_body(model, dialect, what):
     return lines, programs
 
 
+def _monomial_indices(model, what):
+    """Each used basis function as the inputs it multiplies: ``{k: (j, j, ...)}`` (empty: 1).
+
+    The table layout computes a term as ``c * (x_a * x_b * ...)``, the product
+    first, as ``predict`` does; it needs every used basis function to be a
+    monomial with coefficient 1 (the ``linear``, ``polynomial`` and ``cubic``
+    presets).
+    """
+    syms = _code_symbols(model.n_features_in_)
+    exprs = _basis_expressions(model, syms, what)
+    coef = model.tree_.coef3[model.tree_.is_leaf]
+    out = {}
+    for k in np.flatnonzero(np.any(coef != 0, axis=(0, 1))):
+        powers = sympy.Poly(exprs[k], *syms).terms() if exprs[k].is_polynomial(*syms) else None
+        if not powers or len(powers) != 1 or powers[0][1] != 1:
+            raise ValueError(
+                f'layout="table" needs every used basis function to be a product of inputs (the '
+                f"linear, polynomial and cubic presets); basis function {k} is {exprs[k]}. Use "
+                'layout="unrolled".'
+            )
+        out[int(k)] = tuple(j for j, e in enumerate(powers[0][0]) for _ in range(e))
+    return out
+
+
+def _table_body(model, dialect, what):
+    """The one-state function as tables walked by two loops: the tree, then the leaf's terms.
+
+    ``sks_node`` holds per branching node the feature, the threshold and the
+    two children (a branching node's index, or ``~leaf`` for a leaf);
+    ``sks_coef`` / ``sks_var`` every term of every leaf and output (``var``:
+    the inputs it multiplies, ``0`` for the constant 1 and ``j + 1`` for
+    ``x[j]``), in the basis's order, with ``sks_first`` the start of each
+    leaf's and output's run. Same routing and same rounding as the unrolled
+    code: the product first, then the coefficient, summed in the basis's order.
+
+    Returns ``(declarations, body)``: file-scope lines and the function's lines.
+    """
+    tree = model.tree_
+    if np.any(tree.is_oblique):
+        raise ValueError('layout="table" supports axis-aligned splits only; use layout="unrolled".')
+    mono = _monomial_indices(model, what)
+    degree = max([len(v) for v in mono.values()] + [1])
+    T, n_out, p = dialect.dtype, tree.n_outputs, model.n_features_in_
+    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
+    leaves = _leaf_ids(tree)
+    inner_index = {node: i for i, node in enumerate(inner)}
+    leaf_index = {node: i for i, node in enumerate(leaves)}
+
+    def child(node):
+        node = int(node)
+        return inner_index[node] if node in inner_index else ~leaf_index[node]
+
+    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    decl = ["#include <stdint.h>", ""]
+    if inner:
+        decl += [f"static const struct {{ {T} threshold; {child_type} child[2]; uint8_t feature; }} "
+                 f"{_C_PREFIX}node[{len(inner)}] = {{"]
+        for node in inner:
+            decl.append(f"    {{{dialect.threshold(tree.threshold[node])}, "
+                        f"{{{child(tree.children_left[node])}, {child(tree.children_right[node])}}}, "
+                        f"{int(tree.feature[node])}}},")
+        decl.append("};")
+    coefs, variables, first = [], [], [0]
+    for leaf in leaves:
+        for o in range(n_out):
+            for k, c in enumerate(tree.coef3[leaf, o]):
+                if c != 0:
+                    coefs.append(dialect.number(c))
+                    idx = [j + 1 for j in mono[k]]
+                    variables.append(idx + [0] * (degree - len(idx)))
+            first.append(len(coefs))
+    index_type = "uint8_t" if len(coefs) < 256 else "uint16_t"
+    decl += [f"static const {index_type} {_C_PREFIX}first[{len(first)}] = {{{', '.join(map(str, first))}}};"]
+    if coefs:
+        decl += [f"static const {T} {_C_PREFIX}coef[{len(coefs)}] = {{", *(f"    {c}," for c in coefs), "};",
+                 f"static const uint8_t {_C_PREFIX}var[{len(coefs)}][{degree}] = {{",
+                 *(f"    {{{', '.join(map(str, v))}}}," for v in variables), "};"]
+    one = dialect.number(1.0)
+    body = [f"for (int j = 0; j < {p}; ++j) {{",
+            "    if (isnan(x[j])) {",
+            *((f"        y[{o}] = NAN;" for o in range(n_out)) if n_out > 1 else ()),
+            f"        return{' NAN' if n_out == 1 else ''};",
+            "    }",
+            "}"]
+    if inner:
+        body += [f"int {_C_PREFIX}n = 0;",
+                 f"while ({_C_PREFIX}n >= 0) {{",
+                 f"    const int f = {_C_PREFIX}node[{_C_PREFIX}n].feature;",
+                 f"    {_C_PREFIX}n = {_C_PREFIX}node[{_C_PREFIX}n].child[x[f] {RIGHT_OPERATOR} "
+                 f"{_C_PREFIX}node[{_C_PREFIX}n].threshold];",
+                 "}",
+                 f"const int {_C_PREFIX}leaf = ~{_C_PREFIX}n;"]
+    else:
+        body += [f"const int {_C_PREFIX}leaf = 0;"]
+    # index 0 is the constant 1 (no copy of the state on the stack), j + 1 is x[j]
+    factors = [f"({_C_PREFIX}var[k][{d}] ? x[{_C_PREFIX}var[k][{d}] - 1] : {one})" for d in range(degree)]
+    product = " * ".join(factors)
+    body += [f"{T} {_C_PREFIX}acc[{n_out}];",
+             f"for (int o = 0; o < {n_out}; ++o) {{",
+             f"    {T} s = {dialect.number(0.0)};",
+             f"    for (int k = {_C_PREFIX}first[{_C_PREFIX}leaf * {n_out} + o]; "
+             f"k < {_C_PREFIX}first[{_C_PREFIX}leaf * {n_out} + o + 1]; ++k) {{",
+             f"        const {T} phi = {product};",
+             f"        s = s + {_C_PREFIX}coef[k] * phi;" if coefs else "",
+             "    }",
+             f"    {_C_PREFIX}acc[o] = s;",
+             "}"]
+    body += dialect.leaf_return([f"{_C_PREFIX}acc[{o}]" for o in range(n_out)])
+    return decl, [line for line in body if line != ""]
+
+
 def _indented(lines, dialect, depth=1):
     return [dialect.indent * depth + line for line in lines]
 
@@ -816,7 +927,7 @@ def _c_mod_helper(T):
     )
 
 
-def to_c(model, function_name="control_law", dtype="double", box=None):
+def to_c(model, function_name="control_law", dtype="double", box=None, layout="unrolled"):
     """Generate a self-contained C99 function (and header) computing the law.
 
     The code has the splits as nested ``if`` statements following the
@@ -875,6 +986,13 @@ def to_c(model, function_name="control_law", dtype="double", box=None):
     box : array-like of shape (n_features, 2), optional
         ``(lower, upper)`` per feature: the states a fixed-point law covers.
         Required by the fixed-point dtypes, refused by the others.
+    layout : {"unrolled", "table"}, default="unrolled"
+        ``"unrolled"``: nested ``if`` statements and one expression per leaf
+        (fastest). ``"table"`` (``double`` and ``float``, axis splits,
+        bases of monomials: the ``linear``, ``polynomial``, ``cubic``
+        presets): the tree and the terms as ``const`` arrays walked by two
+        loops, much smaller for large laws (flash on a microcontroller) and
+        a few times slower; the same routing and rounding as ``"unrolled"``.
 
     Returns
     -------
@@ -912,6 +1030,11 @@ def to_c(model, function_name="control_law", dtype="double", box=None):
                          "fixed-point law must cover (its scaling and error bound are over that box).")
     if fmt is None and box is not None:
         raise ValueError(f"box is used by the fixed-point dtypes only; dtype={dtype!r} takes none.")
+    if layout not in ("unrolled", "table"):
+        raise ValueError(f'layout must be "unrolled" or "table"; got {layout!r}.')
+    if layout == "table" and fmt is not None:
+        raise ValueError('layout="table" is implemented for dtype="double" and "float"; fixed-point '
+                         'laws are unrolled (layout="unrolled").')
     batch_name = f"{function_name}_batch"
     tree = model.tree_
     n_features, n_outputs = model.n_features_in_, tree.n_outputs
@@ -924,7 +1047,12 @@ def to_c(model, function_name="control_law", dtype="double", box=None):
         fixed = fixed_point_law(model, box, dtype)
         dialect = _FixedDialect(fixed)
         T = fixed.io_type
-    body, programs = _emit_function_body(model, dialect, "to_c")
+    tables = []
+    if layout == "table":
+        tables, body = _table_body(model, dialect, "to_c")
+        programs = {}
+    else:
+        body, programs = _emit_function_body(model, dialect, "to_c")
     features = _feature_names(model)
     single = n_outputs == 1
     evaluator = f"{_C_PREFIX}law"
@@ -983,6 +1111,7 @@ def to_c(model, function_name="control_law", dtype="double", box=None):
                 f"typedef char {_C_PREFIX}arithmetic_shift[((-1) >> 1) == -1 ? 1 : -1];\n\n")
     source = (
         f"{doc}\n{includes}"
+        + ("\n".join(tables) + "\n\n" if tables else "")
         + (_c_mod_helper(T) if uses_mod else "")
         + f"{static_signature}\n{{\n" + "\n".join(_indented(body, dialect)) + "\n}\n\n"
         f"{signature}\n{{\n{public_body}\n}}\n\n"
