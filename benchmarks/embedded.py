@@ -2,6 +2,7 @@
 
     python benchmarks/embedded.py                 # every case, target and dtype; markdown tables
     python benchmarks/embedded.py --case van_de_vusse_cstr --target cortex-m4 --json out.json
+    python benchmarks/embedded.py --closed-loop   # closed-loop loss of the float64, float, q15, q31 laws
 
 The laws are the ones the case studies stored, ``docs/case_studies/<case>/law.py``
 (``to_python()`` of the fitted tree): each is parsed back into a
@@ -33,8 +34,11 @@ from sktree_symbolic.embedded import TARGETS, measure  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("double_integrator", "exothermic_cstr", "van_de_vusse_cstr")
-DTYPES = {"cortex-m4": ("float", "q15", "q31"), "cortex-m3": ("float", "q15", "q31"),
-          "cortex-m0plus": ("q15", "q31", "float")}
+#: (dtype, layout) per target; the table layout is the one for large laws' flash
+BUILDS = {"cortex-m4": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q31", "unrolled")),
+          "cortex-m3": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q31", "unrolled")),
+          "cortex-m0plus": (("q15", "unrolled"), ("q31", "unrolled"), ("float", "unrolled"),
+                            ("float", "table"))}
 
 
 def _leaf_values(stmts, syms):
@@ -110,27 +114,92 @@ def load_case_law(case):
     return model, box
 
 
+class _Policy:
+    """``z -> clip(law(z), input bounds)``: the float64 law (``predict``) or a fixed-point one
+    (its Python integer model, equal bit for bit to the generated C)."""
+
+    def __init__(self, model, lo, hi, fixed=None, float32=False):
+        self.model, self.lo, self.hi, self.fixed, self.float32 = model, lo, hi, fixed, float32
+
+    def __call__(self, z):
+        z = np.asarray(z, dtype=float).reshape(1, -1)
+        if self.fixed is not None:
+            u = self.fixed.predict(z)  # a state outside the box saturates to it
+        elif self.float32:
+            u = self.float32(z.astype(np.float32)).astype(float)
+        else:
+            u = self.model.predict(z)
+        return np.clip(np.asarray(u, dtype=float).ravel(), self.lo, self.hi)
+
+
+def closed_loop_losses(case_name, model, box, dtypes=("q15", "q31", "float")):
+    """Mean closed-loop loss (%) against the stored MPC costs, from the case's 50 stored initial
+    states: the float64 law and each dtype's law (fixed point: its integer model; float: the
+    host build of the float C code)."""
+    from sktree_symbolic import mpc
+    from sktree_symbolic.export import compile_c, fixed_point_law, to_c
+    from sktree_symbolic.mpc import evaluate_closed_loop
+
+    results = json.loads((ROOT / "docs" / "case_studies" / case_name / "results.json").read_text())
+    X0 = np.array(results["initial_states"])
+    j_mpc = np.array(results["models"]["mpc"]["cost"], dtype=float)
+    case = getattr(mpc, case_name)()
+    lo, hi = np.asarray(case.system.input_bounds, dtype=float).T
+    out = {}
+    policies = {"float64": _Policy(model, lo, hi)}
+    for dtype in dtypes:
+        if dtype == "float":
+            law = compile_c(to_c(model, dtype="float"))
+            policies[dtype] = _Policy(model, lo, hi, float32=law.predict)
+        else:
+            policies[dtype] = _Policy(model, lo, hi, fixed=fixed_point_law(model, box, dtype))
+    for name, policy in policies.items():
+        ev = evaluate_closed_loop(case, policy, X0, n_jobs=1)
+        loss = 100 * (np.asarray(ev.cost, dtype=float) - j_mpc) / j_mpc
+        out[name] = dict(mean_loss_pct=float(np.nanmean(loss)), worst_loss_pct=float(np.nanmax(loss)),
+                         n_failed=int(ev.n_failed))
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", choices=CASES + ("all",), default="all")
     parser.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="all")
     parser.add_argument("--n-states", type=int, default=500)
     parser.add_argument("--json", help="write every report here")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="only re-run the closed loops of the float64, float, q15 and q31 laws")
     args = parser.parse_args(argv)
     cases = CASES if args.case == "all" else (args.case,)
     targets = tuple(TARGETS) if args.target == "all" else (args.target,)
     rows = []
     start = time.perf_counter()
+    if args.closed_loop:
+        losses = {}
+        for case in cases:
+            model, box = load_case_law(case)
+            losses[case] = closed_loop_losses(case, model, box)
+            print(json.dumps({case: losses[case]}), flush=True)
+        print("\n| law | " + " | ".join(losses[cases[0]]) + " |")
+        print("|---|" + "---|" * len(losses[cases[0]]))
+        for case, d in losses.items():
+            print(f"| {case} | " + " | ".join(f"{v['mean_loss_pct']:.4f} %" for v in d.values()) + " |")
+        print(f"\nin {time.perf_counter() - start:.0f} s; machine: {machine_info()}")
+        if args.json:
+            payload = {"machine": machine_info(), "closed_loop": losses}
+            Path(args.json).write_text(json.dumps(payload, indent=1))
+        return
     for case in cases:
         model, box = load_case_law(case)
         nnz = int(np.count_nonzero(model.tree_.coef3[model.tree_.is_leaf]))
         for tname in targets:
-            for dtype in DTYPES[tname]:
-                r = measure(model, tname, dtype, box, n_states=args.n_states, seed=0).as_dict()
+            for dtype, layout in BUILDS[tname]:
+                r = measure(model, tname, dtype, box, n_states=args.n_states, seed=0,
+                            layout=layout).as_dict()
                 r.update(case=case, leaves=int(model.tree_.n_leaves), nonzero=nnz,
                          n_features=model.n_features_in_, n_outputs=int(model.tree_.n_outputs))
                 rows.append(r)
-                print(json.dumps({k: r[k] for k in ("case", "target", "dtype", "flash", "stack",
+                print(json.dumps({k: r[k] for k in ("case", "target", "dtype", "layout", "flash", "stack",
                                                      "stack_qemu", "worst_instructions",
                                                      "bit_exact_vs_host", "max_abs_error", "bound_away",
                                                      "bound")}), flush=True)
@@ -138,7 +207,7 @@ def main(argv=None):
     for tname in targets:
         t = TARGETS[tname]
         print(f"\n### {tname} (QEMU {t.board}, {t.clock_hz / 1e6:g} MHz)\n")
-        print("| law | dtype | flash (B) | stack (B): -fstack-usage / QEMU | worst path (instr.) | "
+        print("| law | dtype, layout | flash (B) | stack (B): -fstack-usage / QEMU | worst path (instr.) | "
               f"µs at {t.clock_hz / 1e6:g} MHz, 1 instr./cycle | bit-exact vs host | certified error / "
               "output range (away from thresholds) | measured max error / range | library calls |")
         print("|---|---|---|---|---|---|---|---|---|---|")
@@ -151,8 +220,9 @@ def main(argv=None):
             meas = ", ".join(f"{v:.2g}" for v in np.array(r["max_abs_error"]) / span)
             calls = ", ".join(r["library_calls"]) or "none"
             law = f"{r['case']} ({r['leaves']} leaves, {r['nonzero']} coef.)"
-            print(f"| {law} | {r['dtype']} | {r['flash']} | {r['stack']} / {r['stack_qemu']} | "
-                  f"{r['worst_instructions']} | {r['worst_path_us']:.2f} | "
+            print(f"| {law} | {r['dtype']}, {r['layout']} | {r['flash']} | "
+                  f"{r['stack']} / {r['stack_qemu']} | {r['worst_instructions']} | "
+                  f"{r['worst_path_us']:.2f} | "
                   f"{'yes' if r['bit_exact_vs_host'] else 'NO'} | {cert} | {meas} | {calls} |")
     info = machine_info()
     print(f"\n{len(rows)} builds and runs in {time.perf_counter() - start:.0f} s; machine: {info}")

@@ -654,12 +654,16 @@ def fixed_point_law(model, box, dtype="q15"):
 
     # States near a threshold whose quantised state reaches another leaf.
     whole = list(away[0])
+    zero_centre = [sympy.Rational(v) for v in cF]
+    hR = [sympy.Rational(v) for v in hF]
+    absolute = {leaf: [_leaf_poly(coef3[leaf, o], basis_polys, syms, zero_centre, hR, dsyms)
+                       for o in range(n_out)] for leaf in raw}
     for a_leaf, (qa, qca, polys_a, _, _) in raw.items():
         for b_leaf, (qb, qcb, polys_b, _, _) in raw.items():
             if a_leaf == b_leaf:
                 continue
             # z ranges: A's real region (within one unit of its integer box) near B's quantised box
-            kz, kzh, ok = [], [], True
+            kz, kzh, hull, ok = [], [], [], True
             for j in range(p):
                 a_lo, a_hi = (qa[j][0] - 1) * unit, (qa[j][1] + 1) * unit
                 b_lo, b_hi = qb[j][0] * unit, qb[j][1] * unit
@@ -670,13 +674,25 @@ def fixed_point_law(model, box, dtype="q15"):
                     break
                 kz.append((z_lo - qca[j] * unit, z_hi - qca[j] * unit))
                 kzh.append((zh_lo - qcb[j] * unit, zh_hi - qcb[j] * unit))
+                hull.append((min(z_lo, zh_lo), max(z_hi, zh_hi)))
             if not ok:
                 continue
             for o in range(n_out):
+                # |B(z_hat) - A(z)| <= sup B - inf A over the two slabs (any law), or
+                # <= |B - A| at z_hat (the jump, one polynomial: no cancellation lost) + A's slope
+                # times delta; both hold, the smaller is kept. Clipping is 1-Lipschitz.
                 va = _clip_interval(_poly_interval(polys_a[o], kz), *clipF[o])
                 vb = _clip_interval(_poly_interval(polys_b[o], kzh), *clipF[o])
-                jump = max(vb[1] - va[0], va[1] - vb[0])
-                cross = leaves[b_leaf].outputs[o]["arith"] + jump
+                spread = max(vb[1] - va[0], va[1] - vb[0])
+                pa, pb = absolute[a_leaf][o], absolute[b_leaf][o]
+                diff = {e: pb.get(e, 0) - pa.get(e, 0) for e in set(pa) | set(pb)}
+                jump = _absmax(_poly_interval(diff, hull))
+                lo, hi = clipF[o]
+                if lo is not None and hi is not None:
+                    jump = min(jump, hi - lo)
+                slope = sum((delta * _absmax(_poly_interval(_derivative(pa, j), hull))
+                             for j in range(p)), Fraction(0))
+                cross = leaves[b_leaf].outputs[o]["arith"] + min(spread, jump + slope)
                 whole[o] = max(whole[o], cross)
 
     return FixedPointLaw(
