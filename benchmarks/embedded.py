@@ -3,6 +3,7 @@
     python benchmarks/embedded.py                 # every case, target and dtype; markdown tables
     python benchmarks/embedded.py --case van_de_vusse_cstr --target cortex-m4 --json out.json
     python benchmarks/embedded.py --closed-loop   # closed-loop loss of the float64, float, q15, q31 laws
+    python benchmarks/embedded.py --check-bounds  # the certified bounds against 10^6 states per law
 
 The laws are the ones the case studies stored, ``docs/case_studies/<case>/law.py``
 (``to_python()`` of the fitted tree): each is parsed back into a
@@ -161,12 +162,43 @@ def closed_loop_losses(case_name, model, box, dtypes=("q15", "q31", "float")):
     return out
 
 
+def check_bounds(case_name, model, box, dtype, n=1_000_000, seed=0):
+    """The certified bounds against ``n`` random states of the box and states at, beside and one
+    quantisation step around every split threshold: violations and the largest error / bound."""
+    from sktree_symbolic.export import fixed_point_law
+
+    law = fixed_point_law(model, box, dtype)
+    rng = np.random.default_rng(seed)
+    parts = [rng.uniform(box[:, 0], box[:, 1], (n, len(box)))]
+    tree = model.tree_
+    for node in np.flatnonzero(~tree.is_leaf):
+        f, t = int(tree.feature[node]), float(tree.threshold[node])
+        step = law.input_scale[f] * 2.0**-law.n
+        for v in (t, np.nextafter(t, -np.inf), t - step / 2, t + step / 2, t - step, t + step):
+            if box[f, 0] <= v <= box[f, 1]:
+                S = rng.uniform(box[:, 0], box[:, 1], (2000, len(box)))
+                S[:, f] = v
+                parts.append(S)
+    S = np.vstack(parts)
+    Q = law.quantize(S, outside="raise")
+    err = np.abs(law.dequantize(law.evaluate(Q)).reshape(len(S), -1)
+                 - np.asarray(model.predict(S)).reshape(len(S), -1))
+    same = law.route(Q) == model.apply(S)
+    return dict(case=case_name, dtype=dtype, n_states=len(S), n_crossing=int((~same).sum()),
+                violations_whole_box=int(np.sum(err > law.bound)),
+                violations_away=int(np.sum(err[same] > law.bound_away)),
+                max_error_over_bound_away=(err[same].max(axis=0) / law.bound_away).tolist(),
+                max_error_over_bound=(err.max(axis=0) / law.bound).tolist())
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", choices=CASES + ("all",), default="all")
     parser.add_argument("--target", choices=tuple(TARGETS) + ("all",), default="all")
     parser.add_argument("--n-states", type=int, default=500)
     parser.add_argument("--json", help="write every report here")
+    parser.add_argument("--check-bounds", action="store_true",
+                        help="only check the q15 and q31 certified bounds on 10^6 states per law")
     parser.add_argument("--closed-loop", action="store_true",
                         help="only re-run the closed loops of the float64, float, q15 and q31 laws")
     args = parser.parse_args(argv)
@@ -174,6 +206,13 @@ def main(argv=None):
     targets = tuple(TARGETS) if args.target == "all" else (args.target,)
     rows = []
     start = time.perf_counter()
+    if args.check_bounds:
+        for case in cases:
+            model, box = load_case_law(case)
+            for dtype in ("q15", "q31"):
+                print(json.dumps(check_bounds(case, model, box, dtype)), flush=True)
+        print(f"\nin {time.perf_counter() - start:.0f} s; machine: {machine_info()}")
+        return
     if args.closed_loop:
         losses = {}
         for case in cases:
@@ -209,21 +248,24 @@ def main(argv=None):
         print(f"\n### {tname} (QEMU {t.board}, {t.clock_hz / 1e6:g} MHz)\n")
         print("| law | dtype, layout | flash (B) | stack (B): -fstack-usage / QEMU | worst path (instr.) | "
               f"µs at {t.clock_hz / 1e6:g} MHz, 1 instr./cycle | bit-exact vs host | certified error / "
-              "output range (away from thresholds) | measured max error / range | library calls |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "output range, away from thresholds | same, whole box | measured max error / range | "
+              "library calls |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
             if r["target"] != tname:
                 continue
             span = np.maximum(np.array(r["output_span"]), 1e-300)
             cert = ("-" if r["bound_away"] is None else
                     ", ".join(f"{v:.2g}" for v in np.array(r["bound_away"]) / span))
+            whole = ("-" if r["bound"] is None else
+                     ", ".join(f"{v:.2g}" for v in np.array(r["bound"]) / span))
             meas = ", ".join(f"{v:.2g}" for v in np.array(r["max_abs_error"]) / span)
             calls = ", ".join(r["library_calls"]) or "none"
             law = f"{r['case']} ({r['leaves']} leaves, {r['nonzero']} coef.)"
             print(f"| {law} | {r['dtype']}, {r['layout']} | {r['flash']} | "
                   f"{r['stack']} / {r['stack_qemu']} | {r['worst_instructions']} | "
                   f"{r['worst_path_us']:.2f} | "
-                  f"{'yes' if r['bit_exact_vs_host'] else 'NO'} | {cert} | {meas} | {calls} |")
+                  f"{'yes' if r['bit_exact_vs_host'] else 'NO'} | {cert} | {whole} | {meas} | {calls} |")
     info = machine_info()
     print(f"\n{len(rows)} builds and runs in {time.perf_counter() - start:.0f} s; machine: {info}")
     if args.json:
