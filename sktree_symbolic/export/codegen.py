@@ -1077,19 +1077,8 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
             else f" * {function_name} writes the {n_outputs} outputs to y[0..{n_outputs - 1}].\n"
         )
         + f" * {batch_name} evaluates n states stored row-major in X into Y.\n"
-        " * A state goes right at a split when its test (x[f], or a weighted sum of\n"
-        " * the x[f] for an oblique split) is >= the threshold. NaN in any input\n"
-        + (
-            " * gives NaN. Inputs outside the training range are extrapolated (no\n"
-            " * clipping)."
-            if bounds is None else
-            " * gives NaN. Inputs outside the training range are extrapolated, and\n"
-            " * the result is clipped (a NaN stays NaN):\n"
-            + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr))
-            + " *"
-        )
-        + (" Compile as C99 and link with -lm; not with -ffast-math\n"
-           " * (it removes the NaN checks).\n" if fixed is None else _fixed_doc(fixed))
+        + (_float_routing_doc(bounds, n_outputs) if fixed is None
+           else _fixed_routing_doc(bounds, n_outputs) + _fixed_doc(fixed))
         + " */\n"
     )
     guard = f"SKTREE_SYMBOLIC_{function_name.upper()}_H"
@@ -1123,6 +1112,35 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
     return CCode(source=source, header=header, function_name=function_name,
                  batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs,
                  fixed=fixed)
+
+
+def _float_routing_doc(bounds, n_outputs):
+    return (
+        " * A state goes right at a split when its test (x[f], or a weighted sum of\n"
+        " * the x[f] for an oblique split) is >= the threshold. NaN in any input\n"
+        + (
+            " * gives NaN. Inputs outside the training range are extrapolated (no\n"
+            " * clipping)."
+            if bounds is None else
+            " * gives NaN. Inputs outside the training range are extrapolated, and\n"
+            " * the result is clipped (a NaN stays NaN):\n"
+            + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr))
+            + " *"
+        )
+        + " Compile as C99 and link with -lm; not with -ffast-math\n"
+        " * (it removes the NaN checks).\n"
+    )
+
+
+def _fixed_routing_doc(bounds, n_outputs):
+    return (
+        " * A state goes right at a split when x[f] >= the (integer) threshold.\n"
+        " * Integers have no NaN: check measurements before quantising them; a\n"
+        " * state outside the box below is saturated to it when quantised.\n"
+        + ("" if bounds is None else " * The result is clipped:\n"
+           + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr)))
+        + " *"
+    )
 
 
 def _fixed_doc(law):
