@@ -110,3 +110,36 @@ def test_fixed_refuses_functions_and_bad_arguments():
         law.quantize(_box(X)[:, 1][None] + 1, outside="raise")
     with pytest.raises(ValueError, match="NaN"):
         law.quantize([[np.nan, 0.0]])
+
+
+def _clipped_two_output():
+    import copy
+
+    model, X, Y = two_output_tree()
+    model = copy.deepcopy(model)
+    # one side open, one output clipped inside its range on both sides
+    model.clip_bounds_ = np.array([[-0.5, np.inf], [0.2, 1.5]])
+    return model, X, Y
+
+
+@needs_cc
+@pytest.mark.parametrize("dtype", ["q15", "q31"])
+def test_clipped_law_in_fixed_point(dtype):
+    model, X, _ = _clipped_two_output()
+    code = to_c(model, dtype=dtype, box=_box(X))
+    law = code.fixed
+    # the scaling uses the clipped range: output 1 spans [0.2, 1.5]
+    np.testing.assert_allclose(law.output_range[1], [0.2, 1.5])
+    assert law.output_range[0, 0] == -0.5
+    compiled = compile_c(code, flags=("-O2", "-Wall", "-Wextra", "-Wconversion", "-Werror"))
+    Q = np.random.default_rng(8).integers(law.fmt.lo, law.fmt.hi + 1, (20_000, 2))
+    got = compiled.predict(Q.astype(law.fmt.np_io)).reshape(len(Q), -1).astype(np.int64)
+    np.testing.assert_array_equal(got, law.evaluate(Q))
+    S = np.vstack([random_states(X, 100_000, seed=9), _boundary_states(model, law, np.random.default_rng(1))])
+    Qs = law.quantize(S)
+    err = np.abs(law.dequantize(law.evaluate(Qs)) - predict2d(model, S))
+    same = law.route(Qs) == model.apply(S)
+    assert np.all(err <= law.bound) and np.all(err[same] <= law.bound_away)
+    # the clip bounds themselves are reached, within the certified error
+    Y = law.dequantize(law.evaluate(Qs))
+    assert abs(Y[:, 1].min() - 0.2) <= law.bound_away[1] and abs(Y[:, 1].max() - 1.5) <= law.bound_away[1]
