@@ -24,17 +24,19 @@ def _box(X):
 
 @needs_cc
 @needs_arm
-@pytest.mark.parametrize(("target_name", "dtype", "name"), [
-    ("cortex-m4", "float", "two_feature"),  # a*b + c: fused on the M4 unless contraction is off
-    ("cortex-m4", "float", "two_output"),
-    ("cortex-m3", "float", "two_feature"),
-    ("cortex-m0plus", "q15", "two_feature"),
-    ("cortex-m0plus", "q31", "two_output"),
-    ("cortex-m4", "q15", "two_output"),
+@pytest.mark.parametrize(("target_name", "dtype", "name", "layout"), [
+    ("cortex-m4", "float", "two_feature", "unrolled"),  # a*b + c: fused on the M4 unless contraction is off
+    ("cortex-m4", "float", "two_output", "table"),
+    ("cortex-m3", "float", "two_feature", "unrolled"),
+    ("cortex-m0plus", "q15", "two_feature", "unrolled"),
+    ("cortex-m0plus", "q15", "two_feature", "table"),
+    ("cortex-m0plus", "q31", "two_output", "unrolled"),
+    ("cortex-m4", "q15", "two_output", "unrolled"),
 ])
-def test_law_runs_in_qemu_bit_for_bit(target_name, dtype, name):
+def test_law_runs_in_qemu_bit_for_bit(target_name, dtype, name, layout):
     model, X, _ = {"two_feature": two_feature_tree, "two_output": two_output_tree}[name]()
-    r = measure(model, target_name, dtype, _box(X), n_states=150, seed=3)
+    r = measure(model, target_name, dtype, _box(X), n_states=150, seed=3, layout=layout)
+    assert r.layout == layout
     assert r.board == TARGETS[target_name].board
     assert r.bit_exact_vs_host and r.n_differ_from_host == 0 and r.batch_mismatches == 0
     assert r.n_states == 150 + model.tree_.n_leaves

@@ -42,11 +42,12 @@ def _boundary_states(model, law, rng, per_split=400):
 
 
 @needs_cc
+@pytest.mark.parametrize("layout", ["unrolled", "table"])
 @pytest.mark.parametrize("dtype", ["q15", "q31", "q11"])
 @pytest.mark.parametrize("name", list(MODELS))
-def test_fixed_c_is_its_python_model_bit_for_bit(name, dtype):
+def test_fixed_c_is_its_python_model_bit_for_bit(name, dtype, layout):
     model, X, _ = MODELS[name]()
-    code = to_c(model, dtype=dtype, box=_box(X))
+    code = to_c(model, dtype=dtype, box=_box(X), layout=layout)
     law = code.fixed
     lines = code.source.splitlines()
     body = "\n".join(line for line in lines if not line.lstrip().startswith(("/*", "*")))

@@ -73,6 +73,3 @@ def test_table_layout_refusals():
         to_c(model, layout="table")
     with pytest.raises(ValueError, match='layout must be "unrolled" or "table"'):
         to_c(model, layout="tables")
-    model, X, _ = ALL["two_feature"]()
-    with pytest.raises(ValueError, match='layout="table" is implemented for dtype="double" and "float"'):
-        to_c(model, dtype="q15", box=[[-1, 1], [-1, 1]], layout="table")

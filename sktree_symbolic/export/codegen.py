@@ -638,7 +638,7 @@ def _table_body(model, dialect, what):
         return inner_index[node] if node in inner_index else ~leaf_index[node]
 
     child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
-    decl = ["#include <stdint.h>", ""]
+    decl = []
     if inner:
         decl += [f"static const struct {{ {T} threshold; {child_type} child[2]; uint8_t feature; }} "
                  f"{_C_PREFIX}node[{len(inner)}] = {{"]
@@ -694,6 +694,124 @@ def _table_body(model, dialect, what):
              "}"]
     body += dialect.leaf_return([f"{_C_PREFIX}acc[{o}]" for o in range(n_out)])
     return decl, [line for line in body if line != ""]
+
+
+def _fixed_table_body(model, dialect, what):
+    """The fixed-point program of :class:`_FixedDialect` as tables walked by loops.
+
+    Per leaf: its centre (``sks_centre``), its monomials (``sks_mono``: the
+    slot of the factor already computed and the input it is multiplied by,
+    then ``>> n``), and per output the constant and the shift
+    (``sks_out``) and the terms (``sks_coef``, ``sks_slot``). Slots ``0 ..
+    p-1`` hold ``d_j = x_j - centre_j``, the next ones the leaf's monomials.
+    Integer arithmetic without overflow is exact in any order, so the
+    results are those of the unrolled code and of ``FixedPointLaw.evaluate``.
+    """
+    law = dialect.law
+    tree = model.tree_
+    acc, io, n = law.acc_type, law.io_type, law.n
+    p, n_out = law.n_features, law.n_outputs
+    lit = dialect.integer
+    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
+    leaves = _leaf_ids(tree)
+    inner_index = {node: i for i, node in enumerate(inner)}
+    leaf_index = {node: i for i, node in enumerate(leaves)}
+
+    def child(node):
+        node = int(node)
+        return inner_index[node] if node in inner_index else ~leaf_index[node]
+
+    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    # a threshold beyond the format still fits the arithmetic's type
+    thr_type = "int32_t" if law.fmt.acc_bits == 32 else "int64_t"
+    decl = []
+    if inner:
+        decl += [f"static const struct {{ {thr_type} threshold; {child_type} child[2]; uint8_t feature; }} "
+                 f"{_C_PREFIX}node[{len(inner)}] = {{"]
+        for node in inner:
+            t = min(max(law.thresholds[node], law.fmt.lo), law.fmt.hi + 1)
+            decl.append(f"    {{{lit(t, 64 if thr_type == 'int64_t' else 32)}, "
+                        f"{{{child(tree.children_left[node])}, {child(tree.children_right[node])}}}, "
+                        f"{int(tree.feature[node])}}},")
+        decl.append("};")
+    centres, monos, mono_first, outs, coefs, slots, first = [], [], [0], [], [], [], [0]
+    n_slots = p
+    for leaf in leaves:
+        prog = law.leaves.get(leaf)
+        if prog is None:  # unreachable: outputs 0 (constant 0, shift 1)
+            centres.append([0] * p)
+            mono_first.append(len(monos))
+            for _ in range(n_out):
+                outs.append((0, 1))
+                first.append(len(coefs))
+            continue
+        centres.append([int(c) for c in prog.center])
+        slot = {}
+        for j in range(p):
+            e = [0] * p
+            e[j] = 1
+            slot[tuple(e)] = j
+        for k, (exps, parent, j) in enumerate(prog.monomials):
+            slot[exps] = p + k
+            monos.append((slot[parent], j))
+        n_slots = max(n_slots, p + len(prog.monomials))
+        mono_first.append(len(monos))
+        for out in prog.outputs:
+            outs.append((out["const"], out["F"]))
+            for B, exps in out["terms"]:
+                coefs.append(B)
+                slots.append(slot[exps])
+            first.append(len(coefs))
+    index = "uint8_t" if max(len(coefs), len(monos)) < 256 else "uint16_t"
+    decl += [f"static const {io} {_C_PREFIX}centre[{len(leaves)}][{p}] = {{",
+             *(f"    {{{', '.join(lit(c, law.fmt.io_bits) for c in row)}}}," for row in centres), "};",
+             f"static const struct {{ {acc} constant; uint8_t shift; }} {_C_PREFIX}out[{len(outs)}] = {{",
+             *(f"    {{{lit(c)}, {F}}}," for c, F in outs), "};",
+             f"static const {index} {_C_PREFIX}first[{len(first)}] = {{{', '.join(map(str, first))}}};"]
+    if monos:
+        decl += [f"static const {index} {_C_PREFIX}mono_first[{len(mono_first)}] = "
+                 f"{{{', '.join(map(str, mono_first))}}};",
+                 f"static const uint8_t {_C_PREFIX}mono[{len(monos)}][2] = {{",
+                 *(f"    {{{a}, {b}}}," for a, b in monos), "};"]
+    if coefs:
+        decl += [f"static const {acc} {_C_PREFIX}coef[{len(coefs)}] = {{",
+                 *(f"    {lit(B)}," for B in coefs), "};",
+                 f"static const uint8_t {_C_PREFIX}slot[{len(coefs)}] = {{{', '.join(map(str, slots))}}};"]
+    body = []
+    if inner:
+        body += [f"int {_C_PREFIX}n = 0;",
+                 f"while ({_C_PREFIX}n >= 0) {{",
+                 f"    const int f = {_C_PREFIX}node[{_C_PREFIX}n].feature;",
+                 f"    {_C_PREFIX}n = {_C_PREFIX}node[{_C_PREFIX}n].child[x[f] >= "
+                 f"{_C_PREFIX}node[{_C_PREFIX}n].threshold];",
+                 "}",
+                 f"const int {_C_PREFIX}leaf = ~{_C_PREFIX}n;"]
+    else:
+        body += [f"const int {_C_PREFIX}leaf = 0;"]
+    body += [f"{acc} {_C_PREFIX}d[{n_slots}];",
+             f"for (int j = 0; j < {p}; ++j) {{",
+             f"    {_C_PREFIX}d[j] = ({acc})x[j] - {_C_PREFIX}centre[{_C_PREFIX}leaf][j];",
+             "}"]
+    if monos:
+        body += [f"for (int k = {_C_PREFIX}mono_first[{_C_PREFIX}leaf], s = {p}; "
+                 f"k < {_C_PREFIX}mono_first[{_C_PREFIX}leaf + 1]; ++k, ++s) {{",
+                 f"    {_C_PREFIX}d[s] = ({_C_PREFIX}d[{_C_PREFIX}mono[k][0]] * "
+                 f"{_C_PREFIX}d[{_C_PREFIX}mono[k][1]]) >> {n};",
+                 "}"]
+    body += [f"{acc} {_C_PREFIX}r[{n_out}];",
+             f"for (int o = 0; o < {n_out}; ++o) {{",
+             f"    const int i = {_C_PREFIX}leaf * {n_out} + o;",
+             f"    {acc} a = {_C_PREFIX}out[i].constant;"]
+    if coefs:
+        body += [f"    for (int k = {_C_PREFIX}first[i]; k < {_C_PREFIX}first[i + 1]; ++k) "
+                 f"a += {_C_PREFIX}coef[k] * {_C_PREFIX}d[{_C_PREFIX}slot[k]];"]
+    body += [f"    {_C_PREFIX}r[o] = a >> {_C_PREFIX}out[i].shift;", "}"]
+    values = []
+    for o in range(n_out):
+        lo, hi = (lit(v) for v in law.clip[o])
+        r = f"{_C_PREFIX}r[{o}]"
+        values.append(f"({r} < {lo} ? {lo} : ({r} > {hi} ? {hi} : {r}))")
+    return decl, body + dialect._store(values)
 
 
 def _indented(lines, dialect, depth=1):
@@ -988,11 +1106,12 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
         Required by the fixed-point dtypes, refused by the others.
     layout : {"unrolled", "table"}, default="unrolled"
         ``"unrolled"``: nested ``if`` statements and one expression per leaf
-        (fastest). ``"table"`` (``double`` and ``float``, axis splits,
-        bases of monomials: the ``linear``, ``polynomial``, ``cubic``
-        presets): the tree and the terms as ``const`` arrays walked by two
-        loops, much smaller for large laws (flash on a microcontroller) and
-        a few times slower; the same routing and rounding as ``"unrolled"``.
+        (fastest). ``"table"``: the tree and the terms as ``const`` arrays
+        walked by loops, much smaller for large laws (flash on a
+        microcontroller) and a few times slower, with the same routing and
+        results as ``"unrolled"``; for ``double`` and ``float`` it needs
+        axis-aligned splits and a basis of monomials (the ``linear``,
+        ``polynomial``, ``cubic`` presets), for fixed point nothing more.
 
     Returns
     -------
@@ -1032,9 +1151,6 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
         raise ValueError(f"box is used by the fixed-point dtypes only; dtype={dtype!r} takes none.")
     if layout not in ("unrolled", "table"):
         raise ValueError(f'layout must be "unrolled" or "table"; got {layout!r}.')
-    if layout == "table" and fmt is not None:
-        raise ValueError('layout="table" is implemented for dtype="double" and "float"; fixed-point '
-                         'laws are unrolled (layout="unrolled").')
     batch_name = f"{function_name}_batch"
     tree = model.tree_
     n_features, n_outputs = model.n_features_in_, tree.n_outputs
@@ -1049,7 +1165,8 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
         T = fixed.io_type
     tables = []
     if layout == "table":
-        tables, body = _table_body(model, dialect, "to_c")
+        table = _table_body if fixed is None else _fixed_table_body
+        tables, body = table(model, dialect, "to_c")
         programs = {}
     else:
         body, programs = _emit_function_body(model, dialect, "to_c")
@@ -1094,7 +1211,8 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
     uses_mod = fixed is None and any(
         expr.has(sympy.Mod) for temps, outputs in programs.values()
         for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
-    includes = ("#include <math.h>\n#include <stddef.h>\n\n" if fixed is None else
+    includes = ("#include <math.h>\n#include <stddef.h>\n\n" + ("#include <stdint.h>\n\n" if tables else "")
+                if fixed is None else
                 "#include <stddef.h>\n#include <stdint.h>\n\n"
                 "/* The code needs >> of a negative value to be arithmetic (gcc, clang, armcc). */\n"
                 f"typedef char {_C_PREFIX}arithmetic_shift[((-1) >> 1) == -1 ? 1 : -1];\n\n")
