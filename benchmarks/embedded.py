@@ -36,9 +36,11 @@ from sktree_symbolic.embedded import TARGETS, measure  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("double_integrator", "exothermic_cstr", "van_de_vusse_cstr")
 #: (dtype, layout) per target; the table layout is the one for large laws' flash
-BUILDS = {"cortex-m4": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q31", "unrolled")),
-          "cortex-m3": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q31", "unrolled")),
-          "cortex-m0plus": (("q15", "unrolled"), ("q31", "unrolled"), ("float", "unrolled"),
+BUILDS = {"cortex-m4": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q15", "table"),
+                        ("q31", "unrolled")),
+          "cortex-m3": (("float", "unrolled"), ("float", "table"), ("q15", "unrolled"), ("q15", "table"),
+                        ("q31", "unrolled")),
+          "cortex-m0plus": (("q15", "unrolled"), ("q15", "table"), ("q31", "unrolled"), ("float", "unrolled"),
                             ("float", "table"))}
 
 
