@@ -353,6 +353,16 @@ class _Dialect:
         """Return NaN when any input is NaN (every comparison with NaN is false)."""
         raise NotImplementedError  # pragma: no cover - abstract
 
+    def leaf_programs(self, model, what):
+        """``{leaf: program}`` that :meth:`leaf_lines` writes out (see :func:`_leaf_programs`)."""
+        return _leaf_programs(model, what)
+
+    def leaf_lines(self, node, program):
+        """A leaf's statements: its temporaries, then its (clipped) return."""
+        temps, outputs = program
+        lines = [self.assign(sym, self.printer.doprint(expr)) for sym, expr in temps]
+        return lines + self.leaf_return([_sum_code(terms, self) for terms in outputs])
+
 
 class _PythonDialect(_Dialect):
     name = "Python"
@@ -487,6 +497,72 @@ class _CDialect(_Dialect):
                 f"{self.indent}return;", "}"]
 
 
+class _FixedDialect(_Dialect):
+    """Integer C of a :class:`~sktree_symbolic.export.fixed.FixedPointLaw`: no float, no division."""
+
+    name = "C"
+
+    def __init__(self, law):
+        self.law = law
+        self.printer = None
+
+    def integer(self, value, bits=None):
+        """A C literal of ``value`` in the arithmetic's (or a ``bits``-wide) type."""
+        bits = bits or self.law.fmt.acc_bits
+        value = int(value)
+        if value == -(2 ** (bits - 1)):
+            return f"(-INT{bits}_C({2 ** (bits - 1) - 1}) - 1)"
+        return f"INT{bits}_C({value})"
+
+    def condition(self, cond):
+        return f"x{cond.feature} {RIGHT_OPERATOR} {self.integer(self.law.thresholds[cond.node])}"
+
+    def if_else(self, test, then_lines, else_lines):
+        return _CDialect.if_else(self, test, then_lines, else_lines)
+
+    def prologue(self, n_features, features):
+        acc = self.law.acc_type
+        return [f"const {acc} x{j} = x[{j}];" for j in range(n_features)]
+
+    def nan_guard(self, n_features, n_outputs):
+        return []  # integers have no NaN
+
+    def leaf_programs(self, model, what):
+        return {leaf: self.law.leaves.get(leaf) for leaf in _leaf_ids(model.tree_)}
+
+    def _store(self, values):
+        io = self.law.io_type
+        values = [f"({io}){v}" for v in values]
+        if self.law.n_outputs == 1:
+            return [f"return {values[0]};"]
+        return [f"y[{o}] = {v};" for o, v in enumerate(values)] + ["return;"]
+
+    def leaf_lines(self, node, prog):
+        law, acc, n = self.law, self.law.acc_type, self.law.n
+        if prog is None:
+            return ["/* no integer state reaches this leaf */", *self._store(["0"] * law.n_outputs)]
+        lines = [f"const {acc} {_C_PREFIX}d{j} = x{j} {'-' if prog.center[j] >= 0 else '+'} "
+                 f"{self.integer(abs(prog.center[j]))};" for j in prog.variables]
+        names = {}
+        for j in prog.variables:
+            e = [0] * law.n_features
+            e[j] = 1
+            names[tuple(e)] = f"{_C_PREFIX}d{j}"
+        for k, (exps, parent, j) in enumerate(prog.monomials):
+            names[exps] = f"{_C_PREFIX}m{k}"
+            lines.append(f"const {acc} {names[exps]} = ({names[parent]} * {_C_PREFIX}d{j}) >> {n};")
+        values = []
+        for o, out in enumerate(prog.outputs):
+            total = self.integer(out["const"])
+            for B, exps in out["terms"]:
+                total += f" + {self.integer(B)} * {names[exps]}"
+            r = f"{_C_PREFIX}r{o}"
+            lines.append(f"const {acc} {r} = ({total}) >> {out['F']};")
+            lo, hi = (self.integer(v) for v in law.clip[o])
+            values.append(f"({r} < {lo} ? {lo} : ({r} > {hi} ? {hi} : {r}))")
+        return lines + self._store(values)
+
+
 def _emit_function_body(model, dialect, what):
     """The statements of the one-state function, unindented, and the leaf programs.
 
@@ -494,13 +570,10 @@ def _emit_function_body(model, dialect, what):
     else {left}``, a leaf its temporaries and its return.
     """
     tree = model.tree_
-    programs = _leaf_programs(model, what)
-    printer = dialect.printer
+    programs = dialect.leaf_programs(model, what)
 
     def on_leaf(node, path):
-        temps, outputs = programs[node]
-        lines = [dialect.assign(sym, printer.doprint(expr)) for sym, expr in temps]
-        return lines + dialect.leaf_return([_sum_code(terms, dialect) for terms in outputs])
+        return dialect.leaf_lines(node, programs[node])
 
     def on_split(cond, left, right, path):
         return dialect.if_else(dialect.condition(cond), right, left)
@@ -510,6 +583,235 @@ def _emit_function_body(model, dialect, what):
              + dialect.nan_guard(n_features, tree.n_outputs)
              + walk(tree, on_leaf, on_split))
     return lines, programs
+
+
+def _monomial_indices(model, what):
+    """Each used basis function as the inputs it multiplies: ``{k: (j, j, ...)}`` (empty: 1).
+
+    The table layout computes a term as ``c * (x_a * x_b * ...)``, the product
+    first, as ``predict`` does; it needs every used basis function to be a
+    monomial with coefficient 1 (the ``linear``, ``polynomial`` and ``cubic``
+    presets).
+    """
+    syms = _code_symbols(model.n_features_in_)
+    exprs = _basis_expressions(model, syms, what)
+    coef = model.tree_.coef3[model.tree_.is_leaf]
+    out = {}
+    for k in np.flatnonzero(np.any(coef != 0, axis=(0, 1))):
+        powers = sympy.Poly(exprs[k], *syms).terms() if exprs[k].is_polynomial(*syms) else None
+        if not powers or len(powers) != 1 or powers[0][1] != 1:
+            raise ValueError(
+                f'layout="table" needs every used basis function to be a product of inputs (the '
+                f"linear, polynomial and cubic presets); basis function {k} is {exprs[k]}. Use "
+                'layout="unrolled".'
+            )
+        out[int(k)] = tuple(j for j, e in enumerate(powers[0][0]) for _ in range(e))
+    return out
+
+
+def _table_body(model, dialect, what):
+    """The one-state function as tables walked by two loops: the tree, then the leaf's terms.
+
+    ``sks_node`` holds per branching node the feature, the threshold and the
+    two children (a branching node's index, or ``~leaf`` for a leaf);
+    ``sks_coef`` / ``sks_var`` every term of every leaf and output (``var``:
+    the inputs it multiplies, ``0`` for the constant 1 and ``j + 1`` for
+    ``x[j]``), in the basis's order, with ``sks_first`` the start of each
+    leaf's and output's run. Same routing and same rounding as the unrolled
+    code: the product first, then the coefficient, summed in the basis's order.
+
+    Returns ``(declarations, body)``: file-scope lines and the function's lines.
+    """
+    tree = model.tree_
+    if np.any(tree.is_oblique):
+        raise ValueError('layout="table" supports axis-aligned splits only; use layout="unrolled".')
+    mono = _monomial_indices(model, what)
+    degree = max([len(v) for v in mono.values()] + [1])
+    T, n_out, p = dialect.dtype, tree.n_outputs, model.n_features_in_
+    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
+    leaves = _leaf_ids(tree)
+    inner_index = {node: i for i, node in enumerate(inner)}
+    leaf_index = {node: i for i, node in enumerate(leaves)}
+
+    def child(node):
+        node = int(node)
+        return inner_index[node] if node in inner_index else ~leaf_index[node]
+
+    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    decl = []
+    if inner:
+        decl += [f"static const struct {{ {T} threshold; {child_type} child[2]; uint8_t feature; }} "
+                 f"{_C_PREFIX}node[{len(inner)}] = {{"]
+        for node in inner:
+            decl.append(f"    {{{dialect.threshold(tree.threshold[node])}, "
+                        f"{{{child(tree.children_left[node])}, {child(tree.children_right[node])}}}, "
+                        f"{int(tree.feature[node])}}},")
+        decl.append("};")
+    coefs, variables, first = [], [], [0]
+    for leaf in leaves:
+        for o in range(n_out):
+            for k, c in enumerate(tree.coef3[leaf, o]):
+                if c != 0:
+                    coefs.append(dialect.number(c))
+                    idx = [j + 1 for j in mono[k]]
+                    variables.append(idx + [0] * (degree - len(idx)))
+            first.append(len(coefs))
+    index_type = "uint8_t" if len(coefs) < 256 else "uint16_t"
+    decl += [f"static const {index_type} {_C_PREFIX}first[{len(first)}] = {{{', '.join(map(str, first))}}};"]
+    if coefs:
+        decl += [f"static const {T} {_C_PREFIX}coef[{len(coefs)}] = {{", *(f"    {c}," for c in coefs), "};",
+                 f"static const uint8_t {_C_PREFIX}var[{len(coefs)}][{degree}] = {{",
+                 *(f"    {{{', '.join(map(str, v))}}}," for v in variables), "};"]
+    one = dialect.number(1.0)
+    body = [f"for (int j = 0; j < {p}; ++j) {{",
+            "    if (isnan(x[j])) {",
+            *((f"        y[{o}] = NAN;" for o in range(n_out)) if n_out > 1 else ()),
+            f"        return{' NAN' if n_out == 1 else ''};",
+            "    }",
+            "}"]
+    if inner:
+        body += [f"int {_C_PREFIX}n = 0;",
+                 f"while ({_C_PREFIX}n >= 0) {{",
+                 f"    const int f = {_C_PREFIX}node[{_C_PREFIX}n].feature;",
+                 f"    {_C_PREFIX}n = {_C_PREFIX}node[{_C_PREFIX}n].child[x[f] {RIGHT_OPERATOR} "
+                 f"{_C_PREFIX}node[{_C_PREFIX}n].threshold];",
+                 "}",
+                 f"const int {_C_PREFIX}leaf = ~{_C_PREFIX}n;"]
+    else:
+        body += [f"const int {_C_PREFIX}leaf = 0;"]
+    # index 0 is the constant 1 (no copy of the state on the stack), j + 1 is x[j]
+    factors = [f"({_C_PREFIX}var[k][{d}] ? x[{_C_PREFIX}var[k][{d}] - 1] : {one})" for d in range(degree)]
+    product = " * ".join(factors)
+    body += [f"{T} {_C_PREFIX}acc[{n_out}];",
+             f"for (int o = 0; o < {n_out}; ++o) {{",
+             f"    {T} s = {dialect.number(0.0)};",
+             f"    for (int k = {_C_PREFIX}first[{_C_PREFIX}leaf * {n_out} + o]; "
+             f"k < {_C_PREFIX}first[{_C_PREFIX}leaf * {n_out} + o + 1]; ++k) {{",
+             f"        const {T} phi = {product};",
+             f"        s = s + {_C_PREFIX}coef[k] * phi;" if coefs else "",
+             "    }",
+             f"    {_C_PREFIX}acc[o] = s;",
+             "}"]
+    body += dialect.leaf_return([f"{_C_PREFIX}acc[{o}]" for o in range(n_out)])
+    return decl, [line for line in body if line != ""]
+
+
+def _fixed_table_body(model, dialect, what):
+    """The fixed-point program of :class:`_FixedDialect` as tables walked by loops.
+
+    Per leaf: its centre (``sks_centre``), its monomials (``sks_mono``: the
+    slot of the factor already computed and the input it is multiplied by,
+    then ``>> n``), and per output the constant and the shift
+    (``sks_out``) and the terms (``sks_coef``, ``sks_slot``). Slots ``0 ..
+    p-1`` hold ``d_j = x_j - centre_j``, the next ones the leaf's monomials.
+    Integer arithmetic without overflow is exact in any order, so the
+    results are those of the unrolled code and of ``FixedPointLaw.evaluate``.
+    """
+    law = dialect.law
+    tree = model.tree_
+    acc, io, n = law.acc_type, law.io_type, law.n
+    p, n_out = law.n_features, law.n_outputs
+    lit = dialect.integer
+    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
+    leaves = _leaf_ids(tree)
+    inner_index = {node: i for i, node in enumerate(inner)}
+    leaf_index = {node: i for i, node in enumerate(leaves)}
+
+    def child(node):
+        node = int(node)
+        return inner_index[node] if node in inner_index else ~leaf_index[node]
+
+    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    # a threshold beyond the format still fits the arithmetic's type
+    thr_type = "int32_t" if law.fmt.acc_bits == 32 else "int64_t"
+    decl = []
+    if inner:
+        decl += [f"static const struct {{ {thr_type} threshold; {child_type} child[2]; uint8_t feature; }} "
+                 f"{_C_PREFIX}node[{len(inner)}] = {{"]
+        for node in inner:
+            t = min(max(law.thresholds[node], law.fmt.lo), law.fmt.hi + 1)
+            decl.append(f"    {{{lit(t, 64 if thr_type == 'int64_t' else 32)}, "
+                        f"{{{child(tree.children_left[node])}, {child(tree.children_right[node])}}}, "
+                        f"{int(tree.feature[node])}}},")
+        decl.append("};")
+    centres, monos, mono_first, outs, coefs, slots, first = [], [], [0], [], [], [], [0]
+    n_slots = p
+    for leaf in leaves:
+        prog = law.leaves.get(leaf)
+        if prog is None:  # unreachable: outputs 0 (constant 0, shift 1)
+            centres.append([0] * p)
+            mono_first.append(len(monos))
+            for _ in range(n_out):
+                outs.append((0, 1))
+                first.append(len(coefs))
+            continue
+        centres.append([int(c) for c in prog.center])
+        slot = {}
+        for j in range(p):
+            e = [0] * p
+            e[j] = 1
+            slot[tuple(e)] = j
+        for k, (exps, parent, j) in enumerate(prog.monomials):
+            slot[exps] = p + k
+            monos.append((slot[parent], j))
+        n_slots = max(n_slots, p + len(prog.monomials))
+        mono_first.append(len(monos))
+        for out in prog.outputs:
+            outs.append((out["const"], out["F"]))
+            for B, exps in out["terms"]:
+                coefs.append(B)
+                slots.append(slot[exps])
+            first.append(len(coefs))
+    index = "uint8_t" if max(len(coefs), len(monos)) < 256 else "uint16_t"
+    decl += [f"static const {io} {_C_PREFIX}centre[{len(leaves)}][{p}] = {{",
+             *(f"    {{{', '.join(lit(c, law.fmt.io_bits) for c in row)}}}," for row in centres), "};",
+             f"static const struct {{ {acc} constant; uint8_t shift; }} {_C_PREFIX}out[{len(outs)}] = {{",
+             *(f"    {{{lit(c)}, {F}}}," for c, F in outs), "};",
+             f"static const {index} {_C_PREFIX}first[{len(first)}] = {{{', '.join(map(str, first))}}};"]
+    if monos:
+        decl += [f"static const {index} {_C_PREFIX}mono_first[{len(mono_first)}] = "
+                 f"{{{', '.join(map(str, mono_first))}}};",
+                 f"static const uint8_t {_C_PREFIX}mono[{len(monos)}][2] = {{",
+                 *(f"    {{{a}, {b}}}," for a, b in monos), "};"]
+    if coefs:
+        decl += [f"static const {acc} {_C_PREFIX}coef[{len(coefs)}] = {{",
+                 *(f"    {lit(B)}," for B in coefs), "};",
+                 f"static const uint8_t {_C_PREFIX}slot[{len(coefs)}] = {{{', '.join(map(str, slots))}}};"]
+    body = []
+    if inner:
+        body += [f"int {_C_PREFIX}n = 0;",
+                 f"while ({_C_PREFIX}n >= 0) {{",
+                 f"    const int f = {_C_PREFIX}node[{_C_PREFIX}n].feature;",
+                 f"    {_C_PREFIX}n = {_C_PREFIX}node[{_C_PREFIX}n].child[x[f] >= "
+                 f"{_C_PREFIX}node[{_C_PREFIX}n].threshold];",
+                 "}",
+                 f"const int {_C_PREFIX}leaf = ~{_C_PREFIX}n;"]
+    else:
+        body += [f"const int {_C_PREFIX}leaf = 0;"]
+    body += [f"{acc} {_C_PREFIX}d[{n_slots}];",
+             f"for (int j = 0; j < {p}; ++j) {{",
+             f"    {_C_PREFIX}d[j] = ({acc})x[j] - {_C_PREFIX}centre[{_C_PREFIX}leaf][j];",
+             "}"]
+    if monos:
+        body += [f"for (int k = {_C_PREFIX}mono_first[{_C_PREFIX}leaf], s = {p}; "
+                 f"k < {_C_PREFIX}mono_first[{_C_PREFIX}leaf + 1]; ++k, ++s) {{",
+                 f"    {_C_PREFIX}d[s] = ({_C_PREFIX}d[{_C_PREFIX}mono[k][0]] * "
+                 f"{_C_PREFIX}d[{_C_PREFIX}mono[k][1]]) >> {n};",
+                 "}"]
+    body += [f"{acc} {_C_PREFIX}r[{n_out}];",
+             f"for (int o = 0; o < {n_out}; ++o) {{",
+             f"    const int i = {_C_PREFIX}leaf * {n_out} + o;",
+             f"    {acc} a = {_C_PREFIX}out[i].constant;"]
+    if coefs:
+        body += [f"    for (int k = {_C_PREFIX}first[i]; k < {_C_PREFIX}first[i + 1]; ++k) "
+                 f"a += {_C_PREFIX}coef[k] * {_C_PREFIX}d[{_C_PREFIX}slot[k]];"]
+    body += [f"    {_C_PREFIX}r[o] = a >> {_C_PREFIX}out[i].shift;", "}"]
+    values = []
+    for o in range(n_out):
+        lo, hi = (lit(v) for v in law.clip[o])
+        r = f"{_C_PREFIX}r[{o}]"
+        values.append(f"({r} < {lo} ? {lo} : ({r} > {hi} ? {hi} : {r}))")
+    return decl, body + dialect._store(values)
 
 
 def _indented(lines, dialect, depth=1):
@@ -684,10 +986,15 @@ class CCode:
         ``void batch_name(const T *X, T *Y, size_t n)``: ``n`` states stored
         row-major in ``X`` (``n * n_features`` values), outputs row-major in
         ``Y`` (``n * n_outputs``).
-    dtype : {"double", "float"}
-        C type of inputs, outputs and arithmetic.
+    dtype : str
+        ``"double"``, ``"float"`` (the C type of inputs, outputs and
+        arithmetic) or a fixed-point format (``"q15"``, ``"q31"``, ...).
     n_features, n_outputs : int
         Lengths of one state and one action.
+    fixed : FixedPointLaw or None
+        For a fixed-point ``dtype``: the integer program, its scaling
+        (``quantize`` / ``dequantize``), its Python model (``evaluate``) and
+        its certified error (``bound``, ``bound_away``).
     """
 
     source: str
@@ -697,6 +1004,7 @@ class CCode:
     dtype: str
     n_features: int
     n_outputs: int
+    fixed: object = None
 
     def write(self, directory, stem=None):
         """Write ``<stem>.c`` and ``<stem>.h`` into ``directory``.
@@ -737,7 +1045,7 @@ def _c_mod_helper(T):
     )
 
 
-def to_c(model, function_name="control_law", dtype="double"):
+def to_c(model, function_name="control_law", dtype="double", box=None, layout="unrolled"):
     """Generate a self-contained C99 function (and header) computing the law.
 
     The code has the splits as nested ``if`` statements following the
@@ -771,13 +1079,39 @@ def to_c(model, function_name="control_law", dtype="double"):
         identifier of the generated code (``x``, ``y``, ``X``, ``Y``, ``n``,
         ``i``, ``x0``, ..., ``t0``, ..., ``sks_*``) and not reserved to the
         C implementation (``__*``, ``_[A-Z]*``).
-    dtype : {"double", "float"}, default="double"
+    dtype : {"double", "float", "q15", "q31", "q<n>"}, default="double"
         C type used throughout. ``"double"`` agrees with ``predict`` to about
         1e-15 relative; ``"float"`` (``expf`` etc., ``f`` literals) to about
         1e-6 relative. With ``"float"`` the thresholds are rounded up to the
         next float, so a float state takes the branch ``predict`` gives
         that same (float) state; a threshold above the largest float becomes
-        ``HUGE_VALF`` (only ``+inf`` goes right).
+        ``HUGE_VALF`` (only ``+inf`` goes right). An oblique split's form is
+        computed in double even then (so that it routes as ``predict``).
+
+        ``"q15"``, ``"q31"`` or ``"q<n>"`` (``1 <= n <= 31``): fixed point
+        Q0.n over ``box``, integers only (no floating point, no division,
+        ``<stdint.h>``; ``int16_t`` in and out with ``int32_t`` arithmetic for
+        q15, ``int32_t`` and ``int64_t`` for q31). Inputs and outputs are the
+        scaled integers of :class:`~sktree_symbolic.export.FixedPointLaw`
+        (``code.fixed.quantize`` / ``dequantize``); the formats are chosen
+        per leaf and output so that nothing overflows over the box, output
+        clipping is applied in integers, and outputs saturate to the format.
+        Only polynomial leaves (products and integer powers of the inputs)
+        and axis-aligned splits are accepted; a basis function using
+        ``exp``, ``sin``, a division, ... is refused with a ``ValueError``
+        naming it. ``code.fixed.bound`` is the certified error against the
+        law over the box (see :mod:`sktree_symbolic.export.fixed`).
+    box : array-like of shape (n_features, 2), optional
+        ``(lower, upper)`` per feature: the states a fixed-point law covers.
+        Required by the fixed-point dtypes, refused by the others.
+    layout : {"unrolled", "table"}, default="unrolled"
+        ``"unrolled"``: nested ``if`` statements and one expression per leaf
+        (fastest). ``"table"``: the tree and the terms as ``const`` arrays
+        walked by loops, much smaller for large laws (flash on a
+        microcontroller) and a few times slower, with the same routing and
+        results as ``"unrolled"``; for ``double`` and ``float`` it needs
+        axis-aligned splits and a basis of monomials (the ``linear``,
+        ``polynomial``, ``cubic`` presets), for fixed point nothing more.
 
     Returns
     -------
@@ -802,18 +1136,41 @@ def to_c(model, function_name="control_law", dtype="double"):
     >>> print(code.header.splitlines()[-6])  # doctest: +SKIP
     double control_law(const double *x);
     """
+    from .fixed import fixed_point_law, parse_fixed_dtype
+
     check_is_fitted(model, "tree_")
     _check_identifier(function_name, "C")
-    if dtype not in ("double", "float"):
-        raise ValueError(f'dtype must be "double" or "float"; got {dtype!r}.')
+    fmt = parse_fixed_dtype(dtype)
+    if dtype not in ("double", "float") and fmt is None:
+        raise ValueError(f'dtype must be "double" or "float", or a fixed-point format "q15", "q31" '
+                         f'or "q<n>"; got {dtype!r}.')
+    if fmt is not None and box is None:
+        raise ValueError(f"dtype={dtype!r} needs box=[(lower, upper), ...] per feature: the states the "
+                         "fixed-point law must cover (its scaling and error bound are over that box).")
+    if fmt is None and box is not None:
+        raise ValueError(f"box is used by the fixed-point dtypes only; dtype={dtype!r} takes none.")
+    if layout not in ("unrolled", "table"):
+        raise ValueError(f'layout must be "unrolled" or "table"; got {layout!r}.')
     batch_name = f"{function_name}_batch"
     tree = model.tree_
     n_features, n_outputs = model.n_features_in_, tree.n_outputs
     bounds = _clip_bounds(model)
-    dialect = _CDialect(dtype, n_outputs, bounds)
-    body, programs = _emit_function_body(model, dialect, "to_c")
+    fixed = None
+    if fmt is None:
+        dialect = _CDialect(dtype, n_outputs, bounds)
+        T = dtype
+    else:
+        fixed = fixed_point_law(model, box, dtype)
+        dialect = _FixedDialect(fixed)
+        T = fixed.io_type
+    tables = []
+    if layout == "table":
+        table = _table_body if fixed is None else _fixed_table_body
+        tables, body = table(model, dialect, "to_c")
+        programs = {}
+    else:
+        body, programs = _emit_function_body(model, dialect, "to_c")
     features = _feature_names(model)
-    T = dtype
     single = n_outputs == 1
     evaluator = f"{_C_PREFIX}law"
     if single:
@@ -837,6 +1194,46 @@ def to_c(model, function_name="control_law", dtype="double"):
             else f" * {function_name} writes the {n_outputs} outputs to y[0..{n_outputs - 1}].\n"
         )
         + f" * {batch_name} evaluates n states stored row-major in X into Y.\n"
+        + (_float_routing_doc(bounds, n_outputs) if fixed is None
+           else _fixed_routing_doc(bounds, n_outputs) + _fixed_doc(fixed))
+        + " */\n"
+    )
+    guard = f"SKTREE_SYMBOLIC_{function_name.upper()}_H"
+    header = (
+        f"#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n"
+        + ("" if fixed is None else "#include <stdint.h>\n")
+        + f"\n{doc}\n"
+        "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        f"{signature};\n{batch_signature};\n\n"
+        "#ifdef __cplusplus\n}\n#endif\n\n"
+        f"#endif /* {guard} */\n"
+    )
+    uses_mod = fixed is None and any(
+        expr.has(sympy.Mod) for temps, outputs in programs.values()
+        for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
+    includes = ("#include <math.h>\n#include <stddef.h>\n\n" + ("#include <stdint.h>\n\n" if tables else "")
+                if fixed is None else
+                "#include <stddef.h>\n#include <stdint.h>\n\n"
+                "/* The code needs >> of a negative value to be arithmetic (gcc, clang, armcc). */\n"
+                f"typedef char {_C_PREFIX}arithmetic_shift[((-1) >> 1) == -1 ? 1 : -1];\n\n")
+    source = (
+        f"{doc}\n{includes}"
+        + ("\n".join(tables) + "\n\n" if tables else "")
+        + (_c_mod_helper(T) if uses_mod else "")
+        + f"{static_signature}\n{{\n" + "\n".join(_indented(body, dialect)) + "\n}\n\n"
+        f"{signature}\n{{\n{public_body}\n}}\n\n"
+        f"{batch_signature}\n{{\n"
+        "    for (size_t i = 0; i < n; ++i) {\n"
+        f"{batch_body}\n"
+        "    }\n}\n"
+    )
+    return CCode(source=source, header=header, function_name=function_name,
+                 batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs,
+                 fixed=fixed)
+
+
+def _float_routing_doc(bounds, n_outputs):
+    return (
         " * A state goes right at a split when its test (x[f], or a weighted sum of\n"
         " * the x[f] for an oblique split) is >= the threshold. NaN in any input\n"
         + (
@@ -850,27 +1247,33 @@ def to_c(model, function_name="control_law", dtype="double"):
         )
         + " Compile as C99 and link with -lm; not with -ffast-math\n"
         " * (it removes the NaN checks).\n"
-        " */\n"
     )
-    guard = f"SKTREE_SYMBOLIC_{function_name.upper()}_H"
-    header = (
-        f"#ifndef {guard}\n#define {guard}\n\n#include <stddef.h>\n\n{doc}\n"
-        "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
-        f"{signature};\n{batch_signature};\n\n"
-        "#ifdef __cplusplus\n}\n#endif\n\n"
-        f"#endif /* {guard} */\n"
+
+
+def _fixed_routing_doc(bounds, n_outputs):
+    return (
+        " * A state goes right at a split when x[f] >= the (integer) threshold.\n"
+        " * Integers have no NaN: check measurements before quantising them; a\n"
+        " * state outside the box below is saturated to it when quantised.\n"
+        + ("" if bounds is None else " * The result is clipped:\n"
+           + "".join(f" *   {line}\n" for line in _clip_lines(bounds, n_outputs, repr)))
+        + " *"
     )
-    uses_mod = any(expr.has(sympy.Mod) for temps, outputs in programs.values()
-                   for expr in [e for _, e in temps] + [e for terms in outputs for _, e in terms])
-    source = (
-        f"{doc}\n#include <math.h>\n#include <stddef.h>\n\n"
-        + (_c_mod_helper(T) if uses_mod else "")
-        + f"{static_signature}\n{{\n" + "\n".join(_indented(body, dialect)) + "\n}\n\n"
-        f"{signature}\n{{\n{public_body}\n}}\n\n"
-        f"{batch_signature}\n{{\n"
-        "    for (size_t i = 0; i < n; ++i) {\n"
-        f"{batch_body}\n"
-        "    }\n}\n"
-    )
-    return CCode(source=source, header=header, function_name=function_name,
-                 batch_name=batch_name, dtype=dtype, n_features=n_features, n_outputs=n_outputs)
+
+
+def _fixed_doc(law):
+    """The header comment's lines on a fixed-point law's scaling and certified error."""
+    n = law.n
+    lines = [f" Fixed point Q0.{n} ({law.io_type} in and out, {law.acc_type}",
+             " * arithmetic, no floating point, no division). Over the box",
+             " * it was designed for:"]
+    for j, (lo, hi) in enumerate(law.box):
+        c, h = float(law.input_center[j]), float(law.input_scale[j])
+        lines.append(f" *   x[{j}] in [{float(lo)!r}, {float(hi)!r}]: state = {c!r} + {h!r} * x[{j}] / 2^{n}")
+    for o in range(law.n_outputs):
+        target = "y" if law.n_outputs == 1 else f"y[{o}]"
+        c, s = float(law.output_center[o]), float(law.output_scale[o])
+        lines.append(f" *   {target}: action = {c!r} + {s!r} * {target} / 2^{n}, certified |error| <= "
+                     f"{law.bound_away[o]:.3g} away from")
+        lines.append(f" *     split thresholds, <= {law.bound[o]:.3g} over the whole box")
+    return "\n".join(lines) + "\n"
