@@ -1164,15 +1164,22 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
         return to_python(self, function_name=function_name)
 
-    def to_c(self, function_name="control_law", dtype="double"):
+    def to_c(self, function_name="control_law", dtype="double", box=None, layout="unrolled"):
         """A self-contained C99 function, header and batch entry point for the law.
 
         Parameters
         ----------
         function_name : str, default="control_law"
             Name of the one-state function (the batch one adds ``_batch``).
-        dtype : {"double", "float"}, default="double"
-            C type used throughout.
+        dtype : {"double", "float", "q15", "q31"} or "q<n>", default="double"
+            C type used throughout; the fixed-point types write integer-only
+            code over ``box`` with a certified error bound
+            (:func:`sktree_symbolic.export.to_c`, docs/embedded.md).
+        box : array-like of shape (n_features, 2) or None, default=None
+            The states' box; fixed-point types only.
+        layout : {"unrolled", "table"}, default="unrolled"
+            Nested ``if`` statements and one expression per leaf, or the tree
+            and the terms as constant tables walked by two loops (less flash).
 
         Returns
         -------
@@ -1193,7 +1200,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         """
         from .export import to_c
 
-        return to_c(self, function_name=function_name, dtype=dtype)
+        return to_c(self, function_name=function_name, dtype=dtype, box=box, layout=layout)
 
     def output_range(self, bounds, tol=1e-6, max_boxes=200_000, *, clipped=True,
                      time_limit=None):
