@@ -72,3 +72,180 @@ def test_screening_scores_only_the_best_candidates():
     # root leaf, every left child, the right children that can still win
     assert counts[None] >= 1 + 2 * 8
     assert counts[3] <= 1 + 2 * 3
+
+
+# --- the absolute-error screen with censored targets (issue 28, item 13) -------------------------
+
+CLIP = (-1.0, 1.0)
+
+
+def _saturated_law(n, seed=0, noise=0.0):
+    """A saturated control law: a steep ramp in x1, a kink in x0, clipped (about 75 % at the bounds).
+
+    Least squares sees the clipped ramp as the error to remove and ranks the
+    splits on x1 first, while the clipped affine leaf fits the ramp exactly:
+    only the kink at x0 = 0.2 costs anything.
+    """
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, size=(n, 2))
+    u = 4 * X[:, 1] + 0.3 * X[:, 0] + np.maximum(X[:, 0] - 0.2, 0) + noise * rng.normal(size=n)
+    return X, np.clip(u, *CLIP)
+
+
+def _sides(y):
+    return (y >= CLIP[1]).astype(int) - (y <= CLIP[0]).astype(int)
+
+
+def test_lad_scores_bound_the_leaf_lps_and_come_close():
+    from brute_force import leaf_cost
+
+    from sktree_symbolic.solvers._screen import lad_split_scores
+
+    X, y = _saturated_law(400, seed=1, noise=0.05)
+    Phi = np.column_stack([np.ones(len(y)), X])
+    side = _sides(y)
+    assert 0.5 < np.mean(side != 0) < 0.9
+    w = np.full(len(y), 1 / len(y))
+    rows = np.argsort(X[:, 0], kind="stable")
+    n_left = np.array([60, 200, 240, 340])
+    penalty = np.full(3, 1e-4)
+    exact = np.array([
+        sum(leaf_cost(Phi, y, w, part, (-100.0, 100.0), 1e-4, None, side)
+            for part in (np.isin(np.arange(len(y)), rows[:j]), np.isin(np.arange(len(y)), rows[j:])))
+        for j in n_left])
+    for steps in (0, 4, 40):
+        scores = lad_split_scores(Phi, y[:, None], w, np.ones(1), penalty, rows, n_left,
+                                  side[:, None].astype(np.int8), steps=steps)
+        # the objective at feasible coefficients: never below the leaf LPs
+        assert np.all(scores >= exact - 1e-12)
+    # and a few steps of the majorizer reach it closely
+    np.testing.assert_allclose(scores, exact, rtol=2e-3)
+    # the best split by the proxy is the best by the leaf LPs
+    assert np.argmin(scores) == np.argmin(exact)
+
+
+def test_a_target_at_its_bound_costs_nothing_beyond_it():
+    from sktree_symbolic.solvers._screen import lad_split_scores, split_scores
+
+    x = np.linspace(-1, 1, 200)
+    Phi = np.column_stack([np.ones_like(x), x])
+    y = np.clip(3 * x, -1, 1)
+    side = ((y >= 1).astype(int) - (y <= -1).astype(int)).astype(np.int8)
+    w = np.full(200, 1 / 200)
+    n_left = np.array([50, 100, 150])
+    lad = lad_split_scores(Phi, y[:, None], w, np.ones(1), np.zeros(2), np.arange(200), n_left,
+                           side[:, None])
+    # a clipped line fits each child exactly
+    np.testing.assert_allclose(lad, 0.0, atol=1e-7)  # the ridge only
+    # least squares counts the saturated targets as errors
+    assert split_scores(Phi, y[:, None], w, np.ones(1), np.arange(200), n_left).min() > 1e-3
+
+
+def _fit(X, y, screen, **params):
+    from sktree_symbolic import SymbolicTreeRegressor
+
+    params = {"split_penalty": 0.01, **params}
+    return SymbolicTreeRegressor(basis="linear", method="greedy", clip_bounds=CLIP,
+                                 screen_splits=screen, **params).fit(X, y)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.03])
+def test_the_default_screen_finds_the_root_split_least_squares_missed(noise):
+    # On the code before issue 28 the default fit stayed a single leaf (objective 0.0292 at
+    # noise 0, 0.0296 at 0.03) while screen_splits=None split at the kink (0.0110, 0.0172).
+    X, y = _saturated_law(3000, noise=noise)
+    full = _fit(X, y, None, max_depth=4)
+    default = _fit(X, y, 16, max_depth=4)
+    assert full.n_leaves_ >= 2 and full.tree_.feature[0] == 0
+    assert default.objective_ == pytest.approx(full.objective_, rel=1e-9)
+    assert default.n_leaves_ == full.n_leaves_
+    assert default.tree_.feature[0] == 0
+    assert default.tree_.threshold[0] == pytest.approx(full.tree_.threshold[0])
+
+
+def test_the_first_round_holds_the_split():
+    """The absolute-error ranking puts the kink's split among the screened ones: no widening."""
+    from sktree_symbolic._leaf import censored_targets
+    from sktree_symbolic._problem import SolverSettings, TreeProblem
+    from sktree_symbolic.solvers import greedy
+
+    X, y = _saturated_law(3000)
+    n = len(y)
+    Phi = np.column_stack([np.ones(n), X])
+    censored = censored_targets(y[:, None], np.array([CLIP[0]]), np.array([CLIP[1]]))
+    problem = TreeProblem.from_user(X, Phi, y[:, None], np.full(n, 1 / n), np.ones(1), 1, 0.01, 1e-4,
+                                    (-100.0, 100.0), censored=censored,
+                                    settings=SolverSettings(max_thresholds=32, screen_splits=16))
+    root, report = greedy.solve(problem)
+    assert root.feature == 0
+    # the root leaf, 16 left children and at most 16 right ones
+    assert report.stats["leaf_solves"] <= 1 + 2 * 16
+
+
+def test_a_node_stays_a_leaf_only_when_no_candidate_improves(monkeypatch):
+    """With the old least-squares ranking the first round misses; the next rounds find the split."""
+    from sktree_symbolic.solvers import _screen
+
+    def least_squares(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, censored=None,
+                      steps=None, fit_rows=None):
+        return _screen.split_scores(Phi, Y, weight, output_weight, rows, n_left)
+
+    X, y = _saturated_law(3000, noise=0.03)
+    full = _fit(X, y, None, max_depth=2)
+    monkeypatch.setattr(_screen, "lad_split_scores", least_squares)
+    default = _fit(X, y, 16, max_depth=2)
+    assert full.n_leaves_ >= 2
+    assert default.objective_ == pytest.approx(full.objective_, rel=1e-9)
+
+
+def _thinned_cuts(x, max_thresholds):
+    """Left sets (as masks over ``x``) of a node's thinned candidates, computed from scratch."""
+    from sktree_symbolic.solvers._search import thin_thresholds
+
+    values = np.unique(x)
+    mids = (values[:-1] + values[1:]) / 2
+    return [x < mids[k] for k in thin_thresholds(mids.size, max_thresholds)]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_leaf_keeps_an_improving_split_brute_force(monkeypatch, seed):
+    """Every leaf that could split has no thinned candidate lowering the objective (linprog)."""
+    from brute_force import leaf_cost
+
+    from sktree_symbolic.solvers import _screen, greedy
+
+    def least_squares(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, censored=None,
+                      steps=None, fit_rows=None):
+        return _screen.split_scores(Phi, Y, weight, output_weight, rows, n_left)
+
+    # screen small nodes with a poor ranking and one candidate a round, so the rounds matter
+    monkeypatch.setattr(greedy, "SCREEN_MIN_SAMPLES", 50)
+    monkeypatch.setattr(_screen, "lad_split_scores", least_squares)
+    X, y = _saturated_law(300, seed=seed, noise=0.1)
+    lam, depth, max_thresholds = 0.005, 2, 8
+    model = _fit(X, y, 1, max_depth=depth, max_thresholds=max_thresholds, split_penalty=lam)
+    Phi = model.basis_.transform(X)
+    side = _sides(y)
+    w = np.full(len(y), 1 / len(y))
+
+    def cost(rows):
+        return leaf_cost(Phi, y, w, rows, (-100.0, 100.0), 1e-4, None, side)
+
+    tree = model.tree_
+    leaves = model.apply(X)
+    depths = tree.node_depths()
+    checked = 0
+    for node in np.flatnonzero(tree.is_leaf):
+        rows = leaves == node
+        own = cost(rows)
+        if depths[node] == depth or own <= lam:
+            continue
+        idx = np.flatnonzero(rows)
+        for f in range(X.shape[1]):
+            for cut in _thinned_cuts(X[idx, f], max_thresholds):
+                left = np.zeros(len(y), dtype=bool)
+                left[idx[cut]] = True
+                assert lam + cost(left) + cost(rows & ~left) >= own - 1e-7 * max(own, 1e-3)
+                checked += 1
+    assert not tree.is_leaf[0]
+    assert checked > 0

@@ -32,10 +32,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["split_scores", "RIDGE"]
+__all__ = ["split_scores", "lad_split_scores", "fit_positions", "RIDGE", "LAD_STEPS", "LAD_EPS",
+           "FIT_SAMPLES"]
 
 RIDGE = 1e-9
 """Ridge of the proxy, relative to the mean diagonal of the node's Gram matrix."""
+
+LAD_STEPS = 4
+"""Majorize-minimize steps of :func:`lad_split_scores` after the least-squares start."""
+
+LAD_EPS = 1e-6
+"""Floor of a residual in the majorizer's weights, relative to the node's largest target."""
+
+FIT_SAMPLES = 2000
+"""Most samples of a node the absolute-error proxy fits its coefficients on
+(:func:`fit_positions`); its errors are summed over all of them."""
 
 
 def _sse(A, b, c, ridge):
@@ -87,3 +98,101 @@ def split_scores(Phi, Y, weight, output_weight, rows, n_left):
     ridge = RIDGE * max(float(np.trace(total_A)) / max(total_A.shape[0], 1), 1e-300)
     sse = _sse(left_A, left_b, left_c, ridge) + _sse(right_A, right_b, right_c, ridge)
     return sse @ np.asarray(output_weight, dtype=np.float64)
+
+
+def _weighted_fits(P, a, z, ridge_rel):
+    """Coefficients ``c_m = (A_m + rho_m I)^{-1} b_m`` of stacked weighted least squares.
+
+    ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i`` for ``P`` (n, K) and
+    ``a``, ``z`` (m, n); ``rho_m`` is ``ridge_rel`` times the mean diagonal of ``A_m``.
+    """
+    K = P.shape[1]
+    A = (P.T[None, :, :] * a[:, None, :]) @ P
+    b = z @ P
+    rho = ridge_rel * np.maximum(np.trace(A, axis1=1, axis2=2) / max(K, 1), 1e-300)
+    return np.linalg.solve(A + rho[:, None, None] * np.eye(K), b[:, :, None])[:, :, 0]
+
+
+def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, censored=None,
+                     steps=None, fit_rows=None):
+    """Absolute-error proxy scores ``u(L_j) + u(R_j)`` of the candidate splits of one feature.
+
+    Each child's coefficients start from its weighted least-squares fit and
+    take ``steps`` majorize-minimize steps on the leaf LP's error (module
+    docstring), fitted on the node's samples ``fit_rows``; the score of a
+    child is the leaf LP's objective at those coefficients, on all its
+    samples: its (one-sided where ``censored``) weighted absolute error plus
+    the coefficient penalty, an upper bound on its leaf cost when no
+    coefficient or prediction bound is active.
+
+    Parameters
+    ----------
+    Phi, Y, weight, output_weight, rows, n_left
+        As for :func:`split_scores`.
+    coef_penalty : ndarray of shape (n_basis,)
+    censored : ndarray of int8, shape (n_samples, n_outputs), or None
+        :func:`~sktree_symbolic._leaf.censored_targets`.
+    steps : int or None, default=None
+        Majorize-minimize steps; ``None``: :data:`LAD_STEPS`.
+    fit_rows : ndarray of int or None, default=None
+        Positions into ``rows`` of the samples the coefficients are fitted
+        on, increasing; ``None``: all of them.
+
+    Returns
+    -------
+    scores : ndarray of shape (len(n_left),)
+        Lower is better.
+    """
+    steps = LAD_STEPS if steps is None else int(steps)
+    n_left = np.asarray(n_left, dtype=np.int64)
+    m = n_left.size
+    P, W, T = Phi[rows], weight[rows], Y[rows]
+    side = (np.zeros(T.shape, dtype=np.int8) if censored is None
+            else np.asarray(censored, dtype=np.int8)[rows])
+    pos = np.arange(len(rows))
+    fit = pos if fit_rows is None else np.asarray(fit_rows, dtype=np.int64)
+    Pf, Wf = P[fit], W[fit]
+    scale = max(float(np.abs(T).max()) if T.size else 0.0, 1e-300)
+    eps = LAD_EPS * scale
+    penalty = np.asarray(coef_penalty, dtype=np.float64)
+    in_left_fit = fit[None, :] < n_left[:, None]  # (m, n_fit)
+    in_left = pos[None, :] < n_left[:, None]  # (m, n)
+    scores = np.zeros(m)
+    for o, omega in enumerate(np.asarray(output_weight, dtype=np.float64)):
+        y, s = T[fit, o], side[fit, o].astype(np.float64)
+        for member, member_all in ((in_left_fit, in_left), (~in_left_fit, ~in_left)):
+            w = Wf[None, :] * member
+            # Start from the least-squares fit of the two-sided samples: a target at a
+            # clip bound says only on which side of it the law lies.
+            two_sided = w * (s == 0)[None, :]
+            few = np.count_nonzero(two_sided, axis=1) < Pf.shape[1]
+            start = np.where(few[:, None], w, two_sided)
+            coef = _weighted_fits(Pf, start, start * y[None, :], RIDGE)
+            for _ in range(steps):
+                # |r| <= r^2 / (2 e) + e / 2 at e = |r0|; max(+-r, 0) = (|r| +- r) / 2.
+                e = np.maximum(np.abs(y[None, :] - coef @ Pf.T), eps)
+                q = np.where(s == 0, 1.0, 0.5)[None, :] / e
+                coef = _weighted_fits(Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
+            R = T[:, o][None, :] - coef @ P.T  # (m, n)
+            side_o = side[:, o][None, :]
+            err = np.where(side_o == 1, np.maximum(R, 0.0),
+                           np.where(side_o == -1, np.maximum(-R, 0.0), np.abs(R)))
+            scores += omega * (np.sum(err * W[None, :] * member_all, axis=1) + np.abs(coef) @ penalty)
+    return scores
+
+
+def fit_positions(rows, node_rows, limit=None):
+    """Positions into ``rows`` of the node's fitting subsample (:data:`FIT_SAMPLES`).
+
+    ``node_rows``: the node's samples in index order; every ``k``-th of them
+    is kept (``k`` the smallest stride leaving at most ``limit`` samples), so
+    that every feature's candidates are fitted on the same samples. ``None``
+    when all are kept.
+    """
+    limit = FIT_SAMPLES if limit is None else int(limit)
+    if len(node_rows) <= limit:
+        return None
+    stride = -(-len(node_rows) // limit)
+    keep = np.zeros(int(max(node_rows.max(), rows.max())) + 1, dtype=bool)
+    keep[node_rows[::stride]] = True
+    return np.flatnonzero(keep[rows])

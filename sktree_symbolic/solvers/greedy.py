@@ -230,31 +230,43 @@ candidate cost less than a second."""
 
 
 def _candidates(search, mask, screen):
-    """``[(feature, rows, thresholds, n_left, js)]``: the candidates the leaf LPs score.
+    """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
-    ``js`` indexes the feature's (thinned) candidates; all of them, or, at a
-    node of more than :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set,
-    the ``screen`` best of all features' candidates by the least-squares
-    proxy (ties by feature, then threshold), in increasing order.
+    ``js`` indexes the feature's (thinned) candidates, in increasing order.
+    One round of all of them, or, at a node of more than
+    :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set, the candidates of
+    all features ranked by the absolute-error proxy
+    (:func:`~sktree_symbolic.solvers._screen.lad_split_scores`; ties by
+    feature, then threshold) and cut into widening rounds: the ``screen``
+    best, then the next ``2 screen``, ``4 screen``, ... until every candidate
+    is in one (:func:`_best_split` stops at the first round that holds a
+    split improving on the leaf).
     """
     found = []
     for feature in search.splittable:
         rows, thresholds, n_left = search.candidates(mask, feature)
         if thresholds.size:
             found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
-    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES:
-        return found
-    from ._screen import split_scores
+    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES or not found:
+        return [found]
+    from ._screen import fit_positions, lad_split_scores
 
     lp = search.leaves.leaf_problem
+    node_rows = np.flatnonzero(mask)
     ranked = []
     for index, (_, rows, _, n_left, _) in enumerate(found):
-        scores = split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, rows, n_left)
+        scores = lad_split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, lp.coef_penalty,
+                                  rows, n_left, lp.censored, fit_rows=fit_positions(rows, node_rows))
         ranked += [(float(v), index, j) for j, v in enumerate(scores)]
-    keep = sorted(ranked)[:screen]
-    return [(f, rows, thr, nl, np.array(sorted(j for _, i, j in keep if i == index), dtype=int))
-            for index, (f, rows, thr, nl, _) in enumerate(found)
-            if any(i == index for _, i, _ in keep)]
+    ranked.sort()
+    rounds, start, size = [], 0, int(screen)
+    while start < len(ranked):
+        keep = ranked[start:start + size]
+        rounds.append([(f, rows, thr, nl, np.array(sorted(j for _, i, j in keep if i == index), dtype=int))
+                       for index, (f, rows, thr, nl, _) in enumerate(found)
+                       if any(i == index for _, i, _ in keep)])
+        start, size = start + size, 2 * size
+    return rounds
 
 
 class _Choice:
@@ -482,19 +494,28 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     The split is ``None`` when none improves on ``leaf_cost``; ties are
     broken by :class:`_Choice`. ``stopped``: the deadline passed; the split
     is then the best evaluated so far (every cost it holds was computed).
-    ``screen``: see :func:`_candidates`. ``threads``: a :class:`_Threads`
-    whose threads share the node's candidates; ``cache``: score them all
-    with this leaf cache, in this thread; neither: with the search's own.
-    ``deadline``: instead of the search's (a :class:`_Watch` of it).
+    ``screen``: see :func:`_candidates`; the rounds are scored in turn until
+    one holds a split that improves on ``leaf_cost``, so a node stays a leaf
+    only once every candidate was scored by its leaf LPs. ``threads``: a
+    :class:`_Threads` whose threads share the node's candidates; ``cache``:
+    score them all with this leaf cache, in this thread; neither: with the
+    search's own. ``deadline``: instead of the search's (a :class:`_Watch` of it).
     """
+    if deadline is None:
+        deadline = search.deadline if threads is None else threads.watch(search.deadline)
+    for found in _candidates(search, mask, screen):
+        split, stopped = _best_of(search, mask, leaf_cost, found, threads, cache, deadline)
+        if split is not None or stopped:
+            return split, stopped
+    return None, False
+
+
+def _best_of(search, mask, leaf_cost, found, threads, cache, deadline):
+    """:func:`_best_split` among the candidates ``found`` (one round of :func:`_candidates`)."""
     lam = search.split_penalty
-    found = _candidates(search, mask, screen)
     if not found:
         return None, False
     pieces = _pieces(found, 1 if threads is None else len(threads))
-
-    if deadline is None:
-        deadline = search.deadline if threads is None else threads.watch(search.deadline)
 
     def score(leaves, piece):
         return _score(leaves, deadline, lam, mask, found, piece, leaf_cost)
