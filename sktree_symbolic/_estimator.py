@@ -211,13 +211,19 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
     screen_splits : int or None, default=16
         ``method="greedy"`` only: at a node of more than
         :data:`~sktree_symbolic.solvers.greedy.SCREEN_MIN_SAMPLES` samples,
-        the leaf LPs score only the ``screen_splits`` candidate splits (of all
-        features together) that a weighted least-squares fit of the two
-        children ranks best (:mod:`sktree_symbolic.solvers._screen`); the
-        split is still chosen by the leaf LPs. A leaf LP on 10^4 samples
-        costs about half a second, so scoring all ``2 * n_features *
-        max_thresholds`` candidates of a large node costs minutes; screened,
-        seconds. ``None`` scores every candidate.
+        the leaf LPs first score only the ``screen_splits`` candidate splits
+        (of all features together) that a cheap fit of the two children
+        ranks best: the leaf LP's absolute error, one-sided at the
+        ``clip_bounds``, of a few reweighted least-squares steps
+        (:mod:`sktree_symbolic.solvers._screen`). If none of them improves on
+        the node's leaf, the next ``2 screen_splits``, then ``4
+        screen_splits``, ... are scored, so a node stays a leaf only once
+        every candidate was scored, as with ``None`` (unless ``time_limit``
+        stops the fit first); the split is always
+        chosen by the leaf LPs. A leaf LP on 10^4 samples costs about half a
+        second, so scoring all ``2 * n_features * max_thresholds`` candidates
+        of a large node costs minutes; screened, seconds (a node that stays a
+        leaf costs what it costs unscreened). ``None`` scores every candidate.
     refine : {None, "exact", "milp"}, default=None
         ``method="greedy"`` only. ``None``: the plain greedy tree.
         ``"exact"``: an exact lookahead with the exact search's dynamic

@@ -113,13 +113,13 @@ def test_lad_scores_bound_the_leaf_lps_and_come_close():
         sum(leaf_cost(Phi, y, w, part, (-100.0, 100.0), 1e-4, None, side)
             for part in (np.isin(np.arange(len(y)), rows[:j]), np.isin(np.arange(len(y)), rows[j:])))
         for j in n_left])
-    for steps in (0, 4, 40):
+    for steps, rtol in ((0, 0.03), (None, 0.008), (40, 1e-3)):  # None: LAD_STEPS = 4
         scores = lad_split_scores(Phi, y[:, None], w, np.ones(1), penalty, rows, n_left,
                                   side[:, None].astype(np.int8), steps=steps)
         # the objective at feasible coefficients: never below the leaf LPs
         assert np.all(scores >= exact - 1e-12)
-    # and a few steps of the majorizer reach it closely
-    np.testing.assert_allclose(scores, exact, rtol=2e-3)
+        # and the majorizer's steps close in on it
+        np.testing.assert_allclose(scores, exact, rtol=rtol)
     # the best split by the proxy is the best by the leaf LPs
     assert np.argmin(scores) == np.argmin(exact)
 

@@ -1,13 +1,15 @@
-r"""Cheap screening of candidate splits by weighted least squares.
+r"""Cheap screening of candidate splits by proxies of the leaf LPs.
 
 A leaf LP on :math:`n` samples costs about :math:`n` times more than on one
 (0.5 s at 10^4 samples and 66 basis functions on this 2-core machine), so
 scoring every candidate split of a large node by two leaf LPs costs minutes.
-Screening ranks the candidates by a proxy that costs one pass over the data
-per feature and then lets the leaf LPs score only the best few.
+Screening ranks the candidates by a proxy that costs a few passes over the
+data and then lets the leaf LPs score the best ones
+(:func:`sktree_symbolic.solvers.greedy._candidates`).
 
-The proxy of a sample set :math:`S` is the weighted least-squares error of
-its best expression,
+Least squares (:func:`split_scores`)
+------------------------------------
+The weighted least-squares error of a set :math:`S`'s best expression,
 
 .. math::
 
@@ -21,10 +23,54 @@ with a small ridge :math:`\rho` (``RIDGE`` times the mean diagonal of
 :math:`q(L) + q(R)`. Along one feature the left sets are prefixes of the
 node's samples in that feature's order, so :math:`A` and :math:`b` of every
 candidate are cumulative sums of per-block Gram matrices: :math:`O(n K^2)`
-per feature for all its candidates. The proxy is not the L1 objective (no
-penalty, no bounds) and decides nothing by itself: the screened candidates
-are scored exactly by the leaf LPs as before, so screening only chooses which
-ones are looked at. It depends on the data alone, so the result stays
+per feature for all its candidates. The oblique greedy fit ranks its
+directions' thresholds by it.
+
+Absolute error (:func:`lad_split_scores`)
+-----------------------------------------
+Least squares is not the leaf LP's objective, and with censored targets
+(``clip_bounds``) it is far from it: a target at its clip bound counts, for
+the leaf LP, only when the prediction is on the wrong side of the bound
+(:mod:`sktree_symbolic._leaf`), while least squares counts every saturated
+target's distance from an affine law. On a steep clipped ramp with a small
+kink elsewhere, least squares ranks first the splits at the saturation edges,
+which the clipped leaf does not need, and the one split that pays is not
+among the screened ones (issue 28: a quadcopter's thrust law stayed a single
+leaf). Greedy ranks its axis splits by this proxy instead. For each child
+(left and right of every candidate, each output):
+
+1. coefficients :math:`c^0` of the weighted least-squares fit of the child's
+   *two-sided* samples (all of them if it has fewer than :math:`K`): a
+   target at a clip bound only says on which side of it the law lies;
+2. ``LAD_STEPS`` majorize-minimize steps on the leaf LP's error: with
+   :math:`e_i = \max(|r_i|, \epsilon)` at the current residuals,
+   :math:`|r| \le r^2 / (2 e) + e / 2` and :math:`\max(\pm r, 0) = (|r| \pm
+   r) / 2`, so each step is a weighted least-squares fit with weights
+   :math:`w_i / e_i` (two-sided) or :math:`w_i / (2 e_i)` and a linear term
+   :math:`\pm w_i / 2` (censored), and never raises the error;
+3. the child's score is the leaf LP's objective at those coefficients, on
+   all its samples: :math:`\sum_i w_i \rho_i(y_i - \phi_i c) + \lambda_m
+   \lVert c \rVert_1` with :math:`\rho_i` one-sided where censored, weighted
+   by :math:`\omega_o` over the outputs.
+
+The score is the objective at feasible coefficients, so it is an upper bound
+on the child's leaf cost whenever no coefficient or prediction bound is
+active, and a few steps bring it close (tests/test_screen.py, a noisy
+censored ramp: 2.1 % above the leaf LPs with no step, 0.55 % after the
+default 4, 0.05 % after 40). Each candidate has its own weights, so the
+prefix sums do not apply: a step costs :math:`O(n K^2)` *per candidate*. The
+coefficients are therefore fitted on at most ``FIT_SAMPLES`` of the node's
+samples (every :math:`k`-th in index order, the same for every feature,
+:func:`fit_positions`), and the errors summed over all of them; a node of
+:math:`p` features and ``max_thresholds`` :math:`T` costs :math:`O(p T
+\min(n, F) K^2 (1 + s))` for the fits (:math:`F` = ``FIT_SAMPLES``,
+:math:`s` = ``LAD_STEPS``) and :math:`O(p T n K)` for the errors. Measured
+costs are in docs/scaling.md ("Screening the candidate splits").
+
+Neither proxy decides anything by itself: the screened candidates are scored
+exactly by the leaf LPs, and, if none of them improves on the node's leaf,
+the next ones in widening rounds, so screening only chooses the order in
+which they are looked at. Both depend on the data alone, so the result stays
 deterministic.
 """
 

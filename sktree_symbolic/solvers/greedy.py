@@ -37,6 +37,21 @@ slower). A node of at most :data:`NODE_MODEL_SHARE` of the samples solves its
 candidates' LPs on models of its own samples, since the simplex prices every
 column of a model, also the samples outside the leaf.
 
+Screening (``screen_splits``)
+-----------------------------
+At a node of more than :data:`SCREEN_MIN_SAMPLES` samples the candidates of
+all features are ranked by a proxy of their two leaf LPs, the leaf LP's
+absolute error (one-sided at the clip bounds) after a few reweighted
+least-squares steps (:func:`~sktree_symbolic.solvers._screen.lad_split_scores`),
+and scored by the leaf LPs in rounds of the ``screen_splits`` best, the next
+``2 screen_splits``, ``4 screen_splits``, ..., until a round holds a split
+that improves on the node's leaf (:func:`_candidates`, :func:`_best_split`).
+So a node stays a leaf only when no thinned candidate improves on it, as
+without screening (unless the deadline stops the rounds), and a node that
+splits costs the leaf LPs of its first improving round; a node that stays a
+leaf costs every candidate's LPs plus the proxy. The split taken is the best
+of its round, which need not be the best of all candidates.
+
 Threads (``n_jobs``)
 --------------------
 A node's candidates, in the order features then thresholds, are cut into
