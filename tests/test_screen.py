@@ -113,7 +113,7 @@ def test_lad_scores_bound_the_leaf_lps_and_come_close():
         sum(leaf_cost(Phi, y, w, part, (-100.0, 100.0), 1e-4, None, side)
             for part in (np.isin(np.arange(len(y)), rows[:j]), np.isin(np.arange(len(y)), rows[j:])))
         for j in n_left])
-    for steps, rtol in ((0, 0.03), (None, 0.008), (40, 1e-3)):  # None: LAD_STEPS = 4
+    for steps, rtol in ((0, 0.03), (4, 0.008), (40, 1e-3)):
         scores = lad_split_scores(Phi, y[:, None], w, np.ones(1), penalty, rows, n_left,
                                   side[:, None].astype(np.int8), steps=steps)
         # the objective at feasible coefficients: never below the leaf LPs

@@ -36,36 +36,40 @@ target's distance from an affine law. On a steep clipped ramp with a small
 kink elsewhere, least squares ranks first the splits at the saturation edges,
 which the clipped leaf does not need, and the one split that pays is not
 among the screened ones (issue 28: a quadcopter's thrust law stayed a single
-leaf). Greedy ranks its axis splits by this proxy instead. For each child
-(left and right of every candidate, each output):
+leaf). Greedy ranks its axis splits by this proxy instead
+(:func:`rank_splits`). For each child (left and right of every candidate,
+each output):
 
 1. coefficients :math:`c^0` of the weighted least-squares fit of the child's
    *two-sided* samples (all of them if it has fewer than :math:`K`): a
-   target at a clip bound only says on which side of it the law lies;
-2. ``LAD_STEPS`` majorize-minimize steps on the leaf LP's error: with
-   :math:`e_i = \max(|r_i|, \epsilon)` at the current residuals,
-   :math:`|r| \le r^2 / (2 e) + e / 2` and :math:`\max(\pm r, 0) = (|r| \pm
-   r) / 2`, so each step is a weighted least-squares fit with weights
-   :math:`w_i / e_i` (two-sided) or :math:`w_i / (2 e_i)` and a linear term
-   :math:`\pm w_i / 2` (censored), and never raises the error;
-3. the child's score is the leaf LP's objective at those coefficients, on
+   target at a clip bound only says on which side of it the law lies. These
+   weights do not depend on the candidate, so the prefix sums above give
+   every candidate's fit in :math:`O(n K^2)` per feature;
+2. the child's score is the leaf LP's objective at those coefficients, on
    all its samples: :math:`\sum_i w_i \rho_i(y_i - \phi_i c) + \lambda_m
    \lVert c \rVert_1` with :math:`\rho_i` one-sided where censored, weighted
-   by :math:`\omega_o` over the outputs.
+   by :math:`\omega_o` over the outputs (:math:`O(n K)` per candidate);
+3. the ``2 screen_splits`` best candidates are scored again after
+   ``LAD_STEPS`` majorize-minimize steps on the leaf LP's error, and
+   re-ranked among themselves: with :math:`e_i = \max(|r_i|, \epsilon)` at
+   the current residuals, :math:`|r| \le r^2 / (2 e) + e / 2` and
+   :math:`\max(\pm r, 0) = (|r| \pm r) / 2`, so each step is a weighted
+   least-squares fit with weights :math:`w_i / e_i` (two-sided) or
+   :math:`w_i / (2 e_i)` and a linear term :math:`\pm w_i / 2` (censored),
+   and does not raise the error on the samples it fits (up to the floor
+   ``LAD_EPS`` and the ridge). Each candidate then has
+   its own weights, so a step costs a Gram matrix per candidate (one matrix
+   product for all of them); they are fitted on at most ``FIT_SAMPLES`` of
+   the node's samples (every :math:`k`-th in index order, the same for
+   every feature, :func:`fit_positions`), the errors summed over all.
 
 The score is the objective at feasible coefficients, so it is an upper bound
 on the child's leaf cost whenever no coefficient or prediction bound is
-active, and a few steps bring it close (tests/test_screen.py, a noisy
-censored ramp: 2.1 % above the leaf LPs with no step, 0.55 % after the
-default 4, 0.05 % after 40). Each candidate has its own weights, so the
-prefix sums do not apply: a step costs :math:`O(n K^2)` *per candidate*. The
-coefficients are therefore fitted on at most ``FIT_SAMPLES`` of the node's
-samples (every :math:`k`-th in index order, the same for every feature,
-:func:`fit_positions`), and the errors summed over all of them; a node of
-:math:`p` features and ``max_thresholds`` :math:`T` costs :math:`O(p T
-\min(n, F) K^2 (1 + s))` for the fits (:math:`F` = ``FIT_SAMPLES``,
-:math:`s` = ``LAD_STEPS``) and :math:`O(p T n K)` for the errors. Measured
-costs are in docs/scaling.md ("Screening the candidate splits").
+active, and the steps bring it close (tests/test_screen.py, a noisy censored
+ramp: 2.1 % above the leaf LPs with no step, 0.55 % after the default 4,
+0.05 % after 40). The ranking runs with one BLAS thread
+(:func:`_one_blas_thread`); its cost, and that of whole fits, is measured in
+docs/scaling.md ("Screening the candidate splits").
 
 Neither proxy decides anything by itself: the screened candidates are scored
 exactly by the leaf LPs, and, if none of them improves on the node's leaf,
@@ -78,21 +82,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["split_scores", "lad_split_scores", "fit_positions", "RIDGE", "LAD_STEPS", "LAD_EPS",
-           "FIT_SAMPLES"]
+__all__ = ["split_scores", "lad_split_scores", "rank_splits", "fit_positions", "RIDGE", "LAD_STEPS",
+           "LAD_EPS", "FIT_SAMPLES"]
 
 RIDGE = 1e-9
 """Ridge of the proxy, relative to the mean diagonal of the node's Gram matrix."""
 
 LAD_STEPS = 4
-"""Majorize-minimize steps of :func:`lad_split_scores` after the least-squares start."""
+"""Majorize-minimize steps that re-rank the head of the ranking (:func:`rank_splits`)."""
 
 LAD_EPS = 1e-6
 """Floor of a residual in the majorizer's weights, relative to the node's largest target."""
 
-FIT_SAMPLES = 2000
-"""Most samples of a node the absolute-error proxy fits its coefficients on
-(:func:`fit_positions`); its errors are summed over all of them."""
+FIT_SAMPLES = 1000
+"""Most samples of a node the majorize-minimize steps fit on
+(:func:`fit_positions`); the errors are summed over all of them."""
 
 
 def _sse(A, b, c, ridge):
@@ -146,30 +150,53 @@ def split_scores(Phi, Y, weight, output_weight, rows, n_left):
     return sse @ np.asarray(output_weight, dtype=np.float64)
 
 
-def _weighted_fits(P, a, z, ridge_rel):
-    """Coefficients ``c_m = (A_m + rho_m I)^{-1} b_m`` of stacked weighted least squares.
+def _prefix_fits(P, a, T, n_left):
+    """Left and right weighted least-squares coefficients of every candidate, by prefix sums.
 
-    ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i`` for ``P`` (n, K) and
-    ``a``, ``z`` (m, n); ``rho_m`` is ``ridge_rel`` times the mean diagonal of ``A_m``.
+    ``a`` (n, O): the weight of each sample and output; returns two arrays
+    ``(m, K, O)``. The ridge is ``RIDGE`` times each set's mean Gram diagonal.
     """
     K = P.shape[1]
-    A = (P.T[None, :, :] * a[:, None, :]) @ P
-    b = z @ P
+    cuts = np.concatenate([[0], np.asarray(n_left, dtype=np.int64), [len(P)]])
+    blocks_A, blocks_b = [], []
+    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+        # (O, K, K) and (O, K): one Gram per output, its weights being the output's
+        Pa = P[lo:hi].T[None, :, :] * a[lo:hi].T[:, None, :]
+        blocks_A.append(Pa @ P[lo:hi])
+        blocks_b.append(np.einsum("okn,no->ok", Pa, T[lo:hi]))
+    A, b = np.cumsum(np.stack(blocks_A), axis=0), np.cumsum(np.stack(blocks_b), axis=0)
+    out = []
+    for A_s, b_s in ((A[:-1], b[:-1]), (A[-1] - A[:-1], b[-1] - b[:-1])):
+        rho = RIDGE * np.maximum(np.trace(A_s, axis1=2, axis2=3) / max(K, 1), 1e-300)
+        coef = np.linalg.solve(A_s + rho[..., None, None] * np.eye(K), b_s[..., None])[..., 0]
+        out.append(np.transpose(coef, (0, 2, 1)))
+    return out
+
+
+def _batched_fits(PP, P, a, z, ridge_rel):
+    """``(A_m + rho_m I)^{-1} b_m`` for ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i``.
+
+    ``PP`` (n, K*K): the row-wise products ``phi_i phi_i'``, so that every
+    Gram matrix comes out of one matrix product.
+    """
+    K = P.shape[1]
+    A = (a @ PP).reshape(-1, K, K)
     rho = ridge_rel * np.maximum(np.trace(A, axis1=1, axis2=2) / max(K, 1), 1e-300)
-    return np.linalg.solve(A + rho[:, None, None] * np.eye(K), b[:, :, None])[:, :, 0]
+    return np.linalg.solve(A + rho[:, None, None] * np.eye(K), (z @ P)[:, :, None])[:, :, 0]
 
 
 def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, censored=None,
-                     steps=None, fit_rows=None):
+                     steps=0, fit_rows=None):
     """Absolute-error proxy scores ``u(L_j) + u(R_j)`` of the candidate splits of one feature.
 
-    Each child's coefficients start from its weighted least-squares fit and
-    take ``steps`` majorize-minimize steps on the leaf LP's error (module
-    docstring), fitted on the node's samples ``fit_rows``; the score of a
-    child is the leaf LP's objective at those coefficients, on all its
-    samples: its (one-sided where ``censored``) weighted absolute error plus
-    the coefficient penalty, an upper bound on its leaf cost when no
-    coefficient or prediction bound is active.
+    Each child's coefficients are the weighted least-squares fit of its
+    two-sided samples (all of them where it has fewer than ``n_basis``), by
+    prefix sums as in :func:`split_scores`; ``steps`` majorize-minimize steps
+    on the leaf LP's error follow (module docstring), fitted on the node's
+    samples ``fit_rows``. The score of a child is the leaf LP's objective at
+    its coefficients, on all its samples: the weighted absolute error,
+    one-sided where ``censored``, plus the coefficient penalty; an upper bound
+    on its leaf cost when no coefficient or prediction bound is active.
 
     Parameters
     ----------
@@ -178,52 +205,57 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
     coef_penalty : ndarray of shape (n_basis,)
     censored : ndarray of int8, shape (n_samples, n_outputs), or None
         :func:`~sktree_symbolic._leaf.censored_targets`.
-    steps : int or None, default=None
-        Majorize-minimize steps; ``None``: :data:`LAD_STEPS`.
+    steps : int, default=0
+        Majorize-minimize steps (each costs a Gram matrix per candidate and child).
     fit_rows : ndarray of int or None, default=None
-        Positions into ``rows`` of the samples the coefficients are fitted
-        on, increasing; ``None``: all of them.
+        ``steps > 0`` only: positions into ``rows`` of the samples the steps
+        fit on, increasing (:func:`fit_positions`); ``None``: all of them.
 
     Returns
     -------
     scores : ndarray of shape (len(n_left),)
         Lower is better.
     """
-    steps = LAD_STEPS if steps is None else int(steps)
     n_left = np.asarray(n_left, dtype=np.int64)
     m = n_left.size
     P, W, T = Phi[rows], weight[rows], Y[rows]
+    K = P.shape[1]
     side = (np.zeros(T.shape, dtype=np.int8) if censored is None
             else np.asarray(censored, dtype=np.int8)[rows])
+    # A target at a clip bound only says on which side of it the law lies: the start
+    # fits the two-sided ones, or all of a child with too few of them.
+    two_sided = W[:, None] * (side == 0)
+    fits = [_prefix_fits(P, a, T, n_left) for a in (two_sided, np.broadcast_to(W[:, None], T.shape))]
+    count = np.vstack([np.zeros((1, T.shape[1]), dtype=np.int64), np.cumsum(side == 0, axis=0)])
+    few_left = count[n_left] < K  # (m, O)
+    few_right = count[-1][None, :] - count[n_left] < K
+    coef_left = np.where(few_left[:, None, :], fits[1][0], fits[0][0])  # (m, K, O)
+    coef_right = np.where(few_right[:, None, :], fits[1][1], fits[0][1])
     pos = np.arange(len(rows))
-    fit = pos if fit_rows is None else np.asarray(fit_rows, dtype=np.int64)
-    Pf, Wf = P[fit], W[fit]
-    scale = max(float(np.abs(T).max()) if T.size else 0.0, 1e-300)
-    eps = LAD_EPS * scale
-    penalty = np.asarray(coef_penalty, dtype=np.float64)
-    in_left_fit = fit[None, :] < n_left[:, None]  # (m, n_fit)
     in_left = pos[None, :] < n_left[:, None]  # (m, n)
+    penalty = np.asarray(coef_penalty, dtype=np.float64)
+    if steps > 0:
+        fit = pos if fit_rows is None else np.asarray(fit_rows, dtype=np.int64)
+        Pf, Wf = P[fit], W[fit]
+        PP = (Pf[:, :, None] * Pf[:, None, :]).reshape(len(fit), K * K)
+        eps = LAD_EPS * max(float(np.abs(T).max()) if T.size else 0.0, 1e-300)
+        left_fit = in_left[:, fit]
     scores = np.zeros(m)
     for o, omega in enumerate(np.asarray(output_weight, dtype=np.float64)):
-        y, s = T[fit, o], side[fit, o].astype(np.float64)
-        for member, member_all in ((in_left_fit, in_left), (~in_left_fit, ~in_left)):
-            w = Wf[None, :] * member
-            # Start from the least-squares fit of the two-sided samples: a target at a
-            # clip bound says only on which side of it the law lies.
-            two_sided = w * (s == 0)[None, :]
-            few = np.count_nonzero(two_sided, axis=1) < Pf.shape[1]
-            start = np.where(few[:, None], w, two_sided)
-            coef = _weighted_fits(Pf, start, start * y[None, :], RIDGE)
-            for _ in range(steps):
-                # |r| <= r^2 / (2 e) + e / 2 at e = |r0|; max(+-r, 0) = (|r| +- r) / 2.
-                e = np.maximum(np.abs(y[None, :] - coef @ Pf.T), eps)
-                q = np.where(s == 0, 1.0, 0.5)[None, :] / e
-                coef = _weighted_fits(Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
+        for coef, member in ((coef_left[:, :, o], in_left), (coef_right[:, :, o], ~in_left)):
+            if steps > 0:
+                y, s = T[fit, o], side[fit, o].astype(np.float64)
+                w = Wf[None, :] * (left_fit if member is in_left else ~left_fit)
+                for _ in range(steps):
+                    # |r| <= r^2 / (2 e) + e / 2 at e = |r0|; max(+-r, 0) = (|r| +- r) / 2.
+                    e = np.maximum(np.abs(y[None, :] - coef @ Pf.T), eps)
+                    q = np.where(s == 0, 1.0, 0.5)[None, :] / e
+                    coef = _batched_fits(PP, Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
             R = T[:, o][None, :] - coef @ P.T  # (m, n)
             side_o = side[:, o][None, :]
             err = np.where(side_o == 1, np.maximum(R, 0.0),
                            np.where(side_o == -1, np.maximum(-R, 0.0), np.abs(R)))
-            scores += omega * (np.sum(err * W[None, :] * member_all, axis=1) + np.abs(coef) @ penalty)
+            scores += omega * ((err * member) @ W + np.abs(coef) @ penalty)
     return scores
 
 
@@ -242,3 +274,54 @@ def fit_positions(rows, node_rows, limit=None):
     keep = np.zeros(int(max(node_rows.max(), rows.max())) + 1, dtype=bool)
     keep[node_rows[::stride]] = True
     return np.flatnonzero(keep[rows])
+
+
+def rank_splits(leaf_problem, candidates, node_rows, head):
+    """The candidate splits of a node, best first by the absolute-error proxy: ``[(index, j)]``.
+
+    ``candidates``: ``[(rows, n_left)]``, one entry per feature (``index``),
+    ``j`` indexing its ``n_left``. All are scored by :func:`lad_split_scores`
+    without steps; the ``head`` best are then scored again after
+    :data:`LAD_STEPS` steps, fitted on the node's :func:`fit_positions`, and
+    re-ranked among themselves. Ties go to the lower ``index``, then ``j``.
+    """
+    with _one_blas_thread():
+        return _rank(leaf_problem, candidates, node_rows, head)
+
+
+_CONTROLLER = []
+
+
+def _one_blas_thread():
+    """A context with one BLAS thread.
+
+    The proxy's products are small (tens of columns): on busy cores more
+    BLAS threads cost several times the CPU time and no less wall time
+    (docs/scaling.md, "Screening the candidate splits").
+    """
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
+
+def _rank(lp, candidates, node_rows, head):
+    ranked = []
+    for index, (rows, n_left) in enumerate(candidates):
+        scores = lad_split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, lp.coef_penalty,
+                                  rows, n_left, lp.censored)
+        ranked += [(float(v), index, j) for j, v in enumerate(scores)]
+    ranked.sort()
+    top, rest = ranked[:head], ranked[head:]
+    if LAD_STEPS > 0 and top:
+        rescored = []
+        for index, (rows, n_left) in enumerate(candidates):
+            js = np.array(sorted(j for _, i, j in top if i == index), dtype=np.int64)
+            if js.size:
+                scores = lad_split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight,
+                                          lp.coef_penalty, rows, n_left[js], lp.censored,
+                                          steps=LAD_STEPS, fit_rows=fit_positions(rows, node_rows))
+                rescored += [(float(v), index, int(j)) for j, v in zip(js, scores, strict=True)]
+        top = sorted(rescored)
+    return [(index, j) for _, index, j in top + rest]

@@ -251,8 +251,9 @@ def _candidates(search, mask, screen):
     One round of all of them, or, at a node of more than
     :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set, the candidates of
     all features ranked by the absolute-error proxy
-    (:func:`~sktree_symbolic.solvers._screen.lad_split_scores`; ties by
-    feature, then threshold) and cut into widening rounds: the ``screen``
+    (:func:`~sktree_symbolic.solvers._screen.rank_splits`, its ``2 screen``
+    best re-ranked after a few reweighting steps; ties by feature, then
+    threshold) and cut into widening rounds: the ``screen``
     best, then the next ``2 screen``, ``4 screen``, ... until every candidate
     is in one (:func:`_best_split` stops at the first round that holds a
     split improving on the leaf).
@@ -264,22 +265,16 @@ def _candidates(search, mask, screen):
             found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
     if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES or not found:
         return [found]
-    from ._screen import fit_positions, lad_split_scores
+    from ._screen import rank_splits
 
-    lp = search.leaves.leaf_problem
-    node_rows = np.flatnonzero(mask)
-    ranked = []
-    for index, (_, rows, _, n_left, _) in enumerate(found):
-        scores = lad_split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, lp.coef_penalty,
-                                  rows, n_left, lp.censored, fit_rows=fit_positions(rows, node_rows))
-        ranked += [(float(v), index, j) for j, v in enumerate(scores)]
-    ranked.sort()
+    ranked = rank_splits(search.leaves.leaf_problem, [(rows, n_left) for _, rows, _, n_left, _ in found],
+                         np.flatnonzero(mask), 2 * int(screen))
     rounds, start, size = [], 0, int(screen)
     while start < len(ranked):
         keep = ranked[start:start + size]
-        rounds.append([(f, rows, thr, nl, np.array(sorted(j for _, i, j in keep if i == index), dtype=int))
+        rounds.append([(f, rows, thr, nl, np.array(sorted(j for i, j in keep if i == index), dtype=int))
                        for index, (f, rows, thr, nl, _) in enumerate(found)
-                       if any(i == index for _, i, _ in keep)])
+                       if any(i == index for i, _ in keep)])
         start, size = start + size, 2 * size
     return rounds
 
