@@ -161,6 +161,8 @@ def test_the_default_screen_finds_the_root_split_least_squares_missed(noise):
     assert default.n_leaves_ == full.n_leaves_
     assert default.tree_.feature[0] == 0
     assert default.tree_.threshold[0] == pytest.approx(full.tree_.threshold[0])
+    # the rounds are scored alike by threads
+    assert _fit(X, y, 16, max_depth=4, n_jobs=2).objective_ == pytest.approx(default.objective_, rel=1e-9)
 
 
 def test_the_first_round_holds_the_split():
@@ -207,8 +209,9 @@ def _thinned_cuts(x, max_thresholds):
     return [x < mids[k] for k in thin_thresholds(mids.size, max_thresholds)]
 
 
+@pytest.mark.parametrize("proxy", ["absolute error", "least squares"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_no_leaf_keeps_an_improving_split_brute_force(monkeypatch, seed):
+def test_no_leaf_keeps_an_improving_split_brute_force(monkeypatch, seed, proxy):
     """Every leaf that could split has no thinned candidate lowering the objective (linprog)."""
     from brute_force import leaf_cost
 
@@ -218,9 +221,11 @@ def test_no_leaf_keeps_an_improving_split_brute_force(monkeypatch, seed):
                       steps=None, fit_rows=None):
         return _screen.split_scores(Phi, Y, weight, output_weight, rows, n_left)
 
-    # screen small nodes with a poor ranking and one candidate a round, so the rounds matter
+    # screen small nodes, one candidate a round (and with least squares a poor ranking),
+    # so that the rounds matter
     monkeypatch.setattr(greedy, "SCREEN_MIN_SAMPLES", 50)
-    monkeypatch.setattr(_screen, "lad_split_scores", least_squares)
+    if proxy == "least squares":
+        monkeypatch.setattr(_screen, "lad_split_scores", least_squares)
     X, y = _saturated_law(300, seed=seed, noise=0.1)
     lam, depth, max_thresholds = 0.005, 2, 8
     model = _fit(X, y, 1, max_depth=depth, max_thresholds=max_thresholds, split_penalty=lam)
