@@ -28,7 +28,7 @@ shared machine CPU time is the steadier measure).
 Usage::
 
     python benchmarks/greedy_screening.py [--parts goal family] [--out greedy_screening.json]
-        [--markdown]
+        [--markdown] [--table-from greedy_screening.json]
 """
 
 import argparse
@@ -161,6 +161,25 @@ def summary(rows):
     return out
 
 
+def per_problem(rows):
+    """One row per family problem: objective, leaves and CPU time of old / new / none."""
+    key = ("features", "censored", "noisy", "seed")
+    by = {}
+    for r in rows:
+        by.setdefault(tuple(r[k] for k in key), {})[r["screen"]] = r
+    out = []
+    for k, fits in by.items():
+        row = dict(zip(key, k, strict=True), at_bounds=fits["none"]["at_bounds"])
+        for label in ("old", "new", "none"):
+            row[f"objective {label}"] = fits[label]["objective"]
+        for label in ("old", "new", "none"):
+            row[f"leaves {label}"] = fits[label]["leaves"]
+        for label in ("old", "new", "none"):
+            row[f"cpu s {label}"] = fits[label]["cpu_seconds"]
+        out.append(row)
+    return out
+
+
 def markdown(rows, columns):
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
@@ -170,6 +189,18 @@ def markdown(rows, columns):
             cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def print_tables(result):
+    if "goal" in result:
+        print(markdown(result["goal"], ["outputs", "screen", "seconds", "cpu_seconds", "objective",
+                                        "leaves"]))
+        print()
+    if "family" in result:
+        table = per_problem(result["family"])
+        print(markdown(table, list(table[0])))
+        print()
+        print(markdown(result["summary"], list(result["summary"][0])))
 
 
 def main():
@@ -182,23 +213,23 @@ def main():
     parser.add_argument("--basis", default="linear")
     parser.add_argument("--out", default=None)
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--table-from", default=None,
+                        help="print the markdown tables of a saved --out file and stop")
     args = parser.parse_args()
+    if args.table_from:
+        with open(args.table_from) as fh:
+            result = json.load(fh)
+        print_tables(result)
+        return
     result = {"machine": machine_info()}
     if "goal" in args.parts:
         result["goal"] = goal_part()
-        if args.markdown:
-            print(markdown(result["goal"], ["outputs", "screen", "seconds", "cpu_seconds", "objective",
-                                            "leaves"]))
     if "family" in args.parts:
         result["family"] = family_part(args)
         result["summary"] = summary(result["family"])
-        if args.markdown:
-            print(markdown(result["family"], ["features", "censored", "at_bounds", "noisy", "seed",
-                                              "screen", "seconds", "cpu_seconds", "objective",
-                                              "leaves"]))
-            print()
-            print(markdown(result["summary"], list(result["summary"][0])))
     result["machine_end"] = machine_info()
+    if args.markdown:
+        print_tables(result)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(result, fh, indent=2)
