@@ -254,3 +254,21 @@ def test_no_leaf_keeps_an_improving_split_brute_force(monkeypatch, seed, proxy):
                 checked += 1
     assert not tree.is_leaf[0]
     assert checked > 0
+
+
+def test_the_steps_never_score_a_child_worse_than_its_start():
+    """On a sparse fitting subsample a small child's steps can overfit: the start is kept then."""
+    from sktree_symbolic.solvers._screen import lad_split_scores
+
+    X, y = _saturated_law(400, seed=2, noise=0.05)
+    Phi = np.column_stack([np.ones(len(y)), X, X ** 2])
+    side = _sides(y)[:, None].astype(np.int8)
+    w = np.full(len(y), 1 / len(y))
+    rows = np.argsort(X[:, 1], kind="stable")
+    n_left = np.array([6, 12, 100, 388, 394])
+    args = (Phi, y[:, None], w, np.ones(1), np.full(5, 1e-4), rows, n_left, side)
+    start = lad_split_scores(*args)
+    sparse = lad_split_scores(*args, steps=4, fit_rows=np.arange(0, 400, 40))
+    assert np.all(sparse <= start)
+    # and with all samples the steps improve on the start
+    assert np.all(lad_split_scores(*args, steps=4) < start)

@@ -194,9 +194,10 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
     prefix sums as in :func:`split_scores`; ``steps`` majorize-minimize steps
     on the leaf LP's error follow (module docstring), fitted on the node's
     samples ``fit_rows``. The score of a child is the leaf LP's objective at
-    its coefficients, on all its samples: the weighted absolute error,
-    one-sided where ``censored``, plus the coefficient penalty; an upper bound
-    on its leaf cost when no coefficient or prediction bound is active.
+    its coefficients (the better of the start and the last step), on all its
+    samples: the weighted absolute error, one-sided where ``censored``, plus
+    the coefficient penalty; an upper bound on its leaf cost when no
+    coefficient or prediction bound is active.
 
     Parameters
     ----------
@@ -240,9 +241,17 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
         PP = (Pf[:, :, None] * Pf[:, None, :]).reshape(len(fit), K * K)
         eps = LAD_EPS * max(float(np.abs(T).max()) if T.size else 0.0, 1e-300)
         left_fit = in_left[:, fit]
+    def objective(coef, member, o):
+        R = T[:, o][None, :] - coef @ P.T  # (m, n)
+        side_o = side[:, o][None, :]
+        err = np.where(side_o == 1, np.maximum(R, 0.0),
+                       np.where(side_o == -1, np.maximum(-R, 0.0), np.abs(R)))
+        return (err * member) @ W + np.abs(coef) @ penalty
+
     scores = np.zeros(m)
     for o, omega in enumerate(np.asarray(output_weight, dtype=np.float64)):
         for coef, member in ((coef_left[:, :, o], in_left), (coef_right[:, :, o], ~in_left)):
+            value = objective(coef, member, o)
             if steps > 0:
                 y, s = T[fit, o], side[fit, o].astype(np.float64)
                 w = Wf[None, :] * (left_fit if member is in_left else ~left_fit)
@@ -251,11 +260,10 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
                     e = np.maximum(np.abs(y[None, :] - coef @ Pf.T), eps)
                     q = np.where(s == 0, 1.0, 0.5)[None, :] / e
                     coef = _batched_fits(PP, Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
-            R = T[:, o][None, :] - coef @ P.T  # (m, n)
-            side_o = side[:, o][None, :]
-            err = np.where(side_o == 1, np.maximum(R, 0.0),
-                           np.where(side_o == -1, np.maximum(-R, 0.0), np.abs(R)))
-            scores += omega * ((err * member) @ W + np.abs(coef) @ penalty)
+                # Both are the objective at some coefficients, so the smaller is still an
+                # upper bound; it keeps the start where the subsample fits a small child badly.
+                value = np.minimum(value, objective(coef, member, o))
+            scores += omega * value
     return scores
 
 
