@@ -513,34 +513,39 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     """
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
-    for found in _candidates(search, mask, screen):
-        split, stopped = _best_of(search, mask, leaf_cost, found, threads, cache, deadline)
-        if split is not None or stopped:
-            return split, stopped
+    rounds = _candidates(search, mask, screen)
+    if not rounds[0]:
+        return None, False
+    if threads is None:
+        caches = [search.leaves if cache is None else cache]
+    else:
+        caches = threads.for_node(mask)  # one set of node models for all the rounds
+    try:
+        for found in rounds:
+            split, stopped = _best_of(search, mask, leaf_cost, found, threads, caches, deadline)
+            if split is not None or stopped:
+                return split, stopped
+    finally:
+        if threads is not None:
+            threads.release(caches)
     return None, False
 
 
-def _best_of(search, mask, leaf_cost, found, threads, cache, deadline):
-    """:func:`_best_split` among the candidates ``found`` (one round of :func:`_candidates`)."""
+def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
+    """:func:`_best_split` among the candidates ``found`` (one round of :func:`_candidates`).
+
+    ``caches``: the leaf caches that score them, one per piece (:func:`_pieces`).
+    """
     lam = search.split_penalty
-    if not found:
-        return None, False
     pieces = _pieces(found, 1 if threads is None else len(threads))
 
     def score(leaves, piece):
         return _score(leaves, deadline, lam, mask, found, piece, leaf_cost)
 
-    if threads is None:
-        results = [score(search.leaves if cache is None else cache, pieces[0])]
+    if len(pieces) == 1:
+        results = [score(caches[0], pieces[0])]
     else:
-        caches = threads.for_node(mask)
-        try:
-            if len(pieces) == 1:
-                results = [score(caches[0], pieces[0])]
-            else:
-                results = threads.map(score, pieces, caches)
-        finally:
-            threads.release(caches)
+        results = threads.map(score, pieces, caches)
     scored = [row for rows, _ in results for row in rows]
     stopped = any(stop for _, stop in results)
     # The one-piece order: features, then falling thresholds.
