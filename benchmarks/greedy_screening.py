@@ -25,6 +25,11 @@ the median and the worst of ``objective / objective(none)`` and of
 the process CPU time ``cpu / cpu(none)`` (wall time is in the rows; on a
 shared machine CPU time is the steadier measure).
 
+``--parts noise``: the widening rounds' worst case, 5000 samples of 6
+features with a pure-noise target, the quadratic basis, depth 3,
+``split_penalty=0.02``: no split pays for itself, so the root stays a leaf,
+and the new screen scores every candidate before saying so.
+
 Usage::
 
     python benchmarks/greedy_screening.py [--parts goal family] [--out greedy_screening.json]
@@ -73,6 +78,21 @@ def old_screen():
         yield
     finally:
         greedy._candidates = _new_candidates
+
+
+def noise_part():
+    """The guarantee's worst case: pure noise, where no split pays ``split_penalty``."""
+    rng = np.random.default_rng(0)
+    X, y = rng.uniform(-1, 1, size=(5000, 6)), rng.normal(size=5000)
+    rows = []
+    for label, screen, old in (("old", 16, True), ("new", 16, False), ("none", None, False)):
+        seconds, cpu, model = fit(X, y, screen, old, max_depth=3, basis="polynomial",
+                                  split_penalty=0.02, coef_penalty=1e-4)
+        row = dict(screen=label, seconds=seconds, cpu_seconds=cpu, objective=model.objective_,
+                   leaves=int(model.n_leaves_))
+        print(row, flush=True)
+        rows.append(row)
+    return rows
 
 
 def family_law(n, p, seed, noisy, censored):
@@ -196,6 +216,9 @@ def print_tables(result):
         print(markdown(result["goal"], ["outputs", "screen", "seconds", "cpu_seconds", "objective",
                                         "leaves"]))
         print()
+    if "noise" in result:
+        print(markdown(result["noise"], ["screen", "seconds", "cpu_seconds", "objective", "leaves"]))
+        print()
     if "family" in result:
         table = per_problem(result["family"])
         print(markdown(table, list(table[0])))
@@ -205,7 +228,7 @@ def print_tables(result):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--parts", nargs="+", default=["goal"], choices=["goal", "family"])
+    parser.add_argument("--parts", nargs="+", default=["goal"], choices=["goal", "family", "noise"])
     parser.add_argument("--features", type=int, nargs="+", default=[2, 4, 6])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--n", type=int, default=4000)
@@ -227,6 +250,8 @@ def main():
     if "family" in args.parts:
         result["family"] = family_part(args)
         result["summary"] = summary(result["family"])
+    if "noise" in args.parts:
+        result["noise"] = noise_part()
     result["machine_end"] = machine_info()
     if args.markdown:
         print_tables(result)
