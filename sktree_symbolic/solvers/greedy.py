@@ -37,6 +37,21 @@ slower). A node of at most :data:`NODE_MODEL_SHARE` of the samples solves its
 candidates' LPs on models of its own samples, since the simplex prices every
 column of a model, also the samples outside the leaf.
 
+Screening (``screen_splits``)
+-----------------------------
+At a node of more than :data:`SCREEN_MIN_SAMPLES` samples the candidates of
+all features are ranked by a proxy of their two leaf LPs, the leaf LP's
+absolute error (one-sided at the clip bounds) after a few reweighted
+least-squares steps (:func:`~sktree_symbolic.solvers._screen.lad_split_scores`),
+and scored by the leaf LPs in rounds of the ``screen_splits`` best, the next
+``2 screen_splits``, ``4 screen_splits``, ..., until a round holds a split
+that improves on the node's leaf (:func:`_candidates`, :func:`_best_split`).
+So a node stays a leaf only when no thinned candidate improves on it, as
+without screening (unless the deadline stops the rounds), and a node that
+splits costs the leaf LPs of its first improving round; a node that stays a
+leaf costs every candidate's LPs plus the proxy. The split taken is the best
+of its round, which need not be the best of all candidates.
+
 Threads (``n_jobs``)
 --------------------
 A node's candidates, in the order features then thresholds, are cut into
@@ -230,31 +245,38 @@ candidate cost less than a second."""
 
 
 def _candidates(search, mask, screen):
-    """``[(feature, rows, thresholds, n_left, js)]``: the candidates the leaf LPs score.
+    """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
-    ``js`` indexes the feature's (thinned) candidates; all of them, or, at a
-    node of more than :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set,
-    the ``screen`` best of all features' candidates by the least-squares
-    proxy (ties by feature, then threshold), in increasing order.
+    ``js`` indexes the feature's (thinned) candidates, in increasing order.
+    One round of all of them, or, at a node of more than
+    :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set, the candidates of
+    all features ranked by the absolute-error proxy
+    (:func:`~sktree_symbolic.solvers._screen.rank_splits`, its ``2 screen``
+    best re-ranked after a few reweighting steps; ties by feature, then
+    threshold) and cut into widening rounds: the ``screen``
+    best, then the next ``2 screen``, ``4 screen``, ... until every candidate
+    is in one (:func:`_best_split` stops at the first round that holds a
+    split improving on the leaf).
     """
     found = []
     for feature in search.splittable:
         rows, thresholds, n_left = search.candidates(mask, feature)
         if thresholds.size:
             found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
-    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES:
-        return found
-    from ._screen import split_scores
+    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES or not found:
+        return [found]
+    from ._screen import rank_splits
 
-    lp = search.leaves.leaf_problem
-    ranked = []
-    for index, (_, rows, _, n_left, _) in enumerate(found):
-        scores = split_scores(lp.Phi, lp.Y, lp.sample_weight, lp.output_weight, rows, n_left)
-        ranked += [(float(v), index, j) for j, v in enumerate(scores)]
-    keep = sorted(ranked)[:screen]
-    return [(f, rows, thr, nl, np.array(sorted(j for _, i, j in keep if i == index), dtype=int))
-            for index, (f, rows, thr, nl, _) in enumerate(found)
-            if any(i == index for _, i, _ in keep)]
+    ranked = rank_splits(search.leaves.leaf_problem, [(rows, n_left) for _, rows, _, n_left, _ in found],
+                         np.flatnonzero(mask), 2 * int(screen))
+    rounds, start, size = [], 0, int(screen)
+    while start < len(ranked):
+        keep = ranked[start:start + size]
+        rounds.append([(f, rows, thr, nl, np.array(sorted(j for i, j in keep if i == index), dtype=int))
+                       for index, (f, rows, thr, nl, _) in enumerate(found)
+                       if any(i == index for i, _ in keep)])
+        start, size = start + size, 2 * size
+    return rounds
 
 
 class _Choice:
@@ -482,34 +504,48 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     The split is ``None`` when none improves on ``leaf_cost``; ties are
     broken by :class:`_Choice`. ``stopped``: the deadline passed; the split
     is then the best evaluated so far (every cost it holds was computed).
-    ``screen``: see :func:`_candidates`. ``threads``: a :class:`_Threads`
-    whose threads share the node's candidates; ``cache``: score them all
-    with this leaf cache, in this thread; neither: with the search's own.
-    ``deadline``: instead of the search's (a :class:`_Watch` of it).
+    ``screen``: see :func:`_candidates`; the rounds are scored in turn until
+    one holds a split that improves on ``leaf_cost``, so a node stays a leaf
+    only once every candidate was scored by its leaf LPs. ``threads``: a
+    :class:`_Threads` whose threads share the node's candidates; ``cache``:
+    score them all with this leaf cache, in this thread; neither: with the
+    search's own. ``deadline``: instead of the search's (a :class:`_Watch` of it).
     """
-    lam = search.split_penalty
-    found = _candidates(search, mask, screen)
-    if not found:
-        return None, False
-    pieces = _pieces(found, 1 if threads is None else len(threads))
-
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
+    rounds = _candidates(search, mask, screen)
+    if not rounds[0]:
+        return None, False
+    if threads is None:
+        caches = [search.leaves if cache is None else cache]
+    else:
+        caches = threads.for_node(mask)  # one set of node models for all the rounds
+    try:
+        for found in rounds:
+            split, stopped = _best_of(search, mask, leaf_cost, found, threads, caches, deadline)
+            if split is not None or stopped:
+                return split, stopped
+    finally:
+        if threads is not None:
+            threads.release(caches)
+    return None, False
+
+
+def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
+    """:func:`_best_split` among the candidates ``found`` (one round of :func:`_candidates`).
+
+    ``caches``: the leaf caches that score them, one per piece (:func:`_pieces`).
+    """
+    lam = search.split_penalty
+    pieces = _pieces(found, 1 if threads is None else len(threads))
 
     def score(leaves, piece):
         return _score(leaves, deadline, lam, mask, found, piece, leaf_cost)
 
-    if threads is None:
-        results = [score(search.leaves if cache is None else cache, pieces[0])]
+    if len(pieces) == 1:
+        results = [score(caches[0], pieces[0])]
     else:
-        caches = threads.for_node(mask)
-        try:
-            if len(pieces) == 1:
-                results = [score(caches[0], pieces[0])]
-            else:
-                results = threads.map(score, pieces, caches)
-        finally:
-            threads.release(caches)
+        results = threads.map(score, pieces, caches)
     scored = [row for rows, _ in results for row in rows]
     stopped = any(stop for _, stop in results)
     # The one-piece order: features, then falling thresholds.
