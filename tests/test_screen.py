@@ -272,3 +272,33 @@ def test_the_steps_never_score_a_child_worse_than_its_start():
     assert np.all(sparse <= start)
     # and with all samples the steps improve on the start
     assert np.all(lad_split_scores(*args, steps=4) < start)
+
+
+def test_a_node_of_few_samples_and_many_basis_functions_is_screened():
+    from sktree_symbolic.solvers import greedy
+
+    # leaf_lp_price(85, 231) = 151 > SCREEN_MIN_PRICE: the default basis of 20 features
+    assert greedy.screens(85, 231) and not greedy.screens(84, 231)
+    assert not greedy.screens(1000, 10) and greedy.screens(1001, 10)  # the sample rule as before
+    assert greedy.screens(300, 50, n_outputs=8)  # each output has its own LP
+
+
+def test_the_price_rule_screens_a_small_node(monkeypatch):
+    from sktree_symbolic._problem import SolverSettings, TreeProblem
+    from sktree_symbolic.solvers import greedy
+
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, size=(300, 2))
+    y = np.where(X[:, 0] > 0, 1.0, 0.0) + 0.01 * rng.normal(size=300)
+    Phi = np.column_stack([np.ones(300), X])
+    counts, default = {}, greedy.SCREEN_MIN_PRICE
+    for price in (default, 0.5):  # a 300 x 3 leaf LP costs 1 reference LP
+        monkeypatch.setattr(greedy, "SCREEN_MIN_PRICE", price)
+        problem = TreeProblem.from_user(
+            X, Phi, y[:, None], np.full(300, 1 / 300), np.ones(1), 1, 0.0, 1e-4,
+            (-10.0, 10.0), settings=SolverSettings(max_thresholds=8, screen_splits=3))
+        root, report = greedy.solve(problem)
+        assert root.feature == 0
+        counts[price] = report.stats["leaf_solves"]
+    assert counts[default] >= 1 + 2 * 8  # 300 samples: every candidate
+    assert counts[0.5] <= 1 + 2 * 3  # priced above the rule: screened

@@ -39,7 +39,8 @@ column of a model, also the samples outside the leaf.
 
 Screening (``screen_splits``)
 -----------------------------
-At a node of more than :data:`SCREEN_MIN_SAMPLES` samples the candidates of
+At a node of more than :data:`SCREEN_MIN_SAMPLES` samples, or whose leaf LPs
+are dearer than :data:`SCREEN_MIN_PRICE` (many basis functions), the candidates of
 all features are ranked by a proxy of their two leaf LPs, the leaf LP's
 absolute error (one-sided at the clip bounds) after a few reweighted
 least-squares steps (:func:`~sktree_symbolic.solvers._screen.lad_split_scores`),
@@ -211,7 +212,7 @@ from ._search import (
     improves,
     thin_thresholds,
 )
-from .exact import exact_search_fits
+from .exact import exact_search_fits, leaf_lp_price
 
 __all__ = ["solve", "check_depth", "greedy_tree", "DEFAULT_MAX_THRESHOLDS"]
 
@@ -243,13 +244,28 @@ SCREEN_MIN_SAMPLES = 1000
 (:mod:`sktree_symbolic.solvers._screen`): below it, the leaf LPs of every
 candidate cost less than a second."""
 
+SCREEN_MIN_PRICE = 150.0
+"""Nodes whose leaf LP costs more than this many reference leaf LPs
+(:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`; about a leaf LP of
+1000 samples and 67 basis functions) are screened too, whatever their number
+of samples: with the default degree-2 basis of 20 features (231 functions)
+a node of 85 samples already is."""
+
+
+def screens(n_samples, n_basis, n_outputs=1):
+    """Whether a node of ``n_samples`` has its candidates screened (when
+    ``screen_splits`` is set): more than :data:`SCREEN_MIN_SAMPLES` samples,
+    or leaf LPs dearer than :data:`SCREEN_MIN_PRICE`."""
+    return (n_samples > SCREEN_MIN_SAMPLES
+            or leaf_lp_price(n_samples, n_basis, n_outputs) > SCREEN_MIN_PRICE)
+
 
 def _candidates(search, mask, screen):
     """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
     ``js`` indexes the feature's (thinned) candidates, in increasing order.
-    One round of all of them, or, at a node of more than
-    :data:`SCREEN_MIN_SAMPLES` samples with ``screen`` set, the candidates of
+    One round of all of them, or, at a node that :func:`screens` with
+    ``screen`` set, the candidates of
     all features ranked by the absolute-error proxy
     (:func:`~sktree_symbolic.solvers._screen.rank_splits`, its ``2 screen``
     best re-ranked after a few reweighting steps; ties by feature, then
@@ -263,11 +279,12 @@ def _candidates(search, mask, screen):
         rows, thresholds, n_left = search.candidates(mask, feature)
         if thresholds.size:
             found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
-    if screen is None or int(mask.sum()) <= SCREEN_MIN_SAMPLES or not found:
+    lp = search.leaves.leaf_problem
+    if screen is None or not found or not screens(int(mask.sum()), lp.Phi.shape[1], lp.n_outputs):
         return [found]
     from ._screen import rank_splits
 
-    ranked = rank_splits(search.leaves.leaf_problem, [(rows, n_left) for _, rows, _, n_left, _ in found],
+    ranked = rank_splits(lp, [(rows, n_left) for _, rows, _, n_left, _ in found],
                          np.flatnonzero(mask), 2 * int(screen))
     rounds, start, size = [], 0, int(screen)
     while start < len(ranked):
