@@ -1,0 +1,326 @@
+"""Certificates of a tree law on a linear plant: worst-case error against the MPC, invariance.
+
+Worst-case error (:func:`worst_case_error`). Both laws are piecewise affine
+on closed polytopes: the tree on its pieces (:meth:`AffineTreeLaw.pieces`:
+leaf regions cut by the clip pattern), the MPC on its critical regions
+(:func:`~sktree_symbolic.verify.explicit_mpc`), which cover its feasible set.
+On the intersection of a piece and a region the error ``u_tree - u_MPC`` of
+each input is affine, so its maximum and minimum there are LPs; the maximum
+over all pairs is the worst case, exactly (gap 0), with no big-M anywhere.
+``method="milp"`` solves the same problem as one MILP instead (both laws in
+the convex-hull encoding of :func:`~sktree_symbolic.verify.law.encode_pieces`,
+sharing the state): the same value, a cross-check.
+
+Invariance (:func:`check_invariance`). A polytope ``P = {x : H x <= h}`` is
+invariant for the closed loop ``x+ = A x + B clip(T(x))`` when, for every
+facet ``i``, ``max H_i x+ - h_i`` over ``x`` in ``P`` is at most 0: one MILP
+per facet with the tree in the convex-hull encoding (exact; no big-M). A
+facet with a positive value gives a counterexample state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._highs import Deadline, Program, solve_program
+from .explicit import explicit_mpc
+from .law import AffineTreeLaw, MilpBuilder, encode_pieces
+
+__all__ = ["ErrorCertificate", "worst_case_error", "InvarianceCertificate", "check_invariance",
+           "as_law", "nudge_into_leaf"]
+
+
+def as_law(law):
+    """An :class:`AffineTreeLaw` from a fitted estimator (or the law itself)."""
+    return law if isinstance(law, AffineTreeLaw) else AffineTreeLaw(law)
+
+
+@dataclass
+class ErrorCertificate:
+    """The worst-case error ``max |u_tree(x) - u_MPC(x)|`` over a set of states.
+
+    Attributes
+    ----------
+    value : float
+        The certified worst case (the supremum over the closed pieces).
+    bound : float
+        The proven upper bound; ``gap = bound - value``.
+    gap : float
+    state : ndarray
+        A state where the worst case is attained (on a threshold it is the
+        limit from inside ``leaf``: see :func:`nudge_into_leaf`).
+    output : int
+        The input of the largest error.
+    direction : int
+        ``+1`` when the tree's input is above the MPC's there, ``-1`` below.
+    tree_value, mpc_value : float
+        The two laws' values of that input at ``state`` (the tree's as the
+        limit from inside ``leaf``).
+    leaf : int
+        The tree's leaf of the worst case.
+    active_set : tuple
+        The MPC's active constraints there (rows of ``LinearMPC.G``).
+    per_output : ndarray of shape (n_inputs, 2)
+        ``[min, max]`` of ``u_tree - u_MPC`` per input.
+    n_regions, n_pieces, n_programs : int
+        Critical regions, tree pieces and LPs (or MILPs) solved.
+    seconds : float
+        Wall-clock time of the call, the critical regions included.
+    method : str
+    """
+
+    value: float
+    bound: float
+    gap: float
+    state: np.ndarray
+    output: int
+    direction: int
+    tree_value: float
+    mpc_value: float
+    leaf: int
+    active_set: tuple
+    per_output: np.ndarray
+    n_regions: int
+    n_pieces: int
+    n_programs: int
+    seconds: float
+    method: str = "enumerate"
+
+
+def _domain(mpc, region):
+    K = mpc.state_constraints if region is None else mpc.state_constraints.intersect(region)
+    return K
+
+
+def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate", time_limit=None):
+    """Certify ``max_x |u_tree(x) - u_MPC(x)|`` over the MPC's feasible set (within ``region``).
+
+    Parameters
+    ----------
+    law : SymbolicTreeRegressor or AffineTreeLaw
+        The fitted tree law (affine leaves), ``n_states`` features and
+        ``n_inputs`` outputs.
+    mpc : LinearMPC
+    region : Polytope, optional
+        Only the feasible states in this polytope count.
+    explicit : ExplicitMPC, optional
+        Critical regions already computed for this ``mpc`` and ``region``
+        (:func:`explicit_mpc`); computed here otherwise.
+    method : {"enumerate", "milp"}, default="enumerate"
+        One LP per (critical region, tree piece, input, sign), or two MILPs
+        per input on HiGHS; both are exact.
+    time_limit : float, optional
+        Wall-clock seconds for the whole call.
+
+    Returns
+    -------
+    ErrorCertificate
+
+    Raises
+    ------
+    ValueError
+        For a law that is not an affine tree or whose sizes do not match the MPC.
+    TimeoutError
+        When the time limit ends the call before the certificate closes.
+    """
+    deadline = Deadline(time_limit)
+    law = as_law(law)
+    if law.n_features != mpc.n_states or law.n_outputs != mpc.n_inputs:
+        raise ValueError(f"worst_case_error: the law maps {law.n_features} features to {law.n_outputs} "
+                         f"outputs; the MPC has {mpc.n_states} states and {mpc.n_inputs} inputs.")
+    if method not in ("enumerate", "milp"):
+        raise ValueError(f"worst_case_error: method must be 'enumerate' or 'milp'; got {method!r}.")
+    if explicit is None:
+        explicit = explicit_mpc(mpc, region, time_limit=deadline.remaining())
+    elif explicit.mpc is not mpc:
+        raise ValueError("worst_case_error: `explicit` was computed for another MPC.")
+    pieces = law.pieces(explicit.domain)
+    regions = explicit.pieces()
+    m = mpc.n_inputs
+    per = np.tile([np.inf, -np.inf], (m, 1))
+    best = None  # (value, x, output, sign, piece, region)
+    count = 0
+
+    def check_time():
+        if deadline.expired():
+            raise TimeoutError(f"worst_case_error: time limit of {time_limit} s reached.")
+
+    if method == "enumerate":
+        for r in regions:
+            for p in pieces:
+                cell = p.region.intersect(r.region)
+                for o in range(m):
+                    a = p.C[o] - r.C[o]
+                    b = p.d[o] - r.d[o]
+                    for sign in (1, -1):
+                        check_time()
+                        sol = solve_program(Program(sign * a, cell.H, cell.h, maximize=True))
+                        count += 1
+                        if sol.status == "infeasible":
+                            break
+                        if not sol.optimal:
+                            raise RuntimeError(f"worst_case_error: an LP ended {sol.status!r}.")
+                        e = float(a @ sol.x + b)
+                        per[o, 0 if sign < 0 else 1] = (min if sign < 0 else max)(per[o, 0 if sign < 0
+                                                                                    else 1], e)
+                        if best is None or sign * e > best[0]:
+                            best = (sign * e, sol.x, o, sign, p, r)
+    else:
+        for o in range(m):
+            for sign in (1, -1):
+                check_time()
+                model = MilpBuilder()
+                x = model.add(mpc.n_states)
+                yt, _ = encode_pieces(model, x, pieces)
+                ym, _ = encode_pieces(model, x, regions)
+                sol = solve_program(model.program([(yt[o], sign), (ym[o], -sign)]),
+                                    time_limit=deadline.remaining())
+                count += 1
+                if not sol.optimal:
+                    raise TimeoutError(f"worst_case_error: the MILP ended {sol.status!r} "
+                                       f"(bound {sol.bound}).")
+                xs = sol.x[x]
+                # the pieces the MILP chose: the ones holding x with the MILP's outputs
+                p = min(pieces, key=lambda q: (not q.region.contains(xs, 1e-7),
+                                               abs(q.value(xs)[o] - sol.x[yt[o]])))
+                r = min(regions, key=lambda q: (not q.region.contains(xs, 1e-7),
+                                                abs(q.value(xs)[o] - sol.x[ym[o]])))
+                e = float(sol.x[yt[o]] - sol.x[ym[o]])
+                per[o, 0 if sign < 0 else 1] = e
+                if best is None or sign * e > best[0]:
+                    best = (sign * e, xs, o, sign, p, r)
+    value, xs, o, sign, p, r = best
+    return ErrorCertificate(
+        value=float(value), bound=float(value), gap=0.0, state=np.asarray(xs), output=int(o),
+        direction=int(sign), tree_value=float(p.value(xs)[o]), mpc_value=float(r.value(xs)[o]),
+        leaf=int(p.label[0]), active_set=tuple(r.label[1]), per_output=per, n_regions=len(regions),
+        n_pieces=len(pieces), n_programs=count, seconds=deadline.elapsed(), method=method)
+
+
+def nudge_into_leaf(law, x, leaf, step=1e-9):
+    """``x`` moved into ``leaf``'s own (half-open) region when it lies on a threshold of its path.
+
+    The certificates work on closed leaf regions; a state on the threshold of
+    a left branch (``a'x < b``) belongs to the right leaf. Moving it by
+    ``step`` (relative to the state's scale) against each such normal puts it
+    inside the leaf, where the leaf's output is within ``step`` times its
+    gain of the certified value.
+
+    Returns
+    -------
+    x : ndarray
+        ``x`` itself when ``predict`` already routes it to ``leaf``.
+    """
+    law = as_law(law)
+    x = np.asarray(x, dtype=np.float64).copy()
+    if int(law.leaf_of(x)[0]) == leaf:
+        return x
+    region = next(reg for lf, reg, _, _ in law.leaves if lf == leaf)
+    scale = max(1.0, float(np.abs(x).max()))
+    for k in range(1, 60):
+        y = x.copy()
+        for a, b in zip(region.H, region.h, strict=True):
+            if a @ y >= b - 1e-12 * scale * np.linalg.norm(a):
+                y = y - (step * k) * scale * a / np.linalg.norm(a)
+        if int(law.leaf_of(y)[0]) == leaf:
+            return y
+    raise ValueError(f"nudge_into_leaf: could not move {x.tolist()} into leaf {leaf}.")
+
+
+@dataclass
+class InvarianceCertificate:
+    """Whether ``P`` is invariant under ``x+ = A x + B clip(T(x))``.
+
+    Attributes
+    ----------
+    invariant : bool
+        Every facet's worst violation is at most ``tol``.
+    violations : ndarray
+        Per facet ``i``: ``max (H_i x+ - h_i) / |H_i|`` over ``x`` in ``P`` (a
+        distance; positive means ``x+`` leaves ``P``).
+    counterexample : ndarray or None
+        The state of the largest positive violation (``None`` if invariant).
+    facet : int or None
+    leaf : int or None
+        The tree's leaf at the counterexample.
+    states_ok : bool
+        ``P`` lies inside the state constraints (LPs), when given.
+    n_programs : int
+    seconds : float
+    """
+
+    invariant: bool
+    violations: np.ndarray
+    counterexample: np.ndarray | None
+    facet: int | None
+    leaf: int | None
+    states_ok: bool
+    n_programs: int
+    seconds: float
+    pieces: list = field(default_factory=list, repr=False)
+
+
+def check_invariance(law, A, B, region, *, state_constraints=None, tol=1e-9, time_limit=None):
+    """Certify that ``region`` is invariant for ``x+ = A x + B clip(T(x))`` (one MILP per facet).
+
+    Parameters
+    ----------
+    law : SymbolicTreeRegressor or AffineTreeLaw
+    A : array-like of shape (n, n)
+    B : array-like of shape (n, m)
+    region : Polytope
+        Bounded.
+    state_constraints : Polytope, optional
+        ``region`` must also lie inside these (one LP per row).
+    tol : float, default=1e-9
+        Largest violation (a distance) still counted as invariant.
+    time_limit : float, optional
+        Wall-clock seconds for the whole call.
+
+    Returns
+    -------
+    InvarianceCertificate
+    """
+    deadline = Deadline(time_limit)
+    law = as_law(law)
+    A = np.asarray(A, dtype=np.float64)
+    n = A.shape[0]
+    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
+    if law.n_features != n or law.n_outputs != B.shape[1]:
+        raise ValueError(f"check_invariance: the law maps {law.n_features} features to {law.n_outputs} "
+                         f"outputs; the plant has {n} states and {B.shape[1]} inputs.")
+    region = region.minimal()
+    pieces = law.pieces(region)
+    viol = np.empty(len(region.h))
+    worst = (-np.inf, None, None, None)
+    count = 0
+    for i, (a, b) in enumerate(zip(region.H, region.h, strict=True)):
+        if deadline.expired():
+            raise TimeoutError(f"check_invariance: time limit of {time_limit} s reached at facet {i}.")
+        model = MilpBuilder()
+        x = model.add(n)
+        y, z = encode_pieces(model, x, pieces)
+        scale = np.linalg.norm(a)
+        sol = solve_program(model.program([(x, (a @ A) / scale), (y, (a @ B) / scale)]),
+                            time_limit=deadline.remaining())
+        count += 1
+        if not sol.optimal:
+            raise TimeoutError(f"check_invariance: the MILP of facet {i} ended {sol.status!r}.")
+        viol[i] = sol.value - b / scale
+        if viol[i] > worst[0]:
+            chosen = int(np.argmax(sol.x[z]))
+            worst = (viol[i], sol.x[x], i, pieces[chosen].label[0])
+    states_ok = True
+    if state_constraints is not None:
+        for a, b in zip(state_constraints.H, state_constraints.h, strict=True):
+            count += 1
+            if region.support(a)[0] > b + tol * np.linalg.norm(a):
+                states_ok = False
+    invariant = bool(viol.max() <= tol)
+    return InvarianceCertificate(
+        invariant=invariant, violations=viol,
+        counterexample=None if invariant else np.asarray(worst[1]),
+        facet=None if invariant else int(worst[2]), leaf=None if invariant else int(worst[3]),
+        states_ok=states_ok, n_programs=count, seconds=deadline.elapsed(), pieces=pieces)
