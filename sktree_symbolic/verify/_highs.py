@@ -137,7 +137,9 @@ def solve_program(p, *, time_limit=None):
              highspy.HighsModelStatus.kUnboundedOrInfeasible: "unbounded_or_infeasible",
              highspy.HighsModelStatus.kTimeLimit: "time_limit"}
     text = names.get(status, h.modelStatusToString(status))
-    has = info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible
+    # an LP that presolve alone solves can report optimal without a solution status
+    has = (info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible
+           or text == "optimal")
     x = np.asarray(h.getSolution().col_value, dtype=np.float64) if has else None
     value = sign * float(info.objective_function_value) if has else None
     mip = p.integer is not None and np.any(p.integer)

@@ -175,23 +175,41 @@ class LinearMPC:
         Raises
         ------
         QPError
-            If ``x`` is outside the feasible set, or HiGHS does not solve the QP.
+            If ``x`` is outside the feasible set, or neither HiGHS nor CasADi's
+            ``qrqp`` (tried when HiGHS fails, if CasADi is installed) solves the QP.
         """
         x = np.asarray(x, dtype=np.float64).reshape(self.n_states)
         c = self.F.T @ x + self.f
         rhs = self.w + self.E @ x
-        status = None
-        for scale in (1.0, 10.0):
-            # HiGHS's QP solver fails on rare states; the same problem with a
-            # scaled objective (same minimiser) is tried once more.
-            sol = solve_program(Program(scale * c, self.G, rhs, H=scale * self.H))
-            if sol.optimal:
-                return sol.x
-            status = sol.status
-            if status == "infeasible":
-                break
-        raise QPError(f"LinearMPC: the QP at x = {x.tolist()} ended {status!r}"
-                      + (" (x is outside the MPC's feasible set)." if status == "infeasible" else "."))
+        sol = solve_program(Program(c, self.G, rhs, H=self.H))
+        if sol.optimal:
+            return sol.x
+        if sol.status != "infeasible":
+            # HiGHS's QP solver ends with a solve error on rare states (on the
+            # feasible set's boundary); CasADi's active-set solver qrqp, when
+            # installed, solves those.
+            V = self._solve_qrqp(c, rhs)
+            if V is not None:
+                return V
+        raise QPError(f"LinearMPC: the QP at x = {x.tolist()} ended {sol.status!r}"
+                      + (" (x is outside the MPC's feasible set)." if sol.status == "infeasible" else "."))
+
+    def _solve_qrqp(self, c, rhs):
+        try:
+            import casadi as ca
+        except ImportError:
+            return None
+        if getattr(self, "_qrqp", None) is None:
+            self._qrqp = ca.conic("qp", "qrqp", {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.G).sparsity()},
+                                  {"print_iter": False, "print_header": False, "print_info": False,
+                                   "error_on_fail": False})
+        res = self._qrqp(h=ca.DM(self.H), g=c, a=ca.DM(self.G), lba=-np.inf, uba=rhs)
+        if not self._qrqp.stats()["success"]:
+            return None
+        V = np.asarray(res["x"], dtype=np.float64).ravel()
+        if np.max(self.G @ V - rhs) > 1e-8 * max(1.0, np.abs(rhs).max()):
+            return None
+        return V
 
     def control(self, x):
         """The MPC's first input ``u_MPC(x) = u_ref + v*_0(x)`` (raises :class:`QPError` where infeasible)."""
