@@ -26,6 +26,7 @@ EXAMPLES = sorted((ROOT / "examples").glob("plot_*.py"))
 PUBLIC_MODULES = [
     "sktree_symbolic",
     "sktree_symbolic.mpc",
+    "sktree_symbolic.verify",
     "sktree_symbolic.basis",
     "sktree_symbolic.export",
     "sktree_symbolic.plotting",

@@ -286,3 +286,63 @@ def test_invariance_violations_against_grid(small_law):
 def test_docstring_examples(name):
     module = importlib.import_module(f"sktree_symbolic.verify.{name}")
     assert doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE).failed == 0
+
+
+# ------------------------------------------------------- region of attraction
+@pytest.fixture(scope="module")
+def contractive_core(saturated_lqr):
+    from sktree_symbolic.verify.region import contractive_set
+
+    mpc, law = saturated_lqr
+    X, U = mpc.state_constraints, mpc.input_constraints
+    Acl = mpc.A - mpc.B @ mpc.K
+    C = Polytope(np.vstack([X.H, -U.H @ mpc.K]), np.concatenate([X.h, U.h]))
+    return contractive_set(Acl, C, 0.9)
+
+
+def test_contraction_certified_and_refuted(saturated_lqr, contractive_core):
+    """V(x+) <= 0.9 V(x) on the contractive set of the saturated LQR tree, checked on a grid; with
+    the gain scaled by 1.5 the certificate fails and its counterexample fails in simulation."""
+    from sktree_symbolic.verify.region import check_contraction, closed_loop_equilibrium, gauge
+
+    mpc, law = saturated_lqr
+    S = contractive_core
+    (centre, _), = closed_loop_equilibrium(law, mpc.A, mpc.B, mpc.state_constraints)
+    assert centre == pytest.approx([0.0, 0.0], abs=1e-12)
+    cert = check_contraction(law, mpc.A, mpc.B, S, centre, 0.9, state_constraints=mpc.state_constraints,
+                             tol=1e-7)
+    assert cert.certified and cert.states_ok
+    X = _grid(S, 101)
+    nxt = X @ mpc.A.T + law.predict(X)[:, None] @ mpc.B.T
+    assert np.all(gauge(S, centre, nxt) <= 0.9 * gauge(S, centre, X) + 1e-9)
+    bad = AffineTreeLaw(law).scaled_leaf(0, 1.5)
+    refuted = check_contraction(bad, mpc.A, mpc.B, S, centre, 0.9)
+    assert not refuted.certified
+    x = nudge_into_leaf(bad, refuted.counterexample, refuted.leaf)
+    x1 = mpc.A @ x + mpc.B @ bad.predict(x[None])
+    excess = gauge(S, centre, x1)[0] - 0.9 * gauge(S, centre, x)[0]
+    assert excess == pytest.approx(refuted.margins.max(), abs=1e-6) and excess > 0
+    # the grid never beats the certified margins
+    nbad = X @ mpc.A.T + bad.predict(X)[:, None] @ mpc.B.T
+    assert np.max(gauge(S, centre, nbad) - 0.9 * gauge(S, centre, X)) <= refuted.margins.max() + 1e-9
+
+
+def test_backward_reachable_states_reach_the_core(saturated_lqr, contractive_core):
+    """Every state sampled from a backward-reachable polytope of step k keeps the constraints and
+    is in the core after k steps of the simulated closed loop."""
+    from sktree_symbolic.verify.region import backward_reachable, certify_region
+
+    mpc, law = saturated_lqr
+    core = certify_region(law, mpc.A, mpc.B, contractive_core, np.zeros(2), 0.9, mpc.state_constraints)
+    assert core is not None and core.certificate.certified
+    union = backward_reachable(law, mpc.A, mpc.B, core.region, mpc.state_constraints, steps=3)
+    assert union.polytopes and union.complete
+    rng = np.random.default_rng(0)
+    for P, k in zip(union.polytopes, union.steps, strict=True):
+        box = P.bounding_box()
+        Z = rng.uniform(box[:, 0], box[:, 1], (200, 2))
+        Z = Z[np.all(Z @ P.H.T <= P.h, axis=1)]
+        for _ in range(k):
+            assert np.all(np.abs(Z) <= 5 + 1e-9)
+            Z = Z @ mpc.A.T + law.predict(Z)[:, None] @ mpc.B.T
+        assert np.all(Z @ core.region.H.T <= core.region.h + 1e-9)

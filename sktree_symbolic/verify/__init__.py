@@ -15,6 +15,10 @@ oblique splits, ``clip_bounds``, one or several outputs):
   the state that attains it;
 - :func:`check_invariance` certifies that a polytope is invariant under the
   closed loop, or gives a counterexample state;
+- :func:`check_contraction` certifies that a polyhedral Lyapunov function
+  decreases on a polytope, :func:`certify_region` scales a shape to the
+  largest such region and :func:`backward_reachable` grows it by the law's
+  own dynamics (a region of attraction);
 - :func:`dcdc_converter` and :func:`double_integrator` are the case presets.
 
 See the user guide's page "Certify a law" for what is proven and how.
@@ -32,9 +36,21 @@ from .explicit import CriticalRegion, ExplicitMPC, explicit_mpc
 from .law import AffineTreeLaw, Piece
 from .mpc import LinearMPC, QPError
 from .polytope import Polytope
+from .region import (
+    ContractionCertificate,
+    ReachableUnion,
+    RegionCertificate,
+    backward_reachable,
+    certify_region,
+    check_contraction,
+    closed_loop_equilibrium,
+    contractive_set,
+)
 from .sets import max_invariant_set
 
 __all__ = ["Polytope", "AffineTreeLaw", "Piece", "LinearMPC", "QPError", "explicit_mpc", "ExplicitMPC",
            "CriticalRegion", "worst_case_error", "ErrorCertificate", "check_invariance",
            "InvarianceCertificate", "nudge_into_leaf", "max_invariant_set", "dcdc_converter",
-           "double_integrator"]
+           "double_integrator", "check_contraction", "ContractionCertificate", "certify_region",
+           "RegionCertificate", "backward_reachable", "ReachableUnion", "closed_loop_equilibrium",
+           "contractive_set"]

@@ -132,8 +132,10 @@ class AffineTreeLaw:
         alpha, beta = _affine_columns(estimator, n)
         coef3 = tree.coef3
         self.leaves = []
+        self._left_rows = {}
         for leaf, path in leaf_paths(tree):
             H, h = [], []
+            self._left_rows[int(leaf)] = np.array([0.0 if cond.right else 1.0 for cond in path])
             for cond in path:
                 a = np.zeros(n)
                 for f, w in cond.terms():
@@ -149,6 +151,10 @@ class AffineTreeLaw:
         self.clip = (np.tile([-np.inf, np.inf], (self.n_outputs, 1)) if clip is None
                      else np.asarray(clip, dtype=np.float64))
 
+    def _left(self, leaf):
+        """1.0 for each row of ``leaf``'s region that is a left branch, 0.0 for a right one."""
+        return self._left_rows[leaf]
+
     def predict(self, X):
         """The estimator's own ``predict``, always 2-D ``(n_samples, n_outputs)``."""
         out = np.asarray(self.estimator.predict(np.atleast_2d(np.asarray(X, float))))
@@ -158,12 +164,23 @@ class AffineTreeLaw:
         """Leaf id of every row (the estimator's ``apply``)."""
         return self.estimator.apply(np.atleast_2d(np.asarray(X, float)))
 
-    def pieces(self, domain):
+    def pieces(self, domain, left_margin=0.0):
         """The law's pieces inside ``domain``, a bounded :class:`Polytope`.
 
         Every leaf is split by each output's clip pattern: below the lower
         bound (output the bound), between (the leaf's affine output), above
         (the upper bound); empty pieces (LP) are left out.
+
+        Parameters
+        ----------
+        domain : Polytope
+        left_margin : float, default=0.0
+            0: closed pieces (left branches ``a'x <= b``), whose union is
+            ``domain``. A positive value moves every left branch's face inward
+            to ``a'x <= b - left_margin |a|``, so every state of a piece is
+            routed to the piece's own leaf by ``predict`` (right branches
+            ``a'x >= b`` are closed already); the pieces then miss the slabs
+            ``b - left_margin |a| < a'x < b``.
 
         Returns
         -------
@@ -176,6 +193,9 @@ class AffineTreeLaw:
         n, m = self.n_features, self.n_outputs
         out = []
         for leaf, region, G, g in self.leaves:
+            if left_margin:
+                norms = np.linalg.norm(region.H, axis=1)
+                region = Polytope(region.H, region.h - left_margin * norms * self._left(leaf))
             base = region.intersect(domain)
             options = []
             for o in range(m):

@@ -200,7 +200,8 @@ class LinearMPC:
         except ImportError:
             return None
         if getattr(self, "_qrqp", None) is None:
-            self._qrqp = ca.conic("qp", "qrqp", {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.G).sparsity()},
+            shapes = {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.G).sparsity()}
+            self._qrqp = ca.conic("qp", "qrqp", shapes,
                                   {"print_iter": False, "print_header": False, "print_info": False,
                                    "error_on_fail": False})
         res = self._qrqp(h=ca.DM(self.H), g=c, a=ca.DM(self.G), lba=-np.inf, uba=rhs)
@@ -210,6 +211,11 @@ class LinearMPC:
         if np.max(self.G @ V - rhs) > 1e-8 * max(1.0, np.abs(rhs).max()):
             return None
         return V
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_qrqp", None)  # a CasADi function, rebuilt on use
+        return state
 
     def control(self, x):
         """The MPC's first input ``u_MPC(x) = u_ref + v*_0(x)`` (raises :class:`QPError` where infeasible)."""

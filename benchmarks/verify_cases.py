@@ -1,0 +1,217 @@
+"""Certify learned tree laws against their linear MPC: DC-DC converter and double integrator.
+
+For each case (:func:`sktree_symbolic.verify.dcdc_converter`, N = 10, and
+:func:`sktree_symbolic.verify.double_integrator`, N = 5):
+
+1. the MPC's feasible set and its critical regions (:func:`explicit_mpc`);
+2. labels: the MPC's QP (HiGHS) at the feasible states of a ``--grid`` x
+   ``--grid`` grid of the state box;
+3. the law: ``SymbolicTreeRegressor(max_depth=2, basis="linear",
+   clip_bounds=<input bounds>)``, fitted with the package's default method;
+4. the worst-case error ``max |u_tree - u_MPC|`` over the feasible set, by the
+   LPs over (region, piece) pairs and by one MILP per direction; the
+   maximising state replayed (tree ``predict`` against the QP solved there);
+5. brute force: the largest error on a ``--check-grid`` grid of feasible
+   states (QP labels), which must not exceed the certificate;
+6. the closed loop's contraction certificate (:func:`certify_region`).
+
+Times are wall-clock seconds of each step on this machine (load average
+recorded). Usage::
+
+    python benchmarks/verify_cases.py --out docs/verify_cases.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from _machine import machine_info
+
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic.verify import (
+    QPError,
+    dcdc_converter,
+    double_integrator,
+    explicit_mpc,
+    nudge_into_leaf,
+    worst_case_error,
+)
+from sktree_symbolic.verify.certify import as_law
+from sktree_symbolic.verify.polytope import Polytope
+from sktree_symbolic.verify.region import (
+    backward_reachable,
+    certify_region,
+    closed_loop_equilibrium,
+    contractive_set,
+    gauge,
+)
+
+
+def grid_in(poly, k):
+    box = poly.bounding_box()
+    axes = [np.linspace(lo, hi, k) for lo, hi in box]
+    X = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, poly.n)
+    return X[np.all(X @ poly.H.T <= poly.h + 1e-12, axis=1)]
+
+
+def qp_labels(mpc, X):
+    U, failed = [], 0
+    for x in X:
+        try:
+            U.append(mpc.control(x))
+        except QPError:
+            failed += 1
+            U.append(np.full(mpc.n_inputs, np.nan))
+    return np.array(U), failed
+
+
+def run_case(name, mpc, args):
+    rec = {"case": name, "horizon": mpc.horizon, "qp_rows": mpc.n_constraints}
+    t = time.perf_counter()
+    ex = explicit_mpc(mpc)
+    rec["explicit_seconds"] = time.perf_counter() - t
+    rec["critical_regions"] = len(ex.regions)
+    rec["feasible_area"] = ex.domain.volume()
+    rec["box_area"] = mpc.state_constraints.volume()
+    X = grid_in(ex.domain, args.grid)
+    t = time.perf_counter()
+    U, failed = qp_labels(mpc, X)
+    rec["label_seconds"] = time.perf_counter() - t
+    rec["label_states"], rec["label_qp_failures"] = len(X), failed
+    ok = ~np.isnan(U[:, 0])
+    lo, hi = mpc.input_constraints.bounding_box()[0]
+    t = time.perf_counter()
+    law = SymbolicTreeRegressor(max_depth=2, basis="linear", clip_bounds=(lo, hi)).fit(X[ok], U[ok, 0])
+    rec["fit_seconds"] = time.perf_counter() - t
+    rec["tree"] = law.export_text()
+    for method in ("enumerate", "milp"):
+        t = time.perf_counter()
+        cert = worst_case_error(law, mpc, explicit=ex, method=method)
+        rec[f"wce_{method}_seconds"] = time.perf_counter() - t
+        rec[f"wce_{method}"] = cert.value
+    rec["wce_gap"] = cert.gap
+    rec["wce_state"] = cert.state.tolist()
+    rec["wce_leaf"], rec["wce_direction"] = cert.leaf, cert.direction
+    x = nudge_into_leaf(law, cert.state, cert.leaf)
+    rec["wce_replay"] = float(abs(law.predict(x[None])[0] - mpc.control(x)[0]))
+    rec["wce_total_seconds_with_cover"] = rec["explicit_seconds"] + rec["wce_enumerate_seconds"]
+    Xc = grid_in(ex.domain, args.check_grid)
+    t = time.perf_counter()
+    Uc, failed = qp_labels(mpc, Xc)
+    good = ~np.isnan(Uc[:, 0])
+    err = np.abs(law.predict(Xc[good]) - Uc[good, 0])
+    rec["check_states"], rec["check_qp_failures"] = len(Xc), failed
+    rec["check_grid_max_error"] = float(err.max())
+    rec["check_seconds"] = time.perf_counter() - t
+    rec.update(region_case(mpc, law, ex, args))
+    return rec, law, ex
+
+
+def simulate(law, mpc, X, steps):
+    """Closed-loop runs from the rows of X: (keeps the state constraints, final states)."""
+    Xs = mpc.state_constraints
+    ok = np.ones(len(X), dtype=bool)
+    x = X.copy()
+    for _ in range(steps):
+        ok &= np.all(x @ Xs.H.T <= Xs.h + 1e-9, axis=1)
+        u = law.predict(x).reshape(len(x), -1)
+        x = x @ mpc.A.T + u @ mpc.B.T
+    return ok, x
+
+
+def sample_union(union, rng, k):
+    """k states drawn uniformly from each polytope's bounding box, kept when inside it."""
+    out = []
+    for P in [union.core] + union.polytopes:
+        box = P.bounding_box()
+        Z = rng.uniform(box[:, 0], box[:, 1], (k, P.n))
+        out.append(Z[np.all(Z @ P.H.T <= P.h, axis=1)])
+    return np.vstack(out)
+
+
+def region_case(mpc, law, ex, args):
+    """The certified region: a contractive core about the closed loop's equilibrium, grown backwards."""
+    rec = {}
+    lawp = as_law(law)
+    X, U = mpc.state_constraints, mpc.input_constraints
+    t = time.perf_counter()
+    eq = closed_loop_equilibrium(lawp, mpc.A, mpc.B, X)
+    if not eq:
+        rec["region"] = "the closed loop has no equilibrium in X"
+        return rec
+    c, piece = eq[0]
+    rec["equilibrium"] = c.tolist()
+    Acl = mpc.A + mpc.B @ piece.C
+    H = np.vstack([X.H, U.H @ piece.C])
+    h = np.concatenate([X.h - X.H @ c, U.h - U.H @ (piece.C @ c + piece.d)])
+    shape0 = contractive_set(Acl, Polytope(H, h), args.rate)
+    shape = Polytope(shape0.H, shape0.h + shape0.H @ c)
+    core = certify_region(lawp, mpc.A, mpc.B, shape, c, args.rate, X)
+    rec["core_seconds"] = time.perf_counter() - t
+    if core is None:
+        rec["region"] = "no scaling of the contractive shape certifies"
+        return rec
+    rec["core_scale"], rec["core_area"] = core.scale, core.region.volume()
+    rec["core_milps"] = core.certificate.n_programs * core.n_checks
+    t = time.perf_counter()
+    union = backward_reachable(lawp, mpc.A, mpc.B, core.region, X, steps=args.back_steps)
+    rec["backward_seconds"] = time.perf_counter() - t
+    rec["backward_polytopes"], rec["backward_complete"] = len(union.polytopes), union.complete
+    rec["region_seconds"] = rec["core_seconds"] + rec["backward_seconds"]
+    # areas on a grid of the state box
+    box = X.bounding_box()
+    axes = [np.linspace(lo, hi, args.area_grid) for lo, hi in box]
+    G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, X.n)
+    inK = np.all(G @ ex.domain.H.T <= ex.domain.h + 1e-12, axis=1)
+    mem = union.member(G)
+    ok, final = simulate(law, mpc, G, args.sim_steps)
+    safe = ok & (np.linalg.norm(final - c, axis=1) < 1e-6 * max(1.0, np.abs(c).max()))
+    rec["area_grid"] = args.area_grid
+    rec["region_fraction_of_feasible_set"] = float((mem & inK).sum() / inK.sum())
+    rec["region_fraction_of_safe_region"] = float((mem & safe).sum() / max(safe.sum(), 1))
+    rec["safe_fraction_of_feasible_set"] = float((safe & inK).sum() / inK.sum())
+    rec["core_fraction_of_feasible_set"] = float(core.region.volume() / ex.domain.volume())
+    rec["region_grid_states_unsafe"] = int((mem & ~safe).sum())
+    # soundness: states sampled from the certified region stay in it, keep X, and the core's gauge falls
+    rng = np.random.default_rng(0)
+    S = sample_union(union, rng, max(1, args.samples // (1 + len(union.polytopes))))
+    ok1, _ = simulate(law, mpc, S, 1)
+    nxt = S @ mpc.A.T + law.predict(S).reshape(len(S), -1) @ mpc.B.T
+    rec["samples"] = len(S)
+    out = np.flatnonzero(~union.member(nxt))  # then checked with the 1e-9 tolerance of contains
+    rec["samples_leaving_region"] = int(sum(not union.contains(nxt[i]) for i in out))
+    rec["samples_breaking_constraints"] = int((~ok1).sum())
+    Sc = S[np.all(S @ core.region.H.T <= core.region.h, axis=1)]
+    nc = Sc @ mpc.A.T + law.predict(Sc).reshape(len(Sc), -1) @ mpc.B.T
+    rec["core_samples"] = len(Sc)
+    falls = gauge(core.region, c, nc) <= args.rate * gauge(core.region, c, Sc) + 1e-9
+    rec["core_samples_not_decreasing"] = int((~falls).sum())
+    return rec
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grid", type=int, default=41)
+    parser.add_argument("--check-grid", type=int, default=201)
+    parser.add_argument("--rate", type=float, default=0.95)
+    parser.add_argument("--back-steps", type=int, default=10)
+    parser.add_argument("--area-grid", type=int, default=201)
+    parser.add_argument("--sim-steps", type=int, default=300)
+    parser.add_argument("--samples", type=int, default=100_000)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    out = {"machine": machine_info(), "cases": []}
+    for name, mpc in (("dcdc_converter", dcdc_converter()), ("double_integrator", double_integrator())):
+        rec, _, _ = run_case(name, mpc, args)
+        out["cases"].append(rec)
+        print(json.dumps(rec, indent=1, default=float))
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(out, fh, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()
