@@ -9,7 +9,8 @@ For each case (:func:`sktree_symbolic.verify.dcdc_converter`, N = 10, and
 3. the law: ``SymbolicTreeRegressor(max_depth=2, basis="linear",
    clip_bounds=<input bounds>)``, fitted with the package's default method;
 4. the worst-case error ``max |u_tree - u_MPC|`` over the feasible set, by the
-   LPs over (region, piece) pairs and by one MILP per direction; the
+   LPs over (region, piece) pairs, by one MILP per direction with both laws
+   in the hull encoding and by the KKT MILP with active-set binaries; the
    maximising state replayed (tree ``predict`` against the QP solved there);
 5. brute force: the largest error on a ``--check-grid`` grid of feasible
    states (QP labels), which must not exceed the certificate;
@@ -44,6 +45,7 @@ from sktree_symbolic.verify.polytope import Polytope
 from sktree_symbolic.verify.region import (
     backward_reachable,
     certify_region,
+    check_contraction,
     closed_loop_equilibrium,
     contractive_set,
     gauge,
@@ -87,7 +89,7 @@ def run_case(name, mpc, args):
     law = SymbolicTreeRegressor(max_depth=2, basis="linear", clip_bounds=(lo, hi)).fit(X[ok], U[ok, 0])
     rec["fit_seconds"] = time.perf_counter() - t
     rec["tree"] = law.export_text()
-    for method in ("enumerate", "milp"):
+    for method in ("enumerate", "milp", "kkt"):
         t = time.perf_counter()
         cert = worst_case_error(law, mpc, explicit=ex, method=method)
         rec[f"wce_{method}_seconds"] = time.perf_counter() - t
@@ -106,7 +108,10 @@ def run_case(name, mpc, args):
     rec["check_states"], rec["check_qp_failures"] = len(Xc), failed
     rec["check_grid_max_error"] = float(err.max())
     rec["check_seconds"] = time.perf_counter() - t
-    rec.update(region_case(mpc, law, ex, args))
+    region, drawing = region_case(mpc, law, ex, args)
+    rec.update(region)
+    if args.figure and drawing is not None:
+        figure(args.figure.replace("{case}", name), mpc, law, ex, *drawing)
     return rec, law, ex
 
 
@@ -122,14 +127,15 @@ def simulate(law, mpc, X, steps):
     return ok, x
 
 
-def sample_union(union, rng, k):
-    """k states drawn uniformly from each polytope's bounding box, kept when inside it."""
-    out = []
-    for P in [union.core] + union.polytopes:
-        box = P.bounding_box()
-        Z = rng.uniform(box[:, 0], box[:, 1], (k, P.n))
-        out.append(Z[np.all(Z @ P.H.T <= P.h, axis=1)])
-    return np.vstack(out)
+def sample_union(union, box, rng, k):
+    """k states drawn uniformly from the union (rejection from the state box)."""
+    out, have = [], 0
+    while have < k:
+        Z = rng.uniform(box[:, 0], box[:, 1], (4 * k, box.shape[0]))
+        Z = Z[union.member(Z)]
+        out.append(Z)
+        have += len(Z)
+    return np.vstack(out)[:k]
 
 
 def region_case(mpc, law, ex, args):
@@ -141,7 +147,7 @@ def region_case(mpc, law, ex, args):
     eq = closed_loop_equilibrium(lawp, mpc.A, mpc.B, X)
     if not eq:
         rec["region"] = "the closed loop has no equilibrium in X"
-        return rec
+        return rec, None
     c, piece = eq[0]
     rec["equilibrium"] = c.tolist()
     Acl = mpc.A + mpc.B @ piece.C
@@ -153,7 +159,7 @@ def region_case(mpc, law, ex, args):
     rec["core_seconds"] = time.perf_counter() - t
     if core is None:
         rec["region"] = "no scaling of the contractive shape certifies"
-        return rec
+        return rec, None
     rec["core_scale"], rec["core_area"] = core.scale, core.region.volume()
     rec["core_milps"] = core.certificate.n_programs * core.n_checks
     t = time.perf_counter()
@@ -175,9 +181,10 @@ def region_case(mpc, law, ex, args):
     rec["safe_fraction_of_feasible_set"] = float((safe & inK).sum() / inK.sum())
     rec["core_fraction_of_feasible_set"] = float(core.region.volume() / ex.domain.volume())
     rec["region_grid_states_unsafe"] = int((mem & ~safe).sum())
-    # soundness: states sampled from the certified region stay in it, keep X, and the core's gauge falls
+    # soundness: states sampled from the certified region stay in it, keep X, and the core's gauge falls;
+    # every state of the region is safe in the simulated closed loop
     rng = np.random.default_rng(0)
-    S = sample_union(union, rng, max(1, args.samples // (1 + len(union.polytopes))))
+    S = sample_union(union, box, rng, args.samples)
     ok1, _ = simulate(law, mpc, S, 1)
     nxt = S @ mpc.A.T + law.predict(S).reshape(len(S), -1) @ mpc.B.T
     rec["samples"] = len(S)
@@ -189,7 +196,57 @@ def region_case(mpc, law, ex, args):
     rec["core_samples"] = len(Sc)
     falls = gauge(core.region, c, nc) <= args.rate * gauge(core.region, c, Sc) + 1e-9
     rec["core_samples_not_decreasing"] = int((~falls).sum())
-    return rec
+    # a law perturbed on purpose: the equilibrium leaf's gain times 1.5, refuted on the core
+    bad = lawp.scaled_leaf(piece.label[0], 1.5)
+    refuted = check_contraction(bad, mpc.A, mpc.B, core.region, c, args.rate)
+    rec["perturbed_refuted"] = not refuted.certified
+    if not refuted.certified:
+        x = nudge_into_leaf(bad, refuted.counterexample, refuted.leaf)
+        x1 = mpc.A @ x + mpc.B @ np.atleast_1d(bad.predict(x[None])[0])
+        rec["perturbed_counterexample"] = x.tolist()
+        rec["perturbed_margin"] = float(refuted.margins.max())
+        rec["perturbed_replayed_margin"] = float(gauge(core.region, c, x1[None])[0]
+                                                 - args.rate * gauge(core.region, c, x[None])[0])
+    return rec, (core, union, G, safe, refuted, bad)
+
+
+def figure(path, mpc, law, ex, core, union, G, safe, refuted, bad):
+    """The certified region over the MPC's feasible set, with the perturbed law's counterexample."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.scatter(G[safe, 0], G[safe, 1], s=1, color="0.8", label="law's empirical safe region (grid)")
+    for i, P in enumerate(union.polytopes):
+        V = P.vertices()
+        if len(V) >= 3:
+            V = V[np.argsort(np.arctan2(*(V - V.mean(0)).T[::-1]))]
+            ax.add_patch(Polygon(V, closed=True, color="tab:blue", alpha=0.35, lw=0,
+                                 label="certified: reaches the core" if i == 0 else None))
+    V = core.region.vertices()
+    V = V[np.argsort(np.arctan2(*(V - V.mean(0)).T[::-1]))]
+    ax.add_patch(Polygon(V, closed=True, fill=False, color="tab:green", lw=2,
+                         label=f"certified core (gauge falls by {core.rate})"))
+    V = ex.domain.vertices()
+    V = V[np.argsort(np.arctan2(*(V - V.mean(0)).T[::-1]))]
+    ax.add_patch(Polygon(V, closed=True, fill=False, color="k", lw=1.5, label="MPC's feasible set"))
+    if not refuted.certified:
+        x = refuted.counterexample
+        ax.plot(*x, "rx", ms=10, mew=2, label="counterexample of the perturbed law")
+    ax.plot(*core.centre, "k+", ms=10)
+    box = mpc.state_constraints.bounding_box()
+    pad = 0.03 * (box[:, 1] - box[:, 0])
+    ax.set_xlim(box[0, 0] - pad[0], box[0, 1] + pad[0])
+    ax.set_ylim(box[1, 0] - pad[1], box[1, 1] + pad[1])
+    ax.set_xlabel("x1")
+    ax.set_ylabel("x2")
+    ax.legend(loc="best", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main():
@@ -202,10 +259,13 @@ def main():
     parser.add_argument("--sim-steps", type=int, default=300)
     parser.add_argument("--samples", type=int, default=100_000)
     parser.add_argument("--out", default=None)
+    parser.add_argument("--figure", default=None, help="path of the figure; {case} is the case's name")
+    parser.add_argument("--cases", nargs="*", default=["dcdc_converter", "double_integrator"])
     args = parser.parse_args()
     out = {"machine": machine_info(), "cases": []}
-    for name, mpc in (("dcdc_converter", dcdc_converter()), ("double_integrator", double_integrator())):
-        rec, _, _ = run_case(name, mpc, args)
+    presets = {"dcdc_converter": dcdc_converter, "double_integrator": double_integrator}
+    for name in args.cases:
+        rec, _, _ = run_case(name, presets[name](), args)
         out["cases"].append(rec)
         print(json.dumps(rec, indent=1, default=float))
     if args.out:

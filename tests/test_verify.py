@@ -203,12 +203,15 @@ def test_explicit_cover(small_mpc, small_explicit):
 
 # -------------------------------------------------------------- certificates
 def test_worst_case_error_against_grid(small_mpc, small_explicit, small_law):
-    """Exact worst case: the MILP agrees with the LPs, a fine grid never exceeds it, and the
+    """Exact worst case: both MILPs (hull, KKT) agree with the LPs, a fine grid never exceeds it, and the
     returned state replays (tree predict vs the MPC's QP at that state) to the value."""
     cert = worst_case_error(small_law, small_mpc, explicit=small_explicit)
     milp = worst_case_error(small_law, small_mpc, explicit=small_explicit, method="milp")
+    kkt = worst_case_error(small_law, small_mpc, explicit=small_explicit, method="kkt")
     assert cert.gap == 0.0
     assert milp.value == pytest.approx(cert.value, abs=1e-7)
+    assert kkt.value == pytest.approx(cert.value, abs=1e-7)
+    assert kkt.per_output == pytest.approx(cert.per_output, abs=1e-7)
     X = _grid(small_explicit.domain, 301)
     err = np.abs(small_law.predict(X) - _explicit_law(small_explicit, X))
     assert err.max() <= cert.value + 1e-9

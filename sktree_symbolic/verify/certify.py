@@ -27,6 +27,7 @@ import numpy as np
 from ._highs import Deadline, Program, solve_program
 from .explicit import explicit_mpc
 from .law import AffineTreeLaw, MilpBuilder, encode_pieces
+from .polytope import Polytope
 
 __all__ = ["ErrorCertificate", "worst_case_error", "InvarianceCertificate", "check_invariance",
            "as_law", "nudge_into_leaf"]
@@ -108,9 +109,12 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
     explicit : ExplicitMPC, optional
         Critical regions already computed for this ``mpc`` and ``region``
         (:func:`explicit_mpc`); computed here otherwise.
-    method : {"enumerate", "milp"}, default="enumerate"
-        One LP per (critical region, tree piece, input, sign), or two MILPs
-        per input on HiGHS; both are exact.
+    method : {"enumerate", "milp", "kkt"}, default="enumerate"
+        One LP per (critical region, tree piece, input, sign); two MILPs per
+        input with both laws in the hull encoding; or two MILPs per input
+        with the QP's KKT conditions and one active-set binary per row (as
+        evanqp), its big-M values proven (:func:`_kkt_big_m`). All three are
+        exact.
     time_limit : float, optional
         Wall-clock seconds for the whole call.
 
@@ -130,8 +134,8 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
     if law.n_features != mpc.n_states or law.n_outputs != mpc.n_inputs:
         raise ValueError(f"worst_case_error: the law maps {law.n_features} features to {law.n_outputs} "
                          f"outputs; the MPC has {mpc.n_states} states and {mpc.n_inputs} inputs.")
-    if method not in ("enumerate", "milp"):
-        raise ValueError(f"worst_case_error: method must be 'enumerate' or 'milp'; got {method!r}.")
+    if method not in ("enumerate", "milp", "kkt"):
+        raise ValueError(f"worst_case_error: method must be 'enumerate', 'milp' or 'kkt'; got {method!r}.")
     if explicit is None:
         explicit = explicit_mpc(mpc, region, time_limit=deadline.remaining())
     elif explicit.mpc is not mpc:
@@ -167,6 +171,27 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
                                                                                     else 1], e)
                         if best is None or sign * e > best[0]:
                             best = (sign * e, sol.x, o, sign, p, r)
+    elif method == "kkt":
+        lam_max, slack_max = _kkt_big_m(mpc, explicit)
+        for o in range(m):
+            for sign in (1, -1):
+                check_time()
+                model = MilpBuilder()
+                x, V, yt, zt = _kkt_model(model, mpc, explicit.domain, pieces, lam_max, slack_max)
+                sol = solve_program(model.program([(yt[o], sign), (V[o], -sign)]),
+                                    time_limit=deadline.remaining())
+                count += 1
+                if not sol.optimal:
+                    raise TimeoutError(f"worst_case_error: the KKT MILP ended {sol.status!r} "
+                                       f"(bound {sol.bound}).")
+                xs = sol.x[x]
+                p = pieces[int(np.argmax(sol.x[zt]))]
+                r = min(regions, key=lambda q: (not q.region.contains(xs, 1e-7),
+                                                abs(q.value(xs)[o] - mpc.u_ref[o] - sol.x[V[o]])))
+                e = float(sol.x[yt[o]] - mpc.u_ref[o] - sol.x[V[o]])
+                per[o, 0 if sign < 0 else 1] = e
+                if best is None or sign * e > best[0]:
+                    best = (sign * e, xs, o, sign, p, r)
     else:
         for o in range(m):
             for sign in (1, -1):
@@ -197,6 +222,51 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
         direction=int(sign), tree_value=float(p.value(xs)[o]), mpc_value=float(r.value(xs)[o]),
         leaf=int(p.label[0]), active_set=tuple(r.label[1]), per_output=per, n_regions=len(regions),
         n_pieces=len(pieces), n_programs=count, seconds=deadline.elapsed(), method=method)
+
+
+def _kkt_big_m(mpc, explicit):
+    """Proven big-M values of the KKT encoding: ``(lambda_max, slack_max)`` per row of the QP.
+
+    ``slack_max[i]`` is the largest slack ``w_i + E_i x - G_i V`` over every
+    feasible ``(x, V)`` of the domain (one LP per row), valid for every
+    feasible point. ``lambda_max`` is :meth:`ExplicitMPC.multiplier_bounds`:
+    at every feasible ``x`` the vertex multiplier of the region holding ``x``
+    is a KKT multiplier within it, so the MILP keeps a solution at every
+    feasible state; and any MILP solution satisfies the KKT conditions, which
+    determine ``V*(x)``. No bound comes from samples.
+    """
+    lam_max = explicit.multiplier_bounds()
+    lifted = mpc._lifted()
+    dom = explicit.domain
+    L = lifted.intersect(Polytope(np.hstack([dom.H, np.zeros((dom.H.shape[0], mpc.G.shape[1]))]), dom.h))
+    slack_max = np.empty(mpc.n_constraints)
+    for i in range(mpc.n_constraints):
+        d = np.concatenate([mpc.E[i], -mpc.G[i]])
+        value, _ = L.support(d)
+        slack_max[i] = max(value + mpc.w[i], 0.0)
+    return lam_max, slack_max
+
+
+def _kkt_model(model, mpc, domain, pieces, lam_max, slack_max):
+    """The MPC's KKT conditions with active-set binaries and the tree's hull encoding on one state."""
+    n, nV = mpc.n_states, mpc.G.shape[1]
+    x = model.add(n)
+    for a, b in zip(domain.H, domain.h, strict=True):
+        model.le([(x, a)], b)
+    V = model.add(nV)
+    rows = np.flatnonzero(lam_max > 0)  # rows in no region's support have lambda = 0
+    lam = model.add(len(rows), 0.0, np.inf)
+    z = model.add(len(rows), 0.0, 1.0, integer=True)
+    for j in range(nV):  # H V + F'x + f + G' lambda = 0
+        model.eq([(V, mpc.H[j]), (x, mpc.F[:, j]), (lam, mpc.G[rows, j])], -mpc.f[j])
+    for i in range(mpc.n_constraints):  # G V - E x <= w
+        model.le([(V, mpc.G[i]), (x, -mpc.E[i])], mpc.w[i])
+    for k, i in enumerate(rows):
+        model.le([(lam[k], 1.0), (z[k], -lam_max[i])], 0.0)  # lambda_i <= M z_i
+        # slack_i = w_i + E_i x - G_i V <= S (1 - z_i)
+        model.le([(x, mpc.E[i]), (V, -mpc.G[i]), (z[k], slack_max[i])], slack_max[i] - mpc.w[i])
+    yt, zt = encode_pieces(model, x, pieces)
+    return x, V, yt, zt
 
 
 def nudge_into_leaf(law, x, leaf, step=1e-9):

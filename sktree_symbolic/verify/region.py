@@ -298,7 +298,11 @@ def backward_reachable(law, A, B, core, state_constraints, *, steps=10, max_poly
     Step ``k`` maps every polytope ``R`` of step ``k - 1`` back through every
     piece ``p`` of the law: ``{x in piece p, x in X : (A + B C_p) x + B d_p in
     R}``, a polytope; the empty ones and those with no ball of radius
-    ``min_radius`` are left out (LPs), as are those inside the core.
+    ``min_radius`` are left out (LPs), as are those inside the core. A
+    constraint row that round-off has made null (a leaf that steers every
+    state onto a constraint's face, as the MPC's constraint-tight law does)
+    holds to 1e-12 (:meth:`Polytope.cleaned`), within the LPs' own 1e-9
+    tolerance.
 
     Parameters
     ----------
@@ -334,8 +338,10 @@ def backward_reachable(law, A, B, core, state_constraints, *, steps=10, max_poly
                     raise TimeoutError(f"backward_reachable: time limit of {time_limit} s reached at "
                                        f"step {k}.")
                 M = A + B @ p.C
+                # A leaf that steers onto a constraint (x+_1 = 0.2 for every x) gives rows
+                # 0 x <= -1e-17 here: round-off, dropped by cleaned() (1e-12)
                 P = Polytope(np.vstack([p.region.H, R.H @ M]),
-                             np.concatenate([p.region.h, R.h - R.H @ (B @ p.d)]))
+                             np.concatenate([p.region.h, R.h - R.H @ (B @ p.d)])).cleaned()
                 if P.chebyshev()[1] <= min_radius:
                     continue
                 P = P.minimal()
