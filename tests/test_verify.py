@@ -10,6 +10,7 @@ from sklearn.preprocessing import PolynomialFeatures
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.verify import (
     AffineTreeLaw,
+    LinearMPC,
     Polytope,
     QPError,
     check_invariance,
@@ -349,3 +350,30 @@ def test_backward_reachable_states_reach_the_core(saturated_lqr, contractive_cor
             assert np.all(np.abs(Z) <= 5 + 1e-9)
             Z = Z @ mpc.A.T + law.predict(Z)[:, None] @ mpc.B.T
         assert np.all(Z @ core.region.H.T <= core.region.h + 1e-9)
+
+
+def test_bad_inputs_get_clear_errors(small_mpc, small_law):
+    with pytest.raises(ValueError, match="R must be positive definite"):
+        LinearMPC([[1.0]], [[1.0]], [[1.0]], [[0.0]], horizon=2, state_constraints=[(-1, 1)],
+                  input_constraints=[(-1, 1)])
+    with pytest.raises(ValueError, match="is not a steady state"):
+        LinearMPC([[1.0]], [[1.0]], [[1.0]], [[1.0]], horizon=2, state_constraints=[(-1, 1)],
+                  input_constraints=[(-1, 1)], x_ref=[0.5], u_ref=[0.5])
+    with pytest.raises(ValueError, match="horizon must be a positive integer"):
+        LinearMPC([[1.0]], [[1.0]], [[1.0]], [[1.0]], horizon=0, state_constraints=[(-1, 1)],
+                  input_constraints=[(-1, 1)])
+    with pytest.raises(ValueError, match="method must be 'enumerate', 'milp' or 'kkt'"):
+        worst_case_error(small_law, small_mpc, method="bnb")
+    with pytest.raises(TimeoutError, match="time limit of 1e-09 s"):
+        explicit_mpc(small_mpc, time_limit=1e-9)
+
+
+def test_round_off_rows_are_cleaned():
+    """A row 1e-17 x0 <= -2e-17 (round-off) is dropped, not normalised into x0 <= -2; 0 x <= -1
+    (a real contradiction) stays."""
+    box = Polytope.from_box([(0, 1), (0, 1)])
+    P = Polytope(np.vstack([box.H, [[1e-17, 0.0]]]), np.concatenate([box.h, [-2e-17]]))
+    assert P.cleaned().H.shape == (4, 2)
+    assert P.minimal().volume() == pytest.approx(1.0)
+    R = Polytope([[0.0, 0.0], [1.0, 0.0]], [-1.0, 1.0]).cleaned()
+    assert R.is_empty()

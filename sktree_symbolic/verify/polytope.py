@@ -165,13 +165,15 @@ class Polytope:
 
         Row ``i`` is redundant when ``max H_i x`` over the other rows (with row
         ``i`` relaxed by 1) stays within ``tol`` (scaled by the row's norm) of
-        ``h_i``. Duplicated rows keep one copy.
+        ``h_i``. Duplicated rows keep one copy. Rows are normalised, after
+        :meth:`cleaned` has dropped those that round-off has made null.
         """
-        norms = np.linalg.norm(self.H, axis=1)
+        P = self.cleaned()  # a null row would be blown up by the normalisation below
+        norms = np.linalg.norm(P.H, axis=1)
         keep = norms > 0
-        if np.any(~keep & (self.h < 0)):
+        if np.any(~keep & (P.h < 0)):
             return _empty(self.n)
-        H, h = self.H[keep] / norms[keep, None], self.h[keep] / norms[keep]
+        H, h = P.H[keep] / norms[keep, None], P.h[keep] / norms[keep]
         active = np.ones(len(h), dtype=bool)
         for i in range(len(h)):
             active[i] = False

@@ -339,7 +339,8 @@ def backward_reachable(law, A, B, core, state_constraints, *, steps=10, max_poly
                                        f"step {k}.")
                 M = A + B @ p.C
                 # A leaf that steers onto a constraint (x+_1 = 0.2 for every x) gives rows
-                # 0 x <= -1e-17 here: round-off, dropped by cleaned() (1e-12)
+                # 0 x <= -1e-17 here: round-off, which normalising would turn into a
+                # contradiction; cleaned() drops them (1e-12)
                 P = Polytope(np.vstack([p.region.H, R.H @ M]),
                              np.concatenate([p.region.h, R.h - R.H @ (B @ p.d)])).cleaned()
                 if P.chebyshev()[1] <= min_radius:
