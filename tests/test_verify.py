@@ -377,3 +377,24 @@ def test_round_off_rows_are_cleaned():
     assert P.minimal().volume() == pytest.approx(1.0)
     R = Polytope([[0.0, 0.0], [1.0, 0.0]], [-1.0, 1.0]).cleaned()
     assert R.is_empty()
+
+
+def test_two_inputs_worst_case_error_against_grid():
+    """Two inputs, a two-output tree: each input's error is certified and the grid agrees."""
+    mpc = LinearMPC([[1.0, 0.5], [0.0, 1.0]], [[1.0, 0.0], [0.0, 0.5]], np.eye(2), np.eye(2), horizon=2,
+                    state_constraints=[(-3, 3), (-3, 3)], input_constraints=[(-1, 1), (-1, 1)])
+    ex = explicit_mpc(mpc)
+    X = _grid(ex.domain, 21)
+    U = np.array([ex.control(x) for x in X])
+    law = SymbolicTreeRegressor(max_depth=1, basis="linear", clip_bounds=(-1, 1), method="greedy").fit(X, U)
+    cert = worst_case_error(law, mpc, explicit=ex)
+    G = _grid(ex.domain, 121)
+    UG = np.array([ex.control(x) for x in G])
+    err = law.predict(G) - UG
+    for o in range(2):
+        assert cert.per_output[o, 1] >= err[:, o].max() - 1e-9
+        assert cert.per_output[o, 0] <= err[:, o].min() + 1e-9
+    assert cert.value == pytest.approx(np.abs(cert.per_output).max())
+    x = nudge_into_leaf(law, cert.state, cert.leaf)
+    replay = (law.predict(x[None])[0] - mpc.control(x))[cert.output]
+    assert cert.direction * replay == pytest.approx(cert.value, abs=1e-6)
