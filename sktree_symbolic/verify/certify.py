@@ -9,7 +9,9 @@ each input is affine, so its maximum and minimum there are LPs; the maximum
 over all pairs is the worst case, exactly (gap 0), with no big-M anywhere.
 ``method="milp"`` solves the same problem as one MILP instead (both laws in
 the convex-hull encoding of :func:`~sktree_symbolic.verify.law.encode_pieces`,
-sharing the state): the same value, a cross-check.
+sharing the state): the same value, a cross-check; ``method="kkt"`` is the
+evanqp formulation, the QP's KKT conditions with one active-set binary per
+row, whose big-M values are proven (:func:`_kkt_big_m`).
 
 Invariance (:func:`check_invariance`). A polytope ``P = {x : H x <= h}`` is
 invariant for the closed loop ``x+ = A x + B clip(T(x))`` when, for every
@@ -88,11 +90,6 @@ class ErrorCertificate:
     n_programs: int
     seconds: float
     method: str = "enumerate"
-
-
-def _domain(mpc, region):
-    K = mpc.state_constraints if region is None else mpc.state_constraints.intersect(region)
-    return K
 
 
 def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate", time_limit=None):

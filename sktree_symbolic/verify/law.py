@@ -232,7 +232,7 @@ class AffineTreeLaw:
         """
         import copy
 
-        alpha, beta = _affine_columns(self.estimator, self.n_features)
+        _, beta = _affine_columns(self.estimator, self.n_features)
         est = copy.deepcopy(self.estimator)
         gain = np.any(beta != 0, axis=1)
         coef = est.tree_.coef
