@@ -366,6 +366,14 @@ def test_bad_inputs_get_clear_errors(small_mpc, small_law):
         worst_case_error(small_law, small_mpc, method="bnb")
     with pytest.raises(TimeoutError, match="time limit of 1e-09 s"):
         explicit_mpc(small_mpc, time_limit=1e-9)
+    with pytest.raises(TimeoutError, match="time limit of 1e-09 s"):
+        worst_case_error(small_law, small_mpc, time_limit=1e-9)
+    half_plane = Polytope([[1.0, 0.0]], [1.0])
+    with pytest.raises(ValueError, match="check_invariance: the region .* is not bounded"):
+        check_invariance(small_law, small_mpc.A, small_mpc.B, half_plane)
+    empty = Polytope([[1.0, 0.0], [-1.0, 0.0]], [-1.0, -1.0])
+    with pytest.raises(ValueError, match="check_invariance: the region .* is empty"):
+        check_invariance(small_law, small_mpc.A, small_mpc.B, empty)
 
 
 def test_round_off_rows_are_cleaned():

@@ -35,6 +35,18 @@ __all__ = ["ErrorCertificate", "worst_case_error", "InvarianceCertificate", "che
            "as_law", "nudge_into_leaf"]
 
 
+def check_bounded(region, caller):
+    """Raise a ValueError naming ``caller`` unless ``region`` is a bounded, nonempty Polytope."""
+    if not isinstance(region, Polytope):
+        raise ValueError(f"{caller}: the region must be a Polytope; got {type(region).__name__}.")
+    try:
+        box = region.bounding_box()
+    except ValueError:
+        raise ValueError(f"{caller}: the region {region} is not bounded; bound every state.") from None
+    if not np.all(np.isfinite(box)):
+        raise ValueError(f"{caller}: the region {region} is empty.")
+
+
 def as_law(law):
     """An :class:`AffineTreeLaw` from a fitted estimator (or the law itself)."""
     return law if isinstance(law, AffineTreeLaw) else AffineTreeLaw(law)
@@ -134,7 +146,11 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
     if method not in ("enumerate", "milp", "kkt"):
         raise ValueError(f"worst_case_error: method must be 'enumerate', 'milp' or 'kkt'; got {method!r}.")
     if explicit is None:
-        explicit = explicit_mpc(mpc, region, time_limit=deadline.remaining())
+        try:
+            explicit = explicit_mpc(mpc, region, time_limit=deadline.remaining())
+        except TimeoutError:
+            raise TimeoutError(f"worst_case_error: time limit of {time_limit} s reached while covering the "
+                               "MPC's critical regions.") from None
     elif explicit.mpc is not mpc:
         raise ValueError("worst_case_error: `explicit` was computed for another MPC.")
     pieces = law.pieces(explicit.domain)
@@ -355,6 +371,7 @@ def check_invariance(law, A, B, region, *, state_constraints=None, tol=1e-9, tim
     A = np.asarray(A, dtype=np.float64)
     n = A.shape[0]
     B = np.asarray(B, dtype=np.float64).reshape(n, -1)
+    check_bounded(region, "check_invariance")
     if law.n_features != n or law.n_outputs != B.shape[1]:
         raise ValueError(f"check_invariance: the law maps {law.n_features} features to {law.n_outputs} "
                          f"outputs; the plant has {n} states and {B.shape[1]} inputs.")

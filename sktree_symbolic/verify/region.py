@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._highs import Deadline, solve_program
-from .certify import as_law
+from .certify import as_law, check_bounded
 from .law import MilpBuilder, encode_pieces
 from .polytope import Polytope
 from .sets import max_invariant_set
@@ -101,6 +101,7 @@ def check_contraction(law, A, B, region, centre, rate, *, state_constraints=None
     c = np.asarray(centre, dtype=np.float64)
     if not 0 < rate <= 1:
         raise ValueError(f"check_contraction: rate must be in (0, 1]; got {rate!r}.")
+    check_bounded(region, "check_contraction")
     region = region.minimal()
     scale = region.h - region.H @ c
     if np.any(scale <= 0):
