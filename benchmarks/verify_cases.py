@@ -14,7 +14,14 @@ For each case (:func:`sktree_symbolic.verify.dcdc_converter`, N = 10, and
    maximising state replayed (tree ``predict`` against the QP solved there);
 5. brute force: the largest error on a ``--check-grid`` grid of feasible
    states (QP labels), which must not exceed the certificate;
-6. the closed loop's contraction certificate (:func:`certify_region`).
+6. the certified region of attraction: a contractive core about the closed
+   loop's equilibrium (:func:`certify_region`) grown by backward
+   reachability, its area against the MPC's feasible set and the law's
+   empirical safe region, 10^5 states sampled from it and simulated, and the
+   refutation of the law with its equilibrium leaf's gain times 1.5;
+7. with ``--tighten d ...`` (DC-DC only): the same law learned from the labels
+   of the MPC with ``x1`` tightened to ``[d, 0.2 - d]``, certified against the
+   original MPC (issue 25's "labels from a tightened MPC").
 
 Times are wall-clock seconds of each step on this machine (load average
 recorded). Usage::
@@ -113,6 +120,32 @@ def run_case(name, mpc, args):
     if args.figure and drawing is not None:
         figure(args.figure.replace("{case}", name), mpc, law, ex, *drawing)
     return rec, law, ex
+
+
+def tightened_case(ex, delta, args):
+    """The DC-DC law learned from a tightened MPC's labels, certified against the original MPC."""
+    from sktree_symbolic.verify import LinearMPC
+    from sktree_symbolic.verify.cases import DCDC_A, DCDC_B
+
+    mpc = ex.mpc
+    tight = LinearMPC(DCDC_A, DCDC_B, mpc.Q, mpc.R, horizon=mpc.horizon,
+                      state_constraints=[(delta, 0.2 - delta), (0.0, 7.0)], input_constraints=[(0.0, 1.0)],
+                      terminal_set="lqr", x_ref=mpc.x_ref, u_ref=mpc.u_ref)
+    rec = {"case": f"dcdc_converter, labels from x1 in [{delta}, {0.2 - delta}]"}
+    X = grid_in(tight.feasible_set(), args.grid)
+    U, failed = qp_labels(tight, X)
+    ok = ~np.isnan(U[:, 0])
+    rec["label_states"], rec["label_qp_failures"] = len(X), failed
+    t = time.perf_counter()
+    law = SymbolicTreeRegressor(max_depth=2, basis="linear", clip_bounds=(0.0, 1.0)).fit(X[ok], U[ok, 0])
+    rec["fit_seconds"] = time.perf_counter() - t
+    rec["tree"] = law.export_text()
+    t = time.perf_counter()
+    cert = worst_case_error(law, mpc, explicit=ex)
+    rec["wce_enumerate_seconds"], rec["wce_enumerate"] = time.perf_counter() - t, cert.value
+    region, _ = region_case(mpc, law, ex, args)
+    rec.update(region)
+    return rec
 
 
 def simulate(law, mpc, X, steps):
@@ -261,13 +294,19 @@ def main():
     parser.add_argument("--out", default=None)
     parser.add_argument("--figure", default=None, help="path of the figure; {case} is the case's name")
     parser.add_argument("--cases", nargs="*", default=["dcdc_converter", "double_integrator"])
+    parser.add_argument("--tighten", nargs="*", type=float, default=[])
     args = parser.parse_args()
     out = {"machine": machine_info(), "cases": []}
     presets = {"dcdc_converter": dcdc_converter, "double_integrator": double_integrator}
     for name in args.cases:
-        rec, _, _ = run_case(name, presets[name](), args)
+        rec, _, ex = run_case(name, presets[name](), args)
         out["cases"].append(rec)
         print(json.dumps(rec, indent=1, default=float))
+        if name == "dcdc_converter":
+            for delta in args.tighten:
+                rec = tightened_case(ex, delta, args)
+                out["cases"].append(rec)
+                print(json.dumps(rec, indent=1, default=float))
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(out, fh, indent=1, default=float)
