@@ -27,6 +27,7 @@ PUBLIC_MODULES = [
     "sktree_symbolic",
     "sktree_symbolic.mpc",
     "sktree_symbolic.verify",
+    "sktree_symbolic.embedded",
     "sktree_symbolic.basis",
     "sktree_symbolic.export",
     "sktree_symbolic.plotting",
@@ -35,7 +36,8 @@ PUBLIC_MODULES = [
     "sktree_symbolic.testing",
 ]
 # Constants are described in the text of api.rst rather than given a page.
-NOT_OBJECTS = {"__version__", "BASIS_PRESETS", "EXPECTED_FAILED_CHECKS", "HIGHS_DEFAULTS"}
+NOT_OBJECTS = {"__version__", "BASIS_PRESETS", "EXPECTED_FAILED_CHECKS", "HIGHS_DEFAULTS", "TARGETS",
+               "APT_PACKAGES"}
 
 DOCS_PACKAGES = ["sphinx", "numpydoc", "sphinx_gallery", "pydata_sphinx_theme", "myst_parser"]
 
