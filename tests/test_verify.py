@@ -406,3 +406,16 @@ def test_two_inputs_worst_case_error_against_grid():
     x = nudge_into_leaf(law, cert.state, cert.leaf)
     replay = (law.predict(x[None])[0] - mpc.control(x))[cert.output]
     assert cert.direction * replay == pytest.approx(cert.value, abs=1e-6)
+
+
+def test_certificates_solve_after_a_milp_fit_in_the_same_process():
+    # HiGHS keeps one thread pool per process: a program whose "threads" differs from
+    # it is refused (status "Not Set"), as the certificates' LPs were after a MILP fit.
+    from sktree_symbolic import SymbolicTreeRegressor
+    from sktree_symbolic.verify.polytope import Polytope
+
+    X = np.linspace(0, 1, 12).reshape(-1, 1)
+    SymbolicTreeRegressor(method="milp", max_depth=1, basis="linear", threads=2).fit(X, X[:, 0])
+    box = Polytope.from_box([[0.0, 2.0], [-1.0, 3.0]])
+    value, where = box.support(np.array([1.0, 1.0]))
+    assert value == pytest.approx(5.0) and where.tolist() == [2.0, 3.0]

@@ -8,20 +8,22 @@ machine's load.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import highspy
 import numpy as np
 
 from .._leaf import new_highs
+from .._problem import Deadline
+from ..solvers.milp.highs import _enter_scheduler, _leave_scheduler
 
-__all__ = ["Program", "Solution", "solve_program"]
+__all__ = ["Program", "Solution", "solve_program", "Deadline"]
 
 INF = highspy.kHighsInf
 
-# A feasibility tolerance well under the certificates' 1e-6 replay tolerance.
-_OPTIONS = {"random_seed": 0, "threads": 1, "primal_feasibility_tolerance": 1e-9,
+# A feasibility tolerance well under the certificates' 1e-6 replay tolerance. (Threads:
+# one, as far as HiGHS's one pool per process allows; see the run below.)
+_OPTIONS = {"random_seed": 0, "primal_feasibility_tolerance": 1e-9,
             "dual_feasibility_tolerance": 1e-9, "mip_feasibility_tolerance": 1e-9,
             "mip_rel_gap": 0.0, "mip_abs_gap": 1e-9}
 
@@ -128,7 +130,13 @@ def solve_program(p, *, time_limit=None):
         h.passModel(model)
     else:
         h.passModel(lp)
-    h.run()
+    # HiGHS keeps one thread pool per process and refuses a solve whose "threads"
+    # differs from it (status "Not Set"), e.g. after a MILP fit in the same process.
+    h.setOptionValue("threads", int(_enter_scheduler(1)))
+    try:
+        h.run()
+    finally:
+        _leave_scheduler()
     status = h.getModelStatus()
     info = h.getInfo()
     names = {highspy.HighsModelStatus.kOptimal: "optimal",
@@ -152,19 +160,3 @@ def solve_program(p, *, time_limit=None):
         dual = np.asarray(h.getSolution().row_dual, dtype=np.float64)
     return Solution(text, x, value, bound, dual)
 
-
-class Deadline:
-    """One wall-clock limit for a whole call (``None``: no limit)."""
-
-    def __init__(self, seconds):
-        self.start = time.perf_counter()
-        self.seconds = None if seconds is None else float(seconds)
-
-    def elapsed(self):
-        return time.perf_counter() - self.start
-
-    def remaining(self):
-        return None if self.seconds is None else self.seconds - self.elapsed()
-
-    def expired(self):
-        return self.seconds is not None and self.elapsed() >= self.seconds
