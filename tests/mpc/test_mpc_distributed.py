@@ -77,8 +77,9 @@ def test_joblib_dask_config_runs_on_the_cluster_with_the_controller_shipped_once
     np.testing.assert_array_equal(data.U, 2.0 * states)
     pids = log.read_text().split()
     assert os.getpid() not in map(int, pids)  # solved on the workers, not here
-    # per worker: one copy from the scatter, one private copy for its thread (not one per task)
-    assert len(pids) <= 2 * 2, pids
+    # per worker: one copy from the scatter, one private copy for its thread, not one per
+    # task (12); on a loaded machine dask may move a scattered copy once more (5 seen)
+    assert len(pids) <= 6, pids
     assert len(set(pids)) <= 2
 
 
