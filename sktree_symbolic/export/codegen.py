@@ -609,6 +609,26 @@ def _monomial_indices(model, what):
     return out
 
 
+def _table_nodes(tree):
+    """The table layout's numbering: ``(inner, leaves, child, child_type)``.
+
+    Branches are numbered ``0, 1, ...`` in node order and leaves ``~0, ~1, ...``
+    (negative), so ``child(node)`` is one signed index that the C loop follows
+    until it turns negative; ``child_type`` is the smallest C type that holds it.
+    """
+    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
+    leaves = _leaf_ids(tree)
+    inner_index = {node: i for i, node in enumerate(inner)}
+    leaf_index = {node: i for i, node in enumerate(leaves)}
+
+    def child(node):
+        node = int(node)
+        return inner_index[node] if node in inner_index else ~leaf_index[node]
+
+    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    return inner, leaves, child, child_type
+
+
 def _table_body(model, dialect, what):
     """The one-state function as tables walked by two loops: the tree, then the leaf's terms.
 
@@ -628,16 +648,7 @@ def _table_body(model, dialect, what):
     mono = _monomial_indices(model, what)
     degree = max([len(v) for v in mono.values()] + [1])
     T, n_out, p = dialect.dtype, tree.n_outputs, model.n_features_in_
-    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
-    leaves = _leaf_ids(tree)
-    inner_index = {node: i for i, node in enumerate(inner)}
-    leaf_index = {node: i for i, node in enumerate(leaves)}
-
-    def child(node):
-        node = int(node)
-        return inner_index[node] if node in inner_index else ~leaf_index[node]
-
-    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    inner, leaves, child, child_type = _table_nodes(tree)
     decl = []
     if inner:
         decl += [f"static const struct {{ {T} threshold; {child_type} child[2]; uint8_t feature; }} "
@@ -712,16 +723,7 @@ def _fixed_table_body(model, dialect, what):
     acc, io, n = law.acc_type, law.io_type, law.n
     p, n_out = law.n_features, law.n_outputs
     lit = dialect.integer
-    inner = [int(v) for v in np.flatnonzero(~tree.is_leaf)]
-    leaves = _leaf_ids(tree)
-    inner_index = {node: i for i, node in enumerate(inner)}
-    leaf_index = {node: i for i, node in enumerate(leaves)}
-
-    def child(node):
-        node = int(node)
-        return inner_index[node] if node in inner_index else ~leaf_index[node]
-
-    child_type = "int8_t" if len(inner) < 128 and len(leaves) <= 128 else "int16_t"
+    inner, leaves, child, child_type = _table_nodes(tree)
     # a threshold beyond the format still fits the arithmetic's type
     thr_type = "int32_t" if law.fmt.acc_bits == 32 else "int64_t"
     decl = []

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._leaf import new_highs
 from .._problem import Deadline
-from ..solvers.milp.highs import _enter_scheduler, _leave_scheduler
+from ..solvers.milp.highs import _enter_scheduler, _finite, _leave_scheduler
 
 __all__ = ["Program", "Solution", "solve_program", "Deadline"]
 
@@ -69,8 +69,6 @@ class Program:
     maximize: bool = False
 
 
-def _finite(a):
-    return np.where(np.isposinf(a), INF, np.where(np.isneginf(a), -INF, a))
 
 
 def solve_program(p, *, time_limit=None):
