@@ -19,7 +19,6 @@ from ..solvers.milp.highs import _enter_scheduler, _finite, _leave_scheduler
 
 __all__ = ["Program", "Solution", "solve_program", "Deadline"]
 
-INF = highspy.kHighsInf
 
 # A feasibility tolerance well under the certificates' 1e-6 replay tolerance. (Threads:
 # one, as far as HiGHS's one pool per process allows; see the run below.)
