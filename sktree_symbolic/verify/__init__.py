@@ -19,6 +19,8 @@ oblique splits, ``clip_bounds``, one or several outputs):
   decreases on a polytope, :func:`certify_region` scales a shape to the
   largest such region and :func:`backward_reachable` grows it by the law's
   own dynamics (a region of attraction);
+- :func:`refit_until_certified` fits, certifies invariance, feeds the
+  counterexample states back with the MPC's labels and refits;
 - :func:`dcdc_converter` and :func:`double_integrator` are the case presets.
 
 See the user guide's page "Certify a law" for what is proven and how.
@@ -36,6 +38,7 @@ from .explicit import CriticalRegion, ExplicitMPC, explicit_mpc
 from .law import AffineTreeLaw, Piece
 from .mpc import LinearMPC, QPError
 from .polytope import Polytope
+from .refit import RefitResult, RefitRound, invariance_counterexamples, refit_until_certified
 from .region import (
     ContractionCertificate,
     ReachableUnion,
@@ -53,4 +56,5 @@ __all__ = ["Polytope", "AffineTreeLaw", "Piece", "LinearMPC", "QPError", "explic
            "InvarianceCertificate", "nudge_into_leaf", "max_invariant_set", "dcdc_converter",
            "double_integrator", "check_contraction", "ContractionCertificate", "certify_region",
            "RegionCertificate", "backward_reachable", "ReachableUnion", "closed_loop_equilibrium",
-           "contractive_set"]
+           "contractive_set", "refit_until_certified", "RefitResult", "RefitRound",
+           "invariance_counterexamples"]
