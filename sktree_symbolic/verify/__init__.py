@@ -21,6 +21,10 @@ oblique splits, ``clip_bounds``, one or several outputs):
   own dynamics (a region of attraction);
 - :func:`refit_until_certified` fits, certifies invariance, feeds the
   counterexample states back with the MPC's labels and refits;
+- :func:`certify_invariant_box` (nonlinear plants, e.g. the exothermic CSTR
+  of :func:`exothermic_cstr_rhs`) proves a box invariant under the sampled
+  closed loop by interval branch and bound on the one-step map, integration
+  error enclosed; :func:`largest_invariant_box` scales it;
 - :func:`dcdc_converter` and :func:`double_integrator` are the case presets.
 
 See the user guide's page "Certify a law" for what is proven and how.
@@ -37,6 +41,13 @@ from .certify import (
 from .explicit import CriticalRegion, ExplicitMPC, explicit_mpc
 from .law import AffineTreeLaw, Piece
 from .mpc import LinearMPC, QPError
+from .nonlinear import (
+    BoxCertificate,
+    certify_invariant_box,
+    exothermic_cstr_rhs,
+    largest_invariant_box,
+    simulate_sampled,
+)
 from .polytope import Polytope
 from .refit import RefitResult, RefitRound, invariance_counterexamples, refit_until_certified
 from .region import (
@@ -57,4 +68,5 @@ __all__ = ["Polytope", "AffineTreeLaw", "Piece", "LinearMPC", "QPError", "explic
            "double_integrator", "check_contraction", "ContractionCertificate", "certify_region",
            "RegionCertificate", "backward_reachable", "ReachableUnion", "closed_loop_equilibrium",
            "contractive_set", "refit_until_certified", "RefitResult", "RefitRound",
-           "invariance_counterexamples"]
+           "invariance_counterexamples", "certify_invariant_box", "largest_invariant_box",
+           "BoxCertificate", "exothermic_cstr_rhs", "simulate_sampled"]
