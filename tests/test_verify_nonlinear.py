@@ -8,7 +8,8 @@ import sympy
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.verify.nonlinear import (
     _Dynamics,
-    _image,
+    _image_affine,
+    _law_affine,
     _law_interval,
     certify_invariant_box,
     exothermic_cstr_rhs,
@@ -55,7 +56,7 @@ def test_one_step_enclosure_holds_the_simulated_states(cstr_law):
     lo = XE + rng.uniform(-0.05, 0.045, (20, 2))
     hi = lo + rng.uniform(0.001, 0.005, (20, 2))
     ulo, uhi = _law_interval(law, lo, hi)
-    ilo, ihi = _image(_Dynamics(f, x, u), lo, hi, ulo, uhi, PERIOD, 8)
+    ilo, ihi = _image_affine(_Dynamics(f, x, u), lo, hi, *_law_affine(law, lo, hi), PERIOD, 8)
     assert not np.isnan(ilo).any()
     for k in range(len(lo)):
         S = rng.uniform(lo[k], hi[k], (200, 2))

@@ -17,15 +17,20 @@ left out):
    solution leaves ``E`` on ``[0, h]``: the Picard operator maps the
    continuous paths in ``E`` into themselves); with ``u`` constant, Taylor's
    theorem with the Lagrange remainder, component by component, and the
-   mean-value theorem on ``p(x) = x + h f(x, u)`` give
+   mean-value theorem on ``p(x, u) = x + h f(x, u)`` give
 
    .. math::
 
-      x(h) \in c + h f(c, U_b) + (I + h J_x f(X, U_b)) (X - c)
-               + \tfrac{h^2}{2} (J_x f\, f)(E, U_b),
+      x(h) \in p(a, b) + [J_p](X, U_b) ((x, u) - (a, b))
+               + \tfrac{h^2}{2} (J_x f\, f)(E, U_b).
 
-   ``c`` the centre of ``X``: the next box. Every term is an interval
-   evaluation of ``f``, its Jacobian or ``J_x f f`` (derived symbolically).
+   The state and the input are carried as affine forms in the sub-box's
+   normalised coordinates ``eps`` (``x = a + G eps``, ``u = b + G_u eps``,
+   the input's from the mean-value form of the leaf on the sub-box, see
+   :func:`_law_affine`), so the feedback's correlation with the state is
+   kept: the Jacobian's midpoint multiplies the generators, its radius and
+   the remainder become new generators. Every term is an interval evaluation
+   of ``f``, its Jacobians or ``J_x f f`` (derived symbolically).
 3. ``b`` is certified when its final box lies in ``S``; a sub-box that
    does not is halved along its widest side (relative to ``S``) down to
    ``min_width``; the centre of one that is still uncertified is simulated
@@ -102,6 +107,7 @@ class _Dynamics:
         self.f = [sympy.sympify(e) for e in f]
         n = len(self.x)
         self.J = [[sympy.diff(self.f[i], self.x[j]) for j in range(n)] for i in range(n)]
+        self.Ju = [[sympy.diff(self.f[i], v) for v in self.u] for i in range(n)]
         self.ddx = [sympy.expand(sum(self.J[i][j] * self.f[j] for j in range(n))) for i in range(n)]
         self._f_num = sympy.lambdify(self.x + self.u, self.f, "numpy")
 
@@ -161,45 +167,145 @@ def _law_interval(law, lo, hi):
     return ulo, uhi
 
 
-def _image(dyn, lo, hi, ulo, uhi, period, substeps):
-    """Boxes enclosing the states at ``period`` from the boxes ``[lo, hi]`` under inputs in ``[ulo, uhi]``;
-    NaN rows where no a priori enclosure was found."""
+def _law_affine(law, lo, hi):
+    """The law on each box as an affine form ``u = b + Gu eps + [-w, w]``, ``x = c + diag(r) eps``.
+
+    Where one leaf meets the box and its clip is inactive over the box (or
+    saturated on all of it), the mean-value form ``T(c) + [grad T](box) (x -
+    c)`` keeps the input tied to the state: ``Gu`` the midpoint gradient
+    times ``r``, ``w`` the value's rounding and the gradient's radius times
+    ``r``. Elsewhere (a box on a split, or straddling a clip bound) ``u`` is
+    the interval of :func:`_law_interval`: ``Gu = 0``, ``w`` its radius.
+
+    Returns
+    -------
+    b, Gu, w : arrays of shape (k, m), (k, m, n), (k, m)
+    """
+    from ..export import leaf_expressions
+
+    k, n = lo.shape
+    c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    ulo, uhi = _law_interval(law, lo, hi)
+    m = ulo.shape[1]
+    b, w = 0.5 * (ulo + uhi), np.nextafter(0.5 * (uhi - ulo), np.inf)
+    Gu = np.zeros((k, m, n))
+    symbols = [sympy.Symbol(f"x{j}", real=True) for j in range(n)]
+    exprs = leaf_expressions(law, symbols=symbols)
+    whole = np.column_stack([lo.min(axis=0), hi.max(axis=0)])
+    regions = list(_leaf_regions(law.tree_, whole))
+    meets = np.zeros((k, len(regions)), dtype=bool)
+    for i, (_, llo, lhi, region) in enumerate(regions):
+        blo, bhi = np.maximum(lo, llo), np.minimum(hi, lhi)
+        meets[:, i] = np.all(blo <= bhi, axis=1)
+        if region is not None:
+            meets[:, i] &= ~region.misses(blo, bhi)
+    clip = getattr(law, "clip_bounds_", None)
+    clip = None if clip is None else np.asarray(clip, dtype=np.float64).reshape(m, 2)
+    for i, (leaf, llo, lhi, region) in enumerate(regions):
+        alone = meets[:, i] & (meets.sum(axis=1) == 1)
+        # the box must lie in the leaf's own box for the gradient's interval to be over it
+        alone &= np.all((lo >= llo) & (hi <= lhi), axis=1)
+        if region is not None:
+            alone &= region.contains(lo) & region.contains(hi)
+        if not alone.any():
+            continue
+        expr = exprs[leaf]
+        per_output = list(expr) if isinstance(expr, sympy.MatrixBase) else [expr]
+        env = {s: (lo[alone, j], hi[alone, j]) for j, s in enumerate(symbols)}
+        centre = {s: (c[alone, j], c[alone, j]) for j, s in enumerate(symbols)}
+        q = int(alone.sum())
+        for o, e in enumerate(per_output):
+            e = sympy.sympify(e)
+            vlo, vhi = (_interval(e, centre) if e.free_symbols
+                        else _out(np.full(q, float(e)), np.full(q, float(e))))
+            grads = [sympy.diff(e, s) for s in symbols]
+            glo = np.zeros((q, n))
+            ghi = np.zeros((q, n))
+            for j, g in enumerate(grads):
+                if g.free_symbols:
+                    glo[:, j], ghi[:, j] = _interval(g, env)
+                elif g != 0:
+                    glo[:, j], ghi[:, j] = _out(np.full(q, float(g)), np.full(q, float(g)))
+            gmid, grad_rad = 0.5 * (glo + ghi), 0.5 * (ghi - glo)
+            rows = np.flatnonzero(alone)
+            ok = np.ones(q, dtype=bool)
+            if clip is not None:
+                # clipping inactive on the box: the interval of the leaf's value lies inside the bounds
+                ok = (ulo[rows, o] > clip[o, 0]) & (uhi[rows, o] < clip[o, 1])
+            sel = rows[ok]
+            b[sel, o] = 0.5 * (vlo[ok] + vhi[ok])
+            Gu[sel, o, :] = gmid[ok] * r[sel]
+            spread = 0.5 * (vhi[ok] - vlo[ok]) + np.sum(grad_rad[ok] * r[sel], axis=1)
+            w[sel, o] = np.nextafter(spread, np.inf)
+    return b, Gu, w
+
+
+def _image_affine(dyn, lo, hi, b, Gu, w, period, substeps):
+    """Boxes enclosing the states at ``period``, tracking ``x`` and ``u`` as affine forms in ``eps``.
+
+    ``x = a + G eps``, ``u = b + Gu eps`` (``eps`` in ``[-1, 1]^q``; the
+    input's interval part ``w`` is a generator of its own); per substep the
+    mean-value form with the interval Jacobians split into midpoint (which
+    multiplies the generators) and radius (a box, appended as new
+    generators), plus the Lagrange remainder on the a priori enclosure.
+    Floating-point rounding of the products is covered by a relative margin
+    of 1e-12 on every radius. NaN rows where no a priori enclosure was found.
+    """
     h = period / substeps
     k, n = lo.shape
+    m = b.shape[1]
+    a = 0.5 * (lo + hi)
+    G = np.concatenate([np.eye(n)[None] * (0.5 * (hi - lo))[:, None, :], np.zeros((k, n, m))], axis=2)
+    Gu = np.concatenate([Gu, np.eye(m)[None] * w[:, None, :]], axis=2)
+    ulo, uhi = b - np.abs(Gu).sum(axis=2), b + np.abs(Gu).sum(axis=2)
+    ulo, uhi = _out(ulo - 1e-12 * np.abs(ulo), uhi + 1e-12 * np.abs(uhi))
+    eye = np.eye(n)
     for _ in range(substeps):
-        c = 0.5 * (lo + hi)
-        r = np.nextafter(0.5 * (hi - lo), np.inf)
-        # a priori enclosure: E with X + [0, h] f(E, U) inside E
+        rad = np.abs(G).sum(axis=2)
+        rad = rad + 1e-12 * (np.abs(a) + rad)
+        lo, hi = _out(a - rad, a + rad)
         flo, fhi = dyn.interval(dyn.f, dyn._env(lo, hi, ulo, uhi), k)
         elo, ehi = lo + np.minimum(0, h * flo), hi + np.maximum(0, h * fhi)
         found = np.zeros(k, dtype=bool)
         for _ in range(8):
             pad = 0.1 * (ehi - elo) + 1e-9
             elo, ehi = elo - pad, ehi + pad
-            flo, fhi = dyn.interval(dyn.f, dyn._env(elo, ehi, ulo, uhi), k)
+            with np.errstate(invalid="ignore"):
+                flo, fhi = dyn.interval(dyn.f, dyn._env(elo, ehi, ulo, uhi), k)
             nlo, nhi = _out(lo + np.minimum(0, h * flo), hi + np.maximum(0, h * fhi))
             found = np.all((nlo >= elo) & (nhi <= ehi), axis=1)
             if found.all():
                 break
         elo, ehi = np.where(found[:, None], elo, np.nan), np.where(found[:, None], ehi, np.nan)
-        # centre term c + h f(c, U)
-        clo, chi = dyn.interval(dyn.f, dyn._env(c, c, ulo, uhi), k)
-        # mean-value term (I + h J(X, U)) (X - c), symmetric: row sums of |entries| r_j
+        # p(a, b) = a + h f(a, b), as an interval
+        clo, chi = dyn.interval(dyn.f, dyn._env(a, a, b, b), k)
+        plo, phi = _out(a + h * clo, a + h * chi)
         env = dyn._env(lo, hi, ulo, uhi)
-        spread = np.zeros((k, n))
+        Jx_lo, Jx_hi = np.empty((k, n, n)), np.empty((k, n, n))
+        Ju_lo, Ju_hi = np.empty((k, n, m)), np.empty((k, n, m))
         for i in range(n):
             jlo, jhi = dyn.interval(dyn.J[i], env, k)
-            eye = np.zeros(n)
-            eye[i] = 1.0
-            mag = np.maximum(np.abs(eye + h * jlo), np.abs(eye + h * jhi))
-            spread[:, i] = np.sum(mag * r, axis=1)
-        # Lagrange remainder h^2 / 2 (J f)(E, U)
+            Jx_lo[:, i], Jx_hi[:, i] = eye[i] + h * jlo, eye[i] + h * jhi
+            jlo, jhi = dyn.interval(dyn.Ju[i], env, k)
+            Ju_lo[:, i], Ju_hi[:, i] = h * jlo, h * jhi
+        Jx_mid, Jx_rad = 0.5 * (Jx_lo + Jx_hi), 0.5 * (Jx_hi - Jx_lo)
+        Ju_mid, Ju_rad = 0.5 * (Ju_lo + Ju_hi), 0.5 * (Ju_hi - Ju_lo)
+        G_new = Jx_mid @ G + Ju_mid @ Gu
+        box = (Jx_rad @ np.abs(G).sum(axis=2)[..., None])[..., 0] \
+            + (Ju_rad @ np.abs(Gu).sum(axis=2)[..., None])[..., 0]
         with np.errstate(invalid="ignore"):
             dlo, dhi = dyn.interval(dyn.ddx, dyn._env(elo, ehi, ulo, uhi), k)
-        lo, hi = _out(c + h * clo - spread + 0.5 * h * h * dlo, c + h * chi + spread + 0.5 * h * h * dhi)
-        bad = ~found | np.any(np.isnan(lo) | np.isnan(hi), axis=1)
-        lo[bad], hi[bad] = np.nan, np.nan
-    return lo, hi
+        tlo, thi = plo + 0.5 * h * h * dlo, phi + 0.5 * h * h * dhi
+        a = 0.5 * (tlo + thi)
+        box = box + 0.5 * (thi - tlo)
+        box = box + 1e-12 * (np.abs(a) + box + np.abs(G_new).sum(axis=2))
+        G = np.concatenate([G_new, eye[None] * box[:, None, :]], axis=2)
+        Gu = np.concatenate([Gu, np.zeros((k, m, n))], axis=2)
+        bad = ~found | np.any(np.isnan(a) | np.isnan(box), axis=1)
+        a[bad] = np.nan
+    rad = np.abs(G).sum(axis=2)
+    rad = rad + 1e-12 * (np.abs(a) + rad)
+    return _out(a - rad, a + rad)
 
 
 def simulate_sampled(law, f, x, u, X0, period, substeps=64):
@@ -277,8 +383,7 @@ def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, m
         take = slice(0, 4096)
         blo, bhi, lo, hi = lo[take], hi[take], lo[4096:], hi[4096:]
         count += len(blo)
-        ulo, uhi = _law_interval(law, blo, bhi)
-        ilo, ihi = _image(dyn, blo, bhi, ulo, uhi, period, substeps)
+        ilo, ihi = _image_affine(dyn, blo, bhi, *_law_affine(law, blo, bhi), period, substeps)
         inside = np.all((ilo >= S[:, 0]) & (ihi <= S[:, 1]), axis=1)
         open_lo, open_hi = blo[~inside], bhi[~inside]
         if not len(open_lo):
