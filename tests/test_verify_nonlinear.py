@@ -96,3 +96,23 @@ def test_largest_box_and_bad_inputs(cstr_law):
         certify_invariant_box(law, f, x, u, [[0.3, 0.2], [0.6, 0.7]], PERIOD)
     with pytest.raises(ValueError, match="period must be positive"):
         certify_invariant_box(law, f, x, u, [[0.2, 0.3], [0.6, 0.7]], 0.0)
+
+
+@pytest.mark.slow
+def test_parallelotope_shape(cstr_law):
+    """shape = I (z = x - x_e) certifies the box too, and 2000 sampled states stay in it; the square
+    rotated by 0.5 rad is refuted, with a state (in x) that simulation maps out of it (in z)."""
+    law, f, x, u = cstr_law
+    z = np.array([[-0.02, 0.02], [-0.02, 0.02]])
+    same = certify_invariant_box(law, f, x, u, z, PERIOD, shape=np.eye(2), origin=XE)
+    assert same.certified
+    Z = np.random.default_rng(3).uniform(-0.02, 0.02, (2000, 2))
+    assert np.all(np.abs(simulate_sampled(law, f, x, u, XE + Z, PERIOD) - XE) <= 0.02)
+    V = np.array([[np.cos(0.5), -np.sin(0.5)], [np.sin(0.5), np.cos(0.5)]])
+    cert = certify_invariant_box(law, f, x, u, z / 2, PERIOD, shape=V, origin=XE)
+    assert not cert.certified
+    start = (cert.counterexample - XE) @ V  # V orthogonal: z = V' (x - x_e)
+    nxt = (simulate_sampled(law, f, x, u, cert.counterexample[None], PERIOD)[0] - XE) @ V
+    assert np.all(np.abs(start) <= 0.01) and np.any(np.abs(nxt) > 0.01)
+    with pytest.raises(ValueError, match="shape must be an invertible"):
+        certify_invariant_box(law, f, x, u, z, PERIOD, shape=np.zeros((2, 2)), origin=XE)

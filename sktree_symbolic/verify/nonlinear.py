@@ -167,8 +167,12 @@ def _law_interval(law, lo, hi):
     return ulo, uhi
 
 
-def _law_affine(law, lo, hi):
+def _law_affine(law, lo, hi, shape=None, origin=None):
     """The law on each box as an affine form ``u = b + Gu eps + [-w, w]``, ``x = c + diag(r) eps``.
+
+    With ``shape`` (``V``) and ``origin`` (``o``), the boxes are of ``z`` and
+    ``x = o + V z``: the law is bounded on each parallelotope's interval hull
+    and ``Gu`` is the gradient times ``V diag(r_z)``.
 
     Where one leaf meets the box and its clip is inactive over the box (or
     saturated on all of it), the mean-value form ``T(c) + [grad T](box) (x -
@@ -184,6 +188,12 @@ def _law_affine(law, lo, hi):
     from ..export import leaf_expressions
 
     k, n = lo.shape
+    if shape is not None:
+        zc, zr = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        xc = origin + zc @ shape.T
+        xr = zr @ np.abs(shape).T
+        xr = xr + 1e-12 * (np.abs(xc) + xr)
+        lo, hi = _out(xc - xr, xc + xr)
     c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
     ulo, uhi = _law_interval(law, lo, hi)
     m = ulo.shape[1]
@@ -234,7 +244,7 @@ def _law_affine(law, lo, hi):
                 ok = (ulo[rows, o] > clip[o, 0]) & (uhi[rows, o] < clip[o, 1])
             sel = rows[ok]
             b[sel, o] = 0.5 * (vlo[ok] + vhi[ok])
-            Gu[sel, o, :] = gmid[ok] * r[sel]
+            Gu[sel, o, :] = gmid[ok] * r[sel] if shape is None else (gmid[ok] @ shape) * zr[sel]
             spread = 0.5 * (vhi[ok] - vlo[ok]) + np.sum(grad_rad[ok] * r[sel], axis=1)
             w[sel, o] = np.nextafter(spread, np.inf)
     return b, Gu, w
@@ -293,12 +303,12 @@ def _image_affine(dyn, lo, hi, b, Gu, w, period, substeps):
         G_new = Jx_mid @ G + Ju_mid @ Gu
         box = (Jx_rad @ np.abs(G).sum(axis=2)[..., None])[..., 0] \
             + (Ju_rad @ np.abs(Gu).sum(axis=2)[..., None])[..., 0]
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore"):  # NaN rows (no enclosure, or inf - inf) fail below
             dlo, dhi = dyn.interval(dyn.ddx, dyn._env(elo, ehi, ulo, uhi), k)
-        tlo, thi = plo + 0.5 * h * h * dlo, phi + 0.5 * h * h * dhi
-        a = 0.5 * (tlo + thi)
-        box = box + 0.5 * (thi - tlo)
-        box = box + 1e-12 * (np.abs(a) + box + np.abs(G_new).sum(axis=2))
+            tlo, thi = plo + 0.5 * h * h * dlo, phi + 0.5 * h * h * dhi
+            a = 0.5 * (tlo + thi)
+            box = box + 0.5 * (thi - tlo)
+            box = box + 1e-12 * (np.abs(a) + box + np.abs(G_new).sum(axis=2))
         G = np.concatenate([G_new, eye[None] * box[:, None, :]], axis=2)
         Gu = np.concatenate([Gu, np.zeros((k, m, n))], axis=2)
         bad = ~found | np.any(np.isnan(a) | np.isnan(box), axis=1)
@@ -326,8 +336,8 @@ def simulate_sampled(law, f, x, u, X0, period, substeps=64):
     return X
 
 
-def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, min_width=1e-3,
-                          max_boxes=200_000, time_limit=None):
+def certify_invariant_box(law, f, x, u, box, period, *, shape=None, origin=None, substeps=8, initial=4,
+                          min_width=1e-3, max_boxes=200_000, time_limit=None):
     """Certify that ``box`` is invariant under the sampled closed loop, by interval branch and bound.
 
     Parameters
@@ -343,6 +353,12 @@ def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, m
         The box ``S``, lower and upper bound per state.
     period : float
         Sampling period ``T``; the input is held over it.
+    shape, origin : array-like of shape (n, n) and (n,), optional
+        Certify the parallelotope ``{origin + shape z : z in box}`` instead
+        (``box`` then bounds ``z``): the dynamics are rewritten in ``z``
+        (``dz/dt = shape^-1 f(origin + shape z, u)``), e.g. with ``shape``
+        the eigenvectors of the closed loop's Jacobian, where a box of ``x``
+        cannot be invariant.
     substeps : int, default=8
         Taylor steps per period (the enclosure is sound for any number).
     initial : int, default=4
@@ -370,7 +386,21 @@ def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, m
     if getattr(law, "n_features_in_", n) != n:
         raise ValueError(f"certify_invariant_box: the law has {law.n_features_in_} features; the plant "
                          f"has {n} states.")
-    dyn = _Dynamics(f, x, u)
+    if shape is not None:
+        V = np.asarray(shape, dtype=np.float64)
+        o = np.asarray(origin, dtype=np.float64)
+        if V.shape != (n, n) or o.shape != (n,) or abs(np.linalg.det(V)) < 1e-12:
+            raise ValueError(f"certify_invariant_box: shape must be an invertible ({n}, {n}) matrix and "
+                             f"origin a point of {n} states; got {shape!r}, {origin!r}.")
+        z = [sympy.Symbol(f"z{j}", real=True) for j in range(n)]
+        xs = [o[i] + sum(V[i, j] * z[j] for j in range(n)) for i in range(n)]
+        fx = [sympy.sympify(e).subs(dict(zip(x, xs, strict=True)), simultaneous=True) for e in f]
+        Vi = np.linalg.inv(V)
+        dyn = _Dynamics([sum(Vi[i, j] * fx[j] for j in range(n)) for i in range(n)], z, u)
+        xdyn = _Dynamics(f, x, u)
+    else:
+        V = o = Vi = None
+        dyn = xdyn = _Dynamics(f, x, u)
     width = S[:, 1] - S[:, 0]
     axes = [np.linspace(S[j, 0], S[j, 1], initial + 1) for j in range(n)]
     lo = np.stack(np.meshgrid(*[a[:-1] for a in axes], indexing="ij"), -1).reshape(-1, n)
@@ -383,13 +413,17 @@ def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, m
         take = slice(0, 4096)
         blo, bhi, lo, hi = lo[take], hi[take], lo[4096:], hi[4096:]
         count += len(blo)
-        ilo, ihi = _image_affine(dyn, blo, bhi, *_law_affine(law, blo, bhi), period, substeps)
+        ilo, ihi = _image_affine(dyn, blo, bhi, *_law_affine(law, blo, bhi, V, o), period, substeps)
         inside = np.all((ilo >= S[:, 0]) & (ihi <= S[:, 1]), axis=1)
         open_lo, open_hi = blo[~inside], bhi[~inside]
         if not len(open_lo):
             continue
         centres = 0.5 * (open_lo + open_hi)
-        nxt = simulate_sampled(law, dyn, x, u, centres, period)
+        if V is None:
+            nxt = simulate_sampled(law, xdyn, x, u, centres, period)
+        else:
+            centres = o + centres @ V.T  # counterexamples are states
+            nxt = (simulate_sampled(law, xdyn, x, u, centres, period) - o) @ Vi.T
         leaves = np.any((nxt < S[:, 0]) | (nxt > S[:, 1]), axis=1)
         if leaves.any():
             return BoxCertificate(False, S, count, centres[np.argmax(leaves)], None, deadline.elapsed())
@@ -408,11 +442,13 @@ def certify_invariant_box(law, f, x, u, box, period, *, substeps=8, initial=4, m
     return BoxCertificate(True, S, count, None, None, deadline.elapsed())
 
 
-def largest_invariant_box(law, f, x, u, centre, half_widths, period, *, steps=10, time_limit=None,
-                          **options):
+def largest_invariant_box(law, f, x, u, centre, half_widths, period, *, shape=None, steps=10,
+                          time_limit=None, **options):
     """The largest ``centre +- s half_widths`` (``0 < s <= 1``) that :func:`certify_invariant_box` proves.
 
     Bisection on ``s`` from 1; every returned box is certified by its own call.
+    With ``shape`` ``V``: the parallelotope ``centre + V z``, ``|z| <= s
+    half_widths`` (see :func:`certify_invariant_box`).
 
     Returns
     -------
@@ -426,8 +462,12 @@ def largest_invariant_box(law, f, x, u, centre, half_widths, period, *, steps=10
     lo_s, hi_s, s = 0.0, 1.0, 1.0
     best, failed = None, None
     for _ in range(steps):
-        cert = certify_invariant_box(law, f, x, u, np.column_stack([c - s * w, c + s * w]), period,
-                                     time_limit=deadline.remaining(), **options)
+        if shape is None:
+            cert = certify_invariant_box(law, f, x, u, np.column_stack([c - s * w, c + s * w]), period,
+                                         time_limit=deadline.remaining(), **options)
+        else:
+            cert = certify_invariant_box(law, f, x, u, np.column_stack([-s * w, s * w]), period, shape=shape,
+                                         origin=c, time_limit=deadline.remaining(), **options)
         if cert.certified:
             best, lo_s = cert, s
             if s == hi_s:
