@@ -21,7 +21,13 @@ For each case (:func:`sktree_symbolic.verify.dcdc_converter`, N = 10, and
    refutation of the law with its equilibrium leaf's gain times 1.5;
 7. with ``--tighten d ...`` (DC-DC only): the same law learned from the labels
    of the MPC with ``x1`` tightened to ``[d, 0.2 - d]``, certified against the
-   original MPC (issue 25's "labels from a tightened MPC").
+   original MPC (issue 25's "labels from a tightened MPC");
+8. with ``--refit-rounds R``: the loop of fit, certify and refit
+   (:func:`refit_until_certified`) on the MPC's feasible set, for at most R
+   fits, the counterexamples weighted by each ``--refit-weight``, starting
+   from the labels of each ``--refit-tighten d`` (0: the MPC's own labels;
+   DC-DC only for d > 0); every round's law gets the region certificate of
+   step 6.
 
 Times are wall-clock seconds of each step on this machine (load average
 recorded). Usage::
@@ -45,6 +51,7 @@ from sktree_symbolic.verify import (
     double_integrator,
     explicit_mpc,
     nudge_into_leaf,
+    refit_until_certified,
     worst_case_error,
 )
 from sktree_symbolic.verify.certify import as_law
@@ -122,15 +129,20 @@ def run_case(name, mpc, args):
     return rec, law, ex
 
 
-def tightened_case(ex, delta, args):
-    """The DC-DC law learned from a tightened MPC's labels, certified against the original MPC."""
+def tight_dcdc(mpc, delta):
+    """The DC-DC MPC with ``x1`` tightened to ``[delta, 0.2 - delta]``."""
     from sktree_symbolic.verify import LinearMPC
     from sktree_symbolic.verify.cases import DCDC_A, DCDC_B
 
+    return LinearMPC(DCDC_A, DCDC_B, mpc.Q, mpc.R, horizon=mpc.horizon,
+                     state_constraints=[(delta, 0.2 - delta), (0.0, 7.0)], input_constraints=[(0.0, 1.0)],
+                     terminal_set="lqr", x_ref=mpc.x_ref, u_ref=mpc.u_ref)
+
+
+def tightened_case(ex, delta, args):
+    """The DC-DC law learned from a tightened MPC's labels, certified against the original MPC."""
     mpc = ex.mpc
-    tight = LinearMPC(DCDC_A, DCDC_B, mpc.Q, mpc.R, horizon=mpc.horizon,
-                      state_constraints=[(delta, 0.2 - delta), (0.0, 7.0)], input_constraints=[(0.0, 1.0)],
-                      terminal_set="lqr", x_ref=mpc.x_ref, u_ref=mpc.u_ref)
+    tight = tight_dcdc(mpc, delta)
     rec = {"case": f"dcdc_converter, labels from x1 in [{delta}, {0.2 - delta}]"}
     X = grid_in(tight.feasible_set(), args.grid)
     U, failed = qp_labels(tight, X)
@@ -145,6 +157,36 @@ def tightened_case(ex, delta, args):
     rec["wce_enumerate_seconds"], rec["wce_enumerate"] = time.perf_counter() - t, cert.value
     region, _ = region_case(mpc, law, ex, args)
     rec.update(region)
+    return rec
+
+
+def refit_case(name, ex, delta, weight, args):
+    """The fit, certify and refit loop from the labels of the MPC (tightened by ``delta``)."""
+    mpc = ex.mpc
+    labeller = tight_dcdc(mpc, delta) if delta else mpc
+    X = grid_in(labeller.feasible_set() if delta else ex.domain, args.grid)
+    U, _ = qp_labels(labeller, X)
+    ok = ~np.isnan(U[:, 0])
+    lo, hi = mpc.input_constraints.bounding_box()[0]
+    est = SymbolicTreeRegressor(max_depth=2, basis="linear", clip_bounds=(lo, hi))
+    t = time.perf_counter()
+    res = refit_until_certified(est, mpc, X[ok], U[ok, 0], region=ex.domain, rounds=args.refit_rounds,
+                                counterexample_weight=weight, explicit=ex)
+    rec = {"case": f"{name}, refit loop", "labels_tightened_by": delta, "counterexample_weight": weight,
+           "loop_seconds": time.perf_counter() - t, "certified_invariant": res.certified, "rounds": []}
+    for k, r in enumerate(res.rounds):
+        row = {"round": k, "train_states": r.n_train,
+               "max_invariance_violation": float(r.invariance.violations.max()),
+               "counterexamples_found": len(r.counterexamples), "label_failures": r.label_failures,
+               "worst_case_error": r.worst_case.value, "worst_case_gap": r.worst_case.gap,
+               "round_seconds": r.seconds, "tree": r.estimator.export_text()}
+        region, _ = region_case(mpc, r.estimator, ex, args)
+        row.update({key: region.get(key) for key in (
+            "region_fraction_of_feasible_set", "region_fraction_of_safe_region",
+            "safe_fraction_of_feasible_set",
+            "region_seconds", "backward_polytopes", "region_grid_states_unsafe", "samples_leaving_region",
+            "samples_breaking_constraints", "region")})
+        rec["rounds"].append(row)
     return rec
 
 
@@ -295,6 +337,9 @@ def main():
     parser.add_argument("--figure", default=None, help="path of the figure; {case} is the case's name")
     parser.add_argument("--cases", nargs="*", default=["dcdc_converter", "double_integrator"])
     parser.add_argument("--tighten", nargs="*", type=float, default=[])
+    parser.add_argument("--refit-rounds", type=int, default=0)
+    parser.add_argument("--refit-weight", nargs="*", type=float, default=[1.0])
+    parser.add_argument("--refit-tighten", nargs="*", type=float, default=[0.0])
     args = parser.parse_args()
     out = {"machine": machine_info(), "cases": []}
     presets = {"dcdc_converter": dcdc_converter, "double_integrator": double_integrator}
@@ -307,6 +352,12 @@ def main():
                 rec = tightened_case(ex, delta, args)
                 out["cases"].append(rec)
                 print(json.dumps(rec, indent=1, default=float))
+        if args.refit_rounds:
+            for delta in args.refit_tighten if name == "dcdc_converter" else [0.0]:
+                for weight in args.refit_weight:
+                    rec = refit_case(name, ex, delta, weight, args)
+                    out["cases"].append(rec)
+                    print(json.dumps(rec, indent=1, default=float))
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(out, fh, indent=1, default=float)
