@@ -98,7 +98,6 @@ def test_largest_box_and_bad_inputs(cstr_law):
         certify_invariant_box(law, f, x, u, [[0.2, 0.3], [0.6, 0.7]], 0.0)
 
 
-@pytest.mark.slow
 def test_parallelotope_shape(cstr_law):
     """shape = I (z = x - x_e) certifies the box too, and 2000 sampled states stay in it; the square
     rotated by 0.5 rad is refuted, with a state (in x) that simulation maps out of it (in z)."""

@@ -108,7 +108,11 @@ class _Dynamics:
         n = len(self.x)
         self.J = [[sympy.diff(self.f[i], self.x[j]) for j in range(n)] for i in range(n)]
         self.Ju = [[sympy.diff(self.f[i], v) for v in self.u] for i in range(n)]
-        self.ddx = [sympy.expand(sum(self.J[i][j] * self.f[j] for j in range(n))) for i in range(n)]
+        self.ddx = [sum(self.J[i][j] * self.f[j] for j in range(n)) for i in range(n)]
+        # second-order Taylor: p2 = x + h f + h^2/2 x'' and its Jacobians; remainder h^3/6 x'''
+        self.Jd = [[sympy.diff(self.ddx[i], v) for v in self.x] for i in range(n)]
+        self.Jdu = [[sympy.diff(self.ddx[i], v) for v in self.u] for i in range(n)]
+        self.d3 = [sum(self.Jd[i][j] * self.f[j] for j in range(n)) for i in range(n)]
         self._f_num = sympy.lambdify(self.x + self.u, self.f, "numpy")
 
     def _env(self, xlo, xhi, ulo, uhi):
@@ -287,25 +291,30 @@ def _image_affine(dyn, lo, hi, b, Gu, w, period, substeps):
             if found.all():
                 break
         elo, ehi = np.where(found[:, None], elo, np.nan), np.where(found[:, None], ehi, np.nan)
-        # p(a, b) = a + h f(a, b), as an interval
-        clo, chi = dyn.interval(dyn.f, dyn._env(a, a, b, b), k)
-        plo, phi = _out(a + h * clo, a + h * chi)
+        # p2(a, b) = a + h f(a, b) + h^2/2 x''(a, b), as an interval (u constant: x'' = J_x f f)
+        point = dyn._env(a, a, b, b)
+        clo, chi = dyn.interval(dyn.f, point, k)
+        qlo, qhi = dyn.interval(dyn.ddx, point, k)
+        plo, phi = _out(a + h * clo + 0.5 * h * h * qlo, a + h * chi + 0.5 * h * h * qhi)
         env = dyn._env(lo, hi, ulo, uhi)
         Jx_lo, Jx_hi = np.empty((k, n, n)), np.empty((k, n, n))
         Ju_lo, Ju_hi = np.empty((k, n, m)), np.empty((k, n, m))
         for i in range(n):
             jlo, jhi = dyn.interval(dyn.J[i], env, k)
-            Jx_lo[:, i], Jx_hi[:, i] = eye[i] + h * jlo, eye[i] + h * jhi
+            dlo, dhi = dyn.interval(dyn.Jd[i], env, k)
+            Jx_lo[:, i], Jx_hi[:, i] = _out(eye[i] + h * jlo + 0.5 * h * h * dlo,
+                                            eye[i] + h * jhi + 0.5 * h * h * dhi)
             jlo, jhi = dyn.interval(dyn.Ju[i], env, k)
-            Ju_lo[:, i], Ju_hi[:, i] = h * jlo, h * jhi
+            dlo, dhi = dyn.interval(dyn.Jdu[i], env, k)
+            Ju_lo[:, i], Ju_hi[:, i] = _out(h * jlo + 0.5 * h * h * dlo, h * jhi + 0.5 * h * h * dhi)
         Jx_mid, Jx_rad = 0.5 * (Jx_lo + Jx_hi), 0.5 * (Jx_hi - Jx_lo)
         Ju_mid, Ju_rad = 0.5 * (Ju_lo + Ju_hi), 0.5 * (Ju_hi - Ju_lo)
         G_new = Jx_mid @ G + Ju_mid @ Gu
         box = (Jx_rad @ np.abs(G).sum(axis=2)[..., None])[..., 0] \
             + (Ju_rad @ np.abs(Gu).sum(axis=2)[..., None])[..., 0]
         with np.errstate(invalid="ignore"):  # NaN rows (no enclosure, or inf - inf) fail below
-            dlo, dhi = dyn.interval(dyn.ddx, dyn._env(elo, ehi, ulo, uhi), k)
-            tlo, thi = plo + 0.5 * h * h * dlo, phi + 0.5 * h * h * dhi
+            dlo, dhi = dyn.interval(dyn.d3, dyn._env(elo, ehi, ulo, uhi), k)
+            tlo, thi = plo + h ** 3 / 6 * dlo, phi + h ** 3 / 6 * dhi
             a = 0.5 * (tlo + thi)
             box = box + 0.5 * (thi - tlo)
             box = box + 1e-12 * (np.abs(a) + box + np.abs(G_new).sum(axis=2))
