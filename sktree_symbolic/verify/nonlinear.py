@@ -16,21 +16,24 @@ left out):
    ``[0, h]`` is a box with ``X + [0, h] f(E, U_b)`` inside it (then no
    solution leaves ``E`` on ``[0, h]``: the Picard operator maps the
    continuous paths in ``E`` into themselves); with ``u`` constant, Taylor's
-   theorem with the Lagrange remainder, component by component, and the
-   mean-value theorem on ``p(x, u) = x + h f(x, u)`` give
+   theorem to second order with the Lagrange remainder, component by
+   component, and the mean-value theorem on ``p(x, u) = x + h f + h^2/2
+   x''`` (``x'' = J_x f f``) give
 
    .. math::
 
       x(h) \in p(a, b) + [J_p](X, U_b) ((x, u) - (a, b))
-               + \tfrac{h^2}{2} (J_x f\, f)(E, U_b).
+               + \tfrac{h^3}{6} x'''(E, U_b),
 
-   The state and the input are carried as affine forms in the sub-box's
-   normalised coordinates ``eps`` (``x = a + G eps``, ``u = b + G_u eps``,
-   the input's from the mean-value form of the leaf on the sub-box, see
-   :func:`_law_affine`), so the feedback's correlation with the state is
-   kept: the Jacobian's midpoint multiplies the generators, its radius and
-   the remainder become new generators. Every term is an interval evaluation
-   of ``f``, its Jacobians or ``J_x f f`` (derived symbolically).
+   ``x''' = J_x(x'') f``. The state and the input are carried as affine
+   forms in the sub-box's normalised coordinates ``eps`` (``x = a + G eps``,
+   ``u = b + G_u eps``, the input's from the mean-value form of the leaf on
+   the sub-box, see :func:`_law_affine`), so the feedback's correlation
+   with the state is kept: the Jacobian's midpoint multiplies the
+   generators, its radius and the remainder become new generators. Every
+   term is an interval evaluation (outward rounded) of ``f``, ``x''``,
+   ``x'''`` or their Jacobians, derived symbolically and left unexpanded
+   (expanding them loses the cancellations the interval arithmetic needs).
 3. ``b`` is certified when its final box lies in ``S``; a sub-box that
    does not is halved along its widest side (relative to ``S``) down to
    ``min_width``; the centre of one that is still uncertified is simulated
@@ -39,7 +42,7 @@ left out):
 
 The enclosure is sound for any law and any ``h``; its overestimate shrinks
 with the sub-box (the input interval's width ``~ |dT/dx| width(b)`` and the
-remainder's ``~ h``), so a box whose image lies strictly inside ``S``
+remainder's ``~ h^2``), so a box whose image lies strictly inside ``S``
 certifies at a fine enough cover. :func:`largest_invariant_box` bisects on
 a scaling of ``S`` about its centre.
 """
