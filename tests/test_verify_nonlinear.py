@@ -115,3 +115,26 @@ def test_parallelotope_shape(cstr_law):
     assert np.all(np.abs(start) <= 0.01) and np.any(np.abs(nxt) > 0.01)
     with pytest.raises(ValueError, match="shape must be an invertible"):
         certify_invariant_box(law, f, x, u, z, PERIOD, shape=np.zeros((2, 2)), origin=XE)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_law_affine_form_holds_the_law(sign):
+    """The affine form of the law on a box (oblique split, one coefficient of either sign) holds
+    ``predict`` at 300 states of each of 300 boxes, corners included."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, (300, 2))
+    test = X[:, 0] + sign * X[:, 1] > (1 if sign > 0 else 0)
+    y = np.where(test, 3 * X[:, 0] - X[:, 1], -2 * X[:, 1] + 0.5)
+    law = SymbolicTreeRegressor(max_depth=1, basis="linear", split_type="oblique", method="greedy",
+                                clip_bounds=(-1.2, 2.5)).fit(X, y)
+    lo = rng.uniform(0, 0.95, (300, 2))
+    hi = lo + rng.uniform(0.001, 0.05, (300, 2))
+    b, Gu, w = _law_affine(law, lo, hi)
+    tied = 0
+    for k in range(len(lo)):
+        S = rng.uniform(lo[k], hi[k], (300, 2))
+        S[:4] = [lo[k], hi[k], [lo[k, 0], hi[k, 1]], [hi[k, 0], lo[k, 1]]]
+        eps = (S - 0.5 * (lo[k] + hi[k])) / (0.5 * (hi[k] - lo[k]))
+        assert np.all(np.abs(law.predict(S) - (b[k, 0] + eps @ Gu[k, 0])) <= w[k, 0] + 1e-12)
+        tied += bool(np.any(Gu[k, 0] != 0))
+    assert tied > 200  # most boxes lie in one leaf, clip inactive: the input follows the state

@@ -222,8 +222,11 @@ def _law_affine(law, lo, hi, shape=None, origin=None):
         alone = meets[:, i] & (meets.sum(axis=1) == 1)
         # the box must lie in the leaf's own box for the gradient's interval to be over it
         alone &= np.all((lo >= llo) & (hi <= lhi), axis=1)
-        if region is not None:
-            alone &= region.contains(lo) & region.contains(hi)
+        if region is not None and region.b.size:
+            # the whole box inside the oblique half-spaces a'x >= b: min over the box of a'x
+            pos = np.where(region.A > 0, 1.0, 0.0)
+            smallest = lo @ (region.A * pos).T + hi @ (region.A * (1 - pos)).T
+            alone &= np.all(smallest >= region.b, axis=1)
         if not alone.any():
             continue
         expr = exprs[leaf]
@@ -257,6 +260,8 @@ def _law_affine(law, lo, hi, shape=None, origin=None):
     return b, Gu, w
 
 
+# a box where an interval overflows gets NaN rows (inf - inf), which count as not inside
+@np.errstate(invalid="ignore", over="ignore")
 def _image_affine(dyn, lo, hi, b, Gu, w, period, substeps):
     """Boxes enclosing the states at ``period``, tracking ``x`` and ``u`` as affine forms in ``eps``.
 
