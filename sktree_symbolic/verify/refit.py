@@ -180,7 +180,10 @@ def refit_until_certified(estimator, mpc, X, y, *, sample_weight=None, region=No
         The MPC's inputs at ``X``.
     sample_weight : array-like of shape (n_samples,), optional
     region : Polytope, optional
-        The polytope to keep invariant; default the MPC's feasible set.
+        The polytope to keep invariant; default the MPC's feasible set. It
+        should be one the MPC keeps invariant (its feasible set with a
+        control-invariant terminal set, ``terminal_set="lqr"``): where the MPC
+        itself leaves the region, its labels cannot teach the tree to stay.
     rounds : int, default=5
         Fits at most (the first one included).
     counterexample_weight : float, default=1.0
