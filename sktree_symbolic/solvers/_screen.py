@@ -173,14 +173,13 @@ def _prefix_fits(P, a, T, n_left):
     return out
 
 
-def _batched_fits(PP, P, a, z, ridge_rel):
-    """``(A_m + rho_m I)^{-1} b_m`` for ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i``.
-
-    ``PP`` (n, K*K): the row-wise products ``phi_i phi_i'``, so that every
-    Gram matrix comes out of one matrix product.
-    """
+def _batched_fits(P, a, z, ridge_rel):
+    """``(A_m + rho_m I)^{-1} b_m`` for ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i``."""
     K = P.shape[1]
-    A = (a @ PP).reshape(-1, K, K)
+    # One Gram per candidate, P' diag(a_m) P: a batched matrix product of
+    # O(m n K^2) flops, without the (n, K^2) row products (1000 x 231^2
+    # doubles, 0.4 GB, for the degree-2 basis of 20 features).
+    A = np.matmul(np.swapaxes(a[:, :, None] * P[None, :, :], 1, 2), P)
     rho = ridge_rel * np.maximum(np.trace(A, axis1=1, axis2=2) / max(K, 1), 1e-300)
     return np.linalg.solve(A + rho[:, None, None] * np.eye(K), (z @ P)[:, :, None])[:, :, 0]
 
@@ -226,7 +225,10 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
     # A target at a clip bound only says on which side of it the law lies: the start
     # fits the two-sided ones, or all of a child with too few of them.
     two_sided = W[:, None] * (side == 0)
-    fits = [_prefix_fits(P, a, T, n_left) for a in (two_sided, np.broadcast_to(W[:, None], T.shape))]
+    fits = [_prefix_fits(P, two_sided, T, n_left)]
+    # Without censored samples both starts are the same fit.
+    fits.append(_prefix_fits(P, np.broadcast_to(W[:, None], T.shape), T, n_left) if side.any()
+                else fits[0])
     count = np.vstack([np.zeros((1, T.shape[1]), dtype=np.int64), np.cumsum(side == 0, axis=0)])
     few_left = count[n_left] < K  # (m, O)
     few_right = count[-1][None, :] - count[n_left] < K
@@ -238,7 +240,6 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
     if steps > 0:
         fit = pos if fit_rows is None else np.asarray(fit_rows, dtype=np.int64)
         Pf, Wf = P[fit], W[fit]
-        PP = (Pf[:, :, None] * Pf[:, None, :]).reshape(len(fit), K * K)
         eps = LAD_EPS * max(float(np.abs(T).max()) if T.size else 0.0, 1e-300)
         left_fit = in_left[:, fit]
     def objective(coef, member, o):
@@ -259,7 +260,7 @@ def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, 
                     # |r| <= r^2 / (2 e) + e / 2 at e = |r0|; max(+-r, 0) = (|r| +- r) / 2.
                     e = np.maximum(np.abs(y[None, :] - coef @ Pf.T), eps)
                     q = np.where(s == 0, 1.0, 0.5)[None, :] / e
-                    coef = _batched_fits(PP, Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
+                    coef = _batched_fits(Pf, w * q, w * (q * y[None, :] + 0.5 * s[None, :]), RIDGE)
                 # Both are the objective at some coefficients, so the smaller is still an
                 # upper bound; it keeps the start where the subsample fits a small child badly.
                 value = np.minimum(value, objective(coef, member, o))
