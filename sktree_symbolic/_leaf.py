@@ -193,6 +193,7 @@ class _OutputLP:
         self.highs.setOptionValue("solver", "simplex")
         self.highs.passModel(lp)
         self.bound = np.zeros(n)  # current |alpha_i| bound: w_i inside the leaf, else 0
+        self.solved = False  # whether a basis from an earlier solve is there to start from
         # Samples whose upper / lower prediction-bound column is in the model.
         self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
         self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
@@ -220,8 +221,18 @@ class _OutputLP:
                 sample_weight[changed] * self.upper_share[changed],
             )
             self.bound = sample_weight.copy()
+        interior = uses_interior_point(self.n, self.K, changed.size if self.solved else None)
         while True:
-            self.highs.run()
+            if interior:
+                interior = False
+                self._run_interior_point()
+                if self.highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                    # Infeasibility is the simplex's to say, as everywhere else.
+                    self.highs.clearSolver()
+                    self.highs.run()
+            else:
+                self.highs.run()
+            self.solved = True
             status = self.highs.getModelStatus()
             if status not in _SOLVED:
                 # A long chain of warm starts can end in numerical trouble
@@ -244,6 +255,18 @@ class _OutputLP:
             if under.size:
                 self._add_bound_columns(under, upper=False)
 
+    def _run_interior_point(self):
+        # Crossover ends at a vertex, so the coefficients (row duals) are a
+        # basic solution as the simplex's, and the next solves start from it.
+        h = self.highs
+        h.clearSolver()
+        h.setOptionValue("solver", "ipm")
+        h.setOptionValue("run_crossover", "on")
+        try:
+            h.run()
+        finally:
+            h.setOptionValue("solver", "simplex")
+
     def _solve_with_presolve(self):
         h = self.highs
         h.clearSolver()
@@ -259,6 +282,38 @@ class _OutputLP:
     def alpha(self, m):
         """The first ``m`` columns' values (the ``alpha`` part) of the last solve."""
         return np.asarray(self.highs.getSolution().col_value[:m])
+
+
+IPM_MIN_WORK = 5e7
+"""Leaf-LP models of at least this many samples times basis functions squared
+solve with HiGHS's interior-point method (and crossover) where no basis is
+worth starting from (:func:`uses_interior_point`)."""
+
+IPM_MIN_CHANGED = 0.05
+"""Share of a model's samples whose bounds must change since its last solve
+for that basis to count as not worth starting from."""
+
+
+def uses_interior_point(n_rows, n_basis, n_changed=None):
+    """Whether a leaf LP on a HiGHS model of ``n_rows`` samples and ``n_basis``
+    functions runs the interior-point method: ``n_rows n_basis^2`` is at least
+    :data:`IPM_MIN_WORK`, and it is the model's first solve
+    (``n_changed=None``) or at least :data:`IPM_MIN_CHANGED` of its samples
+    changed their bound since the last one.
+
+    The dual simplex's iterations grow with the basis (``n_basis``) and each
+    prices all ``n_rows`` columns. With the 231 functions of the degree-2
+    basis of 20 features, a cold start took 10 s on 3000 samples here, the
+    interior point 0.9 s, and a re-solve after half the samples changed 9 s
+    against 1.3 s; at 1000 x 231 2.0 s against 1.3-1.6 s; at 10^4 x 66 the
+    two were within 20 % and a re-solve after 5 % of the samples changed
+    took 0.5 s by the simplex, 1.7 s by the interior point (one run each,
+    loaded; the fits in docs/default_fit.md). The rule reads sizes only, so
+    the leaf LPs, hence the fits, stay deterministic.
+    """
+    if n_rows * n_basis ** 2 < IPM_MIN_WORK:
+        return False
+    return n_changed is None or n_changed >= IPM_MIN_CHANGED * n_rows
 
 
 _SOLVED = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kUnbounded,
