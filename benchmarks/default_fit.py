@@ -4,11 +4,14 @@ The issue's promise for default parameters: up to 10^4 samples of 10 features
 return in under a minute on 2 cores and say what they proved. Data: states
 uniform in ``[-1, 1]^p`` and ``y = x_1^2`` where ``x_0 > 0.2``, ``1 - x_2``
 elsewhere, plus 5 % noise (seeded). Each row: the method ``auto`` chose, the
-wall time of ``fit``, ``is_optimal_``, ``mip_gap_`` and the objective.
+wall time and process CPU time of ``fit`` (the steadier measure on a shared
+machine), ``is_optimal_``, ``mip_gap_`` and the objective, for each size and
+seed of ``--seeds``.
 
 Usage::
 
-    python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--out default_fit.json]
+    python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--seeds 0 1]
+        [--out default_fit.json]
 """
 
 import argparse
@@ -32,24 +35,27 @@ def data(n, p, seed=0):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="+", default=["300x3", "1000x5", "10000x10"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     rows = []
-    print(f"{'n x p':>10} {'method':>7} {'seconds':>8} {'optimal':>8} {'gap':>8} {'objective':>11}")
+    print(f"{'n x p':>10} {'seed':>4} {'method':>7} {'seconds':>8} {'cpu':>8} {'optimal':>8} {'gap':>8} "
+          f"{'objective':>11}")
     for size in args.sizes:
         n, p = (int(v) for v in size.split("x"))
-        X, y = data(n, p)
-        start = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = SymbolicTreeRegressor().fit(X, y)
-        wall = time.perf_counter() - start
-        gap = "-" if model.mip_gap_ is None else f"{model.mip_gap_:.2g}"
-        print(f"{size:>10} {model.method_:>7} {wall:8.1f} {model.is_optimal_!s:>8} {gap:>8} "
-              f"{model.objective_:11.5g}", flush=True)
-        rows.append(dict(n=n, p=p, method=model.method_, seconds=wall,
-                         is_optimal=model.is_optimal_, mip_gap=model.mip_gap_,
-                         objective=model.objective_, leaves=int(model.n_leaves_)))
+        for seed in args.seeds:
+            X, y = data(n, p, seed)
+            start, cpu = time.perf_counter(), time.process_time()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model = SymbolicTreeRegressor().fit(X, y)
+            wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+            gap = "-" if model.mip_gap_ is None else f"{model.mip_gap_:.2g}"
+            print(f"{size:>10} {seed:>4} {model.method_:>7} {wall:8.1f} {cpu:8.1f} {model.is_optimal_!s:>8} "
+                  f"{gap:>8} {model.objective_:11.5g}", flush=True)
+            rows.append(dict(n=n, p=p, seed=seed, method=model.method_, seconds=wall, cpu_seconds=cpu,
+                             is_optimal=model.is_optimal_, mip_gap=model.mip_gap_,
+                             objective=model.objective_, leaves=int(model.n_leaves_)))
     if args.out:
         with open(args.out, "w") as fh:
             json.dump({"machine": machine_info(), "rows": rows}, fh, indent=2)

@@ -34,6 +34,10 @@ basis is ``K x K`` (``K`` basis functions) instead of the primal's ``2n x 2n``,
 and a sample set only changes the *bounds* of the ``alpha`` columns (0 for a
 sample outside the leaf), so neighbouring sample sets differ by a few bounds
 and the dual simplex re-solves from the previous basis in a few iterations.
+On wide models (many samples and basis functions, :func:`uses_interior_point`)
+a cold start, or a sample set far from the last one, runs HiGHS's interior
+point with crossover instead, which ends at a vertex as the simplex does
+and leaves its basis for the next re-solve.
 The prediction-bound columns ``beta_j, gamma_j`` are generated lazily: a
 sample's columns join the model (for good) only once some leaf's coefficients
 violate its bound, which leaves the optimum unchanged (a relaxation whose
