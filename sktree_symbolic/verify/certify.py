@@ -52,6 +52,27 @@ def as_law(law):
     return law if isinstance(law, AffineTreeLaw) else AffineTreeLaw(law)
 
 
+def plant_and_law(law, A, B, caller):
+    """``(law, A, B)`` of a closed loop ``x+ = A x + B law(x)``, checked to fit together.
+
+    Raises
+    ------
+    ValueError
+        Naming ``caller``, when ``A`` is not square or the law's features and
+        outputs are not the plant's states and inputs.
+    """
+    law = as_law(law)
+    A = np.asarray(A, dtype=np.float64)
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ValueError(f"{caller}: A must be a square matrix (states x states); got shape {A.shape}.")
+    n = A.shape[0]
+    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
+    if law.n_features != n or law.n_outputs != B.shape[1]:
+        raise ValueError(f"{caller}: the law maps {law.n_features} features to {law.n_outputs} "
+                         f"outputs; the plant has {n} states and {B.shape[1]} inputs.")
+    return law, A, B
+
+
 @dataclass
 class ErrorCertificate:
     """The worst-case error ``max |u_tree(x) - u_MPC(x)|`` over a set of states.
@@ -367,14 +388,9 @@ def check_invariance(law, A, B, region, *, state_constraints=None, tol=1e-9, tim
     InvarianceCertificate
     """
     deadline = Deadline(time_limit)
-    law = as_law(law)
-    A = np.asarray(A, dtype=np.float64)
+    law, A, B = plant_and_law(law, A, B, "check_invariance")
     n = A.shape[0]
-    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
     check_bounded(region, "check_invariance")
-    if law.n_features != n or law.n_outputs != B.shape[1]:
-        raise ValueError(f"check_invariance: the law maps {law.n_features} features to {law.n_outputs} "
-                         f"outputs; the plant has {n} states and {B.shape[1]} inputs.")
     region = region.minimal()
     pieces = law.pieces(region)
     viol = np.empty(len(region.h))

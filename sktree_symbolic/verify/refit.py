@@ -28,7 +28,13 @@ import numpy as np
 from sklearn.base import clone
 
 from ._highs import Deadline
-from .certify import ErrorCertificate, InvarianceCertificate, as_law, check_invariance, worst_case_error
+from .certify import (
+    ErrorCertificate,
+    InvarianceCertificate,
+    check_invariance,
+    plant_and_law,
+    worst_case_error,
+)
 from .mpc import QPError
 from .polytope import Polytope
 
@@ -71,10 +77,8 @@ def invariance_counterexamples(law, A, B, region, *, tol=1e-9, left_margin=1e-9,
     """
     if spread not in ("vertices", "worst"):
         raise ValueError(f"invariance_counterexamples: spread must be 'vertices' or 'worst'; got {spread!r}.")
-    law = as_law(law)
-    A = np.asarray(A, dtype=np.float64)
+    law, A, B = plant_and_law(law, A, B, "invariance_counterexamples")
     n = A.shape[0]
-    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
     region = region.minimal()
     norms = np.linalg.norm(region.H, axis=1)
     found = []

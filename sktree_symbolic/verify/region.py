@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._highs import Deadline, solve_program
-from .certify import as_law, check_bounded
+from .certify import check_bounded, plant_and_law
 from .law import MilpBuilder, encode_pieces
 from .polytope import Polytope
 from .sets import max_invariant_set
@@ -94,10 +94,8 @@ def check_contraction(law, A, B, region, centre, rate, *, state_constraints=None
     ContractionCertificate
     """
     deadline = Deadline(time_limit)
-    law = as_law(law)
-    A = np.asarray(A, dtype=np.float64)
+    law, A, B = plant_and_law(law, A, B, "check_contraction")
     n = A.shape[0]
-    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
     c = np.asarray(centre, dtype=np.float64)
     if not 0 < rate <= 1:
         raise ValueError(f"check_contraction: rate must be in (0, 1]; got {rate!r}.")
@@ -147,10 +145,8 @@ def closed_loop_equilibrium(law, A, B, domain):
     list of (ndarray, Piece)
         Each equilibrium with the piece it lies in (its closed region).
     """
-    law = as_law(law)
-    A = np.asarray(A, dtype=np.float64)
+    law, A, B = plant_and_law(law, A, B, "closed_loop_equilibrium")
     n = A.shape[0]
-    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
     out = []
     for p in law.pieces(domain):
         M = np.eye(n) - A - B @ p.C
@@ -323,10 +319,7 @@ def backward_reachable(law, A, B, core, state_constraints, *, steps=10, max_poly
     ReachableUnion
     """
     deadline = Deadline(time_limit)
-    law = as_law(law)
-    A = np.asarray(A, dtype=np.float64)
-    n = A.shape[0]
-    B = np.asarray(B, dtype=np.float64).reshape(n, -1)
+    law, A, B = plant_and_law(law, A, B, "backward_reachable")
     pieces = law.pieces(state_constraints, left_margin=left_margin)
     frontier = [core]
     out, out_steps = [], []
