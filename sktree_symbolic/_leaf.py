@@ -229,8 +229,7 @@ class _OutputLP:
         while True:
             if interior:
                 interior = False
-                self._run_interior_point()
-                if self.highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                if self._run_interior_point() != highspy.HighsModelStatus.kOptimal:
                     # Infeasibility is the simplex's to say, as everywhere else.
                     self.highs.clearSolver()
                     self.highs.run()
@@ -247,7 +246,7 @@ class _OutputLP:
                 self.highs.run()
                 status = self.highs.getModelStatus()
                 if status not in _SOLVED:
-                    status = self._solve_with_presolve()
+                    status = self._solve_afresh(presolve="on", solver="choose")
             if status != highspy.HighsModelStatus.kOptimal:
                 return self.highs.modelStatusToString(status), None
             coef = np.clip(np.asarray(self.highs.getSolution().row_dual), *self.coef_bounds)
@@ -262,20 +261,15 @@ class _OutputLP:
     def _run_interior_point(self):
         # Crossover ends at a vertex, so the coefficients (row duals) are a
         # basic solution as the simplex's, and the next solves start from it.
-        h = self.highs
-        h.clearSolver()
-        h.setOptionValue("solver", "ipm")
-        h.setOptionValue("run_crossover", "on")
-        try:
-            h.run()
-        finally:
-            h.setOptionValue("solver", "simplex")
+        return self._solve_afresh(solver="ipm", run_crossover="on")
 
-    def _solve_with_presolve(self):
+    def _solve_afresh(self, **options):
+        """Solve from scratch with HiGHS ``options`` for this one solve, then go back to
+        the warm-started simplex without presolve; return the model status."""
         h = self.highs
         h.clearSolver()
-        h.setOptionValue("presolve", "on")
-        h.setOptionValue("solver", "choose")
+        for name, value in options.items():
+            h.setOptionValue(name, value)
         try:
             h.run()
             return h.getModelStatus()
