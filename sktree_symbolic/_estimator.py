@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from importlib import import_module
 from numbers import Integral, Real
 
 import numpy as np
@@ -16,7 +15,7 @@ from ._leaf import LeafProblem, censored_targets, load_compiled_kernel
 from ._problem import Deadline, SolverSettings, TreeProblem, unscale_tree
 from ._tree import SymbolicTree, leaves_of
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
-from .solvers import OBJECTIVE_NOISE, SOLVERS, choose_method, relative_gap, run, within_gap
+from .solvers import OBJECTIVE_NOISE, plan, relative_gap, run, within_gap
 
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning", "UncertifiedBoundsWarning"]
 
@@ -363,17 +362,24 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         What ``objective_bound_`` bounds: ``"all splits"``, or ``"candidate
         thresholds"`` when the candidates were thinned (``max_thresholds``).
     method_ : str
-        The method that produced the tree, ``"milp"``, ``"exact"`` or
-        ``"greedy"`` (what ``method="auto"`` picked).
+        The method that ran, ``"milp"``, ``"exact"`` or ``"greedy"`` (what
+        ``method="auto"`` picked). Which of its stages produced the tree is
+        ``solver_stats_["tree_stage"]`` (:func:`sktree_symbolic.solvers.plan`:
+        e.g. ``"canonical"`` when the exact search's tie-break returned an
+        optimum the MILP had proven).
     solver_status_ : str
-        The solver's termination condition.
+        How the fit's solvers ended, a value of
+        :class:`sktree_symbolic.solvers.Status` (``"optimal"``,
+        ``"time_limit"``, ``"work_limit"``, ``"heuristic"``, ...).
     solver_stats_ : dict
-        The solver's own counters: for the exact search and greedy
+        The producing solver's own counters: for the exact search and greedy
         ``leaf_solves`` (leaf LPs solved), ``cache_hits``, ``thinned`` (some
         node's candidates were thinned to ``max_thresholds``) and, for
-        greedy, ``threads``; for the MILP its ``rounds`` and whether the MIP
-        start was accepted; always ``stages``, one ``(solver, status,
-        seconds)`` per stage the fit ran.
+        greedy, ``threads``; for the MILP its ``rounds``, whether the MIP
+        start was accepted and ``message``, the solver's own words; always
+        ``stages``, one ``(solver, status, seconds, stage, objective)``
+        (:class:`sktree_symbolic.solvers.StageRecord`) per stage the fit ran,
+        and ``tree_stage``, the stage whose tree was returned.
     solve_time_ : float
         Wall-clock seconds of the whole ``fit``.
     n_leaves_ : int
@@ -604,12 +610,15 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
 
     def _fit_problem(self, problem, X, Phi, Y, w, deadline):
         """Choose, solve, unscale, polish and check one problem."""
-        method = choose_method(problem) if self.method == "auto" else self.method
-        self._check_method(method, problem)
+        # The plan decides which solvers run, with what time and from which tree; its
+        # check raises the solvers' own reasons before anything is built.
+        the_plan = plan(problem, self.method)
+        the_plan.check(problem)
+        self._warn_unused_solver_options(the_plan)
         leaf_problem = problem.leaf_problem()
         leaf_problem.solve(np.zeros(0, dtype=int))  # infeasible bounds fail here, clearly
-        root, report = run(problem, method)
-        self.method_ = method
+        root, report = run(problem, the_plan)
+        self.method_ = the_plan.method
         if root is None:
             raise RuntimeError(
                 f"The solver {report.solver!r} found no feasible tree (status: "
@@ -688,59 +697,17 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             "Raise time_limit or widen the bounds.",
             UncertifiedBoundsWarning, stacklevel=3)
 
-    def _check_method(self, method, problem):
-        """Errors that must come before any model is built."""
-        if self.split_type == "oblique" and method == "exact":
-            raise ValueError(
-                "split_type='oblique' is solved by method='milp' (certified) or "
-                "method='greedy'; the exact search enumerates axis-aligned splits only. "
-                "Use method='milp', 'greedy' or 'auto'."
-            )
-        if self.refine == "milp" and method == "greedy" and (
-                self.time_limit is None or self.solver != "highs"):
-            raise ValueError(
-                "refine='milp' needs a time_limit (the MILP of a problem large enough "
-                "for the greedy fit rarely closes its gap) and solver='highs' (the only "
-                f"one started from the greedy tree); got time_limit={self.time_limit!r}, "
-                f"solver={self.solver!r}."
-            )
-        if self.solver not in ("highs", "appsi_highs"):
-            # Named explicitly: wrong even when this fit would not use the MILP.
-            from .solvers.milp import available_solvers
-
-            found = available_solvers()
-            if self.solver not in found:
-                raise ValueError(
-                    f"solver={self.solver!r} is not available through Pyomo on this "
-                    f"machine. Available: {found}. Install the solver (and its Pyomo "
-                    "interface) or pick one of those."
-                )
-        stages = {method, "exact"} if method == "milp" and problem.deadline.end else {method}
-        if method == "greedy" and self.refine == "milp":
-            stages.add("milp")
-        for name in sorted(stages):
-            check = getattr(import_module(SOLVERS[name], "sktree_symbolic.solvers"),
-                            "check_depth", None)
-            if check is not None:
-                check(problem)
-        self._check_solver_options(method, "milp" in stages)
-
-    def _check_solver_options(self, method, runs_milp):
-        """HiGHS option names are checked whatever the method; unused options are warned of."""
-        if not self.solver_options:
+    def _warn_unused_solver_options(self, the_plan):
+        """``solver_options`` (checked by the plan) are ignored by a plan without a MILP stage."""
+        if not self.solver_options or the_plan.uses("milp"):
             return
-        if self.solver in ("highs", "appsi_highs"):
-            from .solvers.milp.highs import check_options
-
-            check_options(dict(self.solver_options))
-        if not runs_milp:
-            chosen = f"method='auto' chose {method!r}" if self.method == "auto" else (
-                f"method={method!r}")
-            warnings.warn(
-                f"solver_options={self.solver_options!r} are options of the MILP solver "
-                f"{self.solver!r}, but {chosen}, which runs no MILP: they are ignored. Use "
-                "method='milp' (or refine='milp') for them to apply, or drop solver_options.",
-                UserWarning, stacklevel=5)
+        chosen = f"method='auto' chose {the_plan.method!r}" if self.method == "auto" else (
+            f"method={the_plan.method!r}")
+        warnings.warn(
+            f"solver_options={self.solver_options!r} are options of the MILP solver "
+            f"{self.solver!r}, but {chosen}, which runs no MILP: they are ignored. Use "
+            "method='milp' (or refine='milp') for them to apply, or drop solver_options.",
+            UserWarning, stacklevel=5)
 
     def _clip_bounds(self, n_out):
         """``clip_bounds`` as an array ``(n_out, 2)`` with infinite open sides, or ``None``."""
@@ -899,7 +866,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
         self.is_optimal_ = bool(report.is_optimal and report.bound is not None
                                 and within_gap(scaled, report.bound, self.mip_gap))
         self.optimality_scope_ = report.proven_over
-        self.solver_status_ = report.status
+        self.solver_status_ = str(report.status)
         self.solver_stats_ = dict(report.stats or {})
         size = report.model_size or (None, None, None)
         self.n_variables_, self.n_constraints_, self.n_binary_ = size

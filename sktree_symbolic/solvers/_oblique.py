@@ -79,13 +79,14 @@ import numpy as np
 
 from .._problem import user_normal
 from .._tree import Leaf, Split
-from . import SolveReport
+from . import _search
 from ._progress import Progress
+from ._report import SolveReport
 from ._screen import split_scores
 from ._search import LeafCache, SearchTimeout, improves, thin_thresholds
 
-__all__ = ["solve", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP", "LP_PER_DIRECTION",
-           "REFINE_TOP"]
+__all__ = ["solve", "ObliqueGreedySolver", "SOLVER", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP",
+           "LP_PER_DIRECTION", "REFINE_TOP"]
 
 N_ANGLES = 8
 """Angles per pair of features: ``k pi / N_ANGLES`` for ``k = 1 .. N_ANGLES - 1`` but the axes."""
@@ -381,6 +382,11 @@ def _tree_cost(node, leaves_cost, lam):
     return lam + _tree_cost(node.left, leaves_cost, lam) + _tree_cost(node.right, leaves_cost, lam)
 
 
+REFINE_EXACT_REFUSED = (
+    "refine='exact' runs the exact search, which enumerates axis-aligned splits only; "
+    "with split_type='oblique' use refine=None (the oblique greedy fit) or method='milp'.")
+
+
 def solve(problem, *, start=None):
     """Greedy tree with oblique splits (module docstring); ``solve(problem)`` of the interface.
 
@@ -404,15 +410,9 @@ def solve(problem, *, start=None):
     """
     settings = problem.settings
     if settings.refine == "exact":
-        raise ValueError(
-            "refine='exact' runs the exact search, which enumerates axis-aligned splits only; "
-            "with split_type='oblique' use refine=None (the oblique greedy fit) or "
-            "method='milp'."
-        )
-    from .greedy import check_depth
-
+        raise ValueError(REFINE_EXACT_REFUSED)
     t0 = time.perf_counter()
-    max_depth = check_depth(problem)
+    max_depth = _search.check_depth(problem, "greedy")
     deadline = problem.deadline
     leaves = LeafCache(problem.leaf_problem())
     # verbose: the same log as the axis-aligned searches (solvers/_progress.py)
@@ -480,3 +480,32 @@ def _mask(n, rows):
     mask = np.zeros(n, dtype=bool)
     mask[rows] = True
     return mask
+
+
+class ObliqueGreedySolver:
+    """The oblique greedy fit as a registered solver (:data:`sktree_symbolic.solvers.SOLVERS`)."""
+
+    name = "oblique_greedy"
+
+    def available(self):
+        """Always: the fit needs only the package, HiGHS and SciPy."""
+        return True
+
+    def supports(self, problem):
+        """Why the oblique greedy fit cannot take ``problem``, or ``None``."""
+        if problem.settings.split_type != "oblique":
+            return "the oblique greedy fit grows split_type='oblique' trees ('greedy': axis-aligned)"
+        if problem.settings.refine == "exact":
+            return REFINE_EXACT_REFUSED
+        try:
+            _search.check_depth(problem, "greedy")
+        except ValueError as err:
+            return str(err)
+        return None
+
+    def solve(self, problem, *, start=None):
+        """:func:`solve`."""
+        return solve(problem, start=start)
+
+
+SOLVER = ObliqueGreedySolver()

@@ -109,8 +109,18 @@ import numpy as np
 
 from ._search import Frame, SearchTimeout, bisection_order, improves
 
-__all__ = ["RootSweep", "SharedCosts", "can_fork", "PARALLEL_MIN_WORK", "SHARED_SLACK", "RESULT_GRACE",
-           "SHARED_TABLE_BYTES"]
+__all__ = ["RootSweep", "SharedCosts", "can_fork", "n_threads", "PARALLEL_MIN_WORK", "SHARED_SLACK",
+           "RESULT_GRACE", "SHARED_TABLE_BYTES"]
+
+
+def n_threads(n_jobs):
+    """Workers (processes of the exact search, threads of the greedy growth) for ``n_jobs``.
+
+    joblib's convention: ``None`` is one, ``-1`` all cores, ``-2`` all but one.
+    """
+    from joblib import effective_n_jobs
+
+    return max(1, int(effective_n_jobs(1 if n_jobs is None else n_jobs)))
 
 PARALLEL_MIN_WORK = 2000
 """Least estimated size of the root's last sweep, in subproblems, for which

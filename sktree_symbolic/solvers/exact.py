@@ -91,9 +91,7 @@ Stopped by the deadline (``problem.deadline``, the fit's one wall clock:
 every subproblem and every uncached leaf LP checks it, so the search stops
 within one leaf LP of it), the result is the best tree the root has found
 (the start tree, a shallower tree of the iterative deepening, or the root
-leaf, always solved first) or, if cheaper, the plain greedy tree grown in the
-first :data:`FALLBACK_SHARE` of the time (:data:`LARGE_FALLBACK_SHARE` when
-the search is not expected to finish), with the lower bound
+leaf, always solved first), with the lower bound
 
 .. math::
 
@@ -103,7 +101,9 @@ the search is not expected to finish), with the lower bound
 where :math:`\underline{T}` is the best bound proven for the set (its exact
 value, a pruning bound, the monotone bound along the feature's thresholds, or
 0), which is valid because every tree is either the root leaf or one root split
-followed by two subtrees.
+followed by two subtrees. Under a time limit the plan
+(:func:`sktree_symbolic.solvers.plan`) first grows the greedy tree as a
+fallback stage, kept when the search stops with nothing better.
 
 The engine (:class:`~sktree_symbolic.solvers._search.Search`) is shared with
 the greedy fit's lookahead and completion (:mod:`~sktree_symbolic.solvers.greedy`),
@@ -129,46 +129,35 @@ import time
 import numpy as np
 
 from .._tree import Leaf, Split
-from . import SolveReport, _search
-from ._parallel import PARALLEL_MIN_WORK, RootSweep
+from . import _search
+from ._parallel import PARALLEL_MIN_WORK, RootSweep, n_threads
 from ._progress import Progress
+from ._report import SolveReport, Status
 from ._search import (
     DEFAULT_CACHE_SIZE,
     Search,
     SearchTimeout,
     build_tree,
     evaluate_start,
-    improves,
+)
+from ._size import (  # the size rule lives in a leaf module; re-exported here
+    LEAF_LP_REFERENCE,
+    estimated_leaf_lps,
+    exact_search_fits,
+    leaf_lp_price,
 )
 
 __all__ = ["solve", "check_depth", "estimated_leaf_lps", "leaf_lp_price", "exact_search_fits",
-           "FALLBACK_SHARE", "LARGE_FALLBACK_SHARE", "SOLVE_DEPTH_ONE_FROM"]
+           "LEAF_LP_REFERENCE", "SOLVE_DEPTH_ONE_FROM", "ExactSolver", "SOLVER"]
 
-
-FALLBACK_SHARE = 0.2
-"""Share of the time left that the exact search under a deadline first gives
-the plain greedy tree (:func:`~sktree_symbolic.solvers.greedy.greedy_tree`,
-``settings.max_thresholds`` per feature and node, ``settings.screen_splits``),
-its fallback when the search stops early: the search's own incumbent at a
-time-out is often only a shallow tree. The greedy LPs are cached, and mostly
-needed by the search anyway."""
 
 SOLVE_DEPTH_ONE_FROM = (3, 100)
 """``(depth, n_samples)``: from this searched depth and number of samples on,
 :func:`solve` searches its depth-1 subproblems to their optimum by default
 (``solve_depth_one=None``). From depth 3 they are queried again and again (a
 depth-2 node's sweeps, under growing bounds), at depth 2 mostly once; and
-below about 80 samples searching them in full cost more leaf LPs than the
-repeated searches it saves (2 features, depth 3, linear leaves: 4308 instead
-of 3152 LPs at 40 samples, 11825 instead of 13039 at 80, 71146 instead of
-80246 at 200; docs/exact_vs_milp.md)."""
-
-LARGE_FALLBACK_SHARE = 0.5
-"""The share instead when the search is not expected to finish
-(:func:`exact_search_fits` is false): then the fallback is the likely
-result. With 0.2 on 10^4 samples of 6 features at depth 3 and a 10 s limit
-the search returned a depth-1 tree 33 % above plain greedy's
-(docs/scaling.md, time-limit check)."""
+on small problems searching them in full costs more leaf LPs than the
+repeated searches it saves (the counts: docs/solver_plan.md)."""
 
 
 def check_depth(problem):
@@ -213,16 +202,14 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         LP-free dual bounds on the leaves of depth-1 subproblems
         (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
         name): the same optimum; off by default because it was measured to
-        cost more leaf LPs and time, not less (docs/exact_vs_milp.md).
+        cost more leaf LPs and time, not less (docs/solver_plan.md).
     solve_depth_one : bool or None, default=None
         Every depth-1 subproblem below the root is searched to its optimum
         whatever its parent's bound, so it is searched once (``Search``'s
         option of that name); ``None``: when the depth searched and the
         number of samples reach :data:`SOLVE_DEPTH_ONE_FROM`. The same optimum
-        either way; on large depth-3 searches fewer subproblems and leaf LPs
-        (200 samples x 2 features, linear leaves: 71146 LPs instead of
-        80246), on small or depth-2 ones more (the paper's problem: 422
-        instead of 324), docs/exact_vs_milp.md.
+        either way; fewer leaf LPs on large depth-3 searches, more on small
+        or depth-2 ones (docs/solver_plan.md).
     n_jobs : int or None, default=None
         Processes of the root's last sweep
         (:mod:`~sktree_symbolic.solvers._parallel`: the root's candidate
@@ -269,8 +256,6 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
                         if solve_depth_one is None else bool(solve_depth_one)))
-    from .greedy import n_threads  # joblib's convention for n_jobs
-
     n_jobs = n_threads(problem.settings.n_jobs if n_jobs is None else n_jobs)
     if n_jobs > 1 and depth > 0:
         search.root_sweep = RootSweep(n_jobs, depth, parallel_min_work)
@@ -286,32 +271,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     # The root leaf is solved whatever the deadline (one LP), so there is a
     # tree; it replaces the start only when it improves on it.
     search.offer_root(search.leaf_cost(mask, timed=False), None)
-    fallback = None
-    if problem.deadline.end is not None and depth > 0:
-        # Under a deadline, the greedy tree first (within FALLBACK_SHARE of
-        # the time; its LPs are cached for the search): returned if the
-        # search stops with nothing better. Only a fallback, not the search's
-        # incumbent, so a search that finishes returns what it returns
-        # without a deadline.
-        from .greedy import greedy_tree
-
-        fits = exact_search_fits(search.X, depth, problem.n_basis, problem.n_outputs)
-        share = FALLBACK_SHARE if fits else LARGE_FALLBACK_SHARE
-        if progress is not None:
-            progress.phase(f"the greedy tree first, for {share:.0%} of the time (the fallback)")
-        fallback = greedy_tree(search.leaves, search.X, search.split_penalty, depth,
-                               problem.settings.max_thresholds, problem.deadline.fraction(share),
-                               problem.settings.screen_splits)
-        if progress is not None:
-            progress.incumbent(fallback[0])
-            progress.phase("branch and bound")
     try:
         entry = search.solve(mask, depth, ub, is_root=True)
     except SearchTimeout:
         finished = False
         objective, tree = search.root_best
-        if fallback is not None and improves(fallback[0], objective):
-            objective, tree = fallback
         sweep = search.root_sweep
         if sweep is not None and sweep.lower_bound is not None:  # stopped in the parallel sweep
             bound = min(sweep.lower_bound, objective)
@@ -330,7 +294,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         root = build_tree(tree, search.X, np.arange(search.n), search.leaves)
     report = SolveReport(
         solver="exact",
-        status="optimal" if finished else "time_limit",
+        status=Status.OPTIMAL if finished else Status.TIME_LIMIT,
         is_optimal=finished,
         has_solution=True,
         objective=float(objective),
@@ -364,63 +328,34 @@ def _stats(search, depth):
     return stats
 
 
-def estimated_leaf_lps(X, max_depth):
-    """A cheap upper estimate of the leaf LPs the exact search may need.
+class ExactSolver:
+    """The exact search as a registered solver (:data:`sktree_symbolic.solvers.SOLVERS`)."""
 
-    With one splittable feature every node set is a run of the sorted samples:
-    at most ``u (u + 1) / 2`` sets for ``u`` distinct values, whatever the
-    depth. With several, a node of depth ``d`` has at most ``s = sum_f
-    (u_f - 1)`` candidate splits, so the search visits at most about ``2 s``
-    sets per node on each of the ``s^(D-1)`` paths: ``2 s^D`` without pruning.
+    name = "exact"
 
-    Parameters
-    ----------
-    X : ndarray of shape (n_samples, n_features)
-    max_depth : int
+    def available(self):
+        """Always: the search needs only the package and HiGHS."""
+        return True
 
-    Returns
-    -------
-    n_lps : float
-    """
-    distinct = np.array([np.unique(X[:, f]).size for f in range(X.shape[1])])
-    distinct = distinct[distinct > 1]
-    if max_depth == 0 or distinct.size == 0:
-        return 1.0
-    if distinct.size == 1:
-        u = float(distinct[0])
-        return min(u * (u + 1) / 2, 1.0 + 2.0 * (u - 1) ** max_depth)
-    s = float((distinct - 1).sum())
-    return 1.0 + 2.0 * s**max_depth
+    def supports(self, problem):
+        """Why the exact search cannot take ``problem``, or ``None``.
 
+        It enumerates axis-aligned splits only, and refuses more depth than
+        :func:`check_depth` allows.
+        """
+        if problem.settings.split_type != "axis":
+            return ("split_type='oblique' is solved by method='milp' (certified) or "
+                    "method='greedy'; the exact search enumerates axis-aligned splits only. "
+                    "Use method='milp', 'greedy' or 'auto'.")
+        try:
+            check_depth(problem)
+        except ValueError as err:
+            return str(err)
+        return None
 
-LEAF_LP_REFERENCE = (300, 10)
-"""``(n_samples, n_basis)`` of the leaf LPs the count
-:data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS` was measured with
-(a degree-2 polynomial of 3 features on 300 samples)."""
+    def solve(self, problem, *, start=None):
+        """:func:`solve` with the problem's settings."""
+        return solve(problem, start=start)
 
 
-def leaf_lp_price(n_samples, n_basis, n_outputs=1):
-    """What one leaf LP costs, in leaf LPs of :data:`LEAF_LP_REFERENCE`'s size; at least 1.
-
-    A leaf LP's dual has one row per basis function and one column per
-    sample: each simplex iteration touches about ``n_samples * n_basis``
-    numbers and the iterations grow with ``n_basis``, so the price is
-    ``n_outputs * (n_samples / n_ref) * (n_basis / K_ref)**2``. It is never
-    below 1, so a small problem is priced as before (the rule only moves
-    large ones to the greedy fit).
-    """
-    n_ref, k_ref = LEAF_LP_REFERENCE
-    return max(1.0, n_outputs * (n_samples / n_ref) * (n_basis / k_ref) ** 2)
-
-
-def exact_search_fits(X, max_depth, n_basis, n_outputs=1):
-    """The size rule of ``method="auto"`` (:func:`~sktree_symbolic.solvers.choose_method`),
-    also used by the greedy fit's exact completion without a time limit: the
-    worst-case leaf LPs (:func:`estimated_leaf_lps`) times what each costs
-    (:func:`leaf_lp_price`) are at most
-    :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`. It reads the
-    data's size only, never the clock."""
-    from . import AUTO_EXACT_MAX_LEAF_LPS
-
-    price = leaf_lp_price(X.shape[0], n_basis, n_outputs)
-    return estimated_leaf_lps(X, max_depth) * price <= AUTO_EXACT_MAX_LEAF_LPS
+SOLVER = ExactSolver()

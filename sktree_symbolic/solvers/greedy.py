@@ -202,8 +202,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .._tree import Leaf, Split, goes_right
-from . import SolveReport, _search
+from . import _search
+from ._parallel import n_threads
 from ._progress import Progress
+from ._report import SolveReport
 from ._search import (
     DEFAULT_CACHE_SIZE,
     Search,
@@ -212,9 +214,9 @@ from ._search import (
     improves,
     thin_thresholds,
 )
-from .exact import exact_search_fits, leaf_lp_price
+from ._size import leaf_lp_price
 
-__all__ = ["solve", "check_depth", "greedy_tree", "DEFAULT_MAX_THRESHOLDS"]
+__all__ = ["solve", "check_depth", "greedy_tree", "DEFAULT_MAX_THRESHOLDS", "GreedySolver", "SOLVER"]
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
@@ -879,13 +881,6 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     return node.cost(search.split_penalty), _build(node, lambda m: index[m])
 
 
-def n_threads(n_jobs):
-    """Threads of the greedy growth for the ``n_jobs`` setting (joblib's convention: ``None`` is one)."""
-    from joblib import effective_n_jobs
-
-    return max(1, int(effective_n_jobs(1 if n_jobs is None else n_jobs)))
-
-
 def check_depth(problem):
     """Raise ``ValueError`` if the greedy fit cannot take ``problem.max_depth``.
 
@@ -952,9 +947,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if complete not in ("auto", True, False):
         raise ValueError(f"complete must be 'auto', True or False; got {complete!r}.")
     if problem.settings.split_type == "oblique":
-        from ._oblique import solve as solve_oblique  # hyperplane candidates (issue 14)
-
-        return solve_oblique(problem, start=start)
+        raise ValueError("greedy.solve grows axis-aligned splits; split_type='oblique' is the "
+                         "oblique greedy solver's (solvers.run(problem, 'greedy') picks it).")
     t0 = time.perf_counter()
     max_depth = check_depth(problem)
     settings = problem.settings
@@ -1000,10 +994,10 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     completed, bound = None, None
     if refine == "exact" and complete == "auto":
         # With a deadline, the rest of it; without one, only where the
-        # exact search is expected to finish.
-        lp = search.leaves.leaf_problem
-        complete = deadline.end is not None or exact_search_fits(
-            search.X, max_depth, lp.Phi.shape[1], lp.n_outputs)
+        # exact search is expected to finish (the plan's rule).
+        from . import exact_completion
+
+        complete = exact_completion(problem)
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not stopped and max_depth > 0
             and not (refined and not search.thinned)):
@@ -1045,3 +1039,30 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     if progress is not None:
         progress.finish(report)
     return tree, report
+
+
+class GreedySolver:
+    """The axis-aligned greedy fit as a registered solver (:data:`sktree_symbolic.solvers.SOLVERS`)."""
+
+    name = "greedy"
+
+    def available(self):
+        """Always: the fit needs only the package and HiGHS."""
+        return True
+
+    def supports(self, problem):
+        """Why the greedy fit cannot take ``problem``, or ``None``."""
+        if problem.settings.split_type != "axis":
+            return "the greedy fit grows axis-aligned splits (split_type='oblique': 'oblique_greedy')"
+        try:
+            check_depth(problem)
+        except ValueError as err:
+            return str(err)
+        return None
+
+    def solve(self, problem, *, start=None, complete="auto"):
+        """:func:`solve`; ``complete`` as the plan decides it."""
+        return solve(problem, start=start, complete=complete)
+
+
+SOLVER = GreedySolver()

@@ -20,14 +20,22 @@ another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
   tolerances never above the solver's incumbent), the bound is the solver's,
   and ``is_optimal`` holds only when the gap between the two is at most
   ``mip_gap`` (:func:`~sktree_symbolic.solvers.within_gap`, the rule of every
-  solver and of the estimator);
+  solver and of the estimator); the report's
+  :class:`~sktree_symbolic.solvers.Status` says how the solve ended and its
+  ``message`` the solver's own words;
 * loose coefficient bounds: when they make the error big-M huge against the
   (scaled) targets, so that HiGHS's integrality tolerance times the big-M can
   hide errors, a warning names ``coef_bound`` and the problem is first solved
-  with the scaled coefficients within :data:`TRUSTED_COEF`; its tree starts the
-  full model, whose bound is the one reported;
+  with the scaled coefficients within :data:`TRUSTED_COEF` for
+  :data:`TRUSTED_SHARE` of the time left; its tree starts the full model,
+  whose bound is the one reported (a sub-stage of this one solve: whether it
+  runs depends on the model's big-M, known only once the model is built);
 * one clock: building, every round and the leaf LPs read
   ``problem.deadline``.
+
+A start tree is the caller's: the plan (:func:`sktree_symbolic.solvers.plan`)
+starts the MILP from the exact search's tree under a time limit, and an
+oblique model from the oblique greedy tree.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..._tree import Leaf, count_splits, leaves_of
-from .. import SolveReport, relative_gap, within_gap
+from .._report import SolveReport, Status, relative_gap, within_gap
 from .formulation import (
     build_model,
     canonical_tree,
@@ -54,8 +62,8 @@ from .formulation import (
 )
 from .highs import HIGHS_DEFAULTS, HighsSession, check_options
 
-__all__ = ["solve", "check_depth", "available_solvers", "HIGHS_DEFAULTS", "MAX_MODEL_NONZEROS",
-           "tree_objective"]
+__all__ = ["solve", "check_depth", "check_settings", "available_solvers", "HIGHS_DEFAULTS",
+           "MAX_MODEL_NONZEROS", "TRUSTED_SHARE", "tree_objective", "MilpSolver", "SOLVER"]
 
 MAX_MODEL_NONZEROS = 5_000_000
 """Largest model :func:`check_depth` lets :func:`solve` build, in nonzeros of the
@@ -64,9 +72,9 @@ is built and passed to HiGHS, and about 5 s of building
 (:data:`BUILD_SECONDS_PER_NONZERO`)."""
 
 BUILD_SECONDS_PER_NONZERO = 1e-6
-"""Time to build the model and pass it to HiGHS, per nonzero (about 1 s per 1.5
-million on the 2-core machine of docs/milp_fit.md, under load): with less time
-left than that, :func:`solve` returns the tree it has without building."""
+"""Time to build the model and pass it to HiGHS, per nonzero (measured in
+docs/solver_plan.md): with less time left than that, :func:`solve` returns the
+tree it has without building."""
 
 LARGE_BIG_M = 1e6
 """Above this (scaled) big-M of (7), the integrality tolerance times the big-M
@@ -76,9 +84,13 @@ TRUSTED_COEF = 100.0
 """With a big-M above :data:`LARGE_BIG_M`, :func:`solve` first solves the problem
 with every scaled coefficient within ``[-TRUSTED_COEF, TRUSTED_COEF]`` (scaled
 columns and targets are of size 1, so this still allows predictions 100 times
-the targets' range per column) for half the time left, and starts the full
-model from its tree: the full model's bound is the one reported, so the gap
-stays honest, and the tree is at least the restricted optimum."""
+the targets' range per column) for :data:`TRUSTED_SHARE` of the time left, and
+starts the full model from its tree: the full model's bound is the one
+reported, so the gap stays honest, and the tree is at least the restricted
+optimum."""
+
+TRUSTED_SHARE = 0.5
+"""Share of the time left that the restricted model of :data:`TRUSTED_COEF` gets."""
 
 _HIGHS_NAMES = ("highs", "appsi_highs")  # appsi_highs: an alias of the direct path
 
@@ -124,9 +136,8 @@ def tree_objective(root, problem, leaf_problem):
     """Objective of ``root``'s partition with every leaf's LP solved; sets ``coef`` and ``cost``.
 
     The same leaf LP as the estimator's polish, so the objective reported is
-    the one the fitted tree has. (That LP is solved to HiGHS's tolerances: on
-    the paper's problem it ends 9e-5 above the coefficients the MILP found
-    for one leaf; see docs/milp_fit.md.)
+    the one the fitted tree has (solved to HiGHS's tolerances, so its
+    coefficients can differ from the MILP's by those: docs/milp_fit.md).
     """
     total = problem.split_penalty * count_splits(root)
     for leaf in leaves_of(root):
@@ -168,8 +179,11 @@ def _session(model, settings, options):
                         bool(settings.verbose))
 
 
-def _check_settings(settings):
-    """Fail on a bad solver name or option before any work."""
+def check_settings(settings):
+    """Raise ``ValueError`` on a MILP solver that is not reachable or a bad HiGHS option.
+
+    Returns the options (a dict) :func:`solve` passes on.
+    """
     options = dict(settings.solver_options or {})
     if settings.solver in _HIGHS_NAMES:
         check_options(options)
@@ -206,28 +220,21 @@ def solve(problem, *, start=None):
     t0 = time.perf_counter()
     settings = problem.settings
     check_depth(problem)
-    options = _check_settings(settings)
+    options = check_settings(settings)
     deadline = problem.deadline
     leaf_problem = problem.leaf_problem()
 
     best = Leaf(samples=np.arange(problem.n_samples))
     best_obj = tree_objective(best, problem, leaf_problem)
-    if start is None and _oblique(problem):
-        # No exact search seeds oblique trees: the oblique greedy fit does (a second or so).
-        from .._oblique import solve as oblique_greedy
-
-        seed = replace(problem, deadline=deadline.fraction(0.2),
-                       settings=replace(settings, refine=None))
-        start, _ = oblique_greedy(seed)
     if start is not None:
         start_obj = tree_objective(start, problem, leaf_problem)
         if start_obj < best_obj:
             best, best_obj = start, start_obj
     stats = {"rounds": 0, "start_accepted": None, "start_infeasible": [], "rerouted": False,
              "solver_seconds": 0.0}
-    report = SolveReport(solver=settings.solver, status="not started", is_optimal=False,
-                         has_solution=True, objective=best_obj, bound=None, solve_time=0.0,
-                         time_limit_reached=False, stats=stats)
+    report = SolveReport(solver=settings.solver, status=Status.HEURISTIC, message="not started",
+                         is_optimal=False, has_solution=True, objective=best_obj, bound=None,
+                         solve_time=0.0, time_limit_reached=False, stats=stats)
     if problem.max_depth == 0 or not problem.splittable or effective_depth(problem) == 0:
         # One leaf is the only tree: its LP is the proof.
         stats["depth"] = 0
@@ -256,7 +263,7 @@ def solve(problem, *, start=None):
                           coef_upper=np.minimum(problem.coef_upper, TRUSTED_COEF))
         small = _build_model(trusted)
         stats["trusted_rounds"] = _rounds(small, _session(small, settings, options),
-                                          deadline.fraction(0.5), incumbent, problem,
+                                          deadline.fraction(TRUSTED_SHARE), incumbent, problem,
                                           leaf_problem, report, settings.mip_gap)[0]
     rounds, bound = _rounds(model, _session(model, settings, options), deadline, incumbent,
                             problem, leaf_problem, report, settings.mip_gap)
@@ -292,7 +299,7 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
         stats["solver_seconds"] += run.seconds
         if stats["start_accepted"] is None:
             stats["start_accepted"] = run.start_accepted
-        report.status = run.status
+        report.status, report.message = run.status, run.message
         report.time_limit_reached = run.time_limit_reached
         if run.bound is not None:
             bound = run.bound if bound is None else max(bound, run.bound)
@@ -307,7 +314,7 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
         if violated.size == 0 or within_gap(incumbent["objective"], bound, mip_gap):
             break
         if run.time_limit_reached:
-            report.status += " (prediction bounds violated at the time limit)"
+            report.message += " (prediction bounds violated at the time limit)"
             break
         rows = prediction_bound_rows(model, violated)
         log.debug("prediction bounds violated at %d samples; solving again", violated.size)
@@ -319,14 +326,65 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
     return rounds, bound
 
 
-def _finish(report, best, best_obj, bound, mip_gap, t0, status=None):
-    """Fill the report from the best tree and the best bound; ``is_optimal`` from the gap."""
+def _finish(report, best, best_obj, bound, mip_gap, t0, message=None):
+    """Fill the report from the best tree and the best bound; ``is_optimal`` from the gap.
+
+    The status is the package's verdict: :attr:`~Status.OPTIMAL` exactly when
+    the gap is closed by :func:`~sktree_symbolic.solvers.within_gap` (a solver
+    that called its solution optimal with a wider gap is
+    :attr:`~Status.HEURISTIC`), else :attr:`~Status.TIME_LIMIT` at the
+    deadline, else the solver's own (a work limit, infeasible, an error).
+    """
     report.objective = best_obj
     report.bound = None if bound is None else min(bound, best_obj)
     report.stats["gap"] = relative_gap(best_obj, bound)
     report.is_optimal = within_gap(best_obj, bound, mip_gap)
-    if status is not None:
-        report.status = status
+    if message is not None:
+        report.message = message
+    if report.is_optimal:
+        report.status = Status.OPTIMAL
+    elif report.time_limit_reached:
+        report.status = Status.TIME_LIMIT
+    elif report.status is Status.OPTIMAL:
+        report.status = Status.HEURISTIC
+    report.stats["message"] = report.message
     report.solve_time = time.perf_counter() - t0
     return best, report
+
+
+class MilpSolver:
+    """The MILP as a registered solver (:data:`sktree_symbolic.solvers.SOLVERS`)."""
+
+    name = "milp"
+
+    def available(self):
+        """Whether HiGHS (``highspy``, the default backend) imports; other backends
+        are checked by :func:`check_settings`."""
+        try:
+            import highspy  # noqa: F401
+        except ImportError:  # pragma: no cover - a dependency of the package
+            return False
+        return True
+
+    def supports(self, problem):
+        """Why the MILP cannot take ``problem``, or ``None``: a model too large
+        (:func:`check_depth`), an unreachable solver or a bad option
+        (:func:`check_settings`)."""
+        try:
+            check_settings(problem.settings)
+            check_depth(problem)
+        except ValueError as err:
+            return str(err)
+        return None
+
+    def check_settings(self, settings):
+        """:func:`check_settings`."""
+        return check_settings(settings)
+
+    def solve(self, problem, *, start=None):
+        """:func:`solve`."""
+        return solve(problem, start=start)
+
+
+SOLVER = MilpSolver()
 

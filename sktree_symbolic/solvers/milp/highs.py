@@ -17,8 +17,9 @@ import highspy
 import numpy as np
 
 from ..._leaf import new_highs
+from .._report import Status
 
-__all__ = ["HIGHS_DEFAULTS", "OWN_PARAMETERS", "HighsRun", "HighsSession", "check_options"]
+__all__ = ["HIGHS_DEFAULTS", "OWN_PARAMETERS", "HighsRun", "HighsSession", "check_options", "termination"]
 
 # HiGHS defaults of the package. The integrality tolerance keeps the big-M
 # rows honest (a binary at 1e-6 times a big-M of 10 already moves a
@@ -123,11 +124,42 @@ def _leave_scheduler():
         _SCHEDULER["running"] -= 1
 
 
+_MODEL_STATUS = {
+    "kOptimal": Status.OPTIMAL,
+    "kTimeLimit": Status.TIME_LIMIT,
+    "kIterationLimit": Status.WORK_LIMIT,
+    "kSolutionLimit": Status.WORK_LIMIT,  # also HiGHS's verdict at its node limit
+    "kObjectiveBound": Status.WORK_LIMIT,
+    "kObjectiveTarget": Status.WORK_LIMIT,
+    "kMemoryLimit": Status.WORK_LIMIT,
+    "kInfeasible": Status.INFEASIBLE,
+    "kUnboundedOrInfeasible": Status.INFEASIBLE,
+    "kUnbounded": Status.INFEASIBLE,  # the objective is a sum of non-negative terms
+    "kUnknown": Status.HEURISTIC,
+}
+
+
+def termination(model_status):
+    """The :class:`~sktree_symbolic.solvers.Status` of a ``highspy.HighsModelStatus``.
+
+    Limits other than time (nodes, iterations, solutions, an objective
+    bound or target, memory) are :attr:`~Status.WORK_LIMIT`; load, model,
+    presolve, solve and postsolve errors (and anything unknown to this
+    table) are :attr:`~Status.ERROR`.
+    """
+    return _MODEL_STATUS.get(str(model_status).rsplit(".", 1)[-1], Status.ERROR)
+
+
 @dataclass
 class HighsRun:
-    """What one HiGHS solve returned (objective and bound in the model's units)."""
+    """What one HiGHS solve returned (objective and bound in the model's units).
 
-    status: str
+    ``status`` is the :class:`~sktree_symbolic.solvers.Status`, ``message``
+    the solver's own words for it.
+    """
+
+    status: Status
+    message: str
     optimal: bool
     time_limit_reached: bool
     x: np.ndarray | None
@@ -271,7 +303,8 @@ class HighsSession:
         bound = float(info.mip_dual_bound)
         stopped = bool(interrupted) and status != highspy.HighsModelStatus.kOptimal
         return HighsRun(
-            status="Time limit reached" if stopped else h.modelStatusToString(status),
+            status=Status.TIME_LIMIT if stopped else termination(status),
+            message="Time limit reached" if stopped else h.modelStatusToString(status),
             optimal=status == highspy.HighsModelStatus.kOptimal,
             time_limit_reached=stopped or status == highspy.HighsModelStatus.kTimeLimit,
             x=x,

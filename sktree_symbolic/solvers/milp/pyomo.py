@@ -14,9 +14,10 @@ import time
 
 import numpy as np
 
+from .._report import Status
 from .highs import HighsRun
 
-__all__ = ["PyomoSession", "available_pyomo_solvers", "check_pyomo_solver", "to_pyomo"]
+__all__ = ["PyomoSession", "available_pyomo_solvers", "check_pyomo_solver", "termination", "to_pyomo"]
 
 # Option names of the parameters every solver shares.
 _OPTION_NAMES = {
@@ -57,10 +58,31 @@ def check_pyomo_solver(name):
         from . import available_solvers
 
         raise ValueError(
-            f"solver={name!r} is not installed or not reachable through Pyomo on this "
-            f"machine. Available: {available_solvers()}. Install the solver (and its Pyomo "
-            "interface) or pick one of those."
+            f"solver={name!r} is not available through Pyomo on this machine (not installed, "
+            f"or without a Pyomo interface). Available: {available_solvers()}. Install the "
+            "solver (and its Pyomo interface) or pick one of those."
         )
+
+
+_TERMINATION = {
+    "optimal": Status.OPTIMAL, "globallyOptimal": Status.OPTIMAL,
+    "maxTimeLimit": Status.TIME_LIMIT,
+    "maxIterations": Status.WORK_LIMIT, "maxEvaluations": Status.WORK_LIMIT,
+    "minFunctionValue": Status.WORK_LIMIT, "minStepLength": Status.WORK_LIMIT,
+    "resourceInterrupt": Status.WORK_LIMIT,
+    "feasible": Status.HEURISTIC, "locallyOptimal": Status.HEURISTIC,
+    "intermediateNonInteger": Status.HEURISTIC, "other": Status.HEURISTIC,
+    "unknown": Status.HEURISTIC, "userInterrupt": Status.HEURISTIC,
+    "infeasible": Status.INFEASIBLE, "unbounded": Status.INFEASIBLE,
+    "infeasibleOrUnbounded": Status.INFEASIBLE, "noSolution": Status.INFEASIBLE,
+}
+
+
+def termination(condition):
+    """The :class:`~sktree_symbolic.solvers.Status` of a Pyomo ``TerminationCondition``
+    (errors, licensing problems and unknown names: :attr:`~Status.ERROR`)."""
+    name = getattr(condition, "name", str(condition))
+    return _TERMINATION.get(name, Status.ERROR)
 
 
 def to_pyomo(model):
@@ -143,7 +165,8 @@ class PyomoSession:
         except (TypeError, ValueError):
             bound = None
         bound = bound if bound is not None and math.isfinite(bound) else None
-        return HighsRun(status=str(term), optimal=term == TerminationCondition.optimal,
+        return HighsRun(status=termination(term), message=str(term),
+                        optimal=term == TerminationCondition.optimal,
                         time_limit_reached=term == TerminationCondition.maxTimeLimit, x=x,
                         objective=float(self.model.cost @ x) if has else None, bound=bound,
                         start_accepted=None, seconds=seconds)
