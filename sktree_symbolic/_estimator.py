@@ -707,7 +707,7 @@ class SymbolicTreeRegressor(RegressorMixin, BaseEstimator):
             f"solver_options={self.solver_options!r} are options of the MILP solver "
             f"{self.solver!r}, but {chosen}, which runs no MILP: they are ignored. Use "
             "method='milp' (or refine='milp') for them to apply, or drop solver_options.",
-            UserWarning, stacklevel=5)
+            UserWarning, stacklevel=4)
 
     def _clip_bounds(self, n_out):
         """``clip_bounds`` as an array ``(n_out, 2)`` with infinite open sides, or ``None``."""

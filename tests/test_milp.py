@@ -9,7 +9,7 @@ from brute_force import best_tree_cost
 from sktree_symbolic import PolynomialBasis, SymbolicTreeRegressor
 from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
 from sktree_symbolic._tree import leaves_of
-from sktree_symbolic.solvers import milp
+from sktree_symbolic.solvers import Status, milp
 from sktree_symbolic.solvers.milp.highs import HighsSession
 
 
@@ -74,7 +74,8 @@ def test_time_limit_during_the_bound_rounds_returns_a_feasible_tree(monkeypatch)
     problem, Phi = _problem(X, y, 1, bounds, deadline=Deadline(30))
     root, report = milp.solve(problem)
     assert report.stats["rounds"] == 1
-    assert "prediction bounds violated at the time limit" in report.status
+    assert "prediction bounds violated at the time limit" in report.message
+    assert report.status is Status.TIME_LIMIT
     assert report.time_limit_reached and not report.is_optimal
     for leaf in leaves_of(root):  # the leaf LPs restored the bounds
         pred = problem.Phi @ leaf.coef[0] * problem.scaling.y_scale[0]

@@ -10,7 +10,7 @@ from test_milp import _kinked, _problem
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import milp
+from sktree_symbolic.solvers import Status, milp
 
 
 def _fit(X, y, **kwargs):
@@ -95,7 +95,8 @@ def test_valid_solver_options_reach_highs():
     X, y = _kinked(3, n=10)
     problem, _ = _problem(X, y, 2, None, solver_options={"mip_max_nodes": 0})
     _, report = milp.solve(problem)
-    assert report.status == "Solution limit reached"  # HiGHS's words for its node limit
+    assert report.message == "Solution limit reached"  # HiGHS's words for its node limit
+    assert report.status is Status.WORK_LIMIT
     assert not report.is_optimal
 
 
@@ -109,7 +110,7 @@ def test_appsi_highs_is_the_direct_path():
 def test_a_solver_that_is_not_installed_is_a_clear_error():
     X, y = _kinked(4, n=12)
     problem, _ = _problem(X, y, 1, None, solver="gurobi")
-    with pytest.raises(ValueError, match=r"solver='gurobi' is not installed.*Available: "
+    with pytest.raises(ValueError, match=r"solver='gurobi' is not available through Pyomo.*Available: "
                                          r"\['highs', 'appsi_highs'"):
         milp.solve(problem)
 

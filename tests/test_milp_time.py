@@ -13,7 +13,7 @@ from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._problem import Deadline
 from sktree_symbolic._tree import leaves_of
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import milp
+from sktree_symbolic.solvers import Status, milp
 
 
 def _wavy(n, p, seed=0):
@@ -53,7 +53,8 @@ def test_no_time_to_build_the_model_returns_the_best_tree_known():
     t0 = time.perf_counter()
     root, report = milp.solve(problem)
     assert time.perf_counter() - t0 < 1.0
-    assert report.status == "time limit: no time left to build the model"
+    assert report.message == "time limit: no time left to build the model"
+    assert report.status is Status.TIME_LIMIT
     assert report.time_limit_reached and not report.is_optimal and report.model_size is None
     assert len(leaves_of(root)) == 1  # the root leaf, the only tree known
 

@@ -17,7 +17,7 @@ from test_milp import _problem
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._tree import Leaf, Split
 from sktree_symbolic.basis import make_basis
-from sktree_symbolic.solvers import exact, milp, relative_gap, within_gap
+from sktree_symbolic.solvers import Status, exact, milp, relative_gap, within_gap
 from sktree_symbolic.solvers.milp import formulation
 
 
@@ -97,7 +97,8 @@ def test_with_highs_own_absolute_gap_the_same_solve_is_not_called_optimal():
                           basis=make_basis("linear"), mip_gap=1e-4,
                           solver_options={"mip_abs_gap": 1e-6})
     _, report = milp.solve(problem)
-    assert report.status == "Optimal"  # HiGHS's own verdict
+    assert report.message == "Optimal"  # HiGHS's own verdict, but the gap is open:
+    assert report.status is Status.HEURISTIC
     assert not report.is_optimal and report.stats["gap"] > 1e-4
 
 
@@ -161,7 +162,7 @@ def test_mip_gap_zero_is_proven_by_axis_and_oblique_models_alike():
         problem, _ = _problem(X, y, 1, None, coef_bounds=(-50.0, 50.0), lc=1e-3, lm=1e-3,
                               basis=make_basis("linear"), mip_gap=0.0, split_type=split_type)
         _, report = milp.solve(problem)
-        assert report.status == "Optimal"
+        assert report.message == "Optimal" and report.status is Status.OPTIMAL
         assert report.is_optimal and report.stats["gap"] == 0.0, split_type
         if split_type == "axis":
             _, reference = exact.solve(problem)
