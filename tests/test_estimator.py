@@ -155,7 +155,7 @@ def test_fitted_attributes():
             assert t.n_node_samples[n] == (t.n_node_samples[t.children_left[n]]
                                            + t.n_node_samples[t.children_right[n]])
             assert not t.coef[n].any()
-    assert model.solver_status_ == "Optimal"
+    assert model.solver_status_ == "optimal"  # a value of solvers.Status
     assert model.solve_time_ > 0 and model.method_ == "milp"
     # depth-2 tree on 10 samples, 2 features, 3 bases: z over the 4 terminal nodes
     # (40) + d (3) + a (6) binaries
@@ -195,7 +195,7 @@ def test_time_limit_is_honoured():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X, y)
-    assert model.solver_status_ == "Time limit reached"
+    assert model.solver_status_ == "time_limit"
     assert not model.is_optimal_
     assert model.solve_time_ < 10
     assert any(issubclass(w.category, ConvergenceWarning) for w in caught)

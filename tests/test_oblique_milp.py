@@ -105,7 +105,7 @@ def test_mip_gap_zero_is_proven_optimal_without_warning():
         model = SymbolicTreeRegressor(max_depth=1, basis="linear", method="milp",
                                       split_type="oblique", mip_gap=0.0, split_penalty=1e-3,
                                       coef_penalty=1e-3, coef_bound=50.0).fit(X, y)
-    assert model.solver_status_ == "Optimal"
+    assert model.solver_status_ == "optimal"
     assert model.is_optimal_ and model.mip_gap_ == 0.0
     problem = _problem(X, y)
     reference = problem.scaling.objective_to_user(_reference_depth1(problem))

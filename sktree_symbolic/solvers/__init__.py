@@ -152,7 +152,9 @@ def choose_method(problem):
     if problem.settings.split_type == "oblique":
         small = problem.n_samples * 2**problem.max_depth <= AUTO_OBLIQUE_MAX_MILP_SIZE
         return "milp" if small else "greedy"
-    fits = exact_search_fits(problem.X, problem.max_depth, problem.n_basis, problem.n_outputs)
+    # the limit is read here, at call time: this module's constant is the one to change
+    fits = exact_search_fits(problem.X, problem.max_depth, problem.n_basis, problem.n_outputs,
+                             max_leaf_lps=AUTO_EXACT_MAX_LEAF_LPS)
     return "exact" if fits else "greedy"
 
 

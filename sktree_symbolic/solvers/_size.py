@@ -67,14 +67,16 @@ def leaf_lp_price(n_samples, n_basis, n_outputs=1):
     return max(1.0, n_outputs * (n_samples / n_ref) * (n_basis / k_ref) ** 2)
 
 
-def exact_search_fits(X, max_depth, n_basis, n_outputs=1):
+def exact_search_fits(X, max_depth, n_basis, n_outputs=1, max_leaf_lps=None):
     """Whether an exact search of this size is expected to finish.
 
     The worst-case leaf LPs (:func:`estimated_leaf_lps`) times what each
-    costs (:func:`leaf_lp_price`) are at most :data:`AUTO_EXACT_MAX_LEAF_LPS`.
-    It reads the data's size only, never the clock. The one rule of
-    ``method="auto"`` (:func:`sktree_symbolic.solvers.choose_method`) applies it;
-    the plan reads that rule, never this test directly.
+    costs (:func:`leaf_lp_price`) are at most ``max_leaf_lps`` (``None``:
+    :data:`AUTO_EXACT_MAX_LEAF_LPS`). It reads the data's size only, never
+    the clock. The one rule of ``method="auto"``
+    (:func:`sktree_symbolic.solvers.choose_method`) applies it; the plan asks
+    that rule, never this test directly.
     """
+    limit = AUTO_EXACT_MAX_LEAF_LPS if max_leaf_lps is None else max_leaf_lps
     price = leaf_lp_price(X.shape[0], n_basis, n_outputs)
-    return estimated_leaf_lps(X, max_depth) * price <= AUTO_EXACT_MAX_LEAF_LPS
+    return estimated_leaf_lps(X, max_depth) * price <= limit

@@ -58,9 +58,9 @@ def check_pyomo_solver(name):
         from . import available_solvers
 
         raise ValueError(
-            f"solver={name!r} is not available through Pyomo on this machine (not installed, "
-            f"or without a Pyomo interface). Available: {available_solvers()}. Install the "
-            "solver (and its Pyomo interface) or pick one of those."
+            f"solver={name!r} is not available through Pyomo on this machine. Available: "
+            f"{available_solvers()}. Install the solver (and its Pyomo interface) or pick one "
+            "of those."
         )
 
 
