@@ -15,7 +15,7 @@ import pytest
 from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic.solvers import _progress, exact
+from sktree_symbolic.solvers import _progress, exact, run
 
 HEADER = "exact search: "
 COLUMNS = "time    leaf LPs  cache hits"
@@ -143,15 +143,21 @@ def test_a_stopped_search_logs_its_gap(capsys):
                + 0.05 * rng.normal(size=1500))
     problem = tree_problem(X, y, basis="polynomial", max_depth=3, time_limit=0.4,
                            coef_bound=1e7, verbose=True)
-    _, report = exact.solve(problem)
+    _, report = run(problem, "exact")
     assert report.time_limit_reached
+    out = capsys.readouterr().out
+    # the plan's stages, each announced: the greedy fallback (the search is too large to
+    # finish, so half the time), then the search; the search's own log after its line
+    assert out.startswith("plan: fallback (greedy, 50% of the time left)\ngreedy: ")
+    line = "plan: exact (exact)\n"
     phases = []
-    final = _rows(capsys.readouterr().out, phases)[-1]
-    assert len(phases) == 2 and phases[0].startswith("the greedy tree first, for 50% of the time")
-    assert phases[1] == "branch and bound"
+    final = _rows(out[out.index(line) + len(line):], phases)[-1]
+    assert phases == []
     scale = problem.scaling.objective_scale
     assert final["status"] == "time_limit"
-    assert final["incumbent"] == pytest.approx(report.objective * scale, rel=1e-9)
+    searched = report.stats["stages"][-1]
+    assert searched.stage == "exact" and searched.status == "time_limit"
+    assert final["incumbent"] == pytest.approx(searched.objective * scale, rel=1e-9)
     assert final["bound"] == pytest.approx(report.bound * scale, rel=1e-9)
     expected = 100 * (report.objective - report.bound) / report.objective
     assert expected > 0.01 and final["gap"] == pytest.approx(expected, abs=0.006)

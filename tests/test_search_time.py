@@ -14,7 +14,7 @@ from _clock import PastTheDeadline
 from brute_force import tree_problem
 
 from sktree_symbolic._tree import Leaf, count_splits, leaves_of
-from sktree_symbolic.solvers import exact, greedy
+from sktree_symbolic.solvers import exact, greedy, run
 
 MARGIN = 0.5
 
@@ -103,7 +103,7 @@ def test_exact_stopped_early_is_at_least_the_greedy_tree():
     kw = dict(max_depth=7, split_penalty=1e-4, coef_penalty=1e-4)
     _, plain = greedy.solve(tree_problem(X, y, **kw))
     problem = tree_problem(X, y, time_limit=3.0, **kw)
-    root, report = exact.solve(problem)
+    root, report = run(problem, "exact")  # the plan grows the greedy fallback first
     assert report.time_limit_reached
     assert report.objective <= plain.objective * (1 + 1e-9)
     _check_tree(problem, root, report)

@@ -36,9 +36,10 @@ place that decides; :func:`run` executes it and the estimator checks it
 
 * the tree returned is the best tree of the stages (the cheapest; between
   trees whose objectives tie within :data:`TIE_TOLERANCE`, the later stage's);
-* ``report.stage`` names the stage that produced it and ``report.solver``
-  that stage's solver (a stage that returns its start unchanged did not
-  produce it: the tree is credited to the stage that did);
+* ``report.stage`` names the stage that produced it (a stage that returns
+  its start unchanged did not produce it: the tree is credited to the stage
+  that did), ``report.solver`` and ``report.objective`` are those of the
+  stage that returned it last;
 * ``report.stats["stages"]`` lists every stage that ran, in order
   (:class:`StageRecord`), and ``report.stats["tree_stage"]`` repeats
   ``report.stage``;
@@ -420,6 +421,10 @@ def run(problem, method="auto"):
         if stage.share is not None:
             stage_problem = replace(stage_problem, deadline=problem.deadline.fraction(stage.share))
         start = trees.get(stage.start) if stage.start is not None else None
+        if problem.settings.verbose and len(the_plan.stages) > 1:
+            from ._progress import announce
+
+            announce(stage)
         root, report = get_solver(stage.solver).solve(stage_problem, start=start, **stage.options)
         records.append(StageRecord(report.solver, report.status, report.solve_time, stage.name,
                                    report.objective))
@@ -444,9 +449,13 @@ def run(problem, method="auto"):
 
 
 def _combine(the_plan, problem, ran, reports, producer, best):
-    """The report of the plan's result: the tree of stage ``best``, produced by ``producer``."""
+    """The report of the plan's result: the tree of stage ``best``, produced by ``producer``.
+
+    Its ``solver`` and ``objective`` are those of ``best``, the stage that
+    returned the tree (the numbers the estimator checks are that solver's);
+    its ``stage`` is ``producer``, the stage that found it.
+    """
     chosen = reports[best]
-    made = reports[producer]
     if len(ran) == 1:
         chosen.stage = producer
         return chosen
@@ -466,7 +475,7 @@ def _combine(the_plan, problem, ran, reports, producer, best):
     bound = None if top is None else min(top.bound, objective) if objective is not None else top.bound
     sizes = [r.model_size for r in every if r.model_size is not None]
     return SolveReport(
-        solver=made.solver,
+        solver=chosen.solver,
         status=status,
         is_optimal=is_optimal,
         has_solution=True,

@@ -18,7 +18,7 @@ The searches drive it through three hooks:
   :meth:`~sktree_symbolic.solvers._search.Search.offer_root` and wherever a
   solver holds a better tree of the whole problem;
 * :meth:`Progress.phase`, a line naming the part of the stage that starts
-  (the exact search's greedy fallback, greedy's exact completion);
+  (greedy's lookahead and exact completion, the exact search's processes);
 * :meth:`Progress.root`, from a search of the whole tree
   (:meth:`~sktree_symbolic.solvers._search.Search.solve` with ``is_root``):
   its :meth:`~sktree_symbolic.solvers._search.Search.root_lower_bound` is
@@ -42,7 +42,7 @@ import numpy as np
 
 from ._search import cutoff
 
-__all__ = ["Progress", "INTERVAL", "BOUND_COST_SHARE"]
+__all__ = ["Progress", "announce", "INTERVAL", "BOUND_COST_SHARE"]
 
 INTERVAL = 1.0
 """Seconds of wall clock (``time.monotonic``) between two lines, at least."""
@@ -58,6 +58,17 @@ _FORMAT = "{:>9} {:>11} {:>11} {:>19} {:>19} {:>8}"
 
 def _objective(value):
     return "-" if value is None or not np.isfinite(value) else f"{value:.12g}"
+
+
+def announce(stage):
+    """The line ``"plan: <stage> (<solver>[, <share> of the time left][, started from <stage>])"``
+    that :func:`sktree_symbolic.solvers.run` prints before each stage of a verbose fit."""
+    details = [stage.solver]
+    if stage.share is not None:
+        details.append(f"{stage.share:.0%} of the time left")
+    if stage.start is not None:
+        details.append(f"started from {stage.start}")
+    print(f"plan: {stage.name} ({', '.join(details)})", flush=True)
 
 
 class Progress:

@@ -1060,9 +1060,9 @@ class GreedySolver:
             return str(err)
         return None
 
-    def solve(self, problem, *, start=None, complete="auto"):
-        """:func:`solve`; ``complete`` as the plan decides it."""
-        return solve(problem, start=start, complete=complete)
+    def solve(self, problem, *, start=None, **options):
+        """:func:`solve` with the plan's ``options`` (``complete``)."""
+        return solve(problem, start=start, **options)
 
 
 SOLVER = GreedySolver()
