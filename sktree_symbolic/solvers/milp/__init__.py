@@ -61,6 +61,7 @@ from .formulation import (
     start_vector,
 )
 from .highs import HIGHS_DEFAULTS, HighsSession, check_options
+from .pyomo import available_solvers  # Pyomo itself is imported only when a solver is probed
 
 __all__ = ["solve", "check_depth", "check_settings", "available_solvers", "HIGHS_DEFAULTS",
            "MAX_MODEL_NONZEROS", "TRUSTED_SHARE", "tree_objective", "MilpSolver", "SOLVER"]
@@ -123,13 +124,6 @@ def check_depth(problem):
         f"max_depth <= {largest} for {problem.n_samples} samples; use a smaller max_depth, or "
         "method='exact' or 'greedy'."
     )
-
-
-def available_solvers():
-    """Names of the MILP solvers reachable on this machine (``"highs"`` first)."""
-    from .pyomo import available_pyomo_solvers
-
-    return ["highs", "appsi_highs", *available_pyomo_solvers()]
 
 
 def tree_objective(root, problem, leaf_problem):

@@ -17,7 +17,8 @@ import numpy as np
 from .._report import Status
 from .highs import HighsRun
 
-__all__ = ["PyomoSession", "available_pyomo_solvers", "check_pyomo_solver", "termination", "to_pyomo"]
+__all__ = ["PyomoSession", "available_solvers", "available_pyomo_solvers", "check_pyomo_solver",
+           "termination", "to_pyomo"]
 
 # Option names of the parameters every solver shares.
 _OPTION_NAMES = {
@@ -52,11 +53,14 @@ def available_pyomo_solvers():
     return [name for name in KNOWN_SOLVERS if _available(name)]
 
 
+def available_solvers():
+    """Names of the MILP solvers reachable on this machine (``"highs"`` first)."""
+    return ["highs", "appsi_highs", *available_pyomo_solvers()]
+
+
 def check_pyomo_solver(name):
     """Raise ``ValueError`` if Pyomo cannot reach ``name``."""
     if not _available(name):
-        from . import available_solvers
-
         raise ValueError(
             f"solver={name!r} is not available through Pyomo on this machine. Available: "
             f"{available_solvers()}. Install the solver (and its Pyomo interface) or pick one "

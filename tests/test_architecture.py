@@ -1,0 +1,158 @@
+"""Facts of the package's structure (issue 27): no import circle, one registered solver per method.
+
+The import graph is read from the source (``ast``), every ``import`` and
+``from ... import`` statement counted, at module level and inside functions
+alike: an import deferred into a function is still a dependency, and a circle
+of them is still a circle (it only fails later, at the first call).
+"""
+
+import ast
+import importlib
+import inspect
+from pathlib import Path
+
+import numpy as np
+import pytest
+from brute_force import tree_problem
+
+from sktree_symbolic import solvers
+from sktree_symbolic.solvers import METHODS, SOLVERS, Solver
+
+PACKAGE = Path(solvers.__file__).resolve().parents[1]
+
+# Cut on another branch of this session (h-imitate: mpc records in one module);
+# delete this entry once that branch is merged.
+KNOWN_CYCLES = [["sktree_symbolic.mpc.adapters", "sktree_symbolic.mpc.data",
+                 "sktree_symbolic.mpc.store"]]
+
+
+def _module_name(path, root):
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph(root):
+    """``{module: {modules of the package it imports}}`` for the package at ``root``.
+
+    ``from .x import y`` depends on the module ``x.y`` when there is one, else
+    on ``x``; a name outside the package is left out.
+    """
+    root = Path(root)
+    files = {_module_name(path, root): path for path in root.rglob("*.py")}
+    graph = {}
+    for name, path in files.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module
+                if node.level:
+                    parts = package.split(".")
+                    parts = parts[:len(parts) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in files else base
+                           for a in node.names]
+            else:
+                continue
+            for target in targets:
+                while target and target not in files:
+                    target = target.rpartition(".")[0]
+                if target and target != name:
+                    edges.add(target)
+        graph[name] = edges
+    return graph
+
+
+def import_cycles(graph):
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycle_in_the_package():
+    cycles = [c for c in import_cycles(import_graph(PACKAGE)) if c not in KNOWN_CYCLES]
+    assert cycles == []
+
+
+def test_the_graph_sees_a_circle_through_a_function_level_import(tmp_path):
+    # the checker itself: a circle closed only inside a function is found
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("from ._report import Report\n")
+    (pkg / "sub" / "_report.py").write_text("class Report: ...\n")
+    (pkg / "sub" / "a.py").write_text("from . import _report\nfrom .b import g\n")
+    (pkg / "sub" / "b.py").write_text("import numpy\n\ndef g():\n    from .a import f\n")
+    (pkg / "c.py").write_text("from .sub import Report\n")
+    graph = import_graph(pkg)
+    assert graph["pkg.sub.a"] == {"pkg.sub._report", "pkg.sub.b"}
+    assert graph["pkg.c"] == {"pkg.sub"}
+    assert import_cycles(graph) == [["pkg.sub.a", "pkg.sub.b"]]
+
+
+def test_the_solvers_circle_is_cut():
+    graph = import_graph(PACKAGE)
+    solver_modules = {f"sktree_symbolic.solvers.{m}" for m in ("exact", "greedy", "_oblique")}
+    for module in solver_modules:
+        assert not graph[module] & (solver_modules - {module}), module
+    # the leaf modules everybody reads import nothing of the package
+    for leaf in ("_report", "_size"):
+        assert graph[f"sktree_symbolic.solvers.{leaf}"] == set(), leaf
+
+
+def test_one_registry_entry_per_method():
+    assert sorted(SOLVERS) == ["exact", "greedy", "milp", "oblique_greedy"]
+    objects = [SOLVERS[name] for name in SOLVERS]
+    assert len({id(s) for s in objects}) == len(objects)
+    for name, solver in zip(SOLVERS, objects, strict=True):
+        assert solver.name == name
+        assert isinstance(solver, Solver)
+        for method in ("available", "supports", "solve"):
+            assert callable(getattr(solver, method)), (name, method)
+        assert "start" in inspect.signature(solver.solve).parameters
+        assert solver.available()
+        # each solver's module registers exactly one object, the one SOLVERS returns
+        module = importlib.import_module(type(solver).__module__)
+        registered = [v for v in vars(module).values() if isinstance(v, Solver) and not inspect.isclass(v)]
+        assert registered == [solver], name
+    # every method's plan is made of registered solvers only
+    X = np.linspace(0, 1, 12).reshape(-1, 1)
+    problem = tree_problem(X, np.abs(X[:, 0] - 0.5), max_depth=1)
+    for method in METHODS:
+        assert set(solvers.plan(problem, method).solvers) <= set(SOLVERS)
+
+
+def test_unknown_solver_and_method_are_named():
+    with pytest.raises(ValueError, match=r"'simplex' is not a solver; the solvers are \['exact', "):
+        solvers.get_solver("simplex")
+    X = np.linspace(0, 1, 12).reshape(-1, 1)
+    problem = tree_problem(X, X[:, 0], max_depth=1)
+    with pytest.raises(ValueError, match=r"method='cart' is not a method; choose one of \['auto', "):
+        solvers.plan(problem, "cart")
