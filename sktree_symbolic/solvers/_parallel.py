@@ -4,8 +4,8 @@ What runs in parallel
 ---------------------
 The exact search (:mod:`~sktree_symbolic.solvers.exact`) spends most of its
 time in the root's last sweep: after iterative deepening has found the best
-tree of depth ``D - 1`` (200 samples x 2 features at depth 3 with linear
-leaves: 0.4 s of 3.8 s), every root split ``(f, t)`` is evaluated with
+tree of depth ``D - 1`` (a small part of the time: docs/solver_plan.md),
+every root split ``(f, t)`` is evaluated with
 children of depth ``D - 1``. :class:`RootSweep` cuts that sweep into fixed
 *pieces*, contiguous runs of the serial order of the root's candidates
 (features in increasing index, each feature's thresholds in
@@ -20,8 +20,8 @@ the midpoints of the gaps that contain it) for their bounds only. The leaf
 costs one worker solves are read by the others (:class:`SharedCosts`): the
 workers meet many of the same sample sets.
 
-Processes, not threads: a leaf LP costs about 0.3 ms on small sets, of which
-about a third is Python (masks, keys, the cache), which the GIL serialises;
+Processes, not threads: on small sets about a third of a leaf LP's time is
+Python (masks, keys, the cache), which the GIL serialises;
 greedy's threads (:mod:`~sktree_symbolic.solvers.greedy`) pay off only on
 large nodes, where HiGHS's own time (which releases the GIL) dominates.
 Only the last sweep: the shallower searches of iterative deepening are
@@ -78,23 +78,12 @@ searches stay in one process. The rule (:data:`PARALLEL_MIN_WORK`) is
 counted, not timed, so that whether a search runs in parallel depends on the
 problem only: the sweep's size is estimated as the subproblems the root's
 iterative deepening searched before it times the square root of the number
-of root candidates. Measured, the sweep was 10, 15 and 25 times the search
-before it for 40, 100 and 200 samples of 2 features at depth 2 (78, 198 and
-398 candidates: square roots 9, 14 and 20), 6 times on the peers problem at
-depth 2 and 3 (200 x 2 snapped to 32 thresholds, 64 candidates), 10 times
-for 200 x 2 at depth 3 over all thresholds. A depth-1 search (one
+of root candidates (the ratios measured: docs/solver_plan.md). A depth-1 search (one
 subproblem before its sweep, which bisection prunes to a few leaf LPs per
 feature) stays serial. So does every search where processes cannot be
 forked (:func:`can_fork`: Windows has no ``fork``, a daemon process may not
-have children).
-With the rule off, one process against two (``python
-benchmarks/exact_vs_milp.py --parts jobs --n-jobs 2 --repeats 3``, its last
-table, median of 3, 2026-12-16 on this 2-core machine under a load of about
-2, other jobs running; docs/exact_vs_milp.md): 40 x 2 at depth 1, 8.3 ms
-against 24.5 ms; 200 x 2 at depth 1, 20.5 against 37.8 ms; 40 x 2 at depth
-2 (estimate 1077, serial), 181 against 160 ms; 100 x 2 at depth 2 (2505,
-parallel), 493 against 374 ms; 200 x 2 at depth 2 (4489), 1336 against 850
-ms.
+have children). The timings with the rule off, one process against two,
+are in docs/solver_plan.md.
 """
 
 from __future__ import annotations
@@ -122,11 +111,12 @@ def n_threads(n_jobs):
 
     return max(1, int(effective_n_jobs(1 if n_jobs is None else n_jobs)))
 
+
 PARALLEL_MIN_WORK = 2000
 """Least estimated size of the root's last sweep, in subproblems, for which
-it runs in several processes (module docstring, "When it runs"): about 0.6 s
-at 0.3 ms a subproblem on small sets, against tens of milliseconds to start
-the workers and collect their pieces."""
+it runs in several processes (module docstring, "When it runs"): a sweep of
+this size takes far longer than starting the workers and collecting their
+pieces (docs/solver_plan.md)."""
 
 SHARED_SLACK = 1e-6
 """Relative margin added to the other pieces' incumbents before a piece
@@ -230,21 +220,13 @@ RUNS_PER_FEATURE = 2
 """Each feature's thresholds are cut into at least this many runs of their
 order (pieces): a worker that is done takes the next run, which balances the
 work better than whole features, while each run in the middle of a feature
-first evaluates its anchors. On 2 cores, the leaf LPs of the longest worker
-(plus the parent's before the sweep), for whole features and 2 runs
-(without :class:`SharedCosts`): 1647 and 1319 (100 samples x 2 features,
-depth 2), 1859 and 1525 (100 x 3, depth 2), 23177 and 20634 (100 x 2, depth
-3), 42502 and 39932 (60 x 3, depth 3), 8042 and 7601 (the peers benchmark,
-200 x 2 snapped to 32 thresholds, depth 3); 3 runs were no better there."""
+first evaluates its anchors (the leaf LPs of the longest worker, whole
+features against runs: docs/solver_plan.md)."""
 
 RUN_LENGTH = 50
 """... and into runs of at most about this many thresholds: a long run's
-anchors (about ``log2`` of its length) are a small part of it. On the peers
-problem over all thresholds (199 per feature, depth 3), the longest worker's
-CPU time with 2, 4 and 8 runs per feature: 10.9, 10.1 and 9.7 s (7.2, 10.0
-and 9.7 s for the other: 2 runs left one worker idle), 17.6 s in one process;
-with 32 thresholds, 2, 3 and 4 runs: 1.33, 1.48 and 1.66 s (2.9 s in one
-process). Measured under a load of about 3 (other jobs running)."""
+anchors (about ``log2`` of its length) are a small part of it
+(docs/solver_plan.md)."""
 
 
 def can_fork():

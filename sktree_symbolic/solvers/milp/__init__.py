@@ -69,7 +69,7 @@ __all__ = ["solve", "check_depth", "check_settings", "available_solvers", "HIGHS
 MAX_MODEL_NONZEROS = 5_000_000
 """Largest model :func:`check_depth` lets :func:`solve` build, in nonzeros of the
 constraint matrix (:func:`.formulation.model_nonzeros`): a few hundred MB while it
-is built and passed to HiGHS, and about 5 s of building
+is built and passed to HiGHS, and seconds of building
 (:data:`BUILD_SECONDS_PER_NONZERO`)."""
 
 BUILD_SECONDS_PER_NONZERO = 1e-6
