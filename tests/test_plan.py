@@ -221,6 +221,11 @@ def test_refine_is_skipped_after_a_proven_tree_and_a_tie_break_without_time(fake
     fakes["b"] = _Fake("b", 0.5)
     _, report = _run([Stage("greedy", "a"), Stage("milp", "b", role="refine", start="greedy")])
     assert fakes["b"].starts == [] and [r.stage for r in report.stats["stages"]] == ["greedy"]
+    # ... and the tie-break after that refinement does not run either
+    fakes["c"] = _Fake("c", 1.0)
+    _, report = _run([Stage("greedy", "a"), Stage("milp", "b", role="refine", start="greedy"),
+                      Stage("canonical", "c", role="tie-break")])
+    assert fakes["c"].starts == [] and report.stage == "greedy"
     fakes["c"] = _Fake("c", 0.5)
     _, report = _run([Stage("milp", "b"), Stage("canonical", "c", role="tie-break")],
                      problem=_small(time_limit=0.0))

@@ -403,7 +403,8 @@ def run(problem, method="auto"):
     report : SolveReport
         The stages' reports combined: the producing stage's solver, stage,
         objective and counters (``stats``, with ``"stages"``, a
-        :class:`StageRecord` per stage that ran, and ``"tree_stage"``), the
+        :class:`StageRecord` per stage that ran, ``"tree_stage"`` and
+        ``"message"``, the solver's own words for how it ended), the
         best bound of any stage, the MILP's model size if a MILP ran. With
         one stage, that stage's report.
     """
@@ -411,11 +412,13 @@ def run(problem, method="auto"):
     the_plan.check(problem)
     records, trees, reports, origin = [], {}, {}, {}
     best = None  # the name of the stage whose tree is the best so far
-    last = None
+    last = previous = None  # the last stage that ran; the plan's stage before this one
     for stage in the_plan.stages:
+        before, previous = previous, stage
         if stage.role == "refine" and best is not None and reports[best].is_optimal:
             continue
-        if stage.role == "tie-break" and (last is None or problem.deadline.expired()):
+        if stage.role == "tie-break" and (last is None or last is not before
+                                          or problem.deadline.expired()):
             continue
         stage_problem = stage.problem_for(problem)
         if stage.share is not None:
@@ -445,6 +448,7 @@ def run(problem, method="auto"):
                       origin[best], best)
     report.stats["stages"] = records
     report.stats["tree_stage"] = report.stage
+    report.stats["message"] = report.message
     return trees[best], report
 
 
