@@ -119,7 +119,7 @@ def test_the_exact_completion_is_decided_by_the_plan(large):
      "exact search enumerates axis-aligned splits only"),
     ("greedy", dict(refine="milp"), None, "refine='milp' needs a time_limit"),
     ("greedy", dict(refine="milp", solver="appsi_highs"), 5.0,
-     "got time_limit=5.0, solver='appsi_highs'"),
+     "got time_limit=5, solver='appsi_highs'"),
     ("greedy", dict(refine="exact", split_type="oblique"), None,
      "refine='exact' runs the exact search, which enumerates axis-aligned splits only"),
     ("auto", dict(solver="no_such_solver"), None,

@@ -284,11 +284,12 @@ class Plan:
         settings = problem.settings
         if settings.refine == "milp" and self.method == "greedy" and (
                 problem.deadline.end is None or settings.solver != "highs"):
+            limit = problem.deadline.time_limit
+            got = "no time_limit" if limit is None else f"time_limit={limit:.4g}"
             raise ValueError(
                 "refine='milp' needs a time_limit (the MILP of a problem large enough "
                 "for the greedy fit rarely closes its gap) and solver='highs' (the only "
-                "one started from the greedy tree); got "
-                f"time_limit={problem.deadline.time_limit!r}, solver={settings.solver!r}."
+                f"one started from the greedy tree); got {got}, solver={settings.solver!r}."
             )
         if settings.solver not in _HIGHS_NAMES or settings.solver_options:
             get_solver("milp").check_settings(settings)
