@@ -394,7 +394,8 @@ def _cheaper(a, b):
 def run(problem, method="auto"):
     """Solve ``problem`` by the plan of ``method`` (a name of :data:`METHODS` or a :class:`Plan`).
 
-    The plan is checked first (:meth:`Plan.check`). Each stage gets its
+    The plan of a method name is checked first (:meth:`Plan.check`); a
+    :class:`Plan` given is run as it is (its maker checks it). Each stage gets its
     share of the time left when it starts, its settings and its start tree;
     the tree returned is the best of the stages' (module docstring).
 
@@ -409,8 +410,11 @@ def run(problem, method="auto"):
         best bound of any stage, the MILP's model size if a MILP ran. With
         one stage, that stage's report.
     """
-    the_plan = method if isinstance(method, Plan) else plan(problem, method)
-    the_plan.check(problem)
+    if isinstance(method, Plan):
+        the_plan = method  # checked by its maker, as the estimator does
+    else:
+        the_plan = plan(problem, method)
+        the_plan.check(problem)
     records, trees, reports, origin = [], {}, {}, {}
     best = None  # the name of the stage whose tree is the best so far
     last = previous = None  # the last stage that ran; the plan's stage before this one
