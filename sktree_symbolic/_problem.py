@@ -136,7 +136,14 @@ class Scaling:
 
 @dataclass
 class SolverSettings:
-    """Method-specific settings, as the estimator's parameters of the same names."""
+    """Method-specific settings, from the estimator's parameters and method objects.
+
+    :func:`sktree_symbolic._settings.solver_settings` maps them (the user
+    guide's table "former parameter -> new place" names each one's origin);
+    ``max_thresholds`` is the greedy fit's candidate thresholds per feature
+    and node, ``exact_max_thresholds`` the exact search's (``None``: all;
+    :func:`sktree_symbolic.solvers.exact.solve` reads it).
+    """
 
     solver: str = "highs"
     mip_gap: float = 1e-4
@@ -151,6 +158,7 @@ class SolverSettings:
     split_type: str = "axis"
     max_split_features: int = 2
     split_margin: float = 1e-4
+    exact_max_thresholds: int | None = None
 
 
 def _column_scale(A):

@@ -207,8 +207,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         those candidates only: ``report.proven_over`` is then ``"candidate
         thresholds"`` (when some node had more candidates than that) and the
         bound is a bound over the thinned trees, not over all trees.
-        (Not read from ``problem.settings``, whose ``max_thresholds`` is the
-        greedy fit's.)
+        ``None`` reads ``problem.settings.exact_max_thresholds`` (the
+        estimator's ``max_thresholds``; ``settings.max_thresholds`` is the
+        greedy fit's).
     dual_bounds : bool, default=False
         LP-free dual bounds on the leaves of depth-1 subproblems
         (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
@@ -259,6 +260,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         ``parallel_min_work``.
     """
     t0 = time.perf_counter()
+    if max_thresholds is None:
+        max_thresholds = problem.settings.exact_max_thresholds
     depth = check_depth(problem)
     # verbose: a line every few seconds (solvers/_progress.py); else None.
     progress = Progress.for_problem(problem, "exact search")

@@ -1,0 +1,117 @@
+"""From the estimator's parameters to the solvers' :class:`~sktree_symbolic._problem.SolverSettings`.
+
+The estimator's constructor holds what every method reads; what one method
+alone reads lives in that method's configuration object
+(:mod:`sktree_symbolic.methods`). This module maps both onto the one
+``SolverSettings`` the solvers receive, and names the new place of every
+former parameter (:data:`MOVED`): an old spelling is an error, never an
+alias.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from ._problem import SolverSettings
+from .methods import METHOD_CONFIGS, MILP, Greedy, ObliqueSplits
+
+__all__ = ["MOVED", "check_moved", "method_config", "solver_settings", "for_method",
+           "GREEDY_AUTO_THRESHOLDS"]
+
+MOVED = {
+    "prediction_box": "prediction_bounds_on=<array of shape (n_features, 2)>",
+    "max_split_features": "split_type=ObliqueSplits(max_features=...)",
+    "split_margin": "split_type=ObliqueSplits(margin=...)",
+    "screen_splits": "method=Greedy(screen_splits=...)",
+    "refine": "method=Greedy(refine=...)",
+    "refine_depth": "method=Greedy(refine_depth=...)",
+    "solver": "method=MILP(solver=...)",
+    "threads": "n_jobs=..., which also sets HiGHS's threads for the MILP",
+    "solver_options": "method=MILP(options=...)",
+}
+"""Former parameter of ``SymbolicTreeRegressor`` -> where it is now."""
+
+GREEDY_AUTO_THRESHOLDS = 32
+"""``max_thresholds="auto"`` for the greedy fit: candidate thresholds per feature and node."""
+
+
+def check_moved(params, owner="SymbolicTreeRegressor"):
+    """Raise ``TypeError`` for a former parameter's name, naming its new place."""
+    for name in params:
+        if name in MOVED:
+            raise TypeError(f"{name!r} is now {MOVED[name]}; the user guide's 'Solvers and "
+                            "their options' maps every former parameter to its new place.")
+    if params:
+        name = next(iter(params))
+        raise TypeError(f"{owner}.__init__() got an unexpected keyword argument {name!r}")
+
+
+def method_config(method):
+    """``(name, config)`` of the ``method`` parameter: ``"auto"`` has no config."""
+    if isinstance(method, str):
+        return method, (None if method == "auto" else METHOD_CONFIGS[method]())
+    return method.name, method
+
+
+def solver_settings(model):
+    """The :class:`SolverSettings` of a ``SymbolicTreeRegressor``'s (validated) parameters.
+
+    The method's configuration object is validated here (errors name
+    ``method.<field>`` or ``split_type.<field>``). Settings of the methods
+    that are not ``method`` (e.g. the MILP's solver when ``method="greedy"``
+    starts it with ``refine="milp"``) are their configs' defaults.
+    ``max_thresholds`` is resolved for the greedy fit here and for the
+    method that runs by :func:`for_method`.
+    """
+    _, config = method_config(model.method)
+    if config is not None:
+        config.validate("method")
+    split = ObliqueSplits() if model.split_type == "oblique" else model.split_type
+    if isinstance(split, ObliqueSplits):
+        split.validate("split_type")
+    greedy = config if isinstance(config, Greedy) else Greedy()
+    milp = config if isinstance(config, MILP) else MILP()
+    oblique = split if isinstance(split, ObliqueSplits) else ObliqueSplits()
+    return SolverSettings(
+        solver=milp.solver, mip_gap=float(model.mip_gap), threads=_milp_threads(model.n_jobs),
+        n_jobs=model.n_jobs, solver_options=milp.options, verbose=bool(model.verbose),
+        max_thresholds=(GREEDY_AUTO_THRESHOLDS if model.max_thresholds == "auto"
+                        else model.max_thresholds),
+        refine=greedy.refine, refine_depth=greedy.refine_depth,
+        screen_splits=greedy.screen_splits,
+        split_type="axis" if split == "axis" else "oblique",
+        max_split_features=oblique.max_features, split_margin=float(oblique.margin),
+    )
+
+
+def _milp_threads(n_jobs):
+    """HiGHS's ``threads`` for ``n_jobs`` (``None`` keeps HiGHS's default; joblib's ``-1``)."""
+    if n_jobs is None:
+        return None
+    from joblib import effective_n_jobs
+
+    return max(1, int(effective_n_jobs(n_jobs)))
+
+
+def for_method(settings, method, max_thresholds, chosen_by_auto):
+    """``settings`` for the method that runs: the exact search's candidate set.
+
+    ``max_thresholds="auto"`` is every threshold for the exact search and the
+    MILP (:data:`GREEDY_AUTO_THRESHOLDS` for the greedy fit, already in
+    ``settings.max_thresholds``); an int thins the exact search's candidates
+    too (``settings.exact_max_thresholds``), which then certifies its tree
+    over those candidates. Every other exact stage (the MILP's start and tie
+    break, the greedy fit's completion) keeps all thresholds. The MILP's
+    thresholds are continuous variables, so it takes no candidate set: an
+    int is refused for it.
+    """
+    if method == "milp" and not (max_thresholds is None or max_thresholds == "auto"):
+        chosen = "method='auto' chose 'milp'" if chosen_by_auto else "method='milp'"
+        raise ValueError(
+            f"max_thresholds={max_thresholds!r} thins the candidate thresholds, but {chosen}, "
+            "whose thresholds are continuous variables over all of them. Use "
+            "max_thresholds='auto' (or None) with the MILP, or method='exact' (certified "
+            "over the thinned candidates) or 'greedy'."
+        )
+    thinned = None if max_thresholds == "auto" else max_thresholds
+    return replace(settings, exact_max_thresholds=thinned if method == "exact" else None)
