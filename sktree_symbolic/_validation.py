@@ -124,8 +124,9 @@ def prediction_box(bounds_on, prediction_bounds, X):
     if isinstance(bounds_on, str) and bounds_on == "samples":
         return None
     if prediction_bounds is None:
+        what = repr(bounds_on) if isinstance(bounds_on, str) else "<a box>"
         raise ValueError(
-            "prediction_bounds_on enforces prediction_bounds over a box of states, but "
+            f"prediction_bounds_on={what} enforces prediction_bounds over a box of states, but "
             "prediction_bounds is None. Set prediction_bounds=(lower, upper), or "
             "prediction_bounds_on='samples'."
         )

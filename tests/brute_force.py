@@ -53,8 +53,14 @@ def leaf_cost(Phi, y, w, rows, coef_bounds, coef_penalty, prediction_bounds, sid
 
 
 def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds,
-                   prediction_bounds=None, rows=None, side=None):
-    """Optimal objective over all trees of depth <= ``depth`` (exhaustive)."""
+                   prediction_bounds=None, rows=None, side=None, max_thresholds=None):
+    """Optimal objective over all trees of depth <= ``depth`` (exhaustive).
+
+    ``max_thresholds=k``: over the trees whose every node splits a feature at
+    one of ``k`` of its candidates there, the midpoints between the node's
+    distinct values thinned to the evenly spread indices ``round(linspace(0,
+    m - 1, k))`` (first and last kept), as the documented candidate set.
+    """
     w = w / w.sum()
     if rows is None:
         rows = np.ones(X.shape[0], dtype=bool)
@@ -62,14 +68,18 @@ def best_tree_cost(X, Phi, y, w, depth, split_penalty, coef_penalty, coef_bounds
     if depth == 0:
         return best
     for f in range(X.shape[1]):
-        values = np.unique(X[rows, f])
-        for lo, hi in itertools.pairwise(values):
+        pairs = list(itertools.pairwise(np.unique(X[rows, f])))
+        if max_thresholds is not None and len(pairs) > max_thresholds:
+            keep = np.unique(np.linspace(0, len(pairs) - 1, max_thresholds).round().astype(int))
+            pairs = [pairs[j] for j in keep]
+        for lo, hi in pairs:
             right = rows & (X[:, f] >= 0.5 * (lo + hi))
             left = rows & ~right
             total = split_penalty
             for part in (left, right):
                 total += best_tree_cost(X, Phi, y, w, depth - 1, split_penalty, coef_penalty,
-                                        coef_bounds, prediction_bounds, part, side)
+                                        coef_bounds, prediction_bounds, part, side,
+                                        max_thresholds)
                 if total >= best:
                     break
             best = min(best, total)

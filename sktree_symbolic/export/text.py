@@ -244,6 +244,8 @@ def export_text(model, precision=4):
         (``|--- y = 6.241 + 73.19*x0**3*exp(x0) ...``). A model with output
         clipping (``clip_bounds_``) ends with one line per clipped output:
         ``y clipped to [-1, 1]`` (``(-inf, 1]``, ``[-1, inf)`` for one side).
+        A tree certified over thinned candidates only (``optimality_scope_``
+        is ``"candidate thresholds"``) starts with a header line saying so.
 
     Examples
     --------
@@ -284,7 +286,16 @@ def export_text(model, precision=4):
 
     # The law's output clipping (clip_bounds_), one line per clipped output.
     clips = _clip_lines(_clip_bounds(model), tree.n_outputs, lambda v: _fmt(v, precision))
-    return "\n".join(walk(tree, on_leaf, on_split) + clips) + "\n"
+    return "\n".join(_scope_header(model) + walk(tree, on_leaf, on_split) + clips) + "\n"
+
+
+def _scope_header(model):
+    """A header when the certificate covers the candidate thresholds only."""
+    if getattr(model, "optimality_scope_", None) != "candidate thresholds":
+        return []
+    proven = "optimal" if getattr(model, "is_optimal_", False) else "bound proven"
+    return [f"# {proven} over the candidate thresholds only (max_thresholds="
+            f"{getattr(model, 'max_thresholds', None)!r}), not over all splits"]
 
 
 # ---------------------------------------------------------------- sympy
