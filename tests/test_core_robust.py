@@ -18,6 +18,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._estimator import BoundBindingWarning
 from sktree_symbolic._problem import Deadline, TreeProblem
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers import SolveReport
 
 
@@ -146,9 +147,9 @@ def test_time_limit_bounds_the_whole_fit(method):
     limit = 1.0
     with PastTheDeadline(limit) as clock, warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method=method,
-                                      time_limit=limit, refine="exact" if method == "greedy"
-                                      else None).fit(X, y)
+        model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", time_limit=limit,
+                                      method=Greedy(refine="exact") if method == "greedy"
+                                      else method).fit(X, y)
     # The limit is a wall-clock limit of fit: 1.5 x time_limit + 1 s (the
     # issue's tolerance), counted as work so that a loaded machine does not decide.
     assert clock.work_after <= 0.5 * limit + 1.0, clock

@@ -15,6 +15,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
+from sktree_symbolic.methods import MILP
 from sktree_symbolic.testing import EXPECTED_FAILED_CHECKS, check_estimator_instances
 
 
@@ -179,8 +180,8 @@ def test_time_limited_solve_returns_best_tree_with_warning():
     # Too large for the exact search's tie-break after the MILP (auto's rule),
     # so the MILP's own unfinished result is what the fit returns.
     X, y = _data(n=400, n_features=3, seed=10)
-    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="milp",
-                                  solver_options={"mip_max_nodes": 1})
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear",
+                                  method=MILP(options={"mip_max_nodes": 1}))
     with pytest.warns(ConvergenceWarning, match="stopped before proving optimality"):
         model.fit(X, y)
     assert not model.is_optimal_
@@ -260,9 +261,10 @@ def test_bad_parameters_are_named(param, value, message):
 
 def test_unknown_solver_lists_available_ones():
     X, y = _data(n=6)
-    with pytest.raises(ValueError, match=r"solver='no_such_solver' is not available through "
-                                         r"Pyomo on this machine\. Available: \[.*'highs'.*\]"):
-        SymbolicTreeRegressor(solver="no_such_solver").fit(X, y)
+    with pytest.raises(ValueError, match=r"method=MILP\(solver='no_such_solver'\): not available "
+                                         r"through Pyomo on this machine\. Available: "
+                                         r"\[.*'highs'.*\]"):
+        SymbolicTreeRegressor(method=MILP(solver="no_such_solver")).fit(X, y)
 
 
 def test_infeasible_prediction_bounds_are_explained():

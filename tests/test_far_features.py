@@ -158,8 +158,8 @@ def test_the_objective_check_after_a_milp_speaks_of_its_tolerances(monkeypatch):
     monkeypatch.setattr(milp, "solve", _understating(milp.solve))
     with pytest.raises(RuntimeError, match=r"the 'highs' solver reported for the same partition: "
                                            r"the MILP solver's solution leaks through its "
-                                           r"tolerances\. Tighten them, e\.g\. solver_options="
-                                           r"\{'mip_feasibility_tolerance'"):
+                                           r"tolerances\. Tighten them, e\.g\. method=MILP\("
+                                           r"options=\{'mip_feasibility_tolerance'"):
         SymbolicTreeRegressor(max_depth=1, basis="constant", method="milp",
                               split_type="oblique").fit(X, y)
 

@@ -9,6 +9,7 @@ from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor, solvers
 from sktree_symbolic._tree import count_splits, leaves_of
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers import exact, greedy
 from sktree_symbolic.solvers._search import candidate_splits, thin_thresholds
 
@@ -130,13 +131,13 @@ def test_no_warning_for_a_finished_greedy_fit():
 
 def test_refine_milp_needs_a_time_limit_and_never_worsens():
     X, Y = _problem(n=20, p=1, seed=9)
-    with pytest.raises(ValueError, match="refine='milp' needs a time_limit"):
-        SymbolicTreeRegressor(method="greedy", refine="milp").fit(X, Y)
-    kw = dict(max_depth=2, basis="linear", split_penalty=1e-3, method="greedy")
-    g = SymbolicTreeRegressor(**kw).fit(X, Y)
+    with pytest.raises(ValueError, match=r"method=Greedy\(refine='milp'\) needs a time_limit"):
+        SymbolicTreeRegressor(method=Greedy(refine="milp")).fit(X, Y)
+    kw = dict(max_depth=2, basis="linear", split_penalty=1e-3)
+    g = SymbolicTreeRegressor(method="greedy", **kw).fit(X, Y)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        m = SymbolicTreeRegressor(refine="milp", time_limit=5.0, **kw).fit(X, Y)
+        m = SymbolicTreeRegressor(method=Greedy(refine="milp"), time_limit=5.0, **kw).fit(X, Y)
     assert m.objective_ <= g.objective_ + 1e-9
 
 
@@ -209,7 +210,7 @@ def test_refine_exact_within_five_percent_on_three_regimes():
     _, ahead = greedy.solve(_tp(X, y, 3, basis="polynomial", refine="exact"), complete=False)
     assert ex.objective - 1e-9 <= ahead.objective <= 1.05 * ex.objective
     assert ahead.bound is None
-    ref = SymbolicTreeRegressor(method="greedy", refine="exact", **kw).fit(X, y)
+    ref = SymbolicTreeRegressor(method=Greedy(refine="exact"), **kw).fit(X, y)
     # With the exact completion (a small problem): the optimum, proven.
     assert ref.objective_ == pytest.approx(opt, abs=1e-9)
     assert ref.mip_gap_ == 0 and ref.solver_status_ == "optimal"
@@ -217,11 +218,11 @@ def test_refine_exact_within_five_percent_on_three_regimes():
 
 def test_refine_depth_is_validated_and_a_limited_refinement_is_valid():
     X, Y = _problem(n=20, p=1, seed=15)
-    with pytest.raises(ValueError, match="refine_depth"):
-        SymbolicTreeRegressor(method="greedy", refine="exact", refine_depth=0).fit(X, Y)
+    with pytest.raises(ValueError, match="The 'method.refine_depth' parameter"):
+        SymbolicTreeRegressor(method=Greedy(refine="exact", refine_depth=0)).fit(X, Y)
     X, Y = _problem(n=2000, p=4, seed=16)
-    model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method="greedy",
-                                  refine="exact", refine_depth=None, time_limit=0.5)
+    model = SymbolicTreeRegressor(max_depth=3, basis="polynomial",
+                                  method=Greedy(refine="exact", refine_depth=None), time_limit=0.5)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, Y[:, 0])

@@ -104,8 +104,8 @@ def test_threads_option_works_after_other_highs_solves():
     X, y = _kinked(2, n=12)
     kwargs = dict(max_depth=1, basis="linear", split_penalty=1e-3)
     default = SymbolicTreeRegressor(**kwargs).fit(X, y)
-    for threads in (1, 2, 1):
-        est = SymbolicTreeRegressor(threads=threads, **kwargs).fit(X, y)
+    for threads in (1, 2, 1):  # n_jobs sets HiGHS's threads for the MILP
+        est = SymbolicTreeRegressor(method="milp", n_jobs=threads, **kwargs).fit(X, y)
         assert est.is_optimal_
         np.testing.assert_array_equal(est.tree_.threshold, default.tree_.threshold)
         assert est.objective_ == pytest.approx(default.objective_, abs=1e-9)

@@ -1,6 +1,5 @@
 """Issue 12, items 6, 8 and 12 (the MILP's side): threads, solver settings, output."""
 
-import re
 import threading
 import warnings
 
@@ -10,11 +9,12 @@ from test_milp import _kinked, _problem
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.basis import make_basis
+from sktree_symbolic.methods import MILP
 from sktree_symbolic.solvers import milp
 
 
-def _fit(X, y, **kwargs):
-    return SymbolicTreeRegressor(method="milp", max_depth=2, basis="linear", split_penalty=1e-3,
+def _fit(X, y, method="milp", **kwargs):
+    return SymbolicTreeRegressor(method=method, max_depth=2, basis="linear", split_penalty=1e-3,
                                  coef_penalty=1e-4, **kwargs).fit(X, y)
 
 
@@ -52,43 +52,17 @@ def test_two_fits_in_threads_finish_in_silence(capfd):
 def test_bad_solver_options_are_errors_naming_the_option(options, message):
     X, y = _kinked(3, n=10)
     with pytest.raises(ValueError, match=message):
-        _fit(X, y, solver_options=options)
+        _fit(X, y, method=MILP(options=options))
     problem, _ = _problem(X, y, 1, None, solver_options=options)
     with pytest.raises(ValueError, match=message):
         milp.solve(problem)
-
-
-@pytest.mark.parametrize("method", ["exact", "greedy", "auto"])
-@pytest.mark.parametrize("options, message", [
-    ({"mip_rel_gapp": 1e-3}, r"'mip_rel_gapp' is not a HiGHS option\. Did you mean 'mip_rel_gap'"),
-    ({"presolve": True}, r"'presolve' takes a value of type string; got True \(bool\)"),
-])
-def test_bad_solver_options_are_errors_whatever_the_method(method, options, message):
-    X, y = _kinked(3, n=10)
-    with pytest.raises(ValueError, match=message):
-        SymbolicTreeRegressor(method=method, basis="linear", solver_options=options).fit(X, y)
-
-
-@pytest.mark.parametrize("method, chosen", [("exact", "method='exact'"),
-                                            ("greedy", "method='greedy'"),
-                                            ("auto", "method='auto' chose 'exact'")])
-def test_solver_options_a_fit_without_milp_ignores_are_warned_of(method, chosen):
-    X, y = _kinked(3, n=10)
-    options = {"mip_max_nodes": 0}
-    message = (f"solver_options={options!r} are options of the MILP solver 'highs', but {chosen}, "
-               "which runs no MILP: they are ignored")
-    with pytest.warns(UserWarning, match=re.escape(message)) as caught:
-        SymbolicTreeRegressor(method=method, basis="linear", solver_options=options).fit(X, y)
-    assert all(w.filename == __file__ for w in caught)  # points at the caller's fit
 
 
 def test_solver_options_the_milp_uses_are_not_warned_of():
     X, y = _kinked(3, n=10)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        _fit(X, y, solver_options={"presolve": "off"})
-        SymbolicTreeRegressor(method="greedy", refine="milp", time_limit=5.0, basis="linear",
-                              solver_options={"presolve": "off"}).fit(X, y)
+        _fit(X, y, method=MILP(options={"presolve": "off"}))
 
 
 def test_valid_solver_options_reach_highs():
@@ -102,7 +76,7 @@ def test_valid_solver_options_reach_highs():
 def test_appsi_highs_is_the_direct_path():
     assert milp.available_solvers()[:2] == ["highs", "appsi_highs"]
     X, y = _kinked(4, n=12)
-    a, b = _fit(X, y), _fit(X, y, solver="appsi_highs")
+    a, b = _fit(X, y), _fit(X, y, method=MILP(solver="appsi_highs"))
     assert b.is_optimal_ and b.objective_ == pytest.approx(a.objective_, rel=1e-9)
 
 

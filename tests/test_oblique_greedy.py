@@ -7,6 +7,7 @@ import pytest
 from _clock import PastTheDeadline
 
 from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic.methods import Greedy, ObliqueSplits
 from sktree_symbolic.solvers._oblique import node_directions
 
 
@@ -59,10 +60,10 @@ def test_sparsity_limit_and_one_feature_normals():
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, (150, 3))
     y = np.clip(-X[:, 0] - 0.7 * X[:, 1] + 0.5 * X[:, 2], -0.5, 0.5)
-    model = _fit(X, y, split_type="oblique", max_split_features=2, max_depth=2)
+    model = _fit(X, y, split_type=ObliqueSplits(max_features=2), max_depth=2)
     internal = ~model.tree_.is_leaf
     assert (np.count_nonzero(model.tree_.split_normal[internal], axis=1) <= 2).all()
-    one = _fit(X, y, split_type="oblique", max_split_features=1, max_depth=2)
+    one = _fit(X, y, split_type=ObliqueSplits(max_features=1), max_depth=2)
     assert not one.tree_.is_oblique.any()  # one weight: an axis split
 
 
@@ -70,7 +71,7 @@ def test_refine_exact_is_refused_with_oblique_splits():
     X, y = _saturated_grid(7)
     with pytest.raises(ValueError, match="refine='exact' runs the exact search, which enumerates "
                                          "axis-aligned splits only"):
-        _fit(X, y, split_type="oblique", refine="exact")
+        _fit(X, y, split_type="oblique", method=Greedy(refine="exact"))
 
 
 def test_directions_hold_the_pieces_face():
@@ -100,7 +101,8 @@ def test_time_limit_returns_the_best_split_scored_so_far():
 def test_refine_milp_starts_from_the_oblique_greedy_tree():
     X, y = _saturated_grid(7)
     greedy = _fit(X, y, split_type="oblique", coef_penalty=1e-3)
-    refined = _fit(X, y, split_type="oblique", coef_penalty=1e-3, refine="milp", time_limit=8.0)
+    refined = _fit(X, y, split_type="oblique", coef_penalty=1e-3, method=Greedy(refine="milp"),
+                   time_limit=8.0)
     # How far the MILP gets in 8 s depends on the machine's load; that it starts
     # from the greedy tree, and so ends at least as good, does not.
     assert [stage[0] for stage in refined.solver_stats_["stages"]] == ["greedy", "highs"]

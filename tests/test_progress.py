@@ -15,6 +15,7 @@ import pytest
 from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers import _progress, exact
 
 HEADER = "exact search: "
@@ -244,7 +245,7 @@ def test_the_bound_is_not_read_when_the_deadline_is_near(capsys, monkeypatch, le
 def test_greedy_fit_logs_growth_lookahead_and_completion(capsys, monkeypatch):
     monkeypatch.setattr(_progress, "INTERVAL", 0.0)
     X, y = _data(n=60, seed=6)
-    model = SymbolicTreeRegressor(max_depth=2, method="greedy", refine="exact", max_thresholds=6,
+    model = SymbolicTreeRegressor(max_depth=2, method=Greedy(refine="exact"), max_thresholds=6,
                                   basis="linear", split_penalty=1e-3, coef_bound=1e7,
                                   verbose=True).fit(X, y)
     phases = []

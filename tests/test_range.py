@@ -143,9 +143,10 @@ def test_box_mode_needs_bounds_and_a_valid_box():
     X, y = _overshooting_data()
     with pytest.raises(ValueError, match="prediction_bounds_on='box' enforces prediction_bounds"):
         SymbolicTreeRegressor(prediction_bounds_on="box", method="exact").fit(X, y)
-    with pytest.raises(ValueError, match=r"prediction_box must be finite \(lower, upper\) pairs"):
-        SymbolicTreeRegressor(prediction_bounds_on="box", prediction_bounds=(0, 1),
-                              prediction_box=[[1.0, 0.0]], method="exact").fit(X, y)
+    with pytest.raises(ValueError, match=r"prediction_bounds_on must be 'samples', 'box' or a box: "
+                                         r"finite \(lower, upper\) pairs"):
+        SymbolicTreeRegressor(prediction_bounds_on=[[1.0, 0.0]], prediction_bounds=(0, 1),
+                              method="exact").fit(X, y)
 
 
 def _clipped_model():
@@ -454,9 +455,9 @@ def test_the_issue_law_closes_and_shows_where_it_leaves_the_bound(monkeypatch):
 
 
 def test_a_law_still_leaving_the_bounds_after_the_last_round_is_not_certified(monkeypatch):
-    from sktree_symbolic import UncertifiedBoundsWarning, _estimator
+    from sktree_symbolic import UncertifiedBoundsWarning, _box
 
-    monkeypatch.setattr(_estimator, "MAX_BOX_ROUNDS", 1)
+    monkeypatch.setattr(_box, "MAX_BOX_ROUNDS", 1)
     X, y = _overshooting_data()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "prediction_bounds=.* bind", BoundBindingWarning)

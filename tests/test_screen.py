@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers._screen import split_scores
 
 
@@ -46,9 +47,9 @@ def test_greedy_screens_large_nodes_and_keeps_the_split():
     rng = np.random.default_rng(4)
     X = rng.uniform(-1, 1, size=(1500, 3))
     y = np.where(X[:, 1] > 0.3, 1.0 + X[:, 0], -X[:, 2]) + 0.01 * rng.normal(size=1500)
-    params = dict(max_depth=1, basis="linear", method="greedy", max_thresholds=16)
-    full = SymbolicTreeRegressor(screen_splits=None, **params).fit(X, y)
-    screened = SymbolicTreeRegressor(screen_splits=4, **params).fit(X, y)
+    params = dict(max_depth=1, basis="linear", max_thresholds=16)
+    full = SymbolicTreeRegressor(method=Greedy(screen_splits=None), **params).fit(X, y)
+    screened = SymbolicTreeRegressor(method=Greedy(screen_splits=4), **params).fit(X, y)
     assert screened.tree_.feature[0] == full.tree_.feature[0] == 1
     assert screened.tree_.threshold[0] == full.tree_.threshold[0]
     assert screened.objective_ == pytest.approx(full.objective_, rel=1e-9)
@@ -145,8 +146,8 @@ def _fit(X, y, screen, **params):
     from sktree_symbolic import SymbolicTreeRegressor
 
     params = {"split_penalty": 0.01, **params}
-    return SymbolicTreeRegressor(basis="linear", method="greedy", clip_bounds=CLIP,
-                                 screen_splits=screen, **params).fit(X, y)
+    return SymbolicTreeRegressor(basis="linear", method=Greedy(screen_splits=screen),
+                                 clip_bounds=CLIP, **params).fit(X, y)
 
 
 @pytest.mark.parametrize("noise", [0.0, 0.03])

@@ -226,12 +226,12 @@ def test_the_polish_keeps_the_better_of_two_solvers_when_its_re_solve_is_worse(m
     params = dict(max_depth=1, basis="linear", method="exact", split_penalty=1e-3, coef_penalty=1e-3)
     clean = SymbolicTreeRegressor(**params).fit(X, y)
     polishing = []
-    real_polish, real_solve = _estimator.SymbolicTreeRegressor._polish, _leaf.LeafProblem.solve
+    real_polish, real_solve = _estimator.polish, _leaf.LeafProblem.solve
 
-    def polish(self, *args):
+    def polish(*args):
         polishing.append(True)
         try:
-            return real_polish(self, *args)
+            return real_polish(*args)
         finally:
             polishing.pop()
 
@@ -241,7 +241,7 @@ def test_the_polish_keeps_the_better_of_two_solvers_when_its_re_solve_is_worse(m
             return cost * 1.01, coef
         return cost, coef
 
-    monkeypatch.setattr(_estimator.SymbolicTreeRegressor, "_polish", polish)
+    monkeypatch.setattr(_estimator, "polish", polish)
     monkeypatch.setattr(_leaf.LeafProblem, "solve", solve)
     model = SymbolicTreeRegressor(**params).fit(X, y)
     assert model.objective_ == pytest.approx(clean.objective_, rel=1e-9)

@@ -415,7 +415,7 @@ def test_certificates_solve_after_a_milp_fit_in_the_same_process():
     from sktree_symbolic.verify.polytope import Polytope
 
     X = np.linspace(0, 1, 12).reshape(-1, 1)
-    SymbolicTreeRegressor(method="milp", max_depth=1, basis="linear", threads=2).fit(X, X[:, 0])
+    SymbolicTreeRegressor(method="milp", max_depth=1, basis="linear", n_jobs=2).fit(X, X[:, 0])
     box = Polytope.from_box([[0.0, 2.0], [-1.0, 3.0]])
     value, where = box.support(np.array([1.0, 1.0]))
     assert value == pytest.approx(5.0) and where.tolist() == [2.0, 3.0]
