@@ -22,6 +22,10 @@ _LAZY = {
     "LinearBasis": ".basis",
     "FunctionBasis": ".basis",
     "TreePolicy": ".policy",
+    "Exact": ".methods",
+    "Greedy": ".methods",
+    "MILP": ".methods",
+    "ObliqueSplits": ".methods",
 }
 
 __all__ = [*_LAZY, "__version__"]

@@ -18,7 +18,14 @@ from ._fit_warnings import BoundBindingWarning, UncertifiedBoundsWarning
 from ._leaf import censored_targets, load_compiled_kernel
 from ._polish import check_objective, polish, warn_binding_bounds
 from ._problem import Deadline, TreeProblem, unscale_tree
-from ._settings import MOVED, check_moved, for_method, method_config, solver_settings
+from ._settings import (
+    MOVED,
+    RefuseMovedParameters,
+    check_moved,
+    for_method,
+    method_config,
+    solver_settings,
+)
 from ._validation import (
     as_bounds,
     check_basis_spread,
@@ -35,7 +42,7 @@ from .solvers import SOLVERS, choose_method, relative_gap, run, within_gap
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning", "UncertifiedBoundsWarning"]
 
 
-class SymbolicTreeRegressor(LawViewsMixin, RegressorMixin, BaseEstimator):
+class SymbolicTreeRegressor(RefuseMovedParameters, LawViewsMixin, RegressorMixin, BaseEstimator):
     """Optimal decision tree with a sparse nonlinear expression in every leaf.
 
     The method of "Discovering interpretable piecewise nonlinear model
@@ -277,9 +284,7 @@ default="samples"
         mip_gap=1e-4,
         n_jobs=None,
         verbose=False,
-        **moved,
     ):
-        check_moved(moved)  # a former parameter's name: an error naming its new place
         self.max_depth = max_depth
         self.basis = basis
         self.split_penalty = split_penalty

@@ -15,7 +15,7 @@ from dataclasses import replace
 from ._problem import SolverSettings
 from .methods import METHOD_CONFIGS, MILP, Greedy, ObliqueSplits
 
-__all__ = ["MOVED", "check_moved", "method_config", "solver_settings", "for_method",
+__all__ = ["MOVED", "check_moved", "RefuseMovedParameters", "method_config", "solver_settings", "for_method",
            "GREEDY_AUTO_THRESHOLDS"]
 
 MOVED = {
@@ -35,15 +35,25 @@ GREEDY_AUTO_THRESHOLDS = 32
 """``max_thresholds="auto"`` for the greedy fit: candidate thresholds per feature and node."""
 
 
-def check_moved(params, owner="SymbolicTreeRegressor"):
+def check_moved(params):
     """Raise ``TypeError`` for a former parameter's name, naming its new place."""
     for name in params:
         if name in MOVED:
             raise TypeError(f"{name!r} is now {MOVED[name]}; the user guide's 'Solvers and "
                             "their options' maps every former parameter to its new place.")
-    if params:
-        name = next(iter(params))
-        raise TypeError(f"{owner}.__init__() got an unexpected keyword argument {name!r}")
+
+
+class RefuseMovedParameters:
+    """A constructor given a former parameter's name raises the error of :func:`check_moved`.
+
+    The check sits in ``__new__`` so that ``__init__`` keeps the explicit
+    signature scikit-learn reads (no ``**kwargs``); any other unknown name
+    is Python's own ``TypeError`` from ``__init__``.
+    """
+
+    def __new__(cls, *args, **kwargs):
+        check_moved(kwargs)
+        return super().__new__(cls)
 
 
 def method_config(method):

@@ -21,7 +21,7 @@ from numbers import Integral, Real
 from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
 
-__all__ = ["Exact", "Greedy", "MILP", "ObliqueSplits", "MethodConfig"]
+__all__ = ["Exact", "Greedy", "MILP", "ObliqueSplits"]
 
 
 class MethodConfig(BaseEstimator):
