@@ -48,6 +48,7 @@ from _machine import machine_info
 from scaling import make_law
 
 from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers import greedy
 from sktree_symbolic.solvers._screen import split_scores
 
@@ -111,7 +112,7 @@ def family_law(n, p, seed, noisy, censored):
 
 
 def fit(X, y, screen, old=False, **params):
-    model = SymbolicTreeRegressor(method="greedy", screen_splits=screen, **params)
+    model = SymbolicTreeRegressor(method=Greedy(screen_splits=screen), **params)
     start, cpu = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -74,6 +74,7 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic.methods import Greedy
 
 GAINS = [np.array([2.0, 1.0, 0.5, -0.5, 0.3, -0.2]),
          np.array([-1.0, 1.5, -0.5, 0.8, -0.3, 0.4])]
@@ -99,16 +100,17 @@ CHECK_METHODS = [("exact", {}), ("greedy", {}), ("greedy", {"refine": "exact"}),
 
 
 def fit_one(method, X, y, depth, time_limit, keep_text=False, **extra):
+    greedy = {k: extra.pop(k) for k in ("refine", "refine_depth") if k in extra}
     model = SymbolicTreeRegressor(max_depth=depth, basis="polynomial", split_penalty=1e-3,
-                                  coef_penalty=1e-4, method=method, time_limit=time_limit,
-                                  **extra)
+                                  coef_penalty=1e-4, method=Greedy(**greedy) if greedy else method,
+                                  time_limit=time_limit, **extra)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, y)
-    label = method if not extra.get("refine") else f"{method}+{extra['refine']}"
-    if "refine_depth" in extra:
-        label += f"(r={'D' if extra['refine_depth'] is None else extra['refine_depth']})"
+    label = method if not greedy.get("refine") else f"{method}+{greedy['refine']}"
+    if "refine_depth" in greedy:
+        label += f"(r={'D' if greedy['refine_depth'] is None else greedy['refine_depth']})"
     row = {
         "method": label,
         "time": time.perf_counter() - start,

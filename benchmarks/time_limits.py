@@ -29,6 +29,7 @@ from _clock import PastTheDeadline  # noqa: E402
 
 from sktree_symbolic import SymbolicTreeRegressor  # noqa: E402
 from sktree_symbolic._leaf import load_compiled_kernel  # noqa: E402
+from sktree_symbolic.methods import MILP  # noqa: E402
 
 
 def data(n, seed):
@@ -53,8 +54,8 @@ def main():
             for seed in args.seeds:
                 X, y = data(n, seed)
                 for name, options in variants.items():
-                    model = SymbolicTreeRegressor(method="milp", max_depth=depth, basis="linear",
-                                                  time_limit=args.limit, solver_options=options)
+                    model = SymbolicTreeRegressor(method=MILP(options=options), max_depth=depth,
+                                                  basis="linear", time_limit=args.limit)
                     with PastTheDeadline(args.limit) as clock, warnings.catch_warnings():
                         warnings.simplefilter("ignore")
                         model.fit(X, y)

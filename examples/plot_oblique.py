@@ -7,7 +7,7 @@ affine inside the slanted band ``|K x| < 1`` and constant outside it. Its
 regions are cut by the two lines ``K x = +-1``, which no axis-aligned split
 follows: a tree of axis splits needs a staircase of many boxes to
 approximate them. With ``split_type="oblique"`` a split is a hyperplane
-``a . x >= b`` (at most ``max_split_features`` nonzero weights, the normal of
+``a . x >= b`` (at most ``ObliqueSplits(max_features=...)`` nonzero weights, the normal of
 unit length), and a depth-2 tree with affine leaves holds the law exactly.
 The gain is the LQR gain of the double integrator case study
 (``K = [0.5198, 0.9400]``).

@@ -25,6 +25,7 @@ EXAMPLES = sorted((ROOT / "examples").glob("plot_*.py"))
 # Module -> the public names its API section must list.
 PUBLIC_MODULES = [
     "sktree_symbolic",
+    "sktree_symbolic.methods",
     "sktree_symbolic.mpc",
     "sktree_symbolic.verify",
     "sktree_symbolic.embedded",
