@@ -19,9 +19,8 @@ from ._leaf import censored_targets, load_compiled_kernel
 from ._polish import check_objective, polish, warn_binding_bounds
 from ._problem import Deadline, TreeProblem, unscale_tree
 from ._settings import (
-    MOVED,
     RefuseMovedParameters,
-    check_moved,
+    check_set_params,
     for_method,
     method_config,
     solver_settings,
@@ -315,7 +314,7 @@ default="samples"
         -------
         self : SymbolicTreeRegressor
         """
-        check_moved({k: v for k, v in params.items() if k in MOVED})
+        check_set_params(self, params)
         return super().set_params(**params)
 
     # ------------------------------------------------------------------ fit

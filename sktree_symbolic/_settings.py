@@ -15,8 +15,8 @@ from dataclasses import replace
 from ._problem import SolverSettings
 from .methods import METHOD_CONFIGS, MILP, Greedy, ObliqueSplits
 
-__all__ = ["MOVED", "check_moved", "RefuseMovedParameters", "method_config", "solver_settings", "for_method",
-           "GREEDY_AUTO_THRESHOLDS"]
+__all__ = ["MOVED", "check_moved", "check_set_params", "RefuseMovedParameters", "method_config",
+           "solver_settings", "for_method", "GREEDY_AUTO_THRESHOLDS"]
 
 MOVED = {
     "prediction_box": "prediction_bounds_on=<array of shape (n_features, 2)>",
@@ -41,6 +41,20 @@ def check_moved(params):
         if name in MOVED:
             raise TypeError(f"{name!r} is now {MOVED[name]}; the user guide's 'Solvers and "
                             "their options' maps every former parameter to its new place.")
+
+
+def check_set_params(model, params):
+    """``set_params``'s errors: a former parameter's name (:func:`check_moved`), and a
+    nested name (``method__screen_splits``) whose outer parameter is a name, not an
+    object with fields."""
+    check_moved({k: v for k, v in params.items() if k in MOVED})
+    for key in params:
+        outer = key.split("__")[0]
+        value = params.get(outer, getattr(model, outer, None))
+        if "__" in key and isinstance(value, str):
+            raise ValueError(f"{key} sets a field of {outer}'s object, but {outer}={value!r} "
+                             "is a name; give the object, e.g. method=Greedy() or "
+                             "split_type=ObliqueSplits().")
 
 
 class RefuseMovedParameters:

@@ -72,6 +72,10 @@ def test_configs_are_sklearn_parameters_nested_in_the_estimator():
     assert params["method__screen_splits"] == 8 and params["split_type__max_features"] == 2
     model.set_params(method__refine="exact", split_type__margin=1e-3)
     assert model.method.refine == "exact" and model.split_type.margin == 1e-3
+    with pytest.raises(ValueError, match=re.escape(
+            "method__screen_splits sets a field of method's object, but method='greedy' is a "
+            "name; give the object")):
+        SymbolicTreeRegressor(method="greedy").set_params(method__screen_splits=8)
     copy = clone(model)
     assert copy.method is not model.method and copy.method.get_params() == model.method.get_params()
     assert repr(copy) == ("SymbolicTreeRegressor(method=Greedy(refine='exact', screen_splits=8),\n"
