@@ -159,9 +159,10 @@ class MILP(MethodConfig):
 
 
 class ObliqueSplits(MethodConfig):
-    """Hyperplane splits ``a . x >= b`` (``split_type=ObliqueSplits(...)``).
+    """Oblique splits, on a hyperplane of a few features (``split_type=ObliqueSplits()``).
 
-    ``split_type="oblique"`` is ``ObliqueSplits()``. The normal ``a`` is
+    A sample goes right when ``a @ x >= b``; ``split_type="oblique"`` is
+    ``ObliqueSplits()``. The normal ``a`` is
     scaled to unit Euclidean length in the user's units (user guide,
     "Oblique splits"); the MILP and the greedy fit take them, the exact search
     does not.
