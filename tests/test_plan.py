@@ -16,6 +16,7 @@ from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._tree import Leaf, Split, leaves_of
+from sktree_symbolic.methods import Greedy
 from sktree_symbolic.solvers import (
     FALLBACK_SHARE,
     LARGE_FALLBACK_SHARE,
@@ -117,13 +118,13 @@ def test_the_exact_completion_is_decided_by_the_plan(large):
     ("exact", dict(split_type="oblique"), None,
      "split_type='oblique' is solved by method='milp' (certified) or method='greedy'; the "
      "exact search enumerates axis-aligned splits only"),
-    ("greedy", dict(refine="milp"), None, "refine='milp' needs a time_limit"),
+    ("greedy", dict(refine="milp"), None, "method=Greedy(refine='milp') needs a time_limit"),
     ("greedy", dict(refine="milp", solver="appsi_highs"), 5.0,
      "got time_limit=5, solver='appsi_highs'"),
     ("greedy", dict(refine="exact", split_type="oblique"), None,
      "refine='exact' runs the exact search, which enumerates axis-aligned splits only"),
     ("auto", dict(solver="no_such_solver"), None,
-     "solver='no_such_solver' is not available through Pyomo on this machine"),
+     "method=MILP(solver='no_such_solver'): not available through Pyomo on this machine"),
     ("exact", dict(solver_options={"mip_max_nodez": 1}), None,
      "solver_options: 'mip_max_nodez' is not a HiGHS option. Did you mean 'mip_max_nodes'"),
 ])
@@ -270,7 +271,10 @@ def test_the_estimators_stages_are_the_plans(kwargs):
     y = np.abs(X[:, 0] - 0.5) + X[:, 1]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        model = SymbolicTreeRegressor(max_depth=2, basis="linear", **kwargs).fit(X, y)
+        estimator_kwargs = dict(kwargs)
+        if estimator_kwargs.pop("refine", None):
+            estimator_kwargs["method"] = Greedy(refine=kwargs["refine"])
+        model = SymbolicTreeRegressor(max_depth=2, basis="linear", **estimator_kwargs).fit(X, y)
     problem = tree_problem(X, y, max_depth=2, time_limit=kwargs.get("time_limit"),
                            refine=kwargs.get("refine"))
     names = [s.name for s in plan(problem, kwargs["method"]).stages]

@@ -287,9 +287,10 @@ class Plan:
             limit = problem.deadline.time_limit
             got = "no time_limit" if limit is None else f"time_limit={limit:.4g}"
             raise ValueError(
-                "refine='milp' needs a time_limit (the MILP of a problem large enough "
-                "for the greedy fit rarely closes its gap) and solver='highs' (the only "
-                f"one started from the greedy tree); got {got}, solver={settings.solver!r}."
+                "method=Greedy(refine='milp') needs a time_limit (the MILP of a problem "
+                "large enough for the greedy fit rarely closes its gap) and the MILP solver "
+                "'highs' (the only one started from the greedy tree); got "
+                f"{got}, solver={settings.solver!r}."
             )
         if settings.solver not in _HIGHS_NAMES or settings.solver_options:
             get_solver("milp").check_settings(settings)

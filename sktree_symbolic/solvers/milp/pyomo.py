@@ -62,7 +62,7 @@ def check_pyomo_solver(name):
     """Raise ``ValueError`` if Pyomo cannot reach ``name``."""
     if not _available(name):
         raise ValueError(
-            f"solver={name!r} is not available through Pyomo on this machine. Available: "
+            f"method=MILP(solver={name!r}): not available through Pyomo on this machine. Available: "
             f"{available_solvers()}. Install the solver (and its Pyomo interface) or pick one "
             "of those."
         )
