@@ -1,38 +1,7 @@
-"""What every benchmark records about the machine it ran on."""
+"""What every benchmark records about the machine it ran on: now in ``_common``.
 
-import datetime
-import os
-import platform
+Kept for the scripts that still import it from here (``case_studies.py``);
+new code imports :func:`_common.machine_info`.
+"""
 
-
-def cpu_model():
-    """The processor's model name (``/proc/cpuinfo``), or platform's guess."""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def machine_info(**extra):
-    """CPU, core count, Python, load average and date, plus ``extra`` fields.
-
-    The load average is part of the record because two CPU-bound processes on
-    two cores halve each other's speed.
-    """
-    try:
-        load = os.getloadavg()
-    except OSError:
-        load = None
-    return {
-        "cpu": cpu_model(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "load_average": load,
-        "date": datetime.date.today().isoformat(),
-        **extra,
-    }
+from _common import cpu_model, machine_info  # noqa: F401

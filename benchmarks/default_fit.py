@@ -20,7 +20,7 @@ import time
 import warnings
 
 import numpy as np
-from _machine import machine_info
+from _common import machine_info
 
 from sktree_symbolic import SymbolicTreeRegressor
 

@@ -27,7 +27,7 @@ import numpy as np
 import sympy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _machine import machine_info  # noqa: E402
+from _common import machine_info  # noqa: E402
 
 from sktree_symbolic import SymbolicTreeRegressor  # noqa: E402
 from sktree_symbolic._tree import Leaf, Split, SymbolicTree  # noqa: E402

@@ -21,7 +21,7 @@
    features at depth 3, linear leaves, all thresholds: the two alternated
    ``--repeats`` times, median wall times, their ratio, leaf LPs, and
    whether the trees are the same (``--jobs-thresholds T``: each feature
-   snapped to ``T`` thresholds first, as in ``peers.py``); and the small searches the size rule
+   snapped to ``T`` thresholds first, ``_common.snap``); and the small searches the size rule
    keeps in one process (``PARALLEL_MIN_WORK``), timed both ways with the
    rule off (``parallel_min_work=0``).
 
@@ -39,14 +39,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import os
-import platform
 import time
 import warnings
 
 import numpy as np
+from _common import SETTINGS, cstr_grid_labels, fmt, machine_info, snap, synthetic_data
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
@@ -54,34 +53,10 @@ from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import exact, milp
 
-SETTINGS = {
-    "paper-reproduction": dict(split_penalty=2e-4, coef_penalty=2e-4),
-    "as-printed": dict(split_penalty=1e-2, coef_penalty=1e-2),
-}
 COEF_BOUNDS = (-100.0, 100.0)
 PREDICTION_BOUNDS = (-1000.0, 1000.0)
 N_JOBS = 1
 """Processes of every exact search of this script (``--n-jobs``; ``exact.solve(n_jobs=...)``)."""
-
-
-def cstr_data(n_states):
-    """States and first MPC moves of the paper's reactor on an even grid."""
-    from sktree_symbolic.mpc import generate_dataset, grid_states, isothermal_cstr
-
-    case = isothermal_cstr()
-    data = generate_dataset(case.controller, grid_states(case.state_bounds, n_states),
-                            progress=False)
-    return np.asarray(data.X, dtype=np.float64), np.asarray(data.U[:, 0], dtype=np.float64)
-
-
-def synthetic_data(n_samples, n_features, seed=0):
-    """A saturated piecewise-nonlinear law of ``n_features`` states."""
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(0.1, 0.9, size=(n_samples, n_features))
-    drive = 4.0 * (X[:, 0] - 0.5) + (np.sin(6.0 * X[:, 1]) if n_features > 1 else 0.0)
-    if n_features > 2:
-        drive = drive + 2.0 * np.abs(X[:, 2] - 0.4)
-    return X, np.clip(drive, -1.0, 1.0)
 
 
 def _problem(X, Phi, y, depth, split_penalty, coef_penalty, time_limit):
@@ -130,7 +105,7 @@ def _gap(objective, bound):
 
 
 def paper_problem(repeats, milp_time_limit, milp_repeats=1):
-    X, y = cstr_data(50)
+    X, y = cstr_grid_labels(50)
     Phi = np.asarray(make_basis("paper").fit(X).transform(X))
     rows = []
     for name, params in SETTINGS.items():
@@ -190,7 +165,7 @@ def scaling(ns, depths, features, time_limit, milp_max_size):
 
 
 def big_one_feature(n, repeats):
-    X, y = cstr_data(n)
+    X, y = cstr_grid_labels(n)
     Phi = np.asarray(make_basis("paper").fit(X).transform(X))
     out = []
     for name, params in SETTINGS.items():
@@ -218,7 +193,7 @@ def dual_bounds_ab(repeats):
     leaf LPs, subproblems, gaps discarded and leaf LPs skipped by the dual
     bounds, and wall time.
     """
-    X, y = cstr_data(50)
+    X, y = cstr_grid_labels(50)
     Phi = np.asarray(make_basis("paper").fit(X).transform(X))
     cases = [(f"paper {name}", X, Phi, y, 2, params, repeats) for name, params in SETTINGS.items()]
     X2, y2 = synthetic_data(200, 2)
@@ -261,10 +236,6 @@ def jobs_ab(repeats, n_jobs, thresholds=0):
     """
     X, y = synthetic_data(200, 2)
     if thresholds:  # peers.py's snapping: T + 1 training-quantile levels per feature
-        try:
-            from benchmarks.peers import snap
-        except ImportError:  # pragma: no cover - run as a script
-            from peers import snap
         X = snap(X, X, thresholds)[0]
     Phi = np.asarray(make_basis("linear").fit(X).transform(X))
     params = SETTINGS["paper-reproduction"]
@@ -304,13 +275,9 @@ kernel where numba is installed."""
 
 def _goal_problems():
     """The problems of issue 15's goals: (name, X, Phi, y, depth, params, goal text)."""
-    try:
-        from benchmarks.peers import snap
-    except ImportError:  # pragma: no cover - run as a script
-        from peers import snap
-    X50, y50 = cstr_data(50)
+    X50, y50 = cstr_grid_labels(50)
     P50 = np.asarray(make_basis("paper").fit(X50).transform(X50))
-    X1k, y1k = cstr_data(1000)
+    X1k, y1k = cstr_grid_labels(1000)
     P1k = np.asarray(make_basis("paper").fit(X1k).transform(X1k))
     X2, y2 = synthetic_data(200, 2)
     X32 = snap(X2, X2, 32)[0]
@@ -339,10 +306,8 @@ def goals(repeats, n_jobs, milp_time_limit):
     objective; the row records it and the tree's shape. The compiled
     kernel's one-time load per process is timed first, apart from the fits.
     """
-    try:
-        from benchmarks.peers import run_streed
-    except ImportError:  # pragma: no cover - run as a script
-        from peers import run_streed
+    from peers import run_streed  # one way only: peers imports no other script
+
     from sktree_symbolic import _leaf
 
     problems = _goal_problems()
@@ -413,7 +378,7 @@ def goals_markdown(rows, n_jobs):
     for r in rows:
         cells = " | ".join(f"{r[f'time_{e}_{j}']:.3f} s" for e, j in cols)
         lines.append(f"| {r['problem']} | {cells} | {r['milp_time']:.2f} s | "
-                     f"{_fmt(r['streed_time'], '.3f')} s | {r['goal']} |")
+                     f"{fmt(r['streed_time'], '.3f')} s | {r['goal']} |")
     return "\n".join(lines)
 
 
@@ -447,15 +412,11 @@ def jobs_rule(repeats, n_jobs):
     return rows
 
 
-def _fmt(value, spec):
-    return "-" if value is None else format(value, spec)
-
-
 def _scaling_line(r):
     milp_part = (f"{r['milp_status']:>8}" if r["milp_status"] == "skipped" else
-                 f"{r['milp_time']:8.2f} {r['milp_status'][:12]:>12} {_fmt(r['milp_gap'], '.2e'):>9}")
+                 f"{r['milp_time']:8.2f} {r['milp_status'][:12]:>12} {fmt(r['milp_gap'], '.2e'):>9}")
     return (f"{r['n_features']:>2} {r['n_samples']:>5} {r['depth']:>2} | {r['exact_time']:8.3f} "
-            f"{'opt' if r['exact_optimal'] else 'limit':>5} {_fmt(r['exact_gap'], '.2e'):>9} "
+            f"{'opt' if r['exact_optimal'] else 'limit':>5} {fmt(r['exact_gap'], '.2e'):>9} "
             f"{r['exact_leaf_lps']:>7} | {milp_part}")
 
 
@@ -487,7 +448,7 @@ def markdown(paper, table, big):
     for r in paper:
         out.append(f"| {r['setting']} | {r['exact_time']:.3f} | {r['exact_leaf_lps']} | "
                    f"{r['milp_time']:.2f} | {r['seeded_milp_time']:.2f} | {r['ratio']:.0f} | "
-                   f"{r['exact_objective']:.10f} | {_fmt(r['milp_objective'], '.10f')} |")
+                   f"{r['exact_objective']:.10f} | {fmt(r['milp_objective'], '.10f')} |")
     if table:
         out += ["", "| features | N | depth | exact (s) | exact end | exact gap | leaf LPs "
                 "| MILP (s) | MILP end | MILP gap |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -496,10 +457,10 @@ def markdown(paper, table, big):
             milp_cells = "- | skipped | -"
         else:
             end = "optimal" if r["milp_status"] == "convergenceCriteriaSatisfied" else "time limit"
-            milp_cells = f"{r['milp_time']:.2f} | {end} | {_fmt(r['milp_gap'], '.3g')}"
+            milp_cells = f"{r['milp_time']:.2f} | {end} | {fmt(r['milp_gap'], '.3g')}"
         out.append(f"| {r['n_features']} | {r['n_samples']} | {r['depth']} | {r['exact_time']:.3f} | "
                    f"{'optimal' if r['exact_optimal'] else 'time limit'} | "
-                   f"{_fmt(r['exact_gap'], '.3g')} | {r['exact_leaf_lps']} | {milp_cells} |")
+                   f"{fmt(r['exact_gap'], '.3g')} | {r['exact_leaf_lps']} | {milp_cells} |")
     growth = growth_exponents(table)
     if growth:
         out += ["", "| features | depth | N range (exact optimal) | time ~ N^k: k | leaf LPs ~ N^k: k |",
@@ -562,7 +523,7 @@ def main(argv=None):
         for r in paper:
             print(f"{r['setting']:<20} {r['exact_time']:8.3f} {r['exact_leaf_lps']:>5} "
                   f"{r['milp_time']:8.2f} {r['seeded_milp_time']:9.2f} {r['ratio']:6.1f} "
-                  f"{r['exact_objective']:14.10f} {_fmt(r['objective_diff'], '.1e'):>8}")
+                  f"{r['exact_objective']:14.10f} {fmt(r['objective_diff'], '.1e'):>8}")
     if "scaling" in args.parts:
         print(f"\n== Scaling (synthetic law, polynomial basis, time limit {args.time_limit:g} s) ==")
         print(" p     N  D |  exact s   end       gap     LPs |   MILP s       status       gap")
@@ -591,10 +552,7 @@ def main(argv=None):
     if args.markdown:
         print("\n" + markdown(paper, table, big))
     if args.out:
-        meta = dict(date=_dt.datetime.now().isoformat(timespec="seconds"),
-                    machine=platform.platform(), cpus=os.cpu_count(),
-                    processor=platform.processor(), python=platform.python_version(),
-                    args=vars(args))
+        meta = machine_info(args=vars(args))
         with open(args.out, "w") as fh:
             json.dump(dict(meta=meta, paper=paper, scaling=table, one_feature=big,
                            dual_bounds=bounds, jobs=jobs, goals=goal_rows), fh, indent=1)

@@ -44,8 +44,7 @@ import warnings
 from contextlib import contextmanager
 
 import numpy as np
-from _machine import machine_info
-from scaling import make_law
+from _common import machine_info, make_law
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.solvers import greedy

@@ -41,7 +41,7 @@ import sys
 import time
 
 import numpy as np
-from _machine import machine_info
+from _common import cstr_grid_labels, machine_info
 from paper_milp import ArrayModel, build_paper_milp, literal_tree
 
 from sktree_symbolic._leaf import LeafProblem
@@ -61,14 +61,6 @@ PAPER = {"constraints": 3662, "variables": 1615, "binary": 363, "time_s": 3.4}
 # HiGHS's own values of the two search options the package changes.
 HIGHS_OWN = {"mip_allow_cut_separation_at_nodes": True, "mip_pscost_minreliable": 8,
              "mip_heuristic_run_rins": True}
-
-
-def paper_data(n=50):
-    from sktree_symbolic.mpc import generate_dataset, grid_states, isothermal_cstr
-
-    case = isothermal_cstr()
-    data = generate_dataset(case.controller, grid_states(case.state_bounds, n), progress=False)
-    return data.X, data.U[:, 0]
 
 
 def paper_problem(X, y, pen, args, options=None, time_limit=None):
@@ -174,7 +166,7 @@ SUITE = [(60, 2, 1, 2), (40, 1, 2, 2), (40, 2, 2, 2), (30, 1, 1, 3), (50, 3, 1, 
 
 
 def run_suite(args):
-    from scaling import make_law
+    from _common import make_law
 
     rows = []
     print("| samples | features | outputs | depth | HiGHS settings | solve (s) | optimal "
@@ -236,7 +228,7 @@ def main(argv=None):
             json.dump({"suite": rows, "machine": info}, fh, indent=2)
         return
     pen = SETTINGS[args.setting]
-    X, y = paper_data()
+    X, y = cstr_grid_labels(50)
     Phi = make_basis("paper").fit(X).transform(X)
     fit_ours(X, y, pen, None, args)  # warms up imports and HiGHS
     variants = [

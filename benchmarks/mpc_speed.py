@@ -44,7 +44,7 @@ import sys
 import time
 
 import numpy as np
-from _machine import machine_info
+from _common import machine_info, timed
 
 
 def _machine():
@@ -142,12 +142,6 @@ def bench_closed_loop(case):
 VDV_LAW_BOX = [[0.3, 1.3], [0.3, 0.9], [110.0, 140.0], [100.0, 140.0], [5.0, 100.0], [-8500.0, 0.0]]
 
 
-def _timed(fn):
-    t0 = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t0
-
-
 def bench_engines(case_name, n_states, chunk_size, repeats, seed):
     import shutil
     import tempfile
@@ -173,7 +167,7 @@ def bench_engines(case_name, n_states, chunk_size, repeats, seed):
         # the engines take turns in every round, so that a change of load hits them alike
         for _ in range(repeats):
             for key, kw in engines.items():
-                data[key], wall = _timed(lambda kw=kw: generate_dataset(
+                data[key], wall, _ = timed(lambda kw=kw: generate_dataset(
                     mpc, states, progress=False, chunk_size=chunk_size, **kw))
                 walls[key].append(wall)
     serial = data["1 job"]
@@ -191,12 +185,12 @@ def bench_engines(case_name, n_states, chunk_size, repeats, seed):
     tmp = tempfile.mkdtemp(prefix="mpc_speed_store_")
     try:
         store = os.path.join(tmp, "labels")
-        stored, wall = _timed(lambda: generate_dataset(mpc, states, n_jobs=1, progress=False,
+        stored, wall, _ = timed(lambda: generate_dataset(mpc, states, n_jobs=1, progress=False,
                                                        chunk_size=chunk_size, store=store))
         chunks = sorted(f for f in os.listdir(store) if f.startswith("chunk-"))
         for f in chunks[::2]:
             os.remove(os.path.join(store, f))
-        resumed, resume_wall = _timed(lambda: generate_dataset(mpc, states, n_jobs=1, progress=False,
+        resumed, resume_wall, _ = timed(lambda: generate_dataset(mpc, states, n_jobs=1, progress=False,
                                                                chunk_size=chunk_size, store=store))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

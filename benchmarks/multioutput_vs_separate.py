@@ -17,13 +17,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import time
 import warnings
 
 import numpy as np
-from scaling import make_law
+from _common import machine_info, make_law
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.multioutput import MultiOutputRegressor
 
@@ -88,8 +87,7 @@ def main(argv=None):
               f"{r['shared_time']:.1f} | {r['separate_time']:.1f} |", flush=True)
     if args.out:
         with open(args.out, "w") as fh:
-            json.dump({"date": datetime.datetime.now().isoformat(timespec="seconds"),
-                       "args": vars(args), "rows": rows}, fh, indent=1)
+            json.dump({"machine": machine_info(), "args": vars(args), "rows": rows}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Our exact search and greedy fit beside STreeD (``pystreed``, optional) on the same data.
 
-The data: ``exact_vs_milp.synthetic_data`` (a saturated piecewise law of 2
+The data: ``_common.synthetic_data`` (a saturated piecewise law of 2
 states, uniform in [0.1, 0.9]^2), ``--n`` training samples and 2000 test
 samples (another seed), linear leaves (basis ``"linear"``: ``1, x0, x1``),
 depth ``--depth``. With ``--thresholds T`` every feature is first snapped to
@@ -30,34 +30,15 @@ processes, greedy's threads); STreeD runs as it does by default.
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
-import os
 import time
 import warnings
 
 import numpy as np
+from _common import SETTINGS, fmt, machine_info, snap, synthetic_data
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
-
-try:  # the script also runs as ``python benchmarks/peers.py``
-    from benchmarks.exact_vs_milp import SETTINGS, synthetic_data
-except ImportError:  # pragma: no cover
-    from exact_vs_milp import SETTINGS, synthetic_data
-
-
-def snap(X_train, X_test, n_thresholds):
-    """Both sets with each feature snapped to ``n_thresholds + 1`` training-quantile levels."""
-    levels = np.linspace(0.0, 1.0, n_thresholds + 1)
-    out = []
-    for X in (X_train, X_test):
-        Z = np.empty_like(X)
-        for f in range(X.shape[1]):
-            grid = np.quantile(X_train[:, f], levels)
-            Z[:, f] = grid[np.abs(X[:, f][:, None] - grid[None, :]).argmin(axis=1)]
-        out.append(Z)
-    return out
 
 
 def errors(model, X, y):
@@ -103,10 +84,6 @@ def run_streed(X, y, X_test, y_test, depth, n_thresholds, time_limit):
                 train_mae=train[0], train_mse=train[1], test_mae=test[0], test_mse=test[1])
 
 
-def _fmt(value, spec):
-    return "-" if value is None else format(value, spec)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=200, help="training samples")
@@ -134,14 +111,13 @@ def main(argv=None):
         if "error" in row:
             print(f"{row['method']:>14}: {row['error']}", flush=True)
             continue
-        print(f"{row['method']:>14} {row['time']:9.3f} s  objective {_fmt(row['objective'], '.6g'):>9}"
-              f"  proven {str(row['proven']):>5}  leaves {_fmt(row['leaves'], 'd'):>3}"
+        print(f"{row['method']:>14} {row['time']:9.3f} s  objective {fmt(row['objective'], '.6g'):>9}"
+              f"  proven {str(row['proven']):>5}  leaves {fmt(row['leaves'], 'd'):>3}"
               f"  train MAE {row['train_mae']:.4f} MSE {row['train_mse']:.5f}"
               f"  test MAE {row['test_mae']:.4f} MSE {row['test_mse']:.5f}"
-              f"  jobs {_fmt(row.get('jobs'), 'd')}", flush=True)
-    info = dict(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                cpus=os.cpu_count(), load=os.getloadavg(), args=vars(args), rows=rows)
-    print(f"# {info['date']}, {info['cpus']} CPUs, load {info['load'][0]:.1f}")
+              f"  jobs {fmt(row.get('jobs'), 'd')}", flush=True)
+    info = machine_info(args=vars(args), rows=rows)
+    print(f"# {info['date']}, {info['cores']} CPUs, load {info['load_average'][0]:.1f}")
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(info, fh, indent=1)

@@ -36,7 +36,7 @@ import time
 import timeit
 
 import numpy as np
-from _machine import machine_info
+from _common import machine_info
 
 
 def _machine():

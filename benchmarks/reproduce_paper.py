@@ -28,23 +28,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+from _common import SETTINGS, machine_info, timed
+from _common import fmt as _fmt
 from sklearn.base import clone
-
-SETTINGS = {
-    # our reading of the paper, which reproduces its Table 1: penalties on the
-    # mean error equal to 1e-2 on the summed error of 50 samples
-    "paper-reproduction": dict(split_penalty=2e-4, coef_penalty=2e-4),
-    # lambda_c = lambda_m = 1e-2 on the mean error, as printed
-    "as-printed": dict(split_penalty=1e-2, coef_penalty=1e-2),
-}
 
 # numbers reported in the paper
 PAPER = {
@@ -178,12 +170,6 @@ def _size(est):
                 n_binary=num(est.n_binary_))
 
 
-def time_solve(estimator, X, y):
-    t0 = time.perf_counter()
-    estimator.fit(X, y)
-    return time.perf_counter() - t0
-
-
 def run(args):
     from sktree_symbolic.mpc import (
         generate_dataset,
@@ -213,7 +199,7 @@ def run(args):
     models, method = build_models(args, penalties)
     results = {}
     for name, est in models.items():
-        fit_time = time_solve(est, Xtr, ytr)
+        _, fit_time, _ = timed(est.fit, Xtr, ytr)
         pred_te = np.asarray(est.predict(Xte), dtype=float).ravel()
         pred_tr = np.asarray(est.predict(Xtr), dtype=float).ravel()
         r = {
@@ -233,7 +219,7 @@ def run(args):
         if name == "symbolic_tree" and r["method"] != "milp":
             # the MILP's size, time and gap on the same problem, for the paper's comparison
             milp_est = clone(est).set_params(method="milp")
-            milp_fit = time_solve(milp_est, Xtr, ytr)
+            _, milp_fit, _ = timed(milp_est.fit, Xtr, ytr)
             r["milp"] = dict(
                 fit_time_s=milp_fit, solve_time_s=float(milp_est.solve_time_),
                 objective=float(milp_est.objective_), objective_bound=float(milp_est.objective_bound_),
@@ -303,8 +289,7 @@ def run(args):
         "mae_ratio_to_symbolic_tree": ratios,
         "goals": goals,
         "paper": PAPER,
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
-                    "cpus": os.cpu_count(), "processor": platform.processor()},
+        "machine": machine_info(),
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command": "python benchmarks/reproduce_paper.py " + " ".join(sys.argv[1:]),
     }
@@ -316,11 +301,7 @@ def run(args):
 
 
 def fmt(v, spec=".4g"):
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    return format(v, spec)
+    return _fmt(v, spec, none="–")
 
 
 def markdown(out):

@@ -60,37 +60,17 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
 import resource
 import subprocess
 import sys
 import time
 import warnings
 
-import numpy as np
+from _common import machine_info, make_law
 from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import SymbolicTreeRegressor
-
-GAINS = [np.array([2.0, 1.0, 0.5, -0.5, 0.3, -0.2]),
-         np.array([-1.0, 1.5, -0.5, 0.8, -0.3, 0.4])]
-SCALES = [1.0, 50.0]
-
-
-def make_law(n, p, n_outputs, seed=0):
-    """States and the saturated control actions (see the module docstring)."""
-    rng = np.random.RandomState(seed)
-    X = rng.uniform(-1.0, 1.0, size=(n, p))
-    cols = []
-    for o in range(n_outputs):
-        v = X @ GAINS[o][:p] + 0.5 * X[:, 0] * X[:, p - 1] - 0.3 * X[:, o % p] ** 2
-        cols.append(SCALES[o] * np.clip(v, -1.0, 1.0))
-    Y = np.column_stack(cols)
-    return X, (Y[:, 0] if n_outputs == 1 else Y)
-
 
 GREEDY_VARIANTS = {"greedy": {}, "greedy+exact": {"refine": "exact"},
                    "greedy+milp": {"refine": "milp"}}
@@ -314,8 +294,7 @@ def main(argv=None):
         args.ns, args.features, args.depths, args.outputs = [200], [1, 2], [2], [1, 2]
         args.small_ns, args.time_limit, args.parts = [40], 5.0, ["small", "grid"]
     SymbolicTreeRegressor()  # imports outside the timings
-    result = {"date": datetime.datetime.now().isoformat(timespec="seconds"),
-              "machine": platform.platform(), "cpus": os.cpu_count(), "args": vars(args)}
+    result = {"machine": machine_info(), "args": vars(args)}
     all_methods = [("greedy", {}), ("exact", {}), ("milp", {})]
     if "small" in args.parts:
         print("== greedy against the exact optimum (p n D outputs) ==")

@@ -17,18 +17,15 @@ Usage::
 import argparse
 import json
 import statistics
-import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
-from _machine import machine_info
+from _common import machine_info
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from _clock import PastTheDeadline  # noqa: E402
-
-from sktree_symbolic import SymbolicTreeRegressor  # noqa: E402
-from sktree_symbolic._leaf import load_compiled_kernel  # noqa: E402
+from sktree_symbolic import SymbolicTreeRegressor
+from sktree_symbolic._leaf import load_compiled_kernel
+from sktree_symbolic.testing import PastTheDeadline
 
 
 def data(n, seed):

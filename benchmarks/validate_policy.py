@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import machine_info  # noqa: E402
+from _common import SETTINGS, cstr_grid_labels, machine_info  # noqa: E402
 
 CASES = ("double_integrator", "isothermal_cstr", "exothermic_cstr", "van_de_vusse_cstr")
 
@@ -57,16 +57,11 @@ def parse_args(argv=None):
 
 def paper_law():
     """The paper's depth-2 tree (Table 1), fitted on 50 grid labels with the reproduction's settings."""
-    from reproduce_paper import SETTINGS
-
     from sktree_symbolic import SymbolicTreeRegressor
-    from sktree_symbolic.mpc import generate_dataset, grid_states, isothermal_cstr
 
-    case = isothermal_cstr()
-    data = generate_dataset(case.controller, grid_states(case.state_bounds, 50), progress=False)
     model = SymbolicTreeRegressor(max_depth=2, basis="paper", coef_bound=100, prediction_bounds=(-1000, 1000),
                                   method="exact", **SETTINGS["paper-reproduction"])
-    model.fit(data.X, data.U[:, 0])
+    model.fit(*cstr_grid_labels(50))
     return {"symbolic_tree": model.as_policy("python")}
 
 

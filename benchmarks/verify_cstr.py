@@ -21,7 +21,7 @@ import json
 import time
 
 import numpy as np
-from _machine import machine_info
+from _common import machine_info
 
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic.mpc import exothermic_cstr

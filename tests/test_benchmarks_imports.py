@@ -1,0 +1,98 @@
+"""The benchmark scripts' imports: no circle among them, and none of ``tests/``.
+
+Read from the source (``ast``), so no script runs: a script imports another by
+its file name (``from _common import ...``, also inside a function or a
+``try``); an import of ``tests`` or of a module of ``tests/`` (``_clock``,
+``brute_force``, ...), or a ``sys.path`` entry naming the tests folder, is a
+benchmark depending on the tests.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCHMARKS = ROOT / "benchmarks"
+TEST_MODULES = {p.stem for p in (ROOT / "tests").rglob("*.py")} | {"tests"}
+
+
+def imported_names(source):
+    """Top-level module names ``source`` imports (``benchmarks.x`` counts as ``x``)."""
+    names = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            modules = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            modules = [node.module]
+        else:
+            continue
+        for module in modules:
+            parts = module.split(".")
+            names.add(parts[1] if parts[0] == "benchmarks" and len(parts) > 1 else parts[0])
+    return names
+
+
+def path_entries_into_tests(source):
+    """The ``sys.path.insert``/``append`` calls of ``source`` whose argument names ``tests``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr in {"insert", "append"}
+                and ast.unparse(node.func.value) == "sys.path"
+                and '"tests"' in ast.unparse(node).replace("'", '"')):
+            found.append(ast.unparse(node))
+    return found
+
+
+def import_graph(folder):
+    """``{script: set of scripts of folder it imports}``."""
+    sources = {p.stem: p.read_text() for p in sorted(folder.glob("*.py"))}
+    return {name: imported_names(src) & (set(sources) - {name}) for name, src in sources.items()}
+
+
+def find_cycle(graph):
+    """One import circle of ``graph`` as a list ``[a, b, ..., a]``, or None."""
+    state = {}
+
+    def visit(node, path):
+        state[node] = "open"
+        path.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state:
+                cycle = visit(nxt, path)
+                if cycle:
+                    return cycle
+        state[node] = "done"
+        path.pop()
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            cycle = visit(node, [])
+            if cycle:
+                return cycle
+    return None
+
+
+def test_the_cycle_finder_finds_a_circle_and_only_a_circle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+    assert imported_names("def f():\n    try:\n        from benchmarks.peers import snap\n"
+                          "    except ImportError:\n        import peers\n") == {"peers"}
+
+
+def test_no_import_circle_among_the_benchmarks():
+    graph = import_graph(BENCHMARKS)
+    assert "_common" in graph and graph["_common"] == set()  # the shared module imports no script
+    cycle = find_cycle(graph)
+    assert cycle is None, "benchmarks import each other in a circle: " + " -> ".join(cycle)
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in BENCHMARKS.glob("*.py")))
+def test_no_benchmark_imports_the_tests(script):
+    source = (BENCHMARKS / script).read_text()
+    assert not imported_names(source) & TEST_MODULES, f"{script} imports from tests/"
+    assert not path_entries_into_tests(source), f"{script} puts tests/ on sys.path"
