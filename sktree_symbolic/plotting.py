@@ -114,8 +114,9 @@ def plot_tree(model, ax=None, precision=3, latex=True, terms_per_line=3, fontsiz
     >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
     >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
     >>> ax = plot_tree(model)
-    >>> [t.get_text() for t in ax.texts if t.get_gid() in ("split-0", "leaf-1")]
-    ['$x_{0} < 1$', '$y = 2 x_{0}$\\nsamples: 6']
+    >>> texts = {t.get_gid(): t.get_text() for t in ax.texts}
+    >>> texts["split-0"], texts["leaf-1"]
+    ('$x_{0} < 1$', '$y = 2 x_{0}$\\nsamples: 6')
     """
     check_is_fitted(model, "tree_")
     precision = _check_precision(precision, allow_none=False)

@@ -149,8 +149,8 @@ def to_casadi(model, function_name="control_law"):
     >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
     >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
     >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
-    >>> f = to_casadi(model)  # doctest: +SKIP
-    >>> float(f(0.25)), float(f(1.5))  # doctest: +SKIP
+    >>> f = to_casadi(model)
+    >>> float(f(0.25)), float(f(1.5))
     (0.5, 3.0)
     """
     check_is_fitted(model, "tree_")

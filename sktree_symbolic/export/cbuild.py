@@ -199,8 +199,8 @@ def compile_c(code, compiler=None, flags=("-O2",), directory=None):
     >>> X = np.linspace(0, 2, 12).reshape(-1, 1)
     >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
     >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
-    >>> law = compile_c(model.to_c())  # doctest: +SKIP
-    >>> law([0.5]), law([1.5])  # doctest: +SKIP
+    >>> law = compile_c(model.to_c())
+    >>> law([0.5]), law([1.5])
     (1.0, 3.0)
     """
     if not isinstance(code, CCode):

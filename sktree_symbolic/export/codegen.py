@@ -884,7 +884,7 @@ def to_python(model, function_name="control_law"):
     >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
     >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
     >>> law = compile_python(model.to_python())
-    >>> law([0.5]), law([1.5])  # doctest: +SKIP
+    >>> law([0.5]), law([1.5])
     (1.0, 3.0)
     """
     check_is_fitted(model, "tree_")
@@ -1135,8 +1135,11 @@ def to_c(model, function_name="control_law", dtype="double", box=None, layout="u
     >>> y = np.where(X[:, 0] < 1, 2 * X[:, 0], 3.0)
     >>> model = SymbolicTreeRegressor(max_depth=1, basis="linear", coef_penalty=0).fit(X, y)
     >>> code = model.to_c()
-    >>> print(code.header.splitlines()[-6])  # doctest: +SKIP
+    >>> for line in code.header.splitlines():
+    ...     if line.startswith(("double", "void")):
+    ...         print(line)
     double control_law(const double *x);
+    void control_law_batch(const double *X, double *Y, size_t n);
     """
     from .fixed import fixed_point_law, parse_fixed_dtype
 
