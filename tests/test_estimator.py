@@ -15,7 +15,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sktree_symbolic import FunctionBasis, SymbolicTreeRegressor
-from sktree_symbolic.testing import EXPECTED_FAILED_CHECKS, check_estimator_instances
+from sktree_symbolic.testing import EXPECTED_FAILED_CHECKS, PastTheDeadline, check_estimator_instances
 
 
 def _data(n=10, n_features=1, seed=0, noise=0.2):
@@ -192,12 +192,12 @@ def test_time_limited_solve_returns_best_tree_with_warning():
 def test_time_limit_is_honoured():
     X, y = _data(n=60, n_features=3, seed=11)
     model = SymbolicTreeRegressor(max_depth=2, basis="cubic", time_limit=1.0, method="milp")
-    with warnings.catch_warnings(record=True) as caught:
+    with PastTheDeadline(1.0) as clock, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X, y)
     assert model.solver_status_ == "Time limit reached"
     assert not model.is_optimal_
-    assert model.solve_time_ < 10
+    assert clock.work_after < 9.0, clock  # work, not wall: a loaded machine does not decide
     assert any(issubclass(w.category, ConvergenceWarning) for w in caught)
 
 

@@ -11,6 +11,7 @@ from sktree_symbolic import SymbolicTreeRegressor, solvers
 from sktree_symbolic._tree import count_splits, leaves_of
 from sktree_symbolic.solvers import exact, greedy
 from sktree_symbolic.solvers._search import candidate_splits, thin_thresholds
+from sktree_symbolic.testing import PastTheDeadline
 
 
 def _problem(n=40, p=2, seed=0, n_outputs=1):
@@ -110,10 +111,10 @@ def test_time_limit_gives_a_valid_tree_and_a_warning():
     X, Y = _problem(n=2000, p=4, seed=7)
     model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method="greedy",
                                   time_limit=0.5)
-    with warnings.catch_warnings(record=True) as caught:
+    with PastTheDeadline(0.5) as clock, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X, Y[:, 0])
-    assert model.solve_time_ < 5
+    assert clock.work_after < 4.5, clock  # work, not wall: a loaded machine does not decide
     assert model.solver_status_ == "time_limit" and not model.is_optimal_
     assert model.mip_gap_ is None
     assert any(issubclass(w.category, ConvergenceWarning) for w in caught)
@@ -222,11 +223,11 @@ def test_refine_depth_is_validated_and_a_limited_refinement_is_valid():
     X, Y = _problem(n=2000, p=4, seed=16)
     model = SymbolicTreeRegressor(max_depth=3, basis="polynomial", method="greedy",
                                   refine="exact", refine_depth=None, time_limit=0.5)
-    with warnings.catch_warnings():
+    with PastTheDeadline(0.5) as clock, warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, Y[:, 0])
     assert model.solver_status_ == "time_limit" and model.mip_gap_ is None
-    assert model.solve_time_ < 5 and model.predict(X).shape == (2000,)
+    assert clock.work_after < 4.5 and model.predict(X).shape == (2000,)
 
 
 # ------------------------------------------------- the exact completion

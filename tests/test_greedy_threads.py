@@ -14,6 +14,7 @@ from brute_force import tree_problem
 from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._tree import leaves_of
 from sktree_symbolic.solvers import greedy
+from sktree_symbolic.testing import PastTheDeadline
 
 
 def _structure(node):
@@ -102,9 +103,10 @@ def test_a_deadline_stops_every_thread():
     X, y = _data(n=3000, seed=2)
     problem = tree_problem(X, y, basis="polynomial", max_depth=3, max_thresholds=32, n_jobs=2,
                            time_limit=0.3)
-    root, report = greedy.solve(problem)
+    with PastTheDeadline(0.3) as clock:
+        root, report = greedy.solve(problem)
     assert report.time_limit_reached and report.status == "time_limit"
-    assert report.solve_time < 0.3 + 1.0
+    assert clock.work_after < 1.0, clock  # work, not wall: a loaded machine does not decide
     samples = np.sort(np.concatenate([leaf.samples for leaf in leaves_of(root)]))
     np.testing.assert_array_equal(samples, np.arange(3000))
 

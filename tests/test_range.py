@@ -1,6 +1,5 @@
 """output_range: certified extremes of the law over a box, against closed forms and sampling."""
 
-import time
 import warnings
 
 import numpy as np
@@ -9,6 +8,7 @@ from sklearn.exceptions import ConvergenceWarning
 
 from sktree_symbolic import BoundBindingWarning, FunctionBasis, PaperBasis, SymbolicTreeRegressor
 from sktree_symbolic._range import expression_range
+from sktree_symbolic.testing import PastTheDeadline
 
 
 def _quadratic_model():
@@ -292,19 +292,19 @@ def test_a_box_fit_keeps_its_time_limit_in_the_range_search(monkeypatch):
 
 
 def test_a_box_fit_with_a_time_limit_returns_by_it():
-    # Wall clock, generous margin (1.5 x the limit + 1 s, the issue's): a cubic law in two
-    # features, whose range search takes far longer than the limit (3.6 s before the fix).
+    # 1.5 x the limit + 1 s (the issue's margin), counted as work past the deadline so that a
+    # loaded machine does not decide: a cubic law in two features, whose range search takes
+    # far longer than the limit (3.6 s before the fix).
     rng = np.random.default_rng(0)
     X = rng.uniform(-1, 1, size=(30, 2))
     y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.normal(size=30)
     SymbolicTreeRegressor(max_depth=0, basis="cubic").fit(X, y)  # once per process: imports
-    start = time.perf_counter()
-    with warnings.catch_warnings():
+    with PastTheDeadline(1.0) as clock, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = SymbolicTreeRegressor(max_depth=1, basis="cubic", prediction_bounds=(-1, 1),
                                       prediction_bounds_on="box", time_limit=1.0).fit(X, y)
-    assert time.perf_counter() - start <= 1.5 * 1.0 + 1.0
-    assert model.solve_time_ <= 1.5 * 1.0 + 1.0
+    assert clock.work_after <= 0.5 * 1.0 + 1.0, clock
+    assert model.solve_time_ <= clock.wall
 
 
 @pytest.mark.parametrize("text", ["x0**3 - 2*x0*x1**2 + 0.5*x1 - 0.3",

@@ -46,13 +46,13 @@ def test_a_depth_beyond_the_data_gives_the_clipped_optimum(module):
 def test_a_depth_beyond_the_search_is_refused_before_building(module):
     X, y = _data(400, seed=2)
     problem = tree_problem(X, y, max_depth=1000)
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU seconds: nothing is built, whatever the machine's load
     with pytest.raises(ValueError, match=rf"max_depth=1000 .*{module.__name__.rsplit('.', 1)[1]}"
                        rf".*399 levels.*max_depth <= {MAX_SEARCH_DEPTH}"):
         module.check_depth(problem)
     with pytest.raises(ValueError, match="max_depth=1000"):
         module.solve(problem)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.process_time() - t0 < 1.0
     assert module.check_depth(tree_problem(X, y, max_depth=MAX_SEARCH_DEPTH)) == MAX_SEARCH_DEPTH
 
 

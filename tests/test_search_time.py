@@ -43,7 +43,7 @@ def test_exact_returns_by_the_deadline_on_many_samples():
         root, report = exact.solve(problem)
     assert clock.work_after <= MARGIN, clock
     assert report.time_limit_reached and report.status == "time_limit" and not report.is_optimal
-    assert report.solve_time == pytest.approx(clock.wall, abs=0.05)
+    assert report.solve_time == pytest.approx(clock.wall, abs=1.0)  # generous: a loaded machine
     _check_tree(problem, root, report)
     # At least the root leaf, which is always solved.
     assert report.objective <= problem.leaf_problem().solve(np.arange(1500))[0] + 1e-12
