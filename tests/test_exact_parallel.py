@@ -216,29 +216,60 @@ def _larger_problem(time_limit=None):
                         coef_bound=100.0, time_limit=time_limit)
 
 
-def test_a_time_limited_parallel_fit_stops_with_a_valid_bound():
-    _, full = exact.solve(_larger_problem(), n_jobs=1)
-    assert full.is_optimal
-    # a deadline a third of the way into the parallel sweep: the serial part before it (iterative
-    # deepening) is the wall time less the sweep's, measured without a limit
-    _, both = _solve(_larger_problem(), 2)
-    sweep = max(both.stats["sweep_cpu"])
-    limit = both.solve_time - sweep + sweep / 3
-    problem = _larger_problem(limit)
-    t0 = time.perf_counter()
-    root, report = _solve(problem, 2)
-    elapsed = time.perf_counter() - t0
-    assert report.stats["jobs"] == 2  # stopped in the parallel sweep
-    assert elapsed <= limit + 0.5
-    assert not _exact_workers()
-    assert report.time_limit_reached and not report.is_optimal
-    # The best tree found by any worker, at its cost; a bound below the optimum.
+def _check_stopped_tree(problem, root, report, full):
+    """The best tree found by any worker, at its cost; a bound below the optimum."""
     lp = problem.leaf_problem()
     cost = problem.split_penalty * count_splits(root) + sum(
         lp.solve(leaf.samples)[0] for leaf in leaves_of(root))
     assert report.objective == pytest.approx(cost, rel=1e-6, abs=1e-8)
     assert report.objective >= full.objective - 1e-9
     assert 0.0 < report.bound <= full.objective + 1e-9
+
+
+def test_a_deadline_in_the_parallel_sweep_stops_it_with_a_valid_bound(monkeypatch):
+    # Deterministic: in every process (the forked workers inherit the patch) the
+    # deadline passes after a fixed number of the sweep's leaf LPs, a sixth of the whole
+    # search's, so the two processes stop about a third of the way into the sweep.
+    _, full = exact.solve(_larger_problem(), n_jobs=1)
+    assert full.is_optimal
+    budget = full.stats["leaf_solves"] // 6
+    work = _parallel._Run.work
+
+    def stopping(run, indices):
+        search = run.search
+        stop_at = search.leaves.n_solves + budget
+        search.deadline.expired = lambda: search.leaves.n_solves >= stop_at
+        return work(run, indices)
+
+    monkeypatch.setattr(_parallel._Run, "work", stopping)
+    problem = _larger_problem()
+    root, report = _solve(problem, 2)
+    assert report.stats["jobs"] == 2  # stopped in the parallel sweep
+    assert not _exact_workers()
+    assert report.time_limit_reached and not report.is_optimal
+    _check_stopped_tree(problem, root, report, full)
+
+
+@pytest.mark.slow
+def test_a_time_limited_parallel_fit_returns_by_its_wall_clock_deadline():
+    # The same on the wall clock: a deadline a third of the way into the parallel sweep
+    # (the serial part before it, iterative deepening, is the wall time less the
+    # sweep's, measured without a limit). On a loaded machine the deadline may come
+    # before the sweep or the search may end first, so only what holds either way is
+    # asserted, with a generous margin for the workers' exit (slow: it waits on them).
+    _, full = exact.solve(_larger_problem(), n_jobs=1)
+    _, both = _solve(_larger_problem(), 2)
+    sweep = max(both.stats["sweep_cpu"])
+    limit = both.solve_time - sweep + sweep / 3
+    problem = _larger_problem(limit)
+    t0 = time.perf_counter()
+    root, report = _solve(problem, 2)
+    assert time.perf_counter() - t0 <= limit + 5.0
+    assert not _exact_workers()
+    if report.time_limit_reached:
+        _check_stopped_tree(problem, root, report, full)
+    else:
+        assert report.objective == pytest.approx(full.objective, rel=1e-9, abs=1e-12)
 
 
 def test_the_bound_after_a_time_out_in_the_sweep_combines_the_pieces(monkeypatch):
