@@ -2,9 +2,9 @@
 
 :func:`sktree_symbolic.mpc.simulate_closed_loop` (and any controller loop)
 calls a policy once per sampling instant with one state. ``model.predict``
-validates its input with scikit-learn on every call, which costs tens of
-microseconds; :class:`TreePolicy` does all the checking once, when it is
-built, and then evaluates the law through the generated Python function, the
+validates its input with scikit-learn on every call, which costs more than
+evaluating the law (docs/policy_speed.md); :class:`TreePolicy` does all the
+checking once, when it is built, and then evaluates the law through the generated Python function, the
 compiled C function or the fitted arrays.
 """
 
@@ -34,8 +34,8 @@ class TreePolicy:
         How the law is evaluated:
 
         - ``"python"``: the dependency-free function of
-          :func:`~sktree_symbolic.export.to_python` (about a microsecond
-          per action);
+          :func:`~sktree_symbolic.export.to_python` (times per action:
+          docs/policy_speed.md);
         - ``"c"``: the C code of :func:`~sktree_symbolic.export.to_c`,
           compiled with the system's C compiler and called through ctypes;
         - ``"numpy"``: the fitted arrays ``tree_`` and ``basis_``; the only
