@@ -311,7 +311,7 @@ def markdown(out):
         f"# Reproduction of the paper's case study ({out['setting']})",
         "",
         f"Command: `{out['command'].strip()}`  ",
-        f"Date: {out['date']}; machine: {out['machine']['cpus']} CPUs, {out['machine']['platform']}, "
+        f"Date: {out['date']}; machine: {out['machine']['cores']} CPUs, {out['machine']['platform']}, "
         f"Python {out['machine']['python']}  ",
         f"Training: {out['data']['train']} ({out['data']['n_train']} MPC labels); "
         f"test: {out['data']['test']} ({out['data']['n_test']} labels).  ",
