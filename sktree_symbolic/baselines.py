@@ -31,6 +31,8 @@ True
 
 from __future__ import annotations
 
+import functools
+
 from sklearn.utils.validation import validate_data
 
 from ._estimator import SymbolicTreeRegressor
@@ -92,12 +94,38 @@ def _validate_data_compat(self, X="no_validation", y="no_validation", reset=True
     return validate_data(self, X, y, reset=reset, **_translate_check_params(check_params))
 
 
+_ADAPTER_EXAMPLES = """Examples
+    --------
+    >>> from sklearn.datasets import make_regression
+    >>> from sklearn.linear_model import LinearRegression
+    >>> from sktree_symbolic.baselines import LinearTreeRegressor
+    >>> X, y = make_regression(n_samples=100, n_features=4, n_informative=2, random_state=0,
+    ...                        shuffle=False)
+    >>> regr = LinearTreeRegressor(base_estimator=LinearRegression()).fit(X, y)
+    >>> regr.predict([[0, 0, 0, 0]]).shape
+    (1,)
+    """
+
+
+def _adapter_doc(doc):
+    """linear-tree's docstring with its examples replaced by ones of the adapter.
+
+    linear-tree's own examples run its unpatched class, which fails on the
+    scikit-learn this package supports; the docstring's examples must run.
+    """
+    doc = doc or ""
+    head, marker, _ = doc.partition("Examples\n    --------\n")
+    if not marker:
+        head = doc.split(">>>", 1)[0]
+    return head.rstrip() + "\n\n    " + _ADAPTER_EXAMPLES
+
+
 def _make_linear_tree_class():
     lineartree = _import_lineartree()
     base = lineartree.LinearTreeRegressor
 
     class _LinearTreeRegressor(base):
-        __doc__ = base.__doc__
+        __doc__ = _adapter_doc(base.__doc__)
         _validate_data = _validate_data_compat
 
         def __sklearn_tags__(self):
@@ -120,14 +148,12 @@ def _make_linear_tree_class():
     return _LinearTreeRegressor
 
 
-_LINEAR_TREE_CLASS = None
-
-
+@functools.cache
 def _linear_tree_class():
-    global _LINEAR_TREE_CLASS
-    if _LINEAR_TREE_CLASS is None:
-        _LINEAR_TREE_CLASS = _make_linear_tree_class()
-    return _LINEAR_TREE_CLASS
+    # Cached here, not in a module global: doctest collects the classes among a
+    # module's globals, and this one carries linear-tree's docstring, whose examples
+    # are linear-tree's own (they run its unpatched class).
+    return _make_linear_tree_class()
 
 
 def __getattr__(name):

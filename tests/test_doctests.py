@@ -5,9 +5,12 @@ The examples themselves run as pytest's doctest items (``--doctest-modules`` ove
 ran one is the root ``conftest.py``'s, tested here on its parts.
 """
 
+import doctest
 import importlib.util
 import tomllib
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,3 +46,16 @@ def test_a_module_whose_examples_were_not_collected_or_all_skipped_is_named():
                                                    c: "no example collected"}
     # -m slow deselects the doctests: only their collection is checked
     assert missing({a, b, c}, {a, b}, set(), False) == {c: "no example collected"}
+
+
+def test_the_linear_tree_adapter_documents_examples_that_run():
+    # The adapter's class is built on first access, so the doctest run collects it only
+    # when something built it before (the full suite does): its docstring's examples are
+    # the adapter's own, not linear-tree's (which run linear-tree's unpatched class).
+    pytest.importorskip("lineartree")
+    from sktree_symbolic.baselines import LinearTreeRegressor
+
+    runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    for test in doctest.DocTestFinder(recurse=False).find(LinearTreeRegressor, "LinearTreeRegressor"):
+        runner.run(test)
+    assert runner.tries >= 5 and runner.failures == 0
