@@ -1,0 +1,292 @@
+"""The exact search on families of seeded problems, beside greedy and STreeD in the same run.
+
+Issue 23's goals are figures over *families* of problems, so that no bound or
+setting is tuned to one data set. Each cell of the table is a size (samples x
+features), a depth, a basis and a candidate set; each runs on ``--problems``
+seeded problems (the defaults: 20 for the small cells, fewer for the large
+ones, printed with the cell) whose targets cycle through four kinds:
+
+``saturated``
+    a random linear drive plus a sine of the second feature, clipped to
+    ``[-1, 1]`` (the MPC law's shape);
+``kinked``
+    a sum of random ``|x_f - k_f|`` kinks and a linear term, not clipped;
+``noisy``
+    ``saturated`` plus Gaussian noise of standard deviation 0.05 (before the
+    clip);
+``smooth``
+    ``sin`` of a random linear form plus a quadratic of the first feature.
+
+The inputs are uniform in ``[0.1, 0.9]^p``. "32 thresholds" snaps every
+feature to 33 training-quantile levels first (``peers.snap``), so that every
+method sees the same at most 32 candidate thresholds per feature and node and
+STreeD gets the very same arrays (``n_thresholds=32``); "all" leaves the data
+as drawn (STreeD then gets ``n_thresholds`` = the largest number of distinct
+values minus one). "clipped" cells set the clip bounds ``[-1, 1]``: a target at
+a bound counts its error on one side only (``_leaf.censored_targets``).
+
+Ours run on the scaled :class:`~sktree_symbolic._problem.TreeProblem`
+(``solvers.exact.solve``, ``solvers.greedy.solve``; the paper-reproduction
+penalties 2e-4, coefficient bound 100, prediction bounds +-1000), after a
+warm-up fit, so that no figure includes the compiled kernels' loading. The
+exact search has ``--time-limit`` per problem; "certified" counts the
+problems it finished. Greedy's gap is its objective over the exact search's
+(both ours; the exact one proven or not). STreeD (``pystreed``, optional:
+``pip install pystreed scikit-survival``; its 1.4 imports ``sksurv``)
+minimises another objective (squared error, see ``benchmarks/peers.py``), so
+only its time is compared. The machine's load average is printed before and
+after every cell: compare the ratios of one run, not times across runs.
+
+Usage::
+
+    python benchmarks/exact_scaling.py --quick                 # small cells, 5 problems each
+    python benchmarks/exact_scaling.py --cells 200x2-d3-all 200x2-d3-t32
+    python benchmarks/exact_scaling.py --out exact_scaling.json  # every cell, default families
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from sktree_symbolic._leaf import censored_targets
+from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
+from sktree_symbolic.basis import make_basis
+from sktree_symbolic.solvers import exact, greedy
+
+try:  # the script also runs as ``python benchmarks/exact_scaling.py``
+    from benchmarks._machine import machine_info
+    from benchmarks.peers import snap
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _machine import machine_info
+    from peers import snap
+
+SPLIT_PENALTY = COEF_PENALTY = 2e-4
+COEF_BOUND = 100.0
+PREDICTION_BOUNDS = (-1000.0, 1000.0)
+KINDS = ("saturated", "kinked", "noisy", "smooth")
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    n: int
+    p: int
+    depth: int
+    basis: str
+    thresholds: int | None  # None: all; an int: snapped to that many
+    clipped: bool
+    problems: int  # default family size
+    goal: str
+
+
+CELLS = [
+    Cell("200x2-d3-all", 200, 2, 3, "linear", None, False, 20, "certified <= 1 s (median)"),
+    Cell("200x2-d3-t32", 200, 2, 3, "linear", 32, False, 20, "no slower than STreeD"),
+    Cell("1500x2-d3-clip-t32", 1500, 2, 3, "linear", 32, True, 4, "certified <= 30 s"),
+    Cell("1500x2-d3-clip-all", 1500, 2, 3, "linear", None, True, 4, "certified <= 120 s"),
+    Cell("2000x4-d2-all", 2000, 4, 2, "linear", None, False, 4, "certified <= 10 s"),
+    Cell("10000x6-d3-t32", 10_000, 6, 3, "linear", 32, False, 2, "certified <= 60 s"),
+]
+SMALL = ("200x2-d3-all", "200x2-d3-t32")
+
+
+def family_problem(n, p, seed):
+    """The seeded problem ``seed`` of a family: ``(X, y, kind)``, ``kind = KINDS[seed % 4]``."""
+    rng = np.random.default_rng(seed)
+    kind = KINDS[seed % len(KINDS)]
+    X = rng.uniform(0.1, 0.9, size=(n, p))
+    w = rng.uniform(-1.0, 1.0, size=p)
+    w[0] = np.sign(w[0] or 1.0) * (2.0 + 2.0 * abs(w[0]))  # a steep first feature
+    centre = rng.uniform(0.3, 0.7, size=p)
+    drive = (X - centre) @ w
+    if kind in ("saturated", "noisy"):
+        if p > 1:
+            drive = drive + np.sin(rng.uniform(3.0, 8.0) * X[:, 1] + rng.uniform(0, np.pi))
+        if kind == "noisy":
+            drive = drive + rng.normal(0.0, 0.05, size=n)
+        y = np.clip(drive, -1.0, 1.0)
+    elif kind == "kinked":
+        kinks = rng.uniform(0.25, 0.75, size=p)
+        slopes = rng.uniform(1.0, 3.0, size=p) * rng.choice([-1.0, 1.0], size=p)
+        y = 0.5 * drive + np.abs(X - kinks) @ slopes
+    else:  # smooth
+        y = np.sin(drive) + 0.5 * (X[:, 0] - 0.5) ** 2
+    return X, y, kind
+
+
+def cell_data(cell, seed):
+    """The arrays every method of ``cell`` gets for problem ``seed``."""
+    X, y, kind = family_problem(cell.n, cell.p, seed)
+    if cell.thresholds is not None:
+        X = snap(X, X[:1], cell.thresholds)[0]
+    if cell.clipped:
+        y = np.clip(y, -1.0, 1.0)
+    return X, y, kind
+
+
+def tree_problem(cell, X, y, time_limit):
+    Phi = np.asarray(make_basis(cell.basis).fit(X).transform(X))
+    Y = y[:, None]
+    n = len(y)
+    censored = censored_targets(Y, np.array([-1.0]), np.array([1.0])) if cell.clipped else None
+    return TreeProblem.from_user(X, Phi, Y, np.full(n, 1.0 / n), np.ones(1), cell.depth,
+                                 SPLIT_PENALTY, COEF_PENALTY, (-COEF_BOUND, COEF_BOUND),
+                                 PREDICTION_BOUNDS, Deadline(time_limit), SolverSettings(),
+                                 censored=censored)
+
+
+def run_exact(cell, X, y, time_limit):
+    start = time.perf_counter()
+    problem = tree_problem(cell, X, y, time_limit)
+    _, report = exact.solve(problem)
+    elapsed = time.perf_counter() - start
+    scale = problem.scaling.objective_to_user
+    return dict(time=elapsed, objective=scale(report.objective), bound=scale(report.bound),
+                proven=bool(report.is_optimal), leaf_lps=report.stats.get("leaf_solves"),
+                subproblems=report.stats.get("subproblems"))
+
+
+def run_greedy(cell, X, y, time_limit):
+    start = time.perf_counter()
+    problem = tree_problem(cell, X, y, time_limit)
+    _, report = greedy.solve(problem)
+    return dict(time=time.perf_counter() - start,
+                objective=problem.scaling.objective_to_user(report.objective))
+
+
+def run_streed(cell, X, y, time_limit):
+    try:
+        from pystreed import STreeDPiecewiseLinearRegressor
+    except ImportError as exc:
+        return dict(error=f"pystreed not importable: {exc}")
+    n_thresholds = cell.thresholds or max(np.unique(X[:, f]).size - 1 for f in range(X.shape[1]))
+    model = STreeDPiecewiseLinearRegressor(max_depth=cell.depth, n_thresholds=int(n_thresholds),
+                                           time_limit=time_limit, cost_complexity=SPLIT_PENALTY,
+                                           lasso_penalty=COEF_PENALTY)
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.fit(X, y)
+    return dict(time=time.perf_counter() - start)
+
+
+def _load():
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:  # pragma: no cover
+        return None
+
+
+def warm_up():
+    """One small fit of each of ours, so that the compiled kernels are loaded before timing."""
+    cell = Cell("warm-up", 30, 2, 2, "linear", None, True, 1, "")
+    X, y, _ = cell_data(cell, 0)
+    run_exact(cell, X, y, None)
+    run_greedy(cell, X, y, None)
+
+
+def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
+    rows = []
+    load_before = _load()
+    for seed in range(problems):
+        X, y, kind = cell_data(cell, seed)
+        row = dict(seed=seed, kind=kind)
+        if "exact" in methods:
+            row["exact"] = run_exact(cell, X, y, time_limit)
+        if "greedy" in methods:
+            row["greedy"] = run_greedy(cell, X, y, time_limit)
+        if "streed" in methods:
+            row["streed"] = run_streed(cell, X, y, streed_time_limit or time_limit)
+        rows.append(row)
+        ex = row.get("exact", {})
+        print(f"  {cell.name} seed {seed:2d} {kind:>9}: exact {ex.get('time', float('nan')):8.3f} s"
+              f" proven {str(ex.get('proven')):>5} LPs {ex.get('leaf_lps')}"
+              + (f"  greedy {row['greedy']['time']:7.3f} s" if "greedy" in row else "")
+              + (f"  STreeD {row['streed'].get('time', float('nan')):7.3f} s" if "streed" in row else ""),
+              flush=True)
+    return dict(cell=cell.__dict__, problems=problems, time_limit=time_limit,
+                load_before=load_before, load_after=_load(), rows=rows, summary=summarise(rows))
+
+
+def summarise(rows):
+    out = {}
+    ex = [r["exact"] for r in rows if "exact" in r]
+    if ex:
+        t = np.array([e["time"] for e in ex])
+        out.update(exact_median=float(np.median(t)), exact_worst=float(t.max()),
+                   certified=sum(e["proven"] for e in ex), n=len(ex),
+                   gap_worst=max((e["objective"] - e["bound"]) / max(e["objective"], 1e-300) for e in ex))
+    gr = [r for r in rows if "greedy" in r and "exact" in r]
+    if gr:
+        above = np.array([r["greedy"]["objective"] / r["exact"]["objective"] - 1.0 for r in gr])
+        out.update(greedy_median=float(np.median([r["greedy"]["time"] for r in gr])),
+                   greedy_above_median=float(np.median(above)), greedy_above_worst=float(above.max()))
+    st = [r["streed"]["time"] for r in rows if "time" in r.get("streed", {})]
+    if st:
+        out.update(streed_median=float(np.median(st)), streed_worst=float(np.max(st)))
+        if ex:
+            ratio = np.array([r["exact"]["time"] / r["streed"]["time"] for r in rows
+                              if "time" in r.get("streed", {})])
+            out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()))
+    return out
+
+
+def print_table(results):
+    head = (f"{'cell':>20} {'n':>3} {'exact med':>9} {'worst':>8} {'cert':>6} {'STreeD med':>10}"
+            f" {'ex/ST med':>9} {'worst':>7} {'greedy med':>10} {'gr above ex med/worst':>22} {'load':>10}")
+    print(head)
+    for res in results:
+        s = res["summary"]
+
+        def f(key, spec=".3f", s=s):
+            return format(s[key], spec) if key in s else "-"
+        print(f"{res['cell']['name']:>20} {res['problems']:>3} {f('exact_median'):>9} {f('exact_worst'):>8}"
+              f" {str(s.get('certified', '-')) + '/' + str(s.get('n', '-')):>6} {f('streed_median'):>10}"
+              f" {f('ratio_median', '.2f'):>9} {f('ratio_worst', '.2f'):>7} {f('greedy_median'):>10}"
+              f" {f('greedy_above_median', '.1%') + ' / ' + f('greedy_above_worst', '.1%'):>22}"
+              f" {res['load_before']}-{res['load_after']:>4}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cells", nargs="+", default=None, choices=[c.name for c in CELLS],
+                        help="cells to run (default: all; --quick: the two 200x2 cells)")
+    parser.add_argument("--problems", type=int, default=None,
+                        help="problems per cell (default: each cell's family size; --quick: 5)")
+    parser.add_argument("--time-limit", type=float, default=120.0, help="seconds per exact search")
+    parser.add_argument("--streed-time-limit", type=float, default=None,
+                        help="seconds per STreeD fit (default: --time-limit)")
+    parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"],
+                        choices=["exact", "greedy", "streed"])
+    parser.add_argument("--quick", action="store_true", help="the small cells, 5 problems, 30 s limit")
+    parser.add_argument("--out", default=None, help="write every row as JSON here")
+    args = parser.parse_args(argv)
+    names = args.cells or (list(SMALL) if args.quick else [c.name for c in CELLS])
+    time_limit = 30.0 if args.quick and args.time_limit == 120.0 else args.time_limit
+    info = machine_info(command=" ".join(["python benchmarks/exact_scaling.py"] + (argv or sys.argv[1:])))
+    print(f"# {info['date']} {info['cpu']}, {info['cores']} cores, load {info['load_average']}")
+    warm_up()
+    results = []
+    for cell in CELLS:
+        if cell.name not in names:
+            continue
+        problems = args.problems or (5 if args.quick else cell.problems)
+        print(f"# {cell.name}: {problems} problems, goal: {cell.goal}", flush=True)
+        results.append(run_cell(cell, problems, time_limit, args.methods, args.streed_time_limit))
+    print_table(results)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(dict(info=info, results=results), fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
