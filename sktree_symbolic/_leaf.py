@@ -512,8 +512,10 @@ def load_compiled_kernel():
 
     if leaf_lp_engine(1) != "compiled" or _simplex.is_loaded():
         return
-    LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0), 0.0,
-                (-2.0, 2.0)).solve(np.arange(2))
+    leaf = LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0),
+                       0.0, (-2.0, 2.0))
+    leaf.solve(np.arange(2))
+    leaf.solve_cost(np.array([True, False]))
 
 
 class LeafProblem:
@@ -717,6 +719,33 @@ class LeafProblem:
                                            *self._cost_tail, COEF_ZERO_TOL)
             return cost, coef
         return self.cost(mask, coef), coef
+
+    def solve_cost(self, mask):
+        """The cost of :meth:`solve` for the boolean sample mask ``mask`` (no coefficients).
+
+        The leaf cache's path. On the compiled kernel with one output it is one
+        compiled call (:func:`~sktree_symbolic._simplex.leaf_solve_cost`: the same
+        solve and the same cost arithmetic as :meth:`solve`); whatever that call
+        cannot finish (a prediction bound to add, a failure for HiGHS) and every
+        other case goes through :meth:`solve`, from the state the call left.
+        """
+        if self.engine == "compiled" and len(self._lps) == 1 and self.rows is None:
+            lp = self._lps[0]
+            if not lp.handed_over and mask.dtype == np.bool_ and mask.shape[0] == self.Phi.shape[0]:
+                lp.n_calls += 1
+                lo, hi = (-np.inf, np.inf) if lp.prediction_bounds is None else lp.prediction_bounds
+                status, it, violated, cost = self._simplex.leaf_solve_cost(
+                    lp.AT, lp.c, lp.lower, lp.upper, lp.basis, lp.pos, lp.x, lp.y, lp.max_iter, mask,
+                    self.lp_weight, self._lp_rows, lp.side, lp.coef_bounds[0], lp.coef_bounds[1],
+                    lp.coef, lp.bound_Phi, float(lo), float(hi), lp.has_upper, lp.has_lower,
+                    self._cost_args[0], self._cost_args[1], self._cost_args[2], self._cost_args[3],
+                    *self._cost_tail, COEF_ZERO_TOL)
+                lp.iterations += it
+                if cost == cost:  # not NaN: solved
+                    self.n_solves += 1
+                    return cost
+                lp.n_calls -= 1  # solve() counts it again
+        return self.solve(mask)[0]
 
     def last_dual(self):
         """The ``alpha`` part of the last solve's dual solution, per output.

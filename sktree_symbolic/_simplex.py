@@ -74,7 +74,7 @@ REFACTOR_EVERY = 32
 def is_loaded():
     """Whether the entry points ``_leaf`` calls (:func:`leaf_step`, :func:`leaf_cost`) are
     compiled, or loaded from numba's cache, in this process."""
-    return AVAILABLE and bool(leaf_step.signatures) and bool(leaf_cost.signatures)
+    return AVAILABLE and all(bool(f.signatures) for f in (leaf_step, leaf_cost, leaf_solve_cost))
 SCAN_FLIPS = 8
 """Bound flips after which the ratio test sorts the remaining breakpoints instead of
 scanning for the smallest."""
@@ -537,3 +537,42 @@ def leaf_cost(Phi, Y, censored, sample_weight, samples, coef, coef_penalty, outp
             err += sample_weight[i] * abs(r)
         total += output_weight[o] * (err + l1)
     return total
+
+
+@_jit
+def leaf_solve_cost(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, side, coef_lb,
+                    coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
+                    sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol):
+    """:func:`leaf_step` and then :func:`leaf_cost` of its coefficients on the samples of ``mask``,
+    in one call (one output): the leaf cache's path, which needs the cost only.
+
+    Returns ``(status, iterations, violated, cost)``; ``cost`` is NaN unless the status is
+    :data:`OPTIMAL` and no missing prediction-bound column is violated (the caller then goes
+    the general way, which adds the columns or hands the LP to HiGHS).
+    """
+    status, it, violated = leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows,
+                                     side, coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper,
+                                     has_lower)
+    if status != OPTIMAL or violated:
+        return status, it, violated, np.nan
+    K = coef.shape[0]
+    scale = y_scale[0] if y_scale[0] > 0 else 1.0
+    l1 = 0.0
+    for k in range(K):
+        if abs(coef[k]) * phi_scale[k] <= zero_tol * scale:
+            coef[k] = 0.0
+        l1 += abs(coef[k]) * coef_penalty[k]
+    err = 0.0
+    for i in range(mask.shape[0]):
+        if not mask[i]:
+            continue
+        p = 0.0
+        for k in range(K):
+            p += Phi[i, k] * coef[k]
+        r = Y[i, 0] - p
+        if censored[i, 0] == 1:
+            r = max(r, 0.0)
+        elif censored[i, 0] == -1:
+            r = min(r, 0.0)
+        err += sample_weight[i] * abs(r)
+    return status, it, violated, output_weight[0] * (err + l1)

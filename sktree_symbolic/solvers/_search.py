@@ -73,6 +73,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from .._leaf import COEF_ZERO_TOL
 from .._tree import Leaf, Split, goes_right, split_threshold
 
 __all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "DUAL_CACHE_FLOATS",
@@ -106,6 +107,18 @@ sets, and never fewer than 256."""
 BOUND_SAFETY = 1e-12
 """Subtracted (relative to ``1 + |bound|``) from every dual bound: a margin for
 the rounding of its sums, far below the search's tolerance :data:`REL_TOL`."""
+
+
+KERNEL_LP_BUDGET = 1024
+"""Leaf LPs a compiled depth-1 sweep (:mod:`~sktree_symbolic.solvers._kernels`) may solve
+under a deadline before it hands its subproblem back to the Python sweeps, which read
+the clock before every LP: the kernel cannot read it, so this bounds how far past the
+deadline a search can run (about a tenth of a second of leaf LPs on 1000 samples)."""
+
+
+TABLE_BYTES = 200_000_000
+"""Largest size of the compiled kernels' leaf-cost table (:class:`LeafCache`): its slots
+hold a sample set's bits and its cost."""
 
 
 class SearchTimeout(Exception):
@@ -251,6 +264,18 @@ class LeafCache:
         self.keep_duals = keep_duals
         n = leaf_problem.Phi.shape[0] * max(leaf_problem.Y.shape[1], 1)
         self.duals = LRU(max(256, min(maxsize, DUAL_CACHE_FLOATS // max(n, 1))))
+        # The compiled kernels' table of the same costs (solvers/_kernels.py), where the
+        # leaf LP is the compiled one: the depth-1 sweeps read and fill it, and so does
+        # cost() below, so both sides see every cost.
+        self.table = None
+        if (getattr(leaf_problem, "engine", None) == "compiled" and leaf_problem.rows is None
+                and leaf_problem.Y.shape[1] == 1):
+            from . import _kernels
+
+            if _kernels.AVAILABLE:
+                words = max(1, (leaf_problem.Phi.shape[0] + 63) // 64)
+                slots = min(2 * int(maxsize), TABLE_BYTES // (8 * words + 9))
+                self.table = _kernels.LeafTable(leaf_problem.Phi.shape[0], max(slots, 1024))
 
     def for_thread(self, rows=None):
         """A cache on the same cost table with its own copy of the leaf LP.
@@ -266,6 +291,7 @@ class LeafCache:
         view.leaf_problem = self.leaf_problem.copy(rows)
         view.n_solves = view.n_hits = 0
         view.keep_duals = False
+        view.table = None  # not thread-safe; the locked table stays shared
         return view
 
     def cost(self, mask, key=None, deadline=None):
@@ -278,6 +304,10 @@ class LeafCache:
         """
         key = _set_key(mask) if key is None else key
         value = self.cache.get(key)
+        if value is None and self.table is not None:
+            value = self.table.get(mask)  # solved in a compiled sweep
+            if value is not None:
+                self.cache.put(key, value)
         if value is None and self.shared is not None:
             value = self.shared.get(key)  # solved by another worker
             if value is not None:
@@ -289,13 +319,18 @@ class LeafCache:
             return value
         if deadline is not None and deadline.expired():
             raise SearchTimeout
-        value, coef = self.leaf_problem.solve(mask)
+        if self.keep_duals:
+            value, coef = self.leaf_problem.solve(mask)
+        else:
+            value = self.leaf_problem.solve_cost(mask)
         if self.shared is not None:
             self.shared.put(key, value)
         self.n_solves += 1
         if self.progress is not None:
             self.progress.leaf(hit=False)
         self.cache.put(key, value)
+        if self.table is not None:
+            self.table.put(mask, value)
         if self.keep_duals:
             self.duals.put(key, (mask, coef, self.leaf_problem.last_dual()))
         return value
@@ -578,6 +613,11 @@ class Search:
         reports to it: leaf LPs, the root's incumbents, and a search of the
         whole tree (``solve(..., is_root=True)``) its lower bound. ``None``
         keeps the cache's (none unless set).
+    compiled : bool, default=True
+        Search depth-1 subproblems below the root in one compiled call each
+        (:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`, the same
+        sweeps in the same order) where the leaf LP is the compiled kernel's;
+        ``False``: always the Python sweeps. The same tree either way.
 
     Attributes
     ----------
@@ -597,7 +637,7 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False, progress=None):
+                 solve_depth_one=False, progress=None, compiled=True):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -631,6 +671,8 @@ class Search:
         self.root_best = None
         # The parallel search of the root's splits (solvers/_parallel.py), or None.
         self.root_sweep = None
+        self.compiled = compiled
+        self._mask_buf = None  # scratch of the compiled depth-1 sweeps
 
     @property
     def progress(self):
@@ -751,6 +793,8 @@ class Search:
                     frame.take(*found)
         if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
             self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
+        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame):
+            pass
         else:
             for feature in self.splittable:
                 self.sweep(mask, feature, depth, frame)
@@ -761,6 +805,72 @@ class Search:
             entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
         self.memo.put(key, entry)
         return entry
+
+    def _kernel_ready(self):
+        """Whether depth-1 subproblems can run in :func:`~._kernels.depth_one_sweep`: the
+        leaf LP is the compiled kernel's (one output, every row, not handed to HiGHS) and no
+        dual bounds are asked for (the kernel does not keep the duals)."""
+        lp = self.leaves.leaf_problem
+        return (self.compiled and self.duals is None and not self.leaves.keep_duals
+                and self.leaves.table is not None
+                and getattr(lp, "engine", None) == "compiled" and lp.rows is None
+                and len(lp._lps) == 1 and not lp._lps[0].handed_over)
+
+    def _compiled_sweep(self, mask, frame):
+        """The sweeps of a depth-1 subproblem in one compiled call (:mod:`._kernels`).
+
+        Offers the best split to ``frame`` and its bounds to ``frame.split_lb``, as the
+        Python sweeps do, and returns True; False (``frame`` untouched) where the kernel
+        does not apply or hands the subproblem back (a leaf LP it cannot finish; its LP
+        budget spent under a deadline), and the caller runs the Python sweeps.
+        """
+        if not self._kernel_ready():
+            return False
+        from . import _kernels
+
+        lp = self.leaves.leaf_problem
+        out = lp._lps[0]
+        rows_list, n_left_list, thresholds_list = [], [], []
+        for feature in self.splittable:
+            rows, thresholds, n_left = self.candidates(mask, feature)
+            rows_list.append(rows)
+            n_left_list.append(n_left)
+            thresholds_list.append(thresholds)
+        feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+        feat_off[1:] = np.cumsum([r.size for r in rows_list])
+        thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+        thr_off[1:] = np.cumsum([t.size for t in n_left_list])
+        lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
+        if self._mask_buf is None:
+            self._mask_buf = np.zeros(self.n, dtype=bool)
+        lp_arrays = (out.AT, out.c, out.lower, out.upper, out.basis, out.pos, out.x, out.y,
+                     out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
+                     out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
+                     out.has_upper, out.has_lower)
+        status, best, feature_at, j, split_lb, n_lps, iterations, n_hits = _kernels.depth_one_sweep(
+            lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
+            self._mask_buf,
+            np.concatenate(rows_list).astype(np.int64), feat_off,
+            np.concatenate(n_left_list).astype(np.int64), thr_off,
+            self.split_penalty, frame.bound, REL_TOL, ABS_TOL,
+            -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
+        out.iterations += iterations
+        out.n_calls += n_lps
+        lp.n_solves += n_lps
+        self.leaves.n_solves += n_lps
+        self.leaves.n_hits += n_hits
+        self.n_subproblems += n_lps
+        if self.leaves.progress is not None:
+            for _ in range(n_lps):
+                self.leaves.progress.leaf(hit=False)
+        if status != _kernels.SWEPT:
+            self.check_time()
+            return False
+        if feature_at >= 0:
+            frame.take(best, (self.splittable[feature_at], float(thresholds_list[feature_at][j]),
+                              None, None))
+        frame.split_lb = min(frame.split_lb, split_lb)
+        return True
 
     def sweep(self, mask, feature, depth, frame, span=None):
         """Search the splits of ``mask`` on ``feature`` (module docstring), offering them to ``frame``.

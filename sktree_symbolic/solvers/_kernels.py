@@ -1,0 +1,339 @@
+"""Compiled parts of the exact search (numba, cached on disk), beside the Python engine of ``_search``.
+
+:func:`depth_one_sweep` is a whole depth-1 subproblem of
+:meth:`~sktree_symbolic.solvers._search.Search.solve` (one split, two leaves)
+in one compiled call: for every feature the thresholds in bisection order,
+each gap discarded by the monotone bound ``lambda_c + l(L_a) + l(R_b)``, the
+right leaf and then the left one solved by the leaf LP's compiled dual
+simplex (:func:`sktree_symbolic._simplex.leaf_solve_cost`) warm-started from
+the previous leaf. It is a transcription of ``Search.sweep`` and
+``Search.split_at`` at depth 1 (same order, same comparisons, same bounds),
+so it returns the tree the Python sweeps return; what it saves is the Python
+work around each leaf LP (the subproblem cache, the masks and their keys),
+which was most of the search's time on small leaves.
+
+Without numba the functions are plain Python and ``_search`` does not call
+them (:data:`AVAILABLE`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _simplex
+
+__all__ = ["AVAILABLE", "LeafTable", "depth_one_sweep", "table_get_mask", "table_put_mask", "SWEPT",
+           "NEEDS_PYTHON", "STOPPED"]
+
+AVAILABLE = _simplex.AVAILABLE
+"""Whether the kernels are compiled (numba importable)."""
+
+SWEPT, NEEDS_PYTHON, STOPPED = 0, 1, 2
+"""Statuses of :func:`depth_one_sweep`: done; a leaf LP it cannot finish (a prediction
+bound to add, a failure or infeasibility for HiGHS to decide), so the caller runs the
+Python sweeps; the LP budget is spent (the caller reads the clock and runs the Python
+sweeps, which read it before every LP)."""
+
+
+def _jit(fn):
+    if _simplex._numba is None:
+        return fn
+    return _simplex._numba.njit(cache=True, nogil=True)(fn)
+
+
+@_jit
+def _cutoff(incumbent, rel_tol, abs_tol):
+    if incumbent == np.inf:
+        return np.inf
+    return incumbent - (rel_tol * abs(incumbent) + abs_tol)
+
+
+# ------------------------------------------------------------------ the leaf-cost table
+# An open-addressing hash table of leaf costs whose keys are the sample sets themselves (one
+# bit per training sample, ``words`` uint64 each), compared in full on every probe: a lookup
+# answers only for the very set, never for a set that merely hashes alike.
+
+
+class LeafTable:
+    """Leaf costs by sample set, for compiled code and Python alike (``_search.LeafCache``).
+
+    ``capacity`` slots (a power of two); when half of them are used the table is cleared
+    (an evicted cost is only solved again). One thread at a time: ``LeafCache.for_thread``
+    views do not share it.
+    """
+
+    def __init__(self, n_samples, capacity):
+        self.words = max(1, (int(n_samples) + 63) // 64)
+        cap = 1
+        while cap < capacity:
+            cap *= 2
+        self.keys = np.zeros((cap, self.words), dtype=np.uint64)
+        self.values = np.zeros(cap)
+        self.used = np.zeros(cap, dtype=np.uint8)
+        self.state = np.zeros(2, dtype=np.int64)  # entries, clears
+        self.buf = np.zeros(self.words, dtype=np.uint64)
+
+    @property
+    def arrays(self):
+        return self.keys, self.values, self.used, self.state, self.buf
+
+    def get(self, mask):
+        """The cost of the set ``mask`` (bool, one per training sample), or ``None``."""
+        value = table_get_mask(*self.arrays, mask)
+        return None if value != value else float(value)
+
+    def put(self, mask, value):
+        table_put_mask(*self.arrays, mask, value)
+
+    @property
+    def clears(self):
+        return int(self.state[1])
+
+
+@_jit
+def _hash(words):
+    h = np.uint64(0x9E3779B97F4A7C15)
+    for k in range(words.shape[0]):
+        h ^= words[k]
+        h ^= h >> np.uint64(30)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(27)
+        h *= np.uint64(0x94D049BB133111EB)
+        h ^= h >> np.uint64(31)
+    return h
+
+
+@_jit
+def _pack_mask(mask, buf):
+    buf[:] = 0
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            buf[i >> 6] |= np.uint64(1) << np.uint64(i & 63)
+
+
+@_jit
+def _pack_rows(rows, lo, hi, buf):
+    buf[:] = 0
+    for i in range(lo, hi):
+        r = rows[i]
+        buf[r >> 6] |= np.uint64(1) << np.uint64(r & 63)
+
+
+@_jit
+def _table_get(keys, values, used, buf):
+    mask = keys.shape[0] - 1
+    slot = np.int64(_hash(buf) & np.uint64(mask))
+    words = buf.shape[0]
+    while used[slot]:
+        same = True
+        for k in range(words):
+            if keys[slot, k] != buf[k]:
+                same = False
+                break
+        if same:
+            return values[slot]
+        slot = (slot + 1) & mask
+    return np.nan
+
+
+@_jit
+def _table_put(keys, values, used, state, buf, value):
+    cap = keys.shape[0]
+    if 2 * (state[0] + 1) > cap:
+        used[:] = 0
+        state[0] = 0
+        state[1] += 1
+    mask = cap - 1
+    slot = np.int64(_hash(buf) & np.uint64(mask))
+    words = buf.shape[0]
+    while used[slot]:
+        same = True
+        for k in range(words):
+            if keys[slot, k] != buf[k]:
+                same = False
+                break
+        if same:
+            values[slot] = value
+            return
+        slot = (slot + 1) & mask
+    used[slot] = 1
+    for k in range(words):
+        keys[slot, k] = buf[k]
+    values[slot] = value
+    state[0] += 1
+
+
+@_jit
+def table_get_mask(keys, values, used, state, buf, mask):
+    """The cost stored for the set ``mask``, NaN if none."""
+    _pack_mask(mask, buf)
+    return _table_get(keys, values, used, buf)
+
+
+@_jit
+def table_put_mask(keys, values, used, state, buf, mask, value):
+    """Store the cost of the set ``mask``."""
+    _pack_mask(mask, buf)
+    _table_put(keys, values, used, state, buf, value)
+
+
+@_jit
+def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
+                    thr_off, lam, bound, rel_tol, abs_tol, max_lps):
+    """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
+
+    Parameters
+    ----------
+    lp_arrays : tuple
+        The arguments of :func:`~sktree_symbolic._simplex.leaf_step` after ``x`` and
+        ``max_iter`` as ``_leaf.LeafProblem.solve_cost`` passes them, with ``mask`` and
+        ``weight`` left out: ``(AT, c, lower, upper, basis, pos, x, y, max_iter, weight,
+        rows, side, coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower)``.
+    cost_arrays : tuple
+        ``(Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale,
+        y_scale)``, the cost's data.
+    table : tuple
+        :attr:`LeafTable.arrays`: leaf costs are read there first and every LP's cost
+        is stored there.
+    mask_buf : ndarray of bool, shape (n_samples,)
+        Scratch (all False on entry and on return).
+    feat_rows, feat_off : ndarray of int64
+        The node's samples in each feature's order, feature ``f`` at
+        ``feat_rows[feat_off[f]:feat_off[f + 1]]``.
+    n_left_all, thr_off : ndarray of int64
+        Each feature's candidates as left sizes (``Search.candidates``), feature
+        ``f`` at ``n_left_all[thr_off[f]:thr_off[f + 1]]``.
+    lam, bound : float
+        ``lambda_c`` and what a split must improve on (``Frame.bound``: the node's
+        leaf or its caller's bound).
+    max_lps : int
+        Leaf LPs after which the sweep stops with :data:`STOPPED` (``-1``: no limit).
+
+    Returns
+    -------
+    status : int
+        :data:`SWEPT`, :data:`NEEDS_PYTHON` or :data:`STOPPED`.
+    best : float
+        The cheapest split found that improves on ``bound`` (``inf``: none).
+    best_feature, best_j : int
+        Its feature's position in the order given and its candidate's index (-1: none).
+    split_lb : float
+        ``Frame.split_lb``: the smallest bound of the splits not taken.
+    n_lps, iterations, n_hits : int
+        Leaf LPs solved, their simplex iterations, and leaf costs found in ``table``.
+    """
+    keys, values, used, state, buf = table
+    n_hits = 0
+    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
+     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
+    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
+    n_features = feat_off.shape[0] - 1
+    best = np.inf
+    best_feature = -1
+    best_j = -1
+    split_lb = np.inf
+    n_lps = 0
+    iterations = 0
+    stack_a = np.empty(64, dtype=np.int64)
+    stack_b = np.empty(64, dtype=np.int64)
+    for f in range(n_features):
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        m = n_left.shape[0]
+        if m == 0:
+            continue
+        size = rows.shape[0]
+        left = np.full(m, np.nan)
+        right = np.full(m, np.nan)
+        # the ends (0, m - 1), then the gaps by bisection, lower gap first
+        n_stack = 0
+        n_ends = 2 if m > 1 else 1
+        step = 0
+        while True:
+            if step < n_ends:
+                j = 0 if step == 0 else m - 1
+                left_lb = 0.0
+                right_lb = 0.0
+                step += 1
+            else:
+                if step == n_ends:
+                    stack_a[0] = 0
+                    stack_b[0] = m - 1
+                    n_stack = 1
+                    step += 1
+                found_gap = False
+                while n_stack > 0:
+                    n_stack -= 1
+                    a = stack_a[n_stack]
+                    b = stack_b[n_stack]
+                    if b - a < 2:
+                        continue
+                    lb = lam + left[a] + right[b]
+                    if not lb < _cutoff(bound, rel_tol, abs_tol):
+                        split_lb = min(split_lb, lb)
+                        continue
+                    j = (a + b) // 2
+                    left_lb = left[a]
+                    right_lb = right[b]
+                    if n_stack + 2 > stack_a.shape[0]:
+                        grown_a = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+                        grown_b = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+                        grown_a[:n_stack] = stack_a[:n_stack]
+                        grown_b[:n_stack] = stack_b[:n_stack]
+                        stack_a, stack_b = grown_a, grown_b
+                    stack_a[n_stack] = j
+                    stack_b[n_stack] = b
+                    stack_a[n_stack + 1] = a
+                    stack_b[n_stack + 1] = j
+                    n_stack += 2
+                    found_gap = True
+                    break
+                if not found_gap:
+                    break
+            # split_at(j) at depth 1
+            left[j] = left_lb
+            right[j] = right_lb
+            if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
+                continue
+            if max_lps >= 0 and n_lps + 2 > max_lps:
+                return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
+            k = n_left[j]
+            costs = np.empty(2)
+            for side_index in range(2):  # the right leaf first, then the left one
+                lo_r, hi_r = (k, size) if side_index == 0 else (0, k)
+                _pack_rows(rows, lo_r, hi_r, buf)
+                cost = _table_get(keys, values, used, buf)
+                if cost == cost:
+                    n_hits += 1
+                    costs[side_index] = cost
+                    continue
+                for i in range(lo_r, hi_r):
+                    mask_buf[rows[i]] = True
+                status, it, violated, cost = _simplex.leaf_solve_cost(
+                    AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
+                    coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
+                    sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
+                for i in range(lo_r, hi_r):
+                    mask_buf[rows[i]] = False
+                iterations += it
+                if cost != cost:  # NaN: not solved here
+                    return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
+                n_lps += 1
+                costs[side_index] = cost
+                _table_put(keys, values, used, state, buf, cost)
+            right[j] = costs[0]
+            left[j] = costs[1]
+            total = lam + costs[1] + costs[0]
+            if total < _cutoff(bound, rel_tol, abs_tol):
+                best = total
+                best_feature = f
+                best_j = j
+                bound = total  # Frame.take: bound = min(ub, cost), and cost < bound
+        # the evaluated thresholds that did not improve: their bounds
+        cut = _cutoff(bound, rel_tol, abs_tol)
+        for j in range(m):
+            if left[j] == left[j]:
+                total = lam + left[j] + right[j]
+                if total >= cut and total < split_lb:
+                    split_lb = total
+    return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
