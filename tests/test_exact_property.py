@@ -1,0 +1,199 @@
+"""Issue 23: the exact search's certificates, on random small problems, against references.
+
+* :func:`brute_force.best_tree_cost` (every tree, leaf LPs by ``scipy.linprog``: no code
+  shared with the package) and the MILP on tiny problems, against ``exact.solve``;
+* the threshold-interval pruning (the bisection's gap bound ``lambda_c + l(L_a) +
+  l(R_b)``, in the Python sweeps and in the compiled depth-1 sweep of
+  ``solvers/_kernels.py``) against an enumeration of every tree over the same leaf
+  costs, so that only the pruning is under test; with and without thinned candidates
+  (``max_thresholds``: the optimum over the thinned candidates of every node);
+* the compiled depth-1 sweep against the Python sweeps: the same tree.
+"""
+
+import numpy as np
+import pytest
+from brute_force import best_tree_cost, tree_problem
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sktree_symbolic._leaf import LeafProblem, censored_targets
+from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
+from sktree_symbolic._tree import goes_right, leaves_of
+from sktree_symbolic.basis import make_basis
+from sktree_symbolic.solvers import _kernels, _search, exact
+from sktree_symbolic.solvers._search import Search, candidate_splits, thin_thresholds
+
+
+@st.composite
+def small_problems(draw, max_samples=10, max_features=2, max_depth=2):
+    """Random small problems: few distinct feature values (ties), four kinds of target."""
+    n = draw(st.integers(4, max_samples))
+    p = draw(st.integers(1, max_features))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    levels = draw(st.integers(2, 12))
+    X = rng.integers(0, levels, size=(n, p)) / levels + 0.1
+    kind = draw(st.sampled_from(["saturated", "kinked", "noisy", "smooth"]))
+    drive = 3.0 * (X[:, 0] - 0.5) + (X[:, 1] if p > 1 else 0.0)
+    if kind == "saturated":
+        y = np.clip(drive, -0.8, 0.8)
+    elif kind == "kinked":
+        y = np.abs(X[:, 0] - 0.45) * 2.0 - (X[:, -1] - 0.5)
+    elif kind == "noisy":
+        y = np.clip(drive, -0.8, 0.8) + 0.2 * rng.normal(size=n)
+    else:
+        y = np.sin(2.0 * drive)
+    return dict(
+        X=X, y=y,
+        sample_weight=rng.uniform(0.2, 1.0, size=n) if draw(st.booleans()) else None,
+        max_depth=draw(st.integers(1, max_depth)),
+        split_penalty=draw(st.sampled_from([0.0, 1e-3, 0.03])),
+        coef_penalty=draw(st.sampled_from([0.0, 1e-3, 0.03])),
+        coef_bound=draw(st.sampled_from([2.0, 10.0])),
+        prediction_bounds=draw(st.sampled_from([None, (-1.0, 1.0), (-0.5, 2.0)])),
+    )
+
+
+def _problem(problem, **settings):
+    kw = {k: v for k, v in problem.items() if k not in ("X", "y")}
+    return tree_problem(problem["X"], problem["y"], basis="linear", **kw, **settings)
+
+
+def _user_objective(tp, report):
+    return tp.scaling.objective_to_user(report.objective)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(small_problems())
+def test_exact_solve_matches_brute_force(problem):
+    X, y = problem["X"], problem["y"]
+    w = problem["sample_weight"]
+    w = np.ones(len(y)) if w is None else w
+    tp = _problem(problem)
+    root, report = exact.solve(tp)
+    assert report.is_optimal and report.proven_over == "all splits"
+    Phi = np.asarray(make_basis("linear").fit(X).transform(X))
+    b = problem["coef_bound"]
+    ref = best_tree_cost(X, Phi, y, w, problem["max_depth"], problem["split_penalty"],
+                         problem["coef_penalty"], (-b, b), problem["prediction_bounds"])
+    assert _user_objective(tp, report) == pytest.approx(ref, rel=1e-6, abs=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_solve_matches_brute_force_with_clipped_targets(seed):
+    # Censored targets (clip_bounds): one-sided errors, the kernel's `censored` branch.
+    rng = np.random.default_rng(seed)
+    X = rng.integers(0, 6, size=(9, 2)) / 6.0
+    y = np.clip(4.0 * (X[:, 0] - 0.4) + rng.normal(0, 0.2, 9), -1.0, 1.0)
+    Phi = np.asarray(make_basis("linear").fit(X).transform(X))
+    side = censored_targets(y[:, None], np.array([-1.0]), np.array([1.0]))
+    tp = TreeProblem.from_user(X, Phi, y[:, None], np.full(9, 1 / 9), np.ones(1), 2, 1e-3, 1e-3,
+                               (-10.0, 10.0), None, Deadline(None), SolverSettings(), censored=side)
+    _, report = exact.solve(tp)
+    ref = best_tree_cost(X, Phi, y, np.ones(9), 2, 1e-3, 1e-3, (-10.0, 10.0), side=side[:, 0])
+    assert tp.scaling.objective_to_user(report.objective) == pytest.approx(ref, rel=1e-6, abs=1e-7)
+
+
+@pytest.mark.slow
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(small_problems(max_samples=7, max_depth=2))
+def test_exact_solve_matches_the_milp_on_tiny_problems(problem):
+    from sktree_symbolic.solvers import milp
+
+    tp = _problem(problem, mip_gap=1e-9)
+    _, ex = exact.solve(tp)
+    _, mi = milp.solve(_problem(problem, mip_gap=1e-9))
+    assert mi.is_optimal
+    assert ex.objective == pytest.approx(mi.objective, rel=1e-6, abs=1e-8)
+
+
+# ---------------------------------------------------------------- the pruning, alone
+def _enumerate(X, leaf_cost, mask, depth, lam, max_thresholds=None):
+    """The optimum over every tree of depth <= ``depth`` on ``mask`` (no pruning at all),
+    each node's candidates thinned as ``Search.candidates`` does when ``max_thresholds``."""
+    best = leaf_cost(mask)
+    if depth == 0:
+        return best
+    for f in range(X.shape[1]):
+        thresholds, _ = candidate_splits(np.sort(X[mask, f]))
+        thresholds = thresholds[thin_thresholds(thresholds.size, max_thresholds)]
+        for t in thresholds:
+            right = mask & goes_right(X[:, f], t)
+            total = (lam + _enumerate(X, leaf_cost, mask & ~right, depth - 1, lam, max_thresholds)
+                     + _enumerate(X, leaf_cost, right, depth - 1, lam, max_thresholds))
+            best = min(best, total)
+    return best
+
+
+def _leaf_costs(tp):
+    """Leaf costs of ``tp`` by HiGHS (another solver than the search's), memoised."""
+    lp = LeafProblem(tp.Phi, tp.Y, tp.sample_weight, tp.output_weight, (tp.coef_lower, tp.coef_upper),
+                     tp.coef_penalty, None if tp.prediction_lower is None
+                     else (tp.prediction_lower, tp.prediction_upper), engine="highs")
+    memo = {}
+
+    def cost(mask):
+        key = mask.tobytes()
+        if key not in memo:
+            memo[key] = lp.solve(mask)[0]
+        return memo[key]
+    return cost
+
+
+@st.composite
+def pruning_problems(draw):
+    """Problems with many thresholds (up to 24 distinct values per feature), so that the
+    bisection's gaps are long and pruning decides most of them."""
+    problem = draw(small_problems(max_samples=24, max_depth=2))
+    n, p = problem["X"].shape
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    problem["X"] = np.round(rng.uniform(0, 1, size=(n, p)), 2)
+    problem["y"] = (np.clip(3.0 * (problem["X"][:, 0] - 0.5), -0.7, 0.7)
+                    + draw(st.sampled_from([0.0, 0.1])) * rng.normal(size=n))
+    problem["max_thresholds"] = draw(st.sampled_from([None, None, 3, 5]))
+    return problem
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pruning_problems(), st.booleans())
+def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled):
+    k = problem.pop("max_thresholds")
+    tp = _problem(problem)
+    search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, max_thresholds=k, compiled=compiled,
+                    solve_depth_one=True)
+    mask = np.ones(tp.n_samples, dtype=bool)
+    entry = search.solve(mask, problem["max_depth"], np.inf, is_root=True)
+    ref = _enumerate(tp.X, _leaf_costs(tp), mask, problem["max_depth"], tp.split_penalty, k)
+    assert entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
+
+
+def test_the_compiled_depth_one_sweep_runs_and_returns_the_python_sweeps_tree():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, size=(60, 2))
+    y = np.clip(4 * (X[:, 0] - 0.5) + np.sin(5 * X[:, 1]), -1, 1) + 0.05 * rng.normal(size=60)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)
+    trees = []
+    for compiled in (True, False):
+        lp = tp.leaf_problem()
+        search = Search(tp.X, lp, tp.split_penalty, compiled=compiled, solve_depth_one=True)
+        assert search._kernel_ready() == (compiled and _kernels.AVAILABLE)
+        entry = search.solve(np.ones(60, dtype=bool), 3, np.inf, is_root=True)
+        root = _search.build_tree(entry.tree, search.X, np.arange(60), search.leaves)
+        trees.append((entry.cost, [tuple(leaf.samples) for leaf in leaves_of(root)], lp.n_solves))
+    assert trees[0][1] == trees[1][1]
+    assert trees[0][0] == pytest.approx(trees[1][0], rel=1e-9)
+
+
+def test_leaf_table_answers_only_for_the_same_set():
+    table = _kernels.LeafTable(130, 8)  # 3 words, 8 slots: probes collide
+    rng = np.random.default_rng(1)
+    masks = [rng.random(130) < 0.5 for _ in range(3)]
+    for i, mask in enumerate(masks):
+        table.put(mask, float(i))
+    for i, mask in enumerate(masks):
+        assert table.get(mask) == float(i)
+    other = masks[0].copy()
+    other[129] = not other[129]  # differs in the last word only
+    assert table.get(other) is None
+    for i in range(3, 6):  # past half the slots: cleared, then refilled
+        table.put(rng.random(130) < 0.5, float(i))
+    assert table.clears == 1
