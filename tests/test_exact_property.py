@@ -197,3 +197,26 @@ def test_leaf_table_answers_only_for_the_same_set():
     for i in range(3, 6):  # past half the slots: cleared, then refilled
         table.put(rng.random(130) < 0.5, float(i))
     assert table.clears == 1
+
+
+@pytest.mark.parametrize("depth", [1, 2])
+def test_the_settings_candidate_set_reaches_the_search_and_is_what_it_certifies(depth):
+    # SolverSettings.exact_max_thresholds (the estimator's max_thresholds for the exact
+    # search, issue 23 item 1) thins every node's candidates; the search proves the optimum
+    # over those, says so, and it is the enumerated optimum over the same candidates.
+    rng = np.random.default_rng(depth)
+    X = np.round(rng.uniform(0, 1, size=(40, 2)), 3)
+    y = np.clip(3.0 * (X[:, 0] - 0.43) + X[:, 1] ** 2, -0.7, 0.7) + 0.05 * rng.normal(size=40)
+    tp = tree_problem(X, y, basis="linear", max_depth=depth, split_penalty=1e-3, coef_penalty=1e-3)
+    _, full = exact.solve(tp)
+    assert full.proven_over == "all splits"
+    tp.settings.exact_max_thresholds = 4
+    _, thinned = exact.solve(tp)
+    assert thinned.is_optimal and thinned.proven_over == "candidate thresholds"
+    assert thinned.stats["thinned"]
+    mask = np.ones(40, dtype=bool)
+    ref = _enumerate(tp.X, _leaf_costs(tp), mask, depth, tp.split_penalty, 4)
+    assert thinned.objective == pytest.approx(ref, rel=1e-7, abs=1e-9)
+    assert thinned.objective >= full.objective * (1 - 1e-9)
+    _, explicit = exact.solve(tp, max_thresholds=None)  # the argument wins over the settings
+    assert explicit.proven_over == "all splits" and explicit.objective == pytest.approx(full.objective)

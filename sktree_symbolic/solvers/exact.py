@@ -183,7 +183,7 @@ def check_depth(problem):
     return _search.check_depth(problem, "exact")
 
 
-def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None,
+def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
           dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
@@ -199,7 +199,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         search then proves it optimal.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of each of the two caches (leaf costs; subproblems).
-    max_thresholds : int or None, default=None
+    max_thresholds : int, None or "settings", default="settings"
         ``None``: every candidate threshold (the optimum over all splits).
         An int: each feature's candidates at each node thinned to that many
         quantiles (:func:`~sktree_symbolic.solvers._search.thin_thresholds`,
@@ -207,8 +207,10 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         those candidates only: ``report.proven_over`` is then ``"candidate
         thresholds"`` (when some node had more candidates than that) and the
         bound is a bound over the thinned trees, not over all trees.
-        (Not read from ``problem.settings``, whose ``max_thresholds`` is the
-        greedy fit's.)
+        ``"settings"``: ``problem.settings.exact_max_thresholds`` (the
+        estimator's candidate set for the exact search; ``None`` where the
+        settings have no such field). ``settings.max_thresholds`` is the
+        greedy fit's (its fallback's here).
     dual_bounds : bool, default=False
         LP-free dual bounds on the leaves of depth-1 subproblems
         (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
@@ -260,6 +262,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     """
     t0 = time.perf_counter()
     depth = check_depth(problem)
+    if isinstance(max_thresholds, str) and max_thresholds == "settings":
+        max_thresholds = getattr(problem.settings, "exact_max_thresholds", None)
     # verbose: a line every few seconds (solvers/_progress.py); else None.
     progress = Progress.for_problem(problem, "exact search")
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
