@@ -509,13 +509,15 @@ def load_compiled_kernel():
     way (the engine does not depend on what the process did before).
     """
     from . import _simplex
+    from .solvers import _kernels
 
-    if leaf_lp_engine(1) != "compiled" or _simplex.is_loaded():
+    if leaf_lp_engine(1) != "compiled" or (_simplex.is_loaded() and _kernels.is_loaded()):
         return
     leaf = LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0),
                        0.0, (-2.0, 2.0))
     leaf.solve(np.arange(2))
     leaf.solve_cost(np.array([True, False]))
+    _kernels.load()
 
 
 class LeafProblem:

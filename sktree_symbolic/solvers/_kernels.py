@@ -22,8 +22,8 @@ import numpy as np
 
 from .. import _simplex
 
-__all__ = ["AVAILABLE", "LeafTable", "depth_one_sweep", "table_get_mask", "table_put_mask", "SWEPT",
-           "NEEDS_PYTHON", "STOPPED"]
+__all__ = ["AVAILABLE", "is_loaded", "load", "LeafTable", "depth_one_sweep", "table_get_mask",
+           "table_put_mask", "SWEPT", "NEEDS_PYTHON", "STOPPED"]
 
 AVAILABLE = _simplex.AVAILABLE
 """Whether the kernels are compiled (numba importable)."""
@@ -337,3 +337,24 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 if total >= cut and total < split_lb:
                     split_lb = total
     return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
+
+
+def is_loaded():
+    """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
+    return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask))
+
+
+def load():
+    """Load the kernels in this process: a depth-2 search of four samples, whose depth-1
+    subproblems run :func:`depth_one_sweep` (``_leaf.load_compiled_kernel`` calls it
+    before a fit's time limit starts)."""
+    if not AVAILABLE or is_loaded():
+        return
+    from .._leaf import LeafProblem
+    from ._search import Search
+
+    X = np.array([[0.0], [1.0], [2.0], [3.0]])
+    Phi = np.ones((4, 1))
+    leaf = LeafProblem(Phi, np.array([[0.0], [1.0], [0.0], [1.0]]), np.full(4, 0.25), np.ones(1),
+                       (-1.0, 1.0), 0.0, (-2.0, 2.0))
+    Search(X, leaf, 0.0).solve(np.ones(4, dtype=bool), 2, np.inf, is_root=True)
