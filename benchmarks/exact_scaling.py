@@ -35,7 +35,12 @@ problems it finished. Greedy's gap is its objective over the exact search's
 ``pip install pystreed scikit-survival``; its 1.4 imports ``sksurv``)
 minimises another objective (squared error, see ``benchmarks/peers.py``), so
 only its time is compared. The machine's load average is printed before and
-after every cell: compare the ratios of one run, not times across runs.
+after every cell: compare the ratios of one run, not times across runs. Each
+method's process CPU time is recorded too (``cpu``; STreeD's includes its
+threads): on a loaded machine it is the steadier figure. ``--methods ...
+python`` runs the exact search a second time with the Python depth-1 sweeps
+(``exact.solve(compiled=False)``), for the compiled core's speed-up in the same
+run.
 
 Usage::
 
@@ -144,22 +149,23 @@ def tree_problem(cell, X, y, time_limit):
                                  censored=censored)
 
 
-def run_exact(cell, X, y, time_limit):
-    start = time.perf_counter()
+def run_exact(cell, X, y, time_limit, compiled=True):
+    start, cpu = time.perf_counter(), time.process_time()
     problem = tree_problem(cell, X, y, time_limit)
-    _, report = exact.solve(problem)
+    _, report = exact.solve(problem, compiled=compiled)
     elapsed = time.perf_counter() - start
     scale = problem.scaling.objective_to_user
-    return dict(time=elapsed, objective=scale(report.objective), bound=scale(report.bound),
+    return dict(time=elapsed, cpu=time.process_time() - cpu, objective=scale(report.objective),
+                bound=scale(report.bound),
                 proven=bool(report.is_optimal), leaf_lps=report.stats.get("leaf_solves"),
                 subproblems=report.stats.get("subproblems"))
 
 
 def run_greedy(cell, X, y, time_limit):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     problem = tree_problem(cell, X, y, time_limit)
     _, report = greedy.solve(problem)
-    return dict(time=time.perf_counter() - start,
+    return dict(time=time.perf_counter() - start, cpu=time.process_time() - cpu,
                 objective=problem.scaling.objective_to_user(report.objective))
 
 
@@ -172,11 +178,11 @@ def run_streed(cell, X, y, time_limit):
     model = STreeDPiecewiseLinearRegressor(max_depth=cell.depth, n_thresholds=int(n_thresholds),
                                            time_limit=time_limit, cost_complexity=SPLIT_PENALTY,
                                            lasso_penalty=COEF_PENALTY)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model.fit(X, y)
-    return dict(time=time.perf_counter() - start)
+    return dict(time=time.perf_counter() - start, cpu=time.process_time() - cpu)
 
 
 def _load():
@@ -202,6 +208,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
         row = dict(seed=seed, kind=kind)
         if "exact" in methods:
             row["exact"] = run_exact(cell, X, y, time_limit)
+        if "python" in methods:
+            row["python"] = run_exact(cell, X, y, time_limit, compiled=False)
         if "greedy" in methods:
             row["greedy"] = run_greedy(cell, X, y, time_limit)
         if "streed" in methods:
@@ -210,6 +218,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
         ex = row.get("exact", {})
         print(f"  {cell.name} seed {seed:2d} {kind:>9}: exact {ex.get('time', float('nan')):8.3f} s"
               f" proven {str(ex.get('proven')):>5} LPs {ex.get('leaf_lps')}"
+              + (f" cpu {ex['cpu']:7.3f} s" if ex else "")
+              + (f"  python sweeps {row['python']['time']:7.3f} s" if "python" in row else "")
               + (f"  greedy {row['greedy']['time']:7.3f} s" if "greedy" in row else "")
               + (f"  STreeD {row['streed'].get('time', float('nan')):7.3f} s" if "streed" in row else ""),
               flush=True)
@@ -223,6 +233,8 @@ def summarise(rows):
     if ex:
         t = np.array([e["time"] for e in ex])
         out.update(exact_median=float(np.median(t)), exact_worst=float(t.max()),
+                   exact_cpu_median=float(np.median([e["cpu"] for e in ex])),
+                   exact_cpu_worst=float(np.max([e["cpu"] for e in ex])),
                    certified=sum(e["proven"] for e in ex), n=len(ex),
                    gap_worst=max((e["objective"] - e["bound"]) / max(e["objective"], 1e-300) for e in ex))
     gr = [r for r in rows if "greedy" in r and "exact" in r]
@@ -230,19 +242,33 @@ def summarise(rows):
         above = np.array([r["greedy"]["objective"] / r["exact"]["objective"] - 1.0 for r in gr])
         out.update(greedy_median=float(np.median([r["greedy"]["time"] for r in gr])),
                    greedy_above_median=float(np.median(above)), greedy_above_worst=float(above.max()))
+    py = [r for r in rows if "python" in r and "exact" in r]
+    if py:
+        ratio = np.array([r["python"]["time"] / r["exact"]["time"] for r in py])
+        out.update(python_median=float(np.median([r["python"]["time"] for r in py])),
+                   python_over_compiled_median=float(np.median(ratio)),
+                   python_same_objective=all(abs(r["python"]["objective"] - r["exact"]["objective"])
+                                             <= 1e-9 * r["exact"]["objective"] for r in py))
     st = [r["streed"]["time"] for r in rows if "time" in r.get("streed", {})]
     if st:
         out.update(streed_median=float(np.median(st)), streed_worst=float(np.max(st)))
+        out.update(streed_cpu_median=float(np.median([r["streed"]["cpu"] for r in rows
+                                                       if "cpu" in r.get("streed", {})])))
         if ex:
-            ratio = np.array([r["exact"]["time"] / r["streed"]["time"] for r in rows
-                              if "time" in r.get("streed", {})])
-            out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()))
+            both = [r for r in rows if "time" in r.get("streed", {}) and "exact" in r]
+            ratio = np.array([r["exact"]["time"] / r["streed"]["time"] for r in both])
+            cpu_ratio = np.array([r["exact"]["cpu"] / r["streed"]["cpu"] for r in both])
+            out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()),
+                       cpu_ratio_median=float(np.median(cpu_ratio)),
+                       cpu_ratio_worst=float(cpu_ratio.max()))
     return out
 
 
 def print_table(results):
-    head = (f"{'cell':>20} {'n':>3} {'exact med':>9} {'worst':>8} {'cert':>6} {'STreeD med':>10}"
-            f" {'ex/ST med':>9} {'worst':>7} {'greedy med':>10} {'gr above ex med/worst':>22} {'load':>10}")
+    head = (f"{'cell':>20} {'n':>3} {'exact med':>9} {'worst':>8} {'cpu med':>8} {'cert':>6}"
+            f" {'py/comp':>7} {'STreeD med':>10}"
+            f" {'ex/ST med':>9} {'worst':>7} {'cpu ex/ST':>9} {'greedy med':>10}"
+            f" {'gr above ex med/worst':>22} {'load':>10}")
     print(head)
     for res in results:
         s = res["summary"]
@@ -250,8 +276,11 @@ def print_table(results):
         def f(key, spec=".3f", s=s):
             return format(s[key], spec) if key in s else "-"
         print(f"{res['cell']['name']:>20} {res['problems']:>3} {f('exact_median'):>9} {f('exact_worst'):>8}"
-              f" {str(s.get('certified', '-')) + '/' + str(s.get('n', '-')):>6} {f('streed_median'):>10}"
-              f" {f('ratio_median', '.2f'):>9} {f('ratio_worst', '.2f'):>7} {f('greedy_median'):>10}"
+              f" {f('exact_cpu_median'):>8}"
+              f" {str(s.get('certified', '-')) + '/' + str(s.get('n', '-')):>6}"
+              f" {f('python_over_compiled_median', '.2f'):>7} {f('streed_median'):>10}"
+              f" {f('ratio_median', '.2f'):>9} {f('ratio_worst', '.2f'):>7}"
+              f" {f('cpu_ratio_median', '.2f'):>9} {f('greedy_median'):>10}"
               f" {f('greedy_above_median', '.1%') + ' / ' + f('greedy_above_worst', '.1%'):>22}"
               f" {res['load_before']}-{res['load_after']:>4}")
 
@@ -266,7 +295,8 @@ def main(argv=None):
     parser.add_argument("--streed-time-limit", type=float, default=None,
                         help="seconds per STreeD fit (default: --time-limit)")
     parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"],
-                        choices=["exact", "greedy", "streed"])
+                        choices=["exact", "python", "greedy", "streed"],
+                        help="'python': the exact search again with the Python depth-1 sweeps")
     parser.add_argument("--quick", action="store_true", help="the small cells, 5 problems, 30 s limit")
     parser.add_argument("--out", default=None, help="write every row as JSON here")
     args = parser.parse_args(argv)

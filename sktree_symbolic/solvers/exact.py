@@ -184,7 +184,8 @@ def check_depth(problem):
 
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
-          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK):
+          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK,
+          compiled=True):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -241,6 +242,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         depth-1 search, stay in one process
         (:data:`~sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK`).
 
+    compiled : bool, default=True
+        Depth-1 subproblems in compiled code where the leaf LP is the compiled
+        kernel's (``Search``'s option of that name); ``False``: the Python
+        sweeps (benchmarks/exact_scaling.py compares the two). The same tree.
+
     Returns
     -------
     root : Split or Leaf
@@ -268,7 +274,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     progress = Progress.for_problem(problem, "exact search")
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
-                    cache_size=cache_size, dual_bounds=dual_bounds,
+                    cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled,
                     solve_depth_one=(
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
