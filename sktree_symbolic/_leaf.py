@@ -300,14 +300,11 @@ def uses_interior_point(n_rows, n_basis, n_changed=None):
     changed their bound since the last one.
 
     The dual simplex's iterations grow with the basis (``n_basis``) and each
-    prices all ``n_rows`` columns. With the 231 functions of the degree-2
-    basis of 20 features, a cold start took 10 s on 3000 samples here, the
-    interior point 0.9 s, and a re-solve after half the samples changed 9 s
-    against 1.3 s; at 1000 x 231 2.0 s against 1.3-1.6 s; at 10^4 x 66 the
-    two were within 20 % and a re-solve after 5 % of the samples changed
-    took 0.5 s by the simplex, 1.7 s by the interior point (one run each,
-    loaded; the fits in docs/default_fit.md). The rule reads sizes only, so
-    the leaf LPs, hence the fits, stay deterministic.
+    prices all ``n_rows`` columns, while the interior point's work grows more
+    slowly with the basis; a warm re-solve after few changes stays the
+    simplex's (the measurements behind the thresholds: docs/exact_scaling.md,
+    "Measurements behind the leaf LP's constants"). The rule reads sizes
+    only, so the leaf LPs, hence the fits, stay deterministic.
     """
     if n_rows * n_basis ** 2 < IPM_MIN_WORK:
         return False
@@ -456,8 +453,8 @@ HAND_OVER_AFTER, HAND_OVER_SHARE = 8, 0.25
 """A compiled leaf-LP model that has handed more than a quarter of its first
 8 or more solves to HiGHS hands over all the rest: it depends only on the
 sequence of leaves the model solved (deterministic), and bounds the time lost
-to LPs the kernel stalls on (greedy's 5000 x 6 cell: 1800 iterations per LP
-before the fallback)."""
+to LPs the kernel stalls on (degenerate bases, each costing two iteration
+limits before HiGHS gets the LP)."""
 
 LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
 """Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
@@ -469,12 +466,10 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
-"""Largest number of samples in a leaf-LP model the compiled kernel takes. On
-the exact search's 1000 x 1 (19 basis functions) it is four times faster than
-HiGHS (benchmarks/exact_vs_milp.py --parts goals); on greedy's node models of
-1800-1900 samples of the 5000 x 6 cell (28 functions) its cold starts took
-600 iterations per LP, slower than HiGHS (benchmarks/scaling.py --parts
-threads)."""
+"""Largest number of samples in a leaf-LP model the compiled kernel takes: its
+dense pricing and cold starts cost ``O(n_rows K)`` per iteration, and on large
+models its cold starts need many iterations (docs/exact_scaling.md,
+"Measurements behind the leaf LP's constants")."""
 
 
 def leaf_lp_engine(n_basis, n_rows=0):

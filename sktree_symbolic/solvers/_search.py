@@ -52,8 +52,17 @@ Options
 optimum the first time it is searched (the exact solver's default from depth
 3 and 100 samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
 the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
-valid, but measured to cost more leaf LPs and time than it saves, so off
+valid, but off: it costs more leaf LPs and time than it saves
 (docs/exact_vs_milp.md). Neither changes a returned tree.
+
+Compiled code
+-------------
+Where the leaf LP is the compiled kernel's (:mod:`sktree_symbolic._simplex`),
+every depth-1 subproblem below the root runs in one compiled call
+(:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`: the sweeps below,
+transcribed), and the leaf costs live in a compiled table with exact set keys
+(:class:`~sktree_symbolic.solvers._kernels.LeafTable`) that :class:`LeafCache`
+reads and fills too. The same tree as the Python sweeps (``compiled=False``).
 
 Time
 ----
@@ -112,8 +121,9 @@ the rounding of its sums, far below the search's tolerance :data:`REL_TOL`."""
 KERNEL_LP_BUDGET = 1024
 """Leaf LPs a compiled depth-1 sweep (:mod:`~sktree_symbolic.solvers._kernels`) may solve
 under a deadline before it hands its subproblem back to the Python sweeps, which read
-the clock before every LP: the kernel cannot read it, so this bounds how far past the
-deadline a search can run (about a tenth of a second of leaf LPs on 1000 samples)."""
+the clock before every LP: the kernel cannot read it, so a search runs at most this many
+leaf LPs past its deadline (the kernel takes models of at most
+``_leaf.COMPILED_MAX_ROWS`` samples)."""
 
 
 TABLE_BYTES = 200_000_000
@@ -594,9 +604,9 @@ class Search:
         In depth-1 subproblems, bound the leaves of every threshold of a gap
         from the duals of the gap's ends (:class:`DualBounds`, no LP),
         discard the gap when no threshold can improve, and skip a leaf LP
-        when its bound alone decides. Off by default: measured slower, with
-        *more* leaf LPs in all (a skipped LP's exact cost is information the
-        later, looser re-solves of the same subproblems then lack; issue 15,
+        when its bound alone decides. Off by default: slower, with *more*
+        leaf LPs in all (a skipped LP's exact cost is information the later,
+        looser re-solves of the same subproblems then lack;
         docs/exact_vs_milp.md). The optimum is the same either way.
     solve_depth_one : bool, default=False
         Search every depth-1 subproblem (one split, two leaves; not the root)
