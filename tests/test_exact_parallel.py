@@ -169,8 +169,11 @@ def test_the_leaf_lps_are_summed_over_the_workers(monkeypatch):
         return solve(self, samples)
 
     monkeypatch.setattr(LeafProblem, "solve", counted)
+    # Every LP through LeafProblem.solve: the leaf cache's compiled path and the compiled
+    # depth-1 sweeps solve theirs without it.
+    monkeypatch.setattr(LeafProblem, "solve_cost", lambda self, mask: counted(self, mask)[0])
     problem = _tied_problem(2)
-    _, report = _solve(problem, 2)
+    _, report = _solve(problem, 2, compiled=False)
     assert report.stats["jobs"] == 2
     assert report.stats["leaf_solves"] == calls.value
     assert report.stats["subproblems"] > 0 and report.stats["cache_hits"] > 0

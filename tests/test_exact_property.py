@@ -196,7 +196,7 @@ def test_leaf_table_answers_only_for_the_same_set():
     assert table.get(other) is None
     for i in range(3, 6):  # past half the slots: cleared, then refilled
         table.put(rng.random(130) < 0.5, float(i))
-    assert table.clears == 1
+    assert table.dropped == 4 and table.get(masks[0]) is None
 
 
 @pytest.mark.parametrize("depth", [1, 2])

@@ -57,9 +57,9 @@ def _cutoff(incumbent, rel_tol, abs_tol):
 class LeafTable:
     """Leaf costs by sample set, for compiled code and Python alike (``_search.LeafCache``).
 
-    ``capacity`` slots (a power of two); when half of them are used the table is cleared
-    (an evicted cost is only solved again). One thread at a time: ``LeafCache.for_thread``
-    views do not share it.
+    ``capacity`` slots (a power of two at least that); when half of them are used the table
+    is cleared (an evicted cost is only solved again; :attr:`dropped` counts the entries
+    cleared). One thread at a time: ``LeafCache.for_thread`` views do not share it.
     """
 
     def __init__(self, n_samples, capacity):
@@ -70,7 +70,7 @@ class LeafTable:
         self.keys = np.zeros((cap, self.words), dtype=np.uint64)
         self.values = np.zeros(cap)
         self.used = np.zeros(cap, dtype=np.uint8)
-        self.state = np.zeros(2, dtype=np.int64)  # entries, clears
+        self.state = np.zeros(2, dtype=np.int64)  # entries, entries dropped by clears
         self.buf = np.zeros(self.words, dtype=np.uint64)
 
     @property
@@ -86,7 +86,7 @@ class LeafTable:
         table_put_mask(*self.arrays, mask, value)
 
     @property
-    def clears(self):
+    def dropped(self):
         return int(self.state[1])
 
 
@@ -141,8 +141,8 @@ def _table_put(keys, values, used, state, buf, value):
     cap = keys.shape[0]
     if 2 * (state[0] + 1) > cap:
         used[:] = 0
+        state[1] += state[0]
         state[0] = 0
-        state[1] += 1
     mask = cap - 1
     slot = np.int64(_hash(buf) & np.uint64(mask))
     words = buf.shape[0]

@@ -283,9 +283,11 @@ class LeafCache:
             from . import _kernels
 
             if _kernels.AVAILABLE:
+                # At most ``maxsize`` entries, as the LRU (cleared at half of its slots).
                 words = max(1, (leaf_problem.Phi.shape[0] + 63) // 64)
                 slots = min(2 * int(maxsize), TABLE_BYTES // (8 * words + 9))
-                self.table = _kernels.LeafTable(leaf_problem.Phi.shape[0], max(slots, 1024))
+                self.table = _kernels.LeafTable(leaf_problem.Phi.shape[0], max(slots, 4))
+        self._table_dropped = 0
 
     def for_thread(self, rows=None):
         """A cache on the same cost table with its own copy of the leaf LP.
@@ -303,6 +305,13 @@ class LeafCache:
         view.keep_duals = False
         view.table = None  # not thread-safe; the locked table stays shared
         return view
+
+    def count_table_evictions(self):
+        """Add the costs the compiled table forgot since the last call to ``cache.evictions``
+        (the ``leaf_cache_evictions`` of the exact search's report counts both)."""
+        dropped = self.table.dropped
+        self.cache.evictions += dropped - self._table_dropped
+        self._table_dropped = dropped
 
     def cost(self, mask, key=None, deadline=None):
         """``l(S)`` for the boolean sample mask ``mask``.
@@ -341,6 +350,7 @@ class LeafCache:
         self.cache.put(key, value)
         if self.table is not None:
             self.table.put(mask, value)
+            self.count_table_evictions()
         if self.keep_duals:
             self.duals.put(key, (mask, coef, self.leaf_problem.last_dual()))
         return value
@@ -869,10 +879,11 @@ class Search:
         lp.n_solves += n_lps
         self.leaves.n_solves += n_lps
         self.leaves.n_hits += n_hits
+        self.leaves.count_table_evictions()
         self.n_subproblems += n_lps
         if self.leaves.progress is not None:
-            for _ in range(n_lps):
-                self.leaves.progress.leaf(hit=False)
+            for hit in [False] * n_lps + [True] * n_hits:
+                self.leaves.progress.leaf(hit=hit)
         if status != _kernels.SWEPT:
             self.check_time()
             return False
