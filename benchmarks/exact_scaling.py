@@ -285,6 +285,28 @@ def print_table(results):
               f" {res['load_before']}-{res['load_after']:>4}")
 
 
+def markdown_table(results):
+    """The summary of every cell as a Markdown table (docs/exact_scaling.md)."""
+    lines = ["| cell | problems | goal | exact median / worst (s) | exact CPU median / worst (s) "
+             "| certified | Python sweeps / compiled (median) | STreeD median (s) "
+             "| exact / STreeD, wall (median, worst) | exact / STreeD, CPU (median) "
+             "| greedy median (s) | greedy above exact (median, worst) | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for res in results:
+        s, cell = res["summary"], res["cell"]
+
+        def f(key, spec=".3g", s=s):
+            return format(s[key], spec) if key in s else "-"
+        lines.append(
+            f"| {cell['name']} | {res['problems']} | {cell['goal']} | {f('exact_median')} / "
+            f"{f('exact_worst')} | {f('exact_cpu_median')} / {f('exact_cpu_worst')} | "
+            f"{s.get('certified', '-')}/{s.get('n', '-')} | {f('python_over_compiled_median', '.2f')} | "
+            f"{f('streed_median')} | {f('ratio_median', '.2f')}, {f('ratio_worst', '.2f')} | "
+            f"{f('cpu_ratio_median', '.2f')} | {f('greedy_median')} | {f('greedy_above_median', '.1%')}, "
+            f"{f('greedy_above_worst', '.1%')} | {res['load_before']}-{res['load_after']} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cells", nargs="+", default=None, choices=[c.name for c in CELLS],
@@ -299,7 +321,17 @@ def main(argv=None):
                         help="'python': the exact search again with the Python depth-1 sweeps")
     parser.add_argument("--quick", action="store_true", help="the small cells, 5 problems, 30 s limit")
     parser.add_argument("--out", default=None, help="write every row as JSON here")
+    parser.add_argument("--markdown", action="store_true", help="also print the table as Markdown")
+    parser.add_argument("--from-json", nargs="+", default=None,
+                        help="print the tables of earlier --out files instead of running")
     args = parser.parse_args(argv)
+    if args.from_json:
+        for path in args.from_json:
+            with open(path) as fh:
+                saved = json.load(fh)
+            print(f"# {path}: {saved['info'].get('command')}, {saved['info'].get('date')}")
+            print(markdown_table(saved["results"]))
+        return
     names = args.cells or (list(SMALL) if args.quick else [c.name for c in CELLS])
     time_limit = 30.0 if args.quick and args.time_limit == 120.0 else args.time_limit
     info = machine_info(command=" ".join(["python benchmarks/exact_scaling.py"] + (argv or sys.argv[1:])))
@@ -313,6 +345,8 @@ def main(argv=None):
         print(f"# {cell.name}: {problems} problems, goal: {cell.goal}", flush=True)
         results.append(run_cell(cell, problems, time_limit, args.methods, args.streed_time_limit))
     print_table(results)
+    if args.markdown:
+        print(markdown_table(results))
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(dict(info=info, results=results), fh, indent=1)
