@@ -24,8 +24,8 @@ import numpy as np
 from _common import machine_info
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic._leaf import load_compiled_kernel
 from sktree_symbolic.methods import MILP
+from sktree_symbolic.solvers import load_kernels
 from sktree_symbolic.testing import PastTheDeadline
 
 
@@ -41,7 +41,7 @@ def main():
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    load_compiled_kernel()
+    load_kernels()
     variants = {"package (jump off)": None,
                 "jump forced on": {"mip_heuristic_run_feasibility_jump": True}}
     rows = []

@@ -14,7 +14,7 @@ from sklearn.utils.validation import _check_sample_weight, check_is_fitted, vali
 
 from ._box import fit_over_box
 from ._fit_warnings import BoundBindingWarning, UncertifiedBoundsWarning
-from ._leaf import censored_targets, load_compiled_kernel
+from ._leaf import censored_targets
 from ._polish import check_objective, polish, warn_binding_bounds
 from ._problem import Deadline, TreeProblem, unscale_tree
 from ._settings import (
@@ -35,7 +35,7 @@ from ._validation import (
 from ._views import LawViewsMixin
 from .basis import BASIS_PRESETS, SymbolicBasis, make_basis
 from .methods import MILP, Exact, Greedy, ObliqueSplits
-from .solvers import choose_method, plan, relative_gap, run, within_gap
+from .solvers import choose_method, load_kernels, plan, relative_gap, run, within_gap
 
 __all__ = ["SymbolicTreeRegressor", "BoundBindingWarning", "UncertifiedBoundsWarning"]
 
@@ -342,7 +342,7 @@ default="samples"
         self : object
             Fitted estimator.
         """
-        load_compiled_kernel()  # outside the time limit: once per process
+        load_kernels()  # outside the time limit: once per process
         deadline = Deadline(self.time_limit)
         # validate
         self._validate_params()

@@ -454,8 +454,8 @@ HAND_OVER_AFTER, HAND_OVER_SHARE = 8, 0.25
 """A compiled leaf-LP model that has handed more than a quarter of its first
 8 or more solves to HiGHS hands over all the rest: it depends only on the
 sequence of leaves the model solved (deterministic), and bounds the time lost
-to LPs the kernel stalls on (degenerate node models; docs/exact_vs_milp.md,
-"A compiled leaf LP")."""
+to LPs the kernel stalls on (degenerate bases, each costing two iteration
+limits before HiGHS gets the LP)."""
 
 LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
 """Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
@@ -468,10 +468,9 @@ inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
 """Largest number of samples in a leaf-LP model the compiled kernel takes: its
-dense pricing and cold starts cost ``O(n_rows K)`` per iteration, so beyond
-about this size HiGHS is faster (the measurements, of the exact search's
-1000-sample problem and greedy's larger node models, are in
-docs/exact_vs_milp.md, "A compiled leaf LP")."""
+dense pricing and cold starts cost ``O(n_rows K)`` per iteration, and on large
+models its cold starts need many iterations (docs/exact_scaling.md,
+"Measurements behind the leaf LP's constants")."""
 
 
 def leaf_lp_engine(n_basis, n_rows=0):
@@ -509,8 +508,10 @@ def load_compiled_kernel():
 
     if leaf_lp_engine(1) != "compiled" or _simplex.is_loaded():
         return
-    LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0), 0.0,
-                (-2.0, 2.0)).solve(np.arange(2))
+    leaf = LeafProblem(np.ones((2, 1)), np.array([[0.0], [1.0]]), np.full(2, 0.5), np.ones(1), (-1.0, 1.0),
+                       0.0, (-2.0, 2.0))
+    leaf.solve(np.arange(2))
+    leaf.solve_cost(np.array([True, False]))
 
 
 class LeafProblem:
@@ -714,6 +715,33 @@ class LeafProblem:
                                            *self._cost_tail, COEF_ZERO_TOL)
             return cost, coef
         return self.cost(mask, coef), coef
+
+    def solve_cost(self, mask):
+        """The cost of :meth:`solve` for the boolean sample mask ``mask`` (no coefficients).
+
+        The leaf cache's path. On the compiled kernel with one output it is one
+        compiled call (:func:`~sktree_symbolic._simplex.leaf_solve_cost`: the same
+        solve and the same cost arithmetic as :meth:`solve`); whatever that call
+        cannot finish (a prediction bound to add, a failure for HiGHS) and every
+        other case goes through :meth:`solve`, from the state the call left.
+        """
+        if self.engine == "compiled" and len(self._lps) == 1 and self.rows is None:
+            lp = self._lps[0]
+            if not lp.handed_over and mask.dtype == np.bool_ and mask.shape[0] == self.Phi.shape[0]:
+                lp.n_calls += 1
+                lo, hi = (-np.inf, np.inf) if lp.prediction_bounds is None else lp.prediction_bounds
+                status, it, violated, cost = self._simplex.leaf_solve_cost(
+                    lp.AT, lp.c, lp.lower, lp.upper, lp.basis, lp.pos, lp.x, lp.y, lp.max_iter, mask,
+                    self.lp_weight, self._lp_rows, lp.side, lp.coef_bounds[0], lp.coef_bounds[1],
+                    lp.coef, lp.bound_Phi, float(lo), float(hi), lp.has_upper, lp.has_lower,
+                    self._cost_args[0], self._cost_args[1], self._cost_args[2], self._cost_args[3],
+                    *self._cost_tail, COEF_ZERO_TOL)
+                lp.iterations += it
+                if cost == cost:  # not NaN: solved
+                    self.n_solves += 1
+                    return cost
+                lp.n_calls -= 1  # solve() counts it again
+        return self.solve(mask)[0]
 
     def last_dual(self):
         """The ``alpha`` part of the last solve's dual solution, per output.

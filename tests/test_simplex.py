@@ -197,7 +197,7 @@ def test_a_fit_loads_the_kernel_before_its_time_limit_starts(monkeypatch):
     events = []
     real = _estimator.Deadline
     monkeypatch.setattr(_estimator, "Deadline", lambda limit: (events.append("deadline"), real(limit))[1])
-    monkeypatch.setattr(_estimator, "load_compiled_kernel", lambda: events.append("load"))
+    monkeypatch.setattr(_estimator, "load_kernels", lambda: events.append("load"))
     X = np.linspace(0, 1, 30).reshape(-1, 1)
     SymbolicTreeRegressor(max_depth=1, basis="linear", method="exact", time_limit=5.0).fit(X, X[:, 0] ** 2)
     assert events[:2] == ["load", "deadline"]

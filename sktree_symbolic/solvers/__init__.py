@@ -64,7 +64,7 @@ __all__ = ["Solver", "SolveReport", "Status", "SOLVERS", "METHODS", "get_solver"
            "exact_completion", "plan", "Plan", "Stage", "StageRecord", "run",
            "AUTO_EXACT_MAX_LEAF_LPS", "AUTO_OBLIQUE_MAX_MILP_SIZE", "MILP_SEED_SHARE",
            "OBLIQUE_SEED_SHARE", "FALLBACK_SHARE", "LARGE_FALLBACK_SHARE", "TIE_TOLERANCE",
-           "OBJECTIVE_NOISE", "relative_gap", "within_gap"]
+           "OBJECTIVE_NOISE", "relative_gap", "within_gap", "load_kernels"]
 
 
 @runtime_checkable
@@ -132,6 +132,29 @@ AUTO_OBLIQUE_MAX_MILP_SIZE = 120
 ``method="auto"`` runs the MILP when ``n_samples * 2**max_depth`` is at most
 this, the greedy fit otherwise: the oblique MILP's relaxation is weak, and
 this is depth 1 on 60 samples (docs/oblique.md, docs/solver_plan.md)."""
+
+
+def load_kernels():
+    """Load the compiled kernels the solvers will use in this process, if not loaded.
+
+    The leaf LP's (:func:`sktree_symbolic._leaf.load_compiled_kernel`) and the
+    exact search's (:func:`sktree_symbolic.solvers._search.load_kernels`): about half a
+    second from numba's cache, several seconds the first time after an install.
+    ``SymbolicTreeRegressor.fit`` calls this before its time limit starts, so
+    that the load never counts against a limit.
+    """
+    from .._leaf import load_compiled_kernel
+    from ._search import load_kernels as load_search_kernels
+
+    load_compiled_kernel()
+    if _simplex_in_use():
+        load_search_kernels()
+
+
+def _simplex_in_use():
+    from .._leaf import leaf_lp_engine
+
+    return leaf_lp_engine(1) == "compiled"
 
 
 def choose_method(problem):

@@ -172,8 +172,9 @@ def check_depth(problem):
     return _search.check_depth(problem, "exact")
 
 
-def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=None,
-          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK):
+def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
+          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK,
+          compiled=True):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -188,7 +189,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         search then proves it optimal.
     cache_size : int, default=DEFAULT_CACHE_SIZE
         Entries of each of the two caches (leaf costs; subproblems).
-    max_thresholds : int or None, default=None
+    max_thresholds : int, None or "settings", default="settings"
         ``None``: every candidate threshold (the optimum over all splits).
         An int: each feature's candidates at each node thinned to that many
         quantiles (:func:`~sktree_symbolic.solvers._search.thin_thresholds`,
@@ -196,9 +197,10 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         those candidates only: ``report.proven_over`` is then ``"candidate
         thresholds"`` (when some node had more candidates than that) and the
         bound is a bound over the thinned trees, not over all trees.
-        ``None`` reads ``problem.settings.exact_max_thresholds`` (the
-        estimator's ``max_thresholds``; ``settings.max_thresholds`` is the
-        greedy fit's).
+        ``"settings"``: ``problem.settings.exact_max_thresholds`` (the
+        estimator's candidate set for the exact search; ``None`` where the
+        settings have no such field). ``settings.max_thresholds`` is the
+        greedy fit's (its fallback's here).
     dual_bounds : bool, default=False
         LP-free dual bounds on the leaves of depth-1 subproblems
         (:class:`~sktree_symbolic.solvers._search.Search`'s option of that
@@ -227,6 +229,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         depth-1 search, stay in one process
         (:data:`~sktree_symbolic.solvers._parallel.PARALLEL_MIN_WORK`).
 
+    compiled : bool, default=True
+        Depth-1 subproblems in compiled code where the leaf LP is the compiled
+        kernel's (``Search``'s option of that name); ``False``: the Python
+        sweeps (benchmarks/exact_scaling.py compares the two). The same tree.
+
     Returns
     -------
     root : Split or Leaf
@@ -247,14 +254,14 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         ``parallel_min_work``.
     """
     t0 = time.perf_counter()
-    if max_thresholds is None:
-        max_thresholds = problem.settings.exact_max_thresholds
     depth = check_depth(problem)
+    if isinstance(max_thresholds, str) and max_thresholds == "settings":
+        max_thresholds = getattr(problem.settings, "exact_max_thresholds", None)
     # verbose: a line every few seconds (solvers/_progress.py); else None.
     progress = Progress.for_problem(problem, "exact search")
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
-                    cache_size=cache_size, dual_bounds=dual_bounds,
+                    cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled,
                     solve_depth_one=(
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
