@@ -20,50 +20,17 @@ failed record (status ``"error: <type>: <message>"``), never an aborted run.
 from __future__ import annotations
 
 import hashlib
-import json
 import pickle
 import threading
 import time
 import uuid
 from collections import OrderedDict
-from dataclasses import dataclass
 
 import numpy as np
 
+from .records import LabelRecord
+
 __all__ = ["CallableController", "DoMPCController", "as_labeller"]
-
-
-@dataclass(frozen=True)
-class LabelRecord:
-    """The outcome of one solve (internal: a chunk is a list of these)."""
-
-    u: np.ndarray | None
-    status: str
-    success: bool
-    iterations: int
-    solve_time: float
-    violated: bool = False
-
-
-def _jsonable(value):
-    """Settings as plain JSON values (arrays as lists, floats kept exact by repr)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        return repr(float(value))  # repr round-trips: equal strings <=> equal floats
-    if isinstance(value, (np.integer, int, bool, str)) or value is None:
-        return value.item() if isinstance(value, np.generic) else value
-    return repr(value)
-
-
-def fingerprint(settings):
-    """SHA-256 of a settings dictionary (stable across processes and runs)."""
-    text = json.dumps(_jsonable(settings), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 class _Labeller:
@@ -174,9 +141,7 @@ class _NonlinearMPCLabeller(_Labeller):
         self._token = mpc._token
 
     def check_states(self, X):
-        from .data import _check_states
-
-        return _check_states(X, self.mpc)
+        return self.mpc.check_states(X)
 
     def _ready(self):
         self.mpc._get_solver(False)

@@ -644,6 +644,68 @@ class NonlinearMPC:
         # soft state constraints label states outside the bounds too
         return self.system.check_state(x0, "x0", check_bounds=self.soft_penalty is None)
 
+    def check_states(self, states):
+        """Validate states to label: the law's arguments, one per row.
+
+        Parameters
+        ----------
+        states : array-like of shape (n_samples, n_law_inputs)
+            States (with ``previous_input=True`` each row is the state
+            followed by the last applied input ``u_prev``). A 1-D array is
+            accepted for a law of one argument.
+
+        Returns
+        -------
+        X : ndarray of shape (n_samples, n_law_inputs)
+            The states as floats.
+
+        Raises
+        ------
+        ValueError
+            If the states are not numeric, of the wrong shape, not finite,
+            outside hard state bounds or (``u_prev``) outside the input
+            bounds; the message names the first such row.
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import double_integrator
+        >>> double_integrator().controller.check_states([[0.0, 1.0]]).shape
+        (1, 2)
+        """
+        system = self.system
+        n = self.n_law_inputs
+        what = "n_states" if n == system.n_states else "n_states + n_inputs (state, then u_prev)"
+        try:
+            X = np.array(states, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"`states` must be a numeric array of shape (n_samples, {what}).") from exc
+        if X.ndim == 1 and n == 1:
+            X = X.reshape(-1, 1)
+        if X.ndim != 2 or X.shape[1] != n or X.shape[0] == 0:
+            raise ValueError(
+                f"`states` must have shape (n_samples, {n}) for {system.name!r} ({what}); "
+                f"got shape {X.shape}."
+            )
+        bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
+        if bad.size:
+            raise ValueError(f"`states` must be finite; row {int(bad[0])} is {X[bad[0]].tolist()}.")
+        boxes = []
+        if self.soft_penalty is None:
+            boxes.append(("state bounds", slice(0, system.n_states), system.state_bounds))
+        if self.previous_input:
+            boxes.append(("input bounds (u_prev)", slice(system.n_states, n), system.input_bounds))
+        for label, cols, box in boxes:
+            lo, hi = box[:, 0], box[:, 1]
+            bad = np.flatnonzero(((X[:, cols] < lo) | (X[:, cols] > hi)).any(axis=1))
+            if bad.size:
+                raise ValueError(
+                    f"`states` has {bad.size} row(s) outside the {label} "
+                    f"{box.tolist()} of {system.name!r}; the first is row "
+                    f"{int(bad[0])}: {X[bad[0]].tolist()}. Sample inside the bounds, e.g. "
+                    "with grid_states(system.state_bounds, n)."
+                )
+        return X
+
     def solve(self, x0, u_prev=None, *, warm_start=None):
         """Solve the MPC problem from the state ``x0``.
 

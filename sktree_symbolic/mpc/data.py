@@ -336,7 +336,7 @@ def _isolate_crash(client, labeller, states):
 
     from distributed import KilledWorker, wait
 
-    from .adapters import LabelRecord
+    from .records import LabelRecord
 
     def single(j):
         # the labeller goes with each task here: a dying worker must not take a shared copy along
@@ -511,7 +511,8 @@ def generate_dataset(
 
     from tqdm.auto import tqdm
 
-    from .adapters import as_labeller, fingerprint
+    from .adapters import as_labeller
+    from .records import fingerprint, states_digest
 
     if backend not in _BACKENDS:
         raise ValueError(f"`backend` must be one of {list(_BACKENDS)}; got {backend!r}.")
@@ -528,7 +529,7 @@ def generate_dataset(
     done = {}
     label_store = None
     if store is not None:
-        from .store import LabelStore, states_digest
+        from .store import LabelStore
 
         settings = labeller.settings()
         label_store = LabelStore(store, {
@@ -601,42 +602,6 @@ def _assemble(X, order, parts, wall, n_loaded, n_solved):
         n_chunks_solved=n_solved,
         n_chunks_loaded=n_loaded,
     )
-
-
-def _check_states(states, controller):
-    system = controller.system
-    n = controller.n_law_inputs
-    what = "n_states" if n == system.n_states else "n_states + n_inputs (state, then u_prev)"
-    try:
-        X = np.array(states, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"`states` must be a numeric array of shape (n_samples, {what}).") from exc
-    if X.ndim == 1 and n == 1:
-        X = X.reshape(-1, 1)
-    if X.ndim != 2 or X.shape[1] != n or X.shape[0] == 0:
-        raise ValueError(
-            f"`states` must have shape (n_samples, {n}) for {system.name!r} ({what}); "
-            f"got shape {X.shape}."
-        )
-    bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
-    if bad.size:
-        raise ValueError(f"`states` must be finite; row {int(bad[0])} is {X[bad[0]].tolist()}.")
-    boxes = []
-    if controller.soft_penalty is None:
-        boxes.append(("state bounds", slice(0, system.n_states), system.state_bounds))
-    if controller.previous_input:
-        boxes.append(("input bounds (u_prev)", slice(system.n_states, n), system.input_bounds))
-    for label, cols, box in boxes:
-        lo, hi = box[:, 0], box[:, 1]
-        bad = np.flatnonzero(((X[:, cols] < lo) | (X[:, cols] > hi)).any(axis=1))
-        if bad.size:
-            raise ValueError(
-                f"`states` has {bad.size} row(s) outside the {label} "
-                f"{box.tolist()} of {system.name!r}; the first is row "
-                f"{int(bad[0])}: {X[bad[0]].tolist()}. Sample inside the bounds, e.g. "
-                "with grid_states(system.state_bounds, n)."
-            )
-    return X
 
 
 def feasible_initial_states(case, n_states, random_state=None, *, box=None, max_draws=None):

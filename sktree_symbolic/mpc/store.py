@@ -28,7 +28,6 @@ read as before, its chunks trusted by their index, with a warning.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import uuid
@@ -37,21 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .adapters import _jsonable
+from .records import jsonable
 
 FORMAT = "sktree-symbolic-label-store"
 VERSION = 2
 _READABLE = (1, 2)  # version 1: chunks carry no hash of their states
 _FIELDS = ("U", "status", "success", "iterations", "solve_time", "violated")
 _IDENTITY = ("states_sha256", "fingerprint", "warm_start")  # what a chunk file's labels are of
-
-
-def states_digest(X):
-    """SHA-256 of a float array (its shape and bytes, as float64 in C order)."""
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    h = hashlib.sha256(str(X.shape).encode())
-    h.update(X.tobytes())
-    return h.hexdigest()
 
 
 def _atomic_write(path, write):
@@ -78,7 +69,7 @@ class LabelStore:
         What the run is: ``fingerprint`` (of the controller's settings),
         ``settings``, ``states_sha256``, ``n_samples``, ``chunk_size``,
         ``sort``, ``warm_start``, ``n_chunks`` and ``chunk_states_sha256``
-        (:func:`states_digest` of each chunk's states, in chunk order). An
+        (:func:`~sktree_symbolic.mpc.records.states_digest` of each chunk's states, in chunk order). An
         existing store must have been written for the same; otherwise
         :class:`ValueError` names what differs.
 
@@ -92,7 +83,7 @@ class LabelStore:
 
     def __init__(self, path, manifest):
         self.path = Path(os.fspath(path))
-        self.manifest = {"format": FORMAT, "version": VERSION, **_jsonable(manifest)}
+        self.manifest = {"format": FORMAT, "version": VERSION, **jsonable(manifest)}
         self.version = VERSION
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(
