@@ -125,97 +125,7 @@ def make_case(name):
     return getattr(mpc, name)()
 
 
-# ------------------------------------------------------------------ data
-def generate_labels(case, spec, out, quick, n_jobs):
-    """LHS labels (+ MPC closed-loop trajectories), cached in an npz file."""
-    from sktree_symbolic.mpc import (
-        generate_dataset,
-        latin_hypercube_states,
-    )
-
-    s = spec["quick"] if quick else spec
-    cache = out / f"{case.name}_labels{'_quick' if quick else ''}.npz"
-    key = json.dumps(dict(lhs=s["lhs"], traj=s["traj"], steps=s["traj_steps"], box=spec.get("law_box")))
-    if cache.exists():
-        z = np.load(cache, allow_pickle=False)
-        if str(z["key"]) == key:
-            print(f"[{case.name}] labels from {cache}")
-            return {k: z[k] for k in z.files if k != "key"}, dict(json.loads(str(z["info"])), from_cache=True)
-    t0 = time.perf_counter()
-    box = np.array(spec["law_box"]) if "law_box" in spec else case.law_bounds
-    Z = latin_hypercube_states(box, s["lhs"], random_state=SEED_DATA)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # failed solves are counted below
-        data = generate_dataset(case.controller, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
-    t_lhs = time.perf_counter() - t0
-    Xt, Ut = np.empty((0, Z.shape[1])), np.empty((0, case.system.n_inputs))
-    t_traj, n_traj_fail = 0.0, 0
-    if s["traj"]:
-        t1 = time.perf_counter()
-        Xt, Ut, n_traj_fail = mpc_trajectories(case, case.controller, s["traj"], s["traj_steps"], n_jobs)
-        t_traj = time.perf_counter() - t1
-    info = dict(n_lhs=int(s["lhs"]), n_lhs_labelled=int(data.n_samples), n_lhs_failed=int(data.n_failed),
-                failed_status={str(k): int(v) for k, v in
-                               zip(*np.unique(data.failed_status, return_counts=True), strict=True)},
-                n_violated=int(data.n_violated), n_traj_runs=int(s["traj"]),
-                n_traj_steps=int(s["traj_steps"]),
-                n_traj_labels=int(len(Ut)), n_traj_failed=n_traj_fail, lhs_seconds=t_lhs,
-                traj_seconds=t_traj, n_jobs=n_jobs, box=np.asarray(box).tolist())
-    arrays = dict(X_lhs=data.X, U_lhs=data.U, X_traj=Xt, U_traj=Ut)
-    np.savez(cache, key=key, info=json.dumps(info), **arrays)
-    print(f"[{case.name}] {info['n_lhs_labelled']} LHS labels ({info['n_lhs_failed']} failed) in "
-          f"{t_lhs:.1f} s, {len(Ut)} trajectory labels in {t_traj:.1f} s")
-    return arrays, info
-
-
-def mpc_trajectories(case, controller, n_runs, n_steps, n_jobs):
-    """The law inputs and actions of ``controller``'s closed loops from ``n_runs`` seeded
-    feasible start states (seed ``SEED_TRAJ``): ``(X, U, n_failed_runs)``."""
-    from sktree_symbolic.mpc import evaluate_closed_loop, feasible_initial_states
-
-    X0 = feasible_initial_states(case, n_runs, random_state=SEED_TRAJ)
-    ev = evaluate_closed_loop(case, controller, X0, n_steps=n_steps, n_jobs=n_jobs)
-    rows, labels, n_failed = [], [], 0
-    for r in ev.results:
-        if r is None:
-            n_failed += 1
-            continue
-        prev = np.vstack([r.u_prev0, r.u[:-1]]) if r.u_prev0 is not None else None
-        rows.append(r.x[:-1] if prev is None else np.hstack([r.x[:-1], prev]))
-        labels.append(r.u)
-    return np.vstack(rows), np.vstack(labels), n_failed
-
-
 # ------------------------------------------------------------------ models
-class Law:
-    """A fitted model as a picklable policy ``z -> u`` clipped to the input bounds.
-
-    ``source`` (the generated Python of ``to_python()``) is compiled lazily in
-    each worker; otherwise ``model.predict`` is called on one row.
-    """
-
-    def __init__(self, lo, hi, source=None, model=None, direction=None):
-        self.lo, self.hi, self.source, self.model = lo, hi, source, model
-        self.direction = direction  # extra feature W z (the oblique-split emulation)
-        self._fn = None
-
-    def __getstate__(self):
-        return {**self.__dict__, "_fn": None}
-
-    def __call__(self, z):
-        if self.direction is not None:
-            z = np.r_[z, self.direction @ np.asarray(z)]
-        if self.source is not None:
-            if self._fn is None:
-                ns = {}
-                exec(compile(self.source, "<law>", "exec"), ns)  # noqa: S102 - our own generated code
-                self._fn = ns["control_law"]
-            u = self._fn(z)
-        else:
-            u = self.model.predict(np.asarray(z).reshape(1, -1))
-        return np.clip(np.asarray(u, dtype=float).ravel(), self.lo, self.hi)
-
-
 def _mlp():
     from sklearn.compose import TransformedTargetRegressor
     from sklearn.neural_network import MLPRegressor
@@ -295,22 +205,6 @@ def fit_models(case, spec, X, U, quick, time_limit):
     return models, fit_time, search
 
 
-def _weights(name, sample_weight):
-    """``fit`` keyword arguments: the sample weights for a symbolic tree, nothing otherwise."""
-    return {} if sample_weight is None or not name.startswith("symbolic_tree") else dict(
-        sample_weight=sample_weight)
-
-
-def training_weights(trajectory_weight, n_lhs, n_total):
-    """``None`` (``trajectory_weight`` None), or weight 1 for the first ``n_lhs`` (hypercube)
-    training rows and ``trajectory_weight`` for the rest (closed-loop and on-policy states)."""
-    if trajectory_weight is None:
-        return None
-    w = np.full(n_total, float(trajectory_weight))
-    w[:n_lhs] = 1.0
-    return w
-
-
 class WithDirection:
     """A tree fitted on ``[x, W x]``: splits on the extra columns are oblique splits in ``x``."""
 
@@ -385,13 +279,25 @@ def time_c(est, Z, repeats=2000):
 
 
 # ------------------------------------------------------------------ closed loop
-def law_of(name, est, lo, hi):
-    """The closed-loop policy of a fitted model (generated code for the symbolic ones)."""
-    if isinstance(est, WithDirection):
-        return Law(lo, hi, source=est.tree.to_python(), direction=est.W)
-    generated = ("symbolic_tree", "sparse_regression", "symbolic_tree_oblique")
-    src = est.to_python() if base_name(name) in generated else None
-    return Law(lo, hi, source=src, model=None if src else est)
+class DirectionLaw:
+    """The law of a :class:`WithDirection` tree: its TreePolicy on ``[z, W z]``."""
+
+    def __init__(self, model):
+        from sktree_symbolic.policy import TreePolicy
+
+        self.policy, self.W = TreePolicy(model.tree), model.W
+
+    def __call__(self, z):
+        z = np.asarray(z, dtype=float)
+        return self.policy(np.r_[z, self.W @ z])
+
+
+def law(est):
+    """The closed-loop law of a fitted model (``sktree_symbolic.mpc.law_of``: a TreePolicy for a
+    symbolic tree, the estimator itself otherwise; every action is clipped by the closed loop)."""
+    from sktree_symbolic.mpc import law_of
+
+    return DirectionLaw(est) if isinstance(est, WithDirection) else law_of(est)
 
 
 def base_name(name):
@@ -399,228 +305,11 @@ def base_name(name):
     return name.removesuffix("_dagger").removesuffix("_tightened")
 
 
-def tightened_labels(case, spec, arrays, out, n_jobs):
-    """Labels of the MPC tightened by ``spec["tightened"]["label_margin"]``: ``(U_lhs, X_traj,
-    U_traj, seconds)``, cached in ``<out>/<case>_labels_tightened.npz``.
-
-    The hypercube states are relabelled (same states, same order); the trajectory states are
-    the case's, relabelled, or with ``own_trajectories`` those of the tightened MPC's own
-    closed loops from the same start states (:func:`mpc_trajectories`).
-    """
-    from sktree_symbolic.mpc import generate_dataset
-
-    margin = spec["tightened"]["label_margin"]
-    own = bool(spec["tightened"].get("own_trajectories"))
-    cache = out / f"{case.name}_labels_tightened.npz"
-    key = json.dumps(dict(margin=margin, n_lhs=len(arrays["X_lhs"]), n_traj=len(arrays["X_traj"]),
-                          own_trajectories=own))
-    if cache.exists():
-        z = np.load(cache, allow_pickle=False)
-        if str(z["key"]) == key:
-            return z["U_lhs"], z["X_traj"], z["U_traj"], float(z["seconds"])
-    t0 = time.perf_counter()
-    mpc = case.controller.tightened(margin)
-
-    def relabel(X):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            data = generate_dataset(mpc, X, n_jobs=n_jobs, progress=False, chunk_size=50, sort=False)
-        if data.n_failed or not np.array_equal(data.X, X):
-            raise RuntimeError(f"{data.n_failed} tightened labels failed; the rows must stay paired.")
-        return data.U
-
-    U_lhs = relabel(arrays["X_lhs"])
-    if own:
-        X_traj, U_traj, _ = mpc_trajectories(case, mpc, spec["traj"], spec["traj_steps"], n_jobs)
-    else:
-        X_traj = arrays["X_traj"]
-        U_traj = relabel(X_traj)
-    seconds = time.perf_counter() - t0
-    np.savez(cache, key=key, U_lhs=U_lhs, X_traj=X_traj, U_traj=U_traj, seconds=seconds)
-    return U_lhs, X_traj, U_traj, seconds
-
-
-def validation_runs(case, n, n_jobs):
-    """The MPC's closed loops from ``n`` validation start states (seed ``SEED_VALIDATION``)."""
-    from sktree_symbolic.mpc import evaluate_closed_loop, feasible_initial_states
-
-    V0 = feasible_initial_states(case, n, random_state=SEED_VALIDATION)
-    return evaluate_closed_loop(case, case.controller, V0, n_jobs=n_jobs)
-
-
-def closed_loop_search(case, est, search, X, U, n_lhs, validation, n_jobs):
-    """The settings of ``search`` (``output_weight_scale`` x ``trajectory_weight``) for a clone of
-    the symbolic tree ``est`` on ``(X, U)``, ranked like the on-policy rounds (:func:`dagger`) by
-    their validation closed loops: ``(best fitted tree, its trajectory weight, rows)``."""
-    from sklearn.base import clone
-
-    rng = case.system.input_bounds[:, 1] - case.system.input_bounds[:, 0]
-    rows, best = [], None
-    for scale in search["output_weight_scale"]:
-        for tw in search["trajectory_weight"]:
-            t0 = time.perf_counter()
-            model = clone(est).set_params(output_weights=(np.asarray(scale) / rng).tolist())
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                model.fit(X, _y(U), **_weights("symbolic_tree", training_weights(tw, n_lhs, len(X))))
-            loss, violating = validation_loss(case, "symbolic_tree", model, validation, n_jobs)
-            rows.append(dict(output_weight_scale=list(map(float, scale)), trajectory_weight=float(tw),
-                             validation_loss_pct=loss, validation_violating_runs=violating,
-                             seconds=time.perf_counter() - t0))
-            key = (violating > 0, loss)
-            print(f"[{case.name}] tightened-label tree, weights {scale} x range share, trajectory "
-                  f"weight {tw}: validation loss {loss:.3f} %, {violating} runs with new violations",
-                  flush=True)
-            if best is None or key < best[0]:
-                best = (key, model, float(tw), len(rows) - 1)
-    rows[best[3]]["chosen"] = True
-    return best[1], best[2], rows
-
-
-def validation_loss(case, name, model, validation, n_jobs):
-    """``(mean loss %, runs with new violations)`` of ``model``'s law from the validation start
-    states of ``validation`` (the MPC's evaluation there): a violation is new where the MPC's
-    run from the same state keeps the bounds."""
-    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop
-
-    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
-    ev = evaluate_closed_loop(case, law_of(name, model, lo, hi), validation.initial_states, n_jobs=n_jobs)
-    loss = closed_loop_loss(ev, validation)
-    new_violations = int(np.sum((ev.max_violation > 1e-6) & ~(validation.max_violation > 1e-6)))
-    return (float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")), new_violations
-
-
-def dagger(case, d, name, est, X, U, n_jobs, validation=None, mpc=None, sample_weight=None,
-           new_weight=1.0):
-    """Rounds of on-policy labels (DAgger, Ross et al. 2011) for one fitted model.
-
-    Round ``r`` runs the current law in closed loop from ``d["trajectories"]``
-    start states (seed ``SEED_DAGGER + r - 1``) for ``d["steps"]`` actions
-    (:func:`sktree_symbolic.mpc.trajectory_states` with ``policy``), labels
-    every visited state with the case's MPC, and refits a clone of ``est``
-    on all labels so far. Of the rounds whose closed loops from
-    ``d["validation"]`` validation start states (seed ``SEED_VALIDATION``)
-    leave the state bounds in no run where the MPC's run from the same state
-    does not, the one with the lowest mean closed-loop loss (against the
-    MPC's runs) is returned, round 0 (``est`` itself) included; if every
-    round violates, the lowest loss. ``sample_weight``: the weights of ``X``
-    for a symbolic tree (each round's new rows weigh ``new_weight``). ``validation``: the MPC's evaluation
-    from those states, if already computed; ``mpc``: the labeller (default
-    the case's MPC).
-    """
-    from sklearn.base import clone
-
-    from sktree_symbolic.mpc import (
-        generate_dataset,
-        trajectory_states,
-    )
-
-    lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
-    mpc = case.controller if mpc is None else mpc
-    if validation is None:
-        validation = validation_runs(case, d["validation"], n_jobs)
-
-    def rank(row):
-        return (row["validation_violating_runs"] > 0, row["validation_loss_pct"])
-
-    loss, violating = validation_loss(case, name, est, validation, n_jobs)
-    rounds = [dict(round=0, n_train=int(len(X)), validation_loss_pct=loss,
-                   validation_violating_runs=violating)]
-    best, current = (rank(rounds[0]), 0, est), est
-    for r in range(1, d["rounds"] + 1):
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            Z = trajectory_states(case, d["trajectories"], random_state=SEED_DAGGER + r - 1,
-                                  n_steps=d["steps"], n_jobs=n_jobs, policy=law_of(name, current, lo, hi))
-            data = generate_dataset(mpc, Z, n_jobs=n_jobs, progress=False, chunk_size=50)
-        t_label = time.perf_counter() - t0
-        X, U = np.vstack([X, data.X]), np.vstack([U, data.U])
-        if sample_weight is not None:
-            sample_weight = np.r_[sample_weight, np.full(len(data.X), float(new_weight))]
-        t1 = time.perf_counter()
-        current = clone(est)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            current.fit(X, _y(U), **_weights(name, sample_weight))
-        t_fit = time.perf_counter() - t1
-        loss, violating = validation_loss(case, name, current, validation, n_jobs)
-        rounds.append(dict(round=r, n_visited=int(len(Z)), n_labelled=int(data.n_samples),
-                           n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=loss,
-                           validation_violating_runs=violating, label_seconds=t_label, fit_seconds=t_fit))
-        print(f"[{case.name}] {name} on-policy round {r}: {data.n_samples} new labels, validation loss "
-              f"{loss:.3f} %, {violating} runs with new violations ({t_label:.0f} s labels, "
-              f"{t_fit:.0f} s fit)", flush=True)
-        if rank(rounds[-1]) < best[0]:
-            best = (rank(rounds[-1]), r, current)
-    info = dict(rounds=rounds, chosen_round=best[1], validation_states=int(len(validation.initial_states)),
-                n_rounds=d["rounds"], trajectories=d["trajectories"], steps=d["steps"])
-    return best[2], info, validation
-
-
-class WithMPCOutput:
-    """A law whose output ``output`` is the MPC's action instead (a diagnostic policy)."""
-
-    def __init__(self, law, controller, output):
-        self.law, self.controller, self.output = law, controller, output
-
-    def __call__(self, z):
-        u = np.array(self.law(z), dtype=float)
-        nx = self.controller.system.n_states
-        z = np.asarray(z, dtype=float)
-        u[self.output] = np.ravel(self.controller(z[:nx], z[nx:] if z.size > nx else None))[self.output]
-        return u
-
-
-def output_sensitivity(case, law, validation, n_jobs):
-    """Which output's errors cost the closed-loop loss: the mean loss % from the validation
-    start states of ``law`` with each output in turn replaced by the MPC's action."""
-    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop
-
-    out = {}
-    for o, name in enumerate(case.system.input_names):
-        ev = evaluate_closed_loop(case, WithMPCOutput(law, case.controller, o), validation.initial_states,
-                                  n_jobs=n_jobs)
-        loss = 100 * closed_loop_loss(ev, validation)
-        out[name] = float(np.mean(loss)) if np.all(np.isfinite(loss)) else float("inf")
-    return out
-
-
-def closed_loop(case, laws, n_eval, n_jobs):
-    from sktree_symbolic.mpc import closed_loop_loss, evaluate_closed_loop, feasible_initial_states
-
-    X0 = feasible_initial_states(case, n_eval, random_state=SEED_EVAL)
-    t0 = time.perf_counter()
-    evals = {"mpc": evaluate_closed_loop(case, case.controller, X0, n_jobs=n_jobs)}
-    print(f"[{case.name}] MPC closed loop from {n_eval} states in {time.perf_counter() - t0:.1f} s")
-    for name, law in laws.items():
-        evals[name] = evaluate_closed_loop(case, law, X0, n_jobs=n_jobs)
-    ref = evals["mpc"]
-    out = {}
-    for name, ev in evals.items():
-        loss = closed_loop_loss(ev, ref)
-        viol = ev.max_violation
-        mpc_viol = ref.max_violation
-        tviol = None
-        if case.name == "van_de_vusse_cstr":  # temperature bounds: states 2 and 3
-            tviol = float(max((r.state_violation[1:, 2:].max() if r is not None else np.nan)
-                              for r in ev.results))
-        settle = ev.settling_time
-        out[name] = dict(
-            cost=ev.cost.tolist(), loss_pct=(100 * loss).tolist(),
-            mean_loss_pct=float(np.nanmean(100 * loss)), worst_loss_pct=float(np.nanmax(100 * loss)),
-            worst_run=int(np.nanargmax(loss)), n_failed=int(ev.n_failed),
-            errors=[e for e in ev.errors if e][:3],
-            runs_with_violation=int(np.sum(ev.n_violations > 0)),
-            violating_samples=int(np.nansum(ev.n_violations)),
-            max_violation=float(np.nanmax(viol)),
-            runs_violating_where_mpc_does_not=int(np.sum((viol > 1e-6) & ~(mpc_viol > 1e-6))),
-            max_temperature_violation=tviol,
-            max_settling_time=float(np.nanmax(settle)) if np.isfinite(settle).any() or len(settle) else None,
-            n_not_settled=int(np.sum(~np.isfinite(settle))),
-            action_time_python_s=float(np.nanmedian(ev.action_time)),
-        )
-    return X0, evals, out
+def temperature_excess(case, ev):
+    """The largest excess of the Van de Vusse reactor's temperature bounds (states 2 and 3)."""
+    if case.name != "van_de_vusse_cstr":
+        return None
+    return float(max((r.state_violation[1:, 2:].max() if r is not None else np.nan) for r in ev.results))
 
 
 # ------------------------------------------------------------------ figures
@@ -717,7 +406,10 @@ def control_law_clipped(x):
 
 # ------------------------------------------------------------------ one case
 def run_case(name, args):
+    from sklearn.base import clone
     from sklearn.model_selection import train_test_split
+
+    from sktree_symbolic.mpc import Imitation, learn_law
 
     spec = CASES[name]
     case = make_case(name)
@@ -725,69 +417,92 @@ def run_case(name, args):
     case_out = out / name
     case_out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    arrays, data_info = generate_labels(case, spec, out, args.quick, args.n_jobs)
-    Xl, Ul = arrays["X_lhs"], arrays["U_lhs"]
-    Xtr, Xte, Utr, Ute = train_test_split(Xl, Ul, test_size=0.2, random_state=SEED_SPLIT)
-    if len(arrays["U_traj"]):
-        Xtr, Utr = np.vstack([Xtr, arrays["X_traj"]]), np.vstack([Utr, arrays["U_traj"]])
+    s = spec["quick"] if args.quick else spec
+    box = np.array(spec["law_box"]) if "law_box" in spec else case.law_bounds
+    # every label and MPC closed loop of the case, kept so that a killed run resumes
+    store = out / f"{name}_store{'_quick' if args.quick else ''}"
+    d = spec.get("dagger") or {}
+    n_validation = d.get("validation", 20)
+    stages = Imitation(case, store=store, n_jobs=args.n_jobs, n_validation=n_validation)
+    base = stages.hypercube(s["lhs"], box)
+    t_lhs = stages.seconds["labels"]
+    nz, nu = case.controller.n_law_inputs, case.system.n_inputs
+    Xt, Ut, n_traj_fail = (stages.trajectories(s["traj"], s["traj_steps"]) if s["traj"]
+                           else (np.empty((0, nz)), np.empty((0, nu)), 0))
+    data_info = dict(
+        n_lhs=int(s["lhs"]), n_lhs_labelled=int(base.n_samples), n_lhs_failed=int(base.n_failed),
+        failed_status={str(k): int(v) for k, v in
+                       zip(*np.unique(base.failed_status.astype(str), return_counts=True), strict=True)},
+        n_violated=int(base.n_violated), n_traj_runs=int(s["traj"]), n_traj_steps=int(s["traj_steps"]),
+        n_traj_labels=int(len(Ut)), n_traj_failed=n_traj_fail, lhs_seconds=t_lhs,
+        traj_seconds=stages.seconds["labels"] - t_lhs, n_jobs=args.n_jobs, box=np.asarray(box).tolist(),
+        from_cache=bool(base.n_chunks_loaded and not base.n_chunks_solved))
+    print(f"[{case.name}] {base.n_samples} LHS labels ({base.n_failed} failed), {len(Ut)} trajectory "
+          f"labels, {stages.seconds['labels']:.1f} s", flush=True)
+    Xl, Ul = base.X, base.U
+    Xtr, Xte, Utr, Ute = train_test_split(Xl, Ul, test_size=0.2, random_state=stages.seeds.split)
+    if len(Ut):
+        Xtr, Utr = np.vstack([Xtr, Xt]), np.vstack([Utr, Ut])
     data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
-    n_lhs_train = len(Xl) - len(Xte)
     models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
-    on_policy, validation = {}, None
-    if spec.get("dagger") and not args.quick:
-        for m in spec["dagger"]["models"]:
+    on_policy = {}
+
+    def rounds_info(rows, chosen):
+        return dict(rounds=rows, chosen_round=int(chosen), validation_states=n_validation,
+                    n_rounds=d["rounds"], trajectories=d["trajectories"], steps=d["steps"])
+
+    if d and not args.quick:
+        for m in d["models"]:
             t0 = time.perf_counter()
-            est, on_policy[m], validation = dagger(case, spec["dagger"], m, models[m], Xtr, Utr, args.n_jobs,
-                                                   validation)
+            est, rows, _ = stages.rounds(models[m], Xtr, Utr, d["rounds"], n_runs=d["trajectories"],
+                                         n_steps=d["steps"])
+            chosen = next(r["round"] for r in rows if r["chosen"])
+            on_policy[m] = rounds_info(rows, chosen)
             models[f"{m}_dagger"] = est
             fit_time[f"{m}_dagger"] = time.perf_counter() - t0
+            print(f"[{case.name}] {m} on-policy rounds: chosen round {chosen}", flush=True)
     if spec.get("tightened") and not args.quick:
-        # the same tree and rounds on labels of the MPC with tightened state bounds
-        from sklearn.base import clone
-
-        U_lhs_t, X_traj_t, U_traj_t, t_labels = tightened_labels(case, spec, arrays, out, args.n_jobs)
-        Xt_tr, _, Ut_tr, _ = train_test_split(Xl, U_lhs_t, test_size=0.2, random_state=SEED_SPLIT)
-        if len(U_traj_t):
-            Xt_tr, Ut_tr = np.vstack([Xt_tr, X_traj_t]), np.vstack([Ut_tr, U_traj_t])
+        # the case's law: the whole pipeline on labels of the MPC with tightened state bounds
+        tt = spec["tightened"]
         t0 = time.perf_counter()
-        tw_t, weight_search = None, None  # no trajectory weight unless the search picks one
-        if spec["tightened"].get("search"):
-            if validation is None:
-                validation = validation_runs(case, spec["dagger"]["validation"], args.n_jobs)
-            first, tw_t, weight_search = closed_loop_search(case, models["symbolic_tree"],
-                                                            spec["tightened"]["search"], Xt_tr, Ut_tr,
-                                                            n_lhs_train, validation, args.n_jobs)
-        else:
-            first = clone(models["symbolic_tree"])
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                first.fit(Xt_tr, _y(Ut_tr))
+        _, rep = learn_law(
+            case, clone(models["symbolic_tree"]), n_samples=s["lhs"], box=box, trajectories=s["traj"],
+            trajectory_steps=s["traj_steps"], state_margin=tt["label_margin"],
+            own_trajectories=bool(tt.get("own_trajectories")), search=tt.get("search"), rounds=d["rounds"],
+            round_runs=d["trajectories"], round_steps=d["steps"], n_validation=n_validation,
+            n_evaluation=args.n_eval, store=store, n_jobs=args.n_jobs)
         row = "symbolic_tree_tightened_dagger"
-        est, on_policy[row], validation = dagger(
-            case, spec["dagger"], "symbolic_tree", first, Xt_tr, Ut_tr, args.n_jobs, validation,
-            case.controller.tightened(spec["tightened"]["label_margin"]),
-            sample_weight=training_weights(tw_t, n_lhs_train, len(Xt_tr)), new_weight=tw_t or 1.0)
-        models[row] = est
+        models[row] = rep.estimator
         fit_time[row] = time.perf_counter() - t0
-        data_info["tightened"] = dict(label_margin=spec["tightened"]["label_margin"], label_seconds=t_labels,
+        on_policy[row] = rounds_info(rep.rounds, rep.chosen_round)
+        weight_search = [dict(output_weight_scale=r["settings"]["output_weight_scale"],
+                              trajectory_weight=r["settings"]["trajectory_weight"],
+                              validation_loss_pct=r["validation_loss_pct"],
+                              validation_violating_runs=r["validation_violating_runs"], chosen=r["chosen"])
+                         for r in rep.selection] or None
+        data_info["tightened"] = dict(label_margin=tt["label_margin"], label_seconds=rep.seconds["labels"],
                                       weight_search=weight_search,
-                                      own_trajectories=bool(spec["tightened"].get("own_trajectories")),
-                                      n_traj_labels=int(len(U_traj_t)))
-    laws = {m: law_of(m, est, lo, hi) for m, est in models.items()}
+                                      own_trajectories=bool(tt.get("own_trajectories")),
+                                      n_traj_labels=rep.labels["n_trajectory_labels"],
+                                      stage_seconds=rep.seconds)
+    laws = {m: law(est) for m, est in models.items()}
     sensitivity = None
-    if spec.get("output_weight_scale") and validation is not None:
+    if spec.get("output_weight_scale") and d and not args.quick:
         # why the outputs weigh as they do (see the spec): the case's law with each output the MPC's
         row = spec.get("law") if spec.get("law") in laws else "symbolic_tree_dagger"
         t0 = time.perf_counter()
-        losses = output_sensitivity(case, laws[row], validation, args.n_jobs)
+        losses = stages.output_sensitivity(laws[row])
         sensitivity = dict(row=row, mean_loss_pct=losses, seconds=time.perf_counter() - t0,
-                           validation_states=int(len(validation.initial_states)))
+                           validation_states=n_validation)
         print(f"[{case.name}] output sensitivity of {row}: {sensitivity['mean_loss_pct']}")
     n_eval = spec["quick"]["n_eval"] if args.quick else args.n_eval
-    X0, evals, cl = closed_loop(case, laws, n_eval, args.n_jobs)
+    X0 = stages.evaluation_states(n_eval)
+    evals, cl = stages.evaluate(laws, X0)
+    for m, ev in evals.items():
+        cl[m]["max_temperature_violation"] = temperature_excess(case, ev)
     rows = {}
-    nx_law, nu = Xtr.shape[1], Utr.shape[1]
+    nx_law = Xtr.shape[1]
     for m, est in models.items():
         pred = np.asarray(est.predict(Xte), dtype=float).reshape(len(Xte), nu)
         rows[m] = dict(
@@ -836,7 +551,6 @@ def run_case(name, args):
             (dest / p.name).write_bytes(p.read_bytes())
         write_page()
     return result
-
 
 # ------------------------------------------------------------------ the page
 LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",

@@ -27,6 +27,9 @@ casadi, joblib, tqdm); the estimators never import it.
   :func:`feasible_initial_states`) in parallel and :func:`closed_loop_loss`
   compares two such runs; :func:`validate_policy` bounds a policy's
   closed-loop success probability from sampled initial states.
+- :func:`learn_law`: the whole pipeline from an MPC to a law (labels,
+  selection by validation closed loops, on-policy rounds, final validation,
+  resumable through a label store), its stages in :class:`Imitation`.
 
 Examples
 --------
@@ -56,6 +59,7 @@ from .data import (
     trajectory_states,
     uniform_states,
 )
+from .imitate import Imitation, ImitationReport, Seeds, as_case, closed_loop_metrics, law_of, learn_law
 from .simulate import (
     ClosedLoopEvaluation,
     ClosedLoopResult,
@@ -96,4 +100,11 @@ __all__ = [
     "as_labeller",
     "trajectory_states",
     "active_states",
+    "learn_law",
+    "Imitation",
+    "ImitationReport",
+    "Seeds",
+    "as_case",
+    "law_of",
+    "closed_loop_metrics",
 ]
