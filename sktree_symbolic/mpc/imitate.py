@@ -182,9 +182,10 @@ class _MPCOutput:
         self.law, self.controller, self.output = law, controller, output
 
     def __call__(self, z):
-        u = np.array(self.law(z), dtype=float).reshape(-1)
-        nx = self.controller.system.n_states
         z = np.asarray(z, dtype=float)
+        raw = self.law.predict(z.reshape(1, -1)) if hasattr(self.law, "predict") else self.law(z)
+        u = np.array(raw, dtype=float).reshape(-1)
+        nx = self.controller.system.n_states
         u[self.output] = np.ravel(self.controller(z[:nx], z[nx:] if z.size > nx else None))[self.output]
         return u
 

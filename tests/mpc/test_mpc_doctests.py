@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("casadi")
 
-MODULES = ["__init__", "system", "controller", "cases", "data", "simulate"]
+MODULES = ["__init__", "system", "controller", "cases", "data", "simulate", "records", "imitate"]
 
 
 @pytest.mark.parametrize("name", MODULES)
