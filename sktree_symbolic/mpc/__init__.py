@@ -16,7 +16,7 @@ casadi, joblib, tqdm); the estimators never import it.
   move.
 - The case studies, each a :class:`CaseStudy`: :func:`isothermal_cstr` (the
   paper's reactor), :func:`double_integrator`, :func:`exothermic_cstr`,
-  :func:`van_de_vusse_cstr`.
+  :func:`van_de_vusse_cstr`, :func:`quadcopter`.
 - :func:`generate_dataset` with the samplers :func:`grid_states`,
   :func:`uniform_states`, :func:`latin_hypercube_states`: labelled states,
   in parallel through joblib, as an :class:`MPCDataset`.
@@ -47,7 +47,14 @@ Examples
 """
 
 from .adapters import CallableController, DoMPCController, as_labeller
-from .cases import CaseStudy, double_integrator, exothermic_cstr, isothermal_cstr, van_de_vusse_cstr
+from .cases import (
+    CaseStudy,
+    double_integrator,
+    exothermic_cstr,
+    isothermal_cstr,
+    quadcopter,
+    van_de_vusse_cstr,
+)
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
     MPCDataset,
@@ -81,6 +88,7 @@ __all__ = [
     "double_integrator",
     "exothermic_cstr",
     "van_de_vusse_cstr",
+    "quadcopter",
     "MPCDataset",
     "generate_dataset",
     "grid_states",

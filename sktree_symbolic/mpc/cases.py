@@ -10,7 +10,8 @@ import numpy as np
 from .controller import NonlinearMPC
 from .system import NonlinearSystem
 
-__all__ = ["CaseStudy", "isothermal_cstr", "double_integrator", "exothermic_cstr", "van_de_vusse_cstr"]
+__all__ = ["CaseStudy", "isothermal_cstr", "double_integrator", "exothermic_cstr", "van_de_vusse_cstr",
+           "quadcopter"]
 
 
 @dataclass(frozen=True)
@@ -464,5 +465,133 @@ def van_de_vusse_cstr(*, substeps=4, soft_penalty=1e3, ipopt_options=None):
             "Van de Vusse CSTR of do-mpc's examples (Klatt and Engell 1998): 4 states, 2 inputs, "
             "sampling period 0.005 h, 20 moves, cost (C_b - 0.6)^2 + (C_a - 0.7)^2, move weights "
             "0.1 (F/100) and 1e-3 (Q_dot/2000), law of (x, u_prev); soft state bounds."
+        ),
+    )
+
+
+#: Parameters of the quadcopter of soeampc's ``examples/quadcopter/dynamics/f.py``.
+QUADCOPTER = dict(d0=10.0, d1=8.0, n0=10.0, k_T=0.91, g=9.8)
+
+
+def quadcopter(*, soft_penalty=1e4, substeps=2, ipopt_options=None):
+    """The 10-state quadcopter of Hose, Koehler, Zeilinger and Trimpe's soeampc, with an MPC.
+
+    The example ``examples/quadcopter`` of the repository ``hshose/soeampc``
+    ("Approximate nonlinear model predictive control with safety-augmented
+    neural networks"): position ``p = (x0, x1, x2)``, velocity
+    ``v = (x3, x4, x5)``, and two angle/rate pairs ``(x6, x7)``, ``(x8, x9)``;
+    inputs two angle commands ``u0``, ``u1`` and the thrust ``u2`` (its
+    deviation from hover)::
+
+        dp  = v
+        dv  = (g tan(x6), g tan(x8), k_T u2)
+        dx6 = -d1 x6 + x7,   dx7 = -d0 x6 + n0 u0
+        dx8 = -d1 x8 + x9,   dx9 = -d0 x8 + n0 u1
+
+    with ``d0 = 10``, ``d1 = 8``, ``n0 = 10``, ``k_T = 0.91``, ``g = 9.8``
+    (:data:`QUADCOPTER`). Box (degrees for the angles ``x6``, ``x8``)::
+
+        x_min = (-2.5, -2.5, -3, -3, -3, -5, -20 deg, -3 pi, -20 deg, -3 pi)
+        x_max = (0.145, 2.5, 2.5, 3, 3, 5, 20 deg, 3 pi, 20 deg, 3 pi)
+
+    ``|u0|, |u1| <= 35 deg``, ``u2`` in ``[-9.81/0.91, 18 - 9.81/0.91]``
+    (total thrust in ``[0, 18]``). The MPC: sampling period 0.1 s, ``N = 10``
+    moves (``horizon=11``), ``Q = diag(1, 1, 1, 0.01, ..., 0.01)``,
+    ``R = 0.5 I``, set point the origin with hover input ``u = 0``, terminal
+    weight ``P`` from the DARE of the discretised linearisation at the
+    origin, all ten state bounds soft. The plant decouples into three
+    channels: ``u0`` drives ``(x0, x3, x6, x7)``, ``u1`` drives
+    ``(x1, x4, x8, x9)``, ``u2`` drives ``(x2, x5)``.
+
+    Where soeampc's setup leaves a choice open, or this package's MPC cannot
+    follow it, the choice made here (see the user guide's case-study page):
+
+    - the model is integrated by RK4 with ``substeps`` steps per move
+      (soeampc: acados' implicit Runge-Kutta, its settings not published);
+      the plant in closed loop by ``solve_ivp``;
+    - the inputs are the decision variables (soeampc optimises ``v`` in
+      ``u = K_delta x + v`` with a pre-stabilising gain from its offline
+      design, and weighs ``v`` by ``R``); here ``R`` weighs ``u``;
+    - the soft state bounds have an exact L1 penalty ``soft_penalty`` per
+      unit of slack and predicted point (soeampc: ``1e6 s^2 + 1e4 s``; this
+      MPC has no quadratic slack term);
+    - no terminal set constraint (soeampc's ``x' P x <= alpha^2`` belongs
+      to its robust design) and no constraint tightening;
+    - IPOPT (this package's solver) instead of acados' SQP.
+
+    Parameters
+    ----------
+    soft_penalty : float, default=1e4
+        L1 weight of the state-bound slacks.
+    substeps : int, default=2
+        RK4 steps per 0.1 s move of the MPC's model.
+    ipopt_options : dict, default=None
+        Extra IPOPT options for the MPC.
+
+    Returns
+    -------
+    case : CaseStudy
+        ``x0 = (-1, 1, 1, 0, ..., 0)``, 100 closed-loop steps (10 s),
+        initial states drawn in the box, settling band 0.05 on positions and
+        velocities, 1 degree on the angles, 0.1 rad/s on the rates.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import quadcopter
+    >>> case = quadcopter()
+    >>> case.system.n_states, case.system.n_inputs, case.controller.horizon
+    (10, 3, 11)
+    >>> case.system.evaluate([0, 0, 0, 1, 0, 0, 0.1, 0, 0, 0], [0, 0, 1]).round(4).tolist()
+    [1.0, 0.0, 0.0, 0.9833, 0.0, 0.91, -0.8, -1.0, 0.0, 0.0]
+    """
+    p = QUADCOPTER
+    deg = np.pi / 180.0
+
+    def dynamics(x, u):
+        return [x[3], x[4], x[5],
+                p["g"] * ca.tan(x[6]), p["g"] * ca.tan(x[8]), p["k_T"] * u[2],
+                -p["d1"] * x[6] + x[7], -p["d0"] * x[6] + p["n0"] * u[0],
+                -p["d1"] * x[8] + x[9], -p["d0"] * x[8] + p["n0"] * u[1]]
+
+    x_min = [-2.5, -2.5, -3.0, -3.0, -3.0, -5.0, -20 * deg, -3 * np.pi, -20 * deg, -3 * np.pi]
+    x_max = [0.145, 2.5, 2.5, 3.0, 3.0, 5.0, 20 * deg, 3 * np.pi, 20 * deg, 3 * np.pi]
+    hover = 9.81 / 0.91
+    system = NonlinearSystem(
+        dynamics,
+        state_bounds=list(zip(x_min, x_max, strict=True)),
+        input_bounds=[(-35 * deg, 35 * deg), (-35 * deg, 35 * deg), (-hover, 18.0 - hover)],
+        setpoint=np.zeros(10),
+        state_names=["p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "phi", "phi_rate", "theta", "theta_rate"],
+        input_names=["phi_cmd", "theta_cmd", "thrust"],
+        name="quadcopter",
+    )
+    controller = NonlinearMPC(
+        system,
+        horizon=11,
+        step=0.1,
+        stage_weight=np.diag([1.0, 1.0, 1.0] + [0.01] * 7),
+        input_weight=0.5,
+        terminal_weight="dare",
+        soft_penalty=soft_penalty,
+        discretization="rk4",
+        substeps=substeps,
+        ipopt_options=ipopt_options,
+    )
+    box = system.state_bounds.copy()
+    return CaseStudy(
+        name="quadcopter",
+        system=system,
+        controller=controller,
+        setpoint=controller.setpoint.copy(),
+        state_bounds=box,
+        x0=np.array([-1.0, 1.0, 1.0, 0, 0, 0, 0, 0, 0, 0]),
+        dt=0.1,
+        n_steps=100,
+        initial_box=box.copy(),
+        settle_band=np.array([0.05] * 6 + [1 * deg, 0.1, 1 * deg, 0.1]),
+        description=(
+            "Quadcopter of soeampc (Hose et al.): 10 states, 3 inputs, sampling period 0.1 s, 10 moves, "
+            "Q = diag(1, 1, 1, 0.01 x 7), R = 0.5 I, DARE terminal weight, soft state bounds (L1, 1e4), "
+            "RK4 model."
         ),
     )
