@@ -598,9 +598,8 @@ class NonlinearMPC:
             the state bounds), the inputs at the middle of their bounds
             (0 clipped to the bounds for an unbounded input) and the slacks
             of soft constraints at 0, in the units of the model. The same for
-            every ``x0``, so cold solves are reproducible; on the reactor it
-            needs fewer IPOPT iterations than holding the state at ``x0``
-            (at most 14 instead of 45 over 200 random states).
+            every ``x0``, so cold solves are reproducible (why this guess:
+            :ref:`imitate`, Notes).
 
         Examples
         --------
