@@ -1,40 +1,43 @@
 """Case studies beyond one state: learned laws against their MPC in closed loop.
 
-One command per case (``--case all`` runs the three)::
+A thin script over :mod:`sktree_symbolic.mpc.imitate` (the pipeline of the user guide's page
+"Learn a law from your MPC"). One command per case (``--case all`` runs the first three)::
 
     python benchmarks/case_studies.py --case double_integrator [--quick]
     python benchmarks/case_studies.py --case exothermic_cstr
     python benchmarks/case_studies.py --case van_de_vusse_cstr
+    python benchmarks/case_studies.py --case quadcopter [--quick]
     python benchmarks/case_studies.py --case all
 
 For each case it
 
-1. labels states with the case's MPC (a Latin hypercube over the law's box,
-   plus closed-loop trajectories of the MPC from seeded initial states where
-   the case asks for them), with joblib on at most ``--n-jobs`` (2) workers,
-   and caches the labels in ``<out>/<case>_labels[_quick].npz``;
-2. holds out 20 % of the hypercube labels as a test set, fits the symbolic
-   tree (settings chosen by ``GridSearchCV`` over the case's grid, 3-fold, mean
-   absolute error), linear-tree, CART, the sparse regression and an MLP
-   (3 x 50 tanh, the neural approximate MPC of do-mpc's example) on the rest;
-3. runs the MPC and every law in closed loop from 50 seeded initial states
-   from which the MPC is feasible (10 with ``--quick``), every action clipped
-   to the input bounds, and measures the closed-loop cost with the MPC's stage
-   cost, the loss ``(J_law - J_MPC) / J_MPC``, state-bound violations,
-   settling time and time per action (Python; C for the symbolic tree);
-4. writes ``<out>/<case>.json``, the figures and the law
-   (``to_python()`` of the fitted tree, then a clipping wrapper), and, unless
-   ``--quick`` (or with ``--docs``), copies them to ``docs/case_studies/<case>/``
-   and rewrites ``docs/case_studies.md`` from every case's JSON there.
+1. labels states with the case's MPC (``Imitation.hypercube``: a Latin hypercube over the
+   law's box; ``Imitation.trajectories``: the MPC's closed loops from seeded initial states
+   where the case asks for them), with joblib on at most ``--n-jobs`` (2) workers, every label
+   kept in the label store ``<out>/<case>_store[_quick]/`` (a killed run resumes from it);
+2. holds out 20 % of the hypercube labels as a test set, fits the symbolic tree (settings
+   chosen by ``GridSearchCV`` over the case's grid, 3-fold, mean absolute error),
+   linear-tree, CART, the sparse regression and an MLP (3 x 50 tanh, the neural approximate
+   MPC of do-mpc's example) on the rest; where the case asks, on-policy rounds
+   (``Imitation.rounds``) and the whole pipeline on tightened labels (``learn_law``);
+3. runs the MPC and every law in closed loop from 50 seeded evaluation states from which
+   the MPC is feasible (fewer with ``--quick``), every action clipped to the input bounds
+   (``Imitation.evaluate``), and measures the closed-loop cost with the MPC's stage cost, the
+   loss ``(J_law - J_MPC) / J_MPC``, state-bound violations, settling time and time per action
+   (Python; C for the symbolic tree);
+4. writes ``<out>/<case>/results.json``, the figures and the law (``to_python()`` of the fitted
+   tree, then a clipping wrapper), and, unless ``--quick`` (or with ``--docs``), copies them to
+   ``docs/case_studies/<case>/`` and rewrites ``docs/case_studies.md`` from every case's JSON
+   there.
 
-The symbolic trees have axis-aligned splits; the double integrator also gets
-a row with ``split_type="oblique"`` (greedy) and one with the LQR direction
-``K x`` given as an extra feature.
-"""
+The symbolic trees have axis-aligned splits; the double integrator also gets a row with
+``split_type="oblique"`` (greedy) and one with the LQR direction ``K x`` given as an extra
+feature."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import sys
@@ -116,7 +119,25 @@ CASES = {
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
     ),
+    # soeampc's quadcopter (issue 24): 10 states, 3 inputs. The full run labels 12,000 hypercube
+    # states and 60 MPC closed loops of 10 s; --quick (the CI smoke test) 60 states and closed loops
+    # of 2 s (n_steps) from 2 start states
+    "quadcopter": dict(
+        lhs=12000, traj=60, traj_steps=100,
+        quick=dict(lhs=60, traj=1, traj_steps=10, n_eval=2, n_steps=20),
+        # the thrust labels are mostly clipped and sit near +-10: the default coef_bound=100 is loose
+        # enough, one tree for the three outputs, each weighed by its range share
+        tree_grid=dict(max_depth=[4, 5, 6], basis=["linear"], coef_penalty=[1e-4]),
+        tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
+        clip_inputs=True, sparse_basis="linear", cart_depth=8,
+        goal="mean loss <= 1 % against the NMPC, no state-bound excess beyond the MPC's own from the same "
+             "state (1 % of it + 1e-3), convergence at least the MPC's, <= 2,000 parameters from "
+             "<= 100,000 labels",
+    ),
 }
+
+
+ALL = ("double_integrator", "exothermic_cstr", "van_de_vusse_cstr")
 
 
 def make_case(name):
@@ -367,8 +388,8 @@ def figures(case, models, evals, X0, out):
                 ax.set_ylabel(label)
         for ax in axes[-1]:
             ax.set_xlabel("t (h)")
-        axes[0, 0].axhline(0.7, color="grey", lw=0.5)
-        axes[0, 1].axhline(0.6, color="grey", lw=0.5)
+        for ax, ref in zip(axes.ravel(), case.setpoint, strict=False):  # the set point of each state
+            ax.axhline(ref, color="grey", lw=0.5)
         axes[0, 0].legend(fontsize=8)
         fig.suptitle(f"{case.name}: closed loop from the first evaluation state")
         p = out / "time_series.png"
@@ -413,6 +434,9 @@ def run_case(name, args):
 
     spec = CASES[name]
     case = make_case(name)
+    if args.quick and "n_steps" in spec["quick"]:
+        # shorter closed loops for the smoke test (every closed loop of the run, the MPC's too)
+        case = dataclasses.replace(case, n_steps=spec["quick"]["n_steps"])
     out = Path(args.out)
     case_out = out / name
     case_out.mkdir(parents=True, exist_ok=True)
@@ -737,7 +761,8 @@ def main(argv=None):
     if not 1 <= args.n_jobs <= 2:
         p.error("--n-jobs must be 1 or 2 (the machine is shared)")
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    for name in (CASES if args.case == "all" else [args.case]):
+    # "all": the three cases of the page's goals that run in minutes; the quadcopter is run by name
+    for name in (ALL if args.case == "all" else [args.case]):
         run_case(name, args)
 
 
