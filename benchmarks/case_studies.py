@@ -441,7 +441,9 @@ def run_case(name, args):
     case_out = out / name
     case_out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    s = spec["quick"] if args.quick else spec
+    s = dict(spec["quick"] if args.quick else spec)
+    # a smaller run than the case's (what fits on a shared machine), named in the page's command
+    s.update({k: v for k, v in (("lhs", args.lhs), ("traj", args.traj)) if v is not None})
     box = np.array(spec["law_box"]) if "law_box" in spec else case.law_bounds
     # every label and MPC closed loop of the case, kept so that a killed run resumes
     store = out / f"{name}_store{'_quick' if args.quick else ''}"
@@ -753,6 +755,8 @@ def main(argv=None):
     p.add_argument("--n-jobs", type=int, default=2, help="joblib workers, at most 2 (default: 2)")
     p.add_argument("--n-eval", type=int, default=50, help="closed-loop initial states (default: 50)")
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds per tree fit (default: 60)")
+    p.add_argument("--lhs", type=int, default=None, help="hypercube labels (default: the case's)")
+    p.add_argument("--traj", type=int, default=None, help="MPC closed loops labelled (default: the case's)")
     p.add_argument("--docs", action="store_true", help="write docs/ also with --quick")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--machine-note", default="no other job running",
