@@ -729,7 +729,10 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
 PAGE_HEAD = """# Case studies: learned laws in closed loop against their MPC
 
 Written by `python benchmarks/case_studies.py --case NAME` (one section per case, rewritten from
-`docs/case_studies/<case>/results.json` each time a case is run; `--case all` runs the three). Loss is
+`docs/case_studies/<case>/results.json` each time a case is run; `--case all` runs the first three). The
+script is a thin layer over the package's pipeline, `sktree_symbolic.mpc.learn_law` and its stages
+`sktree_symbolic.mpc.Imitation` (user guide: "Learn a law from your MPC"): labels, on-policy rounds,
+selection on validation closed loops, evaluation from start states that no choice has seen. Loss is
 `(J_law - J_MPC) / J_MPC` with `J` the sum of the MPC's stage cost over the closed loop (the same
 number of steps for every law), per initial state. "Runs with violations" counts closed loops in which
 a state left its bounds by more than 1e-6 of the bound's range. Time per action: median over every

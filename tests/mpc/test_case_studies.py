@@ -72,3 +72,20 @@ def test_law_file_is_to_python_then_clipping(quick_run):
     for x in rng.uniform(-5, 5, size=(50, 2)):
         raw = ns["control_law"](x)
         assert ns["control_law_clipped"](x) == min(max(raw, -1.0), 1.0)
+
+
+@pytest.mark.slow
+def test_quadcopter_quick_run(tmp_path):
+    """``--case quadcopter --quick`` (the CI variant of issue 24's case): every law in closed loop."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    subprocess.run([sys.executable, str(SCRIPT), "--case", "quadcopter", "--quick", "--no-figures", "--out",
+                    str(tmp_path)], check=True, capture_output=True, text=True, timeout=900, cwd=ROOT,
+                   env=env)
+    res = json.loads((tmp_path / "quadcopter" / "results.json").read_text())
+    assert res["quick"] and res["n_eval"] == 2 and set(res["models"]) == MODELS
+    assert res["data"]["n_lhs_labelled"] + res["data"]["n_lhs_failed"] == 60
+    mpc_cost = np.array(res["models"]["mpc"]["cost"])
+    st = res["models"]["symbolic_tree"]
+    loss = 100 * (np.array(st["cost"]) - mpc_cost) / mpc_cost
+    np.testing.assert_allclose(st["loss_pct"], loss, rtol=1e-12)
+    assert len(st["test_mae"]) == 3 and st["parameters"] <= 2000  # one tree for the three inputs
