@@ -129,7 +129,7 @@ CASES = {
         # enough, one tree for the three outputs, each weighed by its range share
         tree_grid=dict(max_depth=[4, 5, 6], basis=["linear"], coef_penalty=[1e-4]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        clip_inputs=True, sparse_basis="linear", cart_depth=8,
+        clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True,
         goal="mean loss <= 1 % against the NMPC, no state-bound excess beyond the MPC's own from the same "
              "state (1 % of it + 1e-3), convergence at least the MPC's, <= 2,000 parameters from "
              "<= 100,000 labels",
@@ -147,13 +147,13 @@ def make_case(name):
 
 
 # ------------------------------------------------------------------ models
-def _mlp():
+def _mlp(hidden=(50, 50, 50)):
     from sklearn.compose import TransformedTargetRegressor
     from sklearn.neural_network import MLPRegressor
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
-    net = MLPRegressor(hidden_layer_sizes=(50, 50, 50), activation="tanh", max_iter=3000, tol=1e-6,
+    net = MLPRegressor(hidden_layer_sizes=hidden, activation="tanh", max_iter=3000, tol=1e-6,
                        n_iter_no_change=50, random_state=0)
     return make_pipeline(StandardScaler(), TransformedTargetRegressor(net, transformer=StandardScaler()))
 
@@ -223,6 +223,17 @@ def fit_models(case, spec, X, U, quick, time_limit):
             est.fit(X, y)
         fit_time[name] = time.perf_counter() - t0
         print(f"[{case.name}] fitted {name} in {fit_time[name]:.1f} s")
+    if spec.get("mlp_equal"):
+        # an MLP with as many parameters as the symbolic tree: one tanh layer of h units has
+        # (n_in + 1) h + (h + 1) n_out weights and biases
+        n_in, n_out = X.shape[1], U.shape[1]
+        target = model_size("symbolic_tree", tree, n_in, n_out)["parameters"]
+        h = max(1, round((target - n_out) / (n_in + 1 + n_out)))
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            models["mlp_equal"] = _mlp((h,)).fit(X, y)
+        fit_time["mlp_equal"] = time.perf_counter() - t0
     return models, fit_time, search
 
 
@@ -275,7 +286,7 @@ def model_size(name, est, n_features, n_outputs):
         coef = sum(int(np.count_nonzero(np.r_[np.ravel(v.model.coef_), np.ravel(v.model.intercept_)]))
                    for v in est._leaves.values())
         return dict(leaves=leaves, nonzero=coef, parameters=coef + 2 * (leaves - 1))
-    if name == "mlp":
+    if name.startswith("mlp"):
         net = est[-1].regressor_
         p = sum(w.size for w in net.coefs_) + sum(b.size for b in net.intercepts_)
         return dict(leaves=None, nonzero=p, parameters=int(p))
@@ -583,6 +594,7 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_dagger": "symbolic tree + on-policy labels (DAgger)",
           "symbolic_tree_tightened_dagger": "symbolic tree, labels of the tightened MPC + on-policy labels",
           "mlp_dagger": "MLP 3x50 tanh + on-policy labels (DAgger)",
+          "mlp_equal": "MLP, one tanh layer, as many parameters as the symbolic tree",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "linear_tree": "linear tree",
@@ -601,7 +613,8 @@ def format_case(res):
     lines = [head, "|" + "---|" * 11]
     for m in ("mpc", "symbolic_tree", "symbolic_tree_dagger", "symbolic_tree_tightened_dagger",
               "symbolic_tree_oblique",
-              "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger"):
+              "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
+              "mlp_equal"):
         if m not in res["models"]:
             continue
         r = res["models"][m]
