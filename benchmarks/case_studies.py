@@ -129,7 +129,7 @@ CASES = {
         # enough, one tree for the three outputs, each weighed by its range share
         tree_grid=dict(max_depth=[4, 5, 6], basis=["linear"], coef_penalty=[1e-4]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True,
+        clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True, oblique=True,
         goal="mean loss <= 1 % against the NMPC, no state-bound excess beyond the MPC's own from the same "
              "state (1 % of it + 1e-3), convergence at least the MPC's, <= 2,000 parameters from "
              "<= 100,000 labels",
@@ -755,7 +755,7 @@ ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficie
 (feature and threshold), plus the clip bounds of a law fitted with `clip_bounds`; for the MLP its
 weights and biases.
 
-The symbolic trees have axis-aligned splits, except the double integrator's row "oblique splits",
+The symbolic trees have axis-aligned splits, except the rows "oblique splits" (double integrator, quadcopter),
 fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
 `clip_bounds` = the case's input bounds (`predict`, `law.py` and the C law clip; a label at a bound
 counts its error one-sided).
