@@ -135,6 +135,7 @@ def closed_loop_metrics(evaluation, reference):
         (the first three), ``runs_with_violation``, ``violating_samples``, ``max_violation``,
         ``runs_violating_where_mpc_does_not``, ``max_excess_beyond_mpc`` (the largest amount by
         which a run's state-bound excess exceeds the MPC's from the same state),
+        ``runs_exceeding_mpc`` (runs whose excess is above ``1.01`` times the MPC's plus ``1e-3``),
         ``max_settling_time``, ``n_not_settled`` and ``action_time_python_s`` (median seconds per
         action).
     """
@@ -155,6 +156,7 @@ def closed_loop_metrics(evaluation, reference):
         runs_violating_where_mpc_does_not=int(np.sum((viol > _VIOLATION) & ~(mpc_viol > _VIOLATION))),
         max_excess_beyond_mpc=float(np.nanmax(np.maximum(viol - mpc_viol, 0.0)))
         if np.isfinite(viol - mpc_viol).any() else float("nan"),
+        runs_exceeding_mpc=int(np.sum(viol > 1.01 * mpc_viol + 1e-3)),
         max_settling_time=float(np.nanmax(settle)) if np.isfinite(settle).any() or len(settle) else None,
         n_not_settled=int(np.sum(~np.isfinite(settle))),
         action_time_python_s=float(np.nanmedian(evaluation.action_time)),

@@ -76,6 +76,8 @@ def test_report_fields_are_the_measured_values(di, run):
     loss = 100 * closed_loop_loss(own, mpc)
     assert report.evaluation["mean_loss_pct"] == pytest.approx(loss.mean(), rel=1e-9, abs=1e-12)
     assert report.evaluation["runs_with_violation"] == int(np.sum(own.n_violations > 0))
+    assert report.evaluation["runs_exceeding_mpc"] == int(np.sum(own.max_violation > 1.01 * mpc.max_violation
+                                                                 + 1e-3))
     assert report.mpc_evaluation["mean_loss_pct"] == 0.0
     # the size: nonzero leaf coefficients, feature and threshold per split, the two clip bounds
     t = report.estimator.tree_
