@@ -159,3 +159,31 @@ def test_trajectories_are_the_closed_loops_states_and_actions(di):
     ev = evaluate_closed_loop(di, di.controller, X0, n_steps=5, n_jobs=1)
     np.testing.assert_array_equal(X, np.vstack([r.x[:-1] for r in ev.results]))
     np.testing.assert_array_equal(U, np.vstack([r.u for r in ev.results]))
+
+
+def test_tightened_labels_search_and_rounds_together(di):
+    """The Van de Vusse path of the case-study script, on the double integrator: tightened labels
+    with the tightened MPC's own trajectories, a closed-loop search over output and trajectory
+    weights, then rounds labelled by the tightened MPC."""
+    from sktree_symbolic.mpc import NonlinearMPC, as_case
+
+    # soft state bounds, as the Van de Vusse MPC's: the tightened MPC labels every state
+    soft = NonlinearMPC(di.system, horizon=6, input_weight=1.0, terminal_weight="dare", soft_penalty=100.0)
+    case = as_case(soft, n_steps=20, settle_band=[0.01, 0.01])
+    search = {"output_weight_scale": [[1.0], [2.0]], "trajectory_weight": [1.0, 3.0]}
+    law, report = learn_law(case, tree(), state_margin=2.0, search=search, **dict(SMALL, n_evaluation=2))
+    assert report.labels["state_margin"] == [2.0, 2.0] and report.labels["own_trajectories"]
+    assert len(report.selection) == 4 and sum(r["chosen"] for r in report.selection) == 1
+    chosen = next(r for r in report.selection if r["chosen"])
+    assert report.settings == chosen["settings"]
+    # output_weight_scale is the multiple of the input's range share 1 / (1 - (-1))
+    assert report.models[0].output_weights == [chosen["settings"]["output_weight_scale"][0] / 2.0]
+    assert report.rounds[1]["n_labelled"] > 0 and report.evaluation["n_failed"] == 0
+    # the labels are the tightened MPC's: the first training row's label is its move there
+    stages = Imitation(case, n_jobs=1, n_validation=2)
+    tight = soft.tightened(2.0)
+    data = stages.hypercube(SMALL["n_samples"])
+    U = stages.relabel(data.X, tight)
+    for i in (0, 1, 2):
+        np.testing.assert_allclose(U[i], tight.solve(data.X[i], warm_start=False).u0, atol=1e-7)
+    assert abs(stages.output_sensitivity(law)["u"]) < 1e-9
