@@ -16,7 +16,7 @@ casadi, joblib, tqdm); the estimators never import it.
   move.
 - The case studies, each a :class:`CaseStudy`: :func:`isothermal_cstr` (the
   paper's reactor), :func:`double_integrator`, :func:`exothermic_cstr`,
-  :func:`van_de_vusse_cstr`.
+  :func:`van_de_vusse_cstr`, :func:`quadcopter`.
 - :func:`generate_dataset` with the samplers :func:`grid_states`,
   :func:`uniform_states`, :func:`latin_hypercube_states`: labelled states,
   in parallel through joblib, as an :class:`MPCDataset`.
@@ -27,6 +27,9 @@ casadi, joblib, tqdm); the estimators never import it.
   :func:`feasible_initial_states`) in parallel and :func:`closed_loop_loss`
   compares two such runs; :func:`validate_policy` bounds a policy's
   closed-loop success probability from sampled initial states.
+- :func:`learn_law`: the whole pipeline from an MPC to a law (labels,
+  selection by validation closed loops, on-policy rounds, final validation,
+  resumable through a label store), its stages in :class:`Imitation`.
 
 Examples
 --------
@@ -44,7 +47,14 @@ Examples
 """
 
 from .adapters import CallableController, DoMPCController, as_labeller
-from .cases import CaseStudy, double_integrator, exothermic_cstr, isothermal_cstr, van_de_vusse_cstr
+from .cases import (
+    CaseStudy,
+    double_integrator,
+    exothermic_cstr,
+    isothermal_cstr,
+    quadcopter,
+    van_de_vusse_cstr,
+)
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
     MPCDataset,
@@ -56,6 +66,7 @@ from .data import (
     trajectory_states,
     uniform_states,
 )
+from .imitate import Imitation, ImitationReport, Seeds, as_case, closed_loop_metrics, law_of, learn_law
 from .simulate import (
     ClosedLoopEvaluation,
     ClosedLoopResult,
@@ -77,6 +88,7 @@ __all__ = [
     "double_integrator",
     "exothermic_cstr",
     "van_de_vusse_cstr",
+    "quadcopter",
     "MPCDataset",
     "generate_dataset",
     "grid_states",
@@ -96,4 +108,11 @@ __all__ = [
     "as_labeller",
     "trajectory_states",
     "active_states",
+    "learn_law",
+    "Imitation",
+    "ImitationReport",
+    "Seeds",
+    "as_case",
+    "law_of",
+    "closed_loop_metrics",
 ]
