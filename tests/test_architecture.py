@@ -20,11 +20,6 @@ from sktree_symbolic.solvers import METHODS, SOLVERS, Solver
 
 PACKAGE = Path(solvers.__file__).resolve().parents[1]
 
-# Cut on another branch of this session (h-imitate: mpc records in one module);
-# delete this entry once that branch is merged.
-KNOWN_CYCLES = [["sktree_symbolic.mpc.adapters", "sktree_symbolic.mpc.data",
-                 "sktree_symbolic.mpc.store"]]
-
 
 def _module_name(path, root):
     parts = list(path.relative_to(root.parent).with_suffix("").parts)
@@ -97,8 +92,7 @@ def import_cycles(graph):
 
 
 def test_no_import_cycle_in_the_package():
-    cycles = [c for c in import_cycles(import_graph(PACKAGE)) if c not in KNOWN_CYCLES]
-    assert cycles == []
+    assert import_cycles(import_graph(PACKAGE)) == []
 
 
 def test_the_graph_sees_a_circle_through_a_function_level_import(tmp_path):
