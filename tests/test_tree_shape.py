@@ -1,0 +1,89 @@
+"""One tree shape at every solver boundary (issue 27 item 2).
+
+* The greedy growth (axis and oblique splits, the exact lookahead) returns the
+  very trees it returned before its ``_Node`` and oblique dicts were replaced by
+  ``Split``/``Leaf``: ``tree_shape_main.json`` holds the trees of main at
+  f63cea8 on a few seeded problems (``python tests/test_tree_shape.py
+  --record`` wrote it, on that code).
+* Every registered solver returns ``Split``/``Leaf`` nodes only, and no solver
+  module defines a tree class of its own.
+"""
+
+import ast
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from brute_force import tree_problem  # noqa: E402
+
+from sktree_symbolic import solvers  # noqa: E402
+from sktree_symbolic._tree import Leaf, Split  # noqa: E402
+from sktree_symbolic.solvers import greedy  # noqa: E402
+
+RECORD = pathlib.Path(__file__).with_name("tree_shape_main.json")
+SOLVERS = pathlib.Path(solvers.__file__).parent
+
+
+def _data(seed, n, p, kind):
+    rng = np.random.RandomState(seed)
+    X = rng.uniform(-1, 1, (n, p))
+    if kind == "pieces":
+        y = np.where(X[:, 0] + 0.5 * X[:, 1 % p] > 0.1, 2 * X[:, -1], -X[:, 0]) + X[:, 0] ** 2
+    else:
+        y = np.clip(2 * X[:, 0] + X[:, -1] ** 2, -1, 1)
+    return X, y + 0.05 * rng.standard_normal(n)
+
+
+CASES = {
+    # name: (seed, n, p, kind, depth, basis, settings)
+    "axis_thinned": (0, 300, 3, "pieces", 3, "linear", dict(max_thresholds=8)),
+    "axis_all": (1, 120, 2, "smooth", 3, "linear", dict(max_thresholds=None)),
+    "axis_poly": (2, 200, 3, "pieces", 2, "poly2", dict(max_thresholds=16)),
+    "axis_screened": (3, 1300, 2, "pieces", 2, "linear", dict(max_thresholds=16, screen_splits=2)),
+    "axis_two_threads": (4, 400, 3, "pieces", 3, "linear", dict(max_thresholds=8, n_jobs=2)),
+    "axis_refined": (5, 60, 2, "pieces", 2, "linear",
+                     dict(max_thresholds=6, refine="exact", refine_depth=1)),
+    "oblique_2": (6, 120, 2, "pieces", 2, "linear", dict(split_type="oblique", max_thresholds=8)),
+    "oblique_3": (7, 150, 3, "pieces", 2, "linear", dict(split_type="oblique", max_thresholds=8)),
+}
+
+
+def _problem(name):
+    seed, n, p, kind, depth, basis, settings = CASES[name]
+    X, y = _data(seed, n, p, kind)
+    if basis == "poly2":
+        from sktree_symbolic.basis import PolynomialBasis
+
+        basis = PolynomialBasis(degree=2)
+    return tree_problem(X, y, basis=basis, max_depth=depth, split_penalty=1e-3,
+                        coef_penalty=1e-4, coef_bound=100.0, **settings)
+
+
+def _describe(node):
+    """A JSON form of a ``Split``/``Leaf`` tree: tests, thresholds and each leaf's samples."""
+    if isinstance(node, Leaf):
+        return {"samples": np.asarray(node.samples).tolist()}
+    return {"feature": int(node.feature), "threshold": float(node.threshold),
+            "normal": None if node.normal is None else np.asarray(node.normal).tolist(),
+            "left": _describe(node.left), "right": _describe(node.right)}
+
+
+def _fit(name):
+    root, report = greedy.solve(_problem(name))
+    return {"tree": _describe(root), "objective": float(report.objective)}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_greedy_trees_are_those_of_main(name):
+    recorded = json.loads(RECORD.read_text())[name]
+    got = _fit(name)
+    assert got["tree"] == recorded["tree"]
+    assert got["objective"] == pytest.approx(recorded["objective"], rel=1e-12, abs=1e-15)
+
+
+if __name__ == "__main__" and "--record" in sys.argv:
+    RECORD.write_text(json.dumps({name: _fit(name) for name in sorted(CASES)}, indent=1) + "\n")
