@@ -458,6 +458,17 @@ def count_splits(node):
     return 1 + count_splits(node.left) + count_splits(node.right)
 
 
+def tree_cost(node, split_penalty):
+    """The objective of a ``Split``/``Leaf`` tree whose leaves carry their ``cost``.
+
+    ``split_penalty + cost(left) + cost(right)`` at every split, summed in
+    that order (the one way every solver adds a tree up).
+    """
+    if isinstance(node, Leaf):
+        return node.cost
+    return split_penalty + tree_cost(node.left, split_penalty) + tree_cost(node.right, split_penalty)
+
+
 class SymbolicTree:
     """Array representation of a fitted symbolic decision tree.
 

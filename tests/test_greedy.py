@@ -250,8 +250,9 @@ def test_completion_finds_the_optimum_the_thinned_search_misses():
 
 def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
     from sktree_symbolic._problem import Deadline
+    from sktree_symbolic._tree import tree_cost
     from sktree_symbolic.solvers._search import Search
-    from sktree_symbolic.solvers.greedy import _complete, _grow
+    from sktree_symbolic.solvers.greedy import _complete, greedy_tree
 
     X, Y = _problem(n=30, p=2, seed=0)
     problem = _tp(X, Y, 3)
@@ -259,17 +260,16 @@ def test_completion_stopped_by_the_deadline_keeps_the_tree_and_a_valid_bound():
     _, ex = exact.solve(_tp(X, Y, 3))
     search = Search(problem.X, problem.leaf_problem(), lam, max_thresholds=4)
     mask = np.ones(30, dtype=bool)
-    plain, stopped = _grow(search, mask, 3)
-    cost = plain.cost(lam)
-    assert not stopped and cost > 1.05 * ex.objective
+    cost, plain = greedy_tree(search.leaves, problem.X, lam, 3, 4, None)
+    assert cost == tree_cost(plain, lam) and cost > 1.05 * ex.objective
     # A deadline already past: the first new leaf LP stops the search.
     node, finished, bound = _complete(search, mask, 3, cost, Deadline(0.0))
-    assert not finished and (node is None or node.cost(lam) < cost)
+    assert not finished and (node is None or tree_cost(node, lam) < cost)
     assert 0 <= bound <= ex.objective + 1e-12
     # Without a deadline the same call reaches the optimum.
     node, finished, bound = _complete(search, mask, 3, cost, None)
-    assert finished and bound == node.cost(lam)
-    assert node.cost(lam) == pytest.approx(ex.objective, abs=1e-12)
+    assert finished and bound == tree_cost(node, lam)
+    assert tree_cost(node, lam) == pytest.approx(ex.objective, abs=1e-12)
 
 
 def test_completion_auto_skips_large_problems_without_a_limit(monkeypatch):

@@ -150,7 +150,7 @@ def test_model_size_is_the_model_as_last_solved():
 def test_the_pyomo_model_is_the_same_model():
     # For the solvers not installed here: rows, columns, domains and objective agree.
     pyo = pytest.importorskip("pyomo.environ")
-    from sktree_symbolic.solvers.milp import formulation
+    from sktree_symbolic.solvers.milp import formulation, tree_ids
     from sktree_symbolic.solvers.milp.pyomo import to_pyomo
 
     X, y = _kinked(2, n=8)
@@ -160,8 +160,8 @@ def test_the_pyomo_model_is_the_same_model():
     m = to_pyomo(model)
     assert len(m.rows) == model.n_row and len(m.x) == model.n_col
     assert sum(m.x[j].is_binary() for j in m.x) == int(model.integrality.sum())
-    root = formulation.canonical_tree(model, milp.solve(problem)[0])
-    x, _ = formulation.start_vector(model, root, problem.leaf_problem())
+    root = tree_ids.canonical_tree(model, milp.solve(problem)[0])
+    x, _ = tree_ids.start_vector(model, root, problem.leaf_problem())
     for j, v in enumerate(x):
         m.x[j].set_value(float(v), skip_validation=True)
     assert pyo.value(m.objective) == pytest.approx(float(model.cost @ x), rel=1e-12)

@@ -16,7 +16,7 @@ from sktree_symbolic._problem import Deadline
 from sktree_symbolic._tree import Leaf, Split, leaves_of
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import milp
-from sktree_symbolic.solvers.milp import formulation
+from sktree_symbolic.solvers.milp import formulation, tree_ids
 
 
 def _steps(n=36, mirrored=False):
@@ -48,7 +48,7 @@ def test_a_start_that_violates_the_symmetry_row_is_accepted_by_highs():
     problem, _ = _constant_problem(X, y, mip_gap=1e-9)
     start = _left_heavy(X)
     model = formulation.build_model(problem)
-    raw, _ = formulation.start_vector(model, start, problem.leaf_problem())
+    raw, _ = tree_ids.start_vector(model, start, problem.leaf_problem())
     assert "hierarchy" in formulation.infeasibilities(model, raw)  # (1b) as given
     root, report = milp.solve(problem, start=start)
     assert report.stats["start_infeasible"] == []
@@ -100,8 +100,8 @@ def test_every_one_feature_tree_maps_to_a_feasible_start(seed):
     problem, _ = _problem(X, y, 3, None, coef_bounds=(-10.0, 10.0), basis=make_basis("linear"))
     model = formulation.build_model(problem)
     tree = _random_tree(rng, np.arange(20), 3, X[:, 0])
-    canon = formulation.canonical_tree(model, tree)
-    x, _ = formulation.start_vector(model, canon, problem.leaf_problem())
+    canon = tree_ids.canonical_tree(model, tree)
+    x, _ = tree_ids.start_vector(model, canon, problem.leaf_problem())
     assert formulation.infeasibilities(model, x) == []
     # the same partition, the same number of splits
     parts = sorted(tuple(sorted(leaf.samples)) for leaf in leaves_of(tree) if len(leaf.samples))

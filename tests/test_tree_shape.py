@@ -16,13 +16,11 @@ import sys
 
 import numpy as np
 import pytest
+from brute_force import tree_problem
 
-sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from brute_force import tree_problem  # noqa: E402
-
-from sktree_symbolic import solvers  # noqa: E402
-from sktree_symbolic._tree import Leaf, Split  # noqa: E402
-from sktree_symbolic.solvers import greedy  # noqa: E402
+from sktree_symbolic import solvers
+from sktree_symbolic._tree import Leaf, Split
+from sktree_symbolic.solvers import exact, greedy, milp
 
 RECORD = pathlib.Path(__file__).with_name("tree_shape_main.json")
 SOLVERS = pathlib.Path(solvers.__file__).parent
@@ -83,6 +81,65 @@ def test_greedy_trees_are_those_of_main(name):
     got = _fit(name)
     assert got["tree"] == recorded["tree"]
     assert got["objective"] == pytest.approx(recorded["objective"], rel=1e-12, abs=1e-15)
+
+
+TREE_FIELDS = {"children", "left", "right", "split"}
+
+
+def _tree_classes(path):
+    """Classes of a module whose instances link to children: a field, slot or ``self.`` attribute
+    named like :data:`TREE_FIELDS` (``Split``/``Leaf`` in ``_tree.py`` are the only such nodes)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.ClassDef):
+            continue
+        fields = {item.target.id for item in node.body
+                  if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name)}
+        for item in ast.walk(node):
+            if (isinstance(item, ast.Attribute) and isinstance(item.ctx, ast.Store)
+                    and isinstance(item.value, ast.Name) and item.value.id == "self"):
+                fields.add(item.attr)
+            if (isinstance(item, ast.Assign) and any(getattr(t, "id", None) == "__slots__"
+                                                     for t in item.targets)):
+                fields |= {c.value for c in ast.walk(item.value) if isinstance(c, ast.Constant)}
+        if fields & TREE_FIELDS or node.name == "_Node":
+            found.append(f"{path.name}:{node.lineno} {node.name}")
+    return found
+
+
+def test_no_solver_module_defines_a_tree_of_its_own():
+    modules = sorted(SOLVERS.rglob("*.py"))
+    assert len(modules) > 10
+    assert [c for path in modules for c in _tree_classes(path)] == []
+
+
+def _check_shape(node, n_samples):
+    """Every node a ``Split`` or a ``Leaf`` with integer samples; a split's samples its children's."""
+    assert type(node) in (Split, Leaf), type(node)
+    samples = np.asarray(node.samples)
+    assert samples.dtype.kind == "i" and samples.size and samples.max() < n_samples
+    if isinstance(node, Split):
+        both = np.sort(np.concatenate([node.left.samples, node.right.samples]))
+        assert np.array_equal(both, np.sort(samples))
+        _check_shape(node.left, n_samples)
+        _check_shape(node.right, n_samples)
+
+
+@pytest.mark.parametrize("solve, settings", [
+    (exact.solve, {}),
+    (greedy.solve, dict(max_thresholds=4)),
+    (greedy.solve, dict(max_thresholds=4, refine="exact", refine_depth=1)),
+    (greedy.solve, dict(split_type="oblique", max_thresholds=4)),
+    (milp.solve, dict(mip_gap=1e-3)),
+    (milp.solve, dict(split_type="oblique", mip_gap=1e-3)),
+], ids=["exact", "greedy", "greedy-refined", "greedy-oblique", "milp", "milp-oblique"])
+def test_every_solver_returns_split_and_leaf_nodes(solve, settings):
+    X, y = _data(8, 24, 2, "pieces")
+    problem = tree_problem(X, y, max_depth=2, split_penalty=1e-3, coef_penalty=1e-4,
+                           coef_bound=100.0, time_limit=60.0, **settings)
+    root, report = solve(problem)
+    assert report.has_solution and isinstance(root, Split)
+    _check_shape(root, len(X))
 
 
 if __name__ == "__main__" and "--record" in sys.argv:

@@ -71,20 +71,16 @@ axis-aligned splits only and is refused.
 
 from __future__ import annotations
 
-import time
-from collections import deque
 from itertools import combinations
 
 import numpy as np
 
 from .._problem import user_normal
 from .._tree import Leaf, Split
-from . import SolveReport
-from ._progress import Progress
 from ._screen import split_scores
-from ._search import LeafCache, SearchTimeout, improves, thin_thresholds
+from ._search import SearchTimeout, improves, thin_thresholds
 
-__all__ = ["solve", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP", "LP_PER_DIRECTION",
+__all__ = ["ObliqueSplits", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP", "LP_PER_DIRECTION",
            "REFINE_TOP"]
 
 N_ANGLES = 8
@@ -242,10 +238,10 @@ class _Scorer:
         self.lam = float(problem.split_penalty)
         self.n = problem.n_samples
 
-    def cost(self, rows):
+    def cost(self, rows, timed=True):
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
-        return float(self.leaves.cost(mask, deadline=self.deadline))
+        return float(self.leaves.cost(mask, deadline=self.deadline if timed else None))
 
     def along(self, samples, a):
         """``(rows sorted by projection, values, n_left of every candidate)`` of direction ``a``."""
@@ -375,108 +371,39 @@ def _best_split(scorer, samples, leaf_cost, settings):
     return (cost, a, float(0.5 * (lo + hi)), rows[: n_left[j]], rows[n_left[j]:]), stopped
 
 
-def _tree_cost(node, leaves_cost, lam):
-    if isinstance(node, Leaf):
-        return leaves_cost(node.samples)
-    return lam + _tree_cost(node.left, leaves_cost, lam) + _tree_cost(node.right, leaves_cost, lam)
-
-
-def solve(problem, *, start=None):
-    """Greedy tree with oblique splits (module docstring); ``solve(problem)`` of the interface.
+class ObliqueSplits:
+    """The split finder of the greedy growth with oblique splits
+    (:func:`~sktree_symbolic.solvers.greedy.grow`).
 
     Parameters
     ----------
     problem : TreeProblem
         ``settings.split_type == "oblique"``; ``max_split_features``,
-        ``max_thresholds`` are used.
-    start : Split or Leaf, optional
-        Returned if the grown tree is not cheaper.
+        ``max_thresholds`` and ``split_margin`` are used.
+    leaves : LeafCache
+        The growth's leaf costs.
 
-    Returns
-    -------
-    root : Split or Leaf
-        Every node with its samples; splits carry their normal and threshold
-        in scaled units (every split is given as a normal, axis ones one-hot:
-        :func:`~sktree_symbolic._problem.unscale_tree` maps the normal to the
-        user's units, turns one-hot ones into axis splits and recomputes the
-        thresholds from the samples, with the very projections scored here).
-    report : SolveReport
+    Calling it with a leaf and its level gives ``(split, True, stopped)``
+    (:func:`~sktree_symbolic.solvers.greedy.grow`'s finder): the cheapest
+    split found (:func:`_best_split`), with its normal and threshold in
+    scaled units (every split is given as a normal, axis ones one-hot:
+    :func:`~sktree_symbolic._problem.unscale_tree` maps the normal to the
+    user's units, turns one-hot ones into axis splits and recomputes the
+    thresholds from the samples, with the very projections scored here), or
+    ``None``.
     """
-    settings = problem.settings
-    if settings.refine == "exact":
-        raise ValueError(
-            "refine='exact' runs the exact search, which enumerates axis-aligned splits only; "
-            "with split_type='oblique' use refine=None (the oblique greedy fit) or "
-            "method='milp'."
-        )
-    from .greedy import check_depth
 
-    t0 = time.perf_counter()
-    max_depth = check_depth(problem)
-    deadline = problem.deadline
-    leaves = LeafCache(problem.leaf_problem())
-    # verbose: the same log as the axis-aligned searches (solvers/_progress.py)
-    progress = leaves.progress = Progress.for_problem(problem, "greedy, oblique splits")
-    scorer = _Scorer(problem, leaves, deadline)
-    lam = scorer.lam
-    all_rows = np.arange(problem.n_samples)
-    root_cost = float(leaves.cost(np.ones(problem.n_samples, dtype=bool)))
-    grown = root_cost  # the cost of the tree grown so far
-    # a growing node: its samples, leaf cost, level and (once split) (normal, threshold, children)
-    root = {"samples": all_rows, "cost": root_cost, "level": 0, "split": None}
-    queue = deque([root])
-    stopped = False
-    while queue and not stopped:
-        node = queue.popleft()
-        if node["level"] == max_depth or node["cost"] <= lam or node["samples"].size < 2:
-            continue
-        found, stopped = _best_split(scorer, node["samples"], node["cost"], settings)
+    def __init__(self, problem, leaves):
+        self.scorer = _Scorer(problem, leaves, problem.deadline)
+
+    def __call__(self, leaf, level):
+        scorer = self.scorer
+        found, stopped = _best_split(scorer, leaf.samples, leaf.cost, scorer.problem.settings)
         if found is None:
-            continue
+            return None, True, stopped
         _, normal, threshold, left, right = found
         # the children's LPs were solved while scoring (cache hits): no deadline here
-        children = [{"samples": np.sort(rows),
-                     "cost": float(leaves.cost(_mask(problem.n_samples, rows))),
-                     "level": node["level"] + 1, "split": None} for rows in (left, right)]
-        node["split"] = (normal, threshold, children)
-        queue.extend(children)
-        if progress is not None:
-            grown += lam + children[0]["cost"] + children[1]["cost"] - node["cost"]
-            progress.incumbent(grown)
-
-    def build(node):
-        if node["split"] is None:
-            return Leaf(samples=node["samples"], cost=node["cost"])
-        normal, threshold, (left, right) = node["split"]
-        return Split(feature=0, threshold=threshold, normal=normal, samples=node["samples"],
-                     left=build(left), right=build(right))
-
-    tree = build(root)
-    objective = _tree_cost(tree, lambda s: float(leaves.cost(_mask(problem.n_samples, s))), lam)
-    start_kept = False
-    if start is not None:
-        start_cost = _tree_cost(start, lambda s: float(leaves.cost(_mask(problem.n_samples, s))), lam)
-        if not improves(objective, start_cost):
-            tree, objective, start_kept = start, start_cost, True
-    proven = root_cost <= lam and not start_kept
-    report = SolveReport(
-        solver="greedy",
-        status="time_limit" if stopped else ("optimal" if proven else "heuristic"),
-        is_optimal=bool(proven),
-        has_solution=True,
-        objective=float(objective),
-        bound=float(objective) if proven else None,
-        solve_time=time.perf_counter() - t0,
-        time_limit_reached=bool(stopped),
-        stats=dict(leaf_solves=leaves.n_solves, cache_hits=leaves.n_hits, start_kept=start_kept,
-                   depth=max_depth, split_type="oblique"),
-    )
-    if progress is not None:
-        progress.finish(report)
-    return tree, report
-
-
-def _mask(n, rows):
-    mask = np.zeros(n, dtype=bool)
-    mask[rows] = True
-    return mask
+        left, right = (Leaf(samples=np.sort(rows), cost=scorer.cost(rows, timed=False))
+                       for rows in (left, right))
+        return (Split(feature=0, threshold=threshold, normal=normal, samples=leaf.samples,
+                      left=left, right=right), True, stopped)

@@ -196,47 +196,32 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 import numpy as np
 
-from .._tree import Leaf, Split, goes_right
+from .._tree import Leaf, Split, goes_right, leaves_of, tree_cost
 from . import SolveReport, _search
 from ._progress import Progress
 from ._search import (
     DEFAULT_CACHE_SIZE,
     Search,
     SearchTimeout,
+    build_tree,
     evaluate_start,
     improves,
     thin_thresholds,
 )
 from .exact import exact_search_fits, leaf_lp_price
 
-__all__ = ["solve", "check_depth", "greedy_tree", "DEFAULT_MAX_THRESHOLDS"]
+__all__ = ["solve", "check_depth", "greedy_tree", "grow", "DEFAULT_MAX_THRESHOLDS"]
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
 fit. With 6 features and 5000 samples a root costs 384 leaf LPs (about 9 s on
 one core, polynomial basis); 32 quantiles put a threshold within about 1.5 %
 of the samples' ranks of the best one."""
-
-
-class _Node:
-    """A node of the growing tree: its samples, leaf cost and (once split) children."""
-
-    __slots__ = ("mask", "leaf_cost", "level", "split", "children")
-
-    def __init__(self, mask, leaf_cost, level):
-        self.mask, self.leaf_cost, self.level = mask, leaf_cost, level
-        self.split = None  # (feature, threshold)
-        self.children = None  # (left _Node, right _Node)
-
-    def cost(self, lam):
-        if self.children is None:
-            return self.leaf_cost
-        return lam + self.children[0].cost(lam) + self.children[1].cost(lam)
 
 
 SCREEN_MIN_SAMPLES = 1000
@@ -579,8 +564,76 @@ def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
             float(cost_l), float(cost_r)), stopped
 
 
-def _grow(search, root_mask, max_depth, screen=None, threads=None):
-    """Grow the greedy tree breadth first; return ``(root _Node, stopped)``.
+def grow(root, max_depth, split_penalty, find, *, find_level=None, progress=None):
+    """The one greedy growth loop: breadth first, each leaf replaced by the split ``find`` finds.
+
+    Parameters
+    ----------
+    root : Leaf
+        The root leaf, with its samples and cost.
+    max_depth : int
+    split_penalty : float
+    find : callable ``(leaf, level) -> (split, grow_children, stopped)``
+        The split finder (axis splits :func:`_axis_finder`, oblique ones
+        :class:`~sktree_symbolic.solvers._oblique.ObliqueSplits`, the exact
+        lookahead :func:`_window_finder`): a ``Split`` whose children are
+        leaves with their samples and costs, or ``None`` to keep the leaf;
+        ``grow_children=False`` when the split is a finished subtree;
+        ``stopped`` when the deadline stopped the search (the split is then
+        the best one scored so far).
+    find_level : callable ``(leaves) -> [find's results]``, optional
+        Splits a level of two or more leaves at once (several threads).
+    progress : Progress, optional
+        Told of every tree grown (a tree of the problem at every step).
+
+    Returns
+    -------
+    root : Split or Leaf
+    stopped : bool
+        The deadline stopped the growth; the leaves not split yet stay leaves.
+    """
+    tree = [root]
+    level = [(root, 0, partial(tree.__setitem__, 0))]
+    stopped = False
+    while level and not stopped:
+        todo = [(leaf, depth, put) for leaf, depth, put in level
+                if not (depth == max_depth or leaf.cost <= split_penalty or len(leaf.samples) < 2)]
+        if find_level is not None and len(todo) > 1:
+            results = find_level([leaf for leaf, _, _ in todo])
+        else:
+            results = []
+            for leaf, depth, _ in todo:
+                results.append(find(leaf, depth))
+                if results[-1][2]:
+                    break
+        level = []
+        # results stop at a time-out
+        for (_, depth, put), (split, more, stop) in zip(todo, results, strict=False):
+            stopped = stopped or stop
+            if split is None:
+                continue
+            put(split)
+            if more:
+                level += [(split.left, depth + 1, partial(setattr, split, "left")),
+                          (split.right, depth + 1, partial(setattr, split, "right"))]
+            if progress is not None:  # verbose: the tree so far is a tree of the problem
+                progress.incumbent(tree_cost(tree[0], split_penalty))
+    return tree[0], stopped
+
+
+def _axis_split(search, leaf, found):
+    """The ``Split`` of ``leaf`` that :func:`_best_split` found (``None`` for none)."""
+    if found is None:
+        return None
+    _, feature, threshold, left, cost_l, cost_r = found
+    right = search.mask(leaf.samples) & ~left
+    return Split(feature=feature, threshold=threshold, samples=leaf.samples,
+                 left=Leaf(samples=np.flatnonzero(left), cost=cost_l),
+                 right=Leaf(samples=np.flatnonzero(right), cost=cost_r))
+
+
+def _axis_finder(search, screen=None, threads=None):
+    """``(find, find_level)`` of :func:`grow` for axis splits scored as two leaves.
 
     With several ``threads`` a level of two or more nodes is split node by
     node in parallel, each node scored in one thread on a new model of its
@@ -589,60 +642,27 @@ def _grow(search, root_mask, max_depth, screen=None, threads=None):
     which thread scored it); a level of one node shares its candidates
     between the threads (:func:`_best_split`).
     """
-    lam = search.split_penalty
-    root = _Node(root_mask, search.leaf_cost(root_mask, timed=False), 0)
-    level = [root]
-    stopped = False
-    while level and not stopped:
-        todo = [node for node in level
-                if not (node.level == max_depth or node.leaf_cost <= lam or node.mask.sum() < 2)]
-        if threads is not None and len(threads) > 1 and len(todo) > 1:
-            results = threads.run(lambda node: _split_alone(search, node, screen, threads), todo)
-        else:
-            results = []
-            for node in todo:
-                results.append(_best_split(search, node.mask, node.leaf_cost, screen, threads))
-                if results[-1][1]:
-                    break
-        level = []
-        for node, (found, stop) in zip(todo, results, strict=False):  # results stop at a time-out
-            stopped = stopped or stop
-            if found is None:
-                continue
-            _, feature, threshold, left, cost_l, cost_r = found
-            node.split = (feature, threshold)
-            node.children = (_Node(left, cost_l, node.level + 1),
-                             _Node(node.mask & ~left, cost_r, node.level + 1))
-            level.extend(node.children)
-            if search.progress is not None:  # verbose: the tree so far is a tree of the problem
-                search.progress.incumbent(root.cost(lam))
-    return root, stopped
+
+    def find(leaf, level):
+        found, stopped = _best_split(search, search.mask(leaf.samples), leaf.cost, screen, threads)
+        return _axis_split(search, leaf, found), True, stopped
+
+    def find_level(leaves):
+        results = threads.run(lambda leaf: _split_alone(search, leaf, screen, threads), leaves)
+        return [(_axis_split(search, leaf, found), True, stop)
+                for leaf, (found, stop) in zip(leaves, results, strict=True)]
+
+    return find, (find_level if threads is not None and len(threads) > 1 else None)
 
 
-def _split_alone(search, node, screen, threads):
+def _split_alone(search, leaf, screen, threads):
     """:func:`_best_split` of one node in this thread, on a new model of its samples."""
-    cache = threads.leaves.for_thread(np.flatnonzero(node.mask))
+    cache = threads.leaves.for_thread(leaf.samples)
     try:
-        return _best_split(search, node.mask, node.leaf_cost, screen, cache=cache,
+        return _best_split(search, search.mask(leaf.samples), leaf.cost, screen, cache=cache,
                            deadline=threads.watch(search.deadline))
     finally:
         threads.release([cache])
-
-
-def _from_search_tree(tree, mask, level, search):
-    """A ``_Node`` subtree of the search's ``(feature, threshold, left, right)`` form.
-
-    Leaf costs come from the cache, solved past the deadline if evicted (the
-    bounded work of building a returned tree).
-    """
-    node = _Node(mask, search.leaf_cost(mask, timed=False), level)
-    if tree is not None:
-        feature, threshold, left, right = tree
-        right_side = mask & goes_right(search.X[:, feature], threshold)
-        node.split = (feature, threshold)
-        node.children = (_from_search_tree(left, mask & ~right_side, level + 1, search),
-                         _from_search_tree(right, right_side, level + 1, search))
-    return node
 
 
 def _bracket(thresholds, threshold, keep):
@@ -693,92 +713,83 @@ def _refine_split(search, mask, depth, cost, tree, max_thresholds):
     return cost, tree
 
 
-def _lookahead(search, root_mask, max_depth, refine_depth, max_thresholds, polish):
-    """The rolling-horizon tree of ``refine="exact"`` (module docstring); a ``_Node``.
+def _window_finder(search, max_depth, refine_depth, max_thresholds, polish):
+    """:func:`grow`'s finder of ``refine="exact"``: the rolling horizon (module docstring).
 
     Every node takes the root split of its window's best thinned subtree,
     moved by :func:`_refine_split` when ``polish``; without ``polish`` a
     window reaching the bottom is taken whole (so that with
-    ``refine_depth >= max_depth`` the result is exactly ``T_K``). Raises
-    ``SearchTimeout`` when the deadline stops a window's search.
+    ``refine_depth >= max_depth`` the result is exactly ``T_K``). The
+    deadline stops the growth (``stopped``) when it stops a window's search.
     """
-    lam = search.split_penalty
-    root = _Node(root_mask, search.leaf_cost(root_mask), 0)
-    queue = deque([root])
-    while queue:
-        node = queue.popleft()
-        remaining = max_depth - node.level
-        if remaining == 0 or node.leaf_cost <= lam or node.mask.sum() < 2:
-            continue
+
+    def find(leaf, level):
+        mask = search.mask(leaf.samples)
+        remaining = max_depth - level
         window = min(refine_depth, remaining)
-        entry = search.solve(node.mask, window)
-        tree = entry.tree
-        if tree is None:
-            continue
-        if not polish and window == remaining:  # the window reaches the bottom: take it all
-            new = _from_search_tree(tree, node.mask, node.level, search)
-            node.split, node.children = new.split, new.children
-            continue
-        if polish and max_thresholds is not None:
-            _, tree = _refine_split(search, node.mask, window, entry.cost, tree, max_thresholds)
-        feature, threshold = tree[0], tree[1]
-        right = node.mask & goes_right(search.X[:, feature], threshold)
-        left = node.mask & ~right
-        node.split = (feature, threshold)
-        node.children = (_Node(left, search.leaf_cost(left), node.level + 1),
-                         _Node(right, search.leaf_cost(right), node.level + 1))
-        queue.extend(node.children)
-    return root
+        try:
+            entry = search.solve(mask, window)
+            tree = entry.tree
+            if tree is None:
+                return None, True, False
+            if not polish and window == remaining:  # the window reaches the bottom: take it all
+                return build_tree(tree, search.X, leaf.samples, search.leaves), False, False
+            if polish and max_thresholds is not None:
+                _, tree = _refine_split(search, mask, window, entry.cost, tree, max_thresholds)
+            feature, threshold = tree[0], tree[1]
+            right = mask & goes_right(search.X[:, feature], threshold)
+            left = mask & ~right
+            return Split(feature=feature, threshold=threshold, samples=leaf.samples,
+                         left=Leaf(samples=np.flatnonzero(left), cost=search.leaf_cost(left)),
+                         right=Leaf(samples=np.flatnonzero(right), cost=search.leaf_cost(right))
+                         ), True, False
+        except SearchTimeout:
+            return None, True, True
+
+    return find
 
 
-def _as_tuple(node):
-    """The ``(feature, threshold, left, right)`` form of a ``_Node`` tree."""
-    if node.children is None:
-        return None
-    return (node.split[0], node.split[1], _as_tuple(node.children[0]),
-            _as_tuple(node.children[1]))
-
-
-def _fixed_cost(search, tree, mask):
-    """Cost of the fixed structure ``tree`` on the samples ``mask`` (inf if a leaf is empty)."""
-    if tree is None:
+def _fixed_cost(search, node, mask):
+    """Cost of the structure of ``node`` (its tests, not its samples) on the samples ``mask``
+    (inf if a leaf is empty)."""
+    if isinstance(node, Leaf):
         return search.leaf_cost(mask) if mask.any() else np.inf
-    feature, threshold, left, right = tree
-    right_side = mask & goes_right(search.X[:, feature], threshold)
-    cost_r = _fixed_cost(search, right, right_side)
+    right_side = mask & goes_right(search.X[:, node.feature], node.threshold)
+    cost_r = _fixed_cost(search, node.right, right_side)
     if not np.isfinite(cost_r):
         return np.inf
-    return search.split_penalty + _fixed_cost(search, left, mask & ~right_side) + cost_r
+    return search.split_penalty + _fixed_cost(search, node.left, mask & ~right_side) + cost_r
 
 
-def _polish(search, tree, mask, max_thresholds):
+def _polish(search, root, max_thresholds):
     """Threshold polish (module docstring): ``(tree with its thresholds moved, stopped)``.
 
     Top-down, each split tries the full-resolution candidates between the
     kept quantiles around its threshold, with the subtree below fixed, and
     keeps one that improves on the current cost. At the deadline it stops
-    moving thresholds (``stopped``); what was moved is kept.
+    moving thresholds (``stopped``); what was moved is kept. The returned
+    tree's nodes hold the samples its thresholds route, its leaves their costs.
     """
     stopped = False
 
-    def visit(tree, mask):
+    def visit(node, mask):
         nonlocal stopped
-        if tree is None or stopped:
-            return tree
-        feature, threshold, left, right = tree
+        if isinstance(node, Leaf):
+            return Leaf(samples=np.flatnonzero(mask))
+        feature, threshold = node.feature, node.threshold
         rows, thresholds, n_left = search.candidates(mask, feature, thin=False)
         m = thresholds.size
         keep = thin_thresholds(m, max_thresholds)
-        if keep.size < m:
+        if keep.size < m and not stopped:
             lo, hi = _bracket(thresholds, threshold, keep)
 
             def cost_at(c):
                 left_mask = search.mask(rows[: n_left[c]])
-                return (search.split_penalty + _fixed_cost(search, left, left_mask)
-                        + _fixed_cost(search, right, mask & ~left_mask))
+                return (search.split_penalty + _fixed_cost(search, node.left, left_mask)
+                        + _fixed_cost(search, node.right, mask & ~left_mask))
 
             try:
-                best_cost = _fixed_cost(search, tree, mask)
+                best_cost = _fixed_cost(search, node, mask)
                 while hi - lo > 1:
                     inner = np.arange(lo + 1, hi)
                     final = inner.size <= max_thresholds
@@ -794,10 +805,13 @@ def _polish(search, tree, mask, max_thresholds):
             except SearchTimeout:
                 stopped = True
         right_side = mask & goes_right(search.X[:, feature], threshold)
-        return (feature, threshold, visit(left, mask & ~right_side),
-                visit(right, right_side))
+        return Split(feature=feature, threshold=threshold, samples=np.flatnonzero(mask),
+                     left=visit(node.left, mask & ~right_side), right=visit(node.right, right_side))
 
-    return visit(tree, mask), stopped
+    tree = visit(root, search.mask(root.samples))
+    for leaf in leaves_of(tree):  # solved past the deadline if evicted: the tree is returned
+        leaf.cost = search.leaf_cost(search.mask(leaf.samples), timed=False)
+    return tree, stopped
 
 
 def _complete(search, mask, max_depth, incumbent, deadline):
@@ -810,7 +824,7 @@ def _complete(search, mask, max_depth, incumbent, deadline):
 
     Returns
     -------
-    node : _Node or None
+    node : Split or Leaf or None
         A tree improving on ``incumbent``, ``None`` if none was found.
     finished : bool
         The search finished: ``node`` is then optimal, or, if ``None``, the
@@ -820,31 +834,21 @@ def _complete(search, mask, max_depth, incumbent, deadline):
     """
     full = Search(search.X, search.leaves.leaf_problem, search.split_penalty,
                   deadline=deadline, cache_size=search.memo.maxsize, leaves=search.leaves)
+    samples = np.flatnonzero(mask)
     try:
         entry = full.solve(mask, max_depth, incumbent, is_root=True)
     except SearchTimeout:
         best = full.root_best
         node = None
         if best is not None and improves(best[0], incumbent):
-            node = _from_search_tree(best[1], mask, 0, full)
+            node = build_tree(best[1], full.X, samples, full.leaves)
         bound = min(full.root_lower_bound(mask, max_depth), incumbent)
-        return node, False, bound if node is None else min(bound, node.cost(full.split_penalty))
+        return node, False, bound if node is None else min(bound, tree_cost(node, full.split_penalty))
     if entry.cost is not None:  # it improves on the incumbent: the optimum
-        node = _from_search_tree(entry.tree, mask, 0, full)
-        return node, True, node.cost(full.split_penalty)
+        node = build_tree(entry.tree, full.X, samples, full.leaves)
+        return node, True, tree_cost(node, full.split_penalty)
     # Otherwise the search proved that nothing improves on the incumbent: it is optimal.
     return None, True, min(entry.lb, incumbent)
-
-
-def _build(node, samples_of):
-    """``Split``/``Leaf`` structure of a ``_Node`` tree, each node with its samples."""
-    samples = samples_of(node.mask)
-    if node.children is None:
-        return Leaf(samples=samples, cost=node.leaf_cost)
-    feature, threshold = node.split
-    return Split(feature=feature, threshold=threshold, samples=samples,
-                 left=_build(node.children[0], samples_of),
-                 right=_build(node.children[1], samples_of))
 
 
 def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, screen=None):
@@ -874,9 +878,16 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     search = Search(X, leaves.leaf_problem, split_penalty, max_thresholds=max_thresholds,
                     deadline=deadline, leaves=leaves)
     # One thread, with node models (their LPs are counted in ``leaves``, see _Threads.release).
-    node, _ = _grow(search, np.ones(search.n, dtype=bool), max_depth, screen, _Threads(leaves, 1))
-    index = np.arange(search.n)
-    return node.cost(search.split_penalty), _build(node, lambda m: index[m])
+    find, _ = _axis_finder(search, screen, _Threads(leaves, 1))
+    root, _ = grow(_root_leaf(search), max_depth, search.split_penalty, find,
+                   progress=search.progress)
+    return tree_cost(root, search.split_penalty), root
+
+
+def _root_leaf(search):
+    """The root leaf, solved whatever the deadline, so that a tree exists."""
+    return Leaf(samples=np.arange(search.n),
+                cost=search.leaf_cost(np.ones(search.n, dtype=bool), timed=False))
 
 
 def n_threads(n_jobs):
@@ -951,17 +962,21 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     """
     if complete not in ("auto", True, False):
         raise ValueError(f"complete must be 'auto', True or False; got {complete!r}.")
-    if problem.settings.split_type == "oblique":
-        from ._oblique import solve as solve_oblique  # hyperplane candidates (issue 14)
-
-        return solve_oblique(problem, start=start)
+    settings = problem.settings
+    oblique = settings.split_type == "oblique"
+    if oblique and settings.refine == "exact":
+        raise ValueError(
+            "refine='exact' runs the exact search, which enumerates axis-aligned splits only; "
+            "with split_type='oblique' use refine=None (the oblique greedy fit) or "
+            "method='milp'."
+        )
     t0 = time.perf_counter()
     max_depth = check_depth(problem)
-    settings = problem.settings
     refine = "exact" if settings.refine == "exact" else None
     max_thresholds = settings.max_thresholds
     deadline = problem.deadline
-    progress = Progress.for_problem(problem, "greedy" if refine is None else "greedy, refine='exact'")
+    progress = Progress.for_problem(problem, "greedy, oblique splits" if oblique else
+                                    "greedy" if refine is None else "greedy, refine='exact'")
     search = Search(problem.X, problem.leaf_problem(), problem.split_penalty, progress=progress,
                     max_thresholds=max_thresholds, deadline=deadline, cache_size=cache_size)
     lam = search.split_penalty
@@ -971,10 +986,18 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         start_cost, start = evaluate_start(start, search.leaves, lam)
         if progress is not None:
             progress.incumbent(start_cost)
-    # The root leaf is solved whatever the deadline, so that a tree exists.
-    threads = _Threads(search.leaves, n_threads(settings.n_jobs))
+    root = _root_leaf(search)
+    root_leaf_cost = root.cost
+    threads = _Threads(search.leaves, 1 if oblique else n_threads(settings.n_jobs))
+    if oblique:
+        from ._oblique import ObliqueSplits
+
+        find, find_level = ObliqueSplits(problem, search.leaves), None
+    else:
+        find, find_level = _axis_finder(search, settings.screen_splits, threads)
     try:
-        root, stopped = _grow(search, mask, max_depth, settings.screen_splits, threads)
+        root, stopped = grow(root, max_depth, lam, find, find_level=find_level,
+                             progress=search.progress)
     finally:
         threads.close()
     refined = False
@@ -984,19 +1007,21 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         if progress is not None:
             progress.phase(f"lookahead of {depth} levels")
         try:
-            ahead = _lookahead(search, mask, max_depth, depth, max_thresholds, polish)
+            ahead = Leaf(samples=np.arange(search.n), cost=search.leaf_cost(mask))
         except SearchTimeout:
             stopped = True
         else:
+            ahead, stopped = grow(ahead, max_depth, lam,
+                                  _window_finder(search, max_depth, depth, max_thresholds, polish))
+        if not stopped:
             # Only a finished search of the whole tree proves anything.
             refined = depth == max_depth
             if polish and max_thresholds is not None and search.thinned:
-                tree, stopped = _polish(search, _as_tuple(ahead), mask, max_thresholds)
-                ahead = _from_search_tree(tree, mask, 0, search)
-            if improves(ahead.cost(lam), root.cost(lam)):
+                ahead, stopped = _polish(search, ahead, max_thresholds)
+            if improves(tree_cost(ahead, lam), tree_cost(root, lam)):
                 root = ahead
                 if progress is not None:
-                    progress.incumbent(root.cost(lam))
+                    progress.incumbent(tree_cost(root, lam))
     completed, bound = None, None
     if refine == "exact" and complete == "auto":
         # With a deadline, the rest of it; without one, only where the
@@ -1007,7 +1032,7 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
     # The completion only adds something where the thinned search was not already exact.
     if (refine == "exact" and complete and not stopped and max_depth > 0
             and not (refined and not search.thinned)):
-        incumbent = min(root.cost(lam), start_cost)
+        incumbent = min(tree_cost(root, lam), start_cost)
         if progress is not None:
             progress.phase("exact completion")
         node, completed, bound = _complete(search, mask, max_depth, incumbent, deadline)
@@ -1015,9 +1040,10 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
             root = node
         refined = refined or completed
         stopped = not completed
-    objective = root.cost(lam)
-    proven = (not stopped and (completed or not search.thinned)
-              and (max_depth <= 1 or refined)) or root.leaf_cost <= lam
+    objective = tree_cost(root, lam)
+    # The oblique directions are heuristics: only a root leaf within the penalty is proven.
+    proven = (not oblique and not stopped and (completed or not search.thinned)
+              and (max_depth <= 1 or refined)) or root_leaf_cost <= lam
     if proven:
         bound = objective if bound is None else min(bound, objective)
     start_kept = start is not None and not improves(objective, start_cost)
@@ -1025,10 +1051,7 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         objective = start_cost
         if bound is not None:
             bound = min(bound, start_cost)
-        tree = start
-    else:
-        index = np.arange(search.n)
-        tree = _build(root, lambda m: index[m])
+        root = start
     report = SolveReport(
         solver="greedy",
         status="time_limit" if stopped else ("optimal" if proven else "heuristic"),
@@ -1040,8 +1063,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         time_limit_reached=bool(stopped),
         stats=dict(leaf_solves=threads.n_solves, cache_hits=threads.n_hits, threads=len(threads),
                    thinned=search.thinned, refined=refined, completed=completed,
-                   start_kept=start_kept, depth=max_depth),
+                   start_kept=start_kept, depth=max_depth, split_type=settings.split_type),
     )
     if progress is not None:
         progress.finish(report)
-    return tree, report
+    return root, report

@@ -8,7 +8,7 @@ another solver (:mod:`.pyomo`). :func:`solve` adds what every backend shares:
 * a known tree before the solve: the start, if given, or the root leaf,
   whichever is better. Its objective :math:`U` tightens the model's bounds
   (:func:`.formulation.tightened_bounds`) and it is the MIP start, mapped
-  into the model's canonical form (:func:`.formulation.canonical_tree`) and
+  into the model's canonical form (:func:`.tree_ids.canonical_tree`) and
   checked against every row before HiGHS sees it;
 * lazy prediction bounds: the model is solved without the rows (8); the rows
   of the samples where a reachable node's expression leaves the bounds are
@@ -43,16 +43,14 @@ from ..._tree import Leaf, count_splits, leaves_of
 from .. import SolveReport, relative_gap, within_gap
 from .formulation import (
     build_model,
-    canonical_tree,
     effective_depth,
-    extract_tree,
     infeasibilities,
     model_nonzeros,
     prediction_bound_rows,
     prediction_bound_violations,
-    start_vector,
 )
 from .highs import HIGHS_DEFAULTS, HighsSession, check_options
+from .tree_ids import canonical_tree, extract_tree, start_vector
 
 __all__ = ["solve", "check_depth", "available_solvers", "HIGHS_DEFAULTS", "MAX_MODEL_NONZEROS",
            "tree_objective"]
@@ -149,15 +147,6 @@ def _build_model(problem, upper_objective=None):
     return build_model(problem, upper_objective=upper_objective)
 
 
-def _trees(model):
-    """``(canonical_tree, start_vector, extract_tree)`` of the model's split type."""
-    if getattr(model, "oblique", False):
-        from . import oblique
-
-        return oblique.canonical_tree, oblique.start_vector, oblique.extract_tree
-    return canonical_tree, start_vector, extract_tree
-
-
 def _session(model, settings, options):
     if settings.solver in _HIGHS_NAMES:
         return HighsSession(model, settings.mip_gap, settings.threads, options,
@@ -214,7 +203,7 @@ def solve(problem, *, start=None):
     best_obj = tree_objective(best, problem, leaf_problem)
     if start is None and _oblique(problem):
         # No exact search seeds oblique trees: the oblique greedy fit does (a second or so).
-        from .._oblique import solve as oblique_greedy
+        from ..greedy import solve as oblique_greedy
 
         seed = replace(problem, deadline=deadline.fraction(0.2),
                        settings=replace(settings, refine=None))
@@ -279,9 +268,8 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
         if remaining is not None and remaining <= 0:
             report.time_limit_reached = True
             break
-        canonical, to_vector, extract = _trees(model)
-        canon = canonical(model, incumbent["tree"])
-        x0, _ = to_vector(model, canon, leaf_problem)
+        canon = canonical_tree(model, incumbent["tree"])
+        x0, _ = start_vector(model, canon, leaf_problem)
         bad = infeasibilities(model, x0)
         if bad:  # a bug in the mapping; HiGHS would drop the start
             log.warning("the MIP start violates %s; HiGHS will not use it", bad)
@@ -298,7 +286,7 @@ def _rounds(model, session, deadline, incumbent, problem, leaf_problem, report, 
             bound = run.bound if bound is None else max(bound, run.bound)
         if run.x is None:
             break
-        tree = extract(model, run.x)
+        tree = extract_tree(model, run.x)
         stats["rerouted"] |= model.rerouted
         obj = tree_objective(tree, problem, leaf_problem)
         if obj < incumbent["objective"]:

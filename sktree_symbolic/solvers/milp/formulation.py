@@ -86,7 +86,7 @@ Differences from the paper's formulation, each on purpose:
 * (1b) and (9) are valid for a single splittable feature only and cut no
   partition off: (9) is monotone routing, and (1b) removes the mirror image
   of every three-leaf tree (a rotation of the tree gives the same intervals
-  with the same number of splits; :func:`canonical_tree` maps any tree there);
+  with the same number of splits; :func:`.tree_ids.canonical_tree` maps any tree there);
 * the depth is capped at what the data can use (:func:`effective_depth`), and
   the coefficient and error bounds are tightened by the objective of a known
   tree (:func:`tightened_bounds`).
@@ -99,12 +99,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..._leaf import sided_error
-from ..._tree import Leaf, Split, split_threshold
-
 __all__ = ["MilpModel", "Rows", "build_model", "effective_depth", "model_nonzeros",
-           "routing_epsilon", "tightened_bounds", "error_big_m", "canonical_tree",
-           "start_vector", "infeasibilities", "extract_tree", "prediction_bound_rows",
+           "routing_epsilon", "tightened_bounds", "error_big_m", "side_routing_rows",
+           "infeasibilities", "prediction_bound_rows",
            "prediction_bound_violations", "PREDICTION_BOUND_TOL"]
 
 PREDICTION_BOUND_TOL = 1e-9
@@ -491,31 +488,45 @@ def routing_rows(model):
     \\sum_{q \\in Left(m)} z_{iq} \\le 1 + \\epsilon_{max}`;
     (5) :math:`\\sum_f a_{fm} x_{if} - b_m - \\sum_{q \\in Right(m)} z_{iq} \\ge -1`.
     """
-    rb = _RowBuilder("routing")
     if not model.splittable:
-        return rb.rows()
+        return Rows.empty("routing")
     p = model.problem
-    n = p.n_samples
     F = np.asarray(model.splittable)
     Xf = p.X[:, F]
-    eps = model.eps[F]
-    big = 1.0 + float(model.eps.max())
+    big = np.full(p.n_samples, 1.0 + float(model.eps.max()))
+    return side_routing_rows(model, (Xf + model.eps[F], big, big),
+                             (Xf, np.ones(p.n_samples), -np.ones(p.n_samples)))
+
+
+def side_routing_rows(model, left, right):
+    r"""The routing rows of every internal node ``m`` and sample ``i``, one per side.
+
+    Both models' routing, (4)-(5) and (4o)-(5o), have this form:
+
+    left: :math:`\sum_f a_{fm} u_{if} - b_m + M^L_i \sum_{q \in Left(m)} z_{iq} \le U_i`,
+    right: :math:`\sum_f a_{fm} v_{if} - b_m - M^R_i \sum_{q \in Right(m)} z_{iq} \ge L_i`,
+
+    ``left = (u, M^L, U)`` and ``right = (v, M^R, L)``, ``u`` and ``v`` of
+    shape ``(n, len(splittable))``, the others ``(n,)``.
+    """
+    rb = _RowBuilder("routing")
+    n = model.problem.n_samples
     samples = np.arange(n)[:, None]
-    fi = np.arange(F.size)[None, :]
+    fi = np.arange(len(model.splittable))[None, :]
     for node in range(1, model.n_internal + 1):
-        a_cols = np.broadcast_to(model.col_a(fi, node), (n, F.size))
+        a_cols = np.broadcast_to(model.col_a(fi, node), (n, fi.size))
         b_col = np.full((n, 1), model.col_b(node))
-        for side in (0, 1):
+        for side, (values, big_m, bound) in enumerate((left, right)):
             lo, hi = model.leaf_range(2 * node + side)
             z_cols = model.col_z(samples, np.arange(lo, hi)[None, :])
             cols = np.concatenate([a_cols, b_col, z_cols], axis=1)
+            sign = 1.0 if side == 0 else -1.0
+            vals = np.concatenate([values, -np.ones((n, 1)),
+                                   sign * np.repeat(big_m[:, None], hi - lo, axis=1)], axis=1)
             if side == 0:
-                vals = np.concatenate([Xf + eps, -np.ones((n, 1)), np.full((n, hi - lo), big)],
-                                      axis=1)
-                rb.add(cols, vals, -np.inf, big)
+                rb.add(cols, vals, -np.inf, bound)
             else:
-                vals = np.concatenate([Xf, -np.ones((n, 1)), -np.ones((n, hi - lo))], axis=1)
-                rb.add(cols, vals, -1.0, np.inf)
+                rb.add(cols, vals, bound, np.inf)
     return rb.rows()
 
 
@@ -663,118 +674,6 @@ def build_model(problem, upper_objective=None, depth=None):
     return model
 
 
-# ------------------------------------------------------------------ trees in and out
-
-
-def _prune_empty(node):
-    """The same tree without splits that send every sample one way."""
-    if isinstance(node, Leaf):
-        return node
-    if len(node.left.samples) == 0:
-        return _prune_empty(node.right)
-    if len(node.right.samples) == 0:
-        return _prune_empty(node.left)
-    return Split(feature=node.feature, threshold=node.threshold, samples=node.samples,
-                 left=_prune_empty(node.left), right=_prune_empty(node.right))
-
-
-def _rotate_canonical(node):
-    """With one feature: rotate until no split has a branching left and a leaf right child.
-
-    ``Split(Split(A, B), C)`` with leaf ``C`` cuts the same intervals as
-    ``Split(A, Split(B, C))``, with the same splits, and no greater height
-    (``1 + max(h_A, 1 + max(h_B, 0)) <= 2 + max(h_A, h_B)``), so (1b) loses no
-    tree. The new right subtree has fewer leaves than the node, so the
-    recursion ends.
-    """
-    if isinstance(node, Leaf):
-        return node
-    left, right = _rotate_canonical(node.left), _rotate_canonical(node.right)
-    if isinstance(left, Split) and isinstance(right, Leaf):
-        new_right = Split(feature=node.feature, threshold=node.threshold,
-                          samples=np.concatenate([left.right.samples, right.samples]),
-                          left=left.right, right=right)
-        return Split(feature=left.feature, threshold=left.threshold, samples=node.samples,
-                     left=left.left, right=_rotate_canonical(new_right))
-    return Split(feature=node.feature, threshold=node.threshold, samples=node.samples,
-                 left=left, right=right)
-
-
-def canonical_tree(model, root):
-    """``root`` in the model's canonical form: no empty sides, and (1b) with one feature.
-
-    The leaves' placement at the left-most terminal node below them is done by
-    :func:`start_vector`; (9) then holds because a tree routes by thresholds.
-    """
-    root = _prune_empty(root)
-    if model.one_feature:
-        root = _rotate_canonical(root)
-    return root
-
-
-def _height(node):
-    return 0 if isinstance(node, Leaf) else 1 + max(_height(node.left), _height(node.right))
-
-
-def start_vector(model, root, leaf_problem):
-    """The column values of the tree ``root`` (in canonical form, :func:`canonical_tree`).
-
-    Leaves without coefficients get them from ``leaf_problem``. A split's
-    threshold is the smallest value it sends right, which meets (4) and (5).
-
-    Returns
-    -------
-    x : ndarray of shape (n_col,)
-    objective : float
-        The tree's objective (scaled).
-
-    Raises
-    ------
-    ValueError
-        If the tree is deeper than the model or splits on a feature the model
-        cannot split on.
-    """
-    p = model.problem
-    if _height(root) > model.depth:
-        raise ValueError(f"The start tree has depth {_height(root)}, more than the model's "
-                         f"{model.depth}.")
-    x = np.zeros(model.n_col)
-    index = {f: k for k, f in enumerate(model.splittable)}
-    ks = np.arange(p.n_basis)
-    total = [0.0]
-
-    def visit(node, heap):
-        if isinstance(node, Leaf):
-            while heap < model.n_leaves:
-                heap *= 2
-            q = heap - model.n_leaves
-            if node.coef is None or node.cost is None:
-                node.cost, node.coef = leaf_problem.solve(node.samples)
-            coef = np.asarray(node.coef, dtype=np.float64).reshape(p.n_outputs, p.n_basis)
-            coef = np.clip(coef, model.coef_lower, model.coef_upper)
-            s = np.asarray(node.samples, dtype=np.intp)
-            x[model.col_z(s, q)] = 1.0
-            for o in range(p.n_outputs):
-                x[model.col_c(q, o, ks, +1)] = np.maximum(coef[o], 0.0)
-                x[model.col_c(q, o, ks, -1)] = np.maximum(-coef[o], 0.0)
-                x[model.col_e(s, o)] = sided_error(p.Y[s, o] - p.Phi[s] @ coef[o],
-                                                   None if p.censored is None else p.censored[s, o])
-            total[0] += leaf_problem.cost(s, coef)
-            return
-        if node.feature not in index:
-            raise ValueError(f"The start tree splits on feature {node.feature}, which takes "
-                             "a single value.")
-        x[model.col_d(heap)] = 1.0
-        x[model.col_a(index[node.feature], heap)] = 1.0
-        x[model.col_b(heap)] = float(p.X[node.right.samples, node.feature].min())
-        total[0] += p.split_penalty
-        visit(node.left, 2 * heap)
-        visit(node.right, 2 * heap + 1)
-
-    visit(root, 1)
-    return x, total[0]
-
-
 def infeasibilities(model, x, tol=1e-9):
     """Names of the row families and column bounds that ``x`` violates by more than ``tol``."""
     bad = []
@@ -791,77 +690,6 @@ def infeasibilities(model, x, tol=1e-9):
         if np.any(act < block.lower - tol) or np.any(act > block.upper + tol):
             bad.append(block.name)
     return bad
-
-
-def extract_tree(model, x):
-    """The tree of the column values ``x`` as ``Split``/``Leaf`` nodes with samples.
-
-    Samples follow the solver's assignment ``z``; a split's threshold is the
-    midpoint (in scaled units) between the largest value sent left and the
-    smallest sent right. A split that sends every sample one way is removed.
-    If the assignment cannot come from a threshold (a tolerance leaking
-    through a big-M), samples are routed by the solver's thresholds instead,
-    which always gives a valid tree; ``model.rerouted`` says so.
-
-    Returns
-    -------
-    root : Split or Leaf
-    """
-    p = model.problem
-    model.rerouted = False
-    z = x[model.col_z(np.arange(p.n_samples)[:, None], np.arange(model.n_leaves)[None, :])]
-    terminal = np.argmax(z, axis=1)
-    d = x[model.col_d(np.arange(1, model.n_internal + 1))] > 0.5
-    F = model.splittable
-
-    def feature_of(node):
-        if len(F) == 1:
-            return F[0]
-        return F[int(np.argmax(x[model.col_a(np.arange(len(F)), node)]))]
-
-    def by_assignment(node, samples):
-        if node > model.n_internal or not d[node - 1]:
-            return Leaf(samples=samples)
-        feature = feature_of(node)
-        lo_q, mid_q = model.leaf_range(2 * node)
-        left = samples[(terminal[samples] >= lo_q) & (terminal[samples] < mid_q)]
-        right = samples[terminal[samples] >= mid_q]
-        if left.size == 0:
-            return by_assignment(2 * node + 1, samples)
-        if right.size == 0:
-            return by_assignment(2 * node, samples)
-        lo, hi = p.X[left, feature].max(), p.X[right, feature].min()
-        if not lo < hi:
-            raise _Leak
-        return Split(feature=feature, threshold=float(split_threshold(lo, hi)), samples=samples,
-                     left=by_assignment(2 * node, left), right=by_assignment(2 * node + 1, right))
-
-    def by_threshold(node, samples):
-        if node > model.n_internal or not d[node - 1]:
-            # the left-most path holds a node's samples when it does not branch
-            return Leaf(samples=samples)
-        feature = feature_of(node)
-        b = x[model.col_b(node)] - 0.5 * model.eps[feature]
-        go_right = p.X[samples, feature] >= b
-        left, right = samples[~go_right], samples[go_right]
-        if left.size == 0:
-            return by_threshold(2 * node + 1, samples)
-        if right.size == 0:
-            return by_threshold(2 * node, samples)
-        thr = split_threshold(p.X[left, feature].max(), p.X[right, feature].min())
-        return Split(feature=feature, threshold=float(thr), samples=samples,
-                     left=by_threshold(2 * node, left), right=by_threshold(2 * node + 1, right))
-
-    samples = np.arange(p.n_samples)
-    try:
-        return by_assignment(1, samples)
-    except _Leak:
-        model.rerouted = True
-        return by_threshold(1, samples)
-
-
-class _Leak(Exception):
-    """The solver's assignment is not reproduced by any threshold (tolerances leaked)."""
 
 
 def column_offsets(sizes):

@@ -3,7 +3,8 @@ r"""The MILP with oblique (hyperplane) splits: the columns and rows that differ 
 Everything else (terminal nodes, assignment, coefficients, errors, prediction
 bounds, the objective) is the model of :mod:`.formulation`, built by its own
 row builders; this module replaces the feature choice (2) and the routing
-rows (4)-(5), and reads the normals in and out.
+rows (4)-(5) (through the same routing builder); the normals are read in and
+out by :mod:`.tree_ids`, as the axis splits are.
 
 Formulation
 -----------
@@ -48,15 +49,13 @@ the MILP takes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..._tree import Leaf, Split, split_threshold
 from .formulation import (
     MilpModel,
     _columns,
-    _Leak,
     _RowBuilder,
     assignment_rows,
     coefficient_activation_rows,
@@ -66,15 +65,11 @@ from .formulation import (
     error_rows,
     hierarchy_rows,
     routing_epsilon,
+    side_routing_rows,
     tightened_bounds,
 )
-from .formulation import start_vector as axis_start_vector
 
-__all__ = ["ObliqueMilpModel", "build_model", "canonical_tree", "start_vector", "extract_tree",
-           "SUPPORT_TOL"]
-
-SUPPORT_TOL = 0.5
-"""A weight counts as nonzero in the extracted normal when its support binary exceeds this."""
+__all__ = ["ObliqueMilpModel", "build_model"]
 
 
 @dataclass
@@ -140,35 +135,13 @@ def support_rows(model):
 
 def routing_rows(model):
     """(4o) and (5o) for every internal node and sample (module docstring)."""
-    rb = _RowBuilder("routing")
-    p = model.problem
-    n = p.n_samples
-    F = np.asarray(model.splittable)
-    Xf = p.X[:, F]
+    Xf = model.problem.X[:, np.asarray(model.splittable)]
     reach = model.sample_reach()
     mu = float(model.margin)
     m_left = reach + mu + model.k
     m_right = reach + model.k
-    samples = np.arange(n)[:, None]
-    fi = np.arange(F.size)[None, :]
-    for node in range(1, model.n_internal + 1):
-        a_cols = np.broadcast_to(model.col_a(fi, node), (n, F.size))
-        b_col = np.full((n, 1), model.col_b(node))
-        for side in (0, 1):
-            lo, hi = model.leaf_range(2 * node + side)
-            z_cols = model.col_z(samples, np.arange(lo, hi)[None, :])
-            cols = np.concatenate([a_cols, b_col, z_cols], axis=1)
-            if side == 0:
-                # a'x - b + M^L sum z <= M^L - mu
-                vals = np.concatenate([Xf, -np.ones((n, 1)), np.repeat(m_left[:, None], hi - lo, 1)],
-                                      axis=1)
-                rb.add(cols, vals, -np.inf, m_left - mu)
-            else:
-                # a'x - b - M^R sum z >= -M^R
-                vals = np.concatenate([Xf, -np.ones((n, 1)),
-                                       -np.repeat(m_right[:, None], hi - lo, 1)], axis=1)
-                rb.add(cols, vals, -m_right, np.inf)
-    return rb.rows()
+    # a'x - b + M^L sum z <= M^L - mu;  a'x - b - M^R sum z >= -M^R
+    return side_routing_rows(model, (Xf, m_left, m_left - mu), (Xf, m_right, -m_right))
 
 
 def build_model(problem, upper_objective=None, depth=None):
@@ -203,137 +176,3 @@ def build_model(problem, upper_objective=None, depth=None):
                                                routing_rows, coefficient_activation_rows,
                                                error_rows)]
     return model
-
-
-# ------------------------------------------------------------------ trees in and out
-
-
-def _normal(model, node):
-    """The scaled normal of a ``Split`` over all features (one-hot for an axis split)."""
-    if node.normal is not None:
-        return np.asarray(node.normal, dtype=np.float64)
-    a = np.zeros(model.problem.n_features)
-    a[node.feature] = 1.0
-    return a
-
-
-def canonical_tree(model, root):
-    """``root`` without splits that send every sample one way (normals kept)."""
-    if isinstance(root, Leaf):
-        return root
-    if len(root.left.samples) == 0:
-        return canonical_tree(model, root.right)
-    if len(root.right.samples) == 0:
-        return canonical_tree(model, root.left)
-    return replace(root, left=canonical_tree(model, root.left),
-                   right=canonical_tree(model, root.right))
-
-
-def start_vector(model, root, leaf_problem):
-    """The column values of ``root`` (oblique or axis splits, any mix).
-
-    Leaves (``z``, ``c``, ``e``) are placed as in the axis model
-    (:func:`.formulation.start_vector` on the same tree with its splits read
-    as axis splits on the first splittable feature; their ``a`` and ``b`` are
-    then overwritten here): a split's normal is scaled to ``max |a_f| = 1``
-    (the largest gap the box allows) and its threshold is the smallest
-    projection it sends right.
-
-    Raises
-    ------
-    ValueError
-        If a split uses a feature the model cannot split on, or has more
-        than ``max_split_features`` weights.
-    """
-    p = model.problem
-    index = {f: k for k, f in enumerate(model.splittable)}
-    splits = []
-
-    def shadow(node, heap):
-        if isinstance(node, Leaf):
-            return node
-        splits.append((node, heap))
-        return Split(feature=model.splittable[0], threshold=0.0, samples=node.samples,
-                     left=shadow(node.left, 2 * heap), right=shadow(node.right, 2 * heap + 1))
-
-    x, objective = axis_start_vector(model, shadow(root, 1), leaf_problem)
-    # A node that does not branch (a = 0) holds its samples on the left: (4o) needs mu <= b.
-    x[model.col_b(np.arange(1, model.n_internal + 1))] = model.margin
-    for node, heap in splits:
-        a = _normal(model, node)
-        support = np.flatnonzero(a)
-        if any(f not in index for f in support) or support.size > model.max_split_features:
-            raise ValueError(f"The start tree's split {a.tolist()} uses a feature that takes one "
-                             f"value or more than max_split_features={model.max_split_features}.")
-        a = a / np.abs(a).max()
-        fi = np.arange(len(model.splittable))
-        x[model.col_a(fi, heap)] = a[model.splittable]
-        x[model.col_s(fi, heap)] = (a[model.splittable] != 0).astype(float)
-        x[model.col_b(heap)] = float((p.X[node.right.samples] @ a).min())
-    return x, objective
-
-
-def extract_tree(model, x):
-    """The tree of the column values ``x``, as ``Split`` nodes with scaled normals.
-
-    Samples follow the solver's assignment ``z``; the normal keeps the
-    weights whose support binary is set; the threshold is the midpoint of the
-    two sides' projections. If the normal does not separate the assignment
-    (a tolerance leaking through a big-M), samples are routed by the solver's
-    hyperplane (at ``b - margin / 2``) instead; ``model.rerouted`` says so.
-    """
-    p = model.problem
-    model.rerouted = False
-    z = x[model.col_z(np.arange(p.n_samples)[:, None], np.arange(model.n_leaves)[None, :])]
-    terminal = np.argmax(z, axis=1)
-    d = x[model.col_d(np.arange(1, model.n_internal + 1))] > 0.5
-    fi = np.arange(len(model.splittable))
-
-    def normal_of(node):
-        a = np.zeros(p.n_features)
-        keep = x[model.col_s(fi, node)] > SUPPORT_TOL
-        a[np.asarray(model.splittable)[keep]] = x[model.col_a(fi[keep], node)]
-        return a
-
-    def make(node, samples, a, left, right, recurse):
-        va, vb = p.X[left] @ a, p.X[right] @ a
-        thr = float(split_threshold(va.max(), vb.min()))
-        return Split(feature=0, threshold=thr, normal=a, samples=samples,
-                     left=recurse(2 * node, left), right=recurse(2 * node + 1, right))
-
-    def by_assignment(node, samples):
-        if node > model.n_internal or not d[node - 1]:
-            return Leaf(samples=samples)
-        lo_q, mid_q = model.leaf_range(2 * node)
-        left = samples[(terminal[samples] >= lo_q) & (terminal[samples] < mid_q)]
-        right = samples[terminal[samples] >= mid_q]
-        if left.size == 0:
-            return by_assignment(2 * node + 1, samples)
-        if right.size == 0:
-            return by_assignment(2 * node, samples)
-        a = normal_of(node)
-        if not a.any() or not (p.X[left] @ a).max() < (p.X[right] @ a).min():
-            raise _Leak
-        return make(node, samples, a, left, right, by_assignment)
-
-    def by_threshold(node, samples):
-        if node > model.n_internal or not d[node - 1]:
-            return Leaf(samples=samples)
-        a = normal_of(node)
-        if not a.any():
-            return by_threshold(2 * node, samples)
-        right_side = p.X[samples] @ a >= x[model.col_b(node)] - 0.5 * model.margin
-        left, right = samples[~right_side], samples[right_side]
-        if left.size == 0:
-            return by_threshold(2 * node + 1, samples)
-        if right.size == 0:
-            return by_threshold(2 * node, samples)
-        return make(node, samples, a, left, right, by_threshold)
-
-    samples = np.arange(p.n_samples)
-    try:
-        return by_assignment(1, samples)
-    except _Leak:
-        model.rerouted = True
-        return by_threshold(1, samples)
-
