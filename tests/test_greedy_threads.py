@@ -12,7 +12,7 @@ import pytest
 from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor
-from sktree_symbolic._tree import leaves_of
+from sktree_symbolic._tree import Split, leaves_of
 from sktree_symbolic.solvers import greedy
 
 
@@ -131,14 +131,23 @@ def test_the_nodes_of_a_level_are_split_in_parallel(monkeypatch):
     seen = []
     original = greedy._split_alone
 
-    def spy(search, node, *args):
-        seen.append((node.level, threading.get_ident()))
-        return original(search, node, *args)
+    def spy(search, leaf, *args):
+        seen.append((frozenset(leaf.samples.tolist()), threading.get_ident()))
+        return original(search, leaf, *args)
 
     monkeypatch.setattr(greedy, "_split_alone", spy)
     X, y = _data()
     root, report = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16, n_jobs=2))
-    levels = {level for level, _ in seen}
+    depth_of = {}
+
+    def visit(node, depth):  # every node offered a split is a node of the returned tree
+        depth_of[frozenset(node.samples.tolist())] = depth
+        if isinstance(node, Split):
+            visit(node.left, depth + 1)
+            visit(node.right, depth + 1)
+
+    visit(root, 0)
+    levels = {depth_of[samples] for samples, _ in seen}
     assert levels == {1, 2}  # the root level (one node) shares its candidates instead
     assert len({ident for _, ident in seen}) == 2
     one_root, _ = greedy.solve(tree_problem(X, y, max_depth=3, max_thresholds=16))
