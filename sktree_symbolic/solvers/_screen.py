@@ -1,8 +1,8 @@
 r"""Cheap screening of candidate splits by proxies of the leaf LPs.
 
-A leaf LP on :math:`n` samples costs about :math:`n` times more than on one
-(0.5 s at 10^4 samples and 66 basis functions on this 2-core machine), so
-scoring every candidate split of a large node by two leaf LPs costs minutes.
+A leaf LP on :math:`n` samples costs about :math:`n` times more than on one,
+so scoring every candidate split of a large node by two leaf LPs costs
+minutes (docs/default_fit.md).
 Screening ranks the candidates by a proxy that costs a few passes over the
 data and then lets the leaf LPs score the best ones
 (:func:`sktree_symbolic.solvers.greedy._candidates`).
@@ -35,8 +35,8 @@ the leaf LP, only when the prediction is on the wrong side of the bound
 target's distance from an affine law. On a steep clipped ramp with a small
 kink elsewhere, least squares ranks first the splits at the saturation edges,
 which the clipped leaf does not need, and the one split that pays is not
-among the screened ones (issue 28: a quadcopter's thrust law stayed a single
-leaf). Greedy ranks its axis splits by this proxy instead
+among the screened ones (a quadcopter's thrust law stayed a single leaf:
+docs/greedy.md). Greedy ranks its axis splits by this proxy instead
 (:func:`rank_splits`). For each child (left and right of every candidate,
 each output):
 
@@ -66,8 +66,7 @@ each output):
 The score is the objective at feasible coefficients, so it is an upper bound
 on the child's leaf cost whenever no coefficient or prediction bound is
 active, and the steps bring it close (tests/test_screen.py, a noisy censored
-ramp: 2.1 % above the leaf LPs with no step, 0.55 % after the default 4,
-0.05 % after 40). The ranking runs with one BLAS thread
+ramp; figures in docs/greedy.md). The ranking runs with one BLAS thread
 (:func:`_one_blas_thread`); its cost, and that of whole fits, is measured in
 docs/scaling.md ("Screening the candidate splits").
 

@@ -110,14 +110,12 @@ are kept.
 Exact completion
 ----------------
 Thinning can miss the optimum by far more than the gap between neighbouring
-quantiles, and no move among the thinned search's trees recovers it. On the
-150-sample, two-feature, depth-3 problem of docs/scaling.md the optimal root
-split is one candidate on feature 1 (the 55th of 149); the trees rooted at
-its neighbours cost 10 to 12 % more even with optimal subtrees, and with
-subtrees thinned to 32 thresholds per node even that root split costs 29 %
-more (one leaf of the optimum holds 3 samples), so every tree of the thinned
-search is at least 13.6 % above the optimum, whatever its root. Only a search
-over all candidates below the root finds it.
+quantiles, and no move among the thinned search's trees recovers it: an
+optimal root split may be one candidate whose neighbours root trees that
+cost several percent more even with optimal subtrees, and a leaf of the
+optimum may hold a handful of samples that no kept quantile isolates
+(docs/greedy.md, "Why the exact completion"). Only a search over all
+candidates below the root finds it.
 
 So, last, ``refine="exact"`` runs the exact search itself (the same engine: the
 branch and bound over *all* candidates, the same leaf LPs; those already
@@ -134,15 +132,11 @@ with a ``time_limit`` uses all of it unless the completion finishes first
 Without a time limit it runs only on the problems ``method="auto"`` gives to
 the exact search (:func:`~sktree_symbolic.solvers.exact.estimated_leaf_lps`
 at most :data:`~sktree_symbolic.solvers.AUTO_EXACT_MAX_LEAF_LPS`), where it
-is expected to finish; elsewhere (e.g. 5000 samples of 6 features) it might
-never end. The estimate is coarse both ways: 1000 samples of 4 features at
-depth 2 are below the limit, yet there the completion did not finish in the
-80 s left of a 120 s limit, while 200 and 300 samples of 2 features at
-depth 3 are above it and the exact search solves them in 13 and 70 s
-(docs/scaling.md); a ``time_limit`` decides by time instead. The incumbent barely
-speeds the search up (its iterative deepening finds as good a bound by
-itself: 6.5 s instead of 7.5 s on that problem), so the completion costs
-about what ``method="exact"`` costs.
+is expected to finish; elsewhere it might never end. The estimate is coarse
+both ways (docs/greedy.md); a ``time_limit`` decides by time instead. The
+incumbent barely speeds the search up (its iterative deepening finds as good
+a bound by itself), so the completion costs about what ``method="exact"``
+costs.
 
 What is exact and what is not: :math:`T_K` is the optimum over trees whose
 thresholds are all kept quantiles of their node. It is *not* a lower bound
@@ -150,13 +144,9 @@ on the true optimum (the true optimum may use a threshold that is not kept,
 so :math:`T_K \ge T`), and the rolling horizon above ``r`` levels is a
 heuristic. The cost of a lookahead node is that of an exact search of depth
 ``r`` over ``p * max_thresholds`` candidates per node: about ``2 (2 p K)^r``
-leaf LPs before pruning (K = ``max_thresholds``), each on the node's samples.
-On the 60- and 150-sample problems of docs/scaling.md (1-2 features, depth
-2-3) it took at most 2.2 s with ``r = 2`` and 16.5 s with ``r = D``, with
-``r = 2`` on 1000 samples of 1 to 4 features 1 to 40 s. On 5000 samples of
-6 features at depth 3 (one output) the lookahead did not finish within a
-300 s time limit (the plain greedy tree, 75 s of it, was returned at the
-limit), which is why refinement is not the default of ``method="greedy"``.
+leaf LPs before pruning (K = ``max_thresholds``), each on the node's samples,
+which is why refinement is not the default of ``method="greedy"``
+(measurements in docs/greedy.md).
 
 The MILP refinement (``method="greedy"`` with ``refine="milp"`` in the
 estimator) is a time-limited MILP started from the greedy tree; it is done by
@@ -219,9 +209,9 @@ __all__ = ["solve", "check_depth", "greedy_tree", "grow", "DEFAULT_MAX_THRESHOLD
 
 DEFAULT_MAX_THRESHOLDS = 32
 """Default number of candidate thresholds per feature and node of the greedy
-fit. With 6 features and 5000 samples a root costs 384 leaf LPs (about 9 s on
-one core, polynomial basis); 32 quantiles put a threshold within about 1.5 %
-of the samples' ranks of the best one."""
+fit: a root of ``p`` features costs at most ``2 p 32`` leaf LPs, and 32
+quantiles put a threshold within about 1.5 % of the samples' ranks of the
+best one."""
 
 
 SCREEN_MIN_SAMPLES = 1000
@@ -493,11 +483,7 @@ and thread (measured in docs/scaling.md, "Threads")."""
 NODE_MODEL_MIN_SAMPLES = 200
 """Smaller nodes keep the shared models: their LPs are cheap either way, and
 building and cold-starting a model per node and thread would cost about as
-much as it saves. (5000 samples of 6 features at depth 3, one thread, the
-same objective: 4.3-4.5 s with node models from 500 samples against 12-15 s
-with node models from 2000 samples only, whose depth-2 nodes of about 1250
-samples then priced all 5000 columns; 3000 samples at depth 5: 25.5 s
-against 59.8 s without node models; loaded machine, same run each.)"""
+much as it saves (measured in docs/greedy.md, "Node models")."""
 
 
 def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, deadline=None):
