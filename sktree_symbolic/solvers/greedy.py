@@ -501,6 +501,11 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     """
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
+    rows = _scoring_rows(search, mask, screen)
+    if rows is not None:
+        split, stopped = _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline)
+        if split is not None or stopped:
+            return split, stopped
     rounds = _candidates(search, mask, screen)
     if not rounds[0]:
         return None, False
@@ -517,6 +522,83 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         if threads is not None:
             threads.release(caches)
     return None, False
+
+
+SCORE_SAMPLES = 2000
+"""Samples a dear node scores its candidate splits on (:func:`_scoring_rows`);
+``None``: every node scores them on all its samples."""
+
+SCORE_MIN_PRICE = 5000.0
+"""A screened node of more than ``2 SCORE_SAMPLES`` samples whose leaf LP costs more
+than this many reference leaf LPs (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`;
+about a leaf LP of 4000 samples and 200 basis functions) scores its candidates on a
+subsample (:func:`_subsample_split`)."""
+
+
+def _scoring_rows(search, mask, screen):
+    """The samples on which the node ``mask`` scores its candidate splits, or ``None`` for all.
+
+    With ``screen`` set, a node of more than ``2 SCORE_SAMPLES`` samples whose
+    leaf LPs cost more than :data:`SCORE_MIN_PRICE` keeps every ``k``-th of
+    its samples in index order (``k`` the smallest stride leaving at most
+    :data:`SCORE_SAMPLES`): a choice by sizes only, so the fit stays
+    deterministic.
+    """
+    if screen is None or SCORE_SAMPLES is None:
+        return None
+    size = int(np.count_nonzero(mask))
+    lp = search.leaves.leaf_problem
+    if size <= 2 * SCORE_SAMPLES or leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) <= SCORE_MIN_PRICE:
+        return None
+    return np.flatnonzero(mask)[:: -(-size // SCORE_SAMPLES)]
+
+
+def _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline):
+    """:func:`_best_split` of the node ``mask`` scored on its samples ``rows``, checked on all.
+
+    The candidates (their thresholds the subsample's) are screened and scored
+    as at any node, by the leaf LPs of the subsample, its weights scaled to
+    the node's total weight so that a cost estimates the node's (the
+    coefficient penalty keeps its weight against the errors). The best split
+    is then solved on all the node's samples, its two leaf LPs the only ones
+    of the node's size; it is returned when it improves on ``leaf_cost``
+    there. Otherwise ``(None, False)``: the caller scores the node on all its
+    samples, so a node stays a leaf only when no candidate improves on it, as
+    without the subsample.
+    """
+    from .._leaf import LeafProblem
+
+    lp = search.leaves.leaf_problem
+    Phi, Y, weight, output_weight, coef_bounds, coef_penalty, bounds, bound_Phi, censored = lp._args
+    scale = float(weight[mask].sum() / weight[rows].sum())
+    sub_lp = LeafProblem(Phi[rows], Y[rows], weight[rows] * scale, output_weight, coef_bounds,
+                         coef_penalty, bounds, bound_Phi,
+                         None if censored is None else np.asarray(censored)[rows])
+    sub = Search(search.X[rows], sub_lp, search.split_penalty, max_thresholds=search.max_thresholds,
+                 deadline=deadline)
+    leaves = search.leaves if cache is None else cache
+    try:
+        split, stopped = _best_split(sub, np.ones(rows.size, dtype=bool),
+                                     sub.leaf_cost(np.ones(rows.size, dtype=bool)), screen)
+    except SearchTimeout:
+        split, stopped = None, True
+    finally:
+        leaves.n_solves += sub.leaves.n_solves  # counted with the node's LPs
+        leaves.n_hits += sub.leaves.n_hits
+    search.thinned = True  # not every candidate of the node was scored on its samples
+    if split is None:
+        return None, stopped
+    _, feature, threshold, *_ = split
+    left = mask & ~goes_right(search.X[:, feature], threshold)
+    try:
+        cost_l = leaves.cost(left, deadline=deadline)
+        cost_r = leaves.cost(mask & ~left, deadline=deadline)
+    except SearchTimeout:
+        return None, True
+    total = search.split_penalty + cost_l + cost_r
+    if not improves(total, leaf_cost):
+        return None, stopped
+    return (total, feature, float(threshold), left, float(cost_l), float(cost_r)), stopped
 
 
 def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
