@@ -53,6 +53,20 @@ splits costs the leaf LPs of its first improving round; a node that stays a
 leaf costs every candidate's LPs plus the proxy. The split taken is the best
 of its round, which need not be the best of all candidates.
 
+Scoring on a subsample
+----------------------
+A screened node of more than ``2 SCORE_SAMPLES`` samples whose leaf LPs are
+dearer than :data:`SCORE_MIN_PRICE` (with the degree-2 basis of 20 features,
+nodes of 4000 samples and more) scores its candidates on every ``k``-th of
+its samples instead (at most :data:`SCORE_SAMPLES`, their weights scaled to
+the node's; :func:`_subsample_split`): the subsample's candidates are
+screened and scored by its leaf LPs as above, and only the best split is
+solved on all the node's samples. It is taken when it improves on the node's
+leaf there; otherwise the node is scored on all its samples, so a node still
+stays a leaf only when no candidate improves on it. A depth-2 tree of 10^4
+such samples then solves seven leaf LPs of its nodes' full sizes instead of
+about ninety (docs/default_fit.md).
+
 Threads (``n_jobs``)
 --------------------
 A node's candidates, in the order features then thresholds, are cut into
