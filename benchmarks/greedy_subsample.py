@@ -14,7 +14,8 @@ Data: states uniform in ``[-1, 1]^p``, ``y = x_1^2`` where ``x_0 > 0.2`` and
 ``1 - x_2`` elsewhere (``benchmarks/default_fit.py``'s law), plus 5 % noise
 (``noisy``) or none (``clean``), seeded.
 
-Usage (the two modes side by side, so that they share the machine's load)::
+Usage (the two modes side by side, so that they share the machine's load; the
+rows are appended to ``--out``)::
 
     python benchmarks/greedy_subsample.py --mode off --out off.jsonl &
     python benchmarks/greedy_subsample.py --mode on --out on.jsonl; wait
@@ -31,8 +32,8 @@ import numpy as np
 
 FAMILY = [
     # (n, p, seed, noise): where the subsample acts (20 and 15 features, 5000 and 10^4 samples) ...
-    (10000, 20, 0, 0.05), (10000, 20, 1, 0.0), (5000, 20, 0, 0.05), (5000, 20, 1, 0.0),
-    (5000, 20, 2, 0.05), (10000, 15, 0, 0.05),
+    (5000, 20, 0, 0.05), (5000, 20, 1, 0.0), (10000, 20, 0, 0.05), (10000, 15, 0, 0.05),
+    (5000, 20, 2, 0.05), (10000, 20, 1, 0.0),
     # ... and where it does not (the same code path: identical trees expected)
     (1000, 5, 0, 0.05), (3000, 10, 1, 0.0),
 ]
@@ -45,14 +46,14 @@ def data(n, p, seed, noise):
     return X, y
 
 
-def run(mode, out):
+def run(mode, out, first=0):
     from sktree_symbolic import SymbolicTreeRegressor
     from sktree_symbolic.solvers import greedy
 
     if mode == "off":
         greedy.SCORE_SAMPLES = None
-    with open(out, "w") as fh:
-        for n, p, seed, noise in FAMILY:
+    with open(out, "a") as fh:
+        for n, p, seed, noise in FAMILY[first:]:
             X, y = data(n, p, seed, noise)
             load = os.getloadavg()[0]
             wall, cpu = time.perf_counter(), time.process_time()
@@ -62,7 +63,7 @@ def run(mode, out):
             row = dict(n=n, p=p, seed=seed, noise=noise, mode=mode, method=model.method_,
                        wall=time.perf_counter() - wall, cpu=time.process_time() - cpu,
                        load=load, objective=float(model.objective_), leaves=int(model.n_leaves_),
-                       leaf_solves=model.solver_stats_.get("leaf_solves"))
+                       leaf_solves=model.solver_stats_.get("leaf_solves"), code=greedy.__file__)
             print(json.dumps(row), flush=True)
             fh.write(json.dumps(row) + "\n")
             fh.flush()
@@ -95,12 +96,13 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mode", choices=["on", "off"])
     parser.add_argument("--out")
+    parser.add_argument("--first", type=int, default=0, help="start at this row of the family")
     parser.add_argument("--compare", nargs=2, metavar=("OFF", "ON"))
     args = parser.parse_args()
     if args.compare:
         compare(*args.compare)
     else:
-        run(args.mode, args.out)
+        run(args.mode, args.out, args.first)
 
 
 if __name__ == "__main__":
