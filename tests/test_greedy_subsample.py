@@ -12,7 +12,6 @@ from sktree_symbolic._leaf import LeafProblem
 from sktree_symbolic._tree import Split
 from sktree_symbolic.solvers import greedy
 
-
 _SOLVE = LeafProblem.solve
 
 
