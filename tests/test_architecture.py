@@ -113,9 +113,12 @@ def test_the_graph_sees_a_circle_through_a_function_level_import(tmp_path):
 
 def test_the_solvers_circle_is_cut():
     graph = import_graph(PACKAGE)
-    solver_modules = {f"sktree_symbolic.solvers.{m}" for m in ("exact", "greedy", "_oblique")}
-    for module in solver_modules:
-        assert not graph[module] & (solver_modules - {module}), module
+    name = "sktree_symbolic.solvers.{}".format
+    # the plan composes the solvers; greedy's one growth loop uses the oblique split
+    # finder, which (like the exact search) imports no other solver
+    assert not graph[name("exact")] & {name("greedy"), name("_oblique")}
+    assert not graph[name("_oblique")] & {name("greedy"), name("exact")}
+    assert not graph[name("greedy")] & {name("exact")}
     # the leaf modules everybody reads import nothing of the package
     for leaf in ("_report", "_size"):
         assert graph[f"sktree_symbolic.solvers.{leaf}"] == set(), leaf
@@ -135,7 +138,8 @@ def test_one_registry_entry_per_method():
         # each solver's module registers exactly one object, the one SOLVERS returns
         module = importlib.import_module(type(solver).__module__)
         registered = [v for v in vars(module).values() if isinstance(v, Solver) and not inspect.isclass(v)]
-        assert registered == [solver], name
+        # (greedy's one growth loop is registered twice: axis and oblique split finders)
+        assert solver in registered and all(r in objects for r in registered), name
     # every method's plan is made of registered solvers only
     X = np.linspace(0, 1, 12).reshape(-1, 1)
     problem = tree_problem(X, np.abs(X[:, 0] - 0.5), max_depth=1)

@@ -92,8 +92,9 @@ class _Registry(Mapping):
 
     def __getitem__(self, name):
         if name not in self._loaded:
-            module = importlib.import_module(self._modules[name], __name__)
-            self._loaded[name] = module.SOLVER
+            module, _, attribute = self._modules[name].partition(":")
+            self._loaded[name] = getattr(importlib.import_module(module, __name__),
+                                         attribute or "SOLVER")
         return self._loaded[name]
 
     def __iter__(self):
@@ -109,7 +110,7 @@ class _Registry(Mapping):
 SOLVERS = _Registry({
     "exact": ".exact",
     "greedy": ".greedy",
-    "oblique_greedy": "._oblique",
+    "oblique_greedy": ".greedy:OBLIQUE_SOLVER",  # the greedy growth, oblique split finder
     "milp": ".milp",
 })
 """Name -> :class:`Solver`: ``"exact"``, ``"greedy"`` (axis-aligned splits),
