@@ -167,12 +167,21 @@ def test_an_interrupt_stops_the_other_threads_at_their_next_lp(monkeypatch, dept
                            screen_splits=None)
     solved_after = []
     interrupted = threading.Event()
+    cancelled = threading.Event()  # set once the fit has cancelled its other threads
     original_solve = LeafProblem.solve
+    original_cancel = greedy._Threads._cancel
 
     def solve(self, samples):
-        if interrupted.is_set():
+        # counted from the cancel on, not from the interrupt: how long the interrupted
+        # thread takes to reach the cancel depends on the machine's load
+        if cancelled.is_set():
             solved_after.append(threading.current_thread().name)
         return original_solve(self, samples)
+
+    def cancel(self, futures):
+        self.cancelled.set()
+        cancelled.set()
+        return original_cancel(self, futures)
 
     # depth 1: the root's candidates, shared by the threads (_score per run); depth 2: the
     # two nodes of level 1, one per thread (_split_alone). The main thread's part is
@@ -188,6 +197,7 @@ def test_an_interrupt_stops_the_other_threads_at_their_next_lp(monkeypatch, dept
         return original(*args, **kwargs)
 
     monkeypatch.setattr(LeafProblem, "solve", solve)
+    monkeypatch.setattr(greedy._Threads, "_cancel", cancel)
     monkeypatch.setattr(greedy, name, interrupting)
     with pytest.raises(KeyboardInterrupt):
         greedy.solve(problem)
