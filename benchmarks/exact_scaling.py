@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sktree_symbolic._leaf import censored_targets
+from sktree_symbolic._leaf import LEAF_LP_ENV, censored_targets
 from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
 from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import exact, greedy
@@ -149,6 +149,19 @@ def tree_problem(cell, X, y, time_limit):
                                  censored=censored)
 
 
+def on_highs(run, *args, **kwargs):
+    """``run(*args, **kwargs)`` with every leaf LP on HiGHS (``SKTREE_SYMBOLIC_LEAF_LP``)."""
+    saved = os.environ.get(LEAF_LP_ENV)
+    os.environ[LEAF_LP_ENV] = "highs"
+    try:
+        return run(*args, **kwargs)
+    finally:
+        if saved is None:
+            del os.environ[LEAF_LP_ENV]
+        else:
+            os.environ[LEAF_LP_ENV] = saved
+
+
 def run_exact(cell, X, y, time_limit, compiled=True):
     start, cpu = time.perf_counter(), time.process_time()
     problem = tree_problem(cell, X, y, time_limit)
@@ -210,8 +223,12 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
             row["exact"] = run_exact(cell, X, y, time_limit)
         if "python" in methods:
             row["python"] = run_exact(cell, X, y, time_limit, compiled=False)
+        if "highs" in methods:
+            row["highs"] = on_highs(run_exact, cell, X, y, time_limit)
         if "greedy" in methods:
             row["greedy"] = run_greedy(cell, X, y, time_limit)
+        if "greedy-highs" in methods:
+            row["greedy-highs"] = on_highs(run_greedy, cell, X, y, time_limit)
         if "streed" in methods:
             row["streed"] = run_streed(cell, X, y, streed_time_limit or time_limit)
         rows.append(row)
@@ -220,7 +237,12 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
               f" proven {str(ex.get('proven')):>5} LPs {ex.get('leaf_lps')}"
               + (f" cpu {ex['cpu']:7.3f} s" if ex else "")
               + (f"  python sweeps {row['python']['time']:7.3f} s" if "python" in row else "")
-              + (f"  greedy {row['greedy']['time']:7.3f} s" if "greedy" in row else "")
+              + (f"  HiGHS leaf LPs: cpu {row['highs']['cpu']:7.3f} s LPs {row['highs']['leaf_lps']}"
+                 f" proven {row['highs']['proven']}" if "highs" in row else "")
+              + (f"  greedy {row['greedy']['time']:7.3f} s cpu {row['greedy']['cpu']:6.3f} s"
+                 if "greedy" in row else "")
+              + (f"  greedy on HiGHS cpu {row['greedy-highs']['cpu']:6.3f} s"
+                 if "greedy-highs" in row else "")
               + (f"  STreeD {row['streed'].get('time', float('nan')):7.3f} s" if "streed" in row else ""),
               flush=True)
     return dict(cell=cell.__dict__, problems=problems, time_limit=time_limit,
@@ -249,6 +271,21 @@ def summarise(rows):
                    python_over_compiled_median=float(np.median(ratio)),
                    python_same_objective=all(abs(r["python"]["objective"] - r["exact"]["objective"])
                                              <= 1e-9 * r["exact"]["objective"] for r in py))
+    hi = [r for r in rows if "highs" in r and "exact" in r]
+    if hi:
+        # the same search, leaf LPs on HiGHS: CPU per leaf LP (a timed-out pair stops at different LPs)
+        per_lp = np.array([(r["highs"]["cpu"] / r["highs"]["leaf_lps"])
+                           / (r["exact"]["cpu"] / r["exact"]["leaf_lps"]) for r in hi])
+        out.update(highs_cpu_median=float(np.median([r["highs"]["cpu"] for r in hi])),
+                   highs_over_auto_per_lp_median=float(np.median(per_lp)),
+                   highs_certified=sum(r["highs"]["proven"] for r in hi),
+                   highs_same_objective=all(abs(r["highs"]["objective"] - r["exact"]["objective"])
+                                            <= 1e-9 * r["exact"]["objective"] for r in hi
+                                            if r["highs"]["proven"] and r["exact"]["proven"]))
+    gh = [r for r in rows if "greedy-highs" in r and "greedy" in r]
+    if gh:
+        out.update(greedy_highs_over_auto_cpu_median=float(np.median(
+            [r["greedy-highs"]["cpu"] / r["greedy"]["cpu"] for r in gh])))
     st = [r["streed"]["time"] for r in rows if "time" in r.get("streed", {})]
     if st:
         out.update(streed_median=float(np.median(st)), streed_worst=float(np.max(st)))
@@ -317,8 +354,11 @@ def main(argv=None):
     parser.add_argument("--streed-time-limit", type=float, default=None,
                         help="seconds per STreeD fit (default: --time-limit)")
     parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"],
-                        choices=["exact", "python", "greedy", "streed"],
-                        help="'python': the exact search again with the Python depth-1 sweeps")
+                        choices=["exact", "python", "highs", "greedy", "greedy-highs", "streed"],
+                        help="'python': the exact search again with the Python depth-1 sweeps; "
+                             "'highs' / 'greedy-highs': the exact search / greedy again with every "
+                             "leaf LP on HiGHS (the engine before the size rule, for cells above "
+                             "1000 samples)")
     parser.add_argument("--quick", action="store_true", help="the small cells, 5 problems, 30 s limit")
     parser.add_argument("--out", default=None, help="write every row as JSON here")
     parser.add_argument("--markdown", action="store_true", help="also print the table as Markdown")

@@ -467,16 +467,33 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
-"""Largest number of samples in a leaf-LP model the compiled kernel takes: its
-dense pricing and cold starts cost ``O(n_rows K)`` per iteration, and on large
-models its cold starts need many iterations (docs/exact_scaling.md,
-"Measurements behind the leaf LP's constants")."""
+"""Largest number of samples in a leaf-LP model the compiled kernel takes whatever its
+number of basis functions (up to :data:`COMPILED_MAX_BASIS`): its dense pricing and cold
+starts cost ``O(n_rows K)`` per iteration, and on large, degenerate models (greedy's node
+models of 1800 samples and 28 functions) its cold starts need many iterations
+(docs/exact_scaling.md, "Measurements behind the leaf LP's constants")."""
+
+COMPILED_MAX_WORK = 10_000
+"""A model of *every* training sample (the exact search's, and greedy's root model) still
+goes to the compiled kernel above :data:`COMPILED_MAX_ROWS` samples while ``n_rows * K``
+(samples times basis functions, the size of one pricing pass) is at most this. The
+exact search's LPs on that model are warm-started along the sorted thresholds, a few
+iterations each: there the kernel took 2 to 3 times less CPU per leaf LP than HiGHS
+on 1500 x 3 and 2000 x 5, about as much on 4000 x 5. A node's model (greedy's
+``copy(rows)``) keeps the row limit alone: on greedy's node models of up to 1428
+samples and 7 functions (5000 x 6, linear leaves, depth 3) the kernel cost 1.4 times
+HiGHS's CPU. Measurements in docs/exact_scaling.md."""
 
 
-def leaf_lp_engine(n_basis, n_rows=0):
+def leaf_lp_engine(n_basis, n_rows=0, every_sample=False):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
-    model of ``n_rows`` samples gets (the kernel above :data:`COMPILED_MAX_ROWS` samples is
-    slower than HiGHS: its dense pricing and cold starts cost ``O(n_rows K)`` per iteration).
+    model of ``n_rows`` samples gets.
+
+    The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
+    either ``n_rows <= COMPILED_MAX_ROWS`` or, for a model of every training sample
+    (``every_sample``), ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise
+    (measured faster there: the kernel's dense pricing and cold starts cost
+    ``O(n_rows K)`` per iteration). The rule reads the sizes only.
 
     Raises
     ------
@@ -489,8 +506,8 @@ def leaf_lp_engine(n_basis, n_rows=0):
                          "or 'highs'.")
     from . import _simplex
 
-    if (choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS
-            and n_rows <= COMPILED_MAX_ROWS):
+    fits = n_rows <= COMPILED_MAX_ROWS or (every_sample and n_rows * n_basis <= COMPILED_MAX_WORK)
+    if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
         return "compiled"
     return "highs"
 
@@ -588,7 +605,9 @@ class LeafProblem:
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         n_rows = Phi.shape[0] if self.rows is None else self.rows.size
-        self.engine = leaf_lp_engine(K, n_rows) if engine is None else engine
+        if engine is None:
+            engine = leaf_lp_engine(K, n_rows, every_sample=self.rows is None)
+        self.engine = engine
         self.lp_weight = self.lp_scale * np.asarray(sample_weight, dtype=np.float64)
         if self.engine == "compiled":
             from . import _simplex

@@ -159,10 +159,27 @@ def test_engine_choice(monkeypatch):
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
     assert _leaf.leaf_lp_engine(3) == "compiled"
     assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
-    assert _leaf.leaf_lp_engine(3, _leaf.COMPILED_MAX_ROWS) == "compiled"
-    assert _leaf.leaf_lp_engine(3, _leaf.COMPILED_MAX_ROWS + 1) == "highs"
-    # a node model of few rows (greedy's deep nodes) gets the kernel, the full model HiGHS
-    n = _leaf.COMPILED_MAX_ROWS + 5
+    # any basis up to COMPILED_MAX_ROWS samples; beyond, a model of every training sample while
+    # samples x functions <= COMPILED_MAX_WORK (the exact search's 1500 x 2 and 2000 x 4 linear cells)
+    wide = 28  # greedy's degree-2 basis of 6 features: its models above 1000 samples stay on HiGHS
+    assert _leaf.COMPILED_MAX_ROWS * wide > _leaf.COMPILED_MAX_WORK
+    for every in (False, True):
+        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS, every) == "compiled"
+        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS + 1, every) == "highs"
+    for K in (3, 5):
+        rows = _leaf.COMPILED_MAX_WORK // K
+        assert rows > _leaf.COMPILED_MAX_ROWS
+        assert _leaf.leaf_lp_engine(K, rows, every_sample=True) == "compiled"
+        assert _leaf.leaf_lp_engine(K, rows + 1, every_sample=True) == "highs"
+        assert _leaf.leaf_lp_engine(K, rows) == "highs"  # a node's model: the row limit alone
+    assert _leaf.leaf_lp_engine(7, 10_000, every_sample=True) == "highs"
+    # the whole model by its size; a node's model (greedy's copies) by its rows alone
+    n = 2000
+    Phi = np.ones((n, 5))
+    whole = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
+    assert whole.engine == "compiled"
+    assert whole.copy(np.arange(1001)).engine == "highs" and whole.copy(np.arange(1000)).engine == "compiled"
+    n = _leaf.COMPILED_MAX_WORK + 5
     Phi = np.ones((n, 1))
     big = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
     assert big.engine == "highs" and big.copy(np.arange(10)).engine == "compiled"

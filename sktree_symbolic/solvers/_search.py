@@ -122,8 +122,9 @@ KERNEL_LP_BUDGET = 1024
 """Leaf LPs a compiled depth-1 sweep (:mod:`~sktree_symbolic.solvers._kernels`) may solve
 under a deadline before it hands its subproblem back to the Python sweeps, which read
 the clock before every LP: the kernel cannot read it, so a search runs at most this many
-leaf LPs past its deadline (the kernel takes models of at most
-``_leaf.COMPILED_MAX_ROWS`` samples)."""
+leaf LPs past its deadline (the kernel's models, by ``_leaf.leaf_lp_engine``'s size rule,
+have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis functions,
+so that each of these LPs prices no more than 64 000 entries per iteration)."""
 
 
 TABLE_BYTES = 200_000_000
