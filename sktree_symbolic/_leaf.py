@@ -474,24 +474,25 @@ models of 1800 samples and 28 functions) its cold starts need many iterations
 (docs/exact_scaling.md, "Measurements behind the leaf LP's constants")."""
 
 COMPILED_MAX_WORK = 10_000
-"""A model of *every* training sample (the exact search's, and greedy's root model) still
-goes to the compiled kernel above :data:`COMPILED_MAX_ROWS` samples while ``n_rows * K``
-(samples times basis functions, the size of one pricing pass) is at most this. The
-exact search's LPs on that model are warm-started along the sorted thresholds, a few
-iterations each: there the kernel took 2 to 3 times less CPU per leaf LP than HiGHS
-on 1500 x 3 and 2000 x 5, about as much on 4000 x 5. A node's model (greedy's
-``copy(rows)``) keeps the row limit alone: on greedy's node models of up to 1428
-samples and 7 functions (5000 x 6, linear leaves, depth 3) the kernel cost 1.4 times
-HiGHS's CPU. Measurements in docs/exact_scaling.md."""
+"""The exact search's model of every training sample still goes to the compiled kernel
+above :data:`COMPILED_MAX_ROWS` samples while ``n_rows * K`` (samples times basis
+functions, the size of one pricing pass) is at most this (``exact_search=True`` in
+:func:`leaf_lp_engine`). Its LPs are warm-started along the sorted thresholds, a few
+iterations each: there the kernel took 3 to 7 times less CPU per leaf LP than HiGHS on
+1500 x 3 and 2 to 3 times less on 2000 x 5, about as much on 4000 x 5 (the root's
+sweeps). Every other model keeps the row limit alone: greedy's root model of the
+same 1500 x 2 and 2000 x 4 data cost up to twice HiGHS's CPU on the kernel, and its
+node models of up to 1428 samples and 7 functions (5000 x 6, linear leaves) 1.4
+times. Measurements in docs/exact_scaling.md."""
 
 
-def leaf_lp_engine(n_basis, n_rows=0, every_sample=False):
+def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
     model of ``n_rows`` samples gets.
 
     The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
-    either ``n_rows <= COMPILED_MAX_ROWS`` or, for a model of every training sample
-    (``every_sample``), ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise
+    either ``n_rows <= COMPILED_MAX_ROWS`` or, for the exact search's model
+    (``exact_search``), ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise
     (measured faster there: the kernel's dense pricing and cold starts cost
     ``O(n_rows K)`` per iteration). The rule reads the sizes only.
 
@@ -506,7 +507,7 @@ def leaf_lp_engine(n_basis, n_rows=0, every_sample=False):
                          "or 'highs'.")
     from . import _simplex
 
-    fits = n_rows <= COMPILED_MAX_ROWS or (every_sample and n_rows * n_basis <= COMPILED_MAX_WORK)
+    fits = n_rows <= COMPILED_MAX_ROWS or (exact_search and n_rows * n_basis <= COMPILED_MAX_WORK)
     if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
         return "compiled"
     return "highs"
@@ -605,9 +606,7 @@ class LeafProblem:
         total = float(np.sum(sample_weight))
         self.lp_scale = len(sample_weight) / total if total > 0 else 1.0
         n_rows = Phi.shape[0] if self.rows is None else self.rows.size
-        if engine is None:
-            engine = leaf_lp_engine(K, n_rows, every_sample=self.rows is None)
-        self.engine = engine
+        self.engine = leaf_lp_engine(K, n_rows) if engine is None else engine
         self.lp_weight = self.lp_scale * np.asarray(sample_weight, dtype=np.float64)
         if self.engine == "compiled":
             from . import _simplex
@@ -660,6 +659,15 @@ class LeafProblem:
         if other == "compiled" and not (_simplex.AVAILABLE and self.Phi.shape[1] <= COMPILED_MAX_BASIS):
             return None
         return LeafProblem(*self._args, rows=self.rows, engine=other)
+
+    def for_exact_search(self):
+        """This model, or the same leaf LP on the engine the exact search's model of this
+        size gets (``leaf_lp_engine(..., exact_search=True)``; the compiled kernel on more
+        rows than other models)."""
+        if self.rows is not None:
+            return self
+        engine = leaf_lp_engine(self.Phi.shape[1], self.Phi.shape[0], exact_search=True)
+        return self if engine == self.engine else LeafProblem(*self._args, engine=engine)
 
     def _second_opinion(self):
         """:meth:`other_engine`, made once, for LPs HiGHS fails on numerically (``None``

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from brute_force import tree_problem
 
 from sktree_symbolic import SymbolicTreeRegressor, _leaf, _simplex
 
@@ -159,26 +160,30 @@ def test_engine_choice(monkeypatch):
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
     assert _leaf.leaf_lp_engine(3) == "compiled"
     assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
-    # any basis up to COMPILED_MAX_ROWS samples; beyond, a model of every training sample while
-    # samples x functions <= COMPILED_MAX_WORK (the exact search's 1500 x 2 and 2000 x 4 linear cells)
+    # any model up to COMPILED_MAX_ROWS samples; beyond, the exact search's model while
+    # samples x functions <= COMPILED_MAX_WORK (its 1500 x 2 and 2000 x 4 linear cells)
     wide = 28  # greedy's degree-2 basis of 6 features: its models above 1000 samples stay on HiGHS
     assert _leaf.COMPILED_MAX_ROWS * wide > _leaf.COMPILED_MAX_WORK
-    for every in (False, True):
-        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS, every) == "compiled"
-        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS + 1, every) == "highs"
+    for search in (False, True):
+        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS, search) == "compiled"
+        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS + 1, search) == "highs"
     for K in (3, 5):
         rows = _leaf.COMPILED_MAX_WORK // K
         assert rows > _leaf.COMPILED_MAX_ROWS
-        assert _leaf.leaf_lp_engine(K, rows, every_sample=True) == "compiled"
-        assert _leaf.leaf_lp_engine(K, rows + 1, every_sample=True) == "highs"
-        assert _leaf.leaf_lp_engine(K, rows) == "highs"  # a node's model: the row limit alone
-    assert _leaf.leaf_lp_engine(7, 10_000, every_sample=True) == "highs"
-    # the whole model by its size; a node's model (greedy's copies) by its rows alone
+        assert _leaf.leaf_lp_engine(K, rows, exact_search=True) == "compiled"
+        assert _leaf.leaf_lp_engine(K, rows + 1, exact_search=True) == "highs"
+        assert _leaf.leaf_lp_engine(K, rows) == "highs"  # any other model: the row limit alone
+    assert _leaf.leaf_lp_engine(7, 10_000, exact_search=True) == "highs"
+    # the exact search's model of 2000 x 5 (and its copies) on the kernel; others' and node models on HiGHS
     n = 2000
-    Phi = np.ones((n, 5))
-    whole = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
-    assert whole.engine == "compiled"
-    assert whole.copy(np.arange(1001)).engine == "highs" and whole.copy(np.arange(1000)).engine == "compiled"
+    whole = _leaf.LeafProblem(np.ones((n, 5)), np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0),
+                              0.0)
+    assert whole.engine == "highs"
+    searched = whole.for_exact_search()
+    assert searched.engine == "compiled" and searched.copy().engine == "compiled"
+    assert searched.copy(np.arange(1001)).engine == "highs"
+    assert searched.copy(np.arange(1000)).engine == "compiled"
+    assert searched.for_exact_search() is searched
     n = _leaf.COMPILED_MAX_WORK + 5
     Phi = np.ones((n, 1))
     big = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
@@ -188,6 +193,37 @@ def test_engine_choice(monkeypatch):
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "numba")
     with pytest.raises(ValueError, match=r"SKTREE_SYMBOLIC_LEAF_LP='numba': use 'auto'"):
         _leaf.leaf_lp_engine(3)
+
+
+def test_exact_search_above_the_row_limit_on_the_kernel_same_tree_as_highs(monkeypatch):
+    # 1500 x 2, linear leaves (K = 3): above COMPILED_MAX_ROWS, within COMPILED_MAX_WORK, so the
+    # exact search's model is the kernel's (greedy's stays on HiGHS); same optimum and LPs as HiGHS.
+    from sktree_symbolic.solvers import exact, greedy
+
+    rng = np.random.default_rng(3)
+    X = rng.uniform(0.1, 0.9, size=(1500, 2))
+    y = np.clip(3 * X[:, 0] - 1.5 + np.sin(6 * X[:, 1]), -1, 1)
+    engines = []
+    search = exact.Search
+
+    def recording(X_, leaf_problem, *args, **kwargs):
+        engines.append(leaf_problem.engine)
+        return search(X_, leaf_problem, *args, **kwargs)
+
+    monkeypatch.setattr(exact, "Search", recording)
+    reports = {}
+    for engine in ("highs", "auto"):
+        monkeypatch.setenv(_leaf.LEAF_LP_ENV, engine)
+        problem = tree_problem(X, y, max_depth=1, split_penalty=2e-4, coef_penalty=2e-4, coef_bound=100.0)
+        assert problem.leaf_problem().engine == "highs"  # any other model of 1500 samples
+        reports[engine] = exact.solve(problem)
+    assert engines == ["highs", "compiled"]
+    (root_h, a), (root_c, b) = reports["highs"], reports["auto"]
+    assert a.is_optimal and b.is_optimal
+    assert b.objective == pytest.approx(a.objective, rel=1e-9)
+    assert b.stats["leaf_solves"] == a.stats["leaf_solves"]
+    assert (root_c.feature, root_c.threshold) == (root_h.feature, root_h.threshold)
+    assert greedy.solve(problem)[1].objective >= b.objective - 1e-12
 
 
 def test_exact_search_same_optimum_and_leaf_lps_with_either_engine(monkeypatch):
