@@ -460,7 +460,8 @@ limits before HiGHS gets the LP)."""
 LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
 """Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
 the compiled dual simplex of :mod:`sktree_symbolic._simplex` when numba is
-installed and ``K <= COMPILED_MAX_BASIS``, else HiGHS) or ``"highs"``."""
+installed and the model is within :func:`leaf_lp_engine`'s size rule, else HiGHS)
+or ``"highs"``."""
 
 COMPILED_MAX_BASIS = 64
 """Largest number of basis functions the compiled kernel takes (its basis
