@@ -475,16 +475,14 @@ models of 1800 samples and 28 functions) its cold starts need many iterations
 (docs/exact_scaling.md, "Measurements behind the leaf LP's constants")."""
 
 COMPILED_MAX_WORK = 10_000
-"""The exact search's model of every training sample still goes to the compiled kernel
-above :data:`COMPILED_MAX_ROWS` samples while ``n_rows * K`` (samples times basis
-functions, the size of one pricing pass) is at most this (``exact_search=True`` in
-:func:`leaf_lp_engine`). Its LPs are warm-started along the sorted thresholds, a few
-iterations each: there the kernel took 3 to 7 times less CPU per leaf LP than HiGHS on
-1500 x 3 and 2 to 3 times less on 2000 x 5, about as much on 4000 x 5 (the root's
-sweeps). Every other model keeps the row limit alone: greedy's root model of the
-same 1500 x 2 and 2000 x 4 data cost up to twice HiGHS's CPU on the kernel, and its
-node models of up to 1428 samples and 7 functions (5000 x 6, linear leaves) 1.4
-times. Measurements in docs/exact_scaling.md."""
+"""Largest ``n_rows * K`` (samples times basis functions, the size of one pricing pass)
+of the exact search's model that goes to the compiled kernel above
+:data:`COMPILED_MAX_ROWS` samples (``exact_search=True`` in :func:`leaf_lp_engine`):
+its LPs are warm-started along the sorted thresholds, a few iterations each, where
+the kernel was measured 3 to 7 times cheaper than HiGHS. Every other model (greedy's
+root and node models, which start their LPs far from the last one) keeps the row limit
+alone: greedy was measured slower on the kernel above it. Measurements:
+docs/exact_scaling.md, "The large cells on the compiled engine"."""
 
 
 def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
