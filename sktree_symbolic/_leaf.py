@@ -460,23 +460,40 @@ limits before HiGHS gets the LP)."""
 LEAF_LP_ENV = "SKTREE_SYMBOLIC_LEAF_LP"
 """Environment variable choosing the leaf-LP solver: ``"auto"`` (the default:
 the compiled dual simplex of :mod:`sktree_symbolic._simplex` when numba is
-installed and ``K <= COMPILED_MAX_BASIS``, else HiGHS) or ``"highs"``."""
+installed and the model is within :func:`leaf_lp_engine`'s size rule, else HiGHS)
+or ``"highs"``."""
 
 COMPILED_MAX_BASIS = 64
 """Largest number of basis functions the compiled kernel takes (its basis
 inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
-"""Largest number of samples in a leaf-LP model the compiled kernel takes: its
-dense pricing and cold starts cost ``O(n_rows K)`` per iteration, and on large
-models its cold starts need many iterations (docs/exact_scaling.md,
-"Measurements behind the leaf LP's constants")."""
+"""Largest number of samples in a leaf-LP model the compiled kernel takes whatever its
+number of basis functions (up to :data:`COMPILED_MAX_BASIS`): its dense pricing and cold
+starts cost ``O(n_rows K)`` per iteration, and on large, degenerate models (greedy's node
+models of 1800 samples and 28 functions) its cold starts need many iterations
+(docs/exact_scaling.md, "Measurements behind the leaf LP's constants")."""
+
+COMPILED_MAX_WORK = 10_000
+"""Largest ``n_rows * K`` (samples times basis functions, the size of one pricing pass)
+of the exact search's model that goes to the compiled kernel above
+:data:`COMPILED_MAX_ROWS` samples (``exact_search=True`` in :func:`leaf_lp_engine`):
+its LPs are warm-started along the sorted thresholds, a few iterations each, where
+the kernel was measured 3 to 7 times cheaper than HiGHS. Every other model (greedy's
+root and node models, which start their LPs far from the last one) keeps the row limit
+alone: greedy was measured slower on the kernel above it. Measurements:
+docs/exact_scaling.md, "The large cells on the compiled engine"."""
 
 
-def leaf_lp_engine(n_basis, n_rows=0):
+def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
-    model of ``n_rows`` samples gets (the kernel above :data:`COMPILED_MAX_ROWS` samples is
-    slower than HiGHS: its dense pricing and cold starts cost ``O(n_rows K)`` per iteration).
+    model of ``n_rows`` samples gets.
+
+    The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
+    either ``n_rows <= COMPILED_MAX_ROWS`` or, for the exact search's model
+    (``exact_search``), ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise
+    (measured faster there: the kernel's dense pricing and cold starts cost
+    ``O(n_rows K)`` per iteration). The rule reads the sizes only.
 
     Raises
     ------
@@ -489,8 +506,8 @@ def leaf_lp_engine(n_basis, n_rows=0):
                          "or 'highs'.")
     from . import _simplex
 
-    if (choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS
-            and n_rows <= COMPILED_MAX_ROWS):
+    fits = n_rows <= COMPILED_MAX_ROWS or (exact_search and n_rows * n_basis <= COMPILED_MAX_WORK)
+    if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
         return "compiled"
     return "highs"
 
@@ -641,6 +658,15 @@ class LeafProblem:
         if other == "compiled" and not (_simplex.AVAILABLE and self.Phi.shape[1] <= COMPILED_MAX_BASIS):
             return None
         return LeafProblem(*self._args, rows=self.rows, engine=other)
+
+    def for_exact_search(self):
+        """This model, or the same leaf LP on the engine the exact search's model of this
+        size gets (``leaf_lp_engine(..., exact_search=True)``; the compiled kernel on more
+        rows than other models)."""
+        if self.rows is not None:
+            return self
+        engine = leaf_lp_engine(self.Phi.shape[1], self.Phi.shape[0], exact_search=True)
+        return self if engine == self.engine else LeafProblem(*self._args, engine=engine)
 
     def _second_opinion(self):
         """:meth:`other_engine`, made once, for LPs HiGHS fails on numerically (``None``
