@@ -142,16 +142,26 @@ def certify_case(name, *, quick=False, store="benchmarks/results/case_studies", 
         row["test_mae"] = np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist()
     n = CASES[name]["quick"]["n_eval"] if quick else n_eval
     X0 = stages.evaluation_states(n)
-    _, metrics = stages.evaluate({"greedy": law_of(greedy), "exact": law_of(exact)}, X0)
+    laws = {"greedy": law_of(greedy), "exact": law_of(exact)}
+    if "exact_all" in models:  # the unproven incumbent over all thresholds runs too: a lower objective
+        laws["exact_all"] = law_of(models["exact_all"])
+    _, metrics = stages.evaluate(laws, X0)
     keep = ("cost", "loss_pct", "mean_loss_pct", "median_loss_pct", "worst_loss_pct", "n_failed",
             "runs_with_violation", "max_violation", "runs_violating_where_mpc_does_not",
             "max_settling_time", "n_not_settled")
-    closed_loop = {k: {f: metrics[k][f] for f in keep} for k in ("mpc", "greedy", "exact")}
+    closed_loop = {k: {f: metrics[k][f] for f in keep} for k in ("mpc", *laws)}
     same_tree = bool(greedy.export_text() == exact.export_text())
+    page_law = None
+    if not quick:  # the case-study page's law, to check that the greedy refit is that law
+        page = json.loads((DOCS / "case_studies" / name / "results.json").read_text())
+        row = page["models"][CASES[name].get("law", "symbolic_tree")]
+        page_law = dict(test_mae=row["test_mae"], mean_loss_pct=row["mean_loss_pct"], leaves=row["leaves"],
+                        tree_text=page["tree_text"])
     result = dict(case=name, quick=bool(quick), settings={k: v for k, v in params.items()},
                   time_limit=time_limit, labels=labels, fits=rows, closed_loop=closed_loop,
-                  n_eval=int(len(X0)), same_tree=same_tree, greedy_text=greedy.export_text(),
-                  exact_text=exact.export_text(), seconds=time.perf_counter() - t_start)
+                  n_eval=int(len(X0)), same_tree=same_tree, page_law=page_law,
+                  greedy_text=greedy.export_text(), exact_text=exact.export_text(),
+                  seconds=time.perf_counter() - t_start)
     return result, models
 
 
@@ -178,7 +188,11 @@ def _fit_rows(res):
 
 def _loop_rows(res):
     lines = []
-    for key, label in (("greedy", "greedy"), ("exact", "certified (exact)")):
+    scope = "all thresholds" if res["fits"]["exact_all"]["proven"] else f"{THINNED} thresholds"
+    for key, label in (("greedy", "greedy"), ("exact", f"certified (exact, {scope})"),
+                       ("exact_all", "exact over all thresholds, unproven incumbent")):
+        if key not in res["closed_loop"]:
+            continue
         c = res["closed_loop"][key]
         settle = fmt(c["max_settling_time"], ".3g") + (f" ({c['n_not_settled']} never)" if c["n_not_settled"]
                                                         else "")
@@ -209,7 +223,9 @@ def write_page(record, path=DOCS / "case_studies_certified.md"):
 
 Written by `{record['command']}` ({m['date']}; {m['cores']} cores, `uptime` before the run:
 `{record['uptime_before']}`, after: `{record['uptime_after']}`; the machine was shared with other
-agents, so the seconds are this run's, not the method's). The script takes each case's labels from
+agents, so the seconds are this run's, not the method's). {record.get('note', '')}
+
+The script takes each case's labels from
 the case-study run's label store, the same train/test split and the settings of the case's law in
 [the case studies](case_studies.md) (greedy, 32 candidate thresholds per feature and node), and fits
 the same estimator with `method="exact"` under `time_limit={record['time_limit']:g}` s per fit, first
@@ -223,7 +239,7 @@ labels, each prediction clipped to the input bounds.
 
 {chr(10).join(fits)}
 
-Closed loop, both laws from the case's seeded evaluation states, against the case's MPC from the
+Closed loop, every law from the case's seeded evaluation states, against the case's MPC from the
 same states (loss `(J_law - J_MPC) / J_MPC` in %, the case's stage cost; violations: a state beyond its
 bounds by more than 1e-6 of the bound's range):
 
@@ -250,25 +266,56 @@ def reading(record):
             f"({row['objective']:.6g} vs {gobj:.6g}), {row['leaves']} leaves against greedy's "
             f"{res['fits']['greedy']['leaves']}"
             + (" (the same tree)" if res["same_tree"] else "")
-            + f". In closed loop the mean loss goes from {g['mean_loss_pct']:.3f} % (greedy) to "
+            + f". {_same_law(res)} In closed loop the mean loss goes from {g['mean_loss_pct']:.3f} % "
+            f"(greedy) to "
             f"{e['mean_loss_pct']:.3f} % (certified), the worst from {g['worst_loss_pct']:.3f} % to "
             f"{e['worst_loss_pct']:.3f} %, runs with violations from {g['runs_with_violation']} to "
-            f"{e['runs_with_violation']}.")
+            f"{e['runs_with_violation']}."
+            + _incumbent(res))
     parts.append(
         "\nA lower training objective is not a lower closed-loop loss: the objective weighs every "
         "label's absolute error alike, the closed loop only the states it visits. What the certificate "
         "adds is that no tree of this depth, basis and penalties fits these labels better (over the "
         "scope named), so a closed-loop loss left is the depth's, the labels' or the objective's, not "
         "the search's.\n\n"
-        "**Not refitted: the Van de Vusse reactor.** Its law is the tree of depth 4 on 6 inputs and 2 "
-        "outputs fitted to the labels of the tightened MPC plus two on-policy rounds (4800+ labels, "
-        "`learn_law` with a weight search). Those labels are not in any label store of this machine "
-        "(the case-study run that wrote the page's Van de Vusse section dates from 2026-12-16; its "
-        "hypercube labels alone took over 28 minutes), and an exact search at depth 4 on 6 features "
-        "does not finish in a per-fit budget of minutes at this size (issue 23's goals stop at depth 3 "
-        "on 10^4 x 6 over 32 thresholds). Certifying it needs the tightened labels regenerated and the "
-        "depth-3 and depth-4 exact search at that size.\n")
+        "**Not refitted: the Van de Vusse reactor.** Its law (`symbolic_tree_tightened_dagger`) is a "
+        "tree of depth 4 on 6 inputs and 2 outputs fitted by `learn_law` to the labels of the MPC with "
+        "a tightened temperature bound, after a search over output and trajectory weights, plus two "
+        "on-policy rounds. Refitting it with the same labels needs those tightened labels and the "
+        "rounds' labels at the case's size, which no label store on this machine holds (the latest "
+        "case-study run's store has the case's own hypercube and trajectory labels only: that run did "
+        "not finish its Van de Vusse case, and the page's Van de Vusse section is from 2026-12-16). "
+        "An exact fit on the case's own labels at the law's depth was not tried. The labels took over 28 "
+        "minutes to generate before, more than this run's budget. Missing, then: the tightened and "
+        "on-policy labels regenerated, the exact refit at depth 4 on them, and its closed loop.\n")
     return "\n".join(parts)
+
+
+def _incumbent(res):
+    """The unproven fit over all thresholds, where there is one: its objective and closed loop."""
+    if "exact_all" not in res["closed_loop"]:
+        return ""
+    row, c = res["fits"]["exact_all"], res["closed_loop"]["exact_all"]
+    gobj = res["fits"]["greedy"]["objective"]
+    bound = "no lower bound above 0" if not row["bound"] else f"a lower bound of {row['bound']:.6g}"
+    return (f" The fit over all thresholds stopped at the time limit with {bound} (gap {_gap(row)}); its "
+            f"incumbent's objective is {100 * (row['objective'] - gobj) / gobj:+.2f} % against greedy's, "
+            f"{row['leaves']} leaves, mean loss {c['mean_loss_pct']:.3f} % (worst {c['worst_loss_pct']:.3f} "
+            f"%, {c['runs_with_violation']} runs with violations).")
+
+
+def _same_law(res):
+    """Whether the greedy refit is the case-study page's law (its tree text, test MAE, loss)."""
+    page = res.get("page_law")
+    if page is None:
+        return ""
+    g = res["fits"]["greedy"]
+    same = page["tree_text"] == res["greedy_text"]
+    return (f"The greedy refit is {'the' if same else 'not the'} case-study page's law (tree text "
+            f"{'identical' if same else 'differs'}; test MAE {g['test_mae'][0]:.4g} against the page's "
+            f"{page['test_mae'][0]:.4g}, closed-loop mean loss "
+            f"{res['closed_loop']['greedy']['mean_loss_pct']:.3f} % against the page's "
+            f"{page['mean_loss_pct']:.3f} %).")
 
 
 def uptime():
@@ -289,7 +336,16 @@ def main(argv=None):
     p.add_argument("--n-eval", type=int, default=50, help="closed-loop evaluation states (default: 50)")
     p.add_argument("--n-jobs", type=int, default=2, help="MPC workers, at most 2 (default: 2)")
     p.add_argument("--docs", action="store_true", help="write the page also with --quick")
+    p.add_argument("--note", default="",
+                   help="where the label store came from and what else ran, for the page (default: none)")
+    p.add_argument("--page-from", default=None, metavar="JSON",
+                   help="only rewrite the page from a run's certified.json (its reading rewritten too)")
     args = p.parse_args(argv)
+    if args.page_from:
+        record = json.loads(Path(args.page_from).read_text())
+        record["reading"] = reading(record)
+        write_page(record)
+        return record, None
     if not 1 <= args.n_jobs <= 2:
         p.error("--n-jobs must be 1 or 2 (the machine is shared)")
     time_limit = args.time_limit if args.time_limit is not None else (20.0 if args.quick else 120.0)
@@ -303,8 +359,8 @@ def main(argv=None):
         cases.append(res)
     command = ["python", "benchmarks/certify_case_studies.py", *(sys.argv[1:] if argv is None else argv)]
     record = dict(command=" ".join(command),
-                  machine=machine_info(), uptime_before=before, uptime_after=uptime(), time_limit=time_limit,
-                  cases=cases)
+                  machine=machine_info(), note=args.note, uptime_before=before, uptime_after=uptime(),
+                  time_limit=time_limit, cases=cases)
     record["reading"] = reading(record)
     (out / "certified.json").write_text(json.dumps(record, indent=1, default=float))
     with open(out / "models.pkl", "wb") as fh:
