@@ -48,6 +48,7 @@ CERTIFIED = ("double_integrator", "exothermic_cstr")
 """The cases refitted; the Van de Vusse law is left out (the page says why)."""
 THINNED = 32
 """The thinned candidate set tried when all thresholds do not finish: STreeD's 32 thresholds."""
+NOTES = DOCS / "case_studies_certified_notes.txt"
 LAW_PARAMS = ("max_depth", "basis", "coef_penalty", "split_penalty", "output_weights", "coef_bound")
 
 
@@ -219,6 +220,8 @@ def write_page(record, path=DOCS / "case_studies_certified.md"):
                      f"{fmt(res['same_tree'])}.\n\nGreedy's tree:\n\n```text\n{res['greedy_text']}\n```\n\n"
                      f"The certified tree:\n\n```text\n{res['exact_text']}\n```\n")
     m = record["machine"]
+    # what the trees change, read by hand from a run (.txt: not a page of its own for Sphinx)
+    notes = NOTES.read_text() + "\n" if NOTES.exists() else ""
     text = f"""# Case studies certified: the laws refitted by the exact search
 
 Written by `{record['command']}` ({m['date']}; {m['cores']} cores, `uptime` before the run:
@@ -246,7 +249,7 @@ bounds by more than 1e-6 of the bound's range):
 {chr(10).join(loops)}
 
 {record['reading']}
-{''.join(trees)}"""
+{notes}{''.join(trees)}"""
     path.write_text(text)
 
 
