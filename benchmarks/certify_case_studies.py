@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import pickle
+import shlex
 import subprocess
 import sys
 import time
@@ -361,7 +362,7 @@ def main(argv=None):
                                          n_eval=args.n_eval, n_jobs=args.n_jobs)
         cases.append(res)
     command = ["python", "benchmarks/certify_case_studies.py", *(sys.argv[1:] if argv is None else argv)]
-    record = dict(command=" ".join(command),
+    record = dict(command=shlex.join(command),
                   machine=machine_info(), note=args.note, uptime_before=before, uptime_after=uptime(),
                   time_limit=time_limit, cases=cases)
     record["reading"] = reading(record)
