@@ -107,8 +107,11 @@ def fit_row(est, X, y):
 
 
 def certify_case(name, *, quick=False, store="benchmarks/results/case_studies", time_limit=120.0,
-                 n_eval=50, n_jobs=2):
+                 n_eval=50, n_jobs=2, probe=False):
     """The greedy law, its exact refits and both laws' closed loops for case ``name``.
+
+    ``probe``: the fits only, no closed loop (the Van de Vusse reactor: the law's settings on the
+    case's own labels, which are not the law's labels).
 
     Returns ``(result, models)``: the JSON-able record and ``{"greedy": est, "exact": est}``
     (the exact fit whose law ran in closed loop), plus ``"exact_all"`` when the fit over all
@@ -142,6 +145,14 @@ def certify_case(name, *, quick=False, store="benchmarks/results/case_studies", 
         est = models.get(key, exact)
         pred = np.asarray(est.predict(Xte), dtype=float).reshape(Ute.shape)
         row["test_mae"] = np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist()
+    same_tree = bool(greedy.export_text() == exact.export_text())
+    result = dict(case=name, quick=bool(quick), probe=bool(probe), settings={k: v for k, v in params.items()},
+                  time_limit=time_limit, labels=labels, fits=rows, closed_loop=None, n_eval=0,
+                  same_tree=same_tree, page_law=None, greedy_text=greedy.export_text(),
+                  exact_text=exact.export_text())
+    if probe:
+        result["seconds"] = time.perf_counter() - t_start
+        return result, models
     n = CASES[name]["quick"]["n_eval"] if quick else n_eval
     X0 = stages.evaluation_states(n)
     laws = {"greedy": law_of(greedy), "exact": law_of(exact)}
@@ -151,19 +162,14 @@ def certify_case(name, *, quick=False, store="benchmarks/results/case_studies", 
     keep = ("cost", "loss_pct", "mean_loss_pct", "median_loss_pct", "worst_loss_pct", "n_failed",
             "runs_with_violation", "max_violation", "runs_violating_where_mpc_does_not",
             "max_settling_time", "n_not_settled")
-    closed_loop = {k: {f: metrics[k][f] for f in keep} for k in ("mpc", *laws)}
-    same_tree = bool(greedy.export_text() == exact.export_text())
-    page_law = None
+    result["closed_loop"] = {k: {f: metrics[k][f] for f in keep} for k in ("mpc", *laws)}
+    result["n_eval"] = int(len(X0))
     if not quick:  # the case-study page's law, to check that the greedy refit is that law
         page = json.loads((DOCS / "case_studies" / name / "results.json").read_text())
         row = page["models"][CASES[name].get("law", "symbolic_tree")]
-        page_law = dict(test_mae=row["test_mae"], mean_loss_pct=row["mean_loss_pct"], leaves=row["leaves"],
-                        tree_text=page["tree_text"])
-    result = dict(case=name, quick=bool(quick), settings={k: v for k, v in params.items()},
-                  time_limit=time_limit, labels=labels, fits=rows, closed_loop=closed_loop,
-                  n_eval=int(len(X0)), same_tree=same_tree, page_law=page_law,
-                  greedy_text=greedy.export_text(), exact_text=exact.export_text(),
-                  seconds=time.perf_counter() - t_start)
+        result["page_law"] = dict(test_mae=row["test_mae"], mean_loss_pct=row["mean_loss_pct"],
+                                  leaves=row["leaves"], tree_text=page["tree_text"])
+    result["seconds"] = time.perf_counter() - t_start
     return result, models
 
 
@@ -176,12 +182,14 @@ def _fit_rows(res):
     g = res["fits"]["greedy"]["objective"]
     lines = []
     for key, row in res["fits"].items():
-        label = {"greedy": "greedy (the page's law)", "exact_all": "exact, all thresholds"}.get(
-            key, f"exact, {THINNED} thresholds per feature and node")
+        names = {"greedy": "greedy" if res.get("probe") else "greedy (the page's law)",
+                 "exact_all": "exact, all thresholds"}
+        label = names.get(key, f"exact, {THINNED} thresholds per feature and node")
         over = "–" if key == "greedy" else row["scope"]
         rel = "–" if key == "greedy" else f"{100 * (row['objective'] - g) / g:+.2f} %"
+        case = f"{res['case']} (probe)" if res.get("probe") else res["case"]
         lines.append(
-            f"| {res['case']} | {label} | {over} | {fmt(row['proven'])} | {_gap(row)} | "
+            f"| {case} | {label} | {over} | {fmt(row['proven'])} | {_gap(row)} | "
             f"{row['fit_seconds']:.1f} | "
             f"{row['objective']:.6g} | {rel} | {row['leaves']} | {row['parameters']} | "
             f"{', '.join(f'{v:.3g}' for v in row['test_mae'])} |")
@@ -190,6 +198,8 @@ def _fit_rows(res):
 
 def _loop_rows(res):
     lines = []
+    if res["closed_loop"] is None:
+        return lines
     scope = "all thresholds" if res["fits"]["exact_all"]["proven"] else f"{THINNED} thresholds"
     for key, label in (("greedy", "greedy"), ("exact", f"certified (exact, {scope})"),
                        ("exact_all", "exact over all thresholds, unproven incumbent")):
@@ -214,12 +224,15 @@ def write_page(record, path=DOCS / "case_studies_certified.md"):
     for res in record["cases"]:
         fits += _fit_rows(res)
         loops += _loop_rows(res)
-        trees.append(f"\n### {res['case']}\n\nSettings: `{json.dumps(res['settings'])}`; "
+        trees.append(f"\n### {res['case']}{' (probe)' if res.get('probe') else ''}\n\n"
+                     f"Settings: `{json.dumps(res['settings'])}`; "
                      f"{res['labels']['n_train']} training labels"
                      f"{' (read from the label store)' if res['labels']['from_store'] else ''}, "
-                     f"closed loop from {res['n_eval']} evaluation states. Same tree as greedy's: "
+                     + (f"closed loop from {res['n_eval']} evaluation states. " if res["n_eval"] else "")
+                     + "Same tree as greedy's: "
                      f"{fmt(res['same_tree'])}.\n\nGreedy's tree:\n\n```text\n{res['greedy_text']}\n```\n\n"
-                     f"The certified tree:\n\n```text\n{res['exact_text']}\n```\n")
+                     "The exact search's tree (the last exact fit; proven or not: the table above):"
+                     f"\n\n```text\n{res['exact_text']}\n```\n")
     m = record["machine"]
     # what the trees change, read by hand from a run (.txt: not a page of its own for Sphinx)
     notes = NOTES.read_text() + "\n" if NOTES.exists() else ""
@@ -258,6 +271,9 @@ def reading(record):
     """The page's reading, written from the numbers of the run (no figure typed by hand)."""
     parts = ["## Reading\n"]
     for res in record["cases"]:
+        if res.get("probe"):
+            parts.append(_probe_reading(res))
+            continue
         g, e = res["closed_loop"]["greedy"], res["closed_loop"]["exact"]
         key = "exact_all" if res["fits"]["exact_all"]["proven"] else f"exact_{THINNED}"
         row, gobj = res["fits"][key], res["fits"]["greedy"]["objective"]
@@ -293,6 +309,24 @@ def reading(record):
         "minutes to generate before, more than this run's budget. Missing, then: the tightened and "
         "on-policy labels regenerated, the exact refit at depth 4 on them, and its closed loop.\n")
     return "\n".join(parts)
+
+
+def _probe_reading(res):
+    """The probe's bullet: the fits of the law's settings on the case's own labels."""
+    gobj = res["fits"]["greedy"]["objective"]
+    bits = []
+    for key, row in res["fits"].items():
+        if key == "greedy":
+            continue
+        over = "all thresholds" if key == "exact_all" else f"{THINNED} thresholds"
+        verdict = "proven" if row["proven"] else "not proven"
+        bits.append(f"over {over} {verdict} in {row['fit_seconds']:.0f} s "
+                    f"(gap {_gap(row)}, objective {100 * (row['objective'] - gobj) / gobj:+.2f} % against "
+                    f"greedy's, {row['leaves']} leaves)")
+    return (f"- **{res['case']} (probe, not the case's law)**: the law's estimator settings on the case's "
+            f"own {res['labels']['n_train']} training labels (hypercube and MPC trajectories, no tightened "
+            f"or on-policy labels), greedy {res['fits']['greedy']['leaves']} leaves; the exact search "
+            + "; ".join(bits) + ". No closed loop: this tree is not the case's law.")
 
 
 def _incumbent(res):
@@ -342,6 +376,9 @@ def main(argv=None):
     p.add_argument("--docs", action="store_true", help="write the page also with --quick")
     p.add_argument("--note", default="",
                    help="where the label store came from and what else ran, for the page (default: none)")
+    p.add_argument("--probe-van-de-vusse", action="store_true",
+                   help="also fit the Van de Vusse law's settings on the case's own stored labels "
+                        "(fits only, no closed loop)")
     p.add_argument("--page-from", default=None, metavar="JSON",
                    help="only rewrite the page from a run's certified.json (its reading rewritten too)")
     args = p.parse_args(argv)
@@ -357,9 +394,13 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     before = uptime()
     cases, models = [], {}
-    for name in (["double_integrator"] if args.quick else CERTIFIED):
+    names = ["double_integrator"] if args.quick else list(CERTIFIED)
+    if args.probe_van_de_vusse and not args.quick:
+        names.append("van_de_vusse_cstr")
+    for name in names:
         res, models[name] = certify_case(name, quick=args.quick, store=args.store, time_limit=time_limit,
-                                         n_eval=args.n_eval, n_jobs=args.n_jobs)
+                                         n_eval=args.n_eval, n_jobs=args.n_jobs,
+                                         probe=name == "van_de_vusse_cstr")
         cases.append(res)
     command = ["python", "benchmarks/certify_case_studies.py", *(sys.argv[1:] if argv is None else argv)]
     record = dict(command=shlex.join(command),
