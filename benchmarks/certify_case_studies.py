@@ -305,7 +305,11 @@ def reading(record):
         "rounds' labels at the case's size, which no label store on this machine holds (the latest "
         "case-study run's store has the case's own hypercube and trajectory labels only: that run did "
         "not finish its Van de Vusse case, and the page's Van de Vusse section is from 2026-12-16). "
-        "An exact fit on the case's own labels at the law's depth was not tried. The labels took over 28 "
+        + ("The probe above is the law's settings on the case's own labels instead: it says how far the "
+           "exact search is from certifying a tree of that size, not what the law's certificate would be. "
+           if any(r.get("probe") for r in record["cases"]) else
+           "An exact fit on the case's own labels at the law's depth was not tried. ")
+        + "The labels took over 28 "
         "minutes to generate before, more than this run's budget. Missing, then: the tightened and "
         "on-policy labels regenerated, the exact refit at depth 4 on them, and its closed loop.\n")
     return "\n".join(parts)
