@@ -45,14 +45,14 @@ def test_fit_rows_are_the_models(quick_run):
     assert fits["greedy"]["method"] == "greedy" and fits["exact_all"]["max_thresholds"] is None
     assert ("exact_32" in fits) is (not fits["exact_all"]["proven"])
     greedy = fits["greedy"]["objective"]
-    for key in ("exact_all", "exact_32"):
-        row = fits.get(key)
-        if row is not None and row["proven"]:
-            # greedy's tree is among the trees the exact search certifies over (greedy's candidates
-            # are the 32 thresholds per feature and node, a subset of all thresholds), so a proven
-            # optimum is at most greedy's objective
-            assert row["objective"] <= greedy + 1e-9 * max(1.0, abs(greedy)), key
-            assert row["gap"] is not None and row["gap"] <= models["exact"].mip_gap + 1e-12
+    row = fits["exact_all"]
+    if row["proven"]:
+        # greedy's tree is one of the trees over all splits, so the proven optimum is at most its
+        # objective, up to the relative gap the proof stops at (mip_gap)
+        est = models["exact"]
+        assert row["objective"] <= greedy + est.mip_gap * abs(row["objective"]) + 1e-12
+        assert row["gap"] is not None and row["gap"] <= est.mip_gap + 1e-12
+        assert row["scope"] == "all splits"
 
 
 @pytest.mark.slow
