@@ -17,12 +17,16 @@ evaluation states (``Imitation.evaluate``: the case's MPC from the same states, 
 store, every action clipped to the input bounds), with the case's metrics (mean loss against the
 MPC, violations). Commands::
 
-    python benchmarks/certify_case_studies.py --store benchmarks/results/case_studies
-    python benchmarks/certify_case_studies.py --quick      # double integrator, small data and budget
+    python benchmarks/certify_case_studies.py --store benchmarks/results/case_studies [--probe-van-de-vusse]
+    python benchmarks/certify_case_studies.py --quick      # double integrator, small data, 20 s per fit
+    python benchmarks/certify_case_studies.py --page-from <out>/certified.json   # the page only
 
-The full run writes ``<out>/certified.json`` and ``docs/case_studies_certified.md``; ``--quick``
-writes the JSON only (``--docs`` to write the page too). The Van de Vusse reactor's law (depth 4,
-6 inputs, 2 outputs, labels of a tightened MPC and on-policy rounds) is not refitted: see the page.
+The full run writes ``<out>/certified.json``, ``<out>/models.pkl`` (the fitted trees) and
+``docs/case_studies_certified.md`` (with ``docs/case_studies_certified_notes.txt``, the reading by
+hand, appended); ``--quick`` writes the JSON and pickle only (``--docs`` to write the page too). The
+Van de Vusse reactor's law (depth 4, 6 inputs, 2 outputs, labels of a tightened MPC and on-policy
+rounds) is not refitted; ``--probe-van-de-vusse`` fits its settings on the case's own stored labels
+(fits only, no closed loop).
 """
 
 from __future__ import annotations
