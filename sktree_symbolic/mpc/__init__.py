@@ -55,6 +55,7 @@ from .cases import (
     quadcopter,
     van_de_vusse_cstr,
 )
+from .channels import ChannelTrees
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
     MPCDataset,
@@ -79,6 +80,7 @@ from .system import NonlinearSystem
 from .validate import ValidationResult, validate_policy
 
 __all__ = [
+    "ChannelTrees",
     "NonlinearSystem",
     "NonlinearMPC",
     "MPCResult",

@@ -89,7 +89,8 @@ class Seeds:
 
 def law_of(model):
     """The closed-loop law of a fitted model: a :class:`~sktree_symbolic.policy.TreePolicy` for a
-    symbolic tree (its generated Python, clipped as ``predict`` clips), the model itself otherwise
+    symbolic tree (its generated Python, clipped as ``predict`` clips), one per output for a
+    :class:`~sktree_symbolic.mpc.ChannelTrees`, the model itself otherwise
     (called through ``predict``).
 
     Examples
@@ -103,7 +104,10 @@ def law_of(model):
     """
     from .._estimator import SymbolicTreeRegressor
     from ..policy import TreePolicy
+    from .channels import ChannelTrees
 
+    if isinstance(model, ChannelTrees):
+        return model.as_policy()
     return TreePolicy(model) if isinstance(model, SymbolicTreeRegressor) else model
 
 
@@ -567,9 +571,16 @@ class ImitationReport:
 
 
 def tree_size(model):
-    """``(leaves, parameters)`` of a fitted symbolic tree, ``(None, None)`` for another model."""
+    """``(leaves, parameters)`` of a fitted symbolic tree (summed over a :class:`ChannelTrees`' trees),
+    ``(None, None)`` for another model."""
     from .._estimator import SymbolicTreeRegressor
+    from .channels import ChannelTrees
 
+    if isinstance(model, ChannelTrees):
+        sizes = [tree_size(e) for e in model.estimators_]
+        if any(s[0] is None for s in sizes):
+            return None, None
+        return sum(s[0] for s in sizes), sum(s[1] for s in sizes)
     if not isinstance(model, SymbolicTreeRegressor):
         return None, None
     tree = model.tree_
