@@ -119,17 +119,28 @@ CASES = {
         goal="mean loss <= 2 % and below the MLP's, at most 1/20 of the MLP's parameters, "
              "no temperature-bound violation",
     ),
-    # soeampc's quadcopter (issue 24): 10 states, 3 inputs. The full run labels 12,000 hypercube
-    # states and 60 MPC closed loops of 10 s; --quick (the CI smoke test) 60 states and closed loops
-    # of 2 s (n_steps) from 2 start states
+    # soeampc's quadcopter (issue 24): 10 states, 3 inputs. From most of the box the MPC's own
+    # prediction leaves it (2 of 30 uniform states keep it; 23 of 30 in the box halved about its
+    # centre): the hypercube lies in that halved box (box_scale) and only its labels whose MPC
+    # prediction stays in the box are kept (in_box_labels), plus 40 MPC closed loops of 10 s from
+    # seeded feasible start states; --quick (the CI smoke test) 60 states and closed loops of 2 s
+    # (n_steps) from 2 start states
     "quadcopter": dict(
-        lhs=12000, traj=60, traj_steps=100,
+        lhs=4000, traj=40, traj_steps=100, box_scale=0.5, hypercube_seed=11, in_box_labels=True,
         quick=dict(lhs=60, traj=1, traj_steps=10, n_eval=2, n_steps=20),
-        # the thrust labels are mostly clipped and sit near +-10: the default coef_bound=100 is loose
-        # enough, one tree for the three outputs, each weighed by its range share
-        tree_grid=dict(max_depth=[4, 5, 6], basis=["linear"], coef_penalty=[1e-4]),
+        # the one multi-output tree for the three outputs, each weighed by its range share
+        tree_grid=dict(max_depth=[5], basis=["linear"], coef_penalty=[1e-4]),
         tree_quick=dict(max_depth=2, basis="linear", coef_penalty=1e-4),
-        clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True, oblique=True,
+        # the case's law: one clipped tree per channel on its own states (mpc.ChannelTrees); the
+        # thrust tree searches every split (with the default screen_splits=16 it never split at the
+        # root: its targets are mostly clipped)
+        channels=dict(features=[[0, 3, 6, 7], [1, 4, 8, 9], [2, 5]], max_depth=[5, 5, 4],
+                      full_screen=[False, False, True], quick_depth=2),
+        law="symbolic_tree_channels", tree_time_limit=600.0,
+        # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
+        # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the issue's study)
+        skip=["sparse_regression", "linear_tree"],
+        clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True,
         goal="mean loss <= 1 % against the NMPC, no state-bound excess beyond the MPC's own from the same "
              "state (1 % of it + 1e-3), convergence at least the MPC's, <= 2,000 parameters from "
              "<= 100,000 labels",
@@ -206,6 +217,10 @@ def fit_models(case, spec, X, U, quick, time_limit):
                                                time_limit=time_limit, coef_bound=1e6, output_weights=weights),
         "mlp": _mlp(),
     }
+    if spec.get("channels"):
+        models["symbolic_tree_channels"] = channel_trees(case, spec, base, quick)
+    for skipped in ([] if quick else spec.get("skip", [])):
+        del models[skipped]
     if spec.get("oblique") and not quick:
         # the same search with hyperplane splits (split_type="oblique", greedy), the split type the
         # goal assumes
@@ -227,7 +242,8 @@ def fit_models(case, spec, X, U, quick, time_limit):
         # an MLP with as many parameters as the symbolic tree: one tanh layer of h units has
         # (n_in + 1) h + (h + 1) n_out weights and biases
         n_in, n_out = X.shape[1], U.shape[1]
-        target = model_size("symbolic_tree", tree, n_in, n_out)["parameters"]
+        row = spec["law"] if spec.get("law") in models else "symbolic_tree"
+        target = model_size(row, models[row], n_in, n_out)["parameters"]
         h = max(1, round((target - n_out) / (n_in + 1 + n_out)))
         t0 = time.perf_counter()
         with warnings.catch_warnings():
@@ -235,6 +251,23 @@ def fit_models(case, spec, X, U, quick, time_limit):
             models["mlp_equal"] = _mlp((h,)).fit(X, y)
         fit_time["mlp_equal"] = time.perf_counter() - t0
     return models, fit_time, search
+
+
+def channel_trees(case, spec, base, quick):
+    """One clipped single-output tree per input on its channel's states (``spec["channels"]``)."""
+    from sktree_symbolic import Greedy, SymbolicTreeRegressor
+    from sktree_symbolic.mpc import ChannelTrees
+
+    ch = spec["channels"]
+    trees = []
+    for k, _ in enumerate(ch["features"]):
+        kw = dict(base, output_weights=None, basis="linear", coef_penalty=1e-4,
+                  max_depth=ch["quick_depth"] if quick else ch["max_depth"][k],
+                  clip_bounds=[case.system.input_bounds[k].tolist()])
+        if ch["full_screen"][k]:
+            kw["method"] = Greedy(screen_splits=None)
+        trees.append(SymbolicTreeRegressor(**kw))
+    return ChannelTrees(trees, ch["features"])
 
 
 class WithDirection:
@@ -257,6 +290,10 @@ class WithDirection:
 def model_size(name, est, n_features, n_outputs):
     """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold, a
     clipped law its finite clip bounds)."""
+    if name == "symbolic_tree_channels":
+        parts = [model_size("symbolic_tree", e, len(f), 1) for e, f in zip(est.estimators_, est.features_,
+                                                                           strict=True)]
+        return {k: sum(p[k] for p in parts) for k in ("leaves", "nonzero", "parameters", "oblique_splits")}
     if name in ("symbolic_tree", "sparse_regression", "symbolic_tree_lqr_feature", "symbolic_tree_oblique"):
         extra = isinstance(est, WithDirection)
         fitted = est.tree if extra else est
@@ -384,7 +421,8 @@ def figures(case, models, evals, X0, out):
     else:
         names = case.system.state_names + case.system.input_names
         fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
-        shown = [("mpc", "-"), ("symbolic_tree", "--"), ("symbolic_tree_dagger", "-."), ("mlp", ":")]
+        shown = [("mpc", "-"), ("symbolic_tree", "--"), ("symbolic_tree_dagger", "-."),
+                 ("symbolic_tree_channels", "-."), ("mlp", ":")]
         for name, style in [(n, st) for n, st in shown if n in evals]:
             r = evals[name].results[0]
             if r is None:
@@ -408,6 +446,17 @@ def figures(case, models, evals, X0, out):
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def tree_params(tree):
+    """The settings of the case's tree (per input for a ChannelTrees law), as JSON values."""
+    keys = ("max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights",
+            "coef_bound")
+    if hasattr(tree, "estimators_"):
+        return dict(features=[f.tolist() for f in tree.features_],
+                    per_input=[tree_params(t) for t in tree.estimators_])
+    return {k: (v if isinstance(v, (str, int, float, list, type(None))) else repr(v))
+            for k, v in tree.get_params().items() if k in keys}
 
 
 def law_file(case, tree):
@@ -441,7 +490,7 @@ def run_case(name, args):
     from sklearn.base import clone
     from sklearn.model_selection import train_test_split
 
-    from sktree_symbolic.mpc import Imitation, learn_law
+    from sktree_symbolic.mpc import Imitation, Seeds, learn_law
 
     spec = CASES[name]
     case = make_case(name)
@@ -456,11 +505,15 @@ def run_case(name, args):
     # a smaller run than the case's (what fits on a shared machine), named in the page's command
     s.update({k: v for k, v in (("lhs", args.lhs), ("traj", args.traj)) if v is not None})
     box = np.array(spec["law_box"]) if "law_box" in spec else case.law_bounds
+    if "box_scale" in spec:  # the box shrunk about its centre
+        mid, half = box.mean(axis=1), spec["box_scale"] * (box[:, 1] - box[:, 0]) / 2
+        box = np.column_stack([mid - half, mid + half])
     # every label and MPC closed loop of the case, kept so that a killed run resumes
     store = out / f"{name}_store{'_quick' if args.quick else ''}"
     d = spec.get("dagger") or {}
     n_validation = d.get("validation", 20)
-    stages = Imitation(case, store=store, n_jobs=args.n_jobs, n_validation=n_validation)
+    stages = Imitation(case, store=store, n_jobs=args.n_jobs, n_validation=n_validation,
+                       seeds=Seeds(hypercube=spec.get("hypercube_seed", Seeds().hypercube)))
     base = stages.hypercube(s["lhs"], box)
     t_lhs = stages.seconds["labels"]
     nz, nu = case.controller.n_law_inputs, case.system.n_inputs
@@ -477,6 +530,10 @@ def run_case(name, args):
     print(f"[{case.name}] {base.n_samples} LHS labels ({base.n_failed} failed), {len(Ut)} trajectory "
           f"labels, {stages.seconds['labels']:.1f} s", flush=True)
     Xl, Ul = base.X, base.U
+    if spec.get("in_box_labels") and base.violated is not None:
+        # labels where the MPC's own prediction leaves the box are from states no closed loop visits
+        Xl, Ul = Xl[~base.violated], Ul[~base.violated]
+        data_info["n_lhs_kept_in_box"] = int(len(Xl))
     Xtr, Xte, Utr, Ute = train_test_split(Xl, Ul, test_size=0.2, random_state=stages.seeds.split)
     if len(Ut):
         Xtr, Utr = np.vstack([Xtr, Xt]), np.vstack([Utr, Ut])
@@ -545,14 +602,15 @@ def run_case(name, args):
         rows[m] = dict(
             test_mae=np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist(),
             fit_seconds=fit_time[m], **model_size(base_name(m), est, nx_law, nu), **cl[m],
-            action_time_c_s=(time_c(est, Xte) if base_name(m) in ("symbolic_tree", "symbolic_tree_oblique")
-                             else None),
+            action_time_c_s=(time_c(est, Xte) if base_name(m) in (
+                "symbolic_tree", "symbolic_tree_oblique", "symbolic_tree_channels") else None),
         )
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
     # the case's law: the spec's row, else the on-policy tree where the case has rounds
     tree = models.get(spec.get("law"), models.get("symbolic_tree_dagger", models["symbolic_tree"]))
     source, law_text = law_file(case, tree)
+    trees = getattr(tree, "estimators_", [tree])  # a ChannelTrees law: one tree per input
     (case_out / "law.py").write_text(law_text)
     extra_laws = {}
     if "symbolic_tree_oblique" in models:
@@ -565,12 +623,13 @@ def run_case(name, args):
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         machine=machine_info(note=args.machine_note),
         description=case.description, goal=spec["goal"], data=data_info,
-        tree_params={k: v for k, v in tree.get_params().items() if k in (
-            "max_depth", "basis", "coef_penalty", "split_penalty", "method", "time_limit", "output_weights",
-            "coef_bound")},
-        tree_method=str(getattr(tree, "method_", tree.method)), tree_is_optimal=bool(tree.is_optimal_),
-        tree_text=tree.export_text(), law_source=source, search=search, models=rows, on_policy=on_policy,
-        output_sensitivity=sensitivity, output_weights=list(map(float, tree.output_weights_)),
+        tree_params=tree_params(tree), law_model=spec.get("law", "symbolic_tree"),
+        tree_method=", ".join(str(getattr(t, "method_", t.method)) for t in trees),
+        tree_is_optimal=all(bool(t.is_optimal_) for t in trees),
+        tree_text="\n\n".join(t.export_text() for t in trees), law_source=source, search=search, models=rows,
+        on_policy=on_policy, output_sensitivity=sensitivity,
+        output_weights=[list(map(float, t.output_weights_)) for t in trees] if len(trees) > 1
+        else list(map(float, tree.output_weights_)),
         initial_states=X0.tolist(), n_eval=int(len(X0)),
         figures=[p.name for p in fig_paths], seconds=time.perf_counter() - t_start,
         input_names=list(case.system.input_names), law_inputs=case.controller.n_law_inputs,
@@ -596,6 +655,7 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "mlp_dagger": "MLP 3x50 tanh + on-policy labels (DAgger)",
           "mlp_equal": "MLP, one tanh layer, as many parameters as the symbolic tree",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
+          "symbolic_tree_channels": "symbolic trees, one per channel on its own states",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "linear_tree": "linear tree",
           "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
@@ -611,8 +671,8 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree", "symbolic_tree_dagger", "symbolic_tree_tightened_dagger",
-              "symbolic_tree_oblique",
+    for m in ("mpc", "symbolic_tree_channels", "symbolic_tree", "symbolic_tree_dagger",
+              "symbolic_tree_tightened_dagger", "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
               "mlp_equal"):
         if m not in res["models"]:
@@ -633,6 +693,13 @@ def format_case(res):
             f"{_f(1e6 * r['action_time_python_s'], '{:.1f}')} | "
             f"{_f(None if r['action_time_c_s'] is None else 1e6 * r['action_time_c_s'], '{:.2f}')} |")
     return "\n".join(lines)
+
+
+def _in_box_text(d):
+    if d.get("n_lhs_kept_in_box") is None:
+        return ""
+    return (f"Of the hypercube labels only the {d['n_lhs_kept_in_box']} whose MPC prediction stays in the "
+            "box are kept (the others come from states no closed loop from a feasible start visits).\n")
 
 
 def _tightened_text(d):
@@ -708,9 +775,9 @@ Data: {d['n_lhs']} Latin-hypercube states of the box {d['box']}, {d['n_lhs_label
 {d['n_lhs_failed']} failed solves ({d['failed_status'] or 'none'}), {d['n_violated']} labels from the
 soft MPC with a violated bound; {d['n_traj_labels']} labels from {d['n_traj_runs']} MPC closed loops of
 {d['n_traj_steps']} steps; {d['lhs_seconds'] + d['traj_seconds']:.0f} s on {d['n_jobs']} workers{cached}.
-{_tightened_text(d)}Training {d['n_train']} (80 % of the hypercube labels + the trajectories), test
-{d['n_test']} (20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded initial states from
-which the MPC is feasible, every action clipped to the input bounds.
+{_in_box_text(d)}{_tightened_text(d)}Training {d['n_train']} (80 % of the hypercube labels + the
+trajectories), test {d['n_test']} (20 % of the hypercube labels). Closed loop from {res['n_eval']} seeded
+initial states from which the MPC is feasible, every action clipped to the input bounds.
 
 Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_method']}, proven optimal:
 {res['tree_is_optimal']}); the law is `docs/case_studies/{name}/law.py`.
@@ -755,7 +822,7 @@ ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficie
 (feature and threshold), plus the clip bounds of a law fitted with `clip_bounds`; for the MLP its
 weights and biases.
 
-The symbolic trees have axis-aligned splits, except the rows "oblique splits" (double integrator, quadcopter),
+The symbolic trees have axis-aligned splits, except the rows "oblique splits" (double integrator),
 fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
 `clip_bounds` = the case's input bounds (`predict`, `law.py` and the C law clip; a label at a bound
 counts its error one-sided).

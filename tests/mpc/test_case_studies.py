@@ -82,7 +82,8 @@ def test_quadcopter_quick_run(tmp_path):
                     str(tmp_path)], check=True, capture_output=True, text=True, timeout=900, cwd=ROOT,
                    env=env)
     res = json.loads((tmp_path / "quadcopter" / "results.json").read_text())
-    assert res["quick"] and res["n_eval"] == 2 and set(res["models"]) == MODELS | {"mlp_equal"}
+    assert res["quick"] and res["n_eval"] == 2
+    assert set(res["models"]) == MODELS | {"mlp_equal", "symbolic_tree_channels"}
     assert res["data"]["n_lhs_labelled"] + res["data"]["n_lhs_failed"] == 60
     mpc_cost = np.array(res["models"]["mpc"]["cost"])
     st = res["models"]["symbolic_tree"]
