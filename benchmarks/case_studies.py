@@ -136,7 +136,12 @@ CASES = {
         # root: its targets are mostly clipped)
         channels=dict(features=[[0, 3, 6, 7], [1, 4, 8, 9], [2, 5]], max_depth=[5, 5, 4],
                       full_screen=[False, False, True], quick_depth=2),
-        law="symbolic_tree_channels", tree_time_limit=600.0,
+        tree_time_limit=600.0,
+        # on-policy rounds of the channel trees: each round runs the current law from 30 start states
+        # for 100 steps, labels the visited states with the MPC and refits on all labels; the round
+        # best on 20 validation start states is kept (first no new violation, then the lowest loss)
+        dagger=dict(models=["symbolic_tree_channels"], rounds=2, trajectories=30, steps=100, validation=20),
+        law="symbolic_tree_channels_dagger",
         # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
         # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the study)
         skip=["sparse_regression", "linear_tree"],
@@ -242,7 +247,8 @@ def fit_models(case, spec, X, U, quick, time_limit):
         # an MLP with as many parameters as the symbolic tree: one tanh layer of h units has
         # (n_in + 1) h + (h + 1) n_out weights and biases
         n_in, n_out = X.shape[1], U.shape[1]
-        row = spec["law"] if spec.get("law") in models else "symbolic_tree"
+        row = base_name(spec.get("law", ""))
+        row = row if row in models else "symbolic_tree"
         target = model_size(row, models[row], n_in, n_out)["parameters"]
         h = max(1, round((target - n_out) / (n_in + 1 + n_out)))
         t0 = time.perf_counter()
@@ -422,7 +428,7 @@ def figures(case, models, evals, X0, out):
         names = case.system.state_names + case.system.input_names
         fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
         shown = [("mpc", "-"), ("symbolic_tree", "--"), ("symbolic_tree_dagger", "-."),
-                 ("symbolic_tree_channels", "-."), ("mlp", ":")]
+                 ("symbolic_tree_channels_dagger", "-."), ("mlp", ":")]
         for name, style in [(n, st) for n, st in shown if n in evals]:
             r = evals[name].results[0]
             if r is None:
@@ -608,7 +614,9 @@ def run_case(name, args):
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
     # the case's law: the spec's row, else the on-policy tree where the case has rounds
-    tree = models.get(spec.get("law"), models.get("symbolic_tree_dagger", models["symbolic_tree"]))
+    law_name = next(m for m in (spec.get("law"), base_name(spec.get("law", "")), "symbolic_tree_dagger",
+                                "symbolic_tree") if m in models)
+    tree = models[law_name]
     source, law_text = law_file(case, tree)
     trees = getattr(tree, "estimators_", [tree])  # a ChannelTrees law: one tree per input
     (case_out / "law.py").write_text(law_text)
@@ -623,7 +631,7 @@ def run_case(name, args):
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         machine=machine_info(note=args.machine_note),
         description=case.description, goal=spec["goal"], data=data_info,
-        tree_params=tree_params(tree), law_model=spec.get("law", "symbolic_tree"),
+        tree_params=tree_params(tree), law_model=law_name,
         tree_method=", ".join(str(getattr(t, "method_", t.method)) for t in trees),
         tree_is_optimal=all(bool(t.is_optimal_) for t in trees),
         tree_text="\n\n".join(t.export_text() for t in trees), law_source=source, search=search, models=rows,
@@ -656,6 +664,7 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "mlp_equal": "MLP, one tanh layer, as many parameters as the symbolic tree",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_channels": "symbolic trees, one per channel on its own states",
+          "symbolic_tree_channels_dagger": "symbolic trees, one per channel + on-policy labels (DAgger)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "linear_tree": "linear tree",
           "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
@@ -671,8 +680,8 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree_channels", "symbolic_tree", "symbolic_tree_dagger",
-              "symbolic_tree_tightened_dagger", "symbolic_tree_oblique",
+    for m in ("mpc", "symbolic_tree_channels_dagger", "symbolic_tree_channels", "symbolic_tree",
+              "symbolic_tree_dagger", "symbolic_tree_tightened_dagger", "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
               "mlp_equal"):
         if m not in res["models"]:
