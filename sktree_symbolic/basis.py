@@ -22,6 +22,7 @@ import sympy
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
+from sympy.printing.str import StrPrinter
 
 from ._formula import parse_formula
 
@@ -76,6 +77,17 @@ ACCEPTED_FUNCTIONS = {
 
 The strings are read by a parser of that grammar alone (:mod:`sktree_symbolic._formula`):
 nothing in them is evaluated as Python."""
+
+class _FormulaPrinter(StrPrinter):
+    """sympy's string printer, writing ``Abs`` as ``abs``: a basis function's name is then
+    a string :class:`FunctionBasis` accepts (sympy prints every other accepted function
+    under its accepted name)."""
+
+    def _print_Abs(self, expr):
+        return f"abs({self._print(expr.args[0])})"
+
+
+_FORMULA_PRINTER = _FormulaPrinter()
 
 # The named constants a formula may use (printed as literals by every export).
 _CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
@@ -359,7 +371,7 @@ class SymbolicBasis(TransformerMixin, BaseEstimator):
                     f"{self.n_features_in_}."
                 )
             exprs = self.expressions(_feature_symbols(input_features))
-        return np.asarray([sympy.sstr(e) for e in exprs], dtype=object)
+        return np.asarray([_FORMULA_PRINTER.doprint(e) for e in exprs], dtype=object)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

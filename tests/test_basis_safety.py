@@ -464,3 +464,14 @@ def test_a_model_with_a_tampered_expression_refuses_to_compile_it(tmp_path, monk
             "expression belongs (was it altered after fit?); fit the basis again.")):
         tampered.predict(X)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_names_of_a_fitted_basis_are_formulas_it_accepts():
+    # basis_names_ once printed sympy's Abs(x0), which FunctionBasis refuses
+    X = np.linspace(0.1, 2.0, 20).reshape(-1, 2)
+    formulas = ["abs(x)", "x*exp(1/x)", "sqrt(x)", "abs(x - 1)**2", "erf(x)/(1 + abs(x))"]
+    names = list(FunctionBasis(formulas).fit(X).get_feature_names_out())
+    assert "abs(x0)" in names and not any("Abs" in n for n in names)
+    again = FunctionBasis([n.replace("x0", "x") for n in names if "x1" not in n and n != "1"])
+    np.testing.assert_allclose(again.fit(X[:, :1]).transform(X[:, :1]),
+                               FunctionBasis(formulas).fit(X[:, :1]).transform(X[:, :1]))
