@@ -67,12 +67,10 @@ from sktree_symbolic.basis import make_basis
 from sktree_symbolic.solvers import exact, greedy
 
 try:  # the script also runs as ``python benchmarks/exact_scaling.py``
-    from benchmarks._machine import machine_info
-    from benchmarks.peers import snap
+    from benchmarks._common import machine_info, snap
 except ImportError:  # pragma: no cover
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from _machine import machine_info
-    from peers import snap
+    from _common import machine_info, snap
 
 SPLIT_PENALTY = COEF_PENALTY = 2e-4
 COEF_BOUND = 100.0
