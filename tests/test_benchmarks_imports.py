@@ -11,6 +11,7 @@ import ast
 from pathlib import Path
 
 import pytest
+from _imports import import_cycles
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS = ROOT / "benchmarks"
@@ -51,35 +52,9 @@ def import_graph(folder):
     return {name: imported_names(src) & (set(sources) - {name}) for name, src in sources.items()}
 
 
-def find_cycle(graph):
-    """One import circle of ``graph`` as a list ``[a, b, ..., a]``, or None."""
-    state = {}
-
-    def visit(node, path):
-        state[node] = "open"
-        path.append(node)
-        for nxt in sorted(graph[node]):
-            if state.get(nxt) == "open":
-                return path[path.index(nxt):] + [nxt]
-            if nxt not in state:
-                cycle = visit(nxt, path)
-                if cycle:
-                    return cycle
-        state[node] = "done"
-        path.pop()
-        return None
-
-    for node in sorted(graph):
-        if node not in state:
-            cycle = visit(node, [])
-            if cycle:
-                return cycle
-    return None
-
-
 def test_the_cycle_finder_finds_a_circle_and_only_a_circle():
-    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
-    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+    assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert import_cycles({"a": {"b", "c"}, "b": {"c"}, "c": set()}) == []
     assert imported_names("def f():\n    try:\n        from benchmarks.peers import snap\n"
                           "    except ImportError:\n        import peers\n") == {"peers"}
 
@@ -87,8 +62,8 @@ def test_the_cycle_finder_finds_a_circle_and_only_a_circle():
 def test_no_import_circle_among_the_benchmarks():
     graph = import_graph(BENCHMARKS)
     assert "_common" in graph and graph["_common"] == set()  # the shared module imports no script
-    cycle = find_cycle(graph)
-    assert cycle is None, "benchmarks import each other in a circle: " + " -> ".join(cycle)
+    cycles = import_cycles(graph)
+    assert cycles == [], f"benchmarks import each other in a circle: {cycles}"
 
 
 @pytest.mark.parametrize("script", sorted(p.name for p in BENCHMARKS.glob("*.py")))
