@@ -120,7 +120,9 @@ def _pack_rows(rows, lo, hi, buf):
 
 
 @_jit
-def _table_get(keys, values, used, buf):
+def _table_slot(keys, used, buf):
+    """The slot holding the set ``buf`` (linear probing from its hash), else the free slot
+    that ends its probe sequence; and whether the set was found."""
     mask = keys.shape[0] - 1
     slot = np.int64(_hash(buf) & np.uint64(mask))
     words = buf.shape[0]
@@ -131,36 +133,29 @@ def _table_get(keys, values, used, buf):
                 same = False
                 break
         if same:
-            return values[slot]
+            return slot, True
         slot = (slot + 1) & mask
-    return np.nan
+    return slot, False
+
+
+@_jit
+def _table_get(keys, values, used, buf):
+    slot, found = _table_slot(keys, used, buf)
+    return values[slot] if found else np.nan
 
 
 @_jit
 def _table_put(keys, values, used, state, buf, value):
-    cap = keys.shape[0]
-    if 2 * (state[0] + 1) > cap:
+    if 2 * (state[0] + 1) > keys.shape[0]:
         used[:] = 0
         state[1] += state[0]
         state[0] = 0
-    mask = cap - 1
-    slot = np.int64(_hash(buf) & np.uint64(mask))
-    words = buf.shape[0]
-    while used[slot]:
-        same = True
-        for k in range(words):
-            if keys[slot, k] != buf[k]:
-                same = False
-                break
-        if same:
-            values[slot] = value
-            return
-        slot = (slot + 1) & mask
-    used[slot] = 1
-    for k in range(words):
-        keys[slot, k] = buf[k]
+    slot, found = _table_slot(keys, used, buf)
+    if not found:
+        used[slot] = 1
+        keys[slot, :] = buf
+        state[0] += 1
     values[slot] = value
-    state[0] += 1
 
 
 @_jit
