@@ -296,6 +296,8 @@ class WithDirection:
 def model_size(name, est, n_features, n_outputs):
     """Leaves, nonzero coefficients and parameters (splits count a feature and a threshold, a
     clipped law its finite clip bounds)."""
+    from sktree_symbolic.mpc.imitate import tree_size
+
     if name == "symbolic_tree_channels":
         parts = [model_size("symbolic_tree", e, len(f), 1) for e, f in zip(est.estimators_, est.features_,
                                                                            strict=True)]
@@ -304,21 +306,18 @@ def model_size(name, est, n_features, n_outputs):
         extra = isinstance(est, WithDirection)
         fitted = est.tree if extra else est
         tree = fitted.tree_
-        clip = getattr(fitted, "clip_bounds_", None)
-        n_clip = 0 if clip is None else int(np.isfinite(clip).sum())
         leaves = np.asarray(tree.children_left) < 0
         nnz = int(np.count_nonzero(np.asarray(tree.coef)[leaves]))
+        n_leaves, parameters = tree_size(fitted)  # the package's count of a law's parameters
         if np.any(getattr(tree, "is_oblique", False)):
             normals = np.asarray(tree.split_normal)[~leaves]
-            weights = int(np.count_nonzero(normals))
-            return dict(leaves=int(leaves.sum()), nonzero=nnz,
-                        parameters=nnz + weights + len(normals) + n_clip,
-                        oblique_splits=int(np.sum(np.count_nonzero(normals, axis=1) > 1)))
-        feat = np.asarray(tree.feature)[~leaves]
-        oblique = int(np.sum(feat >= n_features)) if extra else 0
-        # an oblique split costs its direction (n_features numbers) and a threshold
-        params = nnz + 2 * (len(feat) - oblique) + (n_features + 1) * oblique + n_clip
-        return dict(leaves=int(leaves.sum()), nonzero=nnz, parameters=params, oblique_splits=oblique)
+            oblique = int(np.sum(np.count_nonzero(normals, axis=1) > 1))
+        else:
+            oblique = int(np.sum(np.asarray(tree.feature)[~leaves] >= n_features)) if extra else 0
+            # a split on the added direction feature costs the direction (n_features numbers)
+            # and a threshold, where tree_size counts a feature and a threshold
+            parameters += (n_features - 1) * oblique
+        return dict(leaves=n_leaves, nonzero=nnz, parameters=parameters, oblique_splits=oblique)
     if name == "cart":
         t = est.tree_
         leaves = int(t.n_leaves)
