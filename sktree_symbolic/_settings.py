@@ -82,8 +82,8 @@ def solver_settings(model):
 
     The method's configuration object is validated here (errors name
     ``method.<field>`` or ``split_type.<field>``). Settings of the methods
-    that are not ``method`` (e.g. the MILP's solver when ``method="greedy"``
-    starts it with ``refine="milp"``) are their configs' defaults.
+    that are not ``method`` are their configs' defaults, except the MILP's
+    of ``method=Greedy(refine=MILP(...))``, which are that object's.
     ``max_thresholds`` is resolved for the greedy fit here and for the
     method that runs by :func:`for_method`.
     """
@@ -94,14 +94,15 @@ def solver_settings(model):
     if isinstance(split, ObliqueSplits):
         split.validate("split_type")
     greedy = config if isinstance(config, Greedy) else Greedy()
-    milp = config if isinstance(config, MILP) else MILP()
+    milp = (config if isinstance(config, MILP)
+            else greedy.refine if isinstance(greedy.refine, MILP) else MILP())
     oblique = split if isinstance(split, ObliqueSplits) else ObliqueSplits()
     return SolverSettings(
         solver=milp.solver, mip_gap=float(model.mip_gap), threads=_milp_threads(model.n_jobs),
         n_jobs=model.n_jobs, solver_options=milp.options, verbose=bool(model.verbose),
         max_thresholds=(GREEDY_AUTO_THRESHOLDS if model.max_thresholds == "auto"
                         else model.max_thresholds),
-        refine=greedy.refine, refine_depth=greedy.refine_depth,
+        refine=greedy.refine_method, refine_depth=greedy.refine_depth,
         screen_splits=greedy.screen_splits,
         split_type="axis" if split == "axis" else "oblique",
         max_split_features=oblique.max_features, split_margin=float(oblique.margin),

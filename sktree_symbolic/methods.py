@@ -73,56 +73,6 @@ class Exact(MethodConfig):
     name = "exact"
 
 
-class Greedy(MethodConfig):
-    """The greedy top-down fit, scored by the leaf LPs of the children.
-
-    Parameters
-    ----------
-    screen_splits : int or None, default=16
-        At a node of more than
-        :data:`~sktree_symbolic.solvers.greedy.SCREEN_MIN_SAMPLES` samples the
-        leaf LPs first score only the ``screen_splits`` candidate splits (all
-        features together) that a cheap fit of the two children ranks best
-        (:mod:`sktree_symbolic.solvers._screen`), then the next
-        ``2 screen_splits``, ``4 screen_splits``, ... while none improves on
-        the node's leaf, so a node stays a leaf only once every candidate was
-        scored. The split is always chosen by the leaf LPs. ``None`` scores
-        every candidate.
-    refine : {None, "exact", "milp"}, default=None
-        ``None``: the plain greedy tree. ``"exact"``: an exact lookahead over
-        ``refine_depth`` levels on the thinned thresholds, each threshold then
-        polished among its unthinned neighbours, and last the exact search
-        over all thresholds started from that tree for the rest of
-        ``time_limit`` (without a time limit, only where ``method="auto"``
-        would run the exact search); kept only where cheaper
-        (:mod:`sktree_symbolic.solvers.greedy`). ``"milp"``: the MILP on
-        HiGHS started from the greedy tree for the rest of ``time_limit``
-        (which it needs).
-    refine_depth : int or None, default=2
-        ``refine="exact"`` only: levels of the exact lookahead (clipped to
-        ``max_depth``); ``None`` is ``max_depth``.
-
-    Examples
-    --------
-    >>> from sktree_symbolic.methods import Greedy
-    >>> Greedy(screen_splits=8, refine="exact")
-    Greedy(refine='exact', screen_splits=8)
-    """
-
-    name = "greedy"
-
-    _parameter_constraints: dict = {
-        "screen_splits": [None, Interval(Integral, 1, None, closed="left")],
-        "refine": [None, StrOptions({"exact", "milp"})],
-        "refine_depth": [None, Interval(Integral, 1, None, closed="left")],
-    }
-
-    def __init__(self, screen_splits=16, refine=None, refine_depth=2):
-        self.screen_splits = screen_splits
-        self.refine = refine
-        self.refine_depth = refine_depth
-
-
 class MILP(MethodConfig):
     """The paper's mixed-integer linear program.
 
@@ -156,6 +106,72 @@ class MILP(MethodConfig):
     def __init__(self, solver="highs", options=None):
         self.solver = solver
         self.options = options
+
+
+class Greedy(MethodConfig):
+    """The greedy top-down fit, scored by the leaf LPs of the children.
+
+    Parameters
+    ----------
+    screen_splits : int or None, default=16
+        At a node of more than
+        :data:`~sktree_symbolic.solvers.greedy.SCREEN_MIN_SAMPLES` samples the
+        leaf LPs first score only the ``screen_splits`` candidate splits (all
+        features together) that a cheap fit of the two children ranks best
+        (:mod:`sktree_symbolic.solvers._screen`), then the next
+        ``2 screen_splits``, ``4 screen_splits``, ... while none improves on
+        the node's leaf, so a node stays a leaf only once every candidate was
+        scored. The split is always chosen by the leaf LPs. ``None`` scores
+        every candidate.
+    refine : {None, "exact", "milp"} or MILP, default=None
+        ``None``: the plain greedy tree. ``"exact"``: an exact lookahead over
+        ``refine_depth`` levels on the thinned thresholds, each threshold then
+        polished among its unthinned neighbours, and last the exact search
+        over all thresholds started from that tree for the rest of
+        ``time_limit`` (without a time limit, only where ``method="auto"``
+        would run the exact search); kept only where cheaper
+        (:mod:`sktree_symbolic.solvers.greedy`). ``"milp"``: the MILP on
+        HiGHS started from the greedy tree for the rest of ``time_limit``
+        (which it needs), with :class:`MILP`'s defaults; a :class:`MILP`
+        object, e.g. ``refine=MILP(options={"mip_rel_gap": 1e-3})``, is that
+        refinement with its solver and options (searchable as
+        ``method__refine__options``).
+    refine_depth : int or None, default=2
+        ``refine="exact"`` only: levels of the exact lookahead (clipped to
+        ``max_depth``); ``None`` is ``max_depth``.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.methods import Greedy
+    >>> Greedy(screen_splits=8, refine="exact")
+    Greedy(refine='exact', screen_splits=8)
+    >>> Greedy(refine=MILP(options={"mip_rel_gap": 1e-3}))
+    Greedy(refine=MILP(options={'mip_rel_gap': 0.001}))
+    """
+
+    name = "greedy"
+
+    def validate(self, prefix):
+        """Check every field, and a :class:`MILP` ``refine``'s as ``f"{prefix}.refine.<field>"``."""
+        super().validate(prefix)
+        if isinstance(self.refine, MILP):
+            self.refine.validate(f"{prefix}.refine")
+
+    @property
+    def refine_method(self):
+        """``refine`` as a method name (``"milp"`` for a :class:`MILP` object)."""
+        return "milp" if isinstance(self.refine, MILP) else self.refine
+
+    _parameter_constraints: dict = {
+        "screen_splits": [None, Interval(Integral, 1, None, closed="left")],
+        "refine": [None, StrOptions({"exact", "milp"}), MILP],
+        "refine_depth": [None, Interval(Integral, 1, None, closed="left")],
+    }
+
+    def __init__(self, screen_splits=16, refine=None, refine_depth=2):
+        self.screen_splits = screen_splits
+        self.refine = refine
+        self.refine_depth = refine_depth
 
 
 class ObliqueSplits(MethodConfig):

@@ -195,3 +195,32 @@ def test_a_box_as_array_is_the_box_of_the_training_data():
     assert as_array.prediction_bounds_certified_
     lo, hi = as_array.prediction_range_[0]
     assert -1e-6 <= lo and hi <= 0.8 + 1e-6
+
+
+def test_greedy_refines_with_the_milp_object_it_is_given(monkeypatch):
+    # Greedy(refine=MILP(...)): the refinement's solver and options are that object's, and
+    # reach the MILP stage of the fit; the string "milp" keeps MILP()'s defaults.
+    s = solver_settings(SymbolicTreeRegressor(method=Greedy(refine=MILP(options={"presolve": "off"}))))
+    assert (s.refine, s.solver, s.solver_options) == ("milp", "highs", {"presolve": "off"})
+    s = solver_settings(SymbolicTreeRegressor(method=Greedy(refine="milp")))
+    assert (s.refine, s.solver_options) == ("milp", None)
+    seen = _spy_settings(monkeypatch)
+    X, y = _data(n=16)
+    model = SymbolicTreeRegressor(max_depth=1, basis="linear", time_limit=20,
+                                  method=Greedy(refine=MILP(options={"presolve": "off"})))
+    model.set_params(method__refine__options={"presolve": "off", "mip_heuristic_effort": 0.1})
+    model.fit(X, y)
+    assert [stage.solver for stage in seen[0][0].stages] == ["greedy", "milp", "exact"]
+    assert seen[0][1].solver_options == {"presolve": "off", "mip_heuristic_effort": 0.1}
+    assert model.is_optimal_
+
+
+def test_a_refining_milp_objects_fields_are_checked_by_their_names():
+    X, y = _data()
+    with pytest.raises(InvalidParameterError, match=re.escape(
+            "The 'method.refine.solver' parameter of SymbolicTreeRegressor must be an instance of 'str'")):
+        SymbolicTreeRegressor(method=Greedy(refine=MILP(solver=3)), time_limit=5).fit(X, y)
+    message = "MILP(options=...): 'not_an_option' is not a HiGHS option"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        SymbolicTreeRegressor(max_depth=1, method=Greedy(refine=MILP(options={"not_an_option": 1})),
+                              time_limit=5).fit(X, y)

@@ -126,7 +126,7 @@ def test_the_exact_completion_is_decided_by_the_plan(large):
     ("auto", dict(solver="no_such_solver"), None,
      "method=MILP(solver='no_such_solver'): not available through Pyomo on this machine"),
     ("exact", dict(solver_options={"mip_max_nodez": 1}), None,
-     "solver_options: 'mip_max_nodez' is not a HiGHS option. Did you mean 'mip_max_nodes'"),
+     "MILP(options=...): 'mip_max_nodez' is not a HiGHS option. Did you mean 'mip_max_nodes'"),
 ])
 def test_what_cannot_run_is_refused_naming_the_argument(method, settings, time_limit, message):
     problem = _small(time_limit=time_limit, **settings)

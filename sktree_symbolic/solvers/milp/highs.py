@@ -79,23 +79,23 @@ def check_options(options, h=None, own=()):
             close = difflib.get_close_matches(name, _option_names(h), n=3, cutoff=0.5)
             hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
             raise ValueError(
-                f"solver_options: {name!r} is not a HiGHS option.{hint} The options are "
+                f"MILP(options=...): {name!r} is not a HiGHS option.{hint} The options are "
                 "listed at https://ergo-code.github.io/HiGHS/stable/options/definitions/."
             )
         if name in OWN_PARAMETERS and name not in own:
             raise ValueError(
-                f"solver_options: {name!r} is set from the estimator's parameter "
+                f"MILP(options=...): {name!r} is set from the estimator's parameter "
                 f"{OWN_PARAMETERS[name]!r}; set that instead."
             )
         expected = str(kind).rsplit(".", 1)[-1][1:].lower()
         if not _type_fits(value, kind):
             raise ValueError(
-                f"solver_options: HiGHS option {name!r} takes a value of type {expected}; got "
+                f"MILP(options=...): HiGHS option {name!r} takes a value of type {expected}; got "
                 f"{value!r} ({type(value).__name__})."
             )
         if h.setOptionValue(name, value) != highspy.HighsStatus.kOk:
             raise ValueError(
-                f"solver_options: HiGHS refuses {name}={value!r}: out of the option's range "
+                f"MILP(options=...): HiGHS refuses {name}={value!r}: out of the option's range "
                 "(see https://ergo-code.github.io/HiGHS/stable/options/definitions/)."
             )
     return h
