@@ -185,6 +185,17 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
         if deadline.expired():
             raise TimeoutError(f"worst_case_error: time limit of {time_limit} s reached.")
 
+    def record(e, xs, o, sign, p, r):
+        nonlocal best
+        side = 0 if sign < 0 else 1
+        per[o, side] = (min if sign < 0 else max)(per[o, side], e)
+        if best is None or sign * e > best[0]:
+            best = (sign * e, xs, o, sign, p, r)
+
+    def holding(candidates, xs, o, value):
+        # the piece the MILP chose: the one holding x with the MILP's output
+        return min(candidates, key=lambda q: (not q.region.contains(xs, 1e-7), abs(q.value(xs)[o] - value)))
+
     if method == "enumerate":
         for r in regions:
             for p in pieces:
@@ -200,56 +211,45 @@ def worst_case_error(law, mpc, *, region=None, explicit=None, method="enumerate"
                             break
                         if not sol.optimal:
                             raise RuntimeError(f"worst_case_error: an LP ended {sol.status!r}.")
-                        e = float(a @ sol.x + b)
-                        per[o, 0 if sign < 0 else 1] = (min if sign < 0 else max)(per[o, 0 if sign < 0
-                                                                                    else 1], e)
-                        if best is None or sign * e > best[0]:
-                            best = (sign * e, sol.x, o, sign, p, r)
-    elif method == "kkt":
-        lam_max, slack_max = _kkt_big_m(mpc, explicit)
-        for o in range(m):
-            for sign in (1, -1):
-                check_time()
-                model = MilpBuilder()
-                x, V, yt, zt = _kkt_model(model, mpc, explicit.domain, pieces, lam_max, slack_max)
-                sol = solve_program(model.program([(yt[o], sign), (V[o], -sign)]),
-                                    time_limit=deadline.remaining())
-                count += 1
-                if not sol.optimal:
-                    raise TimeoutError(f"worst_case_error: the KKT MILP ended {sol.status!r} "
-                                       f"(bound {sol.bound}).")
-                xs = sol.x[x]
-                p = pieces[int(np.argmax(sol.x[zt]))]
-                r = min(regions, key=lambda q: (not q.region.contains(xs, 1e-7),
-                                                abs(q.value(xs)[o] - mpc.u_ref[o] - sol.x[V[o]])))
-                e = float(sol.x[yt[o]] - mpc.u_ref[o] - sol.x[V[o]])
-                per[o, 0 if sign < 0 else 1] = e
-                if best is None or sign * e > best[0]:
-                    best = (sign * e, xs, o, sign, p, r)
+                        record(float(a @ sol.x + b), sol.x, o, sign, p, r)
     else:
-        for o in range(m):
-            for sign in (1, -1):
-                check_time()
-                model = MilpBuilder()
+        if method == "kkt":
+            lam_max, slack_max = _kkt_big_m(mpc, explicit)
+
+            def build(model, o, sign):
+                x, V, yt, zt = _kkt_model(model, mpc, explicit.domain, pieces, lam_max, slack_max)
+
+                def read(sol):
+                    xs, u_mpc = sol.x[x], mpc.u_ref[o] + sol.x[V[o]]
+                    return (xs, float(sol.x[yt[o]] - u_mpc), pieces[int(np.argmax(sol.x[zt]))],
+                            holding(regions, xs, o, u_mpc))
+
+                return [(yt[o], sign), (V[o], -sign)], read
+        else:
+            def build(model, o, sign):
                 x = model.add(mpc.n_states)
                 yt, _ = encode_pieces(model, x, pieces)
                 ym, _ = encode_pieces(model, x, regions)
-                sol = solve_program(model.program([(yt[o], sign), (ym[o], -sign)]),
-                                    time_limit=deadline.remaining())
+
+                def read(sol):
+                    xs = sol.x[x]
+                    return (xs, float(sol.x[yt[o]] - sol.x[ym[o]]), holding(pieces, xs, o, sol.x[yt[o]]),
+                            holding(regions, xs, o, sol.x[ym[o]]))
+
+                return [(yt[o], sign), (ym[o], -sign)], read
+
+        name = "the KKT MILP" if method == "kkt" else "the MILP"
+        for o in range(m):
+            for sign in (1, -1):
+                check_time()
+                model = MilpBuilder()
+                objective, read = build(model, o, sign)
+                sol = solve_program(model.program(objective), time_limit=deadline.remaining())
                 count += 1
                 if not sol.optimal:
-                    raise TimeoutError(f"worst_case_error: the MILP ended {sol.status!r} "
-                                       f"(bound {sol.bound}).")
-                xs = sol.x[x]
-                # the pieces the MILP chose: the ones holding x with the MILP's outputs
-                p = min(pieces, key=lambda q: (not q.region.contains(xs, 1e-7),
-                                               abs(q.value(xs)[o] - sol.x[yt[o]])))
-                r = min(regions, key=lambda q: (not q.region.contains(xs, 1e-7),
-                                                abs(q.value(xs)[o] - sol.x[ym[o]])))
-                e = float(sol.x[yt[o]] - sol.x[ym[o]])
-                per[o, 0 if sign < 0 else 1] = e
-                if best is None or sign * e > best[0]:
-                    best = (sign * e, xs, o, sign, p, r)
+                    raise TimeoutError(f"worst_case_error: {name} ended {sol.status!r} (bound {sol.bound}).")
+                xs, e, p, r = read(sol)
+                record(e, xs, o, sign, p, r)
     value, xs, o, sign, p, r = best
     return ErrorCertificate(
         value=float(value), bound=float(value), gap=0.0, state=np.asarray(xs), output=int(o),
