@@ -35,8 +35,32 @@ def __getattr__(name):
     if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name], __name__), name)
         globals()[name] = value
+        if name == "SymbolicTreeRegressor":
+            _warm_up(value)
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _warm_up(estimator):
+    """Load once, where the estimator is imported, what a process's first fit would load.
+
+    Without it the first fit of a process costs seconds more than the next
+    (docs/first_fit.md): numba's compiled kernels are loaded from its cache,
+    modules are imported on first use (the solvers', sympy's own lazy ones)
+    and first calls set up state (sympy's printers, HiGHS's MIP solver). A
+    fit of each method on four samples does all of that by the paths a fit
+    takes, so nothing a fit needs is left to its first call.
+    """
+    import warnings
+
+    import numpy as np
+
+    X = np.array([[1.0], [2.0], [3.0], [4.0]])
+    y = np.array([0.0, 1.0, 0.0, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the tiny fits' warnings are no user's concern
+        for method in ("exact", "greedy", "milp"):
+            estimator(max_depth=1, basis="paper", method=method).fit(X, y)
 
 
 def __dir__():
