@@ -3,12 +3,12 @@
 Each run is a fresh ``python`` process that times, in order:
 ``import sktree_symbolic`` (``import_pkg``), ``from sktree_symbolic import
 SymbolicTreeRegressor`` (``import_est``: the estimator's module and what it
-loads at import), then builds the problem's data (untimed), then the first
-``fit`` (``first``) and ``--warm`` more fits of a fresh estimator on the same
-data (``warm``: their median). The table gives, per problem, the medians over
-``--runs`` processes and ``first / warm`` of the medians. A user's script pays
-``import_est`` once, where it imports the estimator; the issue's promise is
-``first / warm <= 1.3``.
+loads at import; also its CPU seconds, steadier on a loaded machine), then
+builds the problem's data (untimed), then the first ``fit`` (``first``) and
+``--warm`` more fits of a fresh estimator on the same data (``warm``: their
+median). The table gives, per problem, the medians over ``--runs`` processes
+and ``first / warm`` of the medians. A user's script pays ``import_est`` once,
+where it imports the estimator; the issue's promise is ``first / warm <= 1.3``.
 
 Problems (``--problems``): ``paper-exact`` and ``paper-milp`` (the paper's
 reactor, 50 grid states, ``basis="paper"``, depth 2, ``coef_bound=100``, the
@@ -48,10 +48,10 @@ def _child(name, n_warm):
     import sktree_symbolic  # noqa: F401
 
     import_pkg = time.perf_counter() - start
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     from sktree_symbolic import SymbolicTreeRegressor
 
-    import_est = time.perf_counter() - start
+    import_est, import_est_cpu = time.perf_counter() - start, time.process_time() - cpu
     spec = PROBLEMS[name]
     if spec["data"] == "paper":
         from _common import cstr_grid_labels
@@ -73,7 +73,8 @@ def _child(name, n_warm):
 
     first, model = fit()
     warm = [fit()[0] for _ in range(n_warm)]
-    print(json.dumps(dict(problem=name, import_pkg=import_pkg, import_est=import_est, first=first,
+    print(json.dumps(dict(problem=name, import_pkg=import_pkg, import_est=import_est,
+                          import_est_cpu=import_est_cpu, first=first,
                           warm=statistics.median(warm), objective=float(model.objective_),
                           optimal=bool(model.is_optimal_))))
 
@@ -96,19 +97,20 @@ def main():
         _child(args.child, args.warm)
         return
     rows = []
-    print("| problem | import sktree_symbolic (s) | import estimator (s) | first fit (s) | warm fit (s) "
-          "| first / warm | optimal |")
-    print("|---|---|---|---|---|---|---|")
+    print("| problem | import sktree_symbolic (s) | import estimator (s) | its CPU (s) | first fit (s) "
+          "| warm fit (s) | first / warm | optimal |")
+    print("|---|---|---|---|---|---|---|---|")
     for name in args.problems:
         runs = [_run(name, args.warm) for _ in range(args.runs)]
         row = {key: statistics.median(r[key] for r in runs)
-               for key in ("import_pkg", "import_est", "first", "warm")}
+               for key in ("import_pkg", "import_est", "import_est_cpu", "first", "warm")}
         row.update(problem=name, ratio=row["first"] / row["warm"], optimal=all(r["optimal"] for r in runs),
                    runs=runs)
         rows.append(row)
         print(f"| {name} | {fmt(row['import_pkg'], '.3f')} | {fmt(row['import_est'], '.2f')} "
-              f"| {fmt(row['first'], '.3f')} | {fmt(row['warm'], '.3f')} | {fmt(row['ratio'], '.2f')} "
-              f"| {fmt(row['optimal'])} |", flush=True)
+              f"| {fmt(row['import_est_cpu'], '.2f')} | {fmt(row['first'], '.3f')} "
+              f"| {fmt(row['warm'], '.3f')} | {fmt(row['ratio'], '.2f')} | {fmt(row['optimal'])} |",
+              flush=True)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(dict(machine=machine_info(runs=args.runs, warm=args.warm), rows=rows), fh, indent=1)

@@ -57,6 +57,18 @@ summed as the routing rule sums them
 here are exactly the ones the fitted tree routes, and
 :func:`~sktree_symbolic._problem.unscale_tree` separates them.
 
+The tree's refinement
+---------------------
+A split is chosen for two leaves; the subtrees grown below it can make another
+hyperplane better (on a saturated slanted law a root split that is best for two
+leaves leaves a few samples of one face on the wrong side). :func:`refine_tree`
+(:meth:`ObliqueSplits.refine`) revisits every split of the grown tree, top
+down, with the rest of the tree fixed: each of its samples prefers the side
+whose subtree predicts it better, and the hyperplane separating them by their
+preferred sides (the widest margin, or the least hinge loss weighted by what
+the wrong side costs, an LP) replaces the split's when the tree, its leaves
+re-solved, costs less. It never raises the cost.
+
 What it costs and proves
 ------------------------
 A node of ``m`` samples and ``p`` features scores at most ``p + 3 p (p - 1)
@@ -80,8 +92,8 @@ from .._tree import Leaf, Split
 from ._screen import split_scores
 from ._search import SearchTimeout, improves, thin_thresholds
 
-__all__ = ["ObliqueSplits", "node_directions", "N_ANGLES", "TRIM", "MIN_GAP", "LP_PER_DIRECTION",
-           "REFINE_TOP"]
+__all__ = ["ObliqueSplits", "node_directions", "refine_tree", "N_ANGLES", "TRIM", "MIN_GAP",
+           "LP_PER_DIRECTION", "REFINE_TOP", "REFINE_ROUNDS"]
 
 N_ANGLES = 8
 """Angles per pair of features: ``k pi / N_ANGLES`` for ``k = 1 .. N_ANGLES - 1`` but the axes."""
@@ -95,6 +107,11 @@ REFINE_TOP = 3
 """Directions whose ``max_thresholds`` quantile thresholds the leaf LPs all score."""
 N_PIECE_SPLITS = 3
 """Best axis splits whose children's affine pieces give a direction."""
+REFINE_ROUNDS = 4
+"""Passes of :func:`refine_tree` over the tree's splits at most (it stops at a pass that
+changes nothing)."""
+SIDE_TOL = 1e-12
+"""Smallest difference of a sample's two errors (weighted, scaled units) that gives it a side."""
 
 
 def _sparsify(a, k):
@@ -395,6 +412,11 @@ class ObliqueSplits:
 
     def __init__(self, problem, leaves):
         self.scorer = _Scorer(problem, leaves, problem.deadline)
+        self.leaves = leaves
+
+    def refine(self, root):
+        """``(root, stopped)``: the grown tree with its hyperplanes refined (:func:`refine_tree`)."""
+        return refine_tree(self.scorer.problem, self.leaves, root, self.scorer.problem.deadline)
 
     def __call__(self, leaf, level):
         scorer = self.scorer
@@ -407,3 +429,194 @@ class ObliqueSplits:
                        for rows in (left, right))
         return (Split(feature=0, threshold=threshold, normal=normal, samples=leaf.samples,
                       left=left, right=right), True, stopped)
+
+
+# ------------------------------------------------------------------ the tree's refinement
+# A greedy split is chosen for two leaves; the subtrees grown below it can make another
+# hyperplane better. Tree alternating optimisation (Carreira-Perpinan and Tavallali, 2018): fix
+# everything but one split; each of its samples then has a preferred side (the one whose
+# subtree, as it is, predicts it better), and the split's best hyperplane is the one that
+# separates the samples by their preferred sides, each weighted by what the wrong side costs
+# it. The weighted hinge loss of that separation is an LP; its hyperplane is kept when the
+# tree, its leaves re-solved, costs less.
+
+
+def _leaf_errors(lp, coef, rows):
+    """Weighted absolute error of every sample of ``rows`` under one leaf's coefficients."""
+    pred = lp.Phi[rows] @ coef.T
+    return (np.abs(lp.Y[rows] - pred) * lp.output_weight).sum(axis=1) * lp.sample_weight[rows]
+
+
+def _separating_hyperplane(X, side, weight, cols, margin):
+    """``(a, b)``, ``a`` on ``cols`` with every weight in ``[-1, 1]`` (the oblique MILP's
+    normals): the hyperplane ``a'x = b`` that separates the samples by ``side`` (+1 right,
+    -1 left) with the widest margin when they are separable by more than ``margin``, else
+    the one of least weighted hinge loss ``sum_i weight_i max(0, margin - side_i (a'x_i -
+    b))``; ``None`` if an LP fails or ``a`` is zero.
+
+    The widest margin matters: a hinge-loss optimum sits on a vertex that passes as close
+    to the samples as the loss allows, and the threshold would then fall within a sample
+    gap narrower than ``split_margin``.
+    """
+    from scipy import sparse
+    from scipy.optimize import linprog
+
+    m, q = len(X), len(cols)
+    signed = sparse.csr_matrix(-side[:, None] * X[:, cols])
+    # widest margin: max delta subject to side_i (a'x_i - b) >= delta
+    A = sparse.hstack([signed, sparse.csr_matrix(side[:, None]), sparse.csr_matrix(np.ones((m, 1)))],
+                      format="csr")
+    bounds = [(-1.0, 1.0)] * q + [(-(q + 1.0), q + 1.0), (None, 1.0)]
+    res = linprog(np.concatenate([np.zeros(q + 1), [-1.0]]), A_ub=A, b_ub=np.zeros(m), bounds=bounds,
+                  method="highs")
+    if res.status == 0 and res.x[-1] > margin:
+        x = res.x
+    else:  # not separable by the margin: least weighted hinge loss;  -side_i (a'x_i - b) - xi_i <= -margin
+        A = sparse.hstack([signed, sparse.csr_matrix(side[:, None]), -sparse.identity(m, format="csr")],
+                          format="csr")
+        bounds = [(-1.0, 1.0)] * q + [(-(q + 1.0), q + 1.0)] + [(0, None)] * m
+        res = linprog(np.concatenate([np.zeros(q + 1), weight / weight.sum()]), A_ub=A,
+                      b_ub=np.full(m, -margin), bounds=bounds, method="highs")
+        if res.status != 0:
+            return None
+        x = res.x
+    if not np.any(x[:q]):
+        return None
+    a = np.zeros(X.shape[1])
+    a[cols] = x[:q]
+    return a, float(x[q])
+
+
+class _Refiner:
+    """:func:`refine_tree`'s state: the problem, the leaf costs and every leaf's coefficients."""
+
+    def __init__(self, problem, leaves, deadline):
+        self.problem = problem
+        self.leaves = leaves
+        self.lp = leaves.leaf_problem
+        self.deadline = deadline
+        self.lam = float(problem.split_penalty)
+        self.gap = max(MIN_GAP, float(problem.settings.split_margin))
+        self.k = int(problem.settings.max_split_features)
+        self._coef = {}
+
+    def mask(self, rows):
+        mask = np.zeros(self.problem.n_samples, dtype=bool)
+        mask[rows] = True
+        return mask
+
+    def coef(self, leaf):
+        key = leaf.samples.tobytes()
+        if key not in self._coef:
+            self._coef[key] = self.lp.solve(leaf.samples)[1]
+        return self._coef[key]
+
+    def errors(self, node, rows):
+        """The error of each of ``rows`` routed through ``node`` as it is (leaves unchanged)."""
+        if isinstance(node, Leaf):
+            return _leaf_errors(self.lp, self.coef(node), rows)
+        right = self.problem.X[rows] @ node.normal >= node.threshold
+        out = np.empty(len(rows))
+        out[~right] = self.errors(node.left, rows[~right])
+        out[right] = self.errors(node.right, rows[right])
+        return out
+
+    def cost(self, node):
+        if isinstance(node, Leaf):
+            return node.cost
+        return self.lam + self.cost(node.left) + self.cost(node.right)
+
+    def route(self, node, rows):
+        """``node`` with its splits kept and ``rows`` (not empty) routed through it, leaves
+        re-solved; a split whose samples all go one way is replaced by that side (the tree
+        loses a split); ``None`` if a split separates two samples closer than the split
+        margin."""
+        if isinstance(node, Leaf):
+            return Leaf(samples=rows, cost=float(self.leaves.cost(self.mask(rows), deadline=self.deadline)))
+        go = self.problem.X[rows] @ node.normal >= node.threshold
+        if go.all():
+            return self.route(node.right, rows)
+        if not go.any():
+            return self.route(node.left, rows)
+        return self.split(node.normal, node.threshold, rows, node.left, node.right)
+
+    def split(self, normal, threshold, rows, left, right):
+        proj = self.problem.X[rows] @ normal
+        go = proj >= threshold
+        if go.all() or not go.any() or proj[go].min() - proj[~go].max() < self.gap:
+            return None
+        new_left = self.route(left, rows[~go])
+        new_right = None if new_left is None else self.route(right, rows[go])
+        if new_right is None:
+            return None
+        return Split(feature=0, threshold=float(threshold), normal=normal, samples=rows,
+                     left=new_left, right=new_right)
+
+    def improve(self, node):
+        """``node`` with a better hyperplane for its subtrees as they are, or ``node``."""
+        rows = node.samples
+        d = self.errors(node.left, rows) - self.errors(node.right, rows)  # > 0: right is better
+        care = np.abs(d) > SIDE_TOL
+        if not care.any():
+            return node
+        X = self.problem.X
+        cols = [f for f in self.problem.splittable if np.ptp(X[rows, f]) > 0]
+        if len(cols) > self.k:  # stay on the normal's own features (at most max_split_features)
+            cols = [f for f in cols if node.normal[f] != 0]
+        # the margin of the normal of unit length is at least split_margin
+        found = _separating_hyperplane(X[rows[care]], np.sign(d[care]), np.abs(d[care]), cols,
+                                       self.gap * np.sqrt(len(cols)))
+        if found is None:
+            return node
+        a, b = found
+        norm = np.linalg.norm(a)
+        normal = _sparsify(a, self.k)
+        if normal is None:
+            return node
+        # thresholds between consecutive projections, the ones nearest the LP's offset
+        v = np.unique(X[rows] @ normal)
+        mids = 0.5 * (v[1:] + v[:-1])[np.diff(v) >= self.gap]
+        if mids.size == 0:
+            return node
+        best, best_cost = node, self.cost(node)
+        for t in mids[np.argsort(np.abs(mids - b / norm), kind="stable")[:2]]:
+            candidate = self.split(normal, t, rows, node.left, node.right)
+            if candidate is not None and improves(self.cost(candidate), best_cost):
+                best, best_cost = candidate, self.cost(candidate)
+        return best
+
+    def visit(self, node):
+        """One pass over ``node``'s subtree, top down; ``(node, changed)``."""
+        if isinstance(node, Leaf):
+            return node, False
+        new = self.improve(node)
+        changed = new is not node
+        new.left, changed_left = self.visit(new.left)
+        new.right, changed_right = self.visit(new.right)
+        return new, changed or changed_left or changed_right
+
+
+def refine_tree(problem, leaves, root, deadline=None):
+    """The greedy tree ``root`` with its hyperplanes refined, and whether the deadline stopped it.
+
+    Tree alternating optimisation of the splits (comment above): top down, every split's
+    hyperplane is replaced by the weighted separation of its samples' preferred sides when
+    the tree, its leaves re-solved on the new sets, costs less (by
+    :func:`~sktree_symbolic.solvers._search.improves`); at most :data:`REFINE_ROUNDS`
+    passes, stopping at one that changes nothing. The tree's cost never rises; its
+    splits are kept but for those left with samples on one side only, which go.
+    Normals are in scaled units, with at most ``max_split_features`` weights (the
+    features of the split's own normal when there are more), thresholds between
+    samples at least ``split_margin`` apart.
+    """
+    if isinstance(root, Leaf):
+        return root, False
+    refiner = _Refiner(problem, leaves, deadline)
+    try:
+        for _ in range(REFINE_ROUNDS):
+            root, changed = refiner.visit(root)
+            if not changed:
+                break
+    except SearchTimeout:  # every tree the pass built is whole; the last kept one stands
+        return root, True
+    return root, False

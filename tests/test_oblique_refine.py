@@ -1,0 +1,109 @@
+"""The refinement of an oblique greedy tree's hyperplanes (solvers/_oblique.py, refine_tree)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sktree_symbolic._problem import SolverSettings, TreeProblem
+from sktree_symbolic._tree import Leaf, leaves_of
+from sktree_symbolic.basis import PolynomialBasis
+from sktree_symbolic.solvers import greedy
+from sktree_symbolic.solvers._oblique import _separating_hyperplane, refine_tree
+from sktree_symbolic.solvers._search import LeafCache
+
+GRID = np.linspace(-1, 1, 13)
+X_GRID = np.array([(a, b) for a in GRID for b in GRID])
+
+# y = clip(a'x + b, lo, hi) on the 13 x 13 grid: each exactly a depth-2 oblique tree with
+# affine leaves. The plain greedy growth misses the first three (measured MAE 3.0e-4,
+# 1.5e-5, 1.6e-4 with these settings): the root's split is the best for two leaves, and
+# puts a few samples of one face on the wrong side of the subtrees grown below it.
+SLANTED = [
+    ((0.8, 0.5), 0.1, -0.5, 0.5),
+    ((0.3329025913803601, 1.3910397824333345), 0.29705790314119446, -0.7693662049626593,
+     0.4760270835854577),
+    ((0.538182500265732, 1.0111433832252872), 0.2796372484704421, -0.5373391053370742,
+     0.35531875590255935),
+    ((-1.2, 0.8), 0.05, -0.5, 0.5),
+    ((0.7, -1.3), 0.2, -0.6, 0.3),
+]
+
+
+def _problem(X, y, lc=0.0, lm=0.0):
+    Phi = PolynomialBasis(degree=1).fit_transform(X)
+    w = np.full(len(y), 1.0 / len(y))
+    return TreeProblem.from_user(X, Phi, y.reshape(len(y), -1), w, np.ones(1), 2, lc, lm, (-50.0, 50.0),
+                                 settings=SolverSettings(split_type="oblique"))
+
+
+def _cost(node, lam):
+    if isinstance(node, Leaf):
+        return node.cost
+    return lam + _cost(node.left, lam) + _cost(node.right, lam)
+
+
+def _check_routing(node, X, margin, k):
+    """Every split routes its samples to its children's, separated by the margin."""
+    if isinstance(node, Leaf):
+        return
+    proj = X[node.samples] @ node.normal
+    right = proj >= node.threshold
+    np.testing.assert_array_equal(np.sort(node.samples[right]), np.sort(node.right.samples))
+    np.testing.assert_array_equal(np.sort(node.samples[~right]), np.sort(node.left.samples))
+    assert proj[right].min() - proj[~right].max() >= margin
+    assert np.count_nonzero(node.normal) <= k
+    _check_routing(node.left, X, margin, k)
+    _check_routing(node.right, X, margin, k)
+
+
+@pytest.mark.parametrize("law", range(len(SLANTED)))
+def test_refined_greedy_tree_holds_the_slanted_law_exactly(law):
+    a, b, lo, hi = SLANTED[law]
+    y = np.clip(X_GRID @ np.array(a) + b, lo, hi)
+    problem = _problem(X_GRID, y)
+    root, _ = greedy.solve(problem)
+    plain = _cost(root, 0.0)
+    if law < 3:
+        assert plain > 1e-6  # what the refinement is for
+    refined, stopped = refine_tree(problem, LeafCache(problem.leaf_problem()), root)
+    assert not stopped
+    # no penalty: the cost is the scaled training MAE, zero for the law itself
+    assert _cost(refined, 0.0) < 1e-10
+    _check_routing(refined, problem.X, problem.settings.split_margin, 2)
+    assert sorted(np.concatenate([leaf.samples for leaf in leaves_of(refined)]).tolist()) == list(range(169))
+
+
+def test_refinement_never_raises_the_cost_of_a_noisy_tree():
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-1, 1, (120, 2))
+    y = np.where(X @ [0.6, 0.8] > 0.1, 1 - X[:, 0], 0.3 * X[:, 1]) + 0.1 * rng.normal(size=120)
+    problem = _problem(X, y, lc=1e-3, lm=1e-3)
+    root, report = greedy.solve(problem)
+    refined, _ = refine_tree(problem, LeafCache(problem.leaf_problem()), root)
+    assert _cost(refined, problem.split_penalty) <= report.objective * (1 + 1e-12)
+    _check_routing(refined, problem.X, problem.settings.split_margin, 2)
+
+
+def test_separating_hyperplane_takes_the_widest_margin_then_the_least_hinge_loss():
+    X = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]])
+    side = np.array([-1.0, -1.0, 1.0, 1.0])
+    a, b = _separating_hyperplane(X, side, np.ones(4), [0, 1], 1e-4)
+    # the widest margin with weights in [-1, 1]: x0 = 1/2, margin 1/2
+    np.testing.assert_allclose(a, [1.0, 0.0], atol=1e-9)
+    assert b == pytest.approx(0.5, abs=1e-9)
+    # one light sample deep on the wrong side: not separable; the least weighted hinge loss,
+    # checked against a brute-force search over a grid of hyperplanes
+    X = np.vstack([X, [0.1, 0.5]])
+    side = np.array([-1.0, -1.0, 1.0, 1.0, 1.0])
+    weight = np.array([1.0, 1.0, 1.0, 1.0, 0.1])
+    margin = 0.1
+
+    def loss(a, b):
+        return (weight * np.maximum(0.0, margin - side * (X @ a - b))).sum()
+
+    a, b = _separating_hyperplane(X, side, weight, [0, 1], margin)
+    assert np.abs(a).max() <= 1 + 1e-12
+    grid = np.linspace(-1, 1, 41)
+    brute = min(loss(np.array([u, v]), c) for u in grid for v in grid for c in np.linspace(-3, 3, 121))
+    assert loss(a, b) <= brute + 1e-9
