@@ -42,6 +42,16 @@ bound is a bound over those trees. The normal's scale is free within the
 box (the fitted tree's normal is rescaled to unit Euclidean length in the
 user's units by :func:`~sktree_symbolic._problem.unscale_tree`).
 
+Symmetry: the split :math:`(a_n, b_n)` with its two subtrees swapped and
+:math:`(-a_n, \mu - b_n)` routes every sample as before (left samples at least
+:math:`\mu` below, right ones at or above), so every tree has a twin at
+each split; the model keeps the one with :math:`a_{f_0 n} \ge 0` on the first
+splittable feature :math:`f_0` (:math:`b_n \le K' + \mu` then), and a start
+tree is mirrored to it (:func:`.tree_ids.canonical_tree`). On a saturated
+slanted law on a 13 x 13 grid (depth 2, started from the refined oblique
+greedy tree) this closed the gap in 30 s, where without it the gap was
+still 0.49 after 40 s (docs/oblique.md).
+
 The sparsity binaries are needed only when :math:`K < F`; with :math:`K \ge
 F` they are still there (one row per node), which costs little at the sizes
 the MILP takes.
@@ -170,8 +180,11 @@ def build_model(problem, upper_objective=None, depth=None):
     model.lower[a], model.upper[a], model.integrality[a] = -1.0, 1.0, 0
     s = slice(model.offset["s"], model.offset["s"] + n_a)
     model.lower[s], model.upper[s], model.integrality[s] = 0.0, 1.0, 1
+    # symmetry: a split (a, b) and its mirror (-a, mu - b), subtrees swapped, are the same
+    # tree; the mirror's weight on the first feature is kept non-negative (so b reaches K' + mu)
+    model.lower[model.col_a(0, np.arange(1, model.n_internal + 1))] = 0.0
     b = model.col_b(np.arange(1, model.n_internal + 1))
-    model.lower[b], model.upper[b] = -float(model.k), float(model.k)
+    model.lower[b], model.upper[b] = -float(model.k), float(model.k) + model.margin
     model.rows = [family(model) for family in (hierarchy_rows, support_rows, assignment_rows,
                                                routing_rows, coefficient_activation_rows,
                                                error_rows)]

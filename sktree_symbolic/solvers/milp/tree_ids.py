@@ -73,7 +73,8 @@ def _rotate_canonical(node):
 
 
 def canonical_tree(model, root):
-    """``root`` in the model's canonical form: no empty sides, and (1b) with one feature.
+    """``root`` in the model's canonical form: no empty sides, (1b) with one feature, and
+    in the oblique model no split with a negative weight on the first splittable feature.
 
     The leaves' placement at the left-most terminal node below them is done by
     :func:`start_vector`; (9) then holds because a tree routes by thresholds.
@@ -81,7 +82,25 @@ def canonical_tree(model, root):
     root = _prune_empty(root)
     if model.one_feature:
         root = _rotate_canonical(root)
+    if _is_oblique(model):
+        root = _mirror_oblique(root, model.splittable[0])
     return root
+
+
+def _mirror_oblique(node, first):
+    """The same tree with every oblique split's weight on feature ``first`` made non-negative.
+
+    ``normal . x >= t`` and ``-normal . x >= -t`` with the sides swapped route alike (no
+    sample lies on a threshold); the oblique model keeps only the first
+    (:func:`.oblique.build_model`'s symmetry bound ``a_{first, n} >= 0``).
+    """
+    if isinstance(node, Leaf):
+        return node
+    left, right = _mirror_oblique(node.left, first), _mirror_oblique(node.right, first)
+    if node.normal is not None and node.normal[first] < 0:
+        return replace(node, normal=-np.asarray(node.normal), threshold=-node.threshold, left=right,
+                       right=left)
+    return replace(node, left=left, right=right)
 
 
 # ------------------------------------------------------------------ tree -> columns
