@@ -111,3 +111,77 @@ def test_mip_gap_zero_is_proven_optimal_without_warning():
     reference = problem.scaling.objective_to_user(_reference_depth1(problem))
     assert model.objective_ == pytest.approx(reference, abs=1e-9)
     assert model.tree_.is_oblique[0]  # the optimum needs the slanted split
+
+
+def _random_oblique_tree(rng, X, samples, depth):
+    """A tree of random hyperplanes (any signs) through the samples' projections."""
+    from sktree_symbolic._tree import Leaf, Split
+
+    if depth == 0 or len(samples) < 4:
+        return Leaf(samples=samples)
+    normal = rng.normal(size=2)
+    normal /= np.abs(normal).max()
+    proj = np.unique(X[samples] @ normal)
+    gaps = np.flatnonzero(np.diff(proj) > 1e-3)
+    if gaps.size == 0:
+        return Leaf(samples=samples)
+    k = gaps[rng.integers(gaps.size)]
+    threshold = 0.5 * (proj[k] + proj[k + 1])
+    right = X[samples] @ normal >= threshold
+    return Split(feature=0, threshold=threshold, normal=normal, samples=samples,
+                 left=_random_oblique_tree(rng, X, samples[~right], depth - 1),
+                 right=_random_oblique_tree(rng, X, samples[right], depth - 1))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_every_oblique_tree_maps_to_a_start_within_the_symmetry_bound(seed):
+    """The model keeps a[first feature] >= 0 (the mirror of a split is the same tree): every
+    tree, whatever its normals' signs, becomes a feasible start with the same partition."""
+    from sktree_symbolic._tree import leaves_of
+    from sktree_symbolic.solvers.milp import formulation, oblique, tree_ids
+
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, (24, 2))
+    problem = _problem(X, np.sin(3 * X[:, 0]) + X[:, 1], depth=2)
+    model = oblique.build_model(problem)
+    first = model.col_a(0, np.arange(1, model.n_internal + 1))
+    assert (model.lower[first] == 0).all()
+    tree = _random_oblique_tree(rng, problem.X, np.arange(24), 2)
+    canon = tree_ids.canonical_tree(model, tree)
+    x, _ = tree_ids.start_vector(model, canon, problem.leaf_problem())
+    assert formulation.infeasibilities(model, x) == []
+    parts = sorted(tuple(sorted(leaf.samples)) for leaf in leaves_of(tree))
+    assert sorted(tuple(sorted(leaf.samples)) for leaf in leaves_of(canon)) == parts
+    if tree.normal is not None and tree.normal[0] < 0:  # the tree as given breaks the bound
+        raw, _ = tree_ids.start_vector(model, tree, problem.leaf_problem())
+        assert "column bounds" in formulation.infeasibilities(model, raw)
+
+
+@pytest.mark.slow
+def test_a_saturated_slanted_law_on_a_13_by_13_grid_is_certified():
+    """Issue 23, item 7: y = clip(0.8 x0 + 0.5 x1 + 0.1, -0.5, 0.5), exactly a depth-2 oblique
+    tree. The MILP started from the refined greedy tree proves it optimal (29 s here, run to
+    the end: no time limit); the optimum is the law's own tree of three leaves, whose cost
+    (penalties only: no error) is computed here from its pieces."""
+    from sktree_symbolic._tree import Leaf, Split
+    from sktree_symbolic.solvers import greedy
+    from sktree_symbolic.solvers._oblique import refine_tree
+    from sktree_symbolic.solvers._search import LeafCache
+
+    g = np.linspace(-1, 1, 13)
+    X = np.array([(a, b) for a in g for b in g])
+    drive = X @ [0.8, 0.5] + 0.1
+    y = np.clip(drive, -0.5, 0.5)
+    problem = _problem(X, y, depth=2, lc=1e-4, lm=1e-4, mip_gap=1e-6)
+    lp = problem.leaf_problem()
+    seed, _ = greedy.solve(problem)
+    start, _ = refine_tree(problem, LeafCache(lp), seed)
+    root, report = milp.solve(problem, start=start)
+    assert report.is_optimal
+    # the law's tree: the upper face, then the lower one; each leaf's cost by its own LP
+    hi, lo = np.flatnonzero(drive >= 0.5), np.flatnonzero(drive <= -0.5)
+    band = np.flatnonzero((drive > -0.5) & (drive < 0.5))
+    law = 2 * problem.split_penalty + sum(lp.solve(s)[0] for s in (hi, lo, band))
+    assert report.objective == pytest.approx(law, rel=1e-6)
+    assert report.bound >= law * (1 - 1e-5)
+    assert isinstance(root, Split) and not isinstance(root, Leaf)
