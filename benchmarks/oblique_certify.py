@@ -1,0 +1,94 @@
+"""Issue 23, item 7: saturated slanted laws on a 13 x 13 grid, greedy and certified.
+
+Each law ``y = clip(a'x + b, lo, hi)`` on the grid of ``[-1, 1]^2`` is exactly a
+depth-2 oblique tree with affine leaves. Per law: the training MAE of the plain
+oblique greedy growth (``solvers.greedy.solve``) and of its tree after
+``solvers._oblique.refine_tree``; then the oblique MILP started from the refined
+tree with ``--time-limit`` seconds: its time, objective, bound and gap. Penalties
+``split_penalty = coef_penalty = 1e-4`` (on the mean error), linear leaves,
+coefficient bound 50.
+
+Usage::
+
+    python benchmarks/oblique_certify.py [--laws A C D R24] [--time-limit 120] [--out oblique_certify.json]
+"""
+
+import argparse
+import dataclasses
+import json
+import time
+
+import numpy as np
+from _common import fmt, machine_info
+
+from sktree_symbolic._problem import Deadline, SolverSettings, TreeProblem
+from sktree_symbolic._tree import Leaf
+from sktree_symbolic.basis import PolynomialBasis
+from sktree_symbolic.solvers import greedy, milp
+from sktree_symbolic.solvers._oblique import refine_tree
+from sktree_symbolic.solvers._search import LeafCache
+
+LAWS = {
+    "A": ((0.8, 0.5), 0.1, -0.5, 0.5),
+    "C": ((-1.2, 0.8), 0.05, -0.5, 0.5),
+    "D": ((0.7, -1.3), 0.2, -0.6, 0.3),
+    "R24": ((0.538182500265732, 1.0111433832252872), 0.2796372484704421, -0.5373391053370742,
+            0.35531875590255935),
+}
+"""``(a, b, lo, hi)``; ``R24`` is one of a seeded family the plain growth missed."""
+
+
+def _mae(node, problem):
+    """Training MAE (user units) of a tree of scaled-unit splits, each leaf re-solved."""
+    lp = problem.leaf_problem()
+    err = 0.0
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        if isinstance(n, Leaf):
+            _, coef = lp.solve(n.samples)
+            err += np.abs(lp.Y[n.samples, 0] - lp.Phi[n.samples] @ coef[0]).sum()
+        else:
+            stack += [n.left, n.right]
+    return err / problem.n_samples * float(problem.scaling.y_scale[0])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--laws", nargs="+", default=list(LAWS), choices=list(LAWS))
+    parser.add_argument("--time-limit", type=float, default=120.0)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    g = np.linspace(-1, 1, 13)
+    X = np.array([(u, v) for u in g for v in g])
+    Phi = PolynomialBasis(degree=1).fit_transform(X)
+    w = np.full(len(X), 1.0 / len(X))
+    rows = []
+    print("| law | greedy MAE | refined MAE | MILP s | objective | bound | gap | optimal |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in args.laws:
+        a, b, lo, hi = LAWS[name]
+        y = np.clip(X @ np.array(a) + b, lo, hi)
+        problem = TreeProblem.from_user(X, Phi, y[:, None], w, np.ones(1), 2, 1e-4, 1e-4, (-50.0, 50.0),
+                                        settings=SolverSettings(split_type="oblique"))
+        seed, _ = greedy.solve(problem)
+        start, _ = refine_tree(problem, LeafCache(problem.leaf_problem()), seed)
+        timed = dataclasses.replace(problem, deadline=Deadline(args.time_limit))
+        t0 = time.perf_counter()
+        _, report = milp.solve(timed, start=start)
+        seconds = time.perf_counter() - t0
+        gap = None if report.bound is None else (report.objective - report.bound) / report.objective
+        row = dict(law=name, greedy_mae=_mae(seed, problem), refined_mae=_mae(start, problem),
+                   seconds=seconds, objective=report.objective, bound=report.bound, gap=gap,
+                   optimal=bool(report.is_optimal))
+        rows.append(row)
+        print(f"| {name} | {fmt(row['greedy_mae'], '.2g')} | {fmt(row['refined_mae'], '.2g')} "
+              f"| {fmt(seconds, '.1f')} | {fmt(report.objective, '.6g')} | {fmt(report.bound, '.6g')} "
+              f"| {fmt(gap, '.2g')} | {fmt(row['optimal'])} |", flush=True)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(dict(machine=machine_info(time_limit=args.time_limit), rows=rows), fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
