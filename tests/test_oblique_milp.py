@@ -185,3 +185,16 @@ def test_a_saturated_slanted_law_on_a_13_by_13_grid_is_certified():
     assert report.objective == pytest.approx(law, rel=1e-6)
     assert report.bound >= law * (1 - 1e-5)
     assert isinstance(root, Split) and not isinstance(root, Leaf)
+
+
+@pytest.mark.slow
+def test_the_estimator_certifies_the_slanted_law_on_the_grid():
+    """The same law through SymbolicTreeRegressor(method="milp") (seeded by the oblique
+    greedy fit, no time limit): proven optimal and exact on the grid."""
+    g = np.linspace(-1, 1, 13)
+    X = np.array([(a, b) for a in g for b in g])
+    y = np.clip(X @ [0.8, 0.5] + 0.1, -0.5, 0.5)
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="milp", split_type="oblique",
+                                  coef_penalty=1e-4, split_penalty=1e-4).fit(X, y)
+    assert model.is_optimal_
+    assert np.abs(model.predict(X) - y).mean() < 1e-9
