@@ -17,6 +17,8 @@ pytest.importorskip("numba")
 # ``from sktree_symbolic import SymbolicTreeRegressor``, then after one fit of each method.
 _PROBE = r"""
 import json, sys
+import sktree_symbolic
+bare = sorted(m for m in ("numba", "sklearn", "sympy", "highspy", "scipy") if m in sys.modules)
 import numpy as np
 import numba
 from sktree_symbolic import SymbolicTreeRegressor
@@ -39,6 +41,7 @@ for depth, method, n in ((2, "exact", 60), (3, "greedy", 60), (1, "milp", 20)):
                           coef_penalty=1e-3).fit(X[:n], y[:n])
 after = state()
 print(json.dumps(dict(
+    bare=bare,
     loaded=sum(map(len, before.values())),
     new={k: [s for s in after[k] if s not in before[k]] for k in after if after[k] != before[k]},
     misses=sum(sum(d.stats.cache_misses.values()) for d in dispatchers().values()),
@@ -59,7 +62,8 @@ def test_importing_the_estimator_loads_every_kernel_and_module_a_fit_uses():
     record = _probe()
     if record["misses"]:  # a cold cache (a fresh install) compiled them: now it is warm
         record = _probe()
-    assert record["loaded"] > 0  # the import loaded the compiled kernels
+    assert record["bare"] == []  # ``import sktree_symbolic`` alone stays light (the mpc workers)
+    assert record["loaded"] > 0  # the import of the estimator loaded the compiled kernels
     # a fit of each method then neither compiles nor loads a kernel signature ...
     assert record["new"] == {}
     # ... every signature came from numba's disk cache (none compiled in the process) ...
