@@ -50,7 +50,16 @@ def _warm_up(estimator):
     and first calls set up state (sympy's printers, HiGHS's MIP solver). A
     fit of each method on four samples does all of that by the paths a fit
     takes, so nothing a fit needs is left to its first call.
+
+    ``SKTREE_SYMBOLIC_WARM_UP=0`` in the environment skips it (the first fit
+    then pays). A warm-up that fails is skipped too: the estimator stays
+    importable, and the user's own fit raises the real error with its
+    message.
     """
+    import os
+
+    if os.environ.get("SKTREE_SYMBOLIC_WARM_UP", "1").strip().lower() in ("0", "false", "no", "off"):
+        return
     import warnings
 
     import numpy as np
@@ -60,7 +69,10 @@ def _warm_up(estimator):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the tiny fits' warnings are no user's concern
         for method in ("exact", "greedy", "milp"):
-            estimator(max_depth=1, basis="paper", method=method).fit(X, y)
+            try:
+                estimator(max_depth=1, basis="paper", method=method).fit(X, y)
+            except Exception:  # noqa: BLE001 - see the docstring
+                pass
 
 
 def __dir__():

@@ -51,9 +51,9 @@ print(json.dumps(dict(
 """
 
 
-def _probe():
+def _probe(**env):
     out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=600,
-                         env={**os.environ, "NUMBA_DISABLE_JIT": "0"})
+                         env={**os.environ, "NUMBA_DISABLE_JIT": "0", **env})
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -70,3 +70,25 @@ def test_importing_the_estimator_loads_every_kernel_and_module_a_fit_uses():
     assert record["misses"] == 0
     # ... and imports nothing of the package or of the libraries it calls
     assert record["modules"] == []
+
+
+def test_the_warm_up_can_be_switched_off_and_the_first_fit_then_loads_the_kernels():
+    record = _probe(SKTREE_SYMBOLIC_WARM_UP="0")
+    assert record["loaded"] == 0
+    assert record["new"] != {}  # the first fit loaded them itself
+
+
+def test_a_failing_warm_up_leaves_the_estimator_importable(monkeypatch):
+    import sktree_symbolic
+    from sktree_symbolic import _estimator
+
+    calls = []
+
+    def broken_fit(self, X, y, **kwargs):
+        calls.append(self.method)
+        raise RuntimeError("broken")
+
+    monkeypatch.setattr(_estimator.SymbolicTreeRegressor, "fit", broken_fit)
+    monkeypatch.delenv("SKTREE_SYMBOLIC_WARM_UP", raising=False)
+    sktree_symbolic._warm_up(_estimator.SymbolicTreeRegressor)
+    assert calls == ["exact", "greedy", "milp"]
