@@ -8,10 +8,14 @@ wall time and process CPU time of ``fit`` (the steadier measure on a shared
 machine), ``is_optimal_``, ``mip_gap_`` and the objective, for each size and
 seed of ``--seeds``.
 
+``--noise`` sets the noise's scale (0: noise-free); ``--target`` another law
+(:data:`TARGETS`): ``step`` (the law above), ``clipped`` (a saturated ramp,
+``clip(x_0 + 0.5 x_1, -0.3, 0.3)``) or ``smooth`` (``sin(2 x_0) + x_1 x_2``).
+
 Usage::
 
     python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--seeds 0 1]
-        [--out default_fit.json]
+        [--noise 0.05] [--target step] [--out default_fit.json]
 """
 
 import argparse
@@ -24,11 +28,18 @@ from _common import machine_info
 
 from sktree_symbolic import SymbolicTreeRegressor
 
+TARGETS = {
+    "step": lambda X: np.where(X[:, 0] > 0.2, X[:, 1] ** 2, 1 - X[:, 2 % X.shape[1]]),
+    "clipped": lambda X: np.clip(X[:, 0] + 0.5 * X[:, 1 % X.shape[1]], -0.3, 0.3),
+    "smooth": lambda X: np.sin(2 * X[:, 0]) + X[:, 1 % X.shape[1]] * X[:, 2 % X.shape[1]],
+}
+"""The laws of ``--target``."""
 
-def data(n, p, seed=0):
+
+def data(n, p, seed=0, noise=0.05, target="step"):
     rng = np.random.default_rng(seed)
     X = rng.uniform(-1, 1, (n, p))
-    y = np.where(X[:, 0] > 0.2, X[:, 1] ** 2, 1 - X[:, 2 % p]) + 0.05 * rng.normal(size=n)
+    y = TARGETS[target](X) + noise * rng.normal(size=n)
     return X, y
 
 
@@ -36,6 +47,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="+", default=["300x3", "1000x5", "10000x10"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--noise", type=float, default=0.05)
+    parser.add_argument("--target", choices=sorted(TARGETS), default="step")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     rows = []
@@ -44,7 +57,7 @@ def main():
     for size in args.sizes:
         n, p = (int(v) for v in size.split("x"))
         for seed in args.seeds:
-            X, y = data(n, p, seed)
+            X, y = data(n, p, seed, args.noise, args.target)
             start, cpu = time.perf_counter(), time.process_time()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -53,7 +66,8 @@ def main():
             gap = "-" if model.mip_gap_ is None else f"{model.mip_gap_:.2g}"
             print(f"{size:>10} {seed:>4} {model.method_:>7} {wall:8.1f} {cpu:8.1f} {model.is_optimal_!s:>8} "
                   f"{gap:>8} {model.objective_:11.5g}", flush=True)
-            rows.append(dict(n=n, p=p, seed=seed, method=model.method_, seconds=wall, cpu_seconds=cpu,
+            rows.append(dict(n=n, p=p, seed=seed, noise=args.noise, target=args.target,
+                             method=model.method_, seconds=wall, cpu_seconds=cpu,
                              is_optimal=model.is_optimal_, mip_gap=model.mip_gap_,
                              objective=model.objective_, leaves=int(model.n_leaves_)))
     if args.out:

@@ -252,6 +252,16 @@ def screens(n_samples, n_basis, n_outputs=1):
             or leaf_lp_price(n_samples, n_basis, n_outputs) > SCREEN_MIN_PRICE)
 
 
+def _node_candidates(search, mask):
+    """Every (thinned) candidate of the node ``mask``: ``[(feature, rows, thresholds, n_left, js)]``."""
+    found = []
+    for feature in search.splittable:
+        rows, thresholds, n_left = search.candidates(mask, feature)
+        if thresholds.size:
+            found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
+    return found
+
+
 def _candidates(search, mask, screen):
     """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
@@ -266,11 +276,7 @@ def _candidates(search, mask, screen):
     is in one (:func:`_best_split` stops at the first round that holds a
     split improving on the leaf).
     """
-    found = []
-    for feature in search.splittable:
-        rows, thresholds, n_left = search.candidates(mask, feature)
-        if thresholds.size:
-            found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
+    found = _node_candidates(search, mask)
     lp = search.leaves.leaf_problem
     if screen is None or not found or not screens(int(mask.sum()), lp.Phi.shape[1], lp.n_outputs):
         return [found]
@@ -518,6 +524,18 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     """
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
+    proven = None
+    lp = search.leaves.leaf_problem
+    if (screen is not None and CERTIFY_SAMPLES
+            and screens(int(np.count_nonzero(mask)), lp.Phi.shape[1], lp.n_outputs)):
+        # A screened node proves first which candidates cannot improve on its leaf.
+        try:
+            proven = _leaf_certificate(search, mask, leaf_cost, _node_candidates(search, mask),
+                                       search.leaves if cache is None else cache, deadline)
+        except SearchTimeout:
+            return None, True
+        if proven is not None and all(done.all() for done in proven.values()):
+            return None, False
     rows = _scoring_rows(search, mask, screen)
     if rows is not None:
         split, stopped = _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline)
@@ -532,6 +550,10 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         caches = threads.for_node(mask)  # one set of node models for all the rounds
     try:
         for found in rounds:
+            if proven is not None:
+                found = _unproven(found, proven)
+                if not found:
+                    continue
             split, stopped = _best_of(search, mask, leaf_cost, found, threads, caches, deadline)
             if split is not None or stopped:
                 return split, stopped
@@ -539,6 +561,95 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         if threads is not None:
             threads.release(caches)
     return None, False
+
+
+CERTIFY_SAMPLES = 128
+"""Samples of each subset whose leaf LP bounds a child's cost in :func:`_leaf_certificate`
+(fewer are kept evenly spaced along the feature); ``None`` or 0: no certificate."""
+
+CERTIFY_LEVELS = 2
+"""Bisections of a feature's candidates in :func:`_leaf_certificate`: at most
+``2^(CERTIFY_LEVELS + 1)`` subset LPs per feature."""
+
+CERTIFY_PROMISE = 0.5
+""":func:`_leaf_certificate` gives up after its first bisection of the first
+feature when every subset LP so far cost less than this share of the leaf's
+cost: the leaf does not fit its samples, its children's costs add up to about
+the leaf's, and subsets of :data:`CERTIFY_SAMPLES` samples cost far less (they
+prove nothing)."""
+
+
+def _subset(rows, size):
+    """At most ``size`` of ``rows``, evenly spaced (a choice by sizes only)."""
+    return rows[:: -(-rows.size // size)] if rows.size > size else rows
+
+
+def _leaf_certificate(search, mask, leaf_cost, found, leaves, deadline):
+    """The candidates proven unable to improve on the node's leaf: ``{feature: bool array}``.
+
+    The leaf cost is monotone in the sample set (a subset's LP drops error
+    terms and keeps every constraint), so every candidate ``j`` of a feature
+    with ``a <= j <= b`` has children ``L_j`` containing ``L_a`` and ``R_j``
+    containing ``R_b``, hence costs at least ``split_penalty + l(T) + l(U)``
+    for any ``T`` within ``L_a`` and ``U`` within ``R_b``. ``T`` and ``U``
+    are at most :data:`CERTIFY_SAMPLES` samples of those sets (evenly spaced
+    in the feature's order), each solved on a model of its own rows, so a
+    bound costs two small LPs. Where that bound does not reach the leaf's
+    cost (:func:`~sktree_symbolic.solvers._search.improves`), the interval is
+    cut in two at its middle candidate, :data:`CERTIFY_LEVELS` times. A
+    proven candidate's own LPs are never solved: a node whose leaf fits its
+    samples (noise-free data) proves its candidates with a few subset LPs per
+    feature instead of two LPs of each candidate's children.
+
+    ``found``: :func:`_node_candidates`. Returns ``None`` (nothing proven)
+    when the first feature's subset LPs promise nothing
+    (:data:`CERTIFY_PROMISE`). The LPs are counted in ``leaves.n_solves``.
+    """
+    lp = search.leaves.leaf_problem
+    lam = search.split_penalty
+    n = mask.size
+    proven = {}
+
+    def cost(samples):
+        if deadline is not None and deadline.expired():
+            raise SearchTimeout
+        sub = np.zeros(n, dtype=bool)
+        sub[samples] = True
+        leaves.n_solves += 1
+        return lp.copy(rows=samples).solve_cost(sub)
+
+    for number, (feature, rows, thresholds, n_left, _) in enumerate(found):
+        m = thresholds.size
+        done = np.zeros(m, dtype=bool)
+        left_cost = {0: cost(_subset(rows[: n_left[0]], CERTIFY_SAMPLES))}
+        right_cost = {m - 1: cost(_subset(rows[n_left[m - 1]:], CERTIFY_SAMPLES))}
+        todo = [(0, m - 1)]
+        for level in range(CERTIFY_LEVELS + 1):
+            if number == 0 and level == 1 and todo and (
+                    max(*left_cost.values(), *right_cost.values()) < CERTIFY_PROMISE * leaf_cost):
+                return None
+            cut = []
+            for a, b in todo:
+                if not improves(lam + left_cost[a] + right_cost[b], leaf_cost):
+                    done[a:b + 1] = True
+                elif level < CERTIFY_LEVELS and b - a > 1:
+                    c = (a + b) // 2
+                    left_cost[c] = cost(_subset(rows[: n_left[c]], CERTIFY_SAMPLES))
+                    right_cost[c] = cost(_subset(rows[n_left[c]:], CERTIFY_SAMPLES))
+                    cut += [(a, c), (c, b)]
+            todo = cut
+        proven[feature] = done
+    return proven
+
+
+def _unproven(found, proven):
+    """The round ``found`` without the candidates :func:`_leaf_certificate` proved."""
+    kept = []
+    for feature, rows, thresholds, n_left, js in found:
+        js = js[~proven[feature][js]]
+        if js.size:
+            kept.append((feature, rows, thresholds, n_left, js))
+    return kept
 
 
 SCORE_SAMPLES = 2000
