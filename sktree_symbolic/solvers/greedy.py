@@ -284,7 +284,8 @@ def _candidates(search, mask, screen):
 
     ranked = rank_splits(lp, [(rows, n_left) for _, rows, _, n_left, _ in found],
                          np.flatnonzero(mask), 2 * int(screen))
-    rounds, start, size = [], 0, int(screen)
+    rounds, start, size = [], 0, _first_round(int(screen), leaf_lp_price(int(mask.sum()), lp.Phi.shape[1],
+                                                                        lp.n_outputs))
     while start < len(ranked):
         keep = ranked[start:start + size]
         rounds.append([(f, rows, thr, nl, np.array(sorted(j for i, j in keep if i == index), dtype=int))
@@ -292,6 +293,25 @@ def _candidates(search, mask, screen):
                        if any(i == index for i, _ in keep)])
         start, size = start + size, 2 * size
     return rounds
+
+
+DEAR_ROUND_PRICE = 2500.0
+"""A screened node whose leaf LPs cost more than this many reference leaf LPs
+(:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`; with the 231 functions of
+20 features, nodes of more than 1400 samples, the subsample of
+:func:`_scoring_rows` among them) scores a first round of ``screen_splits // 4``
+candidates (:func:`_first_round`)."""
+
+
+def _first_round(screen, price):
+    """Candidates in the first round of a screened node whose leaf LP costs ``price``.
+
+    ``screen`` (``screen_splits``), or a quarter of it (at least 2) where the
+    leaf LPs are dearer than :data:`DEAR_ROUND_PRICE`: the proxy's best few
+    get LPs first; the rounds still widen (doubling) until one improves on
+    the leaf, so a node stays a leaf only when no candidate improves on it.
+    """
+    return screen if price <= DEAR_ROUND_PRICE else max(2, screen // 4)
 
 
 class _Choice:
@@ -719,14 +739,38 @@ def _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline):
     _, feature, threshold, *_ = split
     left = mask & ~goes_right(search.X[:, feature], threshold)
     try:
-        cost_l = leaves.cost(left, deadline=deadline)
-        cost_r = leaves.cost(mask & ~left, deadline=deadline)
+        cost_l = _cold_cost(leaves, left, deadline)
+        cost_r = _cold_cost(leaves, mask & ~left, deadline)
     except SearchTimeout:
         return None, True
     total = search.split_penalty + cost_l + cost_r
     if not improves(total, leaf_cost):
         return None, stopped
     return (total, feature, float(threshold), left, float(cost_l), float(cost_r)), stopped
+
+
+def _cold_cost(leaves, mask, deadline):
+    """``leaves.cost(mask)`` of a set far from the model's last one (no warm start to lose).
+
+    Where the model is wide (:func:`~sktree_symbolic._leaf.uses_interior_point`)
+    and holds more than the set's samples, the LP is solved on a model of the
+    set's own samples (:meth:`LeafCache.for_thread`, the same cost table): the
+    same LP, whose interior-point solve then works on the set's samples only,
+    not on every column of the model.
+    """
+    from .._leaf import uses_interior_point
+
+    lp = leaves.leaf_problem
+    held = lp.Phi.shape[0] if lp.rows is None else lp.rows.size
+    size = int(np.count_nonzero(mask))
+    if lp.engine != "highs" or size >= held or not uses_interior_point(held, lp.Phi.shape[1]):
+        return leaves.cost(mask, deadline=deadline)
+    own = leaves.for_thread(np.flatnonzero(mask))
+    try:
+        return own.cost(mask, deadline=deadline)
+    finally:
+        leaves.n_solves += own.n_solves
+        leaves.n_hits += own.n_hits
 
 
 def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
