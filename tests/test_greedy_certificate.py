@@ -1,8 +1,8 @@
 """Greedy's rules for dear nodes (solvers/greedy.py): the leaf certificate, the smaller first
 round, and the wide LPs solved on models of their own rows (also in the polish).
 
-The size thresholds are lowered (``SCREEN_MIN_SAMPLES``, ``DEAR_ROUND_PRICE``,
-``IPM_MIN_WORK``) so that small problems take the paths that 10^4 samples of 20 features
+The size thresholds are lowered (``SCREEN_MIN_SAMPLES``, ``CERTIFY_MIN_PRICE``,
+``DEAR_ROUND_PRICE``, ``IPM_MIN_WORK``) so that small problems take the paths that 10^4 samples of 20 features
 take with the defaults.
 """
 
@@ -43,7 +43,8 @@ def _noisy_problem(split_penalty):
 
 
 def _solve(monkeypatch, certify):
-    monkeypatch.setattr(greedy, "SCREEN_MIN_SAMPLES", 0)  # every node is screened
+    monkeypatch.setattr(greedy, "SCREEN_MIN_SAMPLES", 0)  # every node is screened ...
+    monkeypatch.setattr(greedy, "CERTIFY_MIN_PRICE", 0.0)  # ... and certified
     monkeypatch.setattr(greedy, "CERTIFY_SAMPLES", certify)
     return greedy.solve(_exact_problem())
 

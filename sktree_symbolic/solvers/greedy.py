@@ -546,9 +546,10 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
     proven = None
     lp = search.leaves.leaf_problem
-    if (screen is not None and CERTIFY_SAMPLES
-            and screens(int(np.count_nonzero(mask)), lp.Phi.shape[1], lp.n_outputs)):
-        # A screened node proves first which candidates cannot improve on its leaf.
+    size = int(np.count_nonzero(mask))
+    if (screen is not None and CERTIFY_SAMPLES and screens(size, lp.Phi.shape[1], lp.n_outputs)
+            and leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) > CERTIFY_MIN_PRICE):
+        # A screened node of dear LPs proves first which candidates cannot improve on its leaf.
         try:
             proven = _leaf_certificate(search, mask, leaf_cost, _node_candidates(search, mask),
                                        search.leaves if cache is None else cache, deadline)
@@ -586,6 +587,12 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
 CERTIFY_SAMPLES = 128
 """Samples of each subset whose leaf LP bounds a child's cost in :func:`_leaf_certificate`
 (fewer are kept evenly spaced along the feature); ``None`` or 0: no certificate."""
+
+CERTIFY_MIN_PRICE = 150.0
+"""A screened node tries :func:`_leaf_certificate` when its leaf LPs cost more than
+this many reference leaf LPs (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`;
+with the 231 functions of 20 features, every node of more than 84 samples): where
+they are cheaper, scoring every candidate of a leaf costs little anyway."""
 
 CERTIFY_LEVELS = 2
 """Bisections of a feature's candidates in :func:`_leaf_certificate`: at most
