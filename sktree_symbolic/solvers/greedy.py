@@ -51,7 +51,23 @@ So a node stays a leaf only when no thinned candidate improves on it, as
 without screening (unless the deadline stops the rounds), and a node that
 splits costs the leaf LPs of its first improving round; a node that stays a
 leaf costs every candidate's LPs plus the proxy. The split taken is the best
-of its round, which need not be the best of all candidates.
+of its round, which need not be the best of all candidates. Where the leaf LPs
+are dearer than :data:`DEAR_ROUND_PRICE` the first round holds a quarter of
+``screen_splits`` (:func:`_first_round`), the later ones doubling as before.
+
+Leaf certificate
+----------------
+A screened node whose leaf LPs cost more than :data:`CERTIFY_MIN_PRICE` first
+proves, without its candidates' LPs, which candidates cannot improve on its
+leaf (:func:`_leaf_certificate`): the leaf cost only grows with the sample
+set, so a candidate whose left child contains a set ``T`` and whose right
+child contains a set ``U`` costs at least ``split_penalty + l(T) + l(U)``.
+``T`` and ``U`` are small subsets (:data:`CERTIFY_SAMPLES`) of the children of
+a feature's first, last and bisecting candidates, solved on models of their
+own rows. A leaf that fits its samples (noise-free data) is proven in a few
+small LPs per feature, where the rounds would score every candidate by two
+LPs of the node's size; proven candidates are left out of the rounds (which
+are otherwise unchanged), so the split chosen is the same.
 
 Scoring on a subsample
 ----------------------
