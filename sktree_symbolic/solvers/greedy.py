@@ -51,7 +51,23 @@ So a node stays a leaf only when no thinned candidate improves on it, as
 without screening (unless the deadline stops the rounds), and a node that
 splits costs the leaf LPs of its first improving round; a node that stays a
 leaf costs every candidate's LPs plus the proxy. The split taken is the best
-of its round, which need not be the best of all candidates.
+of its round, which need not be the best of all candidates. Where the leaf LPs
+are dearer than :data:`DEAR_ROUND_PRICE` the first round holds a quarter of
+``screen_splits`` (:func:`_first_round`), the later ones doubling as before.
+
+Leaf certificate
+----------------
+A screened node whose leaf LPs cost more than :data:`CERTIFY_MIN_PRICE` first
+proves, without its candidates' LPs, which candidates cannot improve on its
+leaf (:func:`_leaf_certificate`): the leaf cost only grows with the sample
+set, so a candidate whose left child contains a set ``T`` and whose right
+child contains a set ``U`` costs at least ``split_penalty + l(T) + l(U)``.
+``T`` and ``U`` are small subsets (:data:`CERTIFY_SAMPLES`) of the children of
+a feature's first, last and bisecting candidates, solved on models of their
+own rows. A leaf that fits its samples (noise-free data) is proven in a few
+small LPs per feature, where the rounds would score every candidate by two
+LPs of the node's size; proven candidates are left out of the rounds (which
+are otherwise unchanged), so the split chosen is the same.
 
 Scoring on a subsample
 ----------------------
@@ -252,6 +268,16 @@ def screens(n_samples, n_basis, n_outputs=1):
             or leaf_lp_price(n_samples, n_basis, n_outputs) > SCREEN_MIN_PRICE)
 
 
+def _node_candidates(search, mask):
+    """Every (thinned) candidate of the node ``mask``: ``[(feature, rows, thresholds, n_left, js)]``."""
+    found = []
+    for feature in search.splittable:
+        rows, thresholds, n_left = search.candidates(mask, feature)
+        if thresholds.size:
+            found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
+    return found
+
+
 def _candidates(search, mask, screen):
     """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
@@ -266,11 +292,7 @@ def _candidates(search, mask, screen):
     is in one (:func:`_best_split` stops at the first round that holds a
     split improving on the leaf).
     """
-    found = []
-    for feature in search.splittable:
-        rows, thresholds, n_left = search.candidates(mask, feature)
-        if thresholds.size:
-            found.append((feature, rows, thresholds, n_left, np.arange(thresholds.size)))
+    found = _node_candidates(search, mask)
     lp = search.leaves.leaf_problem
     if screen is None or not found or not screens(int(mask.sum()), lp.Phi.shape[1], lp.n_outputs):
         return [found]
@@ -278,7 +300,8 @@ def _candidates(search, mask, screen):
 
     ranked = rank_splits(lp, [(rows, n_left) for _, rows, _, n_left, _ in found],
                          np.flatnonzero(mask), 2 * int(screen))
-    rounds, start, size = [], 0, int(screen)
+    rounds, start, size = [], 0, _first_round(int(screen), leaf_lp_price(int(mask.sum()), lp.Phi.shape[1],
+                                                                        lp.n_outputs))
     while start < len(ranked):
         keep = ranked[start:start + size]
         rounds.append([(f, rows, thr, nl, np.array(sorted(j for i, j in keep if i == index), dtype=int))
@@ -286,6 +309,25 @@ def _candidates(search, mask, screen):
                        if any(i == index for i, _ in keep)])
         start, size = start + size, 2 * size
     return rounds
+
+
+DEAR_ROUND_PRICE = 2500.0
+"""A screened node whose leaf LPs cost more than this many reference leaf LPs
+(:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`; with the 231 functions of
+20 features, nodes of more than 1400 samples, the subsample of
+:func:`_scoring_rows` among them) scores a first round of ``screen_splits // 4``
+candidates (:func:`_first_round`)."""
+
+
+def _first_round(screen, price):
+    """Candidates in the first round of a screened node whose leaf LP costs ``price``.
+
+    ``screen`` (``screen_splits``), or a quarter of it (at least 2) where the
+    leaf LPs are dearer than :data:`DEAR_ROUND_PRICE`: the proxy's best few
+    get LPs first; the rounds still widen (doubling) until one improves on
+    the leaf, so a node stays a leaf only when no candidate improves on it.
+    """
+    return screen if price <= DEAR_ROUND_PRICE else max(2, screen // 4)
 
 
 class _Choice:
@@ -518,6 +560,19 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     """
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
+    proven = None
+    lp = search.leaves.leaf_problem
+    size = int(np.count_nonzero(mask))
+    if (screen is not None and CERTIFY_SAMPLES and screens(size, lp.Phi.shape[1], lp.n_outputs)
+            and leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) > CERTIFY_MIN_PRICE):
+        # A screened node of dear LPs proves first which candidates cannot improve on its leaf.
+        try:
+            proven = _leaf_certificate(search, mask, leaf_cost, _node_candidates(search, mask),
+                                       search.leaves if cache is None else cache, deadline)
+        except SearchTimeout:
+            return None, True
+        if proven is not None and all(done.all() for done in proven.values()):
+            return None, False
     rows = _scoring_rows(search, mask, screen)
     if rows is not None:
         split, stopped = _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline)
@@ -532,6 +587,10 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         caches = threads.for_node(mask)  # one set of node models for all the rounds
     try:
         for found in rounds:
+            if proven is not None:
+                found = _unproven(found, proven)
+                if not found:
+                    continue
             split, stopped = _best_of(search, mask, leaf_cost, found, threads, caches, deadline)
             if split is not None or stopped:
                 return split, stopped
@@ -539,6 +598,101 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         if threads is not None:
             threads.release(caches)
     return None, False
+
+
+CERTIFY_SAMPLES = 128
+"""Samples of each subset whose leaf LP bounds a child's cost in :func:`_leaf_certificate`
+(fewer are kept evenly spaced along the feature); ``None`` or 0: no certificate."""
+
+CERTIFY_MIN_PRICE = 150.0
+"""A screened node tries :func:`_leaf_certificate` when its leaf LPs cost more than
+this many reference leaf LPs (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`;
+with the 231 functions of 20 features, every node of more than 84 samples): where
+they are cheaper, scoring every candidate of a leaf costs little anyway."""
+
+CERTIFY_LEVELS = 2
+"""Bisections of a feature's candidates in :func:`_leaf_certificate`: at most
+``2^(CERTIFY_LEVELS + 1)`` subset LPs per feature."""
+
+CERTIFY_PROMISE = 0.5
+""":func:`_leaf_certificate` gives up after its first bisection of the first
+feature when every subset LP so far cost less than this share of the leaf's
+cost: the leaf does not fit its samples, its children's costs add up to about
+the leaf's, and subsets of :data:`CERTIFY_SAMPLES` samples cost far less (they
+prove nothing)."""
+
+
+def _subset(rows, size):
+    """At most ``size`` of ``rows``, evenly spaced (a choice by sizes only)."""
+    return rows[:: -(-rows.size // size)] if rows.size > size else rows
+
+
+def _leaf_certificate(search, mask, leaf_cost, found, leaves, deadline):
+    """The candidates proven unable to improve on the node's leaf: ``{feature: bool array}``.
+
+    The leaf cost is monotone in the sample set (a subset's LP drops error
+    terms and keeps every constraint), so every candidate ``j`` of a feature
+    with ``a <= j <= b`` has children ``L_j`` containing ``L_a`` and ``R_j``
+    containing ``R_b``, hence costs at least ``split_penalty + l(T) + l(U)``
+    for any ``T`` within ``L_a`` and ``U`` within ``R_b``. ``T`` and ``U``
+    are at most :data:`CERTIFY_SAMPLES` samples of those sets (evenly spaced
+    in the feature's order), each solved on a model of its own rows, so a
+    bound costs two small LPs. Where that bound does not reach the leaf's
+    cost (:func:`~sktree_symbolic.solvers._search.improves`), the interval is
+    cut in two at its middle candidate, :data:`CERTIFY_LEVELS` times. A
+    proven candidate's own LPs are never solved: a node whose leaf fits its
+    samples (noise-free data) proves its candidates with a few subset LPs per
+    feature instead of two LPs of each candidate's children.
+
+    ``found``: :func:`_node_candidates`. Returns ``None`` (nothing proven)
+    when the first feature's subset LPs promise nothing
+    (:data:`CERTIFY_PROMISE`). The LPs are counted in ``leaves.n_solves``.
+    """
+    lp = search.leaves.leaf_problem
+    lam = search.split_penalty
+    n = mask.size
+    proven = {}
+
+    def cost(samples):
+        if deadline is not None and deadline.expired():
+            raise SearchTimeout
+        sub = np.zeros(n, dtype=bool)
+        sub[samples] = True
+        leaves.n_solves += 1
+        return lp.copy(rows=samples).solve_cost(sub)
+
+    for number, (feature, rows, thresholds, n_left, _) in enumerate(found):
+        m = thresholds.size
+        done = np.zeros(m, dtype=bool)
+        left_cost = {0: cost(_subset(rows[: n_left[0]], CERTIFY_SAMPLES))}
+        right_cost = {m - 1: cost(_subset(rows[n_left[m - 1]:], CERTIFY_SAMPLES))}
+        todo = [(0, m - 1)]
+        for level in range(CERTIFY_LEVELS + 1):
+            if number == 0 and level == 1 and todo and (
+                    max(*left_cost.values(), *right_cost.values()) < CERTIFY_PROMISE * leaf_cost):
+                return None
+            cut = []
+            for a, b in todo:
+                if not improves(lam + left_cost[a] + right_cost[b], leaf_cost):
+                    done[a:b + 1] = True
+                elif level < CERTIFY_LEVELS and b - a > 1:
+                    c = (a + b) // 2
+                    left_cost[c] = cost(_subset(rows[: n_left[c]], CERTIFY_SAMPLES))
+                    right_cost[c] = cost(_subset(rows[n_left[c]:], CERTIFY_SAMPLES))
+                    cut += [(a, c), (c, b)]
+            todo = cut
+        proven[feature] = done
+    return proven
+
+
+def _unproven(found, proven):
+    """The round ``found`` without the candidates :func:`_leaf_certificate` proved."""
+    kept = []
+    for feature, rows, thresholds, n_left, js in found:
+        js = js[~proven[feature][js]]
+        if js.size:
+            kept.append((feature, rows, thresholds, n_left, js))
+    return kept
 
 
 SCORE_SAMPLES = 2000
@@ -608,14 +762,38 @@ def _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline):
     _, feature, threshold, *_ = split
     left = mask & ~goes_right(search.X[:, feature], threshold)
     try:
-        cost_l = leaves.cost(left, deadline=deadline)
-        cost_r = leaves.cost(mask & ~left, deadline=deadline)
+        cost_l = _cold_cost(leaves, left, deadline)
+        cost_r = _cold_cost(leaves, mask & ~left, deadline)
     except SearchTimeout:
         return None, True
     total = search.split_penalty + cost_l + cost_r
     if not improves(total, leaf_cost):
         return None, stopped
     return (total, feature, float(threshold), left, float(cost_l), float(cost_r)), stopped
+
+
+def _cold_cost(leaves, mask, deadline):
+    """``leaves.cost(mask)`` of a set far from the model's last one (no warm start to lose).
+
+    Where the model is wide (:func:`~sktree_symbolic._leaf.uses_interior_point`)
+    and holds more than the set's samples, the LP is solved on a model of the
+    set's own samples (:meth:`LeafCache.for_thread`, the same cost table): the
+    same LP, whose interior-point solve then works on the set's samples only,
+    not on every column of the model.
+    """
+    from .._leaf import uses_interior_point
+
+    lp = leaves.leaf_problem
+    held = lp.Phi.shape[0] if lp.rows is None else lp.rows.size
+    size = int(np.count_nonzero(mask))
+    if lp.engine != "highs" or size >= held or not uses_interior_point(held, lp.Phi.shape[1]):
+        return leaves.cost(mask, deadline=deadline)
+    own = leaves.for_thread(np.flatnonzero(mask))
+    try:
+        return own.cost(mask, deadline=deadline)
+    finally:
+        leaves.n_solves += own.n_solves
+        leaves.n_hits += own.n_hits
 
 
 def _best_of(search, mask, leaf_cost, found, threads, caches, deadline):
