@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sktree_symbolic import SymbolicTreeRegressor
 from sktree_symbolic._problem import SolverSettings, TreeProblem
 from sktree_symbolic._tree import Leaf, leaves_of
 from sktree_symbolic.basis import PolynomialBasis
-from sktree_symbolic.solvers import greedy
+from sktree_symbolic.solvers import _oblique, greedy
 from sktree_symbolic.solvers._oblique import _separating_hyperplane, refine_tree
 from sktree_symbolic.solvers._search import LeafCache
 
@@ -57,11 +58,17 @@ def _check_routing(node, X, margin, k):
     _check_routing(node.right, X, margin, k)
 
 
+def _plain_growth(monkeypatch):
+    """greedy.solve without the refinement it ends with."""
+    monkeypatch.setattr(_oblique.ObliqueSplits, "refine", lambda self, root: (root, False))
+
+
 @pytest.mark.parametrize("law", range(len(SLANTED)))
-def test_refined_greedy_tree_holds_the_slanted_law_exactly(law):
+def test_refined_greedy_tree_holds_the_slanted_law_exactly(law, monkeypatch):
     a, b, lo, hi = SLANTED[law]
     y = np.clip(X_GRID @ np.array(a) + b, lo, hi)
     problem = _problem(X_GRID, y)
+    _plain_growth(monkeypatch)
     root, _ = greedy.solve(problem)
     plain = _cost(root, 0.0)
     if law < 3:
@@ -74,11 +81,22 @@ def test_refined_greedy_tree_holds_the_slanted_law_exactly(law):
     assert sorted(np.concatenate([leaf.samples for leaf in leaves_of(refined)]).tolist()) == list(range(169))
 
 
-def test_refinement_never_raises_the_cost_of_a_noisy_tree():
+@pytest.mark.parametrize("law", [0, 1])
+def test_the_estimators_oblique_greedy_fit_recovers_the_slanted_law(law):
+    # the refinement is the last step of greedy.solve's oblique growth
+    a, b, lo, hi = SLANTED[law]
+    y = np.clip(X_GRID @ np.array(a) + b, lo, hi)
+    model = SymbolicTreeRegressor(max_depth=2, basis="linear", method="greedy", split_type="oblique",
+                                  coef_penalty=0.0).fit(X_GRID, y)
+    assert np.abs(model.predict(X_GRID) - y).mean() < 1e-6
+
+
+def test_refinement_never_raises_the_cost_of_a_noisy_tree(monkeypatch):
     rng = np.random.default_rng(4)
     X = rng.uniform(-1, 1, (120, 2))
     y = np.where(X @ [0.6, 0.8] > 0.1, 1 - X[:, 0], 0.3 * X[:, 1]) + 0.1 * rng.normal(size=120)
     problem = _problem(X, y, lc=1e-3, lm=1e-3)
+    _plain_growth(monkeypatch)
     root, report = greedy.solve(problem)
     refined, _ = refine_tree(problem, LeafCache(problem.leaf_problem()), root)
     assert _cost(refined, problem.split_penalty) <= report.objective * (1 + 1e-12)

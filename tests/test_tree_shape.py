@@ -20,7 +20,7 @@ from brute_force import tree_problem
 
 from sktree_symbolic import solvers
 from sktree_symbolic._tree import Leaf, Split
-from sktree_symbolic.solvers import exact, greedy, milp
+from sktree_symbolic.solvers import _oblique, exact, greedy, milp
 
 RECORD = pathlib.Path(__file__).with_name("tree_shape_main.json")
 SOLVERS = pathlib.Path(solvers.__file__).parent
@@ -76,11 +76,18 @@ def _fit(name):
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_greedy_trees_are_those_of_main(name):
+def test_greedy_trees_are_those_of_main(name, monkeypatch):
     recorded = json.loads(RECORD.read_text())[name]
+    refined = _fit(name)
+    # the oblique growth ends with a refinement of its hyperplanes (added after the record):
+    # the growth before it is the recorded one, and the refinement never costs more
+    monkeypatch.setattr(_oblique.ObliqueSplits, "refine", lambda self, root: (root, False))
     got = _fit(name)
     assert got["tree"] == recorded["tree"]
     assert got["objective"] == pytest.approx(recorded["objective"], rel=1e-12, abs=1e-15)
+    assert refined["objective"] <= recorded["objective"] * (1 + 1e-12)
+    if not name.startswith("oblique"):
+        assert refined == got
 
 
 TREE_FIELDS = {"children", "left", "right", "split"}

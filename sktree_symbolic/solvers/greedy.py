@@ -1258,6 +1258,9 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
                              progress=search.progress)
     finally:
         threads.close()
+    if oblique and not stopped:
+        # a hyperplane chosen for two leaves is revisited once the subtrees below it are grown
+        root, stopped = find.refine(root)
     refined = False
     if refine == "exact" and not stopped and max_depth > 0:
         depth = (max_depth if settings.refine_depth is None
