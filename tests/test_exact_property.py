@@ -154,12 +154,12 @@ def pruning_problems(draw):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(pruning_problems(), st.booleans())
-def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled):
+@given(pruning_problems(), st.booleans(), st.booleans())
+def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled, hints):
     k = problem.pop("max_thresholds")
     tp = _problem(problem)
     search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, max_thresholds=k, compiled=compiled,
-                    solve_depth_one=True)
+                    solve_depth_one=True, hints=hints)
     mask = np.ones(tp.n_samples, dtype=bool)
     entry = search.solve(mask, problem["max_depth"], np.inf, is_root=True)
     ref = _enumerate(tp.X, _leaf_costs(tp), mask, problem["max_depth"], tp.split_penalty, k)
@@ -181,6 +181,31 @@ def test_the_compiled_depth_one_sweep_runs_and_returns_the_python_sweeps_tree():
         trees.append((entry.cost, [tuple(leaf.samples) for leaf in leaves_of(root)], lp.n_solves))
     assert trees[0][1] == trees[1][1]
     assert trees[0][0] == pytest.approx(trees[1][0], rel=1e-9)
+
+
+@pytest.mark.parametrize("max_thresholds", [None, 6])
+def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(max_thresholds):
+    # Search(hints=True): a depth-1 child's sweep prunes against its neighbour's split's cost
+    # (Frame.prune); the tree, its cost and the enumerated optimum are those without hints.
+    rng = np.random.default_rng(3)
+    X = np.round(rng.uniform(0, 1, size=(24, 2)), 2)
+    y = np.clip(4 * (X[:, 0] - 0.5) + np.sin(5 * X[:, 1]), -1, 1) + 0.05 * rng.normal(size=24)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)
+    mask = np.ones(24, dtype=bool)
+    runs = []
+    for hints in (True, False):
+        lp = tp.leaf_problem()
+        search = Search(tp.X, lp, tp.split_penalty, solve_depth_one=True, hints=hints,
+                        max_thresholds=max_thresholds)
+        entry = search.solve(mask, 3, np.inf, is_root=True)
+        root = _search.build_tree(entry.tree, search.X, np.arange(24), search.leaves)
+        runs.append((entry.cost, [tuple(leaf.samples) for leaf in leaves_of(root)],
+                     search.leaves.n_solves, search.n_hints))
+    assert runs[0][1] == runs[1][1] and runs[0][0] == pytest.approx(runs[1][0], rel=1e-9)
+    assert runs[0][3] > 0 and runs[1][3] == 0
+    assert runs[0][2] < runs[1][2]
+    ref = _enumerate(tp.X, _leaf_costs(tp), mask, 3, tp.split_penalty, max_thresholds)
+    assert runs[0][0] == pytest.approx(ref, rel=1e-7, abs=1e-9)
 
 
 def test_leaf_table_answers_only_for_the_same_set():

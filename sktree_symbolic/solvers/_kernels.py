@@ -174,7 +174,7 @@ def table_put_mask(keys, values, used, state, buf, mask, value):
 
 @_jit
 def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
-                    thr_off, lam, bound, rel_tol, abs_tol, max_lps):
+                    thr_off, lam, bound, prune, rel_tol, abs_tol, max_lps):
     """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
 
     Parameters
@@ -201,6 +201,9 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     lam, bound : float
         ``lambda_c`` and what a split must improve on (``Frame.bound``: the node's
         leaf or its caller's bound).
+    prune : float
+        What a gap's or a threshold's lower bound must improve on not to be discarded
+        (``Frame.prune``: at most ``bound``, lower with a hinted split).
     max_lps : int
         Leaf LPs after which the sweep stops with :data:`STOPPED` (``-1``: no limit).
 
@@ -264,7 +267,7 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                     if b - a < 2:
                         continue
                     lb = lam + left[a] + right[b]
-                    if not lb < _cutoff(bound, rel_tol, abs_tol):
+                    if not lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                         split_lb = min(split_lb, lb)
                         continue
                     j = (a + b) // 2
@@ -288,7 +291,7 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
             # split_at(j) at depth 1
             left[j] = left_lb
             right[j] = right_lb
-            if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
+            if not lam + left_lb + right_lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                 continue
             if max_lps >= 0 and n_lps + 2 > max_lps:
                 return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits

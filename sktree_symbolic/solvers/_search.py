@@ -136,6 +136,19 @@ class SearchTimeout(Exception):
     """Raised inside a search when its deadline has passed."""
 
 
+HINT_MARGIN = 1e-6
+"""Relative margin of a hinted cost (:func:`hint_margin`)."""
+
+
+def hint_margin(cost):
+    """What is added to a hinted split's cost before the sweeps prune against it.
+
+    A thousand times the comparison tolerance of :func:`improves`: what is pruned is
+    worse than the hinted split by far more than a tie, so the splits within a tie of
+    the optimum are all still evaluated and taken in the search order."""
+    return HINT_MARGIN * abs(cost) + 1e3 * ABS_TOL
+
+
 def cutoff(incumbent):
     """The cost a candidate must be below to improve on ``incumbent`` (:func:`improves`)."""
     if incumbent == np.inf:
@@ -574,6 +587,9 @@ class Frame:
         What a split must improve on: ``min(ub, best)``.
     split_lb : float
         Smallest lower bound of the splits not taken.
+    hint_bound : float
+        A cost some split of the node is known to reach, plus :func:`hint_margin`
+        (:meth:`Search.solve`'s ``hint``; ``inf``: none).
     """
 
     def __init__(self, search, ub, best, is_root):
@@ -581,6 +597,15 @@ class Frame:
         self.best, self.tree = best, None
         self.bound = min(ub, best)
         self.split_lb = np.inf
+        self.hint_bound = np.inf
+
+    @property
+    def prune(self):
+        """What a gap or threshold's lower bound must improve on not to be discarded:
+        ``min(bound, hint_bound)``. Takes compare with :attr:`bound` only; what the hint
+        discards is worse than the optimum by more than :func:`hint_margin`, far more
+        than a tie, so the tree returned is the one found without the hint."""
+        return min(self.bound, self.hint_bound)
 
     def take(self, cost, tree):
         """The one place an improving tree becomes the node's incumbent."""
@@ -639,6 +664,13 @@ class Search:
         (:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`, the same
         sweeps in the same order) where the leaf LP is the compiled kernel's;
         ``False``: always the Python sweeps. The same tree either way.
+    hints : bool, default=True
+        Bound every depth-1 child of a sweep (not the root) from above by the cost on
+        it of the last depth-1 child's split on each side (:meth:`solve`'s ``hint``:
+        a neighbouring set's optimal split is near-optimal here too), so that its
+        sweep discards from the start what a late incumbent would have. About a third
+        fewer leaf LPs on the depth-3 family of benchmarks/exact_scaling.py
+        (docs/exact_scaling.md). The same tree either way.
 
     Attributes
     ----------
@@ -658,7 +690,7 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False, progress=None, compiled=True):
+                 solve_depth_one=False, progress=None, compiled=True, hints=True):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -694,6 +726,9 @@ class Search:
         self.root_sweep = None
         self.compiled = compiled
         self._mask_buf = None  # scratch of the compiled depth-1 sweeps
+        self.use_hints = hints
+        self.hints = [None, None]  # the last depth-1 child's split, left and right (split_at)
+        self.n_hints = 0  # depth-1 subproblems whose hint bounded them
 
     @property
     def progress(self):
@@ -758,7 +793,7 @@ class Search:
         return 0.0 if entry is None else entry.lb
 
     # -------------------------------------------------------------- search
-    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0):
+    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0, hint=None):
         """``T(S, depth)`` if it improves on ``ub``, else a lower bound that does not.
 
         Returns an :class:`Entry`: solved when ``entry.cost`` is not ``None``
@@ -767,6 +802,11 @@ class Search:
         :attr:`root_best`. ``lb`` is a lower bound of a leaf's cost known to
         the caller (a dual bound): a leaf (depth 0) that it proves not to
         improve on ``ub`` is not solved, unless its cost is cached.
+        ``hint`` is a list of splits ``(feature, threshold)`` of neighbouring
+        sets (for a depth-1 subproblem, not the root): their cost on ``mask``
+        bounds the optimum from above, and the sweeps discard what cannot
+        come within :func:`hint_margin` of it (``Frame.prune``). Not taken as
+        incumbents: the sweeps find them again in the search order.
         """
         key = self.key(mask, depth)
         depth = key[1]
@@ -800,6 +840,9 @@ class Search:
         # all its leaf LPs are cached (deep trees on few samples).
         self.check_time()
         frame = Frame(self, ub, best, is_root)
+        if hint and depth == 1 and not is_root:
+            for split in hint:
+                self._apply_hint(mask, split, frame)
         if depth >= 2:
             # Iterative deepening: the best shallower tree is a valid tree of
             # this depth, and its root split, given deeper subtrees, is
@@ -826,6 +869,29 @@ class Search:
             entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
         self.memo.put(key, entry)
         return entry
+
+    def _apply_hint(self, mask, hint, frame):
+        """Lower ``frame.hint_bound`` to the cost of the split ``hint`` on ``mask`` (plus
+        :func:`hint_margin`) when it improves on ``frame.prune``.
+
+        Two leaf costs (cached when the hint is the sweep's own candidate, as it is
+        whenever it separates ``mask``: the LPs are the ones the sweep would solve).
+        """
+        feature, threshold = hint
+        right = mask & goes_right(self.X[:, feature], threshold)
+        n_right = int(right.sum())
+        if n_right == 0 or n_right == mask.sum():
+            return
+        if self.max_thresholds is not None:
+            # Thinned candidates: the hint bounds the optimum only if it is one of them.
+            _, _, n_left = self.candidates(mask, feature, mark=False)
+            if not np.any(n_left == mask.sum() - n_right):
+                return
+        cost = (self.split_penalty + self.leaves.cost(mask & ~right, deadline=self.deadline)
+                + self.leaves.cost(right, deadline=self.deadline))
+        if improves(cost, frame.prune):
+            frame.hint_bound = cost + hint_margin(cost)
+            self.n_hints += 1
 
     def _kernel_ready(self):
         """Whether depth-1 subproblems can run in :func:`~._kernels.depth_one_sweep`: the
@@ -873,7 +939,7 @@ class Search:
             self._mask_buf,
             np.concatenate(rows_list).astype(np.int64), feat_off,
             np.concatenate(n_left_list).astype(np.int64), thr_off,
-            self.split_penalty, frame.bound, REL_TOL, ABS_TOL,
+            self.split_penalty, frame.bound, frame.prune, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
         out.n_calls += n_lps
@@ -925,7 +991,7 @@ class Search:
 
         def visit(j, position, left_lb, right_lb):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
-                                  depth, frame.bound, left, right)
+                                  depth, frame.bound, left, right, frame.prune)
             if found is not None and lo <= position < hi:
                 frame.take(*found)
 
@@ -941,7 +1007,7 @@ class Search:
             if b - a < 2 or start >= hi or start + b - a - 1 <= lo:
                 continue
             lb = lam + left[a] + right[b]
-            if not improves(lb, frame.bound):
+            if not improves(lb, frame.prune):
                 frame.split_lb = min(frame.split_lb, lb)
                 continue
             j = (a + b) // 2
@@ -967,32 +1033,51 @@ class Search:
             frame.split_lb = min(frame.split_lb, float(totals[losing].min(initial=np.inf)))
 
     def split_at(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
-                 bound, left, right):
+                 bound, left, right, prune=None):
         """Evaluate candidate ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
 
         ``left_lb``/``right_lb`` are lower bounds on the two children known
-        from neighbouring thresholds. The right child is solved first against
+        from neighbouring thresholds; the split is not evaluated when their
+        sum does not improve on ``prune`` (``Frame.prune``; ``None``: ``bound``).
+        The right child is solved first against
         what the left one's bound leaves, then the left one against what the
         right one's cost leaves. Returns ``(cost, tree)`` when the split
-        improves on ``bound``, else ``None``.
+        improves on ``bound``, else ``None``. Children of depth 1 get the
+        last depth-1 child's split on their side as a ``hint`` (:meth:`solve`).
         """
         lam = self.split_penalty
         left[j], right[j] = left_lb, right_lb
-        if not improves(lam + left_lb + right_lb, bound):
+        if not improves(lam + left_lb + right_lb, bound if prune is None else prune):
             return None
-        res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb)
+        res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
+                           hint=self._hint(depth - 1, 1))
         right[j] = res_r.lb
+        self._keep_hint(depth - 1, 1, res_r)
         if res_r.cost is None:
             return None
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
-                           lb=left_lb)
+                           lb=left_lb, hint=self._hint(depth - 1, 0))
         left[j] = res_l.lb
+        self._keep_hint(depth - 1, 0, res_l)
         if res_l.cost is None:
             return None
         total = lam + res_l.cost + res_r.cost
         if not improves(total, bound):
             return None
         return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def _hint(self, depth, side):
+        """The splits hinted to a child of ``depth`` on ``side`` (0 left, 1 right): the last
+        depth-1 child's on that side, then on the other (``None`` below or above depth 1:
+        measured, hints of depth-2 children cost more leaf LPs than they save)."""
+        if depth != 1 or not self.use_hints:
+            return None
+        return [h for h in (self.hints[side], self.hints[1 - side]) if h is not None]
+
+    def _keep_hint(self, depth, side, entry):
+        """Keep a solved depth-1 child's split as the next hint of its side."""
+        if depth == 1 and entry.tree is not None:
+            self.hints[side] = entry.tree[:2]
 
     def dual_point(self, rows):
         """The :class:`DualBounds` point of the leaf holding ``rows``, or ``None`` if not kept."""

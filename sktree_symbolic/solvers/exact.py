@@ -328,7 +328,8 @@ def _stats(search, depth):
                  cache_hits=search.leaves.n_hits, subproblems=search.n_subproblems,
                  leaf_cache_evictions=search.leaves.cache.evictions,
                  memo_evictions=search.memo.evictions, depth=depth,
-                 gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips)
+                 gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips,
+                 hints=search.n_hints)
     for key, value in extra.items():
         stats[key] += value
     stats["jobs"] = sweep.jobs if sweep is not None else 1
