@@ -729,6 +729,7 @@ class Search:
         self.use_hints = hints
         self.hints = [None, None]  # the last depth-1 child's split, left and right (split_at)
         self.n_hints = 0  # depth-1 subproblems whose hint bounded them
+        self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
 
     @property
     def progress(self):
@@ -851,6 +852,8 @@ class Search:
             shallow = self.solve(mask, depth - 1, frame.bound, is_root)
             if shallow.cost is not None and improves(shallow.cost, frame.bound):
                 frame.take(shallow.cost, shallow.tree)
+            if depth == 2:  # the hint of this node's depth-1 children (_hint)
+                self.parent_hint = shallow.tree[:2] if shallow.tree is not None else None
             if frame.tree is not None:
                 found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
@@ -1068,11 +1071,12 @@ class Search:
 
     def _hint(self, depth, side):
         """The splits hinted to a child of ``depth`` on ``side`` (0 left, 1 right): the last
-        depth-1 child's on that side, then on the other (``None`` below or above depth 1:
+        depth-1 child's on that side, then on the other, then the parent's best depth-1
+        split (its iterative deepening's; ``None`` below or above depth 1:
         measured, hints of depth-2 children cost more leaf LPs than they save)."""
         if depth != 1 or not self.use_hints:
             return None
-        return [h for h in (self.hints[side], self.hints[1 - side]) if h is not None]
+        return [h for h in (self.hints[side], self.hints[1 - side], self.parent_hint) if h is not None]
 
     def _keep_hint(self, depth, side, entry):
         """Keep a solved depth-1 child's split as the next hint of its side."""
