@@ -173,8 +173,48 @@ def table_put_mask(keys, values, used, state, buf, mask, value):
 
 
 @_jit
+def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_buf):
+    """The leaf costs of the split of ``rows`` (a node's samples in one feature's order)
+    after its first ``k``: ``costs[0]`` the right leaf's, ``costs[1]`` the left one's, each
+    read from ``table`` or solved (right first) and stored there. Returns ``(ok, LPs
+    solved, table hits, simplex iterations)``; ``ok`` False: an LP not solved here."""
+    keys, values, used, state, buf = table
+    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
+     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
+    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
+    size = rows.shape[0]
+    n_lps = 0
+    n_hits = 0
+    iterations = 0
+    for side_index in range(2):  # the right leaf first, then the left one
+        lo_r, hi_r = (k, size) if side_index == 0 else (0, k)
+        _pack_rows(rows, lo_r, hi_r, buf)
+        cost = _table_get(keys, values, used, buf)
+        if cost == cost:
+            n_hits += 1
+            costs[side_index] = cost
+            continue
+        for i in range(lo_r, hi_r):
+            mask_buf[rows[i]] = True
+        status, it, violated, cost = _simplex.leaf_solve_cost(
+            AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
+            coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
+            sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
+        for i in range(lo_r, hi_r):
+            mask_buf[rows[i]] = False
+        iterations += it
+        if cost != cost:  # NaN: not solved here
+            return False, n_lps, n_hits, iterations
+        n_lps += 1
+        costs[side_index] = cost
+        _table_put(keys, values, used, state, buf, cost)
+    return True, n_lps, n_hits, iterations
+
+
+@_jit
 def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
-                    thr_off, lam, bound, prune, rel_tol, abs_tol, max_lps):
+                    thr_off, lam, bound, prune, hint_f, hint_j, hint_rel, hint_abs, rel_tol, abs_tol,
+                    max_lps):
     """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
 
     Parameters
@@ -203,7 +243,11 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         leaf or its caller's bound).
     prune : float
         What a gap's or a threshold's lower bound must improve on not to be discarded
-        (``Frame.prune``: at most ``bound``, lower with a hinted split).
+        (``Frame.prune``: at most ``bound``).
+    hint_f, hint_j : ndarray of int64
+        Hinted splits (``Search.solve``'s ``hint``), as a feature's position and a
+        candidate's index: each one's cost, plus ``hint_rel * |cost| + hint_abs``
+        (``_search.hint_margin``), lowers ``prune`` when it improves on it.
     max_lps : int
         Leaf LPs after which the sweep stops with :data:`STOPPED` (``-1``: no limit).
 
@@ -219,12 +263,10 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         ``Frame.split_lb``: the smallest bound of the splits not taken.
     n_lps, iterations, n_hits : int
         Leaf LPs solved, their simplex iterations, and leaf costs found in ``table``.
+    n_hinted : int
+        Hinted splits that lowered ``prune``.
     """
-    keys, values, used, state, buf = table
     n_hits = 0
-    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
-     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
-    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
     n_features = feat_off.shape[0] - 1
     best = np.inf
     best_feature = -1
@@ -232,6 +274,24 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     split_lb = np.inf
     n_lps = 0
     iterations = 0
+    costs = np.empty(2)
+    n_hinted = 0
+    # The hinted splits (Search.solve's ``hint``): their cost bounds the optimum, so the
+    # sweeps prune against it plus the margin (Frame.prune); they are not taken here.
+    for h in range(hint_f.shape[0]):
+        f = hint_f[h]
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        ok, lps, hits, it = _split_costs(rows, n_left_all[thr_off[f] + hint_j[h]], costs, lp_arrays,
+                                         cost_arrays, zero_tol, table, mask_buf)
+        n_lps += lps
+        n_hits += hits
+        iterations += it
+        if not ok:
+            return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+        total = lam + costs[0] + costs[1]
+        if total < _cutoff(min(bound, prune), rel_tol, abs_tol):
+            prune = total + hint_rel * abs(total) + hint_abs
+            n_hinted += 1
     stack_a = np.empty(64, dtype=np.int64)
     stack_b = np.empty(64, dtype=np.int64)
     for f in range(n_features):
@@ -240,7 +300,6 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         m = n_left.shape[0]
         if m == 0:
             continue
-        size = rows.shape[0]
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
         # the ends (0, m - 1), then the gaps by bisection, lower gap first
@@ -294,31 +353,14 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
             if not lam + left_lb + right_lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                 continue
             if max_lps >= 0 and n_lps + 2 > max_lps:
-                return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
-            k = n_left[j]
-            costs = np.empty(2)
-            for side_index in range(2):  # the right leaf first, then the left one
-                lo_r, hi_r = (k, size) if side_index == 0 else (0, k)
-                _pack_rows(rows, lo_r, hi_r, buf)
-                cost = _table_get(keys, values, used, buf)
-                if cost == cost:
-                    n_hits += 1
-                    costs[side_index] = cost
-                    continue
-                for i in range(lo_r, hi_r):
-                    mask_buf[rows[i]] = True
-                status, it, violated, cost = _simplex.leaf_solve_cost(
-                    AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
-                    coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
-                    sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
-                for i in range(lo_r, hi_r):
-                    mask_buf[rows[i]] = False
-                iterations += it
-                if cost != cost:  # NaN: not solved here
-                    return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
-                n_lps += 1
-                costs[side_index] = cost
-                _table_put(keys, values, used, state, buf, cost)
+                return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+            ok, lps, hits, it = _split_costs(rows, n_left[j], costs, lp_arrays, cost_arrays, zero_tol,
+                                             table, mask_buf)
+            n_lps += lps
+            n_hits += hits
+            iterations += it
+            if not ok:
+                return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
             right[j] = costs[0]
             left[j] = costs[1]
             total = lam + costs[1] + costs[0]
@@ -334,7 +376,7 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 total = lam + left[j] + right[j]
                 if total >= cut and total < split_lb:
                     split_lb = total
-    return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
+    return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
 
 
 def is_loaded():

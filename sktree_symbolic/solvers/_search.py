@@ -139,6 +139,9 @@ class SearchTimeout(Exception):
 HINT_MARGIN = 1e-6
 """Relative margin of a hinted cost (:func:`hint_margin`)."""
 
+HINT_ABS = 1e3 * ABS_TOL
+"""Absolute margin of a hinted cost (:func:`hint_margin`)."""
+
 
 def hint_margin(cost):
     """What is added to a hinted split's cost before the sweeps prune against it.
@@ -146,7 +149,7 @@ def hint_margin(cost):
     A thousand times the comparison tolerance of :func:`improves`: what is pruned is
     worse than the hinted split by far more than a tie, so the splits within a tie of
     the optimum are all still evaluated and taken in the search order."""
-    return HINT_MARGIN * abs(cost) + 1e3 * ABS_TOL
+    return HINT_MARGIN * abs(cost) + HINT_ABS
 
 
 def cutoff(incumbent):
@@ -841,9 +844,6 @@ class Search:
         # all its leaf LPs are cached (deep trees on few samples).
         self.check_time()
         frame = Frame(self, ub, best, is_root)
-        if hint and depth == 1 and not is_root:
-            for split in hint:
-                self._apply_hint(mask, split, frame)
         if depth >= 2:
             # Iterative deepening: the best shallower tree is a valid tree of
             # this depth, and its root split, given deeper subtrees, is
@@ -860,9 +860,11 @@ class Search:
                     frame.take(*found)
         if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
             self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
-        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame):
+        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame, hint):
             pass
         else:
+            for split in (hint or ()) if depth == 1 and not is_root else ():
+                self._apply_hint(mask, split, frame)
             for feature in self.splittable:
                 self.sweep(mask, feature, depth, frame)
         best, best_tree = frame.best, frame.tree
@@ -906,11 +908,12 @@ class Search:
                 and getattr(lp, "engine", None) == "compiled" and lp.rows is None
                 and len(lp._lps) == 1 and not lp._lps[0].handed_over)
 
-    def _compiled_sweep(self, mask, frame):
+    def _compiled_sweep(self, mask, frame, hint=None):
         """The sweeps of a depth-1 subproblem in one compiled call (:mod:`._kernels`).
 
         Offers the best split to ``frame`` and its bounds to ``frame.split_lb``, as the
-        Python sweeps do, and returns True; False (``frame`` untouched) where the kernel
+        Python sweeps do, and returns True (the splits ``hint`` are evaluated in the
+        kernel, as :meth:`_apply_hint` does); False (``frame`` untouched) where the kernel
         does not apply or hands the subproblem back (a leaf LP it cannot finish; its LP
         budget spent under a deadline), and the caller runs the Python sweeps.
         """
@@ -926,6 +929,19 @@ class Search:
             rows_list.append(rows)
             n_left_list.append(n_left)
             thresholds_list.append(thresholds)
+        hint_f, hint_j = [], []
+        position = {f: i for i, f in enumerate(self.splittable)}
+        for feature, threshold in hint or ():
+            at = position.get(feature)
+            if at is None:
+                continue
+            # The candidate that splits ``mask`` as the hint does (none: it does not split
+            # it, or, thinned, it is not one of the node's candidates).
+            k = int(np.searchsorted(self.X[rows_list[at], feature], threshold, side="left"))
+            j = int(np.searchsorted(n_left_list[at], k))
+            if j < n_left_list[at].size and n_left_list[at][j] == k:
+                hint_f.append(at)
+                hint_j.append(j)
         feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
         feat_off[1:] = np.cumsum([r.size for r in rows_list])
         thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
@@ -937,18 +953,21 @@ class Search:
                      out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
                      out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                      out.has_upper, out.has_lower)
-        status, best, feature_at, j, split_lb, n_lps, iterations, n_hits = _kernels.depth_one_sweep(
+        (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
+         n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
             self._mask_buf,
             np.concatenate(rows_list).astype(np.int64), feat_off,
             np.concatenate(n_left_list).astype(np.int64), thr_off,
-            self.split_penalty, frame.bound, frame.prune, REL_TOL, ABS_TOL,
+            self.split_penalty, frame.bound, frame.prune, np.asarray(hint_f, dtype=np.int64),
+            np.asarray(hint_j, dtype=np.int64), HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
         out.n_calls += n_lps
         lp.n_solves += n_lps
         self.leaves.n_solves += n_lps
         self.leaves.n_hits += n_hits
+        self.n_hints += n_hinted
         self.leaves.count_table_evictions()
         self.n_subproblems += n_lps
         if self.leaves.progress is not None:
