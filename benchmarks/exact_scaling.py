@@ -40,7 +40,9 @@ method's process CPU time is recorded too (``cpu``; STreeD's includes its
 threads): on a loaded machine it is the steadier figure. ``--methods ...
 python`` runs the exact search a second time with the Python depth-1 sweeps
 (``exact.solve(compiled=False)``), for the compiled core's speed-up in the same
-run.
+run; ``plain`` a second time without the hinted and the seeded depth-1 bounds
+(``exact.solve(hints=False, seeds=False)``), for what they save in leaf LPs and CPU
+time.
 
 Usage::
 
@@ -160,10 +162,10 @@ def on_highs(run, *args, **kwargs):
             os.environ[LEAF_LP_ENV] = saved
 
 
-def run_exact(cell, X, y, time_limit, compiled=True):
+def run_exact(cell, X, y, time_limit, compiled=True, bounds=True):
     start, cpu = time.perf_counter(), time.process_time()
     problem = tree_problem(cell, X, y, time_limit)
-    _, report = exact.solve(problem, compiled=compiled)
+    _, report = exact.solve(problem, compiled=compiled, hints=bounds, seeds=bounds)
     elapsed = time.perf_counter() - start
     scale = problem.scaling.objective_to_user
     return dict(time=elapsed, cpu=time.process_time() - cpu, objective=scale(report.objective),
@@ -221,6 +223,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
             row["exact"] = run_exact(cell, X, y, time_limit)
         if "python" in methods:
             row["python"] = run_exact(cell, X, y, time_limit, compiled=False)
+        if "plain" in methods:
+            row["plain"] = run_exact(cell, X, y, time_limit, bounds=False)
         if "highs" in methods:
             row["highs"] = on_highs(run_exact, cell, X, y, time_limit)
         if "greedy" in methods:
@@ -235,6 +239,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
               f" proven {str(ex.get('proven')):>5} LPs {ex.get('leaf_lps')}"
               + (f" cpu {ex['cpu']:7.3f} s" if ex else "")
               + (f"  python sweeps {row['python']['time']:7.3f} s" if "python" in row else "")
+              + (f"  plain: cpu {row['plain']['cpu']:7.3f} s LPs {row['plain']['leaf_lps']}"
+                 f" proven {row['plain']['proven']}" if "plain" in row else "")
               + (f"  HiGHS leaf LPs: cpu {row['highs']['cpu']:7.3f} s LPs {row['highs']['leaf_lps']}"
                  f" proven {row['highs']['proven']}" if "highs" in row else "")
               + (f"  greedy {row['greedy']['time']:7.3f} s cpu {row['greedy']['cpu']:6.3f} s"
@@ -269,6 +275,17 @@ def summarise(rows):
                    python_over_compiled_median=float(np.median(ratio)),
                    python_same_objective=all(abs(r["python"]["objective"] - r["exact"]["objective"])
                                              <= 1e-9 * r["exact"]["objective"] for r in py))
+    nh = [r for r in rows if "plain" in r and "exact" in r]
+    if nh:
+        out.update(plain_cpu_median=float(np.median([r["plain"]["cpu"] for r in nh])),
+                   plain_cpu_worst=float(np.max([r["plain"]["cpu"] for r in nh])),
+                   plain_lps_median=float(np.median([r["plain"]["leaf_lps"] for r in nh])),
+                   plain_lps_worst=float(np.max([r["plain"]["leaf_lps"] for r in nh])),
+                   exact_lps_median=float(np.median([r["exact"]["leaf_lps"] for r in nh])),
+                   exact_lps_worst=float(np.max([r["exact"]["leaf_lps"] for r in nh])),
+                   plain_same_objective=all(abs(r["plain"]["objective"] - r["exact"]["objective"])
+                                              <= 1e-9 * r["exact"]["objective"] for r in nh
+                                              if r["plain"]["proven"] and r["exact"]["proven"]))
     hi = [r for r in rows if "highs" in r and "exact" in r]
     if hi:
         # the same search, leaf LPs on HiGHS: CPU per leaf LP (a timed-out pair stops at different LPs)
@@ -352,8 +369,9 @@ def main(argv=None):
     parser.add_argument("--streed-time-limit", type=float, default=None,
                         help="seconds per STreeD fit (default: --time-limit)")
     parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"],
-                        choices=["exact", "python", "highs", "greedy", "greedy-highs", "streed"],
+                        choices=["exact", "python", "plain", "highs", "greedy", "greedy-highs", "streed"],
                         help="'python': the exact search again with the Python depth-1 sweeps; "
+                             "'plain': again without the hinted and seeded depth-1 bounds; "
                              "'highs' / 'greedy-highs': the exact search / greedy again with every "
                              "leaf LP on HiGHS (the engine before the size rule, for cells above "
                              "1000 samples)")

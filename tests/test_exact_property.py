@@ -154,12 +154,12 @@ def pruning_problems(draw):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(pruning_problems(), st.booleans(), st.booleans())
-def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled, hints):
+@given(pruning_problems(), st.booleans(), st.booleans(), st.booleans())
+def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled, hints, seeds):
     k = problem.pop("max_thresholds")
     tp = _problem(problem)
     search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, max_thresholds=k, compiled=compiled,
-                    solve_depth_one=True, hints=hints)
+                    solve_depth_one=True, hints=hints, seeds=seeds)
     mask = np.ones(tp.n_samples, dtype=bool)
     entry = search.solve(mask, problem["max_depth"], np.inf, is_root=True)
     ref = _enumerate(tp.X, _leaf_costs(tp), mask, problem["max_depth"], tp.split_penalty, k)
@@ -185,8 +185,9 @@ def test_the_compiled_depth_one_sweep_runs_and_returns_the_python_sweeps_tree():
 
 @pytest.mark.parametrize("max_thresholds", [None, 6])
 def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(max_thresholds):
-    # Search(hints=True): a depth-1 child's sweep prunes against its neighbour's split's cost
-    # (Frame.prune); the tree, its cost and the enumerated optimum are those without hints.
+    # Search(hints=True, seeds=True): a depth-1 child's sweep prunes against its neighbour's
+    # split's cost (Frame.prune) and bounds its leaves from a subset's sweep (subset_seeds);
+    # the tree, its cost and the enumerated optimum are those without either.
     rng = np.random.default_rng(3)
     X = np.round(rng.uniform(0, 1, size=(24, 2)), 2)
     y = np.clip(4 * (X[:, 0] - 0.5) + np.sin(5 * X[:, 1]), -1, 1) + 0.05 * rng.normal(size=24)
@@ -195,7 +196,7 @@ def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(
     runs = []
     for hints in (True, False):
         lp = tp.leaf_problem()
-        search = Search(tp.X, lp, tp.split_penalty, solve_depth_one=True, hints=hints,
+        search = Search(tp.X, lp, tp.split_penalty, solve_depth_one=True, hints=hints, seeds=hints,
                         max_thresholds=max_thresholds)
         entry = search.solve(mask, 3, np.inf, is_root=True)
         root = _search.build_tree(entry.tree, search.X, np.arange(24), search.leaves)
@@ -206,6 +207,52 @@ def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(
     assert runs[0][2] < runs[1][2]
     ref = _enumerate(tp.X, _leaf_costs(tp), mask, 3, tp.split_penalty, max_thresholds)
     assert runs[0][0] == pytest.approx(ref, rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_subset_seeds_bound_every_leaf_of_the_superset_and_are_not_trivial(seed):
+    # _kernels.subset_seeds: a subset A's leaf costs (its sweep record) bound the leaves of
+    # a superset S at every candidate; checked against S's leaf costs solved by HiGHS.
+    rng = np.random.default_rng(seed)
+    n = 30
+    X = np.round(rng.uniform(0, 1, size=(n, 2)), 2)
+    y = np.clip(3 * (X[:, 0] - 0.5) + np.sin(4 * X[:, 1]), -1, 1) + 0.1 * rng.normal(size=n)
+    tp = tree_problem(X, y, basis="linear", max_depth=2, split_penalty=1e-3, coef_penalty=1e-3)
+    cost = _leaf_costs(tp)
+    search = Search(tp.X, tp.leaf_problem(), tp.split_penalty)
+    S = rng.random(n) < 0.8
+    A = S & (rng.random(n) < 0.7)
+
+    def leaves(rows, n_left):  # every candidate's left and right leaf cost
+        pairs = [(r, k) for r, nl in zip(rows, n_left, strict=True) for k in nl]
+        return (np.array([cost(search.mask(r[:k])) for r, k in pairs]),
+                np.array([cost(search.mask(r[k:])) for r, k in pairs]))
+
+    def layout(mask, record=False):
+        rows, n_left = [], []
+        for f in search.splittable:
+            r, _, nl = search.candidates(mask, f)
+            rows.append(r)
+            n_left.append(nl)
+        off = np.concatenate([[0], np.cumsum([r.size for r in rows])]).astype(np.int64)
+        thr = np.concatenate([[0], np.cumsum([t.size for t in n_left])]).astype(np.int64)
+        out = [np.concatenate(rows).astype(np.int64), off, np.concatenate(n_left).astype(np.int64), thr]
+        if record:  # every leaf solved; a NaN (a discarded gap) where rng says
+            left, right = leaves(rows, n_left)
+            left[rng.random(left.size) < 0.3] = np.nan
+            right[rng.random(right.size) < 0.3] = np.nan
+            out += [left, right]
+        return out, rows, n_left
+
+    sub, _, _ = layout(A, record=True)
+    (rows_s, off_s, nl_s, thr_s), rows, n_left = layout(S)
+    seed_left, seed_right = np.zeros(nl_s.size), np.zeros(nl_s.size)
+    _kernels.subset_seeds(rows_s, off_s, nl_s, thr_s, *sub, np.zeros(n, dtype=bool), seed_left, seed_right)
+    true_left, true_right = leaves(rows, n_left)
+    slack = 1e-9 * (1 + np.abs(true_left))
+    assert np.all(seed_left <= true_left + slack) and np.all(seed_right <= true_right + slack)
+    assert np.count_nonzero(seed_left > 0) > nl_s.size // 3  # not the trivial bound
+    assert np.count_nonzero(seed_right > 0) > nl_s.size // 3
 
 
 def test_leaf_table_answers_only_for_the_same_set():

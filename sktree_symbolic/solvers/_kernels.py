@@ -213,8 +213,8 @@ def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_b
 
 @_jit
 def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
-                    thr_off, lam, bound, prune, hint_f, hint_j, hint_rel, hint_abs, rel_tol, abs_tol,
-                    max_lps):
+                    thr_off, lam, bound, prune, hint_f, hint_j, hint_rel, hint_abs, seed_left, seed_right,
+                    has_seed, rec_left, rec_right, rel_tol, abs_tol, max_lps):
     """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
 
     Parameters
@@ -248,6 +248,14 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         Hinted splits (``Search.solve``'s ``hint``), as a feature's position and a
         candidate's index: each one's cost, plus ``hint_rel * |cost| + hint_abs``
         (``_search.hint_margin``), lowers ``prune`` when it improves on it.
+    seed_left, seed_right : ndarray of float, shape (n_candidates,)
+        Lower bounds of each candidate's left and right leaf costs known before the
+        sweep (:func:`subset_seeds`; read only when ``has_seed``), laid out as
+        ``n_left_all``: every threshold and every gap is bounded with them too.
+    rec_left, rec_right : ndarray of float, shape (n_candidates,)
+        Filled with what the sweep knows of each candidate's leaves: its cost where
+        it solved them, a lower bound where it pruned the candidate, NaN where it
+        discarded its gap (the record :func:`subset_seeds` reads for a superset).
     max_lps : int
         Leaf LPs after which the sweep stops with :data:`STOPPED` (``-1``: no limit).
 
@@ -302,6 +310,8 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
             continue
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        seed_l = seed_left[thr_off[f]:thr_off[f + 1]]
+        seed_r = seed_right[thr_off[f]:thr_off[f + 1]]
         # the ends (0, m - 1), then the gaps by bisection, lower gap first
         n_stack = 0
         n_ends = 2 if m > 1 else 1
@@ -329,6 +339,14 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                     if not lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                         split_lb = min(split_lb, lb)
                         continue
+                    if has_seed:
+                        # every threshold of the gap, each with its own seeds
+                        lb = np.inf
+                        for jj in range(a + 1, b):
+                            lb = min(lb, lam + max(left[a], seed_l[jj]) + max(right[b], seed_r[jj]))
+                        if not lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
+                            split_lb = min(split_lb, lb)
+                            continue
                     j = (a + b) // 2
                     left_lb = left[a]
                     right_lb = right[b]
@@ -348,6 +366,9 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 if not found_gap:
                     break
             # split_at(j) at depth 1
+            if has_seed:
+                left_lb = max(left_lb, seed_l[j])
+                right_lb = max(right_lb, seed_r[j])
             left[j] = left_lb
             right[j] = right_lb
             if not lam + left_lb + right_lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
@@ -369,6 +390,8 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 best_feature = f
                 best_j = j
                 bound = total  # Frame.take: bound = min(ub, cost), and cost < bound
+        rec_left[thr_off[f]:thr_off[f + 1]] = left
+        rec_right[thr_off[f]:thr_off[f + 1]] = right
         # the evaluated thresholds that did not improve: their bounds
         cut = _cutoff(bound, rel_tol, abs_tol)
         for j in range(m):
@@ -377,6 +400,62 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 if total >= cut and total < split_lb:
                     split_lb = total
     return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+
+
+@_jit
+def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, sub_n_left, sub_thr_off,
+                 sub_left, sub_right, member, seed_left, seed_right):
+    """Lower bounds of a depth-1 subproblem's leaf costs from a subset's sweep record.
+
+    Leaf costs are monotone in the sample set. For a set ``S`` and a subset ``A`` (both
+    laid out as :func:`depth_one_sweep` takes them: each feature's samples in order, each
+    candidate's left size) and ``A``'s record (``rec_left``/``rec_right`` of its sweep),
+    the left leaf of ``S`` at a candidate holds the first ``k`` samples of ``A`` in that
+    feature's order, so it costs at least every ``A`` left leaf of at most ``k`` samples,
+    and its right leaf at least every ``A`` right leaf of at least ``k``. Fills
+    ``seed_left``/``seed_right`` (0 where nothing is known); ``member`` is scratch (one
+    bool per training sample, all False on entry and on return).
+    """
+    n_features = feat_off.shape[0] - 1
+    for f in range(n_features):
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        m = n_left.shape[0]
+        seed_l = seed_left[thr_off[f]:thr_off[f + 1]]
+        seed_r = seed_right[thr_off[f]:thr_off[f + 1]]
+        seed_l[:] = 0.0
+        seed_r[:] = 0.0
+        sub = sub_rows[sub_off[f]:sub_off[f + 1]]
+        sub_nl = sub_n_left[sub_thr_off[f]:sub_thr_off[f + 1]]
+        ms = sub_nl.shape[0]
+        if m == 0 or ms == 0:
+            continue
+        sub_l = sub_left[sub_thr_off[f]:sub_thr_off[f + 1]]
+        sub_r = sub_right[sub_thr_off[f]:sub_thr_off[f + 1]]
+        suffix = np.zeros(ms + 1)  # suffix[i]: the largest known right bound from i on
+        for i in range(ms - 1, -1, -1):
+            v = sub_r[i]
+            suffix[i] = max(suffix[i + 1], v if v == v else 0.0)
+        for i in range(sub.shape[0]):
+            member[sub[i]] = True
+        count = 0  # samples of the subset among the first ``pos`` of ``rows``
+        pos = 0
+        i = 0  # the subset's candidates with at most ``count`` samples on the left: ``:i``
+        prefix = 0.0
+        for j in range(m):
+            while pos < n_left[j]:
+                if member[rows[pos]]:
+                    count += 1
+                pos += 1
+            while i < ms and sub_nl[i] <= count:
+                v = sub_l[i]
+                if v == v and v > prefix:
+                    prefix = v
+                i += 1
+            seed_l[j] = prefix
+            seed_r[j] = suffix[i - 1] if i > 0 and sub_nl[i - 1] == count else suffix[i]
+        for i in range(sub.shape[0]):
+            member[sub[i]] = False
 
 
 def is_loaded():

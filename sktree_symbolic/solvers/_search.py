@@ -693,7 +693,7 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False, progress=None, compiled=True, hints=True):
+                 solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -733,6 +733,8 @@ class Search:
         self.hints = [None, None]  # the last depth-1 child's split, left and right (split_at)
         self.n_hints = 0  # depth-1 subproblems whose hint bounded them
         self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
+        self.use_seeds = seeds
+        self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
 
     @property
     def progress(self):
@@ -797,7 +799,7 @@ class Search:
         return 0.0 if entry is None else entry.lb
 
     # -------------------------------------------------------------- search
-    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0, hint=None):
+    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0, hint=None, subset=None):
         """``T(S, depth)`` if it improves on ``ub``, else a lower bound that does not.
 
         Returns an :class:`Entry`: solved when ``entry.cost`` is not ``None``
@@ -811,6 +813,9 @@ class Search:
         bounds the optimum from above, and the sweeps discard what cannot
         come within :func:`hint_margin` of it (``Frame.prune``). Not taken as
         incumbents: the sweeps find them again in the search order.
+        ``subset`` is the sweep record of a subset's depth-1 subproblem
+        (:attr:`last_record`): its leaf costs bound this one's from below
+        (:func:`~._kernels.subset_seeds`; compiled sweeps only).
         """
         key = self.key(mask, depth)
         depth = key[1]
@@ -860,7 +865,7 @@ class Search:
                     frame.take(*found)
         if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
             self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
-        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame, hint):
+        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame, hint, subset):
             pass
         else:
             for split in (hint or ()) if depth == 1 and not is_root else ():
@@ -908,7 +913,7 @@ class Search:
                 and getattr(lp, "engine", None) == "compiled" and lp.rows is None
                 and len(lp._lps) == 1 and not lp._lps[0].handed_over)
 
-    def _compiled_sweep(self, mask, frame, hint=None):
+    def _compiled_sweep(self, mask, frame, hint=None, subset=None):
         """The sweeps of a depth-1 subproblem in one compiled call (:mod:`._kernels`).
 
         Offers the best split to ``frame`` and its bounds to ``frame.split_lb``, as the
@@ -953,14 +958,21 @@ class Search:
                      out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
                      out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                      out.has_upper, out.has_lower)
+        feat_rows = np.concatenate(rows_list).astype(np.int64)
+        n_left_all = np.concatenate(n_left_list).astype(np.int64)
+        size = int(thr_off[-1])
+        seed_left, seed_right = np.zeros(size), np.zeros(size)
+        if subset is not None:  # a subset's sweep record: monotone bounds (subset_seeds)
+            _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *subset, self._mask_buf,
+                                  seed_left, seed_right)
+        rec_left, rec_right = np.empty(size), np.empty(size)
         (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
          n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
-            self._mask_buf,
-            np.concatenate(rows_list).astype(np.int64), feat_off,
-            np.concatenate(n_left_list).astype(np.int64), thr_off,
+            self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
             self.split_penalty, frame.bound, frame.prune, np.asarray(hint_f, dtype=np.int64),
-            np.asarray(hint_j, dtype=np.int64), HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL,
+            np.asarray(hint_j, dtype=np.int64), HINT_MARGIN, HINT_ABS, seed_left, seed_right,
+            subset is not None, rec_left, rec_right, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
         out.n_calls += n_lps
@@ -980,6 +992,8 @@ class Search:
             frame.take(best, (self.splittable[feature_at], float(thresholds_list[feature_at][j]),
                               None, None))
         frame.split_lb = min(frame.split_lb, split_lb)
+        if self.use_seeds:
+            self.last_record = (feat_rows, feat_off, n_left_all, thr_off, rec_left, rec_right)
         return True
 
     def sweep(self, mask, feature, depth, frame, span=None):
@@ -1010,10 +1024,12 @@ class Search:
         # gives T(L_j) >= left[a] and T(R_j) >= right[b].
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        # The sweep records of the depth-1 children solved here (split_at's ``records``).
+        records = ([None] * m, [None] * m) if depth == 2 and self.use_seeds else None
 
-        def visit(j, position, left_lb, right_lb):
+        def visit(j, position, left_lb, right_lb, anchors=None):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
-                                  depth, frame.bound, left, right, frame.prune)
+                                  depth, frame.bound, left, right, frame.prune, records, anchors)
             if found is not None and lo <= position < hi:
                 frame.take(*found)
 
@@ -1045,7 +1061,7 @@ class Search:
                     frame.split_lb = min(frame.split_lb, float(totals.min()))
                     continue
                 left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
-            visit(j, start, left_lb, right_lb)
+            visit(j, start, left_lb, right_lb, (a, b))
             stack += [(j, b, start + j - a), (a, j, start + 1)]
         # The evaluated thresholds that did not improve: their bounds.
         done = ~np.isnan(left)
@@ -1055,7 +1071,7 @@ class Search:
             frame.split_lb = min(frame.split_lb, float(totals[losing].min(initial=np.inf)))
 
     def split_at(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
-                 bound, left, right, prune=None):
+                 bound, left, right, prune=None, records=None, anchors=None):
         """Evaluate candidate ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
 
         ``left_lb``/``right_lb`` are lower bounds on the two children known
@@ -1066,19 +1082,33 @@ class Search:
         right one's cost leaves. Returns ``(cost, tree)`` when the split
         improves on ``bound``, else ``None``. Children of depth 1 get the
         last depth-1 child's split on their side as a ``hint`` (:meth:`solve`).
+        ``records`` (two lists over the candidates, left and right children) keep
+        the sweep records of the depth-1 children solved here; with ``anchors``
+        ``(a, b)``, the gap's ends, the left child gets ``L_a``'s record and the
+        right one ``R_b``'s as a ``subset`` (:meth:`solve`): ``L_a`` is in
+        ``L_j`` and ``R_b`` in ``R_j``.
         """
         lam = self.split_penalty
         left[j], right[j] = left_lb, right_lb
         if not improves(lam + left_lb + right_lb, bound if prune is None else prune):
             return None
+        a, b = (None, None) if anchors is None else anchors
+        self.last_record = None
         res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
-                           hint=self._hint(depth - 1, 1))
+                           hint=self._hint(depth - 1, 1),
+                           subset=_nearest(records, 1, b))
+        if records is not None:
+            records[1][j] = self.last_record
         right[j] = res_r.lb
         self._keep_hint(depth - 1, 1, res_r)
         if res_r.cost is None:
             return None
+        self.last_record = None
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
-                           lb=left_lb, hint=self._hint(depth - 1, 0))
+                           lb=left_lb, hint=self._hint(depth - 1, 0),
+                           subset=_nearest(records, 0, a))
+        if records is not None:
+            records[0][j] = self.last_record
         left[j] = res_l.lb
         self._keep_hint(depth - 1, 0, res_l)
         if res_l.cost is None:
@@ -1238,6 +1268,22 @@ class Search:
                 entry = get((right_keys[i].tobytes(), int(d_right[lo + i])))
                 right[lo + i] = 0.0 if entry is None else entry.lb
         return left, right
+
+
+def _nearest(records, side, anchor):
+    """The sweep record of the child nearest to the gap's end ``anchor`` on its outer
+    side (``side`` 0: ``L_i``, ``i <= anchor``; 1: ``R_i``, ``i >= anchor``), a subset of
+    the child between; ``None`` if no such child was solved in this sweep."""
+    if records is None or anchor is None:
+        return None
+    found = records[side]
+    step = -1 if side == 0 else 1
+    i = anchor
+    while 0 <= i < len(found):
+        if found[i] is not None:
+            return found[i]
+        i += step
+    return None
 
 
 def build_tree(tree, X, samples, leaves):

@@ -174,7 +174,7 @@ def check_depth(problem):
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
           dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK,
-          compiled=True):
+          compiled=True, hints=True, seeds=True):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -233,6 +233,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         Depth-1 subproblems in compiled code where the leaf LP is the compiled
         kernel's (``Search``'s option of that name); ``False``: the Python
         sweeps (benchmarks/exact_scaling.py compares the two). The same tree.
+    hints, seeds : bool, default=True
+        Depth-1 subproblems prune against the cost of a neighbouring set's split
+        (``hints``) and bound their leaves from a subset's sweep (``seeds``), the
+        ``Search`` options of those names; ``False``: without (benchmarks/exact_scaling.py
+        ``--methods plain`` runs both off). The same tree.
 
     Returns
     -------
@@ -244,7 +249,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         units; ``is_optimal`` when the search finished; ``stats`` with
         ``leaf_solves``, ``cache_hits``, ``subproblems``,
         ``leaf_cache_evictions``, ``memo_evictions``, ``depth`` (the
-        depth searched), ``thinned``, and with ``dual_bounds``
+        depth searched), ``thinned``, ``hints`` (hinted splits that lowered a
+        depth-1 subproblem's pruning bound, this process's), and with ``dual_bounds``
         ``gap_prunes`` (gaps discarded by dual bounds) and ``leaf_skips``
         (leaf LPs a dual bound made unnecessary), and ``jobs``, the
         processes the root's last sweep ran in (1 when serial); the counts
@@ -262,7 +268,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     search = Search(problem.X, problem.leaf_problem().for_exact_search(), problem.split_penalty,
                     progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
-                    cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled,
+                    cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled, hints=hints,
+                    seeds=seeds,
                     solve_depth_one=(
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
