@@ -209,6 +209,33 @@ def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(
     assert runs[0][0] == pytest.approx(ref, rel=1e-7, abs=1e-9)
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_depth_three_bounds_keep_the_enumerated_optimum(seed):
+    # Depth 3: depth-2 nodes below the root, whose depth-1 children get hints and the seeds
+    # of both subset records (this sweep's, and a subset node's sweep: Search._subsets).
+    rng = np.random.default_rng(100 + seed)
+    n = 16
+    X = np.round(rng.uniform(0, 1, size=(n, 2)), 2)
+    y = np.clip(4 * (X[:, 0] - 0.5) + np.sin(6 * X[:, 1]), -0.8, 0.8) + 0.1 * rng.normal(size=n)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=1e-3, coef_penalty=1e-3)
+    mask = np.ones(n, dtype=bool)
+    search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, solve_depth_one=True)
+    entry = search.solve(mask, 3, np.inf, is_root=True)
+    cost = _leaf_costs(tp)
+    ref = _enumerate(tp.X, cost, mask, 3, tp.split_penalty)
+    assert entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
+    # Every subproblem the search certified, not only the root: a bound too strong for a
+    # depth-1 child shows here even where the root's optimum does not depend on it.
+    checked = 0
+    for (key, depth), sub in search.memo.data.items():
+        if depth == 1 and sub.cost is not None:
+            sub_mask = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:n].astype(bool)
+            assert sub.cost == pytest.approx(_enumerate(tp.X, cost, sub_mask, 1, tp.split_penalty),
+                                             rel=1e-7, abs=1e-9)
+            checked += 1
+    assert checked > 20
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_subset_seeds_bound_every_leaf_of_the_superset_and_are_not_trivial(seed):
     # _kernels.subset_seeds: a subset A's leaf costs (its sweep record) bound the leaves of

@@ -127,6 +127,11 @@ have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis func
 so that each of these LPs prices no more than 64 000 entries per iteration)."""
 
 
+KEPT_SWEEPS = 2
+"""Depth-2 sweeps per feature whose children's records are kept for the sweeps of
+their supersets (:meth:`Search._keep_sweep`)."""
+
+
 TABLE_BYTES = 200_000_000
 """Largest size of the compiled kernels' leaf-cost table (:class:`LeafCache`): its slots
 hold a sample set's bits and its cost."""
@@ -735,6 +740,7 @@ class Search:
         self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
         self.use_seeds = seeds
         self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
+        self.sweeps = {}  # recent depth-2 sweeps' records by feature (_keep_sweep)
 
     @property
     def progress(self):
@@ -813,8 +819,8 @@ class Search:
         bounds the optimum from above, and the sweeps discard what cannot
         come within :func:`hint_margin` of it (``Frame.prune``). Not taken as
         incumbents: the sweeps find them again in the search order.
-        ``subset`` is the sweep record of a subset's depth-1 subproblem
-        (:attr:`last_record`): its leaf costs bound this one's from below
+        ``subset`` is a list of sweep records of subsets' depth-1 subproblems
+        (:attr:`last_record`): their leaf costs bound this one's from below
         (:func:`~._kernels.subset_seeds`; compiled sweeps only).
         """
         key = self.key(mask, depth)
@@ -962,9 +968,16 @@ class Search:
         n_left_all = np.concatenate(n_left_list).astype(np.int64)
         size = int(thr_off[-1])
         seed_left, seed_right = np.zeros(size), np.zeros(size)
-        if subset is not None:  # a subset's sweep record: monotone bounds (subset_seeds)
-            _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *subset, self._mask_buf,
-                                  seed_left, seed_right)
+        for k, record in enumerate(subset or ()):  # subsets' sweep records (subset_seeds)
+            if k == 0:
+                _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record,
+                                      self._mask_buf, seed_left, seed_right)
+                continue
+            more_left, more_right = np.zeros(size), np.zeros(size)
+            _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record, self._mask_buf,
+                                  more_left, more_right)
+            np.maximum(seed_left, more_left, out=seed_left)
+            np.maximum(seed_right, more_right, out=seed_right)
         rec_left, rec_right = np.empty(size), np.empty(size)
         (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
          n_hinted) = _kernels.depth_one_sweep(
@@ -972,7 +985,7 @@ class Search:
             self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
             self.split_penalty, frame.bound, frame.prune, np.asarray(hint_f, dtype=np.int64),
             np.asarray(hint_j, dtype=np.int64), HINT_MARGIN, HINT_ABS, seed_left, seed_right,
-            subset is not None, rec_left, rec_right, REL_TOL, ABS_TOL,
+            bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
         out.n_calls += n_lps
@@ -1024,8 +1037,11 @@ class Search:
         # gives T(L_j) >= left[a] and T(R_j) >= right[b].
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
-        # The sweep records of the depth-1 children solved here (split_at's ``records``).
-        records = ([None] * m, [None] * m) if depth == 2 and self.use_seeds else None
+        # The sweep records of the depth-1 children solved here (split_at's ``records``),
+        # and those of a recent sweep of a subset of ``mask`` on the same feature.
+        records = None
+        if depth == 2 and self.use_seeds:
+            records = ([None] * m, [None] * m, self._subset_sweep(mask, feature))
 
         def visit(j, position, left_lb, right_lb, anchors=None):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
@@ -1063,6 +1079,8 @@ class Search:
                 left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
             visit(j, start, left_lb, right_lb, (a, b))
             stack += [(j, b, start + j - a), (a, j, start + 1)]
+        if records is not None:
+            self._keep_sweep(mask, feature, self.X[rows, feature], n_left, records)
         # The evaluated thresholds that did not improve: their bounds.
         done = ~np.isnan(left)
         if done.any():
@@ -1096,7 +1114,7 @@ class Search:
         self.last_record = None
         res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
                            hint=self._hint(depth - 1, 1),
-                           subset=_nearest(records, 1, b))
+                           subset=self._subsets(records, 1, b, thresholds[j]))
         if records is not None:
             records[1][j] = self.last_record
         right[j] = res_r.lb
@@ -1106,7 +1124,7 @@ class Search:
         self.last_record = None
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
                            lb=left_lb, hint=self._hint(depth - 1, 0),
-                           subset=_nearest(records, 0, a))
+                           subset=self._subsets(records, 0, a, thresholds[j]))
         if records is not None:
             records[0][j] = self.last_record
         left[j] = res_l.lb
@@ -1117,6 +1135,40 @@ class Search:
         if not improves(total, bound):
             return None
         return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def _subset_sweep(self, mask, feature):
+        """A recent depth-2 sweep on ``feature`` of a strict subset of ``mask``, or ``None``:
+        ``(x, n_left, left records, right records)`` (:meth:`_keep_sweep`)."""
+        for prev_mask, x, n_left, records in self.sweeps.get(feature, ()):
+            if not (prev_mask & ~mask).any() and prev_mask.sum() < mask.sum():
+                return x, n_left, records[0], records[1]
+        return None
+
+    def _keep_sweep(self, mask, feature, x, n_left, records):
+        """Keep a depth-2 sweep's children's records for the sweeps of its supersets
+        (the last :data:`KEPT_SWEEPS` per feature)."""
+        kept = self.sweeps.setdefault(feature, [])
+        kept.insert(0, (mask, x, n_left, records[:2]))
+        del kept[KEPT_SWEEPS:]
+
+    def _subsets(self, records, side, anchor, threshold):
+        """The sweep records of solved depth-1 sets inside the child on ``side`` (0 left,
+        1 right) of the split at ``threshold``: the nearest of this sweep beyond the gap's
+        end ``anchor`` (:func:`_nearest`), and the nearest of the subset sweep
+        (:meth:`_subset_sweep`) on the same side of ``threshold``; ``None`` if neither."""
+        if records is None:
+            return None
+        found = [_nearest(records, side, anchor)]
+        if records[2] is not None:
+            x, n_left, rec_left, rec_right = records[2]
+            k = int(np.searchsorted(x, threshold, side="left"))  # the subset's samples left of it
+            if side == 0:
+                found.append(_nearest((rec_left, rec_right), 0,
+                                      int(np.searchsorted(n_left, k, side="right")) - 1))
+            else:
+                found.append(_nearest((rec_left, rec_right), 1, int(np.searchsorted(n_left, k))))
+        found = [r for r in found if r is not None]
+        return found or None
 
     def _hint(self, depth, side):
         """The splits hinted to a child of ``depth`` on ``side`` (0 left, 1 right): the last
@@ -1274,7 +1326,7 @@ def _nearest(records, side, anchor):
     """The sweep record of the child nearest to the gap's end ``anchor`` on its outer
     side (``side`` 0: ``L_i``, ``i <= anchor``; 1: ``R_i``, ``i >= anchor``), a subset of
     the child between; ``None`` if no such child was solved in this sweep."""
-    if records is None or anchor is None:
+    if records is None or anchor is None or anchor < 0:
         return None
     found = records[side]
     step = -1 if side == 0 else 1
