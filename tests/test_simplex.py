@@ -230,6 +230,11 @@ def test_exact_search_same_optimum_and_leaf_lps_with_either_engine(monkeypatch):
     rng = np.random.default_rng(5)
     X = rng.uniform(size=(60, 2))
     y = np.clip(3 * X[:, 0] - 1 + np.sin(5 * X[:, 1]), -1, 1)
+    # The seeded depth-1 bounds exist in the compiled sweeps only (solvers/_kernels.py), so
+    # the same LPs on either engine hold without them; the optimum holds either way.
+    from sktree_symbolic.solvers import exact
+
+    monkeypatch.setitem(exact.solve.__kwdefaults__, "seeds", False)
     fits = {}
     for engine in ("highs", "auto"):
         monkeypatch.setenv(_leaf.LEAF_LP_ENV, engine)

@@ -213,7 +213,8 @@ def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_b
 
 @_jit
 def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
-                    thr_off, lam, bound, prune, hint_f, hint_j, hint_rel, hint_abs, seed_left, seed_right,
+                    thr_off, lam, bound, prune, X, features, hint_f, hint_t, hint_rel, hint_abs, seed_left,
+                    seed_right,
                     has_seed, rec_left, rec_right, rel_tol, abs_tol, max_lps):
     """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
 
@@ -244,9 +245,14 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     prune : float
         What a gap's or a threshold's lower bound must improve on not to be discarded
         (``Frame.prune``: at most ``bound``).
-    hint_f, hint_j : ndarray of int64
+    X, features : ndarray
+        The training inputs and the features the node's layout is of (``feat_rows``'s
+        feature ``f`` is ``features[f]``).
+    hint_f, hint_t : ndarray
         Hinted splits (``Search.solve``'s ``hint``), as a feature's position and a
-        candidate's index: each one's cost, plus ``hint_rel * |cost| + hint_abs``
+        threshold: the node's candidate that splits it alike (if any: not when the
+        threshold does not split the node, or is not among thinned candidates) is
+        evaluated first; its cost, plus ``hint_rel * |cost| + hint_abs``
         (``_search.hint_margin``), lowers ``prune`` when it improves on it.
     seed_left, seed_right : ndarray of float, shape (n_candidates,)
         Lower bounds of each candidate's left and right leaf costs known before the
@@ -289,8 +295,20 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     for h in range(hint_f.shape[0]):
         f = hint_f[h]
         rows = feat_rows[feat_off[f]:feat_off[f + 1]]
-        ok, lps, hits, it = _split_costs(rows, n_left_all[thr_off[f] + hint_j[h]], costs, lp_arrays,
-                                         cost_arrays, zero_tol, table, mask_buf)
+        column = features[f]
+        lo_k, hi_k = 0, rows.shape[0]  # k: the node's samples below the threshold
+        while lo_k < hi_k:
+            mid = (lo_k + hi_k) // 2
+            if X[rows[mid], column] < hint_t[h]:
+                lo_k = mid + 1
+            else:
+                hi_k = mid
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        j = np.searchsorted(n_left, lo_k)
+        if j >= n_left.shape[0] or n_left[j] != lo_k:
+            continue
+        ok, lps, hits, it = _split_costs(rows, lo_k, costs, lp_arrays, cost_arrays, zero_tol, table,
+                                         mask_buf)
         n_lps += lps
         n_hits += hits
         iterations += it
@@ -403,6 +421,43 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
 
 
 @_jit
+def node_layout(mask, order, X, features):
+    """A node's samples in each feature's order and its candidates, as
+    :func:`depth_one_sweep` takes them (``_search.candidate_splits``, every candidate).
+
+    ``order[f]`` is the training samples sorted by feature ``f`` (stable);
+    ``features`` the features to lay out. Returns ``(feat_rows, feat_off, n_left_all,
+    thr_off)``.
+    """
+    n_features = features.shape[0]
+    size = 0
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            size += 1
+    feat_rows = np.empty(n_features * size, dtype=np.int64)
+    feat_off = np.zeros(n_features + 1, dtype=np.int64)
+    n_left_all = np.empty(n_features * max(size - 1, 0), dtype=np.int64)
+    thr_off = np.zeros(n_features + 1, dtype=np.int64)
+    p = 0
+    q = 0
+    for a in range(n_features):
+        f = features[a]
+        start = p
+        for i in range(order.shape[1]):
+            r = order[f, i]
+            if mask[r]:
+                feat_rows[p] = r
+                p += 1
+        feat_off[a + 1] = p
+        for i in range(start + 1, p):
+            if X[feat_rows[i], f] > X[feat_rows[i - 1], f]:
+                n_left_all[q] = i - start
+                q += 1
+        thr_off[a + 1] = q
+    return feat_rows, feat_off, n_left_all[:q], thr_off
+
+
+@_jit
 def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, sub_n_left, sub_thr_off,
                  sub_left, sub_right, member, seed_left, seed_right):
     """Lower bounds of a depth-1 subproblem's leaf costs from a subset's sweep record.
@@ -460,4 +515,5 @@ def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, su
 
 def is_loaded():
     """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
-    return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask))
+    return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask,
+                                                          node_layout, subset_seeds))

@@ -741,6 +741,11 @@ class Search:
         self.use_seeds = seeds
         self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
         self.sweeps = {}  # recent depth-2 sweeps' records by feature (_keep_sweep)
+        # The compiled sweeps' layout of the features (_kernels.node_layout).
+        self._order_array = (np.array(self.order, dtype=np.int64) if self.order
+                             else np.zeros((0, self.n), dtype=np.int64))
+        self._features = np.array(self.splittable, dtype=np.int64)
+        self._position = {f: i for i, f in enumerate(self.splittable)}
 
     @property
     def progress(self):
@@ -934,29 +939,24 @@ class Search:
 
         lp = self.leaves.leaf_problem
         out = lp._lps[0]
-        rows_list, n_left_list, thresholds_list = [], [], []
-        for feature in self.splittable:
-            rows, thresholds, n_left = self.candidates(mask, feature)
-            rows_list.append(rows)
-            n_left_list.append(n_left)
-            thresholds_list.append(thresholds)
-        hint_f, hint_j = [], []
-        position = {f: i for i, f in enumerate(self.splittable)}
-        for feature, threshold in hint or ():
-            at = position.get(feature)
-            if at is None:
-                continue
-            # The candidate that splits ``mask`` as the hint does (none: it does not split
-            # it, or, thinned, it is not one of the node's candidates).
-            k = int(np.searchsorted(self.X[rows_list[at], feature], threshold, side="left"))
-            j = int(np.searchsorted(n_left_list[at], k))
-            if j < n_left_list[at].size and n_left_list[at][j] == k:
-                hint_f.append(at)
-                hint_j.append(j)
-        feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
-        feat_off[1:] = np.cumsum([r.size for r in rows_list])
-        thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
-        thr_off[1:] = np.cumsum([t.size for t in n_left_list])
+        if self.max_thresholds is None:  # every candidate: laid out in compiled code
+            feat_rows, feat_off, n_left_all, thr_off = _kernels.node_layout(
+                mask, self._order_array, self.X, self._features)
+        else:
+            rows_list, n_left_list = [], []
+            for feature in self.splittable:
+                rows, _, n_left = self.candidates(mask, feature)
+                rows_list.append(rows)
+                n_left_list.append(n_left)
+            feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+            feat_off[1:] = np.cumsum([r.size for r in rows_list])
+            thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+            thr_off[1:] = np.cumsum([t.size for t in n_left_list])
+            feat_rows = np.concatenate(rows_list).astype(np.int64)
+            n_left_all = np.concatenate(n_left_list).astype(np.int64)
+        hint = [h for h in hint or () if h[0] in self._position]
+        hint_f = np.array([self._position[h[0]] for h in hint], dtype=np.int64)
+        hint_t = np.array([h[1] for h in hint], dtype=np.float64)
         lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
         if self._mask_buf is None:
             self._mask_buf = np.zeros(self.n, dtype=bool)
@@ -964,8 +964,6 @@ class Search:
                      out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
                      out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                      out.has_upper, out.has_lower)
-        feat_rows = np.concatenate(rows_list).astype(np.int64)
-        n_left_all = np.concatenate(n_left_list).astype(np.int64)
         size = int(thr_off[-1])
         seed_left, seed_right = np.zeros(size), np.zeros(size)
         for k, record in enumerate(subset or ()):  # subsets' sweep records (subset_seeds)
@@ -983,8 +981,8 @@ class Search:
          n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
             self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
-            self.split_penalty, frame.bound, frame.prune, np.asarray(hint_f, dtype=np.int64),
-            np.asarray(hint_j, dtype=np.int64), HINT_MARGIN, HINT_ABS, seed_left, seed_right,
+            self.split_penalty, frame.bound, frame.prune, self.X, self._features, hint_f, hint_t,
+            HINT_MARGIN, HINT_ABS, seed_left, seed_right,
             bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
@@ -1002,8 +1000,11 @@ class Search:
             self.check_time()
             return False
         if feature_at >= 0:
-            frame.take(best, (self.splittable[feature_at], float(thresholds_list[feature_at][j]),
-                              None, None))
+            feature = self.splittable[feature_at]
+            rows = feat_rows[feat_off[feature_at]:feat_off[feature_at + 1]]
+            k = n_left_all[thr_off[feature_at] + j]
+            threshold = float(split_threshold(self.X[rows[k - 1], feature], self.X[rows[k], feature]))
+            frame.take(best, (feature, threshold, None, None))
         frame.split_lb = min(frame.split_lb, split_lb)
         if self.use_seeds:
             self.last_record = (feat_rows, feat_off, n_left_all, thr_off, rec_left, rec_right)
