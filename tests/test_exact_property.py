@@ -10,6 +10,8 @@
 * the compiled depth-1 sweep against the Python sweeps: the same tree.
 """
 
+import contextlib
+
 import numpy as np
 import pytest
 from brute_force import best_tree_cost, tree_problem
@@ -139,6 +141,18 @@ def _leaf_costs(tp):
     return cost
 
 
+@contextlib.contextmanager
+def _seeds_on_small_sweeps():
+    """Seed the depth-1 children of every depth-2 sweep, however few its candidates
+    (``_search.SEED_MIN_CANDIDATES`` keeps the seeds for long sweeps, where they pay)."""
+    saved = _search.SEED_MIN_CANDIDATES
+    _search.SEED_MIN_CANDIDATES = 1
+    try:
+        yield
+    finally:
+        _search.SEED_MIN_CANDIDATES = saved
+
+
 @st.composite
 def pruning_problems(draw):
     """Problems with many thresholds (up to 24 distinct values per feature), so that the
@@ -161,7 +175,8 @@ def test_interval_pruning_keeps_the_enumerated_optimum(problem, compiled, hints,
     search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, max_thresholds=k, compiled=compiled,
                     solve_depth_one=True, hints=hints, seeds=seeds)
     mask = np.ones(tp.n_samples, dtype=bool)
-    entry = search.solve(mask, problem["max_depth"], np.inf, is_root=True)
+    with _seeds_on_small_sweeps():
+        entry = search.solve(mask, problem["max_depth"], np.inf, is_root=True)
     ref = _enumerate(tp.X, _leaf_costs(tp), mask, problem["max_depth"], tp.split_penalty, k)
     assert entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
 
@@ -198,7 +213,8 @@ def test_hinted_depth_one_children_cost_fewer_leaf_lps_and_return_the_same_tree(
         lp = tp.leaf_problem()
         search = Search(tp.X, lp, tp.split_penalty, solve_depth_one=True, hints=hints, seeds=hints,
                         max_thresholds=max_thresholds)
-        entry = search.solve(mask, 3, np.inf, is_root=True)
+        with _seeds_on_small_sweeps():
+            entry = search.solve(mask, 3, np.inf, is_root=True)
         root = _search.build_tree(entry.tree, search.X, np.arange(24), search.leaves)
         runs.append((entry.cost, [tuple(leaf.samples) for leaf in leaves_of(root)],
                      search.leaves.n_solves, search.n_hints))
@@ -220,7 +236,8 @@ def test_depth_three_bounds_keep_the_enumerated_optimum(seed):
     tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=1e-3, coef_penalty=1e-3)
     mask = np.ones(n, dtype=bool)
     search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, solve_depth_one=True)
-    entry = search.solve(mask, 3, np.inf, is_root=True)
+    with _seeds_on_small_sweeps():
+        entry = search.solve(mask, 3, np.inf, is_root=True)
     cost = _leaf_costs(tp)
     ref = _enumerate(tp.X, cost, mask, 3, tp.split_penalty)
     assert entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)

@@ -127,6 +127,13 @@ have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis func
 so that each of these LPs prices no more than 64 000 entries per iteration)."""
 
 
+SEED_MIN_CANDIDATES = 48
+"""Candidates a depth-2 sweep needs on its feature for its depth-1 children to be seeded
+(``Search(seeds=True)``). Measured (docs/exact_scaling.md): with at most 32 candidates
+per feature (the 200 x 2, 32-threshold family) the seeds' work per child cost more CPU
+than the leaf LPs they saved (4.56 s against 3.87 s without, three problems twice); with
+all of 200 samples' thresholds they paid (8.28 s against 10.37 s, two problems twice)."""
+
 KEPT_SWEEPS = 2
 """Depth-2 sweeps per feature whose children's records are kept for the sweeps of
 their supersets (:meth:`Search._keep_sweep`)."""
@@ -1041,7 +1048,7 @@ class Search:
         # The sweep records of the depth-1 children solved here (split_at's ``records``),
         # and those of a recent sweep of a subset of ``mask`` on the same feature.
         records = None
-        if depth == 2 and self.use_seeds:
+        if depth == 2 and self.use_seeds and m >= SEED_MIN_CANDIDATES:
             records = ([None] * m, [None] * m, self._subset_sweep(mask, feature))
 
         def visit(j, position, left_lb, right_lb, anchors=None):
