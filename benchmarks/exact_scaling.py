@@ -207,6 +207,9 @@ def _load():
 
 def warm_up():
     """One small fit of each of ours, so that the compiled kernels are loaded before timing."""
+    from sktree_symbolic.solvers import load_kernels
+
+    load_kernels()  # also the kernels a small fit does not reach (the seeds' mapping)
     cell = Cell("warm-up", 30, 2, 2, "linear", None, True, 1, "")
     X, y, _ = cell_data(cell, 0)
     run_exact(cell, X, y, None)

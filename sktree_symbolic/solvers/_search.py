@@ -53,7 +53,10 @@ optimum the first time it is searched (the exact solver's default from depth
 3 and 100 samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
 the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
 valid, but off: it costs more leaf LPs and time than it saves
-(docs/exact_vs_milp.md). Neither changes a returned tree.
+(docs/exact_vs_milp.md). ``hints`` (on) bounds a depth-1 child's sweep from above
+by the cost of a neighbouring set's split; ``seeds`` (on) bounds its leaves from
+below by the leaf costs of a subset's sweep (monotone costs). None of them
+changes a returned tree.
 
 Compiled code
 -------------
@@ -1427,8 +1430,9 @@ def evaluate_start(start, leaves, split_penalty):
 def load_kernels():
     """Load the search's compiled kernels (:mod:`._kernels`) in this process: a
     depth-2 search of four samples, whose depth-1 subproblems run
-    :func:`._kernels.depth_one_sweep` (:func:`sktree_symbolic.solvers.load_kernels`
-    calls it before a fit's time limit starts)."""
+    :func:`._kernels.depth_one_sweep`, and one :func:`._kernels.subset_seeds`
+    (:func:`sktree_symbolic.solvers.load_kernels` calls it before a fit's time limit
+    starts)."""
     from .._leaf import LeafProblem
     from . import _kernels
 
@@ -1438,4 +1442,11 @@ def load_kernels():
     Phi = np.ones((4, 1))
     leaf = LeafProblem(Phi, np.array([[0.0], [1.0], [0.0], [1.0]]), np.full(4, 0.25), np.ones(1),
                        (-1.0, 1.0), 0.0, (-2.0, 2.0))
-    Search(X, leaf, 0.0).solve(np.ones(4, dtype=bool), 2, np.inf, is_root=True)
+    search = Search(X, leaf, 0.0)
+    search.solve(np.ones(4, dtype=bool), 2, np.inf, is_root=True)
+    # The seeds' mapping runs on long sweeps only (SEED_MIN_CANDIDATES): load it here.
+    layout = _kernels.node_layout(np.ones(4, dtype=bool), search._order_array, search.X,
+                                  search._features)
+    record = layout + (np.zeros(layout[2].size), np.zeros(layout[2].size))
+    _kernels.subset_seeds(*layout, *record, np.zeros(4, dtype=bool), np.zeros(layout[2].size),
+                          np.zeros(layout[2].size))
