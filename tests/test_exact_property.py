@@ -251,6 +251,18 @@ def test_depth_three_bounds_keep_the_enumerated_optimum(seed):
                                              rel=1e-7, abs=1e-9)
             checked += 1
     assert checked > 20
+    # The records' memory cap (RECORD_FLOATS): one record per depth-2 sweep, the same optimum.
+    saved = _search.RECORD_FLOATS
+    _search.RECORD_FLOATS = 1
+    try:
+        capped = Search(tp.X, tp.leaf_problem(), tp.split_penalty, solve_depth_one=True)
+        with _seeds_on_small_sweeps():
+            capped_entry = capped.solve(mask, 3, np.inf, is_root=True)
+    finally:
+        _search.RECORD_FLOATS = saved
+    assert capped_entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
+    for sweep in capped.sweeps:
+        assert sum(r is not None for side in sweep[4] for r in side) <= 1
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -137,9 +137,14 @@ per feature (the 200 x 2, 32-threshold family) the seeds' work per child cost mo
 than the leaf LPs they saved (4.56 s against 3.87 s without, three problems twice); with
 all of 200 samples' thresholds they paid (8.28 s against 10.37 s, two problems twice)."""
 
-KEPT_SWEEPS = 2
-"""Depth-2 sweeps per feature whose children's records are kept for the sweeps of
-their supersets (:meth:`Search._keep_sweep`)."""
+KEPT_SWEEPS = 4
+"""Depth-2 sweeps whose children's records are kept for the sweeps of their supersets
+(:meth:`Search._keep_sweep`)."""
+
+RECORD_FLOATS = 2_500_000
+"""Numbers (20 MB) of the depth-1 children's records one depth-2 sweep keeps
+(:func:`_keep_record`): with :data:`KEPT_SWEEPS`, the seeds hold at most five times
+this, whatever the size of the problem."""
 
 
 TABLE_BYTES = 200_000_000
@@ -750,7 +755,7 @@ class Search:
         self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
         self.use_seeds = seeds
         self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
-        self.sweeps = {}  # recent depth-2 sweeps' records by feature (_keep_sweep)
+        self.sweeps = []  # recent depth-2 sweeps' records (_keep_sweep)
         # The compiled sweeps' layout of the features (_kernels.node_layout).
         self._order_array = (np.array(self.order, dtype=np.int64) if self.order
                              else np.zeros((0, self.n), dtype=np.int64))
@@ -1052,7 +1057,7 @@ class Search:
         # and those of a recent sweep of a subset of ``mask`` on the same feature.
         records = None
         if depth == 2 and self.use_seeds and m >= SEED_MIN_CANDIDATES:
-            records = ([None] * m, [None] * m, self._subset_sweep(mask, feature))
+            records = ([None] * m, [None] * m, self._subset_sweep(mask, feature), [0])
 
         def visit(j, position, left_lb, right_lb, anchors=None):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
@@ -1126,8 +1131,7 @@ class Search:
         res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
                            hint=self._hint(depth - 1, 1),
                            subset=self._subsets(records, 1, b, thresholds[j]))
-        if records is not None:
-            records[1][j] = self.last_record
+        _keep_record(records, 1, j, self.last_record)
         right[j] = res_r.lb
         self._keep_hint(depth - 1, 1, res_r)
         if res_r.cost is None:
@@ -1136,8 +1140,7 @@ class Search:
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
                            lb=left_lb, hint=self._hint(depth - 1, 0),
                            subset=self._subsets(records, 0, a, thresholds[j]))
-        if records is not None:
-            records[0][j] = self.last_record
+        _keep_record(records, 0, j, self.last_record)
         left[j] = res_l.lb
         self._keep_hint(depth - 1, 0, res_l)
         if res_l.cost is None:
@@ -1150,17 +1153,17 @@ class Search:
     def _subset_sweep(self, mask, feature):
         """A recent depth-2 sweep on ``feature`` of a strict subset of ``mask``, or ``None``:
         ``(x, n_left, left records, right records)`` (:meth:`_keep_sweep`)."""
-        for prev_mask, x, n_left, records in self.sweeps.get(feature, ()):
-            if not (prev_mask & ~mask).any() and prev_mask.sum() < mask.sum():
+        for prev_feature, prev_mask, x, n_left, records in self.sweeps:
+            if (prev_feature == feature and not (prev_mask & ~mask).any()
+                    and prev_mask.sum() < mask.sum()):
                 return x, n_left, records[0], records[1]
         return None
 
     def _keep_sweep(self, mask, feature, x, n_left, records):
         """Keep a depth-2 sweep's children's records for the sweeps of its supersets
-        (the last :data:`KEPT_SWEEPS` per feature)."""
-        kept = self.sweeps.setdefault(feature, [])
-        kept.insert(0, (mask, x, n_left, records[:2]))
-        del kept[KEPT_SWEEPS:]
+        (the last :data:`KEPT_SWEEPS`)."""
+        self.sweeps.insert(0, (feature, mask, x, n_left, records[:2]))
+        del self.sweeps[KEPT_SWEEPS:]
 
     def _subsets(self, records, side, anchor, threshold):
         """The sweep records of solved depth-1 sets inside the child on ``side`` (0 left,
@@ -1331,6 +1334,15 @@ class Search:
                 entry = get((right_keys[i].tobytes(), int(d_right[lo + i])))
                 right[lo + i] = 0.0 if entry is None else entry.lb
         return left, right
+
+
+def _keep_record(records, side, j, record):
+    """Keep a depth-1 child's sweep record in a depth-2 sweep's ``records`` (``None``: not
+    seeding), within :data:`RECORD_FLOATS` per sweep."""
+    if records is None or record is None or records[3][0] >= RECORD_FLOATS:
+        return
+    records[side][j] = record
+    records[3][0] += sum(a.size for a in record)
 
 
 def _nearest(records, side, anchor):
