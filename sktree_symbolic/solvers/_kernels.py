@@ -173,8 +173,49 @@ def table_put_mask(keys, values, used, state, buf, mask, value):
 
 
 @_jit
+def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_buf):
+    """The leaf costs of the split of ``rows`` (a node's samples in one feature's order)
+    after its first ``k``: ``costs[0]`` the right leaf's, ``costs[1]`` the left one's, each
+    read from ``table`` or solved (right first) and stored there. Returns ``(ok, LPs
+    solved, table hits, simplex iterations)``; ``ok`` False: an LP not solved here."""
+    keys, values, used, state, buf = table
+    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
+     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
+    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
+    size = rows.shape[0]
+    n_lps = 0
+    n_hits = 0
+    iterations = 0
+    for side_index in range(2):  # the right leaf first, then the left one
+        lo_r, hi_r = (k, size) if side_index == 0 else (0, k)
+        _pack_rows(rows, lo_r, hi_r, buf)
+        cost = _table_get(keys, values, used, buf)
+        if cost == cost:
+            n_hits += 1
+            costs[side_index] = cost
+            continue
+        for i in range(lo_r, hi_r):
+            mask_buf[rows[i]] = True
+        status, it, violated, cost = _simplex.leaf_solve_cost(
+            AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
+            coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
+            sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
+        for i in range(lo_r, hi_r):
+            mask_buf[rows[i]] = False
+        iterations += it
+        if cost != cost:  # NaN: not solved here
+            return False, n_lps, n_hits, iterations
+        n_lps += 1
+        costs[side_index] = cost
+        _table_put(keys, values, used, state, buf, cost)
+    return True, n_lps, n_hits, iterations
+
+
+@_jit
 def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows, feat_off, n_left_all,
-                    thr_off, lam, bound, rel_tol, abs_tol, max_lps):
+                    thr_off, lam, bound, prune, X, features, hint_f, hint_t, hint_rel, hint_abs, seed_left,
+                    seed_right,
+                    has_seed, rec_left, rec_right, rel_tol, abs_tol, max_lps):
     """Search the splits of one depth-1 subproblem against ``bound`` (``Search.sweep``, depth 1).
 
     Parameters
@@ -201,6 +242,26 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     lam, bound : float
         ``lambda_c`` and what a split must improve on (``Frame.bound``: the node's
         leaf or its caller's bound).
+    prune : float
+        What a gap's or a threshold's lower bound must improve on not to be discarded
+        (``Frame.prune``: at most ``bound``).
+    X, features : ndarray
+        The training inputs and the features the node's layout is of (``feat_rows``'s
+        feature ``f`` is ``features[f]``).
+    hint_f, hint_t : ndarray
+        Hinted splits (``Search.solve``'s ``hint``), as a feature's position and a
+        threshold: the node's candidate that splits it alike (if any: not when the
+        threshold does not split the node, or is not among thinned candidates) is
+        evaluated first; its cost, plus ``hint_rel * |cost| + hint_abs``
+        (``_search.hint_margin``), lowers ``prune`` when it improves on it.
+    seed_left, seed_right : ndarray of float, shape (n_candidates,)
+        Lower bounds of each candidate's left and right leaf costs known before the
+        sweep (:func:`subset_seeds`; read only when ``has_seed``), laid out as
+        ``n_left_all``: every threshold and every gap is bounded with them too.
+    rec_left, rec_right : ndarray of float, shape (n_candidates,)
+        Filled with what the sweep knows of each candidate's leaves: its cost where
+        it solved them, a lower bound where it pruned the candidate, NaN where it
+        discarded its gap (the record :func:`subset_seeds` reads for a superset).
     max_lps : int
         Leaf LPs after which the sweep stops with :data:`STOPPED` (``-1``: no limit).
 
@@ -216,12 +277,10 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         ``Frame.split_lb``: the smallest bound of the splits not taken.
     n_lps, iterations, n_hits : int
         Leaf LPs solved, their simplex iterations, and leaf costs found in ``table``.
+    n_hinted : int
+        Hinted splits that lowered ``prune``.
     """
-    keys, values, used, state, buf = table
     n_hits = 0
-    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
-     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
-    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
     n_features = feat_off.shape[0] - 1
     best = np.inf
     best_feature = -1
@@ -229,6 +288,36 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     split_lb = np.inf
     n_lps = 0
     iterations = 0
+    costs = np.empty(2)
+    n_hinted = 0
+    # The hinted splits (Search.solve's ``hint``): their cost bounds the optimum, so the
+    # sweeps prune against it plus the margin (Frame.prune); they are not taken here.
+    for h in range(hint_f.shape[0]):
+        f = hint_f[h]
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        column = features[f]
+        lo_k, hi_k = 0, rows.shape[0]  # k: the node's samples below the threshold
+        while lo_k < hi_k:
+            mid = (lo_k + hi_k) // 2
+            if X[rows[mid], column] < hint_t[h]:
+                lo_k = mid + 1
+            else:
+                hi_k = mid
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        j = np.searchsorted(n_left, lo_k)
+        if j >= n_left.shape[0] or n_left[j] != lo_k:
+            continue
+        ok, lps, hits, it = _split_costs(rows, lo_k, costs, lp_arrays, cost_arrays, zero_tol, table,
+                                         mask_buf)
+        n_lps += lps
+        n_hits += hits
+        iterations += it
+        if not ok:
+            return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+        total = lam + costs[0] + costs[1]
+        if total < _cutoff(min(bound, prune), rel_tol, abs_tol):
+            prune = total + hint_rel * abs(total) + hint_abs
+            n_hinted += 1
     stack_a = np.empty(64, dtype=np.int64)
     stack_b = np.empty(64, dtype=np.int64)
     for f in range(n_features):
@@ -237,9 +326,10 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         m = n_left.shape[0]
         if m == 0:
             continue
-        size = rows.shape[0]
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        seed_l = seed_left[thr_off[f]:thr_off[f + 1]]
+        seed_r = seed_right[thr_off[f]:thr_off[f + 1]]
         # the ends (0, m - 1), then the gaps by bisection, lower gap first
         n_stack = 0
         n_ends = 2 if m > 1 else 1
@@ -264,9 +354,17 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                     if b - a < 2:
                         continue
                     lb = lam + left[a] + right[b]
-                    if not lb < _cutoff(bound, rel_tol, abs_tol):
+                    if not lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                         split_lb = min(split_lb, lb)
                         continue
+                    if has_seed:
+                        # every threshold of the gap, each with its own seeds
+                        lb = np.inf
+                        for jj in range(a + 1, b):
+                            lb = min(lb, lam + max(left[a], seed_l[jj]) + max(right[b], seed_r[jj]))
+                        if not lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
+                            split_lb = min(split_lb, lb)
+                            continue
                     j = (a + b) // 2
                     left_lb = left[a]
                     right_lb = right[b]
@@ -286,36 +384,22 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 if not found_gap:
                     break
             # split_at(j) at depth 1
+            if has_seed:
+                left_lb = max(left_lb, seed_l[j])
+                right_lb = max(right_lb, seed_r[j])
             left[j] = left_lb
             right[j] = right_lb
-            if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
+            if not lam + left_lb + right_lb < _cutoff(min(bound, prune), rel_tol, abs_tol):
                 continue
             if max_lps >= 0 and n_lps + 2 > max_lps:
-                return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
-            k = n_left[j]
-            costs = np.empty(2)
-            for side_index in range(2):  # the right leaf first, then the left one
-                lo_r, hi_r = (k, size) if side_index == 0 else (0, k)
-                _pack_rows(rows, lo_r, hi_r, buf)
-                cost = _table_get(keys, values, used, buf)
-                if cost == cost:
-                    n_hits += 1
-                    costs[side_index] = cost
-                    continue
-                for i in range(lo_r, hi_r):
-                    mask_buf[rows[i]] = True
-                status, it, violated, cost = _simplex.leaf_solve_cost(
-                    AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
-                    coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
-                    sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
-                for i in range(lo_r, hi_r):
-                    mask_buf[rows[i]] = False
-                iterations += it
-                if cost != cost:  # NaN: not solved here
-                    return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
-                n_lps += 1
-                costs[side_index] = cost
-                _table_put(keys, values, used, state, buf, cost)
+                return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+            ok, lps, hits, it = _split_costs(rows, n_left[j], costs, lp_arrays, cost_arrays, zero_tol,
+                                             table, mask_buf)
+            n_lps += lps
+            n_hits += hits
+            iterations += it
+            if not ok:
+                return NEEDS_PYTHON, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
             right[j] = costs[0]
             left[j] = costs[1]
             total = lam + costs[1] + costs[0]
@@ -324,6 +408,8 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 best_feature = f
                 best_j = j
                 bound = total  # Frame.take: bound = min(ub, cost), and cost < bound
+        rec_left[thr_off[f]:thr_off[f + 1]] = left
+        rec_right[thr_off[f]:thr_off[f + 1]] = right
         # the evaluated thresholds that did not improve: their bounds
         cut = _cutoff(bound, rel_tol, abs_tol)
         for j in range(m):
@@ -331,9 +417,103 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                 total = lam + left[j] + right[j]
                 if total >= cut and total < split_lb:
                     split_lb = total
-    return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits
+    return SWEPT, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
+
+
+@_jit
+def node_layout(mask, order, X, features):
+    """A node's samples in each feature's order and its candidates, as
+    :func:`depth_one_sweep` takes them (``_search.candidate_splits``, every candidate).
+
+    ``order[f]`` is the training samples sorted by feature ``f`` (stable);
+    ``features`` the features to lay out. Returns ``(feat_rows, feat_off, n_left_all,
+    thr_off)``.
+    """
+    n_features = features.shape[0]
+    size = 0
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            size += 1
+    feat_rows = np.empty(n_features * size, dtype=np.int64)
+    feat_off = np.zeros(n_features + 1, dtype=np.int64)
+    n_left_all = np.empty(n_features * max(size - 1, 0), dtype=np.int64)
+    thr_off = np.zeros(n_features + 1, dtype=np.int64)
+    p = 0
+    q = 0
+    for a in range(n_features):
+        f = features[a]
+        start = p
+        for i in range(order.shape[1]):
+            r = order[f, i]
+            if mask[r]:
+                feat_rows[p] = r
+                p += 1
+        feat_off[a + 1] = p
+        for i in range(start + 1, p):
+            if X[feat_rows[i], f] > X[feat_rows[i - 1], f]:
+                n_left_all[q] = i - start
+                q += 1
+        thr_off[a + 1] = q
+    return feat_rows, feat_off, n_left_all[:q], thr_off
+
+
+@_jit
+def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, sub_n_left, sub_thr_off,
+                 sub_left, sub_right, member, seed_left, seed_right):
+    """Lower bounds of a depth-1 subproblem's leaf costs from a subset's sweep record.
+
+    Leaf costs are monotone in the sample set. For a set ``S`` and a subset ``A`` (both
+    laid out as :func:`depth_one_sweep` takes them: each feature's samples in order, each
+    candidate's left size) and ``A``'s record (``rec_left``/``rec_right`` of its sweep),
+    the left leaf of ``S`` at a candidate holds the first ``k`` samples of ``A`` in that
+    feature's order, so it costs at least every ``A`` left leaf of at most ``k`` samples,
+    and its right leaf at least every ``A`` right leaf of at least ``k``. Fills
+    ``seed_left``/``seed_right`` (0 where nothing is known); ``member`` is scratch (one
+    bool per training sample, all False on entry and on return).
+    """
+    n_features = feat_off.shape[0] - 1
+    for f in range(n_features):
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        m = n_left.shape[0]
+        seed_l = seed_left[thr_off[f]:thr_off[f + 1]]
+        seed_r = seed_right[thr_off[f]:thr_off[f + 1]]
+        seed_l[:] = 0.0
+        seed_r[:] = 0.0
+        sub = sub_rows[sub_off[f]:sub_off[f + 1]]
+        sub_nl = sub_n_left[sub_thr_off[f]:sub_thr_off[f + 1]]
+        ms = sub_nl.shape[0]
+        if m == 0 or ms == 0:
+            continue
+        sub_l = sub_left[sub_thr_off[f]:sub_thr_off[f + 1]]
+        sub_r = sub_right[sub_thr_off[f]:sub_thr_off[f + 1]]
+        suffix = np.zeros(ms + 1)  # suffix[i]: the largest known right bound from i on
+        for i in range(ms - 1, -1, -1):
+            v = sub_r[i]
+            suffix[i] = max(suffix[i + 1], v if v == v else 0.0)
+        for i in range(sub.shape[0]):
+            member[sub[i]] = True
+        count = 0  # samples of the subset among the first ``pos`` of ``rows``
+        pos = 0
+        i = 0  # the subset's candidates with at most ``count`` samples on the left: ``:i``
+        prefix = 0.0
+        for j in range(m):
+            while pos < n_left[j]:
+                if member[rows[pos]]:
+                    count += 1
+                pos += 1
+            while i < ms and sub_nl[i] <= count:
+                v = sub_l[i]
+                if v == v and v > prefix:
+                    prefix = v
+                i += 1
+            seed_l[j] = prefix
+            seed_r[j] = suffix[i - 1] if i > 0 and sub_nl[i - 1] == count else suffix[i]
+        for i in range(sub.shape[0]):
+            member[sub[i]] = False
 
 
 def is_loaded():
     """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
-    return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask))
+    return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask,
+                                                          node_layout, subset_seeds))

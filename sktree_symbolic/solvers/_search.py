@@ -53,7 +53,10 @@ optimum the first time it is searched (the exact solver's default from depth
 3 and 100 samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
 the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
 valid, but off: it costs more leaf LPs and time than it saves
-(docs/exact_vs_milp.md). Neither changes a returned tree.
+(docs/exact_vs_milp.md). ``hints`` (on) bounds a depth-1 child's sweep from above
+by the cost of a neighbouring set's split; ``seeds`` (on) bounds its leaves from
+below by the leaf costs of a subset's sweep (monotone costs). None of them
+changes a returned tree.
 
 Compiled code
 -------------
@@ -127,6 +130,23 @@ have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis func
 so that each of these LPs prices no more than 64 000 entries per iteration)."""
 
 
+SEED_MIN_CANDIDATES = 48
+"""Candidates a depth-2 sweep needs on its feature for its depth-1 children to be seeded
+(``Search(seeds=True)``). Measured (docs/exact_scaling.md): with at most 32 candidates
+per feature (the 200 x 2, 32-threshold family) the seeds' work per child cost more CPU
+than the leaf LPs they saved (4.56 s against 3.87 s without, three problems twice); with
+all of 200 samples' thresholds they paid (8.28 s against 10.37 s, two problems twice)."""
+
+KEPT_SWEEPS = 4
+"""Depth-2 sweeps whose children's records are kept for the sweeps of their supersets
+(:meth:`Search._keep_sweep`)."""
+
+RECORD_FLOATS = 2_500_000
+"""Numbers (20 MB) of the depth-1 children's records one depth-2 sweep keeps
+(:func:`_keep_record`): with :data:`KEPT_SWEEPS`, the seeds hold at most five times
+this, whatever the size of the problem."""
+
+
 TABLE_BYTES = 200_000_000
 """Largest size of the compiled kernels' leaf-cost table (:class:`LeafCache`): its slots
 hold a sample set's bits and its cost."""
@@ -134,6 +154,22 @@ hold a sample set's bits and its cost."""
 
 class SearchTimeout(Exception):
     """Raised inside a search when its deadline has passed."""
+
+
+HINT_MARGIN = 1e-6
+"""Relative margin of a hinted cost (:func:`hint_margin`)."""
+
+HINT_ABS = 1e3 * ABS_TOL
+"""Absolute margin of a hinted cost (:func:`hint_margin`)."""
+
+
+def hint_margin(cost):
+    """What is added to a hinted split's cost before the sweeps prune against it.
+
+    A thousand times the comparison tolerance of :func:`improves`: what is pruned is
+    worse than the hinted split by far more than a tie, so the splits within a tie of
+    the optimum are all still evaluated and taken in the search order."""
+    return HINT_MARGIN * abs(cost) + HINT_ABS
 
 
 def cutoff(incumbent):
@@ -574,6 +610,9 @@ class Frame:
         What a split must improve on: ``min(ub, best)``.
     split_lb : float
         Smallest lower bound of the splits not taken.
+    hint_bound : float
+        A cost some split of the node is known to reach, plus :func:`hint_margin`
+        (:meth:`Search.solve`'s ``hint``; ``inf``: none).
     """
 
     def __init__(self, search, ub, best, is_root):
@@ -581,6 +620,15 @@ class Frame:
         self.best, self.tree = best, None
         self.bound = min(ub, best)
         self.split_lb = np.inf
+        self.hint_bound = np.inf
+
+    @property
+    def prune(self):
+        """What a gap or threshold's lower bound must improve on not to be discarded:
+        ``min(bound, hint_bound)``. Takes compare with :attr:`bound` only; what the hint
+        discards is worse than the optimum by more than :func:`hint_margin`, far more
+        than a tie, so the tree returned is the one found without the hint."""
+        return min(self.bound, self.hint_bound)
 
     def take(self, cost, tree):
         """The one place an improving tree becomes the node's incumbent."""
@@ -639,6 +687,13 @@ class Search:
         (:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`, the same
         sweeps in the same order) where the leaf LP is the compiled kernel's;
         ``False``: always the Python sweeps. The same tree either way.
+    hints : bool, default=True
+        Bound every depth-1 child of a sweep (not the root) from above by the cost on
+        it of the last depth-1 child's split on each side (:meth:`solve`'s ``hint``:
+        a neighbouring set's optimal split is near-optimal here too), so that its
+        sweep discards from the start what a late incumbent would have. About a third
+        fewer leaf LPs on the depth-3 family of benchmarks/exact_scaling.py
+        (docs/exact_scaling.md). The same tree either way.
 
     Attributes
     ----------
@@ -658,7 +713,7 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False, progress=None, compiled=True):
+                 solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -694,6 +749,18 @@ class Search:
         self.root_sweep = None
         self.compiled = compiled
         self._mask_buf = None  # scratch of the compiled depth-1 sweeps
+        self.use_hints = hints
+        self.hints = [None, None]  # the last depth-1 child's split, left and right (split_at)
+        self.n_hints = 0  # depth-1 subproblems whose hint bounded them
+        self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
+        self.use_seeds = seeds
+        self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
+        self.sweeps = []  # recent depth-2 sweeps' records (_keep_sweep)
+        # The compiled sweeps' layout of the features (_kernels.node_layout).
+        self._order_array = (np.array(self.order, dtype=np.int64) if self.order
+                             else np.zeros((0, self.n), dtype=np.int64))
+        self._features = np.array(self.splittable, dtype=np.int64)
+        self._position = {f: i for i, f in enumerate(self.splittable)}
 
     @property
     def progress(self):
@@ -758,7 +825,7 @@ class Search:
         return 0.0 if entry is None else entry.lb
 
     # -------------------------------------------------------------- search
-    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0):
+    def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0, hint=None, subset=None):
         """``T(S, depth)`` if it improves on ``ub``, else a lower bound that does not.
 
         Returns an :class:`Entry`: solved when ``entry.cost`` is not ``None``
@@ -767,6 +834,14 @@ class Search:
         :attr:`root_best`. ``lb`` is a lower bound of a leaf's cost known to
         the caller (a dual bound): a leaf (depth 0) that it proves not to
         improve on ``ub`` is not solved, unless its cost is cached.
+        ``hint`` is a list of splits ``(feature, threshold)`` of neighbouring
+        sets (for a depth-1 subproblem, not the root): their cost on ``mask``
+        bounds the optimum from above, and the sweeps discard what cannot
+        come within :func:`hint_margin` of it (``Frame.prune``). Not taken as
+        incumbents: the sweeps find them again in the search order.
+        ``subset`` is a list of sweep records of subsets' depth-1 subproblems
+        (:attr:`last_record`): their leaf costs bound this one's from below
+        (:func:`~._kernels.subset_seeds`; compiled sweeps only).
         """
         key = self.key(mask, depth)
         depth = key[1]
@@ -808,15 +883,19 @@ class Search:
             shallow = self.solve(mask, depth - 1, frame.bound, is_root)
             if shallow.cost is not None and improves(shallow.cost, frame.bound):
                 frame.take(shallow.cost, shallow.tree)
+            if depth == 2:  # the hint of this node's depth-1 children (_hint)
+                self.parent_hint = shallow.tree[:2] if shallow.tree is not None else None
             if frame.tree is not None:
                 found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
                     frame.take(*found)
         if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
             self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
-        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame):
+        elif depth == 1 and not is_root and self._compiled_sweep(mask, frame, hint, subset):
             pass
         else:
+            for split in (hint or ()) if depth == 1 and not is_root else ():
+                self._apply_hint(mask, split, frame)
             for feature in self.splittable:
                 self.sweep(mask, feature, depth, frame)
         best, best_tree = frame.best, frame.tree
@@ -826,6 +905,29 @@ class Search:
             entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
         self.memo.put(key, entry)
         return entry
+
+    def _apply_hint(self, mask, hint, frame):
+        """Lower ``frame.hint_bound`` to the cost of the split ``hint`` on ``mask`` (plus
+        :func:`hint_margin`) when it improves on ``frame.prune``.
+
+        Two leaf costs (cached when the hint is the sweep's own candidate, as it is
+        whenever it separates ``mask``: the LPs are the ones the sweep would solve).
+        """
+        feature, threshold = hint
+        right = mask & goes_right(self.X[:, feature], threshold)
+        n_right = int(right.sum())
+        if n_right == 0 or n_right == mask.sum():
+            return
+        if self.max_thresholds is not None:
+            # Thinned candidates: the hint bounds the optimum only if it is one of them.
+            _, _, n_left = self.candidates(mask, feature, mark=False)
+            if not np.any(n_left == mask.sum() - n_right):
+                return
+        cost = (self.split_penalty + self.leaves.cost(mask & ~right, deadline=self.deadline)
+                + self.leaves.cost(right, deadline=self.deadline))
+        if improves(cost, frame.prune):
+            frame.hint_bound = cost + hint_margin(cost)
+            self.n_hints += 1
 
     def _kernel_ready(self):
         """Whether depth-1 subproblems can run in :func:`~._kernels.depth_one_sweep`: the
@@ -837,11 +939,12 @@ class Search:
                 and getattr(lp, "engine", None) == "compiled" and lp.rows is None
                 and len(lp._lps) == 1 and not lp._lps[0].handed_over)
 
-    def _compiled_sweep(self, mask, frame):
+    def _compiled_sweep(self, mask, frame, hint=None, subset=None):
         """The sweeps of a depth-1 subproblem in one compiled call (:mod:`._kernels`).
 
         Offers the best split to ``frame`` and its bounds to ``frame.split_lb``, as the
-        Python sweeps do, and returns True; False (``frame`` untouched) where the kernel
+        Python sweeps do, and returns True (the splits ``hint`` are evaluated in the
+        kernel, as :meth:`_apply_hint` does); False (``frame`` untouched) where the kernel
         does not apply or hands the subproblem back (a leaf LP it cannot finish; its LP
         budget spent under a deadline), and the caller runs the Python sweeps.
         """
@@ -851,16 +954,24 @@ class Search:
 
         lp = self.leaves.leaf_problem
         out = lp._lps[0]
-        rows_list, n_left_list, thresholds_list = [], [], []
-        for feature in self.splittable:
-            rows, thresholds, n_left = self.candidates(mask, feature)
-            rows_list.append(rows)
-            n_left_list.append(n_left)
-            thresholds_list.append(thresholds)
-        feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
-        feat_off[1:] = np.cumsum([r.size for r in rows_list])
-        thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
-        thr_off[1:] = np.cumsum([t.size for t in n_left_list])
+        if self.max_thresholds is None:  # every candidate: laid out in compiled code
+            feat_rows, feat_off, n_left_all, thr_off = _kernels.node_layout(
+                mask, self._order_array, self.X, self._features)
+        else:
+            rows_list, n_left_list = [], []
+            for feature in self.splittable:
+                rows, _, n_left = self.candidates(mask, feature)
+                rows_list.append(rows)
+                n_left_list.append(n_left)
+            feat_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+            feat_off[1:] = np.cumsum([r.size for r in rows_list])
+            thr_off = np.zeros(len(rows_list) + 1, dtype=np.int64)
+            thr_off[1:] = np.cumsum([t.size for t in n_left_list])
+            feat_rows = np.concatenate(rows_list).astype(np.int64)
+            n_left_all = np.concatenate(n_left_list).astype(np.int64)
+        hint = [h for h in hint or () if h[0] in self._position]
+        hint_f = np.array([self._position[h[0]] for h in hint], dtype=np.int64)
+        hint_t = np.array([h[1] for h in hint], dtype=np.float64)
         lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
         if self._mask_buf is None:
             self._mask_buf = np.zeros(self.n, dtype=bool)
@@ -868,18 +979,33 @@ class Search:
                      out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
                      out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                      out.has_upper, out.has_lower)
-        status, best, feature_at, j, split_lb, n_lps, iterations, n_hits = _kernels.depth_one_sweep(
+        size = int(thr_off[-1])
+        seed_left, seed_right = np.zeros(size), np.zeros(size)
+        for k, record in enumerate(subset or ()):  # subsets' sweep records (subset_seeds)
+            if k == 0:
+                _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record,
+                                      self._mask_buf, seed_left, seed_right)
+                continue
+            more_left, more_right = np.zeros(size), np.zeros(size)
+            _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record, self._mask_buf,
+                                  more_left, more_right)
+            np.maximum(seed_left, more_left, out=seed_left)
+            np.maximum(seed_right, more_right, out=seed_right)
+        rec_left, rec_right = np.empty(size), np.empty(size)
+        (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
+         n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
-            self._mask_buf,
-            np.concatenate(rows_list).astype(np.int64), feat_off,
-            np.concatenate(n_left_list).astype(np.int64), thr_off,
-            self.split_penalty, frame.bound, REL_TOL, ABS_TOL,
+            self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
+            self.split_penalty, frame.bound, frame.prune, self.X, self._features, hint_f, hint_t,
+            HINT_MARGIN, HINT_ABS, seed_left, seed_right,
+            bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
             -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
         out.iterations += iterations
         out.n_calls += n_lps
         lp.n_solves += n_lps
         self.leaves.n_solves += n_lps
         self.leaves.n_hits += n_hits
+        self.n_hints += n_hinted
         self.leaves.count_table_evictions()
         self.n_subproblems += n_lps
         if self.leaves.progress is not None:
@@ -889,9 +1015,14 @@ class Search:
             self.check_time()
             return False
         if feature_at >= 0:
-            frame.take(best, (self.splittable[feature_at], float(thresholds_list[feature_at][j]),
-                              None, None))
+            feature = self.splittable[feature_at]
+            rows = feat_rows[feat_off[feature_at]:feat_off[feature_at + 1]]
+            k = n_left_all[thr_off[feature_at] + j]
+            threshold = float(split_threshold(self.X[rows[k - 1], feature], self.X[rows[k], feature]))
+            frame.take(best, (feature, threshold, None, None))
         frame.split_lb = min(frame.split_lb, split_lb)
+        if self.use_seeds:
+            self.last_record = (feat_rows, feat_off, n_left_all, thr_off, rec_left, rec_right)
         return True
 
     def sweep(self, mask, feature, depth, frame, span=None):
@@ -922,10 +1053,15 @@ class Search:
         # gives T(L_j) >= left[a] and T(R_j) >= right[b].
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        # The sweep records of the depth-1 children solved here (split_at's ``records``),
+        # and those of a recent sweep of a subset of ``mask`` on the same feature.
+        records = None
+        if depth == 2 and self.use_seeds and m >= SEED_MIN_CANDIDATES:
+            records = ([None] * m, [None] * m, self._subset_sweep(mask, feature), [0])
 
-        def visit(j, position, left_lb, right_lb):
+        def visit(j, position, left_lb, right_lb, anchors=None):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
-                                  depth, frame.bound, left, right)
+                                  depth, frame.bound, left, right, frame.prune, records, anchors)
             if found is not None and lo <= position < hi:
                 frame.take(*found)
 
@@ -941,7 +1077,7 @@ class Search:
             if b - a < 2 or start >= hi or start + b - a - 1 <= lo:
                 continue
             lb = lam + left[a] + right[b]
-            if not improves(lb, frame.bound):
+            if not improves(lb, frame.prune):
                 frame.split_lb = min(frame.split_lb, lb)
                 continue
             j = (a + b) // 2
@@ -957,8 +1093,10 @@ class Search:
                     frame.split_lb = min(frame.split_lb, float(totals.min()))
                     continue
                 left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
-            visit(j, start, left_lb, right_lb)
+            visit(j, start, left_lb, right_lb, (a, b))
             stack += [(j, b, start + j - a), (a, j, start + 1)]
+        if records is not None:
+            self._keep_sweep(mask, feature, self.X[rows, feature], n_left, records)
         # The evaluated thresholds that did not improve: their bounds.
         done = ~np.isnan(left)
         if done.any():
@@ -967,32 +1105,98 @@ class Search:
             frame.split_lb = min(frame.split_lb, float(totals[losing].min(initial=np.inf)))
 
     def split_at(self, mask, rows, feature, thresholds, n_left, j, left_lb, right_lb, depth,
-                 bound, left, right):
+                 bound, left, right, prune=None, records=None, anchors=None):
         """Evaluate candidate ``j`` against ``bound``; fill ``left[j]``, ``right[j]``.
 
         ``left_lb``/``right_lb`` are lower bounds on the two children known
-        from neighbouring thresholds. The right child is solved first against
+        from neighbouring thresholds; the split is not evaluated when their
+        sum does not improve on ``prune`` (``Frame.prune``; ``None``: ``bound``).
+        The right child is solved first against
         what the left one's bound leaves, then the left one against what the
         right one's cost leaves. Returns ``(cost, tree)`` when the split
-        improves on ``bound``, else ``None``.
+        improves on ``bound``, else ``None``. Children of depth 1 get the
+        last depth-1 child's split on their side as a ``hint`` (:meth:`solve`).
+        ``records`` (two lists over the candidates, left and right children) keep
+        the sweep records of the depth-1 children solved here; with ``anchors``
+        ``(a, b)``, the gap's ends, the left child gets ``L_a``'s record and the
+        right one ``R_b``'s as a ``subset`` (:meth:`solve`): ``L_a`` is in
+        ``L_j`` and ``R_b`` in ``R_j``.
         """
         lam = self.split_penalty
         left[j], right[j] = left_lb, right_lb
-        if not improves(lam + left_lb + right_lb, bound):
+        if not improves(lam + left_lb + right_lb, bound if prune is None else prune):
             return None
-        res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb)
+        a, b = (None, None) if anchors is None else anchors
+        self.last_record = None
+        res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
+                           hint=self._hint(depth - 1, 1),
+                           subset=self._subsets(records, 1, b, thresholds[j]))
+        _keep_record(records, 1, j, self.last_record)
         right[j] = res_r.lb
+        self._keep_hint(depth - 1, 1, res_r)
         if res_r.cost is None:
             return None
+        self.last_record = None
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
-                           lb=left_lb)
+                           lb=left_lb, hint=self._hint(depth - 1, 0),
+                           subset=self._subsets(records, 0, a, thresholds[j]))
+        _keep_record(records, 0, j, self.last_record)
         left[j] = res_l.lb
+        self._keep_hint(depth - 1, 0, res_l)
         if res_l.cost is None:
             return None
         total = lam + res_l.cost + res_r.cost
         if not improves(total, bound):
             return None
         return total, (feature, float(thresholds[j]), res_l.tree, res_r.tree)
+
+    def _subset_sweep(self, mask, feature):
+        """A recent depth-2 sweep on ``feature`` of a strict subset of ``mask``, or ``None``:
+        ``(x, n_left, left records, right records)`` (:meth:`_keep_sweep`)."""
+        for prev_feature, prev_mask, x, n_left, records in self.sweeps:
+            if (prev_feature == feature and not (prev_mask & ~mask).any()
+                    and prev_mask.sum() < mask.sum()):
+                return x, n_left, records[0], records[1]
+        return None
+
+    def _keep_sweep(self, mask, feature, x, n_left, records):
+        """Keep a depth-2 sweep's children's records for the sweeps of its supersets
+        (the last :data:`KEPT_SWEEPS`)."""
+        self.sweeps.insert(0, (feature, mask, x, n_left, records[:2]))
+        del self.sweeps[KEPT_SWEEPS:]
+
+    def _subsets(self, records, side, anchor, threshold):
+        """The sweep records of solved depth-1 sets inside the child on ``side`` (0 left,
+        1 right) of the split at ``threshold``: the nearest of this sweep beyond the gap's
+        end ``anchor`` (:func:`_nearest`), and the nearest of the subset sweep
+        (:meth:`_subset_sweep`) on the same side of ``threshold``; ``None`` if neither."""
+        if records is None:
+            return None
+        found = [_nearest(records, side, anchor)]
+        if records[2] is not None:
+            x, n_left, rec_left, rec_right = records[2]
+            k = int(np.searchsorted(x, threshold, side="left"))  # the subset's samples left of it
+            if side == 0:
+                found.append(_nearest((rec_left, rec_right), 0,
+                                      int(np.searchsorted(n_left, k, side="right")) - 1))
+            else:
+                found.append(_nearest((rec_left, rec_right), 1, int(np.searchsorted(n_left, k))))
+        found = [r for r in found if r is not None]
+        return found or None
+
+    def _hint(self, depth, side):
+        """The splits hinted to a child of ``depth`` on ``side`` (0 left, 1 right): the last
+        depth-1 child's on that side, then on the other, then the parent's best depth-1
+        split (its iterative deepening's; ``None`` below or above depth 1:
+        measured, hints of depth-2 children cost more leaf LPs than they save)."""
+        if depth != 1 or not self.use_hints:
+            return None
+        return [h for h in (self.hints[side], self.hints[1 - side], self.parent_hint) if h is not None]
+
+    def _keep_hint(self, depth, side, entry):
+        """Keep a solved depth-1 child's split as the next hint of its side."""
+        if depth == 1 and entry.tree is not None:
+            self.hints[side] = entry.tree[:2]
 
     def dual_point(self, rows):
         """The :class:`DualBounds` point of the leaf holding ``rows``, or ``None`` if not kept."""
@@ -1132,6 +1336,31 @@ class Search:
         return left, right
 
 
+def _keep_record(records, side, j, record):
+    """Keep a depth-1 child's sweep record in a depth-2 sweep's ``records`` (``None``: not
+    seeding), within :data:`RECORD_FLOATS` per sweep."""
+    if records is None or record is None or records[3][0] >= RECORD_FLOATS:
+        return
+    records[side][j] = record
+    records[3][0] += sum(a.size for a in record)
+
+
+def _nearest(records, side, anchor):
+    """The sweep record of the child nearest to the gap's end ``anchor`` on its outer
+    side (``side`` 0: ``L_i``, ``i <= anchor``; 1: ``R_i``, ``i >= anchor``), a subset of
+    the child between; ``None`` if no such child was solved in this sweep."""
+    if records is None or anchor is None or anchor < 0:
+        return None
+    found = records[side]
+    step = -1 if side == 0 else 1
+    i = anchor
+    while 0 <= i < len(found):
+        if found[i] is not None:
+            return found[i]
+        i += step
+    return None
+
+
 def build_tree(tree, X, samples, leaves):
     """``Split``/``Leaf`` nodes of a search tree, with each node's samples and leaf costs.
 
@@ -1213,8 +1442,9 @@ def evaluate_start(start, leaves, split_penalty):
 def load_kernels():
     """Load the search's compiled kernels (:mod:`._kernels`) in this process: a
     depth-2 search of four samples, whose depth-1 subproblems run
-    :func:`._kernels.depth_one_sweep` (:func:`sktree_symbolic.solvers.load_kernels`
-    calls it before a fit's time limit starts)."""
+    :func:`._kernels.depth_one_sweep`, and one :func:`._kernels.subset_seeds`
+    (:func:`sktree_symbolic.solvers.load_kernels` calls it before a fit's time limit
+    starts)."""
     from .._leaf import LeafProblem
     from . import _kernels
 
@@ -1224,4 +1454,11 @@ def load_kernels():
     Phi = np.ones((4, 1))
     leaf = LeafProblem(Phi, np.array([[0.0], [1.0], [0.0], [1.0]]), np.full(4, 0.25), np.ones(1),
                        (-1.0, 1.0), 0.0, (-2.0, 2.0))
-    Search(X, leaf, 0.0).solve(np.ones(4, dtype=bool), 2, np.inf, is_root=True)
+    search = Search(X, leaf, 0.0)
+    search.solve(np.ones(4, dtype=bool), 2, np.inf, is_root=True)
+    # The seeds' mapping runs on long sweeps only (SEED_MIN_CANDIDATES): load it here.
+    layout = _kernels.node_layout(np.ones(4, dtype=bool), search._order_array, search.X,
+                                  search._features)
+    record = layout + (np.zeros(layout[2].size), np.zeros(layout[2].size))
+    _kernels.subset_seeds(*layout, *record, np.zeros(4, dtype=bool), np.zeros(layout[2].size),
+                          np.zeros(layout[2].size))
