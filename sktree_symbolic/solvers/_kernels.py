@@ -54,12 +54,25 @@ def _cutoff(incumbent, rel_tol, abs_tol):
 # answers only for the very set, never for a set that merely hashes alike.
 
 
+TABLE_INITIAL_SLOTS = 4096
+"""Slots a :class:`LeafTable` starts with; it doubles up to its capacity as it fills.
+
+A table of its full capacity (about 21 MB for 200 samples) cost a fresh
+process up to 0.1 s of page faults on its first fit (docs/first_fit.md),
+where a greedy fit stores a few hundred sets."""
+
+
 class LeafTable:
     """Leaf costs by sample set, for compiled code and Python alike (``_search.LeafCache``).
 
-    ``capacity`` slots (a power of two at least that); when half of them are used the table
-    is cleared (an evicted cost is only solved again; :attr:`dropped` counts the entries
-    cleared). One thread at a time: ``LeafCache.for_thread`` views do not share it.
+    ``capacity`` slots at most (a power of two at least that). The table starts
+    with :data:`TABLE_INITIAL_SLOTS` and doubles, keeping every entry, whenever
+    an insertion would fill half of it (:meth:`reserve`: before a compiled
+    sweep, for all the sets the sweep may store); at its capacity, half full,
+    it is cleared instead (an evicted cost is only solved again; :attr:`dropped`
+    counts the entries cleared), so the entries it holds are those a table of
+    the full capacity would hold. One thread at a time: ``LeafCache.for_thread``
+    views do not share it.
     """
 
     def __init__(self, n_samples, capacity):
@@ -67,15 +80,35 @@ class LeafTable:
         cap = 1
         while cap < capacity:
             cap *= 2
-        self.keys = np.zeros((cap, self.words), dtype=np.uint64)
-        self.values = np.zeros(cap)
-        self.used = np.zeros(cap, dtype=np.uint8)
+        self.capacity = cap
+        self._allocate(min(cap, TABLE_INITIAL_SLOTS))
         self.state = np.zeros(2, dtype=np.int64)  # entries, entries dropped by clears
         self.buf = np.zeros(self.words, dtype=np.uint64)
+
+    def _allocate(self, slots):
+        self.keys = np.zeros((slots, self.words), dtype=np.uint64)
+        self.values = np.zeros(slots)
+        self.used = np.zeros(slots, dtype=np.uint8)
+
+    @property
+    def slots(self):
+        return self.keys.shape[0]
 
     @property
     def arrays(self):
         return self.keys, self.values, self.used, self.state, self.buf
+
+    def reserve(self, n_new):
+        """Grow so that ``n_new`` more entries fit below half of the slots (up to the capacity)."""
+        needed = 2 * (int(self.state[0]) + int(n_new))
+        if needed <= self.slots or self.slots >= self.capacity:
+            return
+        slots = self.slots
+        while slots < needed and slots < self.capacity:
+            slots *= 2
+        keys, values, used = self.keys, self.values, self.used
+        self._allocate(slots)
+        _table_rehash(keys, values, used, self.keys, self.values, self.used)
 
     def get(self, mask):
         """The cost of the set ``mask`` (bool, one per training sample), or ``None``."""
@@ -83,6 +116,7 @@ class LeafTable:
         return None if value != value else float(value)
 
     def put(self, mask, value):
+        self.reserve(1)
         table_put_mask(*self.arrays, mask, value)
 
     @property
@@ -136,6 +170,17 @@ def _table_slot(keys, used, buf):
             return slot, True
         slot = (slot + 1) & mask
     return slot, False
+
+
+@_jit
+def _table_rehash(keys, values, used, new_keys, new_values, new_used):
+    """Every entry of the old arrays into the new, larger ones (all free)."""
+    for slot in range(keys.shape[0]):
+        if used[slot]:
+            at, _ = _table_slot(new_keys, new_used, keys[slot])
+            new_used[at] = 1
+            new_keys[at, :] = keys[slot]
+            new_values[at] = values[slot]
 
 
 @_jit
@@ -516,4 +561,4 @@ def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, su
 def is_loaded():
     """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
     return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask,
-                                                          node_layout, subset_seeds))
+                                                          node_layout, subset_seeds, _table_rehash))

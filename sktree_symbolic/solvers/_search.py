@@ -992,6 +992,8 @@ class Search:
             np.maximum(seed_left, more_left, out=seed_left)
             np.maximum(seed_right, more_right, out=seed_right)
         rec_left, rec_right = np.empty(size), np.empty(size)
+        # the sweep stores at most both leaves of every candidate and hint, and cannot grow the table
+        self.leaves.table.reserve(2 * (size + len(hint_f)) + 8)
         (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
          n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
@@ -1462,3 +1464,6 @@ def load_kernels():
     record = layout + (np.zeros(layout[2].size), np.zeros(layout[2].size))
     _kernels.subset_seeds(*layout, *record, np.zeros(4, dtype=bool), np.zeros(layout[2].size),
                           np.zeros(layout[2].size))
+    # A table grows (rehashes) only past TABLE_INITIAL_SLOTS entries: load its rehash here.
+    table = _kernels.LeafTable(4, 4 * _kernels.TABLE_INITIAL_SLOTS)
+    table.reserve(_kernels.TABLE_INITIAL_SLOTS)
