@@ -73,11 +73,14 @@ from .simulate import (
     ClosedLoopResult,
     PolicyError,
     closed_loop_loss,
+    concatenate_evaluations,
+    continuous_excess,
+    continuous_max_violation,
     evaluate_closed_loop,
     simulate_closed_loop,
 )
 from .system import NonlinearSystem
-from .validate import ValidationResult, validate_policy
+from .validate import ValidationResult, clopper_pearson_upper, validate_policy
 
 __all__ = [
     "ChannelTrees",
@@ -102,6 +105,10 @@ __all__ = [
     "ClosedLoopEvaluation",
     "evaluate_closed_loop",
     "closed_loop_loss",
+    "concatenate_evaluations",
+    "continuous_excess",
+    "continuous_max_violation",
+    "clopper_pearson_upper",
     "feasible_initial_states",
     "validate_policy",
     "ValidationResult",

@@ -49,7 +49,7 @@ from .cases import CaseStudy
 from .controller import NonlinearMPC
 from .data import feasible_initial_states, generate_dataset, latin_hypercube_states, trajectory_states
 from .records import fingerprint, states_digest
-from .simulate import closed_loop_loss, evaluate_closed_loop
+from .simulate import closed_loop_loss, concatenate_evaluations, evaluate_closed_loop
 from .store import _atomic_write
 from .system import _positive_int
 
@@ -216,6 +216,8 @@ class Imitation:
         Validation start states (selection and rounds).
     chunk_size : int, default=50
         States per labelling task (and per store file).
+    reference_chunk : int, default=20
+        Start states per store file of the MPC's reference closed loops.
 
     Attributes
     ----------
@@ -232,7 +234,8 @@ class Imitation:
     20
     """
 
-    def __init__(self, case, *, store=None, n_jobs=None, seeds=None, n_validation=20, chunk_size=50):
+    def __init__(self, case, *, store=None, n_jobs=None, seeds=None, n_validation=20, chunk_size=50,
+                 reference_chunk=20):
         if not isinstance(case, CaseStudy):
             raise TypeError(f"`case` must be a CaseStudy (e.g. double_integrator()); got "
                             f"{type(case).__name__}.")
@@ -244,6 +247,7 @@ class Imitation:
             raise TypeError(f"`seeds` must be a Seeds; got {type(seeds).__name__}.")
         self.n_validation = _positive_int(n_validation, "n_validation", "validation start states")
         self.chunk_size = _positive_int(chunk_size, "chunk_size")
+        self.reference_chunk = _positive_int(reference_chunk, "reference_chunk")
         self.seconds = {"labels": 0.0, "selection": 0.0, "rounds": 0.0, "validation": 0.0}
         self._validation = None
         self._references = {}
@@ -351,13 +355,24 @@ class Imitation:
 
     # ------------------------------------------------------------ closed loops
     def reference(self, initial_states):
-        """The case's MPC in closed loop from ``initial_states`` (kept in the store)."""
+        """The case's MPC in closed loop from ``initial_states``.
+
+        Kept in the store in chunks of ``reference_chunk`` start states, each file named by its
+        states: a killed run loses at most the chunks under way, and a longer list of start
+        states drawn from the same seed (a prefix of it already run) solves only the new chunks.
+        """
         X0 = np.asarray(initial_states, dtype=float)
         key = states_digest(X0)
         if key not in self._references:
-            self._references[key] = self._cached(
-                "reference", (as_labeller(self.case.controller).settings(), key, self._loop),
-                lambda: evaluate_closed_loop(self.case, self.case.controller, X0, n_jobs=self.n_jobs))
+            settings = as_labeller(self.case.controller).settings()
+            parts = []
+            for i in range(0, len(X0), self.reference_chunk):
+                chunk = X0[i:i + self.reference_chunk]
+                parts.append(self._cached(
+                    "reference", (settings, states_digest(chunk), self._loop),
+                    lambda chunk=chunk: evaluate_closed_loop(self.case, self.case.controller, chunk,
+                                                             n_jobs=self.n_jobs)))
+            self._references[key] = concatenate_evaluations(parts)
         return self._references[key]
 
     def validation_states(self):

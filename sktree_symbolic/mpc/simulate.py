@@ -17,6 +17,9 @@ __all__ = [
     "ClosedLoopEvaluation",
     "evaluate_closed_loop",
     "closed_loop_loss",
+    "concatenate_evaluations",
+    "continuous_excess",
+    "continuous_max_violation",
 ]
 
 
@@ -650,6 +653,151 @@ def evaluate_closed_loop(case, policy, initial_states, *, n_steps=None, cost=Non
         errors=[e for _, e in out],
         settle_band=case.settle_band,
     )
+
+
+def concatenate_evaluations(evaluations):
+    """One :class:`ClosedLoopEvaluation` of the runs of ``evaluations``, in order.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import double_integrator, evaluate_closed_loop
+    >>> from sktree_symbolic.mpc.simulate import concatenate_evaluations
+    >>> case = double_integrator()
+    >>> a = evaluate_closed_loop(case, lambda x: [0.0], [[0.0, 0.0]], n_steps=3)
+    >>> b = evaluate_closed_loop(case, lambda x: [0.0], [[1.0, 0.0]], n_steps=3)
+    >>> concatenate_evaluations([a, b]).cost.tolist()
+    [0.0, 3.0]
+    """
+    evaluations = list(evaluations)
+    if not evaluations:
+        raise ValueError("`evaluations` must hold at least one ClosedLoopEvaluation.")
+    bands = {None if e.settle_band is None else tuple(np.asarray(e.settle_band).tolist())
+             for e in evaluations}
+    if len(bands) > 1:
+        raise ValueError(f"The evaluations have different settle bands {sorted(map(str, bands))}; "
+                         "concatenate evaluations of one case.")
+    return ClosedLoopEvaluation(
+        initial_states=np.vstack([e.initial_states for e in evaluations]),
+        results=[r for e in evaluations for r in e.results],
+        errors=[m for e in evaluations for m in e.errors],
+        settle_band=evaluations[0].settle_band,
+    )
+
+
+def continuous_excess(system, result, *, method="RK45", rtol=1e-8, atol=1e-10, n_grid=20):
+    """How far each state leaves its bounds between the sampling instants of a closed loop.
+
+    Each interval ``[t_k, t_{k+1}]`` is integrated again from ``x_k`` under the held action
+    ``u_k`` (the same call as :func:`simulate_closed_loop`'s, with the integrator's dense
+    output); the excess is evaluated on ``n_grid + 1`` points of the interval and, where a
+    state's largest excess lies inside the interval, refined by a bounded scalar search on the
+    dense output around the grid's maximum. The sampled excess (``result.state_violation``)
+    misses a bound crossed and left again within one period, e.g. a position braked at full
+    input towards a wall.
+
+    Parameters
+    ----------
+    system : NonlinearSystem
+        The plant of ``result``.
+    result : ClosedLoopResult
+        A closed loop of ``system`` (continuous-time).
+    method, rtol, atol : str, float, float
+        As given to :func:`simulate_closed_loop` (the defaults are its defaults).
+    n_grid : int, default=20
+        Grid intervals per sampling period.
+
+    Returns
+    -------
+    excess : ndarray of shape (n_steps, n_states)
+        ``excess[k, i]``: the largest excess of state ``i`` over ``[t_k, t_{k+1}]``, the two
+        sampling instants included (0 inside the bounds).
+
+    Raises
+    ------
+    ValueError
+        If ``system`` is discrete-time (it has no trajectory between samples) or ``result``
+        is not of its size.
+
+    Examples
+    --------
+    A unit mass at ``x = 0.9`` moving at 0.5 towards its bound 1, braked by ``-1`` for one
+    second: both samples (0.9 and 0.9) keep the bound, the trajectory peaks at 1.025 at
+    ``t = 0.5``.
+
+    >>> from sktree_symbolic.mpc import NonlinearSystem, simulate_closed_loop, continuous_excess
+    >>> sys = NonlinearSystem(lambda x, u: [x[1], u[0]], [(-5, 1), (-5, 5)], [(-1, 1)])
+    >>> sim = simulate_closed_loop(sys, lambda x: [-1.0], [0.9, 0.5], dt=1.0, t_final=1.0)
+    >>> float(sim.state_violation[:, 0].max()), round(float(continuous_excess(sys, sim)[0, 0]), 9)
+    (0.0, 0.025)
+    """
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import minimize_scalar
+
+    if not isinstance(system, NonlinearSystem):
+        raise TypeError(f"`system` must be a NonlinearSystem; got {type(system).__name__}.")
+    if system.is_discrete:
+        raise ValueError(f"{system.name!r} is discrete-time: it has no trajectory between its samples; "
+                         "use `result.state_violation`.")
+    if not isinstance(result, ClosedLoopResult) or result.x.shape[1] != system.n_states or \
+            result.u.shape[1] != system.n_inputs:
+        raise ValueError(f"`result` must be a ClosedLoopResult of {system.name!r} ({system.n_states} states, "
+                         f"{system.n_inputs} inputs).")
+    n_grid = _positive_int(n_grid, "n_grid", "grid intervals per sampling period")
+    method = _check_method(method)
+    bounds = system.state_bounds
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    out = np.zeros((result.n_steps, system.n_states))
+    for k in range(result.n_steps):
+        a = result.u[k]
+        t0, t1 = float(result.t[k]), float(result.t[k + 1])
+        sol = solve_ivp(lambda _t, s, a=a: system.evaluate(s, a), (t0, t1), result.x[k], method=method,
+                        rtol=rtol, atol=atol, dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"solve_ivp failed again on [{t0:.6g}, {t1:.6g}]: {sol.message}")
+        tg = np.linspace(t0, t1, n_grid + 1)
+        E = _bound_excess(sol.sol(tg).T, bounds)  # (n_grid + 1, n_states)
+        E[0] = np.maximum(E[0], _bound_excess(result.x[k], bounds)[0])
+        E[-1] = np.maximum(E[-1], _bound_excess(result.x[k + 1], bounds)[0])
+        best = E.max(axis=0)
+        for i in np.flatnonzero(best > 0):
+            j = int(np.argmax(E[:, i]))
+            if 0 < j < n_grid:  # an interior maximum: the grid may straddle the peak
+                side = hi[i] if sol.sol(tg[j])[i] > hi[i] else lo[i]
+                sign = 1.0 if side == hi[i] else -1.0
+                opt = minimize_scalar(lambda t, i=i, sign=sign, f=sol.sol: -sign * f(t)[i],
+                                      bounds=(tg[j - 1], tg[j + 1]), method="bounded",
+                                      options={"xatol": 1e-12 * max(1.0, abs(t1))})
+                best[i] = max(best[i], sign * (-opt.fun) - sign * side)
+        out[k] = best
+    return out
+
+
+def continuous_max_violation(case, evaluation, *, n_grid=20, n_jobs=None):
+    """The largest state-bound excess of each run of ``evaluation`` along its continuous trajectory
+    (:func:`continuous_excess` with ``case.sim_method``): ``nan`` where a run failed; the sampled
+    :attr:`ClosedLoopEvaluation.max_violation` for a discrete-time plant.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import exothermic_cstr, evaluate_closed_loop, continuous_max_violation
+    >>> case = exothermic_cstr()
+    >>> ev = evaluate_closed_loop(case, case.controller, [case.x0], n_steps=3)
+    >>> bool(continuous_max_violation(case, ev)[0] >= ev.max_violation[0])
+    True
+    """
+    from joblib import Parallel, delayed
+
+    if case.system.is_discrete:
+        return evaluation.max_violation
+    vals = Parallel(n_jobs=n_jobs)(
+        delayed(_continuous_max)(case.system, r, case.sim_method, n_grid) for r in evaluation.results)
+    return np.array(vals, dtype=float)
+
+
+def _continuous_max(system, result, method, n_grid):
+    if result is None:
+        return float("nan")
+    return float(continuous_excess(system, result, method=method, n_grid=n_grid).max(initial=0.0))
 
 
 def closed_loop_loss(evaluation, reference):

@@ -28,7 +28,8 @@ from .simulate import (
 )
 from .system import _is_real, _positive_int
 
-__all__ = ["ValidationResult", "validate_policy", "clopper_pearson_lower", "hoeffding_lower"]
+__all__ = ["ValidationResult", "validate_policy", "clopper_pearson_lower", "clopper_pearson_upper",
+           "hoeffding_lower"]
 
 
 def _check_confidence(confidence):
@@ -40,11 +41,11 @@ def _check_confidence(confidence):
     return c
 
 
-def _check_counts(n_success, n):
+def _check_counts(n_success, n, name="n_success"):
     n = _positive_int(n, "n")
     if isinstance(n_success, bool) or not isinstance(n_success, (int, np.integer)) or not (
             0 <= n_success <= n):
-        raise ValueError(f"`n_success` must be an integer in [0, n] = [0, {n}]; got {n_success!r}.")
+        raise ValueError(f"`{name}` must be an integer in [0, n] = [0, {n}]; got {n_success!r}.")
     return int(n_success), int(n)
 
 
@@ -83,6 +84,40 @@ def clopper_pearson_lower(n_success, n, confidence):
     if k == 0:
         return 0.0
     return float(beta.ppf(1.0 - c, k, n - k + 1))
+
+
+def clopper_pearson_upper(n_events, n, confidence):
+    """One-sided Clopper-Pearson upper confidence bound on the rate of an event.
+
+    ``1 - clopper_pearson_lower(n - n_events, n, confidence)``: the smallest ``p`` such that
+    ``P(Binomial(n, p) <= n_events) <= 1 - confidence``, i.e.
+    ``beta.ppf(confidence, n_events + 1, n - n_events)``, and 1 for ``n_events = n``. With
+    ``n_events = 0`` it is ``1 - (1 - confidence)^(1/n)`` (about ``3 / n`` at 95 %).
+
+    Parameters
+    ----------
+    n_events : int
+        Number of trials in which the event happened (e.g. runs whose state-bound excess is
+        beyond the MPC's).
+    n : int
+        Number of independent trials.
+    confidence : float
+        Confidence level in (0, 1).
+
+    Returns
+    -------
+    upper : float
+        With probability at least ``confidence`` over the sample, the event's probability is
+        at most ``upper``.
+
+    Examples
+    --------
+    >>> from sktree_symbolic.mpc import clopper_pearson_upper
+    >>> round(clopper_pearson_upper(0, 1000, 0.95), 6)     # 1 - 0.05 ** (1 / 1000)
+    0.002991
+    """
+    k, n = _check_counts(n_events, n, "n_events")
+    return 1.0 - clopper_pearson_lower(n - k, n, confidence)
 
 
 def hoeffding_lower(n_success, n, confidence):
