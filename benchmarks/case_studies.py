@@ -142,6 +142,15 @@ CASES = {
         # best on 20 validation start states is kept (first no new violation, then the lowest loss)
         dagger=dict(models=["symbolic_tree_channels"], rounds=2, trajectories=30, steps=100, validation=20),
         law="symbolic_tree_channels_dagger",
+        # the goals' run (--held-out N): the channel trees through learn_law with the label
+        # tightening chosen per group of state bounds by validation closed loops (first a loss
+        # within 1 %, then the fewest validation runs whose excess along the continuous trajectory
+        # is beyond the MPC's, then the loss), the rounds kept by the same rank
+        pipeline=dict(
+            margin_search={"x wall": ([0], [0.02, 0.05]), "z": ([2], [0.05]),
+                           "angles": ([6, 8], [0.01, 0.02])},
+            select_by="excess", max_loss_pct=1.0, continuous=True, drop_violated=True,
+            quick=dict(margin_search={"angles": ([6, 8], [0.02])})),
         # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
         # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the issue's study)
         skip=["sparse_regression", "linear_tree"],
@@ -655,6 +664,124 @@ def run_case(name, args):
         write_page()
     return result
 
+def held_out_run(name, args):
+    """The goals' measurement: ``learn_law`` with the case's ``pipeline`` options (margin search,
+    excess along the continuous trajectory), then the law and the MPC from ``--held-out``
+    evaluation states with Clopper-Pearson bounds; ``<out>/<case>/held_out.json``.
+
+    The learned law is kept in the store after the pipeline, so that the evaluation can be
+    repeated over more states (``--held-out`` larger) without refitting; the MPC's reference
+    closed loops are kept there chunk by chunk (``Imitation.reference``). ``--held-out-available``
+    evaluates only over the leading states whose reference runs are already in the store."""
+    import pickle
+
+    from sktree_symbolic.mpc import Imitation, Seeds, learn_law
+    from sktree_symbolic.mpc.imitate import _disjoint, law_of
+    from sktree_symbolic.mpc.records import fingerprint, jsonable
+
+    spec = CASES[name]
+    pipe = dict(spec["pipeline"])
+    quick_pipe = pipe.pop("quick", {})
+    case = make_case(name)
+    s = dict(spec)
+    if args.quick:
+        case = dataclasses.replace(case, n_steps=spec["quick"]["n_steps"])
+        s.update(spec["quick"])
+        pipe.update(quick_pipe)
+    s.update({k: v for k, v in (("lhs", args.lhs), ("traj", args.traj)) if v is not None})
+    box = case.law_bounds
+    if "box_scale" in spec:
+        mid, half = box.mean(axis=1), spec["box_scale"] * (box[:, 1] - box[:, 0]) / 2
+        box = np.column_stack([mid - half, mid + half])
+    out = Path(args.out)
+    store = Path(args.store) if args.store else out / f"{name}_store{'_quick' if args.quick else ''}"
+    d = spec.get("dagger") or {}
+    seeds = Seeds(hypercube=spec.get("hypercube_seed", Seeds().hypercube))
+    n_validation = 2 if args.quick else d.get("validation", 20)
+    base = dict(method="greedy", time_limit=spec.get("tree_time_limit", args.time_limit), split_penalty=0.0,
+                output_weights=None, clip_bounds=case.system.input_bounds.tolist())
+    estimator = channel_trees(case, spec, base, args.quick)
+    learned = dict(n_samples=s["lhs"], box=box.tolist(), trajectories=s["traj"],
+                   trajectory_steps=s["traj_steps"],
+                   rounds=0 if args.quick else d.get("rounds", 0), round_runs=d.get("trajectories", 40),
+                   round_steps=d.get("steps"), n_validation=n_validation, **pipe)
+    t0 = time.perf_counter()
+    what = jsonable(dict(learned, channels=spec["channels"], tree=base, quick=bool(args.quick),
+                         seeds=seeds.__dict__))
+    law_path = store / f"held_out_law_{fingerprint(what)[:16]}.pkl"
+    if law_path.exists():
+        with open(law_path, "rb") as fh:
+            report = pickle.load(fh)  # noqa: S301 - written by this script into its own store
+    else:
+        _, report = learn_law(case, estimator, n_evaluation=0, store=store, n_jobs=args.n_jobs, seeds=seeds,
+                              **dict(learned, box=box))
+        report.models = []  # the chosen one is report.estimator
+        store.mkdir(parents=True, exist_ok=True)
+        with open(law_path, "wb") as fh:
+            pickle.dump(report, fh)
+    t_learn = time.perf_counter() - t0
+    print(f"[{case.name}] pipeline in {t_learn:.0f} s: margin {report.labels['state_margin']}, round "
+          f"{report.chosen_round}, {report.parameters} parameters", flush=True)
+    stages = Imitation(case, store=store, n_jobs=args.n_jobs, seeds=seeds, n_validation=n_validation,
+                       continuous=bool(pipe.get("continuous")))
+    n = args.held_out
+    E0 = stages.evaluation_states(n)
+    if args.held_out_available:
+        E0 = E0[:stages.stored_references(E0)]
+    for what, starts in (("validation start states", report.validation_states),
+                         ("trajectory start states", report.trajectory_starts),
+                         ("on-policy round start states", report.round_starts)):
+        _disjoint("evaluation start states", E0, what, starts)
+    t1 = time.perf_counter()
+    _, metrics = stages.evaluate({"law": law_of(report.estimator)}, E0)
+    t_eval = time.perf_counter() - t1
+    for key in ("loss_pct", "cost"):
+        for m in metrics.values():
+            m.pop(key)
+    n_labels = (report.labels["n_train"] + report.labels["n_test"]
+                + sum(r.get("n_labelled", 0) for r in report.rounds))
+    result = dict(
+        case=name, quick=bool(args.quick),
+        command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
+        date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        machine=machine_info(note=args.machine_note), options=jsonable(learned),
+        n_held_out=int(len(E0)), n_held_out_asked=int(n), labels=report.labels, n_labels=int(n_labels),
+        margin_search=report.margin_search, rounds=report.rounds, chosen_round=report.chosen_round,
+        parameters=report.parameters, leaves=report.leaves, stage_seconds=report.seconds,
+        learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"])
+    case_out = out / name
+    case_out.mkdir(parents=True, exist_ok=True)
+    (case_out / "held_out.json").write_text(json.dumps(result, indent=1, default=float))
+    print(format_held_out(result))
+    if args.docs or not args.quick:
+        dest = DOCS / "case_studies" / name
+        dest.mkdir(parents=True, exist_ok=True)
+        (dest / "held_out.json").write_text(json.dumps(result, indent=1, default=float))
+    return result
+
+
+def format_held_out(res):
+    law, mpc = res["law"], res["mpc"]
+
+    def rate(r):
+        return f"{r['count']} / {r['n']} ({100 * r['rate']:.2f} %, 95 % upper bound {100 * r['upper']:.2f} %)"
+
+    lines = [f"Held-out closed loops: {res['n_held_out']} start states (of {res['n_held_out_asked']} asked), "
+             f"{res['parameters']} parameters, {res['n_labels']} MPC labels, label margin "
+             f"{res['labels']['state_margin']}, round {res['chosen_round']}.", "",
+             f"- mean cost loss against the MPC: {_f(law['mean_loss_pct'])} % "
+             f"(median {_f(law['median_loss_pct'])} %, "
+             f"worst {_f(law['worst_loss_pct'])} %)",
+             f"- runs whose state-bound excess along the continuous trajectory is beyond the MPC's from the "
+             f"same state (1 % of it + 1e-3): {rate(law['exceeding'])}; largest amount beyond "
+             f"{_f(law.get('max_excess_beyond_mpc_continuous'))}; at the samples only: "
+             f"{law['runs_exceeding_mpc']}",
+             f"- runs not inside the settle band at the end (or failed): law {rate(law['not_converged'])}, "
+             f"MPC {rate(mpc['not_converged'])}",
+             f"- runs failing either: {rate(law['failing'])}"]
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------------ the page
 LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_dagger": "symbolic tree + on-policy labels (DAgger)",
@@ -851,6 +978,11 @@ def main(argv=None):
     p.add_argument("--traj", type=int, default=None, help="MPC closed loops labelled (default: the case's)")
     p.add_argument("--docs", action="store_true", help="write docs/ also with --quick")
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--held-out", type=int, default=None,
+                   help="the goals' run instead: the case's pipeline, then N held-out closed loops")
+    p.add_argument("--held-out-available", action="store_true",
+                   help="with --held-out, only the leading states whose MPC runs are in the store")
+    p.add_argument("--store", default=None, help="label store (default: <out>/<case>_store[_quick])")
     p.add_argument("--machine-note", default="no other job running",
                    help="what else ran on the machine, for the page (default: %(default)s)")
     args = p.parse_args(argv)
@@ -859,7 +991,12 @@ def main(argv=None):
     Path(args.out).mkdir(parents=True, exist_ok=True)
     # "all": the three cases of the page's goals that run in minutes; the quadcopter is run by name
     for name in (ALL if args.case == "all" else [args.case]):
-        run_case(name, args)
+        if args.held_out:
+            if "pipeline" not in CASES[name]:
+                p.error(f"--held-out needs a case with a `pipeline` spec; {name} has none")
+            held_out_run(name, args)
+        else:
+            run_case(name, args)
 
 
 if __name__ == "__main__":

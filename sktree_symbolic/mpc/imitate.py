@@ -49,14 +49,22 @@ from .cases import CaseStudy
 from .controller import NonlinearMPC
 from .data import feasible_initial_states, generate_dataset, latin_hypercube_states, trajectory_states
 from .records import fingerprint, states_digest
-from .simulate import closed_loop_loss, concatenate_evaluations, evaluate_closed_loop
+from .simulate import (
+    ClosedLoopEvaluation,
+    closed_loop_loss,
+    concatenate_evaluations,
+    continuous_max_violation,
+    evaluate_closed_loop,
+)
 from .store import _atomic_write
 from .system import _positive_int
 
 __all__ = ["Seeds", "Imitation", "ImitationReport", "learn_law", "as_case", "law_of", "closed_loop_metrics",
-           "tree_size"]
+           "tree_size", "exceeds_mpc", "excess_rank"]
 
 _VIOLATION = 1e-6  # a run "violates" when its largest state-bound excess is above this
+# a run's excess is "beyond the MPC's" above (1 + _EXCESS_REL) x the MPC's + _EXCESS_ABS (issue 24's goal)
+_EXCESS_REL, _EXCESS_ABS = 0.01, 1e-3
 
 
 @dataclass(frozen=True)
@@ -123,13 +131,34 @@ def _fit(model, X, U, sample_weight=None):
         return model.fit(X, _y(U), sample_weight=sample_weight)
 
 
-def closed_loop_metrics(evaluation, reference):
+def exceeds_mpc(excess, mpc_excess):
+    """Where a run's state-bound excess is beyond the MPC's from the same state: above
+    ``1.01 * mpc_excess + 1e-3`` (the goal's tolerance; a failed run, ``nan``, does not count)."""
+    excess, mpc_excess = np.asarray(excess, dtype=float), np.asarray(mpc_excess, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return excess > (1.0 + _EXCESS_REL) * mpc_excess + _EXCESS_ABS
+
+
+def _rate(k, n, confidence):
+    from .validate import clopper_pearson_upper
+
+    return dict(count=int(k), n=int(n), rate=float(k / n) if n else float("nan"),
+                upper=clopper_pearson_upper(int(k), int(n), confidence) if n else float("nan"))
+
+
+def closed_loop_metrics(evaluation, reference, *, excess=None, reference_excess=None, confidence=0.95):
     """Figures of a law's closed loops against the MPC's from the same start states.
 
     Parameters
     ----------
     evaluation, reference : ClosedLoopEvaluation
         The law's runs and the MPC's.
+    excess, reference_excess : array-like of shape (n_runs,), default=None
+        Each run's largest state-bound excess along its continuous trajectory
+        (:func:`~sktree_symbolic.mpc.continuous_max_violation`), the law's and the MPC's; with them
+        the ``*_continuous`` figures and the rates below are of these, else of the samples.
+    confidence : float, default=0.95
+        Level of the Clopper-Pearson upper bounds.
 
     Returns
     -------
@@ -140,14 +169,20 @@ def closed_loop_metrics(evaluation, reference):
         ``runs_violating_where_mpc_does_not``, ``max_excess_beyond_mpc`` (the largest amount by
         which a run's state-bound excess exceeds the MPC's from the same state),
         ``runs_exceeding_mpc`` (runs whose excess is above ``1.01`` times the MPC's plus ``1e-3``),
-        ``max_settling_time``, ``n_not_settled`` and ``action_time_python_s`` (median seconds per
-        action).
+        ``max_settling_time``, ``n_not_settled``, ``action_time_python_s`` (median seconds per
+        action); with ``excess``, ``max_violation_continuous``, ``max_excess_beyond_mpc_continuous``
+        and ``runs_exceeding_mpc_continuous``; and three rates, each a dict of ``count``, ``n``,
+        ``rate`` and ``upper`` (its one-sided Clopper-Pearson bound at ``confidence``):
+        ``exceeding`` (runs beyond the MPC's excess, continuous with ``excess``; a failed run
+        counts), ``not_converged`` (runs not inside the settle band at the end, or failed) and
+        ``failing`` (either).
     """
     loss = 100 * closed_loop_loss(evaluation, reference)
     viol, mpc_viol = evaluation.max_violation, reference.max_violation
     settle = evaluation.settling_time
     finite = np.isfinite(loss)
-    return dict(
+    failed = np.array([r is None for r in evaluation.results])
+    out = dict(
         cost=evaluation.cost.tolist(), loss_pct=loss.tolist(),
         mean_loss_pct=float(np.mean(loss[finite])) if finite.any() else float("nan"),
         median_loss_pct=float(np.median(loss[finite])) if finite.any() else float("nan"),
@@ -160,15 +195,41 @@ def closed_loop_metrics(evaluation, reference):
         runs_violating_where_mpc_does_not=int(np.sum((viol > _VIOLATION) & ~(mpc_viol > _VIOLATION))),
         max_excess_beyond_mpc=float(np.nanmax(np.maximum(viol - mpc_viol, 0.0)))
         if np.isfinite(viol - mpc_viol).any() else float("nan"),
-        runs_exceeding_mpc=int(np.sum(viol > 1.01 * mpc_viol + 1e-3)),
+        runs_exceeding_mpc=int(np.sum(exceeds_mpc(viol, mpc_viol))),
         max_settling_time=float(np.nanmax(settle)) if np.isfinite(settle).any() or len(settle) else None,
         n_not_settled=int(np.sum(~np.isfinite(settle))),
         action_time_python_s=float(np.nanmedian(evaluation.action_time)),
     )
+    if excess is not None:
+        viol, mpc_viol = np.asarray(excess, dtype=float), np.asarray(reference_excess, dtype=float)
+        out.update(max_violation_continuous=float(np.nanmax(viol)) if np.isfinite(viol).any()
+                   else float("nan"),
+                   max_excess_beyond_mpc_continuous=float(np.nanmax(np.maximum(viol - mpc_viol, 0.0)))
+                   if np.isfinite(viol - mpc_viol).any() else float("nan"),
+                   runs_exceeding_mpc_continuous=int(np.sum(exceeds_mpc(viol, mpc_viol))))
+    n = len(evaluation.results)
+    beyond = exceeds_mpc(viol, mpc_viol) | failed
+    unsettled = ~np.isfinite(settle) | failed if evaluation.settle_band is not None else failed
+    out.update(exceeding=_rate(beyond.sum(), n, confidence),
+               not_converged=_rate(unsettled.sum(), n, confidence),
+               failing=_rate((beyond | unsettled).sum(), n, confidence))
+    return out
 
 
 def _rank(row):
     return (row["validation_violating_runs"] > 0, row["validation_loss_pct"])
+
+
+def excess_rank(max_loss_pct=None):
+    """The rank of ``select_by="excess"``: a row whose validation loss is within ``max_loss_pct``
+    (``None``: any) before one that is not, then fewer runs beyond the MPC's excess, then the
+    lower loss (rounded to 1e-6 %: equal closed loops differ by rounding noise)."""
+    cap = np.inf if max_loss_pct is None else float(max_loss_pct)
+
+    def rank(row):
+        loss = row["validation_loss_pct"]
+        return (loss > cap, row["validation_exceeding_runs"], round(loss, 6) if np.isfinite(loss) else loss)
+    return rank
 
 
 def training_weights(trajectory_weight, n_hypercube, n_total):
@@ -218,6 +279,10 @@ class Imitation:
         States per labelling task (and per store file).
     reference_chunk : int, default=20
         Start states per store file of the MPC's reference closed loops.
+    continuous : bool, default=False
+        Measure a run's state-bound excess along its continuous trajectory
+        (:func:`~sktree_symbolic.mpc.continuous_max_violation`), not only at the sampling instants,
+        in the validation figures and the final validation.
 
     Attributes
     ----------
@@ -235,7 +300,7 @@ class Imitation:
     """
 
     def __init__(self, case, *, store=None, n_jobs=None, seeds=None, n_validation=20, chunk_size=50,
-                 reference_chunk=20):
+                 reference_chunk=20, continuous=False):
         if not isinstance(case, CaseStudy):
             raise TypeError(f"`case` must be a CaseStudy (e.g. double_integrator()); got "
                             f"{type(case).__name__}.")
@@ -248,6 +313,9 @@ class Imitation:
         self.n_validation = _positive_int(n_validation, "n_validation", "validation start states")
         self.chunk_size = _positive_int(chunk_size, "chunk_size")
         self.reference_chunk = _positive_int(reference_chunk, "reference_chunk")
+        if not isinstance(continuous, (bool, np.bool_)):
+            raise TypeError(f"`continuous` must be True or False; got {continuous!r}.")
+        self.continuous = bool(continuous)
         self.seconds = {"labels": 0.0, "selection": 0.0, "rounds": 0.0, "validation": 0.0}
         self._validation = None
         self._references = {}
@@ -375,6 +443,22 @@ class Imitation:
             self._references[key] = concatenate_evaluations(parts)
         return self._references[key]
 
+    def stored_references(self, initial_states):
+        """How many leading states of ``initial_states`` have their :meth:`reference` runs in the
+        store (whole chunks; 0 without a store)."""
+        if self.store is None:
+            return 0
+        X0 = np.asarray(initial_states, dtype=float)
+        settings = as_labeller(self.case.controller).settings()
+        n = 0
+        for i in range(0, len(X0), self.reference_chunk):
+            chunk = X0[i:i + self.reference_chunk]
+            path = self._sub("reference", settings, states_digest(chunk), self._loop).with_suffix(".pkl")
+            if not path.exists():
+                break
+            n += len(chunk)
+        return n
+
     def validation_states(self):
         """The validation start states (seed ``seeds.validation``), drawn once."""
         if self._validation is None:
@@ -382,18 +466,53 @@ class Imitation:
                                                        random_state=self.seeds.validation)
         return self._validation
 
-    def score(self, law):
-        """``(mean loss %, runs with new violations)`` of ``law`` from the validation start states:
-        a violation is new where the MPC's run from the same state keeps the bounds."""
+    def excess(self, evaluation):
+        """Each run's largest state-bound excess: along the continuous trajectory with
+        ``continuous``, else at the samples."""
+        if not self.continuous:
+            return evaluation.max_violation
+        return continuous_max_violation(self.case, evaluation, n_jobs=self.n_jobs)
+
+    def reference_excess(self, initial_states):
+        """:meth:`excess` of the MPC's :meth:`reference` runs, kept in the store chunk by chunk."""
+        X0 = np.asarray(initial_states, dtype=float)
+        ref = self.reference(X0)
+        if not self.continuous:
+            return ref.max_violation
+        settings = as_labeller(self.case.controller).settings()
+        parts = []
+        for i in range(0, len(X0), self.reference_chunk):
+            chunk = X0[i:i + self.reference_chunk]
+            runs = ref.results[i:i + self.reference_chunk]
+            parts.append(self._cached(
+                "reference_excess", (settings, states_digest(chunk), self._loop, "continuous"),
+                lambda runs=runs, chunk=chunk: continuous_max_violation(
+                    self.case, ClosedLoopEvaluation(chunk, runs, [None] * len(runs)), n_jobs=self.n_jobs)))
+        return np.concatenate(parts)
+
+    def validation_figures(self, law):
+        """``law``'s closed loops from the validation start states: ``loss`` (mean loss %,
+        ``inf`` if a run failed), ``violating`` (runs that leave a bound where the MPC's run from
+        the same state does not) and ``exceeding`` (runs whose excess, per :meth:`excess`, is
+        beyond the MPC's: above 1.01 times it plus 1e-3; a failed run counts)."""
         V0 = self.validation_states()
         ref = self.reference(V0)
         ev = evaluate_closed_loop(self.case, law, V0, n_jobs=self.n_jobs)
         loss = closed_loop_loss(ev, ref)
         new = int(np.sum((ev.max_violation > _VIOLATION) & ~(ref.max_violation > _VIOLATION)))
-        return (float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf")), new
+        failed = np.array([r is None for r in ev.results])
+        beyond = int(np.sum(exceeds_mpc(self.excess(ev), self.reference_excess(V0)) | failed))
+        return dict(loss=float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf"),
+                    violating=new, exceeding=beyond)
+
+    def score(self, law):
+        """``(mean loss %, runs with new violations)`` of ``law`` from the validation start states:
+        a violation is new where the MPC's run from the same state keeps the bounds."""
+        f = self.validation_figures(law)
+        return f["loss"], f["violating"]
 
     # ------------------------------------------------------------ selection
-    def select(self, estimator, grid, X, U, n_hypercube):
+    def select(self, estimator, grid, X, U, n_hypercube, rank=None):
         """Fit a clone of ``estimator`` for every combination of ``grid`` and keep the best
         by its validation closed loops.
 
@@ -424,24 +543,28 @@ class Imitation:
                 params["output_weights"] = (np.asarray(settings["output_weight_scale"]) / span).tolist()
             model = _fit(clone(estimator).set_params(**params), X, U,
                          training_weights(settings.get("trajectory_weight"), n_hypercube, len(X)))
-            loss, violating = self.score(law_of(model))
-            rows.append(dict(settings=jsonable_settings(settings), validation_loss_pct=loss,
-                             validation_violating_runs=violating, chosen=False))
-            if best is None or _rank(rows[-1]) < best[0]:
-                best = (_rank(rows[-1]), model, settings, len(rows) - 1)
+            f = self.validation_figures(law_of(model))
+            rows.append(dict(settings=jsonable_settings(settings), validation_loss_pct=f["loss"],
+                             validation_violating_runs=f["violating"],
+                             validation_exceeding_runs=f["exceeding"], chosen=False))
+            if best is None or (rank or _rank)(rows[-1]) < best[0]:
+                best = ((rank or _rank)(rows[-1]), model, settings, len(rows) - 1)
         rows[best[3]]["chosen"] = True
         self._timed("selection", t0)
         return best[1], best[2], rows
 
     # ------------------------------------------------------------ rounds
     def rounds(self, model, X, U, n_rounds, *, n_runs=40, n_steps=None, controller=None,
-               sample_weight=None, new_weight=1.0):
+               sample_weight=None, new_weight=1.0, rank=None):
         """On-policy rounds (DAgger, Ross, Gordon and Bagnell 2011) from the fitted ``model``.
 
         Round ``r`` runs the current law from ``n_runs`` start states (seed ``seeds.rounds + r - 1``)
         for ``n_steps`` actions, labels every visited state with ``controller`` (default the case's
         MPC) and refits a clone of ``model`` on all labels so far (the new rows weigh
-        ``new_weight`` when ``sample_weight`` is given). Round 0 is ``model`` itself.
+        ``new_weight`` when ``sample_weight`` is given). Round 0 is ``model`` itself. A round is
+        kept only when its validation closed loops are better than every earlier round's, by
+        ``rank`` (a function of a row, smaller is better; default: first no run with a new
+        violation, then the lowest mean loss).
 
         Returns
         -------
@@ -454,9 +577,10 @@ class Imitation:
         t0 = time.perf_counter()
         controller = self.case.controller if controller is None else controller
         n_steps = self.case.n_steps if n_steps is None else n_steps
-        loss, violating = self.score(law_of(model))
-        rows = [dict(round=0, n_train=int(len(X)), validation_loss_pct=loss,
-                     validation_violating_runs=violating)]
+        rank = _rank if rank is None else rank
+        f = self.validation_figures(law_of(model))
+        rows = [dict(round=0, n_train=int(len(X)), validation_loss_pct=f["loss"],
+                     validation_violating_runs=f["violating"], validation_exceeding_runs=f["exceeding"])]
         models, current = [model], model
         for r in range(1, n_rounds + 1):
             t1 = time.perf_counter()
@@ -472,13 +596,15 @@ class Imitation:
             t2 = time.perf_counter()
             current = _fit(clone(model), X, U, sample_weight)
             t_fit = time.perf_counter() - t2
-            loss, violating = self.score(law_of(current))
+            f = self.validation_figures(law_of(current))
             rows.append(dict(round=r, n_visited=int(len(Z)), n_labelled=int(data.n_samples),
-                             n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=loss,
-                             validation_violating_runs=violating, label_seconds=t_label, fit_seconds=t_fit,
+                             n_failed=int(data.n_failed), n_train=int(len(X)), validation_loss_pct=f["loss"],
+                             validation_violating_runs=f["violating"],
+                             validation_exceeding_runs=f["exceeding"], label_seconds=t_label,
+                             fit_seconds=t_fit,
                              labels_from_store=bool(data.n_chunks_loaded and not data.n_chunks_solved)))
             models.append(current)
-        chosen = min(range(len(rows)), key=lambda i: (_rank(rows[i]), i))
+        chosen = min(range(len(rows)), key=lambda i: (rank(rows[i]), i))
         for row in rows:
             row["chosen"] = row["round"] == chosen
         self._timed("rounds", t0)
@@ -490,6 +616,50 @@ class Imitation:
             return np.empty((0, self.case.system.n_states))
         return np.vstack([feasible_initial_states(self.case, n_runs, random_state=self.seeds.rounds + r - 1)
                           for r in range(1, n_rounds + 1)])
+
+    # ------------------------------------------------------------ label tightening
+    def margins(self, estimator, groups, training_set, start, rank, rows):
+        """The per-group label tightening of :func:`learn_law`'s ``margin_search``.
+
+        ``groups`` is a list of ``(name, state indices, margins)``, ``training_set(margin)`` the
+        labels of the MPC tightened by ``margin`` (a dict with ``X_tr`` and ``U_tr``) and
+        ``rank`` the rank of a row. Every margin vector tried appends a row to ``rows``
+        (``group``, ``state_margin``, the validation figures, ``chosen``); returns the chosen
+        margin vector.
+        """
+        from sklearn.base import clone
+
+        t0 = time.perf_counter()
+        scored = {}
+
+        def row_of(margin, group):
+            key = tuple(np.round(margin, 12).tolist())
+            if key not in scored:
+                t1 = time.perf_counter()
+                data = training_set(margin)
+                t2 = time.perf_counter()
+                f = self.validation_figures(law_of(_fit(clone(estimator), data["X_tr"], data["U_tr"])))
+                rows.append(dict(group=group, state_margin=list(key), validation_loss_pct=f["loss"],
+                                 validation_violating_runs=f["violating"],
+                                 validation_exceeding_runs=f["exceeding"], n_train=int(len(data["X_tr"])),
+                                 label_seconds=t2 - t1,
+                                 fit_and_validation_seconds=time.perf_counter() - t2, chosen=False))
+                scored[key] = rows[-1]
+            return scored[key]
+
+        current = np.asarray(start, dtype=float).copy()
+        best = row_of(current, "start")
+        for name, idx, values in groups:
+            for v in values:
+                m = current.copy()
+                m[idx] = v
+                row = row_of(m, name)
+                if rank(row) < rank(best):  # strictly better: a tie keeps the current margin
+                    best = row
+            current = np.asarray(best["state_margin"], dtype=float)
+        best["chosen"] = True
+        self._timed("selection", t0)
+        return current
 
     # ------------------------------------------------------------ diagnostics, validation
     def output_sensitivity(self, law):
@@ -509,15 +679,21 @@ class Imitation:
         """``n`` evaluation start states (seed ``seeds.evaluation``)."""
         return feasible_initial_states(self.case, n, random_state=self.seeds.evaluation)
 
-    def evaluate(self, laws, initial_states):
+    def evaluate(self, laws, initial_states, confidence=0.95):
         """Closed loops of the MPC and of each law of ``laws`` (``{name: law}``) from
         ``initial_states``: ``({name: ClosedLoopEvaluation}, {name: closed_loop_metrics})`` with
-        the MPC under ``"mpc"``."""
+        the MPC under ``"mpc"``; with ``continuous``, the metrics' excess figures and rates are
+        along the continuous trajectories."""
         t0 = time.perf_counter()
         evals = {"mpc": self.reference(initial_states)}
         for name, law in laws.items():
             evals[name] = evaluate_closed_loop(self.case, law, initial_states, n_jobs=self.n_jobs)
-        metrics = {name: closed_loop_metrics(ev, evals["mpc"]) for name, ev in evals.items()}
+        ref_excess = self.reference_excess(initial_states) if self.continuous else None
+        metrics = {name: closed_loop_metrics(
+            ev, evals["mpc"], excess=None if ref_excess is None else (
+                ref_excess if name == "mpc" else self.excess(ev)), reference_excess=ref_excess,
+            confidence=confidence)
+            for name, ev in evals.items()}
         self._timed("validation", t0)
         return evals, metrics
 
@@ -562,6 +738,10 @@ class ImitationReport:
         The start states of each use, kept apart (checked by :func:`learn_law`).
     models : list
         The fitted model of every round.
+    margin_search : list of dict
+        One row per margin vector the margin search tried (empty without one).
+    validation_exceeding_runs : int
+        The chosen law's validation runs whose excess is beyond the MPC's.
     """
 
     estimator: object
@@ -583,6 +763,8 @@ class ImitationReport:
     trajectory_starts: np.ndarray
     round_starts: np.ndarray
     models: list = field(default_factory=list, repr=False)
+    margin_search: list = field(default_factory=list)
+    validation_exceeding_runs: int | None = None
 
 
 def tree_size(model):
@@ -621,9 +803,10 @@ def _disjoint(name_a, A, name_b, B):
 
 
 def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, trajectory_steps=None,
-            state_margin=None, own_trajectories=True, search=None, rounds=0, round_runs=40,
-            round_steps=None, n_validation=20, n_evaluation=50, test_size=0.2, store=None, n_jobs=None,
-            seeds=None):
+              state_margin=None, own_trajectories=True, drop_violated=False, margin_search=None,
+              select_by="violations", max_loss_pct=None, search=None, rounds=0, round_runs=40,
+              round_steps=None, n_validation=20, n_evaluation=50, test_size=0.2, continuous=False,
+              confidence=0.95, store=None, n_jobs=None, seeds=None):
     """Learn a law from an MPC: labels, selection, on-policy rounds, final validation.
 
     Parameters
@@ -645,9 +828,29 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
     state_margin : float or array-like, default=None
         Label with :meth:`NonlinearMPC.tightened` by this margin (the law's error then has room
         inside the bounds); losses and violations are still measured against the case's MPC.
+        With ``margin_search``, the margin the search starts from.
     own_trajectories : bool, default=True
-        With ``state_margin``, the trajectory labels are the tightened MPC's own closed loops;
+        With a margin, the trajectory labels are the tightened MPC's own closed loops;
         otherwise the case's MPC trajectories relabelled.
+    drop_violated : bool, default=False
+        Drop the hypercube labels where the case's MPC's own prediction leaves the state bounds
+        (states no closed loop of the MPC visits, e.g. most of the quadcopter's box).
+    margin_search : dict, default=None
+        Choose the label tightening per group of states by validation closed loops:
+        ``{name: (state indices, margins)}``, e.g. ``{"x wall": ([0], [0.0, 0.05]),
+        "angles": ([6, 8], [0.0, 0.01, 0.02])}``. From ``state_margin`` (default 0), group by
+        group in the dict's order, each margin of the group is tried with the other groups at
+        their current choice: the labels of that tightened MPC (hypercube and trajectories, as
+        above) fit a clone of ``estimator``, whose closed loops from the validation start
+        states are ranked by ``select_by``; the best margin of the group is kept (the current
+        one on a tie). ``report.margin_search`` has one row per margin vector tried.
+    select_by : {"violations", "excess"}, default="violations"
+        How validation closed loops rank laws in the margin search, the settings ``search`` and
+        the rounds: ``"violations"`` first no run leaving a bound where the MPC's run does not,
+        then the lowest mean loss; ``"excess"`` (:func:`excess_rank`) first a loss within
+        ``max_loss_pct``, then the fewest runs whose excess is beyond the MPC's, then the loss.
+    max_loss_pct : float, default=None
+        The loss cap of ``select_by="excess"`` (percent; ``None``: none).
     search : dict, default=None
         Settings to choose by validation closed loops (see :meth:`Imitation.select`).
     rounds : int, default=0
@@ -660,6 +863,11 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         Evaluation start states of the final validation (0: none).
     test_size : float, default=0.2
         Share of the hypercube labels held out for ``test_mae``.
+    continuous : bool, default=False
+        Measure the state-bound excess along the continuous trajectories (see :class:`Imitation`),
+        in the validation ranks and the final validation.
+    confidence : float, default=0.95
+        Level of the Clopper-Pearson bounds of the final validation's rates.
     store, n_jobs, seeds
         As in :class:`Imitation`.
 
@@ -673,7 +881,7 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
     ------
     ValueError
         If the evaluation start states share a state with the validation, trajectory or round
-        start states (seeds that collide).
+        start states (seeds that collide), or a margin search is malformed.
 
     Examples
     --------
@@ -691,28 +899,48 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
 
     if isinstance(case, NonlinearMPC):
         case = as_case(case)
-    stages = Imitation(case, store=store, n_jobs=n_jobs, seeds=seeds, n_validation=n_validation)
+    if select_by not in ("violations", "excess"):
+        raise ValueError(f"`select_by` must be 'violations' or 'excess'; got {select_by!r}.")
+    rank = _rank if select_by == "violations" else excess_rank(max_loss_pct)
+    nx = case.system.n_states
+    groups = _margin_groups(margin_search, nx)
+    stages = Imitation(case, store=store, n_jobs=n_jobs, seeds=seeds, n_validation=n_validation,
+                       continuous=continuous)
     seeds = stages.seeds
-    labeller = case.controller if state_margin is None else case.controller.tightened(state_margin)
     base = stages.hypercube(n_samples, box)
-    U_cube = base.U
-    if state_margin is not None:
-        U_cube = stages.relabel(base.X, labeller)
-    X_tr, X_te, U_tr, U_te = train_test_split(base.X, U_cube, test_size=test_size, random_state=seeds.split)
-    n_cube_train = len(X_tr)
-    n_traj_labels, n_traj_failed, traj_starts = 0, 0, np.empty((0, case.system.n_states))
-    if trajectories:
-        if state_margin is not None and not own_trajectories:
-            X_t, _, n_traj_failed = stages.trajectories(trajectories, trajectory_steps)
-            U_t = stages.relabel(X_t, labeller)
-        else:
-            X_t, U_t, n_traj_failed = stages.trajectories(trajectories, trajectory_steps, labeller)
-        X_tr, U_tr = np.vstack([X_tr, X_t]), np.vstack([U_tr, U_t])
-        n_traj_labels = len(U_t)
-        traj_starts = stages.trajectory_starts(trajectories)
+    keep = ~base.violated if (drop_violated and base.violated is not None) else np.ones(len(base.X), bool)
+    traj_starts = stages.trajectory_starts(trajectories) if trajectories else np.empty((0, nx))
+
+    def training_set(margin):
+        """Labels of the case's MPC tightened by ``margin`` (``None`` or zeros: the case's MPC)."""
+        margin = None if margin is None or not np.any(margin) else np.asarray(margin, dtype=float)
+        labeller = case.controller if margin is None else case.controller.tightened(margin)
+        # the dropped rows are never labelled again
+        U_cube = base.U[keep] if margin is None else stages.relabel(base.X[keep], labeller)
+        X_tr, X_te, U_tr, U_te = train_test_split(base.X[keep], U_cube, test_size=test_size,
+                                                  random_state=seeds.split)
+        n_cube, n_traj, n_traj_failed = len(X_tr), 0, 0
+        if trajectories:
+            if margin is not None and not own_trajectories:
+                X_t, _, n_traj_failed = stages.trajectories(trajectories, trajectory_steps)
+                U_t = stages.relabel(X_t, labeller)
+            else:
+                X_t, U_t, n_traj_failed = stages.trajectories(trajectories, trajectory_steps, labeller)
+            X_tr, U_tr = np.vstack([X_tr, X_t]), np.vstack([U_tr, U_t])
+            n_traj = len(U_t)
+        return dict(margin=margin, labeller=labeller, X_tr=X_tr, U_tr=U_tr, X_te=X_te, U_te=U_te,
+                    n_cube_train=n_cube, n_traj_labels=n_traj, n_traj_failed=n_traj_failed)
+
+    start = np.zeros(nx) if state_margin is None else np.broadcast_to(
+        np.asarray(state_margin, dtype=float), (nx,)).copy()
+    margin_rows = []
+    if groups:
+        start = stages.margins(estimator, groups, training_set, start, rank, margin_rows)
+    data = training_set(start)
+    X_tr, U_tr, n_cube_train = data["X_tr"], data["U_tr"], data["n_cube_train"]
     settings, selection, tw = {}, [], None
     if search:
-        model, settings, selection = stages.select(estimator, search, X_tr, U_tr, n_cube_train)
+        model, settings, selection = stages.select(estimator, search, X_tr, U_tr, n_cube_train, rank=rank)
         tw = settings.get("trajectory_weight")
     else:
         t0 = time.perf_counter()
@@ -720,34 +948,37 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         stages._timed("selection", t0)
     weights = training_weights(tw, n_cube_train, len(X_tr))
     best, round_rows, models = stages.rounds(model, X_tr, U_tr, rounds, n_runs=round_runs,
-                                             n_steps=round_steps, controller=labeller,
-                                             sample_weight=weights, new_weight=1.0 if tw is None else tw)
+                                             n_steps=round_steps, controller=data["labeller"],
+                                             sample_weight=weights, new_weight=1.0 if tw is None else tw,
+                                             rank=rank)
     chosen = next(r["round"] for r in round_rows if r["chosen"])
     law = law_of(best)
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
+    X_te, U_te = data["X_te"], data["U_te"]
     pred = np.asarray(best.predict(X_te), dtype=float).reshape(len(X_te), -1)
     test_mae = np.mean(np.abs(np.clip(pred, lo, hi) - U_te), axis=0).tolist() if len(X_te) else []
     V0 = stages.validation_states()
     R0 = stages.round_starts(rounds, round_runs)
     evaluation = mpc_evaluation = None
-    E0 = np.empty((0, case.system.n_states))
+    E0 = np.empty((0, nx))
     if n_evaluation:
         E0 = stages.evaluation_states(n_evaluation)
         for name, starts in (("validation start states", V0), ("trajectory start states", traj_starts),
                              ("on-policy round start states", R0)):
             _disjoint("evaluation start states", E0, name, starts)
-        _, metrics = stages.evaluate({"law": law}, E0)
+        _, metrics = stages.evaluate({"law": law}, E0, confidence=confidence)
         evaluation, mpc_evaluation = metrics["law"], metrics["mpc"]
     leaves, parameters = tree_size(best)
     labels = dict(n_hypercube=int(n_samples), n_hypercube_labelled=int(base.n_samples),
                   n_hypercube_failed=int(base.n_failed),
                   failed_status={str(k): int(v) for k, v in zip(
                       *np.unique(base.failed_status.astype(str), return_counts=True), strict=True)},
-                  n_violated=int(base.n_violated), n_trajectory_runs=int(trajectories),
-                  n_trajectory_labels=int(n_traj_labels), n_trajectory_failed=int(n_traj_failed),
+                  n_violated=int(base.n_violated), n_dropped_violated=int((~keep).sum()),
+                  n_trajectory_runs=int(trajectories),
+                  n_trajectory_labels=int(data["n_traj_labels"]),
+                  n_trajectory_failed=int(data["n_traj_failed"]),
                   n_train=int(len(X_tr)), n_test=int(len(X_te)),
-                  state_margin=None if state_margin is None else np.broadcast_to(
-                      np.asarray(state_margin, dtype=float), (case.system.n_states,)).tolist(),
+                  state_margin=None if data["margin"] is None else data["margin"].tolist(),
                   own_trajectories=bool(own_trajectories), hypercube_from_store=bool(
                       base.n_chunks_loaded and not base.n_chunks_solved))
     chosen_row = round_rows[chosen]
@@ -758,8 +989,35 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         validation_violating_runs=chosen_row["validation_violating_runs"], evaluation=evaluation,
         mpc_evaluation=mpc_evaluation, parameters=parameters, leaves=leaves, seconds=dict(stages.seconds),
         validation_states=V0, evaluation_states=E0, trajectory_starts=traj_starts, round_starts=R0,
-        models=models)
+        models=models, margin_search=margin_rows,
+        validation_exceeding_runs=chosen_row["validation_exceeding_runs"])
     return law, report
+
+
+def _margin_groups(margin_search, nx):
+    """``margin_search`` checked: a list of ``(name, indices, margins)``."""
+    if margin_search is None:
+        return []
+    if not isinstance(margin_search, dict) or not margin_search:
+        raise ValueError("`margin_search` must be a non-empty dict {name: (state indices, margins)}, e.g. "
+                         f"{{'x wall': ([0], [0.0, 0.05])}}; got {margin_search!r}.")
+    out = []
+    for name, spec in margin_search.items():
+        try:
+            idx, values = spec
+            idx = [int(i) for i in np.atleast_1d(idx)]
+            values = [float(v) for v in np.atleast_1d(values)]
+        except (TypeError, ValueError):
+            raise ValueError(f"`margin_search[{name!r}]` must be a pair (state indices, margins); got "
+                             f"{spec!r}.") from None
+        if not idx or any(i < 0 or i >= nx for i in idx):
+            raise ValueError(f"`margin_search[{name!r}]` names states {idx}; the case has states "
+                             f"0..{nx - 1}.")
+        if not values or any(not np.isfinite(v) or v < 0 for v in values):
+            raise ValueError(f"`margin_search[{name!r}]` margins must be finite and nonnegative; got "
+                             f"{values}.")
+        out.append((str(name), idx, values))
+    return out
 
 
 def as_case(controller, *, box=None, n_steps=30, initial_box=None, settle_band=None, name=None):
