@@ -147,8 +147,7 @@ CASES = {
         # within 1 %, then the fewest validation runs whose excess along the continuous trajectory
         # is beyond the MPC's, then the loss), the rounds kept by the same rank
         pipeline=dict(
-            margin_search={"x wall": ([0], [0.02, 0.05]), "z": ([2], [0.05]),
-                           "angles": ([6, 8], [0.01, 0.02])},
+            margin_search={"x wall": ([0], [0.05]), "z": ([2], [0.05]), "angles": ([6, 8], [0.02])},
             select_by="excess", max_loss_pct=1.0, continuous=True, drop_violated=True,
             quick=dict(margin_search={"angles": ([6, 8], [0.02])})),
         # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,

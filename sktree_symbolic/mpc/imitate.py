@@ -419,7 +419,7 @@ class Imitation:
 
     def trajectory_starts(self, n_runs):
         """The start states of :meth:`trajectories` (for the disjointness check)."""
-        return feasible_initial_states(self.case, n_runs, random_state=self.seeds.trajectories)
+        return self._starts(n_runs, self.seeds.trajectories)
 
     # ------------------------------------------------------------ closed loops
     def reference(self, initial_states):
@@ -459,11 +459,18 @@ class Imitation:
             n += len(chunk)
         return n
 
+    def _starts(self, n, seed):
+        """``feasible_initial_states(case, n, seed)``, kept in the store (drawing them solves the MPC
+        at every draw: about 15 draws per kept state for the quadcopter)."""
+        box = self.case.initial_box if self.case.initial_box is not None else self.case.state_bounds
+        return self._cached("starts", (as_labeller(self.case.controller).settings(), int(n), int(seed),
+                                       np.asarray(box).tolist(), self._loop),
+                            lambda: feasible_initial_states(self.case, n, random_state=seed))
+
     def validation_states(self):
         """The validation start states (seed ``seeds.validation``), drawn once."""
         if self._validation is None:
-            self._validation = feasible_initial_states(self.case, self.n_validation,
-                                                       random_state=self.seeds.validation)
+            self._validation = self._starts(self.n_validation, self.seeds.validation)
         return self._validation
 
     def excess(self, evaluation):
@@ -614,7 +621,7 @@ class Imitation:
         """The start states of every round of :meth:`rounds` (for the disjointness check)."""
         if not n_rounds:
             return np.empty((0, self.case.system.n_states))
-        return np.vstack([feasible_initial_states(self.case, n_runs, random_state=self.seeds.rounds + r - 1)
+        return np.vstack([self._starts(n_runs, self.seeds.rounds + r - 1)
                           for r in range(1, n_rounds + 1)])
 
     # ------------------------------------------------------------ label tightening
@@ -677,7 +684,7 @@ class Imitation:
 
     def evaluation_states(self, n):
         """``n`` evaluation start states (seed ``seeds.evaluation``)."""
-        return feasible_initial_states(self.case, n, random_state=self.seeds.evaluation)
+        return self._starts(n, self.seeds.evaluation)
 
     def evaluate(self, laws, initial_states, confidence=0.95):
         """Closed loops of the MPC and of each law of ``laws`` (``{name: law}``) from
