@@ -90,3 +90,30 @@ def test_quadcopter_quick_run(tmp_path):
     loss = 100 * (np.array(st["cost"]) - mpc_cost) / mpc_cost
     np.testing.assert_allclose(st["loss_pct"], loss, rtol=1e-12)
     assert len(st["test_mae"]) == 3 and st["parameters"] <= 2000  # one tree for the three inputs
+
+
+@pytest.mark.slow
+def test_quadcopter_held_out_quick_run(tmp_path):
+    """``--case quadcopter --quick --held-out 3``: the goals' run (margin search, excess along the
+    continuous trajectory, Clopper-Pearson rates), small; run again it reuses the stored law."""
+    from sktree_symbolic.mpc import clopper_pearson_upper
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, str(SCRIPT), "--case", "quadcopter", "--quick", "--held-out", "3", "--out",
+           str(tmp_path)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+    res = json.loads((tmp_path / "quadcopter" / "held_out.json").read_text())
+    assert res["quick"] and res["n_held_out"] == 3
+    assert [r["group"] for r in res["margin_search"]] == ["start", "angles"]
+    assert sum(r["chosen"] for r in res["margin_search"]) == 1
+    for who in ("law", "mpc"):
+        for key in ("exceeding", "not_converged", "failing"):
+            r = res[who][key]
+            assert r["n"] == 3 and r["upper"] == pytest.approx(clopper_pearson_upper(r["count"], 3, 0.95))
+    # along the continuous trajectory the excess is at least the sampled one
+    assert res["law"]["max_violation_continuous"] >= res["law"]["max_violation"] - 1e-12
+    assert res["mpc"]["exceeding"]["count"] == 0
+    again = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
+    assert "pipeline in" in again.stdout
+    assert json.loads((tmp_path / "quadcopter" / "held_out.json").read_text())["law"]["mean_loss_pct"] == \
+        res["law"]["mean_loss_pct"]
