@@ -737,14 +737,21 @@ def held_out_run(name, args):
     for key in ("loss_pct", "cost"):
         for m in metrics.values():
             m.pop(key)
-    n_labels = (report.labels["n_train"] + report.labels["n_test"]
-                + sum(r.get("n_labelled", 0) for r in report.rounds))
+    # the labels the law is fitted on, and every MPC solve of the run (each margin tried relabels the
+    # kept hypercube states and solves its own trajectories)
+    lab = report.labels
+    n_labels = lab["n_train"] + sum(r.get("n_labelled", 0) for r in report.rounds)
+    n_tight = sum(1 for r in report.margin_search if any(r["state_margin"]))
+    n_solves = (lab["n_hypercube"] + lab["n_trajectory_labels"] * (1 + n_tight)
+                + (lab["n_hypercube"] - lab["n_dropped_violated"]) * n_tight
+                + sum(r.get("n_visited", 0) for r in report.rounds))
     result = dict(
         case=name, quick=bool(args.quick),
         command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         machine=machine_info(note=args.machine_note), options=jsonable(learned),
         n_held_out=int(len(E0)), n_held_out_asked=int(n), labels=report.labels, n_labels=int(n_labels),
+        n_mpc_solves=int(n_solves),
         margin_search=report.margin_search, rounds=report.rounds, chosen_round=report.chosen_round,
         parameters=report.parameters, leaves=report.leaves, stage_seconds=report.seconds,
         learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"])
@@ -756,6 +763,7 @@ def held_out_run(name, args):
         dest = DOCS / "case_studies" / name
         dest.mkdir(parents=True, exist_ok=True)
         (dest / "held_out.json").write_text(json.dumps(result, indent=1, default=float))
+        write_page()
     return result
 
 
@@ -766,7 +774,8 @@ def format_held_out(res):
         return f"{r['count']} / {r['n']} ({100 * r['rate']:.2f} %, 95 % upper bound {100 * r['upper']:.2f} %)"
 
     lines = [f"Held-out closed loops: {res['n_held_out']} start states (of {res['n_held_out_asked']} asked), "
-             f"{res['parameters']} parameters, {res['n_labels']} MPC labels, label margin "
+             f"{res['parameters']} parameters, fitted on {res['n_labels']} MPC labels "
+             f"({res.get('n_mpc_solves', '?')} MPC solves in the run), label margin "
              f"{res['labels']['state_margin']}, round {res['chosen_round']}.", "",
              f"- mean cost loss against the MPC: {_f(law['mean_loss_pct'])} % "
              f"(median {_f(law['median_loss_pct'])} %, "
@@ -936,9 +945,54 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
                          f"{res['search']['scoring']}):\n\n| settings | CV MAE |\n|---|---|\n{rows}\n")
         for fig in res["figures"]:
             parts.append(f"\n![{name} {fig}](case_studies/{name}/{fig})\n")
+        held = DOCS / "case_studies" / name / "held_out.json"
+        if held.exists():
+            parts.append(held_out_section(json.loads(held.read_text())))
         if notes.exists():
             parts.append("\n" + notes.read_text())
     (DOCS / "case_studies.md").write_text("".join(parts))
+
+
+def held_out_section(res):
+    """The page's section of a ``--held-out`` run."""
+    m = res["machine"]
+    margins = "\n".join(
+        f"| {r['group']} | {r['state_margin']} | {_f(r['validation_loss_pct'])} "
+        f"| {r['validation_exceeding_runs']} | {r['validation_violating_runs']} "
+        f"| {r['label_seconds']:.0f} + {r['fit_and_validation_seconds']:.0f} "
+        f"| {'yes' if r['chosen'] else ''} |" for r in res["margin_search"])
+    rounds = "\n".join(
+        f"| {r['round']} | {r['n_train']} | {_f(r['validation_loss_pct'])} "
+        f"| {r['validation_exceeding_runs']} "
+        f"| {'yes' if r['chosen'] else ''} |" for r in res["rounds"])
+    sec = res["stage_seconds"]
+    return f"""
+### The goals' run: {res['n_held_out']} held-out start states
+
+Command: `{res['command']}` ({res['date']}; {m['cores']} cores, load average
+{', '.join(f'{v:.1f}' for v in m['load_average'] or [])} at the end; {m['note']}). Pipeline
+{res['learn_seconds']:.0f} s (labels {sec['labels']:.0f} s, margin search and fits {sec['selection']:.0f} s,
+rounds {sec['rounds']:.0f} s), evaluation {res['evaluation_seconds']:.0f} s.
+
+{format_held_out(res)}
+
+Label tightening chosen per group of state bounds by the {res['options']['n_validation']} validation
+closed loops (`learn_law`'s
+`margin_search`; rank: a loss within {res['options'].get('max_loss_pct')} % first, then the fewest runs whose
+excess along the continuous trajectory is beyond the MPC's, then the loss; a group's margin changes only when
+strictly better):
+
+| group | state margin | validation loss % | runs beyond the MPC's excess | new violations \
+| seconds (labels + fit and loops) | chosen |
+|---|---|---|---|---|---|---|
+{margins}
+
+On-policy rounds (kept by the same rank):
+
+| round | training rows | validation loss % | runs beyond the MPC's excess | chosen |
+|---|---|---|---|---|
+{rounds}
+"""
 
 
 PAGE_HEAD = """# Case studies: learned laws in closed loop against their MPC
