@@ -705,8 +705,9 @@ def held_out_run(name, args):
                    rounds=0 if args.quick else d.get("rounds", 0), round_runs=d.get("trajectories", 40),
                    round_steps=d.get("steps"), n_validation=n_validation, **pipe)
     t0 = time.perf_counter()
+    # rank 2: excess_rank puts the loss first above the loss cap (rank 1 let a 3,806 % law win)
     what = jsonable(dict(learned, channels=spec["channels"], tree=base, quick=bool(args.quick),
-                         seeds=seeds.__dict__))
+                         seeds=seeds.__dict__, rank=2))
     law_path = store / f"held_out_law_{fingerprint(what)[:16]}.pkl"
     if law_path.exists():
         with open(law_path, "rb") as fh:

@@ -67,7 +67,16 @@ from .data import (
     trajectory_states,
     uniform_states,
 )
-from .imitate import Imitation, ImitationReport, Seeds, as_case, closed_loop_metrics, law_of, learn_law
+from .imitate import (
+    Imitation,
+    ImitationReport,
+    Seeds,
+    as_case,
+    closed_loop_metrics,
+    excess_rank,
+    law_of,
+    learn_law,
+)
 from .simulate import (
     ClosedLoopEvaluation,
     ClosedLoopResult,
@@ -124,4 +133,5 @@ __all__ = [
     "as_case",
     "law_of",
     "closed_loop_metrics",
+    "excess_rank",
 ]

@@ -222,13 +222,17 @@ def _rank(row):
 
 def excess_rank(max_loss_pct=None):
     """The rank of ``select_by="excess"``: a row whose validation loss is within ``max_loss_pct``
-    (``None``: any) before one that is not, then fewer runs beyond the MPC's excess, then the
-    lower loss (rounded to 1e-6 %: equal closed loops differ by rounding noise)."""
+    (``None``: any) before one that is not; among those within, fewer runs beyond the MPC's
+    excess, then the lower loss; among those above, the lower loss, then fewer runs beyond (a
+    law far off in cost is not rescued by its bounds). Losses are rounded to 1e-6 % (equal
+    closed loops differ by rounding noise)."""
     cap = np.inf if max_loss_pct is None else float(max_loss_pct)
 
     def rank(row):
         loss = row["validation_loss_pct"]
-        return (loss > cap, row["validation_exceeding_runs"], round(loss, 6) if np.isfinite(loss) else loss)
+        loss = round(loss, 6) if np.isfinite(loss) else loss
+        beyond = row["validation_exceeding_runs"]
+        return (False, beyond, loss) if loss <= cap else (True, loss, beyond)
     return rank
 
 

@@ -115,3 +115,20 @@ def test_final_validation_gives_rates_with_clopper_pearson_bounds(searched):
             assert r["n"] == 2 and r["rate"] == r["count"] / 2
             assert r["upper"] == pytest.approx(clopper_pearson_upper(r["count"], 2, 0.95))
     assert report.mpc_evaluation["exceeding"]["count"] == 0  # the MPC is not beyond its own excess
+
+
+def test_excess_rank_puts_the_loss_cap_first_and_the_loss_first_above_it():
+    from sktree_symbolic.mpc import excess_rank
+
+    def row(loss, beyond):
+        return dict(validation_loss_pct=loss, validation_exceeding_runs=beyond)
+
+    rank = excess_rank(1.0)
+    # within the cap: fewer runs beyond the MPC's excess first
+    assert rank(row(0.9, 2)) < rank(row(0.1, 3))
+    # within the cap before above it, whatever the excess
+    assert rank(row(0.9, 9)) < rank(row(1.5, 0))
+    # above the cap: the lower loss first (the quadcopter's 6.9 % law before its 3,806 % one)
+    assert rank(row(6.9, 13)) < rank(row(3806.0, 10))
+    # no cap: excess first
+    assert excess_rank(None)(row(3806.0, 10)) < excess_rank(None)(row(6.9, 13))
