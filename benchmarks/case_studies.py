@@ -755,7 +755,7 @@ def held_out_run(name, args):
         n_mpc_solves=int(n_solves),
         margin_search=report.margin_search, rounds=report.rounds, chosen_round=report.chosen_round,
         parameters=report.parameters, leaves=report.leaves, stage_seconds=report.seconds,
-        learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"])
+        learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"], rank=2)
     case_out = out / name
     case_out.mkdir(parents=True, exist_ok=True)
     (case_out / "held_out.json").write_text(json.dumps(result, indent=1, default=float))
@@ -979,9 +979,11 @@ rounds {sec['rounds']:.0f} s), evaluation {res['evaluation_seconds']:.0f} s.
 
 Label tightening chosen per group of state bounds by the {res['options']['n_validation']} validation
 closed loops (`learn_law`'s
-`margin_search`; rank: a loss within {res['options'].get('max_loss_pct')} % first, then the fewest runs whose
-excess along the continuous trajectory is beyond the MPC's, then the loss; a group's margin changes only when
-strictly better):
+`margin_search`; rank {'`excess_rank` as first written: ' if res.get('rank', 1) == 1 else '`excess_rank`: '}a
+validation loss within {res['options'].get('max_loss_pct')} % first; within it the fewest runs whose excess
+along the continuous trajectory is beyond the MPC's, then the loss; above it
+{'the same' if res.get('rank', 1) == 1 else 'the loss, then the fewest runs beyond'}; a group's margin changes
+only when strictly better):
 
 | group | state margin | validation loss % | runs beyond the MPC's excess | new violations \
 | seconds (labels + fit and loops) | chosen |
