@@ -67,17 +67,29 @@ from .data import (
     trajectory_states,
     uniform_states,
 )
-from .imitate import Imitation, ImitationReport, Seeds, as_case, closed_loop_metrics, law_of, learn_law
+from .imitate import (
+    Imitation,
+    ImitationReport,
+    Seeds,
+    as_case,
+    closed_loop_metrics,
+    excess_rank,
+    law_of,
+    learn_law,
+)
 from .simulate import (
     ClosedLoopEvaluation,
     ClosedLoopResult,
     PolicyError,
     closed_loop_loss,
+    concatenate_evaluations,
+    continuous_excess,
+    continuous_max_violation,
     evaluate_closed_loop,
     simulate_closed_loop,
 )
 from .system import NonlinearSystem
-from .validate import ValidationResult, validate_policy
+from .validate import ValidationResult, clopper_pearson_upper, validate_policy
 
 __all__ = [
     "ChannelTrees",
@@ -102,6 +114,10 @@ __all__ = [
     "ClosedLoopEvaluation",
     "evaluate_closed_loop",
     "closed_loop_loss",
+    "concatenate_evaluations",
+    "continuous_excess",
+    "continuous_max_violation",
+    "clopper_pearson_upper",
     "feasible_initial_states",
     "validate_policy",
     "ValidationResult",
@@ -117,4 +133,5 @@ __all__ = [
     "as_case",
     "law_of",
     "closed_loop_metrics",
+    "excess_rank",
 ]
