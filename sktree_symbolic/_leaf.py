@@ -659,6 +659,16 @@ class LeafProblem:
             return None
         return LeafProblem(*self._args, rows=self.rows, engine=other)
 
+    def wants_own_rows(self, n_samples):
+        """Whether a cold leaf LP on ``n_samples`` of this model's samples is better solved on a
+        model of its own rows: a HiGHS model of the interior point's size
+        (:func:`uses_interior_point`) holding more samples than that. The same LP, whose
+        interior-point solve then works on those samples only, not on every column of the
+        model."""
+        held = self.Phi.shape[0] if self.rows is None else self.rows.size
+        return (self.engine == "highs" and n_samples < held
+                and uses_interior_point(held, self.Phi.shape[1]))
+
     def for_exact_search(self):
         """This model, or the same leaf LP on the engine the exact search's model of this
         size gets (``leaf_lp_engine(..., exact_search=True)``; the compiled kernel on more

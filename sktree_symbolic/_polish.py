@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 
 from ._fit_warnings import BoundBindingWarning
-from ._leaf import LeafProblem, uses_interior_point
+from ._leaf import LeafProblem
 from ._tree import SymbolicTree, leaves_of
 from .solvers import OBJECTIVE_NOISE
 
@@ -29,13 +29,8 @@ def polish(root, leaf_problem, scaling, X, w, n_outputs):
     the leaves' LP costs (scaled units)."""
     leaf_costs = 0.0
     second = None
-    n, n_basis = leaf_problem.Phi.shape
-    # A wide leaf LP (the interior point's size) is solved on a model of the leaf's own
-    # samples: the same LP, while a cold start on the whole training set prices every sample.
-    own_rows = (leaf_problem.engine == "highs" and uses_interior_point(n, n_basis)
-                and len(leaves_of(root)) > 1)
     for leaf in leaves_of(root):
-        if own_rows:
+        if leaf_problem.wants_own_rows(len(leaf.samples)):
             own = LeafProblem(*leaf_problem._args, rows=np.sort(leaf.samples), engine="highs")
             cost, coef = own.solve(leaf.samples)
         else:

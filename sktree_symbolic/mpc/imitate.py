@@ -436,29 +436,29 @@ class Imitation:
         X0 = np.asarray(initial_states, dtype=float)
         key = states_digest(X0)
         if key not in self._references:
-            settings = as_labeller(self.case.controller).settings()
-            parts = []
-            for i in range(0, len(X0), self.reference_chunk):
-                chunk = X0[i:i + self.reference_chunk]
-                parts.append(self._cached(
-                    "reference", (settings, states_digest(chunk), self._loop),
-                    lambda chunk=chunk: evaluate_closed_loop(self.case, self.case.controller, chunk,
-                                                             n_jobs=self.n_jobs)))
-            self._references[key] = concatenate_evaluations(parts)
+            self._references[key] = concatenate_evaluations([
+                self._cached("reference", what,
+                             lambda chunk=chunk: evaluate_closed_loop(self.case, self.case.controller, chunk,
+                                                                      n_jobs=self.n_jobs))
+                for _, chunk, what in self._reference_chunks(X0)])
         return self._references[key]
+
+    def _reference_chunks(self, X0):
+        """``(start, chunk, what)`` of each stored chunk of :meth:`reference`'s start states
+        ``X0``: its first index, its states and its store key."""
+        settings = as_labeller(self.case.controller).settings()
+        for i in range(0, len(X0), self.reference_chunk):
+            chunk = X0[i:i + self.reference_chunk]
+            yield i, chunk, (settings, states_digest(chunk), self._loop)
 
     def stored_references(self, initial_states):
         """How many leading states of ``initial_states`` have their :meth:`reference` runs in the
         store (whole chunks; 0 without a store)."""
         if self.store is None:
             return 0
-        X0 = np.asarray(initial_states, dtype=float)
-        settings = as_labeller(self.case.controller).settings()
         n = 0
-        for i in range(0, len(X0), self.reference_chunk):
-            chunk = X0[i:i + self.reference_chunk]
-            path = self._sub("reference", settings, states_digest(chunk), self._loop).with_suffix(".pkl")
-            if not path.exists():
+        for _, chunk, what in self._reference_chunks(np.asarray(initial_states, dtype=float)):
+            if not self._sub("reference", *what).with_suffix(".pkl").exists():
                 break
             n += len(chunk)
         return n
@@ -490,13 +490,11 @@ class Imitation:
         ref = self.reference(X0)
         if not self.continuous:
             return ref.max_violation
-        settings = as_labeller(self.case.controller).settings()
         parts = []
-        for i in range(0, len(X0), self.reference_chunk):
-            chunk = X0[i:i + self.reference_chunk]
-            runs = ref.results[i:i + self.reference_chunk]
+        for i, chunk, what in self._reference_chunks(X0):
+            runs = ref.results[i:i + len(chunk)]
             parts.append(self._cached(
-                "reference_excess", (settings, states_digest(chunk), self._loop, "continuous"),
+                "reference_excess", (*what, "continuous"),
                 lambda runs=runs, chunk=chunk: continuous_max_violation(
                     self.case, ClosedLoopEvaluation(chunk, runs, [None] * len(runs)), n_jobs=self.n_jobs)))
         return np.concatenate(parts)

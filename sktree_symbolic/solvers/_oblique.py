@@ -88,7 +88,7 @@ from itertools import combinations
 import numpy as np
 
 from .._problem import user_normal
-from .._tree import Leaf, Split
+from .._tree import Leaf, Split, tree_cost
 from ._screen import split_scores
 from ._search import SearchTimeout, improves, thin_thresholds
 
@@ -522,9 +522,7 @@ class _Refiner:
         return out
 
     def cost(self, node):
-        if isinstance(node, Leaf):
-            return node.cost
-        return self.lam + self.cost(node.left) + self.cost(node.right)
+        return tree_cost(node, self.lam)
 
     def route(self, node, rows):
         """``node`` with its splits kept and ``rows`` (not empty) routed through it, leaves

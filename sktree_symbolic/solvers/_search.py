@@ -981,12 +981,8 @@ class Search:
                      out.has_upper, out.has_lower)
         size = int(thr_off[-1])
         seed_left, seed_right = np.zeros(size), np.zeros(size)
-        for k, record in enumerate(subset or ()):  # subsets' sweep records (subset_seeds)
-            if k == 0:
-                _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record,
-                                      self._mask_buf, seed_left, seed_right)
-                continue
-            more_left, more_right = np.zeros(size), np.zeros(size)
+        more_left, more_right = np.empty(size), np.empty(size)
+        for record in subset or ():  # subsets' sweep records: the largest bound of each leaf
             _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record, self._mask_buf,
                                   more_left, more_right)
             np.maximum(seed_left, more_left, out=seed_left)

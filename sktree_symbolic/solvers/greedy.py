@@ -278,7 +278,7 @@ def _node_candidates(search, mask):
     return found
 
 
-def _candidates(search, mask, screen):
+def _candidates(search, mask, screen, found=None):
     """Rounds of candidates for the leaf LPs: ``[[(feature, rows, thresholds, n_left, js)]]``.
 
     ``js`` indexes the feature's (thinned) candidates, in increasing order.
@@ -290,9 +290,11 @@ def _candidates(search, mask, screen):
     threshold) and cut into widening rounds: the ``screen``
     best, then the next ``2 screen``, ``4 screen``, ... until every candidate
     is in one (:func:`_best_split` stops at the first round that holds a
-    split improving on the leaf).
+    split improving on the leaf). ``found``: the node's
+    :func:`_node_candidates`, if the caller has them already.
     """
-    found = _node_candidates(search, mask)
+    if found is None:
+        found = _node_candidates(search, mask)
     lp = search.leaves.leaf_problem
     if screen is None or not found or not screens(int(mask.sum()), lp.Phi.shape[1], lp.n_outputs):
         return [found]
@@ -560,14 +562,15 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
     """
     if deadline is None:
         deadline = search.deadline if threads is None else threads.watch(search.deadline)
-    proven = None
+    proven = candidates = None
     lp = search.leaves.leaf_problem
     size = int(np.count_nonzero(mask))
     if (screen is not None and CERTIFY_SAMPLES and screens(size, lp.Phi.shape[1], lp.n_outputs)
             and leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) > CERTIFY_MIN_PRICE):
         # A screened node of dear LPs proves first which candidates cannot improve on its leaf.
+        candidates = _node_candidates(search, mask)
         try:
-            proven = _leaf_certificate(search, mask, leaf_cost, _node_candidates(search, mask),
+            proven = _leaf_certificate(search, mask, leaf_cost, candidates,
                                        search.leaves if cache is None else cache, deadline)
         except SearchTimeout:
             return None, True
@@ -578,7 +581,7 @@ def _best_split(search, mask, leaf_cost, screen=None, threads=None, cache=None, 
         split, stopped = _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline)
         if split is not None or stopped:
             return split, stopped
-    rounds = _candidates(search, mask, screen)
+    rounds = _candidates(search, mask, screen, candidates)
     if not rounds[0]:
         return None, False
     if threads is None:
@@ -775,18 +778,11 @@ def _subsample_split(search, mask, leaf_cost, rows, screen, cache, deadline):
 def _cold_cost(leaves, mask, deadline):
     """``leaves.cost(mask)`` of a set far from the model's last one (no warm start to lose).
 
-    Where the model is wide (:func:`~sktree_symbolic._leaf.uses_interior_point`)
-    and holds more than the set's samples, the LP is solved on a model of the
-    set's own samples (:meth:`LeafCache.for_thread`, the same cost table): the
-    same LP, whose interior-point solve then works on the set's samples only,
-    not on every column of the model.
+    Where :meth:`~sktree_symbolic._leaf.LeafProblem.wants_own_rows` (a wide
+    model holding more than the set's samples), the LP is solved on a model of
+    the set's own samples (:meth:`LeafCache.for_thread`, the same cost table).
     """
-    from .._leaf import uses_interior_point
-
-    lp = leaves.leaf_problem
-    held = lp.Phi.shape[0] if lp.rows is None else lp.rows.size
-    size = int(np.count_nonzero(mask))
-    if lp.engine != "highs" or size >= held or not uses_interior_point(held, lp.Phi.shape[1]):
+    if not leaves.leaf_problem.wants_own_rows(int(np.count_nonzero(mask))):
         return leaves.cost(mask, deadline=deadline)
     own = leaves.for_thread(np.flatnonzero(mask))
     try:
