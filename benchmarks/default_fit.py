@@ -11,11 +11,14 @@ seed of ``--seeds``.
 ``--noise`` sets the noise's scale (0: noise-free); ``--target`` another law
 (:data:`TARGETS`): ``step`` (the law above), ``clipped`` (a saturated ramp,
 ``clip(x_0 + 0.5 x_1, -0.3, 0.3)``) or ``smooth`` (``sin(2 x_0) + x_1 x_2``).
+``--score-samples`` and ``--score-from`` set the greedy fit's subsample rule
+(``solvers.greedy.SCORE_SAMPLES``, ``SCORE_FROM``) for a comparison of rules.
 
 Usage::
 
     python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--seeds 0 1]
-        [--noise 0.05] [--target step] [--out default_fit.json]
+        [--noise 0.05] [--target step] [--score-samples 2000] [--score-from 2]
+        [--out default_fit.json]
 """
 
 import argparse
@@ -49,8 +52,16 @@ def main():
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--noise", type=float, default=0.05)
     parser.add_argument("--target", choices=sorted(TARGETS), default="step")
+    parser.add_argument("--score-samples", type=int, default=None)
+    parser.add_argument("--score-from", type=float, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
+    from sktree_symbolic.solvers import greedy
+
+    if args.score_samples is not None:
+        greedy.SCORE_SAMPLES = args.score_samples
+    if args.score_from is not None:
+        greedy.SCORE_FROM = args.score_from
     rows = []
     print(f"{'n x p':>10} {'seed':>4} {'method':>7} {'seconds':>8} {'cpu':>8} {'optimal':>8} {'gap':>8} "
           f"{'objective':>11}")
@@ -67,6 +78,7 @@ def main():
             print(f"{size:>10} {seed:>4} {model.method_:>7} {wall:8.1f} {cpu:8.1f} {model.is_optimal_!s:>8} "
                   f"{gap:>8} {model.objective_:11.5g}", flush=True)
             rows.append(dict(n=n, p=p, seed=seed, noise=args.noise, target=args.target,
+                             score_samples=greedy.SCORE_SAMPLES, score_from=greedy.SCORE_FROM,
                              method=model.method_, seconds=wall, cpu_seconds=cpu,
                              is_optimal=model.is_optimal_, mip_gap=model.mip_gap_,
                              objective=model.objective_, leaves=int(model.n_leaves_)))

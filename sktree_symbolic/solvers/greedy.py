@@ -702,8 +702,12 @@ SCORE_SAMPLES = 2000
 """Samples a dear node scores its candidate splits on (:func:`_scoring_rows`);
 ``None``: every node scores them on all its samples."""
 
+SCORE_FROM = 2
+"""A node is scored on a subsample only when it has more than ``SCORE_FROM * SCORE_SAMPLES``
+samples (and :data:`SCORE_MIN_PRICE`): the subsample then keeps at most every second sample."""
+
 SCORE_MIN_PRICE = 5000.0
-"""A screened node of more than ``2 SCORE_SAMPLES`` samples whose leaf LP costs more
+"""A screened node of more than ``SCORE_FROM * SCORE_SAMPLES`` samples whose leaf LP costs more
 than this many reference leaf LPs (:func:`~sktree_symbolic.solvers.exact.leaf_lp_price`;
 about a leaf LP of 4000 samples and 200 basis functions) scores its candidates on a
 subsample (:func:`_subsample_split`)."""
@@ -712,7 +716,7 @@ subsample (:func:`_subsample_split`)."""
 def _scoring_rows(search, mask, screen):
     """The samples on which the node ``mask`` scores its candidate splits, or ``None`` for all.
 
-    With ``screen`` set, a node of more than ``2 SCORE_SAMPLES`` samples whose
+    With ``screen`` set, a node of more than ``SCORE_FROM * SCORE_SAMPLES`` samples whose
     leaf LPs cost more than :data:`SCORE_MIN_PRICE` keeps every ``k``-th of
     its samples in index order (``k`` the smallest stride leaving at most
     :data:`SCORE_SAMPLES`): a choice by sizes only, so the fit stays
@@ -722,7 +726,8 @@ def _scoring_rows(search, mask, screen):
         return None
     size = int(np.count_nonzero(mask))
     lp = search.leaves.leaf_problem
-    if size <= 2 * SCORE_SAMPLES or leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) <= SCORE_MIN_PRICE:
+    if (size <= SCORE_FROM * SCORE_SAMPLES
+            or leaf_lp_price(size, lp.Phi.shape[1], lp.n_outputs) <= SCORE_MIN_PRICE):
         return None
     return np.flatnonzero(mask)[:: -(-size // SCORE_SAMPLES)]
 
