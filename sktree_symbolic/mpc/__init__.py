@@ -30,6 +30,9 @@ casadi, joblib, tqdm); the estimators never import it.
 - :func:`learn_law`: the whole pipeline from an MPC to a law (labels,
   selection by validation closed loops, on-policy rounds, final validation,
   resumable through a label store), its stages in :class:`Imitation`.
+- :class:`SafetyAugmentedPolicy`: a learned law checked at every step on the
+  MPC's model against a stored fallback plan (Hose et al.'s safety
+  augmentation).
 
 Examples
 --------
@@ -77,6 +80,7 @@ from .imitate import (
     law_of,
     learn_law,
 )
+from .safety import SafetyAugmentedPolicy
 from .simulate import (
     ClosedLoopEvaluation,
     ClosedLoopResult,
@@ -134,4 +138,5 @@ __all__ = [
     "law_of",
     "closed_loop_metrics",
     "excess_rank",
+    "SafetyAugmentedPolicy",
 ]

@@ -511,8 +511,11 @@ class Imitation:
         new = int(np.sum((ev.max_violation > _VIOLATION) & ~(ref.max_violation > _VIOLATION)))
         failed = np.array([r is None for r in ev.results])
         beyond = int(np.sum(exceeds_mpc(self.excess(ev), self.reference_excess(V0)) | failed))
-        return dict(loss=float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf"),
-                    violating=new, exceeding=beyond)
+        out = dict(loss=float(np.mean(100 * loss)) if np.all(np.isfinite(loss)) else float("inf"),
+                   violating=new, exceeding=beyond)
+        if hasattr(law, "accepted_share"):
+            out["accepted_share"] = law.accepted_share(ev)
+        return out
 
     def score(self, law):
         """``(mean loss %, runs with new violations)`` of ``law`` from the validation start states:
@@ -670,6 +673,57 @@ class Imitation:
         self._timed("selection", t0)
         return current
 
+    # ------------------------------------------------------------ safety augmentation
+    def augment(self, law, options, rank=None, plain=None):
+        """The law with each of ``options`` as a :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy`
+        around it, ranked with the plain law by their validation closed loops.
+
+        Parameters
+        ----------
+        law : callable
+            The plain law (e.g. :func:`law_of` a fitted model).
+        options : dict or list of dict
+            Keyword arguments of :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy` (beside the
+            law and the case's MPC), one dict per augmented law to try.
+        rank : callable, default=None
+            The rank of a row (smaller is better; default: first no new violation, then the loss).
+        plain : dict, default=None
+            The plain law's validation figures (:meth:`validation_figures`) if already measured.
+
+        Returns
+        -------
+        best, rows
+            The best law by ``rank`` (the plain one on a tie) and one row per law, the plain one
+            first (``options``: ``None`` for it, ``validation_loss_pct``,
+            ``validation_violating_runs``, ``validation_exceeding_runs``, ``accepted_share`` (the
+            share of the augmented law's validation actions that were the law's), ``chosen``).
+        """
+        t0 = time.perf_counter()
+        options = [options] if isinstance(options, dict) else list(options)
+        if not options or not all(isinstance(o, dict) for o in options):
+            raise ValueError("`safety_augmentation` must be a dict of SafetyAugmentedPolicy options, e.g. "
+                             f"{{'initial': 'mpc'}}, or a non-empty list of them; got {options!r}.")
+        rank = _rank if rank is None else rank
+        laws = [law] + [self.augmented_law(law, o) for o in options]
+        rows = []
+        for i, candidate in enumerate(laws):
+            f = plain if (i == 0 and plain is not None) else self.validation_figures(candidate)
+            rows.append(dict(options=None if i == 0 else jsonable_settings(options[i - 1]),
+                             validation_loss_pct=f["loss"], validation_violating_runs=f["violating"],
+                             validation_exceeding_runs=f["exceeding"],
+                             accepted_share=f.get("accepted_share"), chosen=False))
+        best = min(range(len(rows)), key=lambda i: (rank(rows[i]), i))
+        rows[best]["chosen"] = True
+        self._timed("selection", t0)
+        return laws[best], rows
+
+    def augmented_law(self, law, options):
+        """``law`` in a :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy` with ``options`` and the
+        case's MPC."""
+        from .safety import SafetyAugmentedPolicy
+
+        return SafetyAugmentedPolicy(law, self.case.controller, **options)
+
     # ------------------------------------------------------------ diagnostics, validation
     def output_sensitivity(self, law):
         """Which output's errors cost the closed-loop loss: ``{input name: mean loss %}`` from the
@@ -750,7 +804,13 @@ class ImitationReport:
     margin_search : list of dict
         One row per margin vector the margin search tried (empty without one).
     validation_exceeding_runs : int
-        The chosen law's validation runs whose excess is beyond the MPC's.
+        The chosen round's validation runs whose excess is beyond the MPC's.
+    safety_augmentation : dict or None
+        With ``learn_law(safety_augmentation=...)``: ``rows`` (:meth:`Imitation.augment`'s, the
+        plain law first), ``chosen`` (whether the returned law is the augmented one), ``size``
+        (:meth:`SafetyAugmentedPolicy.size` of the best augmented law, the tree's parameters as
+        ``law``), ``plain_evaluation`` and ``augmented_evaluation`` (:func:`closed_loop_metrics`
+        of both laws from the evaluation start states; ``None`` without them).
     """
 
     estimator: object
@@ -774,6 +834,7 @@ class ImitationReport:
     models: list = field(default_factory=list, repr=False)
     margin_search: list = field(default_factory=list)
     validation_exceeding_runs: int | None = None
+    safety_augmentation: dict | None = None
 
 
 def tree_size(model):
@@ -815,7 +876,7 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
               state_margin=None, own_trajectories=True, drop_violated=False, margin_search=None,
               select_by="violations", max_loss_pct=None, search=None, rounds=0, round_runs=40,
               round_steps=None, n_validation=20, n_evaluation=50, test_size=0.2, continuous=False,
-              confidence=0.95, store=None, n_jobs=None, seeds=None):
+              safety_augmentation=None, confidence=0.95, store=None, n_jobs=None, seeds=None):
     """Learn a law from an MPC: labels, selection, on-policy rounds, final validation.
 
     Parameters
@@ -875,6 +936,13 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
     continuous : bool, default=False
         Measure the state-bound excess along the continuous trajectories (see :class:`Imitation`),
         in the validation ranks and the final validation.
+    safety_augmentation : dict or list of dict, default=None
+        Also validate the chosen law inside a :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy`
+        with these options (one dict per augmented law, e.g. ``{"initial": "mpc"}``): the plain
+        and augmented laws are ranked by ``select_by`` on the validation start states
+        (:meth:`Imitation.augment`) and the best is returned (the plain one on a tie). The final
+        validation then measures the plain law and the best augmented law;
+        ``report.safety_augmentation`` has the rows and both evaluations.
     confidence : float, default=0.95
         Level of the Clopper-Pearson bounds of the final validation's rates.
     store, n_jobs, seeds
@@ -961,7 +1029,17 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
                                              sample_weight=weights, new_weight=1.0 if tw is None else tw,
                                              rank=rank)
     chosen = next(r["round"] for r in round_rows if r["chosen"])
-    law = law_of(best)
+    law = plain_law = law_of(best)
+    augmented, aug_rows = None, []
+    if safety_augmentation is not None:
+        row = round_rows[chosen]
+        law, aug_rows = stages.augment(plain_law, safety_augmentation, rank, plain=dict(
+            loss=row["validation_loss_pct"], violating=row["validation_violating_runs"],
+            exceeding=row["validation_exceeding_runs"]))
+        # the augmented law best by the rank, evaluated beside the plain one
+        i_aug = 1 + min(range(len(aug_rows) - 1), key=lambda i: (rank(aug_rows[i + 1]), i))
+        augmented = law if law is not plain_law else stages.augmented_law(
+            plain_law, aug_rows[i_aug]["options"])
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     X_te, U_te = data["X_te"], data["U_te"]
     pred = np.asarray(best.predict(X_te), dtype=float).reshape(len(X_te), -1)
@@ -975,7 +1053,10 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         for name, starts in (("validation start states", V0), ("trajectory start states", traj_starts),
                              ("on-policy round start states", R0)):
             _disjoint("evaluation start states", E0, name, starts)
-        _, metrics = stages.evaluate({"law": law}, E0, confidence=confidence)
+        laws = {"law": law} if augmented is None else {"plain": plain_law, "augmented": augmented}
+        _, metrics = stages.evaluate(laws, E0, confidence=confidence)
+        if augmented is not None:
+            metrics["law"] = metrics["augmented" if law is augmented else "plain"]
         evaluation, mpc_evaluation = metrics["law"], metrics["mpc"]
     leaves, parameters = tree_size(best)
     labels = dict(n_hypercube=int(n_samples), n_hypercube_labelled=int(base.n_samples),
@@ -991,6 +1072,11 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
                   own_trajectories=bool(own_trajectories), hypercube_from_store=bool(
                       base.n_chunks_loaded and not base.n_chunks_solved))
     chosen_row = round_rows[chosen]
+    safety = None
+    if augmented is not None:
+        safety = dict(rows=aug_rows, chosen=bool(law is augmented), size=augmented.size(parameters),
+                      plain_evaluation=metrics.get("plain") if n_evaluation else None,
+                      augmented_evaluation=metrics.get("augmented") if n_evaluation else None)
     report = ImitationReport(
         estimator=best, labels=labels, test_mae=test_mae, selection=selection,
         settings=jsonable_settings(settings), rounds=round_rows, chosen_round=int(chosen),
@@ -999,7 +1085,7 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         mpc_evaluation=mpc_evaluation, parameters=parameters, leaves=leaves, seconds=dict(stages.seconds),
         validation_states=V0, evaluation_states=E0, trajectory_starts=traj_starts, round_starts=R0,
         models=models, margin_search=margin_rows,
-        validation_exceeding_runs=chosen_row["validation_exceeding_runs"])
+        validation_exceeding_runs=chosen_row["validation_exceeding_runs"], safety_augmentation=safety)
     return law, report
 
 

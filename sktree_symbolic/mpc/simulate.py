@@ -279,7 +279,9 @@ def simulate_closed_loop(
         ``SymbolicTreeRegressor``), or any callable taking an array of shape
         ``(n,)``, where ``n = n_states``, or ``n_states + n_inputs`` (the
         state, then the last applied input) when ``u_prev0`` is given. It
-        must return ``n_inputs`` finite numbers.
+        must return ``n_inputs`` finite numbers. A callable with a
+        ``reset()`` method (a policy with memory, e.g.
+        :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy`) is reset first.
     x0 : float or array-like of shape (n_states,)
         Initial state, inside ``system.state_bounds``.
     dt : float
@@ -365,6 +367,8 @@ def simulate_closed_loop(
     if kind == "mpc":
         policy.reset()
         policy._get_solver(False)  # build before timing the first action
+    elif kind == "callable" and callable(getattr(policy, "reset", None)):
+        policy.reset()  # a policy with memory starts each run afresh
 
     lo, hi = system.input_bounds[:, 0], system.input_bounds[:, 1]
     t = dt * np.arange(n_steps + 1)
