@@ -150,6 +150,16 @@ CASES = {
             margin_search={"x wall": ([0], [0.05]), "z": ([2], [0.05]), "angles": ([6, 8], [0.02])},
             select_by="excess", max_loss_pct=1.0, continuous=True, drop_violated=True,
             quick=dict(margin_search={"angles": ([6, 8], [0.02])})),
+        # the learned law inside Hose et al.'s safety augmentation (mpc.SafetyAugmentedPolicy),
+        # ranked with the plain law by the same validation closed loops (not part of the law's
+        # store key: the fitted law is the same); --no-safety-augmentation leaves it out. The
+        # excess checked between the samples first (points_per_step=4: what the continuous
+        # measure sees), so that it wins a tie; with cost_decrease the MPC's first plan, then the
+        # LQR, is applied most of the time (not eligible: Imitation.augment's min_law_share)
+        safety_augmentation=[dict(initial="law", points_per_step=4), dict(initial="mpc", points_per_step=4),
+                             dict(initial="mpc"),
+                             dict(initial="mpc", cost_decrease=True, points_per_step=4),
+                             dict(initial="mpc", cost_decrease=True)],
         # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
         # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the issue's study)
         skip=["sparse_regression", "linear_tree"],
@@ -675,7 +685,7 @@ def held_out_run(name, args):
     import pickle
 
     from sktree_symbolic.mpc import Imitation, Seeds, learn_law
-    from sktree_symbolic.mpc.imitate import _disjoint, law_of
+    from sktree_symbolic.mpc.imitate import _disjoint, _rank, best_augmented, excess_rank, law_of
     from sktree_symbolic.mpc.records import fingerprint, jsonable
 
     spec = CASES[name]
@@ -732,9 +742,32 @@ def held_out_run(name, args):
                          ("trajectory start states", report.trajectory_starts),
                          ("on-policy round start states", report.round_starts)):
         _disjoint("evaluation start states", E0, what, starts)
+    plain = law_of(report.estimator)
+    laws, safety = {"law": plain}, None
+    options = None if args.no_safety_augmentation else spec.get("safety_augmentation")
+    if options:
+        # the safety augmentation ranked with the plain law on the validation states, by the
+        # pipeline's own rank; both laws are then evaluated on the held-out states
+        rank = excess_rank(pipe.get("max_loss_pct")) if pipe.get("select_by") == "excess" else _rank
+        row = report.rounds[report.chosen_round]
+        t2 = time.perf_counter()
+        best, rows = stages.augment(plain, options, rank, plain=dict(
+            loss=row["validation_loss_pct"], violating=row["validation_violating_runs"],
+            exceeding=row["validation_exceeding_runs"]))
+        i_aug = best_augmented(rows, rank)
+        augmented = stages.augmented_law(plain, rows[i_aug]["options"])
+        laws["augmented"] = augmented
+        safety = dict(rows=rows, chosen=best is not plain, best_augmented=i_aug,
+                      size=augmented.size(report.parameters), seconds=time.perf_counter() - t2)
+        print(f"[{case.name}] safety augmentation on the validation states: "
+              + "; ".join(f"{r['options']}: {r['validation_loss_pct']:.3g} % / "
+                          f"{r['validation_exceeding_runs']}{' (chosen)' if r['chosen'] else ''}"
+                          for r in rows), flush=True)
     t1 = time.perf_counter()
-    _, metrics = stages.evaluate({"law": law_of(report.estimator)}, E0)
+    evals, metrics = stages.evaluate(laws, E0)
     t_eval = time.perf_counter() - t1
+    if safety is not None:
+        safety["accepted_share"] = laws["augmented"].accepted_share(evals["augmented"])
     for key in ("loss_pct", "cost"):
         for m in metrics.values():
             m.pop(key)
@@ -755,7 +788,8 @@ def held_out_run(name, args):
         n_mpc_solves=int(n_solves),
         margin_search=report.margin_search, rounds=report.rounds, chosen_round=report.chosen_round,
         parameters=report.parameters, leaves=report.leaves, stage_seconds=report.seconds,
-        learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"], rank=2)
+        learn_seconds=t_learn, evaluation_seconds=t_eval, law=metrics["law"], mpc=metrics["mpc"], rank=2,
+        augmented=metrics.get("augmented"), safety_augmentation=safety)
     case_out = out / name
     case_out.mkdir(parents=True, exist_ok=True)
     (case_out / "held_out.json").write_text(json.dumps(result, indent=1, default=float))
@@ -768,26 +802,45 @@ def held_out_run(name, args):
     return result
 
 
+def _rate(r):
+    return f"{r['count']} / {r['n']} ({100 * r['rate']:.2f} %, 95 % upper bound {100 * r['upper']:.2f} %)"
+
+
+def _held_out_figures(law, mpc):
+    return [f"- mean cost loss against the MPC: {_f(law['mean_loss_pct'])} % "
+            f"(median {_f(law['median_loss_pct'])} %, "
+            f"worst {_f(law['worst_loss_pct'])} %)",
+            f"- runs whose state-bound excess along the continuous trajectory is beyond the MPC's from the "
+            f"same state (1 % of it + 1e-3): {_rate(law['exceeding'])}; largest amount beyond "
+            f"{_f(law.get('max_excess_beyond_mpc_continuous'))}; at the samples only: "
+            f"{law['runs_exceeding_mpc']}",
+            f"- runs not inside the settle band at the end (or failed): law {_rate(law['not_converged'])}, "
+            f"MPC {_rate(mpc['not_converged'])}",
+            f"- runs failing either: {_rate(law['failing'])}",
+            f"- time per action in Python (median over the closed loops' actions): "
+            f"{_f(1e6 * law['action_time_python_s'], '{:.0f}')} µs"]
+
+
 def format_held_out(res):
     law, mpc = res["law"], res["mpc"]
-
-    def rate(r):
-        return f"{r['count']} / {r['n']} ({100 * r['rate']:.2f} %, 95 % upper bound {100 * r['upper']:.2f} %)"
-
     lines = [f"Held-out closed loops: {res['n_held_out']} start states (of {res['n_held_out_asked']} asked), "
              f"{res['parameters']} parameters, fitted on {res['n_labels']} MPC labels "
              f"({res.get('n_mpc_solves', '?')} MPC solves in the run), label margin "
-             f"{res['labels']['state_margin']}, round {res['chosen_round']}.", "",
-             f"- mean cost loss against the MPC: {_f(law['mean_loss_pct'])} % "
-             f"(median {_f(law['median_loss_pct'])} %, "
-             f"worst {_f(law['worst_loss_pct'])} %)",
-             f"- runs whose state-bound excess along the continuous trajectory is beyond the MPC's from the "
-             f"same state (1 % of it + 1e-3): {rate(law['exceeding'])}; largest amount beyond "
-             f"{_f(law.get('max_excess_beyond_mpc_continuous'))}; at the samples only: "
-             f"{law['runs_exceeding_mpc']}",
-             f"- runs not inside the settle band at the end (or failed): law {rate(law['not_converged'])}, "
-             f"MPC {rate(mpc['not_converged'])}",
-             f"- runs failing either: {rate(law['failing'])}"]
+             f"{res['labels']['state_margin']}, round {res['chosen_round']}.", ""]
+    sa = res.get("safety_augmentation")
+    if sa is None:
+        return "\n".join(lines + _held_out_figures(law, mpc))
+    opts = sa["rows"][sa["best_augmented"]]["options"]
+    size = sa["size"]
+    parts = ", ".join(f"{k} {v}" for k, v in size.items() if k != "total")
+    lines += [f"The plain law{' (chosen by the validation closed loops)' if not sa['chosen'] else ''}:", ""]
+    lines += _held_out_figures(law, mpc)
+    chosen = " (chosen by the validation closed loops)" if sa["chosen"] else ""
+    lines += ["", f"The law in the safety augmentation `SafetyAugmentedPolicy(law, case.controller, "
+                  f"**{json.dumps(opts)})`{chosen}; "
+                  f"{size['total']} parameters ({parts}); {100 * sa['accepted_share']:.1f} % of its actions "
+                  "are the law's own:", ""]
+    lines += _held_out_figures(res["augmented"], mpc)
     return "\n".join(lines)
 
 
@@ -995,6 +1048,28 @@ On-policy rounds (kept by the same rank):
 | round | training rows | validation loss % | runs beyond the MPC's excess | chosen |
 |---|---|---|---|---|
 {rounds}
+{safety_section(res)}"""
+
+
+def safety_section(res):
+    """The table of the safety augmentations ranked with the plain law on the validation states."""
+    sa = res.get("safety_augmentation")
+    if not sa:
+        return ""
+    rows = "\n".join(
+        f"| {'plain law' if r['options'] is None else '`' + json.dumps(r['options']) + '`'} "
+        f"| {_f(r['validation_loss_pct'])} | {r['validation_exceeding_runs']} "
+        f"| {_f(None if r.get('accepted_share') is None else 100 * r['accepted_share'], '{:.1f}')} "
+        f"| {'yes' if r.get('eligible', True) else 'no'} | {'yes' if r['chosen'] else ''} |"
+        for r in sa["rows"])
+    return f"""
+Safety augmentation (`SafetyAugmentedPolicy`, options as given; ranked with the plain law by the
+same rank on the same {res['options']['n_validation']} validation closed loops, {sa['seconds']:.0f} s):
+
+| law | validation loss % | runs beyond the MPC's excess | % actions the law's own | eligible (>= 50 %) \
+| chosen |
+|---|---|---|---|---|---|
+{rows}
 """
 
 
@@ -1039,6 +1114,8 @@ def main(argv=None):
     p.add_argument("--held-out-available", action="store_true",
                    help="with --held-out, only the leading states whose MPC runs are in the store")
     p.add_argument("--store", default=None, help="label store (default: <out>/<case>_store[_quick])")
+    p.add_argument("--no-safety-augmentation", action="store_true",
+                   help="with --held-out, the plain law only (no SafetyAugmentedPolicy ranked beside it)")
     p.add_argument("--machine-note", default="no other job running",
                    help="what else ran on the machine, for the page (default: %(default)s)")
     args = p.parse_args(argv)

@@ -12,7 +12,12 @@ Fits the paper's reactor tree once (``isothermal_cstr``, 50 grid states,
    raw ctypes call on a prepared buffer;
 5. ``TreePolicy`` (python and c backends) on a numpy state, as the closed
    loop calls it;
-6. the C batch entry point and ``predict`` on ``--n-batch`` states.
+6. the C batch entry point and ``predict`` on ``--n-batch`` states;
+7. with ``--safety-law PATH`` (a pickled ``ImitationReport`` of the quadcopter,
+   e.g. the ``held_out_law_*.pkl`` of ``benchmarks/case_studies.py --held-out``'s
+   store): that law plain and inside ``SafetyAugmentedPolicy`` (its options per
+   row), one action each on ``--n-states`` states of the law's box, as a
+   closed loop calls it (the augmented law keeps its plan from call to call).
 
 Per-action figures are the best of ``--repeat`` rounds of the median time of
 one call over ``--n-states`` random states in the training range (a
@@ -45,7 +50,7 @@ def _machine():
     return machine_info(numpy=np.__version__, compiler=find_c_compiler())
 
 
-def per_call(fn, args, repeat):
+def per_call(fn, args, repeat, number=None):
     """Seconds per call of ``fn(a)`` over ``args``: best of ``repeat`` rounds, overhead removed."""
     def loop(f):
         def run():
@@ -56,7 +61,7 @@ def per_call(fn, args, repeat):
     def noop(a):
         return None
 
-    number = max(1, 20000 // len(args))
+    number = max(1, 20000 // len(args)) if number is None else number
     best = min(timeit.repeat(loop(fn), number=number, repeat=repeat))
     base = min(timeit.repeat(loop(noop), number=number, repeat=repeat))
     return max(best - base, 0.0) / (number * len(args))
@@ -79,7 +84,11 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=5, help="timing rounds (best is kept)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, help="write the results as JSON here")
+    parser.add_argument("--safety-law", default=None,
+                        help="a pickled ImitationReport of the quadcopter: time its law plain and augmented")
     args = parser.parse_args(argv)
+    if args.safety_law:
+        return safety_speed(args)
 
     from sktree_symbolic import SymbolicTreeRegressor
     from sktree_symbolic.export import compile_c, compile_python
@@ -154,6 +163,43 @@ def main(argv=None):
           f"max |C - predict| = {results['max_abs_diff_c']:.3g}")
     results.update(machine=_machine(), fit_time_s=fit_time, n_batch=args.n_batch,
                    n_states=args.n_states, paper_s=paper, tree=model.export_text())
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(results, fh, indent=2)
+        print(f"wrote {args.out}")
+    return results
+
+
+#: the augmented laws timed by --safety-law (the options benchmarks/case_studies.py ranks)
+SAFETY_OPTIONS = [dict(initial="law"), dict(initial="mpc", cost_decrease=True),
+                  dict(initial="mpc", cost_decrease=True, points_per_step=4)]
+
+
+def safety_speed(args):
+    """Time per action of a quadcopter law, plain and in ``SafetyAugmentedPolicy``."""
+    import pickle
+
+    from sktree_symbolic.mpc import SafetyAugmentedPolicy, law_of, quadcopter, uniform_states
+
+    with open(args.safety_law, "rb") as fh:
+        report = pickle.load(fh)  # noqa: S301 - the user's own store
+    case = quadcopter()
+    box = case.law_bounds
+    mid, half = box.mean(axis=1), (box[:, 1] - box[:, 0]) / 4  # the law's hypercube: the box halved
+    states = list(uniform_states(np.column_stack([mid - half, mid + half]), args.n_states,
+                                 random_state=args.seed))
+    plain = law_of(report.estimator)
+    rows = [("plain law (ChannelPolicy, generated Python)", per_call(plain, states, args.repeat), None)]
+    for opts in SAFETY_OPTIONS:
+        law = SafetyAugmentedPolicy(plain, case.controller, **opts)
+        law(states[0])  # the first call of a run (the MPC solve with initial="mpc") is not timed
+        rows.append((f"SafetyAugmentedPolicy(**{opts})", per_call(law, states, args.repeat, number=1),
+                     law.size(report.parameters)["total"]))
+    print(f"{'what':72s} {'s per action':>12s} {'parameters':>10s}")
+    for name, t, size in rows:
+        print(f"{name:72s} {t:12.3e} {size if size is not None else report.parameters:>10}")
+    results = dict(machine=_machine(), n_states=args.n_states, law=args.safety_law,
+                   rows=[dict(what=n, seconds=t, parameters=p) for n, t, p in rows])
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(results, fh, indent=2)

@@ -674,7 +674,7 @@ class Imitation:
         return current
 
     # ------------------------------------------------------------ safety augmentation
-    def augment(self, law, options, rank=None, plain=None):
+    def augment(self, law, options, rank=None, plain=None, min_law_share=0.5):
         """The law with each of ``options`` as a :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy`
         around it, ranked with the plain law by their validation closed loops.
 
@@ -689,14 +689,20 @@ class Imitation:
             The rank of a row (smaller is better; default: first no new violation, then the loss).
         plain : dict, default=None
             The plain law's validation figures (:meth:`validation_figures`) if already measured.
+        min_law_share : float, default=0.5
+            An augmented law is eligible only when at least this share of its validation actions
+            are the law's own (:meth:`SafetyAugmentedPolicy.accepted_share`): one that mostly
+            applies its fallback (e.g. the MPC's first plan, then the LQR, with
+            ``cost_decrease``) is the fallback's closed loop, not the law's.
 
         Returns
         -------
         best, rows
-            The best law by ``rank`` (the plain one on a tie) and one row per law, the plain one
-            first (``options``: ``None`` for it, ``validation_loss_pct``,
-            ``validation_violating_runs``, ``validation_exceeding_runs``, ``accepted_share`` (the
-            share of the augmented law's validation actions that were the law's), ``chosen``).
+            The best eligible law by ``rank`` (the plain one on a tie, then the earlier options)
+            and one row per law, the plain one first (``options``: ``None`` for it,
+            ``validation_loss_pct``, ``validation_violating_runs``, ``validation_exceeding_runs``,
+            ``accepted_share`` (the share of the augmented law's validation actions that were the
+            law's), ``eligible``, ``chosen``).
         """
         t0 = time.perf_counter()
         options = [options] if isinstance(options, dict) else list(options)
@@ -704,15 +710,19 @@ class Imitation:
             raise ValueError("`safety_augmentation` must be a dict of SafetyAugmentedPolicy options, e.g. "
                              f"{{'initial': 'mpc'}}, or a non-empty list of them; got {options!r}.")
         rank = _rank if rank is None else rank
+        min_law_share = float(min_law_share)
+        if not 0.0 <= min_law_share <= 1.0:
+            raise ValueError(f"`min_law_share` must be in [0, 1]; got {min_law_share}.")
         laws = [law] + [self.augmented_law(law, o) for o in options]
         rows = []
         for i, candidate in enumerate(laws):
             f = plain if (i == 0 and plain is not None) else self.validation_figures(candidate)
+            share = f.get("accepted_share")
             rows.append(dict(options=None if i == 0 else jsonable_settings(options[i - 1]),
                              validation_loss_pct=f["loss"], validation_violating_runs=f["violating"],
-                             validation_exceeding_runs=f["exceeding"],
-                             accepted_share=f.get("accepted_share"), chosen=False))
-        best = min(range(len(rows)), key=lambda i: (rank(rows[i]), i))
+                             validation_exceeding_runs=f["exceeding"], accepted_share=share,
+                             eligible=bool(i == 0 or share >= min_law_share), chosen=False))
+        best = min((i for i in range(len(rows)) if rows[i]["eligible"]), key=lambda i: (rank(rows[i]), i))
         rows[best]["chosen"] = True
         self._timed("selection", t0)
         return laws[best], rows
@@ -759,6 +769,13 @@ class Imitation:
             for name, ev in evals.items()}
         self._timed("validation", t0)
         return evals, metrics
+
+
+def best_augmented(rows, rank):
+    """The index in :meth:`Imitation.augment`'s ``rows`` of the best augmented law by ``rank``:
+    among the eligible ones if any, else among all."""
+    aug = [i for i in range(1, len(rows)) if rows[i]["eligible"]] or list(range(1, len(rows)))
+    return min(aug, key=lambda i: (rank(rows[i]), i))
 
 
 def jsonable_settings(settings):
@@ -940,7 +957,8 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         Also validate the chosen law inside a :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy`
         with these options (one dict per augmented law, e.g. ``{"initial": "mpc"}``): the plain
         and augmented laws are ranked by ``select_by`` on the validation start states
-        (:meth:`Imitation.augment`) and the best is returned (the plain one on a tie). The final
+        (:meth:`Imitation.augment`; an augmented law whose actions are less than half the law's
+        own is not eligible) and the best is returned (the plain one on a tie). The final
         validation then measures the plain law and the best augmented law;
         ``report.safety_augmentation`` has the rows and both evaluations.
     confidence : float, default=0.95
@@ -1037,7 +1055,7 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
             loss=row["validation_loss_pct"], violating=row["validation_violating_runs"],
             exceeding=row["validation_exceeding_runs"]))
         # the augmented law best by the rank, evaluated beside the plain one
-        i_aug = 1 + min(range(len(aug_rows) - 1), key=lambda i: (rank(aug_rows[i + 1]), i))
+        i_aug = best_augmented(aug_rows, rank)
         augmented = law if law is not plain_law else stages.augmented_law(
             plain_law, aug_rows[i_aug]["options"])
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]

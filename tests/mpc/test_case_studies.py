@@ -113,6 +113,13 @@ def test_quadcopter_held_out_quick_run(tmp_path):
     # along the continuous trajectory the excess is at least the sampled one
     assert res["law"]["max_violation_continuous"] >= res["law"]["max_violation"] - 1e-12
     assert res["mpc"]["exceeding"]["count"] == 0
+    # the safety augmentations ranked with the plain law on the validation states, both evaluated
+    sa = res["safety_augmentation"]
+    assert sa["rows"][0]["options"] is None and len(sa["rows"]) == 5
+    assert sum(r["chosen"] for r in sa["rows"]) == 1 and sa["chosen"] == (not sa["rows"][0]["chosen"])
+    assert res["augmented"]["exceeding"]["n"] == 3 and 0 <= sa["accepted_share"] <= 1
+    assert sa["size"]["total"] == res["parameters"] + sum(v for k, v in sa["size"].items()
+                                                          if k not in ("law", "total"))
     again = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900, cwd=ROOT, env=env)
     assert "pipeline in" in again.stdout
     assert json.loads((tmp_path / "quadcopter" / "held_out.json").read_text())["law"]["mean_loss_pct"] == \

@@ -205,6 +205,30 @@ def test_learn_law_ranks_the_augmented_law_beside_the_plain_one(di, tmp_path):
     assert report.evaluation == (sa["augmented_evaluation"] if sa["chosen"] else sa["plain_evaluation"])
     assert sa["size"]["law"] == report.parameters
     assert 0 <= rows[1]["accepted_share"] <= 1
+    assert [r["eligible"] for r in rows] == [True] + [r["accepted_share"] >= 0.5 for r in rows[1:]]
     with pytest.raises(ValueError, match="`safety_augmentation` must be a dict"):
         learn_law(di, tree, n_samples=40, n_validation=3, n_evaluation=0, n_jobs=1,
                   safety_augmentation=[], store=tmp_path)
+
+
+class never:
+    """A law whose plan is never acceptable (NaN inputs): the augmented law is its fallback alone."""
+
+    def __call__(self, x):
+        return [float("nan")]
+
+
+def test_an_augmented_law_that_is_mostly_its_fallback_is_not_eligible(di):
+    # with a law never accepted, the augmented law is the MPC's first plan, then the LQR: its
+    # share of the law's own actions is 0, so the plain law is chosen even where it ranks worse
+    from sktree_symbolic.mpc import Imitation
+
+    stages = Imitation(di, n_validation=2, n_jobs=1)
+    plain = dict(loss=1e9, violating=5, exceeding=5)  # a plain law that ranks last
+    best, rows = stages.augment(never(), [{"initial": "mpc"}], plain=plain)
+    assert rows[1]["accepted_share"] == 0.0 and not rows[1]["eligible"]
+    assert best is not None and not isinstance(best, SafetyAugmentedPolicy) and rows[0]["chosen"]
+    best, rows = stages.augment(never(), [{"initial": "mpc"}], plain=plain, min_law_share=0.0)
+    assert isinstance(best, SafetyAugmentedPolicy) and rows[1]["chosen"]
+    with pytest.raises(ValueError, match=r"`min_law_share` must be in \[0, 1\]"):
+        stages.augment(never(), [{}], plain=plain, min_law_share=2)
