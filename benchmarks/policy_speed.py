@@ -171,8 +171,8 @@ def main(argv=None):
 
 
 #: the augmented laws timed by --safety-law (the options benchmarks/case_studies.py ranks)
-SAFETY_OPTIONS = [dict(initial="law"), dict(initial="mpc", cost_decrease=True),
-                  dict(initial="mpc", cost_decrease=True, points_per_step=4)]
+SAFETY_OPTIONS = [dict(initial="law", points_per_step=4), dict(initial="mpc", points_per_step=4),
+                  dict(initial="mpc"), dict(initial="mpc", cost_decrease=True, points_per_step=4)]
 
 
 def safety_speed(args):

@@ -171,8 +171,9 @@ class SafetyAugmentedPolicy:
             pts.append(xn)
         P = ca.horzcat(*pts)
         # one move: the next state and the move's checked points (the next state is the last one)
-        self._move = ca.Function("move", [x, u], [xn, P])
-        self._plan_fn = self._move.mapaccum("plan", self.n_horizon)
+        move = ca.Function("move", [x, u], [ca.densify(xn), ca.densify(P)])
+        self._move = _Buffered(move)
+        self._plan_fn = _Buffered(move.mapaccum("plan", self.n_horizon))
         lo, hi = sysm.input_bounds[:, 0], sysm.input_bounds[:, 1]
         K = ca.DM(self.gain)
         xs, us = ca.DM(c.setpoint), ca.DM(c.input_setpoint)
@@ -180,11 +181,12 @@ class SafetyAugmentedPolicy:
         u_first = ca.fmin(ca.fmax(us - ca.mtimes(K, x - xs), ca.DM(lo)), ca.DM(hi))
         for _ in range(self.tail_steps):
             ut = ca.fmin(ca.fmax(us - ca.mtimes(K, xt - xs), ca.DM(lo)), ca.DM(hi))
-            xt, pt = self._move(xt, ut)
+            xt, pt = move(xt, ut)
             tail_pts.append(pt)
-        T = ca.horzcat(*tail_pts) if tail_pts else ca.DM.zeros(nx, 0)
+        T = ca.horzcat(*tail_pts) if tail_pts else ca.SX.zeros(nx, 0)
         # the tail's checked points from a plan's last state, and the LQR's input there
-        self._tail = ca.Function("tail", [x], [T, u_first])
+        self._tail = _Buffered(ca.Function("tail", [x], [ca.densify(T), ca.densify(u_first)]))
+        self._n_constants = _n_constants(move)
         self._lo, self._hi = sysm.state_bounds[:, 0], sysm.state_bounds[:, 1]
         self._ulo, self._uhi = lo, hi
         self._soft = c.soft_penalty
@@ -228,10 +230,9 @@ class SafetyAugmentedPolicy:
         m = self.points_per_step
         last = points[:, -1]
         tail, u_next = self._tail(last)
-        tail = np.asarray(tail)
         excess = max(self._excess(points), self._excess(tail))
         cost = self._cost(x, V, points[:, m - 1::m]) if self.cost_decrease else 0.0
-        return excess, cost, np.asarray(u_next).reshape(-1)
+        return excess, cost, u_next[:, 0]
 
     def candidate(self, x):
         """The law's plan from ``x``: ``(V, points)``, the ``N`` inputs and the moves' checked points
@@ -243,14 +244,13 @@ class SafetyAugmentedPolicy:
         for t in range(self.n_horizon):
             V[t] = np.clip(np.asarray(self._law(xt), dtype=float).reshape(-1), self._ulo, self._uhi)
             xn, p = self._move(xt, V[t])
-            xt = np.asarray(xn).reshape(-1)
-            pts.append(np.asarray(p))
+            xt = xn[:, 0]
+            pts.append(p)
         return V, np.hstack(pts)
 
     def rollout(self, x, V):
         """The checked points of the fixed plan ``V`` (N x n_inputs) from ``x``."""
-        _, P = self._plan_fn(np.asarray(x, dtype=float), np.asarray(V, dtype=float).T)
-        return np.asarray(P)
+        return self._plan_fn(np.asarray(x, dtype=float), np.asarray(V, dtype=float).T)[1]
 
     def predicted_excess(self, x, V):
         """The largest state-bound excess of the plan ``V`` from ``x`` and its LQR tail."""
@@ -312,7 +312,7 @@ class SafetyAugmentedPolicy:
         sysm = c.system
         out = dict(law=int(law_parameters or 0), gain=int(np.count_nonzero(self.gain)),
                    bounds=int(np.isfinite(sysm.state_bounds).sum() + np.isfinite(sysm.input_bounds).sum()),
-                   model=_n_constants(self._move),
+                   model=self._n_constants,
                    setpoint=int(np.count_nonzero(c.setpoint) + np.count_nonzero(c.input_setpoint)))
         if self.cost_decrease:
             tri = [np.count_nonzero(np.triu(W)) for W in (c.stage_weight, c.input_weight, c.terminal_matrix)]
@@ -325,6 +325,28 @@ class SafetyAugmentedPolicy:
         return (f"SafetyAugmentedPolicy(N={self.n_horizon}, tail_steps={self.tail_steps}, "
                 f"points_per_step={self.points_per_step}, cost_decrease={self.cost_decrease}, "
                 f"initial={self.initial!r})")
+
+
+class _Buffered:
+    """A CasADi function called through its buffer (``Function.buffer``): numpy arrays in and out,
+    about 1 us a call instead of about 50 us through ``Function.__call__`` and its DM
+    conversions, which would cost the augmented law most of its time."""
+
+    def __init__(self, function):
+        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._res = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._shapes = [function.size_out(i) for i in range(function.n_out())]
+        self._buffer, self._trigger = function.buffer()
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *inputs):
+        for a, v in zip(self._args, inputs, strict=True):
+            a[:] = np.ravel(v, order="F")
+        self._trigger()
+        return [r.reshape(shape, order="F").copy() for r, shape in zip(self._res, self._shapes, strict=True)]
 
 
 def _law_function(law):
