@@ -73,8 +73,8 @@ class SafetyAugmentedPolicy:
         at most the fallback's (soeampc's ``enforce_cost_decrease``).
     initial : {"law", "mpc"}, default="law"
         The fallback at the first state of a run: ``"law"``: none, the law's candidate is
-        accepted; ``"mpc"``: the MPC's plan from that state (one MPC solve per run, as soeampc
-        initialises with a feasible MPC solution).
+        accepted; ``"mpc"``: the MPC's plan from that state (one cold MPC solve per run, as
+        soeampc initialises with a feasible MPC solution; if it fails, as ``"law"``).
     tolerance : float, default=1e-9
         Slack of the excess comparison (rounding).
 
@@ -268,7 +268,8 @@ class SafetyAugmentedPolicy:
         """The input at the state ``x``: the law's if its plan is acceptable, else the fallback's."""
         x = np.asarray(x, dtype=float).reshape(-1)
         if self.plan is None and self.initial == "mpc":
-            res = self.controller.solve(x)
+            # a cold solve: the first plan must not depend on what the controller solved before
+            res = self.controller.solve(x, warm_start=False)
             if res.success:
                 self.plan = np.asarray(res.u, dtype=float)
         V, pts = self.candidate(x)

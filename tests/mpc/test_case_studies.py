@@ -115,7 +115,7 @@ def test_quadcopter_held_out_quick_run(tmp_path):
     assert res["mpc"]["exceeding"]["count"] == 0
     # the safety augmentations ranked with the plain law on the validation states, both evaluated
     sa = res["safety_augmentation"]
-    assert sa["rows"][0]["options"] is None and len(sa["rows"]) == 5
+    assert sa["rows"][0]["options"] is None and len(sa["rows"]) == 6  # the plain law and 5 options
     assert sum(r["chosen"] for r in sa["rows"]) == 1 and sa["chosen"] == (not sa["rows"][0]["chosen"])
     assert res["augmented"]["exceeding"]["n"] == 3 and 0 <= sa["accepted_share"] <= 1
     assert sa["size"]["total"] == res["parameters"] + sum(v for k, v in sa["size"].items()

@@ -151,6 +151,14 @@ def test_a_run_starts_afresh_and_a_pickled_policy_acts_the_same(di):
     copy = pickle.loads(pickle.dumps(safe))
     again = evaluate_closed_loop(di, copy, [[0.0, 2.0]], n_steps=15, n_jobs=1)
     np.testing.assert_array_equal(again.results[0].u, ev.results[0].u)
+    # the first plan is a cold solve: what the shared controller solved before does not matter
+    # (from (2, 1) the plan's third input is interior, where a warm start differs by about 1e-12)
+    safe.reset()([2.0, 1.0])
+    first = safe.plan.copy()
+    assert safe.accepted == [False]  # the plan is the MPC's, shifted
+    di.controller.solve([3.0, -1.0])
+    safe.reset()([2.0, 1.0])
+    np.testing.assert_array_equal(safe.plan, first)
     # the share of the law's own actions, recomputed from the runs
     acc = safe.accepted_share(ev)
     law = bad_law(K)
