@@ -22,8 +22,9 @@ import numpy as np
 
 from .. import _simplex
 
-__all__ = ["AVAILABLE", "is_loaded", "LeafTable", "depth_one_sweep", "table_get_mask",
-           "table_put_mask", "SWEPT", "NEEDS_PYTHON", "STOPPED"]
+__all__ = ["AVAILABLE", "is_loaded", "LeafTable", "SubproblemTable", "depth_one_sweep", "depth_two_sweep",
+           "table_get_mask", "table_put_mask", "entry_get_mask", "entry_put_mask", "entry_side_bounds",
+           "thin_count", "SWEPT", "NEEDS_PYTHON", "STOPPED", "GROW"]
 
 AVAILABLE = _simplex.AVAILABLE
 """Whether the kernels are compiled (numba importable)."""
@@ -76,6 +77,7 @@ class LeafTable:
     """
 
     def __init__(self, n_samples, capacity):
+        self.n_samples = int(n_samples)
         self.words = max(1, (int(n_samples) + 63) // 64)
         cap = 1
         while cap < capacity:
@@ -224,9 +226,6 @@ def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_b
     read from ``table`` or solved (right first) and stored there. Returns ``(ok, LPs
     solved, table hits, simplex iterations)``; ``ok`` False: an LP not solved here."""
     keys, values, used, state, buf = table
-    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
-     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
-    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
     size = rows.shape[0]
     n_lps = 0
     n_hits = 0
@@ -239,21 +238,36 @@ def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_b
             n_hits += 1
             costs[side_index] = cost
             continue
-        for i in range(lo_r, hi_r):
-            mask_buf[rows[i]] = True
-        status, it, violated, cost = _simplex.leaf_solve_cost(
-            AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
-            coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
-            sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
-        for i in range(lo_r, hi_r):
-            mask_buf[rows[i]] = False
+        ok, cost, it = _range_cost(rows, lo_r, hi_r, lp_arrays, cost_arrays, zero_tol, mask_buf)
         iterations += it
-        if cost != cost:  # NaN: not solved here
+        if not ok:
             return False, n_lps, n_hits, iterations
         n_lps += 1
         costs[side_index] = cost
         _table_put(keys, values, used, state, buf, cost)
     return True, n_lps, n_hits, iterations
+
+
+@_jit
+def _range_cost(rows, lo, hi, lp_arrays, cost_arrays, zero_tol, mask_buf):
+    """The leaf LP of the samples ``rows[lo:hi]`` by the compiled simplex: ``(ok, cost,
+    iterations)``. ``ok`` False (an LP not finished here): ``mask_buf`` is left holding
+    that set, for the caller to hand it to the leaf cache (``_search``); else it is left
+    all False as it was."""
+    (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
+     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
+    Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
+    for i in range(lo, hi):
+        mask_buf[rows[i]] = True
+    status, it, violated, cost = _simplex.leaf_solve_cost(
+        AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
+        coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
+        sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
+    if cost != cost:  # NaN: not solved here
+        return False, cost, it
+    for i in range(lo, hi):
+        mask_buf[rows[i]] = False
+    return True, cost, it
 
 
 @_jit
@@ -277,7 +291,8 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         :attr:`LeafTable.arrays`: leaf costs are read there first and every LP's cost
         is stored there.
     mask_buf : ndarray of bool, shape (n_samples,)
-        Scratch (all False on entry and on return).
+        Scratch (all False on entry and on return, except after :data:`NEEDS_PYTHON`:
+        then it holds the set whose leaf LP was not finished here).
     feat_rows, feat_off : ndarray of int64
         The node's samples in each feature's order, feature ``f`` at
         ``feat_rows[feat_off[f]:feat_off[f + 1]]``.
@@ -558,7 +573,547 @@ def subset_seeds(feat_rows, feat_off, n_left_all, thr_off, sub_rows, sub_off, su
             member[sub[i]] = False
 
 
+# ------------------------------------------------------------------ the depth-2 sweep
+# A depth-2 subproblem of ``Search.solve`` in one compiled call: iterative deepening (its
+# depth-1 tree, then that tree's root split with depth-1 children), then every feature's
+# thresholds in bisection order, each gap discarded by ``lambda_c + T(L_a, 1) + T(R_b, 1)``
+# (a depth-1 subtree's optimum is monotone in its sample set too), each child a depth-1
+# subproblem of ``Search.solve`` (:func:`_solve_one`: the subproblem table, its leaf, then
+# :func:`depth_one_sweep`), with the hints of ``Search._hint``. A transcription of
+# ``Search.solve``/``sweep``/``split_at`` at depth 2 (same order, same comparisons, same
+# bounds passed down), so it returns the tree the Python recursion returns.
+
+GROW = 3
+"""Status of :func:`depth_two_sweep`: a table (leaf costs, subproblems) must grow before the
+next child (``counts[C_NEED]`` entries); the caller grows it and resumes."""
+
+C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED = range(7)
+"""Indices of the ``counts`` array of :func:`depth_two_sweep` (added to, never reset)."""
+
+ENTRY_WIDTH = 4
+"""A :class:`SubproblemTable` entry: ``(lb, cost or NaN, feature position or -1, threshold)``."""
+
+
+class SubproblemTable(LeafTable):
+    """Depth-1 subproblems by sample set (``Search``'s memo of ``T(S, 1)``), for compiled
+    code and Python alike: the same open addressing, exact keys, growth and clearing as
+    :class:`LeafTable`; an entry is ``Entry(lb, cost, tree)`` of ``_search`` with the tree
+    ``(feature, threshold, None, None)`` as the feature's position in ``Search.splittable``
+    (-1: a leaf) and the threshold."""
+
+    def _allocate(self, slots):
+        self.keys = np.zeros((slots, self.words), dtype=np.uint64)
+        self.values = np.zeros((slots, ENTRY_WIDTH))
+        self.used = np.zeros(slots, dtype=np.uint8)
+
+    def reserve(self, n_new):
+        needed = 2 * (int(self.state[0]) + int(n_new))
+        if needed <= self.slots or self.slots >= self.capacity:
+            return
+        slots = self.slots
+        while slots < needed and slots < self.capacity:
+            slots *= 2
+        keys, values, used = self.keys, self.values, self.used
+        self._allocate(slots)
+        _entry_rehash(keys, values, used, self.keys, self.values, self.used)
+
+    def get(self, mask):
+        """The entry of the set ``mask`` as a length-4 array, or ``None``."""
+        out = np.empty(ENTRY_WIDTH)
+        return out if entry_get_mask(*self.arrays, mask, out) else None
+
+    def put(self, mask, value):
+        """Store the entry ``value`` (four numbers) of the set ``mask``."""
+        self.reserve(1)
+        entry_put_mask(*self.arrays, mask, np.asarray(value, dtype=np.float64))
+
+    def entries(self):
+        """Every stored ``(mask, entry)`` (a test's view; ``n_samples`` bits per mask)."""
+        n = self.n_samples
+        for slot in np.flatnonzero(self.used):
+            bits = np.unpackbits(self.keys[slot].view(np.uint8), bitorder="little")[:n]
+            yield bits.astype(bool), self.values[slot].copy()
+
+
+@_jit
+def _entry_rehash(keys, values, used, new_keys, new_values, new_used):
+    for slot in range(keys.shape[0]):
+        if used[slot]:
+            at, _ = _table_slot(new_keys, new_used, keys[slot])
+            new_used[at] = 1
+            new_keys[at, :] = keys[slot]
+            new_values[at, :] = values[slot, :]
+
+
+@_jit
+def _entry_put(keys, values, used, state, buf, value):
+    if 2 * (state[0] + 1) > keys.shape[0]:
+        used[:] = 0
+        state[1] += state[0]
+        state[0] = 0
+    slot, found = _table_slot(keys, used, buf)
+    if not found:
+        used[slot] = 1
+        keys[slot, :] = buf
+        state[0] += 1
+    values[slot, :] = value
+
+
+@_jit
+def entry_get_mask(keys, values, used, state, buf, mask, out):
+    """Copy the entry stored for the set ``mask`` into ``out``; whether there is one."""
+    _pack_mask(mask, buf)
+    slot, found = _table_slot(keys, used, buf)
+    if found:
+        out[:] = values[slot, :]
+    return found
+
+
+@_jit
+def entry_put_mask(keys, values, used, state, buf, mask, value):
+    """Store the entry ``value`` of the set ``mask``."""
+    _pack_mask(mask, buf)
+    _entry_put(keys, values, used, state, buf, value)
+
+
+@_jit
+def entry_side_bounds(keys, values, used, buf, rows, n_left, left, right):
+    """The stored lower bounds of ``T(L_j, 1)`` and ``T(R_j, 1)`` at each candidate ``j``
+    (``rows`` a node's samples in one feature's order, ``n_left`` the candidates' left
+    sizes; 0 where nothing is stored): ``Search._side_bounds`` at depth 1."""
+    size = rows.shape[0]
+    for j in range(n_left.shape[0]):
+        for lo, hi, out in ((0, n_left[j], left), (n_left[j], size, right)):
+            _pack_rows(rows, lo, hi, buf)
+            slot, found = _table_slot(keys, used, buf)
+            out[j] = values[slot, 0] if found else 0.0
+
+
+@_jit
+def _threshold(lo, hi):
+    """``_tree.split_threshold`` of two training values ``lo < hi``."""
+    mid = 0.5 * (lo + hi)
+    return mid if mid > lo else hi
+
+
+@_jit
+def thin_count(n_left, start, count, max_thresholds):
+    """Keep, in place from ``n_left[start]`` on, the ``count`` candidates there thinned as
+    ``_search.thin_thresholds(count, max_thresholds)`` keeps them (``round(linspace(0,
+    count - 1, max_thresholds))``, the same float operations as numpy's); returns how many
+    are kept. ``max_thresholds < 0``: all of them."""
+    if max_thresholds < 0 or count <= max_thresholds:
+        return count
+    if max_thresholds == 0:
+        return 0
+    if max_thresholds == 1:
+        return 1
+    stop = float(count - 1)
+    step = stop / float(max_thresholds - 1)
+    kept = 0
+    last = -1
+    for i in range(max_thresholds):
+        v = stop if i == max_thresholds - 1 else float(i) * step
+        r = int(np.rint(v))
+        if r != last:
+            n_left[start + kept] = n_left[start + r]
+            kept += 1
+            last = r
+    return kept
+
+
+@_jit
+def _thin_layout(n_left_all, thr_off, max_thresholds, counts):
+    """A layout's candidates thinned per feature (:func:`thin_count`); marks ``counts``."""
+    if max_thresholds < 0:
+        return n_left_all, thr_off
+    new_off = np.zeros_like(thr_off)
+    q = 0
+    for f in range(thr_off.shape[0] - 1):
+        count = thr_off[f + 1] - thr_off[f]
+        for i in range(count):
+            n_left_all[q + i] = n_left_all[thr_off[f] + i]
+        kept = thin_count(n_left_all, q, count, max_thresholds)
+        if kept < count:
+            counts[C_THINNED] = 1
+        q += kept
+        new_off[f + 1] = q
+    return n_left_all[:q], new_off
+
+
+@_jit
+def _child_layout(feat_rows, feat_off, member, size, X, features, max_thresholds, counts):
+    """The layout (:func:`node_layout`, thinned) of the ``size`` samples marked in ``member``,
+    a subset of the node laid out as ``feat_rows``/``feat_off``."""
+    n_features = feat_off.shape[0] - 1
+    rows = np.empty(n_features * size, dtype=np.int64)
+    off = np.zeros(n_features + 1, dtype=np.int64)
+    n_left = np.empty(n_features * max(size - 1, 0), dtype=np.int64)
+    thr_off = np.zeros(n_features + 1, dtype=np.int64)
+    p = 0
+    q = 0
+    for a in range(n_features):
+        column = features[a]
+        start = p
+        for i in range(feat_off[a], feat_off[a + 1]):
+            r = feat_rows[i]
+            if member[r]:
+                rows[p] = r
+                p += 1
+        off[a + 1] = p
+        first = q
+        for i in range(start + 1, p):
+            if X[rows[i], column] > X[rows[i - 1], column]:
+                n_left[q] = i - start
+                q += 1
+        kept = thin_count(n_left, first, q - first, max_thresholds)
+        if kept < q - first:
+            counts[C_THINNED] = 1
+        q = first + kept
+        thr_off[a + 1] = q
+    return rows, off, n_left[:q], thr_off
+
+
+@_jit
+def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, rows,
+               lo, hi, X, features, max_thresholds, lam, ub, solve_depth_one, hint_f, hint_t, hint_rel,
+               hint_abs, rel_tol, abs_tol, max_lps, room, counts, out):
+    """``Search.solve`` of the depth-1 subproblem ``rows[lo:hi]`` (not the root) against ``ub``:
+    the subproblem table, the leaf (``leaf <= lambda_c``: a leaf), then
+    :func:`depth_one_sweep` with the hints ``hint_f``/``hint_t``. Writes the entry to
+    ``out`` (:data:`ENTRY_WIDTH` numbers) and stores it; returns a status of
+    :func:`depth_one_sweep` or :data:`GROW`."""
+    keys, values, used, state, buf = table
+    memo_keys, memo_values, memo_used, memo_state, _ = memo
+    size = hi - lo
+    # Room for what this child may store (its leaf, both leaves of every candidate and
+    # hint; its entry): the tables grow only in Python (LeafTable.reserve).
+    need = 2 * ((feat_off.shape[0] - 1) * size + hint_f.shape[0]) + 1
+    if ((2 * (state[0] + need) > keys.shape[0] and keys.shape[0] < room[0])
+            or (2 * (memo_state[0] + 1) > memo_keys.shape[0] and memo_keys.shape[0] < room[1])):
+        counts[C_NEED] = need
+        return GROW
+    _pack_rows(rows, lo, hi, buf)
+    slot, found = _table_slot(memo_keys, memo_used, buf)
+    old_lb = 0.0
+    if found:
+        if memo_values[slot, 1] == memo_values[slot, 1] or not memo_values[slot, 0] < _cutoff(
+                ub, rel_tol, abs_tol):
+            out[:] = memo_values[slot, :]
+            return SWEPT
+        old_lb = memo_values[slot, 0]
+    counts[C_SUBPROBLEMS] += 1
+    if solve_depth_one:
+        ub = np.inf  # searched once, to its optimum (Search's ``solve_depth_one``)
+    leaf = _table_get(keys, values, used, buf)
+    if leaf == leaf:
+        counts[C_HITS] += 1
+    else:
+        if max_lps >= 0 and counts[C_LPS] + 1 > max_lps:
+            return STOPPED
+        ok, leaf, it = _range_cost(rows, lo, hi, lp_arrays, cost_arrays, zero_tol, mask_buf)
+        counts[C_ITERATIONS] += it
+        if not ok:
+            return NEEDS_PYTHON
+        counts[C_LPS] += 1
+        _table_put(keys, values, used, state, buf, leaf)
+    if leaf <= lam or size < 2:  # a split costs at least lambda_c: this leaf is optimal
+        out[0] = leaf
+        out[1] = leaf
+        out[2] = -1.0
+        out[3] = 0.0
+    else:
+        for i in range(lo, hi):
+            member[rows[i]] = True
+        c_rows, c_off, c_left, c_thr = _child_layout(feat_rows, feat_off, member, size, X, features,
+                                                     max_thresholds, counts)
+        for i in range(lo, hi):
+            member[rows[i]] = False
+        rec_left = np.empty(c_left.shape[0])
+        rec_right = np.empty(c_left.shape[0])
+        bound = min(ub, leaf)
+        (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
+         n_hinted) = depth_one_sweep(
+            lp_arrays, cost_arrays, zero_tol, table, mask_buf, c_rows, c_off, c_left, c_thr, lam, bound,
+            bound, X, features, hint_f, hint_t, hint_rel, hint_abs, rec_left, rec_right, False, rec_left,
+            rec_right, rel_tol, abs_tol, -1 if max_lps < 0 else max_lps - counts[C_LPS])
+        counts[C_LPS] += n_lps
+        counts[C_ITERATIONS] += iterations
+        counts[C_HITS] += n_hits
+        counts[C_HINTED] += n_hinted
+        counts[C_SUBPROBLEMS] += n_lps
+        if status != SWEPT:
+            return status
+        cost = leaf
+        out[2] = -1.0
+        out[3] = 0.0
+        if feature_at >= 0:
+            cost = best
+            r = c_rows[c_off[feature_at]:c_off[feature_at + 1]]
+            k = c_left[c_thr[feature_at] + j]
+            column = features[feature_at]
+            out[2] = feature_at
+            out[3] = _threshold(X[r[k - 1], column], X[r[k], column])
+        if cost < _cutoff(ub, rel_tol, abs_tol):
+            out[0] = cost
+            out[1] = cost
+        else:
+            out[0] = max(min(leaf, split_lb), old_lb)
+            out[1] = np.nan
+            out[2] = -1.0
+            out[3] = 0.0
+        _pack_rows(rows, lo, hi, buf)  # the sweep packed its own sets there
+    _entry_put(memo_keys, memo_values, memo_used, memo_state, buf, out)
+    return SWEPT
+
+
+@_jit
+def _side_hints(hints, side, use_hints, hint_f, hint_t):
+    """``Search._hint(1, side)``: the last depth-1 child's split on ``side``, on the other
+    side, the parent's depth-1 split (``hints``: three ``(position, threshold)`` pairs,
+    position -1 for none). Fills ``hint_f``/``hint_t``; returns how many."""
+    n = 0
+    if not use_hints:
+        return 0
+    for h in (side, 1 - side, 2):
+        if hints[2 * h] >= 0:
+            hint_f[n] = np.int64(hints[2 * h])
+            hint_t[n] = hints[2 * h + 1]
+            n += 1
+    return n
+
+
+@_jit
+def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, node_mask, order, X,
+                    features, max_thresholds, lam, ub, solve_depth_one, use_hints, start, incumbent, tree,
+                    hints, hint_rel, hint_abs, rel_tol, abs_tol, max_lps, room, counts):
+    """Search a depth-2 subproblem (``Search.solve`` at depth 2 after its leaf) in one call.
+
+    Parameters
+    ----------
+    lp_arrays, cost_arrays, zero_tol, table, mask_buf :
+        As :func:`depth_one_sweep` (``mask_buf`` holds the unfinished set after
+        :data:`NEEDS_PYTHON`).
+    memo : tuple
+        :attr:`SubproblemTable.arrays`: the depth-1 subproblems, read and filled.
+    member : ndarray of bool, shape (n_samples,)
+        Scratch (all False on entry and on return).
+    node_mask, order, X, features :
+        The node's samples, and as :func:`node_layout` takes them.
+    max_thresholds : int
+        ``Search.max_thresholds`` (``-1``: every candidate).
+    lam, ub : float
+        ``lambda_c`` and the node's ``ub`` (``Frame.ub``).
+    solve_depth_one, use_hints : bool
+        ``Search``'s options.
+    start : int
+        ``-1``: from the iterative deepening on; ``f >= 0``: the deepening is done and the
+        features before position ``f`` are swept (a resumed call).
+    incumbent : ndarray of float, shape (2,)
+        ``(Frame.best, Frame.bound)``; updated.
+    tree : ndarray of float, shape (7,)
+        The incumbent's tree ``(kind, feature, threshold, left feature, left threshold,
+        right feature, right threshold)``: kind 0 a leaf, 1 a depth-1 tree, 2 a split
+        with depth-1 children (feature -1: a leaf child); positions in ``features``;
+        updated.
+    hints : ndarray of float, shape (6,)
+        ``Search.hints`` (left, right) and ``Search.parent_hint`` as position/threshold
+        pairs (-1: none); updated as the Python recursion updates them.
+    max_lps : int
+        Leaf LPs after which the call stops with :data:`STOPPED` (``-1``: no limit).
+    room : ndarray of int64, shape (2,)
+        The capacities of ``table`` and ``memo`` (below them a full table asks to grow,
+        :data:`GROW`, instead of being cleared).
+    counts : ndarray of int64
+        Added to at :data:`C_LPS` ... :data:`C_NEED`.
+
+    Returns
+    -------
+    status : int
+        :data:`SWEPT`, :data:`NEEDS_PYTHON`, :data:`STOPPED` or :data:`GROW`.
+    resume : int
+        Where to resume (``start`` of the next call) unless swept.
+    split_lb : float
+        ``Frame.split_lb``'s part from this call.
+    took : bool
+        Whether ``incumbent``/``tree`` changed (``Frame.take``).
+
+    Resuming after a stop, with the incumbent found so far, returns the tree of one
+    uninterrupted call: a split before the stop's position that was not taken then does
+    not improve on a later incumbent either.
+    """
+    feat_rows, feat_off, n_left_all, thr_off = node_layout(node_mask, order, X, features)
+    n_left_all, thr_off = _thin_layout(n_left_all, thr_off, max_thresholds, counts)
+    n_features = feat_off.shape[0] - 1
+    size = feat_off[1] - feat_off[0]
+    best = incumbent[0]
+    bound = incumbent[1]
+    split_lb = np.inf
+    took = False
+    out_r = np.empty(ENTRY_WIDTH)
+    out_l = np.empty(ENTRY_WIDTH)
+    hint_f = np.empty(3, dtype=np.int64)
+    hint_t = np.empty(3)
+    if start < 0:
+        # Iterative deepening: the depth-1 tree of the node, then its root split with
+        # depth-1 children (Search.solve, depth >= 2).
+        status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                                feat_rows, 0, size, X, features, max_thresholds, lam, bound,
+                            solve_depth_one, hint_f[:0], hint_t[:0], hint_rel, hint_abs, rel_tol, abs_tol,
+                            max_lps, room, counts, out_r)
+        if status != SWEPT:
+            incumbent[0], incumbent[1] = best, bound
+            return status, -1, split_lb, took
+        solved = out_r[1] == out_r[1]
+        if solved and out_r[1] < _cutoff(bound, rel_tol, abs_tol):
+            best = out_r[1]
+            bound = min(ub, best)
+            tree[0], tree[1], tree[2] = (0.0 if out_r[2] < 0 else 1.0), out_r[2], out_r[3]
+            took = True
+        hints[4] = out_r[2] if solved else -1.0  # the parent hint of this node's children
+        hints[5] = out_r[3]
+        if tree[0] != 0.0:
+            fa = np.int64(tree[1])
+            t = tree[2]
+            rows = feat_rows[feat_off[fa]:feat_off[fa + 1]]
+            column = features[fa]
+            lo_k, hi_k = 0, size  # the node's samples below the threshold
+            while lo_k < hi_k:
+                mid = (lo_k + hi_k) // 2
+                if X[rows[mid], column] < t:
+                    lo_k = mid + 1
+                else:
+                    hi_k = mid
+            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                                rows, lo_k, size, X, features, max_thresholds, lam, bound - lam,
+                                solve_depth_one, hint_f[:0], hint_t[:0], hint_rel, hint_abs, rel_tol,
+                                abs_tol, max_lps, room, counts, out_r)
+            if status == SWEPT and out_r[1] == out_r[1]:
+                status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                                rows, 0, lo_k, X, features, max_thresholds, lam,
+                                    bound - lam - out_r[1], solve_depth_one, hint_f[:0], hint_t[:0],
+                                    hint_rel, hint_abs, rel_tol, abs_tol, max_lps, room, counts, out_l)
+                if status == SWEPT and out_l[1] == out_l[1]:
+                    total = lam + out_l[1] + out_r[1]
+                    if total < _cutoff(bound, rel_tol, abs_tol):
+                        best = total
+                        bound = min(ub, best)
+                        tree[0] = 2.0
+                        tree[3], tree[4], tree[5], tree[6] = out_l[2], out_l[3], out_r[2], out_r[3]
+                        took = True
+            if status != SWEPT:
+                incumbent[0], incumbent[1] = best, bound
+                return status, -1, split_lb, took
+        start = 0
+    stack_a = np.empty(64, dtype=np.int64)
+    stack_b = np.empty(64, dtype=np.int64)
+    for f in range(start, n_features):
+        rows = feat_rows[feat_off[f]:feat_off[f + 1]]
+        n_left = n_left_all[thr_off[f]:thr_off[f + 1]]
+        m = n_left.shape[0]
+        if m == 0:
+            continue
+        column = features[f]
+        left = np.full(m, np.nan)
+        right = np.full(m, np.nan)
+        n_stack = 0
+        n_ends = 2 if m > 1 else 1
+        step = 0
+        while True:
+            if step < n_ends:
+                j = 0 if step == 0 else m - 1
+                left_lb = 0.0
+                right_lb = 0.0
+                step += 1
+            else:
+                if step == n_ends:
+                    stack_a[0] = 0
+                    stack_b[0] = m - 1
+                    n_stack = 1
+                    step += 1
+                found_gap = False
+                while n_stack > 0:
+                    n_stack -= 1
+                    a = stack_a[n_stack]
+                    b = stack_b[n_stack]
+                    if b - a < 2:
+                        continue
+                    lb = lam + left[a] + right[b]
+                    if not lb < _cutoff(bound, rel_tol, abs_tol):
+                        split_lb = min(split_lb, lb)
+                        continue
+                    j = (a + b) // 2
+                    left_lb = left[a]
+                    right_lb = right[b]
+                    if n_stack + 2 > stack_a.shape[0]:
+                        grown_a = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+                        grown_b = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+                        grown_a[:n_stack] = stack_a[:n_stack]
+                        grown_b[:n_stack] = stack_b[:n_stack]
+                        stack_a, stack_b = grown_a, grown_b
+                    stack_a[n_stack] = j
+                    stack_b[n_stack] = b
+                    stack_a[n_stack + 1] = a
+                    stack_b[n_stack + 1] = j
+                    n_stack += 2
+                    found_gap = True
+                    break
+                if not found_gap:
+                    break
+            # split_at(j) at depth 2: the right child first, then the left one
+            left[j] = left_lb
+            right[j] = right_lb
+            if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
+                continue
+            k = n_left[j]
+            n_hint = _side_hints(hints, 1, use_hints, hint_f, hint_t)
+            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                                rows, k, size, X, features, max_thresholds, lam, bound - lam - left_lb,
+                                solve_depth_one, hint_f[:n_hint], hint_t[:n_hint], hint_rel, hint_abs,
+                                rel_tol, abs_tol, max_lps, room, counts, out_r)
+            if status != SWEPT:
+                incumbent[0], incumbent[1] = best, bound
+                return status, f, split_lb, took
+            right[j] = out_r[0]
+            if out_r[2] >= 0:  # Search._keep_hint
+                hints[2], hints[3] = out_r[2], out_r[3]
+            if out_r[1] != out_r[1]:
+                continue
+            n_hint = _side_hints(hints, 0, use_hints, hint_f, hint_t)
+            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                                rows, 0, k, X, features, max_thresholds, lam, bound - lam - out_r[1],
+                                solve_depth_one, hint_f[:n_hint], hint_t[:n_hint], hint_rel, hint_abs,
+                                rel_tol, abs_tol, max_lps, room, counts, out_l)
+            if status != SWEPT:
+                incumbent[0], incumbent[1] = best, bound
+                return status, f, split_lb, took
+            left[j] = out_l[0]
+            if out_l[2] >= 0:
+                hints[0], hints[1] = out_l[2], out_l[3]
+            if out_l[1] != out_l[1]:
+                continue
+            total = lam + out_l[1] + out_r[1]
+            if total < _cutoff(bound, rel_tol, abs_tol):
+                best = total
+                bound = min(ub, best)
+                tree[0], tree[1] = 2.0, f
+                tree[2] = _threshold(X[rows[k - 1], column], X[rows[k], column])
+                tree[3], tree[4], tree[5], tree[6] = out_l[2], out_l[3], out_r[2], out_r[3]
+                took = True
+        # the evaluated thresholds that did not improve: their bounds
+        cut = _cutoff(bound, rel_tol, abs_tol)
+        for j in range(m):
+            if left[j] == left[j]:
+                total = lam + left[j] + right[j]
+                if total >= cut and total < split_lb:
+                    split_lb = total
+    incumbent[0], incumbent[1] = best, bound
+    return SWEPT, n_features, split_lb, took
+
+
 def is_loaded():
     """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
     return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask,
-                                                          node_layout, subset_seeds, _table_rehash))
+                                                          node_layout, subset_seeds, _table_rehash,
+                                                          depth_two_sweep, entry_get_mask, entry_put_mask,
+                                                          entry_side_bounds, _entry_rehash))

@@ -761,6 +761,18 @@ class Search:
                              else np.zeros((0, self.n), dtype=np.int64))
         self._features = np.array(self.splittable, dtype=np.int64)
         self._position = {f: i for i, f in enumerate(self.splittable)}
+        # The depth-1 subproblems, where the compiled depth-2 sweeps can run: a compiled table
+        # (_kernels.SubproblemTable) read and filled by them and by solve() alike, in place of
+        # the memo's depth-1 entries, so both sides see every entry.
+        self.memo1 = None
+        self._memo1_dropped = 0
+        if compiled and self.leaves.table is not None:
+            from . import _kernels
+
+            words = max(1, (self.n + 63) // 64)
+            slots = min(2 * int(cache_size), TABLE_BYTES // (8 * words + 8 * _kernels.ENTRY_WIDTH + 1))
+            self.memo1 = _kernels.SubproblemTable(self.n, max(slots, 4))
+        self._member = None  # scratch of the compiled depth-2 sweeps
 
     @property
     def progress(self):
@@ -821,8 +833,45 @@ class Search:
 
     def lower_bound(self, mask, depth):
         """The best bound known for ``T(S, depth)`` without solving anything."""
-        entry = self.memo.get(self.key(mask, depth))
+        entry = self._memo_get(self.key(mask, depth), mask)
         return 0.0 if entry is None else entry.lb
+
+    def _memo_get(self, key, mask, peek=False):
+        """The memo's :class:`Entry` of ``key`` (the set ``mask``), or ``None``; depth-1
+        entries from :attr:`memo1` where there is one. ``peek``: the LRU's order is kept."""
+        if key[1] == 1 and self.memo1 is not None:
+            row = self.memo1.get(mask)
+            if row is None:
+                return None
+            cost = None if row[1] != row[1] else float(row[1])
+            tree = None if cost is None or row[2] < 0 else (self.splittable[int(row[2])], float(row[3]),
+                                                            None, None)
+            return Entry(float(row[0]), cost, tree)
+        return self.memo.data.get(key) if peek else self.memo.get(key)
+
+    def _memo_put(self, key, mask, entry):
+        """Store ``entry`` for ``key`` (the set ``mask``); depth-1 ones in :attr:`memo1`."""
+        if key[1] == 1 and self.memo1 is not None:
+            tree = entry.tree
+            self.memo1.put(mask, (entry.lb, np.nan if entry.cost is None else entry.cost,
+                                  -1.0 if tree is None else self._position[tree[0]],
+                                  0.0 if tree is None else tree[1]))
+            self._count_memo1_evictions()
+            return
+        self.memo.put(key, entry)
+
+    def _count_memo1_evictions(self):
+        """Add the entries :attr:`memo1` forgot since the last call to ``memo.evictions``."""
+        dropped = self.memo1.dropped
+        self.memo.evictions += dropped - self._memo1_dropped
+        self._memo1_dropped = dropped
+
+    def memo_items(self):
+        """Every stored subproblem as ``((set key, depth), Entry)`` (tests)."""
+        yield from list(self.memo.data.items())
+        if self.memo1 is not None:
+            for mask, _ in self.memo1.entries():
+                yield (_set_key(mask), 1), self._memo_get((None, 1), mask)
 
     # -------------------------------------------------------------- search
     def solve(self, mask, depth, ub=np.inf, is_root=False, lb=0.0, hint=None, subset=None):
@@ -845,14 +894,14 @@ class Search:
         """
         key = self.key(mask, depth)
         depth = key[1]
-        entry = self.memo.get(key)
+        entry = self._memo_get(key, mask)
         if entry is not None and (entry.cost is not None or not improves(entry.lb, ub)):
             return entry
         if (depth == 0 and lb > 0.0 and self.skip_leaves and not improves(lb, ub)
                 and self.leaves.cache.data.get(key[0]) is None):
             self.n_leaf_skips += 1
             entry = Entry(lb if entry is None else max(lb, entry.lb))
-            self.memo.put(key, entry)
+            self._memo_put(key, mask, entry)
             return entry
         self.n_subproblems += 1
         if is_root and self.leaves.progress is not None:
@@ -869,13 +918,21 @@ class Search:
         if depth == 0 or leaf <= lam or mask.sum() < 2:
             # A split costs at least lambda_c: a leaf this cheap is optimal.
             entry = Entry(leaf, leaf, None)
-            self.memo.put(key, entry)
+            self._memo_put(key, mask, entry)
             return entry
         # Every subproblem that searches splits reads the clock, also when
         # all its leaf LPs are cached (deep trees on few samples).
         self.check_time()
         frame = Frame(self, ub, best, is_root)
-        if depth >= 2:
+        # A depth-2 node in one compiled call (_kernels.depth_two_sweep), the root's
+        # iterative deepening excepted (it offers the root its trees): ``first`` is where the
+        # Python sweeps take over (None: done; -1: from the deepening on).
+        kernel = (depth == 2 and self._depth_two_ready()
+                  and not (is_root and self.root_sweep is not None and self.root_sweep.takes(depth)))
+        first = self._compiled_depth_two(mask, frame, -1) if kernel and not is_root else -1
+        if kernel and is_root:
+            first = -2  # the deepening here, then the kernel
+        if depth >= 2 and first is not None and first < 0:
             # Iterative deepening: the best shallower tree is a valid tree of
             # this depth, and its root split, given deeper subtrees, is
             # usually close to the optimum. Both tighten ``bound`` before the
@@ -889,21 +946,25 @@ class Search:
                 found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
                     frame.take(*found)
-        if is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
+        if first == -2 and self._depth_two_ready():
+            first = self._compiled_depth_two(mask, frame, 0)
+        if first is None:
+            pass
+        elif is_root and self.root_sweep is not None and self.root_sweep.takes(depth):
             self.root_sweep.sweep(self, mask, depth, frame)  # in parallel (solvers/_parallel.py)
         elif depth == 1 and not is_root and self._compiled_sweep(mask, frame, hint, subset):
             pass
         else:
             for split in (hint or ()) if depth == 1 and not is_root else ():
                 self._apply_hint(mask, split, frame)
-            for feature in self.splittable:
+            for feature in self.splittable[max(first, 0):]:
                 self.sweep(mask, feature, depth, frame)
         best, best_tree = frame.best, frame.tree
         if improves(best, ub):
             entry = Entry(best, best, best_tree)
         else:
             entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
-        self.memo.put(key, entry)
+        self._memo_put(key, mask, entry)
         return entry
 
     def _apply_hint(self, mask, hint, frame):
@@ -1010,6 +1071,7 @@ class Search:
             for hit in [False] * n_lps + [True] * n_hits:
                 self.leaves.progress.leaf(hit=hit)
         if status != _kernels.SWEPT:
+            self._mask_buf[:] = False  # after NEEDS_PYTHON it holds the set not finished
             self.check_time()
             return False
         if feature_at >= 0:
@@ -1022,6 +1084,130 @@ class Search:
         if self.use_seeds:
             self.last_record = (feat_rows, feat_off, n_left_all, thr_off, rec_left, rec_right)
         return True
+
+    def _depth_two_ready(self):
+        """Whether depth-2 subproblems can run in :func:`~._kernels.depth_two_sweep`: their
+        children's sweeps could run in :func:`~._kernels.depth_one_sweep`
+        (:meth:`_kernel_ready`), and the depth-1 entries live in :attr:`memo1`."""
+        return self.memo1 is not None and bool(self.splittable) and self._kernel_ready()
+
+    def _tree_of(self, code):
+        """The search tree of :func:`~._kernels.depth_two_sweep`'s ``tree`` array."""
+        def depth_one(position, threshold):
+            return None if position < 0 else (self.splittable[int(position)], float(threshold), None, None)
+
+        if code[0] == 0.0:
+            return None
+        if code[0] == 1.0:
+            return depth_one(code[1], code[2])
+        return (self.splittable[int(code[1])], float(code[2]), depth_one(code[3], code[4]),
+                depth_one(code[5], code[6]))
+
+    def _code_of(self, tree):
+        """:meth:`_tree_of`'s inverse (trees of depth at most 2)."""
+        code = np.zeros(7)
+        if tree is None:
+            return code
+        code[:3] = (1.0 if tree[2] is None and tree[3] is None else 2.0, self._position[tree[0]], tree[1])
+        for at, child in ((3, tree[2]), (5, tree[3])):
+            code[at] = -1.0 if child is None else self._position[child[0]]
+            code[at + 1] = 0.0 if child is None else child[1]
+        return code
+
+    def _hint_code(self):
+        """:attr:`hints` and :attr:`parent_hint` as :func:`~._kernels.depth_two_sweep` takes them."""
+        code = np.full(6, -1.0)
+        for i, h in enumerate((self.hints[0], self.hints[1], self.parent_hint)):
+            if h is not None:
+                code[2 * i], code[2 * i + 1] = self._position[h[0]], h[1]
+        return code
+
+    def _compiled_depth_two(self, mask, frame, start):
+        """A depth-2 subproblem's search in compiled calls (:func:`~._kernels.depth_two_sweep`).
+
+        ``start`` -1: from the iterative deepening on; 0: the deepening is done (the root's,
+        in Python), the sweeps only. Offers the trees found to ``frame`` (``Frame.take``)
+        and their bounds to ``frame.split_lb``, as the Python recursion does, and returns
+        ``None``; or, where the kernel no longer applies, where the Python recursion takes
+        over (-1: from the deepening; ``f``: the features from position ``f``; resuming
+        there with the incumbent found gives the tree of one uninterrupted search).
+
+        A call solves at most :data:`KERNEL_LP_BUDGET` leaf LPs under a deadline and then
+        returns; the clock is read here (:class:`SearchTimeout`) and the next call resumes
+        where it stopped. A leaf LP the kernel cannot finish (a prediction bound's column
+        to add, a failure for HiGHS) is solved here by the leaf cache, then the call resumes.
+        """
+        from . import _kernels
+
+        lp = self.leaves.leaf_problem
+        table = self.leaves.table
+        if self._mask_buf is None:
+            self._mask_buf = np.zeros(self.n, dtype=bool)
+        if self._member is None:
+            self._member = np.zeros(self.n, dtype=bool)
+        code = self._code_of(frame.tree)
+        hints = self._hint_code()
+        max_lps = -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET
+        room = np.array([table.capacity, self.memo1.capacity], dtype=np.int64)
+        while True:
+            out = lp._lps[0]
+            lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
+            lp_arrays = (out.AT, out.c, out.lower, out.upper, out.basis, out.pos, out.x, out.y,
+                         out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
+                         out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
+                         out.has_upper, out.has_lower)
+            incumbent = np.array([frame.best, frame.bound])
+            counts = np.zeros(7, dtype=np.int64)
+            status, resume, split_lb, took = _kernels.depth_two_sweep(
+                lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
+                self._mask_buf, self._member, mask, self._order_array, self.X, self._features,
+                -1 if self.max_thresholds is None else int(self.max_thresholds), self.split_penalty,
+                frame.ub, self.solve_depth_one, self.use_hints, start, incumbent, code, hints,
+                HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts)
+            self._count_kernel_work(counts, out)
+            frame.split_lb = min(frame.split_lb, split_lb)
+            if took:
+                frame.take(float(incumbent[0]), self._tree_of(code))
+            self.hints = [None if hints[2 * i] < 0 else (self.splittable[int(hints[2 * i])],
+                                                         float(hints[2 * i + 1])) for i in range(2)]
+            self.parent_hint = (None if hints[4] < 0 else (self.splittable[int(hints[4])], float(hints[5])))
+            if status == _kernels.SWEPT:
+                return None
+            start = resume
+            if status == _kernels.GROW:
+                table.reserve(int(counts[_kernels.C_NEED]))
+                self.memo1.reserve(1)
+            elif status == _kernels.STOPPED:
+                self.check_time()
+            else:  # NEEDS_PYTHON: the leaf cache solves the set the kernel could not
+                unfinished = self._mask_buf.copy()
+                self._mask_buf[:] = False
+                if not unfinished.any():
+                    return start
+                table.put(unfinished, self.leaves.cost(unfinished, deadline=self.deadline))
+                if not self._depth_two_ready():
+                    return start
+
+    def _count_kernel_work(self, counts, out):
+        """Add a compiled depth-2 call's ``counts`` to the search's and the leaf LP's counters."""
+        from . import _kernels
+
+        lp = self.leaves.leaf_problem
+        n_lps, n_hits = int(counts[_kernels.C_LPS]), int(counts[_kernels.C_HITS])
+        out.iterations += int(counts[_kernels.C_ITERATIONS])
+        out.n_calls += n_lps
+        lp.n_solves += n_lps
+        self.leaves.n_solves += n_lps
+        self.leaves.n_hits += n_hits
+        self.n_hints += int(counts[_kernels.C_HINTED])
+        self.n_subproblems += int(counts[_kernels.C_SUBPROBLEMS])
+        if counts[_kernels.C_THINNED]:
+            self.thinned = True
+        self.leaves.count_table_evictions()
+        self._count_memo1_evictions()
+        if self.leaves.progress is not None:
+            for hit in [False] * n_lps + [True] * n_hits:
+                self.leaves.progress.leaf(hit=hit)
 
     def sweep(self, mask, feature, depth, frame, span=None):
         """Search the splits of ``mask`` on ``feature`` (module docstring), offering them to ``frame``.
@@ -1260,7 +1446,7 @@ class Search:
         """
         key = self.key(mask, depth)
         depth = key[1]
-        entry = self.memo.data.get(key) if peek else self.memo.get(key)
+        entry = self._memo_get(key, mask, peek)
         if entry is not None and entry.cost is not None:
             return entry.cost
         leaf = self.leaves.cache.data.get(key[0]) if peek else self.leaves.cache.get(key[0])
@@ -1320,6 +1506,13 @@ class Search:
             d_left = np.minimum(depth, np.maximum(u_left - 1, 0))
             d_right = np.minimum(depth, np.maximum(u_right - 1, 0))
         left, right = np.zeros(m), np.zeros(m)
+        if depth == 1 and self.memo1 is not None:  # the depth-1 entries live there
+            from . import _kernels
+
+            keys, values, used, _, buf = self.memo1.arrays
+            _kernels.entry_side_bounds(keys, values, used, buf, rows.astype(np.int64),
+                                       n_left.astype(np.int64), left, right)
+            return left, right
         get = self.memo.data.get  # a read: it does not reorder the LRU
         block = max(1, 4_000_000 // max(self.n, 1))
         for lo in range(0, m, block):
