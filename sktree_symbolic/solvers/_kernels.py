@@ -587,7 +587,7 @@ GROW = 3
 """Status of :func:`depth_two_sweep`: a table (leaf costs, subproblems) must grow before the
 next child (``counts[C_NEED]`` entries); the caller grows it and resumes."""
 
-C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED = range(7)
+C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED, C_RECORD = range(8)
 """Indices of the ``counts`` array of :func:`depth_two_sweep` (added to, never reset)."""
 
 ENTRY_WIDTH = 4
@@ -777,12 +777,18 @@ def _child_layout(feat_rows, feat_off, member, size, X, features, max_thresholds
 @_jit
 def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, rows,
                lo, hi, X, features, max_thresholds, lam, ub, solve_depth_one, hint_f, hint_t, hint_rel,
-               hint_abs, rel_tol, abs_tol, max_lps, room, counts, out):
+               hint_abs, sub_lo, sub_hi, sub_left, sub_right, rel_tol, abs_tol, max_lps, room, counts, out):
     """``Search.solve`` of the depth-1 subproblem ``rows[lo:hi]`` (not the root) against ``ub``:
     the subproblem table, the leaf (``leaf <= lambda_c``: a leaf), then
     :func:`depth_one_sweep` with the hints ``hint_f``/``hint_t``. Writes the entry to
-    ``out`` (:data:`ENTRY_WIDTH` numbers) and stores it; returns a status of
-    :func:`depth_one_sweep` or :data:`GROW`."""
+    ``out`` (:data:`ENTRY_WIDTH` numbers) and stores it.
+
+    ``sub_lo < sub_hi``: ``rows[sub_lo:sub_hi]``, a subset of the child whose sweep record
+    is ``sub_left``/``sub_right``, seeds its leaves (:func:`subset_seeds`). Returns
+    ``(status, swept, rec_left, rec_right)``: a status of :func:`depth_one_sweep` or
+    :data:`GROW`, and whether the child's sweep ran, with its record.
+    """
+    no_record = np.empty(0)
     keys, values, used, state, buf = table
     memo_keys, memo_values, memo_used, memo_state, _ = memo
     size = hi - lo
@@ -792,7 +798,7 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
     if ((2 * (state[0] + need) > keys.shape[0] and keys.shape[0] < room[0])
             or (2 * (memo_state[0] + 1) > memo_keys.shape[0] and memo_keys.shape[0] < room[1])):
         counts[C_NEED] = need
-        return GROW
+        return GROW, False, no_record, no_record
     _pack_rows(rows, lo, hi, buf)
     slot, found = _table_slot(memo_keys, memo_used, buf)
     old_lb = 0.0
@@ -800,7 +806,7 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
         if memo_values[slot, 1] == memo_values[slot, 1] or not memo_values[slot, 0] < _cutoff(
                 ub, rel_tol, abs_tol):
             out[:] = memo_values[slot, :]
-            return SWEPT
+            return SWEPT, False, no_record, no_record
         old_lb = memo_values[slot, 0]
     counts[C_SUBPROBLEMS] += 1
     if solve_depth_one:
@@ -810,13 +816,16 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
         counts[C_HITS] += 1
     else:
         if max_lps >= 0 and counts[C_LPS] + 1 > max_lps:
-            return STOPPED
+            return STOPPED, False, no_record, no_record
         ok, leaf, it = _range_cost(rows, lo, hi, lp_arrays, cost_arrays, zero_tol, mask_buf)
         counts[C_ITERATIONS] += it
         if not ok:
-            return NEEDS_PYTHON
+            return NEEDS_PYTHON, False, no_record, no_record
         counts[C_LPS] += 1
         _table_put(keys, values, used, state, buf, leaf)
+    rec_left = no_record
+    rec_right = no_record
+    swept = False
     if leaf <= lam or size < 2:  # a split costs at least lambda_c: this leaf is optimal
         out[0] = leaf
         out[1] = leaf
@@ -829,21 +838,37 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
                                                      max_thresholds, counts)
         for i in range(lo, hi):
             member[rows[i]] = False
-        rec_left = np.empty(c_left.shape[0])
-        rec_right = np.empty(c_left.shape[0])
+        n_c = c_left.shape[0]
+        rec_left = np.empty(n_c)
+        rec_right = np.empty(n_c)
+        seed_left = np.zeros(n_c)
+        seed_right = np.zeros(n_c)
+        has_seed = sub_lo < sub_hi
+        if has_seed:  # the subset's layout, as its sweep had it, then its record mapped here
+            for i in range(sub_lo, sub_hi):
+                member[rows[i]] = True
+            s_rows, s_off, s_left, s_thr = _child_layout(feat_rows, feat_off, member, sub_hi - sub_lo, X,
+                                                         features, max_thresholds, counts)
+            for i in range(sub_lo, sub_hi):
+                member[rows[i]] = False
+            subset_seeds(c_rows, c_off, c_left, c_thr, s_rows, s_off, s_left, s_thr, sub_left, sub_right,
+                         member, seed_left, seed_right)
         bound = min(ub, leaf)
         (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
          n_hinted) = depth_one_sweep(
             lp_arrays, cost_arrays, zero_tol, table, mask_buf, c_rows, c_off, c_left, c_thr, lam, bound,
-            bound, X, features, hint_f, hint_t, hint_rel, hint_abs, rec_left, rec_right, False, rec_left,
-            rec_right, rel_tol, abs_tol, -1 if max_lps < 0 else max_lps - counts[C_LPS])
+            bound, X, features, hint_f, hint_t, hint_rel, hint_abs, seed_left, seed_right, has_seed,
+            rec_left, rec_right, rel_tol, abs_tol, -1 if max_lps < 0 else max_lps - counts[C_LPS])
         counts[C_LPS] += n_lps
         counts[C_ITERATIONS] += iterations
         counts[C_HITS] += n_hits
         counts[C_HINTED] += n_hinted
         counts[C_SUBPROBLEMS] += n_lps
         if status != SWEPT:
-            return status
+            return status, False, no_record, no_record
+        swept = True
+        # the record's size as Search._keep_record counts it (the layout and both arrays)
+        counts[C_RECORD] = c_rows.shape[0] + c_off.shape[0] + c_left.shape[0] + c_thr.shape[0] + 2 * n_c
         cost = leaf
         out[2] = -1.0
         out[3] = 0.0
@@ -864,7 +889,22 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
             out[3] = 0.0
         _pack_rows(rows, lo, hi, buf)  # the sweep packed its own sets there
     _entry_put(memo_keys, memo_values, memo_used, memo_state, buf, out)
-    return SWEPT
+    return SWEPT, swept, rec_left, rec_right
+
+
+@_jit
+def _keep(pool, used_pool, rec_at, rec_len, j, side, rec_left, rec_right):
+    """Append a child's record to ``pool`` (grown by doubling); returns the pool and its use."""
+    length = rec_left.shape[0]
+    if used_pool + 2 * length > pool.shape[0]:
+        grown = np.empty(max(2 * pool.shape[0], used_pool + 2 * length))
+        grown[:used_pool] = pool[:used_pool]
+        pool = grown
+    pool[used_pool:used_pool + length] = rec_left
+    pool[used_pool + length:used_pool + 2 * length] = rec_right
+    rec_at[j, side] = used_pool
+    rec_len[j, side] = length
+    return pool, used_pool + 2 * length
 
 
 @_jit
@@ -885,8 +925,9 @@ def _side_hints(hints, side, use_hints, hint_f, hint_t):
 
 @_jit
 def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, node_mask, order, X,
-                    features, max_thresholds, lam, ub, solve_depth_one, use_hints, start, incumbent, tree,
-                    hints, hint_rel, hint_abs, rel_tol, abs_tol, max_lps, room, counts):
+                    features, max_thresholds, lam, ub, solve_depth_one, use_hints, use_seeds, seed_min,
+                    record_floats, start, incumbent, tree, hints, hint_rel, hint_abs, rel_tol, abs_tol,
+                    max_lps, room, counts):
     """Search a depth-2 subproblem (``Search.solve`` at depth 2 after its leaf) in one call.
 
     Parameters
@@ -904,8 +945,14 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         ``Search.max_thresholds`` (``-1``: every candidate).
     lam, ub : float
         ``lambda_c`` and the node's ``ub`` (``Frame.ub``).
-    solve_depth_one, use_hints : bool
+    solve_depth_one, use_hints, use_seeds : bool
         ``Search``'s options.
+    seed_min, record_floats : int
+        ``_search.SEED_MIN_CANDIDATES`` and ``_search.RECORD_FLOATS``: a feature's sweep
+        of at least ``seed_min`` candidates keeps its depth-1 children's records (up to
+        ``record_floats`` numbers, counted as ``Search._keep_record`` counts them), and
+        each child solved in a gap ``(a, b)`` is seeded (:func:`subset_seeds`) by the
+        record of the nearest child inside it (``L_i``, ``i <= a``; ``R_i``, ``i >= b``).
     start : int
         ``-1``: from the iterative deepening on; ``f >= 0``: the deepening is done and the
         features before position ``f`` are swept (a resumed call).
@@ -954,13 +1001,14 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
     out_l = np.empty(ENTRY_WIDTH)
     hint_f = np.empty(3, dtype=np.int64)
     hint_t = np.empty(3)
+    no_record = np.empty(0)
     if start < 0:
         # Iterative deepening: the depth-1 tree of the node, then its root split with
         # depth-1 children (Search.solve, depth >= 2).
-        status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
-                                feat_rows, 0, size, X, features, max_thresholds, lam, bound,
-                            solve_depth_one, hint_f[:0], hint_t[:0], hint_rel, hint_abs, rel_tol, abs_tol,
-                            max_lps, room, counts, out_r)
+        status = _solve_one(
+            lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, feat_rows,
+            0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:0], hint_t[:0], hint_rel,
+            hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room, counts, out_r)[0]
         if status != SWEPT:
             incumbent[0], incumbent[1] = best, bound
             return status, -1, split_lb, took
@@ -984,15 +1032,17 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                     lo_k = mid + 1
                 else:
                     hi_k = mid
-            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
-                                rows, lo_k, size, X, features, max_thresholds, lam, bound - lam,
-                                solve_depth_one, hint_f[:0], hint_t[:0], hint_rel, hint_abs, rel_tol,
-                                abs_tol, max_lps, room, counts, out_r)
+            status = _solve_one(
+                lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, rows,
+                lo_k, size, X, features, max_thresholds, lam, bound - lam, solve_depth_one, hint_f[:0],
+                hint_t[:0], hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room,
+                counts, out_r)[0]
             if status == SWEPT and out_r[1] == out_r[1]:
-                status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
-                                rows, 0, lo_k, X, features, max_thresholds, lam,
-                                    bound - lam - out_r[1], solve_depth_one, hint_f[:0], hint_t[:0],
-                                    hint_rel, hint_abs, rel_tol, abs_tol, max_lps, room, counts, out_l)
+                status = _solve_one(
+                    lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                    rows, 0, lo_k, X, features, max_thresholds, lam, bound - lam - out_r[1], solve_depth_one,
+                    hint_f[:0], hint_t[:0], hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol,
+                    max_lps, room, counts, out_l)[0]
                 if status == SWEPT and out_l[1] == out_l[1]:
                     total = lam + out_l[1] + out_r[1]
                     if total < _cutoff(bound, rel_tol, abs_tol):
@@ -1016,6 +1066,16 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         column = features[f]
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        # The sweep records of the depth-1 children solved here (Search.sweep's ``records``):
+        # where each sits in ``pool``, its length; -1: none.
+        seeding = use_seeds and m >= seed_min
+        rec_at = np.full((m if seeding else 0, 2), -1, dtype=np.int64)
+        rec_len = np.zeros((m if seeding else 0, 2), dtype=np.int64)
+        pool = np.empty(1024 if seeding else 0)
+        used_pool = 0
+        recorded = 0
+        a = 0
+        b = 0
         n_stack = 0
         n_ends = 2 if m > 1 else 1
         step = 0
@@ -1066,11 +1126,25 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
             if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
                 continue
             k = n_left[j]
+            # the nearest recorded child inside this one: R_i, i >= b (L_i, i <= a, below)
+            sub_lo, sub_hi, sub_left, sub_right = 0, 0, no_record, no_record
+            if seeding and step > n_ends:
+                i = b
+                while i < m and rec_at[i, 1] < 0:
+                    i += 1
+                if i < m:
+                    sub_lo, sub_hi = n_left[i], size
+                    at, length = rec_at[i, 1], rec_len[i, 1]
+                    sub_left, sub_right = pool[at:at + length], pool[at + length:at + 2 * length]
             n_hint = _side_hints(hints, 1, use_hints, hint_f, hint_t)
-            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
-                                rows, k, size, X, features, max_thresholds, lam, bound - lam - left_lb,
-                                solve_depth_one, hint_f[:n_hint], hint_t[:n_hint], hint_rel, hint_abs,
-                                rel_tol, abs_tol, max_lps, room, counts, out_r)
+            status, swept, rec_left, rec_right = _solve_one(
+                lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, rows, k,
+                size, X, features, max_thresholds, lam, bound - lam - left_lb, solve_depth_one,
+                hint_f[:n_hint], hint_t[:n_hint], hint_rel, hint_abs, sub_lo, sub_hi, sub_left, sub_right,
+                rel_tol, abs_tol, max_lps, room, counts, out_r)
+            if seeding and swept and recorded < record_floats:
+                pool, used_pool = _keep(pool, used_pool, rec_at, rec_len, j, 1, rec_left, rec_right)
+                recorded += counts[C_RECORD]
             if status != SWEPT:
                 incumbent[0], incumbent[1] = best, bound
                 return status, f, split_lb, took
@@ -1079,11 +1153,24 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                 hints[2], hints[3] = out_r[2], out_r[3]
             if out_r[1] != out_r[1]:
                 continue
+            sub_lo, sub_hi, sub_left, sub_right = 0, 0, no_record, no_record
+            if seeding and step > n_ends:
+                i = a
+                while i >= 0 and rec_at[i, 0] < 0:
+                    i -= 1
+                if i >= 0:
+                    sub_lo, sub_hi = 0, n_left[i]
+                    at, length = rec_at[i, 0], rec_len[i, 0]
+                    sub_left, sub_right = pool[at:at + length], pool[at + length:at + 2 * length]
             n_hint = _side_hints(hints, 0, use_hints, hint_f, hint_t)
-            status = _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
-                                rows, 0, k, X, features, max_thresholds, lam, bound - lam - out_r[1],
-                                solve_depth_one, hint_f[:n_hint], hint_t[:n_hint], hint_rel, hint_abs,
-                                rel_tol, abs_tol, max_lps, room, counts, out_l)
+            status, swept, rec_left, rec_right = _solve_one(
+                lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, rows, 0,
+                k, X, features, max_thresholds, lam, bound - lam - out_r[1], solve_depth_one, hint_f[:n_hint],
+                hint_t[:n_hint], hint_rel, hint_abs, sub_lo, sub_hi, sub_left, sub_right, rel_tol, abs_tol,
+                max_lps, room, counts, out_l)
+            if seeding and swept and recorded < record_floats:
+                pool, used_pool = _keep(pool, used_pool, rec_at, rec_len, j, 0, rec_left, rec_right)
+                recorded += counts[C_RECORD]
             if status != SWEPT:
                 incumbent[0], incumbent[1] = best, bound
                 return status, f, split_lb, took

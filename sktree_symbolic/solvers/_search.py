@@ -65,14 +65,23 @@ every depth-1 subproblem below the root runs in one compiled call
 (:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`: the sweeps below,
 transcribed), and the leaf costs live in a compiled table with exact set keys
 (:class:`~sktree_symbolic.solvers._kernels.LeafTable`) that :class:`LeafCache`
-reads and fills too. The same tree as the Python sweeps (``compiled=False``).
+reads and fills too. Every depth-2 subproblem (the root's iterative deepening
+excepted) runs in compiled calls as well
+(:func:`~sktree_symbolic.solvers._kernels.depth_two_sweep`: its deepening, its
+sweeps and its depth-1 children, the hints and the seeds of this sweep's own
+records), with the depth-1 subproblems' entries in a compiled table
+(:attr:`Search.memo1`) that :meth:`Search.solve` reads and fills too. The same
+tree as the Python sweeps (``compiled=False``).
 
 Time
 ----
 The search reads one :class:`~sktree_symbolic._problem.Deadline` (the fit's
 wall clock). Every subproblem and every leaf LP that is not cached first
 checks it and raises :class:`SearchTimeout` once it has passed, so a search
-returns within one leaf LP of the deadline; what the root frame found so far
+returns within one leaf LP of the deadline (within :data:`KERNEL_LP_BUDGET` leaf
+LPs where compiled code runs: it cannot read the clock, so each compiled call
+stops after that many LPs, the clock is read, and the next call resumes); what
+the root frame found so far
 is kept in :attr:`Search.root_best`. Building the returned tree
 (:func:`build_tree`) reads the cached leaf costs and re-solves only evicted
 ones, without the deadline.
@@ -124,8 +133,10 @@ the rounding of its sums, far below the search's tolerance :data:`REL_TOL`."""
 KERNEL_LP_BUDGET = 1024
 """Leaf LPs a compiled depth-1 sweep (:mod:`~sktree_symbolic.solvers._kernels`) may solve
 under a deadline before it hands its subproblem back to the Python sweeps, which read
-the clock before every LP: the kernel cannot read it, so a search runs at most this many
-leaf LPs past its deadline (the kernel's models, by ``_leaf.leaf_lp_engine``'s size rule,
+the clock before every LP, and a compiled depth-2 call before it returns for the clock
+to be read (:meth:`Search._compiled_depth_two`, which then resumes it): the kernels
+cannot read it, so a search runs at most this many leaf LPs past its deadline (the
+kernel's models, by ``_leaf.leaf_lp_engine``'s size rule,
 have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis functions,
 so that each of these LPs prices no more than 64 000 entries per iteration)."""
 
@@ -687,6 +698,11 @@ class Search:
         (:func:`~sktree_symbolic.solvers._kernels.depth_one_sweep`, the same
         sweeps in the same order) where the leaf LP is the compiled kernel's;
         ``False``: always the Python sweeps. The same tree either way.
+    depth_two : bool, default=True
+        With ``compiled``, search every depth-2 subproblem in compiled calls too
+        (:func:`~sktree_symbolic.solvers._kernels.depth_two_sweep`: its deepening, its
+        sweeps, its depth-1 children; the root's deepening stays here). ``False``: the
+        depth-1 subproblems only (the engine before it). The same tree either way.
     hints : bool, default=True
         Bound every depth-1 child of a sweep (not the root) from above by the cost on
         it of the last depth-1 child's split on each side (:meth:`solve`'s ``hint``:
@@ -713,7 +729,8 @@ class Search:
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
-                 solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True):
+                 solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True,
+                 depth_two=True):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -766,6 +783,8 @@ class Search:
         # the memo's depth-1 entries, so both sides see every entry.
         self.memo1 = None
         self._memo1_dropped = 0
+        self.depth_two = depth_two
+        self.n_depth_two = 0  # compiled calls of depth_two_sweep
         if compiled and self.leaves.table is not None:
             from . import _kernels
 
@@ -1089,7 +1108,8 @@ class Search:
         """Whether depth-2 subproblems can run in :func:`~._kernels.depth_two_sweep`: their
         children's sweeps could run in :func:`~._kernels.depth_one_sweep`
         (:meth:`_kernel_ready`), and the depth-1 entries live in :attr:`memo1`."""
-        return self.memo1 is not None and bool(self.splittable) and self._kernel_ready()
+        return (self.depth_two and self.memo1 is not None and bool(self.splittable)
+                and self._kernel_ready())
 
     def _tree_of(self, code):
         """The search tree of :func:`~._kernels.depth_two_sweep`'s ``tree`` array."""
@@ -1157,12 +1177,14 @@ class Search:
                          out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                          out.has_upper, out.has_lower)
             incumbent = np.array([frame.best, frame.bound])
-            counts = np.zeros(7, dtype=np.int64)
+            counts = np.zeros(8, dtype=np.int64)
+            self.n_depth_two += 1
             status, resume, split_lb, took = _kernels.depth_two_sweep(
                 lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
                 self._mask_buf, self._member, mask, self._order_array, self.X, self._features,
                 -1 if self.max_thresholds is None else int(self.max_thresholds), self.split_penalty,
-                frame.ub, self.solve_depth_one, self.use_hints, start, incumbent, code, hints,
+                frame.ub, self.solve_depth_one, self.use_hints, self.use_seeds, SEED_MIN_CANDIDATES,
+                RECORD_FLOATS, start, incumbent, code, hints,
                 HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts)
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
@@ -1632,8 +1654,10 @@ def evaluate_start(start, leaves, split_penalty):
 
 def load_kernels():
     """Load the search's compiled kernels (:mod:`._kernels`) in this process: a
-    depth-2 search of four samples, whose depth-1 subproblems run
-    :func:`._kernels.depth_one_sweep`, and one :func:`._kernels.subset_seeds`
+    depth-2 search of four samples (:func:`._kernels.depth_two_sweep`, whose depth-1
+    subproblems run :func:`._kernels.depth_one_sweep`; numba compiles a function whole,
+    so every branch of it is loaded), and one
+    :func:`._kernels.subset_seeds`
     (:func:`sktree_symbolic.solvers.load_kernels` calls it before a fit's time limit
     starts)."""
     from .._leaf import LeafProblem
@@ -1656,3 +1680,7 @@ def load_kernels():
     # A table grows (rehashes) only past TABLE_INITIAL_SLOTS entries: load its rehash here.
     table = _kernels.LeafTable(4, 4 * _kernels.TABLE_INITIAL_SLOTS)
     table.reserve(_kernels.TABLE_INITIAL_SLOTS)
+    memo1 = _kernels.SubproblemTable(4, 4 * _kernels.TABLE_INITIAL_SLOTS)
+    memo1.reserve(_kernels.TABLE_INITIAL_SLOTS)
+    # The depth-1 bounds of a timed-out depth-2 root (Search._side_bounds).
+    search._side_bounds(layout[0][:4], layout[2][:1], 1)

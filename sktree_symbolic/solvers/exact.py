@@ -174,7 +174,7 @@ def check_depth(problem):
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
           dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK,
-          compiled=True, hints=True, seeds=True):
+          compiled=True, hints=True, seeds=True, depth_two=True):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -233,6 +233,11 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         Depth-1 subproblems in compiled code where the leaf LP is the compiled
         kernel's (``Search``'s option of that name); ``False``: the Python
         sweeps (benchmarks/exact_scaling.py compares the two). The same tree.
+    depth_two : bool, default=True
+        With ``compiled``, every depth-2 subproblem in compiled calls as well
+        (``Search``'s option of that name); ``False``: depth-1 ones only, the
+        engine before it (benchmarks/exact_scaling.py ``--methods depth-one``).
+        The same tree.
     hints, seeds : bool, default=True
         Depth-1 subproblems prune against the cost of a neighbouring set's split
         (``hints``) and bound their leaves from a subset's sweep (``seeds``), the
@@ -269,7 +274,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                     progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
                     cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled, hints=hints,
-                    seeds=seeds,
+                    seeds=seeds, depth_two=depth_two,
                     solve_depth_one=(
                         depth >= SOLVE_DEPTH_ONE_FROM[0]
                         and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
