@@ -1007,8 +1007,8 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         # depth-1 children (Search.solve, depth >= 2).
         status = _solve_one(
             lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, feat_rows,
-            0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:0], hint_t[:0], hint_rel,
-            hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room, counts, out_r)[0]
+            0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:0], hint_t[:0],
+            hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room, counts, out_r)[0]
         if status != SWEPT:
             incumbent[0], incumbent[1] = best, bound
             return status, -1, split_lb, took
