@@ -244,23 +244,25 @@ def test_depth_three_bounds_keep_the_enumerated_optimum(seed):
     # Every subproblem the search certified, not only the root: a bound too strong for a
     # depth-1 child shows here even where the root's optimum does not depend on it.
     checked = 0
-    for (key, depth), sub in search.memo.data.items():
+    for (key, depth), sub in search.memo_items():
         if depth == 1 and sub.cost is not None:
             sub_mask = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:n].astype(bool)
             assert sub.cost == pytest.approx(_enumerate(tp.X, cost, sub_mask, 1, tp.split_penalty),
                                              rel=1e-7, abs=1e-9)
             checked += 1
     assert checked > 20
-    # The records' memory cap (RECORD_FLOATS): one record per depth-2 sweep, the same optimum.
+    # The records' memory cap (RECORD_FLOATS): one record per depth-2 sweep, the same optimum
+    # (the Python depth-2 sweeps', which keep them for their subsets' sweeps too).
     saved = _search.RECORD_FLOATS
     _search.RECORD_FLOATS = 1
     try:
-        capped = Search(tp.X, tp.leaf_problem(), tp.split_penalty, solve_depth_one=True)
+        capped = Search(tp.X, tp.leaf_problem(), tp.split_penalty, solve_depth_one=True, depth_two=False)
         with _seeds_on_small_sweeps():
             capped_entry = capped.solve(mask, 3, np.inf, is_root=True)
     finally:
         _search.RECORD_FLOATS = saved
     assert capped_entry.cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
+    assert capped.sweeps
     for sweep in capped.sweeps:
         assert sum(r is not None for side in sweep[4] for r in side) <= 1
 

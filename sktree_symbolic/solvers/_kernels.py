@@ -367,6 +367,8 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
         j = np.searchsorted(n_left, lo_k)
         if j >= n_left.shape[0] or n_left[j] != lo_k:
             continue
+        if max_lps >= 0 and n_lps + 2 > max_lps:
+            return STOPPED, best, best_feature, best_j, split_lb, n_lps, iterations, n_hits, n_hinted
         ok, lps, hits, it = _split_costs(rows, lo_k, costs, lp_arrays, cost_arrays, zero_tol, table,
                                          mask_buf)
         n_lps += lps
