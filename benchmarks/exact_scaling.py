@@ -42,7 +42,9 @@ python`` runs the exact search a second time with the Python depth-1 sweeps
 (``exact.solve(compiled=False)``), for the compiled core's speed-up in the same
 run; ``plain`` a second time without the hinted and the seeded depth-1 bounds
 (``exact.solve(hints=False, seeds=False)``), for what they save in leaf LPs and CPU
-time.
+time; ``depth-one`` a second time with the compiled depth-1 sweeps only, the Python
+recursion above them (``exact.solve(depth_two=False)``, the engine before the compiled
+depth-2 sweep), for what that sweep saves in the same run.
 
 Usage::
 
@@ -162,10 +164,10 @@ def on_highs(run, *args, **kwargs):
             os.environ[LEAF_LP_ENV] = saved
 
 
-def run_exact(cell, X, y, time_limit, compiled=True, bounds=True):
+def run_exact(cell, X, y, time_limit, compiled=True, bounds=True, depth_two=True):
     start, cpu = time.perf_counter(), time.process_time()
     problem = tree_problem(cell, X, y, time_limit)
-    _, report = exact.solve(problem, compiled=compiled, hints=bounds, seeds=bounds)
+    _, report = exact.solve(problem, compiled=compiled, hints=bounds, seeds=bounds, depth_two=depth_two)
     elapsed = time.perf_counter() - start
     scale = problem.scaling.objective_to_user
     return dict(time=elapsed, cpu=time.process_time() - cpu, objective=scale(report.objective),
@@ -228,6 +230,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
             row["python"] = run_exact(cell, X, y, time_limit, compiled=False)
         if "plain" in methods:
             row["plain"] = run_exact(cell, X, y, time_limit, bounds=False)
+        if "depth-one" in methods:
+            row["depth-one"] = run_exact(cell, X, y, time_limit, depth_two=False)
         if "highs" in methods:
             row["highs"] = on_highs(run_exact, cell, X, y, time_limit)
         if "greedy" in methods:
@@ -244,6 +248,8 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
               + (f"  python sweeps {row['python']['time']:7.3f} s" if "python" in row else "")
               + (f"  plain: cpu {row['plain']['cpu']:7.3f} s LPs {row['plain']['leaf_lps']}"
                  f" proven {row['plain']['proven']}" if "plain" in row else "")
+              + (f"  depth-one: cpu {row['depth-one']['cpu']:7.3f} s LPs {row['depth-one']['leaf_lps']}"
+                 f" proven {row['depth-one']['proven']}" if "depth-one" in row else "")
               + (f"  HiGHS leaf LPs: cpu {row['highs']['cpu']:7.3f} s LPs {row['highs']['leaf_lps']}"
                  f" proven {row['highs']['proven']}" if "highs" in row else "")
               + (f"  greedy {row['greedy']['time']:7.3f} s cpu {row['greedy']['cpu']:6.3f} s"
@@ -289,6 +295,21 @@ def summarise(rows):
                    plain_same_objective=all(abs(r["plain"]["objective"] - r["exact"]["objective"])
                                               <= 1e-9 * r["exact"]["objective"] for r in nh
                                               if r["plain"]["proven"] and r["exact"]["proven"]))
+    d1 = [r for r in rows if "depth-one" in r and "exact" in r]
+    if d1:
+        cpu_ratio = np.array([r["exact"]["cpu"] / r["depth-one"]["cpu"] for r in d1])
+        out.update(depth_one_cpu_median=float(np.median([r["depth-one"]["cpu"] for r in d1])),
+                   depth_one_cpu_worst=float(np.max([r["depth-one"]["cpu"] for r in d1])),
+                   depth_one_lps_median=float(np.median([r["depth-one"]["leaf_lps"] for r in d1])),
+                   depth_one_lps_worst=float(np.max([r["depth-one"]["leaf_lps"] for r in d1])),
+                   depth_one_certified=sum(r["depth-one"]["proven"] for r in d1),
+                   exact_over_depth_one_cpu_median=float(np.median(cpu_ratio)),
+                   exact_over_depth_one_cpu_worst=float(cpu_ratio.max()),
+                   exact_lps_median=float(np.median([r["exact"]["leaf_lps"] for r in d1])),
+                   exact_lps_worst=float(np.max([r["exact"]["leaf_lps"] for r in d1])),
+                   depth_one_same_objective=all(abs(r["depth-one"]["objective"] - r["exact"]["objective"])
+                                                <= 1e-9 * r["exact"]["objective"] for r in d1
+                                                if r["depth-one"]["proven"] and r["exact"]["proven"]))
     hi = [r for r in rows if "highs" in r and "exact" in r]
     if hi:
         # the same search, leaf LPs on HiGHS: CPU per leaf LP (a timed-out pair stops at different LPs)
@@ -362,6 +383,32 @@ def markdown_table(results):
     return "\n".join(lines)
 
 
+def depth_two_table(results):
+    """The compiled depth-2 sweep against the depth-1 engine (``--methods exact depth-one``)."""
+    lines = ["| cell | problems | CPU median / worst (s), depth-1 engine | CPU median / worst (s), "
+             "depth-2 sweep | CPU ratio per problem (median, worst) | leaf LPs median / worst, depth-1 "
+             "engine | leaf LPs median / worst, depth-2 sweep | certified | same objectives | load |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for res in results:
+        s, cell = res["summary"], res["cell"]
+        if "depth_one_cpu_median" not in s:
+            continue
+
+        def f(key, spec=".3g", s=s):
+            return format(s[key], spec) if key in s else "-"
+        cells = [cell["name"], str(res["problems"]),
+                 f"{f('depth_one_cpu_median')} / {f('depth_one_cpu_worst')}",
+                 f"{f('exact_cpu_median')} / {f('exact_cpu_worst')}",
+                 f"{f('exact_over_depth_one_cpu_median', '.2f')}, "
+                 f"{f('exact_over_depth_one_cpu_worst', '.2f')}",
+                 f"{f('depth_one_lps_median', '.0f')} / {f('depth_one_lps_worst', '.0f')}",
+                 f"{f('exact_lps_median', '.0f')} / {f('exact_lps_worst', '.0f')}",
+                 f"{s.get('certified', '-')}/{s.get('n', '-')} ({s.get('depth_one_certified', '-')})",
+                 str(s.get("depth_one_same_objective", "-")), f"{res['load_before']}-{res['load_after']}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cells", nargs="+", default=None, choices=[c.name for c in CELLS],
@@ -372,9 +419,12 @@ def main(argv=None):
     parser.add_argument("--streed-time-limit", type=float, default=None,
                         help="seconds per STreeD fit (default: --time-limit)")
     parser.add_argument("--methods", nargs="+", default=["exact", "greedy", "streed"],
-                        choices=["exact", "python", "plain", "highs", "greedy", "greedy-highs", "streed"],
+                        choices=["exact", "python", "plain", "depth-one", "highs", "greedy", "greedy-highs",
+                                 "streed"],
                         help="'python': the exact search again with the Python depth-1 sweeps; "
                              "'plain': again without the hinted and seeded depth-1 bounds; "
+                             "'depth-one': again with the compiled depth-1 sweeps only (no "
+                             "compiled depth-2 sweep); "
                              "'highs' / 'greedy-highs': the exact search / greedy again with every "
                              "leaf LP on HiGHS (the engine before the size rule, for cells above "
                              "1000 samples)")
@@ -390,6 +440,7 @@ def main(argv=None):
                 saved = json.load(fh)
             print(f"# {path}: {saved['info'].get('command')}, {saved['info'].get('date')}")
             print(markdown_table(saved["results"]))
+            print(depth_two_table(saved["results"]))
         return
     names = args.cells or (list(SMALL) if args.quick else [c.name for c in CELLS])
     time_limit = 30.0 if args.quick and args.time_limit == 120.0 else args.time_limit
@@ -406,6 +457,8 @@ def main(argv=None):
     print_table(results)
     if args.markdown:
         print(markdown_table(results))
+        if "depth-one" in args.methods:
+            print(depth_two_table(results))
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(dict(info=info, results=results), fh, indent=1)

@@ -47,9 +47,20 @@ def _problem(seed, deadline=None):
     return problem if deadline is None else replace(problem, deadline=deadline)
 
 
+@pytest.fixture
+def _clock_every_few_lps(monkeypatch):
+    """Compiled calls read no clock: each solves at most ``KERNEL_LP_BUDGET`` leaf LPs,
+    then returns for the clock to be read. A budget of 8 keeps the readings as frequent
+    as the Python recursion's (a reading per leaf LP), so that a search of these problems
+    stops at these numbers of readings, as it did before the compiled depth-2 sweep."""
+    from sktree_symbolic.solvers import _search
+
+    monkeypatch.setattr(_search, "KERNEL_LP_BUDGET", 8)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 @pytest.mark.parametrize("checks", [1, 20, 200])
-def test_a_timed_out_exact_fit_is_never_worse_than_greedy(seed, checks):
+def test_a_timed_out_exact_fit_is_never_worse_than_greedy(seed, checks, _clock_every_few_lps):
     _, greedy = get_solver("greedy").solve(_problem(seed))
     _, optimum = exact_solver.solve(_problem(seed))
     assert optimum.is_optimal and optimum.objective <= greedy.objective + 1e-12

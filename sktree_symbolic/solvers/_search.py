@@ -1528,13 +1528,18 @@ class Search:
             d_left = np.minimum(depth, np.maximum(u_left - 1, 0))
             d_right = np.minimum(depth, np.maximum(u_right - 1, 0))
         left, right = np.zeros(m), np.zeros(m)
-        if depth == 1 and self.memo1 is not None:  # the depth-1 entries live there
+        in_memo1 = None
+        if self.memo1 is not None and (np.any(d_left == 1) or np.any(d_right == 1)):
+            # the depth-1 entries live there (memo1)
             from . import _kernels
 
             keys, values, used, _, buf = self.memo1.arrays
+            left1, right1 = np.zeros(m), np.zeros(m)
             _kernels.entry_side_bounds(keys, values, used, buf, rows.astype(np.int64),
-                                       n_left.astype(np.int64), left, right)
-            return left, right
+                                       n_left.astype(np.int64), left1, right1)
+            in_memo1 = (left1, right1)
+            if np.all(d_left == 1) and np.all(d_right == 1):
+                return in_memo1
         get = self.memo.data.get  # a read: it does not reorder the LRU
         block = max(1, 4_000_000 // max(self.n, 1))
         for lo in range(0, m, block):
@@ -1546,8 +1551,10 @@ class Search:
                 left[lo + i] = 0.0 if entry is None else entry.lb
                 entry = get((right_keys[i].tobytes(), int(d_right[lo + i])))
                 right[lo + i] = 0.0 if entry is None else entry.lb
+        if in_memo1 is not None:
+            left = np.where(d_left == 1, in_memo1[0], left)
+            right = np.where(d_right == 1, in_memo1[1], right)
         return left, right
-
 
 def _keep_record(records, side, j, record):
     """Keep a depth-1 child's sweep record in a depth-2 sweep's ``records`` (``None``: not
