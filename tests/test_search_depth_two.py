@@ -74,11 +74,12 @@ def test_depth_two_same_tree_as_python_and_the_enumerated_optimum(problem, hints
                                    solve_depth_one=bool(hints), **kw)
                 for name, kw in ENGINES.items()}
     cost, leaves, _, search = runs["depth-two"]
-    assert search._depth_two_ready() and search.n_depth_two > 0
+    mask = np.ones(tp.n_samples, dtype=bool)
+    if _search.usable_depth(tp.X, 2) == 2 and search.leaf_cost(mask) > tp.split_penalty:
+        assert search._depth_two_ready() and search.n_depth_two > 0  # the root's sweeps ran in it
     for name in ("depth-one", "python"):
         assert runs[name][1] == leaves, name
         assert runs[name][0] == pytest.approx(cost, rel=1e-9, abs=1e-12), name
-    mask = np.ones(tp.n_samples, dtype=bool)
     ref = _enumerate(tp.X, _leaf_costs(tp), mask, 2, tp.split_penalty, k)
     assert cost == pytest.approx(ref, rel=1e-7, abs=1e-9)
 
