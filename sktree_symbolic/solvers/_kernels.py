@@ -12,6 +12,17 @@ so it returns the tree the Python sweeps return; what it saves is the Python
 work around each leaf LP (the subproblem cache, the masks and their keys),
 which was most of the search's time on small leaves.
 
+:func:`depth_two_sweep` does the same one level up: a whole depth-2 subproblem
+(its iterative deepening, every feature's thresholds in bisection order, each
+gap discarded by ``lambda_c + T(L_a, 1) + T(R_b, 1)``, since a depth-1
+subtree's optimum is monotone in its sample set too), each child a depth-1
+subproblem searched by :func:`depth_one_sweep` called from compiled code, with
+the hints of ``Search._hint`` and the seeds of its own sweep's records; the
+depth-1 subproblems' entries live in a :class:`SubproblemTable` shared with
+``Search.solve``. It cannot read the clock: under a deadline each call stops
+after a budget of leaf LPs (:data:`STOPPED`) and is resumed by the caller,
+which reads the clock in between (``_search.KERNEL_LP_BUDGET``).
+
 Without numba the functions are plain Python and ``_search`` does not call
 them (:data:`AVAILABLE`).
 """
