@@ -54,3 +54,22 @@ def test_reserve_makes_room_for_a_sweeps_entries_before_it_runs():
         _kernels.table_put_mask(keys, values, used, state, buf, mask, float(i))
     assert table.slots == slots and table.dropped == 0
     assert [table.get(mask) for mask in masks[:3000]] == [float(i) for i in range(3000)]
+
+
+def test_the_subproblem_table_keeps_whole_entries_as_it_grows_and_clears():
+    # _kernels.SubproblemTable (Search.memo1): the same growth and clearing, four numbers an entry.
+    masks = _masks(6000, seed=3)
+    table = _kernels.SubproblemTable(100, 2 ** 13)
+    entry = lambda i: [float(i), np.nan if i % 3 else float(i), float(i % 2) - 1.0, 0.5 * i]  # noqa: E731
+    for i, mask in enumerate(masks[:4000]):
+        table.put(mask, entry(i))
+    assert table.slots == 2 ** 13 and table.dropped == 0
+    for i in (0, 1, 2, 3999):
+        np.testing.assert_array_equal(table.get(masks[i]), entry(i))
+    stored = dict((m.tobytes(), v) for m, v in table.entries())
+    assert len(stored) == 4000
+    np.testing.assert_array_equal(stored[masks[7].tobytes()], entry(7))
+    for i, mask in enumerate(masks[4000:4200], start=4000):  # past half of the capacity: cleared
+        table.put(mask, entry(i))
+    assert table.dropped == 4096 and table.get(masks[0]) is None
+    np.testing.assert_array_equal(table.get(masks[4199]), entry(4199))
