@@ -191,8 +191,10 @@ def test_time_limited_solve_returns_best_tree_with_warning():
 
 
 def test_time_limit_is_honoured():
-    X, y = _data(n=60, n_features=3, seed=11)
-    model = SymbolicTreeRegressor(max_depth=2, basis="cubic", time_limit=1.0, method="milp")
+    # Far from certified in 1 s: the exact search alone takes more than 20 s of CPU here
+    # (the MILP plan's exact seed certified the former 60-sample depth-2 problem in its share).
+    X, y = _data(n=150, n_features=3, seed=11)
+    model = SymbolicTreeRegressor(max_depth=3, basis="cubic", time_limit=1.0, method="milp")
     with PastTheDeadline(1.0) as clock, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X, y)
