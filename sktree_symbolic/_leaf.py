@@ -58,6 +58,8 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
+from collections import OrderedDict
 
 import highspy
 import numpy as np
@@ -310,6 +312,37 @@ def uses_interior_point(n_rows, n_basis, n_changed=None):
     if n_rows * n_basis ** 2 < IPM_MIN_WORK:
         return False
     return n_changed is None or n_changed >= IPM_MIN_CHANGED * n_rows
+
+
+SOLUTION_MEMORY_BYTES = 32e6
+"""Memory for the coefficients of recent leaf LPs of a wide problem
+(:meth:`LeafProblem.known_solution`): about 1000 sets at 10^4 samples and 231 basis
+functions, at most :data:`SOLUTION_MEMORY_SETS`."""
+
+SOLUTION_MEMORY_SETS = 1024
+
+
+class _Solutions:
+    """The ``(cost, coef)`` of recently solved sample sets (least recently solved forgotten)."""
+
+    def __init__(self, n_samples, n_coef):
+        per_set = (n_samples + 7) // 8 + 8 * n_coef + 100
+        self.maxsize = int(max(16, min(SOLUTION_MEMORY_SETS, SOLUTION_MEMORY_BYTES // per_set)))
+        self.data = OrderedDict()
+        self.lock = threading.Lock()  # copies of a model solve in several threads
+
+    def put(self, mask, cost, coef):
+        key = np.packbits(mask).tobytes()
+        with self.lock:
+            self.data[key] = (float(cost), np.array(coef, dtype=np.float64))
+            self.data.move_to_end(key)
+            while len(self.data) > self.maxsize:
+                self.data.popitem(last=False)
+
+    def get(self, mask):
+        with self.lock:
+            found = self.data.get(np.packbits(mask).tobytes())
+        return None if found is None else (found[0], found[1].copy())
 
 
 _SOLVED = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kUnbounded,
@@ -622,6 +655,10 @@ class LeafProblem:
             self._cost_tail = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
                 self.coef_penalty, self.output_weight, self.phi_scale, self.y_scale))
         model = _CompiledOutputLP if self.engine == "compiled" else _OutputLP
+        # Coefficients of recent solves of a wide problem, shared with every copy (see
+        # known_solution): the polish need not solve its leaves' LPs once more.
+        self._solutions = (_Solutions(Phi.shape[0], K * n_out)
+                           if self.engine == "highs" and uses_interior_point(Phi.shape[0], K) else None)
         self._lps = [
             model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
                   self.lp_scale * self.coef_penalty, bounds[o], bound_Phi,
@@ -646,8 +683,46 @@ class LeafProblem:
         a sample outside ``rows``.
         """
         if rows is None:
-            return LeafProblem(*self._args, rows=self.rows, engine=self.engine)
-        return LeafProblem(*self._args, rows=rows)  # its own engine, for its size
+            copy = LeafProblem(*self._args, rows=self.rows, engine=self.engine)
+        else:
+            copy = LeafProblem(*self._args, rows=rows)  # its own engine, for its size
+        if copy._solutions is not None and self._solutions is not None:
+            copy._solutions = self._solutions  # the same LP: one memory (known_solution)
+        return copy
+
+    def known_solution(self, samples):
+        """``(cost, coef)`` of the last :meth:`solve` of this leaf LP (or of a :meth:`copy`) on
+        the set ``samples``, or ``None`` if it is not remembered.
+
+        Wide problems only (HiGHS models of the interior point's size,
+        :func:`uses_interior_point`, on all training samples), where one LP costs a
+        second or more: the last :data:`SOLUTION_MEMORY_BYTES` worth of solves are kept,
+        so that a solver can hand its final leaves' coefficients to the polish
+        (:func:`~sktree_symbolic._polish.polish`) instead of their LPs being solved again.
+        """
+        if self._solutions is None:
+            return None
+        mask = np.zeros(self.Phi.shape[0], dtype=bool)
+        mask[samples] = True
+        return self._solutions.get(mask)
+
+    def satisfies_bounds(self, coef, atol=1e-9):
+        """Whether ``coef`` (n_outputs, n_basis) is feasible for this leaf LP: within the
+        coefficient bounds and, on every training sample and constraint point, within
+        the prediction bounds (to ``atol`` relative, as the lazily added bound columns)."""
+        coef = np.asarray(coef, dtype=np.float64).reshape(self.n_outputs, self.Phi.shape[1])
+        if np.any(coef < self.coef_lower - atol * np.maximum(1.0, np.abs(self.coef_lower))):
+            return False
+        if np.any(coef > self.coef_upper + atol * np.maximum(1.0, np.abs(self.coef_upper))):
+            return False
+        for o, lp in enumerate(self._lps):
+            if lp.prediction_bounds is None:
+                continue
+            lo, hi = lp.prediction_bounds
+            pred = lp.bound_Phi @ coef[o]
+            if np.any(pred > hi + atol * max(1.0, abs(hi))) or np.any(pred < lo - atol * max(1.0, abs(lo))):
+                return False
+        return True
 
     def other_engine(self):
         """The same leaf LP on the other solver (HiGHS or the compiled kernel), or ``None``
@@ -750,7 +825,10 @@ class LeafProblem:
             cost = self._simplex.leaf_cost(*self._cost_args, np.flatnonzero(mask), coef,
                                            *self._cost_tail, COEF_ZERO_TOL)
             return cost, coef
-        return self.cost(mask, coef), coef
+        cost = self.cost(mask, coef)
+        if self._solutions is not None:
+            self._solutions.put(mask, cost, coef)
+        return cost, coef
 
     def solve_cost(self, mask):
         """The cost of :meth:`solve` for the boolean sample mask ``mask`` (no coefficients).

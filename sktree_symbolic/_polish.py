@@ -30,6 +30,11 @@ def polish(root, leaf_problem, scaling, X, w, n_outputs):
     leaf_costs = 0.0
     second = None
     for leaf in leaves_of(root):
+        reused = _solver_coefficients(leaf, leaf_problem)
+        if reused is not None:
+            leaf_costs += reused[0]
+            leaf.coef = scaling.coef_to_user(reused[1])
+            continue
         if leaf_problem.wants_own_rows(len(leaf.samples)):
             own = LeafProblem(*leaf_problem._args, rows=np.sort(leaf.samples), engine="highs")
             cost, coef = own.solve(leaf.samples)
@@ -58,6 +63,32 @@ def polish(root, leaf_problem, scaling, X, w, n_outputs):
                 "does not reproduce the solver's assignment; please report this."
             )
     return tree, leaf_costs
+
+
+def _solver_coefficients(leaf, leaf_problem):
+    """``(cost, coef)`` of the solver's own coefficients of ``leaf`` (scaled units), or
+    ``None`` to solve its LP here.
+
+    A solver may hand over the coefficients of the leaf LP it solved on the leaf's
+    samples (``leaf.coef`` with ``leaf.cost``; the greedy fit does on wide problems,
+    :func:`~sktree_symbolic.solvers.greedy._known_coefficients`): they are kept when they
+    are feasible for ``leaf_problem`` (coefficient and prediction bounds) and their exact
+    cost on the leaf's samples is at most the solver's leaf cost (to the tolerance of the
+    re-solve's check below), which makes them an optimum of this leaf LP as much as a
+    re-solve's.
+    """
+    if leaf.coef is None or leaf.cost is None:
+        return None
+    coef = np.asarray(leaf.coef, dtype=np.float64)
+    if coef.size != leaf_problem.n_outputs * leaf_problem.Phi.shape[1]:
+        return None
+    coef = coef.reshape(leaf_problem.n_outputs, leaf_problem.Phi.shape[1])
+    if not leaf_problem.satisfies_bounds(coef):
+        return None
+    cost = leaf_problem.cost(np.sort(np.asarray(leaf.samples, dtype=np.intp)), coef)
+    if cost > leaf.cost * (1 + 1e-9) + 1e-15:
+        return None
+    return cost, coef
 
 
 def check_objective(report, polished, scaling):

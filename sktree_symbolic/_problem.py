@@ -360,8 +360,8 @@ def unscale_tree(node, X_user):
     (unit length in the user's units), summed as the routing rule sums it
     (:meth:`~sktree_symbolic._tree.Split.project`); an oblique split with one
     nonzero weight becomes the axis split on that feature (its children
-    swapped when the weight is negative). Leaves keep their samples;
-    coefficients are not touched (the polish solves them).
+    swapped when the weight is negative). Leaves keep their samples, costs and
+    (scaled) coefficients, which the polish checks and maps to the user's units.
 
     Raises
     ------
@@ -369,7 +369,8 @@ def unscale_tree(node, X_user):
         If a split's two sides overlap in the user's units.
     """
     if isinstance(node, Leaf):
-        return Leaf(samples=node.samples, cost=node.cost)  # the polish compares with it
+        # the polish compares with the cost, and takes the solver's leaf-LP coefficients
+        return Leaf(samples=node.samples, cost=node.cost, coef=node.coef)
     left, right = node.left, node.right
     feature, normal = node.feature, None
     if node.is_oblique:

@@ -1148,6 +1148,20 @@ def greedy_tree(leaves, X, split_penalty, max_depth, max_thresholds, deadline, s
     return tree_cost(root, search.split_penalty), root
 
 
+def _known_coefficients(root, leaf_problem):
+    """Give each leaf of ``root`` the coefficients of its own leaf LP's solve, where
+    ``leaf_problem`` remembers them (:meth:`~sktree_symbolic._leaf.LeafProblem.known_solution`:
+    wide problems) at the leaf's cost: the polish then takes them instead of solving the
+    leaf LP once more (at 10^4 x 231, four leaf LPs of a depth-2 tree, about a tenth of the
+    fit). The leaf LP's optimum either way; no leaf without a remembered solve changes."""
+    for leaf in leaves_of(root):
+        if leaf.coef is not None or leaf.cost is None:
+            continue
+        known = leaf_problem.known_solution(leaf.samples)
+        if known is not None and not improves(leaf.cost, known[0]) and not improves(known[0], leaf.cost):
+            leaf.coef = known[1]
+
+
 def _root_leaf(search):
     """The root leaf, solved whatever the deadline, so that a tree exists."""
     return Leaf(samples=np.arange(search.n),
@@ -1314,6 +1328,8 @@ def solve(problem, *, start=None, polish=True, complete="auto", cache_size=DEFAU
         if bound is not None:
             bound = min(bound, start_cost)
         root = start
+    else:
+        _known_coefficients(root, search.leaves.leaf_problem)
     report = SolveReport(
         solver="greedy",
         status="time_limit" if stopped else ("optimal" if proven else "heuristic"),
