@@ -659,13 +659,28 @@ class LeafProblem:
         # known_solution): the polish need not solve its leaves' LPs once more.
         self._solutions = (_Solutions(Phi.shape[0], K * n_out)
                            if self.engine == "highs" and uses_interior_point(Phi.shape[0], K) else None)
-        self._lps = [
-            model(lp_Phi, lp_Y[:, o], self.output_weight[o], (lower[o], upper[o]),
-                  self.lp_scale * self.coef_penalty, bounds[o], bound_Phi,
-                  None if lp_side is None else lp_side[:, o])
-            for o in range(n_out)
-        ]
+        # The models are built at their first solve: a leaf LP of no samples and no
+        # prediction bounds needs none (solve), and at 10^4 x 231 one costs a few tenths.
+        self._model_spec = (model, lp_Phi, lp_Y, lower, upper, bounds, bound_Phi, lp_side)
+        self._models = None
+        # No samples: the LP is min lambda_m |c|_1 within the coefficient bounds, whose
+        # optimum is c = 0 when those hold 0 and no prediction bound applies.
+        self._empty_is_zero = (prediction_bounds is None and bool(np.all(lower <= 0))
+                               and bool(np.all(upper >= 0)))
         self.n_solves = 0
+
+    @property
+    def _lps(self):
+        """The per-output models (:class:`_OutputLP` or :class:`_CompiledOutputLP`)."""
+        if self._models is None:
+            model, Phi, Y, lower, upper, bounds, bound_Phi, side = self._model_spec
+            self._models = [
+                model(Phi, Y[:, o], self.output_weight[o], (lower[o], upper[o]),
+                      self.lp_scale * self.coef_penalty, bounds[o], bound_Phi,
+                      None if side is None else side[:, o])
+                for o in range(Y.shape[1])
+            ]
+        return self._models
 
     def copy(self, rows=None):
         """An independent model of the same leaf LP (same data, its own HiGHS models).
@@ -793,6 +808,8 @@ class LeafProblem:
             if np.count_nonzero(mask[self.rows]) != np.count_nonzero(mask):
                 raise ValueError("This leaf LP holds the columns of its rows only: a leaf "
                                  "with samples outside them needs LeafProblem.copy() of all rows.")
+        if self._empty_is_zero and not mask.any():
+            return 0.0, np.zeros((self.n_outputs, self.Phi.shape[1]))
         compiled = self.engine == "compiled"
         if not compiled:
             w = np.where(mask, self.lp_weight, 0.0)

@@ -149,6 +149,46 @@ def split_scores(Phi, Y, weight, output_weight, rows, n_left):
     return sse @ np.asarray(output_weight, dtype=np.float64)
 
 
+def _prefix_sums(blocks):
+    """``np.cumsum(np.stack(blocks), axis=0)``: the same additions in the same order, in
+    place (numpy's cumsum along the first axis of an ``(m, O, K, K)`` stack walks it with
+    a long stride, a third of the proxy's time at 231 basis functions)."""
+    out = np.stack(blocks)
+    for i in range(1, len(out)):
+        np.add(out[i - 1], out[i], out=out[i])
+    return out
+
+
+def _ridge_solve(A, b, rho, upper_only=False):
+    """``(A_m + rho_m I)^{-1} b_m`` for Gram matrices ``A`` (..., K, K) and ``b`` (..., K).
+
+    By a Cholesky factor of each (a Gram plus a positive ridge is positive definite:
+    about a third less work than the LU of ``np.linalg.solve``), which reads the upper
+    triangle only (``upper_only``: the lower one need not be filled); by the LU of the
+    symmetric matrix where a factorization fails numerically.
+    """
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+    K = A.shape[-1]
+    flat_A, flat_b = A.reshape(-1, K, K), b.reshape(-1, K)
+    flat_rho = np.broadcast_to(rho, A.shape[:-2]).reshape(-1)
+    out = np.empty(flat_b.shape)
+    diagonal = np.arange(K)
+    for i in range(flat_A.shape[0]):
+        M = flat_A[i].copy()
+        M[diagonal, diagonal] += flat_rho[i]
+        try:
+            out[i] = cho_solve(cho_factor(M, lower=False, overwrite_a=True, check_finite=False),
+                               flat_b[i], check_finite=False)
+        except LinAlgError:
+            M = flat_A[i].copy()
+            if upper_only:
+                M = np.triu(M) + np.triu(M, 1).T
+            M[diagonal, diagonal] += flat_rho[i]
+            out[i] = np.linalg.solve(M, flat_b[i])
+    return out.reshape(b.shape)
+
+
 def _prefix_fits(P, a, T, n_left):
     """Left and right weighted least-squares coefficients of every candidate, by prefix sums.
 
@@ -163,24 +203,30 @@ def _prefix_fits(P, a, T, n_left):
         Pa = P[lo:hi].T[None, :, :] * a[lo:hi].T[:, None, :]
         blocks_A.append(Pa @ P[lo:hi])
         blocks_b.append(np.einsum("okn,no->ok", Pa, T[lo:hi]))
-    A, b = np.cumsum(np.stack(blocks_A), axis=0), np.cumsum(np.stack(blocks_b), axis=0)
+    A, b = _prefix_sums(blocks_A), _prefix_sums(blocks_b)
     out = []
     for A_s, b_s in ((A[:-1], b[:-1]), (A[-1] - A[:-1], b[-1] - b[:-1])):
         rho = RIDGE * np.maximum(np.trace(A_s, axis1=2, axis2=3) / max(K, 1), 1e-300)
-        coef = np.linalg.solve(A_s + rho[..., None, None] * np.eye(K), b_s[..., None])[..., 0]
+        coef = _ridge_solve(A_s, b_s, rho)
         out.append(np.transpose(coef, (0, 2, 1)))
     return out
 
 
 def _batched_fits(P, a, z, ridge_rel):
     """``(A_m + rho_m I)^{-1} b_m`` for ``A_m = sum_i a_mi phi_i phi_i'``, ``b_m = sum_i z_mi phi_i``."""
+    from scipy.linalg.blas import dsyrk
+
     K = P.shape[1]
-    # One Gram per candidate, P' diag(a_m) P: a batched matrix product of
-    # O(m n K^2) flops, without the (n, K^2) row products (1000 x 231^2
-    # doubles, 0.4 GB, for the degree-2 basis of 20 features).
-    A = np.matmul(np.swapaxes(a[:, :, None] * P[None, :, :], 1, 2), P)
+    # One Gram per candidate, P' diag(a_m) P, as a symmetric rank-n update of
+    # sqrt(a_m) P (its upper triangle: half the flops of a matrix product),
+    # without the (n, K^2) row products (1000 x 231^2 doubles, 0.4 GB, for the
+    # degree-2 basis of 20 features). The weights a are nonnegative.
+    root = np.sqrt(a)
+    A = np.empty((a.shape[0], K, K))
+    for m in range(a.shape[0]):
+        A[m] = dsyrk(1.0, np.ascontiguousarray(root[m][:, None] * P).T, trans=0, lower=0)
     rho = ridge_rel * np.maximum(np.trace(A, axis1=1, axis2=2) / max(K, 1), 1e-300)
-    return np.linalg.solve(A + rho[:, None, None] * np.eye(K), (z @ P)[:, :, None])[:, :, 0]
+    return _ridge_solve(A, z @ P, rho, upper_only=True)
 
 
 def lad_split_scores(Phi, Y, weight, output_weight, coef_penalty, rows, n_left, censored=None,
