@@ -68,7 +68,12 @@ on the child's leaf cost whenever no coefficient or prediction bound is
 active, and the steps bring it close (tests/test_screen.py, a noisy censored
 ramp; figures in docs/greedy.md). The ranking runs with one BLAS thread
 (:func:`_one_blas_thread`); its cost, and that of whole fits, is measured in
-docs/scaling.md ("Screening the candidate splits").
+docs/scaling.md ("Screening the candidate splits"). With wide bases most of it
+is linear algebra on ``K x K`` Gram matrices: the prefix sums run in place
+(:func:`_prefix_sums`), the ridge solves by Cholesky factors
+(:func:`_ridge_solve`) and the steps' Grams as symmetric rank updates
+(:func:`_batched_fits`), about half the time of the plain numpy forms at 231
+functions (docs/default_fit.md, last section).
 
 Neither proxy decides anything by itself: the screened candidates are scored
 exactly by the leaf LPs, and, if none of them improves on the node's leaf,

@@ -81,7 +81,11 @@ solved on all the node's samples. It is taken when it improves on the node's
 leaf there; otherwise the node is scored on all its samples, so a node still
 stays a leaf only when no candidate improves on it. A depth-2 tree of 10^4
 such samples then solves seven leaf LPs of its nodes' full sizes instead of
-about ninety (docs/default_fit.md).
+about ninety (docs/default_fit.md). On such wide problems the final leaves'
+coefficients, remembered from those solves
+(:meth:`~sktree_symbolic._leaf.LeafProblem.known_solution`), go to the
+estimator's polish with the tree (:func:`_known_coefficients`), which then
+solves none of them again.
 
 Threads (``n_jobs``)
 --------------------
