@@ -13,12 +13,15 @@ seed of ``--seeds``.
 ``clip(x_0 + 0.5 x_1, -0.3, 0.3)``) or ``smooth`` (``sin(2 x_0) + x_1 x_2``).
 ``--score-samples`` and ``--score-from`` set the greedy fit's subsample rule
 (``solvers.greedy.SCORE_SAMPLES``, ``SCORE_FROM``) for a comparison of rules.
+``--lp-log`` prints, after each fit, its HiGHS leaf-LP solves grouped by the
+function that asked for them (the greedy fit's stages, the polish), with
+their count and CPU time, and which ran the interior point.
 
 Usage::
 
     python benchmarks/default_fit.py [--sizes 300x3 1000x5 10000x10] [--seeds 0 1]
         [--noise 0.05] [--target step] [--score-samples 2000] [--score-from 2]
-        [--out default_fit.json]
+        [--lp-log] [--out default_fit.json]
 """
 
 import argparse
@@ -46,6 +49,45 @@ def data(n, p, seed=0, noise=0.05, target="step"):
     return X, y
 
 
+STAGES = ("polish", "_cold_cost", "_root_leaf", "_leaf_certificate", "_score", "leaf_cost",
+          "_fit_problem")
+"""The callers ``--lp-log`` groups the leaf LPs by (the innermost one on the stack)."""
+
+
+def log_leaf_lps():
+    """Record every HiGHS leaf-LP solve: ``[(stage, interior_point, cpu_seconds)]``."""
+    import traceback
+
+    from sktree_symbolic import _leaf
+
+    solve, log = _leaf._OutputLP.solve, []
+
+    def logged(self, sample_weight):
+        changed = int(np.count_nonzero(sample_weight != self.bound))
+        interior = _leaf.uses_interior_point(self.n, self.K, changed if self.solved else None)
+        start = time.process_time()
+        result = solve(self, sample_weight)
+        names = [frame.name for frame in traceback.extract_stack()[:-1]]
+        stage = next((name for name in reversed(names) if name in STAGES), "other")
+        log.append((stage, interior, time.process_time() - start))
+        return result
+
+    _leaf._OutputLP.solve = logged
+    return log
+
+
+def print_lp_log(log):
+    groups = {}
+    for stage, interior, cpu in log:
+        count, total = groups.get((stage, interior), (0, 0.0))
+        groups[stage, interior] = (count + 1, total + cpu)
+    for (stage, interior), (count, total) in sorted(groups.items()):
+        how = "interior point" if interior else "simplex"
+        print(f"    {stage:>18} {how:>14} {count:4d} LPs {total:7.1f} s CPU")
+    print(f"    {'all':>18} {'':>14} {len(log):4d} LPs {sum(c for *_, c in log):7.1f} s CPU", flush=True)
+    log.clear()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="+", default=["300x3", "1000x5", "10000x10"])
@@ -54,8 +96,10 @@ def main():
     parser.add_argument("--target", choices=sorted(TARGETS), default="step")
     parser.add_argument("--score-samples", type=int, default=None)
     parser.add_argument("--score-from", type=float, default=None)
+    parser.add_argument("--lp-log", action="store_true")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
+    log = log_leaf_lps() if args.lp_log else None
     from sktree_symbolic.solvers import greedy
 
     if args.score_samples is not None:
@@ -77,6 +121,8 @@ def main():
             gap = "-" if model.mip_gap_ is None else f"{model.mip_gap_:.2g}"
             print(f"{size:>10} {seed:>4} {model.method_:>7} {wall:8.1f} {cpu:8.1f} {model.is_optimal_!s:>8} "
                   f"{gap:>8} {model.objective_:11.5g}", flush=True)
+            if log is not None:
+                print_lp_log(log)
             rows.append(dict(n=n, p=p, seed=seed, noise=args.noise, target=args.target,
                              score_samples=greedy.SCORE_SAMPLES, score_from=greedy.SCORE_FROM,
                              method=model.method_, seconds=wall, cpu_seconds=cpu,
