@@ -112,7 +112,9 @@ def _objective(problem, root):
 
 
 def test_time_limit_returns_incumbent_and_valid_bound():
-    X, y = _hard_problem()
+    # 200 samples: the whole search takes about 1 s here, 20 times the limit (60 samples
+    # took 0.08 s once the depth-2 sweeps were compiled: too close to finish in the limit).
+    X, y = _hard_problem(n=200)
     full, report_full = exact.solve(_problem(X, y, 2))
     assert report_full.is_optimal
     root, report = exact.solve(_problem(X, y, 2, time_limit=0.05))

@@ -52,10 +52,12 @@ def test_exact_returns_by_the_deadline_on_many_samples():
 @pytest.mark.parametrize("refine", [None, "exact"])
 def test_greedy_and_its_completion_return_by_the_deadline(refine):
     # Few samples and many levels: the completion's LPs are soon all cached,
-    # and only a deadline check per subproblem stops it.
+    # and only a deadline check per subproblem stops it. With 20 samples the
+    # completion does not finish in 60 s of CPU (9 samples: 1.7 s, and within the
+    # 0.5 s limit on a quiet machine once the depth-2 sweeps were compiled).
     rng = np.random.default_rng(5)
-    X = rng.uniform(0, 1, (9, 8))
-    y = np.sin(7 * X[:, 0]) + 0.3 * rng.normal(size=9)
+    X = rng.uniform(0, 1, (20, 8))
+    y = np.sin(7 * X[:, 0]) + 0.3 * rng.normal(size=20)
     problem = tree_problem(X, y, max_depth=10, time_limit=0.5, split_penalty=1e-4,
                            coef_penalty=1e-4, refine=refine, max_thresholds=3)
     with PastTheDeadline(0.5) as clock:
