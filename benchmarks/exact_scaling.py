@@ -262,6 +262,22 @@ def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
                 load_before=load_before, load_after=_load(), rows=rows, summary=summarise(rows))
 
 
+def _against_exact(rows, method, key):
+    """``<key>_cpu/_lps_median/_worst`` of ``method`` on ``rows``, the exact search's leaf LPs
+    beside them, and whether the two agree where both proved their optimum."""
+    def stat(m, field, f):
+        return float(f([r[m][field] for r in rows]))
+    return {f"{key}_cpu_median": stat(method, "cpu", np.median),
+            f"{key}_cpu_worst": stat(method, "cpu", np.max),
+            f"{key}_lps_median": stat(method, "leaf_lps", np.median),
+            f"{key}_lps_worst": stat(method, "leaf_lps", np.max),
+            "exact_lps_median": stat("exact", "leaf_lps", np.median),
+            "exact_lps_worst": stat("exact", "leaf_lps", np.max),
+            f"{key}_same_objective": all(abs(r[method]["objective"] - r["exact"]["objective"])
+                                         <= 1e-9 * r["exact"]["objective"] for r in rows
+                                         if r[method]["proven"] and r["exact"]["proven"])}
+
+
 def summarise(rows):
     out = {}
     ex = [r["exact"] for r in rows if "exact" in r]
@@ -286,30 +302,14 @@ def summarise(rows):
                                              <= 1e-9 * r["exact"]["objective"] for r in py))
     nh = [r for r in rows if "plain" in r and "exact" in r]
     if nh:
-        out.update(plain_cpu_median=float(np.median([r["plain"]["cpu"] for r in nh])),
-                   plain_cpu_worst=float(np.max([r["plain"]["cpu"] for r in nh])),
-                   plain_lps_median=float(np.median([r["plain"]["leaf_lps"] for r in nh])),
-                   plain_lps_worst=float(np.max([r["plain"]["leaf_lps"] for r in nh])),
-                   exact_lps_median=float(np.median([r["exact"]["leaf_lps"] for r in nh])),
-                   exact_lps_worst=float(np.max([r["exact"]["leaf_lps"] for r in nh])),
-                   plain_same_objective=all(abs(r["plain"]["objective"] - r["exact"]["objective"])
-                                              <= 1e-9 * r["exact"]["objective"] for r in nh
-                                              if r["plain"]["proven"] and r["exact"]["proven"]))
+        out.update(_against_exact(nh, "plain", "plain"))
     d1 = [r for r in rows if "depth-one" in r and "exact" in r]
     if d1:
         cpu_ratio = np.array([r["exact"]["cpu"] / r["depth-one"]["cpu"] for r in d1])
-        out.update(depth_one_cpu_median=float(np.median([r["depth-one"]["cpu"] for r in d1])),
-                   depth_one_cpu_worst=float(np.max([r["depth-one"]["cpu"] for r in d1])),
-                   depth_one_lps_median=float(np.median([r["depth-one"]["leaf_lps"] for r in d1])),
-                   depth_one_lps_worst=float(np.max([r["depth-one"]["leaf_lps"] for r in d1])),
+        out.update(_against_exact(d1, "depth-one", "depth_one"),
                    depth_one_certified=sum(r["depth-one"]["proven"] for r in d1),
                    exact_over_depth_one_cpu_median=float(np.median(cpu_ratio)),
-                   exact_over_depth_one_cpu_worst=float(cpu_ratio.max()),
-                   exact_lps_median=float(np.median([r["exact"]["leaf_lps"] for r in d1])),
-                   exact_lps_worst=float(np.max([r["exact"]["leaf_lps"] for r in d1])),
-                   depth_one_same_objective=all(abs(r["depth-one"]["objective"] - r["exact"]["objective"])
-                                                <= 1e-9 * r["exact"]["objective"] for r in d1
-                                                if r["depth-one"]["proven"] and r["exact"]["proven"]))
+                   exact_over_depth_one_cpu_worst=float(cpu_ratio.max()))
     hi = [r for r in rows if "highs" in r and "exact" in r]
     if hi:
         # the same search, leaf LPs on HiGHS: CPU per leaf LP (a timed-out pair stops at different LPs)

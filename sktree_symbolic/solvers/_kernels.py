@@ -231,6 +231,23 @@ def table_put_mask(keys, values, used, state, buf, mask, value):
 
 
 @_jit
+def _push_halves(stack_a, stack_b, n_stack, a, j, b):
+    """Push the gaps ``(j, b)`` and ``(a, j)`` of a bisected gap, the lower one on top (so it is
+    searched first), doubling the stacks when full; the stacks and their new height."""
+    if n_stack + 2 > stack_a.shape[0]:
+        grown_a = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+        grown_b = np.empty(2 * stack_a.shape[0], dtype=np.int64)
+        grown_a[:n_stack] = stack_a[:n_stack]
+        grown_b[:n_stack] = stack_b[:n_stack]
+        stack_a, stack_b = grown_a, grown_b
+    stack_a[n_stack] = j
+    stack_b[n_stack] = b
+    stack_a[n_stack + 1] = a
+    stack_b[n_stack + 1] = j
+    return stack_a, stack_b, n_stack + 2
+
+
+@_jit
 def _split_costs(rows, k, costs, lp_arrays, cost_arrays, zero_tol, table, mask_buf):
     """The leaf costs of the split of ``rows`` (a node's samples in one feature's order)
     after its first ``k``: ``costs[0]`` the right leaf's, ``costs[1]`` the left one's, each
@@ -441,17 +458,7 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
                     j = (a + b) // 2
                     left_lb = left[a]
                     right_lb = right[b]
-                    if n_stack + 2 > stack_a.shape[0]:
-                        grown_a = np.empty(2 * stack_a.shape[0], dtype=np.int64)
-                        grown_b = np.empty(2 * stack_a.shape[0], dtype=np.int64)
-                        grown_a[:n_stack] = stack_a[:n_stack]
-                        grown_b[:n_stack] = stack_b[:n_stack]
-                        stack_a, stack_b = grown_a, grown_b
-                    stack_a[n_stack] = j
-                    stack_b[n_stack] = b
-                    stack_a[n_stack + 1] = a
-                    stack_b[n_stack + 1] = j
-                    n_stack += 2
+                    stack_a, stack_b, n_stack = _push_halves(stack_a, stack_b, n_stack, a, j, b)
                     found_gap = True
                     break
                 if not found_gap:
@@ -1118,17 +1125,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                     j = (a + b) // 2
                     left_lb = left[a]
                     right_lb = right[b]
-                    if n_stack + 2 > stack_a.shape[0]:
-                        grown_a = np.empty(2 * stack_a.shape[0], dtype=np.int64)
-                        grown_b = np.empty(2 * stack_a.shape[0], dtype=np.int64)
-                        grown_a[:n_stack] = stack_a[:n_stack]
-                        grown_b[:n_stack] = stack_b[:n_stack]
-                        stack_a, stack_b = grown_a, grown_b
-                    stack_a[n_stack] = j
-                    stack_b[n_stack] = b
-                    stack_a[n_stack + 1] = a
-                    stack_b[n_stack + 1] = j
-                    n_stack += 2
+                    stack_a, stack_b, n_stack = _push_halves(stack_a, stack_b, n_stack, a, j, b)
                     found_gap = True
                     break
                 if not found_gap:
