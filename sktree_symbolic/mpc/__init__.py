@@ -58,6 +58,7 @@ from .cases import (
     quadcopter,
     van_de_vusse_cstr,
 )
+from .certify import certify_law
 from .channels import ChannelTrees
 from .controller import MPCResult, MPCSolveError, NonlinearMPC
 from .data import (
@@ -138,5 +139,6 @@ __all__ = [
     "law_of",
     "closed_loop_metrics",
     "excess_rank",
+    "certify_law",
     "SafetyAugmentedPolicy",
 ]

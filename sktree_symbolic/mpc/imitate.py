@@ -46,6 +46,7 @@ import numpy as np
 
 from .adapters import as_labeller
 from .cases import CaseStudy
+from .certify import certify_law
 from .controller import NonlinearMPC
 from .data import feasible_initial_states, generate_dataset, latin_hypercube_states, trajectory_states
 from .records import fingerprint, states_digest
@@ -567,7 +568,7 @@ class Imitation:
 
     # ------------------------------------------------------------ rounds
     def rounds(self, model, X, U, n_rounds, *, n_runs=40, n_steps=None, controller=None,
-               sample_weight=None, new_weight=1.0, rank=None):
+               sample_weight=None, new_weight=1.0, rank=None, return_training=False):
         """On-policy rounds (DAgger, Ross, Gordon and Bagnell 2011) from the fitted ``model``.
 
         Round ``r`` runs the current law from ``n_runs`` start states (seed ``seeds.rounds + r - 1``)
@@ -577,6 +578,10 @@ class Imitation:
         kept only when its validation closed loops are better than every earlier round's, by
         ``rank`` (a function of a row, smaller is better; default: first no run with a new
         violation, then the lowest mean loss).
+
+        With ``return_training``, a fourth value: ``(X, U, sample_weight)``, the labels and
+        weights the best round was fitted on (what :func:`~sktree_symbolic.mpc.certify_law`
+        refits on).
 
         Returns
         -------
@@ -620,7 +625,11 @@ class Imitation:
         for row in rows:
             row["chosen"] = row["round"] == chosen
         self._timed("rounds", t0)
-        return models[chosen], rows, models
+        if not return_training:
+            return models[chosen], rows, models
+        n = rows[chosen]["n_train"]  # every round's labels are the earlier rounds' and its own, stacked
+        weights = None if sample_weight is None else sample_weight[:n]
+        return models[chosen], rows, models, (X[:n], U[:n], weights)
 
     def round_starts(self, n_rounds, n_runs):
         """The start states of every round of :meth:`rounds` (for the disjointness check)."""
@@ -828,6 +837,12 @@ class ImitationReport:
         (:meth:`SafetyAugmentedPolicy.size` of the best augmented law, the tree's parameters as
         ``law``), ``plain_evaluation`` and ``augmented_evaluation`` (:func:`closed_loop_metrics`
         of both laws from the evaluation start states; ``None`` without them).
+    certification : dict or None
+        With ``learn_law(certify=...)``: ``estimator`` (the law's trees refitted by the exact
+        search), ``rows`` (:func:`~sktree_symbolic.mpc.certify_law`'s, one per exact fit: proven,
+        gap, scope, objective against the law's), ``time_limit``, ``seconds``, ``n_train``,
+        ``test_mae``, ``leaves``, ``parameters`` and ``evaluation`` (:func:`closed_loop_metrics` of
+        the refitted law from the evaluation start states; absent with ``n_evaluation=0``).
     """
 
     estimator: object
@@ -852,6 +867,7 @@ class ImitationReport:
     margin_search: list = field(default_factory=list)
     validation_exceeding_runs: int | None = None
     safety_augmentation: dict | None = None
+    certification: dict | None = None
 
 
 def tree_size(model):
@@ -893,7 +909,7 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
               state_margin=None, own_trajectories=True, drop_violated=False, margin_search=None,
               select_by="violations", max_loss_pct=None, search=None, rounds=0, round_runs=40,
               round_steps=None, n_validation=20, n_evaluation=50, test_size=0.2, continuous=False,
-              safety_augmentation=None, confidence=0.95, store=None, n_jobs=None, seeds=None):
+              safety_augmentation=None, certify=None, confidence=0.95, store=None, n_jobs=None, seeds=None):
     """Learn a law from an MPC: labels, selection, on-policy rounds, final validation.
 
     Parameters
@@ -961,6 +977,13 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         own is not eligible) and the best is returned (the plain one on a tie). The final
         validation then measures the plain law and the best augmented law;
         ``report.safety_augmentation`` has the rows and both evaluations.
+    certify : float or None, default=None
+        After the law is chosen, refit its trees on the labels and weights it was fitted on by
+        the exact search, at most this many seconds per tree (:func:`~sktree_symbolic.mpc.certify_law`:
+        over 32 candidate thresholds, then over all thresholds if that is proven in time). The
+        final validation measures the refitted law beside the chosen one, from the same start
+        states; ``report.certification`` has the fits (proven or not, the gap) and its figures.
+        The returned law is the chosen one.
     confidence : float, default=0.95
         Level of the Clopper-Pearson bounds of the final validation's rates.
     store, n_jobs, seeds
@@ -1042,10 +1065,15 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         model = _fit(clone(estimator), X_tr, U_tr)
         stages._timed("selection", t0)
     weights = training_weights(tw, n_cube_train, len(X_tr))
-    best, round_rows, models = stages.rounds(model, X_tr, U_tr, rounds, n_runs=round_runs,
-                                             n_steps=round_steps, controller=data["labeller"],
-                                             sample_weight=weights, new_weight=1.0 if tw is None else tw,
-                                             rank=rank)
+    best, round_rows, models, training = stages.rounds(
+        model, X_tr, U_tr, rounds, n_runs=round_runs, n_steps=round_steps, controller=data["labeller"],
+        sample_weight=weights, new_weight=1.0 if tw is None else tw, rank=rank, return_training=True)
+    certification = None
+    if certify is not None:
+        t0 = time.perf_counter()
+        certified, cert_rows = certify_law(best, training[0], training[1], training[2], time_limit=certify)
+        certification = dict(estimator=certified, rows=cert_rows, time_limit=float(certify),
+                             seconds=time.perf_counter() - t0, n_train=int(len(training[0])))
     chosen = next(r["round"] for r in round_rows if r["chosen"])
     law = plain_law = law_of(best)
     augmented, aug_rows = None, []
@@ -1060,8 +1088,15 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
             plain_law, aug_rows[i_aug]["options"])
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     X_te, U_te = data["X_te"], data["U_te"]
-    pred = np.asarray(best.predict(X_te), dtype=float).reshape(len(X_te), -1)
-    test_mae = np.mean(np.abs(np.clip(pred, lo, hi) - U_te), axis=0).tolist() if len(X_te) else []
+
+    def clipped_mae(model):
+        pred = np.asarray(model.predict(X_te), dtype=float).reshape(len(X_te), -1)
+        return np.mean(np.abs(np.clip(pred, lo, hi) - U_te), axis=0).tolist() if len(X_te) else []
+
+    test_mae = clipped_mae(best)
+    if certification is not None:
+        certification["test_mae"] = clipped_mae(certification["estimator"])
+        certification["leaves"], certification["parameters"] = tree_size(certification["estimator"])
     V0 = stages.validation_states()
     R0 = stages.round_starts(rounds, round_runs)
     evaluation = mpc_evaluation = None
@@ -1072,7 +1107,11 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
                              ("on-policy round start states", R0)):
             _disjoint("evaluation start states", E0, name, starts)
         laws = {"law": law} if augmented is None else {"plain": plain_law, "augmented": augmented}
+        if certification is not None:
+            laws["certified"] = law_of(certification["estimator"])
         _, metrics = stages.evaluate(laws, E0, confidence=confidence)
+        if certification is not None:
+            certification["evaluation"] = metrics["certified"]
         if augmented is not None:
             metrics["law"] = metrics["augmented" if law is augmented else "plain"]
         evaluation, mpc_evaluation = metrics["law"], metrics["mpc"]
@@ -1103,7 +1142,8 @@ def learn_law(case, estimator, *, n_samples=1000, box=None, trajectories=0, traj
         mpc_evaluation=mpc_evaluation, parameters=parameters, leaves=leaves, seconds=dict(stages.seconds),
         validation_states=V0, evaluation_states=E0, trajectory_starts=traj_starts, round_starts=R0,
         models=models, margin_search=margin_rows,
-        validation_exceeding_runs=chosen_row["validation_exceeding_runs"], safety_augmentation=safety)
+        validation_exceeding_runs=chosen_row["validation_exceeding_runs"], safety_augmentation=safety,
+        certification=certification)
     return law, report
 
 
