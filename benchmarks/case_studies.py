@@ -394,7 +394,17 @@ def law(est):
 
 def base_name(name):
     """The model a row derives from: ``symbolic_tree_tightened_dagger`` -> ``symbolic_tree``."""
-    return name.removesuffix("_dagger").removesuffix("_tightened")
+    return name.removesuffix("_certified").removesuffix("_dagger").removesuffix("_tightened")
+
+
+def law_row(spec, quick):
+    """The row of the case's law: the spec's ``law`` (with ``--quick``, which runs no rounds and no
+    tightened labels, the row it derives from), else the on-policy tree where the case has rounds
+    for it, else the symbolic tree."""
+    if spec.get("law"):
+        return base_name(spec["law"]) if quick else spec["law"]
+    rounds = spec.get("dagger") and not quick and "symbolic_tree" in spec["dagger"]["models"]
+    return "symbolic_tree_dagger" if rounds else "symbolic_tree"
 
 
 def temperature_excess(case, ev):
@@ -513,7 +523,7 @@ def run_case(name, args):
     from sklearn.base import clone
     from sklearn.model_selection import train_test_split
 
-    from sktree_symbolic.mpc import Imitation, Seeds, learn_law
+    from sktree_symbolic.mpc import Imitation, Seeds, certify_law, learn_law
 
     spec = CASES[name]
     case = make_case(name)
@@ -562,6 +572,10 @@ def run_case(name, args):
         Xtr, Utr = np.vstack([Xtr, Xt]), np.vstack([Utr, Ut])
     data_info.update(n_train=int(len(Xtr)), n_test=int(len(Xte)))
     models, fit_time, search = fit_models(case, spec, Xtr, Utr, args.quick, args.time_limit)
+    # the labels and weights each tree row was fitted on (what --certify refits the law on)
+    training = {m: (Xtr, Utr, None) for m in ("symbolic_tree", "symbolic_tree_channels")}
+    law_name = law_row(spec, args.quick)
+    certification = None
     lo, hi = case.system.input_bounds[:, 0], case.system.input_bounds[:, 1]
     on_policy = {}
 
@@ -572,8 +586,9 @@ def run_case(name, args):
     if d and not args.quick:
         for m in d["models"]:
             t0 = time.perf_counter()
-            est, rows, _ = stages.rounds(models[m], Xtr, Utr, d["rounds"], n_runs=d["trajectories"],
-                                         n_steps=d["steps"])
+            est, rows, _, training[f"{m}_dagger"] = stages.rounds(
+                models[m], Xtr, Utr, d["rounds"], n_runs=d["trajectories"], n_steps=d["steps"],
+                return_training=True)
             chosen = next(r["round"] for r in rows if r["chosen"])
             on_policy[m] = rounds_info(rows, chosen)
             models[f"{m}_dagger"] = est
@@ -588,9 +603,15 @@ def run_case(name, args):
             trajectory_steps=s["traj_steps"], state_margin=tt["label_margin"],
             own_trajectories=bool(tt.get("own_trajectories")), search=tt.get("search"), rounds=d["rounds"],
             round_runs=d["trajectories"], round_steps=d["steps"], n_validation=n_validation,
-            n_evaluation=args.n_eval, store=store, n_jobs=args.n_jobs)
+            n_evaluation=args.n_eval, store=store, n_jobs=args.n_jobs,
+            certify=args.certify if law_name == "symbolic_tree_tightened_dagger" else None)
         row = "symbolic_tree_tightened_dagger"
         models[row] = rep.estimator
+        if rep.certification is not None:  # the pipeline refitted its law on its own labels
+            certification = {k: v for k, v in rep.certification.items()
+                             if k not in ("estimator", "evaluation", "test_mae")}
+            models[f"{row}_certified"] = rep.certification["estimator"]
+            fit_time[f"{row}_certified"] = rep.certification["seconds"]
         fit_time[row] = time.perf_counter() - t0
         on_policy[row] = rounds_info(rep.rounds, rep.chosen_round)
         weight_search = [dict(output_weight_scale=r["settings"]["output_weight_scale"],
@@ -603,6 +624,21 @@ def run_case(name, args):
                                       own_trajectories=bool(tt.get("own_trajectories")),
                                       n_traj_labels=rep.labels["n_trajectory_labels"],
                                       stage_seconds=rep.seconds)
+    if args.certify is not None and f"{law_name}_certified" not in models:
+        t0 = time.perf_counter()
+        certified, cert_rows = certify_law(models[law_name], *training[law_name], time_limit=args.certify)
+        models[f"{law_name}_certified"] = certified
+        fit_time[f"{law_name}_certified"] = time.perf_counter() - t0
+        certification = dict(rows=cert_rows, time_limit=float(args.certify), seconds=fit_time[
+            f"{law_name}_certified"], n_train=int(len(training[law_name][0])))
+    if args.certify is not None:
+        certification["law"] = law_name
+        for r in certification["rows"]:
+            print(f"[{case.name}] certify {law_name} tree {r['tree']}, "
+                  f"{r['max_thresholds'] or 'all'} thresholds: proven {r['proven']}, gap {r['gap']}, "
+                  f"{r['seconds']:.1f} s, objective {r['objective']:.6g} against the law's "
+                  f"{r['law_objective']:.6g}",
+                  flush=True)
     laws = {m: law(est) for m, est in models.items()}
     sensitivity = None
     if spec.get("output_weight_scale") and d and not args.quick:
@@ -630,9 +666,6 @@ def run_case(name, args):
         )
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
-    # the case's law: the spec's row, else the on-policy tree where the case has rounds
-    law_name = next(m for m in (spec.get("law"), base_name(spec.get("law", "")), "symbolic_tree_dagger",
-                                "symbolic_tree") if m in models)
     tree = models[law_name]
     source, law_text = law_file(case, tree)
     trees = getattr(tree, "estimators_", [tree])  # a ChannelTrees law: one tree per input
@@ -652,7 +685,7 @@ def run_case(name, args):
         tree_method=", ".join(str(getattr(t, "method_", t.method)) for t in trees),
         tree_is_optimal=all(bool(t.is_optimal_) for t in trees),
         tree_text="\n\n".join(t.export_text() for t in trees), law_source=source, search=search, models=rows,
-        on_policy=on_policy, output_sensitivity=sensitivity,
+        on_policy=on_policy, output_sensitivity=sensitivity, certification=certification,
         output_weights=[list(map(float, t.output_weights_)) for t in trees] if len(trees) > 1
         else list(map(float, tree.output_weights_)),
         initial_states=X0.tolist(), n_eval=int(len(X0)),
@@ -854,6 +887,12 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_channels": "symbolic trees, one per channel on its own states",
           "symbolic_tree_channels_dagger": "symbolic trees, one per channel + on-policy labels (DAgger)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
+          "symbolic_tree_certified": "symbolic tree refitted by the exact search (`--certify`)",
+          "symbolic_tree_dagger_certified": "symbolic tree + on-policy labels, refitted by the exact search",
+          "symbolic_tree_tightened_dagger_certified": "the row above refitted by the exact search "
+                                                      "(`--certify`)",
+          "symbolic_tree_channels_dagger_certified": "the channel trees + on-policy labels, refitted by the "
+                                                     "exact search (`--certify`)",
           "linear_tree": "linear tree",
           "cart": "CART", "sparse_regression": "sparse regression", "mlp": "MLP 3x50 tanh"}
 
@@ -868,8 +907,10 @@ def format_case(res):
             " (max excess) | max settling time | leaves | nonzero coef. | parameters | µs/action Python "
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
-    for m in ("mpc", "symbolic_tree_channels_dagger", "symbolic_tree_channels", "symbolic_tree",
-              "symbolic_tree_dagger", "symbolic_tree_tightened_dagger", "symbolic_tree_oblique",
+    for m in ("mpc", "symbolic_tree_channels_dagger", "symbolic_tree_channels_dagger_certified",
+              "symbolic_tree_channels", "symbolic_tree", "symbolic_tree_certified", "symbolic_tree_dagger",
+              "symbolic_tree_dagger_certified", "symbolic_tree_tightened_dagger",
+              "symbolic_tree_tightened_dagger_certified", "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
               "mlp_equal"):
         if m not in res["models"]:
@@ -982,6 +1023,8 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
 
 {format_case(res)}
 """)
+        if res.get("certification"):
+            parts.append(certification_section(res))
         if res.get("on_policy"):
             parts.append(format_on_policy(res["on_policy"]))
         if res.get("output_sensitivity"):
@@ -1005,6 +1048,59 @@ Symbolic tree: `{json.dumps(res['tree_params'])}` (method used: {res['tree_metho
         if notes.exists():
             parts.append("\n" + notes.read_text())
     (DOCS / "case_studies.md").write_text("".join(parts))
+
+
+def certification_section(res):
+    """The page's paragraph of a ``--certify`` run: each exact fit and the closed-loop change."""
+    c = res["certification"]
+    law, refit = res["models"][c["law"]], res["models"][f"{c['law']}_certified"]
+    rows = []
+    for r in c["rows"]:
+        rel = r["relative_to_law"]
+        candidates = "all" if r["max_thresholds"] is None else f"{r['max_thresholds']} per feature and node"
+        used = "yes" if r["chosen"] and not r.get("kept_law_tree") else (
+            "no: the law's tree kept (better incumbent)" if r.get("kept_law_tree") else "no")
+        gap = _f(r["gap"]) + (f" (the law's tree: {_f(r['law_gap'])})" if r.get("kept_law_tree") else "")
+        rows.append(f"| {r['tree']} | {candidates} | {r['scope']} | {'yes' if r['proven'] else 'no'} | {gap} "
+                    f"| {r['seconds']:.1f} | {r['objective']:.6g} | {r['law_objective']:.6g} "
+                    f"| {_f(None if rel is None else 100 * rel, '{:+.2f}')} % "
+                    f"| {r['leaves']} | {used} |")
+    first = [r for r in c["rows"] if r["max_thresholds"] is not None]
+    unproven = [r for r in first if not r["proven"]]
+    verdict = ""
+    if unproven:
+        worst = max(r["gap"] if r["gap"] is not None else 1.0 for r in unproven)
+        verdict = (f" Not proven within {c['time_limit']:g} s over 32 thresholds: "
+                   f"{len(unproven)} of {len(first)} tree(s), gap up to {_f(worst)}: the {c['n_train']} "
+                   "labels at this depth are beyond what the exact search certifies in the budget; the "
+                   "refitted law is the better of the search's incumbent and the law's tree, not a "
+                   "certified one.")
+
+    def change(key, fmt="{:.3f}"):
+        return f"{_f(law[key], fmt)} -> {_f(refit[key], fmt)}"
+
+    settle = (f"{_f(law['max_settling_time'])} ({law['n_not_settled']} never) -> "
+              f"{_f(refit['max_settling_time'])} ({refit['n_not_settled']} never)")
+    return f"""
+Certified refit (`--certify {c['time_limit']:g}`): the law's trees refitted by
+`sktree_symbolic.mpc.certify_law` on the law's own {c['n_train']} training labels (and weights), with
+its depth, basis, penalties, output weights and clip bounds, `method="exact"`, at most
+{c['time_limit']:g} s per tree: first over 32 candidate thresholds per feature and node (the greedy
+fit's own candidate set), then over all thresholds where that was proven with budget left
+({c['seconds']:.0f} s in all). "Certified over" is the fit's `optimality_scope_`, "gap" its
+`mip_gap_`, "objective" the paper's objective on the training labels; the law's tree is greedy's.{verdict}
+
+| tree | candidate thresholds | certified over | proven | gap | seconds | objective | law's objective \
+| vs the law's | leaves | in the refitted law |
+|---|---|---|---|---|---|---|---|---|---|---|
+{chr(10).join(rows)}
+
+In closed loop from the same {res['n_eval']} evaluation states (rows "{LABELS[c['law']]}" and
+"{LABELS[c['law'] + '_certified']}" above), law -> refit: mean loss {change('mean_loss_pct')} %, worst
+{change('worst_loss_pct')} %, runs with violations {change('runs_with_violation', '{}')}, runs violating
+where the MPC does not {change('runs_violating_where_mpc_does_not', '{}')}, max settling time {settle};
+test MAE {', '.join(_f(v) for v in law['test_mae'])} -> {', '.join(_f(v) for v in refit['test_mae'])}.
+"""
 
 
 def held_out_section(res):
@@ -1116,6 +1212,10 @@ def main(argv=None):
     p.add_argument("--store", default=None, help="label store (default: <out>/<case>_store[_quick])")
     p.add_argument("--no-safety-augmentation", action="store_true",
                    help="with --held-out, the plain law only (no SafetyAugmentedPolicy ranked beside it)")
+    p.add_argument("--certify", type=float, nargs="?", const=120.0, default=None, metavar="SECONDS",
+                   help="refit the case's law by the exact search on its own labels, at most SECONDS per "
+                        "tree (32 thresholds, then all thresholds if proven in time; default when given "
+                        "without a value: %(const)s), and run it in closed loop beside the law")
     p.add_argument("--machine-note", default="no other job running",
                    help="what else ran on the machine, for the page (default: %(default)s)")
     args = p.parse_args(argv)

@@ -16,7 +16,9 @@ pytest.importorskip("matplotlib")
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "benchmarks" / "case_studies.py"
-MODELS = {"mpc", "symbolic_tree", "linear_tree", "cart", "sparse_regression", "mlp"}
+sys.path.insert(0, str(ROOT / "benchmarks"))
+MODELS = {"mpc", "symbolic_tree", "symbolic_tree_certified", "linear_tree", "cart", "sparse_regression",
+          "mlp"}
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,8 @@ def quick_run(tmp_path_factory):
     before = page.read_text() if page.exists() else None
     # the package of this checkout, not another one installed
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    subprocess.run([sys.executable, str(SCRIPT), "--case", "double_integrator", "--quick", "--out", str(out)],
+    subprocess.run([sys.executable, str(SCRIPT), "--case", "double_integrator", "--quick", "--certify", "60",
+                    "--out", str(out)],
                    check=True, capture_output=True, text=True, timeout=600, cwd=ROOT, env=env)
     after = page.read_text() if page.exists() else None
     assert before == after  # --quick leaves docs/ alone
@@ -59,6 +62,28 @@ def test_outputs_and_metrics(quick_run):
     # a clipped law (clip_bounds = u in [-1, 1]): its two clip bounds count too
     assert st["leaves"] <= 4 and st["parameters"] == st["nonzero"] + 2 * (st["leaves"] - 1) + 2
     assert res["models"]["mlp"]["parameters"] == 2 * 50 + 50 + 2 * (50 * 50 + 50) + 50 + 1
+
+
+@pytest.mark.slow
+def test_certify_refits_the_law_on_its_training_labels(quick_run):
+    """``--certify``: the law refitted by the exact search on its own labels (the quick data: 72 labels,
+    depth 2, proven over 32 and then all thresholds), run in closed loop beside it, on the page."""
+    import case_studies
+
+    res = json.loads((quick_run / "double_integrator" / "results.json").read_text())
+    c = res["certification"]
+    assert c["law"] == "symbolic_tree" and c["time_limit"] == 60 and c["n_train"] == res["data"]["n_train"]
+    thinned, full = c["rows"]
+    assert (thinned["max_thresholds"], full["max_thresholds"]) == (32, None)
+    assert thinned["proven"] and full["proven"] and full["scope"] == "all splits" and full["chosen"]
+    # the law is greedy over the same 32 candidates: their proven optimum is at most its objective
+    assert thinned["objective"] <= thinned["law_objective"] + 1e-12
+    assert full["objective"] <= thinned["objective"] + 1e-12
+    refit = res["models"]["symbolic_tree_certified"]
+    assert res["tree_method"] == "greedy" and refit["leaves"] == full["leaves"]
+    assert len(refit["cost"]) == res["n_eval"] and refit["n_failed"] == 0
+    text = case_studies.certification_section(res)
+    assert "`--certify 60`" in text and f"{full['objective']:.6g}" in text and "Not proven" not in text
 
 
 @pytest.mark.slow
