@@ -40,6 +40,7 @@ import argparse
 import dataclasses
 import datetime
 import json
+import shlex
 import sys
 import time
 import warnings
@@ -677,7 +678,7 @@ def run_case(name, args):
     fig_paths = [] if args.no_figures else figures(case, models, evals, X0, case_out)
     result = dict(
         case=name, quick=bool(args.quick),
-        command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
+        command=shlex.join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         machine=machine_info(note=args.machine_note),
         description=case.description, goal=spec["goal"], data=data_info,
@@ -814,7 +815,7 @@ def held_out_run(name, args):
                 + sum(r.get("n_visited", 0) for r in report.rounds))
     result = dict(
         case=name, quick=bool(args.quick),
-        command=" ".join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
+        command=shlex.join(["python", "benchmarks/case_studies.py"] + sys.argv[1:]),
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         machine=machine_info(note=args.machine_note), options=jsonable(learned),
         n_held_out=int(len(E0)), n_held_out_asked=int(n), labels=report.labels, n_labels=int(n_labels),
