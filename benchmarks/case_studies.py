@@ -1190,6 +1190,12 @@ The symbolic trees have axis-aligned splits, except the rows "oblique splits" (d
 fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
 `clip_bounds` = the case's input bounds (`predict`, `law.py` and the C law clip; a label at a bound
 counts its error one-sided).
+
+With `--certify SECONDS` each case's law is also refitted by the exact search on its own training
+labels (`sktree_symbolic.mpc.certify_law`: 32 candidate thresholds per feature and node, then all
+thresholds where that is proven with budget left, at most SECONDS per tree) and run in closed loop
+beside it: the row "refitted by the exact search" and the paragraph "Certified refit" of a case,
+which says what each fit proved (or the gap it left) and what the refit changes in closed loop.
 """
 
 
