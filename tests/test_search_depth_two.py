@@ -234,3 +234,51 @@ def test_tables_that_grow_mid_search_keep_the_tree(monkeypatch):
     assert small[3].leaves.table.slots > 8 and small[3].memo1.slots > 8
     assert small[3].n_depth_two > free[3].n_depth_two
     assert small[1] == free[1] and small[2] == free[2]
+
+
+def _depth_three_problem(seed, n=20):
+    rng = np.random.default_rng(200 + seed)
+    X = np.round(rng.uniform(0, 1, size=(n, 2)), 2)
+    y = np.clip(4 * (X[:, 0] - 0.5) + np.sin(6 * X[:, 1]), -0.8, 0.8) + 0.1 * rng.normal(size=n)
+    return tree_problem(X, y, basis="linear", max_depth=3, split_penalty=1e-3, coef_penalty=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_depth_two_searches_seeded_by_a_subsets_record_keep_every_bound(seed):
+    # Depth 3 over every candidate: the depth-2 child L_j (R_j) of a root split starts from
+    # the bounds on the depth-1 children that the depth-2 search of L_a (R_b), inside it,
+    # left (monotone optima), and some are decided by them alone. Every depth-2 subproblem
+    # the search stored, not only the root, against the enumeration (HiGHS leaf costs, no
+    # pruning): a solved one's cost, a bounded one's lower bound; the Python recursion's tree.
+    tp = _depth_three_problem(seed)
+    n = tp.n_samples
+    cost, leaves, _, search = _search_tree(tp, 3, solve_depth_one=True)
+    python = _search_tree(tp, 3, compiled=False, solve_depth_one=True)
+    assert search.n_seeded_two > 5 and search.n_seed_decided > 0
+    assert python[1] == leaves and python[0] == pytest.approx(cost, rel=1e-9, abs=1e-12)
+    leaf_cost = _leaf_costs(tp)
+    mask = np.ones(n, dtype=bool)
+    assert cost == pytest.approx(_enumerate(tp.X, leaf_cost, mask, 3, tp.split_penalty), rel=1e-7, abs=1e-9)
+    checked = 0
+    for (key, depth), sub in search.memo_items():
+        if depth != 2:
+            continue
+        sub_mask = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:n].astype(bool)
+        optimum = _enumerate(tp.X, leaf_cost, sub_mask, 2, tp.split_penalty)
+        if sub.cost is not None:
+            assert sub.cost == pytest.approx(optimum, rel=1e-7, abs=1e-9)
+        else:
+            assert sub.lb <= optimum + 1e-7 * abs(optimum) + 1e-9
+        checked += 1
+    assert checked > 10
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_depth_two_seeds_cost_fewer_leaf_lps_and_keep_the_tree(seed):
+    X, y = _data(seed)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)
+    seeded = _search_tree(tp, 3, solve_depth_one=True)
+    plain = _search_tree(tp, 3, solve_depth_one=True, seeds=False)  # 59 candidates: no depth-1 seeds
+    assert seeded[3].n_seed_decided > 0 and plain[3].n_seeded_two == 0
+    assert seeded[1] == plain[1] and seeded[0] == pytest.approx(plain[0], rel=1e-9)
+    assert seeded[2] < 0.9 * plain[2]

@@ -34,6 +34,7 @@ import numpy as np
 from .. import _simplex
 
 __all__ = ["AVAILABLE", "is_loaded", "LeafTable", "SubproblemTable", "depth_one_sweep", "depth_two_sweep",
+           "depth_two_layout",
            "table_get_mask", "table_put_mask", "entry_get_mask", "entry_put_mask", "entry_side_bounds",
            "thin_count", "SWEPT", "NEEDS_PYTHON", "STOPPED", "GROW"]
 
@@ -607,8 +608,12 @@ GROW = 3
 """Status of :func:`depth_two_sweep`: a table (leaf costs, subproblems) must grow before the
 next child (``counts[C_NEED]`` entries); the caller grows it and resumes."""
 
-C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED, C_RECORD = range(8)
-"""Indices of the ``counts`` array of :func:`depth_two_sweep` (added to, never reset)."""
+C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED, C_RECORD, C_DECIDED = range(9)
+"""Indices of the ``counts`` array of :func:`depth_two_sweep` (added to, never reset;
+``C_DECIDED``: 1 when the seeds alone decided the node)."""
+
+N_COUNTS = 9
+"""Length of the ``counts`` array of :func:`depth_two_sweep`."""
 
 ENTRY_WIDTH = 4
 """A :class:`SubproblemTable` entry: ``(lb, cost or NaN, feature position or -1, threshold)``."""
@@ -944,10 +949,11 @@ def _side_hints(hints, side, use_hints, hint_f, hint_t):
 
 
 @_jit
-def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, node_mask, order, X,
-                    features, max_thresholds, lam, ub, solve_depth_one, use_hints, use_seeds, seed_min,
-                    record_floats, start, incumbent, tree, hints, hint_rel, hint_abs, rel_tol, abs_tol,
-                    max_lps, room, counts):
+def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
+                    n_left_all, thr_off, X, features, max_thresholds, lam, ub, solve_depth_one, use_hints,
+                    use_seeds, seed_min, record_floats, start, incumbent, tree, hints, hint_rel, hint_abs,
+                    rel_tol, abs_tol, max_lps, room, counts, seed2_left, seed2_right, has_seed2, rec2_left,
+                    rec2_right):
     """Search a depth-2 subproblem (``Search.solve`` at depth 2 after its leaf) in one call.
 
     Parameters
@@ -959,10 +965,13 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         :attr:`SubproblemTable.arrays`: the depth-1 subproblems, read and filled.
     member : ndarray of bool, shape (n_samples,)
         Scratch (all False on entry and on return).
-    node_mask, order, X, features :
-        The node's samples, and as :func:`node_layout` takes them.
+    feat_rows, feat_off, n_left_all, thr_off :
+        The node's layout (:func:`depth_two_layout`: its samples in each feature's order,
+        its candidates, thinned).
+    X, features :
+        As :func:`node_layout` takes them.
     max_thresholds : int
-        ``Search.max_thresholds`` (``-1``: every candidate).
+        ``Search.max_thresholds`` (``-1``: every candidate), for the children's layouts.
     lam, ub : float
         ``lambda_c`` and the node's ``ub`` (``Frame.ub``).
     solve_depth_one, use_hints, use_seeds : bool
@@ -993,6 +1002,18 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         :data:`GROW`, instead of being cleared).
     counts : ndarray of int64
         Added to at :data:`C_LPS` ... :data:`C_NEED`.
+    seed2_left, seed2_right : ndarray of float, shape (n_candidates,)
+        Lower bounds of ``T(L_j, 1)`` and ``T(R_j, 1)`` at each candidate known before the
+        call (read only when ``has_seed2``; laid out as ``n_left_all``): the record of a
+        depth-2 sweep of a subset of the node, mapped by :func:`subset_seeds` (a depth-1
+        subtree's optimum is monotone in its sample set). Every threshold and every gap is
+        bounded with them too; when no candidate's seeded bound improves on the incumbent,
+        the node is decided without its deepening.
+    rec2_left, rec2_right : ndarray of float, shape (n_candidates,)
+        Filled, feature by feature, with what the sweep knows of each candidate's
+        ``T(L_j, 1)`` and ``T(R_j, 1)``: a lower bound or the optimum, the seed (0 when
+        none) where the candidate's gap was discarded: the record a superset's call is
+        seeded with.
 
     Returns
     -------
@@ -1009,14 +1030,23 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
     uninterrupted call: a split before the stop's position that was not taken then does
     not improve on a later incumbent either.
     """
-    feat_rows, feat_off, n_left_all, thr_off = node_layout(node_mask, order, X, features)
-    n_left_all, thr_off = _thin_layout(n_left_all, thr_off, max_thresholds, counts)
     n_features = feat_off.shape[0] - 1
     size = feat_off[1] - feat_off[0]
     best = incumbent[0]
     bound = incumbent[1]
     split_lb = np.inf
     took = False
+    if has_seed2 and start < 0:
+        # The seeds alone may decide the node: no split can improve on the incumbent (the
+        # deepening's trees are splits of the node too).
+        seeded = np.inf
+        for q in range(n_left_all.shape[0]):
+            seeded = min(seeded, lam + seed2_left[q] + seed2_right[q])
+        if not seeded < _cutoff(bound, rel_tol, abs_tol):
+            counts[C_DECIDED] = 1
+            rec2_left[:] = seed2_left
+            rec2_right[:] = seed2_right
+            return SWEPT, n_features, seeded, took
     out_r = np.empty(ENTRY_WIDTH)
     out_l = np.empty(ENTRY_WIDTH)
     hint_f = np.empty(3, dtype=np.int64)
@@ -1086,6 +1116,8 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         column = features[f]
         left = np.full(m, np.nan)
         right = np.full(m, np.nan)
+        seed_l = seed2_left[thr_off[f]:thr_off[f + 1]]
+        seed_r = seed2_right[thr_off[f]:thr_off[f + 1]]
         # The sweep records of the depth-1 children solved here (Search.sweep's ``records``):
         # where each sits in ``pool``, its length; -1: none.
         seeding = use_seeds and m >= seed_min
@@ -1122,6 +1154,14 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                     if not lb < _cutoff(bound, rel_tol, abs_tol):
                         split_lb = min(split_lb, lb)
                         continue
+                    if has_seed2:
+                        # every threshold of the gap, each with its own seeds
+                        lb = np.inf
+                        for jj in range(a + 1, b):
+                            lb = min(lb, lam + max(left[a], seed_l[jj]) + max(right[b], seed_r[jj]))
+                        if not lb < _cutoff(bound, rel_tol, abs_tol):
+                            split_lb = min(split_lb, lb)
+                            continue
                     j = (a + b) // 2
                     left_lb = left[a]
                     right_lb = right[b]
@@ -1131,6 +1171,9 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                 if not found_gap:
                     break
             # split_at(j) at depth 2: the right child first, then the left one
+            if has_seed2:
+                left_lb = max(left_lb, seed_l[j])
+                right_lb = max(right_lb, seed_r[j])
             left[j] = left_lb
             right[j] = right_lb
             if not lam + left_lb + right_lb < _cutoff(bound, rel_tol, abs_tol):
@@ -1204,13 +1247,29 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                 total = lam + left[j] + right[j]
                 if total >= cut and total < split_lb:
                     split_lb = total
+        # this feature's record (its seeds where its gap was discarded; 0 without seeds)
+        for j in range(m):
+            q = thr_off[f] + j
+            known = left[j] == left[j]
+            rec2_left[q] = left[j] if known else (seed_l[j] if has_seed2 else 0.0)
+            rec2_right[q] = right[j] if known else (seed_r[j] if has_seed2 else 0.0)
     incumbent[0], incumbent[1] = best, bound
     return SWEPT, n_features, split_lb, took
+
+
+@_jit
+def depth_two_layout(node_mask, order, X, features, max_thresholds, counts):
+    """The layout :func:`depth_two_sweep` takes: :func:`node_layout`, each feature's candidates
+    thinned (:func:`thin_count`; ``max_thresholds`` -1: all; marks ``counts``)."""
+    feat_rows, feat_off, n_left_all, thr_off = node_layout(node_mask, order, X, features)
+    n_left_all, thr_off = _thin_layout(n_left_all, thr_off, max_thresholds, counts)
+    return feat_rows, feat_off, n_left_all, thr_off
 
 
 def is_loaded():
     """Whether this module's entry points are compiled, or loaded from numba's cache, here."""
     return AVAILABLE and all(bool(f.signatures) for f in (depth_one_sweep, table_get_mask, table_put_mask,
                                                           node_layout, subset_seeds, _table_rehash,
-                                                          depth_two_sweep, entry_get_mask, entry_put_mask,
+                                                          depth_two_sweep, depth_two_layout, entry_get_mask,
+                                                          entry_put_mask,
                                                           entry_side_bounds, _entry_rehash))

@@ -55,8 +55,11 @@ the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
 valid, but off: it costs more leaf LPs and time than it saves
 (docs/exact_vs_milp.md). ``hints`` (on) bounds a depth-1 child's sweep from above
 by the cost of a neighbouring set's split; ``seeds`` (on) bounds its leaves from
-below by the leaf costs of a subset's sweep (monotone costs). None of them
-changes a returned tree.
+below by the leaf costs of a subset's sweep (monotone costs), and, over every
+candidate, a depth-2 child of a depth-3 node's sweep ``L_j`` (``R_j``) bounds its
+depth-1 children from below by those of the depth-2 search of ``L_a`` (``R_b``),
+the nearest searched child inside it (monotone optima,
+:meth:`Search._compiled_depth_two`). None of them changes a returned tree.
 
 Compiled code
 -------------
@@ -772,6 +775,9 @@ class Search:
         self.parent_hint = None  # the depth-2 node's best depth-1 split, for its children
         self.use_seeds = seeds
         self.last_record = None  # the last compiled depth-1 sweep's record (subset_seeds)
+        self.last_record2 = None  # the last compiled depth-2 search's record (_compiled_depth_two)
+        self.n_seeded_two = 0  # depth-2 searches seeded by a subset's record
+        self.n_seed_decided = 0  # of them, decided by the seeds alone
         self.sweeps = []  # recent depth-2 sweeps' records (_keep_sweep)
         # The compiled sweeps' layout of the features (_kernels.node_layout).
         self._order_array = (np.array(self.order, dtype=np.int64) if self.order
@@ -909,7 +915,9 @@ class Search:
         incumbents: the sweeps find them again in the search order.
         ``subset`` is a list of sweep records of subsets' depth-1 subproblems
         (:attr:`last_record`): their leaf costs bound this one's from below
-        (:func:`~._kernels.subset_seeds`; compiled sweeps only).
+        (:func:`~._kernels.subset_seeds`; compiled sweeps only); for a depth-2
+        subproblem, of subsets' depth-2 searches (:attr:`last_record2`): their bounds
+        on the depth-1 children bound this one's (:meth:`_compiled_depth_two`).
         """
         key = self.key(mask, depth)
         depth = key[1]
@@ -948,7 +956,7 @@ class Search:
         # Python sweeps take over (None: done; -1: from the deepening on).
         kernel = (depth == 2 and self._depth_two_ready()
                   and not (is_root and self.root_sweep is not None and self.root_sweep.takes(depth)))
-        first = self._compiled_depth_two(mask, frame, -1) if kernel and not is_root else -1
+        first = self._compiled_depth_two(mask, frame, -1, subset) if kernel and not is_root else -1
         if kernel and is_root:
             first = -2  # the deepening here, then the kernel
         if depth >= 2 and first is not None and first < 0:
@@ -1142,7 +1150,13 @@ class Search:
                 code[2 * i], code[2 * i + 1] = self._position[h[0]], h[1]
         return code
 
-    def _compiled_depth_two(self, mask, frame, start):
+    def _seeds_two(self):
+        """Whether depth-2 subproblems keep their sweep records and are seeded with those of
+        their subsets (:meth:`_compiled_depth_two`): with ``seeds``, over every candidate (a
+        thinned optimum is over each set's own quantiles, not monotone in the set)."""
+        return self.use_seeds and self.max_thresholds is None and self._depth_two_ready()
+
+    def _compiled_depth_two(self, mask, frame, start, subset=None):
         """A depth-2 subproblem's search in compiled calls (:func:`~._kernels.depth_two_sweep`).
 
         ``start`` -1: from the iterative deepening on; 0: the deepening is done (the root's,
@@ -1156,6 +1170,12 @@ class Search:
         returns; the clock is read here (:class:`SearchTimeout`) and the next call resumes
         where it stopped. A leaf LP the kernel cannot finish (a prediction bound's column
         to add, a failure for HiGHS) is solved here by the leaf cache, then the call resumes.
+
+        ``subset``: records of depth-2 sweeps of subsets of ``mask`` (:attr:`last_record2`):
+        their bounds on each candidate's depth-1 children bound this node's from below
+        (:func:`~._kernels.subset_seeds`; a depth-1 optimum is monotone in its sample set).
+        Where the search ends here, its own record is left in :attr:`last_record2`
+        (:meth:`_seeds_two`).
         """
         from . import _kernels
 
@@ -1169,6 +1189,20 @@ class Search:
         hints = self._hint_code()
         max_lps = -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET
         room = np.array([table.capacity, self.memo1.capacity], dtype=np.int64)
+        counts = np.zeros(_kernels.N_COUNTS, dtype=np.int64)
+        layout = _kernels.depth_two_layout(mask, self._order_array, self.X, self._features,
+                                           -1 if self.max_thresholds is None else int(self.max_thresholds),
+                                           counts)
+        if counts[_kernels.C_THINNED]:
+            self.thinned = True
+        size = layout[2].size
+        seed_left, seed_right = np.zeros(size), np.zeros(size)
+        more_left, more_right = np.empty(size), np.empty(size)
+        for record in subset or ():  # subsets' depth-2 records: the largest bound of each child
+            _kernels.subset_seeds(*layout, *record, self._member, more_left, more_right)
+            np.maximum(seed_left, more_left, out=seed_left)
+            np.maximum(seed_right, more_right, out=seed_right)
+        rec_left, rec_right = np.empty(size), np.empty(size)
         while True:
             out = lp._lps[0]
             lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
@@ -1177,15 +1211,16 @@ class Search:
                          out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                          out.has_upper, out.has_lower)
             incumbent = np.array([frame.best, frame.bound])
-            counts = np.zeros(8, dtype=np.int64)
+            counts[:] = 0
             self.n_depth_two += 1
             status, resume, split_lb, took = _kernels.depth_two_sweep(
                 lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
-                self._mask_buf, self._member, mask, self._order_array, self.X, self._features,
+                self._mask_buf, self._member, *layout, self.X, self._features,
                 -1 if self.max_thresholds is None else int(self.max_thresholds), self.split_penalty,
                 frame.ub, self.solve_depth_one, self.use_hints, self.use_seeds, SEED_MIN_CANDIDATES,
                 RECORD_FLOATS, start, incumbent, code, hints,
-                HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts)
+                HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts,
+                seed_left, seed_right, bool(subset), rec_left, rec_right)
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
             if took:
@@ -1194,6 +1229,10 @@ class Search:
                                                          float(hints[2 * i + 1])) for i in range(2)]
             self.parent_hint = (None if hints[4] < 0 else (self.splittable[int(hints[4])], float(hints[5])))
             if status == _kernels.SWEPT:
+                if self._seeds_two():
+                    self.last_record2 = layout + (rec_left, rec_right)
+                self.n_seeded_two += bool(subset)
+                self.n_seed_decided += int(counts[_kernels.C_DECIDED])
                 return None
             start = resume
             if status == _kernels.GROW:
@@ -1264,6 +1303,8 @@ class Search:
         records = None
         if depth == 2 and self.use_seeds and m >= SEED_MIN_CANDIDATES:
             records = ([None] * m, [None] * m, self._subset_sweep(mask, feature), [0])
+        elif depth == 3 and self._seeds_two():  # the depth-2 children's records (last_record2)
+            records = ([None] * m, [None] * m, None, [0])
 
         def visit(j, position, left_lb, right_lb, anchors=None):
             found = self.split_at(mask, rows, feature, thresholds, n_left, j, left_lb, right_lb,
@@ -1301,7 +1342,7 @@ class Search:
                 left_lb, right_lb = lb_left[j - a - 1], lb_right[j - a - 1]
             visit(j, start, left_lb, right_lb, (a, b))
             stack += [(j, b, start + j - a), (a, j, start + 1)]
-        if records is not None:
+        if records is not None and depth == 2:
             self._keep_sweep(mask, feature, self.X[rows, feature], n_left, records)
         # The evaluated thresholds that did not improve: their bounds.
         done = ~np.isnan(left)
@@ -1333,20 +1374,20 @@ class Search:
         if not improves(lam + left_lb + right_lb, bound if prune is None else prune):
             return None
         a, b = (None, None) if anchors is None else anchors
-        self.last_record = None
+        self.last_record = self.last_record2 = None
         res_r = self.solve(self.mask(rows[n_left[j]:]), depth - 1, bound - lam - left_lb,
                            hint=self._hint(depth - 1, 1),
                            subset=self._subsets(records, 1, b, thresholds[j]))
-        _keep_record(records, 1, j, self.last_record)
+        _keep_record(records, 1, j, self.last_record if depth == 2 else self.last_record2)
         right[j] = res_r.lb
         self._keep_hint(depth - 1, 1, res_r)
         if res_r.cost is None:
             return None
-        self.last_record = None
+        self.last_record = self.last_record2 = None
         res_l = self.solve(self.mask(rows[: n_left[j]]), depth - 1, bound - lam - res_r.cost,
                            lb=left_lb, hint=self._hint(depth - 1, 0),
                            subset=self._subsets(records, 0, a, thresholds[j]))
-        _keep_record(records, 0, j, self.last_record)
+        _keep_record(records, 0, j, self.last_record if depth == 2 else self.last_record2)
         left[j] = res_l.lb
         self._keep_hint(depth - 1, 0, res_l)
         if res_l.cost is None:

@@ -241,7 +241,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
     hints, seeds : bool, default=True
         Depth-1 subproblems prune against the cost of a neighbouring set's split
         (``hints``) and bound their leaves from a subset's sweep (``seeds``), the
-        ``Search`` options of those names; ``False``: without (benchmarks/exact_scaling.py
+        ``Search`` options of those names; with ``seeds`` and every candidate, depth-2
+        subproblems below a depth-3 node bound their depth-1 children from a subset's
+        depth-2 search too; ``False``: without (benchmarks/exact_scaling.py
         ``--methods plain`` runs both off). The same tree.
 
     Returns
@@ -255,7 +257,9 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         ``leaf_solves``, ``cache_hits``, ``subproblems``,
         ``leaf_cache_evictions``, ``memo_evictions``, ``depth`` (the
         depth searched), ``thinned``, ``hints`` (hinted splits that lowered a
-        depth-1 subproblem's pruning bound, this process's), and with ``dual_bounds``
+        depth-1 subproblem's pruning bound, this process's), ``depth_two_seeded`` and
+        ``depth_two_seed_decided`` (depth-2 searches seeded by a subset's record, and
+        of them those the seeds alone decided, this process's), and with ``dual_bounds``
         ``gap_prunes`` (gaps discarded by dual bounds) and ``leaf_skips``
         (leaf LPs a dual bound made unnecessary), and ``jobs``, the
         processes the root's last sweep ran in (1 when serial); the counts
@@ -341,7 +345,8 @@ def _stats(search, depth):
                  leaf_cache_evictions=search.leaves.cache.evictions,
                  memo_evictions=search.memo.evictions, depth=depth,
                  gap_prunes=search.n_gap_prunes, leaf_skips=search.n_leaf_skips,
-                 hints=search.n_hints)
+                 hints=search.n_hints, depth_two_seeded=search.n_seeded_two,
+                 depth_two_seed_decided=search.n_seed_decided)
     for key, value in extra.items():
         stats[key] += value
     stats["jobs"] = sweep.jobs if sweep is not None else 1
