@@ -1193,8 +1193,7 @@ class Search:
         layout = _kernels.depth_two_layout(mask, self._order_array, self.X, self._features,
                                            -1 if self.max_thresholds is None else int(self.max_thresholds),
                                            counts)
-        if counts[_kernels.C_THINNED]:
-            self.thinned = True
+        self._count_kernel_work(counts, lp._lps[0])  # the thinned mark
         size = layout[2].size
         seed_left, seed_right = np.zeros(size), np.zeros(size)
         more_left, more_right = np.empty(size), np.empty(size)
@@ -1211,7 +1210,7 @@ class Search:
                          out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
                          out.has_upper, out.has_lower)
             incumbent = np.array([frame.best, frame.bound])
-            counts[:] = 0
+            counts = np.zeros(_kernels.N_COUNTS, dtype=np.int64)
             self.n_depth_two += 1
             status, resume, split_lb, took = _kernels.depth_two_sweep(
                 lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
