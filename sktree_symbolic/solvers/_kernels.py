@@ -1053,12 +1053,15 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
     hint_t = np.empty(3)
     no_record = np.empty(0)
     if start < 0:
-        # Iterative deepening: the depth-1 tree of the node, then its root split with
-        # depth-1 children (Search.solve, depth >= 2).
+        # Iterative deepening: the depth-1 tree of the node (hinted as a depth-1 child is:
+        # the last children's splits, the last node's), then its root split with depth-1
+        # children (Search.solve, depth >= 2).
+        n_hint = _side_hints(hints, 1, use_hints, hint_f, hint_t)
         status = _solve_one(
             lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, feat_rows,
-            0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:0], hint_t[:0],
-            hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room, counts, out_r)[0]
+            0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:n_hint],
+            hint_t[:n_hint], hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room,
+            counts, out_r)[0]
         if status != SWEPT:
             incumbent[0], incumbent[1] = best, bound
             return status, -1, split_lb, took

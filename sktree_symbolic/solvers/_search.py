@@ -964,7 +964,9 @@ class Search:
             # this depth, and its root split, given deeper subtrees, is
             # usually close to the optimum. Both tighten ``bound`` before the
             # sweeps, and their leaf LPs are among those the sweeps need.
-            shallow = self.solve(mask, depth - 1, frame.bound, is_root)
+            # A depth-1 tree is hinted as a depth-1 child is (_hint): measured, 0.5-7 % fewer
+            # leaf LPs on ten problems of the 200 x 2 depth-3 family (docs/exact_scaling.md).
+            shallow = self.solve(mask, depth - 1, frame.bound, is_root, hint=self._hint(depth - 1, 1))
             if shallow.cost is not None and improves(shallow.cost, frame.bound):
                 frame.take(shallow.cost, shallow.tree)
             if depth == 2:  # the hint of this node's depth-1 children (_hint)
