@@ -243,34 +243,37 @@ def _depth_three_problem(seed, n=20):
     return tree_problem(X, y, basis="linear", max_depth=3, split_penalty=1e-3, coef_penalty=1e-3)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(4))
 def test_depth_two_searches_seeded_by_a_subsets_record_keep_every_bound(seed):
     # Depth 3 over every candidate: the depth-2 child L_j (R_j) of a root split starts from
     # the bounds on the depth-1 children that the depth-2 search of L_a (R_b), inside it,
-    # left (monotone optima), and some are decided by them alone. Every depth-2 subproblem
-    # the search stored, not only the root, against the enumeration (HiGHS leaf costs, no
-    # pruning): a solved one's cost, a bounded one's lower bound; the Python recursion's tree.
+    # left (monotone optima), some decided by them alone (the next test); its deepening's depth-1
+    # sweep from the leaf costs of L_a's (R_b's) (on every sweep here). Every depth-1 and
+    # depth-2 subproblem the search stored, not only the root, against the enumeration
+    # (HiGHS leaf costs, no pruning): a solved one's cost, a bounded one's lower bound; the
+    # Python recursion's tree.
     tp = _depth_three_problem(seed)
     n = tp.n_samples
-    cost, leaves, _, search = _search_tree(tp, 3, solve_depth_one=True)
+    with _seeds_on_small_sweeps():
+        cost, leaves, _, search = _search_tree(tp, 3, solve_depth_one=True)
     python = _search_tree(tp, 3, compiled=False, solve_depth_one=True)
-    assert search.n_seeded_two > 5 and search.n_seed_decided > 0
+    assert search.n_seeded_two > 5 and search.n_deep_seeded > 5
     assert python[1] == leaves and python[0] == pytest.approx(cost, rel=1e-9, abs=1e-12)
     leaf_cost = _leaf_costs(tp)
     mask = np.ones(n, dtype=bool)
     assert cost == pytest.approx(_enumerate(tp.X, leaf_cost, mask, 3, tp.split_penalty), rel=1e-7, abs=1e-9)
     checked = 0
     for (key, depth), sub in search.memo_items():
-        if depth != 2:
+        if depth not in (1, 2):
             continue
         sub_mask = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:n].astype(bool)
-        optimum = _enumerate(tp.X, leaf_cost, sub_mask, 2, tp.split_penalty)
+        optimum = _enumerate(tp.X, leaf_cost, sub_mask, depth, tp.split_penalty)
         if sub.cost is not None:
             assert sub.cost == pytest.approx(optimum, rel=1e-7, abs=1e-9)
         else:
             assert sub.lb <= optimum + 1e-7 * abs(optimum) + 1e-9
         checked += 1
-    assert checked > 10
+    assert checked > 50
 
 
 @pytest.mark.parametrize("seed", range(2))

@@ -809,7 +809,8 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
     ``out`` (:data:`ENTRY_WIDTH` numbers) and stores it.
 
     ``sub_lo < sub_hi``: ``rows[sub_lo:sub_hi]``, a subset of the child whose sweep record
-    is ``sub_left``/``sub_right``, seeds its leaves (:func:`subset_seeds`). Returns
+    is ``sub_left``/``sub_right``, seeds its leaves (:func:`subset_seeds`); ``sub_lo < 0``:
+    ``sub_left``/``sub_right`` are the seeds themselves, on the child's layout. Returns
     ``(status, swept, rec_left, rec_right)``: a status of :func:`depth_one_sweep` or
     :data:`GROW`, and whether the child's sweep ran, with its record.
     """
@@ -869,7 +870,10 @@ def _solve_one(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, 
         seed_left = np.zeros(n_c)
         seed_right = np.zeros(n_c)
         has_seed = sub_lo < sub_hi
-        if has_seed:  # the subset's layout, as its sweep had it, then its record mapped here
+        if sub_lo < 0:  # seeds already mapped onto this child's layout
+            seed_left[:] = sub_left
+            seed_right[:] = sub_right
+        elif has_seed:  # the subset's layout, as its sweep had it, then its record mapped here
             for i in range(sub_lo, sub_hi):
                 member[rows[i]] = True
             s_rows, s_off, s_left, s_thr = _child_layout(feat_rows, feat_off, member, sub_hi - sub_lo, X,
@@ -953,7 +957,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                     n_left_all, thr_off, X, features, max_thresholds, lam, ub, solve_depth_one, use_hints,
                     use_seeds, seed_min, record_floats, start, incumbent, tree, hints, hint_rel, hint_abs,
                     rel_tol, abs_tol, max_lps, room, counts, seed2_left, seed2_right, has_seed2, rec2_left,
-                    rec2_right):
+                    rec2_right, deep_seed_left, deep_seed_right, has_deep_seed, deep_left, deep_right):
     """Search a depth-2 subproblem (``Search.solve`` at depth 2 after its leaf) in one call.
 
     Parameters
@@ -1014,6 +1018,13 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         ``T(L_j, 1)`` and ``T(R_j, 1)``: a lower bound or the optimum, the seed (0 when
         none) where the candidate's gap was discarded: the record a superset's call is
         seeded with.
+    deep_seed_left, deep_seed_right : ndarray of float, shape (n_candidates,)
+        Lower bounds of each candidate's leaf costs (read only when ``has_deep_seed``):
+        seeds of the iterative deepening's depth-1 sweep of the node (:func:`subset_seeds`
+        of a subset's ``deep_left``/``deep_right``).
+    deep_left, deep_right : ndarray of float, shape (n_candidates,)
+        The record of that sweep (its ``rec_left``/``rec_right``) where it ran in this call;
+        left as they are otherwise.
 
     Returns
     -------
@@ -1057,11 +1068,15 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         # the last children's splits, the last node's), then its root split with depth-1
         # children (Search.solve, depth >= 2).
         n_hint = _side_hints(hints, 1, use_hints, hint_f, hint_t)
-        status = _solve_one(
+        deep_from = -1 if has_deep_seed else 0
+        status, swept, deep_rec_left, deep_rec_right = _solve_one(
             lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off, feat_rows,
             0, size, X, features, max_thresholds, lam, bound, solve_depth_one, hint_f[:n_hint],
-            hint_t[:n_hint], hint_rel, hint_abs, 0, 0, no_record, no_record, rel_tol, abs_tol, max_lps, room,
-            counts, out_r)[0]
+            hint_t[:n_hint], hint_rel, hint_abs, deep_from, 0, deep_seed_left,
+            deep_seed_right, rel_tol, abs_tol, max_lps, room, counts, out_r)
+        if swept and deep_rec_left.shape[0] == deep_left.shape[0]:
+            deep_left[:] = deep_rec_left
+            deep_right[:] = deep_rec_right
         if status != SWEPT:
             incumbent[0], incumbent[1] = best, bound
             return status, -1, split_lb, took

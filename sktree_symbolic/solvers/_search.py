@@ -778,6 +778,7 @@ class Search:
         self.last_record2 = None  # the last compiled depth-2 search's record (_compiled_depth_two)
         self.n_seeded_two = 0  # depth-2 searches seeded by a subset's record
         self.n_seed_decided = 0  # of them, decided by the seeds alone
+        self.n_deep_seeded = 0  # of them, whose deepening's depth-1 sweep was seeded too
         self.sweeps = []  # recent depth-2 sweeps' records (_keep_sweep)
         # The compiled sweeps' layout of the features (_kernels.node_layout).
         self._order_array = (np.array(self.order, dtype=np.int64) if self.order
@@ -1200,10 +1201,21 @@ class Search:
         seed_left, seed_right = np.zeros(size), np.zeros(size)
         more_left, more_right = np.empty(size), np.empty(size)
         for record in subset or ():  # subsets' depth-2 records: the largest bound of each child
-            _kernels.subset_seeds(*layout, *record, self._member, more_left, more_right)
+            _kernels.subset_seeds(*layout, *record[:6], self._member, more_left, more_right)
             np.maximum(seed_left, more_left, out=seed_left)
             np.maximum(seed_right, more_right, out=seed_right)
         rec_left, rec_right = np.empty(size), np.empty(size)
+        # The deepening's depth-1 sweep: seeded from a subset's (long sweeps only, as the
+        # depth-1 children's: SEED_MIN_CANDIDATES), its record kept for a superset's.
+        deep_seed_left, deep_seed_right = np.zeros(size), np.zeros(size)
+        deep_left, deep_right = np.zeros(size), np.zeros(size)
+        longest = int(np.diff(layout[3]).max(initial=0))
+        deep_seeded = bool(subset) and longest >= SEED_MIN_CANDIDATES
+        self.n_deep_seeded += deep_seeded
+        for record in subset or () if deep_seeded else ():
+            _kernels.subset_seeds(*layout, *record[:4], *record[6:], self._member, more_left, more_right)
+            np.maximum(deep_seed_left, more_left, out=deep_seed_left)
+            np.maximum(deep_seed_right, more_right, out=deep_seed_right)
         while True:
             out = lp._lps[0]
             lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
@@ -1221,7 +1233,8 @@ class Search:
                 frame.ub, self.solve_depth_one, self.use_hints, self.use_seeds, SEED_MIN_CANDIDATES,
                 RECORD_FLOATS, start, incumbent, code, hints,
                 HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts,
-                seed_left, seed_right, bool(subset), rec_left, rec_right)
+                seed_left, seed_right, bool(subset), rec_left, rec_right, deep_seed_left, deep_seed_right,
+                deep_seeded, deep_left, deep_right)
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
             if took:
@@ -1231,7 +1244,7 @@ class Search:
             self.parent_hint = (None if hints[4] < 0 else (self.splittable[int(hints[4])], float(hints[5])))
             if status == _kernels.SWEPT:
                 if self._seeds_two():
-                    self.last_record2 = layout + (rec_left, rec_right)
+                    self.last_record2 = layout + (rec_left, rec_right, deep_left, deep_right)
                 self.n_seeded_two += bool(subset)
                 self.n_seed_decided += int(counts[_kernels.C_DECIDED])
                 return None
