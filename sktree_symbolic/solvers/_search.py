@@ -778,7 +778,7 @@ class Search:
         self.last_record2 = None  # the last compiled depth-2 search's record (_compiled_depth_two)
         self.n_seeded_two = 0  # depth-2 searches seeded by a subset's record
         self.n_seed_decided = 0  # of them, decided by the seeds alone
-        self.n_deep_seeded = 0  # of them, whose deepening's depth-1 sweep was seeded too
+        self.n_deep_seeded = 0  # of them, whose deepening's depth-1 sweep was offered seeds too
         self.sweeps = []  # recent depth-2 sweeps' records (_keep_sweep)
         # The compiled sweeps' layout of the features (_kernels.node_layout).
         self._order_array = (np.array(self.order, dtype=np.int64) if self.order
