@@ -949,6 +949,41 @@ class NonlinearMPC:
         new._token = uuid.uuid4().hex
         return new
 
+    def with_horizon(self, horizon):
+        """A copy with another horizon: ``horizon`` points (``horizon - 1`` moves), the same model,
+        cost, terminal weight, bounds and solver options.
+
+        A longer horizon sees further than the MPC itself: e.g. the first plan of
+        :class:`~sktree_symbolic.mpc.SafetyAugmentedPolicy` (``plan_steps``), where the 1-s
+        plan of the quadcopter's MPC ends moving towards a bound.
+
+        Parameters
+        ----------
+        horizon : int
+            Points of the new horizon, ``x0`` included (>= 2).
+
+        Returns
+        -------
+        controller : NonlinearMPC
+            A new controller (its own solver, built on first use).
+
+        Examples
+        --------
+        >>> from sktree_symbolic.mpc import isothermal_cstr
+        >>> isothermal_cstr().controller.with_horizon(30).horizon
+        30
+        """
+        import copy
+
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 2:
+            raise ValueError(f"`horizon` must be an integer >= 2 (points, x0 included); got {horizon!r}.")
+        new = copy.copy(self)
+        new.__setstate__(self.__getstate__())  # no solver: it is built for the new horizon
+        new.horizon = int(horizon)
+        new._build_spec()
+        new._token = uuid.uuid4().hex
+        return new
+
     # --------------------------------------------------------------- pickling
     def __getstate__(self):
         state = self.__dict__.copy()

@@ -36,8 +36,8 @@ _INITIAL = ("law", "mpc")
 class SafetyAugmentedPolicy:
     """A learned law with the safety augmentation of Hose et al.: candidate or stored fallback.
 
-    At each state ``x`` the law is rolled out on the MPC's model for the MPC's
-    ``N`` moves (``u_t = law(x_t)``, clipped to the input bounds), then for
+    At each state ``x`` the law is rolled out on the MPC's model for ``plan_steps``
+    moves (the MPC's ``N`` by default; ``u_t = law(x_t)``, clipped to the input bounds), then for
     ``tail_steps`` moves of the MPC's terminal LQR (the gain of the DARE the
     MPC's terminal weight comes from, clipped). The fallback is the plan
     accepted at the last step shifted by one, the LQR's input at its last
@@ -58,9 +58,15 @@ class SafetyAugmentedPolicy:
         The MPC the law imitates: its model (:meth:`NonlinearMPC.model_step`), ``N = horizon - 1``
         moves, bounds, stage cost, terminal matrix and :meth:`NonlinearMPC.lqr_gain`. An MPC of
         ``(x, u_prev)`` is refused.
+    plan_steps : int, default=None
+        Moves of every plan (the law's candidate, the fallback); ``None`` means the MPC's ``N``.
+        With ``initial="mpc"`` the first plan is then the MPC's problem over ``plan_steps`` moves
+        (:meth:`NonlinearMPC.with_horizon`), solved once at the first state: a short MPC's plan
+        can end moving towards a bound that the LQR tail then crosses (the quadcopter's 1-s
+        plan), and the fallback is only as safe as the first plan.
     tail_steps : int, default=None
-        LQR moves predicted after the ``N`` moves; ``None`` means ``N``. 0 checks the ``N``
-        moves only.
+        LQR moves predicted after the plan's moves; ``None`` means the MPC's ``N``. 0 checks the
+        plan's moves only.
     points_per_step : int, default=1
         Predicted points per move where the excess is checked: 1 checks the sampling instants
         (the MPC's own model); ``m > 1`` integrates each move as ``m`` steps of ``step / m``,
@@ -69,12 +75,13 @@ class SafetyAugmentedPolicy:
         seen to a resolution of ``step / m``. A discrete-time model needs 1.
     cost_decrease : bool, default=False
         Also require the candidate's predicted cost (the MPC's objective: stage costs, terminal
-        cost at the ``N``-th state, the soft bounds' L1 penalty on the predicted samples) to be
+        cost at the plan's last state, the soft bounds' L1 penalty on the predicted samples) to be
         at most the fallback's (soeampc's ``enforce_cost_decrease``).
     initial : {"law", "mpc"}, default="law"
         The fallback at the first state of a run: ``"law"``: none, the law's candidate is
         accepted; ``"mpc"``: the MPC's plan from that state (one cold MPC solve per run, as
-        soeampc initialises with a feasible MPC solution; if it fails, as ``"law"``).
+        soeampc initialises with a feasible MPC solution; over ``plan_steps`` moves; if it
+        fails, as ``"law"``).
     tolerance : float, default=1e-9
         Slack of the excess comparison (rounding).
 
@@ -84,11 +91,11 @@ class SafetyAugmentedPolicy:
         The terminal LQR's ``K``: ``u = u_sp - K (x - x_sp)``.
     accepted : list of bool
         Per call since the last :meth:`reset`: whether the law's candidate was applied.
-    plan : ndarray of shape (N, n_inputs) or None
+    plan : ndarray of shape (n_horizon, n_inputs) or None
         The fallback of the next call: the plan applied last, shifted by one, the LQR's input
         at its last predicted state appended (``None`` after :meth:`reset`).
     n_horizon : int
-        ``N``, the moves of a plan.
+        The moves of a plan (``plan_steps``).
 
     Notes
     -----
@@ -114,8 +121,8 @@ class SafetyAugmentedPolicy:
     (True, 10)
     """
 
-    def __init__(self, law, controller, *, tail_steps=None, points_per_step=1, cost_decrease=False,
-                 initial="law", tolerance=1e-9):
+    def __init__(self, law, controller, *, plan_steps=None, tail_steps=None, points_per_step=1,
+                 cost_decrease=False, initial="law", tolerance=1e-9):
         if not isinstance(controller, NonlinearMPC):
             raise TypeError(f"`controller` must be a NonlinearMPC (the MPC the law imitates); got "
                             f"{type(controller).__name__}.")
@@ -126,6 +133,9 @@ class SafetyAugmentedPolicy:
             raise TypeError(f"`law` must be a callable x -> u or an estimator with `predict`; got "
                             f"{type(law).__name__}.")
         n = controller.horizon - 1
+        plan = n if plan_steps is None else plan_steps
+        if isinstance(plan, bool) or not isinstance(plan, (int, np.integer)) or plan < 1:
+            raise ValueError(f"`plan_steps` must be a positive integer or None; got {plan_steps!r}.")
         tail = n if tail_steps is None else tail_steps
         if isinstance(tail, bool) or not isinstance(tail, (int, np.integer)) or tail < 0:
             raise ValueError(f"`tail_steps` must be a nonnegative integer or None; got {tail_steps!r}.")
@@ -142,12 +152,15 @@ class SafetyAugmentedPolicy:
             raise ValueError(f"`tolerance` must be a finite nonnegative number; got {tolerance!r}.")
         self.law = law
         self.controller = controller
+        self.plan_steps = int(plan)
         self.tail_steps = int(tail)
         self.points_per_step = int(m)
         self.cost_decrease = bool(cost_decrease)
         self.initial = initial
         self.tolerance = tol
-        self.n_horizon = n
+        self.n_horizon = int(plan)
+        # the first plan's MPC: the controller itself, or its copy over the plan's moves
+        self._initial_mpc = controller if plan == n else controller.with_horizon(int(plan) + 1)
         self.gain = controller.lqr_gain()
         self._law = _law_function(law)
         self.accepted = []
@@ -235,8 +248,8 @@ class SafetyAugmentedPolicy:
         return excess, cost, u_next[:, 0]
 
     def candidate(self, x):
-        """The law's plan from ``x``: ``(V, points)``, the ``N`` inputs and the moves' checked points
-        (n_states x N * points_per_step)."""
+        """The law's plan from ``x``: ``(V, points)``, the plan's inputs and the moves' checked points
+        (n_states x n_horizon * points_per_step)."""
         x = np.asarray(x, dtype=float).reshape(-1)
         V = np.empty((self.n_horizon, len(self._ulo)))
         pts = []
@@ -249,7 +262,7 @@ class SafetyAugmentedPolicy:
         return V, np.hstack(pts)
 
     def rollout(self, x, V):
-        """The checked points of the fixed plan ``V`` (N x n_inputs) from ``x``."""
+        """The checked points of the fixed plan ``V`` (n_horizon x n_inputs) from ``x``."""
         return self._plan_fn(np.asarray(x, dtype=float), np.asarray(V, dtype=float).T)[1]
 
     def predicted_excess(self, x, V):
@@ -269,7 +282,7 @@ class SafetyAugmentedPolicy:
         x = np.asarray(x, dtype=float).reshape(-1)
         if self.plan is None and self.initial == "mpc":
             # a cold solve: the first plan must not depend on what the controller solved before
-            res = self.controller.solve(x, warm_start=False)
+            res = self._initial_mpc.solve(x, warm_start=False)
             if res.success:
                 self.plan = np.asarray(res.u, dtype=float)
         V, pts = self.candidate(x)
@@ -308,7 +321,7 @@ class SafetyAugmentedPolicy:
         numeric constants of the one-move model's expression graph, the integration scheme's
         included), ``setpoint`` (nonzero entries of ``x_sp`` and ``u_sp``), ``cost`` (with
         ``cost_decrease``: nonzero entries of ``Q``, ``R`` and ``P``'s upper triangles and the
-        soft-bound weights), ``horizon`` (``N``, the tail, the points per move) and ``total``."""
+        soft-bound weights), ``horizon`` (the plan's moves, the tail, the points per move) and ``total``."""
         c = self.controller
         sysm = c.system
         out = dict(law=int(law_parameters or 0), gain=int(np.count_nonzero(self.gain)),
@@ -323,7 +336,7 @@ class SafetyAugmentedPolicy:
         return out
 
     def __repr__(self):
-        return (f"SafetyAugmentedPolicy(N={self.n_horizon}, tail_steps={self.tail_steps}, "
+        return (f"SafetyAugmentedPolicy(plan_steps={self.n_horizon}, tail_steps={self.tail_steps}, "
                 f"points_per_step={self.points_per_step}, cost_decrease={self.cost_decrease}, "
                 f"initial={self.initial!r})")
 

@@ -217,6 +217,32 @@ def test_tightened_constraints_hold_the_margin_and_leave_the_original_alone(di):
         mpc.tightened(6.0)
 
 
+def test_with_horizon_solves_the_same_problem_over_more_moves(di):
+    # the 5-move MPC of the double integrator and its 12-move copy: the copy's plan has 12 moves,
+    # the objective over 12 moves; over the original's 5 moves from a state where no bound is
+    # active both are the LQR (the DARE terminal cost is exact there)
+    mpc = di.controller
+    long = mpc.with_horizon(13)
+    assert (long.horizon, mpc.horizon) == (13, 6) and long.step == mpc.step
+    np.testing.assert_array_equal(long.terminal_matrix, mpc.terminal_matrix)
+    x = np.array([0.05, -0.02])
+    a, b = mpc.solve(x, warm_start=False), long.solve(x, warm_start=False)
+    assert a.u.shape == (5, 1) and b.u.shape == (12, 1)
+    np.testing.assert_allclose(b.u[:5], a.u, atol=1e-7)
+    assert mpc.solve(x).u.shape == (5, 1)  # the original is unchanged
+    # a unit mass at -9 moving at 3.7 towards its wall x0 <= 1: one move sees no wall (the mass is
+    # at -5.2 after it) and speeds up; ten moves brake at once and keep the wall
+    sys = NonlinearSystem(lambda x, u: [x[0] + x[1] + 0.5 * u[0], x[1] + u[0]], [(-10, 1), (-5, 5)],
+                          [(-1, 1)], setpoint=[0.0, 0.0], sampling_period=1.0)
+    one = NonlinearMPC(sys, horizon=2, input_weight=1.0, terminal_weight="dare")
+    ten = one.with_horizon(11).solve([-9.0, 3.7], warm_start=False)
+    assert one.solve([-9.0, 3.7]).u0[0] > 0.1
+    assert ten.u0[0] < -0.3 and ten.x[:, 0].max() <= 1.0 + 1e-7
+    np.testing.assert_allclose(ten.u[1:4, 0], -1.0, atol=1e-7)
+    with pytest.raises(ValueError, match=r"`horizon` must be an integer >= 2 \(points, x0 included\); got 1"):
+        mpc.with_horizon(1)
+
+
 def test_the_l1_penalty_is_exact_above_the_multiplier():
     # x+ = x + u, x <= 2, set point 3, 1 move from 0: hard optimum x1 = 2 (multiplier 2 (x1 - 3) = -2);
     # soft, min (x1 - 3)^2 + w s: x1 = 3 - w / 2 for w < 2, and exactly 2 for w > 2

@@ -116,6 +116,54 @@ def test_the_applied_plan_s_predicted_excess_never_increases(di, x0):
     assert float(np.max(np.abs(plain.x) - 5.0)) > 10 * max(loop_excess, 1.0)
 
 
+def wall_mass():
+    """A unit mass x+ = (x0 + x1 + u / 2, x1 + u), |u| <= 1, a wall x0 <= 1, and its 1-move MPC."""
+    sys = NonlinearSystem(lambda x, u: [x[0] + x[1] + 0.5 * u[0], x[1] + u[0]], [(-10, 1), (-5, 5)],
+                          [(-1, 1)], setpoint=[0.0, 0.0], sampling_period=1.0)
+    return sys, NonlinearMPC(sys, horizon=2, input_weight=1.0, terminal_weight="dare")
+
+
+def test_a_longer_first_plan_keeps_the_wall_the_short_one_lets_the_law_cross():
+    # From (-9, 3.7) towards the wall: the clipped LQR (the "law") crosses it by 0.97. The 1-move
+    # MPC's plan, then 20 LQR moves, predicts the same 0.97, so the augmentation accepts the law at
+    # every step; the first plan of 10 moves (the MPC over 10 moves) keeps the wall with its tail,
+    # so the law is refused until its own plan keeps it too, and the loop keeps the wall.
+    sys, mpc = wall_mass()
+    K = mpc.lqr_gain()
+    law = lambda x: np.clip(-K @ x, -1.0, 1.0)  # noqa: E731
+    x0 = np.array([-9.0, 3.7])
+    wall = lambda sim: float(max(sim.x[:, 0].max() - 1.0, 0.0))  # noqa: E731
+    plain = simulate_closed_loop(sys, law, x0, 1.0, 20.0)
+    assert wall(plain) == pytest.approx(0.9726, abs=1e-4)
+    short = SafetyAugmentedPolicy(law, mpc, initial="mpc", tail_steps=20)
+    sim = simulate_closed_loop(sys, short, x0, 1.0, 20.0)
+    assert all(short.accepted) and wall(sim) == pytest.approx(wall(plain), abs=1e-12)
+    long = SafetyAugmentedPolicy(law, mpc, initial="mpc", tail_steps=20, plan_steps=10)
+    assert long.n_horizon == 10 and long.plan_steps == 10 and short.n_horizon == 1
+    sim = simulate_closed_loop(sys, long, x0, 1.0, 20.0)
+    assert wall(sim) <= 1e-9
+    assert not long.accepted[0] and sum(long.accepted) >= 15  # the law's own from its 2nd move on
+    # the first input is the 10-move MPC's, and so is the stored plan after it (shifted by one)
+    V0 = mpc.with_horizon(11).solve(x0, warm_start=False).u
+    np.testing.assert_allclose(sim.u[0], V0[0], atol=1e-9)
+    long.reset()(x0)
+    assert long.plan.shape == (10, 1)
+    np.testing.assert_allclose(long.plan[:-1], V0[1:], atol=1e-9)
+    assert hand_excess_wall(x0, V0, K, 20) == pytest.approx(0.0, abs=1e-9)
+    assert hand_excess_wall(x0, mpc.solve(x0, warm_start=False).u, K, 20) == pytest.approx(0.9726, abs=1e-4)
+
+
+def hand_excess_wall(x, V, K, tail):
+    """The wall mass's largest x0 - 1 over the plan ``V`` and ``tail`` clipped LQR moves (numpy)."""
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([0.5, 1.0])
+    worst = 0.0
+    for t in range(len(V) + tail):
+        u = V[t][0] if t < len(V) else float(np.clip(-K @ x, -1.0, 1.0)[0])
+        x = A @ x + B * u
+        worst = max(worst, float(x[0] - 1.0))
+    return worst
+
+
 def test_points_per_step_see_the_peak_between_samples():
     # a unit mass at 0.9 moving at 0.5 towards its bound 1, braked by -1 for one move of 1 s: the
     # samples keep the bound, the trajectory peaks at 1.025 at t = 0.5 (RK4 is exact on it)
@@ -183,6 +231,8 @@ def test_bad_arguments_are_named(di):
         SafetyAugmentedPolicy(law, di.system)
     with pytest.raises(TypeError, match="`law` must be a callable"):
         SafetyAugmentedPolicy(3.0, c)
+    with pytest.raises(ValueError, match="`plan_steps` must be a positive integer or None; got 0"):
+        SafetyAugmentedPolicy(law, c, plan_steps=0)
     with pytest.raises(ValueError, match="`tail_steps` must be a nonnegative integer"):
         SafetyAugmentedPolicy(law, c, tail_steps=-1)
     with pytest.raises(ValueError, match="`points_per_step` must be 1 for the discrete-time system"):
