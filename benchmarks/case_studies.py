@@ -155,11 +155,16 @@ CASES = {
         # store key: the fitted law is the same); --no-safety-augmentation leaves it out. The
         # excess checked between the samples first (points_per_step=4: what the continuous
         # measure sees), so that it wins a tie; with cost_decrease the MPC's first plan, then the
-        # LQR, is applied most of the time (not eligible: Imitation.augment's min_law_share)
+        # LQR, is applied most of the time (not eligible: Imitation.augment's min_law_share).
+        # plan_steps: plans of 2-3 s, the first one the MPC over as many moves (one solve per run):
+        # the 1-s plan often ends moving towards a bound that its LQR tail then crosses. The 3-s
+        # plan first, so that it wins a tie with the 2-s one (on 100 validation states, the
+        # ranking's 20 among them, both kept every run within the MPC's excess; loss 0.67 %
+        # against 0.73 %)
         safety_augmentation=[dict(initial="law", points_per_step=4), dict(initial="mpc", points_per_step=4),
-                             dict(initial="mpc"),
-                             dict(initial="mpc", cost_decrease=True, points_per_step=4),
-                             dict(initial="mpc", cost_decrease=True)],
+                             dict(initial="mpc", points_per_step=4, plan_steps=30),
+                             dict(initial="mpc", points_per_step=4, plan_steps=20),
+                             dict(initial="mpc", cost_decrease=True, points_per_step=4)],
         # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
         # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the study)
         skip=["sparse_regression", "linear_tree"],
