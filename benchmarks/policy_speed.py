@@ -172,7 +172,9 @@ def main(argv=None):
 
 #: the augmented laws timed by --safety-law (the options benchmarks/case_studies.py ranks)
 SAFETY_OPTIONS = [dict(initial="law", points_per_step=4), dict(initial="mpc", points_per_step=4),
-                  dict(initial="mpc"), dict(initial="mpc", cost_decrease=True, points_per_step=4)]
+                  dict(initial="mpc", points_per_step=4, plan_steps=30),
+                  dict(initial="mpc", points_per_step=4, plan_steps=20),
+                  dict(initial="mpc", cost_decrease=True, points_per_step=4)]
 
 
 def safety_speed(args):
