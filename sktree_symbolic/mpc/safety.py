@@ -12,7 +12,9 @@ construction, so the closed loop inherits the constraint satisfaction of the
 first sequence.
 
 A symbolic tree gives one input, not a sequence: its candidate is the tree
-rolled out on the model over the MPC's ``N`` moves. Our MPC's state bounds
+rolled out on the model over the MPC's ``N`` moves, or over more
+(``plan_steps``, the first plan then the MPC's problem over as many moves).
+Our MPC's state bounds
 are soft (the quadcopter's MPC leaves them itself), so "keeps the
 constraints" becomes "predicts no larger state-bound excess than the
 fallback": the predicted excess of the applied plan never increases, except
