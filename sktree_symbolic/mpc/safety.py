@@ -82,8 +82,9 @@ class SafetyAugmentedPolicy:
     initial : {"law", "mpc"}, default="law"
         The fallback at the first state of a run: ``"law"``: none, the law's candidate is
         accepted; ``"mpc"``: the MPC's plan from that state (one cold MPC solve per run, as
-        soeampc initialises with a feasible MPC solution; over ``plan_steps`` moves; if it
-        fails, as ``"law"``).
+        soeampc initialises with a feasible MPC solution; over ``plan_steps`` moves; if that
+        fails, the MPC's own ``N``-move plan padded with the clipped LQR; if that fails too,
+        as ``"law"``).
     tolerance : float, default=1e-9
         Slack of the excess comparison (rounding).
 
@@ -263,6 +264,19 @@ class SafetyAugmentedPolicy:
             pts.append(p)
         return V, np.hstack(pts)
 
+    def _padded(self, x, V):
+        """The plan ``V`` from ``x`` cut or extended to ``n_horizon`` moves (the clipped LQR on the model)."""
+        out = [np.asarray(v, dtype=float) for v in V][:self.n_horizon]
+        xt = np.asarray(x, dtype=float)
+        for v in out:
+            xt = self._move(xt, v)[0][:, 0]
+        while len(out) < self.n_horizon:
+            u = np.clip(self.controller.input_setpoint - self.gain @ (xt - self.controller.setpoint),
+                        self._ulo, self._uhi)
+            out.append(u)
+            xt = self._move(xt, u)[0][:, 0]
+        return np.vstack(out)
+
     def rollout(self, x, V):
         """The checked points of the fixed plan ``V`` (n_horizon x n_inputs) from ``x``."""
         return self._plan_fn(np.asarray(x, dtype=float), np.asarray(V, dtype=float).T)[1]
@@ -287,6 +301,11 @@ class SafetyAugmentedPolicy:
             res = self._initial_mpc.solve(x, warm_start=False)
             if res.success:
                 self.plan = np.asarray(res.u, dtype=float)
+            elif self._initial_mpc is not self.controller:
+                # the longer problem failed: the MPC's own plan, padded with the LQR on the model
+                res = self.controller.solve(x, warm_start=False)
+                if res.success:
+                    self.plan = self._padded(x, np.asarray(res.u, dtype=float))
         V, pts = self.candidate(x)
         e, J, u_next = self._judge(x, V, pts)
         ok = True

@@ -153,6 +153,31 @@ def test_a_longer_first_plan_keeps_the_wall_the_short_one_lets_the_law_cross():
     assert hand_excess_wall(x0, mpc.solve(x0, warm_start=False).u, K, 20) == pytest.approx(0.9726, abs=1e-4)
 
 
+class _Failed:
+    success = False
+
+
+def test_a_failed_longer_first_plan_falls_back_to_the_mpc_s_plan_and_the_lqr(monkeypatch):
+    # the 10-move problem "fails": the first plan is the 1-move MPC's input, then 9 clipped LQR
+    # inputs on the model, the 1-move augmentation's prediction (0.97 past the wall)
+    sys, mpc = wall_mass()
+    K = mpc.lqr_gain()
+    x0 = np.array([-9.0, 3.7])
+    safe = SafetyAugmentedPolicy(never(), mpc, initial="mpc", tail_steps=20, plan_steps=10)
+    monkeypatch.setattr(safe._initial_mpc, "solve", lambda x, warm_start=None: _Failed())
+    u = safe(x0)
+    V, x = [mpc.solve(x0, warm_start=False).u[0]], x0.copy()
+    x = np.array([x[0] + x[1] + 0.5 * V[0][0], x[1] + V[0][0]])
+    for _ in range(9):
+        V.append(np.clip(-K @ x, -1.0, 1.0))
+        x = np.array([x[0] + x[1] + 0.5 * V[-1][0], x[1] + V[-1][0]])
+    V = np.array(V)
+    assert safe.accepted == [False]
+    np.testing.assert_allclose(u, V[0], atol=1e-9)
+    np.testing.assert_allclose(safe.plan[:-1], V[1:], atol=1e-9)
+    assert hand_excess_wall(x0, V, K, 20) == pytest.approx(0.9726, abs=1e-4)
+
+
 def hand_excess_wall(x, V, K, tail):
     """The wall mass's largest x0 - 1 over the plan ``V`` and ``tail`` clipped LQR moves (numpy)."""
     A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([0.5, 1.0])
