@@ -402,6 +402,10 @@ class _CompiledOutputLP:
         self.y = np.zeros(K)
         self.coef = np.zeros(K)
         self._cold()
+        # A second basis, and the leaves the two last solved (_simplex.leaf_step starts
+        # from the nearer): the searches alternate between right and left leaves.
+        self.spare_basis, self.spare_pos = self.basis.copy(), self.pos.copy()
+        self.last_sets = np.zeros((2, n), dtype=np.bool_)
         self.has_upper = np.zeros(self.bound_Phi.shape[0], dtype=bool)
         self.has_lower = np.zeros(self.bound_Phi.shape[0], dtype=bool)
         self.max_iter = 200 + 50 * K
@@ -428,15 +432,21 @@ class _CompiledOutputLP:
         self.upper = np.concatenate([self.upper, np.full(m, np.inf)])
         self.x = np.concatenate([self.x, np.zeros(m)])
         self.pos = np.concatenate([self.pos, np.full(m, self._simplex.AT_LOWER, dtype=np.int8)])
+        self.spare_pos = np.concatenate([self.spare_pos, np.full(m, self._simplex.AT_LOWER, dtype=np.int8)])
         (self.has_upper if upper else self.has_lower)[rows] = True
 
-    def _step(self, mask, weight, rows):
-        sx = self._simplex
+    def kernel_arrays(self, weight, rows):
+        """The arguments of :func:`~sktree_symbolic._simplex.leaf_step` but ``mask``, in its
+        order, as the compiled searches (``solvers/_kernels.py``) take them."""
         lo, hi = (-np.inf, np.inf) if self.prediction_bounds is None else self.prediction_bounds
-        return sx.leaf_step(self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x,
-                            self.y, self.max_iter, mask, weight, rows, self.side, self.coef_bounds[0],
-                            self.coef_bounds[1], self.coef, self.bound_Phi, float(lo), float(hi),
-                            self.has_upper, self.has_lower)
+        return (self.AT, self.c, self.lower, self.upper, self.basis, self.pos, self.x, self.y,
+                self.max_iter, weight, rows, self.side, self.coef_bounds[0], self.coef_bounds[1],
+                self.coef, self.bound_Phi, float(lo), float(hi), self.has_upper, self.has_lower,
+                self.spare_basis, self.spare_pos, self.last_sets)
+
+    def _step(self, mask, weight, rows):
+        a = self.kernel_arrays(weight, rows)
+        return self._simplex.leaf_step(*a[:9], mask, *a[9:])
 
     def solve(self, mask, weight, rows):
         """Solve with ``|alpha_i| <= weight[rows[i]]`` where ``mask[rows[i]]`` (else 0).
@@ -517,6 +527,16 @@ root and node models, which start their LPs far from the last one) keeps the row
 alone: greedy was measured slower on the kernel above it. Measurements:
 docs/exact_scaling.md, "The large cells on the compiled engine"."""
 
+COMPILED_NARROW_BASIS = 8
+COMPILED_MAX_NARROW_WORK = 100_000
+"""With at most :data:`COMPILED_NARROW_BASIS` basis functions (affine leaves on up to 7
+features), the exact search's model goes to the compiled kernel up to ``n_rows * K``
+of :data:`COMPILED_MAX_NARROW_WORK` (10^4 x 7, the 10^4 x 6 cell): measured 2.8 times
+cheaper per leaf LP than HiGHS there, and 1.1 to 5 times at 4000 x 5, 3000 x 7 and
+8000 x 3 (docs/exact_scaling.md, "The exact search's 10^4-sample model on the
+kernel"). Wider bases were not measured at these sizes and keep
+:data:`COMPILED_MAX_WORK`."""
+
 
 def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
@@ -524,7 +544,8 @@ def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
 
     The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
     either ``n_rows <= COMPILED_MAX_ROWS`` or, for the exact search's model
-    (``exact_search``), ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise
+    (``exact_search``), ``n_rows * n_basis <= COMPILED_MAX_WORK`` (or
+    ``<= COMPILED_MAX_NARROW_WORK`` with ``n_basis <= COMPILED_NARROW_BASIS``); HiGHS otherwise
     (measured faster there: the kernel's dense pricing and cold starts cost
     ``O(n_rows K)`` per iteration). The rule reads the sizes only.
 
@@ -539,7 +560,9 @@ def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
                          "or 'highs'.")
     from . import _simplex
 
-    fits = n_rows <= COMPILED_MAX_ROWS or (exact_search and n_rows * n_basis <= COMPILED_MAX_WORK)
+    work = n_rows * n_basis
+    fits = n_rows <= COMPILED_MAX_ROWS or (exact_search and (
+        work <= COMPILED_MAX_WORK or (n_basis <= COMPILED_NARROW_BASIS and work <= COMPILED_MAX_NARROW_WORK)))
     if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
         return "compiled"
     return "highs"
@@ -860,13 +883,9 @@ class LeafProblem:
             lp = self._lps[0]
             if not lp.handed_over and mask.dtype == np.bool_ and mask.shape[0] == self.Phi.shape[0]:
                 lp.n_calls += 1
-                lo, hi = (-np.inf, np.inf) if lp.prediction_bounds is None else lp.prediction_bounds
+                a = lp.kernel_arrays(self.lp_weight, self._lp_rows)
                 status, it, violated, cost = self._simplex.leaf_solve_cost(
-                    lp.AT, lp.c, lp.lower, lp.upper, lp.basis, lp.pos, lp.x, lp.y, lp.max_iter, mask,
-                    self.lp_weight, self._lp_rows, lp.side, lp.coef_bounds[0], lp.coef_bounds[1],
-                    lp.coef, lp.bound_Phi, float(lo), float(hi), lp.has_upper, lp.has_lower,
-                    self._cost_args[0], self._cost_args[1], self._cost_args[2], self._cost_args[3],
-                    *self._cost_tail, COEF_ZERO_TOL)
+                    *a[:9], mask, *a[9:], *self._cost_args, *self._cost_tail, COEF_ZERO_TOL)
                 lp.iterations += it
                 if cost == cost:  # not NaN: solved
                     self.n_solves += 1

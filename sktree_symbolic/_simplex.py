@@ -464,8 +464,44 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
 
 # ---------------------------------------------------------------- the leaf LP around the kernel
 @_jit
+def _nearer_basis(mask, rows, basis, pos, spare_basis, spare_pos, last_sets):
+    """Make ``basis, pos`` the one of two kept bases whose last leaf is nearer ``mask``.
+
+    ``last_sets[0]`` / ``last_sets[1]``: the leaf (``mask[rows[i]]``) that ``basis`` /
+    ``spare_basis`` last solved. If the spare's leaf differs from ``mask`` in fewer
+    samples, the two swap (with their leaves); then ``last_sets[0]`` becomes ``mask``.
+    Why: the searches solve a split's right leaf and then its left one, threshold after
+    threshold, so the last basis is usually the other side's, and the dual simplex
+    needs an iteration or more per sample whose bound changed; the spare is then the
+    same side's basis at the previous threshold.
+    """
+    n = rows.shape[0]
+    d_current = 0
+    d_spare = 0
+    for i in range(n):
+        m = mask[rows[i]]
+        if m != last_sets[0, i]:
+            d_current += 1
+        if m != last_sets[1, i]:
+            d_spare += 1
+    if d_spare < d_current:
+        for k in range(basis.shape[0]):
+            t = basis[k]
+            basis[k] = spare_basis[k]
+            spare_basis[k] = t
+        for j in range(pos.shape[0]):
+            t8 = pos[j]
+            pos[j] = spare_pos[j]
+            spare_pos[j] = t8
+        for i in range(n):
+            last_sets[1, i] = last_sets[0, i]
+    for i in range(n):
+        last_sets[0, i] = mask[rows[i]]
+
+
+@_jit
 def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, side, coef_lb, coef_ub,
-              coef, bound_Phi, ylb, yub, has_upper, has_lower):
+              coef, bound_Phi, ylb, yub, has_upper, has_lower, spare_basis, spare_pos, last_sets):
     """One solve of a leaf LP (``_leaf._CompiledOutputLP``) in compiled code.
 
     Sets the ``alpha`` bounds to ``+-weight[rows[i]]`` for the samples of
@@ -477,6 +513,10 @@ def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, row
     bound column is not in the model yet (``has_upper`` / ``has_lower``),
     with the tolerance of ``_leaf._violated_bounds``.
 
+    The solve starts from ``basis, pos`` or from the kept ``spare_basis, spare_pos``,
+    whichever last solved the leaf nearer this one (:func:`_nearer_basis`; ``last_sets``
+    of shape ``(2, len(rows))``).
+
     Returns
     -------
     status, iterations : int
@@ -485,6 +525,7 @@ def leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, row
         Whether a missing prediction-bound column is violated (the caller
         adds the columns and solves again).
     """
+    _nearer_basis(mask, rows, basis, pos, spare_basis, spare_pos, last_sets)
     for i in range(rows.shape[0]):
         r = rows[i]
         v = weight[r] if mask[r] else 0.0
@@ -541,8 +582,9 @@ def leaf_cost(Phi, Y, censored, sample_weight, samples, coef, coef_penalty, outp
 
 @_jit
 def leaf_solve_cost(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows, side, coef_lb,
-                    coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
-                    sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol):
+                    coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, spare_basis, spare_pos,
+                    last_sets, Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale,
+                    y_scale, zero_tol):
     """:func:`leaf_step` and then :func:`leaf_cost` of its coefficients on the samples of ``mask``,
     in one call (one output): the leaf cache's path, which needs the cost only.
 
@@ -552,7 +594,7 @@ def leaf_solve_cost(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weigh
     """
     status, it, violated = leaf_step(AT, c, lower, upper, basis, pos, x, y, max_iter, mask, weight, rows,
                                      side, coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper,
-                                     has_lower)
+                                     has_lower, spare_basis, spare_pos, last_sets)
     if status != OPTIMAL or violated:
         return status, it, violated, np.nan
     K = coef.shape[0]

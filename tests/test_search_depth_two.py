@@ -234,3 +234,23 @@ def test_tables_that_grow_mid_search_keep_the_tree(monkeypatch):
     assert small[3].leaves.table.slots > 8 and small[3].memo1.slots > 8
     assert small[3].n_depth_two > free[3].n_depth_two
     assert small[1] == free[1] and small[2] == free[2]
+
+
+def test_larger_models_get_fewer_leaf_lps_per_compiled_call(monkeypatch):
+    # The budget is also one of samples times basis functions (KERNEL_WORK_BUDGET), so that a
+    # search on the exact search's 10^4 x 7 model stops within about a second of its deadline.
+    X, y = _data(6, n=60)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)
+    work = 60 * tp.leaf_problem().Phi.shape[1]
+    monkeypatch.setattr(_search, "KERNEL_WORK_BUDGET", 7 * work + work // 2)
+    clock = _CountingDeadline()
+    search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, deadline=clock, solve_depth_one=True)
+    clock.leaves = search.leaves
+    assert search.kernel_lp_budget() == 7
+    assert Search(tp.X, tp.leaf_problem(), tp.split_penalty).kernel_lp_budget() == -1  # no deadline
+    search.solve(np.ones(60, dtype=bool), 3, np.inf, is_root=True)
+    gaps = np.diff([0] + clock.readings + [search.leaves.n_solves])
+    assert search.n_depth_two > 0 and gaps.max() <= 7
+    # the 10^4 x 6 cell's model (affine leaves: 7 functions) against the defaults
+    monkeypatch.undo()
+    assert _search.KERNEL_WORK_BUDGET // (10_000 * 7) == 146 < _search.KERNEL_LP_BUDGET

@@ -161,19 +161,27 @@ def test_engine_choice(monkeypatch):
     assert _leaf.leaf_lp_engine(3) == "compiled"
     assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
     # any model up to COMPILED_MAX_ROWS samples; beyond, the exact search's model while
-    # samples x functions <= COMPILED_MAX_WORK (its 1500 x 2 and 2000 x 4 linear cells)
+    # samples x functions <= COMPILED_MAX_WORK (its 1500 x 2 and 2000 x 4 linear cells), or
+    # COMPILED_MAX_NARROW_WORK for at most COMPILED_NARROW_BASIS functions
     wide = 28  # greedy's degree-2 basis of 6 features: its models above 1000 samples stay on HiGHS
     assert _leaf.COMPILED_MAX_ROWS * wide > _leaf.COMPILED_MAX_WORK
     for search in (False, True):
         assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS, search) == "compiled"
         assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS + 1, search) == "highs"
-    for K in (3, 5):
-        rows = _leaf.COMPILED_MAX_WORK // K
+    for K, work in ((3, _leaf.COMPILED_MAX_NARROW_WORK), (5, _leaf.COMPILED_MAX_NARROW_WORK),
+                    (_leaf.COMPILED_NARROW_BASIS + 1, _leaf.COMPILED_MAX_WORK)):
+        rows = work // K
         assert rows > _leaf.COMPILED_MAX_ROWS
         assert _leaf.leaf_lp_engine(K, rows, exact_search=True) == "compiled"
         assert _leaf.leaf_lp_engine(K, rows + 1, exact_search=True) == "highs"
         assert _leaf.leaf_lp_engine(K, rows) == "highs"  # any other model: the row limit alone
-    assert _leaf.leaf_lp_engine(7, 10_000, exact_search=True) == "highs"
+    # narrow bases (affine leaves on up to 7 features) up to COMPILED_MAX_NARROW_WORK: the 10^4 x 6 cell
+    narrow = _leaf.COMPILED_NARROW_BASIS
+    assert _leaf.leaf_lp_engine(7, 10_000, exact_search=True) == "compiled"
+    assert _leaf.leaf_lp_engine(7, 10_000) == "highs"
+    rows = _leaf.COMPILED_MAX_NARROW_WORK // narrow
+    assert _leaf.leaf_lp_engine(narrow, rows, exact_search=True) == "compiled"
+    assert _leaf.leaf_lp_engine(narrow, rows + 1, exact_search=True) == "highs"
     # the exact search's model of 2000 x 5 (and its copies) on the kernel; others' and node models on HiGHS
     n = 2000
     whole = _leaf.LeafProblem(np.ones((n, 5)), np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0),
@@ -303,3 +311,48 @@ def test_the_polish_keeps_the_better_of_two_solvers_when_its_re_solve_is_worse(m
     monkeypatch.setattr(_leaf.LeafProblem, "solve", solve)
     model = SymbolicTreeRegressor(**params).fit(X, y)
     assert model.objective_ == pytest.approx(clean.objective_, rel=1e-9)
+
+
+def test_a_leaf_starts_from_the_kept_basis_of_the_nearer_leaf():
+    # _simplex._nearer_basis: two bases are kept with the leaves they last solved; a new leaf
+    # starts from the nearer (ties: the current one), which then records it.
+    rows = np.arange(6, dtype=np.int64)
+    basis, spare_basis = np.array([0, 1], dtype=np.int64), np.array([4, 5], dtype=np.int64)
+    pos, spare_pos = np.zeros(9, dtype=np.int8), np.ones(9, dtype=np.int8)
+    last = np.array([[1, 1, 1, 0, 0, 0], [0, 0, 0, 1, 1, 1]], dtype=np.bool_)
+    right = np.array([0, 0, 1, 1, 1, 1], dtype=np.bool_)  # 1 from the spare's leaf, 3 from the current
+    _simplex._nearer_basis(right, rows, basis, pos, spare_basis, spare_pos, last)
+    assert basis.tolist() == [4, 5] and spare_basis.tolist() == [0, 1]
+    assert pos.tolist() == [1] * 9 and spare_pos.tolist() == [0] * 9
+    assert last[0].tolist() == right.tolist() and last[1].tolist() == [1, 1, 1, 0, 0, 0]
+    left = ~right  # 6 from the current leaf, 2 from the spare's: swap back
+    _simplex._nearer_basis(left, rows, basis, pos, spare_basis, spare_pos, last)
+    assert basis.tolist() == [0, 1] and last[0].tolist() == left.tolist()
+    assert last[1].tolist() == right.tolist()
+    _simplex._nearer_basis(left, rows, basis, pos, spare_basis, spare_pos, last)  # the same leaf: no swap
+    assert basis.tolist() == [0, 1] and last[1].tolist() == right.tolist()
+
+
+@pytest.mark.parametrize("keep_spare", [True, False])
+def test_right_and_left_leaves_along_the_thresholds_need_fewer_iterations(monkeypatch, keep_spare):
+    # The searches' order: a split's right leaf, then its left one, threshold after threshold.
+    # Each side starts from its own last basis (the spare): the same costs as HiGHS in
+    # fewer simplex iterations than from the other side's basis (keep_spare=False).
+    rng = np.random.default_rng(3)
+    n = 400
+    x = np.sort(rng.uniform(0, 1, size=n))
+    Phi = np.column_stack([np.ones(n), x, rng.uniform(0, 1, size=n)])
+    Y = (np.clip(4 * (x - 0.5), -1, 1) + 0.1 * rng.normal(size=n))[:, None]
+    ref, fast = _pair(monkeypatch, Phi, Y, np.full(n, 1 / n), np.ones(1), (-100.0, 100.0), 1e-4, None)
+    lp = fast._lps[0]
+    for k in range(20, n - 20, 9):
+        for samples in (np.arange(k, n), np.arange(k)):
+            if not keep_spare:  # the spare's leaf as far as can be: never nearer
+                mask = np.zeros(n, dtype=bool)
+                mask[samples] = True
+                lp.last_sets[1] = ~mask
+            assert fast.solve(samples)[0] == pytest.approx(ref.solve(samples)[0], rel=1e-9, abs=1e-12)
+    assert lp.n_fallbacks == 0
+    per_lp = lp.iterations / lp.n_calls
+    # measured (deterministic): 5.2 iterations per LP with the spare, 10.2 without
+    assert per_lp < 7.0 if keep_spare else per_lp > 8.5

@@ -283,14 +283,15 @@ def _range_cost(rows, lo, hi, lp_arrays, cost_arrays, zero_tol, mask_buf):
     that set, for the caller to hand it to the leaf cache (``_search``); else it is left
     all False as it was."""
     (AT, c, lower, upper, basis, pos, x, y, max_iter, weight, rows_lp, side, coef_lb, coef_ub, coef,
-     bound_Phi, ylb, yub, has_upper, has_lower) = lp_arrays
+     bound_Phi, ylb, yub, has_upper, has_lower, spare_basis, spare_pos, last_sets) = lp_arrays
     Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale = cost_arrays
     for i in range(lo, hi):
         mask_buf[rows[i]] = True
     status, it, violated, cost = _simplex.leaf_solve_cost(
         AT, c, lower, upper, basis, pos, x, y, max_iter, mask_buf, weight, rows_lp, side,
-        coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, Phi, Y, censored,
-        sample_weight, coef_penalty, output_weight, phi_scale, y_scale, zero_tol)
+        coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower, spare_basis, spare_pos,
+        last_sets, Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale, y_scale,
+        zero_tol)
     if cost != cost:  # NaN: not solved here
         return False, cost, it
     for i in range(lo, hi):
@@ -308,10 +309,10 @@ def depth_one_sweep(lp_arrays, cost_arrays, zero_tol, table, mask_buf, feat_rows
     Parameters
     ----------
     lp_arrays : tuple
-        The arguments of :func:`~sktree_symbolic._simplex.leaf_step` after ``x`` and
-        ``max_iter`` as ``_leaf.LeafProblem.solve_cost`` passes them, with ``mask`` and
-        ``weight`` left out: ``(AT, c, lower, upper, basis, pos, x, y, max_iter, weight,
-        rows, side, coef_lb, coef_ub, coef, bound_Phi, ylb, yub, has_upper, has_lower)``.
+        ``_leaf._CompiledOutputLP.kernel_arrays``: the arguments of
+        :func:`~sktree_symbolic._simplex.leaf_step` but ``mask``, ``(AT, c, lower, upper,
+        basis, pos, x, y, max_iter, weight, rows, side, coef_lb, coef_ub, coef, bound_Phi,
+        ylb, yub, has_upper, has_lower, spare_basis, spare_pos, last_sets)``.
     cost_arrays : tuple
         ``(Phi, Y, censored, sample_weight, coef_penalty, output_weight, phi_scale,
         y_scale)``, the cost's data.

@@ -138,7 +138,15 @@ to be read (:meth:`Search._compiled_depth_two`, which then resumes it): the kern
 cannot read it, so a search runs at most this many leaf LPs past its deadline (the
 kernel's models, by ``_leaf.leaf_lp_engine``'s size rule,
 have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis functions,
-so that each of these LPs prices no more than 64 000 entries per iteration)."""
+so that each of these LPs prices no more than 64 000 entries per iteration), or fewer on
+the exact search's larger models (:data:`KERNEL_WORK_BUDGET`)."""
+
+KERNEL_WORK_BUDGET = 10_240_000
+"""The same budget in samples times basis functions of the model, summed over a call's
+leaf LPs: a model of more than 10 000 (``_leaf.COMPILED_MAX_WORK``: the exact search's
+10^4 x 7 takes about 5 ms per LP) gets fewer than :data:`KERNEL_LP_BUDGET` LPs per call,
+so the search still stops within about a second of its deadline
+(:meth:`Search.kernel_lp_budget`)."""
 
 
 SEED_MIN_CANDIDATES = 48
@@ -1052,13 +1060,9 @@ class Search:
         hint = [h for h in hint or () if h[0] in self._position]
         hint_f = np.array([self._position[h[0]] for h in hint], dtype=np.int64)
         hint_t = np.array([h[1] for h in hint], dtype=np.float64)
-        lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
         if self._mask_buf is None:
             self._mask_buf = np.zeros(self.n, dtype=bool)
-        lp_arrays = (out.AT, out.c, out.lower, out.upper, out.basis, out.pos, out.x, out.y,
-                     out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
-                     out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
-                     out.has_upper, out.has_lower)
+        lp_arrays = out.kernel_arrays(lp.lp_weight, lp._lp_rows)
         size = int(thr_off[-1])
         seed_left, seed_right = np.zeros(size), np.zeros(size)
         more_left, more_right = np.empty(size), np.empty(size)
@@ -1077,7 +1081,7 @@ class Search:
             self.split_penalty, frame.bound, frame.prune, self.X, self._features, hint_f, hint_t,
             HINT_MARGIN, HINT_ABS, seed_left, seed_right,
             bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
-            -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET)
+            self.kernel_lp_budget())
         out.iterations += iterations
         out.n_calls += n_lps
         lp.n_solves += n_lps
@@ -1103,6 +1107,15 @@ class Search:
         if self.use_seeds:
             self.last_record = (feat_rows, feat_off, n_left_all, thr_off, rec_left, rec_right)
         return True
+
+    def kernel_lp_budget(self):
+        """Leaf LPs a compiled call may solve before the clock is read: -1 (no limit)
+        without a deadline, else :data:`KERNEL_LP_BUDGET`, fewer on models of more than
+        :data:`KERNEL_WORK_BUDGET` / :data:`KERNEL_LP_BUDGET` samples times basis functions."""
+        if self.deadline is None or self.deadline.end is None:
+            return -1
+        work = max(1, self.leaves.leaf_problem.Phi.shape[0] * self.leaves.leaf_problem.Phi.shape[1])
+        return int(max(1, min(KERNEL_LP_BUDGET, KERNEL_WORK_BUDGET // work)))
 
     def _depth_two_ready(self):
         """Whether depth-2 subproblems can run in :func:`~._kernels.depth_two_sweep`: their
@@ -1167,15 +1180,11 @@ class Search:
             self._member = np.zeros(self.n, dtype=bool)
         code = self._code_of(frame.tree)
         hints = self._hint_code()
-        max_lps = -1 if self.deadline is None or self.deadline.end is None else KERNEL_LP_BUDGET
+        max_lps = self.kernel_lp_budget()
         room = np.array([table.capacity, self.memo1.capacity], dtype=np.int64)
         while True:
             out = lp._lps[0]
-            lo, hi = (-np.inf, np.inf) if out.prediction_bounds is None else out.prediction_bounds
-            lp_arrays = (out.AT, out.c, out.lower, out.upper, out.basis, out.pos, out.x, out.y,
-                         out.max_iter, lp.lp_weight, lp._lp_rows, out.side, out.coef_bounds[0],
-                         out.coef_bounds[1], out.coef, out.bound_Phi, float(lo), float(hi),
-                         out.has_upper, out.has_lower)
+            lp_arrays = out.kernel_arrays(lp.lp_weight, lp._lp_rows)
             incumbent = np.array([frame.best, frame.bound])
             counts = np.zeros(8, dtype=np.int64)
             self.n_depth_two += 1
