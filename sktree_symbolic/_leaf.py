@@ -459,7 +459,8 @@ class _CompiledOutputLP:
         while True:
             status, it, violated = self._step(mask, weight, rows)
             self.iterations += it
-            if status == self._simplex.FAILED:
+            if status == self._simplex.FAILED and (self.n * self.K <= COLD_RETRY_MAX_WORK
+                                                   or self.n <= COMPILED_MAX_ROWS):
                 self._cold()
                 status, it, violated = self._step(mask, weight, rows)
                 self.iterations += it
@@ -492,6 +493,14 @@ class _CompiledOutputLP:
         """The first ``m`` columns' values (the ``alpha`` part) of the last solve."""
         return self.x[:m].copy()
 
+
+COLD_RETRY_MAX_WORK = 10_000
+"""A leaf LP the kernel fails on from its warm start is retried from the cold basis on
+models of at most this many samples times basis functions (``COMPILED_MAX_WORK``) or
+``COMPILED_MAX_ROWS`` samples, and goes to HiGHS at once on the larger models only the
+exact search gives the kernel (10^4 x 7): there a cold start needs thousands of
+iterations, beyond the kernel's iteration limit (docs/exact_scaling.md, "The exact
+search's 10^4-sample model on the kernel")."""
 
 HAND_OVER_AFTER, HAND_OVER_SHARE = 8, 0.25
 """A compiled leaf-LP model that has handed more than a quarter of its first

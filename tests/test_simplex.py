@@ -356,3 +356,29 @@ def test_right_and_left_leaves_along_the_thresholds_need_fewer_iterations(monkey
     per_lp = lp.iterations / lp.n_calls
     # measured (deterministic): 5.2 iterations per LP with the spare, 10.2 without
     assert per_lp < 7.0 if keep_spare else per_lp > 8.5
+
+
+@pytest.mark.parametrize("n, attempts", [(_leaf.COLD_RETRY_MAX_WORK // 3, 2),
+                                         (_leaf.COLD_RETRY_MAX_WORK // 3 + 1, 1)])
+def test_a_failed_warm_start_is_retried_cold_on_small_models_only(monkeypatch, n, attempts):
+    # Above COLD_RETRY_MAX_WORK (samples x functions) a cold start needs more iterations than
+    # the kernel's limit: a failed warm start goes to HiGHS at once, with the same cost.
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, size=n)
+    Phi = np.column_stack([np.ones(n), x, rng.uniform(0, 1, size=n)])
+    Y = np.abs(x - 0.4)[:, None]
+    args = (Phi, Y, np.full(n, 1 / n), np.ones(1), (-100.0, 100.0), 1e-4, None)
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "highs")
+    ref = _leaf.LeafProblem(*args)
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
+    fast = _leaf.LeafProblem(*args, engine="compiled")
+    calls = []
+
+    def failing(*a):
+        calls.append(1)
+        return (_simplex.FAILED, 0, False)
+
+    monkeypatch.setattr(_simplex, "leaf_step", failing)
+    samples = np.flatnonzero(x < 0.7)
+    assert fast.solve(samples)[0] == pytest.approx(ref.solve(samples)[0], rel=1e-12, abs=1e-15)
+    assert len(calls) == attempts and fast._lps[0].n_fallbacks == 1
