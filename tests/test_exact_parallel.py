@@ -7,6 +7,7 @@ ties, whatever order the pieces finish in), the deadline, the bound after a
 time-out, the summed counts, and failing workers.
 """
 
+import itertools
 import multiprocessing
 import os
 import time
@@ -401,3 +402,26 @@ def test_a_start_tree_is_kept_when_optimal_and_beaten_when_not():
     assert rep_k.stats["jobs"] == 2 and rep_k.is_optimal
     assert rep_k.objective == pytest.approx(report.objective, rel=1e-12)
     assert rep_k.bound <= rep_k.objective and _shape(kept) == _shape(optimum)
+
+
+def test_near_zero_ties_resolve_as_in_one_process_whatever_order_the_pieces_run_in():
+    # Six samples, four basis functions per leaf: most depth-1 splits fit both leaves exactly,
+    # so their costs are rounding residues of 1e-16 that depend on the LP path. A piece must
+    # not prune an earlier piece's tie because a later piece published a smaller residue
+    # first (SHARED_ABS_SLACK; 474 of the 720 orders below returned another split without it).
+    X = np.array([[0.93333333, 0.6, 0.1], [0.1, 0.1, 0.93333333], [0.76666667, 0.93333333, 0.1],
+                  [0.26666667, 0.6, 0.26666667], [0.26666667, 0.43333333, 0.6],
+                  [0.26666667, 0.26666667, 0.6]])
+    y = np.array([1.86112886, -0.3108707, 1.14364978, 0.36901667, -0.00809067, 0.47853727])
+
+    def problem():
+        return tree_problem(X, y, max_depth=1, split_penalty=0.0, coef_penalty=0.0, coef_bound=10.0)
+
+    serial = _search_with(problem(), 1)
+    assert serial.cost < 1e-12 and serial.tree[:2] == (0, pytest.approx(0.5))
+    search = Search(problem().X, problem().leaf_problem(), 0.0)
+    pieces, _ = RootSweep(2, 1).plan(search, np.ones(6, dtype=bool))
+    assert len(pieces) == 6
+    for order in list(itertools.permutations(range(6)))[::5]:
+        entry = _search_with(problem(), 1, RootSweep(2, 1, min_work=0, order=list(order)))
+        assert entry.tree[:2] == serial.tree[:2], order

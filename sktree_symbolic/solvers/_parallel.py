@@ -99,7 +99,7 @@ import numpy as np
 from ._search import Frame, SearchTimeout, bisection_order, improves
 
 __all__ = ["RootSweep", "SharedCosts", "can_fork", "n_threads", "PARALLEL_MIN_WORK", "SHARED_SLACK",
-           "RESULT_GRACE", "SHARED_TABLE_BYTES"]
+           "SHARED_ABS_SLACK", "RESULT_GRACE", "SHARED_TABLE_BYTES"]
 
 
 def n_threads(n_jobs):
@@ -122,6 +122,15 @@ SHARED_SLACK = 1e-6
 """Relative margin added to the other pieces' incumbents before a piece
 prunes against them (module docstring): far above the tie tolerance ``1e-9``,
 so ties are still found, and far below any gain of pruning."""
+
+SHARED_ABS_SLACK = 1e-9
+"""Absolute floor of that margin, in the scaled units of the search (the root
+leaf costs at most 1): far above the search's absolute tolerance
+(:data:`~sktree_symbolic.solvers._search.ABS_TOL`, ``1e-12``). Without it the
+margin of a cost near zero (leaves that fit their samples exactly, whose costs
+are rounding residues of ``1e-16``) would cancel against that tolerance, and a
+piece would prune the tie of an earlier piece whenever a later one published a
+smaller residue first."""
 
 RESULT_GRACE = 60.0
 """Seconds past the fit's deadline after which the parent stops waiting for a
@@ -237,7 +246,7 @@ def can_fork():
 
 
 def _slack(cost):
-    return cost + SHARED_SLACK * abs(cost) + 1e-12
+    return cost + SHARED_SLACK * abs(cost) + SHARED_ABS_SLACK
 
 
 class _PieceFrame(Frame):
