@@ -108,7 +108,9 @@ def test_quadcopter_quick_run(tmp_path):
                    env=env)
     res = json.loads((tmp_path / "quadcopter" / "results.json").read_text())
     assert res["quick"] and res["n_eval"] == 2
-    assert set(res["models"]) == MODELS | {"mlp_equal", "symbolic_tree_channels"}
+    # no --certify here: the certified refit is the double integrator fixture's row only
+    expected = (MODELS - {"symbolic_tree_certified"}) | {"mlp_equal", "symbolic_tree_channels"}
+    assert set(res["models"]) == expected
     assert res["data"]["n_lhs_labelled"] + res["data"]["n_lhs_failed"] == 60
     mpc_cost = np.array(res["models"]["mpc"]["cost"])
     st = res["models"]["symbolic_tree"]
