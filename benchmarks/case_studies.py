@@ -136,7 +136,11 @@ CASES = {
         # thrust tree searches every split (with the default screen_splits=16 it never split at the
         # root: its targets are mostly clipped)
         channels=dict(features=[[0, 3, 6, 7], [1, 4, 8, 9], [2, 5]], max_depth=[5, 5, 4],
-                      full_screen=[False, False, True], quick_depth=2),
+                      full_screen=[False, False, True], quick_depth=2,
+                      # one more row: the same channel trees with split_type="oblique" (greedy), each
+                      # fit stopped at 300 s (phi_cmd's depth-5 oblique fit on the 6,484 labels took
+                      # 83 s at load 0.2; the issue's one tree of 12,000 x 4 did not finish in 11 min)
+                      oblique=dict(time_limit=300.0)),
         tree_time_limit=600.0,
         # on-policy rounds of the channel trees: each round runs the current law from 30 start states
         # for 100 steps, labels the visited states with the MPC and refits on all labels; the round
@@ -166,9 +170,7 @@ CASES = {
                              dict(initial="mpc", points_per_step=4, plan_steps=30),
                              dict(initial="mpc", points_per_step=4, plan_steps=20),
                              dict(initial="mpc", cost_decrease=True, points_per_step=4)],
-        # what fits the time budget of a 2-core machine: no exact sparse regression, no linear tree,
-        # no oblique greedy tree (depth 5 on 12,000 x 4 did not finish in 11 min in the issue's study)
-        skip=["sparse_regression", "linear_tree"],
+        skip=[],
         clip_inputs=True, sparse_basis="linear", cart_depth=8, mlp_equal=True,
         goal="mean loss <= 1 % against the NMPC, no state-bound excess beyond the MPC's own from the same "
              "state (1 % of it + 1e-3), convergence at least the MPC's, <= 2,000 parameters from "
@@ -248,6 +250,8 @@ def fit_models(case, spec, X, U, quick, time_limit):
     }
     if spec.get("channels"):
         models["symbolic_tree_channels"] = channel_trees(case, spec, base, quick)
+        if spec["channels"].get("oblique") and not quick:
+            models["symbolic_tree_channels_oblique"] = channel_trees(case, spec, base, quick, oblique=True)
     for skipped in ([] if quick else spec.get("skip", [])):
         del models[skipped]
     if spec.get("oblique") and not quick:
@@ -283,8 +287,9 @@ def fit_models(case, spec, X, U, quick, time_limit):
     return models, fit_time, search
 
 
-def channel_trees(case, spec, base, quick):
-    """One clipped single-output tree per input on its channel's states (``spec["channels"]``)."""
+def channel_trees(case, spec, base, quick, oblique=False):
+    """One clipped single-output tree per input on its channel's states (``spec["channels"]``);
+    with ``oblique``, hyperplane splits and the time limit of ``spec["channels"]["oblique"]``."""
     from sktree_symbolic import Greedy, SymbolicTreeRegressor
     from sktree_symbolic.mpc import ChannelTrees
 
@@ -296,6 +301,8 @@ def channel_trees(case, spec, base, quick):
                   clip_bounds=[case.system.input_bounds[k].tolist()])
         if ch["full_screen"][k]:
             kw["method"] = Greedy(screen_splits=None)
+        if oblique:
+            kw.update(split_type="oblique", **ch["oblique"])
         trees.append(SymbolicTreeRegressor(**kw))
     return ChannelTrees(trees, ch["features"])
 
@@ -322,7 +329,7 @@ def model_size(name, est, n_features, n_outputs):
     clipped law its finite clip bounds)."""
     from sktree_symbolic.mpc.imitate import tree_size
 
-    if name == "symbolic_tree_channels":
+    if name.startswith("symbolic_tree_channels"):
         parts = [model_size("symbolic_tree", e, len(f), 1) for e, f in zip(est.estimators_, est.features_,
                                                                            strict=True)]
         return {k: sum(p[k] for p in parts) for k in ("leaves", "nonzero", "parameters", "oblique_splits")}
@@ -668,8 +675,13 @@ def run_case(name, args):
             test_mae=np.mean(np.abs(np.clip(pred, lo, hi) - Ute), axis=0).tolist(),
             fit_seconds=fit_time[m], **model_size(base_name(m), est, nx_law, nu), **cl[m],
             action_time_c_s=(time_c(est, Xte) if base_name(m) in (
-                "symbolic_tree", "symbolic_tree_oblique", "symbolic_tree_channels") else None),
+                "symbolic_tree", "symbolic_tree_oblique", "symbolic_tree_channels",
+                "symbolic_tree_channels_oblique") else None),
         )
+        if hasattr(est, "estimators_"):  # a ChannelTrees law: each tree's fit
+            rows[m]["per_tree"] = [dict(seconds=float(t.solve_time_), status=t.solver_status_,
+                                        leaves=int(t.n_leaves_)) for t in est.estimators_]
+            print(f"[{case.name}] {m} per tree: {rows[m]['per_tree']}", flush=True)
     rows["mpc"] = dict(cl["mpc"], test_mae=None, leaves=None, nonzero=None, parameters=None,
                        action_time_c_s=None)
     tree = models[law_name]
@@ -677,9 +689,10 @@ def run_case(name, args):
     trees = getattr(tree, "estimators_", [tree])  # a ChannelTrees law: one tree per input
     (case_out / "law.py").write_text(law_text)
     extra_laws = {}
-    if "symbolic_tree_oblique" in models:
-        extra_laws["law_oblique.py"] = law_file(case, models["symbolic_tree_oblique"])[1]
-        (case_out / "law_oblique.py").write_text(extra_laws["law_oblique.py"])
+    for m in ("symbolic_tree_oblique", "symbolic_tree_channels_oblique"):
+        if m in models:
+            extra_laws["law_oblique.py"] = law_file(case, models[m])[1]
+            (case_out / "law_oblique.py").write_text(extra_laws["law_oblique.py"])
     fig_paths = [] if args.no_figures else figures(case, models, evals, X0, case_out)
     result = dict(
         case=name, quick=bool(args.quick),
@@ -892,6 +905,7 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_oblique": "symbolic tree, oblique splits (greedy)",
           "symbolic_tree_channels": "symbolic trees, one per channel on its own states",
           "symbolic_tree_channels_dagger": "symbolic trees, one per channel + on-policy labels (DAgger)",
+          "symbolic_tree_channels_oblique": "symbolic trees, one per channel, oblique splits (greedy)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "symbolic_tree_certified": "symbolic tree refitted by the exact search (`--certify`)",
           "symbolic_tree_dagger_certified": "symbolic tree + on-policy labels, refitted by the exact search",
@@ -914,7 +928,8 @@ def format_case(res):
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
     for m in ("mpc", "symbolic_tree_channels_dagger", "symbolic_tree_channels_dagger_certified",
-              "symbolic_tree_channels", "symbolic_tree", "symbolic_tree_certified", "symbolic_tree_dagger",
+              "symbolic_tree_channels", "symbolic_tree_channels_oblique", "symbolic_tree",
+              "symbolic_tree_certified", "symbolic_tree_dagger",
               "symbolic_tree_dagger_certified", "symbolic_tree_tightened_dagger",
               "symbolic_tree_tightened_dagger_certified", "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
@@ -1191,8 +1206,8 @@ ctypes (`as_policy("c")`, call overhead included). Parameters: nonzero coefficie
 (feature and threshold), plus the clip bounds of a law fitted with `clip_bounds`; for the MLP its
 weights and biases.
 
-The symbolic trees have axis-aligned splits, except the rows "oblique splits" (double integrator),
-fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
+The symbolic trees have axis-aligned splits, except the rows "oblique splits" (double integrator,
+quadcopter), fitted with `split_type="oblique"` (greedy). Every symbolic tree is fitted as a clipped law,
 `clip_bounds` = the case's input bounds (`predict`, `law.py` and the C law clip; a label at a bound
 counts its error one-sided).
 
