@@ -145,7 +145,8 @@ CASES = {
         # on-policy rounds of the channel trees: each round runs the current law from 30 start states
         # for 100 steps, labels the visited states with the MPC and refits on all labels; the round
         # best on 20 validation start states is kept (first no new violation, then the lowest loss)
-        dagger=dict(models=["symbolic_tree_channels"], rounds=2, trajectories=30, steps=100, validation=20),
+        dagger=dict(models=["symbolic_tree_channels", "symbolic_tree_channels_oblique"], rounds=2,
+                    trajectories=30, steps=100, validation=20),
         law="symbolic_tree_channels_dagger",
         # the goals' run (--held-out N): the channel trees through learn_law with the label
         # tightening chosen per group of state bounds by validation closed loops (first a loss
@@ -906,6 +907,8 @@ LABELS = {"mpc": "MPC (IPOPT)", "symbolic_tree": "symbolic tree",
           "symbolic_tree_channels": "symbolic trees, one per channel on its own states",
           "symbolic_tree_channels_dagger": "symbolic trees, one per channel + on-policy labels (DAgger)",
           "symbolic_tree_channels_oblique": "symbolic trees, one per channel, oblique splits (greedy)",
+          "symbolic_tree_channels_oblique_dagger": "symbolic trees, one per channel, oblique splits "
+                                                   "+ on-policy labels (DAgger)",
           "symbolic_tree_lqr_feature": "symbolic tree, feature K x added (oblique-split emulation)",
           "symbolic_tree_certified": "symbolic tree refitted by the exact search (`--certify`)",
           "symbolic_tree_dagger_certified": "symbolic tree + on-policy labels, refitted by the exact search",
@@ -928,9 +931,9 @@ def format_case(res):
             "| µs/action C |")
     lines = [head, "|" + "---|" * 11]
     for m in ("mpc", "symbolic_tree_channels_dagger", "symbolic_tree_channels_dagger_certified",
-              "symbolic_tree_channels", "symbolic_tree_channels_oblique", "symbolic_tree",
-              "symbolic_tree_certified", "symbolic_tree_dagger",
-              "symbolic_tree_dagger_certified", "symbolic_tree_tightened_dagger",
+              "symbolic_tree_channels", "symbolic_tree_channels_oblique",
+              "symbolic_tree_channels_oblique_dagger", "symbolic_tree", "symbolic_tree_certified",
+              "symbolic_tree_dagger", "symbolic_tree_dagger_certified", "symbolic_tree_tightened_dagger",
               "symbolic_tree_tightened_dagger_certified", "symbolic_tree_oblique",
               "symbolic_tree_lqr_feature", "linear_tree", "cart", "sparse_regression", "mlp", "mlp_dagger",
               "mlp_equal"):
