@@ -942,12 +942,7 @@ class NonlinearMPC:
             )
         system = copy.copy(self.system)
         system.state_bounds = bounds
-        new = copy.copy(self)
-        new.__setstate__(self.__getstate__())  # no solver: it is built for the new bounds
-        new.system = system
-        new._build_spec()
-        new._token = uuid.uuid4().hex
-        return new
+        return self._rebuilt(system=system)
 
     def with_horizon(self, horizon):
         """A copy with another horizon: ``horizon`` points (``horizon - 1`` moves), the same model,
@@ -973,13 +968,19 @@ class NonlinearMPC:
         >>> isothermal_cstr().controller.with_horizon(30).horizon
         30
         """
-        import copy
-
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 2:
             raise ValueError(f"`horizon` must be an integer >= 2 (points, x0 included); got {horizon!r}.")
+        return self._rebuilt(horizon=int(horizon))
+
+    def _rebuilt(self, **changes):
+        """A copy with the attributes ``changes`` and no solver (it is built on first use for
+        the changed problem), under a new token."""
+        import copy
+
         new = copy.copy(self)
-        new.__setstate__(self.__getstate__())  # no solver: it is built for the new horizon
-        new.horizon = int(horizon)
+        new.__setstate__(self.__getstate__())
+        for name, value in changes.items():
+            setattr(new, name, value)
         new._build_spec()
         new._token = uuid.uuid4().hex
         return new

@@ -271,8 +271,7 @@ class SafetyAugmentedPolicy:
         for v in out:
             xt = self._move(xt, v)[0][:, 0]
         while len(out) < self.n_horizon:
-            u = np.clip(self.controller.input_setpoint - self.gain @ (xt - self.controller.setpoint),
-                        self._ulo, self._uhi)
+            u = self._tail(xt)[1][:, 0]  # the clipped LQR's input at xt
             out.append(u)
             xt = self._move(xt, u)[0][:, 0]
         return np.vstack(out)

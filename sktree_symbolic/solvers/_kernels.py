@@ -613,7 +613,7 @@ C_LPS, C_ITERATIONS, C_HITS, C_HINTED, C_SUBPROBLEMS, C_THINNED, C_NEED, C_RECOR
 """Indices of the ``counts`` array of :func:`depth_two_sweep` (added to, never reset;
 ``C_DECIDED``: 1 when the seeds alone decided the node)."""
 
-N_COUNTS = 9
+N_COUNTS = C_DECIDED + 1
 """Length of the ``counts`` array of :func:`depth_two_sweep`."""
 
 ENTRY_WIDTH = 4

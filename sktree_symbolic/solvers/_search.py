@@ -1075,13 +1075,8 @@ class Search:
             self._mask_buf = np.zeros(self.n, dtype=bool)
         lp_arrays = out.kernel_arrays(lp.lp_weight, lp._lp_rows)
         size = int(thr_off[-1])
-        seed_left, seed_right = np.zeros(size), np.zeros(size)
-        more_left, more_right = np.empty(size), np.empty(size)
-        for record in subset or ():  # subsets' sweep records: the largest bound of each leaf
-            _kernels.subset_seeds(feat_rows, feat_off, n_left_all, thr_off, *record, self._mask_buf,
-                                  more_left, more_right)
-            np.maximum(seed_left, more_left, out=seed_left)
-            np.maximum(seed_right, more_right, out=seed_right)
+        seed_left, seed_right = _largest_seeds((feat_rows, feat_off, n_left_all, thr_off), subset or (),
+                                               self._mask_buf)
         rec_left, rec_right = np.empty(size), np.empty(size)
         # the sweep stores at most both leaves of every candidate and hint, and cannot grow the table
         self.leaves.table.reserve(2 * (size + len(hint_f)) + 8)
@@ -1211,24 +1206,17 @@ class Search:
                                            counts)
         self._count_kernel_work(counts, lp._lps[0])  # the thinned mark
         size = layout[2].size
-        seed_left, seed_right = np.zeros(size), np.zeros(size)
-        more_left, more_right = np.empty(size), np.empty(size)
-        for record in subset or ():  # subsets' depth-2 records: the largest bound of each child
-            _kernels.subset_seeds(*layout, *record[:6], self._member, more_left, more_right)
-            np.maximum(seed_left, more_left, out=seed_left)
-            np.maximum(seed_right, more_right, out=seed_right)
+        # subsets' depth-2 records (layout, rec_left, rec_right, deep_left, deep_right)
+        seed_left, seed_right = _largest_seeds(layout, [r[:6] for r in subset or ()], self._member)
         rec_left, rec_right = np.empty(size), np.empty(size)
         # The deepening's depth-1 sweep: seeded from a subset's (long sweeps only, as the
         # depth-1 children's: SEED_MIN_CANDIDATES), its record kept for a superset's.
-        deep_seed_left, deep_seed_right = np.zeros(size), np.zeros(size)
         deep_left, deep_right = np.zeros(size), np.zeros(size)
         longest = int(np.diff(layout[3]).max(initial=0))
         deep_seeded = bool(subset) and longest >= SEED_MIN_CANDIDATES
         self.n_deep_seeded += deep_seeded
-        for record in subset or () if deep_seeded else ():
-            _kernels.subset_seeds(*layout, *record[:4], *record[6:], self._member, more_left, more_right)
-            np.maximum(deep_seed_left, more_left, out=deep_seed_left)
-            np.maximum(deep_seed_right, more_right, out=deep_seed_right)
+        deep_seed_left, deep_seed_right = _largest_seeds(
+            layout, [r[:4] + r[6:] for r in subset] if deep_seeded else (), self._member)
         while True:
             out = lp._lps[0]
             lp_arrays = out.kernel_arrays(lp.lp_weight, lp._lp_rows)
@@ -1619,6 +1607,23 @@ class Search:
             left = np.where(d_left == 1, in_memo1[0], left)
             right = np.where(d_right == 1, in_memo1[1], right)
         return left, right
+
+def _largest_seeds(layout, records, member):
+    """``(seed_left, seed_right)``: the largest lower bound of each candidate's left and
+    right leaf (or depth-1 child) on ``layout`` (``feat_rows, feat_off, n_left_all,
+    thr_off``) that the sweep ``records`` of subsets give (:func:`~._kernels.subset_seeds`
+    of each, ``member`` its scratch); zeros without records."""
+    from . import _kernels
+
+    size = layout[2].size
+    seed_left, seed_right = np.zeros(size), np.zeros(size)
+    more_left, more_right = np.empty(size), np.empty(size)
+    for record in records:
+        _kernels.subset_seeds(*layout, *record, member, more_left, more_right)
+        np.maximum(seed_left, more_left, out=seed_left)
+        np.maximum(seed_right, more_right, out=seed_right)
+    return seed_left, seed_right
+
 
 def _keep_record(records, side, j, record):
     """Keep a depth-1 child's sweep record in a depth-2 sweep's ``records`` (``None``: not
