@@ -218,10 +218,10 @@ def warm_up():
     run_greedy(cell, X, y, None)
 
 
-def run_cell(cell, problems, time_limit, methods, streed_time_limit=None):
+def run_cell(cell, problems, time_limit, methods, streed_time_limit=None, first_seed=0):
     rows = []
     load_before = _load()
-    for seed in range(problems):
+    for seed in range(first_seed, first_seed + problems):
         X, y, kind = cell_data(cell, seed)
         row = dict(seed=seed, kind=kind)
         if "exact" in methods:
@@ -415,6 +415,8 @@ def main(argv=None):
                         help="cells to run (default: all; --quick: the two 200x2 cells)")
     parser.add_argument("--problems", type=int, default=None,
                         help="problems per cell (default: each cell's family size; --quick: 5)")
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="seed of the first problem (default 0): e.g. 100 for a family no tuning saw")
     parser.add_argument("--time-limit", type=float, default=120.0, help="seconds per exact search")
     parser.add_argument("--streed-time-limit", type=float, default=None,
                         help="seconds per STreeD fit (default: --time-limit)")
@@ -453,7 +455,8 @@ def main(argv=None):
             continue
         problems = args.problems or (5 if args.quick else cell.problems)
         print(f"# {cell.name}: {problems} problems, goal: {cell.goal}", flush=True)
-        results.append(run_cell(cell, problems, time_limit, args.methods, args.streed_time_limit))
+        results.append(run_cell(cell, problems, time_limit, args.methods, args.streed_time_limit,
+                                args.first_seed))
     print_table(results)
     if args.markdown:
         print(markdown_table(results))
