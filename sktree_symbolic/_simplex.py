@@ -75,9 +75,9 @@ def is_loaded():
     """Whether the entry points ``_leaf`` calls (:func:`leaf_step`, :func:`leaf_cost`) are
     compiled, or loaded from numba's cache, in this process."""
     return AVAILABLE and all(bool(f.signatures) for f in (leaf_step, leaf_cost, leaf_solve_cost))
-SCAN_FLIPS = 8
-"""Bound flips after which the ratio test sorts the remaining breakpoints instead of
-scanning for the smallest."""
+SELECT_MIN = 16
+"""Candidates below which the bound-flipping ratio test scans for the next breakpoint
+instead of partitioning (:func:`_bound_flips`)."""
 
 
 def _jit(fn):
@@ -181,6 +181,82 @@ def _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
 
 
 @_jit
+def _swap3(cand, cand_ratio, cand_step, a, b):
+    j, t, u = cand[a], cand_ratio[a], cand_step[a]
+    cand[a], cand_ratio[a], cand_step[a] = cand[b], cand_ratio[b], cand_step[b]
+    cand[b], cand_ratio[b], cand_step[b] = j, t, u
+
+
+@_jit
+def _bound_flips(cand, cand_ratio, cand_step, n_cand, slope):
+    """The bound-flipping ratio test's pass over the breakpoints, in increasing order.
+
+    Candidate ``k`` (column ``cand[k]``) has the breakpoint ``cand_ratio[k]`` and lowers
+    the dual slope by ``cand_step[k]`` when it flips (``inf``: it cannot). Passing the
+    breakpoints in order, a candidate flips while the slope stays positive
+    (``slope - step > 0``); the first that does not is the entering column. The three
+    arrays are reordered so that the flips are ``[0, used)`` and the entering column is at
+    ``used`` (``used == n_cand``: every candidate flips, the dual is unbounded); returns
+    ``used``.
+
+    Why not a sort: an iteration has hundreds of candidates of which tens flip. A
+    three-way partition around a pivot breakpoint (expected linear time) either flips the
+    whole lower part at once (its steps leave the slope positive) or keeps it as the
+    range the entering column is in; the last few candidates are scanned in order.
+    """
+    lo = 0
+    hi = n_cand
+    while hi - lo > SELECT_MIN:
+        a, b, c = cand_ratio[lo], cand_ratio[(lo + hi) // 2], cand_ratio[hi - 1]
+        pivot = max(min(a, b), min(max(a, b), c))  # the median of three
+        lt, i, gt = lo, lo, hi
+        sum_lt = 0.0
+        sum_eq = 0.0
+        while i < gt:
+            v = cand_ratio[i]
+            if v < pivot:
+                sum_lt += cand_step[i]
+                _swap3(cand, cand_ratio, cand_step, lt, i)
+                lt += 1
+                i += 1
+            elif v > pivot:
+                gt -= 1
+                _swap3(cand, cand_ratio, cand_step, i, gt)
+            else:
+                sum_eq += cand_step[i]
+                i += 1
+        if slope - sum_lt > 0.0:
+            if slope - sum_lt - sum_eq > 0.0:  # [lo, gt) all flip
+                slope = slope - sum_lt - sum_eq
+                lo = gt
+            else:  # the entering column is among the ties at the pivot: in their order
+                slope -= sum_lt
+                lo, hi = lt, gt
+                break
+        else:
+            hi = lt
+    # the rest in order; past hi only if the sums above and the steps one by one round apart
+    used = lo
+    end = hi
+    while used < n_cand:
+        if used == end:
+            end = n_cand
+        k_min = used
+        t_min = cand_ratio[used]
+        for k in range(used + 1, end):
+            if cand_ratio[k] < t_min:
+                t_min = cand_ratio[k]
+                k_min = k
+        _swap3(cand, cand_ratio, cand_step, used, k_min)
+        if slope - cand_step[used] > 0.0:
+            slope -= cand_step[used]
+            used += 1
+            continue
+        return used
+    return n_cand
+
+
+@_jit
 def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     """Solve ``min c x, A x = 0, lower <= x <= upper`` from the basis ``basis``.
 
@@ -217,9 +293,9 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     xB = np.empty(K)
     ar = np.empty(N)
     aq = np.empty(K)
-    ratio = np.empty(N)
     cand = np.empty(N, dtype=np.int64)
-    flip = np.empty(N, dtype=np.int64)
+    cand_ratio = np.empty(N)
+    cand_step = np.empty(N)
     # Columns with equal bounds (the samples outside the leaf) never enter: every loop over
     # columns runs over the others only.
     act = np.empty(N, dtype=np.int64)
@@ -320,65 +396,42 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         below = xB[r] < lower[p]
         s = -1.0 if below else 1.0
         target = lower[p] if below else upper[p]
-        # pivot row
+        # pivot row and the ratio test's candidates in one pass; a candidate's breakpoint and
+        # flip step are kept beside it (cand_ratio, cand_step: contiguous for the selection)
+        n_cand = 0
         for ia in range(n_act):
             j = act[ia]
-            if pos[j] == BASIC:
+            pj = pos[j]
+            if pj == BASIC:
                 continue
             t = 0.0
             for k in range(K):
                 t += Binv[r, k] * AT[j, k]
             ar[j] = t
-        n_cand = 0
-        for ia in range(n_act):
-            j = act[ia]
-            if pos[j] == BASIC:
-                continue
-            a = s * ar[j]
-            if pos[j] == AT_LOWER and a > PIVOT_TOL:
-                ratio[j] = max(d[j], 0.0) / a
-            elif pos[j] == AT_UPPER and a < -PIVOT_TOL:
-                ratio[j] = min(d[j], 0.0) / a
-            elif pos[j] == AT_ZERO and abs(a) > PIVOT_TOL:
-                ratio[j] = 0.0
+            a = s * t
+            if pj == AT_LOWER:
+                if a <= PIVOT_TOL:
+                    continue
+                ratio_j = max(d[j], 0.0) / a
+            elif pj == AT_UPPER:
+                if a >= -PIVOT_TOL:
+                    continue
+                ratio_j = min(d[j], 0.0) / a
+            elif abs(a) > PIVOT_TOL:  # AT_ZERO
+                ratio_j = 0.0
             else:
                 continue
             cand[n_cand] = j
-            n_cand += 1
-        # Breakpoints in increasing order: the smallest of the rest, found by a scan while few
-        # columns flip (the usual case), the rest sorted once when many do.
-        slope = worst
-        q = -1
-        n_flip = 0
-        used = 0
-        while used < n_cand:
-            if n_flip == SCAN_FLIPS:
-                rest = cand[used:n_cand].copy()
-                order = np.argsort(ratio[rest])
-                for k in range(rest.shape[0]):
-                    cand[used + k] = rest[order[k]]
-            if n_flip >= SCAN_FLIPS:
-                k_min = used
+            cand_ratio[n_cand] = ratio_j
+            if lower[j] > -inf and upper[j] < inf and pj != AT_ZERO:
+                cand_step[n_cand] = abs(t) * (upper[j] - lower[j])
             else:
-                k_min = used
-                t_min = ratio[cand[used]]
-                for k in range(used + 1, n_cand):
-                    if ratio[cand[k]] < t_min:
-                        t_min = ratio[cand[k]]
-                        k_min = k
-            j = cand[k_min]
-            cand[k_min] = cand[used]
-            cand[used] = j
-            used += 1
-            if lower[j] > -inf and upper[j] < inf and pos[j] != AT_ZERO:
-                step = abs(ar[j]) * (upper[j] - lower[j])
-                if slope - step > 0.0:
-                    slope -= step
-                    flip[n_flip] = j
-                    n_flip += 1
-                    continue
-            q = j
-            break
+                cand_step[n_cand] = inf  # cannot flip: it enters if reached
+            n_cand += 1
+        slope = worst
+        used = _bound_flips(cand, cand_ratio, cand_step, n_cand, slope)
+        n_flip = used
+        q = -1 if used == n_cand else cand[used]
         if q < 0:  # no entering column (or only flips): the dual is unbounded
             if fresh:
                 return INFEASIBLE, it
@@ -388,12 +441,13 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
             since = 0
             continue
         # among the columns tied at this breakpoint, the largest pivot
-        t_q = ratio[q]
-        for k in range(used, n_cand):
-            j = cand[k]
-            if ratio[j] <= t_q + 1e-12 and abs(ar[j]) > abs(ar[q]):
-                q = j
-        t_q = ratio[q]
+        t_q = cand_ratio[used]
+        k_q = used
+        for k in range(used + 1, n_cand):
+            if cand_ratio[k] <= t_q + 1e-12 and abs(ar[cand[k]]) > abs(ar[q]):
+                q = cand[k]
+                k_q = k
+        t_q = cand_ratio[k_q]
         # duals
         for ia in range(n_act):
             j = act[ia]
@@ -405,7 +459,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         if n_flip:
             rhs = np.zeros(K)
             for f in range(n_flip):
-                j = flip[f]
+                j = cand[f]
                 if pos[j] == AT_LOWER:
                     delta = upper[j] - lower[j]
                     pos[j] = AT_UPPER
