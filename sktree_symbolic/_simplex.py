@@ -83,7 +83,7 @@ instead of partitioning (:func:`_bound_flips`)."""
 def _jit(fn):
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, nogil=True)(fn)
+    return _numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
 
 @_jit
@@ -155,11 +155,13 @@ def _duals(AT, c, basis, Binv, y, d, dtol, act, n_act):
 
 
 @_jit
-def _primal(AT, pos, x, Binv, xB):
-    """``x_B = -B^{-1} A_N x_N`` (the right-hand side is 0)."""
-    N, K = AT.shape
+def _primal(AT, pos, x, Binv, xB, act, n_act, fixed, n_fixed):
+    """``x_B = -B^{-1} A_N x_N`` (the right-hand side is 0) over the columns that can be
+    nonzero: the active ones ``act[:n_act]`` and the fixed nonzero ``fixed[:n_fixed]``."""
+    K = AT.shape[1]
     r = np.zeros(K)
-    for j in range(N):
+    for a in range(n_act + n_fixed):
+        j = act[a] if a < n_act else fixed[a - n_act]
         if pos[j] != BASIC and x[j] != 0.0:
             for k in range(K):
                 r[k] -= AT[j, k] * x[j]
@@ -171,13 +173,58 @@ def _primal(AT, pos, x, Binv, xB):
 
 
 @_jit
-def _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
+def _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
     """A fresh inverse, duals and basic values (False if the basis is singular)."""
     if not _invert(AT, basis, Binv):
         return False
     _duals(AT, c, basis, Binv, y, d, dtol, act, n_act)
-    _primal(AT, pos, x, Binv, xB)
+    _primal(AT, pos, x, Binv, xB, act, n_act, fixed, n_fixed)
     return True
+
+
+@_jit
+def _partition3(cand, cand_ratio, cand_step, lo, hi, pivot, scratch_c, scratch_f):
+    """Reorder ``[lo, hi)`` of the candidates as breakpoints below, at and above ``pivot``;
+    returns the ends of the first two parts and the sums of their steps.
+
+    Branch-free (the comparisons are random over the samples): each candidate is written
+    to the next slot of all three parts, of which only its own part's counter advances.
+    ``scratch_c`` (int64, ``3 x N``) and ``scratch_f`` (``2 x 3 x N``) hold the parts.
+    """
+    n_lt = 0
+    n_eq = 0
+    n_gt = 0
+    sum_lt = 0.0
+    sum_eq = 0.0
+    for i in range(lo, hi):
+        j = cand[i]
+        v = cand_ratio[i]
+        w = cand_step[i]
+        lt = v < pivot
+        gt = v > pivot
+        eq = not (lt or gt)
+        scratch_c[0, n_lt] = j
+        scratch_f[0, 0, n_lt] = v
+        scratch_f[1, 0, n_lt] = w
+        scratch_c[1, n_eq] = j
+        scratch_f[0, 1, n_eq] = v
+        scratch_f[1, 1, n_eq] = w
+        scratch_c[2, n_gt] = j
+        scratch_f[0, 2, n_gt] = v
+        scratch_f[1, 2, n_gt] = w
+        n_lt += lt
+        n_eq += eq
+        n_gt += gt
+        sum_lt += w if lt else 0.0
+        sum_eq += w if eq else 0.0
+    k = lo
+    for part, count in ((0, n_lt), (1, n_eq), (2, n_gt)):
+        for i in range(count):
+            cand[k] = scratch_c[part, i]
+            cand_ratio[k] = scratch_f[0, part, i]
+            cand_step[k] = scratch_f[1, part, i]
+            k += 1
+    return lo + n_lt, lo + n_lt + n_eq, sum_lt, sum_eq
 
 
 @_jit
@@ -188,7 +235,7 @@ def _swap3(cand, cand_ratio, cand_step, a, b):
 
 
 @_jit
-def _bound_flips(cand, cand_ratio, cand_step, n_cand, slope):
+def _bound_flips(cand, cand_ratio, cand_step, n_cand, slope, scratch_c, scratch_f):
     """The bound-flipping ratio test's pass over the breakpoints, in increasing order.
 
     Candidate ``k`` (column ``cand[k]``) has the breakpoint ``cand_ratio[k]`` and lowers
@@ -209,22 +256,8 @@ def _bound_flips(cand, cand_ratio, cand_step, n_cand, slope):
     while hi - lo > SELECT_MIN:
         a, b, c = cand_ratio[lo], cand_ratio[(lo + hi) // 2], cand_ratio[hi - 1]
         pivot = max(min(a, b), min(max(a, b), c))  # the median of three
-        lt, i, gt = lo, lo, hi
-        sum_lt = 0.0
-        sum_eq = 0.0
-        while i < gt:
-            v = cand_ratio[i]
-            if v < pivot:
-                sum_lt += cand_step[i]
-                _swap3(cand, cand_ratio, cand_step, lt, i)
-                lt += 1
-                i += 1
-            elif v > pivot:
-                gt -= 1
-                _swap3(cand, cand_ratio, cand_step, i, gt)
-            else:
-                sum_eq += cand_step[i]
-                i += 1
+        lt, gt, sum_lt, sum_eq = _partition3(cand, cand_ratio, cand_step, lo, hi, pivot, scratch_c,
+                                             scratch_f)
         if slope - sum_lt > 0.0:
             if slope - sum_lt - sum_eq > 0.0:  # [lo, gt) all flip
                 slope = slope - sum_lt - sum_eq
@@ -296,27 +329,37 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     cand = np.empty(N, dtype=np.int64)
     cand_ratio = np.empty(N)
     cand_step = np.empty(N)
+    scratch_c = np.empty((3, N), dtype=np.int64)
+    scratch_f = np.empty((2, 3, N))
     # Columns with equal bounds (the samples outside the leaf) never enter: every loop over
-    # columns runs over the others only.
+    # columns runs over the others only (act), and the nonbasic ones sit at their value,
+    # listed in fixed where it is not 0 (none in the leaf LP) for _primal.
     act = np.empty(N, dtype=np.int64)
+    fixed = np.empty(N, dtype=np.int64)
     n_act = 0
+    n_fixed = 0
+    for i in range(K):
+        pos[basis[i]] = BASIC
     for j in range(N):
         if lower[j] != upper[j]:
             act[n_act] = j
             n_act += 1
+        elif pos[j] != BASIC:
+            pos[j] = AT_LOWER
+            x[j] = lower[j]
+            if x[j] != 0.0:
+                fixed[n_fixed] = j
+                n_fixed += 1
     if not _invert(AT, basis, Binv):
         return FAILED, 0
-    for i in range(K):
-        pos[basis[i]] = BASIC
     _duals(AT, c, basis, Binv, y, d, dtol, act, n_act)
     # nonbasic columns to the bound their reduced cost asks for
-    for j in range(N):
+    for ia in range(n_act):
+        j = act[ia]
         if pos[j] == BASIC:
             continue
         lo, hi = lower[j], upper[j]
-        if lo == hi:
-            pos[j] = AT_LOWER
-        elif d[j] > dtol[j]:
+        if d[j] > dtol[j]:
             if lo == -inf:
                 return FAILED, 0
             pos[j] = AT_LOWER
@@ -335,9 +378,13 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         else:
             pos[j] = AT_ZERO
         x[j] = lower[j] if pos[j] == AT_LOWER else (upper[j] if pos[j] == AT_UPPER else 0.0)
-    _primal(AT, pos, x, Binv, xB)
+    _primal(AT, pos, x, Binv, xB, act, n_act, fixed, n_fixed)
     fresh = True
     since = 0
+    # The dual update of an iteration, d_j -= dual_step * ar_j, is applied in the next pivot row's
+    # pass (the only place the non-fresh d is read) instead of a pass of its own.
+    dual_step = 0.0
+    row_r = np.empty(K)
     for it in range(max_iter):
         # leaving row: dual steepest edge, the largest violation^2 / |row r of B^-1|^2 (exact
         # weights: K is small)
@@ -385,11 +432,12 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                     for i in range(K):
                         x[basis[i]] = xB[i]
                     return OPTIMAL, it
-                _primal(AT, pos, x, Binv, xB)
+                _primal(AT, pos, x, Binv, xB, act, n_act, fixed, n_fixed)
                 continue
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
+            dual_step = 0.0
             since = 0
             continue
         p = basis[r]
@@ -399,45 +447,47 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         # pivot row and the ratio test's candidates in one pass; a candidate's breakpoint and
         # flip step are kept beside it (cand_ratio, cand_step: contiguous for the selection)
         n_cand = 0
+        for k in range(K):
+            row_r[k] = Binv[r, k]
         for ia in range(n_act):
             j = act[ia]
             pj = pos[j]
             if pj == BASIC:
                 continue
+            if dual_step != 0.0:
+                d[j] -= dual_step * ar[j]
             t = 0.0
             for k in range(K):
-                t += Binv[r, k] * AT[j, k]
+                t += row_r[k] * AT[j, k]
             ar[j] = t
-            a = s * t
-            if pj == AT_LOWER:
-                if a <= PIVOT_TOL:
-                    continue
-                ratio_j = max(d[j], 0.0) / a
-            elif pj == AT_UPPER:
-                if a >= -PIVOT_TOL:
-                    continue
-                ratio_j = min(d[j], 0.0) / a
-            elif abs(a) > PIVOT_TOL:  # AT_ZERO
-                ratio_j = 0.0
-            else:
+            if pj == AT_ZERO:  # a free column (none in the leaf LP): breakpoint 0, no flip
+                if abs(t) > PIVOT_TOL:
+                    cand[n_cand] = j
+                    cand_ratio[n_cand] = 0.0
+                    cand_step[n_cand] = inf
+                    n_cand += 1
                 continue
+            # At its lower bound (sign +1) a column is a candidate if s a_j > 0, at its upper
+            # (sign -1) if s a_j < 0; written without branches on the signs (random over the
+            # samples), the candidate stored always and counted only if it is one. The step
+            # is inf for a one-sided column (upper - lower = inf).
+            sign = 1.0 - 2.0 * pj
+            a = sign * (s * t)
             cand[n_cand] = j
-            cand_ratio[n_cand] = ratio_j
-            if lower[j] > -inf and upper[j] < inf and pj != AT_ZERO:
-                cand_step[n_cand] = abs(t) * (upper[j] - lower[j])
-            else:
-                cand_step[n_cand] = inf  # cannot flip: it enters if reached
-            n_cand += 1
+            cand_ratio[n_cand] = max(sign * d[j], 0.0) / a
+            cand_step[n_cand] = abs(t) * (upper[j] - lower[j])
+            n_cand += a > PIVOT_TOL
         slope = worst
-        used = _bound_flips(cand, cand_ratio, cand_step, n_cand, slope)
+        used = _bound_flips(cand, cand_ratio, cand_step, n_cand, slope, scratch_c, scratch_f)
         n_flip = used
         q = -1 if used == n_cand else cand[used]
         if q < 0:  # no entering column (or only flips): the dual is unbounded
             if fresh:
                 return INFEASIBLE, it
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
+            dual_step = 0.0
             since = 0
             continue
         # among the columns tied at this breakpoint, the largest pivot
@@ -448,12 +498,10 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 q = cand[k]
                 k_q = k
         t_q = cand_ratio[k_q]
-        # duals
-        for ia in range(n_act):
-            j = act[ia]
-            if pos[j] != BASIC:
-                d[j] -= t_q * s * ar[j]
+        # duals: the update of the others waits for the next pass (dual_step)
+        dual_step = t_q * s
         d[p] = -t_q * s
+        ar[p] = 0.0
         d[q] = 0.0
         # flips
         if n_flip:
@@ -509,9 +557,10 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         fresh = False
         since += 1
         if since >= REFACTOR_EVERY:
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act):
+            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
+            dual_step = 0.0
             since = 0
     return FAILED, max_iter
 
