@@ -382,3 +382,80 @@ def test_a_failed_warm_start_is_retried_cold_on_small_models_only(monkeypatch, n
     samples = np.flatnonzero(x < 0.7)
     assert fast.solve(samples)[0] == pytest.approx(ref.solve(samples)[0], rel=1e-12, abs=1e-15)
     assert len(calls) == attempts and fast._lps[0].n_fallbacks == 1
+
+
+def _flips_in_order(ratio, step, slope):
+    """The bound-flipping pass the way its definition reads: the breakpoints sorted, each
+    flipping while the slope stays positive; ``(flipped columns, entering column or -1)``."""
+    order = np.argsort(ratio, kind="stable")
+    for used, k in enumerate(order):
+        if slope - step[k] > 0.0:
+            slope -= step[k]
+            continue
+        return order[:used], k
+    return order, -1
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_partitioned_ratio_test_passes_the_breakpoints_in_order(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        n = int(rng.integers(1, 400))
+        ratio = rng.exponential(1.0, n)
+        if rng.random() < 0.5:  # degenerate columns: many breakpoints tied at 0 or at one value
+            ratio[rng.random(n) < rng.uniform(0.1, 0.9)] = float(rng.choice([0.0, 0.5]))
+        step = rng.uniform(0.0, 1.0, n)
+        step[rng.random(n) < 0.02] = np.inf  # one-sided columns: they enter once reached
+        slope = float(rng.uniform(0.0, 1.2) * np.sum(step[np.isfinite(step)]))
+        cand = np.arange(n, dtype=np.int64)
+        r, s = ratio.copy(), step.copy()
+        used = _simplex._bound_flips(cand, r, s, n, slope, np.empty((3, n), dtype=np.int64),
+                                     np.empty((2, 3, n)))
+        assert sorted(cand) == list(range(n)) and np.array_equal(r, ratio[cand])
+        flips, entering = _flips_in_order(ratio, step, slope)
+        if np.unique(ratio).size == n:  # distinct breakpoints: one answer
+            assert set(cand[:used]) == set(flips)
+            assert (cand[used] if used < n else -1) == entering
+            continue
+        # tied breakpoints: any order among the ties, so check what defines the pass
+        flipped = cand[:used]
+        assert np.sum(step[flipped]) < slope * (1 + 1e-12)
+        if used == n:
+            assert entering == -1 or np.isclose(np.sum(step[flipped]), slope)
+            continue
+        q = cand[used]
+        assert np.all(ratio[flipped] <= ratio[q])
+        assert np.all(ratio[cand[used + 1:]] >= ratio[q])
+        assert np.sum(step[flipped]) + step[q] >= slope * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_dual_simplex_with_fixed_nonzero_columns_matches_highs(seed):
+    """Columns with equal bounds never enter and are left out of the loops; those fixed at a
+    value other than 0 (none in the leaf LP) still count in the basic solution."""
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        K, m = int(rng.integers(1, 6)), int(rng.integers(2, 40))
+        A = np.hstack([rng.normal(size=(K, m)), np.eye(K)])
+        c = np.concatenate([rng.normal(size=m), np.zeros(K)])
+        u = rng.uniform(0.1, 2.0, size=m)
+        lower = np.concatenate([-u, -np.ones(K)])
+        upper = np.concatenate([u, np.ones(K)])
+        fixed = rng.random(m) < 0.3
+        value = rng.uniform(-0.3, 0.3, size=m)
+        lower[:m][fixed] = upper[:m][fixed] = value[fixed]
+        basis = np.arange(m, m + K, dtype=np.int64)
+        pos = np.full(m + K, _simplex.AT_LOWER, dtype=np.int8)
+        pos[basis] = _simplex.BASIC
+        x, y = np.zeros(m + K), np.zeros(K)
+        status, _ = _simplex.dual_simplex(np.ascontiguousarray(A.T), c, lower, upper, basis, pos, x, y, 500)
+        ref = linprog(c, A_eq=A, b_eq=np.zeros(K), bounds=np.column_stack([lower, upper]),
+                      method="highs")
+        if ref.status == 2:
+            assert status == _simplex.INFEASIBLE
+            continue
+        assert ref.status == 0 and status == _simplex.OPTIMAL
+        assert np.allclose(A @ x, 0.0, atol=1e-9) and np.all(x >= lower - 1e-9) and np.all(x <= upper + 1e-9)
+        assert c @ x == pytest.approx(ref.fun, rel=1e-9, abs=1e-12)
