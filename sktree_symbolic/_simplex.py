@@ -31,6 +31,13 @@ basis inverse held densely:
   whose breakpoints are passed flip to their other bound while the dual
   objective still rises, which crosses many sample "kinks" of an L1 fit in
   one iteration); among ties at the breakpoint the largest pivot wins.
+  The breakpoints are passed in order by partitioning them
+  (:func:`_bound_flips`), not by sorting. Every loop over columns runs over
+  the active ones only (bounds not equal: the leaf's samples and the ``3K``
+  others), and the dual update is folded into the next pivot row's pass, so
+  an iteration makes two passes over them; the loops whose conditions are
+  random over the samples are written without branches (docs/exact_scaling.md,
+  "The leaf LP's price").
 * **Exit.** Optimal (primal feasible after a fresh refactorisation, dual
   feasible within :data:`DUAL_TOL`), infeasible (no entering column: the
   dual LP is unbounded, the leaf LP has no solution), or a failure
