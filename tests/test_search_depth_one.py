@@ -60,13 +60,20 @@ def test_depth_three_searches_fewer_leaf_lps():
 
 
 def test_default_rule():
-    # On from depth 3 and 100 samples (exact.SOLVE_DEPTH_ONE_FROM), else off.
+    # solve_depth_one on from depth 2 and 100 samples (exact.SOLVE_DEPTH_ONE_FROM),
+    # solve_depth_two from depth 3 and 100 samples (exact.SOLVE_DEPTH_TWO_FROM), else off.
     rng = np.random.default_rng(0)
     X = rng.uniform(size=(100, 1))
-    y = np.abs(X[:, 0] - 0.5)
-    for depth, n, expected in [(3, 100, True), (2, 100, False), (3, 99, False)]:
+    y = np.abs(X[:, 0] - 0.5) + 0.3 * np.sin(9.0 * X[:, 0])
+    assert exact.SOLVE_DEPTH_ONE_FROM == (2, 100) and exact.SOLVE_DEPTH_TWO_FROM == (3, 100)
+    for depth, n, one, two in [(3, 100, True, True), (2, 100, True, False), (3, 99, False, False),
+                               (2, 99, False, False), (4, 100, True, True)]:
         tp = tree_problem(X[:n], y[:n], max_depth=depth)
         _, auto = exact.solve(tp)
         _, forced = exact.solve(tree_problem(X[:n], y[:n], max_depth=depth),
-                                solve_depth_one=expected)
+                                solve_depth_one=one, solve_depth_two=two)
         assert auto.stats["subproblems"] == forced.stats["subproblems"], (depth, n)
+        for flipped in ((not one, two), (one, not two)) if depth >= 3 else ((not one, two),):
+            _, other = exact.solve(tree_problem(X[:n], y[:n], max_depth=depth),
+                                   solve_depth_one=flipped[0], solve_depth_two=flipped[1])
+            assert other.stats["subproblems"] != auto.stats["subproblems"], (depth, n, flipped)

@@ -305,3 +305,38 @@ def test_larger_models_get_fewer_leaf_lps_per_compiled_call(monkeypatch):
     # the 10^4 x 6 cell's model (affine leaves: 7 functions) against the defaults
     monkeypatch.undo()
     assert _search.KERNEL_WORK_BUDGET // (10_000 * 7) == 146 < _search.KERNEL_LP_BUDGET
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_depth_two_subproblems_searched_in_full_are_their_optima(seed):
+    # solve_depth_two: every depth-2 subproblem below a depth-3 root is searched to its
+    # optimum whatever its caller's bound (the root's gap bound lambda_c + T(L_a, 2) +
+    # T(R_b, 2) is then made of optima). Every stored depth-2 entry but the root set's is
+    # solved, at the enumeration's optimum (HiGHS leaf costs, no pruning); without the
+    # option some are only bounded (so the check has something to tell apart); the same
+    # tree either way, and the Python recursion's.
+    tp = _depth_three_problem(seed)
+    n = tp.n_samples
+    cost, leaves, _, search = _search_tree(tp, 3, solve_depth_one=True, solve_depth_two=True)
+    bounded = _search_tree(tp, 3, solve_depth_one=True)
+    python = _search_tree(tp, 3, compiled=False, solve_depth_one=True, solve_depth_two=True)
+    for other in (bounded, python):
+        assert other[1] == leaves and other[0] == pytest.approx(cost, rel=1e-9, abs=1e-12)
+    leaf_cost = _leaf_costs(tp)
+    assert cost == pytest.approx(_enumerate(tp.X, leaf_cost, np.ones(n, dtype=bool), 3, tp.split_penalty),
+                                 rel=1e-7, abs=1e-9)
+
+    def depth_two_entries(found):
+        for (key, depth), sub in found.memo_items():
+            sub_mask = np.unpackbits(np.frombuffer(key, dtype=np.uint8))[:n].astype(bool)
+            if depth == 2 and not sub_mask.all():
+                yield sub_mask, sub
+
+    assert any(sub.cost is None for _, sub in depth_two_entries(bounded[3]))
+    checked = 0
+    for sub_mask, sub in depth_two_entries(search):
+        assert sub.cost is not None
+        assert sub.cost == pytest.approx(_enumerate(tp.X, leaf_cost, sub_mask, 2, tp.split_penalty),
+                                         rel=1e-7, abs=1e-9)
+        checked += 1
+    assert checked > 10

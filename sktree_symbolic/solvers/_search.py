@@ -50,7 +50,8 @@ Options
 -------
 ``solve_depth_one`` searches every depth-1 subproblem below the root to its
 optimum the first time it is searched (the exact solver's default from depth
-3 and 100 samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
+2 and 100 samples), ``solve_depth_two`` every depth-2 one (from depth 3 and 100
+samples). ``dual_bounds`` bounds the leaves of depth-1 sweeps from
 the duals of solved neighbouring sets (:class:`DualBounds`) without an LP;
 valid, but off: it costs more leaf LPs and time than it saves
 (docs/exact_vs_milp.md). ``hints`` (on) bounds a depth-1 child's sweep from above
@@ -695,9 +696,16 @@ class Search:
         once: a later query with a larger bound then finds its cost, instead
         of searching it again from a lower bound that only said "not below
         the earlier bound". Pays when depth-1 subproblems are queried again
-        and again (trees of depth 3 and more), costs LPs when they are not
-        (depth 2: the root's children are mostly queried once); measured in
-        docs/exact_vs_milp.md. The optimum is the same either way.
+        and again (trees of depth 3 and more), and at a depth-2 root of many
+        samples, whose gap bound ``lambda_c + T(L_a, 1) + T(R_b, 1)`` is then made
+        of optima (docs/exact_scaling.md); costs LPs on small sets
+        (docs/exact_vs_milp.md). The optimum is the same either way.
+    solve_depth_two : bool, default=False
+        The same for every depth-2 subproblem below the root: searched to its optimum
+        whatever the caller's bound, so that a depth-3 node's gap bound ``lambda_c +
+        T(L_a, 2) + T(R_b, 2)`` is made of optima, not of "not below the caller's
+        bound" (which closes only the query it answered), and a later query finds the
+        cost (docs/exact_scaling.md). The optimum is the same either way.
     progress : Progress or None, default=None
         The ``verbose`` log (:mod:`~sktree_symbolic.solvers._progress`),
         attached to the leaf cache, so every search sharing that cache
@@ -741,7 +749,7 @@ class Search:
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
                  solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True,
-                 depth_two=True):
+                 depth_two=True, solve_depth_two=False):
         self.X = np.asarray(X, dtype=np.float64)
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
@@ -759,6 +767,7 @@ class Search:
             self.leaves.keep_duals = True
         self.skip_leaves = dual_bounds
         self.solve_depth_one = solve_depth_one
+        self.solve_depth_two = solve_depth_two
         self.n_gap_prunes = 0  # gaps discarded by dual bounds
         self.n_leaf_skips = 0  # leaf LPs not solved because a dual bound decided
         self.memo = LRU(cache_size)
@@ -944,8 +953,8 @@ class Search:
             # A look at the caches, without side effects: the tree and the
             # counts do not depend on when the log's lines fall.
             self.leaves.progress.root(depth, lambda: self.root_lower_bound(mask, depth, peek=True))
-        if depth == 1 and self.solve_depth_one and not is_root:
-            ub = np.inf  # searched once, to its optimum (``solve_depth_one``)
+        if not is_root and ((depth == 1 and self.solve_depth_one) or (depth == 2 and self.solve_depth_two)):
+            ub = np.inf  # searched once, to its optimum (``solve_depth_one``, ``solve_depth_two``)
         lam = self.split_penalty
         leaf = self.leaves.cost(mask, key[0], self.deadline)
         best, best_tree = leaf, None

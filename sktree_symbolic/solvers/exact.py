@@ -58,11 +58,13 @@ it is below :math:`u`, or a proven lower bound :math:`\ge u`.
   :math:`u - \lambda_c - T(R_t)`.
 * A node whose leaf costs at most :math:`\lambda_c` is a leaf (a split costs
   at least that).
-* From depth 3 and 100 samples (:data:`SOLVE_DEPTH_ONE_FROM`) a depth-1
+* From depth 2 and 100 samples (:data:`SOLVE_DEPTH_ONE_FROM`) a depth-1
   subproblem below the root is searched to its optimum whatever its caller's
   bound, so it is searched once: its parents' sweeps query it again and again
   under growing bounds, and a bound "not below the last one" decides only
-  the query it answered.
+  the query it answered; and a gap bound made of optima closes more gaps.
+  From depth 3 and 100 samples (:data:`SOLVE_DEPTH_TWO_FROM`) the same for
+  the depth-2 subproblems below the root.
 
 * Depth: a path meets at most :math:`u(S) - 1` splits on a set with
   :math:`u(S)` distinct inputs, so :math:`T(S, d) = T(S, \min(d, u(S) - 1))`
@@ -148,16 +150,32 @@ from ._size import (  # the size rule lives in a leaf module; re-exported here
 )
 
 __all__ = ["solve", "check_depth", "estimated_leaf_lps", "leaf_lp_price", "exact_search_fits",
-           "LEAF_LP_REFERENCE", "SOLVE_DEPTH_ONE_FROM", "ExactSolver", "SOLVER"]
+           "LEAF_LP_REFERENCE", "SOLVE_DEPTH_ONE_FROM", "SOLVE_DEPTH_TWO_FROM", "ExactSolver",
+           "SOLVER"]
 
 
-SOLVE_DEPTH_ONE_FROM = (3, 100)
+SOLVE_DEPTH_ONE_FROM = (2, 100)
 """``(depth, n_samples)``: from this searched depth and number of samples on,
 :func:`solve` searches its depth-1 subproblems to their optimum by default
 (``solve_depth_one=None``). From depth 3 they are queried again and again (a
-depth-2 node's sweeps, under growing bounds), at depth 2 mostly once; and
-on small problems searching them in full costs more leaf LPs than the
-repeated searches it saves (the counts: docs/solver_plan.md)."""
+depth-2 node's sweeps, under growing bounds); at a depth-2 root they are queried
+mostly once, but the root's gap bound ``lambda_c + T(L_a, 1) + T(R_b, 1)`` closes
+far more gaps when its ends are optima (2000 x 4: 3.4-4.5 times fewer leaf LPs,
+docs/exact_scaling.md). On small problems searching them in full costs more leaf
+LPs than the repeated searches it saves (the counts: docs/solver_plan.md)."""
+
+SOLVE_DEPTH_TWO_FROM = (3, 100)
+"""``(depth, n_samples)``: the same rule for the depth-2 subproblems below the root
+(``solve_depth_two=None``; ``Search``'s option of that name): a depth-3 root's gap
+bound ``lambda_c + T(L_a, 2) + T(R_b, 2)`` made of optima (docs/exact_scaling.md)."""
+
+
+def _searched_in_full(option, rule, depth, problem):
+    """``Search``'s ``solve_depth_one``/``solve_depth_two``: ``option``, or where ``None``,
+    whether the searched ``depth`` and the number of samples reach ``rule``."""
+    if option is not None:
+        return bool(option)
+    return depth >= rule[0] and problem.n_samples >= rule[1]
 
 
 def check_depth(problem):
@@ -173,8 +191,8 @@ def check_depth(problem):
 
 
 def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds="settings",
-          dual_bounds=False, solve_depth_one=None, n_jobs=None, parallel_min_work=PARALLEL_MIN_WORK,
-          compiled=True, hints=True, seeds=True, depth_two=True):
+          dual_bounds=False, solve_depth_one=None, solve_depth_two=None, n_jobs=None,
+          parallel_min_work=PARALLEL_MIN_WORK, compiled=True, hints=True, seeds=True, depth_two=True):
     """Globally optimal symbolic tree of a :class:`~sktree_symbolic._problem.TreeProblem`.
 
     Parameters
@@ -211,8 +229,12 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         whatever its parent's bound, so it is searched once (``Search``'s
         option of that name); ``None``: when the depth searched and the
         number of samples reach :data:`SOLVE_DEPTH_ONE_FROM`. The same optimum
-        either way; fewer leaf LPs on large depth-3 searches, more on small
-        or depth-2 ones (docs/solver_plan.md).
+        either way; fewer leaf LPs on large searches, more on small ones
+        (docs/solver_plan.md, docs/exact_scaling.md).
+    solve_depth_two : bool or None, default=None
+        The same for every depth-2 subproblem below the root (``Search``'s option of
+        that name); ``None``: by :data:`SOLVE_DEPTH_TWO_FROM`. The same optimum either
+        way.
     n_jobs : int or None, default=None
         Processes of the root's last sweep
         (:mod:`~sktree_symbolic.solvers._parallel`: the root's candidate
@@ -279,10 +301,8 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
                     max_thresholds=max_thresholds, deadline=problem.deadline,
                     cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled, hints=hints,
                     seeds=seeds, depth_two=depth_two,
-                    solve_depth_one=(
-                        depth >= SOLVE_DEPTH_ONE_FROM[0]
-                        and problem.n_samples >= SOLVE_DEPTH_ONE_FROM[1]
-                        if solve_depth_one is None else bool(solve_depth_one)))
+                    solve_depth_one=_searched_in_full(solve_depth_one, SOLVE_DEPTH_ONE_FROM, depth, problem),
+                    solve_depth_two=_searched_in_full(solve_depth_two, SOLVE_DEPTH_TWO_FROM, depth, problem))
     n_jobs = n_threads(problem.settings.n_jobs if n_jobs is None else n_jobs)
     if n_jobs > 1 and depth > 0:
         search.root_sweep = RootSweep(n_jobs, depth, parallel_min_work)
