@@ -160,7 +160,7 @@ SOLVE_DEPTH_ONE_FROM = (2, 100)
 (``solve_depth_one=None``). From depth 3 they are queried again and again (a
 depth-2 node's sweeps, under growing bounds); at a depth-2 root they are queried
 mostly once, but the root's gap bound ``lambda_c + T(L_a, 1) + T(R_b, 1)`` closes
-far more gaps when its ends are optima (2000 x 4: 3.4-4.5 times fewer leaf LPs,
+far more gaps when its ends are optima (2000 x 4: 3.3-5.5 times fewer leaf LPs,
 docs/exact_scaling.md). On small problems searching them in full costs more leaf
 LPs than the repeated searches it saves (the counts: docs/solver_plan.md)."""
 
