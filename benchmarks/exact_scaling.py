@@ -102,6 +102,9 @@ CELLS = [
     Cell("1500x2-d3-clip-all", 1500, 2, 3, "linear", None, True, 4, "certified <= 120 s"),
     Cell("2000x4-d2-all", 2000, 4, 2, "linear", None, False, 4, "certified <= 10 s"),
     Cell("10000x6-d3-t32", 10_000, 6, 3, "linear", 32, False, 2, "certified <= 60 s"),
+    # Smaller analogues of the 10^4 x 6 cell, for the root pass (docs/exact_scaling.md).
+    Cell("2000x6-d3-t32", 2000, 6, 3, "linear", 32, False, 3, "-"),
+    Cell("2000x4-d3-t32", 2000, 4, 3, "linear", 32, False, 3, "-"),
 ]
 SMALL = ("200x2-d3-all", "200x2-d3-t32")
 

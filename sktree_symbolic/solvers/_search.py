@@ -741,8 +741,9 @@ class Search:
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
                  cache_size=DEFAULT_CACHE_SIZE, leaves=None, dual_bounds=False,
                  solve_depth_one=False, progress=None, compiled=True, hints=True, seeds=True,
-                 depth_two=True):
+                 depth_two=True, root_pass=True):
         self.X = np.asarray(X, dtype=np.float64)
+        self.root_pass = root_pass
         self.n = self.X.shape[0]
         self.split_penalty = float(split_penalty)
         self.max_thresholds = max_thresholds
@@ -984,6 +985,9 @@ class Search:
                 found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
                     frame.take(*found)
+        # The root pass (_root_pass): bounds of every root split without searching its
+        # children; the sweeps skip the features it closes against the incumbent.
+        root_pass = self._root_pass(mask, depth, frame) if is_root and depth >= 3 else None
         if first == -2 and self._depth_two_ready():
             first = self._compiled_depth_two(mask, frame, 0)
         if first is None:
@@ -996,7 +1000,8 @@ class Search:
             for split in (hint or ()) if depth == 1 and not is_root else ():
                 self._apply_hint(mask, split, frame)
             for feature in self.splittable[max(first, 0):]:
-                self.sweep(mask, feature, depth, frame)
+                if root_pass is None or root_pass.open(feature, frame.bound):
+                    self.sweep(mask, feature, depth, frame)
         best, best_tree = frame.best, frame.tree
         if improves(best, ub):
             entry = Entry(best, best, best_tree)
@@ -1004,6 +1009,14 @@ class Search:
             entry = Entry(max(min(leaf, frame.split_lb), entry.lb if entry is not None else 0.0))
         self._memo_put(key, mask, entry)
         return entry
+
+    def _root_pass(self, mask, depth, frame):
+        """The root pass of :mod:`~._root_pass` where it applies (``root_pass``), else ``None``."""
+        if not self.root_pass:
+            return None
+        from . import _root_pass
+
+        return _root_pass.run(self, mask, depth, frame)
 
     def _apply_hint(self, mask, hint, frame):
         """Lower ``frame.hint_bound`` to the cost of the split ``hint`` on ``mask`` (plus
