@@ -1000,7 +1000,7 @@ class Search:
             for split in (hint or ()) if depth == 1 and not is_root else ():
                 self._apply_hint(mask, split, frame)
             for feature in self.splittable[max(first, 0):]:
-                if root_pass is None or root_pass.open(feature, frame.bound):
+                if root_pass is None or root_pass.open(feature):
                     self.sweep(mask, feature, depth, frame)
         best, best_tree = frame.best, frame.tree
         if improves(best, ub):
