@@ -721,6 +721,11 @@ class Search:
         sweep discards from the start what a late incumbent would have. About a third
         fewer leaf LPs on the depth-3 family of benchmarks/exact_scaling.py
         (docs/exact_scaling.md). The same tree either way.
+    root_pass : bool, default=True
+        At a root of depth 3 or more where :func:`._root_pass.applies`, bound every
+        feature's splits best-first before the sweeps (:mod:`~._root_pass`), so that
+        the proven bound rises early; the sweeps skip the features it rules out. The
+        same tree either way.
 
     Attributes
     ----------
