@@ -32,6 +32,7 @@ def _problem(seed, n=18, p=3):
 def every_root(monkeypatch):
     """The pass at every depth-3 root, however small; the passes run, in a list."""
     monkeypatch.setattr(_root_pass, "PASS_MIN_SAMPLES", 0)
+    monkeypatch.setattr(_root_pass, "PASS_MIN_FEATURES", 0)
     passes = []
     real = _root_pass.run
 
@@ -152,6 +153,8 @@ def test_where_the_pass_applies(monkeypatch):
     mask = np.ones(tp.n_samples, dtype=bool)
     assert not _root_pass.applies(search, mask, 3)  # 18 samples: below PASS_MIN_SAMPLES
     monkeypatch.setattr(_root_pass, "PASS_MIN_SAMPLES", 0)
+    assert not _root_pass.applies(search, mask, 3)  # 3 features: below PASS_MIN_FEATURES
+    monkeypatch.setattr(_root_pass, "PASS_MIN_FEATURES", 3)
     assert _root_pass.applies(search, mask, 3)
     assert not _root_pass.applies(search, mask, 2)
     thinned = Search(tp.X, tp.leaf_problem(), tp.split_penalty, max_thresholds=3)

@@ -39,8 +39,8 @@ What it leaves
 Where
 -----
 :func:`applies`: roots of depth 3 or more with at least :data:`PASS_MIN_SAMPLES`
-samples, the serial root sweep, and no thinned candidates (a thinned optimum is over
-each set's own quantiles and is not monotone). :func:`run` is called by
+samples and :data:`PASS_MIN_FEATURES` features, the serial root sweep, and no thinned
+candidates (a thinned optimum is over each set's own quantiles and is not monotone). :func:`run` is called by
 :meth:`~._search.Search.solve` after the root's iterative deepening (its tree is the
 first incumbent), and refines until no open gap of three or more candidates is left
 or :data:`PASS_LEAF_LPS` leaf LPs are solved; gaps of two candidates are the sweeps'.
@@ -54,12 +54,19 @@ import numpy as np
 
 from ._search import improves
 
-__all__ = ["PASS_MIN_SAMPLES", "PASS_LEAF_LPS", "applies", "run", "RootPass"]
+__all__ = ["PASS_MIN_SAMPLES", "PASS_MIN_FEATURES", "PASS_LEAF_LPS", "applies", "run", "RootPass"]
 
 PASS_MIN_SAMPLES = 1000
 """Samples a root needs for the pass to run (:func:`applies`): below it the sweeps'
 own order is kept (the 200 x 2 cells are certified in under a second; measured in
 docs/exact_scaling.md, "The root pass")."""
+
+PASS_MIN_FEATURES = 4
+"""Splittable features a root needs for the pass to run (:func:`applies`). With two, the
+sweeps reach the last feature early and their own order pays: on four problems of the
+1500 x 2, 32-threshold clipped cell the pass cost 0.74-1.64x the CPU time (median 1.1x);
+on 2000 x 4 and 2000 x 6 it raised the bound from the split penalty to 20-90 % of the
+incumbent within 120 s (docs/exact_scaling.md, "The root pass")."""
 
 PASS_LEAF_LPS = None
 """Leaf LPs the pass may solve before the root's sweeps take over (``None``: no limit;
@@ -68,10 +75,11 @@ its children are the sweeps' too, found in the cache)."""
 
 def applies(search, mask, depth):
     """Whether the pass runs at this root: depth 3 or more, at least
-    :data:`PASS_MIN_SAMPLES` samples, the serial root sweep, and every feature with at
-    most ``max_thresholds`` candidates at the root (so every subset has too: no node's
-    candidates are thinned)."""
-    if depth < 3 or int(mask.sum()) < PASS_MIN_SAMPLES or search.root_sweep is not None:
+    :data:`PASS_MIN_SAMPLES` samples and :data:`PASS_MIN_FEATURES` splittable features,
+    the serial root sweep, and every feature with at most ``max_thresholds`` candidates at
+    the root (so every subset has too: no node's candidates are thinned)."""
+    if (depth < 3 or len(search.splittable) < PASS_MIN_FEATURES or int(mask.sum()) < PASS_MIN_SAMPLES
+            or search.root_sweep is not None):
         return False
     if search.max_thresholds is not None:
         for feature in search.splittable:
