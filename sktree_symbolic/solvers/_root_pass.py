@@ -40,10 +40,11 @@ Where
 -----
 :func:`applies`: roots of depth 3 or more with at least :data:`PASS_MIN_SAMPLES`
 samples and :data:`PASS_MIN_FEATURES` features, the serial root sweep, and no thinned
-candidates (a thinned optimum is over each set's own quantiles and is not monotone). :func:`run` is called by
-:meth:`~._search.Search.solve` after the root's iterative deepening (its tree is the
-first incumbent), and refines until no open gap of three or more candidates is left
-or :data:`PASS_LEAF_LPS` leaf LPs are solved; gaps of two candidates are the sweeps'.
+candidates (a thinned optimum is over each set's own quantiles and is not monotone).
+:func:`run` is called by :meth:`~._search.Search.solve` after the root's iterative
+deepening (its tree is the first incumbent), and refines until no open gap of three or
+more candidates is left or :data:`PASS_LEAF_LPS` leaf LPs are solved; gaps of two
+candidates are the sweeps'.
 """
 
 from __future__ import annotations
@@ -65,8 +66,9 @@ PASS_MIN_FEATURES = 4
 """Splittable features a root needs for the pass to run (:func:`applies`). With two, the
 sweeps reach the last feature early and their own order pays: on four problems of the
 1500 x 2, 32-threshold clipped cell the pass cost 0.74-1.64x the CPU time (median 1.1x);
-on 2000 x 4 and 2000 x 6 it raised the bound from the split penalty to 20-90 % of the
-incumbent within 120 s (docs/exact_scaling.md, "The root pass")."""
+on three of 2000 x 6 it raised the bound at 120 s from the split penalty to 48-88 % of the
+incumbent, and three of 2000 x 4 were certified against two (docs/exact_scaling.md, "The
+root pass")."""
 
 PASS_LEAF_LPS = None
 """Leaf LPs the pass may solve before the root's sweeps take over (``None``: no limit;
