@@ -70,16 +70,31 @@ def _split_optima(tp, root_pass, leaf_cost):
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_the_pass_keeps_the_tree_and_its_bounds_hold_against_the_enumeration(seed, every_root):
+def test_the_pass_keeps_the_tree_and_its_bounds_hold_against_the_enumeration(seed, every_root,
+                                                                             monkeypatch):
     tp = _problem(seed)
+    # After every step of the pass: its bound and the bound a search stopped there reports.
+    steps = []
+    real = _root_pass.RootPass._evaluate
+
+    def step(self, *args):
+        real(self, *args)
+        mask = np.ones(self.search.n, dtype=bool)
+        steps.append((self.lower_bound, self.search.root_lower_bound(mask, 3, peek=True)))
+
+    monkeypatch.setattr(_root_pass.RootPass, "_evaluate", step)
     cost, leaves, search = _search_tree(tp)
     (root_pass,) = every_root
+    assert len(steps) == root_pass.n_evaluated
     assert root_pass is not None and root_pass.n_evaluated >= 3  # every feature's median, at least
     plain = _search_tree(tp, root_pass=False)
     assert plain[1] == leaves and plain[0] == pytest.approx(cost, rel=1e-9, abs=1e-12)
     leaf_cost = _leaf_costs(tp)
     mask = np.ones(tp.n_samples, dtype=bool)
-    assert cost == pytest.approx(_enumerate(tp.X, leaf_cost, mask, 3, tp.split_penalty), rel=1e-7, abs=1e-9)
+    optimum = _enumerate(tp.X, leaf_cost, mask, 3, tp.split_penalty)
+    assert cost == pytest.approx(optimum, rel=1e-7, abs=1e-9)
+    assert max(max(bounds) for bounds in steps) <= optimum + 1e-9
+    assert steps[-1][1] > tp.split_penalty + 1e-9  # the reported bound rose during the pass
     # Every gap the pass left bounds every split inside it (the enumerated optimum of each).
     optima = _split_optima(tp, root_pass, leaf_cost)
     raised = 0
