@@ -990,8 +990,9 @@ class Search:
                 found = self.evaluate_split(mask, frame.tree[0], frame.tree[1], depth, frame.bound)
                 if found is not None:
                     frame.take(*found)
-        # The root pass (_root_pass): bounds of every root split without searching its
-        # children; the sweeps skip the features it closes against the incumbent.
+        # The root pass (_root_pass): every feature's splits bounded best-first (the gaps'
+        # midpoints' children searched) so the proven bound rises before the sweeps reach
+        # the last feature; the sweeps skip the features it closes against the incumbent.
         root_pass = self._root_pass(mask, depth, frame) if is_root and depth >= 3 else None
         if first == -2 and self._depth_two_ready():
             first = self._compiled_depth_two(mask, frame, 0)
