@@ -307,6 +307,36 @@ def test_larger_models_get_fewer_leaf_lps_per_compiled_call(monkeypatch):
     assert _search.KERNEL_WORK_BUDGET // (10_000 * 7) == 146 < _search.KERNEL_LP_BUDGET
 
 
+class _FixedDeadline(Deadline):
+    """A deadline with a set number of seconds left."""
+
+    def __init__(self, left):
+        super().__init__(3600.0)
+        self.left = left
+
+    def remaining(self):
+        return self.left
+
+
+def test_compiled_calls_near_the_deadline_get_the_leaf_lps_its_time_left_buys():
+    # A 60 s search on 10^4 samples overran its limit by up to 2.7 s: 146 LPs of 5-15 ms per
+    # compiled call. Once calls are timed, a call gets at most KERNEL_CALL_SHARE of the time
+    # left at the measured price per LP.
+    X, y = _data(6, n=60)
+    tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)
+    search = Search(tp.X, tp.leaf_problem(), tp.split_penalty, deadline=_FixedDeadline(2.0),
+                    solve_depth_one=True)
+    assert search.kernel_lp_budget() == _search.KERNEL_LP_BUDGET  # nothing timed yet
+    search.solve(np.ones(60, dtype=bool), 3, np.inf, is_root=True)
+    assert 0 < search._kernel_lps <= search.leaves.n_solves and search._kernel_seconds > 0
+    search._kernel_seconds, search._kernel_lps = 1.0, 100  # 10 ms per LP
+    assert search.kernel_lp_budget() == int(_search.KERNEL_CALL_SHARE * 2.0 / 0.01) == 50
+    search.deadline.left = 0.01
+    assert search.kernel_lp_budget() == 1  # never 0: a call always makes progress
+    search.deadline.left = 1000.0
+    assert search.kernel_lp_budget() == _search.KERNEL_LP_BUDGET  # far away: the budget
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_depth_two_subproblems_searched_in_full_are_their_optima(seed):
     # solve_depth_two: every depth-2 subproblem below a depth-3 root is searched to its

@@ -84,7 +84,8 @@ wall clock). Every subproblem and every leaf LP that is not cached first
 checks it and raises :class:`SearchTimeout` once it has passed, so a search
 returns within one leaf LP of the deadline (within :data:`KERNEL_LP_BUDGET` leaf
 LPs where compiled code runs: it cannot read the clock, so each compiled call
-stops after that many LPs, the clock is read, and the next call resumes); what
+stops after that many LPs, fewer near the deadline (:data:`KERNEL_CALL_SHARE`),
+the clock is read, and the next call resumes); what
 the root frame found so far
 is kept in :attr:`Search.root_best`. Building the returned tree
 (:func:`build_tree`) reads the cached leaf costs and re-solves only evicted
@@ -94,6 +95,7 @@ ones, without the deadline.
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -151,6 +153,13 @@ leaf LPs: a model of more than 10 000 (``_leaf.COMPILED_MAX_WORK``: the exact se
 10^4 x 7 takes about 5 ms per LP) gets fewer than :data:`KERNEL_LP_BUDGET` LPs per call,
 so the search still stops within about a second of its deadline
 (:meth:`Search.kernel_lp_budget`)."""
+
+KERNEL_CALL_SHARE = 0.25
+"""Share of the time left that one compiled call may take, once the search has timed its
+compiled calls' leaf LPs (:meth:`Search.kernel_lp_budget`): near the deadline the budget
+shrinks to this share of the time left over the measured seconds per LP, so that a call
+started there ends about when the deadline passes, not a full budget of LPs (up to 2.7 s on
+10^4 samples) after it."""
 
 
 SEED_MIN_CANDIDATES = 48
@@ -786,6 +795,8 @@ class Search:
         self.root_sweep = None
         self.compiled = compiled
         self._mask_buf = None  # scratch of the compiled depth-1 sweeps
+        self._kernel_seconds = 0.0  # the compiled calls' wall time and leaf LPs (kernel_lp_budget)
+        self._kernel_lps = 0
         self.use_hints = hints
         self.hints = [None, None]  # the last depth-1 child's split, left and right (split_at)
         self.n_hints = 0  # depth-1 subproblems whose hint bounded them
@@ -1089,6 +1100,7 @@ class Search:
         rec_left, rec_right = np.empty(size), np.empty(size)
         # the sweep stores at most both leaves of every candidate and hint, and cannot grow the table
         self.leaves.table.reserve(2 * (size + len(hint_f)) + 8)
+        began = time.perf_counter()
         (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
          n_hinted) = _kernels.depth_one_sweep(
             lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
@@ -1097,6 +1109,7 @@ class Search:
             HINT_MARGIN, HINT_ABS, seed_left, seed_right,
             bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
             self.kernel_lp_budget())
+        self._time_kernel(time.perf_counter() - began, n_lps)
         out.iterations += iterations
         out.n_calls += n_lps
         lp.n_solves += n_lps
@@ -1126,11 +1139,22 @@ class Search:
     def kernel_lp_budget(self):
         """Leaf LPs a compiled call may solve before the clock is read: -1 (no limit)
         without a deadline, else :data:`KERNEL_LP_BUDGET`, fewer on models of more than
-        :data:`KERNEL_WORK_BUDGET` / :data:`KERNEL_LP_BUDGET` samples times basis functions."""
+        :data:`KERNEL_WORK_BUDGET` / :data:`KERNEL_LP_BUDGET` samples times basis functions,
+        and fewer near the deadline: at most :data:`KERNEL_CALL_SHARE` of the time left over
+        the compiled calls' measured seconds per leaf LP (at least 1)."""
         if self.deadline is None or self.deadline.end is None:
             return -1
         work = max(1, self.leaves.leaf_problem.Phi.shape[0] * self.leaves.leaf_problem.Phi.shape[1])
-        return int(max(1, min(KERNEL_LP_BUDGET, KERNEL_WORK_BUDGET // work)))
+        budget = max(1, min(KERNEL_LP_BUDGET, KERNEL_WORK_BUDGET // work))
+        if self._kernel_lps > 0:
+            per_lp = self._kernel_seconds / self._kernel_lps
+            budget = min(budget, KERNEL_CALL_SHARE * self.deadline.remaining() / max(per_lp, 1e-9))
+        return int(max(1, budget))
+
+    def _time_kernel(self, seconds, n_lps):
+        """Add a compiled call's wall time and leaf LPs to the price :meth:`kernel_lp_budget` reads."""
+        self._kernel_seconds += seconds
+        self._kernel_lps += n_lps
 
     def _depth_two_ready(self):
         """Whether depth-2 subproblems can run in :func:`~._kernels.depth_two_sweep`: their
@@ -1207,7 +1231,6 @@ class Search:
             self._member = np.zeros(self.n, dtype=bool)
         code = self._code_of(frame.tree)
         hints = self._hint_code()
-        max_lps = self.kernel_lp_budget()
         room = np.array([table.capacity, self.memo1.capacity], dtype=np.int64)
         counts = np.zeros(_kernels.N_COUNTS, dtype=np.int64)
         layout = _kernels.depth_two_layout(mask, self._order_array, self.X, self._features,
@@ -1232,6 +1255,8 @@ class Search:
             incumbent = np.array([frame.best, frame.bound])
             counts = np.zeros(_kernels.N_COUNTS, dtype=np.int64)
             self.n_depth_two += 1
+            max_lps = self.kernel_lp_budget()
+            began = time.perf_counter()
             status, resume, split_lb, took = _kernels.depth_two_sweep(
                 lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
                 self._mask_buf, self._member, *layout, self.X, self._features,
@@ -1241,6 +1266,7 @@ class Search:
                 HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts,
                 seed_left, seed_right, bool(subset), rec_left, rec_right, deep_seed_left, deep_seed_right,
                 deep_seeded, deep_left, deep_right)
+            self._time_kernel(time.perf_counter() - began, int(counts[_kernels.C_LPS]))
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
             if took:
