@@ -459,3 +459,31 @@ def test_the_dual_simplex_with_fixed_nonzero_columns_matches_highs(seed):
         assert ref.status == 0 and status == _simplex.OPTIMAL
         assert np.allclose(A @ x, 0.0, atol=1e-9) and np.all(x >= lower - 1e-9) and np.all(x <= upper + 1e-9)
         assert c @ x == pytest.approx(ref.fun, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.skipif(not _simplex.AVAILABLE, reason="numba is not installed")
+def test_kernels_cached_with_another_leaf_lp_are_deleted(tmp_path):
+    # numba checks a cached function against its own file only, and the search's kernels
+    # compile _simplex's leaf LP into themselves: a changed _simplex.py must drop them.
+    import hashlib
+    from types import SimpleNamespace
+
+    from sktree_symbolic.solvers import _kernels
+
+    fake = SimpleNamespace(_cache=SimpleNamespace(_cache_path=str(tmp_path)))
+    cached = [tmp_path / "_kernels.depth_two_sweep-957.py311.nbi",
+              tmp_path / "_kernels.depth_two_sweep-957.py311.1.nbc"]
+    other = tmp_path / "_simplex.leaf_step-502.py311.nbi"
+    for path in cached + [other]:
+        path.write_bytes(b"old")
+    assert _kernels.drop_stale_cache(fake)  # no digest yet: whatever is cached is of unknown age
+    assert not any(path.exists() for path in cached) and other.exists()
+    digest = hashlib.sha256(open(_simplex.__file__, "rb").read()).hexdigest()
+    assert (tmp_path / "_kernels.simplex-digest").read_text() == digest
+    for path in cached:
+        path.write_bytes(b"new")
+    assert not _kernels.drop_stale_cache(fake)  # the same leaf LP: kept
+    assert all(path.exists() for path in cached)
+    (tmp_path / "_kernels.simplex-digest").write_text("an older _simplex.py")
+    assert _kernels.drop_stale_cache(fake)
+    assert not any(path.exists() for path in cached) and other.exists()

@@ -29,6 +29,9 @@ them (:data:`AVAILABLE`).
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 
 from .. import _simplex
@@ -1283,6 +1286,37 @@ def depth_two_layout(node_mask, order, X, features, max_thresholds, counts):
     feat_rows, feat_off, n_left_all, thr_off = node_layout(node_mask, order, X, features)
     n_left_all, thr_off = _thin_layout(n_left_all, thr_off, max_thresholds, counts)
     return feat_rows, feat_off, n_left_all, thr_off
+
+
+def drop_stale_cache(dispatcher=None):
+    """Delete numba's cached machine code of this module when ``_simplex.py`` has changed.
+
+    numba checks a cached function against its own source file only, and these kernels
+    compile ``_simplex``'s leaf LP into themselves: after a change of ``_simplex.py`` alone
+    they would load the old leaf LP from the cache (measured once: the old simplex, twice as
+    slow, ran inside the depth-2 sweep). A digest of ``_simplex.py`` beside the cache
+    (``_kernels.simplex-digest``) says which leaf LP the cached files hold; on a mismatch the
+    files go and the kernels compile afresh. Returns whether files were deleted.
+    """
+    if not AVAILABLE:
+        return False
+    try:
+        cache_dir = Path((dispatcher or depth_two_sweep)._cache._cache_path)
+        digest = hashlib.sha256(Path(_simplex.__file__).read_bytes()).hexdigest()
+        stamp = cache_dir / "_kernels.simplex-digest"
+        if stamp.is_file() and stamp.read_text() == digest:
+            return False
+        stale = list(cache_dir.glob("_kernels.*.nbi")) + list(cache_dir.glob("_kernels.*.nbc"))
+        for path in stale:
+            path.unlink(missing_ok=True)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest)
+        return bool(stale)
+    except (AttributeError, OSError):  # another numba's internals, a read-only cache: numba decides
+        return False
+
+
+drop_stale_cache()
 
 
 def is_loaded():
