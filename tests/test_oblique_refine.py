@@ -81,6 +81,49 @@ def test_refined_greedy_tree_holds_the_slanted_law_exactly(law, monkeypatch):
     assert sorted(np.concatenate([leaf.samples for leaf in leaves_of(refined)]).tolist()) == list(range(169))
 
 
+def _law_tree_cost(problem, drive, lo, hi):
+    """The law's own tree: one face, then the other, three leaves; each leaf's cost by its LP."""
+    lp = problem.leaf_problem()
+    pieces = (drive >= hi, drive <= lo, (drive > lo) & (drive < hi))
+    return 2 * problem.split_penalty + sum(lp.solve(np.flatnonzero(p))[0] for p in pieces)
+
+
+@pytest.mark.parametrize("law", range(len(SLANTED)))
+def test_greedy_with_penalties_ends_at_the_laws_three_leaf_tree(law):
+    """With split and coefficient penalties the law's tree of two splits is the optimum (the
+    MILP proves it, docs/oblique.md). The greedy root cuts the linear band on laws 2-4 and
+    grows four leaves, the band's coefficients twice (cost 1.3-2x the law's); the refinement's
+    restructuring heads the tree with one face's hyperplane instead (law 2 needs it moved by
+    one gap of the projections)."""
+    a, b, lo, hi = SLANTED[law]
+    drive = X_GRID @ np.array(a) + b
+    problem = _problem(X_GRID, np.clip(drive, lo, hi), lc=1e-4, lm=1e-4)
+    root, report = greedy.solve(problem)
+    law_cost = _law_tree_cost(problem, drive, lo, hi)
+    assert report.objective == pytest.approx(law_cost, rel=1e-9)
+    assert _cost(root, problem.split_penalty) == pytest.approx(law_cost, rel=1e-9)
+    assert len(leaves_of(root)) == 3
+    _check_routing(root, problem.X, problem.settings.split_margin, 2)
+
+
+def test_restructuring_never_raises_the_cost_nor_the_depth_of_a_noisy_tree(monkeypatch):
+    rng = np.random.default_rng(7)
+    X = rng.uniform(-1, 1, (150, 2))
+    y = np.clip(X @ [1.1, -0.7] + 0.2, -0.4, 0.5) + 0.05 * rng.normal(size=150)
+    problem = _problem(X, y, lc=1e-3, lm=1e-3)
+    _plain_growth(monkeypatch)
+    root, report = greedy.solve(problem)
+    refined, _ = refine_tree(problem, LeafCache(problem.leaf_problem()), root)
+    assert _cost(refined, problem.split_penalty) <= report.objective * (1 + 1e-12)
+    assert _height(refined) <= 2
+    _check_routing(refined, problem.X, problem.settings.split_margin, 2)
+    assert sorted(np.concatenate([leaf.samples for leaf in leaves_of(refined)]).tolist()) == list(range(150))
+
+
+def _height(node):
+    return 0 if isinstance(node, Leaf) else 1 + max(_height(node.left), _height(node.right))
+
+
 @pytest.mark.parametrize("law", [0, 1])
 def test_the_estimators_oblique_greedy_fit_recovers_the_slanted_law(law):
     # the refinement is the last step of greedy.solve's oblique growth

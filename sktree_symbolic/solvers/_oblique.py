@@ -112,6 +112,9 @@ REFINE_ROUNDS = 4
 changes nothing)."""
 SIDE_TOL = 1e-12
 """Smallest difference of a sample's two errors (weighted, scaled units) that gives it a side."""
+RESTRUCTURE_SHIFTS = 2
+"""Gaps of the projections on either side of a hyperplane's own threshold that
+:meth:`_Refiner.restructure` also tries."""
 
 
 def _sparsify(a, k):
@@ -583,11 +586,53 @@ class _Refiner:
                 best, best_cost = candidate, self.cost(candidate)
         return best
 
+    def shifted(self, planes, rows):
+        """Each of ``planes`` with its threshold, and moved to the :data:`RESTRUCTURE_SHIFTS`
+        nearest gaps of ``rows``'s projections on either side: a child's hyperplane was placed
+        between its own samples only, and heading the subtree it may hold one sample on the
+        wrong side, which a split of its own then isolates."""
+        for normal, threshold in planes:
+            yield normal, threshold
+            v = np.unique(self.problem.X[rows] @ normal)
+            mids = 0.5 * (v[1:] + v[:-1])[np.diff(v) >= self.gap]
+            at = np.searchsorted(mids, threshold)
+            for t in np.r_[mids[max(at - RESTRUCTURE_SHIFTS, 0):at], mids[at:at + RESTRUCTURE_SHIFTS + 1]]:
+                if t != threshold:
+                    yield normal, float(t)
+
+    def restructure(self, node):
+        """``node`` rebuilt from its own hyperplanes when that costs less, or ``node``.
+
+        The hyperplanes of ``node`` and of its split children each may head the subtree;
+        each side of it is then a leaf, one of those hyperplanes over two leaves, or one of
+        ``node``'s subtrees as it is (routed and re-solved by :meth:`route`). Refining one
+        split at a time cannot reorder splits or remove one: on a saturated slanted law
+        the greedy root cuts the linear band, which its two subtrees then fit twice (four
+        leaves, one split too many, the same coefficients twice), where the law's tree
+        heads with the hyperplane of one face and needs three leaves
+        (docs/oblique.md). No candidate is higher than ``node``.
+        """
+        planes = [(n.normal, n.threshold) for n in (node, node.left, node.right) if isinstance(n, Split)]
+        if len(planes) < 2:
+            return node
+        sides = [Leaf(samples=None)]
+        sides += [Split(feature=0, threshold=t, normal=a, left=Leaf(samples=None), right=Leaf(samples=None))
+                  for a, t in planes]
+        sides += [n for n in (node.left, node.right) if isinstance(n, Split)]
+        best, best_cost = node, self.cost(node)
+        for normal, threshold in self.shifted(planes, node.samples):
+            for left in sides:
+                for right in sides:
+                    candidate = self.split(normal, threshold, node.samples, left, right)
+                    if candidate is not None and improves(self.cost(candidate), best_cost):
+                        best, best_cost = candidate, self.cost(candidate)
+        return best
+
     def visit(self, node):
         """One pass over ``node``'s subtree, top down; ``(node, changed)``."""
         if isinstance(node, Leaf):
             return node, False
-        new = self.improve(node)
+        new = self.restructure(self.improve(node))
         changed = new is not node
         new.left, changed_left = self.visit(new.left)
         new.right, changed_right = self.visit(new.right)
