@@ -663,3 +663,67 @@ def refine_tree(problem, leaves, root, deadline=None):
     except SearchTimeout:  # every tree the pass built is whole; the last kept one stands
         return root, True
     return root, False
+
+
+# ------------------------------------------------------------------ a bound on the shallow trees
+
+
+def line_dichotomies(X):
+    """Every split of the points ``X`` (``(m, 2)``) into two non-empty sides that a line
+    separates strictly, as boolean masks (one per unordered pair of sides, maybe repeated).
+
+    A separating line can be moved onto a point of one side and turned about it until it
+    meets another point; the points then on it are, along the line, a run of one side and a
+    run of the other. So every split is a line through two points with the points strictly
+    on one side, the ones on the line up to some rank, against the rest; and each such
+    split is separable (turn the line a little about a point between the two runs).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    m = len(X)
+    scale = max(float(np.ptp(X)), 1.0)
+    tol = 1e-12 * scale * scale
+    seen = set()
+    for i, j in combinations(range(m), 2):
+        d = X[j] - X[i]
+        if not d.any():
+            continue
+        across = (X - X[i]) @ np.array([-d[1], d[0]])
+        on = np.flatnonzero(np.abs(across) <= tol)
+        along = on[np.argsort((X[on] - X[i]) @ d, kind="stable")]
+        below = across < -tol
+        for k in range(len(along) + 1):
+            for run in (along[:k], along[k:]):
+                left = below.copy()
+                left[run] = True
+                if left.all() or not left.any():
+                    continue
+                key = (left if left[0] else ~left).tobytes()
+                if key not in seen:
+                    seen.add(key)
+                    yield left
+
+
+def one_split_bound(problem, leaves, rows, features):
+    """A lower bound on the cost of every tree with at most one split over all of
+    ``problem``'s samples, when they split on the two ``features`` only: the least cost of
+    a leaf or of one line's split with two leaves over the samples ``rows`` (every split
+    :func:`line_dichotomies` gives). Leaf costs only grow with the sample set, so a tree's
+    cost over ``rows`` is at most its cost over all samples; and a split on the two
+    features splits ``rows`` as some line does.
+    """
+    if len(features) != 2:
+        raise ValueError(f"one_split_bound takes two features; got {len(features)}.")
+    rows = np.asarray(rows, dtype=np.intp)
+    n = problem.n_samples
+
+    def cost(subset):
+        mask = np.zeros(n, dtype=bool)
+        mask[subset] = True
+        return float(leaves.cost(mask))
+
+    best = cost(rows)
+    lam = float(problem.split_penalty)
+    for left in line_dichotomies(problem.X[np.ix_(rows, list(features))]):
+        if lam < best:
+            best = min(best, lam + cost(rows[left]) + cost(rows[~left]))
+    return best
