@@ -52,21 +52,6 @@ slanted law on a 13 x 13 grid (depth 2, started from the refined oblique
 greedy tree) this closed the gap in 30 s, where without it the gap was
 still 0.49 after 40 s (docs/oblique.md).
 
-Fewer splits: with two splittable features and a known tree of objective :math:`U`
-(the start), a lower bound :math:`L_1` on every tree of at most one split is cheap: the
-best leaf or line split of a subset of the samples (:func:`.._oblique.one_split_bound`,
-every split a line makes of them). When :math:`L_1 > U`, no tree of fewer than two
-splits improves on the start, and the model takes
-
-.. math::
-
-   (10o)\;& \textstyle\sum_n d_n \ge 2,
-
-a row the LP relaxation does not imply (it holds the :math:`d_n` near 0 while the
-routing rows are void), so the model's bound is a bound over the trees that can improve
-on :math:`U` (a tree of one split costs at least :math:`L_1 > U`): the same
-certificate.
-
 The sparsity binaries are needed only when :math:`K < F`; with :math:`K \ge
 F` they are still there (one row per node), which costs little at the sizes
 the MILP takes.
@@ -94,12 +79,7 @@ from .formulation import (
     tightened_bounds,
 )
 
-__all__ = ["ObliqueMilpModel", "build_model", "ONE_SPLIT_ROWS"]
-
-ONE_SPLIT_ROWS = 48
-"""Samples (evenly spaced in the data's order) over which the bound of the trees of at
-most one split is computed (module docstring, (10o)): about ``ONE_SPLIT_ROWS**2 / 2``
-lines, each two leaf LPs on at most that many samples."""
+__all__ = ["ObliqueMilpModel", "build_model"]
 
 
 @dataclass
@@ -174,25 +154,6 @@ def routing_rows(model):
     return side_routing_rows(model, (Xf, m_left, m_left - mu), (Xf, m_right, -m_right))
 
 
-def fewer_splits_rows(model, upper_objective):
-    r"""(10o) :math:`\sum_n d_n \ge 2` when the trees of at most one split all cost more
-    than ``upper_objective`` (module docstring), else no row."""
-    from .._oblique import one_split_bound
-    from .._search import LeafCache, improves
-
-    rb = _RowBuilder("fewer_splits")
-    p = model.problem
-    if upper_objective is None or model.n_internal < 3 or len(model.splittable) != 2:
-        return rb.rows()
-    step = max(1, -(-p.n_samples // ONE_SPLIT_ROWS))
-    rows = np.arange(0, p.n_samples, step)
-    bound = one_split_bound(p, LeafCache(p.leaf_problem()), rows, model.splittable)
-    if improves(upper_objective, bound):  # the start beats every tree of at most one split
-        nodes = np.arange(1, model.n_internal + 1)
-        rb.add(model.col_d(nodes)[None, :], np.ones(len(nodes)), 2.0, np.inf)
-    return rb.rows()
-
-
 def build_model(problem, upper_objective=None, depth=None):
     """The oblique model of ``problem`` (module docstring), without the rows (8).
 
@@ -227,5 +188,4 @@ def build_model(problem, upper_objective=None, depth=None):
     model.rows = [family(model) for family in (hierarchy_rows, support_rows, assignment_rows,
                                                routing_rows, coefficient_activation_rows,
                                                error_rows)]
-    model.rows.append(fewer_splits_rows(model, upper_objective))
     return model
