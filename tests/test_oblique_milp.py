@@ -188,6 +188,30 @@ def test_a_saturated_slanted_law_on_a_13_by_13_grid_is_certified():
 
 
 @pytest.mark.slow
+def test_a_law_whose_greedy_root_cuts_the_band_is_certified_from_the_restructured_tree():
+    """Issue 23, item 7: y = clip(-1.2 x0 + 0.8 x1 + 0.05, -0.5, 0.5) on the 13 x 13 grid. The
+    greedy root cuts the linear band (four leaves, 1.6x the law's cost); the refinement's
+    restructuring gives the law's three-leaf tree, and the MILP from it proves it optimal
+    (13 s of CPU here, 90 s and not proven from the four-leaf start; docs/oblique.md). The
+    law's cost is computed from its pieces."""
+    from sktree_symbolic.solvers import greedy
+
+    g = np.linspace(-1, 1, 13)
+    X = np.array([(a, b) for a in g for b in g])
+    drive = X @ [-1.2, 0.8] + 0.05
+    problem = _problem(X, np.clip(drive, -0.5, 0.5), depth=2, lc=1e-4, lm=1e-4, mip_gap=1e-6)
+    lp = problem.leaf_problem()
+    pieces = (drive >= 0.5, drive <= -0.5, (drive > -0.5) & (drive < 0.5))
+    law = 2 * problem.split_penalty + sum(lp.solve(np.flatnonzero(p))[0] for p in pieces)
+    start, seed = greedy.solve(problem)  # ends with the refinement
+    assert seed.objective == pytest.approx(law, rel=1e-9)
+    root, report = milp.solve(problem, start=start)
+    assert report.is_optimal
+    assert report.objective == pytest.approx(law, rel=1e-6)
+    assert report.bound >= law * (1 - 1e-5)
+
+
+@pytest.mark.slow
 def test_the_estimator_certifies_the_slanted_law_on_the_grid():
     """The same law through SymbolicTreeRegressor(method="milp") (seeded by the oblique
     greedy fit, no time limit): proven optimal and exact on the grid."""
