@@ -88,14 +88,21 @@ def _law_tree_cost(problem, drive, lo, hi):
     return 2 * problem.split_penalty + sum(lp.solve(np.flatnonzero(p))[0] for p in pieces)
 
 
-@pytest.mark.parametrize("law", range(len(SLANTED)))
+# benchmarks/oblique_certify.py's family_law(22): greedy's root leaves two samples of the band
+# with the lower face, and no hyperplane of the tree is the face's
+F22 = ((-0.5334033443598653, 0.5948032446354983), -0.24686497604323265, -0.33872332495963203,
+       0.3837348178975787)
+
+
+@pytest.mark.parametrize("law", range(len(SLANTED) + 1))
 def test_greedy_with_penalties_ends_at_the_laws_three_leaf_tree(law):
     """With split and coefficient penalties the law's tree of two splits is the optimum (the
-    MILP proves it, docs/oblique.md). The greedy root cuts the linear band on laws 2-4 and
+    MILP proves it, docs/oblique.md). The greedy root cuts the linear band on laws 2-5 and
     grows four leaves, the band's coefficients twice (cost 1.3-2x the law's); the refinement's
     restructuring heads the tree with one face's hyperplane instead (law 2 needs it moved by
-    one gap of the projections)."""
-    a, b, lo, hi = SLANTED[law]
+    one gap of the projections, law 5 a new one: the refinement step on a tree of fewer
+    leaves)."""
+    a, b, lo, hi = (SLANTED + [F22])[law]
     drive = X_GRID @ np.array(a) + b
     problem = _problem(X_GRID, np.clip(drive, lo, hi), lc=1e-4, lm=1e-4)
     root, report = greedy.solve(problem)

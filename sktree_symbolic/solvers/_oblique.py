@@ -88,7 +88,7 @@ from itertools import combinations
 import numpy as np
 
 from .._problem import user_normal
-from .._tree import Leaf, Split, tree_cost
+from .._tree import Leaf, Split, leaves_of, tree_cost
 from ._screen import split_scores
 from ._search import SearchTimeout, improves, thin_thresholds
 
@@ -620,12 +620,25 @@ class _Refiner:
                   for a, t in planes]
         sides += [n for n in (node.left, node.right) if isinstance(n, Split)]
         best, best_cost = node, self.cost(node)
+        fewer = []  # candidates of fewer leaves: (cost, order, tree)
+        n_leaves = len(leaves_of(node))
         for normal, threshold in self.shifted(planes, node.samples):
             for left in sides:
                 for right in sides:
                     candidate = self.split(normal, threshold, node.samples, left, right)
-                    if candidate is not None and improves(self.cost(candidate), best_cost):
-                        best, best_cost = candidate, self.cost(candidate)
+                    if candidate is None:
+                        continue
+                    cost = self.cost(candidate)
+                    if improves(cost, best_cost):
+                        best, best_cost = candidate, cost
+                    if len(leaves_of(candidate)) < n_leaves:
+                        fewer.append((cost, len(fewer), candidate))
+        # a tree of fewer leaves can need a new heading hyperplane, which none of the old ones
+        # is: one refinement step (improve) on the cheapest few
+        for _, _, candidate in sorted(fewer, key=lambda c: c[:2])[:REFINE_TOP]:
+            moved = self.improve(candidate)
+            if moved is not candidate and improves(self.cost(moved), best_cost):
+                best, best_cost = moved, self.cost(moved)
         return best
 
     def visit(self, node):
