@@ -53,8 +53,6 @@ import heapq
 
 import numpy as np
 
-from ._search import improves
-
 __all__ = ["PASS_MIN_SAMPLES", "PASS_MIN_FEATURES", "PASS_LEAF_LPS", "applies", "run", "RootPass"]
 
 PASS_MIN_SAMPLES = 1000
@@ -151,7 +149,7 @@ class RootPass:
         self.n_evaluated += 1
         if res_r.cost is not None and res_l.cost is not None:
             total = lam + res_l.cost + res_r.cost
-            if search.root_best is None or improves(total, search.root_best[0]):
+            if search.root_best is None or search.improves(total, search.root_best[0]):
                 search.offer_root(total, (feature, float(thresholds[j]), res_l.tree, res_r.tree))
                 self.n_offered += 1
         self._push(index, a, j, max(bound, lam + left[a] + right[j]))
@@ -164,13 +162,13 @@ class RootPass:
         start = leaves.n_solves
         while self.heap and (max_lps is None or leaves.n_solves - start < max_lps):
             bound, index, a, b = heapq.heappop(self.heap)
-            if improves(bound, self.frame.prune):
+            if self.search.improves(bound, self.frame.prune):
                 self._evaluate(bound, index, a, b)
 
     def open(self, feature):
         """Whether a split of the root on ``feature`` may improve on the frame's ``prune``."""
         prune = self.frame.prune
-        return any(self.features[index][0] == feature and improves(bound, prune)
+        return any(self.features[index][0] == feature and self.search.improves(bound, prune)
                    for (index, _, _), bound in self.cover.items())
 
     @property

@@ -869,6 +869,10 @@ class Search:
         if self.deadline is not None and self.deadline.expired():
             raise SearchTimeout
 
+    improves = staticmethod(improves)
+    """The searches' tie rule (:func:`improves`), for the passes that take a search
+    (:mod:`~._root_pass`) without importing this module."""
+
     def offer_root(self, cost, tree):
         """Keep ``(cost, tree)`` as the root's incumbent if it improves on it."""
         if self.root_best is None or improves(cost, self.root_best[0]):
