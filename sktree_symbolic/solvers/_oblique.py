@@ -637,8 +637,10 @@ class _Refiner:
         # is: one refinement step (improve) on the cheapest few
         for _, _, candidate in sorted(fewer, key=lambda c: c[:2])[:REFINE_TOP]:
             moved = self.improve(candidate)
-            if moved is not candidate and improves(self.cost(moved), best_cost):
-                best, best_cost = moved, self.cost(moved)
+            if moved is not candidate:
+                cost = self.cost(moved)
+                if improves(cost, best_cost):
+                    best, best_cost = moved, cost
         return best
 
     def visit(self, node):

@@ -132,9 +132,7 @@ class RootPass:
             heapq.heappush(self.heap, (bound, index, a, b))
 
     def _child(self, rows, n_left, j, side):
-        mask = np.zeros(self.search.n, dtype=bool)
-        mask[rows[: n_left[j]] if side == 0 else rows[n_left[j]:]] = True
-        return mask
+        return self.search.mask(rows[: n_left[j]] if side == 0 else rows[n_left[j]:])
 
     def _evaluate(self, bound, index, a, b):
         """Search the children of the gap's midpoint; push its two halves."""
@@ -148,10 +146,10 @@ class RootPass:
         left[j] = max(left[j], res_l.lb)
         self.n_evaluated += 1
         if res_r.cost is not None and res_l.cost is not None:
-            total = lam + res_l.cost + res_r.cost
-            if search.root_best is None or search.improves(total, search.root_best[0]):
-                search.offer_root(total, (feature, float(thresholds[j]), res_l.tree, res_r.tree))
-                self.n_offered += 1
+            before = search.root_best
+            search.offer_root(lam + res_l.cost + res_r.cost, (feature, float(thresholds[j]), res_l.tree,
+                                                              res_r.tree))
+            self.n_offered += search.root_best is not before
         self._push(index, a, j, max(bound, lam + left[a] + right[j]))
         self._push(index, j, b, max(bound, lam + left[j] + right[b]))
 
