@@ -76,6 +76,15 @@ DUAL_TOL = 1e-9
 PIVOT_TOL = 1e-9
 """Smallest pivot-row entry a column may enter on."""
 REFACTOR_EVERY = 32
+STALL_PIVOTS = 8
+"""Consecutive degenerate pivots (a dual step of at most :data:`DEGENERATE_STEP`) after which
+the costs of the nonbasic boxed columns are perturbed (:func:`_perturb`)."""
+DEGENERATE_STEP = 1e-12
+PERTURBATION = 1e-7
+"""Size of a cost perturbation, relative to ``1 + |c_j|`` (times a factor in ``[0.5, 1.5)``)."""
+MAX_PERTURBATIONS = 4
+"""Perturbations a solve may start (each after a stall; the true costs come back at each
+perturbed optimum)."""
 
 
 def is_loaded():
@@ -297,6 +306,29 @@ def _bound_flips(cand, cand_ratio, cand_step, n_cand, slope, scratch_c, scratch_
 
 
 @_jit
+def _perturb(c, cw, d, lower, upper, pos, act, n_act, salt):
+    """Perturb the costs ``cw`` (a copy of ``c``) of the nonbasic boxed columns away from their
+    bounds' side: ``+xi_j`` at the lower bound, ``-xi_j`` at the upper, with
+    ``xi_j = PERTURBATION (1 + |c_j|) u_j`` and ``u_j`` in ``[0.5, 1.5)`` a fixed function of
+    ``j`` and ``salt`` (the same LP takes the same path). The duals ``y`` do not move, the
+    reduced costs ``d`` move by ``xi_j`` the same way, so the basis stays dual feasible and the
+    tied breakpoints of the ratio test come apart."""
+    for a in range(n_act):
+        j = act[a]
+        pj = pos[j]
+        if pj == BASIC or pj == AT_ZERO or lower[j] == -np.inf or upper[j] == np.inf:
+            continue
+        h = ((j + 1) * 2654435761 + salt * 40503) % 1048576
+        xi = PERTURBATION * (1.0 + abs(c[j])) * (0.5 + h / 1048576.0)
+        if pj == AT_LOWER:
+            cw[j] = c[j] + xi
+            d[j] += xi
+        else:
+            cw[j] = c[j] - xi
+            d[j] -= xi
+
+
+@_jit
 def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     """Solve ``min c x, A x = 0, lower <= x <= upper`` from the basis ``basis``.
 
@@ -345,6 +377,12 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     fixed = np.empty(N, dtype=np.int64)
     n_act = 0
     n_fixed = 0
+    # The costs the iterations price with: c, or a perturbed copy while a stall of degenerate
+    # pivots is broken (dual_simplex's docstring, "Degeneracy").
+    cw = c
+    perturbed = False
+    n_perturbed = 0
+    stalled = 0
     for i in range(K):
         pos[basis[i]] = BASIC
     for j in range(N):
@@ -359,7 +397,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 n_fixed += 1
     if not _invert(AT, basis, Binv):
         return FAILED, 0
-    _duals(AT, c, basis, Binv, y, d, dtol, act, n_act)
+    _duals(AT, cw, basis, Binv, y, d, dtol, act, n_act)
     # nonbasic columns to the bound their reduced cost asks for
     for ia in range(n_act):
         j = act[ia]
@@ -436,17 +474,33 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                     x[j] = upper[j] if d[j] < 0.0 else lower[j]
                     flipped = True
                 if not flipped:
+                    if perturbed:  # optimal for the perturbed costs: on from there with the true ones
+                        cw = c
+                        perturbed = False
+                        stalled = 0
+                        if not _refactor(AT, cw, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed,
+                                         n_fixed):
+                            return FAILED, it
+                        since = 0
+                        dual_step = 0.0
+                        continue
                     for i in range(K):
                         x[basis[i]] = xB[i]
                     return OPTIMAL, it
                 _primal(AT, pos, x, Binv, xB, act, n_act, fixed, n_fixed)
                 continue
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
+            if not _refactor(AT, cw, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
             dual_step = 0.0
             since = 0
             continue
+        if stalled >= STALL_PIVOTS and not perturbed and n_perturbed < MAX_PERTURBATIONS:
+            cw = c.copy()
+            _perturb(c, cw, d, lower, upper, pos, act, n_act, n_perturbed)
+            perturbed = True
+            n_perturbed += 1
+            stalled = 0
         p = basis[r]
         below = xB[r] < lower[p]
         s = -1.0 if below else 1.0
@@ -491,7 +545,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         if q < 0:  # no entering column (or only flips): the dual is unbounded
             if fresh:
                 return INFEASIBLE, it
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
+            if not _refactor(AT, cw, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
             dual_step = 0.0
@@ -505,6 +559,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
                 q = cand[k]
                 k_q = k
         t_q = cand_ratio[k_q]
+        stalled = stalled + 1 if t_q <= DEGENERATE_STEP else 0
         # duals: the update of the others waits for the next pass (dual_step)
         dual_step = t_q * s
         d[p] = -t_q * s
@@ -559,12 +614,12 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
         for k in range(K):
             t = 0.0
             for i in range(K):
-                t += Binv[i, k] * c[basis[i]]
+                t += Binv[i, k] * cw[basis[i]]
             y[k] = t
         fresh = False
         since += 1
         if since >= REFACTOR_EVERY:
-            if not _refactor(AT, c, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
+            if not _refactor(AT, cw, basis, pos, x, Binv, y, d, dtol, xB, act, n_act, fixed, n_fixed):
                 return FAILED, it
             fresh = True
             dual_step = 0.0

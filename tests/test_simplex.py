@@ -487,3 +487,50 @@ def test_kernels_cached_with_another_leaf_lp_are_deleted(tmp_path):
     (tmp_path / "_kernels.simplex-digest").write_text("an older _simplex.py")
     assert _kernels.drop_stale_cache(fake)
     assert not any(path.exists() for path in cached) and other.exists()
+
+
+
+def _saturated_leaves(n=2000, seed=102):
+    """A noisy law clipped at -1 and 1 (half of the samples exactly at a bound;
+    ``benchmarks/exact_scaling.py``'s family problem 102 of 2000 x 4) and leaves along its first
+    feature that add one sample to a leaf: a leaf mostly in the saturated part is fitted
+    exactly by the constant, its hundreds of zero residuals tie the dual simplex's ratio test
+    at a zero step."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0.1, 0.9, size=(n, 4))
+    w = rng.uniform(-1.0, 1.0, size=4)
+    w[0] = np.sign(w[0]) * (2.0 + 2.0 * abs(w[0]))
+    drive = (X - rng.uniform(0.3, 0.7, size=4)) @ w
+    drive = drive + np.sin(rng.uniform(3.0, 8.0) * X[:, 1] + rng.uniform(0, np.pi))
+    y = np.clip(drive + rng.normal(0.0, 0.05, size=n), -1.0, 1.0)
+    order = np.argsort(X[:, 0])
+    pick = np.random.default_rng(0)
+    leaves = []
+    for _ in range(30):
+        t0 = int(pick.integers(300, 1700))
+        leaves += [order[:t0], order[:t0], order[:t0 + 1]]
+    return np.column_stack([np.ones(n), X]), y[:, None], leaves
+
+
+def test_degenerate_leaves_are_solved_by_perturbed_costs_not_handed_to_highs(monkeypatch):
+    # Without the perturbation (_simplex._perturb) the warm-started dual simplex cycles among
+    # zero-step pivots on some of these leaves until its iteration limit, and the leaf goes
+    # cold and then to HiGHS (measured: STALL_PIVOTS = 10**9 fails this test).
+    Phi, Y, leaves = _saturated_leaves()
+    n = Phi.shape[0]
+    assert np.mean(np.abs(Y) == 1.0) > 0.5
+    args = (Phi, Y, np.full(n, 1 / n), np.ones(1), (-100.0, 100.0), 2e-4, None)
+    monkeypatch.setenv(_leaf.LEAF_LP_ENV, "highs")
+    ref = _leaf.LeafProblem(*args)
+    fast = _leaf.LeafProblem(*args, engine="compiled")
+    lp = fast._lps[0]
+    steps = []
+    for i, samples in enumerate(leaves):
+        before = lp.iterations
+        c_fast = fast.solve(samples)[0]
+        if i % 3 == 2:
+            steps.append(lp.iterations - before)
+            assert c_fast == pytest.approx(ref.solve(samples)[0], rel=1e-10, abs=1e-13)
+    assert lp.n_fallbacks == 0
+    # one sample more: a few pivots (measured: median 4, at most 37; the limit is 200 + 50 K)
+    assert max(steps) < 60, steps
