@@ -38,6 +38,14 @@ basis inverse held densely:
   an iteration makes two passes over them; the loops whose conditions are
   random over the samples are written without branches (docs/exact_scaling.md,
   "The leaf LP's price").
+* **Degeneracy.** A leaf fitted exactly on many samples (a saturated law:
+  hundreds of zero residuals) has as many zero reduced costs, the ratio test
+  ties at a zero step, and the pivots can cycle without moving the duals.
+  After :data:`STALL_PIVOTS` such pivots the costs of the nonbasic boxed
+  columns are perturbed away from their bounds (:func:`_perturb`: the basis
+  stays dual feasible, the ties come apart); at the perturbed optimum the
+  true costs come back, wrong-signed boxed columns flip, and the iterations
+  go on to the true optimum (docs/exact_scaling.md, "Degenerate leaves").
 * **Exit.** Optimal (primal feasible after a fresh refactorisation, dual
   feasible within :data:`DUAL_TOL`), infeasible (no entering column: the
   dual LP is unbounded, the leaf LP has no solution), or a failure
@@ -378,7 +386,7 @@ def dual_simplex(AT, c, lower, upper, basis, pos, x, y, max_iter):
     n_act = 0
     n_fixed = 0
     # The costs the iterations price with: c, or a perturbed copy while a stall of degenerate
-    # pivots is broken (dual_simplex's docstring, "Degeneracy").
+    # pivots is broken (the module's docstring, "Degeneracy").
     cw = c
     perturbed = False
     n_perturbed = 0
