@@ -202,6 +202,30 @@ def test_stopped_and_resumed_calls_return_the_same_tree(depth):
     assert budgeted[2] == free[2]
 
 
+@pytest.mark.parametrize("depth_two", [True, False])
+@pytest.mark.parametrize("depth", [2, 3])
+def test_stopped_and_resumed_seeded_sweeps_solve_the_same_leaf_lps(depth, depth_two):
+    # The same with the seeds on every sweep. A depth-2 call stopped in a feature's sweep
+    # resumes at the candidate it stopped at, with its children's records (KeptRecords),
+    # and a compiled depth-1 sweep whose budget is spent runs again with its seeds (not in
+    # the Python sweeps, which have none): the children solved after a stop are seeded as
+    # in one uninterrupted search, so the same leaf LPs and the same tree.
+    X, y = _data(5, n=50)
+    tp = tree_problem(X, y, basis="linear", max_depth=depth, split_penalty=2e-4, coef_penalty=2e-4)
+    with _seeds_on_small_sweeps():
+        free = _search_tree(tp, depth, solve_depth_one=True, depth_two=depth_two)
+        saved = _budget(5)
+        try:
+            budgeted = _search_tree(tp, depth, deadline=_CountingDeadline(), solve_depth_one=True,
+                                    depth_two=depth_two)
+        finally:
+            _search.KERNEL_LP_BUDGET = saved
+    stops = budgeted[3].n_depth_two - free[3].n_depth_two if depth_two else budgeted[3].n_kernel_stops
+    assert stops > 50
+    assert budgeted[1] == free[1] and budgeted[0] == pytest.approx(free[0], rel=1e-12)
+    assert budgeted[2] == free[2]
+
+
 def test_the_clock_is_read_every_budget_of_leaf_lps_and_stops_the_search():
     X, y = _data(6, n=60)
     tp = tree_problem(X, y, basis="linear", max_depth=3, split_penalty=2e-4, coef_penalty=2e-4)

@@ -957,11 +957,28 @@ def _side_hints(hints, side, use_hints, hint_f, hint_t):
 
 
 @_jit
+def _stop(status, f, split_lb, took, pool, rec_at, rec_len, left, right, left_lb, right_lb, stack_a, stack_b,
+          kept_state, used_pool, recorded, n_stack, step, j, a, b):
+    """:func:`depth_two_sweep`'s return from a call stopped in feature ``f``'s sweep at
+    candidate ``j``: where it was, for the call that resumes it (``kept_state``)."""
+    m = left.shape[0]
+    sides = np.empty(2 * m + 2)
+    sides[:m] = left
+    sides[m:2 * m] = right
+    sides[2 * m] = left_lb
+    sides[2 * m + 1] = right_lb
+    kept_state[0], kept_state[1], kept_state[2], kept_state[3] = f, used_pool, recorded, n_stack
+    kept_state[4], kept_state[5], kept_state[6], kept_state[7] = step, j, a, b
+    return status, f, split_lb, took, pool, rec_at, rec_len, sides, stack_a, stack_b
+
+
+@_jit
 def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, member, feat_rows, feat_off,
                     n_left_all, thr_off, X, features, max_thresholds, lam, ub, solve_depth_one, use_hints,
                     use_seeds, seed_min, record_floats, start, incumbent, tree, hints, hint_rel, hint_abs,
                     rel_tol, abs_tol, max_lps, room, counts, seed2_left, seed2_right, has_seed2, rec2_left,
-                    rec2_right, deep_seed_left, deep_seed_right, has_deep_seed, deep_left, deep_right):
+                    rec2_right, deep_seed_left, deep_seed_right, has_deep_seed, deep_left, deep_right,
+                    kept_pool, kept_at, kept_len, kept_sides, kept_stack_a, kept_stack_b, kept_state):
     """Search a depth-2 subproblem (``Search.solve`` at depth 2 after its leaf) in one call.
 
     Parameters
@@ -1029,6 +1046,16 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
     deep_left, deep_right : ndarray of float, shape (n_candidates,)
         The record of that sweep (its ``rec_left``/``rec_right``) where it ran in this call;
         left as they are otherwise.
+    kept_pool, kept_at, kept_len, kept_sides, kept_stack_a, kept_stack_b, kept_state :
+        Where a stopped call was in a feature's sweep, as it returned it (``pool``, ``rec_at``,
+        ``rec_len``: its depth-1 children's records; ``sides``: the bounds or optima of each
+        candidate's children, then the split's two lower bounds; ``stack_a``, ``stack_b``: its
+        gaps; ``kept_state``: the feature's position (-1: none), the pool's use, the floats
+        recorded, the gaps on the stack, the sweep's step, the candidate, the gap; updated): a
+        call resumed at that feature goes on from the candidate it stopped at. Sweeping the
+        feature again from its ends instead would find the children solved before the stop in
+        ``memo`` (recording nothing, so that later children are seeded less) or prune them
+        against the later incumbent (keeping their bounds, not their optima, for the gaps).
 
     Returns
     -------
@@ -1040,10 +1067,14 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         ``Frame.split_lb``'s part from this call.
     took : bool
         Whether ``incumbent``/``tree`` changed (``Frame.take``).
+    pool, rec_at, rec_len, sides, stack_a, stack_b : ndarray
+        To pass back as ``kept_pool`` ... ``kept_stack_b`` when ``kept_state`` names a
+        feature (a call stopped in its sweep); empty otherwise.
 
     Resuming after a stop, with the incumbent found so far, returns the tree of one
     uninterrupted call: a split before the stop's position that was not taken then does
-    not improve on a later incumbent either.
+    not improve on a later incumbent either; resumed where it stopped (``kept_state``), with
+    the same leaf LPs as well.
     """
     n_features = feat_off.shape[0] - 1
     size = feat_off[1] - feat_off[0]
@@ -1051,6 +1082,11 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
     bound = incumbent[1]
     split_lb = np.inf
     took = False
+    no_pool = np.empty(0)
+    no_at = np.empty((0, 2), dtype=np.int64)
+    no_stack = np.empty(0, dtype=np.int64)
+    if kept_state[0] != start:  # another feature's sweep: not this call's
+        kept_state[0] = -1
     if has_seed2 and start < 0:
         # The seeds alone may decide the node: no split can improve on the incumbent (the
         # deepening's trees are splits of the node too).
@@ -1061,7 +1097,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
             counts[C_DECIDED] = 1
             rec2_left[:] = seed2_left
             rec2_right[:] = seed2_right
-            return SWEPT, n_features, seeded, took
+            return SWEPT, n_features, seeded, took, no_pool, no_at, no_at, no_pool, no_stack, no_stack
     out_r = np.empty(ENTRY_WIDTH)
     out_l = np.empty(ENTRY_WIDTH)
     hint_f = np.empty(3, dtype=np.int64)
@@ -1083,7 +1119,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
             deep_right[:] = deep_rec_right
         if status != SWEPT:
             incumbent[0], incumbent[1] = best, bound
-            return status, -1, split_lb, took
+            return status, -1, split_lb, took, no_pool, no_at, no_at, no_pool, no_stack, no_stack
         solved = out_r[1] == out_r[1]
         if solved and out_r[1] < _cutoff(bound, rel_tol, abs_tol):
             best = out_r[1]
@@ -1125,7 +1161,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                         took = True
             if status != SWEPT:
                 incumbent[0], incumbent[1] = best, bound
-                return status, -1, split_lb, took
+                return status, -1, split_lb, took, no_pool, no_at, no_at, no_pool, no_stack, no_stack
         start = 0
     stack_a = np.empty(64, dtype=np.int64)
     stack_b = np.empty(64, dtype=np.int64)
@@ -1153,8 +1189,23 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
         n_stack = 0
         n_ends = 2 if m > 1 else 1
         step = 0
+        j = 0
+        left_lb = 0.0
+        right_lb = 0.0
+        resumed = kept_state[0] == f and kept_sides.shape[0] == 2 * m + 2
+        if resumed:  # where the stopped call was: its candidate j is split again
+            rec_at, rec_len, pool = kept_at, kept_len, kept_pool
+            used_pool, recorded, n_stack, step = kept_state[1], kept_state[2], kept_state[3], kept_state[4]
+            j, a, b = kept_state[5], kept_state[6], kept_state[7]
+            left[:] = kept_sides[:m]
+            right[:] = kept_sides[m:2 * m]
+            left_lb, right_lb = kept_sides[2 * m], kept_sides[2 * m + 1]
+            stack_a, stack_b = kept_stack_a, kept_stack_b
+        kept_state[0] = -1
         while True:
-            if step < n_ends:
+            if resumed:
+                resumed = False
+            elif step < n_ends:
                 j = 0 if step == 0 else m - 1
                 left_lb = 0.0
                 right_lb = 0.0
@@ -1222,7 +1273,9 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                 recorded += counts[C_RECORD]
             if status != SWEPT:
                 incumbent[0], incumbent[1] = best, bound
-                return status, f, split_lb, took
+                return _stop(status, f, split_lb, took, pool, rec_at, rec_len, left, right, left_lb,
+                             right_lb, stack_a, stack_b, kept_state, used_pool, recorded, n_stack, step, j,
+                             a, b)
             right[j] = out_r[0]
             if out_r[2] >= 0:  # Search._keep_hint
                 hints[2], hints[3] = out_r[2], out_r[3]
@@ -1248,7 +1301,9 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
                 recorded += counts[C_RECORD]
             if status != SWEPT:
                 incumbent[0], incumbent[1] = best, bound
-                return status, f, split_lb, took
+                return _stop(status, f, split_lb, took, pool, rec_at, rec_len, left, right, left_lb,
+                             right_lb, stack_a, stack_b, kept_state, used_pool, recorded, n_stack, step, j,
+                             a, b)
             left[j] = out_l[0]
             if out_l[2] >= 0:
                 hints[0], hints[1] = out_l[2], out_l[3]
@@ -1276,7 +1331,7 @@ def depth_two_sweep(lp_arrays, cost_arrays, zero_tol, table, memo, mask_buf, mem
             rec2_left[q] = left[j] if known else (seed_l[j] if has_seed2 else 0.0)
             rec2_right[q] = right[j] if known else (seed_r[j] if has_seed2 else 0.0)
     incumbent[0], incumbent[1] = best, bound
-    return SWEPT, n_features, split_lb, took
+    return SWEPT, n_features, split_lb, took, no_pool, no_at, no_at, no_pool, no_stack, no_stack
 
 
 @_jit

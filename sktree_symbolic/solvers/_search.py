@@ -107,7 +107,7 @@ __all__ = ["MAX_SEARCH_DEPTH", "REL_TOL", "ABS_TOL", "DEFAULT_CACHE_SIZE", "DUAL
            "BOUND_SAFETY", "DualBounds", "SearchTimeout",
            "cutoff", "improves", "distinct_inputs", "usable_depth", "check_depth", "LRU", "LeafCache",
            "candidate_splits", "thin_thresholds", "bisection_order", "Entry", "Frame", "Search",
-           "build_tree", "evaluate_start"]
+           "KeptRecords", "build_tree", "evaluate_start"]
 
 MAX_SEARCH_DEPTH = 200
 """Largest effective depth (:func:`usable_depth`) the searches take. The
@@ -826,6 +826,7 @@ class Search:
         self._memo1_dropped = 0
         self.depth_two = depth_two
         self.n_depth_two = 0  # compiled calls of depth_two_sweep
+        self.n_kernel_stops = 0  # compiled depth-1 sweeps run again after their LP budget
         if compiled and self.leaves.table is not None:
             from . import _kernels
 
@@ -833,6 +834,7 @@ class Search:
             slots = min(2 * int(cache_size), TABLE_BYTES // (8 * words + 8 * _kernels.ENTRY_WIDTH + 1))
             self.memo1 = _kernels.SubproblemTable(self.n, max(slots, 4))
         self._member = None  # scratch of the compiled depth-2 sweeps
+        self.kept_records = None  # the last compiled depth-2 search's (KeptRecords)
 
     @property
     def progress(self):
@@ -1087,8 +1089,10 @@ class Search:
         Offers the best split to ``frame`` and its bounds to ``frame.split_lb``, as the
         Python sweeps do, and returns True (the splits ``hint`` are evaluated in the
         kernel, as :meth:`_apply_hint` does); False (``frame`` untouched) where the kernel
-        does not apply or hands the subproblem back (a leaf LP it cannot finish; its LP
-        budget spent under a deadline), and the caller runs the Python sweeps.
+        does not apply or hands the subproblem back (a leaf LP it cannot finish; a call
+        whose LP budget under a deadline bought no LP), and the caller runs the Python
+        sweeps. A call that spent its budget is run again after the clock is read
+        (:class:`SearchTimeout`).
         """
         if not self._kernel_ready():
             return False
@@ -1123,27 +1127,38 @@ class Search:
         rec_left, rec_right = np.empty(size), np.empty(size)
         # the sweep stores at most both leaves of every candidate and hint, and cannot grow the table
         self.leaves.table.reserve(2 * (size + len(hint_f)) + 8)
-        began = time.perf_counter()
-        (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
-         n_hinted) = _kernels.depth_one_sweep(
-            lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
-            self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
-            self.split_penalty, frame.bound, frame.prune, self.X, self._features, hint_f, hint_t,
-            HINT_MARGIN, HINT_ABS, seed_left, seed_right,
-            bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
-            self.kernel_lp_budget())
-        self._time_kernel(time.perf_counter() - began, n_lps)
-        out.iterations += iterations
-        out.n_calls += n_lps
-        lp.n_solves += n_lps
-        self.leaves.n_solves += n_lps
-        self.leaves.n_hits += n_hits
-        self.n_hints += n_hinted
-        self.leaves.count_table_evictions()
-        self.n_subproblems += n_lps
-        if self.leaves.progress is not None:
-            for hit in [False] * n_lps + [True] * n_hits:
-                self.leaves.progress.leaf(hit=hit)
+        while True:
+            # Read before every call, as before every Python LP: the LPs a compiled call
+            # solved before this one then count against no other call's budget.
+            self.check_time()
+            began = time.perf_counter()
+            (status, best, feature_at, j, split_lb, n_lps, iterations, n_hits,
+             n_hinted) = _kernels.depth_one_sweep(
+                lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, self.leaves.table.arrays,
+                self._mask_buf, feat_rows, feat_off, n_left_all, thr_off,
+                self.split_penalty, frame.bound, frame.prune, self.X, self._features, hint_f, hint_t,
+                HINT_MARGIN, HINT_ABS, seed_left, seed_right,
+                bool(subset), rec_left, rec_right, REL_TOL, ABS_TOL,
+                self.kernel_lp_budget())
+            self._time_kernel(time.perf_counter() - began, n_lps)
+            out.iterations += iterations
+            out.n_calls += n_lps
+            lp.n_solves += n_lps
+            self.leaves.n_solves += n_lps
+            self.leaves.n_hits += n_hits
+            self.n_hints += n_hinted
+            self.leaves.count_table_evictions()
+            self.n_subproblems += n_lps
+            if self.leaves.progress is not None:
+                for hit in [False] * n_lps + [True] * n_hits:
+                    self.leaves.progress.leaf(hit=hit)
+            if status != _kernels.STOPPED or n_lps == 0:
+                break
+            self.n_kernel_stops += 1
+            # Its budget spent: the sweep runs again after the clock is read, its LPs so far
+            # cached, with the same seeds (the Python sweeps it was handed to had none: more
+            # leaf LPs under a deadline than without). No LP in a call (a budget of one near
+            # the deadline): the Python sweeps, which read the clock before every LP.
         if status != _kernels.SWEPT:
             self._mask_buf[:] = False  # after NEEDS_PYTHON it holds the set not finished
             self.check_time()
@@ -1242,7 +1257,9 @@ class Search:
         their bounds on each candidate's depth-1 children bound this node's from below
         (:func:`~._kernels.subset_seeds`; a depth-1 optimum is monotone in its sample set).
         Where the search ends here, its own record is left in :attr:`last_record2`
-        (:meth:`_seeds_two`).
+        (:meth:`_seeds_two`). The depth-1 children's records of the feature a call stopped in
+        are kept for the next call (:class:`KeptRecords`, :attr:`kept_records`): the same
+        leaf LPs however often the search is stopped and resumed.
         """
         from . import _kernels
 
@@ -1272,7 +1289,9 @@ class Search:
         self.n_deep_seeded += deep_seeded
         deep_seed_left, deep_seed_right = _largest_seeds(
             layout, [r[:4] + r[6:] for r in subset] if deep_seeded else (), self._member)
+        self.kept_records = KeptRecords()  # this node's: a resumed call goes on with them
         while True:
+            self.check_time()  # before every call, as in _compiled_sweep
             out = lp._lps[0]
             lp_arrays = out.kernel_arrays(lp.lp_weight, lp._lp_rows)
             incumbent = np.array([frame.best, frame.bound])
@@ -1280,7 +1299,7 @@ class Search:
             self.n_depth_two += 1
             max_lps = self.kernel_lp_budget()
             began = time.perf_counter()
-            status, resume, split_lb, took = _kernels.depth_two_sweep(
+            status, resume, split_lb, took, *records = _kernels.depth_two_sweep(
                 lp_arrays, lp._cost_args + lp._cost_tail, COEF_ZERO_TOL, table.arrays, self.memo1.arrays,
                 self._mask_buf, self._member, *layout, self.X, self._features,
                 -1 if self.max_thresholds is None else int(self.max_thresholds), self.split_penalty,
@@ -1288,7 +1307,8 @@ class Search:
                 RECORD_FLOATS, start, incumbent, code, hints,
                 HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts,
                 seed_left, seed_right, bool(subset), rec_left, rec_right, deep_seed_left, deep_seed_right,
-                deep_seeded, deep_left, deep_right)
+                deep_seeded, deep_left, deep_right, *self.kept_records.arrays())
+            self.kept_records.keep(*records)
             self._time_kernel(time.perf_counter() - began, int(counts[_kernels.C_LPS]))
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
@@ -1308,7 +1328,7 @@ class Search:
                 table.reserve(int(counts[_kernels.C_NEED]))
                 self.memo1.reserve(1)
             elif status == _kernels.STOPPED:
-                self.check_time()
+                pass  # the clock is read before the next call
             else:  # NEEDS_PYTHON: the leaf cache solves the set the kernel could not
                 unfinished = self._mask_buf.copy()
                 self._mask_buf[:] = False
@@ -1665,6 +1685,37 @@ class Search:
             left = np.where(d_left == 1, in_memo1[0], left)
             right = np.where(d_right == 1, in_memo1[1], right)
         return left, right
+
+class KeptRecords:
+    """Where a stopped call of :func:`~._kernels.depth_two_sweep` was in a feature's sweep,
+    for the call that resumes it (:meth:`Search._compiled_depth_two`): the bounds and optima
+    of the candidates' children, the gaps still to bisect, the candidate it stopped at, and
+    the children's sweep records it was seeding the later children with.
+
+    Sweeping that feature again from its ends instead would find the children solved before
+    the stop in the subproblem table, so they would record nothing again and the children
+    after the stop would be seeded less, and would prune some of them against the later
+    incumbent, so the gaps would be bounded by their bounds instead of their optima: more
+    leaf LPs under a deadline than without (docs/exact_scaling.md). One node's:
+    :meth:`Search._compiled_depth_two` makes a new one for each node.
+    """
+
+    def __init__(self):
+        no_stack = np.empty(0, dtype=np.int64)
+        self.swept = (np.empty(0), np.empty((0, 2), dtype=np.int64), np.empty((0, 2), dtype=np.int64),
+                      np.empty(0), no_stack, no_stack)
+        # the stopped sweep's feature position (-1: none), the pool's use, the floats recorded,
+        # the gaps on the stack, the sweep's step, the candidate, the gap (a, b)
+        self.state = np.array([-1, 0, 0, 0, 0, 0, 0, 0], dtype=np.int64)
+
+    def arrays(self):
+        """``kept_pool`` ... ``kept_state``, :func:`~._kernels.depth_two_sweep`'s last arguments."""
+        return self.swept + (self.state,)
+
+    def keep(self, *returned):
+        """Keep the sweep's state a call returned (empty arrays where it did not stop in one)."""
+        self.swept = returned
+
 
 def _largest_seeds(layout, records, member):
     """``(seed_left, seed_right)``: the largest lower bound of each candidate's left and
