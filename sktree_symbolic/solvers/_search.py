@@ -758,6 +758,9 @@ class Search:
         Set by the exact solver with ``n_jobs > 1``: the root's last sweep
         in worker processes (:mod:`~sktree_symbolic.solvers._parallel`);
         ``None``: every sweep runs here.
+    kept_records : KeptRecords or None
+        Where the last compiled depth-2 search's stopped call was, for the call that
+        resumes it (:meth:`_compiled_depth_two`).
     """
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
