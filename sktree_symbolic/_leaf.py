@@ -496,11 +496,10 @@ class _CompiledOutputLP:
 
 COLD_RETRY_MAX_WORK = 10_000
 """A leaf LP the kernel fails on from its warm start is retried from the cold basis on
-models of at most this many samples times basis functions (``COMPILED_MAX_WORK``) or
-``COMPILED_MAX_ROWS`` samples, and goes to HiGHS at once on the larger models only the
-exact search gives the kernel (10^4 x 7): there a cold start needs thousands of
-iterations, beyond the kernel's iteration limit (docs/exact_scaling.md, "The exact
-search's 10^4-sample model on the kernel")."""
+models of at most this many samples times basis functions or ``COMPILED_MAX_ROWS``
+samples, and goes to HiGHS at once on the larger models (10^4 x 7 and up): there a cold
+start needs thousands of iterations, beyond the kernel's iteration limit
+(docs/exact_scaling.md, "The exact search's 10^4-sample model on the kernel")."""
 
 HAND_OVER_AFTER, HAND_OVER_SHARE = 8, 0.25
 """A compiled leaf-LP model that has handed more than a quarter of its first
@@ -520,43 +519,28 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
-"""Largest number of samples in a leaf-LP model the compiled kernel takes whatever its
-number of basis functions (up to :data:`COMPILED_MAX_BASIS`): its dense pricing and cold
-starts cost ``O(n_rows K)`` per iteration, and on large, degenerate models (greedy's node
-models of 1800 samples and 28 functions) its cold starts need many iterations
-(docs/exact_scaling.md, "Measurements behind the leaf LP's constants")."""
+"""Number of samples up to which a leaf-LP model goes to the compiled kernel whatever its
+number of basis functions (up to :data:`COMPILED_MAX_BASIS`)."""
 
-COMPILED_MAX_WORK = 10_000
-"""Largest ``n_rows * K`` (samples times basis functions, the size of one pricing pass)
-of the exact search's model that goes to the compiled kernel above
-:data:`COMPILED_MAX_ROWS` samples (``exact_search=True`` in :func:`leaf_lp_engine`):
-its LPs are warm-started along the sorted thresholds, a few iterations each, where
-the kernel was measured 3 to 7 times cheaper than HiGHS. Every other model (greedy's
-root and node models, which start their LPs far from the last one) keeps the row limit
-alone: greedy was measured slower on the kernel above it. Measurements:
-docs/exact_scaling.md, "The large cells on the compiled engine"."""
-
-COMPILED_NARROW_BASIS = 8
-COMPILED_MAX_NARROW_WORK = 100_000
-"""With at most :data:`COMPILED_NARROW_BASIS` basis functions (affine leaves on up to 7
-features), the exact search's model goes to the compiled kernel up to ``n_rows * K``
-of :data:`COMPILED_MAX_NARROW_WORK` (10^4 x 7, the 10^4 x 6 cell): measured 2.8 times
-cheaper per leaf LP than HiGHS there, and 1.1 to 5 times at 4000 x 5, 3000 x 7 and
-8000 x 3 (docs/exact_scaling.md, "The exact search's 10^4-sample model on the
-kernel"). Wider bases were not measured at these sizes and keep
-:data:`COMPILED_MAX_WORK`."""
+COMPILED_MAX_WORK = 600_000
+"""Largest ``n_rows * K`` (samples times basis functions, the size of one pricing pass) of a
+model above :data:`COMPILED_MAX_ROWS` samples that goes to the compiled kernel: greedy's root
+and node models and the exact search's alike. Since degenerate leaves stopped stalling the
+kernel (``_simplex``'s cost perturbation) greedy was measured 2.4-6x faster on it than on
+HiGHS up to 10^4 x 56 and 3 x 10^4 x 7, with the same trees, and the exact search's
+warm-started leaves gain more (docs/exact_scaling.md, "Greedy's models on the kernel").
+Larger models were not measured and stay on HiGHS."""
 
 
-def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
+def leaf_lp_engine(n_basis, n_rows=0):
     """``"compiled"`` or ``"highs"``: the solver a leaf LP of ``n_basis`` functions on a
     model of ``n_rows`` samples gets.
 
     The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
-    either ``n_rows <= COMPILED_MAX_ROWS`` or, for the exact search's model
-    (``exact_search``), ``n_rows * n_basis <= COMPILED_MAX_WORK`` (or
-    ``<= COMPILED_MAX_NARROW_WORK`` with ``n_basis <= COMPILED_NARROW_BASIS``); HiGHS otherwise
-    (measured faster there: the kernel's dense pricing and cold starts cost
-    ``O(n_rows K)`` per iteration). The rule reads the sizes only.
+    either ``n_rows <= COMPILED_MAX_ROWS`` or ``n_rows * n_basis <= COMPILED_MAX_WORK``;
+    HiGHS otherwise (the kernel's dense pricing costs ``O(n_rows K)`` per iteration, and
+    larger models were not measured). The rule reads the sizes only, the same for every
+    solver's model.
 
     Raises
     ------
@@ -569,9 +553,7 @@ def leaf_lp_engine(n_basis, n_rows=0, exact_search=False):
                          "or 'highs'.")
     from . import _simplex
 
-    work = n_rows * n_basis
-    fits = n_rows <= COMPILED_MAX_ROWS or (exact_search and (
-        work <= COMPILED_MAX_WORK or (n_basis <= COMPILED_NARROW_BASIS and work <= COMPILED_MAX_NARROW_WORK)))
+    fits = n_rows <= COMPILED_MAX_ROWS or n_rows * n_basis <= COMPILED_MAX_WORK
     if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
         return "compiled"
     return "highs"
@@ -790,15 +772,6 @@ class LeafProblem:
         held = self.Phi.shape[0] if self.rows is None else self.rows.size
         return (self.engine == "highs" and n_samples < held
                 and uses_interior_point(held, self.Phi.shape[1]))
-
-    def for_exact_search(self):
-        """This model, or the same leaf LP on the engine the exact search's model of this
-        size gets (``leaf_lp_engine(..., exact_search=True)``; the compiled kernel on more
-        rows than other models)."""
-        if self.rows is not None:
-            return self
-        engine = leaf_lp_engine(self.Phi.shape[1], self.Phi.shape[0], exact_search=True)
-        return self if engine == self.engine else LeafProblem(*self._args, engine=engine)
 
     def _second_opinion(self):
         """:meth:`other_engine`, made once, for LPs HiGHS fails on numerically (``None``

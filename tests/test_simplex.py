@@ -160,42 +160,22 @@ def test_engine_choice(monkeypatch):
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "auto")
     assert _leaf.leaf_lp_engine(3) == "compiled"
     assert _leaf.leaf_lp_engine(_leaf.COMPILED_MAX_BASIS + 1) == "highs"
-    # any model up to COMPILED_MAX_ROWS samples; beyond, the exact search's model while
-    # samples x functions <= COMPILED_MAX_WORK (its 1500 x 2 and 2000 x 4 linear cells), or
-    # COMPILED_MAX_NARROW_WORK for at most COMPILED_NARROW_BASIS functions
-    wide = 28  # greedy's degree-2 basis of 6 features: its models above 1000 samples stay on HiGHS
-    assert _leaf.COMPILED_MAX_ROWS * wide > _leaf.COMPILED_MAX_WORK
-    for search in (False, True):
-        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS, search) == "compiled"
-        assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS + 1, search) == "highs"
-    for K, work in ((3, _leaf.COMPILED_MAX_NARROW_WORK), (5, _leaf.COMPILED_MAX_NARROW_WORK),
-                    (_leaf.COMPILED_NARROW_BASIS + 1, _leaf.COMPILED_MAX_WORK)):
-        rows = work // K
+    # any model up to COMPILED_MAX_ROWS samples; beyond, while samples x functions <= COMPILED_MAX_WORK
+    wide = _leaf.COMPILED_MAX_BASIS
+    assert _leaf.leaf_lp_engine(wide, _leaf.COMPILED_MAX_ROWS) == "compiled"
+    assert _leaf.COMPILED_MAX_ROWS * wide < _leaf.COMPILED_MAX_WORK
+    for K in (1, 3, 7, 28, 56, wide):
+        rows = _leaf.COMPILED_MAX_WORK // K
         assert rows > _leaf.COMPILED_MAX_ROWS
-        assert _leaf.leaf_lp_engine(K, rows, exact_search=True) == "compiled"
-        assert _leaf.leaf_lp_engine(K, rows + 1, exact_search=True) == "highs"
-        assert _leaf.leaf_lp_engine(K, rows) == "highs"  # any other model: the row limit alone
-    # narrow bases (affine leaves on up to 7 features) up to COMPILED_MAX_NARROW_WORK: the 10^4 x 6 cell
-    narrow = _leaf.COMPILED_NARROW_BASIS
-    assert _leaf.leaf_lp_engine(7, 10_000, exact_search=True) == "compiled"
-    assert _leaf.leaf_lp_engine(7, 10_000) == "highs"
-    rows = _leaf.COMPILED_MAX_NARROW_WORK // narrow
-    assert _leaf.leaf_lp_engine(narrow, rows, exact_search=True) == "compiled"
-    assert _leaf.leaf_lp_engine(narrow, rows + 1, exact_search=True) == "highs"
-    # the exact search's model of 2000 x 5 (and its copies) on the kernel; others' and node models on HiGHS
-    n = 2000
-    whole = _leaf.LeafProblem(np.ones((n, 5)), np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0),
-                              0.0)
-    assert whole.engine == "highs"
-    searched = whole.for_exact_search()
-    assert searched.engine == "compiled" and searched.copy().engine == "compiled"
-    assert searched.copy(np.arange(1001)).engine == "highs"
-    assert searched.copy(np.arange(1000)).engine == "compiled"
-    assert searched.for_exact_search() is searched
+        assert _leaf.leaf_lp_engine(K, rows) == "compiled"
+        assert _leaf.leaf_lp_engine(K, rows + 1) == "highs"
+    assert _leaf.leaf_lp_engine(7, 10_000) == "compiled"  # the 10^4 x 6 cell, affine leaves
+    # a model and its copies: each on the engine of its own size
     n = _leaf.COMPILED_MAX_WORK + 5
     Phi = np.ones((n, 1))
     big = _leaf.LeafProblem(Phi, np.zeros((n, 1)), np.full(n, 1 / n), np.ones(1), (-1.0, 1.0), 0.0)
-    assert big.engine == "highs" and big.copy(np.arange(10)).engine == "compiled"
+    assert big.engine == "highs" and big.copy().engine == "highs"
+    assert big.copy(np.arange(10)).engine == "compiled"
     monkeypatch.setattr(_simplex, "AVAILABLE", False)
     assert _leaf.leaf_lp_engine(3) == "highs"
     monkeypatch.setenv(_leaf.LEAF_LP_ENV, "numba")
@@ -205,7 +185,7 @@ def test_engine_choice(monkeypatch):
 
 def test_exact_search_above_the_row_limit_on_the_kernel_same_tree_as_highs(monkeypatch):
     # 1500 x 2, linear leaves (K = 3): above COMPILED_MAX_ROWS, within COMPILED_MAX_WORK, so the
-    # exact search's model is the kernel's (greedy's stays on HiGHS); same optimum and LPs as HiGHS.
+    # exact search's model is the kernel's; same optimum and LPs as HiGHS.
     from sktree_symbolic.solvers import exact, greedy
 
     rng = np.random.default_rng(3)
@@ -223,7 +203,6 @@ def test_exact_search_above_the_row_limit_on_the_kernel_same_tree_as_highs(monke
     for engine in ("highs", "auto"):
         monkeypatch.setenv(_leaf.LEAF_LP_ENV, engine)
         problem = tree_problem(X, y, max_depth=1, split_penalty=2e-4, coef_penalty=2e-4, coef_bound=100.0)
-        assert problem.leaf_problem().engine == "highs"  # any other model of 1500 samples
         reports[engine] = exact.solve(problem)
     assert engines == ["highs", "compiled"]
     (root_h, a), (root_c, b) = reports["highs"], reports["auto"]

@@ -141,16 +141,15 @@ KERNEL_LP_BUDGET = 1024
 under a deadline before it hands its subproblem back to the Python sweeps, which read
 the clock before every LP, and a compiled depth-2 call before it returns for the clock
 to be read (:meth:`Search._compiled_depth_two`, which then resumes it): the kernels
-cannot read it, so a search runs at most this many leaf LPs past its deadline (the
-kernel's models, by ``_leaf.leaf_lp_engine``'s size rule,
-have at most ``COMPILED_MAX_ROWS * COMPILED_MAX_BASIS`` samples times basis functions,
-so that each of these LPs prices no more than 64 000 entries per iteration), or fewer on
-the exact search's larger models (:data:`KERNEL_WORK_BUDGET`)."""
+cannot read it, so a search runs at most this many leaf LPs past its deadline on models
+of at most 10 000 samples times basis functions, or fewer on larger models
+(:data:`KERNEL_WORK_BUDGET`; ``_leaf.leaf_lp_engine``'s size rule gives the kernel models
+of up to ``_leaf.COMPILED_MAX_WORK``)."""
 
 KERNEL_WORK_BUDGET = 10_240_000
 """The same budget in samples times basis functions of the model, summed over a call's
-leaf LPs: a model of more than 10 000 (``_leaf.COMPILED_MAX_WORK``: the exact search's
-10^4 x 7 takes about 5 ms per LP) gets fewer than :data:`KERNEL_LP_BUDGET` LPs per call,
+leaf LPs: a model of more than 10 000 (the exact search's 10^4 x 7 took about 5 ms per LP
+before the leaf LP's cost perturbation) gets fewer than :data:`KERNEL_LP_BUDGET` LPs per call,
 so the search still stops within about a second of its deadline
 (:meth:`Search.kernel_lp_budget`)."""
 

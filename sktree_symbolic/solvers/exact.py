@@ -296,7 +296,7 @@ def solve(problem, *, start=None, cache_size=DEFAULT_CACHE_SIZE, max_thresholds=
         max_thresholds = getattr(problem.settings, "exact_max_thresholds", None)
     # verbose: a line every few seconds (solvers/_progress.py); else None.
     progress = Progress.for_problem(problem, "exact search")
-    search = Search(problem.X, problem.leaf_problem().for_exact_search(), problem.split_penalty,
+    search = Search(problem.X, problem.leaf_problem(), problem.split_penalty,
                     progress=progress,
                     max_thresholds=max_thresholds, deadline=problem.deadline,
                     cache_size=cache_size, dual_bounds=dual_bounds, compiled=compiled, hints=hints,
