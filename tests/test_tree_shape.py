@@ -138,12 +138,13 @@ def _check_shape(node, n_samples):
     (greedy.solve, dict(max_thresholds=4, refine="exact", refine_depth=1)),
     (greedy.solve, dict(split_type="oblique", max_thresholds=4)),
     (milp.solve, dict(mip_gap=1e-3)),
-    (milp.solve, dict(split_type="oblique", mip_gap=1e-3)),
+    # the shape, not the proof: the oblique MILP stops at 10 s (it took 31 s to prove the 1e-3 gap)
+    (milp.solve, dict(split_type="oblique", mip_gap=1e-3, time_limit=10.0)),
 ], ids=["exact", "greedy", "greedy-refined", "greedy-oblique", "milp", "milp-oblique"])
 def test_every_solver_returns_split_and_leaf_nodes(solve, settings):
     X, y = _data(8, 24, 2, "pieces")
     problem = tree_problem(X, y, max_depth=2, split_penalty=1e-3, coef_penalty=1e-4,
-                           coef_bound=100.0, time_limit=60.0, **settings)
+                           coef_bound=100.0, **{"time_limit": 60.0, **settings})
     root, report = solve(problem)
     assert report.has_solution and isinstance(root, Split)
     _check_shape(root, len(X))
