@@ -519,17 +519,17 @@ COMPILED_MAX_BASIS = 64
 inverse is dense, ``K x K``)."""
 
 COMPILED_MAX_ROWS = 1000
-"""Number of samples up to which a leaf-LP model goes to the compiled kernel whatever its
-number of basis functions (up to :data:`COMPILED_MAX_BASIS`)."""
+"""Samples up to which a compiled model whose warm start fails retries from the cold basis
+whatever its number of basis functions (:data:`COLD_RETRY_MAX_WORK`)."""
 
 COMPILED_MAX_WORK = 600_000
 """Largest ``n_rows * K`` (samples times basis functions, the size of one pricing pass) of a
-model above :data:`COMPILED_MAX_ROWS` samples that goes to the compiled kernel: greedy's root
-and node models and the exact search's alike. Since degenerate leaves stopped stalling the
-kernel (``_simplex``'s cost perturbation) greedy was measured 2.4-6x faster on it than on
-HiGHS up to 10^4 x 56 and 3 x 10^4 x 7, with the same trees, and the exact search's
-warm-started leaves gain more (docs/exact_scaling.md, "Greedy's models on the kernel").
-Larger models were not measured and stay on HiGHS."""
+model that goes to the compiled kernel: greedy's root and node models and the exact
+search's alike (with ``K <= COMPILED_MAX_BASIS``, every model of up to 1000 samples). Since
+degenerate leaves stopped stalling the kernel (``_simplex``'s cost perturbation) greedy was
+measured 2.8-5.4x faster on it than on HiGHS up to 10^4 x 56 and 3 x 10^4 x 7, with the
+same objectives (docs/exact_scaling.md, "Greedy's models on the kernel"). Larger models
+were not measured and stay on HiGHS."""
 
 
 def leaf_lp_engine(n_basis, n_rows=0):
@@ -537,10 +537,9 @@ def leaf_lp_engine(n_basis, n_rows=0):
     model of ``n_rows`` samples gets.
 
     The compiled kernel where numba is installed, ``n_basis <= COMPILED_MAX_BASIS`` and
-    either ``n_rows <= COMPILED_MAX_ROWS`` or ``n_rows * n_basis <= COMPILED_MAX_WORK``;
-    HiGHS otherwise (the kernel's dense pricing costs ``O(n_rows K)`` per iteration, and
-    larger models were not measured). The rule reads the sizes only, the same for every
-    solver's model.
+    ``n_rows * n_basis <= COMPILED_MAX_WORK``; HiGHS otherwise (the kernel's dense pricing
+    costs ``O(n_rows K)`` per iteration, and larger models were not measured). The rule
+    reads the sizes only, the same for every solver's model.
 
     Raises
     ------
@@ -553,8 +552,8 @@ def leaf_lp_engine(n_basis, n_rows=0):
                          "or 'highs'.")
     from . import _simplex
 
-    fits = n_rows <= COMPILED_MAX_ROWS or n_rows * n_basis <= COMPILED_MAX_WORK
-    if choice == "auto" and _simplex.AVAILABLE and n_basis <= COMPILED_MAX_BASIS and fits:
+    fits = n_basis <= COMPILED_MAX_BASIS and n_rows * n_basis <= COMPILED_MAX_WORK
+    if choice == "auto" and _simplex.AVAILABLE and fits:
         return "compiled"
     return "highs"
 

@@ -757,9 +757,6 @@ class Search:
         Set by the exact solver with ``n_jobs > 1``: the root's last sweep
         in worker processes (:mod:`~sktree_symbolic.solvers._parallel`);
         ``None``: every sweep runs here.
-    kept_records : KeptRecords or None
-        Where the last compiled depth-2 search's stopped call was, for the call that
-        resumes it (:meth:`_compiled_depth_two`).
     """
 
     def __init__(self, X, leaf_problem, split_penalty, *, max_thresholds=None, deadline=None,
@@ -836,7 +833,6 @@ class Search:
             slots = min(2 * int(cache_size), TABLE_BYTES // (8 * words + 8 * _kernels.ENTRY_WIDTH + 1))
             self.memo1 = _kernels.SubproblemTable(self.n, max(slots, 4))
         self._member = None  # scratch of the compiled depth-2 sweeps
-        self.kept_records = None  # the last compiled depth-2 search's (KeptRecords)
 
     @property
     def progress(self):
@@ -1260,7 +1256,7 @@ class Search:
         (:func:`~._kernels.subset_seeds`; a depth-1 optimum is monotone in its sample set).
         Where the search ends here, its own record is left in :attr:`last_record2`
         (:meth:`_seeds_two`). The depth-1 children's records of the feature a call stopped in
-        are kept for the next call (:class:`KeptRecords`, :attr:`kept_records`): the same
+        are kept for the next call (:class:`KeptRecords`): the same
         leaf LPs however often the search is stopped and resumed.
         """
         from . import _kernels
@@ -1291,7 +1287,7 @@ class Search:
         self.n_deep_seeded += deep_seeded
         deep_seed_left, deep_seed_right = _largest_seeds(
             layout, [r[:4] + r[6:] for r in subset] if deep_seeded else (), self._member)
-        self.kept_records = KeptRecords()  # this node's: a resumed call goes on with them
+        kept = KeptRecords()  # this node's: a resumed call goes on with them
         while True:
             self.check_time()  # before every call, as in _compiled_sweep
             out = lp._lps[0]
@@ -1309,8 +1305,8 @@ class Search:
                 RECORD_FLOATS, start, incumbent, code, hints,
                 HINT_MARGIN, HINT_ABS, REL_TOL, ABS_TOL, max_lps, room, counts,
                 seed_left, seed_right, bool(subset), rec_left, rec_right, deep_seed_left, deep_seed_right,
-                deep_seeded, deep_left, deep_right, *self.kept_records.arrays())
-            self.kept_records.keep(*records)
+                deep_seeded, deep_left, deep_right, *kept.arrays())
+            kept.keep(*records)
             self._time_kernel(time.perf_counter() - began, int(counts[_kernels.C_LPS]))
             self._count_kernel_work(counts, out)
             frame.split_lb = min(frame.split_lb, split_lb)
@@ -1688,6 +1684,7 @@ class Search:
             right = np.where(d_right == 1, in_memo1[1], right)
         return left, right
 
+
 class KeptRecords:
     """Where a stopped call of :func:`~._kernels.depth_two_sweep` was in a feature's sweep,
     for the call that resumes it (:meth:`Search._compiled_depth_two`): the bounds and optima
@@ -1699,7 +1696,8 @@ class KeptRecords:
     after the stop would be seeded less, and would prune some of them against the later
     incumbent, so the gaps would be bounded by their bounds instead of their optima: more
     leaf LPs under a deadline than without (docs/exact_scaling.md). One node's:
-    :meth:`Search._compiled_depth_two` makes a new one for each node.
+    :meth:`Search._compiled_depth_two` makes a new one for each node and keeps it while
+    it resumes that node's calls.
     """
 
     def __init__(self):
